@@ -229,14 +229,16 @@ class Model:
 
     # ------------------------------------------------------------------ relative motion
     def relative_angular_velocity(self, z: np.ndarray) -> np.ndarray:
-        """I^-1 Pi - omega_T gamma [rad/s]: angular velocity relative to the asteroid."""
+        """I^-1 Pi - omega_T gamma [rad/s]: angular velocity relative to the asteroid (dH/dPi)."""
         z = np.asarray(z, dtype=float)
         return z[..., PI] / self.inertia - self.omega * z[..., GAMMA]
 
     def relative_velocity(self, z: np.ndarray) -> np.ndarray:
-        """P/m - omega_T gamma x R [m/s]: velocity relative to the asteroid, body frame."""
-        z = np.asarray(z, dtype=float)
-        return z[..., P] / self.m - self.omega * np.cross(z[..., GAMMA], z[..., R])
+        """P/m - omega_T gamma x R [m/s]: velocity relative to the asteroid, body frame (dH/dP)."""
+        c = _components(z)
+        gR = _cross(*c[9:12], *c[12:15])
+        o, im = self.omega, 1.0 / self.m
+        return _pack((c[15] * im - o * gR[0], c[16] * im - o * gR[1], c[17] * im - o * gR[2]), z)
 
     # -------------------------------------------------------------------- Hessians
     def potential_hessian(self, z: np.ndarray) -> np.ndarray:

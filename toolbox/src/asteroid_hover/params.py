@@ -11,7 +11,7 @@ Examples
 --------
 >>> from asteroid_hover.params import load_config
 >>> cfg = load_config("models/paper.toml")
->>> cfg.spacecraft.inertia
+>>> tuple(round(I, 6) for I in cfg.spacecraft.inertia)   # from sigma_x, sigma_y (eq 65)
 (250000.0, 125000.0, 200000.0)
 """
 
@@ -203,7 +203,7 @@ _ETA_DIAG = {"W_aa": (1, 2, 3), "W_bb": (4, 5, 6), "W_gg": (7, 8, 9), "W_RR": (1
 _SYMMETRIC = ("W_aa", "W_bb", "W_gg", "W_RR")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Shaping:
     """Quadratic artificial potential Delta V (eq 39) as a 12x12 symmetric matrix W.
 
@@ -230,6 +230,13 @@ class Shaping:
             raise ParameterError("shaping.W: must be symmetric (eq 39)")
         W.setflags(write=False)
         object.__setattr__(self, "W", W)
+
+    def __eq__(self, other: object) -> bool:
+        # The generated dataclass __eq__ would compare arrays elementwise and fail.
+        return isinstance(other, Shaping) and np.array_equal(self.W, other.W)
+
+    def __hash__(self) -> int:
+        return hash(self.W.tobytes())
 
     @classmethod
     def from_etas(cls, **etas: float) -> "Shaping":
