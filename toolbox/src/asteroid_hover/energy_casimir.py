@@ -17,6 +17,7 @@ characteristic polynomial.  The closed forms of eqs 50-60 are used only as a tes
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import combinations
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from .params import Shaping
 
 __all__ = [
     "TANGENT_NAMES", "COEFFICIENT_NAMES", "StabilityResult",
-    "hessian_F", "projection", "tangent_basis", "analyse",
+    "hessian_F", "projection", "tangent_basis", "characteristic_polynomial", "analyse",
 ]
 
 #: Coordinates of the orthonormal tangent basis (rotations about body axes x, y, z).
@@ -81,6 +82,21 @@ def _blocks(axis: str) -> dict[str, tuple[str, ...]]:
         "C": (f"Pi_{r}", f"rot_{t}", "R_z"),
         "D": (f"Pi_{t}", f"rot_{r}", "P_z"),
     }
+
+
+def characteristic_polynomial(M: np.ndarray) -> np.ndarray:
+    """Coefficients of det(s I - M), highest power first, from the principal minors of M.
+
+    ``np.poly`` multiplies out the eigenvalues, which loses up to ~1e-8 relative in the
+    constant term of the badly scaled blocks here (entries from 4e-6 to 350); the sums of
+    principal minors (c_k = (-1)^k sum of the k x k principal minors) keep it near 1e-11.
+    """
+    n = M.shape[0]
+    coeffs = [1.0]
+    for k in range(1, n + 1):
+        minors = sum(np.linalg.det(M[np.ix_(s, s)]) for s in combinations(range(n), k))
+        coeffs.append((-1) ** k * float(minors))
+    return np.array(coeffs)
 
 
 def _leads(model: Model, eq: Equilibrium) -> dict[str, float]:
@@ -168,7 +184,7 @@ def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> St
         leads = _leads(model, eq)
         coefficients = {}
         for k in "ABCD":
-            poly = leads[k] * np.poly(M[np.ix_(blocks[k], blocks[k])])
+            poly = leads[k] * characteristic_polynomial(M[np.ix_(blocks[k], blocks[k])])
             names = [n for n in COEFFICIENT_NAMES if n[0] == k]
             coefficients.update(zip(names, (float(c) for c in poly[1:])))
         violated = [n for n, s in REQUIRED_SIGNS.items() if not coefficients[n] * s > 0]

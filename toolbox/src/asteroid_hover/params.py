@@ -270,7 +270,8 @@ class Dissipation:
         eta13(t) = eta13_base * eta13_growth**(t / eta13_time);
         "damping": linear damping T = -D_w w_rel, F = -D_v v_rel.
     eta13_base : float
-        Gain at t = 0 (the paper: -1e-2) [1/s]; must be < 0.
+        Gain at t = 0 (the paper: -1e-2); must be <= 0.  It multiplies an energy [J]:
+        [N m/J] = [-] in the torque of eq 68, [N/J] = [1/m] in the force of eq 69.
     eta13_growth, eta13_time : float
         Growth factor per eta13_time seconds (the paper: 1.6 per 1e4 s).
     epsilon : float

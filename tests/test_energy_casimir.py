@@ -1,0 +1,325 @@
+"""Energy-Casimir stability (eqs 18-27) and potential shaping (eqs 36-61) against the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asteroid_hover.dynamics import Model, hat, poisson_tensor
+from asteroid_hover.energy_casimir import COEFFICIENT_NAMES, analyse, hessian_F
+from asteroid_hover.equilibrium import Equilibrium, find_equilibrium
+from asteroid_hover.params import Config, Shaping, load_config
+
+PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+
+#: The coefficients as printed after eq 65 (uncontrolled) and after eq 66 (controlled).
+PRINTED = {
+    "A1": "9.1519e15", "A0": "-3.1195e12", "B2": "-2.9173e30", "B1": "1.8177e27", "B0": "9.9405e18",
+    "C2": "-1.1244e33", "C1": "4.504e27", "C0": "4.4876e19", "D2": "-3.5369e11", "D1": "2.8316e6",
+    "D0": "-0.0063",
+}
+PRINTED_CONTROLLED = {
+    "A1": "-9.4299e16", "A0": "1.7571e13", "B2": "-2.9173e30", "B1": "2.1094e27", "B0": "-5.8336e22",
+    "C2": "-1.1244e33", "C1": "1.1694e29", "C0": "-4.4970e23", "D2": "-3.5369e11", "D1": "2.8316e6",
+    "D0": "-0.0064",
+}
+
+
+@pytest.fixture(scope="module")
+def cfg() -> Config:
+    return load_config(PAPER)
+
+
+@pytest.fixture(scope="module")
+def model(cfg: Config) -> Model:
+    return Model(cfg.asteroid, cfg.spacecraft)
+
+
+@pytest.fixture(scope="module")
+def eq(cfg: Config, model: Model) -> Equilibrium:
+    return find_equilibrium(cfg, model)
+
+
+@pytest.fixture(scope="module")
+def results(cfg, model, eq):
+    return analyse(model, eq), analyse(model, eq, cfg.shaping)
+
+
+def _significant_digits(printed: str) -> int:
+    mantissa = printed.lower().split("e")[0].lstrip("+-").replace(".", "")
+    return len(mantissa.lstrip("0"))
+
+
+def _rounded(value: float, digits: int) -> float:
+    return float(f"{value:.{digits - 1}e}")
+
+
+# ------------------------------------------------------------------ published numbers
+@pytest.mark.parametrize("name", COEFFICIENT_NAMES)
+def test_uncontrolled_coefficient_as_printed(results, name: str) -> None:
+    printed = PRINTED[name]
+    assert _rounded(results[0].coefficients[name], _significant_digits(printed)) == float(printed)
+
+
+@pytest.mark.parametrize("name", COEFFICIENT_NAMES)
+def test_controlled_coefficient_as_printed(results, name: str) -> None:
+    printed = PRINTED_CONTROLLED[name]
+    assert _rounded(results[1].coefficients[name], _significant_digits(printed)) == float(printed)
+
+
+def test_significant_digits_helper() -> None:
+    assert [_significant_digits(s) for s in ("9.1519e15", "4.504e27", "-4.4970e23", "-0.0063")] == [5, 4, 5, 2]
+
+
+def test_verdicts(results) -> None:
+    uncontrolled, controlled = results
+    assert uncontrolled.violated == ["A1", "A0", "B0", "C0"]
+    assert not uncontrolled.stable
+    assert controlled.violated == []
+    assert controlled.stable
+    assert np.all(controlled.tangent_eigenvalues > 0)
+
+
+def test_B0_is_a_near_cancellation_with_a_closed_form(model, eq, results) -> None:
+    # On the equilibrium B0 = 36 m mu^2 tau2 (Ixx - Iyy) (= 9.9405e18 exactly).  The model gets it
+    # from a 3x3 determinant whose products cancel (rounding R_e to 1156.5 m flips its sign), so
+    # relative 1e-10 rather than round-off.
+    closed = 36 * model.m * model.mu**2 * model.tau2 * (model.Ixx - model.Iyy)
+    assert results[0].coefficients["B0"] == pytest.approx(closed, rel=1e-10)
+
+
+# ------------------------------------------------------------------ eqs 20-24
+def _hessian_eqs_20_to_24(model: Model, Re: float) -> np.ndarray:
+    """Eq 20 with eqs 21-24 for the u-axis equilibrium of eq 14, typed from the paper.
+
+    The blocks d2V/(db dR) sit with rows as R components (the (R, b) position of eq 20) and
+    their transposes at (b, R).
+    """
+    mu, m, w, t0, t2 = model.mu, model.m, model.omega, model.tau0, model.tau2
+    Ixx, Iyy, Izz = model.inertia
+    I = np.diag(model.inertia)
+    trI = Ixx + Iyy + Izz
+    E3 = np.eye(3)
+    al, be, ga = E3
+    aa, bb, gg = np.outer(al, al), np.outer(be, be), np.outer(ga, ga)
+    V_aR = -6 * mu * m * t2 / Re**4 * (E3 - 4 * aa)                       # eq 21
+    V_bR = 6 * mu * m * t2 / Re**4 * np.outer(be, al)                      # eq 22
+    V_gR = -3 * mu * m * t0 / Re**4 * np.outer(ga, al)                     # eq 23
+    V_RR = (mu * m / Re**3 * (E3 - 3 * aa)                                 # eq 24
+            + 1.5 * mu / Re**5 * ((15 * Ixx - 5 * trI + 5 * t0 * m - 34 * t2 * m) * aa + 4 * t2 * m * bb
+                                  - 2 * t0 * m * gg + 2 * I - (5 * Ixx - trI + t0 * m - 10 * t2 * m) * E3))
+    k = 6 * mu * m * t2 / Re**3
+    Z = np.zeros((3, 3))
+    rows = [  # eq 20, block rows Pi, alpha, beta, gamma, R, P
+        [np.linalg.inv(I), Z, Z, -w * E3, Z, Z],
+        [Z, k * (E3 - aa), Z, Z, V_aR.T, Z],
+        [Z, Z, k * aa, Z, V_bR.T, Z],
+        [-w * E3, Z, Z, w**2 * (Izz + m * Re**2) * E3 - 3 * mu * m * t0 / Re**3 * aa,
+         V_gR.T + w**2 * m * Re * hat(be), -w * Re * hat(al)],
+        [Z, V_aR, V_bR, V_gR - w**2 * m * Re * hat(be), V_RR, w * hat(ga)],
+        [Z, Z, Z, w * Re * hat(al), -w * hat(ga), E3 / m],
+    ]
+    return np.block(rows)
+
+
+def test_hessian_of_F_is_eq_20(model, eq) -> None:
+    paper = _hessian_eqs_20_to_24(model, eq.R_e)
+    ours = hessian_F(model, eq)
+    # Per 3x3 block, relative to the block's largest entry: the closed forms and the model's
+    # general-state Hessian agree to round-off (entries of a block share one scale).
+    for i in range(6):
+        for j in range(6):
+            a = ours[3 * i:3 * i + 3, 3 * j:3 * j + 3]
+            b = paper[3 * i:3 * i + 3, 3 * j:3 * j + 3]
+            np.testing.assert_allclose(a, b, rtol=0.0, atol=1e-13 * max(np.abs(b).max(), 1e-300),
+                                       err_msg=f"block ({i}, {j})")
+
+
+def test_hessian_with_shaping_adds_W(cfg, model, eq) -> None:
+    # eqs 37, 40, 43: grad^2 F_C = grad^2 F + W on the (alpha, beta, gamma, R) rows and columns.
+    diff = hessian_F(model, eq, cfg.shaping) - hessian_F(model, eq)
+    expected = np.zeros((18, 18))
+    expected[3:15, 3:15] = cfg.shaping.W
+    # Adding W to entries up to ~ 91 (the alpha block) rounds at eps times the entry.
+    np.testing.assert_allclose(diff, expected, rtol=0.0,
+                               atol=2 * np.finfo(float).eps * np.abs(hessian_F(model, eq)).max())
+
+
+# ------------------------------------------------------------------ eqs 18, 19, 25, 26
+def _projection_eqs_18_19(z_e: np.ndarray) -> np.ndarray:
+    al, be, ga = z_e[3:6], z_e[6:9], z_e[9:12]
+    K = np.zeros((18, 6))
+    for col, pairs in enumerate([[(0, al)], [(1, be)], [(2, ga)], [(0, be), (1, al)],
+                                 [(0, ga), (2, al)], [(1, ga), (2, be)]]):
+        for block, vec in pairs:        # block 0, 1, 2 = rows of alpha, beta, gamma (eq 19)
+            K[3 + 3 * block:6 + 3 * block, col] = vec
+    return np.eye(18) - K @ np.linalg.inv(K.T @ K) @ K.T
+
+
+@pytest.mark.parametrize("controlled", [False, True])
+def test_tangent_eigenvalues_are_the_nonzero_eigenvalues_of_eq_25(cfg, model, eq, controlled: bool) -> None:
+    shaping = cfg.shaping if controlled else None
+    res = analyse(model, eq, shaping)
+    Pz = _projection_eqs_18_19(eq.z_e)
+    lam = np.linalg.eigvalsh(Pz @ hessian_F(model, eq, shaping) @ Pz)
+    top = np.abs(lam).max()
+    order = np.argsort(np.abs(lam))
+    zeros, rest = lam[order[:6]], np.sort(lam[order[6:]])
+    # The Hessian spans eleven decades (1/m ~ 2e-4 to 6 mu m tau2/R_e^3 ~ 91, and the smallest
+    # tangent eigenvalue ~ 2e-9): eigenvalues are accurate to ~ eps |lam|_max, so the six zeros
+    # are below 100 eps |lam|_max, the twelve others above 100 times that, and they agree to it.
+    tol = 100 * np.finfo(float).eps * top
+    assert np.all(np.abs(zeros) < tol)
+    assert np.all(np.abs(rest) > 100 * tol)
+    np.testing.assert_allclose(rest, res.tangent_eigenvalues, rtol=0.0, atol=tol)
+    np.testing.assert_allclose(np.sort(res.projected_eigenvalues), np.sort(lam), rtol=0.0, atol=tol)
+
+
+@pytest.mark.parametrize("controlled", [False, True])
+def test_coefficients_factor_the_characteristic_polynomial(cfg, model, eq, controlled: bool) -> None:
+    # The roots of the factors of eq 26 / 49 with the computed coefficients are the 12 tangent
+    # eigenvalues (and 1/Izz for the factor Izz s - 1).
+    res = analyse(model, eq, cfg.shaping if controlled else None)
+    c = res.coefficients
+    Re, m = eq.R_e, model.m
+    factors = [
+        [model.Izz, -1.0],
+        [m * Re**5, c["A1"], c["A0"]],
+        [2 * m * Re**8, c["B2"], c["B1"], c["B0"]],
+        [4 * model.Ixx * Re**8, c["C2"], c["C1"], c["C0"]],
+        [2 * m * model.Iyy, c["D2"], c["D1"], c["D0"]],
+    ]
+    roots = np.sort(np.concatenate([np.roots(f) for f in factors]).real)
+    # Same accuracy as the eigenvalues themselves, ~ eps |lam|_max (see the eq 25 test).
+    np.testing.assert_allclose(roots, res.tangent_eigenvalues, rtol=0.0,
+                               atol=100 * np.finfo(float).eps * np.abs(res.tangent_eigenvalues).max())
+
+
+# ------------------------------------------------------------------ eqs 48, 50-60
+GAIN_SETS = [
+    {"eta2": 1e-4, "eta3": 1e-4, "eta6": 1e-4, "eta10": 0.01, "eta11": 1e-4, "eta12": 1e-4},   # eq 66
+    {"eta2": 3e-3, "eta3": 2e-2, "eta6": 5e-4, "eta10": 0.2, "eta11": 7e-3, "eta12": 4e-2},
+    {"eta2": 0.0, "eta3": 0.0, "eta6": 0.0, "eta10": 0.0, "eta11": 0.0, "eta12": 1.0},
+]
+
+
+def _closed_forms(model: Model, Re: float, c: dict[str, float], e: dict[str, float]) -> dict[str, list[float]]:
+    """Eqs 50-60: each controlled coefficient as the list of its terms (summed by the caller)."""
+    mu, m, w, t0, t2 = model.mu, model.m, model.omega, model.tau0, model.tau2
+    Ixx, Iyy, Izz = model.inertia
+    e2, e3, e6, e10, e11, e12 = (e[f"eta{k}"] for k in (2, 3, 6, 10, 11, 12))
+    return {
+        "A1": [c["A1"], -e10 * m * Re**5],                                                       # 50
+        "A0": [c["A0"], Re**5 * e10],                                                            # 51
+        "B2": [c["B2"], -2 * e11 * Re**8 * m, -e2 * Re**8 * m],                                  # 52
+        "B1": [c["B1"], e11 * e2 * Re**8 * m, 2 * e11 * Re**5 * (Re**3 + 6 * m**2 * mu * t2),   # 53
+               e2 * Re**3 * (m**2 * Re**2 * mu + 21 * m**2 * mu * t2 - 1.5 * m**2 * mu * t0 + Re**5
+                             + 4.5 * m * mu * Iyy - 6 * m * Ixx * mu + 1.5 * m * mu * Izz)],
+        "B0": [c["B0"], -e11 * e2 * Re**8, -12 * mu * m * Re**5 * t2 * e11,                      # 54
+               e2 * Re**3 * (6 * Ixx * mu - m * Re**2 * mu - 21 * m * mu * t2 + 1.5 * m * mu * t0
+                             + m * w**2 * Re**5 - 4.5 * mu * Iyy - 1.5 * mu * Izz)],
+        "C2": [c["C2"], -2 * e3 * Ixx * Re**8, -4 * e12 * Ixx * Re**8],                         # 55
+        "C1": [c["C1"], 2 * e12 * e3 * Ixx * Re**8,                                              # 56
+               e3 * Re**3 * (30 * m * Ixx * mu * t2 + 9 * Ixx * mu * Izz - 9 * m * Ixx * mu * t0
+                             - 12 * Ixx**2 * mu + 2 * m * Re**2 * Ixx * mu + 3 * Ixx * mu * Iyy + 2 * Re**5),
+               e12 * Re**5 * (4 * Re**3 + 2 * m * w**2 * Ixx * Re**5 + 2 * Re**3 * w**2 * Ixx * Izz
+                              - 6 * m * Ixx * mu * t0 + 12 * m * Ixx * mu * t2)],
+        "C0": [c["C0"], -2 * e12 * e3 * Re**8,                                                   # 57
+               e12 * Re**5 * (6 * m * mu * t0 - 12 * m * mu * t2 - 2 * m * w**2 * Re**5
+                              - 2 * Re**3 * w**2 * Izz + 2 * Re**3 * w**2 * Ixx),
+               e3 * Re**3 * (12 * Ixx * mu - 3 * mu * Iyy - 2 * m * Re**2 * mu - 9 * mu * Izz
+                             + 9 * m * mu * t0 - 30 * m * mu * t2)],
+        "D2": [c["D2"], -e6 * m * Iyy],                                                          # 58
+        "D1": [c["D1"], e6 * m, e6 * Iyy],                                                       # 59
+        "D0": [c["D0"], -e6],                                                                    # 60
+    }
+
+
+@pytest.mark.parametrize("gains", GAIN_SETS)
+def test_controlled_coefficients_follow_eqs_50_to_60(model, eq, results, gains) -> None:
+    controlled = analyse(model, eq, Shaping.from_etas(**gains)).coefficients
+    for name, terms in _closed_forms(model, eq.R_e, results[0].coefficients, gains).items():
+        # Relative to the sum of the magnitudes of the terms (B0 and C0 are near-cancellations):
+        # they agree to ~1e-15, except D0 (~1e-11), whose 3x3 determinant itself cancels.
+        assert controlled[name] == pytest.approx(sum(terms), abs=1e-10 * sum(abs(t) for t in terms)), name
+
+
+def test_only_sums_of_attitude_gains_matter(model, eq) -> None:
+    # Eq 48's reason: only eta2 + eta4, eta3 + eta7, eta6 + eta8 enter the projected Hessian.
+    a = analyse(model, eq, Shaping.from_etas(eta2=3e-3, eta3=2e-3, eta6=1e-3))
+    b = analyse(model, eq, Shaping.from_etas(eta4=3e-3, eta7=2e-3, eta8=1e-3))
+    # Eigenvalues to ~ eps |lam|_max (see the eq 25 test), the coefficients to ~1e-11 (see eqs 50-60).
+    lam_max = np.abs(a.tangent_eigenvalues).max()
+    np.testing.assert_allclose(a.tangent_eigenvalues, b.tangent_eigenvalues, rtol=0.0,
+                               atol=100 * np.finfo(float).eps * lam_max)
+    for name in COEFFICIENT_NAMES:
+        assert a.coefficients[name] == pytest.approx(b.coefficients[name], rel=1e-10), name
+
+
+def test_coupling_gains_give_eigenvalues_but_no_factorisation(model, eq) -> None:
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((12, 12))
+    res = analyse(model, eq, Shaping(1e-3 * (A + A.T)))
+    assert res.coefficients is None and res.violated == []
+    assert res.tangent_eigenvalues.shape == (12,)
+    assert res.stable == bool(np.all(res.tangent_eigenvalues > 0))
+
+
+# ------------------------------------------------------------------ eqs 39, 41, 42: structure
+def _blocks(W: np.ndarray) -> dict[str, np.ndarray]:
+    """The blocks of eq 39 from the 12x12 W: W_xy is the (y, x) block (W_aR: rows R, cols alpha)."""
+    idx = {"a": 0, "b": 1, "g": 2, "R": 3}
+    out = {}
+    for x in idx:
+        for y in idx:
+            out[f"W_{x}{y}"] = W[3 * idx[y]:3 * idx[y] + 3, 3 * idx[x]:3 * idx[x] + 3]
+    return out
+
+
+def _shaping_law_eqs_41_42(W: np.ndarray, z: np.ndarray, z_e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """T_C1 and F_C1 typed from eqs 41-42."""
+    B = _blocks(W)
+    da, db, dg, dR = (z[3 + 3 * k:6 + 3 * k] - z_e[3 + 3 * k:6 + 3 * k] for k in range(4))
+    a, b, g, R = (z[3 + 3 * k:6 + 3 * k] for k in range(4))   # = (x_e + delta x)
+    force_part = B["W_aR"] @ da + B["W_bR"] @ db + B["W_gR"] @ dg + B["W_RR"] @ dR
+    T = (np.cross(R, force_part)
+         + np.cross(a, B["W_aa"] @ da + B["W_ab"].T @ db + B["W_ag"].T @ dg + B["W_aR"].T @ dR)
+         + np.cross(b, B["W_ab"] @ da + B["W_bb"] @ db + B["W_bg"].T @ dg + B["W_bR"].T @ dR)
+         + np.cross(g, B["W_ag"] @ da + B["W_bg"] @ db + B["W_gg"] @ dg + B["W_gR"].T @ dR))
+    return T, -force_part
+
+
+def _grad_delta_V(W: np.ndarray, z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
+    """grad_z of Delta V = (1/2) dq' W dq, dq = [d alpha, d beta, d gamma, d R] (eq 39)."""
+    g = np.zeros(18)
+    g[3:15] = W @ (z[3:15] - z_e[3:15])
+    return g
+
+
+@pytest.mark.parametrize("which", ["paper", "full"])
+def test_shaping_law_is_B_grad_delta_V(cfg, model, eq, which: str) -> None:
+    rng = np.random.default_rng(11)
+    A = rng.standard_normal((12, 12))
+    W = cfg.shaping.W if which == "paper" else 1e-3 * (A + A.T)   # eq 66, or all blocks of eq 39
+    scale = np.repeat([60.0, 1.0, 1.0, 1.0, eq.R_e, 1700.0], 3)
+    for _ in range(5):
+        z = eq.z_e + 0.1 * scale * rng.standard_normal(18)
+        flow = poisson_tensor(z) @ _grad_delta_V(W, z, eq.z_e)
+        T, F = _shaping_law_eqs_41_42(W, z, eq.z_e)
+        # grad Delta V has no Pi, P part, so only the Pi rows (b x dDV/db, eq 29) and the P rows
+        # (-dDV/dR, eq 30) of B(z) grad Delta V are non-zero.
+        np.testing.assert_array_equal(flow[3:15], 0.0)
+        np.testing.assert_allclose(flow[0:3], T, rtol=1e-12, atol=1e-12 * np.abs(T).max())
+        np.testing.assert_allclose(flow[15:18], F, rtol=1e-12, atol=1e-12 * np.abs(F).max())
+        # The structure is preserved: eq 9 with u = [T_C1, F_C1] is B(z) grad (H + Delta V).
+        shaped = model.vector_field(z, np.concatenate([T, F]))
+        generic = poisson_tensor(z) @ (model.hamiltonian_gradient(z) + _grad_delta_V(W, z, eq.z_e))
+        bound = np.abs(poisson_tensor(z)) @ np.abs(model.hamiltonian_gradient(z) + _grad_delta_V(W, z, eq.z_e))
+        assert np.all(np.abs(shaped - generic) <= 1e-10 * bound)
+
+
+def test_shaping_law_vanishes_at_the_equilibrium(cfg, eq) -> None:
+    T, F = _shaping_law_eqs_41_42(cfg.shaping.W, eq.z_e, eq.z_e)   # eqs 31-34
+    assert not np.any(T) and not np.any(F)

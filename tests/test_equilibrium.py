@@ -1,0 +1,148 @@
+"""Relative equilibria (eqs 12-17) on the u and v axes, with either sign."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asteroid_hover.dynamics import Model, casimir_gradients
+from asteroid_hover.equilibrium import find_equilibrium, radial_roots
+from asteroid_hover.params import Config, EquilibriumChoice, ParameterError, load_config
+
+PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+
+
+@pytest.fixture(scope="module")
+def cfg() -> Config:
+    return load_config(PAPER)
+
+
+def _with(cfg: Config, axis: str = "u", root: str | int = "outer", **asteroid: float) -> Config:
+    return cfg.with_(asteroid=replace(cfg.asteroid, **asteroid), equilibrium=EquilibriumChoice(axis, root))
+
+
+def _bracket(cfg: Config, axis: str) -> float:
+    """The curly bracket of eq 16 [m^2]; on the v axis Ixx and Iyy swap and tau2 changes sign."""
+    a, s = cfg.asteroid, cfg.spacecraft
+    Ixx, Iyy, Izz = s.inertia
+    m = s.mass
+    if axis.endswith("u"):
+        return 2 * Ixx / m - Iyy / m - Izz / m + a.tau0 - 6 * a.tau2
+    return 2 * Iyy / m - Ixx / m - Izz / m + a.tau0 + 6 * a.tau2
+
+
+def _eq16(cfg: Config, axis: str, r: np.ndarray) -> np.ndarray:
+    """Eq 16 as a residual: omega^2 R - mu/R^2 + 3 mu/(2 R^4) {bracket} [m/s^2]."""
+    a = cfg.asteroid
+    return a.omega**2 * r - (a.mu / r**2 - 1.5 * a.mu / r**4 * _bracket(cfg, axis))
+
+
+def _grad_F(cfg: Config, eq) -> tuple[np.ndarray, float]:
+    """grad F(z_e) = grad H - K mu (eq 12) and the size of grad H."""
+    model = Model(cfg.asteroid, cfg.spacecraft)
+    g = model.hamiltonian_gradient(eq.z_e)
+    return g - casimir_gradients(eq.z_e) @ eq.multipliers, float(np.abs(g).max())
+
+
+# ------------------------------------------------------------------ the paper's case
+def test_paper_radius(cfg: Config) -> None:
+    eq = find_equilibrium(cfg)
+    assert eq.roots == (eq.R_e,)
+    assert round(eq.R_e, 3) == 1156.518   # the paper prints 1156.5 m
+    # R_e solves eq 16 (typed above) to round-off: terms are ~ omega^2 R_e ~ 1e-4 m/s^2.
+    assert abs(_eq16(cfg, "u", eq.R_e)) < 1e-14 * cfg.asteroid.omega**2 * eq.R_e
+
+
+def test_paper_state_and_multipliers(cfg: Config) -> None:
+    eq = find_equilibrium(cfg)
+    a, s = cfg.asteroid, cfg.spacecraft
+    w, m, Re, Izz = a.omega, s.mass, eq.R_e, s.inertia[2]
+    expected = np.zeros(18)
+    expected[0:3] = [0.0, 0.0, w * Izz]                 # eq 15
+    expected[3:12] = np.eye(3).ravel()                  # eq 14
+    expected[12:15] = [Re, 0.0, 0.0]
+    expected[15:18] = [0.0, m * w * Re, 0.0]            # eq 15
+    np.testing.assert_allclose(eq.z_e, expected, rtol=1e-15, atol=0.0)
+    mu17 = [-6 * a.mu * m * a.tau2 / Re**3, 0.0, -w**2 * Izz - m * w**2 * Re**2, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(eq.multipliers, mu17, rtol=1e-12, atol=1e-12 * np.abs(mu17).max())
+
+
+def test_paper_gradient_of_F_vanishes(cfg: Config) -> None:
+    eq = find_equilibrium(cfg)
+    gF, size = _grad_F(cfg, eq)
+    assert np.abs(gF).max() <= 8 * np.finfo(float).eps * size  # round-off of grad H (~ 566 J)
+    assert eq.gradient_residual <= 8 * np.finfo(float).eps
+
+
+# ------------------------------------------------------------------ other axes
+@pytest.mark.parametrize("axis", ["u", "-u"])
+def test_u_axis_either_sign(cfg: Config, axis: str) -> None:
+    eq = find_equilibrium(_with(cfg, axis))
+    assert eq.R_e == find_equilibrium(cfg).R_e        # eq 7 is even in R
+    np.testing.assert_allclose(eq.z_e[12:15], eq.R_e * eq.direction, rtol=1e-15)
+    gF, size = _grad_F(cfg, eq)
+    assert np.abs(gF).max() <= 8 * np.finfo(float).eps * size
+
+
+@pytest.mark.parametrize("axis", ["v", "-v"])
+def test_v_axis_two_roots(cfg: Config, axis: str) -> None:
+    # With C22 = 0.05 the v-axis balance has an inner and an outer root (r^-3 - a r^-5 = omega^2/mu).
+    c = _with(cfg, axis, c22=0.05)
+    roots = radial_roots(Model(c.asteroid, c.spacecraft), axis)
+    assert len(roots) == 2
+    for k, root in enumerate(roots):
+        eq = find_equilibrium(_with(cfg, axis, root=k, c22=0.05))
+        assert eq.R_e == root and eq.roots == tuple(roots)
+        assert abs(_eq16(c, axis, root)) < 1e-13 * c.asteroid.mu / root**2
+        gF, size = _grad_F(c, eq)
+        assert np.abs(gF).max() <= 8 * np.finfo(float).eps * size
+    assert find_equilibrium(c).R_e == roots[-1]       # "outer" by default
+
+
+def test_roots_match_an_independent_scan(cfg: Config) -> None:
+    # Sign changes of eq 16 on a fine grid, counted independently of radial_roots.
+    for c22, axis in ((0.2, "u"), (0.2, "v"), (0.05, "v"), (0.05, "u"), (-0.2, "v")):
+        c = _with(cfg, axis, c22=c22)
+        r = np.geomspace(10.0, 1e6, 200001)
+        f = _eq16(c, axis, r)
+        brackets = np.flatnonzero(np.sign(f[:-1]) != np.sign(f[1:]))
+        roots = radial_roots(Model(c.asteroid, c.spacecraft), axis)
+        assert len(roots) == len(brackets)
+        for i, root in zip(brackets, roots):
+            assert r[i] <= root <= r[i + 1]
+
+
+def test_root_index_out_of_range(cfg: Config) -> None:
+    with pytest.raises(ParameterError, match=r"equilibrium\.root: index 1 out of range"):
+        find_equilibrium(_with(cfg, "u", root=1))
+
+
+# ------------------------------------------------------------------ no equilibrium
+def _has_no_root(cfg: Config, axis: str) -> bool:
+    """Eq 16 reads omega^2/mu = r^-3 - c r^-5 with c = 1.5 {bracket}.  For c > 0 the right side
+    peaks at r^2 = 5c/3 with the value 0.4 (5c/3)^(-3/2); below omega^2/mu eq 16 has no root."""
+    c = 1.5 * _bracket(cfg, axis)
+    return c > 0 and 0.4 * (5 * c / 3) ** -1.5 < cfg.asteroid.omega**2 / cfg.asteroid.mu
+
+
+def test_paper_spacecraft_has_no_v_axis_equilibrium(cfg: Config) -> None:
+    assert _has_no_root(cfg, "v")
+    with pytest.raises(ParameterError, match="no relative equilibrium on the v axis") as info:
+        find_equilibrium(_with(cfg, "v"))
+    assert str(info.value).startswith("equilibrium.axis:")
+
+
+def test_negative_tau2_leaves_no_u_axis_equilibrium(cfg: Config) -> None:
+    # Scanning C22 down from the paper's 0.2 in steps of 0.01: from C22 = -0.19 (tau2 = -47500 m^2)
+    # on, the bracket of eq 16 is so large that gravity never balances the centrifugal term on u.
+    scan = np.round(np.arange(0.2, -1.0, -0.01), 2)
+    first = next(c22 for c22 in scan if _has_no_root(_with(cfg, "u", c22=c22), "u"))
+    assert first == -0.19
+    just_before = _with(cfg, "u", c22=-0.18)
+    assert len(radial_roots(Model(just_before.asteroid, just_before.spacecraft), "u")) == 2
+    for c22 in (first, -0.5, -1.0):
+        with pytest.raises(ParameterError, match="no relative equilibrium on the u axis"):
+            find_equilibrium(_with(cfg, "u", c22=c22))

@@ -1,0 +1,208 @@
+"""Parameter files and their validation (issue 2, "Parameters")."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from asteroid_hover.params import (
+    Config,
+    ParameterError,
+    Shaping,
+    Spacecraft,
+    config_from_dict,
+    load_config,
+)
+
+PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+
+
+@pytest.fixture(scope="module")
+def paper_dict() -> dict[str, Any]:
+    """The parsed paper file, to be copied and modified by the tests."""
+    with PAPER.open("rb") as fh:
+        return tomllib.load(fh)
+
+
+def _modified(base: dict[str, Any], section: str, **changes: Any) -> dict[str, Any]:
+    """A deep copy of ``base`` with keys of one section replaced (None deletes a key)."""
+    data = copy.deepcopy(base)
+    table = data.setdefault(section, {})
+    for key, value in changes.items():
+        if value is None:
+            table.pop(key, None)
+        else:
+            table[key] = value
+    return data
+
+
+# ------------------------------------------------------------------ the paper's file
+def test_paper_file_holds_eqs_62_to_67() -> None:
+    cfg = load_config(PAPER)
+    a, s = cfg.asteroid, cfg.spacecraft
+    assert (a.mu, a.c20, a.c22, a.radius, a.omega) == (94.0, -0.2, 0.2, 500.0, 2.9089e-4)
+    assert a.tau0 == pytest.approx(-50000.0, rel=1e-15)  # eq 63
+    assert a.tau2 == pytest.approx(50000.0, rel=1e-15)
+    assert s.mass == 5000.0
+    assert s.inertia == pytest.approx((2.5e5, 1.25e5, 2e5), rel=1e-15)
+    assert cfg.equilibrium.axis == "u"
+    # eq 66 on the diagonal of W (eqs 45-48), nothing else.
+    expected = np.zeros((12, 12))
+    for k, eta in {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 0.01, 11: 1e-4, 12: 1e-4}.items():
+        expected[k - 1, k - 1] = eta
+    np.testing.assert_array_equal(cfg.shaping.W, expected)
+    assert cfg.initial.rotation_deg == (0.0, 0.0, 10.0)
+    assert cfg.initial.position_offset == (0.0, 0.03, 0.03)
+
+
+def test_from_sigma_gives_the_inertia_of_eq_65() -> None:
+    s = Spacecraft.from_sigma(5000.0, 50.0, 0.3, -0.4)
+    Ixx, Iyy, Izz = s.inertia
+    assert Ixx == pytest.approx(2.5e5, rel=1e-15)
+    assert Iyy == pytest.approx(1.25e5, rel=1e-15)
+    assert Izz == pytest.approx(2e5, rel=1e-15)
+    # and eq 65 read forwards
+    assert (Izz - Iyy) / Ixx == pytest.approx(0.3, rel=1e-14)
+    assert (Izz - Ixx) / Iyy == pytest.approx(-0.4, rel=1e-14)
+
+
+def test_inertia_form_equals_sigma_form(paper_dict: dict[str, Any]) -> None:
+    data = _modified(paper_dict, "spacecraft", ixx_per_mass=None, sigma_x=None, sigma_y=None,
+                     inertia=[250000.0, 125000.0, 200000.0])
+    from_inertia, from_sigma = config_from_dict(data).spacecraft, load_config(PAPER).spacecraft
+    assert from_inertia.mass == from_sigma.mass
+    # eq 65 solved in floating point: Iyy = Ixx (1 - sigma_x)/(1 - sigma_y) is off by an ulp.
+    assert from_inertia.inertia == pytest.approx(from_sigma.inertia, rel=1e-15)
+
+
+def test_configs_compare_by_value() -> None:
+    assert load_config(PAPER) == load_config(PAPER)
+    assert load_config(PAPER) != load_config(PAPER).with_(shaping=Shaping())
+
+
+def test_missing_sections_take_documented_defaults() -> None:
+    cfg = config_from_dict({})
+    assert cfg == Config(source="<dict>")
+    assert cfg.asteroid.mu == 94.0 and cfg.spacecraft.inertia == (250000.0, 125000.0, 200000.0)
+    assert cfg.shaping.is_zero
+    assert cfg.dissipation.law == "none"
+
+
+def test_W_blocks_fill_the_symmetric_matrix_of_eq_39(paper_dict: dict[str, Any]) -> None:
+    W_aR = [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]]
+    data = _modified(paper_dict, "shaping", W_aR=W_aR)
+    W = config_from_dict(data).shaping.W
+    # eq 39: W_aR sits in the (R, alpha) block, its transpose in (alpha, R).
+    np.testing.assert_array_equal(W[9:12, 0:3], W_aR)
+    np.testing.assert_array_equal(W[0:3, 9:12], np.transpose(W_aR))
+    np.testing.assert_array_equal(W, W.T)
+
+
+# ------------------------------------------------------------------ validation errors
+# (section, changes, words the message must contain: the field and the rule)
+_INVALID = [
+    ("asteroid", {"mu": 0.0}, ["asteroid.mu", "> 0"]),
+    ("asteroid", {"mu": -94.0}, ["asteroid.mu", "> 0"]),
+    ("asteroid", {"omega": 0.0}, ["asteroid.omega", "> 0"]),
+    ("asteroid", {"radius": -500.0}, ["asteroid.radius", "> 0"]),
+    ("spacecraft", {"mass": 0.0}, ["spacecraft.mass", "> 0"]),
+    ("spacecraft", {"mass": -1.0}, ["spacecraft.mass", "> 0"]),
+    ("asteroid", {"mu": float("inf")}, ["asteroid.mu", "finite"]),
+    ("asteroid", {"c20": float("nan")}, ["asteroid.c20", "finite"]),
+    ("asteroid", {"c22": "big"}, ["asteroid.c22", "number"]),
+    ("shaping", {"eta10": float("inf")}, ["shaping.eta10", "finite"]),
+    ("asteroid", {"density": 2000.0}, ["asteroid.density", "unknown key"]),
+    ("spacecraft", {"Ixx": 1.0}, ["spacecraft.Ixx", "unknown key"]),
+    ("shaping", {"eta13": 1.0}, ["shaping.eta13", "unknown key"]),
+    ("spacecraft", {"inertia": [1.0, 1.0, 1.0]}, ["spacecraft.", "either inertia"]),
+    ("spacecraft", {"sigma_y": None}, ["spacecraft.sigma_y", "required"]),
+    # Iyy = Ixx (1 - 2)/(1 + 0.4) < 0
+    ("spacecraft", {"sigma_x": 2.0}, ["spacecraft.sigma_x, sigma_y", "non-physical"]),
+    # positive moments, but Ixx > Iyy + Izz (sigma_y < -1)
+    ("spacecraft", {"sigma_y": -1.5}, ["spacecraft.sigma_x, sigma_y", "non-physical", "triangle"]),
+    ("spacecraft", {"sigma_y": 1.0}, ["spacecraft.sigma_y", "differ from 1"]),
+    ("spacecraft", {"ixx_per_mass": 0.0}, ["spacecraft.ixx_per_mass", "> 0"]),
+    ("equilibrium", {"axis": "w"}, ["equilibrium.axis", "one of"]),
+    ("equilibrium", {"root": "inner"}, ["equilibrium.root"]),
+    ("shaping", {"W_aa": [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "eta2": None, "eta3": None},
+     ["shaping.W_aa", "symmetric"]),
+    ("shaping", {"W_RR": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}, ["shaping.W_RR", "either"]),
+    ("dissipation", {"law": "magic"}, ["dissipation.law", "one of"]),
+    ("dissipation", {"eta13_base": 0.01}, ["dissipation.eta13_base", "<= 0"]),
+    ("initial", {"state": [0.0] * 17}, ["initial.state", "18"]),
+]
+
+
+@pytest.mark.parametrize(("section", "changes", "words"), _INVALID,
+                         ids=[f"{s}-{'-'.join(c)}" for s, c, _ in _INVALID])
+def test_invalid_values_name_the_field(paper_dict: dict[str, Any], section: str,
+                                       changes: dict[str, Any], words: list[str]) -> None:
+    with pytest.raises(ParameterError) as info:
+        config_from_dict(_modified(paper_dict, section, **changes))
+    for word in words:
+        assert word in str(info.value)
+
+
+@pytest.mark.parametrize(("inertia", "words"), [
+    ([250000.0, 125000.0, 400000.0], ["spacecraft.inertia", "triangle", "Izz"]),
+    ([1.0, 3.0, 1.0], ["spacecraft.inertia", "triangle", "Iyy"]),
+    ([0.0, 1.0, 1.0], ["spacecraft.inertia", "Ixx", "> 0"]),
+    ([1.0, float("nan"), 1.0], ["spacecraft.inertia[2]", "finite"]),
+    ([1.0, 1.0], ["spacecraft.inertia", "3 numbers"]),
+])
+def test_invalid_inertia(paper_dict: dict[str, Any], inertia: list[float], words: list[str]) -> None:
+    data = _modified(paper_dict, "spacecraft", ixx_per_mass=None, sigma_x=None, sigma_y=None, inertia=inertia)
+    with pytest.raises(ParameterError) as info:
+        config_from_dict(data)
+    for word in words:
+        assert word in str(info.value)
+
+
+def test_degenerate_inertia_on_the_triangle_is_accepted() -> None:
+    # A flat plate: Izz = Ixx + Iyy exactly is physical (limit of the inequality).
+    assert Spacecraft(mass=1.0, inertia=(1.0, 2.0, 3.0)).inertia == (1.0, 2.0, 3.0)
+
+
+def test_unknown_section(paper_dict: dict[str, Any]) -> None:
+    data = copy.deepcopy(paper_dict)
+    data["thrusters"] = {"count": 8}
+    with pytest.raises(ParameterError, match=r"^thrusters: unknown section"):
+        config_from_dict(data)
+
+
+def test_section_must_be_a_table(paper_dict: dict[str, Any]) -> None:
+    data = copy.deepcopy(paper_dict)
+    data["asteroid"] = 94.0
+    with pytest.raises(ParameterError, match=r"^asteroid: must be a table"):
+        config_from_dict(data)
+
+
+def test_non_finite_numbers_in_a_toml_file(tmp_path: Path) -> None:
+    # TOML has inf and nan literals; they must not get through.
+    path = tmp_path / "bad.toml"
+    path.write_text(PAPER.read_text().replace("omega = 2.9089e-4", "omega = inf"))
+    with pytest.raises(ParameterError, match=r"asteroid\.omega: must be finite"):
+        load_config(path)
+
+
+def test_missing_and_malformed_files(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="cannot read"):
+        load_config(tmp_path / "nowhere.toml")
+    bad = tmp_path / "syntax.toml"
+    bad.write_text("[asteroid\nmu = 1\n")
+    with pytest.raises(ParameterError, match="invalid TOML"):
+        load_config(bad)
+
+
+def test_shaping_matrix_checks() -> None:
+    with pytest.raises(ParameterError, match=r"shaping\.W: must be 12x12"):
+        Shaping(np.zeros((6, 6)))
+    A = np.zeros((12, 12))
+    A[0, 11] = 1.0
+    with pytest.raises(ParameterError, match=r"shaping\.W: must be symmetric"):
+        Shaping(A)
