@@ -149,6 +149,8 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
                 _guard(plant.name, t, plant.set_inputs, u)
                 _guard(plant.name, t, plant.do_step, t, step)
                 z_pred = _guard(plant.name, t, plant.read_outputs)
+                # The controller moves to t + h first: its output there is the corrector's.
+                _guard(controller.name, t, controller.do_step, t, step)
                 _guard(controller.name, t + step, controller.set_inputs, z_pred)
                 u_pred = _guard(controller.name, t + step, controller.read_outputs, t + step)
                 _guard(plant.name, t, plant.set_state, saved)
@@ -161,7 +163,8 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
                 controls.append(u)
             _guard(plant.name, t, plant.set_inputs, u)
             _guard(plant.name, t, plant.do_step, t, step)
-            _guard(controller.name, t, controller.do_step, t, step)
+            if coupling != "predictor-corrector":
+                _guard(controller.name, t, controller.do_step, t, step)
             z = _guard(plant.name, t, plant.read_outputs)
             if not np.all(np.isfinite(z)):
                 raise ComponentError(plant.name, t, "non-finite state returned")

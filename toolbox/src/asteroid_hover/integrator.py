@@ -152,8 +152,8 @@ class DOP853:
                 if h_abs < self.min_step:
                     raise IntegrationError(
                         f"step size collapsed to {h_abs:.3g} s at t = {t:.9g} s (below min_step = "
-                        f"{self.min_step:g} s): the right-hand side is not smooth enough here "
-                        "(e.g. a discontinuous control law)"
+                        f"{self.min_step:g} s): the right-hand side is not smooth here (e.g. a "
+                        "discontinuous control law) or the tolerance is too tight for double precision"
                     )
                 K[0] = f.ravel()
                 for s in range(1, _S):

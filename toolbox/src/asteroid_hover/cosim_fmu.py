@@ -1,0 +1,77 @@
+"""Scenario runs through the two FMUs: the fmpy-driven master of :mod:`.cosim`.
+
+:func:`cosimulate` loads the plant and controller FMUs, sets their parameters
+from a config, runs the closed loop with a coupling scheme and returns the same
+:class:`~.results.SimulationResult` as the in-process simulator, so that
+``asteroid-hover cosim`` and ``asteroid-hover simulate`` write the same files.
+The monitored signals (F_C - F_C(z_e), errors) are evaluated from the recorded
+states with the package's controller code, the same code the controller FMU runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .controllers import make_controller
+from .cosim import run_coupled
+from .dynamics import Model
+from .equilibrium import find_equilibrium
+from .fmu_components import FMUController, FMUPlant, controller_parameters, plant_parameters
+from .results import SimulationResult
+from .scenarios import Scenario, get_scenario
+
+__all__ = ["DEFAULT_STEP", "PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
+
+#: Default communication step [s]: with the predictor-corrector coupling F_C is kept to
+#: ~1e-4 relative over 2e5 s in the paper's case (see docs/cosimulation.md).
+DEFAULT_STEP = 1.0
+PLANT_FMU = "AsteroidSpacecraft.fmu"
+CONTROLLER_FMU = "HoveringController.fmu"
+
+
+def cosimulate(config, scenario: Scenario | str, *, fmu_dir: str | Path = "build/fmus",
+               plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None,
+               step: float | None = None, coupling: str | None = None, t_end: float | None = None,
+               output_step: float | None = None, rtol: float = 1e-11,
+               progress: bool = True) -> SimulationResult:
+    """Co-simulate a scenario with the plant and controller FMUs.
+
+    Parameters
+    ----------
+    config : Config
+    scenario : Scenario or str
+    fmu_dir : path
+        Folder holding ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu``.
+    plant_fmu, controller_fmu : path, optional
+        Other FMUs with the same variable names (a user's own controller plugs in here).
+    step : float, optional
+        Communication step [s] (default: the scenario's ``sample_step``, else 1 s).
+    coupling : str, optional
+        ``zoh-gauss-seidel``, ``zoh-jacobi`` or ``predictor-corrector`` (the default).
+    rtol : float
+        The plant FMU's integrator tolerance.
+
+    Returns
+    -------
+    SimulationResult
+        ``status`` "ok", or "incomplete" with a message naming the FMU, the time and
+        its log; the samples up to the last good step are kept.
+    """
+    if isinstance(scenario, str):
+        scenario = get_scenario(config, scenario, t_end=t_end, coupling=coupling, output_step=output_step)
+    h = float(step or scenario.sample_step or DEFAULT_STEP)
+    model = Model(config.asteroid, config.spacecraft)
+    eq = find_equilibrium(config, model)
+    controller = make_controller(config, law=scenario.law, model=model, equilibrium=eq, shaping=scenario.shaping)
+    fmu_dir = Path(fmu_dir)
+    plant_path = Path(plant_fmu or fmu_dir / PLANT_FMU)
+    ctrl_path = Path(controller_fmu or fmu_dir / CONTROLLER_FMU)
+    record_every = max(1, int(round(scenario.output_step / h)))
+    with FMUPlant(plant_path, plant_parameters(config, rtol=rtol)) as plant, \
+            FMUController(ctrl_path, controller_parameters(config, scenario.law, scenario.shaping)) as ctrl:
+        run = run_coupled(plant, ctrl, scenario.t_end, h, scenario.coupling,
+                          record_every=record_every, progress=progress)
+        stats = dict(run.stats, mode="fmu", engine="fmpy", rtol=rtol,
+                     fmi_calls=plant.calls + ctrl.calls, plant_fmu=str(plant_path), controller_fmu=str(ctrl_path))
+    return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
+                            run.status, run.message, stats)
