@@ -42,11 +42,11 @@ the settings :func:`fmu_env` prints.
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import html
 import os
 import re
-import shutil
 import subprocess
 import sys
 import sysconfig
@@ -72,9 +72,10 @@ SLAVES = {
     "HoveringController": "hovering_controller.py",
 }
 
-#: Package modules that the FMUs never import at run time (build machinery, CLI):
-#: left out of the bundle so that it needs only numpy and scipy.
-_NOT_BUNDLED = {"fmu_build.py", "cli.py", "__main__.py"}
+#: Package modules the slaves import; the bundle is their import closure (so it
+#: needs only numpy and scipy, and plotting/CLI/master code stays out of the FMUs).
+RUNTIME_MODULES = ("__init__", "params", "dynamics", "equilibrium", "integrator", "controllers", "scenarios",
+                   "components")
 
 #: Marker line in each slave source, replaced by the bundled package name.
 _BUNDLE_MARKER = "_BUNDLED_PACKAGE = None"
@@ -159,17 +160,58 @@ def find_fmu_src(start: Path | None = None) -> Path:
 _ABS_IMPORT = re.compile(rf"^(\s*(?:from|import)\s+){PACKAGE_NAME}(?=[\s.]|$)", re.MULTILINE)
 
 
-def _bundle_sources(package_dir: Path) -> dict[str, str]:
-    """Relative path -> source text of the package files the FMUs carry."""
-    files = {}
-    for path in sorted(package_dir.rglob("*.py")):
-        rel = path.relative_to(package_dir)
-        if "__pycache__" in rel.parts or (len(rel.parts) == 1 and rel.name in _NOT_BUNDLED):
-            continue
-        files[rel.as_posix()] = path.read_text(encoding="utf-8")
-    if "__init__.py" not in files:
+def _imported_modules(text: str, module: str) -> set[str]:
+    """Package-internal modules that ``module``'s source imports (relative or absolute, anywhere)."""
+    found = set()
+    package = module.rsplit(".", 1)[0] if "." in module else ""
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".") if package else []
+                base = base[: len(base) - (node.level - 1)] if node.level > 1 else base
+                target = ".".join(base + ([node.module] if node.module else []))
+            elif node.module and (node.module == PACKAGE_NAME or node.module.startswith(PACKAGE_NAME + ".")):
+                target = node.module[len(PACKAGE_NAME) + 1:]
+            else:
+                continue
+            found.add(target)
+            found.update(f"{target}.{a.name}" if target else a.name for a in node.names)
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith(PACKAGE_NAME + "."):
+                    found.add(a.name[len(PACKAGE_NAME) + 1:])
+    return found
+
+
+def _bundle_sources(package_dir: Path, roots: Iterable[str] = RUNTIME_MODULES) -> dict[str, str]:
+    """Relative path -> source text of the package modules the FMUs need (import closure of roots)."""
+    if not (package_dir / "__init__.py").is_file():
         raise BuildError(f"{package_dir} is not a package (no __init__.py)")
-    return files
+    files: dict[str, str] = {}
+    todo = list(roots)
+    while todo:
+        module = todo.pop()
+        rel = module.replace(".", "/")
+        candidates = [package_dir / f"{rel}.py", package_dir / rel / "__init__.py"]
+        path = next((c for c in candidates if c.is_file()), None)
+        if path is None:
+            if module in roots:
+                raise BuildError(f"{package_dir}: module {module!r} needed by the FMUs is missing")
+            continue  # an imported name, not a module (from .x import name)
+        key = path.relative_to(package_dir).as_posix()
+        if key in files:
+            continue
+        text = path.read_text(encoding="utf-8")
+        files[key] = text
+        name = key[:-3].replace("/", ".")
+        if name.endswith(".__init__"):
+            name = name[: -len(".__init__")] + ".__init__"
+        todo.extend(m for m in _imported_modules(text, name) if m)
+        # a package's __init__ is imported with any of its submodules
+        parent = key.rsplit("/", 1)[0] if "/" in key else None
+        if parent:
+            todo.append(parent.replace("/", ".") + ".__init__")
+    return dict(sorted(files.items()))
 
 
 def _digest(*parts: str) -> str:
@@ -226,11 +268,16 @@ def _run_builder(script: Path, dest: Path, package: Path) -> None:
 
 # ----------------------------------------------------------------------------- XML
 def _fmt(x: float) -> str:
-    return f"{x:.16g}"
+    return repr(float(x))  # shortest string that round-trips exactly
 
 
 def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
     """Add units, types, a complete ModelStructure and a DefaultExperiment.
+
+    The slaves annotate each output's ``ScalarVariable`` with ``_dependencies``:
+    ``"none"`` (no direct feedthrough: ``dependencies=""``) or ``"inputs"`` (depends
+    directly on every input); the annotation is removed here.  Without it the
+    ``dependencies`` attribute is omitted (FMI 2.0: depends on all inputs).
 
     Raises :class:`BuildError` when a variable lacks a description or a Real lacks
     a ``declaredType`` known to :data:`TYPES`.
@@ -259,17 +306,14 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
     if problems:
         raise BuildError("incomplete variable metadata:\n  " + "\n  ".join(problems))
 
-    # Unit and type definitions (only those in use, in order of first use).
+    # Unit and type definitions: only those in use, in the order of UNITS and TYPES.
     for tag in ("UnitDefinitions", "TypeDefinitions", "ModelStructure"):
         for node in root.findall(tag):
             root.remove(node)
+    used_types = [t for t in TYPES if t in used_types]  # deterministic order: as in TYPES
     units_el = ET.Element("UnitDefinitions")
-    used_units = []
-    for t in used_types:
-        unit = TYPES[t]["unit"]
-        if unit not in used_units:
-            used_units.append(unit)
-    for unit in used_units:
+    used_units = {TYPES[t]["unit"] for t in used_types}
+    for unit in (u for u in UNITS if u in used_units):
         exps, factor, displays = UNITS[unit]
         u = ET.SubElement(units_el, "Unit", name=unit)
         base = ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in exps.items()})
@@ -304,8 +348,9 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
         ET.SubElement(outputs_el, "Unknown", attrib)
         if sv.get("initial") in ("calculated", "approx"):
             ET.SubElement(initial_el, "Unknown", index=str(index[sv.get("name")]))
-    if len(initial_el) == 0:
-        structure.remove(initial_el)
+    for el in (outputs_el, initial_el):
+        if len(el) == 0:
+            structure.remove(el)
     for sv in svs:  # annotation consumed (or absent on non-outputs)
         sv.attrib.pop("_dependencies", None)
 
@@ -321,6 +366,11 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
 
 
 def _xml_bytes(root: ET.Element) -> bytes:
+    for el in root.iter():  # drop pythonfmu's pretty-printing whitespace before re-indenting
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
     raw = ET.tostring(root, encoding="utf-8")
     return minidom.parseString(raw).toprettyxml(indent="  ", encoding="UTF-8")
 
@@ -527,7 +577,7 @@ def _libpython() -> Path | None:
     libdir = sysconfig.get_config_var("LIBDIR") or ""
     for key in ("INSTSONAME", "LDLIBRARY"):
         name = sysconfig.get_config_var(key)
-        if name and name.endswith((".so", ".dylib")) or (name and ".so." in name):
+        if name and (name.endswith((".so", ".dylib")) or ".so." in name):
             path = Path(libdir) / name
             if path.is_file():
                 return path

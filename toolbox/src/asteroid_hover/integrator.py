@@ -141,6 +141,7 @@ class DOP853:
         if self.h is None:
             self.h = self._initial_step(t, y, f)
         shape = y.shape
+        flat = y.ndim == 1
         K = np.empty((_S + 1, y.size))  # stages, flattened so that each combination is one matmul
         steps = 0
         while t < t1:
@@ -156,10 +157,17 @@ class DOP853:
                         "discontinuous control law) or the tolerance is too tight for double precision"
                     )
                 K[0] = f.ravel()
-                for s in range(1, _S):
-                    ys = y + (h * (_A[s, :s] @ K[:s])).reshape(shape)
-                    K[s] = self._f(t + _C[s] * h, ys).ravel()
-                y_new = y + (h * (_B @ K[:_S])).reshape(shape)
+                hA = h * _A
+                fun = self.fun
+                if flat:  # one state: no reshapes, the sequence fun returns goes straight into K
+                    for s in range(1, _S):
+                        K[s] = fun(t + _C[s] * h, y + hA[s, :s] @ K[:s])
+                    y_new = y + (h * _B) @ K[:_S]
+                else:
+                    for s in range(1, _S):
+                        K[s] = np.ravel(fun(t + _C[s] * h, y + (hA[s, :s] @ K[:s]).reshape(shape)))
+                    y_new = y + ((h * _B) @ K[:_S]).reshape(shape)
+                self.nfev += _S - 1
                 f_new = self._f(t + h, y_new)
                 K[_S] = f_new.ravel()
                 scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol

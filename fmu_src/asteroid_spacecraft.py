@@ -1,0 +1,461 @@
+"""AsteroidSpacecraft: the asteroid-spacecraft plant as an FMI 2.0 co-simulation slave.
+
+A thin wrapper over :class:`asteroid_hover.components.PlantComponent`: the
+parameters build a :class:`~asteroid_hover.dynamics.Model`, the reference
+equilibrium z_e and the initial state; ``do_step`` integrates eq 9 over the
+communication step with the inputs T, F held (error-controlled DOP853); the
+outputs are :meth:`PlantComponent.outputs`.
+
+Built into ``AsteroidSpacecraft.fmu`` by :func:`asteroid_hover.fmu_build.build_fmus`,
+which bundles the package under a unique name and sets ``_BUNDLED_PACKAGE``.
+
+Failures never raise into pythonfmu (an exception there is fmi2Fatal, with the
+message visible only with debug logging): invalid parameters are logged with
+status Error when the FMU leaves initialisation (pythonfmu 0.7.0 cannot return
+fmi2Error from Python) and every following ``doStep`` returns fmi2Discard with
+the reason logged again; a non-finite input or an integration failure logs the
+reason and discards that step, leaving the state at the last good time.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import math
+import sys
+import traceback
+from pathlib import Path
+
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+# Replaced at build time by the unique name of the bundled copy of asteroid_hover
+# (see asteroid_hover.fmu_build); None when run from the source tree.
+_BUNDLED_PACKAGE = None
+
+
+def _import_package():
+    """The package modules this slave uses: the FMU's bundled copy, never the host's.
+
+    The bundle's name is unique to its content, so it cannot collide with an
+    ``asteroid_hover`` the host imported, nor with another build's bundle
+    (pythonfmu issue 228: modules are cached by name per process).
+    """
+    here = Path(__file__).resolve().parent
+    name = _BUNDLED_PACKAGE or "asteroid_hover"
+    if _BUNDLED_PACKAGE is not None:
+        if not sys.path or sys.path[0] != str(here):
+            sys.path.insert(0, str(here))
+        pkg = importlib.import_module(name)
+        # Same hash, same code: if another extraction of this build was imported first
+        # (and perhaps deleted since), let its submodules also load from ours.
+        own = str(here / name)
+        if own not in pkg.__path__:
+            pkg.__path__.append(own)
+    modules = {}
+    for sub in ("params", "dynamics", "equilibrium", "integrator", "scenarios", "components"):
+        modules[sub] = importlib.import_module(f"{name}.{sub}")
+    return modules
+
+
+def _finalize_python_before_library_teardown():
+    """Native hosts only: finalise the embedded interpreter at exit, before shared-library teardown.
+
+    In a native importer, pythonfmu's library starts the interpreter and finalises it
+    from its own destructor, which runs after the destructors of numpy's bundled
+    OpenBLAS/libgfortran: the process then aborts at exit ("free(): corrupted unsorted
+    chunks", after all FMI calls have completed).  Registering pythonfmu's exported
+    ``finalizePythonInterpreter`` with ``__cxa_atexit`` runs it before that teardown.
+    It is a no-op when the host started the interpreter itself (fmpy, libcosimpy: then
+    pythonfmu does not own it), so this is only done for an embedded interpreter.
+    """
+    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", [""]):
+        return  # a Python process (it has a command line): nothing to do
+    import ctypes
+
+    binaries = Path(__file__).resolve().parents[1] / "binaries" / "linux64"
+    for lib_path in sorted(binaries.glob("*.so")):
+        lib = ctypes.CDLL(str(lib_path))  # keeps the library loaded while the handler is registered
+        fn = getattr(lib, "finalizePythonInterpreter", None)
+        if fn is None:
+            continue
+        libc = ctypes.CDLL(None)
+        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        libc.__cxa_atexit(ctypes.cast(fn, ctypes.c_void_p), None, None)
+        _KEEP.append(lib)
+
+
+_KEEP = []
+if _BUNDLED_PACKAGE is not None:
+    try:
+        _finalize_python_before_library_teardown()
+    except Exception:  # never let this stop the FMU from loading
+        pass
+
+
+_M = _import_package()
+params, dynamics, equilibrium, integrator, scenarios, components = (
+    _M["params"], _M["dynamics"], _M["equilibrium"], _M["integrator"], _M["scenarios"], _M["components"])
+
+AXES = ("u", "-u", "v", "-v")
+_PHASE_INSTANTIATED, _PHASE_INITIALISATION, _PHASE_STEPPING = "instantiated", "initialisation", "stepping"
+
+
+class _Typed:
+    """Extra XML attributes on a pythonfmu variable: declaredType, min, max, nominal,
+    and, for outputs, ``_dependencies`` (consumed by fmu_build's post-processing)."""
+
+    def _extra_xml(self, node):
+        child = node[0]
+        for key, value in self.extra.items():
+            if value is None:
+                continue
+            if key == "_dependencies":
+                node.set(key, value)
+            else:
+                child.set(key, value if isinstance(value, str) else f"{value:.16g}")
+        return node
+
+
+class TypedReal(_Typed, Real):
+    def __init__(self, name, declared_type, min=None, max=None, nominal=None, dependencies=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.extra = {"declaredType": declared_type, "min": min, "max": max, "nominal": nominal,
+                      "_dependencies": dependencies}
+
+    def to_xml(self):
+        node = self._extra_xml(super().to_xml())
+        if self.start is not None:  # exact (pythonfmu writes 16 digits, which may not round-trip)
+            node[0].set("start", repr(float(self.start)))
+        return node
+
+
+class TypedInteger(_Typed, Integer):
+    def __init__(self, name, min=None, max=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.extra = {"min": None if min is None else str(int(min)), "max": None if max is None else str(int(max))}
+
+    def to_xml(self):
+        return self._extra_xml(super().to_xml())
+
+
+class AsteroidSpacecraft(Fmi2Slave):
+    """Rigid spacecraft hovering near a uniformly rotating asteroid (orbit-attitude, eq 9)."""
+
+    author = "asteroid-hover"
+    description = ("Full orbit-attitude dynamics of a rigid spacecraft in the second degree and order "
+                   "gravity field of a uniformly rotating asteroid (Wang & Xu, eq 9), body frame; "
+                   "inputs control torque T and force F, outputs the 18-component state and "
+                   "derived signals relative to a classical relative equilibrium z_e.")
+    license = "MIT"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
+
+    STATE_DOC = {
+        "Pi": ("AngularMomentum", "angular momentum Pi, body frame"),
+        "alpha": ("DirectionCosine", "asteroid axis u (alpha) in the body frame"),
+        "beta": ("DirectionCosine", "asteroid axis v (beta) in the body frame"),
+        "gamma": ("DirectionCosine", "asteroid axis w (gamma, rotation axis) in the body frame"),
+        "R": ("Position", "position R of the spacecraft relative to the asteroid centre, body frame"),
+        "P": ("Momentum", "linear momentum P, body frame"),
+    }
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.version = getattr(sys.modules[components.__package__], "__version__", None)
+        a, s, ic = params.Asteroid(), params.Spacecraft(), params.InitialCondition()
+        p = {
+            "mu": a.mu, "c20": a.c20, "c22": a.c22, "radius": a.radius, "omega": a.omega,
+            "mass": s.mass, "Ixx": s.inertia[0], "Iyy": s.inertia[1], "Izz": s.inertia[2],
+            "axis": 0, "use_offsets": True, "rate_scale": ic.rate_scale,
+            "rtol": 1e-10, "max_step": 0.0, "min_step": 1e-9,
+        }
+        for i in range(3):
+            p[f"rotation_deg[{i + 1}]"] = ic.rotation_deg[i]
+            p[f"position_offset[{i + 1}]"] = ic.position_offset[i]
+        # The explicit initial state defaults to the paper's z0 (eq 67), so that switching
+        # use_offsets off without changing anything gives the same run.
+        z0 = self._default_state(p)
+        for k, name in enumerate(dynamics.STATE_NAMES):
+            block, idx = name.split("[")
+            p[f"{block}0[{idx}"] = float(z0[k])
+        self._p = p
+        self._u = [0.0] * 6
+        self._start_time = 0.0
+        self._phase = _PHASE_INSTANTIATED
+        self._component = None
+        self._built_from = None    # the parameter values the component was built from
+        self._failure = None       # reason the instance cannot step (invalid parameters)
+        self._zl = None            # cached state outputs (list), invalidated by steps and state changes
+        self._derived = None       # cached derived outputs (dict), computed only when one is read
+        self._register_all()
+        self._real_accessors()
+
+    # ----------------------------------------------------------------- variables
+    def _param(self, name, var_cls, description, variability=Fmi2Variability.fixed, **extra):
+        self.register_variable(var_cls(
+            name, causality=Fmi2Causality.parameter, variability=variability, description=description,
+            getter=lambda: self._p[name], setter=lambda v: self._set_param(name, v), **extra))
+
+    def _register_all(self):
+        R, I = TypedReal, TypedInteger
+        self._param("mu", R, "gravitational parameter G M of the asteroid (eq 7)",
+                    declared_type="GravitationalParameter", min=0.0)
+        self._param("c20", R, "unnormalised harmonic C20 of the asteroid field", declared_type="Dimensionless")
+        self._param("c22", R, "unnormalised harmonic C22 of the asteroid field", declared_type="Dimensionless")
+        self._param("radius", R, "reference radius a_e of the harmonics (tau0 = a_e^2 C20, tau2 = a_e^2 C22)",
+                    declared_type="Length", min=0.0)
+        self._param("omega", R, "asteroid rotation rate omega_T about its maximum-moment axis w (> 0)",
+                    declared_type="AngularVelocity", min=0.0)
+        self._param("mass", R, "spacecraft mass m (> 0)", declared_type="Mass", min=0.0)
+        for axis in ("Ixx", "Iyy", "Izz"):
+            self._param(axis, R, f"spacecraft principal moment of inertia {axis} (> 0; the three must "
+                        "satisfy the triangle inequality)", declared_type="MomentOfInertia", min=0.0)
+        self._param("axis", I, "reference relative equilibrium z_e for the error outputs and the offsets: "
+                    "hovering on asteroid axis 0 = +u, 1 = -u, 2 = +v, 3 = -v (outer root of eq 16)",
+                    min=0, max=3)
+        self.register_variable(Boolean(
+            "use_offsets", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+            description="true: initial state from the offsets rotation_deg, position_offset, rate_scale "
+                        "applied to z_e (the paper's eq 67, asteroid_hover.scenarios.initial_state); "
+                        "false: the explicit Pi0 ... P0",
+            getter=lambda: self._p["use_offsets"], setter=lambda v: self._set_param("use_offsets", bool(v))))
+        for i in range(3):
+            self._param(f"rotation_deg[{i + 1}]", R, f"initial attitude offset: component {i + 1} of the rotation "
+                        "vector applied to the equilibrium triad alpha_e, beta_e, gamma_e (use_offsets)",
+                        declared_type="AngleDeg")
+        for i in range(3):
+            self._param(f"position_offset[{i + 1}]", R, f"initial position offset, component {i + 1}, as a "
+                        "fraction of R_e: R0 = R_e + |R_e| position_offset (use_offsets)",
+                        declared_type="Dimensionless")
+        self._param("rate_scale", R, "initial rates Pi0 = rate_scale Pi_e, P0 = rate_scale P_e, i.e. "
+                    "Omega_e / omega_T (use_offsets)", declared_type="Dimensionless")
+        for name in dynamics.STATE_NAMES:
+            block, idx = name.split("[")
+            dtype, text = self.STATE_DOC[block]
+            self._param(f"{block}0[{idx}", R, f"initial {text}, component {idx[0]} (used when use_offsets = "
+                        "false)", declared_type=dtype)
+        self._param("rtol", R, "relative tolerance of the internal DOP853 integrator (absolute tolerances "
+                    "rtol times 1e2 N m s, 1, 1e3 m, 1e3 kg m/s per state block)",
+                    declared_type="Dimensionless", min=0.0, max=1.0)
+        self._param("max_step", R, "largest internal integration step; 0 = no limit",
+                    declared_type="Time", min=0.0)
+        self._param("min_step", R, "smallest internal step: a step-size collapse below it fails the "
+                    "communication step (fmi2Discard) instead of crawling on", declared_type="Time", min=0.0)
+
+        for i, name in enumerate(components.INPUT_NAMES):
+            kind, idx = name[0], name[2]
+            text = (f"control torque T, body frame, component {idx}, held over the step" if kind == "T"
+                    else f"control force F, body frame, component {idx}, held over the step")
+            self.register_variable(TypedReal(
+                name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=text, declared_type="Torque" if kind == "T" else "Force",
+                getter=lambda i=i: self._u[i], setter=lambda v, i=i: self._u.__setitem__(i, v)))
+
+        derived = {
+            "H": ("Energy", "Hamiltonian H(z) (eq 6): total energy in the rotating frame"),
+            "casimir_residual": ("Dimensionless", "max |C_i(z) - C_i(Sigma)| of the six Casimirs (eq 5): "
+                                 "drift of the attitude triad from orthonormality"),
+            "position_error": ("Length", "|R - R_e|: distance from the reference equilibrium position"),
+            "attitude_error": ("Angle", "rotation angle between the attitude triad and that of z_e"),
+        }
+        for i in range(3):
+            derived[f"w_rel[{i + 1}]"] = ("AngularVelocity", f"relative angular velocity I^-1 Pi - omega_T gamma, "
+                                          f"component {i + 1}")
+        for i in range(3):
+            derived[f"v_rel[{i + 1}]"] = ("Velocity", f"velocity relative to the asteroid P/m - omega_T gamma x R, "
+                                          f"body frame, component {i + 1}")
+        for k, name in enumerate(components.PLANT_OUTPUT_NAMES):
+            if name in derived:
+                dtype, text = derived[name]
+                getter = (lambda name=name: (self._derived or self._derived_outputs())[name])
+            else:
+                block, idx = name.split("[")
+                dtype, text = self.STATE_DOC[block]
+                text = f"{text}, component {idx[0]}"
+                getter = (lambda k=k: (self._zl or self._state_outputs())[k])
+            self.register_variable(TypedReal(
+                name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.calculated, description=text, declared_type=dtype, dependencies="none",
+                getter=getter))
+
+    def _set_param(self, name, value):
+        if self._phase == _PHASE_STEPPING:
+            self.log(f"parameter {name} is fixed after initialisation; the new value {value!r} is ignored",
+                     Fmi2Status.warning)
+            return
+        self._p[name] = value
+        self._invalidate()
+
+    # ----------------------------------------------------------------- building
+    def _default_state(self, p):
+        try:
+            return self._build(p, z0_only=True)
+        except Exception:
+            return [0.0] * 18
+
+    def _build(self, p, z0_only=False):
+        """Model, equilibrium, initial state and PlantComponent from parameter values p.
+
+        Raises ParameterError (or ValueError) with a message naming the parameter.
+        """
+        axis = int(p["axis"])
+        if not 0 <= axis < len(AXES):
+            raise params.ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
+        asteroid = params.Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
+        spacecraft = params.Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
+        config = params.Config(asteroid=asteroid, spacecraft=spacecraft,
+                               equilibrium=params.EquilibriumChoice(axis=AXES[axis]))
+        model = dynamics.Model(asteroid, spacecraft)
+        eq = equilibrium.find_equilibrium(config, model)
+        explicit = None
+        if not p["use_offsets"]:
+            explicit = [p[n.replace("[", "0[")] for n in dynamics.STATE_NAMES]
+            for n, v in zip(dynamics.STATE_NAMES, explicit):
+                if not math.isfinite(v):
+                    raise params.ParameterError(f"{n.replace('[', '0[')}: initial state must be finite, got {v}")
+        initial = params.InitialCondition(
+            rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
+            position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)],
+            rate_scale=p["rate_scale"], state=explicit)
+        z0 = scenarios.initial_state(config.with_(initial=initial), eq)  # eq 67 offsets, or explicit
+        if z0_only:
+            return z0
+        rtol, max_step, min_step = float(p["rtol"]), float(p["max_step"]), float(p["min_step"])
+        for key, value in (("rtol", rtol), ("max_step", max_step), ("min_step", min_step)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise params.ParameterError(f"{key}: must be finite and >= 0, got {value}")
+        if not 0.0 < rtol < 1.0:
+            raise params.ParameterError(f"rtol: must be in (0, 1), got {rtol}")
+        comp = components.PlantComponent(model, z0, eq, rtol=rtol,
+                                         max_step=max_step if max_step > 0.0 else math.inf, min_step=min_step)
+        comp.time = self._start_time
+        return comp
+
+    def _ensure_component(self):
+        """Build the component for the current parameters (lazily, also in initialisation mode)."""
+        if self._component is not None and self._built_from == self._p:
+            return self._component
+        self._component, self._failure = None, None
+        snapshot = dict(self._p)
+        try:
+            self._component = self._build(snapshot)
+        except (params.ParameterError, ValueError) as exc:
+            self._failure = f"invalid parameter: {exc}"
+        except Exception:
+            self._failure = "cannot build the plant:\n" + traceback.format_exc()
+        self._built_from = snapshot
+        self._invalidate()
+        return self._component
+
+    # ----------------------------------------------------------------- FMI
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._start_time = float(start_time or 0.0)
+
+    def enter_initialization_mode(self):
+        self._phase = _PHASE_INITIALISATION
+
+    def exit_initialization_mode(self):
+        self._ensure_component()
+        self._phase = _PHASE_STEPPING
+        if self._failure is not None:
+            self.log(f"{self.instance_name}: {self._failure}", Fmi2Status.error)
+        else:
+            self._component.time = self._start_time
+
+    def do_step(self, current_time, step_size):
+        try:
+            if self._failure is not None or self._component is None:
+                self.log(f"{self.instance_name}: cannot step, {self._failure or 'not initialised'}",
+                         Fmi2Status.error)
+                return False
+            comp = self._component
+            try:
+                comp.set_inputs(self._u)  # raises ValueError naming a non-finite input
+            except ValueError as exc:
+                self.log(f"{self.instance_name}: {exc} at t = {current_time:.9g} s; step discarded",
+                         Fmi2Status.error)
+                return False
+            comp.do_step(current_time, step_size)
+            self._invalidate()
+            return True
+        except integrator.IntegrationError as exc:
+            self.log(f"{self.instance_name}: integration failed on [{current_time:.9g}, "
+                     f"{current_time + step_size:.9g}] s: {exc}; step discarded", Fmi2Status.error)
+            return False
+        except Exception:
+            self.log(f"{self.instance_name}: doStep at t = {current_time!r} failed:\n{traceback.format_exc()}",
+                     Fmi2Status.error)
+            return False
+
+    def _invalidate(self):
+        self._zl = None
+        self._derived = None
+
+    def _current_component(self):
+        # In initialisation mode the outputs follow the parameters set so far.
+        return self._ensure_component() if self._phase != _PHASE_STEPPING else self._component
+
+    def _state_outputs(self):
+        comp = self._current_component()
+        self._zl = comp.state.tolist() if comp is not None else [math.nan] * 18
+        return self._zl
+
+    def _derived_outputs(self):
+        comp = self._current_component()
+        out = None
+        if comp is not None:
+            try:
+                out = comp.outputs()
+            except Exception:
+                self.log(f"{self.instance_name}: cannot evaluate the outputs:\n{traceback.format_exc()}",
+                         Fmi2Status.error)
+        self._derived = out if out is not None else dict.fromkeys(components.PLANT_OUTPUT_NAMES, math.nan)
+        return self._derived
+
+    # pythonfmu's get_real/set_real check every variable's type on every call; the
+    # co-simulation calls them twice per step, so look the accessors up in tables
+    # built once (a wrong type still raises TypeError, as in pythonfmu).
+    def _real_accessors(self):
+        reals = {vr: v for vr, v in self.vars.items() if isinstance(v, Real)}
+        self._real_get = {vr: v.getter for vr, v in reals.items()}
+        self._real_set = {vr: v.setter for vr, v in reals.items() if v.setter is not None}
+
+    def get_real(self, vrs):
+        try:
+            get = self._real_get
+            return [float(get[vr]()) for vr in vrs]
+        except (KeyError, AttributeError):
+            return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        try:
+            put = self._real_set
+            for vr, value in zip(vrs, values):
+                put[vr](value)
+        except (KeyError, AttributeError):
+            super().set_real(vrs, values)
+
+    # ----------------------------------------------------------------- FMU state
+    def _get_fmu_state(self):
+        comp = self._component
+        return {
+            "params": dict(self._p), "inputs": list(self._u), "start_time": self._start_time,
+            "phase": self._phase, "failure": self._failure,
+            "component": comp.get_state() if comp is not None and self._built_from == self._p else None,
+        }
+
+    def _set_fmu_state(self, state):
+        self._p = dict(state["params"])
+        self._u = [float(v) for v in state["inputs"]]
+        self._start_time = float(state["start_time"])
+        self._phase = state["phase"]
+        self._invalidate()
+        if state["component"] is None:
+            self._component, self._built_from, self._failure = None, None, state["failure"]
+            return
+        comp = self._ensure_component()
+        if comp is None:
+            self.log(f"{self.instance_name}: cannot restore the FMU state: {self._failure}", Fmi2Status.error)
+            return
+        comp.set_state(copy.deepcopy(state["component"]))
+        self._failure = None

@@ -1,0 +1,449 @@
+"""HoveringController: the paper's hovering controller as an FMI 2.0 co-simulation slave.
+
+A thin wrapper over :class:`asteroid_hover.components.ControllerComponent`
+(:class:`asteroid_hover.controllers.HoveringController`): potential shaping
+(eqs 41-48) plus an energy-dissipation law (``law``: 0 none, 1 the paper's
+scheduled law eqs 68-69, 2 linear damping), about the relative equilibrium z_e
+that it computes itself from the same asteroid and spacecraft parameters as the
+plant.  It is memoryless with direct feedthrough: the outputs T, F and the
+monitored F_C - F_C(z_e) at the current communication point depend on the
+inputs (the 18 state components) set at that point; ``doStep`` only advances
+the time that the paper's gain schedule eta13(t) uses.
+
+Built into ``HoveringController.fmu`` by :func:`asteroid_hover.fmu_build.build_fmus`,
+which bundles the package under a unique name and sets ``_BUNDLED_PACKAGE``.
+
+Failures never raise into pythonfmu (an exception there is fmi2Fatal): invalid
+parameters are logged with status Error when the FMU leaves initialisation and
+every following ``doStep`` returns fmi2Discard; non-finite inputs give NaN
+outputs, a logged Error and a discarded step.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import sys
+import traceback
+from pathlib import Path
+
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+# Replaced at build time by the unique name of the bundled copy of asteroid_hover
+# (see asteroid_hover.fmu_build); None when run from the source tree.
+_BUNDLED_PACKAGE = None
+
+
+def _import_package():
+    """The package modules this slave uses: the FMU's bundled copy, never the host's.
+
+    The bundle's name is unique to its content, so it cannot collide with an
+    ``asteroid_hover`` the host imported, nor with another build's bundle
+    (pythonfmu issue 228: modules are cached by name per process).
+    """
+    here = Path(__file__).resolve().parent
+    name = _BUNDLED_PACKAGE or "asteroid_hover"
+    if _BUNDLED_PACKAGE is not None:
+        if not sys.path or sys.path[0] != str(here):
+            sys.path.insert(0, str(here))
+        pkg = importlib.import_module(name)
+        # Same hash, same code: if another extraction of this build was imported first
+        # (and perhaps deleted since), let its submodules also load from ours.
+        own = str(here / name)
+        if own not in pkg.__path__:
+            pkg.__path__.append(own)
+    modules = {}
+    for sub in ("params", "dynamics", "equilibrium", "controllers", "components"):
+        modules[sub] = importlib.import_module(f"{name}.{sub}")
+    return modules
+
+
+def _finalize_python_before_library_teardown():
+    """Native hosts only: finalise the embedded interpreter at exit, before shared-library teardown.
+
+    In a native importer, pythonfmu's library starts the interpreter and finalises it
+    from its own destructor, which runs after the destructors of numpy's bundled
+    OpenBLAS/libgfortran: the process then aborts at exit ("free(): corrupted unsorted
+    chunks", after all FMI calls have completed).  Registering pythonfmu's exported
+    ``finalizePythonInterpreter`` with ``__cxa_atexit`` runs it before that teardown.
+    It is a no-op when the host started the interpreter itself (fmpy, libcosimpy: then
+    pythonfmu does not own it), so this is only done for an embedded interpreter.
+    """
+    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", [""]):
+        return  # a Python process (it has a command line): nothing to do
+    import ctypes
+
+    binaries = Path(__file__).resolve().parents[1] / "binaries" / "linux64"
+    for lib_path in sorted(binaries.glob("*.so")):
+        lib = ctypes.CDLL(str(lib_path))  # keeps the library loaded while the handler is registered
+        fn = getattr(lib, "finalizePythonInterpreter", None)
+        if fn is None:
+            continue
+        libc = ctypes.CDLL(None)
+        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        libc.__cxa_atexit(ctypes.cast(fn, ctypes.c_void_p), None, None)
+        _KEEP.append(lib)
+
+
+_KEEP = []
+if _BUNDLED_PACKAGE is not None:
+    try:
+        _finalize_python_before_library_teardown()
+    except Exception:  # never let this stop the FMU from loading
+        pass
+
+
+_M = _import_package()
+params, dynamics, equilibrium, controllers, components = (
+    _M["params"], _M["dynamics"], _M["equilibrium"], _M["controllers"], _M["components"])
+
+AXES = ("u", "-u", "v", "-v")
+LAWS = {code: law for law, code in controllers.LAW_CODES.items()}
+_PHASE_INSTANTIATED, _PHASE_INITIALISATION, _PHASE_STEPPING = "instantiated", "initialisation", "stepping"
+
+#: The paper's gains (eq 66); the other diagonal gains of eqs 45-48 are zero.
+PAPER_GAINS = {"eta2": 1e-4, "eta3": 1e-4, "eta6": 1e-4, "eta10": 0.01, "eta11": 1e-4, "eta12": 1e-4}
+
+
+class _Typed:
+    """Extra XML attributes on a pythonfmu variable: declaredType, min, max, nominal,
+    and, for outputs, ``_dependencies`` (consumed by fmu_build's post-processing)."""
+
+    def _extra_xml(self, node):
+        child = node[0]
+        for key, value in self.extra.items():
+            if value is None:
+                continue
+            if key == "_dependencies":
+                node.set(key, value)
+            else:
+                child.set(key, value if isinstance(value, str) else f"{value:.16g}")
+        return node
+
+
+class TypedReal(_Typed, Real):
+    def __init__(self, name, declared_type, min=None, max=None, nominal=None, dependencies=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.extra = {"declaredType": declared_type, "min": min, "max": max, "nominal": nominal,
+                      "_dependencies": dependencies}
+
+    def to_xml(self):
+        node = self._extra_xml(super().to_xml())
+        if self.start is not None:  # exact (pythonfmu writes 16 digits, which may not round-trip)
+            node[0].set("start", repr(float(self.start)))
+        return node
+
+
+class TypedInteger(_Typed, Integer):
+    def __init__(self, name, min=None, max=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.extra = {"min": None if min is None else str(int(min)), "max": None if max is None else str(int(max))}
+
+    def to_xml(self):
+        return self._extra_xml(super().to_xml())
+
+
+class HoveringController(Fmi2Slave):
+    """Potential shaping plus energy dissipation about a relative equilibrium (eqs 28-48, 68-72)."""
+
+    author = "asteroid-hover"
+    description = ("Hovering controller of Wang & Xu: potential shaping (eqs 41-48) plus energy "
+                   "dissipation (the paper's scheduled law eqs 68-69, or linear damping), about the "
+                   "relative equilibrium z_e it computes from the asteroid and spacecraft parameters; "
+                   "inputs the 18-component plant state, outputs the control torque T and force F "
+                   "(body frame) and the energy error F_C - F_C(z_e).")
+    license = "MIT"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.version = getattr(sys.modules[components.__package__], "__version__", None)
+        a, s, d = params.Asteroid(), params.Spacecraft(), params.Dissipation()
+        p = {
+            "mu": a.mu, "c20": a.c20, "c22": a.c22, "radius": a.radius, "omega": a.omega,
+            "mass": s.mass, "Ixx": s.inertia[0], "Iyy": s.inertia[1], "Izz": s.inertia[2],
+            "axis": 0, **PAPER_GAINS, "law": controllers.LAW_CODES["paper"],
+            "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth, "eta13_time": d.eta13_time,
+            "epsilon": d.epsilon, "max_torque": 0.0, "max_force": 0.0,
+        }
+        for i in range(3):
+            p[f"damping_w[{i + 1}]"] = d.damping_w[i]
+            p[f"damping_v[{i + 1}]"] = d.damping_v[i]
+        self._p = p
+        self._start_time = 0.0
+        self._time = 0.0
+        self._phase = _PHASE_INSTANTIATED
+        self._component = None
+        self._built_from = None
+        self._failure = None
+        self._input_error = None
+        self._out = None
+        # Inputs start at z_e of the default parameters: zero control at start.
+        self._z = self._default_inputs()
+        self._register_all()
+        self._real_accessors()
+
+    # ----------------------------------------------------------------- variables
+    def _param(self, name, var_cls, description, variability=Fmi2Variability.fixed, **extra):
+        self.register_variable(var_cls(
+            name, causality=Fmi2Causality.parameter, variability=variability, description=description,
+            getter=lambda: self._p[name], setter=lambda v: self._set_param(name, v), **extra))
+
+    def _register_all(self):
+        R, I = TypedReal, TypedInteger
+        self._param("mu", R, "gravitational parameter G M of the asteroid (eq 7)",
+                    declared_type="GravitationalParameter", min=0.0)
+        self._param("c20", R, "unnormalised harmonic C20 of the asteroid field", declared_type="Dimensionless")
+        self._param("c22", R, "unnormalised harmonic C22 of the asteroid field", declared_type="Dimensionless")
+        self._param("radius", R, "reference radius a_e of the harmonics (tau0 = a_e^2 C20, tau2 = a_e^2 C22)",
+                    declared_type="Length", min=0.0)
+        self._param("omega", R, "asteroid rotation rate omega_T about its maximum-moment axis w (> 0)",
+                    declared_type="AngularVelocity", min=0.0)
+        self._param("mass", R, "spacecraft mass m (> 0)", declared_type="Mass", min=0.0)
+        for axis in ("Ixx", "Iyy", "Izz"):
+            self._param(axis, R, f"spacecraft principal moment of inertia {axis} (> 0; the three must "
+                        "satisfy the triangle inequality)", declared_type="MomentOfInertia", min=0.0)
+        self._param("axis", I, "relative equilibrium z_e to hover at: asteroid axis 0 = +u, 1 = -u, "
+                    "2 = +v, 3 = -v (outer root of eq 16)", min=0, max=3)
+        gains = {
+            "eta2": ("AngularStiffness", "W_aa(2,2): attitude gain on delta alpha_2 (eqs 45-46)"),
+            "eta3": ("AngularStiffness", "W_aa(3,3): attitude gain on delta alpha_3 (eqs 45-46)"),
+            "eta6": ("AngularStiffness", "W_bb(3,3): attitude gain on delta beta_3 (eqs 45-46)"),
+            "eta10": ("LinearStiffness", "W_RR(1,1): position gain on delta R_1 (eqs 45, 47)"),
+            "eta11": ("LinearStiffness", "W_RR(2,2): position gain on delta R_2 (eqs 45, 47)"),
+            "eta12": ("LinearStiffness", "W_RR(3,3): position gain on delta R_3 (eqs 45, 47)"),
+        }
+        for name, (dtype, text) in gains.items():
+            self._param(name, R, f"potential-shaping gain {text}; the paper's value (eq 66) by default",
+                        declared_type=dtype)
+        self._param("law", I, "energy dissipation law: 0 = potential shaping only, 1 = the paper's scheduled "
+                    "law (eqs 68-69, full law eqs 71-72), 2 = shaping plus linear damping "
+                    "T = -D_w w_rel, F = -D_v v_rel", min=0, max=2)
+        self._param("eta13_base", R, "law 1: gain eta13 at t = 0 (< 0); the schedule is eta13(t) = eta13_base "
+                    "eta13_growth^(t / eta13_time); torque = eta13 (F_C - F_C(z_e)) w/|w| [N m per J], force "
+                    "likewise [N per J]", declared_type="EnergyGain", max=0.0)
+        self._param("eta13_growth", R, "law 1: growth factor of |eta13| per eta13_time (the paper: 1.6)",
+                    declared_type="Dimensionless", min=0.0)
+        self._param("eta13_time", R, "law 1: time constant of the gain schedule (the paper: 1e4 s)",
+                    declared_type="Time", min=0.0)
+        self._param("epsilon", R, "law 1: regularisation of the unit vectors v/sqrt(|v|^2 + e^2) with "
+                    "e = epsilon omega_T (angular) and e = epsilon omega_T R_e (linear); 0 = the paper's "
+                    "exact (discontinuous) law", declared_type="Dimensionless", min=0.0)
+        for i in range(3):
+            self._param(f"damping_w[{i + 1}]", R, f"law 2: angular damping D_w, diagonal entry {i + 1} (>= 0)",
+                        declared_type="AngularDamping", min=0.0)
+        for i in range(3):
+            self._param(f"damping_v[{i + 1}]", R, f"law 2: linear damping D_v, diagonal entry {i + 1} (>= 0)",
+                        declared_type="LinearDamping", min=0.0)
+        self._param("max_torque", R, "actuator limit on |T| (the vector is scaled down, direction kept); "
+                    "0 = unlimited", declared_type="Torque", min=0.0)
+        self._param("max_force", R, "actuator limit on |F| (the vector is scaled down, direction kept); "
+                    "0 = unlimited", declared_type="Force", min=0.0)
+
+        state_doc = {
+            "Pi": ("AngularMomentum", "angular momentum Pi, body frame"),
+            "alpha": ("DirectionCosine", "asteroid axis u (alpha) in the body frame"),
+            "beta": ("DirectionCosine", "asteroid axis v (beta) in the body frame"),
+            "gamma": ("DirectionCosine", "asteroid axis w (gamma) in the body frame"),
+            "R": ("Position", "spacecraft position R relative to the asteroid centre, body frame"),
+            "P": ("Momentum", "linear momentum P, body frame"),
+        }
+        for k, name in enumerate(dynamics.STATE_NAMES):
+            block, idx = name.split("[")
+            dtype, text = state_doc[block]
+            self.register_variable(TypedReal(
+                name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
+                description=f"measured plant state: {text}, component {idx[0]}", declared_type=dtype,
+                getter=lambda k=k: self._z[k], setter=lambda v, k=k: self._set_input(k, v)))
+
+        outputs = {}
+        for i in range(3):
+            outputs[f"T[{i + 1}]"] = ("Torque", f"control torque T_C = T_C1 + T_C2 (eq 71), body frame, "
+                                      f"component {i + 1}")
+        for i in range(3):
+            outputs[f"F[{i + 1}]"] = ("Force", f"control force F_C = F_C1 + F_C2 (eq 72), body frame, "
+                                      f"component {i + 1}")
+        outputs["energy_error"] = ("Energy", "F_C(z) - F_C(z_e): modified energy (eq 36) above its "
+                                   "equilibrium value; conserved by shaping, driven to 0 by dissipation")
+        assert tuple(outputs) == components.CONTROLLER_OUTPUT_NAMES
+        for name, (dtype, text) in outputs.items():
+            self.register_variable(TypedReal(
+                name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                initial=Fmi2Initial.calculated, description=text, declared_type=dtype, dependencies="inputs",
+                getter=lambda name=name: self._outputs()[name]))
+
+    def _set_param(self, name, value):
+        if self._phase == _PHASE_STEPPING:
+            self.log(f"parameter {name} is fixed after initialisation; the new value {value!r} is ignored",
+                     Fmi2Status.warning)
+            return
+        self._p[name] = value
+        self._out = None
+
+    def _set_input(self, k, value):
+        self._z[k] = value
+        self._out = None
+
+    # ----------------------------------------------------------------- building
+    def _default_inputs(self):
+        try:
+            return self._build(dict(self._p)).controller.equilibrium.z_e.tolist()
+        except Exception:
+            return [0.0] * 18
+
+    def _build(self, p):
+        """HoveringController and ControllerComponent from parameter values p.
+
+        Raises ParameterError (or ValueError) with a message naming the parameter.
+        """
+        axis, law = int(p["axis"]), int(p["law"])
+        if not 0 <= axis < len(AXES):
+            raise params.ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
+        if law not in LAWS:
+            raise params.ParameterError(f"law: must be 0 (shaping only), 1 (paper) or 2 (damping), got {law}")
+        asteroid = params.Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
+        spacecraft = params.Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
+        config = params.Config(asteroid=asteroid, spacecraft=spacecraft,
+                               equilibrium=params.EquilibriumChoice(axis=AXES[axis]))
+        model = dynamics.Model(asteroid, spacecraft)
+        eq = equilibrium.find_equilibrium(config, model)
+        shaping = params.Shaping.from_etas(**{k: p[k] for k in PAPER_GAINS})
+        dissipation = params.Dissipation(
+            law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],
+            eta13_time=p["eta13_time"], epsilon=p["epsilon"],
+            damping_w=[p[f"damping_w[{i}]"] for i in (1, 2, 3)],
+            damping_v=[p[f"damping_v[{i}]"] for i in (1, 2, 3)])
+        limits = {}
+        for key in ("max_torque", "max_force"):
+            value = float(p[key])
+            if not (math.isfinite(value) and value >= 0.0):
+                raise params.ParameterError(f"{key}: must be finite and >= 0 (0 = unlimited), got {value}")
+            limits[key] = value if value > 0.0 else math.inf
+        ctrl = controllers.HoveringController(model, eq, shaping, dissipation, **limits)
+        return components.ControllerComponent(ctrl)
+
+    def _ensure_component(self):
+        if self._component is not None and self._built_from == self._p:
+            return self._component
+        self._component, self._failure = None, None
+        snapshot = dict(self._p)
+        try:
+            self._component = self._build(snapshot)
+        except (params.ParameterError, ValueError) as exc:
+            self._failure = f"invalid parameter: {exc}"
+        except Exception:
+            self._failure = "cannot build the controller:\n" + traceback.format_exc()
+        self._built_from = snapshot
+        self._out = None
+        return self._component
+
+    # ----------------------------------------------------------------- FMI
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._start_time = float(start_time or 0.0)
+        self._time = self._start_time
+
+    def enter_initialization_mode(self):
+        self._phase = _PHASE_INITIALISATION
+
+    def exit_initialization_mode(self):
+        self._ensure_component()
+        self._phase = _PHASE_STEPPING
+        self._time = self._start_time
+        self._out = None
+        if self._failure is not None:
+            self.log(f"{self.instance_name}: {self._failure}", Fmi2Status.error)
+
+    def do_step(self, current_time, step_size):
+        try:
+            if self._failure is not None or self._component is None:
+                self.log(f"{self.instance_name}: cannot step, {self._failure or 'not initialised'}",
+                         Fmi2Status.error)
+                return False
+            error = self._check_inputs()
+            if error is not None:
+                self.log(f"{self.instance_name}: {error} at t = {current_time:.9g} s; step discarded",
+                         Fmi2Status.error)
+                return False
+            self._time = current_time + step_size
+            self._out = None
+            return True
+        except Exception:
+            self.log(f"{self.instance_name}: doStep at t = {current_time!r} failed:\n{traceback.format_exc()}",
+                     Fmi2Status.error)
+            return False
+
+    def _check_inputs(self):
+        for name, v in zip(dynamics.STATE_NAMES, self._z):
+            if not math.isfinite(v):
+                return f"non-finite input {name} = {v!r}"
+        return None
+
+    def _outputs(self):
+        out = self._out
+        if out is None:
+            out = None
+            comp = self._ensure_component() if self._phase != _PHASE_STEPPING else self._component
+            if comp is not None:
+                error = self._check_inputs()
+                if error is not None:
+                    if error != self._input_error:  # once per bad input set, not once per getReal
+                        self.log(f"{self.instance_name}: {error} at t = {self._time:.9g} s; outputs are NaN",
+                                 Fmi2Status.error)
+                else:
+                    try:
+                        comp.set_inputs(self._z)
+                        out = comp.outputs(self._time)
+                    except Exception:
+                        error = "cannot evaluate the control law"
+                        self.log(f"{self.instance_name}: {error}:\n{traceback.format_exc()}", Fmi2Status.error)
+                self._input_error = error
+            if out is None:
+                out = dict.fromkeys(components.CONTROLLER_OUTPUT_NAMES, math.nan)
+            self._out = out
+        return out
+
+    # pythonfmu's get_real/set_real check every variable's type on every call; the
+    # co-simulation calls them twice per step, so look the accessors up in tables
+    # built once (a wrong type still raises TypeError, as in pythonfmu).
+    def _real_accessors(self):
+        reals = {vr: v for vr, v in self.vars.items() if isinstance(v, Real)}
+        self._real_get = {vr: v.getter for vr, v in reals.items()}
+        self._real_set = {vr: v.setter for vr, v in reals.items() if v.setter is not None}
+
+    def get_real(self, vrs):
+        try:
+            get = self._real_get
+            return [float(get[vr]()) for vr in vrs]
+        except (KeyError, AttributeError):
+            return super().get_real(vrs)
+
+    def set_real(self, vrs, values):
+        try:
+            put = self._real_set
+            for vr, value in zip(vrs, values):
+                put[vr](value)
+        except (KeyError, AttributeError):
+            super().set_real(vrs, values)
+
+    # ----------------------------------------------------------------- FMU state
+    def _get_fmu_state(self):
+        return {
+            "params": dict(self._p), "inputs": list(self._z), "time": self._time,
+            "start_time": self._start_time, "phase": self._phase, "failure": self._failure,
+            "built": self._component is not None and self._built_from == self._p,
+        }
+
+    def _set_fmu_state(self, state):
+        self._p = dict(state["params"])
+        self._z = [float(v) for v in state["inputs"]]
+        self._time = float(state["time"])
+        self._start_time = float(state["start_time"])
+        self._phase = state["phase"]
+        self._input_error = None
+        self._out = None
+        if not state["built"]:
+            self._component, self._built_from, self._failure = None, None, state["failure"]
+            return
+        if self._ensure_component() is None:
+            self.log(f"{self.instance_name}: cannot restore the FMU state: {self._failure}", Fmi2Status.error)
