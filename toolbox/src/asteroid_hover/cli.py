@@ -208,6 +208,44 @@ def _verdict(res: StabilityResult) -> str:
     return f"UNSTABLE ({negative} of 12 tangent eigenvalues <= 0{failed})"
 
 
+# ------------------------------------------------------------------ FMUs
+def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "build-fmus", help="build AsteroidSpacecraft.fmu and HoveringController.fmu (FMI 2.0 CS)",
+        description="Build the plant and controller FMUs with pythonfmu, bundling the package code, "
+                    "and post-process their model descriptions (units, structure, documentation).")
+    p.add_argument("--out", type=Path, default=Path("build/fmus"), help="output folder (default: build/fmus)")
+    p.add_argument("--docs", type=Path, default=None,
+                   help="also regenerate the variable tables in this Markdown file (e.g. docs/fmus.md)")
+    p.set_defaults(func=_cmd_build_fmus)
+
+
+def _cmd_build_fmus(args: argparse.Namespace) -> int:
+    from .fmu_build import build_fmus, write_variable_docs
+
+    fmus = build_fmus(args.out)
+    for path in fmus:
+        print(path)
+    if args.docs:
+        print(write_variable_docs(args.docs, fmus))
+    return 0
+
+
+def _add_fmu_env(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "fmu-env", help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need",
+        description="The FMUs' native library does not link libpython: a native (non-Python) importer "
+                    "must preload it and find numpy and scipy. Prints shell lines for this machine.")
+    p.set_defaults(func=_cmd_fmu_env)
+
+
+def _cmd_fmu_env(args: argparse.Namespace) -> int:
+    from .fmu_build import fmu_env
+
+    print(fmu_env())
+    return 0
+
+
 # ------------------------------------------------------------------ entry point
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -252,4 +290,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 _REGISTRATIONS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_equilibrium,
     _add_stability,
+    _add_build_fmus,
+    _add_fmu_env,
 ]
