@@ -63,7 +63,7 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from functools import cached_property
 from typing import Any, Callable, Iterable, Sequence
 
@@ -76,7 +76,7 @@ from .controllers import HoveringController, make_controller
 from .dynamics import ALPHA, BETA, GAMMA, Model, hat
 from .energy_casimir import StabilityResult, analyse
 from .equilibrium import Equilibrium, find_equilibrium
-from .params import Config, Shaping
+from .params import Config
 
 try:  # the co-simulation's state scales, if that module is present
     from .components import STATE_SCALE as _STATE_SCALE
@@ -89,7 +89,7 @@ __all__ = [
     "plant_system", "controller_system", "closed_loop_system", "linearize_closed_loop",
     "controller_jacobian", "analytic_closed_loop", "reduced_basis", "reduced_plant",
     "match_eigenvalues", "classify_spectrum", "cross_check", "lqr_design",
-    "discrete_map", "scheme_rates", "SampledRow", "max_faithful_step",
+    "zoh_matrices", "discrete_map", "scheme_rates", "SampledRow", "amplitude_error", "max_faithful_step",
     "pumps_energy", "dissipation_fd_study",
 ]
 
@@ -417,11 +417,28 @@ def lqr_design(model: Model, z_e: np.ndarray, state_max: dict[str, float] | None
 
 
 # --------------------------------------------------------------------- sampled data
-def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, scheme: str) -> np.ndarray:
+def zoh_matrices(As: np.ndarray, Bs: np.ndarray, h: float, use_control: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Phi = e^{A h}, Gam = int_0^h e^{A s} ds B: ``control.sample_system`` (ZOH), or the same
+    matrix exponential of [[A, B], [0, 0]] h directly (``use_control=False``, 100x faster)."""
+    if use_control:
+        n, m = Bs.shape
+        d = ct.sample_system(ct.ss(As, Bs, np.eye(n), np.zeros((n, m))), h, method="zoh")
+        return np.asarray(d.A), np.asarray(d.B)
+    n, m = Bs.shape
+    Maug = np.zeros((n + m, n + m))
+    Maug[:n, :n] = As * h
+    Maug[:n, n:] = Bs * h
+    E = expm(Maug)
+    return E[:n, :n], E[:n, n:]
+
+
+def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, scheme: str,
+                 use_control: bool = True) -> np.ndarray:
     """One communication step xi_{k+1} = M xi_k of the sampled closed loop (reduced coordinates).
 
     ``Kr`` is du/dxi (u = Kr xi).  Phi, Gam: the plant's exact zero-order-hold
-    discretisation (``control.sample_system``, a matrix exponential).
+    discretisation (``control.sample_system``, a matrix exponential; see :func:`zoh_matrices`).
+    The map is returned in scaled coordinates (xi / :data:`REDUCED_SCALE`): same eigenvalues.
 
     * zoh: u_k = K xi_k held over the step: M = Phi + Gam K.
     * predictor-corrector: u_k = K xi_k; xi_p = Phi xi_k + Gam u_k; u_p = K xi_p;
@@ -432,8 +449,7 @@ def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, schem
     As = Ar * D[None, :] / D[:, None]
     Bs = Br / D[:, None]
     Ks = Kr * D[None, :]
-    d = ct.sample_system(ct.ss(As, Bs, np.eye(12), np.zeros((12, 6))), h, method="zoh")
-    Phi, Gam = np.asarray(d.A), np.asarray(d.B)
+    Phi, Gam = zoh_matrices(As, Bs, h, use_control)
     if scheme == "zoh":
         M = Phi + Gam @ Ks
     elif scheme == "predictor-corrector":
@@ -444,7 +460,7 @@ def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, schem
 
 
 def scheme_rates(A_cl: np.ndarray, Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float,
-                 scheme: str) -> dict[str, Any]:
+                 scheme: str, use_control: bool = True) -> dict[str, Any]:
     """Per-mode rates of a sampled closed loop against the continuous one.
 
     Each discrete eigenvalue lambda is matched to the continuous s with the
@@ -452,7 +468,7 @@ def scheme_rates(A_cl: np.ndarray, Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarra
     < 0 is numerical damping).
     """
     s = _eig_scaled(A_cl, REDUCED_SCALE)
-    lam = np.linalg.eigvals(discrete_map(Ar, Br, Kr, h, scheme))
+    lam = np.linalg.eigvals(discrete_map(Ar, Br, Kr, h, scheme, use_control))
     cost = np.abs(lam[:, None] - np.exp(s[None, :] * h))
     rows, cols = linear_sum_assignment(cost)
     rate = np.log(np.abs(lam[rows])) / h
@@ -484,20 +500,43 @@ class SampledRow:
 
 #: Growth rates below ROUNDOFF_RATE / h [1/s] count as zero (round-off of ln|lambda| ~ 1e-13).
 ROUNDOFF_RATE = 1e-12
-#: Faithfulness: every mode's rate error times the horizon at most this (amplitudes within ~10 %).
+#: Faithfulness: the largest amplitude error the sampling may cause over the horizon (10 %).
 FAITHFUL_TOLERANCE = 0.1
 #: Default horizon [s] for faithfulness: the paper's potential-shaping run.
 DEFAULT_HORIZON = 2e5
 
 
+def amplitude_error(continuous: np.ndarray, added: np.ndarray, horizon: float) -> float:
+    """Largest amplitude error over [0, T] that the added rates cause, per unit amplitude.
+
+    For a mode with exact rate a = Re s and added rate d, the sampled amplitude is
+    e^{(a+d)t} against e^{at}; the error max_t e^{at} |e^{dt} - 1| is measured
+    relative to the initial amplitude (a <= 0) or to the exact amplitude (a > 0).
+    An undamped mode gives |e^{dT} - 1| ~ |d| T; a mode that has decayed long
+    before T contributes little however large d is.
+    """
+    t = np.concatenate([[0.0], np.geomspace(1e-6 * horizon, horizon, 400)])
+    a = np.asarray(continuous).real[:, None]
+    d = np.asarray(added)[:, None]
+    err = np.exp(np.minimum(a, 0.0) * t[None, :]) * np.abs(np.expm1(np.minimum(d * t[None, :], 50.0)))
+    return float(np.max(err))
+
+
+def _faithful(r: dict[str, Any], horizon: float, tolerance: float) -> bool:
+    return amplitude_error(r["continuous"], r["added_rates"], horizon) <= tolerance
+
+
+def _pumps(r: dict[str, Any], h: float) -> bool:
+    tol = ROUNDOFF_RATE / h
+    return bool(r["max_growth_rate"] > tol and r["max_added_rate"] > tol)
+
+
 def _row(case: str, A_cl, Ar, Br, Kr, h: float, scheme: str, horizon: float) -> SampledRow:
     r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme)
     fastest = int(np.argmax(np.abs(r["continuous"])))
-    round_off = ROUNDOFF_RATE / h
-    faithful = bool(np.max(np.abs(r["added_rates"])) * horizon <= FAITHFUL_TOLERANCE)
     return SampledRow(case, r["scheme"], float(h), r["max_growth_rate"], r["max_added_rate"],
-                      r["min_added_rate"], float(r["added_rates"][fastest]), faithful,
-                      bool(r["max_added_rate"] > round_off))
+                      r["min_added_rate"], float(r["added_rates"][fastest]),
+                      _faithful(r, horizon, FAITHFUL_TOLERANCE), _pumps(r, h))
 
 
 def max_faithful_step(A_cl, Ar, Br, Kr, scheme: str, horizon: float = DEFAULT_HORIZON,
@@ -505,14 +544,15 @@ def max_faithful_step(A_cl, Ar, Br, Kr, scheme: str, horizon: float = DEFAULT_HO
                       h_max: float = 1e3) -> float:
     """Largest communication step h such that every step up to h keeps the sampled loop faithful.
 
-    Faithful over ``horizon`` T: max over modes |ln|lambda|/h - Re(s)| * T <= tolerance,
-    i.e. no mode's amplitude after T is off by more than a factor exp(tolerance)
-    (about 10 %) because of the sampling.  A log grid finds the first failure,
+    Faithful over ``horizon`` T: :func:`amplitude_error` <= tolerance, i.e. the
+    sampling changes no mode's amplitude by more than 10 % (default) of its size
+    anywhere on [0, T]; for an undamped mode that is |added rate| T <= 0.1.  Only
+    amplitudes (energy) are judged, not phase.  A log grid finds the first failure,
     bisection refines it (to 0.1 %).  Returns ``h_max`` if none fails, 0 if h_min fails.
     """
     def ok(h: float) -> bool:
-        r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme)
-        return bool(np.max(np.abs(r["added_rates"])) * horizon <= tolerance)
+        r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme, use_control=False)
+        return _faithful(r, horizon, tolerance)
 
     grid = np.geomspace(h_min, h_max, 61)
     if not ok(grid[0]):
@@ -546,6 +586,7 @@ class CaseResult:
     eigenvalues_reduced: np.ndarray
     casimir_eigenvalues: np.ndarray    # the six unmatched full eigenvalues (~0)
     reduced_mismatch: float            # relative, reduced vs full
+    B_reduced: np.ndarray              # d xi_dot / du (12x6)
     energy_casimir: StabilityResult | None
     energy_casimir_stable: bool
     dissipative: bool
@@ -560,12 +601,13 @@ class CaseResult:
 
     @property
     def reduced_ss(self) -> ct.StateSpace:
-        return _reduced_ss(self.A_reduced, self._Br, f"{self.name}_reduced")
+        return _reduced_ss(self.A_reduced, self.B_reduced, f"{self.name}_reduced")
 
     def damp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(wn, zeta, poles) of the reduced closed loop via ``control.damp`` (no printing)."""
-        wn, zeta, poles = ct.damp(ct.ss(self.A_reduced, np.zeros((12, 1)), np.eye(12), np.zeros((12, 1))),
-                                  doprint=False)
+        D = REDUCED_SCALE  # similarity transform: same poles, better conditioned
+        As = self.A_reduced * D[None, :] / D[:, None]
+        wn, zeta, poles = ct.damp(ct.ss(As, np.zeros((12, 1)), np.eye(12), np.zeros((12, 1))), doprint=False)
         return np.asarray(wn), np.asarray(zeta), np.asarray(poles)
 
     def as_dict(self) -> dict[str, Any]:
@@ -674,10 +716,8 @@ class LinearAnalysis:
                     "the Riccati quadratic form.")
         ec_stable = bool(ec.stable) if ec is not None else False
         agreement, outcome = cross_check(ec_stable, verdict, dissipative)
-        res = CaseResult(name, ctrl, A_full, A_red, K, Kr, ev_full, ev_red, rest, mismatch, ec,
-                         ec_stable, dissipative, verdict, agreement, outcome, note)
-        res._Br = self.Br
-        return res
+        return CaseResult(name, ctrl, A_full, A_red, K, Kr, ev_full, ev_red, rest, mismatch, self.Br,
+                          ec, ec_stable, dissipative, verdict, agreement, outcome, note)
 
     def reduced_ss(self, name: str | None = None) -> ct.StateSpace:
         """The reduced model as a ``StateSpace`` (inputs T, F): open loop, or closed loop of a case."""
@@ -723,16 +763,19 @@ class LinearAnalysis:
 
 # ---------------------------------------------------------------- helpers for the CLI
 def pumps_energy(config: Config, scheme: str, step: float, case: str = "shaping",
-                 analysis: LinearAnalysis | None = None) -> dict[str, Any]:
+                 analysis: LinearAnalysis | None = None, horizon: float = DEFAULT_HORIZON) -> dict[str, Any]:
     """Does a coupling scheme at a communication step pump energy into the closed loop?
 
     For the co-simulation CLI's warning.  The closed loop of ``case`` (default the
     undamped potential-shaping loop, the critical one; the full law has the same
     linearisation) is discretised as in :func:`discrete_map`.  ``pumps`` is True
-    when some mode's rate exceeds its continuous-time rate by more than round-off
-    (:data:`ROUNDOFF_RATE` / h); ``unstable`` when the sampled loop grows at all
-    (max ln|lambda|/h > round-off).  ``e_folding_s`` is 1 / growth rate (inf when
-    not growing).
+    when the sampled loop grows (max ln|lambda|/h above round-off,
+    :data:`ROUNDOFF_RATE` / h) and the growth comes from the sampling (some mode's
+    rate exceeds its continuous-time rate by more than round-off): warn on it.
+    ``unstable``: the sampled loop grows at all; ``e_folding_s`` = 1 / growth rate
+    (inf when not growing); ``faithful``: see :func:`max_faithful_step`.
+    ``scheme`` accepts the co-simulation names (zoh-gauss-seidel and zoh-jacobi
+    with a memoryless controller are both the zero-order hold u_k = K z_k).
 
     Examples
     --------
@@ -743,12 +786,14 @@ def pumps_energy(config: Config, scheme: str, step: float, case: str = "shaping"
     """
     la = analysis or LinearAnalysis(config)
     c = la.case(case)
-    r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, float(step), scheme)
-    tol = ROUNDOFF_RATE / float(step)
+    h = float(step)
+    r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme)
     growth = r["max_growth_rate"]
-    return dict(scheme=r["scheme"], step=float(step), case=case, pumps=bool(r["max_added_rate"] > tol),
-                unstable=bool(growth > tol), max_growth_rate=growth, max_added_rate=r["max_added_rate"],
-                e_folding_s=float(1.0 / growth) if growth > tol else float("inf"))
+    grows = growth > ROUNDOFF_RATE / h
+    return dict(scheme=r["scheme"], step=h, case=case, pumps=_pumps(r, h), unstable=bool(grows),
+                max_growth_rate=growth, max_added_rate=r["max_added_rate"],
+                e_folding_s=float(1.0 / growth) if grows else float("inf"),
+                faithful=_faithful(r, horizon, FAITHFUL_TOLERANCE), horizon=float(horizon))
 
 
 def dissipation_fd_study(analysis: LinearAnalysis, steps: Sequence[float] = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7),

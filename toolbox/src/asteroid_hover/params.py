@@ -288,8 +288,10 @@ class Dissipation:
     eta13_growth: float = 1.6
     eta13_time: float = 1e4
     epsilon: float = 1e-6
-    damping_w: tuple[float, float, float] = (20.0, 20.0, 20.0)
-    damping_v: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    # Defaults: the paper's case tuned on the linearisation (gains.recommend_damping_gains):
+    # slowest decay rate 1.43e-4 1/s, damping ratios >= 0.97.
+    damping_w: tuple[float, float, float] = (80.0, 8000.0, 10500.0)
+    damping_v: tuple[float, float, float] = (14.2, 1.84, 3.5)
 
     def __post_init__(self) -> None:
         if self.law not in DISSIPATION_LAWS:

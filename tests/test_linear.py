@@ -1,0 +1,239 @@
+"""Linearisation at z_e (issue 6): python-control systems, reduced model, cross-check, sampled data, gains."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+from asteroid_hover.controllers import HoveringController
+from asteroid_hover.energy_casimir import analyse
+from asteroid_hover.gains import common_scale, damping_spectrum, min_gains, recommend_damping_gains
+from asteroid_hover.linear import (
+    CASES, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
+    controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
+    plant_system, pumps_energy, scheme_rates, zoh_matrices,
+)
+from asteroid_hover.params import Dissipation, Shaping, load_config
+
+PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(PAPER)
+
+
+@pytest.fixture(scope="module")
+def la(cfg):
+    return LinearAnalysis(cfg)
+
+
+def _scaled_rel(A, B):
+    S = STATE_SCALE
+    sc = lambda M: M * S[None, :] / S[:, None]  # noqa: E731
+    return np.linalg.norm(sc(A - B)) / np.linalg.norm(sc(B))
+
+
+# ----------------------------------------------------------------------------- cases
+def test_uncontrolled_has_three_unstable_real_pairs_and_agrees(la):
+    c = la.case("uncontrolled")
+    ev = c.eigenvalues_reduced
+    radius = np.max(np.abs(ev))
+    real = np.sort(ev[np.abs(ev.imag) <= 1e-9 * radius].real)
+    assert real.size == 6
+    pos = real[real > 0]
+    assert pos.size == 3                                   # three real pairs +-sigma
+    assert np.allclose(np.sort(-real[real < 0]), np.sort(pos), rtol=1e-9)
+    assert c.max_real_part == pytest.approx(3.4e-4, rel=0.02)
+    assert c.linear_verdict == "unstable"
+    assert c.energy_casimir_stable is False
+    assert c.agreement is True
+
+
+def test_shaping_spectrum_on_imaginary_axis_and_certified(la):
+    c = la.case("shaping")
+    ev = c.eigenvalues_reduced
+    assert np.max(np.abs(ev.real)) <= 1e-12 * np.max(np.abs(ev))
+    assert c.linear_verdict == "marginally stable"
+    assert c.energy_casimir_stable and c.agreement
+    assert la.fastest_frequency() == pytest.approx(0.0327, rel=0.01)
+
+
+def test_damping_law_open_left_half_plane(la):
+    c = la.case("damping")
+    assert np.all(c.eigenvalues_reduced.real < 0.0)
+    assert c.linear_verdict == "asymptotically stable"
+    assert c.energy_casimir_stable and c.agreement
+
+
+def test_full_law_linearises_as_shaping(la):
+    full, shaping = la.case("full"), la.case("shaping")
+    np.testing.assert_array_equal(full.A_full, shaping.A_full)      # analytic: no first-order term
+    an = la.analytic_closed_loop("shaping").A
+    errs = [_scaled_rel(la.fd_closed_loop("full", eps=eps).A, an) for eps in (1e-4, 1e-6)]
+    assert errs[1] < 1e-6 and errs[1] < 0.05 * errs[0]               # FD of the full law -> shaping
+    study = dissipation_fd_study(la, steps=(1e-3, 1e-4, 1e-5))
+    norms = [r["dissipation_norm"] for r in study]
+    assert norms[1] / norms[0] == pytest.approx(0.1, rel=0.05)       # O(step): derivative is 0
+    assert norms[2] / norms[1] == pytest.approx(0.1, rel=0.05)
+    assert "no first-order term" in full.note
+
+
+def test_lqr_baseline_spectrally_stable_not_certified(la):
+    c = la.case("lqr")
+    assert c.linear_verdict == "asymptotically stable"
+    assert c.energy_casimir_stable is False and c.agreement is True
+    assert c.outcome.startswith("spectrally stable but not energy-Casimir certified")
+
+
+def test_cross_check_rules():
+    assert cross_check(True, "unstable", False)[0] is False
+    assert cross_check(True, "asymptotically stable", False)[0] is False   # Hamiltonian loop off the axis
+    assert cross_check(True, "asymptotically stable", True)[0] is True
+    ok, outcome = cross_check(False, "marginally stable", False)
+    assert ok and outcome.startswith("spectrally stable but not energy-Casimir certified")
+    assert classify_spectrum(np.array([1j, -1j, -1.0])) == "marginally stable (closed LHP)"
+
+
+# ------------------------------------------------------------------ linearisations
+def test_python_control_systems_and_interconnect(la):
+    plant = plant_system(la.model, STATE_SCALE)
+    ctrl = controller_system(la.controller("shaping").control)
+    cl = closed_loop_system(plant, ctrl)
+    assert isinstance(cl, ct.InterconnectedSystem)
+    assert (plant.nstates, plant.ninputs, plant.noutputs) == (18, 6, 18)
+    assert (ctrl.nstates, ctrl.ninputs, ctrl.noutputs) == (0, 18, 6)
+    assert cl.nstates == 18 and cl.ninputs == 6
+    lin = la.fd_closed_loop("shaping")
+    assert isinstance(lin, ct.StateSpace) and lin.nstates == 18
+
+
+@pytest.mark.parametrize("case", ["uncontrolled", "shaping", "damping", "lqr"])
+def test_scaled_fd_linearize_matches_analytic_jacobian(la, case):
+    fd = la.fd_closed_loop(case).A
+    an = la.analytic_closed_loop(case).A
+    assert _scaled_rel(fd, an) < 1e-6
+    big = np.abs(an) > 1e-12 * np.max(np.abs(an))
+    assert np.max(np.abs(fd - an)[big] / np.abs(an[big])) < 1e-6
+    np.testing.assert_allclose(la.fd_closed_loop(case).B, la.analytic_closed_loop(case).B, atol=1e-9)
+
+
+def test_controller_jacobians_away_from_equilibrium(la):
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    for case in ("shaping", "damping"):
+        ctrl = la.controller(case)
+        fd = _central_fd(ctrl.control, 0.0, z, step=1e-6)
+        an = controller_jacobian(ctrl, z)
+        assert np.max(np.abs((fd - an) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(an * STATE_SCALE))
+
+
+def test_reduced_model_eigenvalues_equal_nonzero_full_ones(la):
+    assert la.invariance_residual < 1e-12
+    for case in CASES:
+        c = la.case(case)
+        assert c.reduced_mismatch < 1e-9
+        radius = np.max(np.abs(c.eigenvalues_full))
+        assert np.max(np.abs(c.casimir_eigenvalues)) < 1e-12 * radius   # the six Casimir zeros
+    ss = la.reduced_ss()
+    assert isinstance(ss, ct.StateSpace) and (ss.nstates, ss.ninputs) == (12, 6)
+    assert list(ss.input_labels) == ["T_x", "T_y", "T_z", "F_x", "F_y", "F_z"]
+
+
+# -------------------------------------------------------------------- sampled data
+def test_zoh_growth_rate_is_omega_squared_h_over_4(la):
+    w = la.fastest_frequency()
+    rows = {r.step: r for r in la.sampled_rows(steps=(1.0, 10.0), schemes=("zoh",))}
+    assert rows[1.0].max_growth_rate == pytest.approx(w * w * 1.0 / 4.0, rel=0.1)
+    assert 1.0 / rows[1.0].max_growth_rate == pytest.approx(3700.0, rel=0.05)
+    assert rows[10.0].max_growth_rate == pytest.approx(w * w * 10.0 / 4.0, rel=0.1)
+    assert rows[1.0].pumps_energy and not rows[1.0].faithful
+
+
+def test_predictor_corrector_neutral_with_small_damping(la):
+    rows = {r.step: r for r in la.sampled_rows(steps=(1.0, 10.0), schemes=("predictor-corrector",))}
+    assert rows[1.0].max_growth_rate <= 1e-9
+    assert rows[1.0].fastest_mode_added_rate == pytest.approx(-7e-8, rel=0.1)
+    assert rows[10.0].fastest_mode_added_rate == pytest.approx(-7e-5, rel=0.1)
+    assert not rows[1.0].pumps_energy and rows[1.0].faithful
+
+
+def test_zoh_matrices_control_equals_expm(la):
+    A = la.case("shaping").A_reduced
+    Phi1, Gam1 = zoh_matrices(A, la.Br, 2.0, use_control=True)
+    Phi2, Gam2 = zoh_matrices(A, la.Br, 2.0, use_control=False)
+    np.testing.assert_allclose(Phi1, Phi2, rtol=1e-12, atol=1e-12 * np.abs(Phi1).max())
+    np.testing.assert_allclose(Gam1, Gam2, rtol=1e-12, atol=1e-12 * np.abs(Gam1).max())
+
+
+def test_pumps_energy_helper(cfg, la):
+    w = pumps_energy(cfg, "zoh-jacobi", 1.0, analysis=la)
+    assert w["pumps"] and w["unstable"] and w["e_folding_s"] == pytest.approx(3740, rel=0.05)
+    assert not pumps_energy(cfg, "predictor-corrector", 1.0, analysis=la)["pumps"]
+    assert pumps_energy(cfg, "predictor-corrector", 100.0, analysis=la)["pumps"]   # omega h > pi-ish
+    assert not pumps_energy(cfg, "predictor-corrector", 10.0, case="damping", analysis=la)["pumps"]
+    with pytest.raises(ValueError):
+        scheme_rates(la.case("shaping").A_reduced, la.Ar, la.Br, la.case("shaping").K_reduced, 1.0, "rk4")
+
+
+def test_max_faithful_step(la):
+    assert la.max_faithful_step("zoh") < 0.01
+    assert 1.0 < la.max_faithful_step("predictor-corrector") < 3.0
+
+
+def test_summary_json(la):
+    out = la.summary(steps=(1.0, 10.0))
+    text = json.dumps(out, allow_nan=False)
+    assert text
+    for case in CASES:
+        d = out[case]
+        assert len(d["eigenvalues_reduced"]) == 12 and len(d["eigenvalues_full"]) == 18
+        assert all(len(p) == 2 for p in d["eigenvalues_full"])
+        assert set(d) >= {"max_real_part", "energy_casimir_stable", "linear_verdict", "agreement"}
+    schemes = {(r["scheme"], r["step"]) for r in out["sampled_data"]}
+    assert schemes == {("zoh", 1.0), ("zoh", 10.0), ("predictor-corrector", 1.0), ("predictor-corrector", 10.0)}
+
+
+# --------------------------------------------------------------------------- gains
+def test_min_gains_thresholds_are_sharp(cfg, la):
+    rows = {r.gain: r for r in min_gains(cfg, la.model, la.equilibrium)}
+    assert {k: r.factors for k, r in rows.items()} == {
+        "eta2": "B", "eta3": "C", "eta6": "D", "eta10": "A", "eta11": "B", "eta12": "C"}
+    for name, r in rows.items():
+        k = int(name[3:])
+        for factor, expect in ((1.001, True), (0.999, False)):
+            etas = {f"eta{i}": cfg.shaping.eta(i) for i in (2, 3, 6, 10, 11, 12)}
+            v = r.boundary
+            etas[name] = v + (factor - 1.0) * abs(v)
+            assert analyse(la.model, la.equilibrium, Shaping.from_etas(**etas)).stable is expect, (name, k)
+    assert rows["eta10"].boundary == pytest.approx(1.5078e-3, rel=1e-3)
+    assert rows["eta6"].boundary < 0.0          # the D factor is definite without shaping
+    assert common_scale(cfg, la.model, la.equilibrium) == pytest.approx(0.15078, rel=1e-3)
+
+
+def test_recommended_damping_gains(la):
+    # The values reported in docs/report.md (recommend_damping_gains, rounded).
+    e = damping_spectrum(la, (80.0, 8000.0, 10500.0), (14.2, 1.84, 3.5))
+    assert -np.max(e.real) == pytest.approx(1.43e-4, rel=0.01)
+    assert np.min(-e.real / np.abs(e)) > 0.95
+    assert np.max(np.abs(e)) <= 1.01 * la.fastest_frequency()
+    quick = recommend_damping_gains(la, maxiter=25)
+    assert quick.slowest_decay_rate > 1e-4 and quick.min_damping_ratio > 0.3
+    # and the damping law with those gains in the controller matches the spectrum
+    ctrl = la.controller("shaping")
+    damp = HoveringController(la.model, la.equilibrium, ctrl.shaping,
+                              Dissipation(law="damping", damping_w=(80.0, 8000.0, 10500.0),
+                                          damping_v=(14.2, 1.84, 3.5)))
+    A = la.Ar + la.Br @ controller_jacobian(damp) @ la.V
+    assert np.max(np.linalg.eigvals(A).real) == pytest.approx(np.max(e.real), rel=1e-6)
+
+
+def test_fd_linearize_plain_python_control_is_less_accurate(la):
+    an = la.analytic_closed_loop("uncontrolled").A
+    plain = linearize_closed_loop(la.model, la.controller("uncontrolled").control, la.z_e,
+                                  scale=None, central=False).A
+    assert _scaled_rel(plain, an) > 100 * _scaled_rel(la.fd_closed_loop("uncontrolled").A, an)

@@ -1,0 +1,197 @@
+"""The linear stability report (issue 6, item 5): content against the model, self-containment, browser."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from asteroid_hover.linear import CASES, LinearAnalysis
+from asteroid_hover.params import Shaping, load_config
+from asteroid_hover.report import PUBLISHED, is_paper_case, linear_summary, write_report
+
+PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+CHROMIUM = "/usr/bin/chromium"
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config(PAPER)
+
+
+@pytest.fixture(scope="module")
+def la(cfg):
+    return LinearAnalysis(cfg)
+
+
+@pytest.fixture(scope="module")
+def report(cfg, la, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    return write_report(cfg, out, analysis=la)
+
+
+def _md_table(md: str, first_header: str, contains: str | None = None) -> list[dict[str, str]]:
+    """Rows of the Markdown table whose header starts with ``first_header`` (and contains ``contains``)."""
+    lines = md.splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith(f"| {first_header} |") and (contains is None or contains in line):
+            headers = [h.strip() for h in re.split(r"(?<!\\)\|", line)[1:-1]]
+            rows = []
+            for row in lines[i + 2:]:
+                if not row.startswith("|"):
+                    break
+                cells = [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", row)[1:-1]]
+                rows.append(dict(zip(headers, cells)))
+            return rows
+    raise AssertionError(f"no table with header {first_header!r}")
+
+
+class _Tables(HTMLParser):
+    """Collects the cell texts of every <table id=...>."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: dict[str, list[list[str]]] = {}
+        self._id = None
+        self._cell = None
+        self.imgs: list[str] = []
+        self.tags: set[str] = set()
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        self.tags.add(tag)
+        if tag == "table":
+            self._id = a.get("id", f"anon{len(self.tables)}")
+            self.tables[self._id] = []
+        elif tag == "tr" and self._id:
+            self.tables[self._id].append([])
+        elif tag in ("td", "th") and self._id:
+            self._cell = []
+        elif tag == "img":
+            self.imgs.append(a.get("src", ""))
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "th") and self._cell is not None:
+            self.tables[self._id][-1].append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "table":
+            self._id = None
+
+    def handle_data(self, data):
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def test_files_written(report):
+    for key in ("html", "markdown", "json", "pole_map", "sampled_data"):
+        assert report[key].exists() and report[key].stat().st_size > 0
+    md = report["markdown"].read_text()
+    assert "](pole_map.png)" in md and "](sampled_data.png)" in md
+
+
+def test_html_is_self_contained(report):
+    text = report["html"].read_text()
+    p = _Tables()
+    p.feed(text)
+    assert len(p.imgs) == 2 and all(src.startswith("data:image/png;base64,") for src in p.imgs)
+    assert "script" not in p.tags and "link" not in p.tags
+    assert not re.search(r"(src|href)=\"(https?:|//|[^#d])", text)   # only anchors and data URIs
+
+
+def test_verdict_table_matches_model(report, la):
+    rows = {r["case"]: r for r in _md_table(report["markdown"].read_text(), "case", "linear verdict")}
+    assert set(rows) == set(CASES)
+    for n in CASES:
+        c = la.case(n)
+        assert rows[n]["linear verdict"] == c.linear_verdict
+        assert rows[n]["agreement"] == ("yes" if c.agreement else "NO")
+        assert float(rows[n]["max Re s [1/s]"]) == pytest.approx(c.max_real_part, rel=1e-4, abs=1e-18)
+    assert float(rows["uncontrolled"]["max Re s [1/s]"]) == pytest.approx(3.4e-4, rel=0.02)
+    # and the HTML shows the same table
+    p = _Tables()
+    p.feed(report["html"].read_text())
+    html_rows = {r[0]: r for r in p.tables["verdicts"][1:]}
+    assert html_rows["lqr"][6].startswith("spectrally stable but not energy-Casimir certified")
+
+
+def test_coefficient_table_ours_and_published(report, la):
+    rows = {r["coefficient"]: r for r in _md_table(report["markdown"].read_text(), "coefficient")}
+    unc, shp = la.ec_uncontrolled, la.ec_shaping
+    for n, r in rows.items():
+        assert float(r["uncontrolled (ours)"]) == pytest.approx(unc.coefficients[n], rel=1e-4)
+        assert float(r["shaping (ours)"]) == pytest.approx(shp.coefficients[n], rel=1e-4)
+        assert float(r["uncontrolled (paper, published)"]) == PUBLISHED["uncontrolled"][n]
+        assert r["eq 27"] == ("violated" if n in unc.violated else "met")
+        assert r["eq 61"] == "met"
+    assert [n for n, r in rows.items() if r["eq 27"] == "violated"] == ["A1", "A0", "B0", "C0"]
+
+
+def test_equilibrium_poles_and_sampled_tables(report, la):
+    md = report["markdown"].read_text()
+    eq = {r["quantity"]: r for r in _md_table(md, "quantity", "ours")}
+    assert float(eq["R_e [m]"]["ours"]) == pytest.approx(la.equilibrium.R_e, rel=1e-7)
+    sampled = _md_table(md, "scheme", "e-folding")
+    zoh1 = next(r for r in sampled if r["scheme"] == "zoh" and r["h [s]"] == "1")
+    ref = {r.step: r for r in la.sampled_rows(steps=(1.0,), schemes=("zoh",))}[1.0]
+    assert float(zoh1["max growth rate [1/s]"]) == pytest.approx(ref.max_growth_rate, rel=1e-4)
+    assert zoh1["pumps energy"] == "yes"
+    pc1 = next(r for r in sampled if r["scheme"] == "predictor-corrector" and r["h [s]"] == "1")
+    assert float(pc1["added rate, fastest mode [1/s]"]) == pytest.approx(-7.16e-8, rel=0.01)
+    # the damping-law pole table: zeta from control.damp
+    p = _Tables()
+    p.feed(report["html"].read_text())
+    damp = p.tables["poles-damping"][1:]
+    wn, zeta, _ = la.case("damping").damp()
+    assert sorted(float(r[3]) for r in damp) == pytest.approx(sorted({float(f"{x:.4g}") for x in zeta}), rel=1e-3)
+
+
+def test_min_gain_and_damping_tables(report):
+    md = report["markdown"].read_text()
+    gains = {r["gain"]: r for r in _md_table(md, "gain", "boundary")}
+    assert float(gains["eta10"]["boundary: min value"]) == pytest.approx(1.5078e-3, rel=1e-3)
+    assert all(r["linearisation 0.1% above / below the boundary"].endswith("/ unstable") for r in gains.values())
+    rec = {r["quantity"]: r["value"] for r in _md_table(md, "quantity", "value")}
+    assert float(rec["slowest decay rate [1/s]"]) > 1.2e-4
+
+
+def test_linear_summary_json(cfg, la, report):
+    js = json.loads(report["json"].read_text())
+    assert set(CASES) <= set(js)
+    assert js["uncontrolled"]["agreement"] is True and js["uncontrolled"]["energy_casimir_stable"] is False
+    assert {r["scheme"] for r in js["sampled_data"]} == {"zoh", "predictor-corrector"}
+    direct = linear_summary(cfg, steps=(1.0,), analysis=la)
+    json.dumps(direct, allow_nan=False)
+    assert direct["shaping"]["linear_verdict"] == "marginally stable"
+
+
+def test_paper_detection(cfg):
+    assert is_paper_case(cfg) == (True, True)
+    other = cfg.with_(shaping=Shaping.from_etas(eta10=0.02, eta11=1e-4, eta12=1e-4))
+    assert is_paper_case(other) == (True, False)
+
+
+@pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Chromium not installed (Debian package chromium)")
+def test_report_renders_in_headless_chromium(report, tmp_path):
+    shot = tmp_path / "report.png"
+    env = dict(os.environ, HOME=str(tmp_path))
+    proc = subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+         f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=1280,2400",
+         report["html"].resolve().as_uri()],
+        capture_output=True, text=True, timeout=90, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert shot.exists()
+    from matplotlib.image import imread
+    img = imread(shot)
+    assert img.shape[0] == 2400 and img.shape[1] == 1280
+    grey = img[..., :3].mean(axis=-1)
+    assert (grey < 0.9).mean() > 0.05          # text, tables and the header band: not a blank page
+    assert grey[:100].mean() < 0.5             # the dark header rendered (styles applied)
+    if shutil.which("cp") and os.environ.get("REPORT_SCREENSHOT"):
+        shutil.copy(shot, os.environ["REPORT_SCREENSHOT"])
