@@ -246,6 +246,88 @@ def _cmd_fmu_env(args: argparse.Namespace) -> int:
     return 0
 
 
+# ------------------------------------------------------------------ linear analysis
+def _add_linear(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "linear", help="python-control linearisation of the closed loop at z_e, cross-checked with energy-Casimir",
+        description="Linearise the closed loop at z_e for each case (uncontrolled, shaping, full law, damping "
+                    "law, an LQR baseline), compare the poles with the energy-Casimir verdict, and give the "
+                    "growth rate of sampled-data coupling (ZOH, predictor-corrector) versus the step h [s]. "
+                    "Eigenvalues in 1/s (rad/s for the imaginary parts).")
+    _add_config_option(p)
+    _add_json_option(p)
+    p.set_defaults(func=_cmd_linear)
+
+
+def _cmd_linear(args: argparse.Namespace) -> int:
+    from .report import linear_summary
+
+    config = load_config(args.config)
+    summary = linear_summary(config)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"Closed-loop linearisation at z_e ({config.source})")
+    print(f"  {'case':<14}{'max Re [1/s]':>14}  {'EC stable':<10}{'linear verdict':<34}{'agreement'}")
+    for case in ("uncontrolled", "shaping", "full", "damping", "lqr"):
+        c = summary[case]
+        print(f"  {case:<14}{c['max_real_part']:>14.4e}  {str(c['energy_casimir_stable']):<10}"
+              f"{c['linear_verdict']:<34}{c['agreement']}")
+    print("\n  sampled data (potential-shaping loop): max growth rate ln|lambda|/h [1/s]")
+    print(f"  {'step [s]':>10}{'zoh':>14}{'predictor-corrector':>22}")
+    rows: dict[float, dict[str, float]] = {}
+    for r in summary["sampled_data"]:
+        rows.setdefault(r["step"], {})[r["scheme"]] = r["max_growth_rate"]
+    for h, r in sorted(rows.items()):
+        print(f"  {h:>10g}{r.get('zoh', float('nan')):>14.3e}{r.get('predictor-corrector', float('nan')):>22.3e}")
+    return 0
+
+
+def _add_report(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "report", help="write the linear stability report (self-contained HTML and Markdown)",
+        description="Write the stability report: parameters, equilibrium, energy-Casimir coefficients and "
+                    "verdicts, closed-loop poles and pole map, cross-check, sampled-data growth rates "
+                    "versus the communication step, minimum gains. How to read it: docs/report.md.")
+    _add_config_option(p)
+    p.add_argument("--out", type=Path, default=Path("build/report"),
+                   help="output folder (default: build/report); index.html is the report")
+    p.set_defaults(func=_cmd_report)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import write_report
+
+    for key, path in write_report(load_config(args.config), args.out).items():
+        print(f"{key:<14}{path}")
+    return 0
+
+
+# ------------------------------------------------------------------ main job
+def _add_demo(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "demo", help="the main job: build and validate the FMUs, co-simulate the paper's scenarios, report",
+        description="Build and validate both FMUs, write the SSP archive, co-simulate the uncontrolled, "
+                    "potential-shaping, full-law and damping-law scenarios through fmpy "
+                    "(predictor-corrector coupling), run the linear analysis, write the stability report "
+                    "and print a summary.")
+    _add_config_option(p)
+    p.add_argument("--out", type=Path, default=Path("build"), help="output folder (default: build)")
+    p.add_argument("--horizon", type=float, default=None, metavar="S",
+                   help="horizon of the controlled scenarios in s (default: the paper's 2e5 s)")
+    p.add_argument("--step", type=float, default=1.0, metavar="S",
+                   help="communication step in s (default: 1 s)")
+    p.add_argument("--jobs", type=int, default=None, help="parallel co-simulations (default: the cores)")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    summary = run_demo(args.config, args.out, horizon=args.horizon, step=args.step, jobs=args.jobs)
+    return 0 if all(r["status"] == "ok" for r in summary["scenarios"]) else 1
+
+
 # ------------------------------------------------------------------ entry point
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -292,4 +374,7 @@ _REGISTRATIONS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_stability,
     _add_build_fmus,
     _add_fmu_env,
+    _add_linear,
+    _add_report,
+    _add_demo,
 ]

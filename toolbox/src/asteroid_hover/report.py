@@ -1,6 +1,6 @@
 """The linear stability report: energy-Casimir certificate next to the closed-loop spectrum.
 
-:func:`write_report` writes ``report.html`` (self-contained: styles inline, figures
+:func:`write_report` writes ``index.html`` (self-contained: styles inline, figures
 embedded as base64 PNG, nothing else needed to view it), ``report.md`` (with its
 PNG figures next to it) and ``linear.json`` (:func:`linear_summary`).
 :func:`linear_summary` is the JSON of ``asteroid-hover linear``.
@@ -743,7 +743,7 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
 
 def write_report(config: Config, out_dir: str | Path = "build/report", *, steps: Sequence[float] = DEFAULT_STEPS,
                  recommend_damping: bool = True, analysis: LinearAnalysis | None = None) -> dict[str, Path]:
-    """Write ``report.html`` (self-contained), ``report.md`` + PNGs and ``linear.json`` into ``out_dir``.
+    """Write ``index.html`` (self-contained), ``report.md`` + PNGs and ``linear.json`` into ``out_dir``.
 
     Returns the paths: ``html``, ``markdown``, ``json`` and one per figure (``pole_map``,
     ``sampled_data``).
@@ -756,7 +756,7 @@ def write_report(config: Config, out_dir: str | Path = "build/report", *, steps:
         p = out / fig.name
         _atomic_write(p, fig.png)
         paths[fig.name.rsplit(".", 1)[0]] = p
-    paths["html"] = out / "report.html"
+    paths["html"] = out / "index.html"
     _atomic_write(paths["html"], doc.html().encode("utf-8"))
     paths["markdown"] = out / "report.md"
     _atomic_write(paths["markdown"], doc.markdown().encode("utf-8"))
