@@ -148,7 +148,7 @@ def test_equilibrium_poles_and_sampled_tables(report, la):
     p.feed(report["html"].read_text())
     damp = p.tables["poles-damping"][1:]
     wn, zeta, _ = la.case("damping").damp()
-    assert sorted(float(r[3]) for r in damp) == pytest.approx(sorted({float(f"{x:.4g}") for x in zeta}), rel=1e-3)
+    assert sorted({float(r[3]) for r in damp}) == pytest.approx(sorted({float(f"{x:.4g}") for x in zeta}), rel=1e-3)
 
 
 def test_min_gain_and_damping_tables(report):
