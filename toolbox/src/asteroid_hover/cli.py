@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import __version__
+from . import __version__, cli_simulate
 from .dynamics import STATE_NAMES, Model
 from .energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from .equilibrium import Equilibrium, find_equilibrium
@@ -374,6 +374,7 @@ _REGISTRATIONS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_stability,
     _add_build_fmus,
     _add_fmu_env,
+    cli_simulate.add_parser,
     _add_linear,
     _add_report,
     _add_demo,

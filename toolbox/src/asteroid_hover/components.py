@@ -98,7 +98,12 @@ class PlantComponent:
         self._u = u.tolist()
 
     def do_step(self, t: float, h: float) -> None:
-        """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure)."""
+        """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure).
+
+        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps)
+        counts as a collapse: a tumbling or chattering run then fails in seconds.
+        """
+        self.integrator.max_steps = 10_000 + int(100.0 * h)
         self.state = self.integrator.integrate(t, self.state, t + h)
         self.time = t + h
 

@@ -85,14 +85,17 @@ class DOP853:
         self.nreject = 0
 
     # ----------------------------------------------------------------- state
-    def get_state(self) -> dict[str, float | int | None]:
-        """Everything that decides the next steps (JSON-serialisable)."""
-        return {"h": self.h, "nfev": self.nfev, "naccept": self.naccept, "nreject": self.nreject}
+    def get_state(self) -> dict[str, float | None]:
+        """Everything that decides the next steps (JSON-serialisable): the proposed step size."""
+        return {"h": self.h}
 
     def set_state(self, state: dict) -> None:
-        """Restore :meth:`get_state`; the following steps replay bit for bit."""
+        """Restore :meth:`get_state`; the following steps replay bit for bit.
+
+        The work counters ``nfev``, ``naccept``, ``nreject`` are statistics, not state:
+        they keep counting across a rollback, so they measure the work really done.
+        """
         self.h = None if state["h"] is None else float(state["h"])
-        self.nfev, self.naccept, self.nreject = int(state["nfev"]), int(state["naccept"]), int(state["nreject"])
 
     # ----------------------------------------------------------------- stepping
     def _f(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -189,5 +192,8 @@ class DOP853:
             y, f = y_new, f_new
             steps += 1
             if steps > self.max_steps:
-                raise IntegrationError(f"more than {self.max_steps} steps between t = {t0:.9g} s and {t1:.9g} s")
+                raise IntegrationError(
+                    f"step size collapsed: more than {self.max_steps} steps between t = {t0:.9g} s and "
+                    f"{t1:.9g} s (mean step {(t - t0) / steps:.3g} s, stuck near t = {t:.9g} s): the "
+                    "right-hand side is not smooth here (e.g. a discontinuous control law)")
         return y

@@ -107,6 +107,8 @@ class SimulationResult:
             "message": self.message,
             "t_end": float(self.t[-1]),
             "t_end_requested": float(self.t_end),
+            "initial_position_error_m": float(pos[0]),
+            "initial_attitude_error_deg": float(att[0]),
             "final_position_error_m": float(pos[-1]),
             "final_attitude_error_deg": float(att[-1]),
             "max_position_error_m": float(pos.max()),

@@ -89,8 +89,11 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
         return [*dz, float(np.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)),
                 float(np.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2))]
 
-    # Scales of the two effort integrals: 1e2 N m s and 1e2 N s.
-    ode = DOP853(rhs, rtol=rtol, atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2], min_step=1e-6)
+    # Scales of the two effort integrals: 1e2 N m s and 1e2 N s.  The step budget per
+    # output interval (a mean step of ~20 ms) ends a chattering run quickly: a smooth
+    # law needs at most ~110 steps per 20 s interval here.
+    ode = DOP853(rhs, rtol=rtol, atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2], min_step=1e-6,
+                 max_steps=2_000 + int(50 * scenario.output_step))
     grid = _grid(scenario.t_end, scenario.output_step)
     ys = [np.r_[z0, 0.0, 0.0]]
     status, message = "ok", ""
