@@ -12,11 +12,14 @@ STAMP := $(VENV)/.installed
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# DEMO_ARGS: extra options of `asteroid-hover demo`, e.g. DEMO_ARGS="--horizon 50000".
+DEMO_ARGS ?=
+
 demo: $(STAMP)
-	$(BIN)/asteroid-hover stability --config models/paper.toml
+	$(BIN)/asteroid-hover demo --config models/paper.toml --out build $(DEMO_ARGS)
 
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_dynamics.py
+	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)

@@ -18,13 +18,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from asteroid_hover import cli_simulate
-from asteroid_hover import results as results_module
+from asteroid_hover import fileio as fileio_module
 from asteroid_hover.components import STATE_SCALE
 from asteroid_hover.dynamics import STATE_NAMES, Model, casimir_residual
 from asteroid_hover.equilibrium import find_equilibrium
 from asteroid_hover.integrator import DOP853, IntegrationError
 from asteroid_hover.params import Config, ParameterError, load_config
-from asteroid_hover.results import atomic_write_text
+from asteroid_hover.fileio import atomic_write_text
 from asteroid_hover.scenarios import initial_state
 from asteroid_hover.simulate import simulate
 
@@ -202,7 +202,7 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
     def broken_fsync(fd):
         raise OSError("disk full (simulated)")
 
-    monkeypatch.setattr(results_module.os, "fsync", broken_fsync)
+    monkeypatch.setattr(fileio_module.os, "fsync", broken_fsync)
     with pytest.raises(OSError, match="disk full"):
         atomic_write_text(target, "new content that must not appear\n")
     assert target.read_text() == "old\n"  # the old file is intact
@@ -215,14 +215,14 @@ def test_atomic_write_leaves_no_partial_file(tmp_path, monkeypatch):
 
 def test_result_write_failure_leaves_no_partial_file(shaping_run, tmp_path, monkeypatch):
     out = tmp_path / "run"
-    original = results_module.os.replace
+    original = fileio_module.os.replace
 
     def fail_on_json(src, dst):
         if str(dst).endswith("summary.json"):
             raise OSError("rename failed (simulated)")
         return original(src, dst)
 
-    monkeypatch.setattr(results_module.os, "replace", fail_on_json)
+    monkeypatch.setattr(fileio_module.os, "replace", fail_on_json)
     with pytest.raises(OSError, match="rename failed"):
         shaping_run.write(out, figures=False)
     assert sorted(p.name for p in out.iterdir()) == ["timeseries.csv"]  # complete CSV, no JSON, no temporaries

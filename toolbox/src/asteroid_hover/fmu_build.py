@@ -57,6 +57,8 @@ from typing import Iterable
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
+from .fileio import atomic_path, atomic_write_bytes
+
 __all__ = [
     "UNITS", "TYPES", "SLAVES", "BuildError",
     "build_fmus", "postprocess_model_description", "variable_table_markdown",
@@ -494,45 +496,25 @@ def write_variable_docs(doc_path: str | Path, fmus: Iterable[str | Path]) -> Pat
             text = head + block + tail
         else:
             text = text.rstrip("\n") + f"\n\n### {name}\n\n{block}\n"
-    _atomic_write_bytes(doc_path, text.encode("utf-8"))
+    atomic_write_bytes(doc_path, text.encode("utf-8"))
     return doc_path
 
 
 # ----------------------------------------------------------------------------- zip
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _rewrite_fmu(raw_fmu: Path, final: Path) -> None:
     """Copy the built FMU with the post-processed model description and the
     generated documentation into ``final`` (tmp file + os.replace)."""
     with zipfile.ZipFile(raw_fmu) as zin:
         root = postprocess_model_description(zin.read("modelDescription.xml"))
-        final.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
-        os.close(fd)
-        try:
-            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-                zout.writestr("modelDescription.xml", _xml_bytes(root))
-                for info in zin.infolist():
-                    if info.filename == "modelDescription.xml" or info.filename.startswith("documentation/"):
-                        continue
-                    if "__pycache__" in info.filename:
-                        continue
-                    zout.writestr(info, zin.read(info.filename), compress_type=zipfile.ZIP_DEFLATED)
-                zout.writestr("documentation/index.html", _documentation_html(root))
-            os.replace(tmp, final)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_path(final) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+            zout.writestr("modelDescription.xml", _xml_bytes(root))
+            for info in zin.infolist():
+                if info.filename == "modelDescription.xml" or info.filename.startswith("documentation/"):
+                    continue
+                if "__pycache__" in info.filename:
+                    continue
+                zout.writestr(info, zin.read(info.filename), compress_type=zipfile.ZIP_DEFLATED)
+            zout.writestr("documentation/index.html", _documentation_html(root))
 
 
 def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None = None,

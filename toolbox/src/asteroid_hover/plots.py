@@ -8,8 +8,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,6 +16,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+from .fileio import atomic_path  # noqa: E402
 
 if TYPE_CHECKING:
     from .results import SimulationResult
@@ -30,14 +30,10 @@ _BLOCKS = (("Pi", 0, "N m s"), ("alpha", 3, "-"), ("beta", 6, "-"), ("gamma", 9,
 
 def save_figure(fig: plt.Figure, path: Path) -> Path:
     """Save a figure atomically (whole file or none) and close it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
     finally:
-        Path(tmp).unlink(missing_ok=True)
         plt.close(fig)
     return path
 

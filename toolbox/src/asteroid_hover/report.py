@@ -36,6 +36,7 @@ from .energy_casimir import _blocks as _factor_supports
 from .gains import common_scale, min_gains, recommend_damping_gains, spectral_verdicts
 from .linear import (CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, STATE_SCALE,
                      LinearAnalysis, dissipation_fd_study, linearize_closed_loop, scheme_rates)
+from .fileio import atomic_write_bytes
 from .params import Config
 
 __all__ = ["PUBLISHED", "DEFAULT_STEPS", "is_paper_case", "linear_summary", "build_report", "write_report"]
@@ -754,14 +755,14 @@ def write_report(config: Config, out_dir: str | Path = "build/report", *, steps:
     paths: dict[str, Path] = {}
     for fig in doc.figures():
         p = out / fig.name
-        _atomic_write(p, fig.png)
+        atomic_write_bytes(p, fig.png)
         paths[fig.name.rsplit(".", 1)[0]] = p
     paths["html"] = out / "index.html"
-    _atomic_write(paths["html"], doc.html().encode("utf-8"))
+    atomic_write_bytes(paths["html"], doc.html().encode("utf-8"))
     paths["markdown"] = out / "report.md"
-    _atomic_write(paths["markdown"], doc.markdown().encode("utf-8"))
+    atomic_write_bytes(paths["markdown"], doc.markdown().encode("utf-8"))
     paths["json"] = out / "linear.json"
-    _atomic_write(paths["json"], (json.dumps(_jsonable(data["summary"]), indent=2) + "\n").encode("utf-8"))
+    atomic_write_bytes(paths["json"], (json.dumps(_jsonable(data["summary"]), indent=2) + "\n").encode("utf-8"))
     return paths
 
 
@@ -780,9 +781,3 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, np.ndarray):
         return _jsonable(x.tolist())
     return x
-
-
-def _atomic_write(path: Path, content: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(content)
-    tmp.replace(path)

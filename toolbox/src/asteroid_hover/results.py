@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,25 +18,9 @@ import numpy as np
 from .components import INPUT_NAMES, attitude_error
 from .controllers import HoveringController
 from .dynamics import STATE_NAMES, casimir_residual
+from .fileio import atomic_write_text
 
-__all__ = ["SimulationResult", "atomic_write_text", "write_outputs"]
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write a file whole or not at all (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+__all__ = ["SimulationResult", "write_outputs"]
 
 
 @dataclass
