@@ -16,7 +16,10 @@ which bundles the package under a unique name and sets ``_BUNDLED_PACKAGE``.
 Failures never raise into pythonfmu (an exception there is fmi2Fatal): invalid
 parameters are logged with status Error when the FMU leaves initialisation and
 every following ``doStep`` returns fmi2Discard; non-finite inputs give NaN
-outputs, a logged Error and a discarded step.
+outputs, a logged Error and a discarded step.  An input state off the Casimir
+manifold by more than :data:`OFF_MANIFOLD` (no measurement: e.g. the all-zero
+initial connector values of fmpy's SSP runner) gives T = F = 0 (energy_error
+NaN) and one logged Warning.
 """
 
 from __future__ import annotations
@@ -104,6 +107,18 @@ _PHASE_INSTANTIATED, _PHASE_INITIALISATION, _PHASE_STEPPING = "instantiated", "i
 
 #: The paper's gains (eq 66); the other diagonal gains of eqs 45-48 are zero.
 PAPER_GAINS = {"eta2": 1e-4, "eta3": 1e-4, "eta6": 1e-4, "eta10": 0.01, "eta11": 1e-4, "eta12": 1e-4}
+#: An input state farther than this from the Casimir manifold (eq 5, max |C_i - C_i(Sigma)|)
+#: is no measurement (e.g. the all-zero initial connector values of fmpy's SSP runner, 0.5
+#: off, where F_C is undefined at R = 0): the outputs are then T = F = 0 and energy_error
+#: NaN.  Grossly invalid only: the perturbed test states used to check the law reach 0.34.
+OFF_MANIFOLD = 0.4
+
+
+def _casimir_residual(z):
+    a, b, g = z[3:6], z[6:9], z[9:12]
+    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
+    return max(abs(0.5 * dot(a, a) - 0.5), abs(0.5 * dot(b, b) - 0.5), abs(0.5 * dot(g, g) - 0.5),
+               abs(dot(a, b)), abs(dot(a, g)), abs(dot(b, g)))
 
 
 class _Typed:
@@ -178,6 +193,7 @@ class HoveringController(Fmi2Slave):
         self._built_from = None
         self._failure = None
         self._input_error = None
+        self._warned_off_manifold = False
         self._out = None
         # Inputs start at z_e of the default parameters: zero control at start.
         self._z = self._default_inputs()
@@ -390,6 +406,14 @@ class HoveringController(Fmi2Slave):
                     if error != self._input_error:  # once per bad input set, not once per getReal
                         self.log(f"{self.instance_name}: {error} at t = {self._time:.9g} s; outputs are NaN",
                                  Fmi2Status.error)
+                elif _casimir_residual(self._z) > OFF_MANIFOLD:
+                    if not self._warned_off_manifold:  # once per instance
+                        self.log(f"{self.instance_name}: the input state is off the Casimir manifold by "
+                                 f"{_casimir_residual(self._z):.3g} (> {OFF_MANIFOLD}) at t = {self._time:.9g} s: "
+                                 "not a measurement; T = F = 0 until a valid state arrives", Fmi2Status.warning)
+                        self._warned_off_manifold = True
+                    out = dict.fromkeys(components.CONTROLLER_OUTPUT_NAMES, 0.0)
+                    out["energy_error"] = math.nan
                 else:
                     try:
                         comp.set_inputs(self._z)

@@ -262,10 +262,14 @@ def test_bundle_is_isolated_and_minimal(built, fmus, instances):
     ctrl = instances(CONTROLLER).init()
     plant.get(["R[1]"])
     ctrl.get(["T[1]"])
-    bundle = sys.modules[bundles.pop()]
+    name = bundles.pop()
+    bundle = sys.modules[name]
     assert sys.modules["asteroid_hover"] is host is asteroid_hover
-    assert Path(bundle.__file__).resolve().is_relative_to(Path(fmus[PLANT]["dir"]).resolve()) or \
-        Path(bundle.__file__).resolve().is_relative_to(Path(fmus[CONTROLLER]["dir"]).resolve())
+    # The bundle runs from an extracted FMU's resources/ (this test's extraction, or an earlier
+    # one of the same build in this process: same content hash, same code), never the host's copy.
+    bundle_file = Path(bundle.__file__).resolve()
+    assert bundle_file.parent.name == name and bundle_file.parent.parent.name == "resources"
+    assert not bundle_file.is_relative_to(Path(asteroid_hover.__file__).resolve().parent)
 
 
 # --------------------------------------------------------------------------- equality with the components

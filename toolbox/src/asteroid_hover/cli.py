@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import __version__, cli_simulate
+from . import __version__, cli_cosim, cli_simulate
 from .dynamics import STATE_NAMES, Model
 from .energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from .equilibrium import Equilibrium, find_equilibrium
@@ -315,8 +315,8 @@ def _add_demo(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("build"), help="output folder (default: build)")
     p.add_argument("--horizon", type=float, default=None, metavar="S",
                    help="horizon of the controlled scenarios in s (default: the paper's 2e5 s)")
-    p.add_argument("--step", type=float, default=1.0, metavar="S",
-                   help="communication step in s (default: 1 s)")
+    p.add_argument("--step", type=float, default=None, metavar="S",
+                   help="communication step in s (default: each scenario's: 1 s, 0.5 s for shaping)")
     p.add_argument("--jobs", type=int, default=None, help="parallel co-simulations (default: the cores)")
     p.set_defaults(func=_cmd_demo)
 
@@ -375,6 +375,8 @@ _REGISTRATIONS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_build_fmus,
     _add_fmu_env,
     cli_simulate.add_parser,
+    cli_cosim.add_parser,
+    cli_cosim.add_ssp_parser,
     _add_linear,
     _add_report,
     _add_demo,

@@ -17,9 +17,14 @@ Coupling schemes
     h/2 and pumps energy into the undamped modes of potential shaping (growth
     rate about omega^2 h / 4 for a mode of frequency omega).
 ``zoh-jacobi``
-    Both components exchange the values of the previous communication point,
-    as SSP engines do: the plant uses u computed from z_{k-1}.  First order, a
-    delay of 3h/2: pumps energy about three times faster.
+    Both components step from the values exchanged at the previous
+    communication point, as SSP engines do (fmpy's SSP runner, libcosim): the
+    plant holds u_k = K(t_k, z_{k-1}) over [t_k, t_k + h], the controller's
+    output read after its own step.  First order, a delay of 3h/2: pumps energy
+    about three times faster.  ``jacobi_initial_z`` / ``jacobi_initial_u`` set
+    the values the components see over the first step (default z_0 and
+    K(0, z_0), libcosim's initial-value propagation; fmpy's SSP runner starts
+    every connector at 0).
 ``predictor-corrector``
     Save the plant state; step with u_k; read the predicted z; u_p = K(z_p);
     restore; step again with the constant (u_k + u_p)/2.  Second order
@@ -91,7 +96,8 @@ def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
 
 def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
                 coupling: str = "predictor-corrector", record_every: int = 1,
-                progress: bool = True, jacobi_initial_u: np.ndarray | None = None) -> CoupledRun:
+                progress: bool = True, jacobi_initial_u: np.ndarray | None = None,
+                jacobi_initial_z: np.ndarray | None = None) -> CoupledRun:
     """Run the closed loop from t = 0 to t_end with communication step ``step``.
 
     Parameters
@@ -105,8 +111,11 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
     record_every : int
         Record every n-th communication point (the effort integrals use every step).
     jacobi_initial_u : ndarray, optional
-        For ``zoh-jacobi``: the controller output assumed before the first exchange
-        (default: the controller's output for the initial state).
+        For ``zoh-jacobi``: the plant's input over the first step (default: the
+        controller's output at t = 0 for ``jacobi_initial_z``).
+    jacobi_initial_z : ndarray, optional
+        For ``zoh-jacobi``: the controller's input over the first step (default: the
+        plant's initial outputs z_0).  fmpy's SSP runner: zeros for both.
 
     Returns
     -------
@@ -127,10 +136,12 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
     wall0 = _time.perf_counter()
     t = 0.0
     z = _guard(plant.name, t, plant.read_outputs)
-    u_prev = None
+    u_prev, z_in = None, z
     if coupling == "zoh-jacobi":
+        if jacobi_initial_z is not None:
+            z_in = np.asarray(jacobi_initial_z, dtype=float)
         if jacobi_initial_u is None:
-            _guard(controller.name, t, controller.set_inputs, z)
+            _guard(controller.name, t, controller.set_inputs, z_in)
             jacobi_initial_u = _guard(controller.name, t, controller.read_outputs, t)
         u_prev = np.asarray(jacobi_initial_u, dtype=float)
     bar = tqdm(total=n_steps, disable=not progress, delay=1.0, unit="step", desc=f"cosim {coupling}")
@@ -139,8 +150,7 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
             t = k * step
             if coupling == "zoh-jacobi":
                 u = u_prev
-                _guard(controller.name, t, controller.set_inputs, z)
-                u_prev = _guard(controller.name, t, controller.read_outputs, t)
+                _guard(controller.name, t, controller.set_inputs, z_in)
             else:
                 _guard(controller.name, t, controller.set_inputs, z)
                 u = _guard(controller.name, t, controller.read_outputs, t)
@@ -165,7 +175,9 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
             _guard(plant.name, t, plant.do_step, t, step)
             if coupling != "predictor-corrector":
                 _guard(controller.name, t, controller.do_step, t, step)
-            z = _guard(plant.name, t, plant.read_outputs)
+            if coupling == "zoh-jacobi":  # the controller's output at t + h, from its input z_in
+                u_prev = _guard(controller.name, t + step, controller.read_outputs, t + step)
+            z = z_in = _guard(plant.name, t, plant.read_outputs)
             if not np.all(np.isfinite(z)):
                 raise ComponentError(plant.name, t, "non-finite state returned")
             stats["plant_steps"] += 1
@@ -181,6 +193,10 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         states.append(z)
         controls.append(u)
     except ComponentError as exc:
+        if times and times[-1] < t:  # keep the last good communication point
+            times.append(t)
+            states.append(z)
+            controls.append(controls[-1])
         status, message = "incomplete", str(exc)
         stats["failed_component"] = exc.component
         stats["failed_at_s"] = exc.t

@@ -20,11 +20,8 @@ from .fmu_components import FMUController, FMUPlant, controller_parameters, plan
 from .results import SimulationResult
 from .scenarios import Scenario, get_scenario
 
-__all__ = ["DEFAULT_STEP", "PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
+__all__ = ["PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
 
-#: Default communication step [s]: with the predictor-corrector coupling F_C is kept to
-#: ~1e-4 relative over 2e5 s in the paper's case (see docs/cosimulation.md).
-DEFAULT_STEP = 1.0
 PLANT_FMU = "AsteroidSpacecraft.fmu"
 CONTROLLER_FMU = "HoveringController.fmu"
 
@@ -45,7 +42,8 @@ def cosimulate(config, scenario: Scenario | str, *, fmu_dir: str | Path = "build
     plant_fmu, controller_fmu : path, optional
         Other FMUs with the same variable names (a user's own controller plugs in here).
     step : float, optional
-        Communication step [s] (default: the scenario's ``sample_step``, else 1 s).
+        Communication step [s] (default: the scenario's ``communication_step``: 1 s,
+        0.5 s for the undamped shaping scenario).
     coupling : str, optional
         ``zoh-gauss-seidel``, ``zoh-jacobi`` or ``predictor-corrector`` (the default).
     rtol : float
@@ -59,7 +57,7 @@ def cosimulate(config, scenario: Scenario | str, *, fmu_dir: str | Path = "build
     """
     if isinstance(scenario, str):
         scenario = get_scenario(config, scenario, t_end=t_end, coupling=coupling, output_step=output_step)
-    h = float(step or scenario.sample_step or DEFAULT_STEP)
+    h = float(step or scenario.communication_step)
     model = Model(config.asteroid, config.spacecraft)
     eq = find_equilibrium(config, model)
     controller = make_controller(config, law=scenario.law, model=model, equilibrium=eq, shaping=scenario.shaping)

@@ -49,6 +49,10 @@ class Scenario:
         closed loop in continuous time.
     coupling : str
         How a sampled controller is coupled (see :mod:`asteroid_hover.cosim`).
+    cosim_step : float
+        Default communication step of a co-simulation [s] (when ``sample_step`` is
+        None).  The undamped shaping loop needs 0.5 s for the predictor-corrector to
+        keep F_C within 1e-3 over 2e5 s (1.5e-3 at 1 s, from its h^3 numerical damping).
     """
 
     name: str
@@ -58,6 +62,12 @@ class Scenario:
     output_step: float = 20.0
     sample_step: float | None = None
     coupling: str = "predictor-corrector"
+    cosim_step: float = 1.0
+
+    @property
+    def communication_step(self) -> float:
+        """The co-simulation step [s]: ``sample_step`` if set, else ``cosim_step``."""
+        return float(self.sample_step or self.cosim_step)
 
     def __post_init__(self) -> None:
         key = f"scenario.{self.name}"
@@ -65,7 +75,7 @@ class Scenario:
             raise ParameterError(f"{key}.law: must be one of {DISSIPATION_LAWS}, got {self.law!r}")
         if self.coupling not in COUPLINGS:
             raise ParameterError(f"{key}.coupling: must be one of {COUPLINGS}, got {self.coupling!r}")
-        for attr in ("t_end", "output_step"):
+        for attr in ("t_end", "output_step", "cosim_step"):
             value = getattr(self, attr)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ParameterError(f"{key}.{attr}: must be a finite number > 0, got {value!r}")
@@ -77,7 +87,7 @@ class Scenario:
 
 STANDARD_SCENARIOS = {
     "uncontrolled": Scenario("uncontrolled", shaping=False, law="none", t_end=3e4, output_step=20.0),
-    "shaping": Scenario("shaping", law="none"),
+    "shaping": Scenario("shaping", law="none", cosim_step=0.5),
     "full": Scenario("full", law="paper"),
     "damping": Scenario("damping", law="damping"),
 }

@@ -1,0 +1,353 @@
+"""Co-simulation of the two FMUs: FMU vs in-process through the same master, the
+SSP engines (fmpy's SSP runner, libcosim) vs the master's zoh-jacobi, failures,
+the sampling effect (ZOH pumps energy, predictor-corrector does not), the CLI.
+
+The FMUs are built once per session (``fmu_dir`` in conftest.py).  Budget: about
+a minute; the longest test is the 2e4 s predictor-corrector comparison.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asteroid_hover import cli_cosim
+from asteroid_hover.components import ControllerComponent, PlantComponent
+from asteroid_hover.controllers import make_controller
+from asteroid_hover.cosim import run_coupled
+from asteroid_hover.cosim_fmu import CONTROLLER_FMU, PLANT_FMU, cosimulate
+from asteroid_hover.dynamics import Model
+from asteroid_hover.equilibrium import find_equilibrium
+from asteroid_hover.fmu_components import FMUController, FMUPlant, controller_parameters, plant_parameters
+from asteroid_hover.params import load_config
+from asteroid_hover.results import SimulationResult
+from asteroid_hover.scenarios import initial_state
+from asteroid_hover.ssp import (CONNECTIONS, FMPY_SSP_JACOBI, PARAMETER_SET, read_parameter_set, read_ssp_info,
+                                run_ssp_fmpy, run_ssp_libcosim, write_ssp)
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "models" / "paper.toml"
+
+#: A config whose every changed value differs from the FMUs' defaults, so that a
+#: parameter an engine fails to apply shows in the trajectory.
+OTHER_TOML = """
+[asteroid]
+mu = 94.0
+c20 = -0.2
+c22 = 0.2
+radius = 500.0
+omega = 2.9089e-4
+[spacecraft]
+mass = 4500.0
+ixx_per_mass = 50.0
+sigma_x = 0.3
+sigma_y = -0.4
+[equilibrium]
+axis = "u"
+[shaping]
+eta2 = 2e-4
+eta3 = 1e-4
+eta6 = 1.5e-4
+eta10 = 0.012
+eta11 = 1e-4
+eta12 = 2e-4
+[dissipation]
+law = "paper"
+eta13_base = -2e-2
+eta13_growth = 1.6
+eta13_time = 1e4
+epsilon = 1e-6
+[initial]
+rotation_deg = [1.0, -2.0, 6.0]
+position_offset = [0.01, 0.02, -0.01]
+rate_scale = 1.0
+"""
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return load_config(PAPER)
+
+
+@pytest.fixture(scope="module")
+def other(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cfg") / "other.toml"
+    path.write_text(OTHER_TOML)
+    return load_config(path)
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """tempfile's default folder (fmpy's extract dirs) redirected to an empty private folder."""
+    d = tmp_path / "tempdir"
+    d.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(d))
+    return d
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+def _fmu_pair(fmu_dir: Path, config, law: str = "paper", rtol: float = 1e-11):
+    return (FMUPlant(fmu_dir / PLANT_FMU, plant_parameters(config, rtol=rtol)),
+            FMUController(fmu_dir / CONTROLLER_FMU, controller_parameters(config, law)))
+
+
+def _in_process(config, law: str = "paper", rtol: float = 1e-11):
+    model = Model(config.asteroid, config.spacecraft)
+    eq = find_equilibrium(config, model)
+    ctrl = make_controller(config, law=law, model=model, equilibrium=eq)
+    return PlantComponent(model, initial_state(config, eq), eq, rtol=rtol), ControllerComponent(ctrl), ctrl
+
+
+# ----------------------------------------------------------------------------- FMU == in-process
+def test_fmu_equals_in_process_predictor_corrector_2e4s(fmu_dir, paper):
+    """Same master, same scheme: the FMI layer changes nothing (R, P to < 1e-8 relative over 2e4 s).
+
+    h = 2 s keeps the run short (1e4 communication steps, 2e4 plant steps each way); the
+    comparison is step-by-step, so the step size does not weaken it.
+    """
+    h, t_end = 2.0, 2e4
+    plant, ctrl = _fmu_pair(fmu_dir, paper)
+    with plant, ctrl:
+        fmu = run_coupled(plant, ctrl, t_end, h, "predictor-corrector", record_every=10, progress=False)
+        assert plant.calls > 4 * t_end / h
+    p2, c2, _ = _in_process(paper)
+    ref = run_coupled(p2, c2, t_end, h, "predictor-corrector", record_every=10, progress=False)
+    assert fmu.status == ref.status == "ok"
+    assert fmu.t[-1] == ref.t[-1] == t_end
+    assert _rel(fmu.z[:, 12:15], ref.z[:, 12:15]) < 1e-8
+    assert _rel(fmu.z[:, 15:18], ref.z[:, 15:18]) < 1e-8
+    assert _rel(fmu.u, ref.u) < 1e-8
+
+
+# ----------------------------------------------------------------------------- SSP
+@pytest.fixture(scope="module")
+def ssp_other(fmu_dir, other, tmp_path_factory):
+    return write_ssp(other, tmp_path_factory.mktemp("ssp") / "HoveringClosedLoop.ssp", "full", fmu_dir, 1.0)
+
+
+def test_ssp_archive_content(ssp_other, other):
+    from fmpy.ssp.ssd import read_ssd
+
+    with zipfile.ZipFile(ssp_other) as zf:
+        names = set(zf.namelist())
+    assert {"SystemStructure.ssd", PARAMETER_SET, f"resources/{PLANT_FMU}", f"resources/{CONTROLLER_FMU}"} <= names
+    ssd = read_ssd(str(ssp_other))  # validates against the SSP 1.0 schema
+    assert [c.name for c in ssd.system.elements] == ["plant", "controller"]
+    assert len(ssd.system.connections) == len(CONNECTIONS) == 24
+    inline = {c.name: c.parameterBindings[0].parameterValues[0].parameters for c in ssd.system.elements}
+    assert {p.name: p.value for p in inline["plant"]}["mass"] == "4500.0"
+    assert {p.name: p.value for p in inline["controller"]}["eta10"] == "0.012"
+    info = read_ssp_info(ssp_other)
+    assert info.step == 1.0 and info.stop_time == 2e5
+    assert info.parameters["plant.use_offsets"] == ("Boolean", False)
+    assert info.parameters["controller.law"] == ("Integer", 1)
+    assert not any(p.name.startswith("plant.plant") for p in read_parameter_set(ssp_other).parameters)
+
+
+def test_fmpy_string_booleans_are_converted(ssp_other):
+    """fmpy's read_ssv keeps "false" as a string, which its set_value turns into True."""
+    from fmpy.ssp.ssd import read_ssv
+
+    raw = {p.name: p.value for p in read_ssv(str(ssp_other), resource=PARAMETER_SET).parameters}
+    assert raw["plant.use_offsets"] == "false" and (raw["plant.use_offsets"] != 0.0) is True
+    typed = {p.name: p.value for p in read_parameter_set(ssp_other).parameters}
+    assert typed["plant.use_offsets"] is False and typed["controller.law"] == 1
+
+
+def test_master_jacobi_equals_fmpy_ssp_and_libcosim(fmu_dir, other, ssp_other, private_tmp):
+    """fmpy master (zoh-jacobi), fmpy's SSP runner and libcosim: the same trajectories to 1e-9.
+
+    The engines differ only in the values the components see over the first step
+    (fmpy: every connector 0; libcosim: propagated initial values); the master's
+    jacobi_initial_z/u reproduce each.  The config differs from the FMU defaults, so
+    the parameters each engine applies are checked too.
+    """
+    h, t_end = 1.0, 120.0
+    runs = {}
+    for label, kwargs in (("fmpy-init", FMPY_SSP_JACOBI), ("libcosim-init", {})):
+        plant, ctrl = _fmu_pair(fmu_dir, other)
+        with plant, ctrl:
+            runs[label] = run_coupled(plant, ctrl, t_end, h, "zoh-jacobi", progress=False, **kwargs)
+    a = run_ssp_fmpy(ssp_other, t_end=t_end, step=h)
+    b = run_ssp_libcosim(ssp_other, t_end=t_end, step=h)
+    for ref, run in ((runs["fmpy-init"], a), (runs["libcosim-init"], b)):
+        assert run.status == "ok", run.message
+        assert run.t.shape == ref.t.shape and np.array_equal(run.t, ref.t)
+        assert _rel(run.z, ref.z) < 1e-9
+        assert _rel(run.z[:, 12:15], ref.z[:, 12:15]) < 1e-9
+        assert _rel(run.u[:-1], ref.u[:-1]) < 1e-9
+    assert np.all(a.u[:2] == 0.0)  # fmpy: zero connectors, then T = F = 0 for the all-zero state
+    assert not np.allclose(b.u[0], 0.0)
+    # the two engines agree once their start-up values are aligned: both follow the master's Jacobi
+    assert _rel(runs["fmpy-init"].z[2:], runs["libcosim-init"].z[2:]) < 1e-2
+    assert list(private_tmp.iterdir()) == []
+
+
+def test_ssp_engine_failure_is_reported(fmu_dir, paper, tmp_path, private_tmp):
+    ssp = write_ssp(paper, tmp_path / "bad.ssp", "full", fmu_dir, 1.0, rtol=1e-30)
+    a = run_ssp_fmpy(ssp, t_end=5.0, step=1.0)
+    assert a.status == "incomplete" and "plant failed at t = 0" in a.message and "step size" in a.message
+    b = run_ssp_libcosim(ssp, t_end=5.0, step=1.0)
+    assert b.status == "incomplete" and "plant" in b.message
+    assert list(private_tmp.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- failures
+class NaNController:
+    """An in-process controller that returns NaN from a given time on."""
+
+    name = "nan-controller"
+
+    def __init__(self, inner, t_bad: float) -> None:
+        self.inner, self.t_bad = inner, t_bad
+
+    def set_inputs(self, z):
+        self.inner.set_inputs(z)
+
+    def read_outputs(self, t):
+        u = self.inner.read_outputs(t)
+        return u * np.nan if t >= self.t_bad else u
+
+    def do_step(self, t, h):
+        self.inner.do_step(t, h)
+
+
+def test_nan_from_controller_stops_cleanly(fmu_dir, paper, tmp_path, private_tmp):
+    _, c, ctrl = _in_process(paper)
+    with FMUPlant(fmu_dir / PLANT_FMU, plant_parameters(paper, rtol=1e-11)) as plant:
+        run = run_coupled(plant, NaNController(c, t_bad=7.0), 20.0, 1.0, "zoh-gauss-seidel", progress=False)
+        assert plant.fmu is not None
+    assert plant.fmu is None  # freed
+    assert run.status == "incomplete"
+    assert run.message.startswith("plant failed at t = 7 s") and "T[1]" in run.message
+    assert run.stats["failed_component"] == "plant" and run.stats["failed_at_s"] == 7.0
+    assert run.t[-1] == 7.0 and np.all(np.isfinite(run.z))  # kept up to the last good step
+    res = SimulationResult(run.t, run.z, run.u, ctrl, "full", 20.0, run.status, run.message, run.stats)
+    paths = res.write(tmp_path / "out", figures=False)
+    summary = json.loads(paths["json"].read_text())
+    assert summary["status"] == "incomplete" and summary["t_end"] == 7.0 and summary["t_end_requested"] == 20.0
+    assert "plant failed at t = 7 s" in summary["message"]
+    assert paths["csv"].read_text().count("\n") == 1 + run.t.size
+    assert list(private_tmp.iterdir()) == []
+    assert not list((tmp_path / "out").glob(".*.tmp"))
+
+
+def test_absurd_tolerance_fails_with_message(fmu_dir, paper, private_tmp):
+    res = cosimulate(paper, "full", fmu_dir=fmu_dir, step=1.0, t_end=10.0, rtol=1e-30, progress=False)
+    assert res.status == "incomplete"
+    assert res.message.startswith("plant failed at t = 0 s") and "doStep returned Discard" in res.message
+    assert "step size collapsed" in res.message  # the FMU's own log
+    assert res.summary()["status"] == "incomplete" and res.t.size == 1
+    assert list(private_tmp.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- sampling effect
+def test_zoh_pumps_energy_predictor_corrector_does_not(fmu_dir, paper):
+    """Shaping only (F_C conserved in continuous time), h = 5 s, 2000 s through the FMUs."""
+    drift = {}
+    for coupling in ("zoh-gauss-seidel", "predictor-corrector"):
+        res = cosimulate(paper, "shaping", fmu_dir=fmu_dir, step=5.0, coupling=coupling, t_end=2000.0,
+                         output_step=5.0, progress=False)
+        E = res.energy_error
+        drift[coupling] = (E[-1] - E[0]) / E[0]
+        if coupling == "zoh-gauss-seidel":
+            assert np.all(np.diff(E[::40]) > 0)  # monotone growth
+    assert drift["zoh-gauss-seidel"] > 0.05
+    assert abs(drift["predictor-corrector"]) < 2e-3
+    assert abs(drift["predictor-corrector"]) < drift["zoh-gauss-seidel"] / 100
+
+
+# ----------------------------------------------------------------------------- CLI
+def _cli(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="asteroid-hover")
+    sub = parser.add_subparsers(dest="command", required=True)
+    cli_cosim.add_parser(sub)
+    cli_cosim.add_ssp_parser(sub)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def test_cli_warns_for_pumping_choice(fmu_dir, tmp_path, capsys):
+    base = ["cosim", "--config", str(PAPER), "--scenario", "shaping", "--t-end", "20", "--fmu-dir", str(fmu_dir),
+            "--no-figures", "--no-progress"]
+    assert _cli(base + ["--coupling", "zoh-gauss-seidel", "--out", str(tmp_path / "zoh")]) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "pumps energy" in err and "predictor-corrector" in err
+    assert _cli(base + ["--out", str(tmp_path / "pc")]) == 0
+    assert "pumps energy" not in capsys.readouterr().err
+    for name in ("timeseries.csv", "summary.json"):
+        assert (tmp_path / "zoh" / name).is_file() and (tmp_path / "pc" / name).is_file()
+    s = json.loads((tmp_path / "pc" / "summary.json").read_text())
+    assert s["status"] == "ok" and s["coupling"] == "predictor-corrector" and s["engine"] == "fmpy"
+
+
+def test_cli_jacobi_rate_is_three_times_gauss_seidel(paper):
+    from asteroid_hover.linear import LinearAnalysis
+
+    la = LinearAnalysis(paper)
+    gs = cli_cosim.sampling_check(paper, "zoh-gauss-seidel", 1.0, analysis=la)
+    ja = cli_cosim.sampling_check(paper, "zoh-jacobi", 1.0, analysis=la)
+    pc = cli_cosim.sampling_check(paper, "predictor-corrector", 1.0, analysis=la)
+    assert gs["pumps"] and ja["pumps"] and not pc["pumps"]
+    assert 2.7 < ja["max_growth_rate"] / gs["max_growth_rate"] < 3.3
+    assert math.isclose(1.0 / gs["max_growth_rate"], 3700.0, rel_tol=0.05)
+
+
+def test_cli_incomplete_run_exit_1(fmu_dir, tmp_path, capsys):
+    out = tmp_path / "bad"
+    rc = _cli(["cosim", "--config", str(PAPER), "--scenario", "uncontrolled", "--t-end", "10", "--rtol", "1e-30",
+               "--fmu-dir", str(fmu_dir), "--out", str(out), "--no-figures", "--no-progress"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "run incomplete" in err and "plant failed at t = 0 s" in err and "AsteroidSpacecraft.fmu" in err
+    assert json.loads((out / "summary.json").read_text())["status"] == "incomplete"
+
+
+def test_cli_bad_input_exit_2(fmu_dir, tmp_path, capsys):
+    assert _cli(["cosim", "--config", str(tmp_path / "missing.toml"), "--scenario", "full",
+                 "--fmu-dir", str(fmu_dir)]) == 2
+    assert _cli(["cosim", "--config", str(PAPER), "--scenario", "full", "--engine", "ssp",
+                 "--coupling", "predictor-corrector", "--fmu-dir", str(fmu_dir)]) == 2
+    assert "zoh-jacobi only" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        _cli(["cosim", "--config", str(PAPER), "--scenario", "full", "--step", "-1"])
+
+
+def test_cli_ssp_and_engines(fmu_dir, tmp_path, capsys):
+    ssp = tmp_path / "HoveringClosedLoop.ssp"
+    assert _cli(["ssp", "--config", str(PAPER), "--out", str(ssp), "--fmu-dir", str(fmu_dir), "--step", "2"]) == 0
+    assert read_ssp_info(ssp).step == 2.0
+    for engine in ("ssp", "libcosim"):
+        out = tmp_path / engine
+        assert _cli(["cosim", "--config", str(PAPER), "--scenario", "full", "--engine", engine, "--t-end", "40",
+                     "--output-step", "10", "--fmu-dir", str(fmu_dir), "--out", str(out), "--no-figures",
+                     "--no-progress"]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        assert s["status"] == "ok" and s["t_end"] == 40.0 and s["engine"] in ("fmpy-ssp", "libcosim")
+        assert (out / "timeseries.csv").read_text().count("\n") == 1 + 5
+    assert "pumps energy" in capsys.readouterr().err  # zoh-jacobi at 1 s
+
+
+# ----------------------------------------------------------------------------- example
+def test_example_script_runs_under_60s(fmu_dir, tmp_path):
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, str(ROOT / "examples" / "cosim_paper.py"), "--fmu-dir", str(fmu_dir),
+                           "--out", str(tmp_path / "example")], capture_output=True, text=True, timeout=120)
+    elapsed = time.perf_counter() - t0
+    assert proc.returncode == 0, proc.stderr
+    assert elapsed < 60.0
+    assert "full law, predictor-corrector" in proc.stdout and "zoh-gauss-seidel" in proc.stdout
+    assert (tmp_path / "example" / "summary.json").is_file()
