@@ -25,8 +25,8 @@ growth rate sigma of the mode amplitude is fitted from F_C - F_C(z_e) ~ e^{2 sig
 for h in {0.5, 1, 2, 5, 10} s and the zoh-gauss-seidel, zoh-jacobi and
 predictor-corrector couplings (in-process components, the same master as the
 FMUs: part 1 shows they are identical), next to the rate of the same mode in
-the discrete-time linearisation (:mod:`asteroid_hover.linear`; zoh-jacobi from
-:func:`asteroid_hover.cli_cosim.jacobi_rates`).  Also the relative change of
+the discrete-time linearisation (:mod:`asteroid_hover.linear`).
+Also the relative change of
 F_C over 2000 s from the paper's initial state (eq 67).  Writes the table as
 JSON and the figure ``docs/figures/cosim_sampling.png``.
 
@@ -187,18 +187,7 @@ def linear_mode_rate(la: LinearAnalysis, scheme: str, h: float) -> float:
     c = la.case("shaping")
     s = _eig_scaled(c.A_reduced, REDUCED_SCALE)
     fast = s[np.argmax(np.abs(s.imag))]
-    if scheme == "zoh-jacobi":
-        from asteroid_hover.linear import zoh_matrices
-
-        D = REDUCED_SCALE
-        Phi, Gam = zoh_matrices(la.Ar * D[None, :] / D[:, None], la.Br / D[:, None], h, use_control=False)
-        n, m = Gam.shape
-        M = np.zeros((n + m, n + m))
-        M[:n, :n], M[:n, n:], M[n:, :n] = Phi, Gam, c.K_reduced * D[None, :]
-        lam = np.linalg.eigvals(M)
-    else:
-        lam = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h,
-                           "zoh" if scheme == "zoh-gauss-seidel" else scheme)["discrete"]
+    lam = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme)["discrete"]
     nearest = lam[np.argmin(np.abs(lam - np.exp(fast * h)))]
     return float(np.log(np.abs(nearest)) / h)
 

@@ -171,8 +171,11 @@ def test_zoh_matrices_control_equals_expm(la):
 
 
 def test_pumps_energy_helper(cfg, la):
-    w = pumps_energy(cfg, "zoh-jacobi", 1.0, analysis=la)
+    w = pumps_energy(cfg, "zoh-gauss-seidel", 1.0, analysis=la)
     assert w["pumps"] and w["unstable"] and w["e_folding_s"] == pytest.approx(3740, rel=0.05)
+    # Jacobi exchange (SSP engines) delays the control one more step: ~3x the growth.
+    j = pumps_energy(cfg, "zoh-jacobi", 1.0, analysis=la)
+    assert j["pumps"] and 2.7 < w["e_folding_s"] / j["e_folding_s"] < 3.3
     assert not pumps_energy(cfg, "predictor-corrector", 1.0, analysis=la)["pumps"]
     assert pumps_energy(cfg, "predictor-corrector", 100.0, analysis=la)["pumps"]   # omega h > pi-ish
     assert not pumps_energy(cfg, "predictor-corrector", 10.0, case="damping", analysis=la)["pumps"]

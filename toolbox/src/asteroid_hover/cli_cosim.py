@@ -38,7 +38,7 @@ from .cosim import COUPLINGS
 from .params import ParameterError
 
 __all__ = ["add_parser", "run", "add_ssp_parser", "run_ssp", "ensure_fmus", "sampling_check",
-           "jacobi_rates", "ENGINES", "SCENARIOS"]
+           "ENGINES", "SCENARIOS"]
 
 PROG = "asteroid-hover"
 ENGINES = ("fmpy", "ssp", "libcosim")
@@ -82,53 +82,16 @@ def ensure_fmus(fmu_dir: str | Path, quiet: bool = False) -> list[Path]:
     return paths
 
 
-def jacobi_rates(analysis: Any, case: str, h: float) -> dict[str, float]:
-    """Growth rate of the zoh-jacobi sampled loop from the discrete-time linearisation.
-
-    Jacobi exchange with a direct-feedthrough controller delays the control by one
-    more step than the Gauss-Seidel zero-order hold: with the plant's exact ZOH
-    discretisation Phi, Gam (reduced, scaled coordinates) and u = K xi,
-    ``xi_{k+1} = Phi xi_k + Gam u_k``, ``u_{k+1} = K xi_k``: the map
-    [[Phi, Gam], [K, 0]] on (xi, u).  (``linear.pumps_energy`` treats zoh-jacobi
-    as the Gauss-Seidel hold, which underestimates its growth about three times.)
-    """
-    from .linear import REDUCED_SCALE, _eig_scaled, zoh_matrices
-
-    c = analysis.case(case)
-    D = REDUCED_SCALE
-    As = analysis.Ar * D[None, :] / D[:, None]
-    Bs = analysis.Br / D[:, None]
-    Ks = c.K_reduced * D[None, :]
-    Phi, Gam = zoh_matrices(As, Bs, h, use_control=False)
-    n, m = Gam.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n], M[:n, n:], M[n:, :n] = Phi, Gam, Ks
-    lam = np.linalg.eigvals(M)
-    growth = float(np.max(np.log(np.abs(lam[np.abs(lam) > 0])))) / h
-    s_max = float(np.max(_eig_scaled(c.A_reduced, D).real))
-    return {"max_growth_rate": growth, "max_added_rate": growth - s_max}
-
-
 def sampling_check(config: Any, coupling: str, step: float, case: str = "shaping",
                    analysis: Any = None) -> dict[str, Any]:
     """Does ``coupling`` at ``step`` pump energy into the closed loop of ``case`` (linear analysis)?
 
-    Returns the dict of :func:`asteroid_hover.linear.pumps_energy` (``pumps``,
-    ``max_growth_rate``, ``e_folding_s``, ...), with the zoh-jacobi rates from
-    :func:`jacobi_rates`.
+    The dict of :func:`asteroid_hover.linear.pumps_energy` (``pumps``,
+    ``max_growth_rate``, ``e_folding_s``, ...).
     """
-    from .linear import ROUNDOFF_RATE, LinearAnalysis, pumps_energy
+    from .linear import pumps_energy
 
-    la = analysis or LinearAnalysis(config)
-    w = pumps_energy(config, coupling, step, case=case, analysis=la)
-    if coupling == "zoh-jacobi":
-        r = jacobi_rates(la, case, step)
-        tol = ROUNDOFF_RATE / step
-        grows = r["max_growth_rate"] > tol
-        w.update(scheme="zoh-jacobi", max_growth_rate=r["max_growth_rate"], max_added_rate=r["max_added_rate"],
-                 pumps=bool(grows and r["max_added_rate"] > tol), unstable=bool(grows),
-                 e_folding_s=float(1.0 / r["max_growth_rate"]) if grows else float("inf"))
-    return w
+    return pumps_energy(config, coupling, step, case=case, analysis=analysis)
 
 
 def _pumping_warning(config: Any, scenario: Any, coupling: str, step: float) -> str | None:

@@ -98,8 +98,8 @@ CASES = ("uncontrolled", "shaping", "full", "damping", "lqr")
 #: Coupling schemes of the sampled-data analysis.
 SCHEMES = ("zoh", "predictor-corrector")
 _SCHEME_ALIASES = {
-    "zoh": "zoh", "zoh-gauss-seidel": "zoh", "zoh-jacobi": "zoh", "gauss-seidel": "zoh",
-    "jacobi": "zoh", "predictor-corrector": "predictor-corrector", "pc": "predictor-corrector",
+    "zoh": "zoh", "zoh-gauss-seidel": "zoh", "gauss-seidel": "zoh", "zoh-jacobi": "zoh-jacobi",
+    "jacobi": "zoh-jacobi", "predictor-corrector": "predictor-corrector", "pc": "predictor-corrector",
 }
 
 #: Scales of the 18 states used for the finite differences (Pi, alpha..gamma, R, P).
@@ -440,7 +440,9 @@ def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, schem
     discretisation (``control.sample_system``, a matrix exponential; see :func:`zoh_matrices`).
     The map is returned in scaled coordinates (xi / :data:`REDUCED_SCALE`): same eigenvalues.
 
-    * zoh: u_k = K xi_k held over the step: M = Phi + Gam K.
+    * zoh (Gauss-Seidel): u_k = K xi_k held over the step: M = Phi + Gam K.
+    * zoh-jacobi (SSP engines): the plant holds the controller output of the previous
+      exchange, u_{k+1} = K xi_k: M = [[Phi, Gam], [K, 0]] on (xi, u), 12 + 6 states.
     * predictor-corrector: u_k = K xi_k; xi_p = Phi xi_k + Gam u_k; u_p = K xi_p;
       xi_{k+1} = Phi xi_k + Gam (u_k + u_p)/2:  M = Phi + Gam K (I + Phi + Gam K)/2.
     """
@@ -452,6 +454,10 @@ def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, schem
     Phi, Gam = zoh_matrices(As, Bs, h, use_control)
     if scheme == "zoh":
         M = Phi + Gam @ Ks
+    elif scheme == "zoh-jacobi":
+        n, m = Gam.shape
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:], M[n:, :n] = Phi, Gam, Ks
     elif scheme == "predictor-corrector":
         M = Phi + 0.5 * Gam @ Ks @ (np.eye(12) + Phi + Gam @ Ks)
     else:
@@ -774,13 +780,14 @@ def pumps_energy(config: Config, scheme: str, step: float, case: str = "shaping"
     rate exceeds its continuous-time rate by more than round-off): warn on it.
     ``unstable``: the sampled loop grows at all; ``e_folding_s`` = 1 / growth rate
     (inf when not growing); ``faithful``: see :func:`max_faithful_step`.
-    ``scheme`` accepts the co-simulation names (zoh-gauss-seidel and zoh-jacobi
-    with a memoryless controller are both the zero-order hold u_k = K z_k).
+    ``scheme`` accepts the co-simulation names: zoh-gauss-seidel is the zero-order
+    hold u_k = K z_k; zoh-jacobi adds the one-step delay of SSP engines (about three
+    times the growth).
 
     Examples
     --------
     >>> from asteroid_hover.params import load_config
-    >>> w = pumps_energy(load_config("models/paper.toml"), "zoh-jacobi", 1.0)
+    >>> w = pumps_energy(load_config("models/paper.toml"), "zoh-gauss-seidel", 1.0)
     >>> w["pumps"], round(w["e_folding_s"], -2)
     (True, 3700.0)
     """
