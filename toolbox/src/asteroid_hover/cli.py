@@ -27,7 +27,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import __version__, cli_cosim, cli_simulate
+from . import __version__, cli_cosim, cli_simulate, cli_studies
 from .dynamics import STATE_NAMES, Model
 from .energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from .equilibrium import Equilibrium, find_equilibrium
@@ -379,5 +379,6 @@ _REGISTRATIONS: list[Callable[[argparse._SubParsersAction], None]] = [
     cli_cosim.add_ssp_parser,
     _add_linear,
     _add_report,
+    cli_studies.register,
     _add_demo,
 ]

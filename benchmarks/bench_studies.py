@@ -1,0 +1,140 @@
+"""Timings of the design studies (issue 7) on this machine.
+
+1. ``map``: the 101 x 101 (sigma_x, sigma_y) stability map of the paper's asteroid
+   (10 201 energy-Casimir + linear analyses) on the local process backend.
+2. ``mc``: the 1000-case Monte Carlo of the full law (the paper's eqs 68-72) through the
+   vectorised ensemble path (:func:`asteroid_hover.montecarlo.run_monte_carlo`), with the
+   default dispersions and settings (deadline = horizon = 2e5 s, rtol 1e-6,
+   epsilon 1e-2 for the paper's law); optionally the damping law side by side.
+3. ``speedup``: the same closed-loop runs one case at a time with
+   ``scipy.integrate.solve_ivp(method="DOP853")`` (same tolerances) on a subset of the
+   Monte Carlo cases, against the ensemble on the same subset and against the per-case
+   cost inside the 1000-case run.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_studies.py [--only map,mc,speedup] [--workers 2]
+        [--mc-laws paper] [--subset 8] [--out build/studies/bench]
+
+Writes ``<out>/bench_studies.json``; the study outputs go to ``<out>/map`` and ``<out>/mc``
+(fresh runs: ``--fresh`` is implied).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from asteroid_hover.batch import jsonable
+from asteroid_hover.montecarlo import MonteCarloSpec, _dispersed, _nominal, draw_sample, run_monte_carlo
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "models" / "paper.toml"
+
+
+def _load() -> str:
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:  # pragma: no cover
+        return "n/a"
+
+
+def bench_map(out: Path, workers: int, n: int = 101) -> dict:
+    from asteroid_hover.studies import run_stability_map
+
+    grid = {"sigma_x": np.linspace(-1, 1, n).tolist(), "sigma_y": np.linspace(-1, 1, n).tolist()}
+    t0 = time.perf_counter()
+    s = run_stability_map(PAPER, grid, out, backend="local", workers=workers, resume=False, progress=True)
+    wall = time.perf_counter() - t0
+    return {"grid": f"{n}x{n}", "cases": s["cases"], "wall_s": wall, "cases_per_s": s["cases"] / wall,
+            "regions": s["regions"], "paper_point": s["base_point"], "errors": s["errors"], "workers": workers}
+
+
+def bench_mc(out: Path, workers: int, laws: tuple[str, ...], n: int = 1000) -> dict:
+    spec = MonteCarloSpec(n=n, laws=laws)
+    t0 = time.perf_counter()
+    s = run_monte_carlo(PAPER, spec, out, backend="local", workers=workers, resume=False, progress=True)
+    wall = time.perf_counter() - t0
+    laws_out = {law: {k: s["laws"][law][k] for k in ("successes", "cases", "success_rate", "wilson95",
+                                                        "integration_failures", "errors", "convergence_time_s",
+                                                        "delta_v_m_s")} for law in laws}
+    return {"cases": n * len(laws), "wall_s": wall, "per_case_core_s": wall * workers / (n * len(laws)),
+            "ensemble_size": s["ensemble_size"], "workers": workers, "laws": laws_out,
+            "settings": {k: s["spec"][k] for k in ("deadline_s", "horizon_s", "rtol", "epsilon", "output_step_s",
+                                                    "position_bound_m", "attitude_bound_deg", "max_steps")}}
+
+
+def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | None = None) -> dict:
+    """Per-case solve_ivp vs the ensemble, same cases (the first ``subset`` Monte Carlo samples)."""
+    from asteroid_hover.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
+    from asteroid_hover.studies import load_base
+
+    spec = MonteCarloSpec(n=subset, laws=(law,))
+    base = load_base(PAPER)
+    ctx = spec.context(base)["spec"]
+    cfg, model, eq, ctrl, z_nom = _nominal(base, ctx, law)
+    plants, z0s = [], []
+    for i in range(subset):
+        p, z = _dispersed(cfg, model, z_nom, draw_sample(spec.dispersion, spec.seed, i))
+        plants.append(p)
+        z0s.append(z)
+    t0 = time.perf_counter()
+    ens = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec.horizon_s, spec.output_step_s,
+                          rtol=spec.rtol, max_steps=spec.max_steps)
+    t_ens = time.perf_counter() - t0
+    t_ivp, nfev, dev = [], [], []
+    for k in range(subset):
+        ref = reference_solve_ivp(plants[k], ctrl, z0s[k], spec.horizon_s, spec.output_step_s, rtol=spec.rtol)
+        t_ivp.append(ref["wall_s"])
+        nfev.append(ref["nfev"])
+        pos_ref = np.linalg.norm(ref["z"][:, 12:15] - eq.z_e[12:15], axis=1)
+        dev.append(float(np.nanmax(np.abs(pos_ref - ens.position_error[k]))))
+    per_ivp = float(np.mean(t_ivp))
+    out = {"law": law, "subset": subset, "horizon_s": spec.horizon_s, "rtol": spec.rtol,
+           "solve_ivp_per_case_s": per_ivp, "solve_ivp_nfev_mean": float(np.mean(nfev)),
+           "ensemble_subset_wall_s": t_ens, "ensemble_subset_per_case_s": t_ens / subset,
+           "speedup_same_subset": per_ivp / (t_ens / subset),
+           "ensemble_steps_max": int(ens.solution.steps.max()), "ensemble_iterations": ens.solution.iterations,
+           "max_position_difference_m": float(np.max(dev))}
+    if mc_per_case_core_s:
+        out["mc_per_case_core_s"] = mc_per_case_core_s
+        out["speedup_in_1000_case_run"] = per_ivp / mc_per_case_core_s
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--only", default="map,mc,speedup")
+    ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--mc-laws", default="paper", help="laws of the 1000-case run (e.g. paper,damping)")
+    ap.add_argument("--mc-n", type=int, default=1000)
+    ap.add_argument("--subset", type=int, default=8, help="cases of the solve_ivp comparison")
+    ap.add_argument("--out", type=Path, default=ROOT / "build" / "studies" / "bench")
+    args = ap.parse_args()
+    parts = set(args.only.split(","))
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "bench_studies.json"
+    report: dict = json.loads(path.read_text()) if path.exists() else {}  # parts run separately accumulate
+    report.update({"cpus": os.cpu_count(), "load_before": _load()})
+    if "map" in parts:
+        report["map"] = bench_map(args.out / "map", args.workers)
+        print(json.dumps(jsonable(report["map"]), indent=1))
+    if "mc" in parts:
+        report["mc"] = bench_mc(args.out / "mc", args.workers, tuple(args.mc_laws.split(",")), args.mc_n)
+        print(json.dumps(jsonable(report["mc"]), indent=1))
+    if "speedup" in parts:
+        per_case = report.get("mc", {}).get("per_case_core_s")
+        report["speedup"] = bench_speedup(args.subset, mc_per_case_core_s=per_case)
+        print(json.dumps(jsonable(report["speedup"]), indent=1))
+    report["load_after"] = _load()
+    path.write_text(json.dumps(jsonable(report), indent=2) + "\n")
+    print(f"written {path}")
+
+
+if __name__ == "__main__":
+    main()
