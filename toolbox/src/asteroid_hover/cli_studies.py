@@ -129,7 +129,8 @@ def _add_gain(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--points", type=int, default=41, metavar="N",
                    help="log-spaced values per gain axis, plus 0 (default: 41)")
     p.add_argument("--decades", default="-6:3", metavar="LO:HI",
-                   help="range of each axis in decades of the config's gain (default: -6:3)")
+                   help="range of each axis in decades of the config's gain (default: -6:3; "
+                        "write a negative start with '=': --decades=-7:3)")
     p.add_argument("--horizon", type=float, default=4e4, metavar="S",
                    help="horizon of the simulation checks in s (default: 4e4)")
     p.add_argument("--no-simulate", action="store_true", help="skip the simulation checks")
