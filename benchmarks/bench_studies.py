@@ -69,8 +69,13 @@ def bench_mc(out: Path, workers: int, laws: tuple[str, ...], n: int = 1000) -> d
                                                     "position_bound_m", "attitude_bound_deg", "max_steps")}}
 
 
-def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | None = None) -> dict:
-    """Per-case solve_ivp vs the ensemble, same cases (the first ``subset`` Monte Carlo samples)."""
+def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | None = None,
+                  timeout: float = 240.0) -> dict:
+    """Per-case solve_ivp vs the ensemble, same cases (the first ``subset`` Monte Carlo samples).
+
+    The ensemble path is the Monte Carlo's (per-case steps, LSODA fallback for stiff
+    cases); the reference is ``solve_ivp(method="DOP853")`` per case, same rtol/atol.
+    """
     from asteroid_hover.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
     from asteroid_hover.studies import load_base
 
@@ -87,20 +92,27 @@ def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | N
     ens = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec.horizon_s, spec.output_step_s,
                           rtol=spec.rtol, max_steps=spec.max_steps)
     t_ens = time.perf_counter() - t0
-    t_ivp, nfev, dev = [], [], []
+    t_ivp, nfev, dev, timeouts = [], [], [], []
     for k in range(subset):
-        ref = reference_solve_ivp(plants[k], ctrl, z0s[k], spec.horizon_s, spec.output_step_s, rtol=spec.rtol)
+        ref = reference_solve_ivp(plants[k], ctrl, z0s[k], spec.horizon_s, spec.output_step_s, rtol=spec.rtol,
+                                  timeout=timeout)
         t_ivp.append(ref["wall_s"])
         nfev.append(ref["nfev"])
+        if ref["status"] == "timeout":
+            timeouts.append({"case": k, "t_reached_s": ref["t_reached"]})
+            continue
         pos_ref = np.linalg.norm(ref["z"][:, 12:15] - eq.z_e[12:15], axis=1)
         dev.append(float(np.nanmax(np.abs(pos_ref - ens.position_error[k]))))
-    per_ivp = float(np.mean(t_ivp))
+    per_ivp = float(np.mean(t_ivp))  # a lower bound when some cases timed out
     out = {"law": law, "subset": subset, "horizon_s": spec.horizon_s, "rtol": spec.rtol,
-           "solve_ivp_per_case_s": per_ivp, "solve_ivp_nfev_mean": float(np.mean(nfev)),
+           "solve_ivp_per_case_s": per_ivp, "solve_ivp_case_s": t_ivp, "solve_ivp_nfev_mean": float(np.mean(nfev)),
+           "ensemble_fallback_cases": ens.stats["fallback_cases"],
            "ensemble_subset_wall_s": t_ens, "ensemble_subset_per_case_s": t_ens / subset,
            "speedup_same_subset": per_ivp / (t_ens / subset),
            "ensemble_steps_max": int(ens.solution.steps.max()), "ensemble_iterations": ens.solution.iterations,
-           "max_position_difference_m": float(np.max(dev))}
+           "max_position_difference_m": float(np.max(dev)) if dev else None,
+           "solve_ivp_timeouts": timeouts, "solve_ivp_timeout_s": timeout,
+           "note": "speed-ups are lower bounds" if timeouts else ""}
     if mc_per_case_core_s:
         out["mc_per_case_core_s"] = mc_per_case_core_s
         out["speedup_in_1000_case_run"] = per_ivp / mc_per_case_core_s
@@ -114,6 +126,7 @@ def main() -> None:
     ap.add_argument("--mc-laws", default="paper", help="laws of the 1000-case run (e.g. paper,damping)")
     ap.add_argument("--mc-n", type=int, default=1000)
     ap.add_argument("--subset", type=int, default=8, help="cases of the solve_ivp comparison")
+    ap.add_argument("--speedup-laws", default="paper,damping", help="laws of the solve_ivp comparison")
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "studies" / "bench")
     args = ap.parse_args()
     parts = set(args.only.split(","))
@@ -128,9 +141,12 @@ def main() -> None:
         report["mc"] = bench_mc(args.out / "mc", args.workers, tuple(args.mc_laws.split(",")), args.mc_n)
         print(json.dumps(jsonable(report["mc"]), indent=1))
     if "speedup" in parts:
-        per_case = report.get("mc", {}).get("per_case_core_s")
-        report["speedup"] = bench_speedup(args.subset, mc_per_case_core_s=per_case)
-        print(json.dumps(jsonable(report["speedup"]), indent=1))
+        report.setdefault("speedup", {})
+        for law in args.speedup_laws.split(","):
+            per_case = report.get("mc", {}).get("per_case_core_s") if law in report.get("mc", {}).get("laws", {}) \
+                else None
+            report["speedup"][law] = bench_speedup(args.subset, law=law, mc_per_case_core_s=per_case)
+            print(json.dumps(jsonable(report["speedup"][law]), indent=1))
     report["load_after"] = _load()
     path.write_text(json.dumps(jsonable(report), indent=2) + "\n")
     print(f"written {path}")

@@ -535,27 +535,40 @@ class _FallbackTimeout(Exception):
 
 
 def reference_solve_ivp(plant: Model, controller: HoveringController, z0: np.ndarray, t_end: float,
-                        output_step: float, *, rtol: float = DEFAULT_RTOL) -> dict[str, Any]:
-    """One case with ``scipy.integrate.solve_ivp(method="DOP853")``: the per-case reference.
+                        output_step: float, *, rtol: float = DEFAULT_RTOL, method: str = "DOP853",
+                        timeout: float | None = None) -> dict[str, Any]:
+    """One case with ``scipy.integrate.solve_ivp`` (DOP853 by default): the per-case reference.
 
     Same closed loop, tolerances and effort integrals as :func:`run_closed_loop`.
-    Returns t, z (n_out, 18), the effort integrals, status, nfev and wall_s.
+    Returns t, z (n_out, 18), the effort integrals, status ("ok", "failed" or "timeout":
+    ``timeout`` seconds of wall time exceeded, t_reached then says how far it got), nfev
+    and wall_s.
     """
     from scipy.integrate import solve_ivp
 
     t_out = output_grid(t_end, output_step)
+    wall0 = _time.perf_counter()
+    reached = [0.0]
 
     def rhs(t: float, y: np.ndarray) -> list[float]:
+        if timeout is not None and _time.perf_counter() - wall0 > timeout:
+            raise _FallbackTimeout
+        reached[0] = max(reached[0], t)
         z = y[:18]
         u = controller.control(t, z)
         dz = plant.rhs_list(z.tolist(), u.tolist())
         return [*dz, math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2), math.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2)]
 
-    wall0 = _time.perf_counter()
-    sol = solve_ivp(rhs, (0.0, t_out[-1]), np.r_[z0, 0.0, 0.0], method="DOP853", t_eval=t_out, rtol=rtol,
-                    atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2])
+    try:
+        sol = solve_ivp(rhs, (0.0, t_out[-1]), np.r_[z0, 0.0, 0.0], method=method, t_eval=t_out, rtol=rtol,
+                        atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2])
+    except _FallbackTimeout:
+        return {"t": t_out[:0], "z": np.empty((0, 18)), "status": "timeout", "t_reached": reached[0],
+                "message": f"stopped after {timeout:g} s of wall time at t = {reached[0]:.6g} s",
+                "nfev": -1, "wall_s": _time.perf_counter() - wall0}
     wall = _time.perf_counter() - wall0
     Y = sol.y.T
     return {"t": sol.t, "z": Y[:, :18], "torque_impulse_Nms": float(Y[-1, 18]),
             "force_impulse_Ns": float(Y[-1, 19]), "status": "ok" if sol.success else "failed",
+            "t_reached": float(sol.t[-1]) if sol.t.size else 0.0,
             "message": sol.message, "nfev": int(sol.nfev), "wall_s": wall}

@@ -207,10 +207,17 @@ class MonteCarloSpec:
         if not isinstance(self.dispersion, Dispersion):
             object.__setattr__(self, "dispersion", Dispersion(**dict(self.dispersion)))
 
-    def context(self, base: Mapping[str, Any]) -> dict[str, Any]:
+    def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
-        d.pop("ensemble_size")
         d["laws"] = list(self.laws)
+        return d
+
+    def context(self, base: Mapping[str, Any]) -> dict[str, Any]:
+        """What the runner needs, and the study's fingerprint: N, the laws and the ensemble size are left
+        out, so that a larger N or another law reuses the finished samples of the same folder."""
+        d = self.as_dict()
+        for key in ("n", "laws", "ensemble_size"):
+            d.pop(key)
         return {"study": "monte-carlo", "base": dict(base), "spec": d}
 
 
@@ -304,8 +311,7 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
         res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
                               rtol=spec["rtol"], max_steps=spec["max_steps"], min_step=1e-3,
                               stiff_fallback=spec["stiff_fallback"], fallback_timeout=spec["fallback_timeout_s"])
-        wall = res.stats["ensemble_wall_s"] / len(ok_idx)
-        fb_wall = {}  # the fallback's wall time is not split per case; the ensemble's is
+        wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t
         late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
         keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
@@ -334,7 +340,7 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
                 "series_position_m": [float(f"{v:.4g}") for v in pos[keep]],
                 "series_attitude_deg": [float(f"{v:.4g}") for v in att[keep]],
             }
-            out[i] = {"status": "ok", "error": "", "result": result, "elapsed_s": wall + fb_wall.get(k, 0.0)}
+            out[i] = {"status": "ok", "error": "", "result": result, "elapsed_s": wall}
     return [r if r is not None else {"status": "error", "error": "not run", "result": {}} for r in out]
 
 
@@ -400,7 +406,7 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
     per_law = summarise(table, spec)
     if figures:
         paths.update(plot_monte_carlo(table, run.records, spec, out))
-    summary = {"study": "monte-carlo", "config": str(base_path), "spec": study.context["spec"],
+    summary = {"study": "monte-carlo", "config": str(base_path), "spec": spec.as_dict(),
                "ensemble_size": study.chunk_size, "laws": per_law, "run": run.stats, "files": paths}
     paths["summary"] = str(write_json(out / "summary.json", summary))
     return summary

@@ -46,7 +46,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .batch import Study, StudySpecError, per_case, run_study, jsonable
-from .params import ParameterError, _KEYS, config_from_dict
+from .params import ParameterError, config_from_dict
 
 __all__ = [
     "PARAMETERS", "REGIONS", "StudySpecError", "resolve_name", "load_base", "apply_overrides", "parse_grid",
@@ -317,7 +317,8 @@ def run_stability_map(base_path: str | Path, grid: Mapping[str, Sequence[float]]
     study = stability_map_study(base, grid, axis=axis)
     out = Path(out_dir) if out_dir is not None else default_out("map-stability")
     run = run_study(study, out, **run_kwargs)
-    return write_stability_map(run, study, out, base=base, base_path=str(base_path), figures=figures)
+    return write_stability_map(run, study, out, base=study.context["base"], base_path=str(base_path),
+                               figures=figures)
 
 
 def write_stability_map(run, study: Study, out: Path, base: Mapping[str, Any], base_path: str = "",
@@ -412,7 +413,7 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
             i, j = iy[y] if len(varied) > 1 else 0, ix[x]
             C[i, j] = region_code.get(reg, np.nan)
             Nn[i, j] = nn
-            M[i, j] = np.log10(mrp) if mrp > 0 else np.nan
+            M[i, j] = np.log10(mrp) if (reg == "unstable" and mrp > 0) else np.nan
         X, Y = edges(xs), edges(ys)
         row[0].pcolormesh(X, Y, np.ma.masked_invalid(C), cmap=cmap, norm=norm)
         top = int(np.nanmax(Nn)) if np.any(np.isfinite(Nn)) else 1
