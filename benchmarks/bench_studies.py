@@ -5,19 +5,21 @@
 2. ``mc``: the 1000-case Monte Carlo of the full law (the paper's eqs 68-72) through the
    vectorised ensemble path (:func:`asteroid_hover.montecarlo.run_monte_carlo`), with the
    default dispersions and settings (deadline = horizon = 2e5 s, rtol 1e-6,
-   epsilon 1e-2 for the paper's law); optionally the damping law side by side.
-3. ``speedup``: the same closed-loop runs one case at a time with
-   ``scipy.integrate.solve_ivp(method="DOP853")`` (same tolerances) on a subset of the
-   Monte Carlo cases, against the ensemble on the same subset and against the per-case
-   cost inside the 1000-case run.
+   epsilon 1e-2 for the paper's law, LSODA fallback for stiff cases), and the same for
+   the damping law: one timed run per law.
+3. ``speedup``: the same closed-loop runs one case at a time with ``solve_ivp``
+   (DOP853; for the paper's law also LSODA; same tolerances, a wall-time cap per case)
+   on a subset of the Monte Carlo cases, against the ensemble on the same subset, on a
+   500-case ensemble in the same process (the one-core speed-up) and against the
+   per-case cost inside the 1000-case run.
 
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_studies.py [--only map,mc,speedup] [--workers 2]
-        [--mc-laws paper] [--subset 8] [--out build/studies/bench]
+        [--mc-laws paper,damping] [--subset 6] [--ensemble-n 500] [--out build/studies/bench]
 
-Writes ``<out>/bench_studies.json``; the study outputs go to ``<out>/map`` and ``<out>/mc``
-(fresh runs: ``--fresh`` is implied).
+Writes ``<out>/bench_studies.json`` (parts run separately accumulate there); the study
+outputs go to ``<out>/map`` and ``<out>/mc_<law>`` (always fresh runs).
 """
 
 from __future__ import annotations
@@ -61,20 +63,28 @@ def bench_mc(out: Path, workers: int, laws: tuple[str, ...], n: int = 1000) -> d
     s = run_monte_carlo(PAPER, spec, out, backend="local", workers=workers, resume=False, progress=True)
     wall = time.perf_counter() - t0
     laws_out = {law: {k: s["laws"][law][k] for k in ("successes", "cases", "success_rate", "wilson95",
-                                                        "integration_failures", "errors", "convergence_time_s",
-                                                        "delta_v_m_s")} for law in laws}
+                                                        "integration_failures", "stiff_fallbacks", "errors",
+                                                        "convergence_time_s", "delta_v_m_s")} for law in laws}
     return {"cases": n * len(laws), "wall_s": wall, "per_case_core_s": wall * workers / (n * len(laws)),
+            "load_after": _load(),
             "ensemble_size": s["ensemble_size"], "workers": workers, "laws": laws_out,
             "settings": {k: s["spec"][k] for k in ("deadline_s", "horizon_s", "rtol", "epsilon", "output_step_s",
                                                     "position_bound_m", "attitude_bound_deg", "max_steps")}}
 
 
 def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | None = None,
-                  timeout: float = 240.0) -> dict:
+                  timeout: float = 120.0, ensemble_n: int = 500) -> dict:
     """Per-case solve_ivp vs the ensemble, same cases (the first ``subset`` Monte Carlo samples).
 
+    Both run in this one process (one core): the ensemble on the ``subset`` cases and on
+    the first ``ensemble_n`` samples (the Monte Carlo's ensemble size), so
+    ``speedup_one_core`` = solve_ivp per case / ensemble per case is a ratio from one run.
+
     The ensemble path is the Monte Carlo's (per-case steps, LSODA fallback for stiff
-    cases); the reference is ``solve_ivp(method="DOP853")`` per case, same rtol/atol.
+    cases, same settings); the references are ``solve_ivp`` per case with the same
+    rtol/atol: DOP853 (the explicit pair the ensemble uses) and, for the paper's law,
+    LSODA (stiffness-switching), each stopped after ``timeout`` seconds of wall time
+    (such a case counts with ``timeout`` seconds: the speed-up is then a lower bound).
     """
     from asteroid_hover.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
     from asteroid_hover.studies import load_base
@@ -84,38 +94,51 @@ def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | N
     ctx = spec.context(base)["spec"]
     cfg, model, eq, ctrl, z_nom = _nominal(base, ctx, law)
     plants, z0s = [], []
-    for i in range(subset):
+    for i in range(max(subset, ensemble_n)):
         p, z = _dispersed(cfg, model, z_nom, draw_sample(spec.dispersion, spec.seed, i))
         plants.append(p)
         z0s.append(z)
-    t0 = time.perf_counter()
-    ens = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec.horizon_s, spec.output_step_s,
-                          rtol=spec.rtol, max_steps=spec.max_steps)
-    t_ens = time.perf_counter() - t0
-    t_ivp, nfev, dev, timeouts = [], [], [], []
-    for k in range(subset):
-        ref = reference_solve_ivp(plants[k], ctrl, z0s[k], spec.horizon_s, spec.output_step_s, rtol=spec.rtol,
-                                  timeout=timeout)
-        t_ivp.append(ref["wall_s"])
-        nfev.append(ref["nfev"])
-        if ref["status"] == "timeout":
-            timeouts.append({"case": k, "t_reached_s": ref["t_reached"]})
-            continue
-        pos_ref = np.linalg.norm(ref["z"][:, 12:15] - eq.z_e[12:15], axis=1)
-        dev.append(float(np.nanmax(np.abs(pos_ref - ens.position_error[k]))))
-    per_ivp = float(np.mean(t_ivp))  # a lower bound when some cases timed out
-    out = {"law": law, "subset": subset, "horizon_s": spec.horizon_s, "rtol": spec.rtol,
-           "solve_ivp_per_case_s": per_ivp, "solve_ivp_case_s": t_ivp, "solve_ivp_nfev_mean": float(np.mean(nfev)),
-           "ensemble_fallback_cases": ens.stats["fallback_cases"],
+
+    def ensemble(n: int):
+        t0 = time.perf_counter()
+        r = run_closed_loop(PlantBatch(plants[:n]), ctrl, np.array(z0s[:n]), spec.horizon_s, spec.output_step_s,
+                            rtol=spec.rtol, max_steps=spec.max_steps, min_step=1e-3,
+                            stiff_fallback=spec.stiff_fallback, fallback_timeout=spec.fallback_timeout_s)
+        return r, time.perf_counter() - t0
+
+    ens, t_ens = ensemble(subset)
+    big, t_big = ensemble(ensemble_n)  # one process, the Monte Carlo's ensemble size
+    out = {"law": law, "subset": subset, "horizon_s": spec.horizon_s, "rtol": spec.rtol, "epsilon": spec.epsilon,
            "ensemble_subset_wall_s": t_ens, "ensemble_subset_per_case_s": t_ens / subset,
-           "speedup_same_subset": per_ivp / (t_ens / subset),
+           "ensemble_status": list(ens.status), "ensemble_fallback_cases": ens.stats["fallback_cases"],
            "ensemble_steps_max": int(ens.solution.steps.max()), "ensemble_iterations": ens.solution.iterations,
-           "max_position_difference_m": float(np.max(dev)) if dev else None,
-           "solve_ivp_timeouts": timeouts, "solve_ivp_timeout_s": timeout,
-           "note": "speed-ups are lower bounds" if timeouts else ""}
+           "ensemble_n": ensemble_n, "ensemble_n_wall_s": t_big, "ensemble_n_per_case_s": t_big / ensemble_n,
+           "ensemble_n_fallback_cases": big.stats["fallback_cases"],
+           "ensemble_n_failed": int(sum(s != "ok" for s in big.status)),
+           "references": {}}
+    for method in (("DOP853", "LSODA") if law == "paper" else ("DOP853",)):
+        t_ivp, nfev, dev, timeouts = [], [], [], []
+        for k in range(subset):
+            ref = reference_solve_ivp(plants[k], ctrl, z0s[k], spec.horizon_s, spec.output_step_s, rtol=spec.rtol,
+                                      method=method, timeout=timeout)
+            t_ivp.append(ref["wall_s"])
+            nfev.append(ref["nfev"])
+            if ref["status"] != "ok":
+                timeouts.append({"case": k, "status": ref["status"], "t_reached_s": ref["t_reached"]})
+                continue
+            pos_ref = np.linalg.norm(ref["z"][:, 12:15] - eq.z_e[12:15], axis=1)
+            dev.append(float(np.nanmax(np.abs(pos_ref - ens.position_error[k]))))
+        per = float(np.mean(t_ivp))
+        r = {"per_case_s": per, "case_s": t_ivp, "nfev": nfev, "not_finished": timeouts, "timeout_s": timeout,
+             "speedup_same_subset": per / (t_ens / subset),
+             "speedup_one_core": per / (t_big / ensemble_n),
+             "max_position_difference_m": float(np.max(dev)) if dev else None,
+             "lower_bound": bool(timeouts)}
+        if mc_per_case_core_s:
+            r["speedup_in_1000_case_run"] = per / mc_per_case_core_s
+        out["references"][method] = r
     if mc_per_case_core_s:
         out["mc_per_case_core_s"] = mc_per_case_core_s
-        out["speedup_in_1000_case_run"] = per_ivp / mc_per_case_core_s
     return out
 
 
@@ -123,10 +146,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", default="map,mc,speedup")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 2)
-    ap.add_argument("--mc-laws", default="paper", help="laws of the 1000-case run (e.g. paper,damping)")
+    ap.add_argument("--mc-laws", default="paper,damping", help="laws of the 1000-case runs (paper: the full law)")
     ap.add_argument("--mc-n", type=int, default=1000)
-    ap.add_argument("--subset", type=int, default=8, help="cases of the solve_ivp comparison")
+    ap.add_argument("--subset", type=int, default=6, help="cases of the solve_ivp comparison")
     ap.add_argument("--speedup-laws", default="paper,damping", help="laws of the solve_ivp comparison")
+    ap.add_argument("--ensemble-n", type=int, default=500, help="cases of the one-core ensemble timing")
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "studies" / "bench")
     args = ap.parse_args()
     parts = set(args.only.split(","))
@@ -137,15 +161,20 @@ def main() -> None:
     if "map" in parts:
         report["map"] = bench_map(args.out / "map", args.workers)
         print(json.dumps(jsonable(report["map"]), indent=1))
-    if "mc" in parts:
-        report["mc"] = bench_mc(args.out / "mc", args.workers, tuple(args.mc_laws.split(",")), args.mc_n)
-        print(json.dumps(jsonable(report["mc"]), indent=1))
+    if "mc" in parts:  # one timed 1000-case run per law
+        report["mc"] = {"laws": {}, "per_case_core_s_by_law": {}}
+        for law in args.mc_laws.split(","):
+            r = bench_mc(args.out / f"mc_{law}", args.workers, (law,), args.mc_n)
+            report["mc"]["laws"][law] = r
+            report["mc"]["per_case_core_s_by_law"][law] = r["per_case_core_s"]
+            print(json.dumps(jsonable(r), indent=1))
     if "speedup" in parts:
         report.setdefault("speedup", {})
         for law in args.speedup_laws.split(","):
-            per_case = report.get("mc", {}).get("per_case_core_s") if law in report.get("mc", {}).get("laws", {}) \
-                else None
-            report["speedup"][law] = bench_speedup(args.subset, law=law, mc_per_case_core_s=per_case)
+            mc = report.get("mc", {})
+            per_case = mc.get("per_case_core_s_by_law", {}).get(law)
+            report["speedup"][law] = bench_speedup(args.subset, law=law, mc_per_case_core_s=per_case,
+                                                   ensemble_n=args.ensemble_n)
             print(json.dumps(jsonable(report["speedup"][law]), indent=1))
     report["load_after"] = _load()
     path.write_text(json.dumps(jsonable(report), indent=2) + "\n")

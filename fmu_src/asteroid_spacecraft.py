@@ -26,7 +26,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 
 # Replaced at build time by the unique name of the bundled copy of asteroid_hover
@@ -39,7 +39,8 @@ def _import_package():
 
     The bundle's name is unique to its content, so it cannot collide with an
     ``asteroid_hover`` the host imported, nor with another build's bundle
-    (pythonfmu issue 228: modules are cached by name per process).
+    (pythonfmu issue 228: modules are cached by name per process).  Both slaves
+    need this bootstrap before the package (and its shared :mod:`fmu_slave`) exists.
     """
     here = Path(__file__).resolve().parent
     name = _BUNDLED_PACKAGE or "asteroid_hover"
@@ -52,94 +53,21 @@ def _import_package():
         own = str(here / name)
         if own not in pkg.__path__:
             pkg.__path__.append(own)
-    modules = {}
-    for sub in ("params", "dynamics", "equilibrium", "integrator", "scenarios", "components"):
-        modules[sub] = importlib.import_module(f"{name}.{sub}")
-    return modules
+    return [importlib.import_module(f"{name}.{sub}") for sub in _MODULES]
 
 
-def _finalize_python_before_library_teardown():
-    """Native hosts only: finalise the embedded interpreter at exit, before shared-library teardown.
-
-    In a native importer, pythonfmu's library starts the interpreter and finalises it
-    from its own destructor, which runs after the destructors of numpy's bundled
-    OpenBLAS/libgfortran: the process then aborts at exit ("free(): corrupted unsorted
-    chunks", after all FMI calls have completed).  Registering pythonfmu's exported
-    ``finalizePythonInterpreter`` with ``__cxa_atexit`` runs it before that teardown.
-    It is a no-op when the host started the interpreter itself (fmpy, libcosimpy: then
-    pythonfmu does not own it), so this is only done for an embedded interpreter.
-    """
-    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", [""]):
-        return  # a Python process (it has a command line): nothing to do
-    import ctypes
-
-    binaries = Path(__file__).resolve().parents[1] / "binaries" / "linux64"
-    for lib_path in sorted(binaries.glob("*.so")):
-        lib = ctypes.CDLL(str(lib_path))  # keeps the library loaded while the handler is registered
-        fn = getattr(lib, "finalizePythonInterpreter", None)
-        if fn is None:
-            continue
-        libc = ctypes.CDLL(None)
-        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        libc.__cxa_atexit(ctypes.cast(fn, ctypes.c_void_p), None, None)
-        _KEEP.append(lib)
-
-
-_KEEP = []
+_MODULES = ("params", "dynamics", "integrator", "scenarios", "components", "fmu_slave")
+params, dynamics, integrator, scenarios, components, fmu_slave = _import_package()
 if _BUNDLED_PACKAGE is not None:
     try:
-        _finalize_python_before_library_teardown()
+        fmu_slave.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
     except Exception:  # never let this stop the FMU from loading
         pass
 
-
-_M = _import_package()
-params, dynamics, equilibrium, integrator, scenarios, components = (
-    _M["params"], _M["dynamics"], _M["equilibrium"], _M["integrator"], _M["scenarios"], _M["components"])
-
-AXES = ("u", "-u", "v", "-v")
-_PHASE_INSTANTIATED, _PHASE_INITIALISATION, _PHASE_STEPPING = "instantiated", "initialisation", "stepping"
+TypedReal = fmu_slave.TypedReal
 
 
-class _Typed:
-    """Extra XML attributes on a pythonfmu variable: declaredType, min, max, nominal,
-    and, for outputs, ``_dependencies`` (consumed by fmu_build's post-processing)."""
-
-    def _extra_xml(self, node):
-        child = node[0]
-        for key, value in self.extra.items():
-            if value is None:
-                continue
-            if key == "_dependencies":
-                node.set(key, value)
-            else:
-                child.set(key, value if isinstance(value, str) else f"{value:.16g}")
-        return node
-
-
-class TypedReal(_Typed, Real):
-    def __init__(self, name, declared_type, min=None, max=None, nominal=None, dependencies=None, **kwargs):
-        super().__init__(name, **kwargs)
-        self.extra = {"declaredType": declared_type, "min": min, "max": max, "nominal": nominal,
-                      "_dependencies": dependencies}
-
-    def to_xml(self):
-        node = self._extra_xml(super().to_xml())
-        if self.start is not None:  # exact (pythonfmu writes 16 digits, which may not round-trip)
-            node[0].set("start", repr(float(self.start)))
-        return node
-
-
-class TypedInteger(_Typed, Integer):
-    def __init__(self, name, min=None, max=None, **kwargs):
-        super().__init__(name, **kwargs)
-        self.extra = {"min": None if min is None else str(int(min)), "max": None if max is None else str(int(max))}
-
-    def to_xml(self):
-        return self._extra_xml(super().to_xml())
-
-
-class AsteroidSpacecraft(Fmi2Slave):
+class AsteroidSpacecraft(fmu_slave.SlaveBase):
     """Rigid spacecraft hovering near a uniformly rotating asteroid (orbit-attitude, eq 9)."""
 
     author = "asteroid-hover"
@@ -149,15 +77,7 @@ class AsteroidSpacecraft(Fmi2Slave):
                    "derived signals relative to a classical relative equilibrium z_e.")
     license = "MIT"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
-
-    STATE_DOC = {
-        "Pi": ("AngularMomentum", "angular momentum Pi, body frame"),
-        "alpha": ("DirectionCosine", "asteroid axis u (alpha) in the body frame"),
-        "beta": ("DirectionCosine", "asteroid axis v (beta) in the body frame"),
-        "gamma": ("DirectionCosine", "asteroid axis w (gamma, rotation axis) in the body frame"),
-        "R": ("Position", "position R of the spacecraft relative to the asteroid centre, body frame"),
-        "P": ("Momentum", "linear momentum P, body frame"),
-    }
+    component_kind = "the plant"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -181,7 +101,7 @@ class AsteroidSpacecraft(Fmi2Slave):
         self._p = p
         self._u = [0.0] * 6
         self._start_time = 0.0
-        self._phase = _PHASE_INSTANTIATED
+        self._phase = fmu_slave.PHASE_INSTANTIATED
         self._component = None
         self._built_from = None    # the parameter values the component was built from
         self._failure = None       # reason the instance cannot step (invalid parameters)
@@ -191,28 +111,11 @@ class AsteroidSpacecraft(Fmi2Slave):
         self._real_accessors()
 
     # ----------------------------------------------------------------- variables
-    def _param(self, name, var_cls, description, variability=Fmi2Variability.fixed, **extra):
-        self.register_variable(var_cls(
-            name, causality=Fmi2Causality.parameter, variability=variability, description=description,
-            getter=lambda: self._p[name], setter=lambda v: self._set_param(name, v), **extra))
-
     def _register_all(self):
-        R, I = TypedReal, TypedInteger
-        self._param("mu", R, "gravitational parameter G M of the asteroid (eq 7)",
-                    declared_type="GravitationalParameter", min=0.0)
-        self._param("c20", R, "unnormalised harmonic C20 of the asteroid field", declared_type="Dimensionless")
-        self._param("c22", R, "unnormalised harmonic C22 of the asteroid field", declared_type="Dimensionless")
-        self._param("radius", R, "reference radius a_e of the harmonics (tau0 = a_e^2 C20, tau2 = a_e^2 C22)",
-                    declared_type="Length", min=0.0)
-        self._param("omega", R, "asteroid rotation rate omega_T about its maximum-moment axis w (> 0)",
-                    declared_type="AngularVelocity", min=0.0)
-        self._param("mass", R, "spacecraft mass m (> 0)", declared_type="Mass", min=0.0)
-        for axis in ("Ixx", "Iyy", "Izz"):
-            self._param(axis, R, f"spacecraft principal moment of inertia {axis} (> 0; the three must "
-                        "satisfy the triangle inequality)", declared_type="MomentOfInertia", min=0.0)
-        self._param("axis", I, "reference relative equilibrium z_e for the error outputs and the offsets: "
-                    "hovering on asteroid axis 0 = +u, 1 = -u, 2 = +v, 3 = -v (outer root of eq 16)",
-                    min=0, max=3)
+        R = TypedReal
+        self._register_body_parameters(
+            "reference relative equilibrium z_e for the error outputs and the offsets: hovering on "
+            "asteroid axis 0 = +u, 1 = -u, 2 = +v, 3 = -v (outer root of eq 16)")
         self.register_variable(Boolean(
             "use_offsets", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description="true: initial state from the offsets rotation_deg, position_offset, rate_scale "
@@ -231,7 +134,7 @@ class AsteroidSpacecraft(Fmi2Slave):
                     "Omega_e / omega_T (use_offsets)", declared_type="Dimensionless")
         for name in dynamics.STATE_NAMES:
             block, idx = name.split("[")
-            dtype, text = self.STATE_DOC[block]
+            dtype, text = fmu_slave.STATE_DOC[block]
             self._param(f"{block}0[{idx}", R, f"initial {text}, component {idx[0]} (used when use_offsets = "
                         "false)", declared_type=dtype)
         self._param("rtol", R, "relative tolerance of the internal DOP853 integrator (absolute tolerances "
@@ -270,21 +173,13 @@ class AsteroidSpacecraft(Fmi2Slave):
                 getter = (lambda name=name: (self._derived or self._derived_outputs())[name])
             else:
                 block, idx = name.split("[")
-                dtype, text = self.STATE_DOC[block]
+                dtype, text = fmu_slave.STATE_DOC[block]
                 text = f"{text}, component {idx[0]}"
                 getter = (lambda k=k: (self._zl or self._state_outputs())[k])
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=text, declared_type=dtype, dependencies="none",
                 getter=getter))
-
-    def _set_param(self, name, value):
-        if self._phase == _PHASE_STEPPING:
-            self.log(f"parameter {name} is fixed after initialisation; the new value {value!r} is ignored",
-                     Fmi2Status.warning)
-            return
-        self._p[name] = value
-        self._invalidate()
 
     # ----------------------------------------------------------------- building
     def _default_state(self, p):
@@ -298,15 +193,7 @@ class AsteroidSpacecraft(Fmi2Slave):
 
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
-        axis = int(p["axis"])
-        if not 0 <= axis < len(AXES):
-            raise params.ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
-        asteroid = params.Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
-        spacecraft = params.Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
-        config = params.Config(asteroid=asteroid, spacecraft=spacecraft,
-                               equilibrium=params.EquilibriumChoice(axis=AXES[axis]))
-        model = dynamics.Model(asteroid, spacecraft)
-        eq = equilibrium.find_equilibrium(config, model)
+        config, model, eq = self._body(p)
         explicit = None
         if not p["use_offsets"]:
             explicit = [p[n.replace("[", "0[")] for n in dynamics.STATE_NAMES]
@@ -331,32 +218,13 @@ class AsteroidSpacecraft(Fmi2Slave):
         comp.time = self._start_time
         return comp
 
-    def _ensure_component(self):
-        """Build the component for the current parameters (lazily, also in initialisation mode)."""
-        if self._component is not None and self._built_from == self._p:
-            return self._component
-        self._component, self._failure = None, None
-        snapshot = dict(self._p)
-        try:
-            self._component = self._build(snapshot)
-        except (params.ParameterError, ValueError) as exc:
-            self._failure = f"invalid parameter: {exc}"
-        except Exception:
-            self._failure = "cannot build the plant:\n" + traceback.format_exc()
-        self._built_from = snapshot
-        self._invalidate()
-        return self._component
-
     # ----------------------------------------------------------------- FMI
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time or 0.0)
 
-    def enter_initialization_mode(self):
-        self._phase = _PHASE_INITIALISATION
-
     def exit_initialization_mode(self):
         self._ensure_component()
-        self._phase = _PHASE_STEPPING
+        self._phase = fmu_slave.PHASE_STEPPING
         if self._failure is not None:
             self.log(f"{self.instance_name}: {self._failure}", Fmi2Status.error)
         else:
@@ -393,7 +261,7 @@ class AsteroidSpacecraft(Fmi2Slave):
 
     def _current_component(self):
         # In initialisation mode the outputs follow the parameters set so far.
-        return self._ensure_component() if self._phase != _PHASE_STEPPING else self._component
+        return self._ensure_component() if self._phase != fmu_slave.PHASE_STEPPING else self._component
 
     def _state_outputs(self):
         comp = self._current_component()
@@ -411,29 +279,6 @@ class AsteroidSpacecraft(Fmi2Slave):
                          Fmi2Status.error)
         self._derived = out if out is not None else dict.fromkeys(components.PLANT_OUTPUT_NAMES, math.nan)
         return self._derived
-
-    # pythonfmu's get_real/set_real check every variable's type on every call; the
-    # co-simulation calls them twice per step, so look the accessors up in tables
-    # built once (a wrong type still raises TypeError, as in pythonfmu).
-    def _real_accessors(self):
-        reals = {vr: v for vr, v in self.vars.items() if isinstance(v, Real)}
-        self._real_get = {vr: v.getter for vr, v in reals.items()}
-        self._real_set = {vr: v.setter for vr, v in reals.items() if v.setter is not None}
-
-    def get_real(self, vrs):
-        try:
-            get = self._real_get
-            return [float(get[vr]()) for vr in vrs]
-        except (KeyError, AttributeError):
-            return super().get_real(vrs)
-
-    def set_real(self, vrs, values):
-        try:
-            put = self._real_set
-            for vr, value in zip(vrs, values):
-                put[vr](value)
-        except (KeyError, AttributeError):
-            super().set_real(vrs, values)
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):

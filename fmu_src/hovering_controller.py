@@ -30,7 +30,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 
 # Replaced at build time by the unique name of the bundled copy of asteroid_hover
@@ -43,7 +43,8 @@ def _import_package():
 
     The bundle's name is unique to its content, so it cannot collide with an
     ``asteroid_hover`` the host imported, nor with another build's bundle
-    (pythonfmu issue 228: modules are cached by name per process).
+    (pythonfmu issue 228: modules are cached by name per process).  Both slaves
+    need this bootstrap before the package (and its shared :mod:`fmu_slave`) exists.
     """
     here = Path(__file__).resolve().parent
     name = _BUNDLED_PACKAGE or "asteroid_hover"
@@ -56,54 +57,19 @@ def _import_package():
         own = str(here / name)
         if own not in pkg.__path__:
             pkg.__path__.append(own)
-    modules = {}
-    for sub in ("params", "dynamics", "equilibrium", "controllers", "components"):
-        modules[sub] = importlib.import_module(f"{name}.{sub}")
-    return modules
+    return [importlib.import_module(f"{name}.{sub}") for sub in _MODULES]
 
 
-def _finalize_python_before_library_teardown():
-    """Native hosts only: finalise the embedded interpreter at exit, before shared-library teardown.
-
-    In a native importer, pythonfmu's library starts the interpreter and finalises it
-    from its own destructor, which runs after the destructors of numpy's bundled
-    OpenBLAS/libgfortran: the process then aborts at exit ("free(): corrupted unsorted
-    chunks", after all FMI calls have completed).  Registering pythonfmu's exported
-    ``finalizePythonInterpreter`` with ``__cxa_atexit`` runs it before that teardown.
-    It is a no-op when the host started the interpreter itself (fmpy, libcosimpy: then
-    pythonfmu does not own it), so this is only done for an embedded interpreter.
-    """
-    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", [""]):
-        return  # a Python process (it has a command line): nothing to do
-    import ctypes
-
-    binaries = Path(__file__).resolve().parents[1] / "binaries" / "linux64"
-    for lib_path in sorted(binaries.glob("*.so")):
-        lib = ctypes.CDLL(str(lib_path))  # keeps the library loaded while the handler is registered
-        fn = getattr(lib, "finalizePythonInterpreter", None)
-        if fn is None:
-            continue
-        libc = ctypes.CDLL(None)
-        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        libc.__cxa_atexit(ctypes.cast(fn, ctypes.c_void_p), None, None)
-        _KEEP.append(lib)
-
-
-_KEEP = []
+_MODULES = ("params", "dynamics", "controllers", "components", "fmu_slave")
+params, dynamics, controllers, components, fmu_slave = _import_package()
 if _BUNDLED_PACKAGE is not None:
     try:
-        _finalize_python_before_library_teardown()
+        fmu_slave.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
     except Exception:  # never let this stop the FMU from loading
         pass
 
-
-_M = _import_package()
-params, dynamics, equilibrium, controllers, components = (
-    _M["params"], _M["dynamics"], _M["equilibrium"], _M["controllers"], _M["components"])
-
-AXES = ("u", "-u", "v", "-v")
+TypedReal, TypedInteger = fmu_slave.TypedReal, fmu_slave.TypedInteger
 LAWS = {code: law for law, code in controllers.LAW_CODES.items()}
-_PHASE_INSTANTIATED, _PHASE_INITIALISATION, _PHASE_STEPPING = "instantiated", "initialisation", "stepping"
 
 #: The paper's gains (eq 66); the other diagonal gains of eqs 45-48 are zero.
 PAPER_GAINS = {"eta2": 1e-4, "eta3": 1e-4, "eta6": 1e-4, "eta10": 0.01, "eta11": 1e-4, "eta12": 1e-4}
@@ -121,45 +87,7 @@ def _casimir_residual(z):
                abs(dot(a, b)), abs(dot(a, g)), abs(dot(b, g)))
 
 
-class _Typed:
-    """Extra XML attributes on a pythonfmu variable: declaredType, min, max, nominal,
-    and, for outputs, ``_dependencies`` (consumed by fmu_build's post-processing)."""
-
-    def _extra_xml(self, node):
-        child = node[0]
-        for key, value in self.extra.items():
-            if value is None:
-                continue
-            if key == "_dependencies":
-                node.set(key, value)
-            else:
-                child.set(key, value if isinstance(value, str) else f"{value:.16g}")
-        return node
-
-
-class TypedReal(_Typed, Real):
-    def __init__(self, name, declared_type, min=None, max=None, nominal=None, dependencies=None, **kwargs):
-        super().__init__(name, **kwargs)
-        self.extra = {"declaredType": declared_type, "min": min, "max": max, "nominal": nominal,
-                      "_dependencies": dependencies}
-
-    def to_xml(self):
-        node = self._extra_xml(super().to_xml())
-        if self.start is not None:  # exact (pythonfmu writes 16 digits, which may not round-trip)
-            node[0].set("start", repr(float(self.start)))
-        return node
-
-
-class TypedInteger(_Typed, Integer):
-    def __init__(self, name, min=None, max=None, **kwargs):
-        super().__init__(name, **kwargs)
-        self.extra = {"min": None if min is None else str(int(min)), "max": None if max is None else str(int(max))}
-
-    def to_xml(self):
-        return self._extra_xml(super().to_xml())
-
-
-class HoveringController(Fmi2Slave):
+class HoveringController(fmu_slave.SlaveBase):
     """Potential shaping plus energy dissipation about a relative equilibrium (eqs 28-48, 68-72)."""
 
     author = "asteroid-hover"
@@ -169,6 +97,7 @@ class HoveringController(Fmi2Slave):
                    "inputs the 18-component plant state, outputs the control torque T and force F "
                    "(body frame) and the energy error F_C - F_C(z_e).")
     license = "MIT"
+    component_kind = "the controller"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
 
     def __init__(self, **kwargs):
@@ -188,7 +117,7 @@ class HoveringController(Fmi2Slave):
         self._p = p
         self._start_time = 0.0
         self._time = 0.0
-        self._phase = _PHASE_INSTANTIATED
+        self._phase = fmu_slave.PHASE_INSTANTIATED
         self._component = None
         self._built_from = None
         self._failure = None
@@ -201,27 +130,10 @@ class HoveringController(Fmi2Slave):
         self._real_accessors()
 
     # ----------------------------------------------------------------- variables
-    def _param(self, name, var_cls, description, variability=Fmi2Variability.fixed, **extra):
-        self.register_variable(var_cls(
-            name, causality=Fmi2Causality.parameter, variability=variability, description=description,
-            getter=lambda: self._p[name], setter=lambda v: self._set_param(name, v), **extra))
-
     def _register_all(self):
         R, I = TypedReal, TypedInteger
-        self._param("mu", R, "gravitational parameter G M of the asteroid (eq 7)",
-                    declared_type="GravitationalParameter", min=0.0)
-        self._param("c20", R, "unnormalised harmonic C20 of the asteroid field", declared_type="Dimensionless")
-        self._param("c22", R, "unnormalised harmonic C22 of the asteroid field", declared_type="Dimensionless")
-        self._param("radius", R, "reference radius a_e of the harmonics (tau0 = a_e^2 C20, tau2 = a_e^2 C22)",
-                    declared_type="Length", min=0.0)
-        self._param("omega", R, "asteroid rotation rate omega_T about its maximum-moment axis w (> 0)",
-                    declared_type="AngularVelocity", min=0.0)
-        self._param("mass", R, "spacecraft mass m (> 0)", declared_type="Mass", min=0.0)
-        for axis in ("Ixx", "Iyy", "Izz"):
-            self._param(axis, R, f"spacecraft principal moment of inertia {axis} (> 0; the three must "
-                        "satisfy the triangle inequality)", declared_type="MomentOfInertia", min=0.0)
-        self._param("axis", I, "relative equilibrium z_e to hover at: asteroid axis 0 = +u, 1 = -u, "
-                    "2 = +v, 3 = -v (outer root of eq 16)", min=0, max=3)
+        self._register_body_parameters("relative equilibrium z_e to hover at: asteroid axis 0 = +u, 1 = -u, "
+                                       "2 = +v, 3 = -v (outer root of eq 16)")
         gains = {
             "eta2": ("AngularStiffness", "W_aa(2,2): attitude gain on delta alpha_2 (eqs 45-46)"),
             "eta3": ("AngularStiffness", "W_aa(3,3): attitude gain on delta alpha_3 (eqs 45-46)"),
@@ -257,17 +169,9 @@ class HoveringController(Fmi2Slave):
         self._param("max_force", R, "actuator limit on |F| (the vector is scaled down, direction kept); "
                     "0 = unlimited", declared_type="Force", min=0.0)
 
-        state_doc = {
-            "Pi": ("AngularMomentum", "angular momentum Pi, body frame"),
-            "alpha": ("DirectionCosine", "asteroid axis u (alpha) in the body frame"),
-            "beta": ("DirectionCosine", "asteroid axis v (beta) in the body frame"),
-            "gamma": ("DirectionCosine", "asteroid axis w (gamma) in the body frame"),
-            "R": ("Position", "spacecraft position R relative to the asteroid centre, body frame"),
-            "P": ("Momentum", "linear momentum P, body frame"),
-        }
         for k, name in enumerate(dynamics.STATE_NAMES):
             block, idx = name.split("[")
-            dtype, text = state_doc[block]
+            dtype, text = fmu_slave.STATE_DOC[block]
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                 description=f"measured plant state: {text}, component {idx[0]}", declared_type=dtype,
@@ -287,14 +191,9 @@ class HoveringController(Fmi2Slave):
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=text, declared_type=dtype, dependencies="inputs",
-                getter=lambda name=name: self._outputs()[name]))
+                getter=(self._energy_error if name == "energy_error" else lambda name=name: self._outputs()[name])))
 
-    def _set_param(self, name, value):
-        if self._phase == _PHASE_STEPPING:
-            self.log(f"parameter {name} is fixed after initialisation; the new value {value!r} is ignored",
-                     Fmi2Status.warning)
-            return
-        self._p[name] = value
+    def _invalidate(self):
         self._out = None
 
     def _set_input(self, k, value):
@@ -313,17 +212,10 @@ class HoveringController(Fmi2Slave):
 
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
-        axis, law = int(p["axis"]), int(p["law"])
-        if not 0 <= axis < len(AXES):
-            raise params.ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
+        law = int(p["law"])
         if law not in LAWS:
             raise params.ParameterError(f"law: must be 0 (shaping only), 1 (paper) or 2 (damping), got {law}")
-        asteroid = params.Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
-        spacecraft = params.Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
-        config = params.Config(asteroid=asteroid, spacecraft=spacecraft,
-                               equilibrium=params.EquilibriumChoice(axis=AXES[axis]))
-        model = dynamics.Model(asteroid, spacecraft)
-        eq = equilibrium.find_equilibrium(config, model)
+        _, model, eq = self._body(p)
         shaping = params.Shaping.from_etas(**{k: p[k] for k in PAPER_GAINS})
         dissipation = params.Dissipation(
             law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],
@@ -339,32 +231,14 @@ class HoveringController(Fmi2Slave):
         ctrl = controllers.HoveringController(model, eq, shaping, dissipation, **limits)
         return components.ControllerComponent(ctrl)
 
-    def _ensure_component(self):
-        if self._component is not None and self._built_from == self._p:
-            return self._component
-        self._component, self._failure = None, None
-        snapshot = dict(self._p)
-        try:
-            self._component = self._build(snapshot)
-        except (params.ParameterError, ValueError) as exc:
-            self._failure = f"invalid parameter: {exc}"
-        except Exception:
-            self._failure = "cannot build the controller:\n" + traceback.format_exc()
-        self._built_from = snapshot
-        self._out = None
-        return self._component
-
     # ----------------------------------------------------------------- FMI
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time or 0.0)
         self._time = self._start_time
 
-    def enter_initialization_mode(self):
-        self._phase = _PHASE_INITIALISATION
-
     def exit_initialization_mode(self):
         self._ensure_component()
-        self._phase = _PHASE_STEPPING
+        self._phase = fmu_slave.PHASE_STEPPING
         self._time = self._start_time
         self._out = None
         if self._failure is not None:
@@ -398,8 +272,7 @@ class HoveringController(Fmi2Slave):
     def _outputs(self):
         out = self._out
         if out is None:
-            out = None
-            comp = self._ensure_component() if self._phase != _PHASE_STEPPING else self._component
+            comp = self._ensure_component() if self._phase != fmu_slave.PHASE_STEPPING else self._component
             if comp is not None:
                 error = self._check_inputs()
                 if error is not None:
@@ -417,7 +290,8 @@ class HoveringController(Fmi2Slave):
                 else:
                     try:
                         comp.set_inputs(self._z)
-                        out = comp.outputs(self._time)
+                        out = dict(zip(components.INPUT_NAMES, comp.read_outputs(self._time).tolist()))
+                        out["energy_error"] = None  # computed when read: the loop reads only T, F
                     except Exception:
                         error = "cannot evaluate the control law"
                         self.log(f"{self.instance_name}: {error}:\n{traceback.format_exc()}", Fmi2Status.error)
@@ -427,28 +301,15 @@ class HoveringController(Fmi2Slave):
             self._out = out
         return out
 
-    # pythonfmu's get_real/set_real check every variable's type on every call; the
-    # co-simulation calls them twice per step, so look the accessors up in tables
-    # built once (a wrong type still raises TypeError, as in pythonfmu).
-    def _real_accessors(self):
-        reals = {vr: v for vr, v in self.vars.items() if isinstance(v, Real)}
-        self._real_get = {vr: v.getter for vr, v in reals.items()}
-        self._real_set = {vr: v.setter for vr, v in reals.items() if v.setter is not None}
-
-    def get_real(self, vrs):
-        try:
-            get = self._real_get
-            return [float(get[vr]()) for vr in vrs]
-        except (KeyError, AttributeError):
-            return super().get_real(vrs)
-
-    def set_real(self, vrs, values):
-        try:
-            put = self._real_set
-            for vr, value in zip(vrs, values):
-                put[vr](value)
-        except (KeyError, AttributeError):
-            super().set_real(vrs, values)
+    def _energy_error(self):
+        out = self._outputs()
+        if out["energy_error"] is None:
+            out["energy_error"] = math.nan
+            try:
+                out["energy_error"] = self._component.energy_error()
+            except Exception:
+                self.log(f"{self.instance_name}: cannot evaluate F_C:\n{traceback.format_exc()}", Fmi2Status.error)
+        return out["energy_error"]
 
     # ----------------------------------------------------------------- FMU state
     def _get_fmu_state(self):

@@ -36,11 +36,16 @@ def _commands() -> list[tuple[str, str]]:
     for doc in DOCS:
         text = doc.read_text(encoding="utf-8")
         for block in re.findall(r"^```(?:sh|bash|shell|console)\n(.*?)^```", text, flags=re.S | re.M):
-            for line in block.splitlines():
-                line = line.strip()
-                if line.startswith("$ "):
+            pending = ""
+            for raw in block.splitlines():
+                line = raw.strip()
+                if line.startswith("$ ") and not pending:
                     line = line[2:]
                 line = line.split(" #", 1)[0].strip()
+                if line.endswith("\\"):  # continued on the next line, as in a shell
+                    pending += line[:-1]
+                    continue
+                line, pending = (pending + line).strip(), ""
                 if line and not line.startswith("#"):
                     found.append((doc.name, line))
     return found

@@ -73,6 +73,14 @@ def test_stability_map_of_the_paper_case(paper_map):
     assert (phys["region"] == "unstable").all() and (phys["max_real_part"] > 0).all()
     for name in ("map.png", "summary.json", "results.jsonl", "study.json"):
         assert (out / name).stat().st_size > 0
+    # The Parquet copy holds the same table with its types: the verdict stays a (nullable:
+    # no verdict for a non-physical body) boolean instead of CSV text.
+    pq = pd.read_parquet(out / "table.parquet")
+    assert list(pq.columns) == list(table.columns) and len(pq) == len(table)
+    assert pd.api.types.is_bool_dtype(pq["energy_casimir_stable"])
+    assert pq["energy_casimir_stable"].isna().sum() == (table["region"] == "non-physical").sum()
+    pd.testing.assert_frame_equal(pq[["sigma_x", "sigma_y", "max_real_part", "region"]],
+                                  table[["sigma_x", "sigma_y", "max_real_part", "region"]], check_dtype=False)
 
 
 def test_stability_map_regions_over_asteroid_parameters(tmp_path):

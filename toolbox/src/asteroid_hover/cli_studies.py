@@ -2,9 +2,9 @@
 
 :func:`register` adds the four subcommands to the ``asteroid-hover`` parser (see
 :mod:`asteroid_hover.cli`).  Each study writes into ``--out`` (default
-``build/studies/<name>``): ``table.csv``, PNG figures and ``summary.json`` (each
-written atomically), plus the per-case store ``results.jsonl`` and ``study.json``
-that make an interrupted study resumable (run the same command again; ``--fresh``
+``build/studies/<name>``): ``table.csv`` (and ``table.parquet``), PNG figures and
+``summary.json`` (each written atomically), plus the per-case store ``results.jsonl``
+and ``study.json`` that make an interrupted study resumable (run the same command again; ``--fresh``
 starts over).  Invalid specifications (empty grids, negative dispersions, unknown
 parameter names) raise :class:`~asteroid_hover.batch.StudySpecError`, a
 ``ParameterError``: the CLI exits with status 2 and one line on stderr before any
@@ -32,8 +32,8 @@ def _add_common(p: argparse.ArgumentParser, name: str) -> None:
     p.add_argument("--config", type=Path, default=_DEFAULT_CONFIG, metavar="FILE",
                    help="base TOML parameter file, SI units (default: models/paper.toml)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help=f"output folder (default: build/studies/{name}); holds table.csv, *.png, summary.json "
-                        "and the per-case store results.jsonl")
+                   help=f"output folder (default: build/studies/{name}); holds table.csv (also as "
+                        "table.parquet), *.png, summary.json and the per-case store results.jsonl")
     p.add_argument("--backend", choices=("local", "dask", "serial"), default="local",
                    help="local processes on all cores (default), Dask, or in this process")
     p.add_argument("--workers", type=int, default=None, metavar="N",

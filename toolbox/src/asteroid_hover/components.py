@@ -165,9 +165,13 @@ class ControllerComponent:
     def do_step(self, t: float, h: float) -> None:
         """Nothing to integrate: the control law is static."""
 
+    def energy_error(self) -> float:
+        """F_C - F_C(z_e) [J] at the current inputs (eq 36; monitored, not fed back)."""
+        return float(self.controller.energy_error(self._z))
+
     def outputs(self, t: float) -> dict[str, float]:
         values = dict(zip(INPUT_NAMES, self.read_outputs(t).tolist()))
-        values["energy_error"] = float(self.controller.energy_error(self._z))
+        values["energy_error"] = self.energy_error()
         return values
 
     def get_state(self) -> dict[str, Any]:

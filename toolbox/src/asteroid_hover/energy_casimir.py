@@ -27,7 +27,7 @@ from .params import Shaping
 
 __all__ = [
     "TANGENT_NAMES", "COEFFICIENT_NAMES", "StabilityResult",
-    "hessian_F", "projection", "tangent_basis", "characteristic_polynomial", "analyse",
+    "hessian_F", "projection", "tangent_basis", "factor_supports", "characteristic_polynomial", "analyse",
 ]
 
 #: Coordinates of the orthonormal tangent basis (rotations about body axes x, y, z).
@@ -68,7 +68,7 @@ def tangent_basis(z_e: np.ndarray) -> np.ndarray:
     return E
 
 
-def _blocks(axis: str) -> dict[str, tuple[str, ...]]:
+def factor_supports(axis: str) -> dict[str, tuple[str, ...]]:
     """Supports of the factors of eq 26 in tangent coordinates, for a hovering axis.
 
     In the local frame (r radial, t along-track, n = z normal) the blocks are
@@ -170,7 +170,7 @@ def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> St
     tangent = np.linalg.eigvalsh(M)
 
     index = {n: i for i, n in enumerate(TANGENT_NAMES)}
-    blocks = {k: [index[n] for n in v] for k, v in _blocks(eq.axis).items()}
+    blocks = {k: [index[n] for n in v] for k, v in factor_supports(eq.axis).items()}
     mask = np.zeros((12, 12), dtype=bool)
     for idx in blocks.values():
         mask[np.ix_(idx, idx)] = True

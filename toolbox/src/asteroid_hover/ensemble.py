@@ -52,11 +52,13 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
-from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from .components import STATE_SCALE, attitude_error
 from .controllers import HoveringController
 from .dynamics import Model
+from .integrator import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
+from .integrator import ERROR_EXPONENT as _EXPONENT, MAX_FACTOR as _MAX_FACTOR, MIN_FACTOR as _MIN_FACTOR
+from .integrator import SAFETY as _SAFETY
 
 __all__ = ["PlantBatch", "EnsembleSolution", "solve_ensemble", "ClosedLoopEnsemble", "run_closed_loop",
            "reference_solve_ivp", "output_grid", "DEFAULT_RTOL"]
@@ -64,14 +66,6 @@ __all__ = ["PlantBatch", "EnsembleSolution", "solve_ensemble", "ClosedLoopEnsemb
 #: Default relative tolerance of the ensemble runs (absolute: rtol x STATE_SCALE).
 DEFAULT_RTOL = 1e-8
 
-_S = _dop.N_STAGES
-_A = _dop.A[:_S, :_S]
-_B = _dop.B
-_C = _dop.C[:_S]
-_E3 = _dop.E3
-_E5 = _dop.E5
-_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
-_EXPONENT = -1.0 / 8.0
 
 _PARAMS = ("mu", "m", "Ixx", "Iyy", "Izz", "omega", "tau0", "tau2", "c", "k3", "mt0", "mt2")
 
@@ -226,8 +220,10 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
     keep : bool
         Store the states at every output time (memory n_out x N x n doubles).
     on_output : callable, optional
-        ``on_output(k, idx, y)``: the cases ``idx`` have just reached t_out[k] with
-        states y of shape (len(idx), n).
+        ``on_output(ks, idx, y)``: case ``idx[i]`` has reached t_out[ks[i]] with state
+        ``y[i]`` (shape (len(idx), n)).  Calls are batched (rows of several output times
+        and cases at once, in time order per case) to keep the per-call overhead off the
+        step loop; every landing is delivered before the function returns.
     progress : callable, optional
         Called with the number of cases that just left the active set.
     """
@@ -246,7 +242,20 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
     if keep:
         Y[0] = y0
     if on_output is not None:
-        on_output(0, all_idx, y0)
+        on_output(np.zeros(N, dtype=np.int64), all_idx, y0)
+    buf_k: list[np.ndarray] = []
+    buf_i: list[np.ndarray] = []
+    buf_y: list[np.ndarray] = []
+    buffered = 0
+
+    def flush() -> None:
+        nonlocal buffered
+        if buffered and on_output is not None:
+            on_output(np.concatenate(buf_k), np.concatenate(buf_i), np.concatenate(buf_y))
+        buf_k.clear()
+        buf_i.clear()
+        buf_y.clear()
+        buffered = 0
 
     status = np.array(["ok"] * N, dtype=object)
     message = [""] * N
@@ -276,6 +285,7 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
 
     while True:
         if np.any(leave):
+            flush()  # the leaving cases' last outputs are delivered before they leave
             stay = ~leave
             for i in np.flatnonzero(leave):
                 t_final[idx[i]] = t[i]
@@ -333,13 +343,16 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
         if np.any(landed):
             li = np.flatnonzero(landed)
             ks = k_next[li]
-            for k in np.unique(ks):
-                sel = li[ks == k]
-                ys = y[:, sel].T
-                if keep:
-                    Y[k, idx[sel]] = ys
-                if on_output is not None:
-                    on_output(int(k), idx[sel], ys)
+            ys = y[:, li].T
+            if keep:
+                Y[ks, idx[li]] = ys
+            if on_output is not None:
+                buf_k.append(ks.copy())
+                buf_i.append(idx[li])
+                buf_y.append(ys)
+                buffered += li.size
+                if buffered >= max(256, idx.size):
+                    flush()
             k_next[li] += 1
         finished = k_next >= t_out.size
         collapse = ~acc & (h < min_step)
@@ -355,6 +368,7 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
             else:
                 message[j] = (f"step size collapsed to {h[i]:.3g} s at t = {t[i]:.9g} s (below min_step = "
                               f"{min_step:g} s): the closed loop is too stiff here for an explicit integrator")
+    flush()
     return EnsembleSolution(t_out, Y, y_final, t_final, status, message, steps, rejected, nfev, iterations,
                             _time.perf_counter() - wall0)
 
@@ -459,18 +473,19 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     last_k = np.zeros(N, dtype=np.int64)
     last_y = np.c_[z0, np.zeros((N, 2))]
 
-    def on_output(k: int, idx: np.ndarray, y: np.ndarray) -> None:
-        last_k[idx] = k
-        last_y[idx] = y
+    def on_output(ks: np.ndarray, idx: np.ndarray, y: np.ndarray) -> None:
+        np.maximum.at(last_k, idx, ks)
+        latest = ks == last_k[idx]
+        last_y[idx[latest]] = y[latest]
         z = y[:, :18]
-        pos[idx, k] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
-        att[idx, k] = np.rad2deg(attitude_error(z, z_e))
-        energy[idx, k] = controller.energy_error(z)
-        u = controller.control(np.full(idx.size, t_out[k]), z)
+        pos[idx, ks] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
+        att[idx, ks] = np.rad2deg(attitude_error(z, z_e))
+        energy[idx, ks] = controller.energy_error(z)
+        u = controller.control(t_out[ks], z)
         np.maximum.at(peak_T, idx, np.linalg.norm(u[:, :3], axis=1))
         np.maximum.at(peak_F, idx, np.linalg.norm(u[:, 3:], axis=1))
         if states is not None:
-            states[k, idx] = z
+            states[ks, idx] = z
 
     y0 = np.c_[z0, np.zeros((N, 2))]
     atol = rtol * np.r_[STATE_SCALE, 1e2, 1e2]
@@ -515,9 +530,7 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
             if not ok:
                 message[j] = f"{why}; {stiff_fallback} fallback from t = {t_out[k0]:g} s failed: {note}"
                 continue
-            jj = np.array([j])
-            for m, k in enumerate(range(k0 + 1, t_out.size)):
-                on_output(k, jj, r.y[:, m][None, :])
+            on_output(np.arange(k0 + 1, t_out.size), np.full(t_out.size - k0 - 1, j), r.y.T)
             status[j] = "ok"
             method[j] = f"ensemble+{stiff_fallback}"
             message[j] = f"{why}; finished by {stiff_fallback} from t = {t_out[k0]:g} s ({r.nfev} evaluations)"

@@ -77,7 +77,7 @@ SLAVES = {
 #: Package modules the slaves import; the bundle is their import closure (so it
 #: needs only numpy and scipy, and plotting/CLI/master code stays out of the FMUs).
 RUNTIME_MODULES = ("__init__", "params", "dynamics", "equilibrium", "integrator", "controllers", "scenarios",
-                   "components")
+                   "components", "fmu_slave")
 
 #: Marker line in each slave source, replaced by the bundled package name.
 _BUNDLE_MARKER = "_BUNDLED_PACKAGE = None"

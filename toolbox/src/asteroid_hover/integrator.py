@@ -20,14 +20,16 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 
 __all__ = ["IntegrationError", "DOP853"]
 
-_S = _dop.N_STAGES
-_A = _dop.A[:_S, :_S]
-_B = _dop.B
-_C = _dop.C[:_S]
-_E3 = _dop.E3
-_E5 = _dop.E5
-_SAFETY, _MIN_FACTOR, _MAX_FACTOR = 0.9, 0.2, 10.0
-_EXPONENT = -1.0 / 8.0
+# The DOP853 tableau (scipy's coefficients) and step-size controller, shared with the
+# batched integrator of :mod:`asteroid_hover.ensemble`.
+N_STAGES = _dop.N_STAGES
+A = _dop.A[:N_STAGES, :N_STAGES]
+B = _dop.B
+C = _dop.C[:N_STAGES]
+E3 = _dop.E3
+E5 = _dop.E5
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+ERROR_EXPONENT = -1.0 / 8.0
 
 
 class IntegrationError(RuntimeError):
@@ -103,8 +105,8 @@ class DOP853:
         return np.asarray(self.fun(t, y), dtype=float)
 
     def _error_norm(self, K: np.ndarray, h: float, scale: np.ndarray) -> float:
-        err5 = (_E5 @ K).reshape(scale.shape) / scale
-        err3 = (_E3 @ K).reshape(scale.shape) / scale
+        err5 = (E5 @ K).reshape(scale.shape) / scale
+        err3 = (E3 @ K).reshape(scale.shape) / scale
         e5 = np.sum(err5 * err5, axis=-1)
         e3 = np.sum(err3 * err3, axis=-1)
         denom = e5 + 0.01 * e3
@@ -145,7 +147,7 @@ class DOP853:
             self.h = self._initial_step(t, y, f)
         shape = y.shape
         flat = y.ndim == 1
-        K = np.empty((_S + 1, y.size))  # stages, flattened so that each combination is one matmul
+        K = np.empty((N_STAGES + 1, y.size))  # stages, flattened so that each combination is one matmul
         steps = 0
         while t < t1:
             h_abs = min(self.h, self.max_step)
@@ -160,32 +162,32 @@ class DOP853:
                         "discontinuous control law) or the tolerance is too tight for double precision"
                     )
                 K[0] = f.ravel()
-                hA = h * _A
+                hA = h * A
                 fun = self.fun
                 if flat:  # one state: no reshapes, the sequence fun returns goes straight into K
-                    for s in range(1, _S):
-                        K[s] = fun(t + _C[s] * h, y + hA[s, :s] @ K[:s])
-                    y_new = y + (h * _B) @ K[:_S]
+                    for s in range(1, N_STAGES):
+                        K[s] = fun(t + C[s] * h, y + hA[s, :s] @ K[:s])
+                    y_new = y + (h * B) @ K[:N_STAGES]
                 else:
-                    for s in range(1, _S):
-                        K[s] = np.ravel(fun(t + _C[s] * h, y + (hA[s, :s] @ K[:s]).reshape(shape)))
-                    y_new = y + ((h * _B) @ K[:_S]).reshape(shape)
-                self.nfev += _S - 1
+                    for s in range(1, N_STAGES):
+                        K[s] = np.ravel(fun(t + C[s] * h, y + (hA[s, :s] @ K[:s]).reshape(shape)))
+                    y_new = y + ((h * B) @ K[:N_STAGES]).reshape(shape)
+                self.nfev += N_STAGES - 1
                 f_new = self._f(t + h, y_new)
-                K[_S] = f_new.ravel()
+                K[N_STAGES] = f_new.ravel()
                 scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol
                 err = self._error_norm(K, h, scale)
                 if not np.isfinite(err):
                     raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s")
                 if err < 1.0:
-                    factor = _MAX_FACTOR if err == 0.0 else min(_MAX_FACTOR, _SAFETY * err**_EXPONENT)
+                    factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ERROR_EXPONENT)
                     if rejected:
                         factor = min(1.0, factor)
                     # Keep the natural step when the step was clipped to t1.
                     self.h = max(h_abs if h < h_abs else 0.0, h * factor)
                     self.naccept += 1
                     break
-                h_abs = h * max(_MIN_FACTOR, _SAFETY * err**_EXPONENT)
+                h_abs = h * max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)
                 rejected = True
                 self.nreject += 1
             t = t1 if h == t1 - t else t + h

@@ -426,13 +426,17 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.5), constrained_layout=True)
     ok = table[table["status"] == "ok"]
     summ = summarise(table, spec)
+    succ_all = ok[ok["success"].fillna(False).astype(bool)]
+    ct_bins = np.histogram_bin_edges(succ_all["convergence_time_s"].dropna() / 1e3, bins=40) if len(succ_all) else 10
+    dv_bins = np.histogram_bin_edges(ok["delta_v_m_s"].dropna(), bins=40) if len(ok) else 10
     for law in spec.laws:
         sub = ok[ok["law"] == law]
         succ = sub[sub["success"].fillna(False).astype(bool)]
         if len(succ):
-            axes[0].hist(succ["convergence_time_s"] / 1e3, bins=30, alpha=0.55, color=colors[law], label=label[law])
+            axes[0].hist(succ["convergence_time_s"] / 1e3, bins=ct_bins, alpha=0.55, color=colors[law],
+                         label=label[law])
         if len(sub):
-            axes[1].hist(sub["delta_v_m_s"], bins=30, alpha=0.55, color=colors[law], label=label[law])
+            axes[1].hist(sub["delta_v_m_s"], bins=dv_bins, alpha=0.55, color=colors[law], label=label[law])
     axes[0].axvline(spec.deadline_s / 1e3, color="k", ls="--", lw=1, label="deadline")
     axes[0].set_xlabel("convergence time [ks] (successful cases)")
     axes[1].set_xlabel("delta-v = integral |F| dt / m [m/s]")
@@ -447,7 +451,9 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
     axes[2].set_ylim(0, 1.05)
     axes[2].set_ylabel("success rate (Wilson 95 % interval)")
     for x, r in enumerate(rates):
-        axes[2].text(x, min(r + 0.03, 1.0), f"{r:.3f}", ha="center")
+        inside = r > 0.2
+        axes[2].text(x, r / 2 if inside else r + hi[x] + 0.02, f"{r:.3f}", ha="center",
+                     color="white" if inside else "black", fontweight="bold")
     fig.suptitle(f"Monte Carlo, N = {spec.n} per law: within {spec.position_bound_m:g} m and "
                  f"{spec.attitude_bound_deg:g} deg from {spec.deadline_s:g} s on")
     paths = {"distributions": str(save_figure(fig, out / "distributions.png"))}

@@ -31,8 +31,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import __version__
-from .energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
-from .energy_casimir import _blocks as _factor_supports
+from .energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, factor_supports
 from .gains import common_scale, min_gains, recommend_damping_gains, spectral_verdicts
 from .linear import (CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, STATE_SCALE,
                      LinearAnalysis, dissipation_fd_study, linearize_closed_loop, scheme_rates)
@@ -562,7 +561,7 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
         s.blocks.append("> Small differences from the published values come from the paper's rounding "
                         "(R_e = 1156.5 m printed; we solve eq 16 to round-off) and from tiny coefficients "
                         "such as D0 that the paper gives to one or two digits.")
-    supports = _factor_supports(eq.axis)
+    supports = factor_supports(eq.axis)
     hrow = []
     for k in ("I", "A", "B", "C", "D"):
         u = unc.block_eigenvalues.get(k)

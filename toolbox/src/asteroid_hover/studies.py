@@ -2,8 +2,8 @@
 
 Each study is a list of independent cases run by :mod:`asteroid_hover.batch` (local
 processes by default, Dask distributed on request) and written as a table
-(``table.csv``), figures (PNG) and a JSON summary (``summary.json``), each written
-atomically, next to the per-case store ``results.jsonl`` that makes a study
+(``table.csv`` and ``table.parquet``), figures (PNG) and a JSON summary
+(``summary.json``), each written atomically, next to the per-case store ``results.jsonl`` that makes a study
 resumable.  The Monte Carlo study is in :mod:`asteroid_hover.montecarlo`.
 
 Parameters of a study are named by their TOML key (``sigma_x``, ``c20``,
@@ -213,8 +213,16 @@ def write_json(path: Path, obj: Any) -> Path:
 
 
 def write_table(path: Path, table) -> Path:
-    from .fileio import atomic_write_text
+    """Write ``table`` (a DataFrame) as CSV at ``path`` and as Parquet next to it, each atomically.
 
+    Parquet (``path`` with suffix ``.parquet``) keeps the column types (booleans,
+    NaN, integers) for pandas, Dask, Arrow or Spark readers; the CSV is for people
+    and spreadsheets.  Returns the CSV path.
+    """
+    from .fileio import atomic_path, atomic_write_text
+
+    with atomic_path(Path(path).with_suffix(".parquet")) as tmp:
+        table.to_parquet(tmp, index=False)
     return atomic_write_text(path, table.to_csv(index=False, lineterminator="\n"))
 
 
