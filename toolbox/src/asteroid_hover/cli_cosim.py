@@ -36,6 +36,7 @@ import numpy as np
 
 from .cosim import COUPLINGS
 from .params import ParameterError
+from .scenarios import DEFAULT_RTOL
 
 __all__ = ["add_parser", "run", "add_ssp_parser", "run_ssp", "ensure_fmus", "sampling_check",
            "ENGINES", "SCENARIOS"]
@@ -139,7 +140,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                              "libcosim: the OSP libcosim engine")
     parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"), metavar="DIR",
                         help="folder of the FMUs, built there if missing (default build/fmus)")
-    parser.add_argument("--rtol", type=_positive, default=1e-11, help="plant integrator tolerance (default 1e-11)")
+    parser.add_argument("--rtol", type=_positive, default=DEFAULT_RTOL,
+                        help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
     parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -231,7 +233,8 @@ def add_ssp_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
                         help="communication step written to the DefaultExperiment [s] (default 1)")
     parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"), metavar="DIR",
                         help="folder of the FMUs, built there if missing (default build/fmus)")
-    parser.add_argument("--rtol", type=_positive, default=1e-11, help="plant integrator tolerance (default 1e-11)")
+    parser.add_argument("--rtol", type=_positive, default=DEFAULT_RTOL,
+                        help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
     parser.set_defaults(func=run_ssp)
     return parser
 

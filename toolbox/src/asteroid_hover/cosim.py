@@ -42,9 +42,10 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
-__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled"]
+# The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
+from .scenarios import COUPLINGS
 
-COUPLINGS = ("zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector")
+__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled"]
 
 
 class ComponentError(RuntimeError):

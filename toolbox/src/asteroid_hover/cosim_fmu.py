@@ -18,7 +18,7 @@ from .dynamics import Model
 from .equilibrium import find_equilibrium
 from .fmu_components import FMUController, FMUPlant, controller_parameters, plant_parameters
 from .results import SimulationResult
-from .scenarios import Scenario, get_scenario
+from .scenarios import DEFAULT_RTOL, Scenario, get_scenario
 
 __all__ = ["PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
 
@@ -29,7 +29,7 @@ CONTROLLER_FMU = "HoveringController.fmu"
 def cosimulate(config, scenario: Scenario | str, *, fmu_dir: str | Path = "build/fmus",
                plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None,
                step: float | None = None, coupling: str | None = None, t_end: float | None = None,
-               output_step: float | None = None, rtol: float = 1e-11,
+               output_step: float | None = None, rtol: float = DEFAULT_RTOL,
                progress: bool = True) -> SimulationResult:
     """Co-simulate a scenario with the plant and controller FMUs.
 

@@ -37,12 +37,9 @@ from .equilibrium import find_equilibrium
 from .integrator import DOP853, IntegrationError
 from .params import Config
 from .results import SimulationResult
-from .scenarios import Scenario, get_scenario, initial_state
+from .scenarios import DEFAULT_RTOL, Scenario, get_scenario, initial_state
 
 __all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL"]
-
-#: Relative tolerance of the reference runs (Casimir drift stays at round-off).
-DEFAULT_RTOL = 1e-11
 
 
 def simulate(config: Config, scenario: Scenario | str, *, t_end: float | None = None,

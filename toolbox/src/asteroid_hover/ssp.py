@@ -70,7 +70,7 @@ from . import __version__
 from .components import INPUT_NAMES
 from .dynamics import STATE_NAMES
 from .params import Config, ParameterError
-from .scenarios import Scenario, get_scenario
+from .scenarios import DEFAULT_RTOL, Scenario, get_scenario
 
 __all__ = [
     "SYSTEM_NAME", "PLANT", "CONTROLLER", "PARAMETER_SET", "FMPY_SSP_JACOBI", "CONNECTIONS",
@@ -110,7 +110,7 @@ def _q(tag: str) -> str:
 
 # ----------------------------------------------------------------------------- parameters
 def parameter_values(config: Config, scenario: Scenario | str = "full",
-                     rtol: float = 1e-11) -> dict[str, dict[str, Any]]:
+                     rtol: float = DEFAULT_RTOL) -> dict[str, dict[str, Any]]:
     """FMU parameter values per component for a config and scenario (the FMU masters' values)."""
     from .fmu_components import controller_parameters, plant_parameters
 
@@ -149,7 +149,7 @@ def _parameter_set_element(name: str, values: Mapping[str, Any], types: Mapping[
 
 # ----------------------------------------------------------------------------- writer
 def write_ssp(config: Config, out_path: str | Path, scenario: Scenario | str = "full",
-              fmu_dir: str | Path = "build/fmus", step: float = 1.0, *, rtol: float = 1e-11,
+              fmu_dir: str | Path = "build/fmus", step: float = 1.0, *, rtol: float = DEFAULT_RTOL,
               plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None) -> Path:
     """Write the closed loop of a scenario as an SSP 1.0 archive (atomically).
 
@@ -457,7 +457,7 @@ class _FmpyRecorder:
 
 
 def run_ssp_fmpy(ssp_path: str | Path, config: Config | None = None, t_end: float | None = None,
-                 step: float | None = None, *, scenario: Scenario | str = "full", rtol: float = 1e-11,
+                 step: float | None = None, *, scenario: Scenario | str = "full", rtol: float = DEFAULT_RTOL,
                  progress: bool = False) -> SSPRun:
     """Run the archive with fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``).
 
@@ -586,7 +586,7 @@ def run_ssp_libcosim(ssp_path: str | Path, t_end: float | None = None, step: flo
 # ----------------------------------------------------------------------------- scenario runs
 def cosimulate_ssp(config: Config, scenario: Scenario | str, *, engine: str = "fmpy",
                    fmu_dir: str | Path = "build/fmus", step: float | None = None, t_end: float | None = None,
-                   output_step: float | None = None, rtol: float = 1e-11, progress: bool = True):
+                   output_step: float | None = None, rtol: float = DEFAULT_RTOL, progress: bool = True):
     """A scenario through an SSP engine (``fmpy`` SSP runner or ``libcosim``): a SimulationResult.
 
     Writes the archive into a temporary folder, runs it, and evaluates the
