@@ -1,5 +1,9 @@
 """Shared fixtures.
 
+``cfg``, ``model``, ``eq``, ``la``: the paper's configuration (models/paper.toml), its
+model, the relative equilibrium z_e and the linear analysis, built once per test
+module (module scope, so no test module sees another's objects).
+
 ``fmu_dir``: the plant and controller FMUs built once per test session into a
 temporary folder by :func:`asteroid_hover.fmu_build.build_fmus` (a few seconds),
 so tests never depend on a stale ``build/fmus``.
@@ -10,6 +14,34 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+
+from asteroid_hover.dynamics import Model
+from asteroid_hover.equilibrium import Equilibrium, find_equilibrium
+from asteroid_hover.params import Config, load_config
+
+PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+
+
+@pytest.fixture(scope="module")
+def cfg() -> Config:
+    return load_config(PAPER)
+
+
+@pytest.fixture(scope="module")
+def model(cfg: Config) -> Model:
+    return Model(cfg.asteroid, cfg.spacecraft)
+
+
+@pytest.fixture(scope="module")
+def eq(cfg: Config, model: Model) -> Equilibrium:
+    return find_equilibrium(cfg, model)
+
+
+@pytest.fixture(scope="module")
+def la(cfg: Config):
+    from asteroid_hover.linear import LinearAnalysis
+
+    return LinearAnalysis(cfg)
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,6 @@ dF_C/dt = grad F_C . z_dot, and
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,27 +21,11 @@ from scipy.spatial.transform import Rotation
 
 from asteroid_hover.controllers import HoveringController, make_controller
 from asteroid_hover.dynamics import Model, casimir_gradients, poisson_tensor
-from asteroid_hover.equilibrium import Equilibrium, find_equilibrium
-from asteroid_hover.params import Config, Dissipation, ParameterError, Shaping, load_config
+from asteroid_hover.equilibrium import Equilibrium
+from asteroid_hover.params import Config, Dissipation, ParameterError, Shaping
 from asteroid_hover.scenarios import initial_state
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
 N_STATES = 40
-
-
-@pytest.fixture(scope="module")
-def cfg() -> Config:
-    return load_config(PAPER)
-
-
-@pytest.fixture(scope="module")
-def model(cfg: Config) -> Model:
-    return Model(cfg.asteroid, cfg.spacecraft)
-
-
-@pytest.fixture(scope="module")
-def eq(cfg: Config, model: Model) -> Equilibrium:
-    return find_equilibrium(cfg, model)
 
 
 def _controller(cfg: Config, model: Model, eq: Equilibrium, **diss) -> HoveringController:

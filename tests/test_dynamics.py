@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,19 +17,7 @@ from asteroid_hover.dynamics import (
     poisson_tensor,
 )
 from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.params import load_config
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config(PAPER)
-
-
-@pytest.fixture(scope="module")
-def model(cfg) -> Model:
-    return Model(cfg.asteroid, cfg.spacecraft)
 
 
 @pytest.fixture(scope="module")

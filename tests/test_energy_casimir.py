@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from asteroid_hover.dynamics import Model, hat, poisson_tensor
 from asteroid_hover.energy_casimir import COEFFICIENT_NAMES, analyse, hessian_F
-from asteroid_hover.equilibrium import Equilibrium, find_equilibrium
-from asteroid_hover.params import Config, Shaping, load_config
+from asteroid_hover.params import Shaping
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
 
 #: The coefficients as printed after eq 65 (uncontrolled) and after eq 66 (controlled).
 PRINTED = {
@@ -25,21 +22,6 @@ PRINTED_CONTROLLED = {
     "C2": "-1.1244e33", "C1": "1.1694e29", "C0": "-4.4970e23", "D2": "-3.5369e11", "D1": "2.8316e6",
     "D0": "-0.0064",
 }
-
-
-@pytest.fixture(scope="module")
-def cfg() -> Config:
-    return load_config(PAPER)
-
-
-@pytest.fixture(scope="module")
-def model(cfg: Config) -> Model:
-    return Model(cfg.asteroid, cfg.spacecraft)
-
-
-@pytest.fixture(scope="module")
-def eq(cfg: Config, model: Model) -> Equilibrium:
-    return find_equilibrium(cfg, model)
 
 
 @pytest.fixture(scope="module")

@@ -3,21 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from asteroid_hover.dynamics import Model, casimir_gradients
 from asteroid_hover.equilibrium import find_equilibrium, radial_roots
-from asteroid_hover.params import Config, EquilibriumChoice, ParameterError, load_config
+from asteroid_hover.params import Config, EquilibriumChoice, ParameterError
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
-
-
-@pytest.fixture(scope="module")
-def cfg() -> Config:
-    return load_config(PAPER)
 
 
 def _with(cfg: Config, axis: str = "u", root: str | int = "outer", **asteroid: float) -> Config:

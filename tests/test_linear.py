@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -13,23 +12,12 @@ from asteroid_hover.controllers import HoveringController
 from asteroid_hover.energy_casimir import analyse
 from asteroid_hover.gains import common_scale, damping_spectrum, min_gains, recommend_damping_gains
 from asteroid_hover.linear import (
-    CASES, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
+    CASES, STATE_SCALE, _central_fd, classify_spectrum, closed_loop_system,
     controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
     plant_system, pumps_energy, scheme_rates, zoh_matrices,
 )
-from asteroid_hover.params import Dissipation, Shaping, load_config
+from asteroid_hover.params import Dissipation, Shaping
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config(PAPER)
-
-
-@pytest.fixture(scope="module")
-def la(cfg):
-    return LinearAnalysis(cfg)
 
 
 def _scaled_rel(A, B):

@@ -8,26 +8,14 @@ import re
 import shutil
 import subprocess
 from html.parser import HTMLParser
-from pathlib import Path
 
 import pytest
 
-from asteroid_hover.linear import CASES, LinearAnalysis
-from asteroid_hover.params import Shaping, load_config
+from asteroid_hover.linear import CASES
+from asteroid_hover.params import Shaping
 from asteroid_hover.report import PUBLISHED, is_paper_case, linear_summary, write_report
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
 CHROMIUM = "/usr/bin/chromium"
-
-
-@pytest.fixture(scope="module")
-def cfg():
-    return load_config(PAPER)
-
-
-@pytest.fixture(scope="module")
-def la(cfg):
-    return LinearAnalysis(cfg)
 
 
 @pytest.fixture(scope="module")

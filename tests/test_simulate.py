@@ -23,7 +23,7 @@ from asteroid_hover.components import STATE_SCALE
 from asteroid_hover.dynamics import STATE_NAMES, Model, casimir_residual
 from asteroid_hover.equilibrium import find_equilibrium
 from asteroid_hover.integrator import DOP853, IntegrationError
-from asteroid_hover.params import Config, ParameterError, load_config
+from asteroid_hover.params import Config, ParameterError
 from asteroid_hover.fileio import atomic_write_text
 from asteroid_hover.scenarios import initial_state
 from asteroid_hover.simulate import simulate
@@ -36,11 +36,6 @@ SUMMARY_KEYS = (
     "max_attitude_error_deg", "initial_energy_error_J", "final_energy_error_J", "max_casimir_drift",
     "peak_torque_Nm", "peak_force_N", "delta_v_m_s", "wall_s",
 )
-
-
-@pytest.fixture(scope="module")
-def cfg() -> Config:
-    return load_config(PAPER)
 
 
 @pytest.fixture(scope="module")
