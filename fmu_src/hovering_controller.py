@@ -71,8 +71,8 @@ if _BUNDLED_PACKAGE is not None:
 TypedReal, TypedInteger = fmu_slave.TypedReal, fmu_slave.TypedInteger
 LAWS = {code: law for law, code in controllers.LAW_CODES.items()}
 
-#: The paper's gains (eq 66); the other diagonal gains of eqs 45-48 are zero.
-PAPER_GAINS = {"eta2": 1e-4, "eta3": 1e-4, "eta6": 1e-4, "eta10": 0.01, "eta11": 1e-4, "eta12": 1e-4}
+#: The paper's gains (eq 66) by parameter name; the other diagonal gains of eqs 45-48 are zero.
+PAPER_GAINS = {f"eta{k}": value for k, value in params.PAPER_GAINS.items()}
 #: An input state farther than this from the Casimir manifold (eq 5, max |C_i - C_i(Sigma)|)
 #: is no measurement (e.g. the all-zero initial connector values of fmpy's SSP runner, 0.5
 #: off, where F_C is undefined at R = 0): the outputs are then T = F = 0 and energy_error

@@ -29,17 +29,16 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2Real, fmi2ValueReference)
 
 from .components import INPUT_NAMES
+from .controllers import LAW_CODES
 from .cosim import ComponentError
 from .dynamics import STATE_NAMES
 from .equilibrium import find_equilibrium
-from .params import AXES, Config, ParameterError
+from .params import AXES, GAIN_INDICES, Config, ParameterError
 from .scenarios import initial_state
 
 __all__ = ["FMUComponent", "FMUPlant", "FMUController", "plant_parameters", "controller_parameters"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
-_LAWS = {"none": 0, "paper": 1, "damping": 2}
-_FMU_GAINS = (2, 3, 6, 10, 11, 12)
 
 
 def _physical(config: Config) -> dict[str, Any]:
@@ -71,14 +70,14 @@ def controller_parameters(config: Config, law: str, shaping: bool = True) -> dic
     values = _physical(config)
     W = config.shaping.W
     diag = np.zeros_like(W)
-    for k in _FMU_GAINS:
+    for k in GAIN_INDICES:
         diag[k - 1, k - 1] = W[k - 1, k - 1]
     if shaping and not np.array_equal(W, diag):
         raise ParameterError("shaping: the controller FMU takes only eta2, eta3, eta6, eta10, eta11, eta12 "
                              "(eq 48); this config has other non-zero entries of W")
-    values.update({f"eta{k}": (config.shaping.eta(k) if shaping else 0.0) for k in _FMU_GAINS})
+    values.update({f"eta{k}": (config.shaping.eta(k) if shaping else 0.0) for k in GAIN_INDICES})
     d = config.dissipation
-    values.update({"law": _LAWS[law], "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth,
+    values.update({"law": LAW_CODES[law], "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth,
                    "eta13_time": d.eta13_time, "epsilon": d.epsilon})
     for i in range(3):
         values[f"damping_w[{i + 1}]"] = d.damping_w[i]

@@ -32,11 +32,9 @@ from pythonfmu.enums import Fmi2Status
 from . import dynamics, equilibrium, params
 from .equilibrium import Equilibrium
 
-__all__ = ["AXES", "PHASE_INSTANTIATED", "PHASE_INITIALISATION", "PHASE_STEPPING", "STATE_DOC",
+__all__ = ["PHASE_INSTANTIATED", "PHASE_INITIALISATION", "PHASE_STEPPING", "STATE_DOC",
            "TypedReal", "TypedInteger", "SlaveBase", "finalize_python_before_library_teardown"]
 
-#: Value of the integer parameter ``axis`` -> hovering axis of the relative equilibrium.
-AXES = ("u", "-u", "v", "-v")
 PHASE_INSTANTIATED, PHASE_INITIALISATION, PHASE_STEPPING = "instantiated", "initialisation", "stepping"
 
 #: State block -> (declaredType, description) of the 18 state variables.
@@ -161,12 +159,12 @@ class SlaveBase(Fmi2Slave):
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
         axis = int(p["axis"])
-        if not 0 <= axis < len(AXES):
+        if not 0 <= axis < len(params.AXES):
             raise params.ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
         asteroid = params.Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
         spacecraft = params.Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
         config = params.Config(asteroid=asteroid, spacecraft=spacecraft,
-                               equilibrium=params.EquilibriumChoice(axis=AXES[axis]))
+                               equilibrium=params.EquilibriumChoice(axis=params.AXES[axis]))
         model = dynamics.Model(asteroid, spacecraft)
         return config, model, equilibrium.find_equilibrium(config, model)
 

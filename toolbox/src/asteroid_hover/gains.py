@@ -37,15 +37,13 @@ from scipy.optimize import differential_evolution
 from .dynamics import Model
 from .energy_casimir import REQUIRED_SIGNS, analyse
 from .equilibrium import Equilibrium, find_equilibrium
-from .params import Config, Shaping
+from .params import GAIN_INDICES, PAPER_GAINS, Config, Shaping
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum"]
 
-#: The paper's six shaping gains (eq 48) by index.
-GAIN_INDICES = (2, 3, 6, 10, 11, 12)
-#: Eq 66 gains, used as the unit of "scaled from the paper's values" when a config has a zero gain.
-PAPER_GAINS = {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 1e-2, 11: 1e-4, 12: 1e-4}
+# GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
+# config has a zero gain) come from params.
 
 
 @dataclass(frozen=True)

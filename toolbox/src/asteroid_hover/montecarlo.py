@@ -59,15 +59,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .batch import Study, StudySpecError, run_study
-from .params import ParameterError, config_from_dict
+from .params import DISSIPATION_LAWS, ParameterError, config_from_dict
 
 __all__ = ["Dispersion", "MonteCarloSpec", "monte_carlo_study", "monte_carlo_chunk", "run_monte_carlo",
            "wilson_interval", "MC_EPSILON", "summarise"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
-
-_LAWS = ("paper", "damping", "none")
 
 
 @dataclass(frozen=True)
@@ -175,8 +173,8 @@ class MonteCarloSpec:
         if not laws:
             raise StudySpecError("monte-carlo: no law given")
         for law in laws:
-            if law not in _LAWS:
-                raise StudySpecError(f"monte-carlo: unknown law {law!r} (known: {', '.join(_LAWS)})")
+            if law not in DISSIPATION_LAWS:
+                raise StudySpecError(f"monte-carlo: unknown law {law!r} (known: {', '.join(DISSIPATION_LAWS)})")
         if len(set(laws)) != len(laws):
             raise StudySpecError("monte-carlo: a law is given twice")
         object.__setattr__(self, "laws", laws)

@@ -31,6 +31,8 @@ __all__ = [
     "Spacecraft",
     "EquilibriumChoice",
     "Shaping",
+    "GAIN_INDICES",
+    "PAPER_GAINS",
     "Dissipation",
     "InitialCondition",
     "Config",
@@ -172,6 +174,7 @@ class Spacecraft:
             ) from None
 
 
+#: Hovering axes of the relative equilibria; the index is the FMUs' integer parameter ``axis``.
 AXES = ("u", "-u", "v", "-v")
 
 
@@ -255,6 +258,11 @@ class Shaping:
         """Diagonal gain eta_k (eqs 46-47), 1 <= k <= 12."""
         return float(self.W[k - 1, k - 1])
 
+
+#: The six diagonal shaping gains the paper uses (eq 48), by index k of eta_k.
+GAIN_INDICES = (2, 3, 6, 10, 11, 12)
+#: Their values in the paper's simulations (eq 66): N m for eta2, eta3, eta6; N/m for eta10-12.
+PAPER_GAINS = {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 1e-2, 11: 1e-4, 12: 1e-4}
 
 DISSIPATION_LAWS = ("none", "paper", "damping")
 

@@ -46,7 +46,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .batch import Study, StudySpecError, per_case, run_study, jsonable
-from .params import ParameterError, config_from_dict
+from .params import GAIN_INDICES, PAPER_GAINS, ParameterError, config_from_dict
 
 __all__ = [
     "PARAMETERS", "REGIONS", "StudySpecError", "resolve_name", "load_base", "apply_overrides", "parse_grid",
@@ -495,7 +495,6 @@ def gain_sim_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
     return per_case(_gain_sim, params_list, context)
 
 
-_GAIN_INDICES = (2, 3, 6, 10, 11, 12)
 #: Initial perturbations of the gain-study simulations (fractions of R_e; degrees about the body axes).
 CHECK_PERTURBATIONS = {
     "small": {"position_offset": [0.0, 1e-5, 1e-5], "rotation_deg": [0.0, 0.0, 0.005]},
@@ -512,8 +511,6 @@ def gain_pair_study(base: Mapping[str, Any], pairs: Sequence[tuple[str, str]], n
     Each gain runs over ``n`` values from 10^decades[0] to 10^decades[1] times its base
     value (the paper's value when the base has 0), plus 0.
     """
-    from .gains import PAPER_GAINS
-
     if n < 2:
         raise StudySpecError(f"gain-study: --points must be >= 2, got {n}")
     if not decades[0] < decades[1]:
@@ -522,7 +519,7 @@ def gain_pair_study(base: Mapping[str, Any], pairs: Sequence[tuple[str, str]], n
         raise StudySpecError("gain-study: no gain pair given")
     cfg = config_from_dict(base)
     cases: list[dict] = []
-    allowed = [f"eta{k}" for k in _GAIN_INDICES]
+    allowed = [f"eta{k}" for k in GAIN_INDICES]
     for a, b in pairs:
         a, b = resolve_name(a, allowed), resolve_name(b, allowed)
         if a == b:
@@ -567,7 +564,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
         raise StudySpecError("gain-study: need horizon > 0, output step > 0 and at least 10 samples")
     if check_gains is not None:
         for g in check_gains:
-            resolve_name(g, [f"eta{k}" for k in _GAIN_INDICES])
+            resolve_name(g, [f"eta{k}" for k in GAIN_INDICES])
     base = load_base(base_path)
     cfg = config_from_dict(base)
     out = Path(out_dir) if out_dir is not None else default_out("gain-study")
