@@ -241,7 +241,7 @@ def test_docs_tables_are_generated_from_the_model_descriptions(built):
     for name in (PLANT, CONTROLLER):
         assert variable_table_markdown(built[name]) in doc, (
             f"docs/fmus.md is out of date for {name}: run "
-            "python -m asteroid_hover.fmu_build --out build/fmus --docs docs/fmus.md")
+            "asteroid-hover build-fmus --out build/fmus --docs docs/fmus.md")
 
 
 def test_bundle_is_isolated_and_minimal(built, fmus, instances):

@@ -602,26 +602,3 @@ def fmu_env() -> str:
     lines.append(f"# only if the importer cannot find the standard library: export PYTHONHOME={sys.base_prefix}")
     return "\n".join(lines)
 
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m asteroid_hover.fmu_build [--out DIR] [--docs docs/fmus.md] [--env]``."""
-    import argparse
-
-    p = argparse.ArgumentParser(prog="python -m asteroid_hover.fmu_build", description=__doc__.split("\n")[0])
-    p.add_argument("--out", default="build/fmus", help="output directory (default build/fmus)")
-    p.add_argument("--docs", default=None, help="regenerate the variable tables in this markdown file")
-    p.add_argument("--env", action="store_true", help="print the settings for native importers and exit")
-    args = p.parse_args(argv)
-    if args.env:
-        print(fmu_env())
-        return 0
-    fmus = build_fmus(args.out)
-    for f in fmus:
-        print(f)
-    if args.docs:
-        print(write_variable_docs(args.docs, fmus))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
