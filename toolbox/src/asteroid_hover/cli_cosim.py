@@ -36,14 +36,14 @@ import numpy as np
 
 from .cosim import COUPLINGS
 from .params import ParameterError
-from .scenarios import DEFAULT_RTOL
+from .scenarios import DEFAULT_RTOL, STANDARD_SCENARIOS
 
 __all__ = ["add_parser", "run", "add_ssp_parser", "run_ssp", "ensure_fmus", "sampling_check",
            "ENGINES", "SCENARIOS"]
 
 PROG = "asteroid-hover"
 ENGINES = ("fmpy", "ssp", "libcosim")
-SCENARIOS = ("uncontrolled", "shaping", "full", "damping")
+SCENARIOS = tuple(STANDARD_SCENARIOS)
 #: Linear-analysis case whose spectrum governs a scenario's sampled loop.
 _CASE_OF_LAW = {"none": "shaping", "paper": "full", "damping": "damping"}
 

@@ -24,11 +24,12 @@ from pathlib import Path
 from typing import Any
 
 from .params import Config, load_config
+from .scenarios import STANDARD_SCENARIOS
 from .fileio import atomic_write_text
 
 __all__ = ["SCENARIOS", "classify", "run_demo"]
 
-SCENARIOS = ("uncontrolled", "shaping", "full", "damping")
+SCENARIOS = tuple(STANDARD_SCENARIOS)
 
 
 def classify(summary: dict[str, Any]) -> str:

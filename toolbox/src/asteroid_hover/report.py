@@ -36,7 +36,7 @@ from .gains import common_scale, min_gains, recommend_damping_gains, spectral_ve
 from .linear import (CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, STATE_SCALE,
                      LinearAnalysis, dissipation_fd_study, linearize_closed_loop, scheme_rates)
 from .fileio import atomic_write_bytes
-from .params import Config
+from .params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
 
 __all__ = ["PUBLISHED", "DEFAULT_STEPS", "is_paper_case", "linear_summary", "build_report", "write_report"]
 
@@ -60,9 +60,6 @@ PUBLISHED: dict[str, Any] = {
     "violated_uncontrolled": ("A1", "A0", "B0", "C0"),
 }
 
-_PAPER_PLANT = dict(mu=94.0, c20=-0.2, c22=0.2, radius=500.0, omega=2.9089e-4, mass=5000.0,
-                    inertia=(250000.0, 125000.0, 200000.0))
-_PAPER_ETAS = {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 1e-2, 11: 1e-4, 12: 1e-4}
 
 _CASE_TITLES = {
     "uncontrolled": "uncontrolled",
@@ -74,18 +71,20 @@ _CASE_TITLES = {
 
 
 def is_paper_case(config: Config) -> tuple[bool, bool]:
-    """(plant is the paper's eqs 62-65 on the u axis, shaping gains are eq 66)."""
+    """(plant is the paper's eqs 62-65 on the u axis, shaping gains are eq 66).
+
+    The paper's plant is the parameter defaults (:class:`~.params.Asteroid`,
+    :class:`~.params.Spacecraft`); its gains are :data:`~.params.PAPER_GAINS`.
+    """
     a, s = config.asteroid, config.spacecraft
+    a0, s0 = Asteroid(), Spacecraft()
     close = lambda x, y: math.isclose(x, y, rel_tol=1e-9, abs_tol=0.0)  # noqa: E731
-    plant = (all(close(getattr(a, k), _PAPER_PLANT[k]) for k in ("mu", "c20", "c22", "radius", "omega"))
-             and close(s.mass, _PAPER_PLANT["mass"])
-             and all(close(x, y) for x, y in zip(s.inertia, _PAPER_PLANT["inertia"]))
+    plant = (all(close(getattr(a, k), getattr(a0, k)) for k in ("mu", "c20", "c22", "radius", "omega"))
+             and close(s.mass, s0.mass)
+             and all(close(x, y) for x, y in zip(s.inertia, s0.inertia))
              and config.equilibrium.axis == "u")
-    W = config.shaping.W
-    expected = np.zeros((12, 12))
-    for k, v in _PAPER_ETAS.items():
-        expected[k - 1, k - 1] = v
-    gains = bool(np.allclose(W, expected, rtol=1e-9, atol=0.0))
+    expected = Shaping.from_etas(**{f"eta{k}": v for k, v in PAPER_GAINS.items()}).W
+    gains = bool(np.allclose(config.shaping.W, expected, rtol=1e-9, atol=0.0))
     return bool(plant), bool(plant and gains)
 
 
