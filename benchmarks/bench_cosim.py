@@ -4,7 +4,7 @@ Part 1, cost (the paper's full-control scenario, predictor-corrector, h = 1 s,
 2e4 s unless ``--t-end``):
 
 * wall time through the two FMUs (fmpy) against the in-process components, both
-  driven by the same master :func:`asteroid_hover.cosim.run_coupled` with the same
+  driven by the same master :func:`asteroid_hover.coupling.run_coupled` with the same
   scheme: the FMI overhead ratio (the runs agree bit for bit, checked);
 * steps per second (communication steps) for both;
 * per-step overhead of the master itself: ``run_coupled`` with trivial stub
@@ -25,7 +25,7 @@ growth rate sigma of the mode amplitude is fitted from F_C - F_C(z_e) ~ e^{2 sig
 for h in {0.5, 1, 2, 5, 10} s and the zoh-gauss-seidel, zoh-jacobi and
 predictor-corrector couplings (in-process components, the same master as the
 FMUs: part 1 shows they are identical), next to the rate of the same mode in
-the discrete-time linearisation (:mod:`asteroid_hover.linear`).
+the discrete-time linearisation (:mod:`asteroid_hover.analysis.linear`).
 Also the relative change of
 F_C over 2000 s from the paper's initial state (eq 67).  Writes the table as
 JSON and the figure ``docs/figures/cosim_sampling.png``.
@@ -45,17 +45,19 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from asteroid_hover.cli_cosim import ensure_fmus
-from asteroid_hover.components import ControllerComponent, PlantComponent
-from asteroid_hover.controllers import make_controller
-from asteroid_hover.cosim import run_coupled
-from asteroid_hover.cosim_fmu import CONTROLLER_FMU, PLANT_FMU
-from asteroid_hover.dynamics import Model
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.fmu_components import FMUController, FMUPlant, controller_parameters, plant_parameters
-from asteroid_hover.linear import REDUCED_SCALE, LinearAnalysis, _eig_scaled, scheme_rates
-from asteroid_hover.params import load_config
-from asteroid_hover.scenarios import initial_state
+from asteroid_hover.cli.cosim import ensure_fmus
+from asteroid_hover.core.components import ControllerComponent, PlantComponent
+from asteroid_hover.core.controllers import make_controller
+from asteroid_hover.coupling import run_coupled
+from asteroid_hover.cosim.run import CONTROLLER_FMU, PLANT_FMU
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.fmu_parameters import controller_values, plant_values
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.cosim.components import FMUController, FMUPlant
+from asteroid_hover.analysis.linear import REDUCED_SCALE, LinearAnalysis, _eig_scaled, scheme_rates
+from asteroid_hover.core.params import load_config
+from asteroid_hover.core.scenarios import initial_state
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
@@ -120,8 +122,8 @@ class StubController:
 
 
 def run_fmu(fmu_dir, config, t_end, h, coupling, law="paper"):
-    with FMUPlant(fmu_dir / PLANT_FMU, plant_parameters(config, rtol=RTOL)) as plant, \
-            FMUController(fmu_dir / CONTROLLER_FMU, controller_parameters(config, law)) as ctrl:
+    with FMUPlant(fmu_dir / PLANT_FMU, plant_values(Setup.from_config(config), rtol=RTOL)) as plant, \
+            FMUController(fmu_dir / CONTROLLER_FMU, controller_values(config, law)) as ctrl:
         timed = Timed(plant)
         t0, c0 = time.perf_counter(), time.process_time()
         run = run_coupled(timed, ctrl, t_end, h, coupling, record_every=20, progress=False)
@@ -216,7 +218,7 @@ def figure(rows, omega, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from asteroid_hover.plots import save_figure
+    from asteroid_hover.sim.plots import save_figure
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8), constrained_layout=True)
     colours = {"zoh-gauss-seidel": "tab:red", "zoh-jacobi": "tab:orange", "predictor-corrector": "tab:blue"}
@@ -321,7 +323,7 @@ def main(argv=None) -> int:
     fig = figure(rows, omega, args.figure)
     print(f"\nfigure: {fig}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    from asteroid_hover.results import atomic_write_text
+    from asteroid_hover.sim.results import atomic_write_text
 
     atomic_write_text(args.json, json.dumps(results, indent=2, default=float) + "\n")
     print(f"json:   {args.json}")

@@ -25,9 +25,9 @@ from typing import Callable
 
 import numpy as np
 
-from asteroid_hover.dynamics import Model
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.params import load_config
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.params import load_config
 
 PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
 

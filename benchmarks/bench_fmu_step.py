@@ -36,13 +36,13 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from asteroid_hover.components import CONTROLLER_OUTPUT_NAMES, INPUT_NAMES, ControllerComponent, PlantComponent
-from asteroid_hover.controllers import make_controller
-from asteroid_hover.dynamics import STATE_NAMES, Model
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.fmu_build import build_fmus
-from asteroid_hover.params import load_config
-from asteroid_hover.scenarios import initial_state
+from asteroid_hover.core.components import CONTROLLER_OUTPUT_NAMES, INPUT_NAMES, ControllerComponent, PlantComponent
+from asteroid_hover.core.controllers import make_controller
+from asteroid_hover.core.dynamics import STATE_NAMES, Model
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.fmu.build import build_fmus
+from asteroid_hover.core.params import load_config
+from asteroid_hover.core.scenarios import initial_state
 
 PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
 

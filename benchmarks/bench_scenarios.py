@@ -34,9 +34,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "toolbox" / "src"))
 
-from asteroid_hover.dynamics import Model  # noqa: E402
-from asteroid_hover.params import load_config  # noqa: E402
-from asteroid_hover.simulate import simulate  # noqa: E402
+from asteroid_hover.core.dynamics import Model  # noqa: E402
+from asteroid_hover.core.params import load_config  # noqa: E402
+from asteroid_hover.sim.simulate import simulate  # noqa: E402
 
 CONFIG = ROOT / "models" / "paper.toml"
 

@@ -3,7 +3,7 @@
 1. ``map``: the 101 x 101 (sigma_x, sigma_y) stability map of the paper's asteroid
    (10 201 energy-Casimir + linear analyses) on the local process backend.
 2. ``mc``: the 1000-case Monte Carlo of the full law (the paper's eqs 68-72) through the
-   vectorised ensemble path (:func:`asteroid_hover.montecarlo.run_monte_carlo`), with the
+   vectorised ensemble path (:func:`asteroid_hover.studies.montecarlo.run_monte_carlo`), with the
    default dispersions and settings (deadline = horizon = 2e5 s, rtol 1e-6,
    epsilon 1e-2 for the paper's law, LSODA fallback for stiff cases), and the same for
    the damping law: one timed run per law.
@@ -32,8 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from asteroid_hover.batch import jsonable
-from asteroid_hover.montecarlo import MonteCarloSpec, _dispersed, _nominal, draw_sample, run_monte_carlo
+from asteroid_hover.io import jsonable
+from asteroid_hover.studies.montecarlo import MonteCarloSpec, _dispersed, _nominal, draw_sample, run_monte_carlo
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
@@ -47,7 +47,7 @@ def _load() -> str:
 
 
 def bench_map(out: Path, workers: int, n: int = 101) -> dict:
-    from asteroid_hover.studies import run_stability_map
+    from asteroid_hover.studies.design import run_stability_map
 
     grid = {"sigma_x": np.linspace(-1, 1, n).tolist(), "sigma_y": np.linspace(-1, 1, n).tolist()}
     t0 = time.perf_counter()
@@ -86,8 +86,8 @@ def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | N
     LSODA (stiffness-switching), each stopped after ``timeout`` seconds of wall time
     (such a case counts with ``timeout`` seconds: the speed-up is then a lower bound).
     """
-    from asteroid_hover.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
-    from asteroid_hover.studies import load_base
+    from asteroid_hover.sim.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
+    from asteroid_hover.studies.design import load_base
 
     spec = MonteCarloSpec(n=subset, laws=(law,))
     base = load_base(PAPER)

@@ -5,9 +5,9 @@
 1. builds the FMUs if they are missing;
 2. runs the full control law (potential shaping + the paper's dissipation) with
    the predictor-corrector coupling at h = 1 s, the high-level way
-   (:func:`asteroid_hover.cosim_fmu.cosimulate`), and writes CSV/JSON/PNG;
+   (:func:`asteroid_hover.cosim.run.cosimulate`), and writes CSV/JSON/PNG;
 3. runs potential shaping alone the low-level way -- FMU components plus the
-   master :func:`asteroid_hover.cosim.run_coupled`, where a controller FMU of
+   master :func:`asteroid_hover.coupling.run_coupled`, where a controller FMU of
    your own plugs in -- once with the zero-order hold and once with the
    predictor-corrector at h = 10 s, and prints how much F_C drifted: the hold
    pumps energy, the predictor-corrector does not.
@@ -23,12 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from asteroid_hover.controllers import make_controller
-from asteroid_hover.cosim import run_coupled
-from asteroid_hover.cosim_fmu import CONTROLLER_FMU, PLANT_FMU, cosimulate
-from asteroid_hover.fmu_build import build_fmus
-from asteroid_hover.fmu_components import FMUController, FMUPlant, controller_parameters, plant_parameters
-from asteroid_hover.params import load_config
+from asteroid_hover.core.controllers import make_controller
+from asteroid_hover.coupling import run_coupled
+from asteroid_hover.cosim.run import CONTROLLER_FMU, PLANT_FMU, cosimulate
+from asteroid_hover.fmu.build import build_fmus
+from asteroid_hover.core.fmu_parameters import controller_values, plant_values
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.cosim.components import FMUController, FMUPlant
+from asteroid_hover.core.params import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     # -- low level: FMU components and the master (any controller FMU with the same names plugs in)
     shaping = make_controller(config, law="none")
     for coupling in ("zoh-gauss-seidel", "predictor-corrector"):
-        with FMUPlant(args.fmu_dir / PLANT_FMU, plant_parameters(config, rtol=1e-11)) as plant, \
-                FMUController(args.fmu_dir / CONTROLLER_FMU, controller_parameters(config, "none")) as ctrl:
+        with FMUPlant(args.fmu_dir / PLANT_FMU, plant_values(Setup.from_config(config), rtol=1e-11)) as plant, \
+                FMUController(args.fmu_dir / CONTROLLER_FMU, controller_values(config, "none")) as ctrl:
             run = run_coupled(plant, ctrl, t_end=2000.0, step=10.0, coupling=coupling, progress=False)
         E = shaping.energy_error(run.z)          # F_C - F_C(z_e): conserved by shaping
         drift = float(np.max(np.abs(E - E[0])) / abs(E[0]))

@@ -15,9 +15,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from asteroid_hover.params import load_config
-from asteroid_hover.scenarios import get_scenario
-from asteroid_hover.simulate import simulate
+from asteroid_hover.core.params import load_config
+from asteroid_hover.core.scenarios import get_scenario
+from asteroid_hover.sim.simulate import simulate
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,13 +1,13 @@
 """AsteroidSpacecraft: the asteroid-spacecraft plant as an FMI 2.0 co-simulation slave.
 
-A thin wrapper over :class:`asteroid_hover.components.PlantComponent`: the
-parameters build a :class:`~asteroid_hover.dynamics.Model`, the reference
+A thin wrapper over :class:`asteroid_hover.core.components.PlantComponent`: the
+parameters build a :class:`~asteroid_hover.core.dynamics.Model`, the reference
 equilibrium z_e and the initial state; ``do_step`` integrates eq 9 over the
 communication step with the inputs T, F held (error-controlled DOP853); the
 outputs are :meth:`PlantComponent.outputs`.
 
-Built into ``AsteroidSpacecraft.fmu`` by :func:`asteroid_hover.fmu_build.build_fmus`,
-which bundles the package under a unique name and sets ``_BUNDLED_PACKAGE``.
+Built into ``AsteroidSpacecraft.fmu`` by :func:`asteroid_hover.fmu.build.build_fmus`,
+which bundles asteroid_hover.core under a unique name and sets ``_BUNDLED_PACKAGE``.
 
 Failures never raise into pythonfmu (an exception there is fmi2Fatal, with the
 message visible only with debug logging): invalid parameters are logged with
@@ -29,45 +29,44 @@ from pathlib import Path
 from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 
-# Replaced at build time by the unique name of the bundled copy of asteroid_hover
-# (see asteroid_hover.fmu_build); None when run from the source tree.
+# Replaced at build time by the unique name of the FMU's copy of asteroid_hover.core
+# (see asteroid_hover.fmu.build).
 _BUNDLED_PACKAGE = None
 
 
 def _import_package():
-    """The package modules this slave uses: the FMU's bundled copy, never the host's.
+    """The bundle modules this slave uses: the FMU's own copy of :mod:`asteroid_hover.core`.
 
     The bundle's name is unique to its content, so it cannot collide with an
     ``asteroid_hover`` the host imported, nor with another build's bundle
     (pythonfmu issue 228: modules are cached by name per process).  Both slaves
-    need this bootstrap before the package (and its shared :mod:`fmu_slave`) exists.
+    need this bootstrap before the bundle (and its shared :mod:`slave_base`) exists.
     """
+    if _BUNDLED_PACKAGE is None:
+        raise ImportError("this slave source runs only inside an FMU: build it with `asteroid-hover build-fmus`")
     here = Path(__file__).resolve().parent
-    name = _BUNDLED_PACKAGE or "asteroid_hover"
-    if _BUNDLED_PACKAGE is not None:
-        if not sys.path or sys.path[0] != str(here):
-            sys.path.insert(0, str(here))
-        pkg = importlib.import_module(name)
-        # Same hash, same code: if another extraction of this build was imported first
-        # (and perhaps deleted since), let its submodules also load from ours.
-        own = str(here / name)
-        if own not in pkg.__path__:
-            pkg.__path__.append(own)
-    return [importlib.import_module(f"{name}.{sub}") for sub in _MODULES]
+    if not sys.path or sys.path[0] != str(here):
+        sys.path.insert(0, str(here))
+    pkg = importlib.import_module(_BUNDLED_PACKAGE)
+    # Same hash, same code: if another extraction of this build was imported first
+    # (and perhaps deleted since), let its submodules also load from ours.
+    own = str(here / _BUNDLED_PACKAGE)
+    if own not in pkg.__path__:
+        pkg.__path__.append(own)
+    return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
 
 
-_MODULES = ("params", "dynamics", "integrator", "scenarios", "components", "fmu_slave")
-params, dynamics, integrator, scenarios, components, fmu_slave = _import_package()
-if _BUNDLED_PACKAGE is not None:
-    try:
-        fmu_slave.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
-    except Exception:  # never let this stop the FMU from loading
-        pass
+_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base")
+params, dynamics, integrator, components, fmu_parameters, slave_base = _import_package()
+try:
+    slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
+except Exception:  # never let this stop the FMU from loading
+    pass
 
-TypedReal = fmu_slave.TypedReal
+TypedReal = slave_base.TypedReal
 
 
-class AsteroidSpacecraft(fmu_slave.SlaveBase):
+class AsteroidSpacecraft(slave_base.SlaveBase):
     """Rigid spacecraft hovering near a uniformly rotating asteroid (orbit-attitude, eq 9)."""
 
     author = "asteroid-hover"
@@ -82,26 +81,19 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.version = getattr(sys.modules[components.__package__], "__version__", None)
-        a, s, ic = params.Asteroid(), params.Spacecraft(), params.InitialCondition()
-        p = {
-            "mu": a.mu, "c20": a.c20, "c22": a.c22, "radius": a.radius, "omega": a.omega,
-            "mass": s.mass, "Ixx": s.inertia[0], "Iyy": s.inertia[1], "Izz": s.inertia[2],
-            "axis": 0, "use_offsets": True, "rate_scale": ic.rate_scale,
-            "rtol": 1e-10, "max_step": 0.0, "min_step": 1e-9,
-        }
+        ic = params.InitialCondition()
+        p = {**fmu_parameters.body_values(params.Config()), "use_offsets": True, "rate_scale": ic.rate_scale,
+             "rtol": 1e-10, "max_step": 0.0, "min_step": 1e-9}
         for i in range(3):
             p[f"rotation_deg[{i + 1}]"] = ic.rotation_deg[i]
             p[f"position_offset[{i + 1}]"] = ic.position_offset[i]
         # The explicit initial state defaults to the paper's z0 (eq 67), so that switching
         # use_offsets off without changing anything gives the same run.
-        z0 = self._default_state(p)
-        for k, name in enumerate(dynamics.STATE_NAMES):
-            block, idx = name.split("[")
-            p[f"{block}0[{idx}"] = float(z0[k])
+        p.update(zip(fmu_parameters.INITIAL_STATE_NAMES, map(float, self._default_state(p))))
         self._p = p
         self._u = [0.0] * 6
         self._start_time = 0.0
-        self._phase = fmu_slave.PHASE_INSTANTIATED
+        self._phase = slave_base.PHASE_INSTANTIATED
         self._component = None
         self._built_from = None    # the parameter values the component was built from
         self._failure = None       # reason the instance cannot step (invalid parameters)
@@ -119,7 +111,7 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
         self.register_variable(Boolean(
             "use_offsets", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description="true: initial state from the offsets rotation_deg, position_offset, rate_scale "
-                        "applied to z_e (the paper's eq 67, asteroid_hover.scenarios.initial_state); "
+                        "applied to z_e (the paper's eq 67, asteroid_hover.core.scenarios.initial_state); "
                         "false: the explicit Pi0 ... P0",
             getter=lambda: self._p["use_offsets"], setter=lambda v: self._set_param("use_offsets", bool(v))))
         for i in range(3):
@@ -134,7 +126,7 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
                     "Omega_e / omega_T (use_offsets)", declared_type="Dimensionless")
         for name in dynamics.STATE_NAMES:
             block, idx = name.split("[")
-            dtype, text = fmu_slave.STATE_DOC[block]
+            dtype, text = slave_base.STATE_DOC[block]
             self._param(f"{block}0[{idx}", R, f"initial {text}, component {idx[0]} (used when use_offsets = "
                         "false)", declared_type=dtype)
         self._param("rtol", R, "relative tolerance of the internal DOP853 integrator (absolute tolerances "
@@ -173,7 +165,7 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
                 getter = (lambda name=name: (self._derived or self._derived_outputs())[name])
             else:
                 block, idx = name.split("[")
-                dtype, text = fmu_slave.STATE_DOC[block]
+                dtype, text = slave_base.STATE_DOC[block]
                 text = f"{text}, component {idx[0]}"
                 getter = (lambda k=k: (self._zl or self._state_outputs())[k])
             self.register_variable(TypedReal(
@@ -193,18 +185,18 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
 
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
-        config, model, eq = self._body(p)
         explicit = None
         if not p["use_offsets"]:
-            explicit = [p[n.replace("[", "0[")] for n in dynamics.STATE_NAMES]
-            for n, v in zip(dynamics.STATE_NAMES, explicit):
+            explicit = [p[n] for n in fmu_parameters.INITIAL_STATE_NAMES]
+            for n, v in zip(fmu_parameters.INITIAL_STATE_NAMES, explicit):
                 if not math.isfinite(v):
-                    raise params.ParameterError(f"{n.replace('[', '0[')}: initial state must be finite, got {v}")
+                    raise params.ParameterError(f"{n}: initial state must be finite, got {v}")
         initial = params.InitialCondition(
             rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
             position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)],
             rate_scale=p["rate_scale"], state=explicit)
-        z0 = scenarios.initial_state(config.with_(initial=initial), eq)  # eq 67 offsets, or explicit
+        setup = self._setup(fmu_parameters.body_config(p).with_(initial=initial))  # eq 67 offsets, or explicit
+        z0 = setup.z0
         if z0_only:
             return z0
         rtol, max_step, min_step = float(p["rtol"]), float(p["max_step"]), float(p["min_step"])
@@ -213,7 +205,7 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
                 raise params.ParameterError(f"{key}: must be finite and >= 0, got {value}")
         if not 0.0 < rtol < 1.0:
             raise params.ParameterError(f"rtol: must be in (0, 1), got {rtol}")
-        comp = components.PlantComponent(model, z0, eq, rtol=rtol,
+        comp = components.PlantComponent(setup.model, z0, setup.equilibrium, rtol=rtol,
                                          max_step=max_step if max_step > 0.0 else math.inf, min_step=min_step)
         comp.time = self._start_time
         return comp
@@ -224,7 +216,7 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
 
     def exit_initialization_mode(self):
         self._ensure_component()
-        self._phase = fmu_slave.PHASE_STEPPING
+        self._phase = slave_base.PHASE_STEPPING
         if self._failure is not None:
             self.log(f"{self.instance_name}: {self._failure}", Fmi2Status.error)
         else:
@@ -261,7 +253,7 @@ class AsteroidSpacecraft(fmu_slave.SlaveBase):
 
     def _current_component(self):
         # In initialisation mode the outputs follow the parameters set so far.
-        return self._ensure_component() if self._phase != fmu_slave.PHASE_STEPPING else self._component
+        return self._ensure_component() if self._phase != slave_base.PHASE_STEPPING else self._component
 
     def _state_outputs(self):
         comp = self._current_component()

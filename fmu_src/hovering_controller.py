@@ -1,7 +1,7 @@
 """HoveringController: the paper's hovering controller as an FMI 2.0 co-simulation slave.
 
-A thin wrapper over :class:`asteroid_hover.components.ControllerComponent`
-(:class:`asteroid_hover.controllers.HoveringController`): potential shaping
+A thin wrapper over :class:`asteroid_hover.core.components.ControllerComponent`
+(:class:`asteroid_hover.core.controllers.HoveringController`): potential shaping
 (eqs 41-48) plus an energy-dissipation law (``law``: 0 none, 1 the paper's
 scheduled law eqs 68-69, 2 linear damping), about the relative equilibrium z_e
 that it computes itself from the same asteroid and spacecraft parameters as the
@@ -10,8 +10,8 @@ monitored F_C - F_C(z_e) at the current communication point depend on the
 inputs (the 18 state components) set at that point; ``doStep`` only advances
 the time that the paper's gain schedule eta13(t) uses.
 
-Built into ``HoveringController.fmu`` by :func:`asteroid_hover.fmu_build.build_fmus`,
-which bundles the package under a unique name and sets ``_BUNDLED_PACKAGE``.
+Built into ``HoveringController.fmu`` by :func:`asteroid_hover.fmu.build.build_fmus`,
+which bundles asteroid_hover.core under a unique name and sets ``_BUNDLED_PACKAGE``.
 
 Failures never raise into pythonfmu (an exception there is fmi2Fatal): invalid
 parameters are logged with status Error when the FMU leaves initialisation and
@@ -33,43 +33,41 @@ from pathlib import Path
 from pythonfmu import DefaultExperiment, Fmi2Causality, Fmi2Initial, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
 
-# Replaced at build time by the unique name of the bundled copy of asteroid_hover
-# (see asteroid_hover.fmu_build); None when run from the source tree.
+# Replaced at build time by the unique name of the FMU's copy of asteroid_hover.core
+# (see asteroid_hover.fmu.build).
 _BUNDLED_PACKAGE = None
 
 
 def _import_package():
-    """The package modules this slave uses: the FMU's bundled copy, never the host's.
+    """The bundle modules this slave uses: the FMU's own copy of :mod:`asteroid_hover.core`.
 
     The bundle's name is unique to its content, so it cannot collide with an
     ``asteroid_hover`` the host imported, nor with another build's bundle
     (pythonfmu issue 228: modules are cached by name per process).  Both slaves
-    need this bootstrap before the package (and its shared :mod:`fmu_slave`) exists.
+    need this bootstrap before the bundle (and its shared :mod:`slave_base`) exists.
     """
+    if _BUNDLED_PACKAGE is None:
+        raise ImportError("this slave source runs only inside an FMU: build it with `asteroid-hover build-fmus`")
     here = Path(__file__).resolve().parent
-    name = _BUNDLED_PACKAGE or "asteroid_hover"
-    if _BUNDLED_PACKAGE is not None:
-        if not sys.path or sys.path[0] != str(here):
-            sys.path.insert(0, str(here))
-        pkg = importlib.import_module(name)
-        # Same hash, same code: if another extraction of this build was imported first
-        # (and perhaps deleted since), let its submodules also load from ours.
-        own = str(here / name)
-        if own not in pkg.__path__:
-            pkg.__path__.append(own)
-    return [importlib.import_module(f"{name}.{sub}") for sub in _MODULES]
+    if not sys.path or sys.path[0] != str(here):
+        sys.path.insert(0, str(here))
+    pkg = importlib.import_module(_BUNDLED_PACKAGE)
+    # Same hash, same code: if another extraction of this build was imported first
+    # (and perhaps deleted since), let its submodules also load from ours.
+    own = str(here / _BUNDLED_PACKAGE)
+    if own not in pkg.__path__:
+        pkg.__path__.append(own)
+    return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
 
 
-_MODULES = ("params", "dynamics", "controllers", "components", "fmu_slave")
-params, dynamics, controllers, components, fmu_slave = _import_package()
-if _BUNDLED_PACKAGE is not None:
-    try:
-        fmu_slave.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
-    except Exception:  # never let this stop the FMU from loading
-        pass
+_MODULES = ("params", "dynamics", "controllers", "components", "fmu_parameters", "slave_base")
+params, dynamics, controllers, components, fmu_parameters, slave_base = _import_package()
+try:
+    slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
+except Exception:  # never let this stop the FMU from loading
+    pass
 
-TypedReal, TypedInteger = fmu_slave.TypedReal, fmu_slave.TypedInteger
-LAWS = {code: law for law, code in controllers.LAW_CODES.items()}
+TypedReal, TypedInteger = slave_base.TypedReal, slave_base.TypedInteger
 
 #: The paper's gains (eq 66) by parameter name; the other diagonal gains of eqs 45-48 are zero.
 PAPER_GAINS = {f"eta{k}": value for k, value in params.PAPER_GAINS.items()}
@@ -81,7 +79,7 @@ OFF_MANIFOLD = 0.4
 
 
 def _casimir_residual(z):
-    """:func:`asteroid_hover.dynamics.casimir_residual` (eq 5) on a list of 18 floats.
+    """:func:`asteroid_hover.core.dynamics.casimir_residual` (eq 5) on a list of 18 floats.
 
     It runs on every controller evaluation, where numpy's version costs about 24 us
     and this one about 1 us.
@@ -92,7 +90,7 @@ def _casimir_residual(z):
                abs(dot(a, b)), abs(dot(a, g)), abs(dot(b, g)))
 
 
-class HoveringController(fmu_slave.SlaveBase):
+class HoveringController(slave_base.SlaveBase):
     """Potential shaping plus energy dissipation about a relative equilibrium (eqs 28-48, 68-72)."""
 
     author = "asteroid-hover"
@@ -108,21 +106,13 @@ class HoveringController(fmu_slave.SlaveBase):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.version = getattr(sys.modules[components.__package__], "__version__", None)
-        a, s, d = params.Asteroid(), params.Spacecraft(), params.Dissipation()
-        p = {
-            "mu": a.mu, "c20": a.c20, "c22": a.c22, "radius": a.radius, "omega": a.omega,
-            "mass": s.mass, "Ixx": s.inertia[0], "Iyy": s.inertia[1], "Izz": s.inertia[2],
-            "axis": 0, **PAPER_GAINS, "law": controllers.LAW_CODES["paper"],
-            "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth, "eta13_time": d.eta13_time,
-            "epsilon": d.epsilon, "max_torque": 0.0, "max_force": 0.0,
-        }
-        for i in range(3):
-            p[f"damping_w[{i + 1}]"] = d.damping_w[i]
-            p[f"damping_v[{i + 1}]"] = d.damping_v[i]
+        # Defaults: the paper's gains and law on the default body, no actuator limits.
+        defaults = params.Config(shaping=params.Shaping.from_etas(**PAPER_GAINS))
+        p = {**fmu_parameters.controller_values(defaults, "paper"), "max_torque": 0.0, "max_force": 0.0}
         self._p = p
         self._start_time = 0.0
         self._time = 0.0
-        self._phase = fmu_slave.PHASE_INSTANTIATED
+        self._phase = slave_base.PHASE_INSTANTIATED
         self._component = None
         self._built_from = None
         self._failure = None
@@ -176,7 +166,7 @@ class HoveringController(fmu_slave.SlaveBase):
 
         for k, name in enumerate(dynamics.STATE_NAMES):
             block, idx = name.split("[")
-            dtype, text = fmu_slave.STATE_DOC[block]
+            dtype, text = slave_base.STATE_DOC[block]
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                 description=f"measured plant state: {text}, component {idx[0]}", declared_type=dtype,
@@ -217,23 +207,16 @@ class HoveringController(fmu_slave.SlaveBase):
 
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
-        law = int(p["law"])
-        if law not in LAWS:
-            raise params.ParameterError(f"law: must be 0 (shaping only), 1 (paper) or 2 (damping), got {law}")
-        _, model, eq = self._body(p)
-        shaping = params.Shaping.from_etas(**{k: p[k] for k in PAPER_GAINS})
-        dissipation = params.Dissipation(
-            law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],
-            eta13_time=p["eta13_time"], epsilon=p["epsilon"],
-            damping_w=[p[f"damping_w[{i}]"] for i in (1, 2, 3)],
-            damping_v=[p[f"damping_v[{i}]"] for i in (1, 2, 3)])
+        config = fmu_parameters.controller_config(p)
+        setup = self._setup(config)
         limits = {}
         for key in ("max_torque", "max_force"):
             value = float(p[key])
             if not (math.isfinite(value) and value >= 0.0):
                 raise params.ParameterError(f"{key}: must be finite and >= 0 (0 = unlimited), got {value}")
             limits[key] = value if value > 0.0 else math.inf
-        ctrl = controllers.HoveringController(model, eq, shaping, dissipation, **limits)
+        ctrl = controllers.HoveringController(setup.model, setup.equilibrium, config.shaping, config.dissipation,
+                                             **limits)
         return components.ControllerComponent(ctrl)
 
     # ----------------------------------------------------------------- FMI
@@ -243,7 +226,7 @@ class HoveringController(fmu_slave.SlaveBase):
 
     def exit_initialization_mode(self):
         self._ensure_component()
-        self._phase = fmu_slave.PHASE_STEPPING
+        self._phase = slave_base.PHASE_STEPPING
         self._time = self._start_time
         self._out = None
         if self._failure is not None:
@@ -277,7 +260,7 @@ class HoveringController(fmu_slave.SlaveBase):
     def _outputs(self):
         out = self._out
         if out is None:
-            comp = self._ensure_component() if self._phase != fmu_slave.PHASE_STEPPING else self._component
+            comp = self._ensure_component() if self._phase != slave_base.PHASE_STEPPING else self._component
             if comp is not None:
                 error = self._check_inputs()
                 if error is not None:

@@ -5,7 +5,7 @@ model, the relative equilibrium z_e and the linear analysis, built once per test
 module (module scope, so no test module sees another's objects).
 
 ``fmu_dir``: the plant and controller FMUs built once per test session into a
-temporary folder by :func:`asteroid_hover.fmu_build.build_fmus` (a few seconds),
+temporary folder by :func:`asteroid_hover.fmu.build.build_fmus` (a few seconds),
 so tests never depend on a stale ``build/fmus``.
 """
 
@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from asteroid_hover.dynamics import Model
-from asteroid_hover.equilibrium import Equilibrium, find_equilibrium
-from asteroid_hover.params import Config, load_config
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.equilibrium import Equilibrium, find_equilibrium
+from asteroid_hover.core.params import Config, load_config
 
 PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
 
@@ -39,14 +39,14 @@ def eq(cfg: Config, model: Model) -> Equilibrium:
 
 @pytest.fixture(scope="module")
 def la(cfg: Config):
-    from asteroid_hover.linear import LinearAnalysis
+    from asteroid_hover.analysis.linear import LinearAnalysis
 
     return LinearAnalysis(cfg)
 
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
-    from asteroid_hover.fmu_build import build_fmus
+    from asteroid_hover.fmu.build import build_fmus
 
     out = tmp_path_factory.mktemp("fmus_shared")
     build_fmus(out)

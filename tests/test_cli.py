@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asteroid_hover.cli import main
-from asteroid_hover.energy_casimir import COEFFICIENT_NAMES
+from asteroid_hover.cli.main import main
+from asteroid_hover.analysis.energy_casimir import COEFFICIENT_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"

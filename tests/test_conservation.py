@@ -2,12 +2,12 @@
 
 import numpy as np
 
-from asteroid_hover.components import STATE_SCALE
-from asteroid_hover.dynamics import Model, casimir_residual
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.integrator import DOP853
-from asteroid_hover.params import load_config
-from asteroid_hover.scenarios import initial_state
+from asteroid_hover.core.components import STATE_SCALE
+from asteroid_hover.core.dynamics import Model, casimir_residual
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.integrator import DOP853
+from asteroid_hover.core.params import load_config
+from asteroid_hover.core.scenarios import initial_state
 
 
 def test_uncontrolled_conserves_H_and_casimirs_over_one_rotation():

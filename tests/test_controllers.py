@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from asteroid_hover.controllers import HoveringController, make_controller
-from asteroid_hover.dynamics import Model, casimir_gradients, poisson_tensor
-from asteroid_hover.equilibrium import Equilibrium
-from asteroid_hover.params import Config, Dissipation, ParameterError, Shaping
-from asteroid_hover.scenarios import initial_state
+from asteroid_hover.core.controllers import HoveringController, make_controller
+from asteroid_hover.core.dynamics import Model, casimir_gradients, poisson_tensor
+from asteroid_hover.core.equilibrium import Equilibrium
+from asteroid_hover.core.params import Config, Dissipation, ParameterError, Shaping
+from asteroid_hover.core.scenarios import initial_state
 
 N_STATES = 40
 

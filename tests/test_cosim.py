@@ -21,18 +21,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from asteroid_hover import cli_cosim
-from asteroid_hover.components import ControllerComponent, PlantComponent
-from asteroid_hover.controllers import make_controller
-from asteroid_hover.cosim import run_coupled
-from asteroid_hover.cosim_fmu import CONTROLLER_FMU, PLANT_FMU, cosimulate
-from asteroid_hover.dynamics import Model
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.fmu_components import FMUController, FMUPlant, controller_parameters, plant_parameters
-from asteroid_hover.params import load_config
-from asteroid_hover.results import SimulationResult
-from asteroid_hover.scenarios import initial_state
-from asteroid_hover.ssp import (CONNECTIONS, FMPY_SSP_JACOBI, PARAMETER_SET, read_parameter_set, read_ssp_info,
+from asteroid_hover.cli import cosim as cli_cosim
+from asteroid_hover.core.components import ControllerComponent, PlantComponent
+from asteroid_hover.core.controllers import make_controller
+from asteroid_hover.coupling import run_coupled
+from asteroid_hover.cosim.run import CONTROLLER_FMU, PLANT_FMU, cosimulate
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.fmu_parameters import controller_values, plant_values
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.cosim.components import FMUController, FMUPlant
+from asteroid_hover.core.params import load_config
+from asteroid_hover.sim.results import SimulationResult
+from asteroid_hover.core.scenarios import initial_state
+from asteroid_hover.cosim.ssp import (CONNECTIONS, FMPY_SSP_JACOBI, PARAMETER_SET, read_parameter_set, read_ssp_info,
                                 run_ssp_fmpy, run_ssp_libcosim, write_ssp)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -100,8 +102,8 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _fmu_pair(fmu_dir: Path, config, law: str = "paper", rtol: float = 1e-11):
-    return (FMUPlant(fmu_dir / PLANT_FMU, plant_parameters(config, rtol=rtol)),
-            FMUController(fmu_dir / CONTROLLER_FMU, controller_parameters(config, law)))
+    return (FMUPlant(fmu_dir / PLANT_FMU, plant_values(Setup.from_config(config), rtol=rtol)),
+            FMUController(fmu_dir / CONTROLLER_FMU, controller_values(config, law)))
 
 
 def _in_process(config, law: str = "paper", rtol: float = 1e-11):
@@ -227,7 +229,7 @@ class NaNController:
 
 def test_nan_from_controller_stops_cleanly(fmu_dir, paper, tmp_path, private_tmp):
     _, c, ctrl = _in_process(paper)
-    with FMUPlant(fmu_dir / PLANT_FMU, plant_parameters(paper, rtol=1e-11)) as plant:
+    with FMUPlant(fmu_dir / PLANT_FMU, plant_values(Setup.from_config(paper), rtol=1e-11)) as plant:
         run = run_coupled(plant, NaNController(c, t_bad=7.0), 20.0, 1.0, "zoh-gauss-seidel", progress=False)
         assert plant.fmu is not None
     assert plant.fmu is None  # freed
@@ -295,7 +297,7 @@ def test_cli_warns_for_pumping_choice(fmu_dir, tmp_path, capsys):
 
 
 def test_cli_jacobi_rate_is_three_times_gauss_seidel(paper):
-    from asteroid_hover.linear import LinearAnalysis
+    from asteroid_hover.analysis.linear import LinearAnalysis
 
     la = LinearAnalysis(paper)
     gs = cli_cosim.sampling_check(paper, "zoh-gauss-seidel", 1.0, analysis=la)

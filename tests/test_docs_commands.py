@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from asteroid_hover import cli
+from asteroid_hover.cli import main as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

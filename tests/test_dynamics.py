@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from asteroid_hover.dynamics import (
+from asteroid_hover.core.dynamics import (
     CASIMIR_VALUES,
     Model,
     casimir_gradients,
@@ -16,7 +16,7 @@ from asteroid_hover.dynamics import (
     hat,
     poisson_tensor,
 )
-from asteroid_hover.equilibrium import find_equilibrium
+from asteroid_hover.core.equilibrium import find_equilibrium
 
 
 

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from asteroid_hover.dynamics import Model, hat, poisson_tensor
-from asteroid_hover.energy_casimir import COEFFICIENT_NAMES, analyse, hessian_F
-from asteroid_hover.params import Shaping
+from asteroid_hover.core.dynamics import Model, hat, poisson_tensor
+from asteroid_hover.analysis.energy_casimir import COEFFICIENT_NAMES, analyse, hessian_F
+from asteroid_hover.core.params import Shaping
 
 
 #: The coefficients as printed after eq 65 (uncontrolled) and after eq 66 (controlled).

@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from asteroid_hover.dynamics import Model, casimir_gradients
-from asteroid_hover.equilibrium import find_equilibrium, radial_roots
-from asteroid_hover.params import Config, EquilibriumChoice, ParameterError
+from asteroid_hover.core.dynamics import Model, casimir_gradients
+from asteroid_hover.core.equilibrium import find_equilibrium, radial_roots
+from asteroid_hover.core.params import Config, EquilibriumChoice, ParameterError
 
 
 

@@ -2,7 +2,7 @@
 in-process components, state rollback, robustness, isolation and self-containment.
 
 The FMUs are built once per session (into a temporary directory) with
-:func:`asteroid_hover.fmu_build.build_fmus`; instances are driven through fmpy's
+:func:`asteroid_hover.fmu.build.build_fmus`; instances are driven through fmpy's
 ``FMU2Slave`` with a logger callback that records every message.
 """
 
@@ -30,14 +30,14 @@ from fmpy.logging import addLoggerProxy
 from fmpy.util import fmu_info
 from fmpy.validation import validate_fmu
 
-from asteroid_hover.components import (CONTROLLER_OUTPUT_NAMES, INPUT_NAMES, PLANT_OUTPUT_NAMES, STATE_SCALE,
+from asteroid_hover.core.components import (CONTROLLER_OUTPUT_NAMES, INPUT_NAMES, PLANT_OUTPUT_NAMES, STATE_SCALE,
                                        ControllerComponent, PlantComponent)
-from asteroid_hover.controllers import LAW_CODES, HoveringController
-from asteroid_hover.dynamics import STATE_NAMES, Model
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.fmu_build import build_fmus, fmu_env, variable_table_markdown
-from asteroid_hover.params import Config, Dissipation, Shaping, Spacecraft, load_config
-from asteroid_hover.scenarios import initial_state
+from asteroid_hover.core.controllers import LAW_CODES, HoveringController
+from asteroid_hover.core.dynamics import STATE_NAMES, Model
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.fmu.build import build_fmus, fmu_env, variable_table_markdown
+from asteroid_hover.core.params import Config, Dissipation, Shaping, Spacecraft, load_config
+from asteroid_hover.core.scenarios import initial_state
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANT, CONTROLLER = "AsteroidSpacecraft", "HoveringController"

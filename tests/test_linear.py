@@ -8,15 +8,15 @@ import control as ct
 import numpy as np
 import pytest
 
-from asteroid_hover.controllers import HoveringController
-from asteroid_hover.energy_casimir import analyse
-from asteroid_hover.gains import common_scale, damping_spectrum, min_gains, recommend_damping_gains
-from asteroid_hover.linear import (
+from asteroid_hover.core.controllers import HoveringController
+from asteroid_hover.analysis.energy_casimir import analyse
+from asteroid_hover.analysis.gains import common_scale, damping_spectrum, min_gains, recommend_damping_gains
+from asteroid_hover.analysis.linear import (
     CASES, STATE_SCALE, _central_fd, classify_spectrum, closed_loop_system,
     controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
     plant_system, pumps_energy, scheme_rates, zoh_matrices,
 )
-from asteroid_hover.params import Dissipation, Shaping
+from asteroid_hover.core.params import Dissipation, Shaping
 
 
 

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from asteroid_hover.params import (
+from asteroid_hover.core.params import (
     Config,
     ParameterError,
     Shaping,

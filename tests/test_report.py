@@ -11,9 +11,9 @@ from html.parser import HTMLParser
 
 import pytest
 
-from asteroid_hover.linear import CASES
-from asteroid_hover.params import Shaping
-from asteroid_hover.report import PUBLISHED, is_paper_case, linear_summary, write_report
+from asteroid_hover.analysis.linear import CASES
+from asteroid_hover.core.params import Shaping
+from asteroid_hover.report.document import PUBLISHED, is_paper_case, linear_summary, write_report
 
 CHROMIUM = "/usr/bin/chromium"
 

@@ -17,16 +17,16 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from asteroid_hover import cli_simulate
-from asteroid_hover import fileio as fileio_module
-from asteroid_hover.components import STATE_SCALE
-from asteroid_hover.dynamics import STATE_NAMES, Model, casimir_residual
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.integrator import DOP853, IntegrationError
-from asteroid_hover.params import Config, ParameterError
-from asteroid_hover.fileio import atomic_write_text
-from asteroid_hover.scenarios import initial_state
-from asteroid_hover.simulate import simulate
+from asteroid_hover.cli import simulate as cli_simulate
+from asteroid_hover import io as fileio_module
+from asteroid_hover.core.components import STATE_SCALE
+from asteroid_hover.core.dynamics import STATE_NAMES, Model, casimir_residual
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.integrator import DOP853, IntegrationError
+from asteroid_hover.core.params import Config, ParameterError
+from asteroid_hover.io import atomic_write_text
+from asteroid_hover.core.scenarios import initial_state
+from asteroid_hover.sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"

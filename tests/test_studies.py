@@ -12,16 +12,16 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from asteroid_hover.batch import Study, StudySpecError, case_id, echo_chunk, load_records, run_study
-from asteroid_hover.controllers import make_controller
-from asteroid_hover.dynamics import Model
-from asteroid_hover.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
-from asteroid_hover.equilibrium import find_equilibrium
-from asteroid_hover.montecarlo import Dispersion, MonteCarloSpec, run_monte_carlo, wilson_interval
-from asteroid_hover.params import ParameterError, load_config
-from asteroid_hover.scenarios import initial_state
-from asteroid_hover.simulate import simulate
-from asteroid_hover.studies import (
+from asteroid_hover.studies.batch import Study, StudySpecError, case_id, echo_chunk, load_records, run_study
+from asteroid_hover.core.controllers import make_controller
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.sim.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.studies.montecarlo import Dispersion, MonteCarloSpec, run_monte_carlo, wilson_interval
+from asteroid_hover.core.params import ParameterError, load_config
+from asteroid_hover.core.scenarios import initial_state
+from asteroid_hover.sim.simulate import simulate
+from asteroid_hover.studies.design import (
     apply_overrides, grid_cases, load_base, parse_grid, preset_report, run_stability_map, stability_map_study,
 )
 
@@ -33,7 +33,7 @@ def cli(argv: list[str]) -> int:
     import argparse
     import sys
 
-    from asteroid_hover.cli_studies import register
+    from asteroid_hover.cli.studies import register
 
     parser = argparse.ArgumentParser(prog="asteroid-hover")
     register(parser.add_subparsers(dest="command", required=True))
@@ -308,7 +308,7 @@ def test_small_monte_carlo_both_laws(tmp_path):
 
 
 def test_gain_study_small(tmp_path):
-    from asteroid_hover.studies import gain_study
+    from asteroid_hover.studies.design import gain_study
 
     summary = gain_study(PAPER, tmp_path, pairs=[("eta10", "eta11")], n=4, decades=(-4.0, 1.0), horizon=2e4,
                          output_step=200.0, rtol=1e-7, check_gains=("eta2", "eta10"), backend="local", workers=2,

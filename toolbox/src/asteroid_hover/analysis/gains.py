@@ -1,0 +1,283 @@
+"""Gain studies on the linear model: minimum shaping gains and damping-law gains.
+
+*Minimum shaping gains* (eqs 50-61).  Along each of the paper's gain directions
+eta2, eta3, eta6, eta10, eta11, eta12 the projected Hessian grows monotonically
+(adding k e_i e_i' to W adds a positive semidefinite term, so no eigenvalue of the
+projected Hessian decreases: Weyl), hence each sign condition of eq 61 has one
+threshold and bisection finds it.  Three searches, all with
+:func:`asteroid_hover.analysis.energy_casimir.analyse` and its sign conditions:
+
+* **alone**: the gain alone (all others 0): the smallest value at which the sign
+  conditions of the factor(s) it enters (A, B, C or D of eq 49) hold.  No single
+  gain makes the equilibrium energy-Casimir stable on its own, because the
+  uncontrolled case violates conditions in three factors (A, B, C).
+* **boundary**: the others at the config's (eq 66) values: the smallest value of
+  this gain for which all of eq 61 holds.  It can be negative (eta6: the D factor
+  is already definite without shaping) or zero.
+* **common scale**: the smallest s such that s times all the config's gains is
+  energy-Casimir stable.
+
+*Damping-law gains.*  :func:`recommend_damping_gains` picks diagonal D_w, D_v for
+T = -D_w w_rel, F = -D_v v_rel on top of the config's shaping: first the largest
+achievable slowest decay rate sigma* = min_i(-Re s_i) (differential evolution in
+log gains), then, among gains that keep at least ``fraction`` sigma*, the one with
+the largest minimum damping ratio; both under the constraint that no pole is
+faster than the shaping loop's fastest frequency (so the damping law does not
+shorten the time scale that sets the co-simulation step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from scipy.optimize import differential_evolution
+
+from ..core.dynamics import Model
+from .energy_casimir import REQUIRED_SIGNS, analyse
+from ..core.equilibrium import Equilibrium, find_equilibrium
+from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Shaping
+
+__all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
+           "DampingRecommendation", "recommend_damping_gains", "damping_spectrum"]
+
+# GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
+# config has a zero gain) come from params.
+
+
+@dataclass(frozen=True)
+class GainThreshold:
+    """Threshold of one shaping gain.
+
+    Attributes
+    ----------
+    gain : str
+        "eta2" ... "eta12".
+    reference : float
+        The config's value (eq 66 for the paper), the unit of the ``*_ratio`` fields.
+    factors : str
+        The factors of eq 49 the gain enters ("B", "AC", ...).
+    alone : float
+        Smallest value, all other gains 0, at which the sign conditions of
+        ``factors`` hold (nan if none found within 1e12 x reference).
+    boundary : float
+        Smallest value, the other gains at their config values, at which all of
+        eq 61 holds (nan if none; -inf if it holds for every value searched).
+    """
+
+    gain: str
+    reference: float
+    factors: str
+    alone: float
+    boundary: float
+
+    @property
+    def alone_ratio(self) -> float:
+        return self.alone / self.reference
+
+    @property
+    def boundary_ratio(self) -> float:
+        return self.boundary / self.reference
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(gain=self.gain, reference=self.reference, factors=self.factors, alone=self.alone,
+                    alone_ratio=self.alone_ratio, boundary=self.boundary, boundary_ratio=self.boundary_ratio)
+
+
+def _etas(shaping: Shaping) -> dict[int, float]:
+    return {k: shaping.eta(k) for k in GAIN_INDICES}
+
+
+def _conditions_hold(model: Model, eq: Equilibrium, etas: dict[int, float], factors: str) -> bool:
+    res = analyse(model, eq, Shaping.from_etas(**{f"eta{k}": v for k, v in etas.items()}))
+    if res.coefficients is None:  # pragma: no cover - diagonal gains never couple the factors
+        raise RuntimeError("gains couple the factors of eq 49; the sign conditions do not apply")
+    names = [n for n in REQUIRED_SIGNS if n[0] in factors]
+    return all(res.coefficients[n] * REQUIRED_SIGNS[n] > 0 for n in names)
+
+
+def _threshold(ok, ref: float, rtol: float = 1e-6, span: float = 1e12) -> float:
+    """Smallest x with ok(x), for a monotone predicate (False below, True above)."""
+    if ok(0.0):
+        lo, hi = -ref, 0.0
+        while ok(lo):
+            hi, lo = lo, 2.0 * lo
+            if -lo > span * ref:
+                return -np.inf
+    else:
+        lo, hi = 0.0, ref
+        while not ok(hi):
+            lo, hi = hi, 2.0 * hi
+            if hi > span * ref:
+                return np.nan
+    while hi - lo > rtol * max(abs(hi), abs(lo), 1e-300) and hi - lo > 1e-300:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if ok(mid) else (mid, hi)
+    return float(hi)
+
+
+def _factors_of(model: Model, eq: Equilibrium, k: int, ref: float) -> str:
+    r0 = analyse(model, eq).coefficients
+    r1 = analyse(model, eq, Shaping.from_etas(**{f"eta{k}": ref})).coefficients
+    return "".join(sorted({n[0] for n in r0 if not np.isclose(r0[n], r1[n], rtol=1e-12, atol=0.0)}))
+
+
+def min_gains(config: Config, model: Model | None = None, equilibrium: Equilibrium | None = None,
+              rtol: float = 1e-6) -> list[GainThreshold]:
+    """Thresholds of eta2, eta3, eta6, eta10, eta11, eta12 (see the module notes).
+
+    Examples
+    --------
+    >>> from asteroid_hover.core.params import load_config
+    >>> from asteroid_hover.io import PAPER_CONFIG
+    >>> rows = {r.gain: r for r in min_gains(load_config(PAPER_CONFIG))}
+    >>> rows["eta10"].factors
+    'A'
+    """
+    model = model or Model(config.asteroid, config.spacecraft)
+    eq = equilibrium or find_equilibrium(config, model)
+    base = _etas(config.shaping)
+    out = []
+    for k in GAIN_INDICES:
+        ref = base[k] if base[k] != 0.0 else PAPER_GAINS[k]
+        factors = _factors_of(model, eq, k, ref)
+        alone = _threshold(lambda x: _conditions_hold(model, eq, {k: x}, factors), abs(ref), rtol)
+        others = dict(base)
+
+        def all_hold(x: float) -> bool:
+            others[k] = x
+            return _conditions_hold(model, eq, others, "ABCD")
+
+        boundary = _threshold(all_hold, abs(ref), rtol)
+        out.append(GainThreshold(f"eta{k}", ref, factors, alone, boundary))
+    return out
+
+
+def common_scale(config: Config, model: Model | None = None, equilibrium: Equilibrium | None = None,
+                 rtol: float = 1e-6) -> float:
+    """Smallest s > 0 such that s times the config's six gains is energy-Casimir stable (nan if none)."""
+    model = model or Model(config.asteroid, config.spacecraft)
+    eq = equilibrium or find_equilibrium(config, model)
+    base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(config.shaping).items()}
+    s = _threshold(lambda x: _conditions_hold(model, eq, {k: x * v for k, v in base.items()}, "ABCD"),
+                   1.0, rtol)
+    return float(max(s, 0.0)) if np.isfinite(s) else s
+
+
+def spectral_verdicts(analysis: Any, gain: str, value: float, rel: float = 1e-3) -> tuple[str, str]:
+    """Linear verdicts of the potential-shaping loop just above and just below ``value`` of one gain.
+
+    The other gains stay at the config's values.  At an energy-Casimir boundary a
+    Hessian eigenvalue crosses zero; if the spectrum changes there too, the
+    certificate is sharp along that direction (no gyroscopic window).
+    """
+    from ..core.controllers import HoveringController
+    from .linear import classify_spectrum, controller_jacobian, REDUCED_SCALE, _eig_scaled
+    from ..core.params import Dissipation
+    k = int(gain[3:])
+    base = _etas(analysis.config.shaping)
+    out = []
+    for v in (value + rel * abs(value), value - rel * abs(value)):
+        etas = dict(base)
+        etas[k] = v
+        ctrl = HoveringController(analysis.model, analysis.equilibrium,
+                                  Shaping.from_etas(**{f"eta{i}": x for i, x in etas.items()}), Dissipation())
+        A = analysis.Ar + analysis.Br @ controller_jacobian(ctrl) @ analysis.V
+        out.append(classify_spectrum(_eig_scaled(A, REDUCED_SCALE)))
+    return out[0], out[1]
+
+
+# ------------------------------------------------------------------- damping law
+def _damping_blocks(model: Model, z_e: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """dw/dxi and dv/dxi (3x12 each) at z_e, for T = -D_w w, F = -D_v v."""
+    from ..core.dynamics import hat
+    dw = np.zeros((3, 18))
+    dw[:, 0:3] = np.diag(1.0 / model.inertia)
+    dw[:, 9:12] = -model.omega * np.eye(3)
+    dv = np.zeros((3, 18))
+    dv[:, 15:18] = np.eye(3) / model.m
+    dv[:, 9:12] = model.omega * hat(z_e[12:15])
+    dv[:, 12:15] = -model.omega * hat(z_e[9:12])
+    return dw @ V, dv @ V
+
+
+def damping_spectrum(analysis: Any, damping_w: Sequence[float], damping_v: Sequence[float]) -> np.ndarray:
+    """Reduced closed-loop poles (12) of shaping plus the damping law with the given diagonal gains."""
+    from .linear import REDUCED_SCALE, _eig_scaled
+    dw, dv = _damping_blocks(analysis.model, analysis.z_e, analysis.V)
+    A0 = analysis.case("shaping").A_reduced
+    K = -np.vstack([np.asarray(damping_w, float)[:, None] * dw, np.asarray(damping_v, float)[:, None] * dv])
+    return _eig_scaled(A0 + analysis.Br @ K, REDUCED_SCALE)
+
+
+@dataclass(frozen=True)
+class DampingRecommendation:
+    """Recommended damping-law gains and the resulting spectrum."""
+
+    damping_w: tuple[float, float, float]      # N m s
+    damping_v: tuple[float, float, float]      # N s/m
+    slowest_decay_rate: float                  # min(-Re s) [1/s] with the rounded gains
+    min_damping_ratio: float
+    fastest_pole: float                        # max |s| [rad/s]
+    best_decay_rate: float                     # sigma*, stage 1 (unrounded)
+    fraction: float
+    poles: np.ndarray
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(damping_w=list(self.damping_w), damping_v=list(self.damping_v),
+                    slowest_decay_rate=self.slowest_decay_rate, min_damping_ratio=self.min_damping_ratio,
+                    fastest_pole=self.fastest_pole, best_decay_rate=self.best_decay_rate,
+                    fraction=self.fraction)
+
+
+def _round_sig(x: float, digits: int = 3) -> float:
+    if x == 0.0:
+        return 0.0
+    return float(np.format_float_positional(x, precision=digits, unique=False, fractional=False, trim="-"))
+
+
+def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1, maxiter: int = 100,
+                            max_rate: float | None = None) -> DampingRecommendation:
+    """Diagonal D_w, D_v for the damping law: fast convergence, well damped (see module notes).
+
+    Parameters
+    ----------
+    analysis : asteroid_hover.analysis.linear.LinearAnalysis
+    fraction : float
+        Share of the best slowest decay rate kept while maximising the damping ratio.
+    max_rate : float, optional
+        Largest allowed |s| [rad/s]; default the shaping loop's fastest frequency.
+
+    The search is over log D_w in [1e-1, 1e6] N m s and log D_v in [1e-3, 1e3] N s/m;
+    the gains are rounded to three significant digits and re-evaluated.
+    """
+    wmax = analysis.fastest_frequency("shaping") if max_rate is None else float(max_rate)
+    bounds = [(np.log(1e-1), np.log(1e6))] * 3 + [(np.log(1e-3), np.log(1e3))] * 3
+
+    def poles(p: np.ndarray) -> np.ndarray:
+        d = np.exp(p)
+        return damping_spectrum(analysis, d[:3], d[3:])
+
+    def too_fast(e: np.ndarray) -> float:
+        return max(0.0, np.max(np.abs(e)) / wmax - 1.0)
+
+    def stage1(p: np.ndarray) -> float:
+        e = poles(p)
+        return float(np.max(e.real) / wmax + too_fast(e))
+
+    r1 = differential_evolution(stage1, bounds, seed=seed, tol=1e-12, maxiter=maxiter, polish=False)
+    best = float(-np.max(poles(r1.x).real))
+
+    def stage2(p: np.ndarray) -> float:
+        e = poles(p)
+        decay = -np.max(e.real)
+        zeta = np.min(-e.real / np.abs(e))
+        return float(-zeta + 100.0 * max(0.0, fraction * best - decay) / best + 100.0 * too_fast(e))
+
+    r2 = differential_evolution(stage2, bounds, seed=seed, tol=1e-12, maxiter=maxiter, polish=False)
+    d = [_round_sig(float(v)) for v in np.exp(r2.x)]
+    Dw, Dv = tuple(d[:3]), tuple(d[3:])
+    e = damping_spectrum(analysis, Dw, Dv)
+    return DampingRecommendation(Dw, Dv, float(-np.max(e.real)), float(np.min(-e.real / np.abs(e))),
+                                 float(np.max(np.abs(e))), best, fraction, e)

@@ -1,0 +1,829 @@
+"""Linearisation of the closed loop at z_e with python-control, and the linear cross-check.
+
+This module is the eigenvalue side of the stability story: the energy-Casimir
+method (:mod:`asteroid_hover.analysis.energy_casimir`) gives a *sufficient* condition for
+Lyapunov stability; the linearisation of the closed loop gives the spectrum.  The
+two must not contradict each other, and where they differ in strength the
+difference is reported, not hidden.
+
+Pieces
+------
+*Systems.*  :func:`plant_system` is the plant (eq 9) as a python-control
+``NonlinearIOSystem`` (states z, inputs T and F, outputs z);
+:func:`controller_system` wraps any control law ``u = law(t, z)`` as a static
+``NonlinearIOSystem``; :func:`closed_loop_system` connects them with
+``control.interconnect`` (an external disturbance torque/force ``dT``, ``dF``
+enters the plant's inputs in sum with the controller's output).
+
+*Two linearisations.*  :func:`linearize_closed_loop` uses ``control.linearize``.
+Its finite difference is one-sided with a fixed absolute step (1e-6) and no
+scaling, which is useless for states of size 1e3 (positions, momenta) next to
+rates of 1e-4.  So the plant is built on *scaled* states x = z / s with
+s = :data:`~asteroid_hover.core.components.STATE_SCALE` (1e2 for Pi, 1 for the
+direction cosines, 1e3 for R and P), linearised there, and the forward and
+backward differences of ``control.linearize`` (eps = +h and -h) are averaged
+into a central difference.  :func:`analytic_closed_loop` is the exact path:
+:meth:`Model.jacobian` plus :func:`controller_jacobian` (closed forms for potential
+shaping, the damping law and linear feedback; the paper's dissipation law has no
+first-order term, see below), wrapped with ``control.ss``.  The tests require the
+two to agree to a relative 1e-6.
+
+*Reduced model.*  The 18-state linearisation has six zero eigenvalues transverse
+to the Casimir level set Sigma (eq 5).  :func:`reduced_basis` gives tangent
+coordinates xi = [dPi, theta, dR, dP] (12 states) with the attitude perturbation
+d b = b_e x theta for b = alpha, beta, gamma, i.e. theta is the small rotation of
+the spacecraft relative to the asteroid frame in body axes (theta_dot = w_rel to
+first order).  The flow of eq 9 keeps Sigma invariant for any T, F, so
+A V = V A_r exactly and the spectrum of A is that of A_r plus six zeros.
+
+*The paper's dissipation law* (eqs 68-69) is eta13 (F_C - F_C(z_e)) times a unit
+vector.  F_C - F_C(z_e) is quadratic at z_e (z_e is a critical point of F_C), and
+the unit vector is bounded, so the law is O(|dz|^2) / max(|dz|, e): it has no
+first-order term, and the linearisation of the full law equals that of potential
+shaping alone.  :func:`dissipation_fd_study` shows it numerically: the central
+difference of the dissipation term goes to 0 with the step.
+
+*Sampled data.*  Co-simulation samples the controller every communication step
+h.  :func:`sampled_data` discretises the reduced closed loop for the zero-order
+hold (``control.sample_system``, ``u_k = K xi_k`` held over the step) and for the
+predictor-corrector coupling (predict with ``u_k``, re-evaluate the controller on
+the predicted state, redo the step with the average), built from the plant's
+matrix exponential, and reports per mode the rate the scheme adds,
+``ln|lambda_d| / h - Re(s)`` (> 0: pumps energy, < 0: numerical damping).
+
+Examples
+--------
+>>> from asteroid_hover.core.params import load_config
+>>> from asteroid_hover.io import PAPER_CONFIG
+>>> from asteroid_hover.analysis.linear import LinearAnalysis
+>>> la = LinearAnalysis(load_config(PAPER_CONFIG))
+>>> r = la.case("uncontrolled")
+>>> r.linear_verdict, r.energy_casimir_stable, r.agreement
+('unstable', False, True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cached_property
+from typing import Any, Callable, Iterable, Sequence
+
+import control as ct
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import linear_sum_assignment
+
+from ..core.controllers import HoveringController
+from ..core.dynamics import ALPHA, BETA, GAMMA, Model, hat
+from .energy_casimir import StabilityResult, analyse
+from ..core.equilibrium import Equilibrium
+from ..core.params import Config
+from ..core.setup import Setup
+
+try:  # the co-simulation's state scales, if that module is present
+    from ..core.components import STATE_SCALE as _STATE_SCALE
+except Exception:  # pragma: no cover - components.py is optional for this module
+    _STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 6)
+
+__all__ = [
+    "CASES", "SCHEMES", "STATE_SCALE", "REDUCED_SCALE", "STATE_SIGNALS", "INPUT_SIGNALS",
+    "REDUCED_NAMES", "LinearFeedback", "CaseResult", "LinearAnalysis",
+    "plant_system", "controller_system", "closed_loop_system", "linearize_closed_loop",
+    "controller_jacobian", "analytic_closed_loop", "reduced_basis", "reduced_plant",
+    "match_eigenvalues", "classify_spectrum", "cross_check", "lqr_design",
+    "zoh_matrices", "discrete_map", "scheme_rates", "SampledRow", "amplitude_error", "max_faithful_step",
+    "pumps_energy", "dissipation_fd_study",
+]
+
+#: The closed-loop cases of the cross-check, in report order.
+CASES = ("uncontrolled", "shaping", "full", "damping", "lqr")
+#: Coupling schemes of the sampled-data analysis.
+SCHEMES = ("zoh", "predictor-corrector")
+_SCHEME_ALIASES = {
+    "zoh": "zoh", "zoh-gauss-seidel": "zoh", "gauss-seidel": "zoh", "zoh-jacobi": "zoh-jacobi",
+    "jacobi": "zoh-jacobi", "predictor-corrector": "predictor-corrector", "pc": "predictor-corrector",
+}
+
+#: Scales of the 18 states used for the finite differences (Pi, alpha..gamma, R, P).
+STATE_SCALE = np.asarray(_STATE_SCALE, dtype=float)
+#: Scales of the reduced states [dPi, theta, dR, dP].
+REDUCED_SCALE = np.array([1e2] * 3 + [1.0] * 3 + [1e3] * 6)
+
+_AX = ("x", "y", "z")
+#: python-control signal names of the state (= plant output) and of the plant input.
+STATE_SIGNALS = tuple(f"{b}_{a}" for b in ("Pi", "alpha", "beta", "gamma", "R", "P") for a in _AX)
+INPUT_SIGNALS = tuple(f"{b}_{a}" for b in ("T", "F") for a in _AX)
+#: Reduced (tangent) coordinates.
+REDUCED_NAMES = tuple(f"{b}_{a}" for b in ("dPi", "theta", "dR", "dP") for a in _AX)
+
+#: |Re s| below this fraction of the spectral radius counts as "on the imaginary axis".
+IMAG_AXIS_RTOL = 1e-9
+
+
+# --------------------------------------------------------------------------- systems
+def plant_system(model: Model, scale: np.ndarray | None = None, name: str = "plant") -> ct.NonlinearIOSystem:
+    """The plant (eq 9) as a ``NonlinearIOSystem``: states z (or z / scale), inputs T, F, outputs z.
+
+    Parameters
+    ----------
+    scale : ndarray (18,), optional
+        With a scale the states are x = z / scale (so that python-control's fixed
+        finite-difference step is relative); the outputs are the physical z either way.
+    """
+    s = np.ones(18) if scale is None else np.asarray(scale, dtype=float)
+    states = [f"x_{n}" for n in STATE_SIGNALS] if scale is not None else list(STATE_SIGNALS)
+
+    def updfcn(t, x, u, params):
+        return model.vector_field(s * x, u) / s
+
+    def outfcn(t, x, u, params):
+        return s * x
+
+    return ct.nlsys(updfcn, outfcn, states=states, inputs=list(INPUT_SIGNALS),
+                    outputs=list(STATE_SIGNALS), name=name)
+
+
+def controller_system(law: Callable[[float, np.ndarray], np.ndarray], name: str = "controller") -> ct.NonlinearIOSystem:
+    """A static state-feedback law ``u = law(t, z)`` as a ``NonlinearIOSystem`` (inputs z, outputs T, F)."""
+
+    def outfcn(t, x, z, params):
+        z = np.asarray(z, dtype=float)
+        if not np.any(z):
+            # python-control's interconnect evaluates every subsystem once with its
+            # inputs at 0 before propagating the signals (_compute_static_io); z = 0
+            # is not a state (no attitude, R = 0), so answer 0 instead of dividing by 0.
+            return np.zeros(6)
+        return np.asarray(law(t, z), dtype=float)
+
+    return ct.nlsys(None, outfcn, inputs=list(STATE_SIGNALS), outputs=list(INPUT_SIGNALS), name=name)
+
+
+def closed_loop_system(plant: ct.NonlinearIOSystem, controller: ct.NonlinearIOSystem,
+                       name: str = "closed_loop") -> ct.InterconnectedSystem:
+    """``control.interconnect`` of plant and controller; the disturbance dT, dF adds to T, F."""
+    return ct.interconnect(
+        [plant, controller], inplist=list(INPUT_SIGNALS),
+        inputs=[f"d{n}" for n in INPUT_SIGNALS], outlist=list(STATE_SIGNALS),
+        outputs=list(STATE_SIGNALS), name=name)
+
+
+def linearize_closed_loop(model: Model, law: Callable[[float, np.ndarray], np.ndarray],
+                          z_e: np.ndarray, t: float = 0.0, eps: float = 1e-6,
+                          scale: np.ndarray | None = STATE_SCALE, central: bool = True) -> ct.StateSpace:
+    """Closed loop linearised by ``control.linearize`` at z_e, returned in physical coordinates z.
+
+    The linearisation is done on the scaled states x = z / scale; with
+    ``central=True`` the forward (eps) and backward (-eps) differences of
+    ``control.linearize`` are averaged (a central difference, error O(eps^2)).
+    ``scale=None, central=False`` is python-control's plain behaviour.
+    """
+    s = np.ones(18) if scale is None else np.asarray(scale, dtype=float)
+    cl = closed_loop_system(plant_system(model, scale), controller_system(law))
+    x0 = np.asarray(z_e, dtype=float) / s
+    u0 = np.zeros(6)
+    lin = ct.linearize(cl, x0, u0, t=t, eps=eps)
+    A, B = lin.A, lin.B
+    if central:
+        back = ct.linearize(cl, x0, u0, t=t, eps=-eps)
+        A, B = 0.5 * (A + back.A), 0.5 * (B + back.B)
+    # x = z / s:  A_z = S A_x S^-1, B_z = S B_x (outputs are already z, C = S).
+    Az = A * s[:, None] / s[None, :]
+    Bz = B * s[:, None]
+    return ct.ss(Az, Bz, np.eye(18), np.zeros((18, 6)), states=list(STATE_SIGNALS),
+                 inputs=[f"d{n}" for n in INPUT_SIGNALS], outputs=list(STATE_SIGNALS),
+                 name="closed_loop_fd")
+
+
+# --------------------------------------------------------------- controller Jacobians
+@dataclass(frozen=True)
+class LinearFeedback:
+    """Linear state feedback u = -K_z (z - z_e) with K_z of shape (6, 18) (e.g. an LQR gain)."""
+
+    K: np.ndarray
+    z_e: np.ndarray
+
+    def control(self, t: float, z: np.ndarray) -> np.ndarray:
+        return -(np.asarray(z, dtype=float) - self.z_e) @ self.K.T
+
+    def jacobian(self) -> np.ndarray:
+        return -self.K
+
+
+class _ZeroLaw:
+    def control(self, t, z):
+        return np.zeros(np.shape(z)[:-1] + (6,))
+
+
+def _shaping_jacobian(ctrl: HoveringController, z: np.ndarray) -> np.ndarray:
+    """d[T_C1, F_C1]/dz (eqs 41-42), exact for any z.
+
+    T = sum_b b x g_b + R x g_R with g = W delta:
+    dT/db = -hat(g_b), dT/d delta = [hat(alpha) hat(beta) hat(gamma) hat(R)] W, dF/d delta = -W_R.
+    """
+    W = ctrl.shaping.W
+    g = W @ (z[3:15] - ctrl.equilibrium.z_e[3:15])
+    J = np.zeros((6, 18))
+    lever = np.hstack([hat(z[3 * k + 3:3 * k + 6]) for k in range(4)])  # 3x12: alpha, beta, gamma, R
+    J[0:3, 3:15] = lever @ W
+    for k in range(4):
+        J[0:3, 3 + 3 * k:6 + 3 * k] -= hat(g[3 * k:3 * k + 3])
+    J[3:6, 3:15] = -W[9:12, :]
+    return J
+
+
+def _damping_jacobian(ctrl: HoveringController, z: np.ndarray) -> np.ndarray:
+    """d[-D_w w, -D_v v]/dz with w = I^-1 Pi - omega gamma, v = P/m - omega gamma x R."""
+    m = ctrl.model
+    Dw = np.asarray(ctrl.dissipation.damping_w)
+    Dv = np.asarray(ctrl.dissipation.damping_v)
+    dw = np.zeros((3, 18))
+    dw[:, 0:3] = np.diag(1.0 / m.inertia)
+    dw[:, GAMMA] = -m.omega * np.eye(3)
+    dv = np.zeros((3, 18))
+    dv[:, 15:18] = np.eye(3) / m.m
+    dv[:, GAMMA] = m.omega * hat(z[12:15])       # d(gamma x R)/d gamma = -hat(R)
+    dv[:, 12:15] = -m.omega * hat(z[GAMMA])      # d(gamma x R)/dR = hat(gamma)
+    return np.vstack([-Dw[:, None] * dw, -Dv[:, None] * dv])
+
+
+def _central_fd(law: Callable[[float, np.ndarray], np.ndarray], t: float, z: np.ndarray,
+                step: float = 1e-6, scale: np.ndarray = STATE_SCALE) -> np.ndarray:
+    """Central difference d law/dz with relative steps step * scale (6x18)."""
+    J = np.zeros((6, 18))
+    for k in range(18):
+        dz = np.zeros(18)
+        dz[k] = step * scale[k]
+        J[:, k] = (np.asarray(law(t, z + dz)) - np.asarray(law(t, z - dz))) / (2.0 * dz[k])
+    return J
+
+
+def controller_jacobian(controller: Any, z: np.ndarray | None = None, t: float = 0.0) -> np.ndarray:
+    """du/dz (6x18) of a control law at z (default: at its equilibrium).
+
+    Closed forms for :class:`~asteroid_hover.core.controllers.HoveringController`
+    (potential shaping; the damping law; the paper's law at z_e, where its
+    derivative is exactly zero) and :class:`LinearFeedback`; any other object with
+    ``control(t, z)`` gets a scaled central difference.
+    """
+    if isinstance(controller, LinearFeedback):
+        return controller.jacobian()
+    if isinstance(controller, HoveringController):
+        z_e = controller.equilibrium.z_e
+        z = z_e if z is None else np.asarray(z, dtype=float)
+        J = _shaping_jacobian(controller, z)
+        law = controller.dissipation.law
+        if law == "damping":
+            J = J + _damping_jacobian(controller, z)
+        elif law == "paper" and not np.array_equal(z, z_e):
+            # Away from z_e the paper's law has a first-order term: difference it.
+            J = J + _central_fd(controller.dissipation_control, t, z)
+        # law == "paper" at z_e: eta13 (F_C - F_C(z_e)) u is O(|dz|^2), derivative 0.
+        return J
+    if isinstance(controller, _ZeroLaw):
+        return np.zeros((6, 18))
+    z = np.asarray(z, dtype=float)
+    return _central_fd(controller.control, t, z)
+
+
+def analytic_closed_loop(model: Model, controller: Any, z_e: np.ndarray) -> ct.StateSpace:
+    """The exact closed-loop linearisation A + G K at z_e as a ``control.ss`` (inputs dT, dF)."""
+    A, G = model.jacobian(z_e)
+    K = controller_jacobian(controller, z_e)
+    return ct.ss(A + G @ K, G, np.eye(18), np.zeros((18, 6)), states=list(STATE_SIGNALS),
+                 inputs=[f"d{n}" for n in INPUT_SIGNALS], outputs=list(STATE_SIGNALS),
+                 name="closed_loop")
+
+
+# --------------------------------------------------------------------- reduced model
+def reduced_basis(z_e: np.ndarray) -> np.ndarray:
+    """V (18x12): dz = V xi for the tangent coordinates xi = [dPi, theta, dR, dP].
+
+    d alpha = alpha_e x theta (likewise beta, gamma): theta is the body's small
+    rotation relative to the asteroid frame, in body axes (theta_dot = w_rel).
+    """
+    V = np.zeros((18, 12))
+    V[0:3, 0:3] = np.eye(3)
+    V[12:18, 6:12] = np.eye(6)
+    for b, blk in enumerate((ALPHA, BETA, GAMMA)):
+        V[blk, 3:6] = hat(z_e[blk])
+    return V
+
+
+def reduced_plant(model: Model, z_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Open-loop reduced plant (A_r, B_r), the basis V and the invariance residual |A V - V A_r| / |A V|."""
+    A, G = model.jacobian(z_e)
+    V = reduced_basis(z_e)
+    L = np.linalg.pinv(V)
+    Ar = L @ A @ V
+    Br = L @ G
+    res = np.linalg.norm(A @ V - V @ Ar) / max(np.linalg.norm(A @ V), 1e-300)
+    return Ar, Br, V, float(res)
+
+
+def _reduced_ss(Ar: np.ndarray, Br: np.ndarray, name: str) -> ct.StateSpace:
+    return ct.ss(Ar, Br, np.eye(12), np.zeros((12, 6)), states=list(REDUCED_NAMES),
+                 inputs=list(INPUT_SIGNALS), outputs=list(REDUCED_NAMES), name=name)
+
+
+def _eig_scaled(A: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Eigenvalues of A computed on the scaled matrix S^-1 A S (better conditioned)."""
+    return np.linalg.eigvals(A * scale[None, :] / scale[:, None])
+
+
+def _sort_eigs(ev: np.ndarray) -> np.ndarray:
+    ev = np.asarray(ev, dtype=complex)
+    return ev[np.lexsort((ev.imag, np.round(ev.real, 14)))][::-1]
+
+
+def match_eigenvalues(reduced: np.ndarray, full: np.ndarray) -> tuple[float, np.ndarray]:
+    """Match the 12 reduced eigenvalues to the 18 full ones (assignment on |difference|).
+
+    Returns the largest mismatch relative to the spectral radius, and the six
+    unmatched full eigenvalues (which should be zero: the Casimir directions).
+    """
+    reduced, full = np.asarray(reduced), np.asarray(full)
+    cost = np.abs(reduced[:, None] - full[None, :])
+    rows, cols = linear_sum_assignment(cost)
+    radius = max(np.max(np.abs(full)), 1e-300)
+    mismatch = float(np.max(cost[rows, cols]) / radius)
+    rest = np.delete(full, cols)
+    return mismatch, rest
+
+
+# --------------------------------------------------------------------- verdict logic
+def classify_spectrum(eigs: np.ndarray, rtol: float = IMAG_AXIS_RTOL) -> str:
+    """'unstable' | 'asymptotically stable' | 'marginally stable' (all on the imaginary axis)
+    | 'marginally stable (closed LHP)' (some on the axis, the rest in the open LHP)."""
+    eigs = np.asarray(eigs)
+    tol = rtol * max(np.max(np.abs(eigs)), 1e-300)
+    re = eigs.real
+    if np.any(re > tol):
+        return "unstable"
+    if np.all(re < -tol):
+        return "asymptotically stable"
+    if np.all(np.abs(re) <= tol):
+        return "marginally stable"
+    return "marginally stable (closed LHP)"
+
+
+def cross_check(ec_stable: bool, verdict: str, dissipative: bool) -> tuple[bool, str]:
+    """Apply the cross-check rules; returns (agreement, outcome).
+
+    * energy-Casimir definite => spectrum on the imaginary axis (Hamiltonian
+      closed loop) or in the closed left half plane (with dissipation);
+    * an eigenvalue with Re > 0 => unstable, and the Hessian cannot be definite;
+    * spectrally stable without an energy-Casimir certificate is a legitimate
+      outcome (gyroscopic stabilisation, or a law that is not of shaping form):
+      consistent, reported as such.
+    """
+    if verdict == "unstable":
+        if ec_stable:
+            return False, "contradiction: energy-Casimir definite but an eigenvalue has Re > 0"
+        return True, "agree: unstable (eigenvalue with Re > 0, Hessian indefinite)"
+    if ec_stable:
+        if not dissipative and verdict != "marginally stable":
+            return False, "contradiction: Hamiltonian closed loop with eigenvalues off the imaginary axis"
+        return True, f"agree: stable (energy-Casimir definite, {verdict})"
+    return True, f"spectrally stable but not energy-Casimir certified ({verdict})"
+
+
+# ------------------------------------------------------------------------------ LQR
+#: Bryson's-rule maxima of the LQR baseline: state per component, input per component.
+LQR_STATE_MAX = dict(dPi=1e-4, theta=np.deg2rad(0.1), dR=1.0, dP=1e-3)   # rad/s, rad, m, m/s
+LQR_INPUT_MAX = dict(T=1.0, F=0.1)                                        # N m, N
+
+
+def lqr_design(model: Model, z_e: np.ndarray, state_max: dict[str, float] | None = None,
+               input_max: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """LQR baseline on the reduced model, Bryson's rule: Q = diag(1/x_max^2), R = diag(1/u_max^2).
+
+    Maxima (defaults :data:`LQR_STATE_MAX`, :data:`LQR_INPUT_MAX`): angular rate
+    error 1e-4 rad/s (dPi_max = I_k 1e-4), attitude 0.1 deg, position 1 m,
+    velocity 1 mm/s (dP_max = m 1e-3); torque 1 N m, force 0.1 N (the order of
+    the potential-shaping law's peak effort on eq 67).
+
+    Returns (K_r (6x12, u = -K_r xi), Q, R).
+    """
+    sm = {**LQR_STATE_MAX, **(state_max or {})}
+    im = {**LQR_INPUT_MAX, **(input_max or {})}
+    xmax = np.r_[model.inertia * sm["dPi"], [sm["theta"]] * 3, [sm["dR"]] * 3, [model.m * sm["dP"]] * 3]
+    umax = np.r_[[im["T"]] * 3, [im["F"]] * 3]
+    Q = np.diag(1.0 / xmax**2)
+    Rw = np.diag(1.0 / umax**2)
+    Ar, Br, _, _ = reduced_plant(model, z_e)
+    # Solve in scaled coordinates for conditioning, map back: xi = D x.
+    D = REDUCED_SCALE
+    K_s, _, _ = ct.lqr(Ar * D[None, :] / D[:, None], Br / D[:, None], Q * np.outer(D, D), Rw)
+    K = np.asarray(K_s) / D[None, :]
+    return K, Q, Rw
+
+
+# --------------------------------------------------------------------- sampled data
+def zoh_matrices(As: np.ndarray, Bs: np.ndarray, h: float, use_control: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Phi = e^{A h}, Gam = int_0^h e^{A s} ds B: ``control.sample_system`` (ZOH), or the same
+    matrix exponential of [[A, B], [0, 0]] h directly (``use_control=False``, 100x faster)."""
+    if use_control:
+        n, m = Bs.shape
+        d = ct.sample_system(ct.ss(As, Bs, np.eye(n), np.zeros((n, m))), h, method="zoh")
+        return np.asarray(d.A), np.asarray(d.B)
+    n, m = Bs.shape
+    Maug = np.zeros((n + m, n + m))
+    Maug[:n, :n] = As * h
+    Maug[:n, n:] = Bs * h
+    E = expm(Maug)
+    return E[:n, :n], E[:n, n:]
+
+
+def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, scheme: str,
+                 use_control: bool = True) -> np.ndarray:
+    """One communication step xi_{k+1} = M xi_k of the sampled closed loop (reduced coordinates).
+
+    ``Kr`` is du/dxi (u = Kr xi).  Phi, Gam: the plant's exact zero-order-hold
+    discretisation (``control.sample_system``, a matrix exponential; see :func:`zoh_matrices`).
+    The map is returned in scaled coordinates (xi / :data:`REDUCED_SCALE`): same eigenvalues.
+
+    * zoh (Gauss-Seidel): u_k = K xi_k held over the step: M = Phi + Gam K.
+    * zoh-jacobi (SSP engines): the plant holds the controller output of the previous
+      exchange, u_{k+1} = K xi_k: M = [[Phi, Gam], [K, 0]] on (xi, u), 12 + 6 states.
+    * predictor-corrector: u_k = K xi_k; xi_p = Phi xi_k + Gam u_k; u_p = K xi_p;
+      xi_{k+1} = Phi xi_k + Gam (u_k + u_p)/2:  M = Phi + Gam K (I + Phi + Gam K)/2.
+    """
+    scheme = _SCHEME_ALIASES.get(scheme, scheme)
+    D = REDUCED_SCALE
+    As = Ar * D[None, :] / D[:, None]
+    Bs = Br / D[:, None]
+    Ks = Kr * D[None, :]
+    Phi, Gam = zoh_matrices(As, Bs, h, use_control)
+    if scheme == "zoh":
+        M = Phi + Gam @ Ks
+    elif scheme == "zoh-jacobi":
+        n, m = Gam.shape
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:], M[n:, :n] = Phi, Gam, Ks
+    elif scheme == "predictor-corrector":
+        M = Phi + 0.5 * Gam @ Ks @ (np.eye(12) + Phi + Gam @ Ks)
+    else:
+        raise ValueError(f"scheme: must be one of {SCHEMES} (or zoh-gauss-seidel, zoh-jacobi), got {scheme!r}")
+    return M  # in scaled coordinates: same eigenvalues
+
+
+def scheme_rates(A_cl: np.ndarray, Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float,
+                 scheme: str, use_control: bool = True) -> dict[str, Any]:
+    """Per-mode rates of a sampled closed loop against the continuous one.
+
+    Each discrete eigenvalue lambda is matched to the continuous s with the
+    nearest exp(s h); the *added rate* is ln|lambda|/h - Re(s) (> 0 pumps energy,
+    < 0 is numerical damping).
+    """
+    s = _eig_scaled(A_cl, REDUCED_SCALE)
+    lam = np.linalg.eigvals(discrete_map(Ar, Br, Kr, h, scheme, use_control))
+    cost = np.abs(lam[:, None] - np.exp(s[None, :] * h))
+    rows, cols = linear_sum_assignment(cost)
+    rate = np.log(np.abs(lam[rows])) / h
+    added = rate - s[cols].real
+    return dict(scheme=_SCHEME_ALIASES.get(scheme, scheme), step=float(h),
+                max_growth_rate=float(np.max(rate)),
+                max_added_rate=float(np.max(added)), min_added_rate=float(np.min(added)),
+                spectral_radius=float(np.max(np.abs(lam))),
+                added_rates=added, continuous=s[cols], discrete=lam[rows])
+
+
+@dataclass(frozen=True)
+class SampledRow:
+    """One row of the sampled-data table."""
+
+    case: str
+    scheme: str
+    step: float
+    max_growth_rate: float           # max ln|lambda|/h [1/s]
+    max_added_rate: float            # max over modes of ln|lambda|/h - Re(s) [1/s]
+    min_added_rate: float            # most negative: the numerical damping [1/s]
+    fastest_mode_added_rate: float   # added rate of the fastest continuous mode [1/s]
+    faithful: bool                   # max |added| * horizon <= tolerance
+    pumps_energy: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+#: Growth rates below ROUNDOFF_RATE / h [1/s] count as zero (round-off of ln|lambda| ~ 1e-13).
+ROUNDOFF_RATE = 1e-12
+#: Faithfulness: the largest amplitude error the sampling may cause over the horizon (10 %).
+FAITHFUL_TOLERANCE = 0.1
+#: Default horizon [s] for faithfulness: the paper's potential-shaping run.
+DEFAULT_HORIZON = 2e5
+
+
+def amplitude_error(continuous: np.ndarray, added: np.ndarray, horizon: float) -> float:
+    """Largest amplitude error over [0, T] that the added rates cause, per unit amplitude.
+
+    For a mode with exact rate a = Re s and added rate d, the sampled amplitude is
+    e^{(a+d)t} against e^{at}; the error max_t e^{at} |e^{dt} - 1| is measured
+    relative to the initial amplitude (a <= 0) or to the exact amplitude (a > 0).
+    An undamped mode gives |e^{dT} - 1| ~ |d| T; a mode that has decayed long
+    before T contributes little however large d is.
+    """
+    t = np.concatenate([[0.0], np.geomspace(1e-6 * horizon, horizon, 400)])
+    a = np.asarray(continuous).real[:, None]
+    d = np.asarray(added)[:, None]
+    err = np.exp(np.minimum(a, 0.0) * t[None, :]) * np.abs(np.expm1(np.minimum(d * t[None, :], 50.0)))
+    return float(np.max(err))
+
+
+def _faithful(r: dict[str, Any], horizon: float, tolerance: float) -> bool:
+    return amplitude_error(r["continuous"], r["added_rates"], horizon) <= tolerance
+
+
+def _pumps(r: dict[str, Any], h: float) -> bool:
+    tol = ROUNDOFF_RATE / h
+    return bool(r["max_growth_rate"] > tol and r["max_added_rate"] > tol)
+
+
+def _row(case: str, A_cl, Ar, Br, Kr, h: float, scheme: str, horizon: float) -> SampledRow:
+    r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme)
+    fastest = int(np.argmax(np.abs(r["continuous"])))
+    return SampledRow(case, r["scheme"], float(h), r["max_growth_rate"], r["max_added_rate"],
+                      r["min_added_rate"], float(r["added_rates"][fastest]),
+                      _faithful(r, horizon, FAITHFUL_TOLERANCE), _pumps(r, h))
+
+
+def max_faithful_step(A_cl, Ar, Br, Kr, scheme: str, horizon: float = DEFAULT_HORIZON,
+                      tolerance: float = FAITHFUL_TOLERANCE, h_min: float = 1e-4,
+                      h_max: float = 1e3) -> float:
+    """Largest communication step h such that every step up to h keeps the sampled loop faithful.
+
+    Faithful over ``horizon`` T: :func:`amplitude_error` <= tolerance, i.e. the
+    sampling changes no mode's amplitude by more than 10 % (default) of its size
+    anywhere on [0, T]; for an undamped mode that is |added rate| T <= 0.1.  Only
+    amplitudes (energy) are judged, not phase.  A log grid finds the first failure,
+    bisection refines it (to 0.1 %).  Returns ``h_max`` if none fails, 0 if h_min fails.
+    """
+    def ok(h: float) -> bool:
+        r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme, use_control=False)
+        return _faithful(r, horizon, tolerance)
+
+    grid = np.geomspace(h_min, h_max, 61)
+    if not ok(grid[0]):
+        return 0.0
+    lo = grid[0]
+    for h in grid[1:]:
+        if not ok(h):
+            hi = h
+            break
+        lo = h
+    else:
+        return float(h_max)
+    while hi / lo > 1.001:
+        mid = np.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return float(lo)
+
+
+# ------------------------------------------------------------------- the analysis
+@dataclass
+class CaseResult:
+    """Linearisation and cross-check of one closed-loop case."""
+
+    name: str
+    controller: Any
+    A_full: np.ndarray
+    A_reduced: np.ndarray
+    K_full: np.ndarray                 # du/dz (6x18)
+    K_reduced: np.ndarray              # du/dxi (6x12)
+    eigenvalues_full: np.ndarray
+    eigenvalues_reduced: np.ndarray
+    casimir_eigenvalues: np.ndarray    # the six unmatched full eigenvalues (~0)
+    reduced_mismatch: float            # relative, reduced vs full
+    B_reduced: np.ndarray              # d xi_dot / du (12x6)
+    energy_casimir: StabilityResult | None
+    energy_casimir_stable: bool
+    dissipative: bool
+    linear_verdict: str
+    agreement: bool
+    outcome: str
+    note: str = ""
+
+    @property
+    def max_real_part(self) -> float:
+        return float(np.max(self.eigenvalues_reduced.real))
+
+    @property
+    def reduced_ss(self) -> ct.StateSpace:
+        return _reduced_ss(self.A_reduced, self.B_reduced, f"{self.name}_reduced")
+
+    def damp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(wn, zeta, poles) of the reduced closed loop via ``control.damp`` (no printing)."""
+        D = REDUCED_SCALE  # similarity transform: same poles, better conditioned
+        As = self.A_reduced * D[None, :] / D[:, None]
+        wn, zeta, poles = ct.damp(ct.ss(As, np.zeros((12, 1)), np.eye(12), np.zeros((12, 1))), doprint=False)
+        return np.asarray(wn), np.asarray(zeta), np.asarray(poles)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON content of ``asteroid-hover linear`` for this case."""
+        pairs = lambda ev: [[float(e.real), float(e.imag)] for e in ev]  # noqa: E731
+        return {
+            "eigenvalues_reduced": pairs(self.eigenvalues_reduced),
+            "eigenvalues_full": pairs(self.eigenvalues_full),
+            "max_real_part": self.max_real_part,
+            "energy_casimir_stable": self.energy_casimir_stable,
+            "linear_verdict": self.linear_verdict,
+            "agreement": self.agreement,
+            "outcome": self.outcome,
+            "reduced_vs_full_mismatch": self.reduced_mismatch,
+            "note": self.note,
+        }
+
+
+class LinearAnalysis:
+    """All linear results for one config: cases, reduced model, sampled data.
+
+    Parameters
+    ----------
+    setup : Setup or Config
+        The worked-out setup (a config is worked out here).
+    damping : (D_w, D_v), optional
+        Overrides ``[dissipation] damping_w, damping_v`` for the damping case.
+    """
+
+    def __init__(self, setup: Setup | Config,
+                 damping: tuple[Sequence[float], Sequence[float]] | None = None) -> None:
+        self.setup = Setup.of(setup)
+        self.config = self.setup.config
+        self.model = self.setup.model
+        self.equilibrium: Equilibrium = self.setup.equilibrium
+        self.z_e = self.equilibrium.z_e
+        self.Ar, self.Br, self.V, self.invariance_residual = reduced_plant(self.model, self.z_e)
+        self.damping = damping
+        self._cases: dict[str, CaseResult] = {}
+
+    # ------------------------------------------------------------ controllers
+    def controller(self, case: str) -> Any:
+        setup = self.setup
+        if case == "uncontrolled":
+            return setup.controller("none", shaping=False)
+        if case == "shaping":
+            return setup.controller("none")
+        if case == "full":
+            return setup.controller("paper")
+        if case == "damping":
+            ctrl = setup.controller("damping")
+            if self.damping is not None:
+                diss = replace(ctrl.dissipation, damping_w=tuple(self.damping[0]), damping_v=tuple(self.damping[1]))
+                ctrl = HoveringController(setup.model, setup.equilibrium, ctrl.shaping, diss)
+            return ctrl
+        if case == "lqr":
+            return LinearFeedback(self.lqr_gain @ np.linalg.pinv(self.V), self.z_e)
+        raise ValueError(f"case: must be one of {CASES}, got {case!r}")
+
+    @cached_property
+    def lqr_gain(self) -> np.ndarray:
+        """K_r of the LQR baseline (u = -K_r xi), see :func:`lqr_design`."""
+        return lqr_design(self.model, self.z_e)[0]
+
+    @cached_property
+    def ec_uncontrolled(self) -> StabilityResult:
+        return analyse(self.model, self.equilibrium)
+
+    @cached_property
+    def ec_shaping(self) -> StabilityResult:
+        return analyse(self.model, self.equilibrium, self.config.shaping)
+
+    # ------------------------------------------------------------------ cases
+    def case(self, name: str) -> CaseResult:
+        if name not in self._cases:
+            self._cases[name] = self._analyse_case(name)
+        return self._cases[name]
+
+    def cases(self) -> dict[str, CaseResult]:
+        return {n: self.case(n) for n in CASES}
+
+    def _analyse_case(self, name: str) -> CaseResult:
+        ctrl = self.controller(name)
+        A, G = self.model.jacobian(self.z_e)
+        K = controller_jacobian(ctrl, self.z_e)
+        A_full = A + G @ K
+        Kr = K @ self.V
+        A_red = self.Ar + self.Br @ Kr
+        ev_full = _sort_eigs(_eig_scaled(A_full, STATE_SCALE))
+        ev_red = _sort_eigs(_eig_scaled(A_red, REDUCED_SCALE))
+        mismatch, rest = match_eigenvalues(ev_red, ev_full)
+        verdict = classify_spectrum(ev_red)
+        note = ""
+        if name == "uncontrolled":
+            ec = self.ec_uncontrolled
+            dissipative = False
+        elif name in ("shaping", "full", "damping"):
+            ec = self.ec_shaping
+            dissipative = name != "shaping"
+            if name == "full":
+                note = ("eqs 68-69 are eta13 (F_C - F_C(z_e)) times a unit vector: quadratic, no "
+                        "first-order term; the linearisation equals potential shaping alone, so it "
+                        "cannot show the asymptotic convergence (a nonlinear effect).")
+        else:  # lqr: not of potential-shaping form; the uncontrolled Hessian is indefinite
+            ec = None
+            dissipative = True
+            note = ("LQR is not a potential-shaping law: the energy-Casimir method gives no "
+                    "certificate (the uncontrolled Hessian is indefinite); its Lyapunov function is "
+                    "the Riccati quadratic form.")
+        ec_stable = bool(ec.stable) if ec is not None else False
+        agreement, outcome = cross_check(ec_stable, verdict, dissipative)
+        return CaseResult(name, ctrl, A_full, A_red, K, Kr, ev_full, ev_red, rest, mismatch, self.Br,
+                          ec, ec_stable, dissipative, verdict, agreement, outcome, note)
+
+    def reduced_ss(self, name: str | None = None) -> ct.StateSpace:
+        """The reduced model as a ``StateSpace`` (inputs T, F): open loop, or closed loop of a case."""
+        if name is None:
+            return _reduced_ss(self.Ar, self.Br, "plant_reduced")
+        return self.case(name).reduced_ss
+
+    def fd_closed_loop(self, name: str, eps: float = 1e-6) -> ct.StateSpace:
+        """``control.linearize`` (scaled, central) of the interconnected closed loop of a case."""
+        return linearize_closed_loop(self.model, self.controller(name).control, self.z_e, eps=eps)
+
+    def analytic_closed_loop(self, name: str) -> ct.StateSpace:
+        return analytic_closed_loop(self.model, self.controller(name), self.z_e)
+
+    # ------------------------------------------------------------ sampled data
+    def sampled_rows(self, steps: Iterable[float] = (0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50),
+                     case: str = "shaping", schemes: Sequence[str] = SCHEMES,
+                     horizon: float = DEFAULT_HORIZON) -> list[SampledRow]:
+        c = self.case(case)
+        return [_row(case, c.A_reduced, self.Ar, self.Br, c.K_reduced, float(h), s, horizon)
+                for s in schemes for h in steps]
+
+    def max_faithful_step(self, scheme: str, case: str = "shaping", horizon: float = DEFAULT_HORIZON,
+                          tolerance: float = FAITHFUL_TOLERANCE) -> float:
+        c = self.case(case)
+        return max_faithful_step(c.A_reduced, self.Ar, self.Br, c.K_reduced, scheme, horizon, tolerance)
+
+    def fastest_frequency(self, case: str = "shaping") -> float:
+        return float(np.max(np.abs(self.case(case).eigenvalues_reduced)))
+
+    def summary(self, steps: Iterable[float] = (0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50)) -> dict[str, Any]:
+        """The JSON of ``asteroid-hover linear``: per case, plus ``sampled_data`` (shaping case)."""
+        out: dict[str, Any] = {n: self.case(n).as_dict() for n in CASES}
+        out["sampled_data"] = [
+            {"case": r.case, "scheme": r.scheme, "step": r.step, "max_growth_rate": r.max_growth_rate,
+             "max_added_rate": r.max_added_rate, "min_added_rate": r.min_added_rate,
+             "pumps_energy": r.pumps_energy, "faithful": r.faithful}
+            for r in self.sampled_rows(steps)]
+        out["equilibrium"] = {"axis": self.equilibrium.axis, "R_e": self.equilibrium.R_e}
+        out["reduced_model"] = {"states": list(REDUCED_NAMES), "invariance_residual": self.invariance_residual}
+        return out
+
+
+# ---------------------------------------------------------------- helpers for the CLI
+def pumps_energy(config: Config, scheme: str, step: float, case: str = "shaping",
+                 analysis: LinearAnalysis | None = None, horizon: float = DEFAULT_HORIZON) -> dict[str, Any]:
+    """Does a coupling scheme at a communication step pump energy into the closed loop?
+
+    For the co-simulation CLI's warning.  The closed loop of ``case`` (default the
+    undamped potential-shaping loop, the critical one; the full law has the same
+    linearisation) is discretised as in :func:`discrete_map`.  ``pumps`` is True
+    when the sampled loop grows (max ln|lambda|/h above round-off,
+    :data:`ROUNDOFF_RATE` / h) and the growth comes from the sampling (some mode's
+    rate exceeds its continuous-time rate by more than round-off): warn on it.
+    ``unstable``: the sampled loop grows at all; ``e_folding_s`` = 1 / growth rate
+    (inf when not growing); ``faithful``: see :func:`max_faithful_step`.
+    ``scheme`` accepts the co-simulation names: zoh-gauss-seidel is the zero-order
+    hold u_k = K z_k; zoh-jacobi adds the one-step delay of SSP engines (about three
+    times the growth).
+
+    Examples
+    --------
+    >>> from asteroid_hover.core.params import load_config
+    >>> from asteroid_hover.io import PAPER_CONFIG
+    >>> w = pumps_energy(load_config(PAPER_CONFIG), "zoh-gauss-seidel", 1.0)
+    >>> w["pumps"], round(w["e_folding_s"], -2)
+    (True, 3700.0)
+    """
+    la = analysis or LinearAnalysis(config)
+    c = la.case(case)
+    h = float(step)
+    r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme)
+    growth = r["max_growth_rate"]
+    grows = growth > ROUNDOFF_RATE / h
+    return dict(scheme=r["scheme"], step=h, case=case, pumps=_pumps(r, h), unstable=bool(grows),
+                max_growth_rate=growth, max_added_rate=r["max_added_rate"],
+                e_folding_s=float(1.0 / growth) if grows else float("inf"),
+                faithful=_faithful(r, horizon, FAITHFUL_TOLERANCE), horizon=float(horizon))
+
+
+def dissipation_fd_study(analysis: LinearAnalysis, steps: Sequence[float] = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7),
+                         t: float = 0.0) -> list[dict[str, float]]:
+    """Central finite differences of the paper's dissipation term (eqs 68-69) at z_e.
+
+    For each relative step (times :data:`STATE_SCALE`) the norm of the FD Jacobian
+    of [T_C2, F_C2], in scaled units (du per unit relative state), next to that of
+    the shaping term for comparison: the dissipation column shrinks with the step
+    (O(step)), i.e. its derivative at z_e is 0.
+    """
+    ctrl = analysis.controller("full")
+    z = analysis.z_e
+    ref = np.linalg.norm(_shaping_jacobian(ctrl, z) * STATE_SCALE[None, :])
+    out = []
+    for h in steps:
+        J = _central_fd(ctrl.dissipation_control, t, z, step=h)
+        out.append(dict(step=float(h), dissipation_norm=float(np.linalg.norm(J * STATE_SCALE[None, :])),
+                        shaping_norm=float(ref)))
+    return out

@@ -1,0 +1,146 @@
+"""The ``asteroid-hover simulate`` subcommand: one in-process closed-loop run.
+
+::
+
+    asteroid-hover simulate --config models/paper.toml --scenario {uncontrolled,shaping,full,damping}
+        [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--out DIR] [--no-figures]
+
+Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PNG
+figures to ``--out`` (default ``build/results/<scenario>``) and prints a short
+summary.  Exit status: 0 when the run reached its horizon, 1 when it failed or is
+incomplete (the reason is printed; the samples up to the failure are still
+written), 2 on invalid input (a one-line message, no traceback).
+
+The module provides :func:`add_parser` and :func:`run` so that :mod:`asteroid_hover.cli.main`
+can register it like its other subcommands.
+
+Examples
+--------
+>>> import argparse
+>>> from asteroid_hover.cli import simulate as cli_simulate
+>>> parser = argparse.ArgumentParser(prog="asteroid-hover")
+>>> sub = parser.add_subparsers(dest="command")
+>>> _ = cli_simulate.add_parser(sub)
+>>> args = parser.parse_args(["simulate", "--config", "models/paper.toml", "--scenario", "shaping",
+...                           "--t-end", "1000", "--no-figures", "--out", "build/results/doctest"])
+>>> cli_simulate.run(args)  # doctest: +SKIP
+0
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from ..coupling import COUPLINGS
+from ..core.params import ParameterError, load_config
+from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
+from ..sim.simulate import DEFAULT_RTOL, simulate
+
+__all__ = ["add_parser", "run"]
+
+PROG = "asteroid-hover"
+DEFAULT_OUT = Path("build/results")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register ``simulate`` on ``subparsers``; sets ``func=run``."""
+    names = ",".join(STANDARD_SCENARIOS)
+    p = subparsers.add_parser(
+        "simulate",
+        help="run a closed-loop scenario in-process (plant + controller) and write CSV, JSON and figures",
+        description="Integrate the plant with the hovering controller in-process, from the initial state "
+                    "of [initial] (eq 67), for one scenario: uncontrolled (no control), shaping (potential "
+                    "shaping, eqs 41-42), full (shaping + the paper's dissipation, eqs 68-72, regularised by "
+                    "[dissipation] epsilon) or damping (shaping + linear damping), or a [scenario.NAME] table "
+                    "of the config. Continuous-time by default; with --sample-step the controller is sampled "
+                    "and coupled as in co-simulation. Writes timeseries.csv, summary.json and PNG figures. "
+                    "Exit status 0: completed; 1: the run failed or stopped early; 2: invalid input.",
+    )
+    p.add_argument("--config", required=True, type=Path, metavar="FILE",
+                   help="TOML parameter file in SI units (m, kg, s, rad), e.g. models/paper.toml")
+    p.add_argument("--scenario", required=True, metavar=f"{{{names}}}",
+                   help="scenario name: one of the standard four or a [scenario.NAME] table of the config")
+    p.add_argument("--t-end", type=float, default=None, metavar="S",
+                   help="horizon in s (default: the scenario's, 3e4 s uncontrolled, 2e5 s otherwise)")
+    p.add_argument("--sample-step", type=float, default=None, metavar="S",
+                   help="controller sampling (communication) step in s; omit for a continuous-time controller")
+    p.add_argument("--coupling", choices=COUPLINGS, default=None, metavar="SCHEME",
+                   help="coupling of a sampled controller: " + ", ".join(COUPLINGS)
+                        + " (default: predictor-corrector); needs --sample-step")
+    p.add_argument("--output-step", type=float, default=None, metavar="S",
+                   help="spacing of the recorded samples in s (default: the scenario's, 20 s)")
+    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="TOL",
+                   help=f"integrator relative tolerance, dimensionless (default: {DEFAULT_RTOL:g}); absolute "
+                        "tolerances are rtol times 1e2 N m s (Pi), 1 (direction cosines), 1e3 m (R), 1e3 kg m/s (P)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: build/results/<scenario>)")
+    p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 2 bad input)."""
+    try:
+        config = load_config(args.config)
+        scenario = get_scenario(config, args.scenario, t_end=args.t_end, sample_step=args.sample_step,
+                                coupling=args.coupling, output_step=args.output_step)
+        if args.coupling is not None and scenario.sample_step is None:
+            raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
+        if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
+            raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
+        result = simulate(config, scenario, rtol=args.rtol, progress=not getattr(args, "quiet", False))
+    except ParameterError as exc:
+        message = " ".join(str(exc).split())
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return 2
+    out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
+    paths = result.write(out, figures=not args.no_figures)
+    summary = result.summary()
+    _print_summary(summary, scenario, config.source)
+    for key, path in paths.items():
+        print(f"  {key:<26}{path}")
+    if result.status != "ok":
+        print(f"{PROG}: run {result.status}: {' '.join(result.message.split())}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _fmt(value: Any, spec: str) -> str:
+    if value is None:
+        return "not reached"
+    if isinstance(value, float) and not math.isfinite(value):
+        return "n/a"
+    return format(value, spec)
+
+
+def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
+    mode = "continuous" if scenario.sample_step is None else \
+        f"sampled, h = {scenario.sample_step:g} s, {scenario.coupling}"
+    print(f"Scenario {scenario.name} ({source}; {mode}; law {scenario.law}, shaping {scenario.shaping})")
+    rows = [
+        ("status", s["status"], "s", ""),
+        ("t_end", s["t_end"], ".6g", "s"),
+        ("final |R - R_e|", s["final_position_error_m"], ".4g", "m"),
+        ("final attitude error", s["final_attitude_error_deg"], ".4g", "deg"),
+        ("max |R - R_e|", s["max_position_error_m"], ".4g", "m"),
+        ("max attitude error", s["max_attitude_error_deg"], ".4g", "deg"),
+        ("F_C - F_C(z_e) initial", s["initial_energy_error_J"], ".6g", "J"),
+        ("F_C - F_C(z_e) final", s["final_energy_error_J"], ".6g", "J"),
+        ("max Casimir drift", s["max_casimir_drift"], ".2e", ""),
+        ("peak |T|", s["peak_torque_Nm"], ".4g", "N m"),
+        ("peak |F|", s["peak_force_N"], ".4g", "N"),
+        ("integral |T| dt", s.get("torque_impulse_Nms"), ".4g", "N m s"),
+        ("delta-v (int |F| dt / m)", s["delta_v_m_s"], ".4g", "m/s"),
+        ("time to 1 m / 0.1 deg", s.get("time_to_1m_0.1deg_s"), ".6g", "s"),
+        ("RHS evaluations", s.get("rhs_evaluations"), "d", ""),
+        ("wall time", s["wall_s"], ".3g", "s"),
+    ]
+    for label, value, spec, unit in rows:
+        text = _fmt(value, spec) if not isinstance(value, str) else value
+        print(f"  {label:<26}{text} {unit}".rstrip())

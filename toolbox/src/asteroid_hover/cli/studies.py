@@ -1,0 +1,307 @@
+"""CLI of the design studies: ``map-stability``, ``gain-study``, ``monte-carlo``, ``presets``.
+
+:func:`register` adds the four subcommands to the ``asteroid-hover`` parser (see
+:mod:`asteroid_hover.cli.main`).  Each study writes into ``--out`` (default
+``build/studies/<name>``): ``table.csv`` (and ``table.parquet``), PNG figures and
+``summary.json`` (each written atomically), plus the per-case store ``results.jsonl``
+and ``study.json`` that make an interrupted study resumable (run the same command again; ``--fresh``
+starts over).  Invalid specifications (empty grids, negative dispersions, unknown
+parameter names) raise :class:`~asteroid_hover.studies.batch.StudySpecError`, a
+``ParameterError``: the CLI exits with status 2 and one line on stderr before any
+case runs.
+
+Backends: local processes on all cores (default), ``--workers N``; Dask with
+``--scheduler tcp://host:port`` (an existing cluster) or ``--dask`` (a LocalCluster
+on this machine); ``--backend serial`` runs in-process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+__all__ = ["register"]
+
+_DEFAULT_CONFIG = Path("models/paper.toml")
+
+
+def _add_common(p: argparse.ArgumentParser, name: str) -> None:
+    p.add_argument("--config", type=Path, default=_DEFAULT_CONFIG, metavar="FILE",
+                   help="base TOML parameter file, SI units (default: models/paper.toml)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help=f"output folder (default: build/studies/{name}); holds table.csv (also as "
+                        "table.parquet), *.png, summary.json and the per-case store results.jsonl")
+    p.add_argument("--backend", choices=("local", "dask", "serial"), default="local",
+                   help="local processes on all cores (default), Dask, or in this process")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local processes or LocalCluster workers (default: all cores)")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run on an existing Dask cluster (implies --backend dask)")
+    p.add_argument("--dask", action="store_true", help="run on a Dask LocalCluster on this machine")
+    p.add_argument("--fresh", action="store_true",
+                   help="discard the finished cases stored in --out (default: resume, skipping them)")
+    p.add_argument("--retry-failed", action="store_true", help="re-run the cases recorded with an error")
+    p.add_argument("--no-figures", action="store_true", help="write the table and summary only")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the JSON summary instead of the short report")
+
+
+def _run_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    backend = "dask" if (args.dask or args.scheduler) else args.backend
+    return dict(backend=backend, workers=args.workers, scheduler=args.scheduler, resume=not args.fresh,
+                retry_failed=args.retry_failed, progress=not args.no_progress)
+
+
+def _print_json(obj: Any) -> None:
+    from ..io import jsonable
+
+    print(json.dumps(jsonable(obj), indent=2, allow_nan=False))
+
+
+# ------------------------------------------------------------------ map-stability
+def _add_map(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "map-stability",
+        help="stability map of the natural equilibrium over (sigma_x, sigma_y) or asteroid parameters",
+        description="Energy-Casimir verdict (eqs 25-27) and linear verdict (eigenvalues of the reduced 12-state "
+                    "linearisation) of the natural relative equilibrium at every point of a grid. Regions: "
+                    "energy-casimir stable, spectrally stable only, unstable (plus non-physical, no equilibrium). "
+                    "Writes table.csv (one row per point: the varied parameters, energy_casimir_stable, "
+                    "max_real_part [1/s], region, ...), map.png and summary.json.")
+    _add_common(p, "map-stability")
+    p.add_argument("--grid", action="append", default=None, metavar="NAME=START:STOP:N",
+                   help="a grid axis (repeatable): NAME=START:STOP:N[:log] or NAME=v1,v2,...; NAME one of "
+                        "sigma_x, sigma_y [-], c20, c22 [-], omega [rad/s], mu [m^3/s^2], radius [m], mass [kg], "
+                        "ixx_per_mass [m^2] (default: sigma_x=-1:1:101 and sigma_y=-1:1:101)")
+    p.add_argument("--axis", choices=("u", "-u", "v", "-v"), default=None,
+                   help="asteroid axis of the equilibrium (default: the config's [equilibrium] axis)")
+    p.set_defaults(func=_cmd_map)
+
+
+def _cmd_map(args: argparse.Namespace) -> int:
+    from ..studies.design import parse_grid, run_stability_map
+
+    specs = args.grid or ["sigma_x=-1:1:101", "sigma_y=-1:1:101"]
+    grid: dict[str, list[float]] = {}
+    for s in specs:
+        name, values = parse_grid(s)
+        if name in grid:
+            from ..studies.batch import StudySpecError
+
+            raise StudySpecError(f"grid {name}: given twice")
+        grid[name] = values
+    summary = run_stability_map(args.config, grid, args.out, axis=args.axis, figures=not args.no_figures,
+                                **_run_kwargs(args))
+    if args.json:
+        _print_json(summary)
+        return 0
+    run = summary["run"]
+    print(f"map-stability: {summary['cases']} points over {' x '.join(summary['varied'])} "
+          f"({run['executed']} computed, {run['done_before']} resumed) in {run['wall_s']:.1f} s "
+          f"[{run['backend']}, {run['workers']} workers]")
+    for region, count in summary["regions"].items():
+        print(f"  {region:<24} {count:>7}")
+    bp = summary.get("base_point", {})
+    if "region" in bp:
+        vals = ", ".join(f"{k} = {v:g}" for k, v in bp["values"].items())
+        print(f"  base config ({vals}): {bp['region']}, max Re(s) = {bp['max_real_part']:.4e} 1/s")
+    print(f"  errors: {summary['errors']}; files in {Path(summary['files']['table']).parent}")
+    return 0 if summary["errors"] == 0 else 1
+
+
+# ------------------------------------------------------------------ gain-study
+def _add_gain(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "gain-study",
+        help="stability boundaries of the shaping gains (sign conditions of eq 61), checked by simulation",
+        description="For each of the paper's gains eta2, eta3, eta6 [N m], eta10, eta11, eta12 [N/m]: the "
+                    "threshold alone and with the others at the config's values (bisection on the sign "
+                    "conditions of eq 61); energy-Casimir maps over pairs of gains (log grids); simulations of the "
+                    "potential-shaping loop at 10x and 0.1x each threshold, from a 1.6 cm / 0.005 deg and a "
+                    "1.6 m / 0.5 deg perturbation. Writes thresholds.csv, table.csv "
+                    "(pair maps), checks.csv, pairs.png, summary.json.")
+    _add_common(p, "gain-study")
+    p.add_argument("--pairs", default="eta2:eta11,eta3:eta12,eta10:eta11", metavar="A:B,...",
+                   help="gain pairs to map (default: eta2:eta11,eta3:eta12,eta10:eta11)")
+    p.add_argument("--points", type=int, default=41, metavar="N",
+                   help="log-spaced values per gain axis, plus 0 (default: 41)")
+    p.add_argument("--decades", default="-6:3", metavar="LO:HI",
+                   help="range of each axis in decades of the config's gain (default: -6:3; "
+                        "write a negative start with '=': --decades=-7:3)")
+    p.add_argument("--horizon", type=float, default=4e4, metavar="S",
+                   help="horizon of the simulation checks in s (default: 4e4)")
+    p.add_argument("--no-simulate", action="store_true", help="skip the simulation checks")
+    p.set_defaults(func=_cmd_gain)
+
+
+def _cmd_gain(args: argparse.Namespace) -> int:
+    from ..studies.batch import StudySpecError
+    from ..studies.design import gain_study
+
+    try:
+        pairs = [tuple(s.split(":")) for s in args.pairs.split(",") if s.strip()]
+        lo, hi = (float(x) for x in args.decades.split(":"))
+    except ValueError:
+        raise StudySpecError("gain-study: --pairs must be A:B,... and --decades LO:HI") from None
+    if any(len(p) != 2 for p in pairs):
+        raise StudySpecError(f"gain-study: --pairs must be A:B,..., got {args.pairs!r}")
+    summary = gain_study(args.config, args.out, pairs=pairs, n=args.points, decades=(lo, hi), horizon=args.horizon,
+                         simulate=not args.no_simulate, figures=not args.no_figures, **_run_kwargs(args))
+    if args.json:
+        _print_json(summary)
+        return 0
+    print(f"gain-study ({summary['config']}): thresholds from the sign conditions of eq 61")
+    print(f"  {'gain':<6} {'factors':<8} {'alone':>12} {'boundary':>12} {'config':>10}")
+    for r in summary["thresholds"]:
+        alone = "none" if r["alone"] is None else f"{r['alone']:.4g}"
+        bnd = "none" if r["boundary"] is None else f"{r['boundary']:.4g}"
+        print(f"  {r['gain']:<6} {r['factors']:<8} {alone:>12} {bnd:>12} {r['reference']:>10.3g}")
+    print(f"  common scale of the config's gains: {summary['common_scale']:.4g}")
+    print(f"  pair maps: {summary['pair_cases']} points ({summary['pair_errors']} errors)")
+    c = summary.get("checks") or {}
+    if c:
+        print(f"  simulation checks: {c['points']} runs of {c['horizon_s']:g} s; small perturbation: "
+              f"{c['consistent']} of {c['decisive']} decisive points consistent with the verdicts; large "
+              f"perturbation: {c['large_bounded_inside']} of {c['large_inside']} certified points stay bounded")
+    return 0 if summary["pair_errors"] == 0 and c.get("consistent", 0) == c.get("decisive", 0) else 1
+
+
+# ------------------------------------------------------------------ monte-carlo
+def _add_mc(subparsers: argparse._SubParsersAction) -> None:
+    from ..studies.montecarlo import MC_EPSILON
+
+    p = subparsers.add_parser(
+        "monte-carlo",
+        help="closed-loop Monte Carlo: dispersed insertion, asteroid model errors, actuator limits",
+        description="N closed-loop runs per law (vectorised ensembles) with dispersed initial position [m], "
+                    "attitude [deg], angular rate [rad/s], velocity [m/s] and relative errors of the plant's mu, "
+                    "C20, C22, omega (the controller uses the config's nominal model); optional saturation. "
+                    "Success: within --position-bound and --attitude-bound from --deadline to --horizon. Writes "
+                    "table.csv (one row per run), distributions.png, envelopes.png, summary.json (success rate "
+                    "with its Wilson 95%% interval, convergence time and delta-v distributions per law).")
+    _add_common(p, "monte-carlo")
+    p.add_argument("-n", "--n", type=int, default=1000, metavar="N", help="runs per law (default: 1000)")
+    p.add_argument("--laws", default="paper,damping",
+                   help="dissipation laws, comma-separated: paper, damping, none (default: paper,damping)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (default: 1)")
+    p.add_argument("--position", type=float, default=10.0, metavar="M",
+                   help="1-sigma initial position error per axis [m] (default: 10)")
+    p.add_argument("--attitude", type=float, default=2.0, metavar="DEG",
+                   help="1-sigma initial attitude error per axis [deg] (default: 2)")
+    p.add_argument("--rate", type=float, default=1e-5, metavar="RAD_S",
+                   help="1-sigma initial angular-rate error per axis [rad/s] (default: 1e-5)")
+    p.add_argument("--velocity", type=float, default=1e-3, metavar="M_S",
+                   help="1-sigma initial velocity error per axis [m/s] (default: 1e-3)")
+    for key in ("mu", "c20", "c22", "omega"):
+        p.add_argument(f"--{key}-error", type=float, default=0.02, metavar="FRAC",
+                       help=f"1-sigma relative error of the plant's {key} [-] (default: 0.02)")
+    p.add_argument("--distribution", choices=("normal", "uniform"), default="normal",
+                   help="normal (values are 1-sigma) or uniform (values are half-widths)")
+    p.add_argument("--max-force", type=float, default=math.inf, metavar="N",
+                   help="actuator limit on |F| [N] (default: unlimited)")
+    p.add_argument("--max-torque", type=float, default=math.inf, metavar="NM",
+                   help="actuator limit on |T| [N m] (default: unlimited)")
+    p.add_argument("--position-bound", type=float, default=5.0, metavar="M",
+                   help="success bound on |R - R_e| [m] (default: 5)")
+    p.add_argument("--attitude-bound", type=float, default=1.0, metavar="DEG",
+                   help="success bound on the attitude error [deg] (default: 1)")
+    p.add_argument("--deadline", type=float, default=2e5, metavar="S",
+                   help="time from which the bounds must hold [s] (default: 2e5)")
+    p.add_argument("--horizon", type=float, default=None, metavar="S",
+                   help="end of the runs [s] (default: the deadline)")
+    p.add_argument("--output-step", type=float, default=500.0, metavar="S",
+                   help="recording step, the resolution of the convergence time [s] (default: 500)")
+    p.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance of the integration (default: 1e-6)")
+    p.add_argument("--epsilon", type=float, default=MC_EPSILON,
+                   help=f"regularisation of the paper's law, fraction of omega_T and omega_T R_e "
+                        f"(default: {MC_EPSILON:g}; a negative value takes the config's)")
+    p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
+                   help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
+    p.add_argument("--ensemble-size", type=int, default=None, metavar="N",
+                   help="cases integrated together per task (default: N / workers, at most 500)")
+    p.set_defaults(func=_cmd_mc)
+
+
+def _cmd_mc(args: argparse.Namespace) -> int:
+    from ..studies.montecarlo import Dispersion, MonteCarloSpec, run_monte_carlo
+
+    disp = Dispersion(position_m=args.position, attitude_deg=args.attitude, rate_rad_s=args.rate,
+                      velocity_m_s=args.velocity, mu=args.mu_error, c20=args.c20_error, c22=args.c22_error,
+                      omega=args.omega_error, distribution=args.distribution)
+    spec = MonteCarloSpec(
+        n=args.n, laws=tuple(s.strip() for s in args.laws.split(",") if s.strip()), seed=args.seed,
+        dispersion=disp, max_force=args.max_force, max_torque=args.max_torque,
+        position_bound_m=args.position_bound, attitude_bound_deg=args.attitude_bound, deadline_s=args.deadline,
+        horizon_s=args.horizon if args.horizon is not None else args.deadline, output_step_s=args.output_step,
+        rtol=args.rtol, epsilon=None if args.epsilon < 0 else args.epsilon, around=args.around,
+        ensemble_size=args.ensemble_size)
+    summary = run_monte_carlo(args.config, spec, args.out, figures=not args.no_figures, **_run_kwargs(args))
+    if args.json:
+        _print_json(summary)
+        return 0
+    run = summary["run"]
+    print(f"monte-carlo: {run['cases']} runs ({run['executed']} computed, {run['done_before']} resumed) in "
+          f"{run['wall_s']:.1f} s [{run['backend']}, {run['workers']} workers, ensembles of "
+          f"{summary['ensemble_size']}]")
+    for law, s in summary["laws"].items():
+        lo, hi = s["wilson95"]
+        ct = s["convergence_time_s"]
+        dv = s["delta_v_m_s"]
+        print(f"  {law:<8} success {s['successes']}/{s['cases']} = {s['success_rate']:.3f} "
+              f"(95% CI {lo:.3f}-{hi:.3f}); convergence median "
+              f"{ct.get('median', float('nan')):.4g} s, p95 {ct.get('p95', float('nan')):.4g} s; "
+              f"delta-v median {dv.get('median', float('nan')):.4g} m/s; "
+              f"integration failures {s['integration_failures']}, errors {s['errors']}")
+    return 0 if all(s["errors"] == 0 for s in summary["laws"].values()) else 1
+
+
+# ------------------------------------------------------------------ presets
+def _add_presets(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "presets",
+        help="equilibria and stability of the paper's spacecraft at the asteroid presets",
+        description="For each models/asteroids/*.toml (or the given files) and each axis u, -u, v, -v: the "
+                    "roots R_e [m] of eq 16, R_e over the body's circumscribing radius, the natural "
+                    "energy-Casimir and linear verdicts (max Re(s) [1/s]) and the energy-Casimir verdict with the "
+                    "file's shaping gains.")
+    p.add_argument("files", nargs="*", type=Path, help="parameter files (default: models/asteroids/*.toml)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="also write presets.csv and presets.json into DIR")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    p.set_defaults(func=_cmd_presets)
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    from ..io import write_json, write_table
+    from ..studies.design import preset_report
+
+    rows = preset_report(args.files or None)
+    if args.out is not None:
+        import pandas as pd
+
+        write_table(Path(args.out) / "presets.csv", pd.DataFrame(rows))
+        write_json(Path(args.out) / "presets.json", rows)
+    if args.json:
+        _print_json(rows)
+        return 0
+    print(f"  {'preset':<10} {'axis':<4} {'R_e [m]':>12} {'R_e/body':>9} {'natural':<24} {'max Re(s)':>11} "
+          f"{'EC with shaping':<15}")
+    for r in rows:
+        if r.get("root") is None:
+            print(f"  {r['preset']:<10} {r['axis']:<4} {'-':>12} {'-':>9} {'no equilibrium':<24}")
+            continue
+        ws = r.get("ec_stable_with_shaping")
+        print(f"  {r['preset']:<10} {r['axis']:<4} {r['R_e']:>12.1f} {r['R_e_over_body_radius']:>9.2f} "
+              f"{r['region']:<24} {r['max_real_part']:>11.3e} {'-' if ws is None else ('stable' if ws else 'not'):<15}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``map-stability``, ``gain-study``, ``monte-carlo`` and ``presets`` to the CLI."""
+    _add_map(subparsers)
+    _add_gain(subparsers)
+    _add_mc(subparsers)
+    _add_presets(subparsers)

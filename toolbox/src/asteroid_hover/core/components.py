@@ -1,0 +1,181 @@
+"""In-process co-simulation components: the plant and the controller.
+
+These are the objects the FMU slaves wrap (``fmu_src/``) and that the
+co-simulation master (:mod:`asteroid_hover.coupling`) drives directly, so that an
+"in-process versus FMU" comparison isolates the FMI layer.
+
+The plant integrates eq 9 over a communication step with the inputs held
+(zero-order hold inside the step), error-controlled by :class:`~.integrator.DOP853`;
+its complete state (time, z, inputs, integrator step size) is a small JSON-able
+dict, so a step can be rolled back and replayed exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .controllers import HoveringController
+from .dynamics import STATE_NAMES, Model, casimir_residual
+from .equilibrium import Equilibrium
+from .integrator import DOP853
+
+__all__ = [
+    "STATE_SCALE", "INPUT_NAMES", "PLANT_OUTPUT_NAMES", "CONTROLLER_OUTPUT_NAMES",
+    "attitude_error", "PlantComponent", "ControllerComponent",
+]
+
+#: Typical magnitude of each state component (Pi ~ 1e2 N m s, direction cosines ~ 1,
+#: R ~ 1e3 m, P ~ 1e3 kg m/s): absolute tolerances are rtol times these.
+STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 3 + [1e3] * 3)
+INPUT_NAMES = ("T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]")
+DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error",
+                 "w_rel[1]", "w_rel[2]", "w_rel[3]", "v_rel[1]", "v_rel[2]", "v_rel[3]")
+PLANT_OUTPUT_NAMES = STATE_NAMES + DERIVED_NAMES
+CONTROLLER_OUTPUT_NAMES = INPUT_NAMES + ("energy_error",)
+
+
+def attitude_error(z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
+    """Rotation angle [rad] between the attitude triad of z and that of z_e.
+
+    Uses theta = 2 asin(|C - C_e|_F / (2 sqrt 2)) with C = [alpha beta gamma],
+    accurate for small angles (arccos of the trace is not).
+    """
+    d = np.asarray(z, dtype=float)[..., 3:12] - z_e[3:12]
+    s = np.sqrt(np.sum(d * d, axis=-1)) / (2.0 * np.sqrt(2.0))
+    return 2.0 * np.arcsin(np.clip(s, 0.0, 1.0))
+
+
+class PlantComponent:
+    """The asteroid-spacecraft plant as a co-simulation component.
+
+    Satisfies the plant interface of :func:`asteroid_hover.coupling.run_coupled`.
+
+    Parameters
+    ----------
+    model : Model
+        Dynamics (eq 9).
+    z0 : ndarray, shape (18,)
+        Initial state.
+    equilibrium : Equilibrium
+        Reference for the derived outputs (position and attitude error).
+    rtol : float
+        Relative tolerance of the internal integrator; atol = rtol * :data:`STATE_SCALE`.
+    max_step : float
+        Largest internal step [s].
+    """
+
+    def __init__(self, model: Model, z0: np.ndarray, equilibrium: Equilibrium,
+                 rtol: float = 1e-10, max_step: float = np.inf, min_step: float = 1e-9) -> None:
+        self.name = "plant (in-process)"
+        z0 = np.array(z0, dtype=float)
+        if z0.shape != (18,) or not np.all(np.isfinite(z0)):
+            raise ValueError("z0: must be 18 finite numbers [Pi, alpha, beta, gamma, R, P]")
+        self.model = model
+        self.equilibrium = equilibrium
+        self.time = 0.0
+        self.state = z0
+        self._u = [0.0] * 6
+        self.integrator = DOP853(self._rhs, rtol=rtol, atol=rtol * STATE_SCALE,
+                                 max_step=max_step, min_step=min_step)
+
+    def _rhs(self, t: float, y: np.ndarray) -> tuple[float, ...]:
+        return self.model.rhs_list(y.tolist(), self._u)
+
+    @property
+    def inputs(self) -> np.ndarray:
+        return np.array(self._u)
+
+    def set_inputs(self, u: np.ndarray) -> None:
+        """Hold u = [T, F] (body frame, N m and N) over the next step."""
+        u = np.asarray(u, dtype=float).ravel()
+        if u.shape != (6,):
+            raise ValueError(f"inputs: expected 6 values [T, F], got {u.size}")
+        if not np.all(np.isfinite(u)):
+            bad = [INPUT_NAMES[i] for i in np.flatnonzero(~np.isfinite(u))]
+            raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
+        self._u = u.tolist()
+
+    def do_step(self, t: float, h: float) -> None:
+        """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure).
+
+        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps)
+        counts as a collapse: a tumbling or chattering run then fails in seconds.
+        """
+        self.integrator.max_steps = 10_000 + int(100.0 * h)
+        self.state = self.integrator.integrate(t, self.state, t + h)
+        self.time = t + h
+
+    def read_outputs(self) -> np.ndarray:
+        """The coupling outputs: the state z (a copy)."""
+        return self.state.copy()
+
+    def outputs(self) -> dict[str, float]:
+        """The state and the derived signals, by the FMU's variable names."""
+        z = self.state
+        m, eq = self.model, self.equilibrium
+        values = dict(zip(STATE_NAMES, z.tolist()))
+        values["H"] = float(m.hamiltonian(z))
+        values["casimir_residual"] = float(casimir_residual(z))
+        values["position_error"] = float(np.linalg.norm(z[12:15] - eq.z_e[12:15]))
+        values["attitude_error"] = float(attitude_error(z, eq.z_e))
+        for name, v in zip(DERIVED_NAMES[4:], np.r_[m.relative_angular_velocity(z), m.relative_velocity(z)]):
+            values[name] = float(v)
+        return values
+
+    def get_state(self) -> dict[str, Any]:
+        """Complete, JSON-serialisable state (time, z, inputs, integrator)."""
+        return {"time": self.time, "state": self.state.tolist(), "inputs": list(self._u),
+                "integrator": self.integrator.get_state()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state`: the next steps replay bit for bit."""
+        self.time = float(state["time"])
+        self.state = np.array(state["state"], dtype=float)
+        self._u = [float(v) for v in state["inputs"]]
+        self.integrator.set_state(state["integrator"])
+
+
+class ControllerComponent:
+    """A :class:`~.controllers.HoveringController` as a (memoryless) co-simulation component.
+
+    Its outputs at time t depend only on the inputs set at t (direct feedthrough).
+    """
+
+    name = "controller (in-process)"
+
+    def __init__(self, controller: HoveringController) -> None:
+        self.controller = controller
+        self._z = controller.equilibrium.z_e.copy()
+
+    def set_inputs(self, z: np.ndarray) -> None:
+        z = np.asarray(z, dtype=float).ravel()
+        if z.shape != (18,):
+            raise ValueError(f"inputs: expected the 18 state components, got {z.size}")
+        if not np.all(np.isfinite(z)):
+            bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(z))]
+            raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
+        self._z = z
+
+    def read_outputs(self, t: float) -> np.ndarray:
+        """u = [T, F] at time t for the current inputs."""
+        return self.controller.control(t, self._z)
+
+    def do_step(self, t: float, h: float) -> None:
+        """Nothing to integrate: the control law is static."""
+
+    def energy_error(self) -> float:
+        """F_C - F_C(z_e) [J] at the current inputs (eq 36; monitored, not fed back)."""
+        return float(self.controller.energy_error(self._z))
+
+    def outputs(self, t: float) -> dict[str, float]:
+        values = dict(zip(INPUT_NAMES, self.read_outputs(t).tolist()))
+        values["energy_error"] = self.energy_error()
+        return values
+
+    def get_state(self) -> dict[str, Any]:
+        return {"inputs": self._z.tolist()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        self._z = np.array(state["inputs"], dtype=float)

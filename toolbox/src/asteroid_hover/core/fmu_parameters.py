@@ -1,0 +1,116 @@
+"""The FMU parameters of the plant and the controller, and their mapping to a config.
+
+One place maps each way between a :class:`~.params.Config` and the parameter
+values of the two FMUs (the pythonfmu slaves and the native FMUs share the names):
+
+* :func:`plant_values` and :func:`controller_values`: a worked-out setup to the
+  start values a host sets (the co-simulation master, the SSP writer, the slaves'
+  own defaults);
+* :func:`body_config` and :func:`controller_config`: parameter values back to a
+  config (what the slaves build their component from).
+
+Examples
+--------
+>>> from asteroid_hover.core.setup import Setup
+>>> from asteroid_hover.io import PAPER_CONFIG
+>>> setup = Setup.load(PAPER_CONFIG)
+>>> values = plant_values(setup)
+>>> body_config(values).asteroid == setup.config.asteroid
+True
+>>> controller_values(setup.config, "paper")["law"]
+1
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .controllers import LAW_CODES
+from .dynamics import STATE_NAMES
+from .params import (AXES, GAIN_INDICES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError, Shaping,
+                     Spacecraft)
+from .setup import Setup
+
+__all__ = ["INITIAL_STATE_NAMES", "LAWS", "body_values", "plant_values", "controller_values", "body_config",
+           "controller_config"]
+
+#: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
+INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
+#: Controller ``law`` parameter: code -> dissipation law name.
+LAWS = {code: law for law, code in LAW_CODES.items()}
+
+
+def body_values(config: Config) -> dict[str, Any]:
+    """The asteroid (eq 7), spacecraft and equilibrium-axis parameters both FMUs take."""
+    a, s = config.asteroid, config.spacecraft
+    return {"mu": a.mu, "c20": a.c20, "c22": a.c22, "radius": a.radius, "omega": a.omega,
+            "mass": s.mass, "Ixx": s.inertia[0], "Iyy": s.inertia[1], "Izz": s.inertia[2],
+            "axis": AXES.index(config.equilibrium.axis)}
+
+
+def plant_values(setup: Setup, rtol: float = 1e-10) -> dict[str, Any]:
+    """Plant FMU parameters: the body, the initial state z0 (explicit) and the tolerance."""
+    values = body_values(setup.config)
+    values["use_offsets"] = False
+    values.update(zip(INITIAL_STATE_NAMES, setup.z0.tolist()))
+    values["rtol"] = rtol
+    return values
+
+
+def controller_values(config: Config, law: str, shaping: bool = True) -> dict[str, Any]:
+    """Controller FMU parameters: the body, the diagonal gains (eq 66 form), the dissipation law.
+
+    Raises
+    ------
+    ParameterError
+        If the config's W has entries the controller FMU cannot represent (it takes
+        the paper's diagonal gains eta2, eta3, eta6, eta10, eta11, eta12, eq 48).
+    """
+    values = body_values(config)
+    W = config.shaping.W
+    diag = np.zeros_like(W)
+    for k in GAIN_INDICES:
+        diag[k - 1, k - 1] = W[k - 1, k - 1]
+    if shaping and not np.array_equal(W, diag):
+        raise ParameterError("shaping: the controller FMU takes only eta2, eta3, eta6, eta10, eta11, eta12 "
+                             "(eq 48); this config has other non-zero entries of W")
+    values.update({f"eta{k}": (config.shaping.eta(k) if shaping else 0.0) for k in GAIN_INDICES})
+    d = config.dissipation
+    values.update({"law": LAW_CODES[law], "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth,
+                   "eta13_time": d.eta13_time, "epsilon": d.epsilon})
+    for i in range(3):
+        values[f"damping_w[{i + 1}]"] = d.damping_w[i]
+        values[f"damping_v[{i + 1}]"] = d.damping_v[i]
+    return values
+
+
+def body_config(p: Mapping[str, Any]) -> Config:
+    """The config of the body parameters in ``p`` (the inverse of :func:`body_values`).
+
+    Raises ParameterError naming the parameter.
+    """
+    axis = int(p["axis"])
+    if not 0 <= axis < len(AXES):
+        raise ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
+    asteroid = Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
+    spacecraft = Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
+    return Config(asteroid=asteroid, spacecraft=spacecraft, equilibrium=EquilibriumChoice(axis=AXES[axis]))
+
+
+def controller_config(p: Mapping[str, Any]) -> Config:
+    """The config of the controller parameters in ``p`` (the inverse of :func:`controller_values`).
+
+    Raises ParameterError naming the parameter.
+    """
+    law = int(p["law"])
+    if law not in LAWS:
+        raise ParameterError(f"law: must be 0 (shaping only), 1 (paper) or 2 (damping), got {law}")
+    shaping = Shaping.from_etas(**{f"eta{k}": p[f"eta{k}"] for k in GAIN_INDICES})
+    dissipation = Dissipation(
+        law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],
+        eta13_time=p["eta13_time"], epsilon=p["epsilon"],
+        damping_w=[p[f"damping_w[{i}]"] for i in (1, 2, 3)],
+        damping_v=[p[f"damping_v[{i}]"] for i in (1, 2, 3)])
+    return body_config(p).with_(shaping=shaping, dissipation=dissipation)

@@ -1,0 +1,196 @@
+"""A lean, exactly restartable DOP853 integrator for one state or a batch of states.
+
+``scipy.integrate.solve_ivp`` costs about a millisecond to set up per call, which
+dominates when a co-simulation asks for two plant steps per communication step
+over 1e5 steps.  :class:`DOP853` runs the same Dormand-Prince 8(5,3) pair with the
+same error estimate and step-size controller as scipy (the tableau is in
+:mod:`.dop853_tableau`), but keeps everything it needs between calls in three numbers (``h``, the
+counters), so a step can be saved and replayed bit for bit
+(:meth:`get_state` / :meth:`set_state`).
+
+On an (N, n) batch all cases share the step size, chosen for the worst case.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .dop853_tableau import A, B, C, E3, E5, N_STAGES
+
+__all__ = ["IntegrationError", "DOP853"]
+
+# The step-size controller (scipy's constants), shared with the batched integrator of
+# :mod:`asteroid_hover.sim.ensemble`.
+SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
+ERROR_EXPONENT = -1.0 / 8.0
+
+
+class IntegrationError(RuntimeError):
+    """The integrator could not advance: step-size collapse, step budget, or non-finite state."""
+
+
+class DOP853:
+    """Explicit Runge-Kutta 8(5,3) with error control (Hairer, Norsett & Wanner).
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(t, y) -> dy/dt``; y is an ndarray of shape (n,) or (N, n); the
+        result may be any sequence convertible to that shape.
+    rtol : float
+        Relative tolerance.
+    atol : float or array_like of shape (n,)
+        Absolute tolerance per component (scale it to the component's magnitude).
+    max_step : float
+        Largest step [s].
+    min_step : float
+        A step below this [s] is a collapse (a discontinuous right-hand side, a
+        singularity): :class:`IntegrationError` is raised instead of crawling on.
+    max_steps : int
+        Step budget per :meth:`integrate` call.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ode = DOP853(lambda t, y: -y, rtol=1e-10, atol=1e-12)
+    >>> y1 = ode.integrate(0.0, np.array([1.0]), 1.0)
+    >>> bool(abs(y1[0] - np.exp(-1.0)) < 1e-9)
+    True
+    """
+
+    def __init__(self, fun: Callable[[float, np.ndarray], Sequence[float] | np.ndarray], rtol: float,
+                 atol: float | np.ndarray, max_step: float = np.inf, min_step: float = 1e-9,
+                 max_steps: int = 1_000_000, first_step: float | None = None) -> None:
+        if not (rtol > 0.0 and np.isfinite(rtol)):
+            raise ValueError(f"rtol: must be a finite number > 0, got {rtol}")
+        atol = np.asarray(atol, dtype=float)
+        if not (np.all(atol > 0.0) and np.all(np.isfinite(atol))):
+            raise ValueError("atol: must be finite and > 0")
+        if not max_step > 0.0:
+            raise ValueError(f"max_step: must be > 0, got {max_step}")
+        self.fun = fun
+        self.rtol = float(rtol)
+        self.atol = atol
+        self.max_step = float(max_step)
+        self.min_step = float(min_step)
+        self.max_steps = int(max_steps)
+        self.h = float(first_step) if first_step else None
+        self.nfev = 0
+        self.naccept = 0
+        self.nreject = 0
+
+    # ----------------------------------------------------------------- state
+    def get_state(self) -> dict[str, float | None]:
+        """Everything that decides the next steps (JSON-serialisable): the proposed step size."""
+        return {"h": self.h}
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`; the following steps replay bit for bit.
+
+        The work counters ``nfev``, ``naccept``, ``nreject`` are statistics, not state:
+        they keep counting across a rollback, so they measure the work really done.
+        """
+        self.h = None if state["h"] is None else float(state["h"])
+
+    # ----------------------------------------------------------------- stepping
+    def _f(self, t: float, y: np.ndarray) -> np.ndarray:
+        self.nfev += 1
+        return np.asarray(self.fun(t, y), dtype=float)
+
+    def _error_norm(self, K: np.ndarray, h: float, scale: np.ndarray) -> float:
+        err5 = (E5 @ K).reshape(scale.shape) / scale
+        err3 = (E3 @ K).reshape(scale.shape) / scale
+        e5 = np.sum(err5 * err5, axis=-1)
+        e3 = np.sum(err3 * err3, axis=-1)
+        denom = e5 + 0.01 * e3
+        n = scale.shape[-1]
+        norm = np.where(denom > 0.0, h * e5 / np.sqrt(np.where(denom > 0.0, denom, 1.0) * n), 0.0)
+        return float(np.max(norm))
+
+    def _initial_step(self, t: float, y: np.ndarray, f0: np.ndarray) -> float:
+        """Hairer's starting-step heuristic (as scipy's select_initial_step, order 7)."""
+        scale = self.atol + np.abs(y) * self.rtol
+        d0 = np.sqrt(np.mean((y / scale) ** 2))
+        d1 = np.sqrt(np.mean((f0 / scale) ** 2))
+        h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+        f1 = self._f(t + h0, y + h0 * f0)
+        d2 = np.sqrt(np.mean(((f1 - f0) / scale) ** 2)) / h0
+        h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+        return min(100.0 * h0, h1, self.max_step)
+
+    def integrate(self, t0: float, y0: np.ndarray, t1: float) -> np.ndarray:
+        """Advance from (t0, y0) to exactly t1 with error control; returns y(t1).
+
+        Raises
+        ------
+        IntegrationError
+            On a step below ``min_step``, more than ``max_steps`` steps, or a
+            non-finite state or derivative.
+        """
+        y = np.array(y0, dtype=float)
+        t = float(t0)
+        if t1 < t:
+            raise ValueError(f"t1 = {t1} is before t0 = {t0}")
+        if t1 == t:
+            return y
+        f = self._f(t, y)
+        if not np.all(np.isfinite(f)):
+            raise IntegrationError(f"non-finite derivative at t = {t:.9g}")
+        if self.h is None:
+            self.h = self._initial_step(t, y, f)
+        shape = y.shape
+        flat = y.ndim == 1
+        K = np.empty((N_STAGES + 1, y.size))  # stages, flattened so that each combination is one matmul
+        steps = 0
+        while t < t1:
+            h_abs = min(self.h, self.max_step)
+            rejected = False
+            while True:
+                h = min(h_abs, t1 - t)
+                # The last step may be clipped to land on t1; a clipped step is no collapse.
+                if h_abs < self.min_step:
+                    raise IntegrationError(
+                        f"step size collapsed to {h_abs:.3g} s at t = {t:.9g} s (below min_step = "
+                        f"{self.min_step:g} s): the right-hand side is not smooth here (e.g. a "
+                        "discontinuous control law) or the tolerance is too tight for double precision"
+                    )
+                K[0] = f.ravel()
+                hA = h * A
+                fun = self.fun
+                if flat:  # one state: no reshapes, the sequence fun returns goes straight into K
+                    for s in range(1, N_STAGES):
+                        K[s] = fun(t + C[s] * h, y + hA[s, :s] @ K[:s])
+                    y_new = y + (h * B) @ K[:N_STAGES]
+                else:
+                    for s in range(1, N_STAGES):
+                        K[s] = np.ravel(fun(t + C[s] * h, y + (hA[s, :s] @ K[:s]).reshape(shape)))
+                    y_new = y + ((h * B) @ K[:N_STAGES]).reshape(shape)
+                self.nfev += N_STAGES - 1
+                f_new = self._f(t + h, y_new)
+                K[N_STAGES] = f_new.ravel()
+                scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol
+                err = self._error_norm(K, h, scale)
+                if not np.isfinite(err):
+                    raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s")
+                if err < 1.0:
+                    factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ERROR_EXPONENT)
+                    if rejected:
+                        factor = min(1.0, factor)
+                    # Keep the natural step when the step was clipped to t1.
+                    self.h = max(h_abs if h < h_abs else 0.0, h * factor)
+                    self.naccept += 1
+                    break
+                h_abs = h * max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)
+                rejected = True
+                self.nreject += 1
+            t = t1 if h == t1 - t else t + h
+            y, f = y_new, f_new
+            steps += 1
+            if steps > self.max_steps:
+                raise IntegrationError(
+                    f"step size collapsed: more than {self.max_steps} steps between t = {t0:.9g} s and "
+                    f"{t1:.9g} s (mean step {(t - t0) / steps:.3g} s, stuck near t = {t:.9g} s): the "
+                    "right-hand side is not smooth here (e.g. a discontinuous control law)")
+        return y

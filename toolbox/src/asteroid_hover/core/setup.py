@@ -1,0 +1,86 @@
+"""One worked-out setup: a config with its model, relative equilibrium and initial state.
+
+Every consumer of a config (the in-process simulator, the FMU co-simulation, the
+SSP writer, the FMU start values, the linear analysis, the report, the studies)
+takes a :class:`Setup`, so that the equilibrium of eq 16 is found once per config
+and the same z_e and z0 flow down to all of them.
+
+Examples
+--------
+>>> from asteroid_hover.core.setup import Setup
+>>> from asteroid_hover.io import PAPER_CONFIG
+>>> setup = Setup.load(PAPER_CONFIG)
+>>> round(float(setup.equilibrium.R_e), 1)
+1156.5
+>>> setup.controller("paper").dissipation.law
+'paper'
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .controllers import HoveringController, make_controller
+from .dynamics import Model
+from .equilibrium import Equilibrium, find_equilibrium
+from .params import Config, load_config
+from .scenarios import Scenario, initial_state
+
+__all__ = ["Setup"]
+
+
+@dataclass(frozen=True)
+class Setup:
+    """A config worked out once.
+
+    Attributes
+    ----------
+    config : Config
+        The validated parameters.
+    model : Model
+        The dynamics of eq 9 for the config's asteroid and spacecraft.
+    equilibrium : Equilibrium
+        The relative equilibrium z_e on the configured axis (eqs 12-17).
+    z0 : ndarray, shape (18,)
+        The initial state of ``[initial]`` (eq 67 offsets from z_e, or explicit).
+    """
+
+    config: Config
+    model: Model
+    equilibrium: Equilibrium
+    z0: np.ndarray
+
+    @classmethod
+    def from_config(cls, config: Config) -> "Setup":
+        """Work out the model, the equilibrium and the initial state of ``config``."""
+        model = Model(config.asteroid, config.spacecraft)
+        eq = find_equilibrium(config, model)
+        return cls(config, model, eq, initial_state(config, eq))
+
+    @classmethod
+    def of(cls, config: "Config | Setup") -> "Setup":
+        """``config`` itself if it is a setup, else its setup (for functions taking either)."""
+        return config if isinstance(config, Setup) else cls.from_config(config)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Setup":
+        """:func:`~asteroid_hover.core.params.load_config` then :meth:`from_config`."""
+        return cls.from_config(load_config(path))
+
+    @property
+    def z_e(self) -> np.ndarray:
+        """The equilibrium state z_e (18,)."""
+        return self.equilibrium.z_e
+
+    def controller(self, law: str | None = None, shaping: bool = True) -> HoveringController:
+        """The config's controller; ``law`` overrides ``[dissipation] law``, ``shaping=False``
+        gives the uncontrolled system (zero artificial potential)."""
+        return make_controller(self.config, law=law, model=self.model, equilibrium=self.equilibrium,
+                               shaping=shaping)
+
+    def scenario_controller(self, scenario: Scenario) -> HoveringController:
+        """The controller a scenario runs (its law, with or without shaping)."""
+        return self.controller(scenario.law, scenario.shaping)

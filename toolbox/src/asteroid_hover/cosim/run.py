@@ -1,0 +1,76 @@
+"""Scenario runs through the two FMUs: the fmpy-driven master of :mod:`.cosim`.
+
+:func:`cosimulate` loads the plant and controller FMUs, sets their parameters
+from a config, runs the closed loop with a coupling scheme and returns the same
+:class:`~.results.SimulationResult` as the in-process simulator, so that
+``asteroid-hover cosim`` and ``asteroid-hover simulate`` write the same files.
+The monitored signals (F_C - F_C(z_e), errors) are evaluated from the recorded
+states with the package's controller code, the same code the controller FMU runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..coupling import run_coupled
+from ..core.fmu_parameters import controller_values, plant_values
+from ..core.params import Config
+from ..core.setup import Setup
+from .components import FMUController, FMUPlant
+from ..sim.results import SimulationResult
+from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+
+__all__ = ["PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
+
+PLANT_FMU = "AsteroidSpacecraft.fmu"
+CONTROLLER_FMU = "HoveringController.fmu"
+
+
+def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str | Path = "build/fmus",
+               plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None,
+               step: float | None = None, coupling: str | None = None, t_end: float | None = None,
+               output_step: float | None = None, rtol: float = DEFAULT_RTOL,
+               progress: bool = True) -> SimulationResult:
+    """Co-simulate a scenario with the plant and controller FMUs.
+
+    Parameters
+    ----------
+    setup : Setup or Config
+        The worked-out setup (a config is worked out here).
+    scenario : Scenario or str
+    fmu_dir : path
+        Folder holding ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu``.
+    plant_fmu, controller_fmu : path, optional
+        Other FMUs with the same variable names (a user's own controller plugs in here).
+    step : float, optional
+        Communication step [s] (default: the scenario's ``communication_step``: 1 s,
+        0.5 s for the undamped shaping scenario).
+    coupling : str, optional
+        ``zoh-gauss-seidel``, ``zoh-jacobi`` or ``predictor-corrector`` (the default).
+    rtol : float
+        The plant FMU's integrator tolerance.
+
+    Returns
+    -------
+    SimulationResult
+        ``status`` "ok", or "incomplete" with a message naming the FMU, the time and
+        its log; the samples up to the last good step are kept.
+    """
+    setup = Setup.of(setup)
+    config = setup.config
+    if isinstance(scenario, str):
+        scenario = get_scenario(config, scenario, t_end=t_end, coupling=coupling, output_step=output_step)
+    h = float(step or scenario.communication_step)
+    controller = setup.scenario_controller(scenario)
+    fmu_dir = Path(fmu_dir)
+    plant_path = Path(plant_fmu or fmu_dir / PLANT_FMU)
+    ctrl_path = Path(controller_fmu or fmu_dir / CONTROLLER_FMU)
+    record_every = max(1, int(round(scenario.output_step / h)))
+    with FMUPlant(plant_path, plant_values(setup, rtol=rtol)) as plant, \
+            FMUController(ctrl_path, controller_values(config, scenario.law, scenario.shaping)) as ctrl:
+        run = run_coupled(plant, ctrl, scenario.t_end, h, scenario.coupling,
+                          record_every=record_every, progress=progress)
+        stats = dict(run.stats, mode="fmu", engine="fmpy", rtol=rtol,
+                     fmi_calls=plant.calls + ctrl.calls, plant_fmu=str(plant_path), controller_fmu=str(ctrl_path))
+    return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
+                            run.status, run.message, stats)

@@ -1,0 +1,209 @@
+"""Co-simulation master: couples a plant and a controller at a communication step h.
+
+The coupling algorithm is written once and drives components through a small
+interface, so the same code runs the FMUs (through fmpy) and the package's
+in-process components:
+
+plant
+    ``set_inputs(u)``, ``do_step(t, h)``, ``read_outputs() -> z``,
+    ``get_state()``, ``set_state(s)`` (rollback)
+controller
+    ``set_inputs(z)``, ``read_outputs(t) -> u``, ``do_step(t, h)``
+
+Coupling schemes
+----------------
+``zoh-gauss-seidel``
+    u_k = K(z_k) held over [t_k, t_k + h].  First order; acts like a delay of
+    h/2 and pumps energy into the undamped modes of potential shaping (growth
+    rate about omega^2 h / 4 for a mode of frequency omega).
+``zoh-jacobi``
+    Both components step from the values exchanged at the previous
+    communication point, as SSP engines do (fmpy's SSP runner, libcosim): the
+    plant holds u_k = K(t_k, z_{k-1}) over [t_k, t_k + h], the controller's
+    output read after its own step.  First order, a delay of 3h/2: pumps energy
+    about three times faster.  ``jacobi_initial_z`` / ``jacobi_initial_u`` set
+    the values the components see over the first step (default z_0 and
+    K(0, z_0), libcosim's initial-value propagation; fmpy's SSP runner starts
+    every connector at 0).
+``predictor-corrector``
+    Save the plant state; step with u_k; read the predicted z; u_p = K(z_p);
+    restore; step again with the constant (u_k + u_p)/2.  Second order
+    (trapezoidal in the input), neutral for undamped modes up to round-off with a
+    small numerical damping growing like h^3; two plant steps per communication
+    step.  Needs ``getFMUstate``/``setFMUstate``.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+# The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
+from .core.scenarios import COUPLINGS
+
+__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled"]
+
+
+class ComponentError(RuntimeError):
+    """A component failed; says which one, at which communication point, and why."""
+
+    def __init__(self, component: str, t: float, reason: str) -> None:
+        super().__init__(f"{component} failed at t = {t:.9g} s: {reason}")
+        self.component, self.t, self.reason = component, t, reason
+
+
+class Plant(Protocol):
+    name: str
+
+    def set_inputs(self, u: np.ndarray) -> None: ...
+    def do_step(self, t: float, h: float) -> None: ...
+    def read_outputs(self) -> np.ndarray: ...
+    def get_state(self) -> Any: ...
+    def set_state(self, state: Any) -> None: ...
+
+
+class Controller(Protocol):
+    name: str
+
+    def set_inputs(self, z: np.ndarray) -> None: ...
+    def read_outputs(self, t: float) -> np.ndarray: ...
+    def do_step(self, t: float, h: float) -> None: ...
+
+
+@dataclass
+class CoupledRun:
+    """Raw output of :func:`run_coupled`: samples, effort integrals, run statistics."""
+
+    t: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    status: str = "ok"
+    message: str = ""
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
+    try:
+        return fn(*args)
+    except ComponentError:
+        raise
+    except Exception as exc:  # any failure of a component ends the run cleanly
+        raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
+
+
+def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
+                coupling: str = "predictor-corrector", record_every: int = 1,
+                progress: bool = True, jacobi_initial_u: np.ndarray | None = None,
+                jacobi_initial_z: np.ndarray | None = None) -> CoupledRun:
+    """Run the closed loop from t = 0 to t_end with communication step ``step``.
+
+    Parameters
+    ----------
+    plant, controller
+        Components (FMU adapters or in-process objects).
+    t_end, step : float
+        Horizon and communication step [s]; t_end is rounded to whole steps.
+    coupling : str
+        One of :data:`COUPLINGS`.
+    record_every : int
+        Record every n-th communication point (the effort integrals use every step).
+    jacobi_initial_u : ndarray, optional
+        For ``zoh-jacobi``: the plant's input over the first step (default: the
+        controller's output at t = 0 for ``jacobi_initial_z``).
+    jacobi_initial_z : ndarray, optional
+        For ``zoh-jacobi``: the controller's input over the first step (default: the
+        plant's initial outputs z_0).  fmpy's SSP runner: zeros for both.
+
+    Returns
+    -------
+    CoupledRun
+        With ``status`` "ok", or "incomplete" and a ``message`` naming the failing
+        component and time; the samples up to the last good step are kept.
+    """
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling: must be one of {COUPLINGS}, got {coupling!r}")
+    if not (step > 0 and np.isfinite(step)):
+        raise ValueError(f"step: must be a finite number > 0, got {step}")
+    n_steps = max(1, int(round(t_end / step)))
+    times, states, controls = [], [], []
+    stats = {"steps": 0, "plant_steps": 0, "rollbacks": 0, "torque_impulse_Nms": 0.0,
+             "force_impulse_Ns": 0.0, "peak_torque_Nm": 0.0, "peak_force_N": 0.0,
+             "coupling": coupling, "step_s": step}
+    status, message = "ok", ""
+    wall0 = _time.perf_counter()
+    t = 0.0
+    z = _guard(plant.name, t, plant.read_outputs)
+    u_prev, z_in = None, z
+    if coupling == "zoh-jacobi":
+        if jacobi_initial_z is not None:
+            z_in = np.asarray(jacobi_initial_z, dtype=float)
+        if jacobi_initial_u is None:
+            _guard(controller.name, t, controller.set_inputs, z_in)
+            jacobi_initial_u = _guard(controller.name, t, controller.read_outputs, t)
+        u_prev = np.asarray(jacobi_initial_u, dtype=float)
+    bar = tqdm(total=n_steps, disable=not progress, delay=1.0, unit="step", desc=f"cosim {coupling}")
+    try:
+        for k in range(n_steps):
+            t = k * step
+            if coupling == "zoh-jacobi":
+                u = u_prev
+                _guard(controller.name, t, controller.set_inputs, z_in)
+            else:
+                _guard(controller.name, t, controller.set_inputs, z)
+                u = _guard(controller.name, t, controller.read_outputs, t)
+            if coupling == "predictor-corrector":
+                saved = _guard(plant.name, t, plant.get_state)
+                _guard(plant.name, t, plant.set_inputs, u)
+                _guard(plant.name, t, plant.do_step, t, step)
+                z_pred = _guard(plant.name, t, plant.read_outputs)
+                # The controller moves to t + h first: its output there is the corrector's.
+                _guard(controller.name, t, controller.do_step, t, step)
+                _guard(controller.name, t + step, controller.set_inputs, z_pred)
+                u_pred = _guard(controller.name, t + step, controller.read_outputs, t + step)
+                _guard(plant.name, t, plant.set_state, saved)
+                u = 0.5 * (u + u_pred)
+                stats["plant_steps"] += 1
+                stats["rollbacks"] += 1
+            if k % record_every == 0:
+                times.append(t)
+                states.append(z)
+                controls.append(u)
+            _guard(plant.name, t, plant.set_inputs, u)
+            _guard(plant.name, t, plant.do_step, t, step)
+            if coupling != "predictor-corrector":
+                _guard(controller.name, t, controller.do_step, t, step)
+            if coupling == "zoh-jacobi":  # the controller's output at t + h, from its input z_in
+                u_prev = _guard(controller.name, t + step, controller.read_outputs, t + step)
+            z = z_in = _guard(plant.name, t, plant.read_outputs)
+            if not np.all(np.isfinite(z)):
+                raise ComponentError(plant.name, t, "non-finite state returned")
+            stats["plant_steps"] += 1
+            stats["steps"] += 1
+            nT, nF = float(np.linalg.norm(u[:3])), float(np.linalg.norm(u[3:]))
+            stats["torque_impulse_Nms"] += nT * step
+            stats["force_impulse_Ns"] += nF * step
+            stats["peak_torque_Nm"] = max(stats["peak_torque_Nm"], nT)
+            stats["peak_force_N"] = max(stats["peak_force_N"], nF)
+            bar.update(1)
+        t = n_steps * step
+        times.append(t)
+        states.append(z)
+        controls.append(u)
+    except ComponentError as exc:
+        if times and times[-1] < t:  # keep the last good communication point
+            times.append(t)
+            states.append(z)
+            controls.append(controls[-1])
+        status, message = "incomplete", str(exc)
+        stats["failed_component"] = exc.component
+        stats["failed_at_s"] = exc.t
+    finally:
+        bar.close()
+    stats["wall_s"] = _time.perf_counter() - wall0
+    if not times:
+        times, states, controls = [0.0], [z], [np.zeros(6)]
+    return CoupledRun(np.array(times), np.array(states), np.array(controls), status, message, stats)

@@ -1,0 +1,553 @@
+"""Build the plant and controller FMUs (FMI 2.0 co-simulation, pythonfmu 0.7.0).
+
+:func:`build_fmus` is a thin wrapper over pythonfmu's builder
+(:meth:`pythonfmu.builder.FmuBuilder.build_FMU`) followed by a post-processing
+pass over ``modelDescription.xml`` that pythonfmu cannot do itself:
+
+* ``UnitDefinitions`` and ``TypeDefinitions`` (pythonfmu's ``Real`` has no unit);
+  each variable names its type with ``declaredType`` in the slave source
+  (``fmu_src/*.py``), the types and units are defined once here
+  (:data:`TYPES`, :data:`UNITS`);
+* a complete ``ModelStructure``: ``Outputs`` with their direct dependencies on
+  inputs (the plant has none, the controller is direct feedthrough) and the
+  ``InitialUnknowns`` (every output: ``initial="calculated"``), which pythonfmu
+  0.7.0 omits and ``fmpy validate`` requires;
+* a ``DefaultExperiment`` (the paper's full-control case: 0 to 2e5 s, step 1 s);
+* ``documentation/index.html`` generated from the final variable list.
+
+Run-time self-containment
+-------------------------
+Each FMU carries a copy of this package in ``resources/`` under a *unique*
+name, ``asteroid_hover_<hash>`` (hash of the bundled sources), and its slave
+module is named ``<slave>_<hash>``.  pythonfmu caches modules by name across
+all FMUs of a process (pythonfmu issue 228), so a bundle named plainly
+``asteroid_hover`` would silently resolve to whatever ``asteroid_hover`` the
+host (or the first FMU) imported first.  With content-hashed names
+
+* the bundled code always runs, never the host's copy (the host's own
+  ``asteroid_hover`` and ``sys.modules`` are left untouched, which matters for
+  the co-simulation master that imports the package and loads the FMUs in one
+  process);
+* the plant and the controller of one build share one copy (same hash: same
+  code, so they are consistent by construction);
+* FMUs from different builds never see each other's code.
+
+Intra-package imports are relative; absolute ``asteroid_hover`` imports in the
+bundled sources are rewritten to the unique name at build time.
+
+The FMU's native library (pythonfmu's ``libpythonfmu-export.so``) does not link
+libpython: Python hosts (fmpy, libcosimpy) work as they are, native hosts need
+the settings :func:`fmu_env` prints.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from importlib import resources
+import html
+import os
+import subprocess
+import sys
+import sysconfig
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Iterable
+from xml.dom import minidom
+from xml.etree import ElementTree as ET
+
+from .. import core as _core
+from ..io import atomic_path, atomic_write_bytes
+
+__all__ = [
+    "UNITS", "TYPES", "SLAVES", "BuildError",
+    "build_fmus", "postprocess_model_description", "variable_table_markdown",
+    "write_variable_docs", "fmu_env", "find_fmu_src",
+]
+
+#: The package every FMU bundles (numpy and scipy are all it needs), and the name
+#: prefix of its bundled copy.
+CORE_DIR = Path(_core.__file__).resolve().parent
+BUNDLE_PREFIX = "asteroid_hover_core"
+
+#: FMU model identifier -> slave source file in ``fmu_src/``.
+SLAVES = {
+    "AsteroidSpacecraft": "asteroid_spacecraft.py",
+    "HoveringController": "hovering_controller.py",
+}
+
+#: The slaves' shared base in ``fmu_src/``, bundled beside the core modules.
+SLAVE_BASE = "slave_base.py"
+
+#: Where ``fmu_src/`` is installed (pyproject.toml maps it into the package).
+SLAVE_PACKAGE = "asteroid_hover.fmu.slaves"
+
+#: Marker line in each slave source, replaced by the bundled package name.
+_BUNDLE_MARKER = "_BUNDLED_PACKAGE = None"
+
+#: Units: name -> (SI base-unit exponents, factor to the base unit, display units
+#: {name: factor}).  Only the units the variables use are written to an FMU.
+UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
+    "1": ({}, 1.0, {}),
+    "m": ({"m": 1}, 1.0, {"km": 1e-3}),
+    "1/m": ({"m": -1}, 1.0, {}),
+    "m2": ({"m": 2}, 1.0, {}),
+    "m3/s2": ({"m": 3, "s": -2}, 1.0, {"km3/s2": 1e-9}),
+    "s": ({"s": 1}, 1.0, {"h": 1.0 / 3600.0}),
+    "kg": ({"kg": 1}, 1.0, {}),
+    "rad": ({"rad": 1}, 1.0, {"deg": 57.29577951308232}),
+    "deg": ({"rad": 1}, 0.017453292519943295, {}),
+    "rad/s": ({"rad": 1, "s": -1}, 1.0, {"deg/s": 57.29577951308232}),
+    "m/s": ({"m": 1, "s": -1}, 1.0, {}),
+    "N": ({"kg": 1, "m": 1, "s": -2}, 1.0, {}),
+    "N.m": ({"kg": 1, "m": 2, "s": -2}, 1.0, {}),
+    "J": ({"kg": 1, "m": 2, "s": -2}, 1.0, {}),
+    "N/m": ({"kg": 1, "s": -2}, 1.0, {}),
+    "kg.m2": ({"kg": 1, "m": 2}, 1.0, {}),
+    "kg.m/s": ({"kg": 1, "m": 1, "s": -1}, 1.0, {}),
+    "N.m.s": ({"kg": 1, "m": 2, "s": -1}, 1.0, {}),
+    "N.s/m": ({"kg": 1, "s": -1}, 1.0, {}),
+}
+
+#: Real types: name -> attributes of ``<SimpleType><Real .../>`` (quantity, unit,
+#: displayUnit, nominal).  The slaves reference them by ``declaredType``.
+TYPES: dict[str, dict[str, str]] = {
+    "AngularMomentum": {"quantity": "AngularMomentum", "unit": "N.m.s", "nominal": "100"},
+    "DirectionCosine": {"quantity": "DirectionCosine", "unit": "1", "nominal": "1"},
+    "Position": {"quantity": "Length", "unit": "m", "nominal": "1000"},
+    "Length": {"quantity": "Length", "unit": "m"},
+    "Momentum": {"quantity": "Momentum", "unit": "kg.m/s", "nominal": "1000"},
+    "AngularVelocity": {"quantity": "AngularVelocity", "unit": "rad/s", "displayUnit": "deg/s"},
+    "Velocity": {"quantity": "Velocity", "unit": "m/s"},
+    "Angle": {"quantity": "Angle", "unit": "rad", "displayUnit": "deg"},
+    "AngleDeg": {"quantity": "Angle", "unit": "deg"},
+    "Energy": {"quantity": "Energy", "unit": "J"},
+    "Torque": {"quantity": "Torque", "unit": "N.m"},
+    "Force": {"quantity": "Force", "unit": "N"},
+    "Mass": {"quantity": "Mass", "unit": "kg"},
+    "MomentOfInertia": {"quantity": "MomentOfInertia", "unit": "kg.m2"},
+    "GravitationalParameter": {"quantity": "GravitationalParameter", "unit": "m3/s2"},
+    "Time": {"quantity": "Time", "unit": "s"},
+    "Dimensionless": {"unit": "1"},
+    "AngularStiffness": {"quantity": "AngularStiffness", "unit": "N.m"},
+    "LinearStiffness": {"quantity": "TranslationalSpringConstant", "unit": "N/m"},
+    "AngularDamping": {"quantity": "RotationalDampingConstant", "unit": "N.m.s"},
+    "LinearDamping": {"quantity": "TranslationalDampingConstant", "unit": "N.s/m"},
+    "EnergyGain": {"unit": "1"},
+}
+
+#: The paper's full-control case (eqs 62-72): 2e5 s at a 1 s communication step.
+DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "200000", "stepSize": "1"}
+
+_FMI2_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
+               "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
+               "ModelStructure")
+
+
+class BuildError(RuntimeError):
+    """The FMUs could not be built (missing sources, builder failure, incomplete metadata)."""
+
+
+# ----------------------------------------------------------------------------- sources
+def find_fmu_src() -> Path:
+    """The slave sources: the project's ``fmu_src/``, installed as
+    :mod:`asteroid_hover.fmu.slaves` (a source checkout and a wheel alike)."""
+    src = Path(resources.files(SLAVE_PACKAGE))  # type: ignore[arg-type]
+    missing = [f for f in (*SLAVES.values(), SLAVE_BASE) if not (src / f).is_file()]
+    if missing:
+        raise BuildError(f"{src}: the slave sources {', '.join(missing)} are missing from the installation")
+    return src
+
+
+def _digest(*parts: str) -> str:
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(part.encode("utf-8"))
+        h.update(b"\0")
+    return h.hexdigest()[:12]
+
+
+def _bundle_sources(src_dir: Path) -> dict[str, str]:
+    """File name -> source text of the bundle: the whole :mod:`asteroid_hover.core`
+    package plus the slaves' shared base ``fmu_src/slave_base.py``."""
+    files = {p.name: p.read_text(encoding="utf-8") for p in sorted(CORE_DIR.glob("*.py"))}
+    base = src_dir / SLAVE_BASE
+    if not base.is_file():
+        raise BuildError(f"{src_dir}: {SLAVE_BASE} (the slaves' shared base) is missing")
+    files[SLAVE_BASE] = base.read_text(encoding="utf-8")
+    return files
+
+
+def _stage(src_dir: Path, stage: Path) -> dict[str, Path]:
+    """Write the renamed bundle and slave copies into ``stage``; model id -> staged slave."""
+    import pythonfmu
+
+    sources = _bundle_sources(src_dir)
+    bundle_hash = _digest(pythonfmu.__version__, *(f"{k}\n{v}" for k, v in sources.items()))
+    bundle = f"{BUNDLE_PREFIX}_{bundle_hash}"
+    pkg = stage / bundle
+    pkg.mkdir()
+    for name, text in sources.items():
+        (pkg / name).write_text(text, encoding="utf-8")
+    staged = {}
+    for model_id, filename in SLAVES.items():
+        text = (src_dir / filename).read_text(encoding="utf-8")
+        if text.count(_BUNDLE_MARKER) != 1:
+            raise BuildError(f"{filename}: needs exactly one line '{_BUNDLE_MARKER}'")
+        text = text.replace(_BUNDLE_MARKER, f"_BUNDLED_PACKAGE = {bundle!r}")
+        stem = f"{Path(filename).stem}_{_digest(bundle, text)}"
+        staged[model_id] = stage / f"{stem}.py"
+        staged[model_id].write_text(text, encoding="utf-8")
+    return staged
+
+
+_BUILDER_SCRIPT = r"""
+import sys
+from pythonfmu.builder import FmuBuilder
+script, dest, package = sys.argv[1:4]
+FmuBuilder.build_FMU(script, dest=dest, project_files=[package],
+                     canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+"""
+
+
+def _run_builder(script: Path, dest: Path, package: Path) -> None:
+    """pythonfmu's builder in a child process: it imports the slave (and the bundle)
+    and edits sys.path, which must not leak into the caller's process."""
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run([sys.executable, "-c", _BUILDER_SCRIPT, str(script), str(dest), str(package)],
+                          cwd=script.parent, env=env, capture_output=True, text=True)
+    if proc.returncode != 0 or not dest.is_file():
+        raise BuildError(f"pythonfmu failed to build {script.name}:\n{proc.stderr.strip()}")
+
+
+# ----------------------------------------------------------------------------- XML
+def _fmt(x: float) -> str:
+    return repr(float(x))  # shortest string that round-trips exactly
+
+
+def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
+    """Add units, types, a complete ModelStructure and a DefaultExperiment.
+
+    The slaves annotate each output's ``ScalarVariable`` with ``_dependencies``:
+    ``"none"`` (no direct feedthrough: ``dependencies=""``) or ``"inputs"`` (depends
+    directly on every input); the annotation is removed here.  Without it the
+    ``dependencies`` attribute is omitted (FMI 2.0: depends on all inputs).
+
+    Raises :class:`BuildError` when a variable lacks a description or a Real lacks
+    a ``declaredType`` known to :data:`TYPES`.
+    """
+    root = ET.fromstring(xml_bytes)
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise BuildError("modelDescription.xml has no ModelVariables")
+    svs = list(variables)
+
+    used_types: list[str] = []
+    problems = []
+    for sv in svs:
+        name = sv.get("name")
+        if not sv.get("description"):
+            problems.append(f"{name}: no description")
+        real = sv.find("Real")
+        if real is not None:
+            declared = real.get("declaredType")
+            if declared not in TYPES:
+                problems.append(f"{name}: declaredType {declared!r} is not one of TYPES")
+            elif declared not in used_types:
+                used_types.append(declared)
+        if sv.get("causality") == "output" and sv.get("initial") is None:
+            sv.set("initial", "calculated")
+    if problems:
+        raise BuildError("incomplete variable metadata:\n  " + "\n  ".join(problems))
+
+    # Unit and type definitions: only those in use, in the order of UNITS and TYPES.
+    for tag in ("UnitDefinitions", "TypeDefinitions", "ModelStructure"):
+        for node in root.findall(tag):
+            root.remove(node)
+    used_types = [t for t in TYPES if t in used_types]  # deterministic order: as in TYPES
+    units_el = ET.Element("UnitDefinitions")
+    used_units = {TYPES[t]["unit"] for t in used_types}
+    for unit in (u for u in UNITS if u in used_units):
+        exps, factor, displays = UNITS[unit]
+        u = ET.SubElement(units_el, "Unit", name=unit)
+        base = ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in exps.items()})
+        if factor != 1.0:
+            base.set("factor", _fmt(factor))
+        for dname, dfactor in displays.items():
+            ET.SubElement(u, "DisplayUnit", name=dname, factor=_fmt(dfactor))
+    types_el = ET.Element("TypeDefinitions")
+    for t in used_types:
+        st = ET.SubElement(types_el, "SimpleType", name=t)
+        ET.SubElement(st, "Real", TYPES[t])
+
+    if root.find("DefaultExperiment") is None:
+        root.append(ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+
+    # ModelStructure: outputs with their direct dependencies on inputs, and the
+    # initial unknowns (every output is initial="calculated").
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
+    inputs = [index[sv.get("name")] for sv in svs if sv.get("causality") == "input"]
+    structure = ET.Element("ModelStructure")
+    outputs_el = ET.SubElement(structure, "Outputs")
+    initial_el = ET.SubElement(structure, "InitialUnknowns")
+    for sv in svs:
+        if sv.get("causality") != "output":
+            continue
+        deps = sv.attrib.pop("_dependencies", None)
+        attrib = {"index": str(index[sv.get("name")])}
+        if deps == "inputs":
+            attrib["dependencies"] = " ".join(map(str, inputs))
+        elif deps == "none":
+            attrib["dependencies"] = ""
+        ET.SubElement(outputs_el, "Unknown", attrib)
+        if sv.get("initial") in ("calculated", "approx"):
+            ET.SubElement(initial_el, "Unknown", index=str(index[sv.get("name")]))
+    for el in (outputs_el, initial_el):
+        if len(el) == 0:
+            structure.remove(el)
+    for sv in svs:  # annotation consumed (or absent on non-outputs)
+        sv.attrib.pop("_dependencies", None)
+
+    # Reassemble the children in the order of the FMI 2.0 schema.
+    children = {c.tag: c for c in list(root)}
+    children.update(UnitDefinitions=units_el, TypeDefinitions=types_el, ModelStructure=structure)
+    for c in list(root):
+        root.remove(c)
+    for tag in _FMI2_ORDER:
+        if tag in children:
+            root.append(children[tag])
+    return root
+
+
+def _xml_bytes(root: ET.Element) -> bytes:
+    for el in root.iter():  # drop pythonfmu's pretty-printing whitespace before re-indenting
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    raw = ET.tostring(root, encoding="utf-8")
+    return minidom.parseString(raw).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+# ----------------------------------------------------------------------------- documentation
+_CAUSALITY_ORDER = ("parameter", "calculatedParameter", "input", "output", "local", "independent")
+
+
+def _variable_rows(root: ET.Element) -> list[dict[str, str]]:
+    types = {st.get("name"): st[0] for st in root.iter("SimpleType")}
+    rows = []
+    for sv in root.find("ModelVariables"):
+        value = sv[0]
+        declared = value.get("declaredType")
+        t = types.get(declared)
+        unit = value.get("unit") or (t.get("unit") if t is not None else None) or ""
+        rows.append({
+            "name": sv.get("name"), "type": value.tag, "causality": sv.get("causality", "local"),
+            "variability": sv.get("variability", "continuous"), "start": value.get("start", ""),
+            "unit": unit, "min": value.get("min", ""), "max": value.get("max", ""),
+            "description": sv.get("description", ""), "vr": sv.get("valueReference"),
+        })
+    rows.sort(key=lambda r: _CAUSALITY_ORDER.index(r["causality"]))
+    return rows
+
+
+def _documentation_html(root: ET.Element) -> str:
+    rows = _variable_rows(root)
+    name = root.get("modelName")
+    e = html.escape
+    parts = [
+        "<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+        f"<title>{e(name)}</title>",
+        "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px;"
+        "text-align:left;vertical-align:top}th{background:#eee}code{white-space:nowrap}</style>",
+        "</head>", "<body>", f"<h1>{e(name)}</h1>",
+        f"<p>{e(root.get('description', ''))}</p>",
+        "<p>FMI 2.0 co-simulation FMU built with "
+        f"{e(root.get('generationTool', 'pythonfmu'))} on {e(root.get('generationDateAndTime', ''))}, "
+        f"version {e(root.get('version', ''))}.</p>",
+        "<h2>Running it</h2>",
+        "<p>The FMU runs Python code: it needs a Python 3 interpreter with <code>numpy</code> and "
+        "<code>scipy</code> (nothing else: the model code is bundled in <code>resources/</code>). "
+        "Python-based importers (fmpy, libcosimpy) work as they are. The native library does not "
+        "link libpython, so native importers must be started with "
+        "<code>LD_PRELOAD=/path/to/libpython3.x.so</code> and <code>PYTHONPATH</code> pointing at a "
+        "site-packages directory with numpy and scipy (<code>asteroid-hover fmu-env</code> prints the "
+        "settings for a machine).</p>",
+        "<p>pythonfmu forwards log messages only when the FMU is instantiated with "
+        "<code>loggingOn = true</code>; invalid parameters and non-finite inputs are reported with "
+        "status Error in the log and the next <code>fmi2DoStep</code> returns "
+        "<code>fmi2Discard</code>.</p>",
+    ]
+    de = root.find("DefaultExperiment")
+    if de is not None:
+        parts.append("<p>Default experiment: " + ", ".join(f"{k} = {e(v)}" for k, v in de.attrib.items())
+                     + ".</p>")
+    current = None
+    for r in rows:
+        if r["causality"] != current:
+            if current is not None:
+                parts.append("</table>")
+            current = r["causality"]
+            parts.append(f"<h2>{e(current.capitalize())}s</h2>")
+            parts.append("<table><tr><th>Name</th><th>Type</th><th>Variability</th><th>Start</th>"
+                         "<th>Unit</th><th>Min</th><th>Max</th><th>Description</th></tr>")
+        parts.append("<tr>" + "".join(
+            f"<td>{'<code>' + e(r[k]) + '</code>' if k == 'name' else e(r[k])}</td>"
+            for k in ("name", "type", "variability", "start", "unit", "min", "max", "description")
+        ) + "</tr>")
+    if current is not None:
+        parts.append("</table>")
+    parts += ["</body>", "</html>", ""]
+    return "\n".join(parts)
+
+
+def _md_cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def variable_table_markdown(fmu_path: str | Path) -> str:
+    """A markdown table of the FMU's variables, read from its model description (fmpy)."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path))
+    variables = sorted(md.modelVariables, key=lambda v: _CAUSALITY_ORDER.index(v.causality))
+    lines = [
+        "| Name | Causality | Variability | Type | Start | Unit | Min | Max | Description |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for v in variables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
+        lo = v.min if v.min is not None else (v.declaredType.min if v.declaredType is not None else None)
+        hi = v.max if v.max is not None else (v.declaredType.max if v.declaredType is not None else None)
+        cells = [f"`{v.name}`", v.causality, v.variability, v.type,
+                 "" if v.start is None else v.start, unit,
+                 "" if lo is None else lo, "" if hi is None else hi, v.description or ""]
+        lines.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+_TABLE_BEGIN = "<!-- BEGIN GENERATED VARIABLE TABLE {name} (asteroid_hover.fmu.build.write_variable_docs) -->"
+_TABLE_END = "<!-- END GENERATED VARIABLE TABLE {name} -->"
+
+
+def write_variable_docs(doc_path: str | Path, fmus: Iterable[str | Path]) -> Path:
+    """Regenerate the variable tables between the markers in ``doc_path`` (docs/fmus.md).
+
+    A missing marker pair is appended at the end.  The file is written atomically.
+    """
+    doc_path = Path(doc_path)
+    text = doc_path.read_text(encoding="utf-8") if doc_path.exists() else ""
+    for fmu in map(Path, fmus):
+        name = fmu.stem
+        begin, end = _TABLE_BEGIN.format(name=name), _TABLE_END.format(name=name)
+        block = f"{begin}\n\n{variable_table_markdown(fmu)}\n{end}"
+        if begin in text and end in text:
+            head, rest = text.split(begin, 1)
+            _, tail = rest.split(end, 1)
+            text = head + block + tail
+        else:
+            text = text.rstrip("\n") + f"\n\n### {name}\n\n{block}\n"
+    atomic_write_bytes(doc_path, text.encode("utf-8"))
+    return doc_path
+
+
+# ----------------------------------------------------------------------------- zip
+def _rewrite_fmu(raw_fmu: Path, final: Path) -> None:
+    """Copy the built FMU with the post-processed model description and the
+    generated documentation into ``final`` (tmp file + os.replace)."""
+    with zipfile.ZipFile(raw_fmu) as zin:
+        root = postprocess_model_description(zin.read("modelDescription.xml"))
+        with atomic_path(final) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+            zout.writestr("modelDescription.xml", _xml_bytes(root))
+            for info in zin.infolist():
+                if info.filename == "modelDescription.xml" or info.filename.startswith("documentation/"):
+                    continue
+                if "__pycache__" in info.filename:
+                    continue
+                zout.writestr(info, zin.read(info.filename), compress_type=zipfile.ZIP_DEFLATED)
+            zout.writestr("documentation/index.html", _documentation_html(root))
+
+
+def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None = None) -> list[Path]:
+    """Build ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu`` into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir
+        Destination directory (created).  Existing FMUs are replaced atomically.
+    src_dir
+        Directory with the slave sources (default: the project's ``fmu_src/``).
+
+    Returns
+    -------
+    list of Path
+        The two FMU files, plant first.
+    """
+    out_dir = Path(out_dir)
+    src_dir = Path(src_dir) if src_dir is not None else find_fmu_src()
+    built = []
+    with tempfile.TemporaryDirectory(prefix="asteroid_hover_fmu_") as tmp:
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        staged = _stage(src_dir, stage)
+        bundle = next(p for p in stage.iterdir() if p.is_dir())
+        for model_id, script in staged.items():
+            raw = Path(tmp) / "raw" / f"{model_id}.fmu"
+            raw.parent.mkdir(exist_ok=True)
+            _run_builder(script, raw, bundle)
+            final = out_dir / f"{model_id}.fmu"
+            _rewrite_fmu(raw, final)
+            built.append(final)
+    return built
+
+
+# ----------------------------------------------------------------------------- environment
+def _libpython() -> Path | None:
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    for key in ("INSTSONAME", "LDLIBRARY"):
+        name = sysconfig.get_config_var(key)
+        if name and (name.endswith((".so", ".dylib")) or ".so." in name):
+            path = Path(libdir) / name
+            if path.is_file():
+                return path
+    return None
+
+
+def _site_packages_of(module: str) -> Path | None:
+    import importlib.util
+
+    spec = importlib.util.find_spec(module)
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    return Path(list(spec.submodule_search_locations)[0]).resolve().parent
+
+
+def fmu_env() -> str:
+    """Shell lines that let a *native* FMI importer run these FMUs on this machine.
+
+    The FMUs' native library calls into the Python C API without linking
+    libpython, so a native host must preload it; the embedded interpreter then
+    needs numpy and scipy on ``PYTHONPATH``.  Python hosts (fmpy, libcosimpy)
+    need none of this.
+    """
+    lines = [f"# Python {sys.version.split()[0]} ({sys.executable})"]
+    lib = _libpython()
+    if lib is None:
+        lines.append("# WARNING: this Python has no shared libpython (built without --enable-shared);"
+                     " native FMI importers cannot load the FMUs with it.")
+    else:
+        lines.append(f"export LD_PRELOAD={lib}")
+    paths = []
+    for module in ("numpy", "scipy"):
+        sp = _site_packages_of(module)
+        if sp is None:
+            lines.append(f"# WARNING: {module} is not installed for this Python.")
+        elif str(sp) not in paths:
+            paths.append(str(sp))
+    if paths:
+        lines.append("export PYTHONPATH=" + os.pathsep.join(paths))
+    lines.append(f"# only if the importer cannot find the standard library: export PYTHONHOME={sys.base_prefix}")
+    return "\n".join(lines)
+

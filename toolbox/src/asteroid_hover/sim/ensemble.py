@@ -1,0 +1,588 @@
+"""Vectorised closed-loop ensembles: many cases integrated at once on (N, 18) arrays.
+
+One core integrating an ensemble of N cases as one array program is far faster than
+N separate ``solve_ivp`` runs, because every numpy operation of eq 9 and of the
+control law is paid once per step for the whole ensemble instead of once per case.
+
+Pieces
+------
+:class:`PlantBatch`
+    Eq 9 with *per-case* physical parameters (dispersed asteroids): the very
+    expressions of :class:`~asteroid_hover.core.dynamics.Model` (its methods are borrowed,
+    not copied) evaluated with (N,) parameter arrays instead of floats.
+:func:`solve_ensemble`
+    Dormand-Prince 8(5,3) (the coefficients, error estimate and step-size controller
+    of :class:`~asteroid_hover.core.integrator.DOP853` and scipy) with **one step size per
+    case**: all cases advance in lock step (one step attempt per iteration for every
+    active case), but each accepts, rejects and sizes its own step, so a hard case
+    does not slow the easy ones down (a shared step would be chosen for the worst
+    case at every instant).  Each case lands exactly on the output times; cases that
+    reach the horizon or fail (non-finite state, step collapse, step budget) leave
+    the active set, and the arrays shrink with them.
+:func:`run_closed_loop`
+    Plant batch + one controller (the nominal model: the controller does not know
+    the dispersed parameters), with the effort integrals of |T| and |F| riding along
+    as two extra states (as :func:`~asteroid_hover.sim.simulate.simulate_continuous`);
+    records position/attitude errors and F_C - F_C(z_e) at every output time.
+:func:`reference_solve_ivp`
+    The per-case reference: ``scipy.integrate.solve_ivp(method="DOP853")`` of the
+    same closed loop, one case at a time (for the speed-up and the agreement check).
+
+Examples
+--------
+>>> import numpy as np
+>>> from asteroid_hover.core.params import load_config
+>>> from asteroid_hover.io import PAPER_CONFIG
+>>> from asteroid_hover.core.dynamics import Model
+>>> from asteroid_hover.core.equilibrium import find_equilibrium
+>>> from asteroid_hover.core.controllers import make_controller
+>>> cfg = load_config(PAPER_CONFIG)
+>>> model = Model(cfg.asteroid, cfg.spacecraft)
+>>> ctrl = make_controller(cfg, law="damping", model=model)
+>>> z0 = np.tile(ctrl.equilibrium.z_e, (3, 1)); z0[:, 13] += [1.0, 2.0, 3.0]
+>>> res = run_closed_loop(PlantBatch([model] * 3), ctrl, z0, t_end=200.0, output_step=100.0)
+>>> res.status.tolist(), res.position_error.shape
+(['ok', 'ok', 'ok'], (3, 3))
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..core.components import STATE_SCALE, attitude_error
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model
+from ..core.integrator import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
+from ..core.integrator import ERROR_EXPONENT as _EXPONENT, MAX_FACTOR as _MAX_FACTOR, MIN_FACTOR as _MIN_FACTOR
+from ..core.integrator import SAFETY as _SAFETY
+
+__all__ = ["PlantBatch", "EnsembleSolution", "solve_ensemble", "ClosedLoopEnsemble", "run_closed_loop",
+           "reference_solve_ivp", "output_grid", "DEFAULT_RTOL"]
+
+#: Default relative tolerance of the ensemble runs (absolute: rtol x STATE_SCALE).
+DEFAULT_RTOL = 1e-8
+
+
+_PARAMS = ("mu", "m", "Ixx", "Iyy", "Izz", "omega", "tau0", "tau2", "c", "k3", "mt0", "mt2")
+
+
+class PlantBatch:
+    """Eq 9 for N cases with per-case parameters (shape (N,) arrays in place of floats).
+
+    The methods are :class:`~asteroid_hover.core.dynamics.Model`'s own, so there is one copy
+    of each equation: its component arithmetic is elementwise and broadcasts (N,)
+    parameters against the (N,) columns of an (N, 18) state.
+
+    Parameters
+    ----------
+    models : sequence of Model
+        One model per case (repeat one model for an undispersed ensemble).
+    """
+
+    _potential_terms = Model._potential_terms
+    _potential_gradient = Model._potential_gradient
+    _eq9 = Model._eq9
+    potential = Model.potential
+    hamiltonian = Model.hamiltonian
+    relative_velocity = Model.relative_velocity
+
+    def __init__(self, models: Sequence[Model]) -> None:
+        if len(models) == 0:
+            raise ValueError("models: need at least one case")
+        for name in _PARAMS:
+            setattr(self, name, np.array([getattr(m, name) for m in models], dtype=float))
+        self.inertia = np.array([m.inertia for m in models], dtype=float)
+
+    @classmethod
+    def _from_arrays(cls, arrays: dict[str, np.ndarray]) -> "PlantBatch":
+        obj = cls.__new__(cls)
+        for name, value in arrays.items():
+            setattr(obj, name, value)
+        return obj
+
+    def __len__(self) -> int:
+        return int(self.m.shape[0])
+
+    def take(self, idx: np.ndarray) -> "PlantBatch":
+        """The sub-batch of the cases ``idx``."""
+        return self._from_arrays({n: getattr(self, n)[idx] for n in (*_PARAMS, "inertia")})
+
+    def case(self, j: int) -> "PlantBatch":
+        """Case j alone with plain float parameters (the fast scalar path of eq 9, as Model.rhs_list)."""
+        obj = self._from_arrays({n: float(getattr(self, n)[j]) for n in _PARAMS})
+        obj.inertia = self.inertia[j].copy()
+        return obj
+
+    def rhs_list(self, z: list[float], u: list[float]) -> tuple[float, ...]:
+        """Eq 9 on plain lists (a :meth:`case` only)."""
+        return self._eq9(*z, *u)
+
+    def vector_field(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Eq 9 with control u = [T, F] on an (N, 18) batch (N = len(self))."""
+        zc = [z[:, k] for k in range(18)]
+        uc = [u[:, k] for k in range(6)]
+        return np.stack(self._eq9(*zc, *uc), axis=1)
+
+
+def output_grid(t_end: float, step: float) -> np.ndarray:
+    """0, step, 2 step, ..., t_end (the last interval shorter if step does not divide t_end)."""
+    if not (t_end > 0 and step > 0 and math.isfinite(t_end) and math.isfinite(step)):
+        raise ValueError(f"t_end, output_step: must be finite and > 0, got {t_end}, {step}")
+    n = max(1, int(np.ceil(t_end / step - 1e-9)))
+    if abs(n * step - t_end) <= 1e-9 * t_end:
+        return np.linspace(0.0, t_end, n + 1)
+    return np.r_[np.arange(n) * step, t_end]
+
+
+@dataclass
+class EnsembleSolution:
+    """Outcome of :func:`solve_ensemble`.
+
+    Attributes
+    ----------
+    t : ndarray (n_out,)
+        Output times [s].
+    y : ndarray (n_out, N, n) or None
+        States at the output times (None when ``keep=False``); NaN after a failure.
+    y_final : ndarray (N, n)
+        Last state reached per case.
+    t_final : ndarray (N,)
+        Time reached per case (= t[-1] unless the case failed).
+    status : ndarray of str (N,)
+        "ok" or "failed".
+    message : list of str
+        Why a case failed ("" when ok).
+    steps, rejected, nfev : ndarray (N,)
+        Accepted and rejected steps per case; right-hand-side evaluations in the
+        ensemble (one evaluation of the whole active set counts once).
+    iterations : int
+        Lock-step iterations (step attempts of the active set).
+    wall_s : float
+    """
+
+    t: np.ndarray
+    y: np.ndarray | None
+    y_final: np.ndarray
+    t_final: np.ndarray
+    status: np.ndarray
+    message: list[str]
+    steps: np.ndarray
+    rejected: np.ndarray
+    nfev: int
+    iterations: int
+    wall_s: float
+
+
+def _initial_steps(fun: Callable, t: np.ndarray, y: np.ndarray, f0: np.ndarray, rtol: float,
+                   atol: np.ndarray, max_step: float) -> np.ndarray:
+    """Hairer's starting-step heuristic per case (scipy's select_initial_step, order 7); y of shape (n, N)."""
+    scale = atol[:, None] + np.abs(y) * rtol
+    d0 = np.sqrt(np.mean((y / scale) ** 2, axis=0))
+    d1 = np.sqrt(np.mean((f0 / scale) ** 2, axis=0))
+    h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / np.maximum(d1, 1e-300))
+    f1 = fun(t + h0, y + h0 * f0)
+    d2 = np.sqrt(np.mean(((f1 - f0) / scale) ** 2, axis=0)) / h0
+    dm = np.maximum(d1, d2)
+    h1 = np.where(dm <= 1e-15, np.maximum(1e-6, h0 * 1e-3), (0.01 / np.maximum(dm, 1e-300)) ** (1.0 / 8.0))
+    return np.minimum(np.minimum(100.0 * h0, h1), max_step)
+
+
+def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]],
+                   y0: np.ndarray, t_out: np.ndarray, *, rtol: float = DEFAULT_RTOL,
+                   atol: float | np.ndarray = 1e-8, max_step: float = np.inf, min_step: float = 1e-6,
+                   max_steps: int = 1_000_000, keep: bool = True,
+                   on_output: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+                   progress: Callable[[int], None] | None = None) -> EnsembleSolution:
+    """Integrate N independent ODEs with per-case adaptive DOP853 steps, in lock step.
+
+    Internally the states are stored component-major, shape (n, Na): each component of
+    the active cases is one contiguous row, so the component arithmetic of eq 9 runs on
+    contiguous arrays.
+
+    Parameters
+    ----------
+    make_fun : callable
+        ``make_fun(idx) -> fun`` with ``fun(t, y) -> dy/dt`` for the cases ``idx``:
+        ``t`` of shape (Na,) (one time per case), ``y`` of shape **(n, Na)**
+        (component-major), result of the same shape.  Called again whenever the active
+        set shrinks, so per-case parameters can be sub-selected once.
+    y0 : ndarray (N, n)
+    t_out : ndarray (n_out,)
+        Increasing output times; t_out[0] is the initial time for every case.
+    rtol, atol, max_step, min_step, max_steps
+        As :class:`~asteroid_hover.core.integrator.DOP853` (atol per component, shape (n,));
+        a rejected step below ``min_step`` or more than ``max_steps`` accepted steps
+        fails the case (the others go on).
+    keep : bool
+        Store the states at every output time (memory n_out x N x n doubles).
+    on_output : callable, optional
+        ``on_output(ks, idx, y)``: case ``idx[i]`` has reached t_out[ks[i]] with state
+        ``y[i]`` (shape (len(idx), n)).  Calls are batched (rows of several output times
+        and cases at once, in time order per case) to keep the per-call overhead off the
+        step loop; every landing is delivered before the function returns.
+    progress : callable, optional
+        Called with the number of cases that just left the active set.
+    """
+    wall0 = _time.perf_counter()
+    y0 = np.array(y0, dtype=float)
+    if y0.ndim != 2:
+        raise ValueError(f"y0: must have shape (N, n), got {y0.shape}")
+    N, n = y0.shape
+    t_out = np.asarray(t_out, dtype=float)
+    if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
+        raise ValueError("t_out: must be at least two increasing times")
+    atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
+    atol_c = atol[:, None]
+    Y = np.full((t_out.size, N, n), np.nan) if keep else None
+    all_idx = np.arange(N)
+    if keep:
+        Y[0] = y0
+    if on_output is not None:
+        on_output(np.zeros(N, dtype=np.int64), all_idx, y0)
+    buf_k: list[np.ndarray] = []
+    buf_i: list[np.ndarray] = []
+    buf_y: list[np.ndarray] = []
+    buffered = 0
+
+    def flush() -> None:
+        nonlocal buffered
+        if buffered and on_output is not None:
+            on_output(np.concatenate(buf_k), np.concatenate(buf_i), np.concatenate(buf_y))
+        buf_k.clear()
+        buf_i.clear()
+        buf_y.clear()
+        buffered = 0
+
+    status = np.array(["ok"] * N, dtype=object)
+    message = [""] * N
+    steps = np.zeros(N, dtype=np.int64)
+    rejected = np.zeros(N, dtype=np.int64)
+    t_final = np.full(N, t_out[0])
+    y_final = y0.copy()
+
+    # Active-set arrays (compressed when cases leave); y, f are (n, Na).
+    idx = all_idx.copy()
+    fun = make_fun(idx)
+    t = np.full(N, t_out[0])
+    y = np.ascontiguousarray(y0.T)
+    nfev = 0
+    f = np.asarray(fun(t, y), dtype=float)
+    nfev += 1
+    bad = ~np.all(np.isfinite(f), axis=0)
+    h = _initial_steps(fun, t, y, np.where(np.isfinite(f), f, 0.0), rtol, atol, max_step)
+    nfev += 1
+    k_next = np.ones(N, dtype=np.int64)
+    was_rejected = np.zeros(N, dtype=bool)
+    K = np.empty((_S + 1, n, N))
+    iterations = 0
+    leave = bad.copy()
+    for i in np.flatnonzero(bad):
+        status[idx[i]], message[idx[i]] = "failed", f"non-finite derivative at t = {t[i]:.9g} s"
+
+    while True:
+        if np.any(leave):
+            flush()  # the leaving cases' last outputs are delivered before they leave
+            stay = ~leave
+            for i in np.flatnonzero(leave):
+                t_final[idx[i]] = t[i]
+                y_final[idx[i]] = y[:, i]
+            if progress is not None:
+                progress(int(np.count_nonzero(leave)))
+            idx, t, h, k_next, was_rejected = (a[stay] for a in (idx, t, h, k_next, was_rejected))
+            y, f = np.ascontiguousarray(y[:, stay]), np.ascontiguousarray(f[:, stay])
+            if idx.size == 0:
+                break
+            fun = make_fun(idx)
+            K = np.empty((_S + 1, n, idx.size))
+        iterations += 1
+        target = t_out[k_next]
+        h_nat = np.minimum(h, max_step)
+        hh = np.minimum(h_nat, target - t)
+        clipped = hh < h_nat
+        K[0] = f
+        for s in range(1, _S):
+            dy = np.tensordot(_A[s, :s], K[:s], axes=1)
+            K[s] = fun(t + _C[s] * hh, y + hh * dy)
+        y_new = y + hh * np.tensordot(_B, K[:_S], axes=1)
+        f_new = np.asarray(fun(t + hh, y_new), dtype=float)
+        K[_S] = f_new
+        nfev += _S
+        scale = atol_c + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+        err5 = np.tensordot(_E5, K, axes=1) / scale
+        err3 = np.tensordot(_E3, K, axes=1) / scale
+        e5 = np.sum(err5 * err5, axis=0)
+        e3 = np.sum(err3 * err3, axis=0)
+        denom = e5 + 0.01 * e3
+        with np.errstate(invalid="ignore", divide="ignore"):
+            err = np.where(denom > 0.0, hh * e5 / np.sqrt(np.where(denom > 0.0, denom, 1.0) * n), 0.0)
+        finite = np.isfinite(err) & np.all(np.isfinite(y_new), axis=0)
+        err = np.where(finite, err, np.inf)
+        acc = err < 1.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fac = np.where(err == 0.0, _MAX_FACTOR, np.minimum(_MAX_FACTOR, _SAFETY * err ** _EXPONENT))
+        # accepted: grow (not after a rejection); a step clipped to an output time keeps the natural size
+        fac_acc = np.where(was_rejected, np.minimum(1.0, fac), fac)
+        h_acc = np.maximum(np.where(clipped, h_nat, 0.0), hh * fac_acc)
+        # rejected: shrink
+        h_rej = hh * np.maximum(_MIN_FACTOR, np.where(np.isfinite(err), _SAFETY * err ** _EXPONENT, _MIN_FACTOR))
+        h = np.where(acc, h_acc, h_rej)
+        was_rejected = ~acc
+        landed = acc & (hh >= target - t)
+        t = np.where(acc, np.where(landed, target, t + hh), t)
+        if np.all(acc):
+            y, f = y_new, f_new
+        else:
+            y = np.where(acc, y_new, y)
+            f = np.where(acc, f_new, f)
+        steps[idx[acc]] += 1
+        rejected[idx[~acc]] += 1
+        if np.any(landed):
+            li = np.flatnonzero(landed)
+            ks = k_next[li]
+            ys = y[:, li].T
+            if keep:
+                Y[ks, idx[li]] = ys
+            if on_output is not None:
+                buf_k.append(ks.copy())
+                buf_i.append(idx[li])
+                buf_y.append(ys)
+                buffered += li.size
+                if buffered >= max(256, idx.size):
+                    flush()
+            k_next[li] += 1
+        finished = k_next >= t_out.size
+        collapse = ~acc & (h < min_step)
+        budget = steps[idx] > max_steps
+        leave = finished | collapse | budget
+        for i in np.flatnonzero(leave & ~finished):
+            j = idx[i]
+            status[j] = "failed"
+            if budget[i]:
+                message[j] = f"more than {max_steps} steps (t = {t[i]:.9g} s)"
+            elif not finite[i]:
+                message[j] = f"non-finite state or derivative near t = {t[i]:.9g} s"
+            else:
+                message[j] = (f"step size collapsed to {h[i]:.3g} s at t = {t[i]:.9g} s (below min_step = "
+                              f"{min_step:g} s): the closed loop is too stiff here for an explicit integrator")
+    flush()
+    return EnsembleSolution(t_out, Y, y_final, t_final, status, message, steps, rejected, nfev, iterations,
+                            _time.perf_counter() - wall0)
+
+
+@dataclass
+class ClosedLoopEnsemble:
+    """Closed-loop runs of an ensemble (errors relative to the controller's z_e).
+
+    Attributes
+    ----------
+    t : ndarray (n_out,)
+        Output times [s].
+    position_error : ndarray (N, n_out)
+        |R - R_e| [m] (NaN after a failure).
+    attitude_error_deg : ndarray (N, n_out)
+        Rotation angle between the attitude and that of z_e [deg].
+    energy_error : ndarray (N, n_out)
+        F_C(z) - F_C(z_e) [J] of the controller's (nominal) modified energy.
+    z_final : ndarray (N, 18)
+    torque_impulse_Nms, force_impulse_Ns : ndarray (N,)
+        Integrals of |T| and |F| over the run.
+    peak_torque_Nm, peak_force_N : ndarray (N,)
+        Largest |T|, |F| at the output times.
+    solution : EnsembleSolution
+        The ensemble integration (before any fallback).
+    status : ndarray of str (N,)
+        "ok" or "failed" (after the fallback, if any).
+    message : list of str
+        Why a case failed, or how it was finished ("" for the ensemble alone).
+    t_reached : ndarray (N,)
+        Time reached per case [s].
+    method : list of str
+        "ensemble" or "ensemble+LSODA" (finished by the stiff fallback).
+    z : ndarray (n_out, N, 18) or None
+        Full states at the output times (``keep_states=True``).
+    """
+
+    t: np.ndarray
+    position_error: np.ndarray
+    attitude_error_deg: np.ndarray
+    energy_error: np.ndarray
+    z_final: np.ndarray
+    torque_impulse_Nms: np.ndarray
+    force_impulse_Ns: np.ndarray
+    peak_torque_Nm: np.ndarray
+    peak_force_N: np.ndarray
+    solution: EnsembleSolution
+    status: np.ndarray
+    message: list[str]
+    t_reached: np.ndarray
+    method: list[str]
+    z: np.ndarray | None = None
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.ndarray, t_end: float,
+                    output_step: float, *, rtol: float = DEFAULT_RTOL, min_step: float = 1e-6,
+                    max_step: float = np.inf, max_steps: int = 1_000_000, keep_states: bool = False,
+                    stiff_fallback: str | None = None, fallback_timeout: float = 600.0,
+                    progress: Callable[[int], None] | None = None) -> ClosedLoopEnsemble:
+    """Integrate plant batch + controller for every case from z0 (N, 18) to t_end.
+
+    The controller (one law, its own model and z_e) sees the plant's state only; the
+    plant may have other parameters per case.  Absolute tolerances are rtol times
+    :data:`~asteroid_hover.core.components.STATE_SCALE` (and 1e2 N m s, 1e2 N s for the effort
+    integrals), as in :func:`~asteroid_hover.sim.simulate.simulate_continuous`.
+
+    ``stiff_fallback="LSODA"`` (or "Radau", "BDF"): a case that leaves the ensemble
+    because its step budget ran out or its step size collapsed (a stiff stretch, e.g. the
+    paper's law sliding along w_rel = 0) is finished alone by that implicit-capable
+    ``solve_ivp`` method, from its last output time, so that one stiff case does not hold
+    the whole ensemble in lock step; ``fallback_timeout`` [s of wall time] bounds it.
+    """
+    z0 = np.array(z0, dtype=float)
+    if z0.ndim != 2 or z0.shape[1] != 18 or z0.shape[0] != len(plant):
+        raise ValueError(f"z0: must have shape ({len(plant)}, 18), got {z0.shape}")
+    N = z0.shape[0]
+    t_out = output_grid(t_end, output_step)
+    z_e = controller.equilibrium.z_e
+    pos = np.full((N, t_out.size), np.nan)
+    att = np.full((N, t_out.size), np.nan)
+    energy = np.full((N, t_out.size), np.nan)
+    peak_T = np.zeros(N)
+    peak_F = np.zeros(N)
+    states = np.full((t_out.size, N, 18), np.nan) if keep_states else None
+
+    def make_fun(idx: np.ndarray) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        sub = plant.take(idx)
+
+        def fun(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+            # y is component-major (20, Na); the controller takes (Na, 18): a transposed view.
+            u = np.ascontiguousarray(controller.control(t, y[:18].T).T)
+            out = np.empty_like(y)
+            for k, v in enumerate(sub._eq9(*y[:18], *u)):
+                out[k] = v
+            out[18] = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            out[19] = np.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5])
+            return out
+
+        return fun
+
+    last_k = np.zeros(N, dtype=np.int64)
+    last_y = np.c_[z0, np.zeros((N, 2))]
+
+    def on_output(ks: np.ndarray, idx: np.ndarray, y: np.ndarray) -> None:
+        np.maximum.at(last_k, idx, ks)
+        latest = ks == last_k[idx]
+        last_y[idx[latest]] = y[latest]
+        z = y[:, :18]
+        pos[idx, ks] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
+        att[idx, ks] = np.rad2deg(attitude_error(z, z_e))
+        energy[idx, ks] = controller.energy_error(z)
+        u = controller.control(t_out[ks], z)
+        np.maximum.at(peak_T, idx, np.linalg.norm(u[:, :3], axis=1))
+        np.maximum.at(peak_F, idx, np.linalg.norm(u[:, 3:], axis=1))
+        if states is not None:
+            states[ks, idx] = z
+
+    y0 = np.c_[z0, np.zeros((N, 2))]
+    atol = rtol * np.r_[STATE_SCALE, 1e2, 1e2]
+    sol = solve_ensemble(make_fun, y0, t_out, rtol=rtol, atol=atol, max_step=max_step, min_step=min_step,
+                         max_steps=max_steps, keep=False, on_output=on_output, progress=progress)
+    status = sol.status.copy()
+    message = list(sol.message)
+    method = ["ensemble"] * N
+    y_final = sol.y_final.copy()
+    t_reached = sol.t_final.copy()
+    fallback_wall = 0.0
+    n_fallback = 0
+    if stiff_fallback is not None:
+        from scipy.integrate import solve_ivp
+
+        for j in np.flatnonzero(status != "ok"):
+            if message[j].startswith("non-finite"):
+                continue
+            w0 = _time.perf_counter()
+            one = plant.case(int(j))
+
+            def rhs(t: float, y: np.ndarray, one=one, w0=w0) -> list[float]:
+                if _time.perf_counter() - w0 > fallback_timeout:
+                    raise _FallbackTimeout
+                z = y[:18]
+                u = controller.control(t, z)
+                dz = one.rhs_list(z.tolist(), u.tolist())
+                return [*dz, math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2),
+                        math.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2)]
+
+            k0 = int(last_k[j])
+            why = message[j]
+            try:
+                r = solve_ivp(rhs, (t_out[k0], t_out[-1]), last_y[j], method=stiff_fallback,
+                              t_eval=t_out[k0 + 1:], rtol=rtol, atol=atol)
+                ok = bool(r.success) and r.t.size == t_out.size - k0 - 1
+                note = r.message
+            except _FallbackTimeout:
+                ok, note = False, f"timed out after {fallback_timeout:g} s"
+            fallback_wall += _time.perf_counter() - w0
+            n_fallback += 1
+            if not ok:
+                message[j] = f"{why}; {stiff_fallback} fallback from t = {t_out[k0]:g} s failed: {note}"
+                continue
+            on_output(np.arange(k0 + 1, t_out.size), np.full(t_out.size - k0 - 1, j), r.y.T)
+            status[j] = "ok"
+            method[j] = f"ensemble+{stiff_fallback}"
+            message[j] = f"{why}; finished by {stiff_fallback} from t = {t_out[k0]:g} s ({r.nfev} evaluations)"
+            y_final[j] = r.y[:, -1]
+            t_reached[j] = t_out[-1]
+    stats = {"wall_s": sol.wall_s + fallback_wall, "ensemble_wall_s": sol.wall_s, "fallback_wall_s": fallback_wall,
+             "fallback_cases": n_fallback, "iterations": sol.iterations, "nfev": sol.nfev,
+             "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": N}
+    return ClosedLoopEnsemble(t_out, pos, att, energy, y_final[:, :18], y_final[:, 18], y_final[:, 19], peak_T,
+                              peak_F, sol, status, message, t_reached, method, states, stats)
+
+
+class _FallbackTimeout(Exception):
+    pass
+
+
+def reference_solve_ivp(plant: Model, controller: HoveringController, z0: np.ndarray, t_end: float,
+                        output_step: float, *, rtol: float = DEFAULT_RTOL, method: str = "DOP853",
+                        timeout: float | None = None) -> dict[str, Any]:
+    """One case with ``scipy.integrate.solve_ivp`` (DOP853 by default): the per-case reference.
+
+    Same closed loop, tolerances and effort integrals as :func:`run_closed_loop`.
+    Returns t, z (n_out, 18), the effort integrals, status ("ok", "failed" or "timeout":
+    ``timeout`` seconds of wall time exceeded, t_reached then says how far it got), nfev
+    and wall_s.
+    """
+    from scipy.integrate import solve_ivp
+
+    t_out = output_grid(t_end, output_step)
+    wall0 = _time.perf_counter()
+    reached = [0.0]
+
+    def rhs(t: float, y: np.ndarray) -> list[float]:
+        if timeout is not None and _time.perf_counter() - wall0 > timeout:
+            raise _FallbackTimeout
+        reached[0] = max(reached[0], t)
+        z = y[:18]
+        u = controller.control(t, z)
+        dz = plant.rhs_list(z.tolist(), u.tolist())
+        return [*dz, math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2), math.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2)]
+
+    try:
+        sol = solve_ivp(rhs, (0.0, t_out[-1]), np.r_[z0, 0.0, 0.0], method=method, t_eval=t_out, rtol=rtol,
+                        atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2])
+    except _FallbackTimeout:
+        return {"t": t_out[:0], "z": np.empty((0, 18)), "status": "timeout", "t_reached": reached[0],
+                "message": f"stopped after {timeout:g} s of wall time at t = {reached[0]:.6g} s",
+                "nfev": -1, "wall_s": _time.perf_counter() - wall0}
+    wall = _time.perf_counter() - wall0
+    Y = sol.y.T
+    return {"t": sol.t, "z": Y[:, :18], "torque_impulse_Nms": float(Y[-1, 18]),
+            "force_impulse_Ns": float(Y[-1, 19]), "status": "ok" if sol.success else "failed",
+            "t_reached": float(sol.t[-1]) if sol.t.size else 0.0,
+            "message": sol.message, "nfev": int(sol.nfev), "wall_s": wall}

@@ -1,0 +1,137 @@
+"""In-process closed-loop simulator: the reference the FMU co-simulation is checked against.
+
+Two modes:
+
+continuous
+    plant + controller integrated as one ODE by :class:`~.integrator.DOP853`
+    (the integrals of |T| and |F| ride along as two extra states, so the effort
+    figures are exact).  A discontinuous law (the paper's eqs 68-69 with
+    epsilon = 0) makes the step size collapse; the run then stops with status
+    "failed" and says so instead of hanging.
+sampled
+    the controller is sampled at ``sample_step`` and coupled by one of the
+    co-simulation schemes, using the very master of :mod:`asteroid_hover.coupling`
+    with in-process components.
+
+Examples
+--------
+>>> from asteroid_hover.core.params import load_config
+>>> from asteroid_hover.io import PAPER_CONFIG
+>>> from asteroid_hover.sim.simulate import simulate
+>>> res = simulate(load_config(PAPER_CONFIG), "shaping", t_end=2000.0, progress=False)
+>>> res.status
+'ok'
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..core.components import STATE_SCALE, ControllerComponent, PlantComponent
+from ..core.controllers import HoveringController
+from ..core.integrator import DOP853, IntegrationError
+from ..core.params import Config
+from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.setup import Setup
+from ..coupling import run_coupled
+from .results import SimulationResult
+
+__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL"]
+
+
+def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | None = None,
+             sample_step: float | None = None, coupling: str | None = None,
+             output_step: float | None = None, rtol: float = DEFAULT_RTOL,
+             progress: bool = True) -> SimulationResult:
+    """Run a scenario in-process; keyword arguments override the scenario's settings.
+
+    Parameters
+    ----------
+    setup : Setup or Config
+        The worked-out setup (a config is worked out here).
+    scenario : Scenario or str
+        A :class:`~.scenarios.Scenario` or the name of one (``uncontrolled``,
+        ``shaping``, ``full``, ``damping`` or a ``[scenario.NAME]`` of the config).
+    t_end, sample_step, output_step : float, optional
+        Horizon, controller sampling step and recording step [s].
+    coupling : str, optional
+        Coupling of a sampled controller.
+    rtol : float
+        Integrator relative tolerance (absolute tolerances scaled per component).
+    """
+    setup = Setup.of(setup)
+    if isinstance(scenario, str):
+        scenario = get_scenario(setup.config, scenario, t_end=t_end, sample_step=sample_step,
+                                coupling=coupling, output_step=output_step)
+    controller = setup.scenario_controller(scenario)
+    if scenario.sample_step is None:
+        return simulate_continuous(controller, setup.z0, scenario, rtol=rtol, progress=progress)
+    return simulate_sampled(controller, setup.z0, scenario, rtol=rtol, progress=progress)
+
+
+def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
+                        rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
+    """Integrate plant and controller as one ODE, sampling every ``output_step``."""
+    model = controller.model
+
+    def rhs(t: float, y: np.ndarray) -> list[float]:
+        z = y[:18]
+        u = controller.control(t, z)
+        dz = model.rhs_list(z.tolist(), u.tolist())
+        return [*dz, float(np.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)),
+                float(np.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2))]
+
+    # Scales of the two effort integrals: 1e2 N m s and 1e2 N s.  The step budget per
+    # output interval (a mean step of ~20 ms) ends a chattering run quickly: a smooth
+    # law needs at most ~110 steps per 20 s interval here.
+    ode = DOP853(rhs, rtol=rtol, atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2], min_step=1e-6,
+                 max_steps=2_000 + int(50 * scenario.output_step))
+    grid = _grid(scenario.t_end, scenario.output_step)
+    ys = [np.r_[z0, 0.0, 0.0]]
+    status, message = "ok", ""
+    wall0 = _time.perf_counter()
+    with tqdm(total=grid.size - 1, disable=not progress, delay=1.0, unit="sample",
+              desc=f"simulate {scenario.name}") as bar:
+        for t0, t1 in zip(grid[:-1], grid[1:]):
+            try:
+                ys.append(ode.integrate(t0, ys[-1], t1))
+            except IntegrationError as exc:
+                status, message = "failed", f"integration stopped: {exc}"
+                break
+            bar.update(1)
+    wall = _time.perf_counter() - wall0
+    Y = np.array(ys)
+    t = grid[:Y.shape[0]]
+    z = Y[:, :18]
+    u = controller.control(t, z)
+    stats = {
+        "mode": "continuous", "rtol": rtol,
+        "torque_impulse_Nms": float(Y[-1, 18]), "force_impulse_Ns": float(Y[-1, 19]),
+        "peak_torque_Nm": float(np.linalg.norm(u[:, :3], axis=1).max()),
+        "peak_force_N": float(np.linalg.norm(u[:, 3:], axis=1).max()),
+        "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
+    }
+    return SimulationResult(t, z, u, controller, scenario.name, scenario.t_end, status, message, stats)
+
+
+def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
+                     rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
+    """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling``."""
+    plant = PlantComponent(controller.model, z0, controller.equilibrium, rtol=rtol)
+    h = float(scenario.sample_step)
+    record_every = max(1, int(round(scenario.output_step / h)))
+    run = run_coupled(plant, ControllerComponent(controller), scenario.t_end, h, scenario.coupling,
+                      record_every=record_every, progress=progress)
+    stats = dict(run.stats, mode="sampled", rtol=rtol, rhs_evaluations=plant.integrator.nfev)
+    status = "failed" if run.status != "ok" else "ok"
+    return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
+                            status, run.message, stats)
+
+
+def _grid(t_end: float, step: float) -> np.ndarray:
+    n = max(1, int(np.ceil(t_end / step - 1e-9)))
+    return np.linspace(0.0, n * step, n + 1) if abs(n * step - t_end) < 1e-9 * t_end else \
+        np.r_[np.arange(n) * step, t_end]

@@ -1,0 +1,487 @@
+"""Monte Carlo robustness of the hovering laws: dispersed insertion, wrong asteroid model, actuator limits.
+
+Each case is one closed-loop run from a dispersed initial state, with a *dispersed
+plant* (mu, C20, C22, omega of the asteroid off by a few percent) and the
+*nominal controller* (it is designed on the parameter file's model and hovers at
+its z_e), optionally with saturated actuators (``max_force`` [N] on |F|,
+``max_torque`` [N m] on |T|, direction kept).  The same samples (sample i has the
+same dispersions for every law) are run for each law, so the laws are compared on
+identical cases: the paper's law (eqs 68-72) and the damping law side by side.
+
+Dispersions (1-sigma per axis, ``normal``; or half-widths, ``uniform``):
+
+* position [m]: R0 = R0_nominal + d;
+* attitude [deg]: the attitude triad rotated by an extra rotation vector;
+* angular rate [rad/s]: Pi0 = Pi0_nominal + I dw;
+* velocity [m/s]: P0 = P0_nominal + m dv;
+* asteroid parameter errors (relative): mu (1 + e_mu), C20 (1 + e_C20), ...
+
+The nominal initial state is the parameter file's ``[initial]`` (the paper's eq 67)
+or, with ``around="equilibrium"``, z_e itself.
+
+Success: the run reached the horizon, and from the ``deadline`` on every recorded
+sample is within ``position_bound`` [m] of R_e and ``attitude_bound`` [deg] of the
+equilibrium attitude (errors measured against the controller's target z_e).  The
+convergence time is the first output time after which the bounds hold to the end.
+The success rate is given with its Wilson 95 % interval.
+
+Integration: :func:`asteroid_hover.sim.ensemble.run_closed_loop` (per-case adaptive
+DOP853, the whole ensemble on (N, 18) arrays).  The paper's law is discontinuous in
+the relative velocities (unit vectors of eqs 68-69); its regularisation ``epsilon``
+(v/sqrt(|v|^2 + e^2), e = epsilon omega_T or epsilon omega_T R_e) sets how stiff the
+closed loop is near w_rel = 0 or v_rel = 0.  There the law acts like Coulomb friction
+of magnitude |eta13 (F_C - F_C(z_e))|, growing as 1.6^(t/1e4): when the energy error
+does not vanish (model errors, or energy held in one degree of freedom while another
+has stopped) the relative rate is pinned near zero and the loop is stiff (time
+constants well below a second).  Two measures keep a 1000-case run affordable:
+
+* the Monte Carlo uses ``epsilon = 1e-2`` (:data:`MC_EPSILON`) instead of the parameter
+  file's 1e-6; in the paper's nominal case this moves the time to 1 m / 0.1 deg from
+  1.43e5 s to 1.24e5 s and the delta-v from 0.195 to 0.231 m/s (docs/studies.md);
+  ``epsilon=None`` takes the file's value;
+* a case that needs more than ``max_steps`` ensemble steps (a stiff stretch) is finished
+  alone by ``solve_ivp(method="LSODA")`` from its last output time
+  (``stiff_fallback``); on a stuck case LSODA agrees with a 22 000-step explicit run to
+  4 digits in position, attitude and energy.
+
+A case whose fallback fails too is reported with ``integration = "failed"`` and counts
+as a failure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .batch import Study, StudySpecError, run_study
+from ..core.params import DISSIPATION_LAWS, ParameterError, config_from_dict
+
+__all__ = ["Dispersion", "MonteCarloSpec", "monte_carlo_study", "monte_carlo_chunk", "run_monte_carlo",
+           "wilson_interval", "MC_EPSILON", "summarise"]
+
+#: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
+MC_EPSILON = 1e-2
+
+
+@dataclass(frozen=True)
+class Dispersion:
+    """Dispersions of a Monte Carlo (1-sigma per axis, or half-widths for ``uniform``).
+
+    Attributes
+    ----------
+    position_m : float
+        Initial position error per axis [m].
+    attitude_deg : float
+        Initial attitude error per axis (rotation vector) [deg].
+    rate_rad_s : float
+        Initial angular-velocity error per axis [rad/s].
+    velocity_m_s : float
+        Initial velocity error per axis [m/s].
+    mu, c20, c22, omega : float
+        Relative errors of the plant's asteroid parameters [-] (0.02 = 2 %).
+    distribution : {"normal", "uniform"}
+    """
+
+    position_m: float = 10.0
+    attitude_deg: float = 2.0
+    rate_rad_s: float = 1e-5
+    velocity_m_s: float = 1e-3
+    mu: float = 0.02
+    c20: float = 0.02
+    c22: float = 0.02
+    omega: float = 0.02
+    distribution: str = "normal"
+
+    def __post_init__(self) -> None:
+        for key in ("position_m", "attitude_deg", "rate_rad_s", "velocity_m_s", "mu", "c20", "c22", "omega"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
+                raise StudySpecError(f"monte-carlo: dispersion {key} must be a finite number >= 0, got {v!r}")
+        if self.distribution not in ("normal", "uniform"):
+            raise StudySpecError(f"monte-carlo: distribution must be 'normal' or 'uniform', got {self.distribution!r}")
+        for key in ("mu", "omega"):
+            if getattr(self, key) >= (0.3 if self.distribution == "normal" else 1.0):
+                raise StudySpecError(f"monte-carlo: dispersion {key} = {getattr(self, key)} would give "
+                                     f"non-positive {key} (use a relative error below 0.3)")
+
+
+@dataclass(frozen=True)
+class MonteCarloSpec:
+    """A Monte Carlo study.
+
+    Attributes
+    ----------
+    n : int
+        Samples per law.
+    laws : tuple of str
+        Dissipation laws ("paper", "damping"; "none" = potential shaping only).
+    seed : int
+    dispersion : Dispersion
+    max_force, max_torque : float
+        Actuator limits [N], [N m] (inf: unlimited).
+    position_bound_m, attitude_bound_deg : float
+        Success bounds [m], [deg].
+    deadline_s, horizon_s : float
+        Bounds must hold from the deadline to the horizon [s] (horizon >= deadline).
+    output_step_s : float
+        Recording step (resolution of the convergence time) [s].
+    rtol : float
+        Relative tolerance of the integration (absolute: rtol x the state scales).
+    epsilon : float or None
+        Regularisation of the paper's law (None: the parameter file's).
+    around : {"initial", "equilibrium"}
+        Nominal initial state: the file's [initial] (eq 67) or z_e.
+    ensemble_size : int or None
+        Cases integrated together in one task (default: n / workers, at most 500).
+    max_steps : int
+        Step budget per case in the ensemble; a case that needs more (a stiff stretch) is
+        finished alone by ``stiff_fallback``.
+    stiff_fallback : str or None
+        ``solve_ivp`` method for those cases ("LSODA"; None: they count as failures).
+    fallback_timeout_s : float
+        Wall-time limit of one fallback run [s].
+    """
+
+    n: int = 1000
+    laws: tuple[str, ...] = ("paper", "damping")
+    seed: int = 1
+    dispersion: Dispersion = field(default_factory=Dispersion)
+    max_force: float = math.inf
+    max_torque: float = math.inf
+    position_bound_m: float = 5.0
+    attitude_bound_deg: float = 1.0
+    deadline_s: float = 2e5
+    horizon_s: float = 2e5
+    output_step_s: float = 500.0
+    rtol: float = 1e-6
+    epsilon: float | None = MC_EPSILON
+    around: str = "initial"
+    ensemble_size: int | None = None
+    max_steps: int = 6_000
+    stiff_fallback: str | None = "LSODA"
+    fallback_timeout_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < 1:
+            raise StudySpecError(f"monte-carlo: N must be an integer >= 1, got {self.n!r}")
+        laws = tuple(self.laws)
+        if not laws:
+            raise StudySpecError("monte-carlo: no law given")
+        for law in laws:
+            if law not in DISSIPATION_LAWS:
+                raise StudySpecError(f"monte-carlo: unknown law {law!r} (known: {', '.join(DISSIPATION_LAWS)})")
+        if len(set(laws)) != len(laws):
+            raise StudySpecError("monte-carlo: a law is given twice")
+        object.__setattr__(self, "laws", laws)
+        for key in ("max_force", "max_torque"):
+            v = getattr(self, key)
+            if not v > 0:
+                raise StudySpecError(f"monte-carlo: {key} must be > 0 (inf for unlimited), got {v}")
+        for key in ("position_bound_m", "attitude_bound_deg", "deadline_s", "horizon_s", "output_step_s", "rtol"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise StudySpecError(f"monte-carlo: {key} must be finite and > 0, got {v}")
+        if self.horizon_s < self.deadline_s:
+            raise StudySpecError(f"monte-carlo: horizon ({self.horizon_s} s) must be >= the deadline "
+                                 f"({self.deadline_s} s)")
+        if self.output_step_s > self.deadline_s:
+            raise StudySpecError("monte-carlo: the output step must not exceed the deadline")
+        if self.epsilon is not None and not (math.isfinite(self.epsilon) and self.epsilon >= 0):
+            raise StudySpecError(f"monte-carlo: epsilon must be >= 0, got {self.epsilon}")
+        if self.around not in ("initial", "equilibrium"):
+            raise StudySpecError(f"monte-carlo: around must be 'initial' or 'equilibrium', got {self.around!r}")
+        if self.stiff_fallback not in (None, "LSODA", "Radau", "BDF"):
+            raise StudySpecError(f"monte-carlo: stiff_fallback must be LSODA, Radau, BDF or None, got "
+                                 f"{self.stiff_fallback!r}")
+        if self.max_steps < 1:
+            raise StudySpecError(f"monte-carlo: max_steps must be >= 1, got {self.max_steps}")
+        if self.ensemble_size is not None and self.ensemble_size < 1:
+            raise StudySpecError(f"monte-carlo: ensemble size must be >= 1, got {self.ensemble_size}")
+        if not isinstance(self.dispersion, Dispersion):
+            object.__setattr__(self, "dispersion", Dispersion(**dict(self.dispersion)))
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["laws"] = list(self.laws)
+        return d
+
+    def context(self, base: Mapping[str, Any]) -> dict[str, Any]:
+        """What the runner needs, and the study's fingerprint: N, the laws and the ensemble size are left
+        out, so that a larger N or another law reuses the finished samples of the same folder."""
+        d = self.as_dict()
+        for key in ("n", "laws", "ensemble_size"):
+            d.pop(key)
+        return {"study": "monte-carlo", "base": dict(base), "spec": d}
+
+
+_DRAW_KEYS = ("dx_m", "dy_m", "dz_m", "rx_deg", "ry_deg", "rz_deg", "wx_rad_s", "wy_rad_s", "wz_rad_s",
+              "vx_m_s", "vy_m_s", "vz_m_s", "mu_err", "c20_err", "c22_err", "omega_err")
+
+
+def draw_sample(dispersion: Dispersion, seed: int, i: int) -> dict[str, float]:
+    """Dispersions of sample i (independent of N and of the chunking: its own generator)."""
+    rng = np.random.default_rng([seed, i])
+    x = rng.standard_normal(16) if dispersion.distribution == "normal" else rng.uniform(-1.0, 1.0, 16)
+    s = np.r_[[dispersion.position_m] * 3, [dispersion.attitude_deg] * 3, [dispersion.rate_rad_s] * 3,
+              [dispersion.velocity_m_s] * 3, dispersion.mu, dispersion.c20, dispersion.c22, dispersion.omega]
+    return {k: float(v) for k, v in zip(_DRAW_KEYS, x * s)}
+
+
+def monte_carlo_study(base: Mapping[str, Any], spec: MonteCarloSpec, workers: int | None = None) -> Study:
+    """The Monte Carlo as a batch study: one case per (law, sample), chunks of ``ensemble_size`` cases."""
+    import os
+
+    try:
+        config_from_dict(base)
+    except ParameterError as exc:
+        raise StudySpecError(f"monte-carlo: invalid parameter file: {exc}") from None
+    cases = [{"law": law, "sample": i, **draw_sample(spec.dispersion, spec.seed, i)}
+             for law in spec.laws for i in range(spec.n)]
+    w = workers or os.cpu_count() or 1
+    size = spec.ensemble_size or max(1, min(500, math.ceil(spec.n / w)))
+    return Study("monte-carlo", monte_carlo_chunk, cases, context=spec.context(base), chunk_size=size,
+                 table_exclude=("series_position_m", "series_attitude_deg"))
+
+
+def _nominal(base: Mapping[str, Any], spec: Mapping[str, Any], law: str):
+    from ..core.controllers import HoveringController
+    from ..core.dynamics import Model
+    from ..core.equilibrium import find_equilibrium
+    from ..core.scenarios import initial_state
+
+    cfg = config_from_dict(base)
+    diss = replace(cfg.dissipation, law=law)
+    if spec["epsilon"] is not None:
+        diss = replace(diss, epsilon=spec["epsilon"])
+    model = Model(cfg.asteroid, cfg.spacecraft)
+    eq = find_equilibrium(cfg, model)
+    ctrl = HoveringController(model, eq, cfg.shaping, diss, max_torque=spec["max_torque"],
+                              max_force=spec["max_force"])
+    z0 = initial_state(cfg, eq) if spec["around"] == "initial" else eq.z_e.copy()
+    return cfg, model, eq, ctrl, z0
+
+
+def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
+    from ..core.dynamics import Model
+
+    a = cfg.asteroid
+    ast = replace(a, mu=a.mu * (1 + p["mu_err"]), c20=a.c20 * (1 + p["c20_err"]), c22=a.c22 * (1 + p["c22_err"]),
+                  omega=a.omega * (1 + p["omega_err"]))
+    plant = Model(ast, cfg.spacecraft)
+    z = z_nom.copy()
+    rot = Rotation.from_rotvec(np.deg2rad([p["rx_deg"], p["ry_deg"], p["rz_deg"]]))
+    for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
+        z[blk] = rot.apply(z_nom[blk])
+    z[12:15] += [p["dx_m"], p["dy_m"], p["dz_m"]]
+    z[0:3] += model.inertia * np.array([p["wx_rad_s"], p["wy_rad_s"], p["wz_rad_s"]])
+    z[15:18] += model.m * np.array([p["vx_m_s"], p["vy_m_s"], p["vz_m_s"]])
+    return plant, z
+
+
+def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
+    """Batch runner: the chunk's cases as vectorised ensembles (one per law)."""
+    from ..sim.ensemble import PlantBatch, run_closed_loop
+
+    spec = context["spec"]
+    base = context["base"]
+    out: list[dict | None] = [None] * len(params_list)
+    laws = list(dict.fromkeys(p["law"] for p in params_list))
+    for law in laws:
+        idx = [i for i, p in enumerate(params_list) if p["law"] == law]
+        cfg, model, eq, ctrl, z_nom = _nominal(base, spec, law)
+        plants, z0s, ok_idx = [], [], []
+        for i in idx:
+            try:
+                plant, z0 = _dispersed(cfg, model, z_nom, params_list[i])
+            except ParameterError as exc:
+                out[i] = {"status": "error", "error": f"ParameterError: {exc}", "result": {}}
+                continue
+            plants.append(plant)
+            z0s.append(z0)
+            ok_idx.append(i)
+        if not ok_idx:
+            continue
+        res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
+                              rtol=spec["rtol"], max_steps=spec["max_steps"], min_step=1e-3,
+                              stiff_fallback=spec["stiff_fallback"], fallback_timeout=spec["fallback_timeout_s"])
+        wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
+        t = res.t
+        late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
+        keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
+        for k, i in enumerate(ok_idx):
+            pos, att = res.position_error[k], res.attitude_error_deg[k]
+            integ = res.status[k]
+            inb = (pos <= spec["position_bound_m"]) & (att <= spec["attitude_bound_deg"])
+            if integ == "ok":
+                bad = np.flatnonzero(~inb)
+                conv = 0.0 if bad.size == 0 else (float(t[bad[-1] + 1]) if bad[-1] < t.size - 1 else math.nan)
+                success = bool(np.all(inb[late]))
+            else:
+                conv, success = math.nan, False
+            last = np.flatnonzero(np.isfinite(pos))[-1]
+            m_plant = plants[k].m
+            result = {
+                "success": success, "convergence_time_s": conv,
+                "delta_v_m_s": float(res.force_impulse_Ns[k] / m_plant),
+                "torque_impulse_Nms": float(res.torque_impulse_Nms[k]),
+                "peak_force_N": float(res.peak_force_N[k]), "peak_torque_Nm": float(res.peak_torque_Nm[k]),
+                "final_position_error_m": float(pos[last]), "final_attitude_error_deg": float(att[last]),
+                "max_position_error_m": float(np.nanmax(pos)), "max_attitude_error_deg": float(np.nanmax(att)),
+                "final_energy_error_J": float(res.energy_error[k, last]),
+                "integration": integ, "method": res.method[k], "integration_message": res.message[k],
+                "t_reached_s": float(res.t_reached[k]), "steps": int(res.solution.steps[k]),
+                "series_position_m": [float(f"{v:.4g}") for v in pos[keep]],
+                "series_attitude_deg": [float(f"{v:.4g}") for v in att[keep]],
+            }
+            out[i] = {"status": "ok", "error": "", "result": result, "elapsed_s": wall}
+    return [r if r is not None else {"status": "error", "error": "not run", "result": {}} for r in out]
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default)."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (lo, hi)
+
+
+def _stats(x: np.ndarray) -> dict[str, float]:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return {"n": 0}
+    q = np.percentile(x, [5, 50, 95])
+    return {"n": int(x.size), "min": float(x.min()), "p5": float(q[0]), "median": float(q[1]), "p95": float(q[2]),
+            "max": float(x.max()), "mean": float(x.mean())}
+
+
+def summarise(table, spec: MonteCarloSpec) -> dict[str, Any]:
+    """Per law: success rate with its Wilson 95 % interval, convergence-time and delta-v distributions."""
+    out = {}
+    for law in spec.laws:
+        sub = table[table["law"] == law]
+        ran = sub[sub["status"] == "ok"]
+        succ = ran["success"].fillna(False).astype(bool) if "success" in ran else ran.index[:0]
+        k, n = int(succ.sum()), int(len(sub))
+        lo, hi = wilson_interval(k, n)
+        out[law] = {
+            "cases": n, "errors": int((sub["status"] != "ok").sum()),
+            "integration_failures": int((ran["integration"] != "ok").sum()) if len(ran) else 0,
+            "stiff_fallbacks": int(ran["method"].astype(str).str.contains(r"\+").sum()) if len(ran) else 0,
+            "successes": k, "success_rate": k / n if n else math.nan, "wilson95": [lo, hi],
+            "convergence_time_s": _stats(ran.loc[succ.values, "convergence_time_s"]) if k else {"n": 0},
+            "delta_v_m_s": _stats(ran["delta_v_m_s"]) if len(ran) else {"n": 0},
+            "delta_v_m_s_successes": _stats(ran.loc[succ.values, "delta_v_m_s"]) if k else {"n": 0},
+            "peak_force_N": _stats(ran["peak_force_N"]) if len(ran) else {"n": 0},
+            "peak_torque_Nm": _stats(ran["peak_torque_Nm"]) if len(ran) else {"n": 0},
+            "final_position_error_m": _stats(ran["final_position_error_m"]) if len(ran) else {"n": 0},
+            "final_attitude_error_deg": _stats(ran["final_attitude_error_deg"]) if len(ran) else {"n": 0},
+        }
+    return out
+
+
+def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | Path | None = None, *,
+                    figures: bool = True, **run_kwargs: Any) -> dict[str, Any]:
+    """Run the Monte Carlo and write ``table.csv``, ``summary.json``, ``distributions.png``, ``envelopes.png``."""
+    from ..io import write_json, write_table
+    from .design import default_out, load_base
+
+    base = load_base(base_path)
+    study = monte_carlo_study(base, spec, workers=run_kwargs.get("workers"))
+    out = Path(out_dir) if out_dir is not None else default_out("monte-carlo")
+    run = run_study(study, out, **run_kwargs)
+    table = run.table
+    paths = {"table": str(write_table(out / "table.csv", table))}
+    per_law = summarise(table, spec)
+    if figures:
+        paths.update(plot_monte_carlo(table, run.records, spec, out))
+    summary = {"study": "monte-carlo", "config": str(base_path), "spec": spec.as_dict(),
+               "ensemble_size": study.chunk_size, "laws": per_law, "run": run.stats, "files": paths}
+    paths["summary"] = str(write_json(out / "summary.json", summary))
+    return summary
+
+
+def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, out: Path) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..sim.ensemble import output_grid
+    from ..sim.plots import save_figure
+
+    colors = {"paper": "#d62728", "damping": "#1f77b4", "none": "#7f7f7f"}
+    label = {"paper": "paper's law (eqs 68-72)", "damping": "damping law", "none": "shaping only"}
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5), constrained_layout=True)
+    ok = table[table["status"] == "ok"]
+    summ = summarise(table, spec)
+    succ_all = ok[ok["success"].fillna(False).astype(bool)]
+    ct_bins = np.histogram_bin_edges(succ_all["convergence_time_s"].dropna() / 1e3, bins=40) if len(succ_all) else 10
+    dv_bins = np.histogram_bin_edges(ok["delta_v_m_s"].dropna(), bins=40) if len(ok) else 10
+    for law in spec.laws:
+        sub = ok[ok["law"] == law]
+        succ = sub[sub["success"].fillna(False).astype(bool)]
+        if len(succ):
+            axes[0].hist(succ["convergence_time_s"] / 1e3, bins=ct_bins, alpha=0.55, color=colors[law],
+                         label=label[law])
+        if len(sub):
+            axes[1].hist(sub["delta_v_m_s"], bins=dv_bins, alpha=0.55, color=colors[law], label=label[law])
+    axes[0].axvline(spec.deadline_s / 1e3, color="k", ls="--", lw=1, label="deadline")
+    axes[0].set_xlabel("convergence time [ks] (successful cases)")
+    axes[1].set_xlabel("delta-v = integral |F| dt / m [m/s]")
+    for ax in axes[:2]:
+        ax.set_ylabel("cases")
+        ax.legend(fontsize=8)
+    names = list(spec.laws)
+    rates = [summ[l]["success_rate"] for l in names]
+    lo = [summ[l]["success_rate"] - summ[l]["wilson95"][0] for l in names]
+    hi = [summ[l]["wilson95"][1] - summ[l]["success_rate"] for l in names]
+    axes[2].bar([label[l] for l in names], rates, yerr=[lo, hi], capsize=8, color=[colors[l] for l in names])
+    axes[2].set_ylim(0, 1.05)
+    axes[2].set_ylabel("success rate (Wilson 95 % interval)")
+    for x, r in enumerate(rates):
+        inside = r > 0.2
+        axes[2].text(x, r / 2 if inside else r + hi[x] + 0.02, f"{r:.3f}", ha="center",
+                     color="white" if inside else "black", fontweight="bold")
+    fig.suptitle(f"Monte Carlo, N = {spec.n} per law: within {spec.position_bound_m:g} m and "
+                 f"{spec.attitude_bound_deg:g} deg from {spec.deadline_s:g} s on")
+    paths = {"distributions": str(save_figure(fig, out / "distributions.png"))}
+
+    t = output_grid(spec.horizon_s, spec.output_step_s)
+    keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
+    ts = t[keep] / 1e3
+    fig, axes = plt.subplots(1, 2, figsize=(14, 4.5), constrained_layout=True)
+    for law in spec.laws:
+        for ax, key in zip(axes, ("series_position_m", "series_attitude_deg")):
+            rows = [r["result"][key] for r in records.values()
+                    if r.get("status") == "ok" and r["params"]["law"] == law and key in r.get("result", {})]
+            if not rows:
+                continue
+            A = np.array([np.r_[row, [np.nan] * (len(ts) - len(row))][:len(ts)] for row in rows], dtype=float)
+            A = np.where(A is None, np.nan, A)
+            with np.errstate(all="ignore"):
+                q = np.nanpercentile(A, [5, 50, 95], axis=0)
+            ax.fill_between(ts, np.maximum(q[0], 1e-6), np.maximum(q[2], 1e-6), color=colors[law], alpha=0.2)
+            ax.plot(ts, np.maximum(q[1], 1e-6), color=colors[law], label=f"{label[law]}: median, 5-95 %")
+    for ax, bound, name in zip(axes, (spec.position_bound_m, spec.attitude_bound_deg),
+                               ("|R - R_e| [m]", "attitude error [deg]")):
+        ax.set_yscale("log")
+        ax.axhline(bound, color="k", ls=":", lw=1, label="bound")
+        ax.axvline(spec.deadline_s / 1e3, color="k", ls="--", lw=1, label="deadline")
+        ax.set_xlabel("t [ks]")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle("Distance to the controller's z_e across the ensemble")
+    paths["envelopes"] = str(save_figure(fig, out / "envelopes.png"))
+    return paths
