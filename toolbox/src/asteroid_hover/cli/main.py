@@ -259,14 +259,24 @@ def _add_linear(subparsers: argparse._SubParsersAction) -> None:
                     "Eigenvalues in 1/s (rad/s for the imaginary parts).")
     _add_config_option(p)
     _add_json_option(p)
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="also write the linear models (plant A, B, C, D at z_e; per case the gain K and the "
+                        "closed loop; the reduced 12-state model and its basis V; names and units) to "
+                        "DIR/linear_model.npz and DIR/linear_model.mat")
     p.set_defaults(func=_cmd_linear)
 
 
 def _cmd_linear(args: argparse.Namespace) -> int:
+    from ..analysis.export import write_mat, write_npz
+    from ..analysis.linear import LinearAnalysis
     from ..report.document import linear_summary
 
     config = load_config(args.config)
-    summary = linear_summary(config)
+    la = LinearAnalysis(config)
+    summary = linear_summary(config, analysis=la)
+    if args.export is not None:
+        written = [write_npz(la, args.export / "linear_model.npz"), write_mat(la, args.export / "linear_model.mat")]
+        print(f"linear models written: {', '.join(map(str, written))}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -276,6 +286,18 @@ def _cmd_linear(args: argparse.Namespace) -> int:
         c = summary[case]
         print(f"  {case:<14}{c['max_real_part']:>14.4e}  {str(c['energy_casimir_stable']):<10}"
               f"{c['linear_verdict']:<34}{c['agreement']}")
+    print("\n  balanced disk margins at the plant input (loop at a time: the weakest channel; all six at once: "
+          "a lower bound)")
+    for case, m in summary["input_margins"].items():
+        if not m["applies"]:
+            print(f"  {case:<14}{m['reason'].split(': ', 1)[1]}")
+            continue
+        weakest = min(m["loop_at_a_time"].items(), key=lambda kv: kv[1]["disk_margin"])
+        b = m["multiloop_bound"]
+        print(f"  {case:<14}{weakest[0]}: gain x[{weakest[1]['gain_margin'][0]:.3g}, "
+              f"{weakest[1]['gain_margin'][1]:.3g}], phase +-{weakest[1]['phase_margin_deg']:.1f} deg; "
+              f"all six: gain x[{b['gain_margin'][0]:.3g}, {b['gain_margin'][1]:.3g}], "
+              f"phase +-{b['phase_margin_deg']:.1f} deg")
     print("\n  sampled data (potential-shaping loop): max growth rate ln|lambda|/h [1/s]")
     print(f"  {'step [s]':>10}{'zoh':>14}{'predictor-corrector':>22}")
     rows: dict[float, dict[str, float]] = {}

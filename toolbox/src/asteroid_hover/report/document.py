@@ -31,6 +31,7 @@ from matplotlib.figure import Figure
 
 from ..core import __version__
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, factor_supports
+from ..analysis.export import input_margins
 from ..analysis.gains import common_scale, min_gains, recommend_damping_gains, spectral_verdicts
 from ..analysis.linear import (CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, STATE_SCALE,
                      LinearAnalysis, dissipation_fd_study, linearize_closed_loop, scheme_rates)
@@ -105,6 +106,7 @@ def linear_summary(config: Config, steps: Iterable[float] = DEFAULT_STEPS,
     out["config"] = config.source
     out["max_faithful_step"] = {s: la.max_faithful_step(s) for s in ("zoh", "predictor-corrector")}
     out["faithful_horizon"] = DEFAULT_HORIZON
+    out["input_margins"] = {case: input_margins(la, case) for case in CASES}
     return jsonable(out)
 
 
