@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import html as html_lib
 import json
 import os
 import re
 import shutil
 import subprocess
 from html.parser import HTMLParser
+from pathlib import Path
 
 import pytest
 
@@ -164,12 +166,68 @@ def test_paper_detection(cfg):
     assert is_paper_case(other) == (True, False)
 
 
-@pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Chromium not installed (Debian package chromium)")
+#: Run in the page after it loads: every image decoded, and no element reaching past the page's
+#: right edge (content inside a horizontally scrolling container, the wide tables' wrapper, is
+#: scrolled there by design and does not widen the page).
+_LAYOUT_PROBE = """<script>
+window.addEventListener("load", () => {
+  const imgs = [...document.images];
+  const broken = imgs.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.alt || i.src.slice(0, 40));
+  const width = document.documentElement.clientWidth;
+  const scrolls = e => { for (let p = e.parentElement; p; p = p.parentElement)
+    if (["auto", "scroll", "hidden"].includes(getComputedStyle(p).overflowX)) return true; return false; };
+  const wide = [...document.body.querySelectorAll("*")]
+    .filter(e => e.getBoundingClientRect().right > width + 1 && !scrolls(e))
+    .map(e => e.tagName + (e.className ? "." + e.className : ""));
+  const out = document.createElement("pre");
+  out.id = "layout-probe";
+  out.textContent = JSON.stringify({images: imgs.length, broken, wide: wide.slice(0, 20),
+                                    scrollWidth: document.documentElement.scrollWidth, width});
+  document.body.appendChild(out);
+});
+</script>"""
+
+
+def _chromium() -> str:
+    """The Chromium binary; CI must have it (.ci/run installs it), elsewhere the test skips."""
+    if os.path.exists(CHROMIUM):
+        return CHROMIUM
+    if os.environ.get("CI"):
+        pytest.fail("Chromium is missing in CI: .ci/run installs the Debian package chromium")
+    pytest.skip("Chromium not installed (Debian package chromium; .ci/run installs it)")
+
+
+def _layout(html: Path, tmp_path: Path, width: int) -> dict:
+    """Load ``html`` in headless Chromium at a window ``width`` px wide and run the layout probe."""
+    probed = html.with_name(f"probed_{width}.html")
+    probed.write_text(html.read_text(encoding="utf-8").replace("</body>", _LAYOUT_PROBE + "</body>"),
+                      encoding="utf-8")
+    proc = subprocess.run(
+        [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         f"--user-data-dir={tmp_path / f'profile{width}'}", f"--window-size={width},1000",
+         "--virtual-time-budget=10000", "--dump-dom", probed.resolve().as_uri()],
+        capture_output=True, text=True, timeout=120, env=dict(os.environ, HOME=str(tmp_path)))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = re.search(r'<pre id="layout-probe">(.*?)</pre>', proc.stdout, re.S)
+    assert m, "the layout probe did not run: " + proc.stderr[-1000:]
+    return json.loads(html_lib.unescape(m.group(1)))
+
+
+@pytest.mark.parametrize("width", [1280, 900])
+def test_report_layout_in_headless_chromium(report, tmp_path, width):
+    """As a reader sees it: every figure loads and nothing is wider than the window (desktop and narrow)."""
+    probe = _layout(report["html"], tmp_path, width)
+    assert probe["images"] == report["html"].read_text(encoding="utf-8").count("<img ") >= 2, probe
+    assert probe["broken"] == [], probe
+    assert probe["wide"] == [] and probe["scrollWidth"] <= probe["width"], probe
+
+
 def test_report_renders_in_headless_chromium(report, tmp_path):
     shot = tmp_path / "report.png"
     env = dict(os.environ, HOME=str(tmp_path))
     proc = subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
+        [_chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars",
          f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=1280,2400",
          report["html"].resolve().as_uri()],
         capture_output=True, text=True, timeout=90, env=env)
