@@ -1,0 +1,42 @@
+"""The closed loop linearised at z_e with python-control, next to the energy-Casimir verdict.
+
+    python examples/linear_analysis.py [--config models/paper.toml] [--export build/linear]
+
+Prints per case (uncontrolled, shaping, the paper's law, damping, LQR) the energy-Casimir
+certificate, the spectrum's verdict and the slowest mode; the disk margins of the damping
+law at the plant input; and writes the matrices (npz and MATLAB .mat) for other tools.
+About 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from asteroid_hover import PAPER_CONFIG, LinearAnalysis, Setup
+from asteroid_hover.analysis.export import input_margins, plant_ss, write_mat, write_npz
+from asteroid_hover.analysis.linear import CASES
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", type=Path, default=PAPER_CONFIG, help="TOML parameter file (default: the paper's)")
+    ap.add_argument("--export", type=Path, default=Path("build/linear"), help="folder for the matrices")
+    args = ap.parse_args(argv)
+
+    la = LinearAnalysis(Setup.load(args.config))
+    print(f"plant at z_e: {plant_ss(la).nstates} states, inputs {', '.join(plant_ss(la).input_labels)}")
+    for case in CASES:
+        c = la.case(case)
+        print(f"  {case:<13} energy-Casimir {'certified' if c.energy_casimir_stable else 'not certified':<14}"
+              f" spectrum {c.linear_verdict:<24} max Re {c.max_real_part:+.3e} 1/s")
+    m = input_margins(la, "damping")
+    b = m["multiloop_bound"]
+    print(f"damping law, all six input channels at once: gain x[{b['gain_margin'][0]:.2f}, "
+          f"{b['gain_margin'][1]:.2f}], phase +-{b['phase_margin_deg']:.0f} deg")
+    print("written:", write_npz(la, args.export / "linear_model.npz"), write_mat(la, args.export / "linear_model.mat"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

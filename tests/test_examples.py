@@ -1,0 +1,40 @@
+"""The example scripts run as a user runs them (from another folder) and say what they promise."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _run(script: str, *args: str, cwd: Path) -> str:
+    proc = subprocess.run([sys.executable, str(EXAMPLES / script), *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+def test_simulate_paper(tmp_path):
+    out = _run("simulate_paper.py", "--t-end", "2000", "--out", str(tmp_path / "sim"), cwd=tmp_path)
+    assert "damping: status ok" in out
+    assert (tmp_path / "sim" / "timeseries.csv").is_file() and (tmp_path / "sim" / "summary.json").is_file()
+
+
+def test_linear_analysis(tmp_path):
+    out = _run("linear_analysis.py", "--export", str(tmp_path / "lin"), cwd=tmp_path)
+    assert "uncontrolled  energy-Casimir not certified" in out and "damping       energy-Casimir certified" in out
+    m = scipy.io.loadmat(tmp_path / "lin" / "linear_model.mat")
+    assert np.max(np.linalg.eigvals(m["damping_reduced_A"]).real) < 0
+
+
+@pytest.mark.slow
+def test_small_study(tmp_path):
+    out = _run("small_study.py", "--n", "6", "--out", str(tmp_path / "mc"), cwd=tmp_path)
+    assert "exact asteroid" in out and "2 % model error" in out
+    assert len(list((tmp_path / "mc").glob("*/summary.json"))) == 2
