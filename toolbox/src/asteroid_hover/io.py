@@ -29,7 +29,7 @@ import numpy as np
 if TYPE_CHECKING:
     import pandas
 
-__all__ = ["MODELS_DIR", "PAPER_CONFIG", "PRESET_DIR", "atomic_path", "atomic_write_bytes",
+__all__ = ["MODELS_DIR", "PAPER_CONFIG", "PRESET_DIR", "SHIPPED_CONFIGS", "config_path", "atomic_path", "atomic_write_bytes",
            "atomic_write_text", "jsonable", "json_text", "write_json", "write_table"]
 
 #: The project's ``models/`` folder, installed with the package (a wheel carries it).
@@ -38,6 +38,34 @@ MODELS_DIR = Path(str(resources.files("asteroid_hover.models")))
 PAPER_CONFIG = MODELS_DIR / "paper.toml"
 #: The asteroid presets (Eros, Itokawa, Bennu, Kleopatra).
 PRESET_DIR = MODELS_DIR / "asteroids"
+#: The names :func:`config_path` resolves to shipped files (the CLI's ``--config paper``).
+SHIPPED_CONFIGS = tuple(p.stem for folder in (MODELS_DIR, PRESET_DIR) for p in sorted(folder.glob("*.toml")))
+
+
+def config_path(name: str | Path) -> Path:
+    """A parameter file given by path, or a shipped one by name.
+
+    ``paper`` is the paper's case (:data:`PAPER_CONFIG`), ``eros``, ``itokawa``,
+    ``bennu``, ``kleopatra`` the asteroid presets (:data:`PRESET_DIR`): the files
+    installed with the package, so a command runs from any folder.  An existing
+    file of that name wins; anything else is returned as a path (reading it then
+    reports a missing file).
+
+    Examples
+    --------
+    >>> config_path("paper") == PAPER_CONFIG
+    True
+    >>> config_path("eros").name
+    'eros.toml'
+    """
+    path = Path(name)
+    if path.exists() or path.parent != Path(".") or path.suffix not in ("", ".toml"):
+        return path
+    for folder in (MODELS_DIR, PRESET_DIR):
+        shipped = folder / f"{path.stem}.toml"
+        if shipped.is_file():
+            return shipped
+    return path
 
 
 def _umask() -> int:

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ..coupling import COUPLINGS
+from ..io import SHIPPED_CONFIGS, config_path
 from ..core.params import ParameterError
 from ..core.scenarios import DEFAULT_RTOL, STANDARD_SCENARIOS
 
@@ -123,8 +124,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                     "linear analysis. Exit 0: done; 1: stopped early (partial results written, summary "
                     "status 'incomplete'); 2: invalid input.",
     )
-    parser.add_argument("--config", required=True, type=Path, metavar="FILE",
-                        help="TOML parameter file, e.g. models/paper.toml")
+    parser.add_argument("--config", required=True, type=config_path, metavar="FILE",
+                        help=f"TOML parameter file, or a shipped case by name: {', '.join(SHIPPED_CONFIGS)}")
     parser.add_argument("--scenario", required=True, choices=SCENARIOS, help="which experiment")
     parser.add_argument("--step", type=_positive, metavar="S",
                         help="communication step [s] (default: the scenario's sample_step, else 1)")
@@ -223,8 +224,8 @@ def add_ssp_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
                     "ParameterBindings, which libcosim applies, and resources/parameters.ssv with names like "
                     "plant.mass, for fmpy's simulate_ssp(parameter_set=...)). See docs/cosimulation.md.",
     )
-    parser.add_argument("--config", required=True, type=Path, metavar="FILE",
-                        help="TOML parameter file, e.g. models/paper.toml")
+    parser.add_argument("--config", required=True, type=config_path, metavar="FILE",
+                        help=f"TOML parameter file, or a shipped case by name: {', '.join(SHIPPED_CONFIGS)}")
     parser.add_argument("--out", type=Path, default=Path("build/HoveringClosedLoop.ssp"), metavar="FILE",
                         help="the archive to write (default build/HoveringClosedLoop.ssp)")
     parser.add_argument("--scenario", choices=SCENARIOS, default="full",

@@ -25,7 +25,7 @@ from typing import Any
 
 from ..core.params import Config, load_config
 from ..core.scenarios import STANDARD_SCENARIOS
-from ..io import atomic_write_text
+from ..io import PAPER_CONFIG, atomic_write_text
 
 __all__ = ["SCENARIOS", "classify", "run_demo"]
 
@@ -61,7 +61,7 @@ def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float
     return result.summary()
 
 
-def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "build",
+def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
              horizon: float | None = None, step: float | None = None, jobs: int | None = None) -> dict[str, Any]:
     """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``."""
     from fmpy.validation import validate_fmu

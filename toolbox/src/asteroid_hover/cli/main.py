@@ -35,6 +35,7 @@ from ..core.dynamics import STATE_NAMES, Model
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from ..core.equilibrium import Equilibrium, find_equilibrium
 from ..core.params import Config, ParameterError, load_config
+from ..io import SHIPPED_CONFIGS, config_path
 
 __all__ = ["main"]
 
@@ -47,8 +48,8 @@ _BLOCK_UNITS = {"Pi": "kg m^2/s", "alpha": "-", "beta": "-", "gamma": "-", "R": 
 # ------------------------------------------------------------------ shared pieces
 def _add_config_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
-        "--config", required=True, type=Path, metavar="FILE",
-        help="TOML parameter file in SI units (m, kg, s, rad), e.g. models/paper.toml; "
+        "--config", required=True, type=config_path, metavar="FILE",
+        help=f"TOML parameter file in SI units (m, kg, s, rad), or a shipped case by name: {', '.join(SHIPPED_CONFIGS)}; "
              "format in docs/parameters.md",
     )
 

@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from ..coupling import COUPLINGS
+from ..io import SHIPPED_CONFIGS, config_path
 from ..core.params import ParameterError, load_config
 from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
 from ..sim.simulate import DEFAULT_RTOL, simulate
@@ -60,8 +61,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                     "and coupled as in co-simulation. Writes timeseries.csv, summary.json and PNG figures. "
                     "Exit status 0: completed; 1: the run failed or stopped early; 2: invalid input.",
     )
-    p.add_argument("--config", required=True, type=Path, metavar="FILE",
-                   help="TOML parameter file in SI units (m, kg, s, rad), e.g. models/paper.toml")
+    p.add_argument("--config", required=True, type=config_path, metavar="FILE",
+                   help="TOML parameter file in SI units (m, kg, s, rad), or a shipped case by name: "
+                        f"{', '.join(SHIPPED_CONFIGS)}")
     p.add_argument("--scenario", required=True, metavar=f"{{{names}}}",
                    help="scenario name: one of the standard four or a [scenario.NAME] table of the config")
     p.add_argument("--t-end", type=float, default=None, metavar="S",

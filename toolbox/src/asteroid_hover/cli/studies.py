@@ -23,14 +23,15 @@ import math
 from pathlib import Path
 from typing import Any
 
-__all__ = ["register"]
+from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path
 
-_DEFAULT_CONFIG = Path("models/paper.toml")
+__all__ = ["register"]
 
 
 def _add_common(p: argparse.ArgumentParser, name: str) -> None:
-    p.add_argument("--config", type=Path, default=_DEFAULT_CONFIG, metavar="FILE",
-                   help="base TOML parameter file, SI units (default: models/paper.toml)")
+    p.add_argument("--config", type=config_path, default=PAPER_CONFIG, metavar="FILE",
+                   help="base TOML parameter file, SI units, or a shipped case by name: "
+                        f"{', '.join(SHIPPED_CONFIGS)} (default: paper, the paper's case)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help=f"output folder (default: build/studies/{name}); holds table.csv (also as "
                         "table.parquet), *.png, summary.json and the per-case store results.jsonl")
@@ -267,7 +268,8 @@ def _add_presets(subparsers: argparse._SubParsersAction) -> None:
                     "roots R_e [m] of eq 16, R_e over the body's circumscribing radius, the natural "
                     "energy-Casimir and linear verdicts (max Re(s) [1/s]) and the energy-Casimir verdict with the "
                     "file's shaping gains.")
-    p.add_argument("files", nargs="*", type=Path, help="parameter files (default: models/asteroids/*.toml)")
+    p.add_argument("files", nargs="*", type=config_path,
+                   help="parameter files or shipped names (default: the four shipped presets, models/asteroids/*.toml)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="also write presets.csv and presets.json into DIR")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")

@@ -1,0 +1,130 @@
+"""The packaging check: a wheel, installed non-editably, runs the CLI from any folder.
+
+Builds a wheel from a copy of the sources that a wheel is made of (pyproject.toml,
+README.md, toolbox/src, fmu_src, models), installs it with ``--no-deps`` into a fresh
+venv outside the repository, and from an unrelated working directory runs
+``build-fmus``, ``stability --config paper``, ``presets`` and a short ``cosim``.
+
+The fresh venv takes the *dependencies* (numpy, scipy, fmpy, pythonfmu, ...) from the
+test's own environment through a ``.pth`` line (its folders are appended to
+``sys.path``; the ``.pth`` files there, among them the editable install's finder, are
+not processed), so no download is needed and the check stays at about 20 s; the
+package itself, its slave sources and its parameter files come from the wheel alone
+(asserted).  Marked ``slow`` and ``packaging``; it is part of ``make test``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import site
+import subprocess
+import sys
+import venv
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from asteroid_hover.cli.main import main
+
+ROOT = Path(__file__).resolve().parents[1]
+#: What the wheel is built from (pyproject.toml maps fmu_src/ and models/ into the package).
+WHEEL_SOURCES = ("pyproject.toml", "README.md", "toolbox/src", "fmu_src", "models")
+
+pytestmark = [pytest.mark.slow, pytest.mark.packaging]
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory) -> dict[str, Path]:
+    """A wheel built from the sources, installed into a fresh venv; its paths."""
+    base = tmp_path_factory.mktemp("packaging")
+    assert ROOT not in base.parents
+    src = base / "src"
+    for rel in WHEEL_SOURCES:
+        origin, target = ROOT / rel, src / rel
+        if origin.is_dir():
+            shutil.copytree(origin, target, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+        else:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(origin, target)
+    dist = base / "dist"
+    _run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
+          "--disable-pip-version-check", "-w", str(dist), str(src)], cwd=base)
+    (wheel,) = dist.glob("asteroid_hover-*.whl")
+
+    env_dir = base / "venv"
+    venv.EnvBuilder(with_pip=False, clear=True).create(env_dir)
+    python = env_dir / "bin" / "python"
+    purelib = Path(_run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                        cwd=base).strip())
+    # the dependencies from this environment, appended after the venv's own site-packages
+    (purelib / "_test_dependencies.pth").write_text("\n".join(site.getsitepackages()) + "\n")
+    _run([sys.executable, "-m", "pip", "--python", str(python), "install", "--quiet", "--no-deps", "--no-index",
+          "--disable-pip-version-check", str(wheel)], cwd=base)
+    work = base / "elsewhere"
+    work.mkdir()
+    return {"wheel": wheel, "python": python, "cli": env_dir / "bin" / "asteroid-hover", "purelib": purelib,
+            "work": work}
+
+
+def _env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+
+
+def _run(cmd: list[str], cwd: Path, timeout: float = 300) -> str:
+    proc = subprocess.run(cmd, cwd=cwd, env=_env(), capture_output=True, text=True, timeout=timeout)
+    assert proc.returncode == 0, f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    return proc.stdout
+
+
+def test_wheel_carries_the_run_time_files(installed):
+    with zipfile.ZipFile(installed["wheel"]) as zf:
+        names = set(zf.namelist())
+    for required in ("asteroid_hover/fmu/slaves/asteroid_spacecraft.py", "asteroid_hover/fmu/slaves/hovering_controller.py",
+                     "asteroid_hover/fmu/slaves/slave_base.py", "asteroid_hover/models/paper.toml",
+                     "asteroid_hover/models/asteroids/eros.toml"):
+        assert required in names
+
+
+def test_the_installed_package_is_the_wheel(installed):
+    where = _run([str(installed["python"]), "-c", "import asteroid_hover, asteroid_hover.io as io; "
+                  "print(asteroid_hover.__file__); print(io.PAPER_CONFIG)"], cwd=installed["work"]).split()
+    assert all(Path(p).is_relative_to(installed["purelib"]) for p in where), where
+
+
+def test_build_fmus_from_an_unrelated_folder(installed):
+    out = _run([str(installed["cli"]), "build-fmus", "--out", "fmus"], cwd=installed["work"])
+    fmus = [installed["work"] / line for line in out.split()]
+    assert [f.name for f in fmus] == ["AsteroidSpacecraft.fmu", "HoveringController.fmu"]
+    assert all(f.is_file() for f in fmus)
+
+
+def test_stability_of_the_shipped_paper_case(installed, capsys):
+    """The installed CLI's numbers equal the source tree's (same code, same shipped file)."""
+    got = json.loads(_run([str(installed["cli"]), "stability", "--config", "paper", "--json"], cwd=installed["work"]))
+    assert main(["stability", "--config", str(ROOT / "models" / "paper.toml"), "--json"]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    assert Path(got.pop("config")).is_relative_to(installed["purelib"])
+    ref.pop("config")
+    assert got == ref
+    assert got["stable_controlled"] and not got["stable"]  # the paper's section 6 verdicts
+
+
+def test_presets_from_an_unrelated_folder(installed, capsys):
+    got = json.loads(_run([str(installed["cli"]), "presets", "--json"], cwd=installed["work"]))
+    assert main(["presets", "--json", *sorted(str(p) for p in (ROOT / "models" / "asteroids").glob("*.toml"))]) == 0
+    ref = json.loads(capsys.readouterr().out)
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in ("file", "config")} for r in rows]  # noqa: E731
+    assert strip(got) == strip(ref)
+    assert {r["preset"] for r in got} == {"bennu", "eros", "itokawa", "kleopatra"}
+
+
+def test_short_cosim_from_an_unrelated_folder(installed):
+    test_build_fmus_from_an_unrelated_folder(installed)  # idempotent: the FMUs this run uses
+    _run([str(installed["cli"]), "cosim", "--config", "paper", "--scenario", "shaping", "--t-end", "20",
+          "--fmu-dir", "fmus", "--out", "out", "--no-figures", "--no-progress"], cwd=installed["work"])
+    summary = json.loads((installed["work"] / "out" / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["t_end"] == 20.0
+    assert (installed["work"] / "out" / "timeseries.csv").is_file()
