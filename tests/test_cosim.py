@@ -11,12 +11,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import stat
 import subprocess
 import sys
 import tempfile
 import time
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
@@ -34,8 +37,9 @@ from asteroid_hover.cosim.components import FMUController, FMUPlant
 from asteroid_hover.core.params import load_config
 from asteroid_hover.sim.results import SimulationResult
 from asteroid_hover.core.scenarios import initial_state
-from asteroid_hover.cosim.ssp import (CONNECTIONS, FMPY_SSP_JACOBI, PARAMETER_SET, read_parameter_set, read_ssp_info,
-                                run_ssp_fmpy, run_ssp_libcosim, write_ssp)
+from asteroid_hover.cosim.ssp import NS as SSP_NS
+from asteroid_hover.cosim.ssp import (CONNECTIONS, CONTROLLER, FMPY_SSP_JACOBI, PARAMETER_SET, PLANT, parameter_set_name,
+                                      read_parameter_set, read_ssp_info, run_ssp_fmpy, run_ssp_libcosim, write_ssp)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
@@ -196,6 +200,76 @@ def test_master_jacobi_equals_fmpy_ssp_and_libcosim(fmu_dir, other, ssp_other, p
     # the two engines agree once their start-up values are aligned: both follow the master's Jacobi
     assert _rel(runs["fmpy-init"].z[2:], runs["libcosim-init"].z[2:]) < 1e-2
     assert list(private_tmp.iterdir()) == []
+
+
+def test_ssp_one_parameter_set_name_per_scenario(fmu_dir, other, ssp_other, tmp_path):
+    """Every parameter set of an archive (both components' and the .ssv) has the scenario's
+    name: an engine that applies one named set (OSP/ecos) applies it to both components."""
+    for scenario, ssp in (("full", ssp_other), ("damping", write_ssp(other, tmp_path / "d.ssp", "damping", fmu_dir))):
+        with zipfile.ZipFile(ssp) as zf:
+            ssvs = [n for n in zf.namelist() if n.endswith(".ssv")]
+            names = {ET.fromstring(zf.read(n)).get("name") for n in ssvs}
+            ssd = ET.fromstring(zf.read("SystemStructure.ssd"))
+        assert ssvs == [PARAMETER_SET]  # one .ssv per scenario
+        inline = ssd.findall("ssd:System/ssd:Elements/ssd:Component/ssd:ParameterBindings/ssd:ParameterBinding/"
+                             "ssd:ParameterValues/ssv:ParameterSet", SSP_NS)
+        assert len(inline) == 2
+        names |= {p.get("name") for p in inline}
+        assert names == {parameter_set_name(scenario)} == {scenario}
+        assert read_ssp_info(ssp).parameter_set == scenario
+
+
+def test_ssp_has_the_openmodelica_fixed_step_master(fmu_dir, paper, tmp_path):
+    """OMSimulator reads the system type from this annotation (pugixml: literal ``oms:`` names)."""
+    ssp = write_ssp(paper, tmp_path / "s.ssp", "full", fmu_dir, 0.5)
+    with zipfile.ZipFile(ssp) as zf:
+        raw = zf.read("SystemStructure.ssd")
+    master = ET.fromstring(raw).find(
+        "ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
+        "oms:SimulationInformation/oms:FixedStepMaster", SSP_NS)
+    assert master is not None and master.get("description") == "oms-ma" and float(master.get("stepSize")) == 0.5
+    for literal in (b"<ssd:Annotations>", b'<ssc:Annotation type="org.openmodelica">', b"<oms:Annotations>",
+                    b"<oms:SimulationInformation>", b"<oms:FixedStepMaster ", f'xmlns:oms="{SSP_NS["oms"]}"'.encode()):
+        assert literal in raw
+    from fmpy.ssp.ssd import read_ssd
+
+    read_ssd(str(ssp))  # still valid SSP 1.0 (the system's Annotations come last, as the schema orders them)
+
+
+def test_ssp_archive_has_the_usual_file_mode(ssp_other, tmp_path):
+    plain = tmp_path / "plain"
+    plain.write_bytes(b"")  # what open() gives every other output under this umask (0644 under 022)
+    assert stat.S_IMODE(ssp_other.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(ssp_other.stat().st_mode) == 0o666 & ~umask
+
+
+def test_libcosim_applies_every_parameter_from_the_archive_alone(ssp_other, other):
+    """libcosim (libcosimpy, nothing passed by hand) loads the archive; each FMU then holds
+    exactly the archive's value of every one of its parameters, and the archive has a value
+    for every parameter of both FMUs (none is left at an FMU default)."""
+    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    info = read_ssp_info(ssp_other)
+    execution = CosimExecution.from_ssp_file(str(ssp_other), step_size=10**9)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    assert execution.step()
+    read = {CosimVariableType.REAL.value: observer.last_real_values,
+            CosimVariableType.INTEGER.value: observer.last_integer_values,
+            CosimVariableType.BOOLEAN.value: observer.last_boolean_values}
+    for comp in (PLANT, CONTROLLER):
+        idx = execution.slave_index_from_instance_name(comp)
+        params = {v.name.decode(): v for v in execution.slave_variables(idx)
+                  if v.causality == CosimVariableCausality.PARAMETER.value}
+        archive = {k.split(".", 1)[1]: v for k, (_, v) in info.parameters.items() if k.startswith(comp + ".")}
+        assert set(params) == set(archive), comp
+        held = {name: read[v.type](idx, [v.reference])[0] for name, v in params.items()}
+        assert held == archive, comp  # exact: the values round-trip through repr()
+    assert info.parameters["plant.mass"] == ("Real", other.spacecraft.mass)  # a value unlike the FMU default
 
 
 def test_ssp_engine_failure_is_reported(fmu_dir, paper, tmp_path, private_tmp):

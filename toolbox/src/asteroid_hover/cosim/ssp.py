@@ -3,15 +3,20 @@
 :func:`write_ssp` writes ``HoveringClosedLoop.ssp``: ``SystemStructure.ssd``
 (components ``plant`` and ``controller``, their connectors, the 24 connections
 plant state -> controller inputs and controller ``T``/``F`` -> plant inputs, a
-``DefaultExperiment`` with the OSP fixed-step annotation), the two FMUs under
-``resources/`` and the parameter values of a config twice:
+``DefaultExperiment`` with the OSP fixed-step annotation, the OpenModelica
+fixed-step master annotation on the system), the two FMUs under ``resources/`` and
+the parameter values of a config twice, every parameter set under one name, the
+scenario's (:func:`parameter_set_name`: ``full``, ...), so that an engine that
+applies one named set (the OSP/ecos family) applies it to both components:
 
 * inline ``ParameterBindings`` on each component (names relative to the
   component: ``mass``), which **libcosim** applies (its SSP loader reads the
-  first parameter set of each component, inline or from a ``source`` file);
-* a separate parameter set ``resources/parameters.ssv`` with the full names
+  set of each component named by the caller, else the first one, inline or
+  from a ``source`` file);
+* the scenario's parameter set ``resources/parameters.ssv`` with the full names
   (``plant.mass``, ``controller.eta10``), referenced from the system's
-  ``ParameterBindings``.  **fmpy**'s ``simulate_ssp`` ignores every binding of
+  ``ParameterBindings`` (one archive, one scenario, one ``.ssv``).  **fmpy**'s
+  ``simulate_ssp`` ignores every binding of
   the SSD and applies only its ``parameter_set`` argument, matching names
   ``<component>.<variable>``: pass it this .ssv.  fmpy keeps the values as the
   strings of the file and sets a Boolean as ``value != 0.0``, so
@@ -78,7 +83,7 @@ from ..io import atomic_path
 
 __all__ = [
     "SYSTEM_NAME", "PLANT", "CONTROLLER", "PARAMETER_SET", "FMPY_SSP_JACOBI", "CONNECTIONS",
-    "SSPRun", "parameter_values", "write_ssp", "read_ssp_info", "read_parameter_set",
+    "SSPRun", "parameter_set_name", "parameter_values", "write_ssp", "read_ssp_info", "read_parameter_set",
     "run_ssp_fmpy", "run_ssp_libcosim", "cosimulate_ssp",
 ]
 
@@ -100,9 +105,11 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
-# libcosim parses the SSD with boost::property_tree, which matches the literal
-# prefixes "ssd:", "ssc:", "ssv:", "osp:": these exact prefixes are required.
+# libcosim parses the SSD with boost::property_tree and OMSimulator with pugixml, both
+# matching the literal prefixes "ssd:", "ssc:", "ssv:", "osp:", "oms:": these exact
+# prefixes are required.
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
 
@@ -113,6 +120,15 @@ def _q(tag: str) -> str:
 
 
 # ----------------------------------------------------------------------------- parameters
+def parameter_set_name(scenario: Scenario | str) -> str:
+    """The one name of every parameter set of a scenario's archive: the scenario's name.
+
+    >>> parameter_set_name("full")
+    'full'
+    """
+    return scenario if isinstance(scenario, str) else scenario.name
+
+
 def parameter_values(setup: Setup | Config, scenario: Scenario | str = "full",
                      rtol: float = DEFAULT_RTOL) -> dict[str, dict[str, Any]]:
     """FMU parameter values per component for a setup and scenario (the FMU masters' values)."""
@@ -127,6 +143,13 @@ def _fmu_variables(fmu: Path) -> dict[str, Any]:
     from fmpy import read_model_description
 
     return {v.name: v for v in read_model_description(str(fmu)).modelVariables}
+
+
+def _start_values(variables: Mapping[str, Any]) -> dict[str, Any]:
+    """The FMU's parameters with their start values (typed), in the model description's order."""
+    cast = {"Real": float, "Integer": int, "Boolean": _boolean}
+    return {name: cast[v.type](str(v.start)) for name, v in variables.items()
+            if v.causality == "parameter" and v.type in cast and v.start is not None}
 
 
 def _value_text(kind: str, value: Any) -> str:
@@ -189,14 +212,16 @@ def write_ssp(setup: Setup | Config, out_path: str | Path, scenario: Scenario | 
             raise ParameterError(f"{path}: no such FMU (build them with `asteroid-hover build-fmus`)")
     values = parameter_values(setup, scenario, rtol)
     variables = {c: _fmu_variables(p) for c, p in fmus.items()}
+    for comp in values:  # every parameter in the archive: the run never rests on an FMU's defaults
+        values[comp] = {**_start_values(variables[comp]), **values[comp]}
     types: dict[str, dict[str, str]] = {}
     for comp, vals in values.items():
         missing = [k for k in vals if k not in variables[comp]]
         if missing:
             raise ParameterError(f"{fmus[comp].name} has no parameter {missing[0]!r}")
         types[comp] = {k: variables[comp][k].type for k in vals}
-    ssd = _ssd(setup.config, scenario, step, fmus, values, types, variables)
-    ssv = _parameter_set_element(f"{SYSTEM_NAME}-{scenario.name}",
+    ssd = _ssd(setup.config, scenario, step, fmus, values, types, variables, rtol)
+    ssv = _parameter_set_element(parameter_set_name(scenario),
                                  {f"{c}.{k}": v for c, vals in values.items() for k, v in vals.items()},
                                  {f"{c}.{k}": t for c, ts in types.items() for k, t in ts.items()})
     out = Path(out_path)
@@ -215,7 +240,7 @@ def _xml(root: ET.Element) -> bytes:
 
 def _ssd(config: Config, scenario: Scenario, step: float, fmus: dict[str, Path],
          values: dict[str, dict[str, Any]], types: dict[str, dict[str, str]],
-         variables: dict[str, dict[str, Any]]) -> ET.Element:
+         variables: dict[str, dict[str, Any]], rtol: float) -> ET.Element:
     now = datetime.now(timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
     root = ET.Element(_q("ssd:SystemStructureDescription"), {
         "version": "1.0", "name": SYSTEM_NAME, "generationTool": f"asteroid-hover {__version__}",
@@ -241,11 +266,18 @@ def _ssd(config: Config, scenario: Scenario, step: float, fmus: dict[str, Path],
                 ET.SubElement(c, _q("ssc:Real"))
         pb = ET.SubElement(ET.SubElement(el, _q("ssd:ParameterBindings")), _q("ssd:ParameterBinding"))
         pv = ET.SubElement(pb, _q("ssd:ParameterValues"))
-        pv.append(_parameter_set_element(f"{comp}-{scenario.name}", values[comp], types[comp]))
+        pv.append(_parameter_set_element(parameter_set_name(scenario), values[comp], types[comp]))
     connections = ET.SubElement(system, _q("ssd:Connections"))
     for a, ac, b, bc in CONNECTIONS:
         ET.SubElement(connections, _q("ssd:Connection"),
                       {"startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
+    # OMSimulator takes the system's type from its master: without one it refuses the
+    # import ("[NewSystem] internal error"); a fixed-step master ("oms-ma") is a
+    # weakly coupled (co-simulation) system.  Other engines ignore the annotation.
+    oms = ET.SubElement(ET.SubElement(ET.SubElement(system, _q("ssd:Annotations")), _q("ssc:Annotation"),
+                                      {"type": "org.openmodelica"}), _q("oms:Annotations"))
+    ET.SubElement(ET.SubElement(oms, _q("oms:SimulationInformation")), _q("oms:FixedStepMaster"),
+                  {"description": "oms-ma", "stepSize": repr(float(step)), "relativeTolerance": repr(float(rtol))})
     exp = ET.SubElement(root, _q("ssd:DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(float(scenario.t_end))})
     ann = ET.SubElement(ET.SubElement(exp, _q("ssd:Annotations")), _q("ssc:Annotation"),
                         {"type": "com.opensimulationplatform"})
@@ -263,10 +295,11 @@ class SSPInfo:
     step: float | None
     parameters: dict[str, tuple[str, Any]]   # full name -> (type, typed value)
     components: tuple[str, ...]
+    parameter_set: str | None = None         # the name of resources/parameters.ssv's set
 
 
 def read_ssp_info(ssp_path: str | Path) -> SSPInfo:
-    """DefaultExperiment stop time, the OSP base step, the parameter set (typed values), components."""
+    """DefaultExperiment stop time, the OSP base step, the parameter set (typed values, name), components."""
     with zipfile.ZipFile(ssp_path) as zf:
         ssd = ET.fromstring(zf.read("SystemStructure.ssd"))
         names = set(zf.namelist())
@@ -285,7 +318,7 @@ def read_ssp_info(ssp_path: str | Path) -> SSPInfo:
                 if v is not None:
                     params[p.get("name")] = (kind, cast(v.get("value")))
     comps = tuple(c.get("name") for c in ssd.findall("ssd:System/ssd:Elements/ssd:Component", NS))
-    return SSPInfo(stop, step, params, comps)
+    return SSPInfo(stop, step, params, comps, ssv.get("name") if ssv is not None else None)
 
 
 def _boolean(text: str) -> bool:
@@ -304,10 +337,11 @@ def read_parameter_set(ssp_path: str | Path | None = None, values: Mapping[str, 
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
     if values is not None:
-        items = [(f"{c}.{k}", v) for c, vals in values.items() for k, v in vals.items()]
+        items, name = [(f"{c}.{k}", v) for c, vals in values.items() for k, v in vals.items()], SYSTEM_NAME
     else:
-        items = [(n, v) for n, (_, v) in read_ssp_info(ssp_path).parameters.items()]
-    pset = ParameterSet(name=SYSTEM_NAME)
+        info = read_ssp_info(ssp_path)
+        items, name = [(n, v) for n, (_, v) in info.parameters.items()], info.parameter_set or SYSTEM_NAME
+    pset = ParameterSet(name=name)
     for name, value in items:
         kind = "Boolean" if isinstance(value, (bool, np.bool_)) else "Integer" if isinstance(value, (int, np.integer)) \
             else "Real"
@@ -483,7 +517,7 @@ def run_ssp_fmpy(ssp_path: str | Path, setup: Setup | Config | None = None, t_en
         else read_parameter_set(ssp_path)
     if setup is not None:
         info = SSPInfo(info.stop_time, info.step, {p.name: (p.type, p.value) for p in pset.parameters},
-                       info.components)
+                       info.components, parameter_set_name(scenario))
     rec = _FmpyRecorder(n, progress)
     log = io.StringIO()
     status, message = "ok", ""
