@@ -5,8 +5,9 @@ pythonfmu 0.7.0 wrappers over :mod:`asteroid_hover.core.components`.  This modul
 holds their common part:
 
 * :class:`TypedReal` / :class:`TypedInteger`: variables with the extra XML
-  attributes (declaredType, min, max, nominal, output dependencies) that
-  :mod:`asteroid_hover.fmu.build` post-processes;
+  attributes (declaredType, min, max, nominal, an output's dependencies at
+  communication points and at initialisation) that :mod:`asteroid_hover.fmu.build`
+  post-processes;
 * :class:`SlaveBase`: parameters fixed after initialisation, the asteroid,
   spacecraft and equilibrium parameters both slaves take, building the component
   lazily with failures recorded (never raised: pythonfmu turns an exception into
@@ -54,7 +55,8 @@ _KEEP: list[ctypes.CDLL] = []
 
 class _Typed:
     """Extra XML attributes on a pythonfmu variable: declaredType, min, max, nominal,
-    and, for outputs, ``_dependencies`` (consumed by fmu_build's post-processing)."""
+    and, for outputs, ``_dependencies`` and ``_initial_dependencies`` (consumed by
+    the post-processing of :mod:`asteroid_hover.fmu.build`)."""
 
     extra: dict[str, Any]
 
@@ -63,7 +65,7 @@ class _Typed:
         for key, value in self.extra.items():
             if value is None:
                 continue
-            if key == "_dependencies":
+            if key in ("_dependencies", "_initial_dependencies"):
                 node.set(key, value)
             else:
                 child.set(key, value if isinstance(value, str) else f"{value:.16g}")
@@ -71,12 +73,20 @@ class _Typed:
 
 
 class TypedReal(_Typed, Real):
-    """A pythonfmu ``Real`` with a declared type, bounds and an exact start value."""
+    """A pythonfmu ``Real`` with a declared type, bounds and an exact start value.
 
-    def __init__(self, name, declared_type, min=None, max=None, nominal=None, dependencies=None, **kwargs):
+    An output declares ``dependencies`` ("none" or "inputs": its direct dependence on
+    the inputs at communication points) and ``initial_dependencies`` (the names of the
+    inputs and parameters it depends on in initialisation mode, FMI 2.0
+    ``ModelStructure/InitialUnknowns``).
+    """
+
+    def __init__(self, name, declared_type, min=None, max=None, nominal=None, dependencies=None,
+                 initial_dependencies=None, **kwargs):
         super().__init__(name, **kwargs)
         self.extra = {"declaredType": declared_type, "min": min, "max": max, "nominal": nominal,
-                      "_dependencies": dependencies}
+                      "_dependencies": dependencies,
+                      "_initial_dependencies": None if initial_dependencies is None else " ".join(initial_dependencies)}
 
     def to_xml(self):
         node = self._extra_xml(super().to_xml())
@@ -137,8 +147,10 @@ class SlaveBase(Fmi2Slave):
         self._p[name] = value
         self._invalidate()
 
-    def _register_body_parameters(self, axis_description: str) -> None:
-        """The asteroid (eq 7), spacecraft and equilibrium-axis parameters of both slaves."""
+    def _register_body_parameters(self, axis_description: str) -> list[str]:
+        """The asteroid (eq 7), spacecraft and equilibrium-axis parameters of both slaves
+        (what z_e depends on); returns their names."""
+        first = len(self.vars)
         R = TypedReal
         self._param("mu", R, "gravitational parameter G M of the asteroid (eq 7)",
                     declared_type="GravitationalParameter", min=0.0)
@@ -153,6 +165,7 @@ class SlaveBase(Fmi2Slave):
             self._param(axis, R, f"spacecraft principal moment of inertia {axis} (> 0; the three must "
                         "satisfy the triangle inequality)", declared_type="MomentOfInertia", min=0.0)
         self._param("axis", TypedInteger, axis_description, min=0, max=3)
+        return [v.name for v in list(self.vars.values())[first:]]
 
     @staticmethod
     def _setup(config: params.Config) -> Setup:
@@ -186,6 +199,10 @@ class SlaveBase(Fmi2Slave):
     # pythonfmu's get_real/set_real check every variable's type on every call; the
     # co-simulation calls them twice per step, so look the accessors up in tables
     # built once (a wrong type still raises TypeError, as in pythonfmu).
+    def _names(self, causality: Any) -> list[str]:
+        """The names of the variables registered so far with this causality."""
+        return [v.name for v in self.vars.values() if v.causality == causality]
+
     def _real_accessors(self) -> None:
         reals = {vr: v for vr, v in self.vars.items() if isinstance(v, Real)}
         self._real_get: dict[int, Callable[[], float]] = {vr: v.getter for vr, v in reals.items()}

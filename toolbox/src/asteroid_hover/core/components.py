@@ -12,6 +12,7 @@ dict, so a step can be rolled back and replayed exactly.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -30,7 +31,8 @@ __all__ = [
 #: R ~ 1e3 m, P ~ 1e3 kg m/s): absolute tolerances are rtol times these.
 STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 3 + [1e3] * 3)
 INPUT_NAMES = ("T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]")
-DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error",
+#: Angles a user reads are in degrees, named ``*_deg`` (as rotation_deg and the CSV columns).
+DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error_deg",
                  "w_rel[1]", "w_rel[2]", "w_rel[3]", "v_rel[1]", "v_rel[2]", "v_rel[3]")
 PLANT_OUTPUT_NAMES = STATE_NAMES + DERIVED_NAMES
 CONTROLLER_OUTPUT_NAMES = INPUT_NAMES + ("energy_error",)
@@ -119,7 +121,7 @@ class PlantComponent:
         values["H"] = float(m.hamiltonian(z))
         values["casimir_residual"] = float(casimir_residual(z))
         values["position_error"] = float(np.linalg.norm(z[12:15] - eq.z_e[12:15]))
-        values["attitude_error"] = float(attitude_error(z, eq.z_e))
+        values["attitude_error_deg"] = math.degrees(float(attitude_error(z, eq.z_e)))
         for name, v in zip(DERIVED_NAMES[4:], np.r_[m.relative_angular_velocity(z), m.relative_velocity(z)]):
             values[name] = float(v)
         return values

@@ -10,8 +10,12 @@ pass over ``modelDescription.xml`` that pythonfmu cannot do itself:
   (:data:`TYPES`, :data:`UNITS`);
 * a complete ``ModelStructure``: ``Outputs`` with their direct dependencies on
   inputs (the plant has none, the controller is direct feedthrough) and the
-  ``InitialUnknowns`` (every output: ``initial="calculated"``), which pythonfmu
-  0.7.0 omits and ``fmpy validate`` requires;
+  ``InitialUnknowns`` (every output: ``initial="calculated"``) with their true
+  dependencies (the plant's on its parameters, not on T and F; the controller's
+  on its inputs and parameters), which pythonfmu 0.7.0 omits and ``fmpy
+  validate`` requires.  Without them FMI 2.0 means "depends on every known", and
+  an importer that builds an initialisation graph (OMSimulator) sees an algebraic
+  loop between the two FMUs;
 * a ``DefaultExperiment`` (the paper's full-control case: 0 to 2e5 s, step 1 s);
 * ``documentation/index.html`` generated from the final variable list.
 
@@ -231,11 +235,15 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
 
     The slaves annotate each output's ``ScalarVariable`` with ``_dependencies``:
     ``"none"`` (no direct feedthrough: ``dependencies=""``) or ``"inputs"`` (depends
-    directly on every input); the annotation is removed here.  Without it the
-    ``dependencies`` attribute is omitted (FMI 2.0: depends on all inputs).
+    directly on every input); without it the ``Outputs`` entry has no
+    ``dependencies`` attribute (FMI 2.0: depends on all inputs).  Each output also
+    carries ``_initial_dependencies``, the names of the knowns (inputs, parameters)
+    it depends on in initialisation mode, written as the ``InitialUnknowns``
+    entry's ``dependencies`` (indices, ascending).  Both annotations are removed.
 
-    Raises :class:`BuildError` when a variable lacks a description or a Real lacks
-    a ``declaredType`` known to :data:`TYPES`.
+    Raises :class:`BuildError` when a variable lacks a description, a Real lacks
+    a ``declaredType`` known to :data:`TYPES`, or an initial unknown lacks its
+    initial dependencies or names one that is not an input or a parameter.
     """
     root = ET.fromstring(xml_bytes)
     variables = root.find("ModelVariables")
@@ -288,6 +296,9 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
     # initial unknowns (every output is initial="calculated").
     index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
     inputs = [index[sv.get("name")] for sv in svs if sv.get("causality") == "input"]
+    # FMI 2.0 knowns of the initial unknowns: inputs and initial="exact" variables
+    # (every parameter: fixed and tunable parameters are initial="exact").
+    knowns = {sv.get("name") for sv in svs if sv.get("causality") in ("input", "parameter")}
     structure = ET.Element("ModelStructure")
     outputs_el = ET.SubElement(structure, "Outputs")
     initial_el = ET.SubElement(structure, "InitialUnknowns")
@@ -301,13 +312,21 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
         elif deps == "none":
             attrib["dependencies"] = ""
         ET.SubElement(outputs_el, "Unknown", attrib)
+        initial_deps = sv.attrib.pop("_initial_dependencies", None)
         if sv.get("initial") in ("calculated", "approx"):
-            ET.SubElement(initial_el, "Unknown", index=str(index[sv.get("name")]))
+            if initial_deps is None:
+                raise BuildError(f"{sv.get('name')}: an initial unknown needs its initial dependencies")
+            unknown = [n for n in initial_deps.split() if n not in knowns]
+            if unknown:
+                raise BuildError(f"{sv.get('name')}: initial dependencies {unknown} are not inputs or parameters")
+            ET.SubElement(initial_el, "Unknown", index=str(index[sv.get("name")]),
+                          dependencies=" ".join(map(str, sorted(index[n] for n in set(initial_deps.split())))))
     for el in (outputs_el, initial_el):
         if len(el) == 0:
             structure.remove(el)
-    for sv in svs:  # annotation consumed (or absent on non-outputs)
+    for sv in svs:  # annotations consumed (or absent on non-outputs)
         sv.attrib.pop("_dependencies", None)
+        sv.attrib.pop("_initial_dependencies", None)
 
     # Reassemble the children in the order of the FMI 2.0 schema.
     children = {c.tag: c for c in list(root)}
