@@ -47,13 +47,24 @@ def _import_package():
     here = Path(__file__).resolve().parent
     if not sys.path or sys.path[0] != str(here):
         sys.path.insert(0, str(here))
-    pkg = importlib.import_module(_BUNDLED_PACKAGE)
-    # Same hash, same code: if another extraction of this build was imported first
-    # (and perhaps deleted since), let its submodules also load from ours.
-    own = str(here / _BUNDLED_PACKAGE)
-    if own not in pkg.__path__:
-        pkg.__path__.append(own)
-    return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
+    try:
+        pkg = importlib.import_module(_BUNDLED_PACKAGE)
+        # Same hash, same code: if another extraction of this build was imported first
+        # (and perhaps deleted since), let its submodules also load from ours.
+        own = str(here / _BUNDLED_PACKAGE)
+        if own not in pkg.__path__:
+            pkg.__path__.append(own)
+        return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
+    except ImportError as exc:
+        # No FMI logger exists yet (the class is being loaded): say it on stderr, which a
+        # host shows even when it reports only that it could not instantiate, and in the error.
+        message = (f"{Path(__file__).stem}: the Python running this FMU ({sys.executable}, Python "
+                   f"{sys.version.split()[0]}) cannot import {exc.name or 'a module'!r}, which the model "
+                   f"needs ({exc}). The FMU needs numpy and scipy importable by that Python; a native "
+                   "(non-Python) importer also needs LD_PRELOAD and PYTHONPATH: see the FMU's "
+                   "documentation/index.html or run `asteroid-hover doctor`.")
+        print(message, file=sys.stderr, flush=True)
+        raise ImportError(message, name=exc.name) from exc
 
 
 _MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base")

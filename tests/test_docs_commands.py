@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 #: Subcommands quick enough to run as written (seconds).
-QUICK = {"equilibrium", "stability", "linear", "build-fmus", "fmu-env", "ssp", "presets", "report"}
+QUICK = {"equilibrium", "stability", "linear", "build-fmus", "fmu-env", "doctor", "ssp", "presets", "report"}
 #: Horizons up to this are run as written [s].
 QUICK_HORIZON = 20000.0
 

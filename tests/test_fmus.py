@@ -838,3 +838,91 @@ def test_fmu_env_names_libpython_and_site_packages():
     import numpy
     assert "LD_PRELOAD=" in text and "libpython" in text
     assert str(Path(numpy.__file__).resolve().parents[1]) in text
+
+
+# --------------------------------------------------------------------------- host requirements
+def test_requirements_are_where_a_user_looks(built):
+    """Nothing in the FMU can print before its binary loads: the model description's
+    description and documentation/index.html say what a host needs."""
+    from asteroid_hover.fmu.host import RUNTIME_REQUIREMENTS
+
+    for name in (PLANT, CONTROLLER):
+        md = read_model_description(str(built[name]))
+        assert md.description.endswith(RUNTIME_REQUIREMENTS)
+        with zipfile.ZipFile(built[name]) as z:
+            doc = z.read("documentation/index.html").decode()
+        for needed in ("numpy", "scipy", "LD_PRELOAD", "PYTHONPATH", "_Py_NoneStruct", "asteroid-hover doctor",
+                       "asteroid-hover fmu-env", "Unable to create execution from path", "fmi2FreeFMUstate"):
+            assert needed in doc, needed
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert "LD_PRELOAD" in readme and "asteroid-hover doctor" in readme and "scipy" in readme
+
+
+def test_doctor_finds_what_a_native_host_misses(monkeypatch, capsys):
+    from asteroid_hover.cli.main import main
+    from asteroid_hover.fmu.host import check_host
+
+    complete = _env_from_fmu_env()
+    assert all(c.ok for c in check_host(env=complete)), check_host(env=complete)
+    bare = {k: v for k, v in complete.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
+    missing = [c.what for c in check_host(env=bare) if not c.ok]
+    assert missing == ["LD_PRELOAD names libpython%d.%d" % sys.version_info[:2],
+                       "numpy importable from PYTHONPATH alone (the embedded interpreter)",
+                       "scipy importable from PYTHONPATH alone (the embedded interpreter)"]
+    assert all(c.ok for c in check_host(env=bare, native=False))  # a Python host needs neither
+    for key in ("LD_PRELOAD", "PYTHONPATH"):
+        monkeypatch.delenv(key, raising=False)
+    assert main(["doctor"]) == 1
+    out = capsys.readouterr().out
+    assert "MISSING  LD_PRELOAD" in out and "fix: export LD_PRELOAD=" in out and "3 missing" in out
+
+
+def test_doctor_names_numpy_and_scipy_missing_from_a_python(tmp_path):
+    from asteroid_hover.fmu.host import check_host
+
+    bare = tmp_path / "bare"
+    venv.EnvBuilder(with_pip=False).create(bare)  # a Python with the standard library only
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    checks = check_host(bare / "bin" / "python", native=False, env=env)
+    assert [(c.what.split()[0], c.ok) for c in checks] == [("numpy", False), ("scipy", False)]
+    assert all("ModuleNotFoundError" in c.detail and "pip install numpy scipy" in c.fix for c in checks)
+
+
+MISSING_SCIPY_HOST = r'''
+import sys
+class _NoScipy:  # as if scipy were not installed for this Python
+    def find_spec(self, name, path=None, target=None):
+        if name == "scipy" or name.startswith("scipy."):
+            raise ModuleNotFoundError(f"No module named {name!r}", name=name)
+sys.meta_path.insert(0, _NoScipy())
+path, host = sys.argv[1:3]
+if host == "fmpy":
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    md = read_model_description(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="x")
+    try:
+        fmu.instantiate(loggingOn=True)
+    except Exception:
+        sys.exit(3)
+else:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    execution = CosimExecution.from_step_size(10**9)
+    sys.exit(3 if execution.add_local_slave(CosimLocalSlave(fmu_path=path, instance_name="x")) < 0 else 0)
+'''
+
+
+@pytest.mark.parametrize("host", ["fmpy", "libcosim"])
+def test_slave_names_the_missing_module(built, host, tmp_path):
+    """Without scipy the FMU cannot load; it says which module is missing (stderr, where
+    libcosim's only report is that it could not create the execution)."""
+    script = tmp_path / "host.py"
+    script.write_text(MISSING_SCIPY_HOST)
+    proc = subprocess.run([sys.executable, str(script), str(built[CONTROLLER]), host], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)
+    # fmpy raises (exit 3); libcosim's process then dies of pythonfmu 0.7.0's double free after
+    # fmi2Fatal (a segmentation fault, docs/fmus.md), after the message
+    assert proc.returncode == 3 if host == "fmpy" else proc.returncode != 0, proc.stdout + proc.stderr
+    assert "cannot import 'scipy'" in proc.stderr and "asteroid-hover doctor" in proc.stderr

@@ -240,14 +240,43 @@ def _add_fmu_env(subparsers: argparse._SubParsersAction) -> None:
         "fmu-env", help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need",
         description="The FMUs' native library does not link libpython: a native (non-Python) importer "
                     "must preload it and find numpy and scipy. Prints shell lines for this machine.")
+    p.add_argument("--python", type=Path, default=None, metavar="EXE",
+                   help="the Python the host embeds (default: the one running this command)")
     p.set_defaults(func=_cmd_fmu_env)
 
 
 def _cmd_fmu_env(args: argparse.Namespace) -> int:
-    from ..fmu.build import fmu_env
+    from ..fmu.host import fmu_env
 
-    print(fmu_env())
+    print(fmu_env(args.python))
     return 0
+
+
+def _add_doctor(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "doctor", help="check a host setup for the pythonfmu FMUs and print what is missing",
+        description="Check what an FMI host needs to run the FMUs: numpy and scipy importable by the Python "
+                    "it uses or embeds and, for a native (non-Python) host, a shared libpython, LD_PRELOAD "
+                    "naming it and numpy/scipy importable from PYTHONPATH alone. Checks this shell's "
+                    "environment. Exit 0: all present; 1: something is missing (the fix is printed).")
+    p.add_argument("--python", type=Path, default=None, metavar="EXE",
+                   help="the Python the host uses or embeds (default: the one running this command)")
+    p.add_argument("--host", choices=("native", "python"), default="native",
+                   help="native: a C/C++ importer (default); python: fmpy, libcosimpy or another Python importer")
+    p.set_defaults(func=_cmd_doctor)
+
+
+def _cmd_doctor(args: argparse.Namespace) -> int:
+    from ..fmu.host import check_host
+
+    checks = check_host(args.python, native=args.host == "native")
+    for c in checks:
+        print(f"  {'ok' if c.ok else 'MISSING':<8} {c.what}: {c.detail}")
+        if not c.ok and c.fix:
+            print(f"  {'':<8} fix: {c.fix}")
+    missing = sum(not c.ok for c in checks)
+    print(f"{args.host} host: " + ("everything the FMUs need is there" if not missing else f"{missing} missing"))
+    return 0 if not missing else 1
 
 
 # ------------------------------------------------------------------ linear analysis
@@ -378,6 +407,7 @@ _REGISTRATIONS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_stability,
     _add_build_fmus,
     _add_fmu_env,
+    _add_doctor,
     cli_simulate.add_parser,
     cli_cosim.add_parser,
     cli_cosim.add_ssp_parser,

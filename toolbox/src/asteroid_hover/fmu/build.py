@@ -40,8 +40,9 @@ Intra-package imports are relative; absolute ``asteroid_hover`` imports in the
 bundled sources are rewritten to the unique name at build time.
 
 The FMU's native library (pythonfmu's ``libpythonfmu-export.so``) does not link
-libpython: Python hosts (fmpy, libcosimpy) work as they are, native hosts need
-the settings :func:`fmu_env` prints.
+libpython: Python hosts (fmpy, libcosimpy) need numpy and scipy, native hosts also
+the settings :func:`~asteroid_hover.fmu.host.fmu_env` prints; the model description's
+``description`` and ``documentation/index.html`` say so (:mod:`asteroid_hover.fmu.host`).
 """
 
 from __future__ import annotations
@@ -52,7 +53,6 @@ import html
 import os
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -62,6 +62,7 @@ from xml.etree import ElementTree as ET
 
 from .. import core as _core
 from ..io import atomic_path, atomic_write_bytes
+from .host import RUNTIME_REQUIREMENTS, fmu_env
 
 __all__ = [
     "UNITS", "TYPES", "SLAVES", "BuildError",
@@ -291,6 +292,8 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
 
     if root.find("DefaultExperiment") is None:
         root.append(ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+    # Nothing in the FMU can print before its binary loads: the requirements go where a user looks.
+    root.set("description", f"{root.get('description', '').rstrip()} {RUNTIME_REQUIREMENTS}".strip())
 
     # ModelStructure: outputs with their direct dependencies on inputs, and the
     # initial unknowns (every output is initial="calculated").
@@ -386,14 +389,31 @@ def _documentation_html(root: ET.Element) -> str:
         "<p>FMI 2.0 co-simulation FMU built with "
         f"{e(root.get('generationTool', 'pythonfmu'))} on {e(root.get('generationDateAndTime', ''))}, "
         f"version {e(root.get('version', ''))}.</p>",
-        "<h2>Running it</h2>",
-        "<p>The FMU runs Python code: it needs a Python 3 interpreter with <code>numpy</code> and "
-        "<code>scipy</code> (nothing else: the model code is bundled in <code>resources/</code>). "
-        "Python-based importers (fmpy, libcosimpy) work as they are. The native library does not "
-        "link libpython, so native importers must be started with "
-        "<code>LD_PRELOAD=/path/to/libpython3.x.so</code> and <code>PYTHONPATH</code> pointing at a "
-        "site-packages directory with numpy and scipy (<code>asteroid-hover fmu-env</code> prints the "
-        "settings for a machine).</p>",
+        "<h2>Running it: what the host needs</h2>",
+        "<p>The FMU runs Python code through pythonfmu 0.7.0: it needs a Python 3 interpreter with "
+        "<code>numpy</code> and <code>scipy</code> (nothing else: the model code is bundled in "
+        "<code>resources/</code>).</p>",
+        "<ul>",
+        "<li><b>Python importers</b> (fmpy, libcosimpy, any importer running in a Python process): "
+        "the importing Python needs numpy and scipy. Without scipy, libcosimpy reports only "
+        "<code>Unable to create execution from path</code>; the FMU prints the missing module's name "
+        "on stderr.</li>",
+        "<li><b>Native importers</b> (fmusim, FMI Library, OMSimulator, commercial tools): the native "
+        "library does not link libpython. Start the importer with "
+        "<code>LD_PRELOAD=/path/to/libpython3.x.so</code> (a shared libpython) and "
+        "<code>PYTHONPATH</code> naming a site-packages folder with numpy and scipy for that Python "
+        "version. Without them loading fails with messages that never name them: "
+        "<code>undefined symbol: _Py_NoneStruct</code>, a bind error, or a segmentation fault "
+        "without a message. <code>asteroid-hover fmu-env</code> prints the settings for a machine, "
+        "<code>asteroid-hover doctor</code> checks a setup and says what is missing.</li>",
+        "</ul>",
+        "<p>Known hazards of pythonfmu 0.7.0's wrapper, in native hosts above all: after "
+        "<code>fmi2Fatal</code> (any Python exception; these slaves never raise once loaded) it keeps "
+        "freed pointers, so <code>fmi2FreeInstance</code> frees twice; <code>fmi2FreeFMUstate</code> "
+        "does not clear the state pointer, so freeing a state twice or restoring a freed state "
+        "crashes; the interpreter's finalisation at process exit can touch freed memory. Call "
+        "<code>fmi2FreeInstance</code> once per instance and free each FMU state once. For native "
+        "hosts prefer the project's native C FMUs where available.</p>",
         "<p>pythonfmu forwards log messages only when the FMU is instantiated with "
         "<code>loggingOn = true</code>; invalid parameters and non-finite inputs are reported with "
         "status Error in the log and the next <code>fmi2DoStep</code> returns "
@@ -520,53 +540,3 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
             _rewrite_fmu(raw, final)
             built.append(final)
     return built
-
-
-# ----------------------------------------------------------------------------- environment
-def _libpython() -> Path | None:
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    for key in ("INSTSONAME", "LDLIBRARY"):
-        name = sysconfig.get_config_var(key)
-        if name and (name.endswith((".so", ".dylib")) or ".so." in name):
-            path = Path(libdir) / name
-            if path.is_file():
-                return path
-    return None
-
-
-def _site_packages_of(module: str) -> Path | None:
-    import importlib.util
-
-    spec = importlib.util.find_spec(module)
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    return Path(list(spec.submodule_search_locations)[0]).resolve().parent
-
-
-def fmu_env() -> str:
-    """Shell lines that let a *native* FMI importer run these FMUs on this machine.
-
-    The FMUs' native library calls into the Python C API without linking
-    libpython, so a native host must preload it; the embedded interpreter then
-    needs numpy and scipy on ``PYTHONPATH``.  Python hosts (fmpy, libcosimpy)
-    need none of this.
-    """
-    lines = [f"# Python {sys.version.split()[0]} ({sys.executable})"]
-    lib = _libpython()
-    if lib is None:
-        lines.append("# WARNING: this Python has no shared libpython (built without --enable-shared);"
-                     " native FMI importers cannot load the FMUs with it.")
-    else:
-        lines.append(f"export LD_PRELOAD={lib}")
-    paths = []
-    for module in ("numpy", "scipy"):
-        sp = _site_packages_of(module)
-        if sp is None:
-            lines.append(f"# WARNING: {module} is not installed for this Python.")
-        elif str(sp) not in paths:
-            paths.append(str(sp))
-    if paths:
-        lines.append("export PYTHONPATH=" + os.pathsep.join(paths))
-    lines.append(f"# only if the importer cannot find the standard library: export PYTHONHOME={sys.base_prefix}")
-    return "\n".join(lines)
-
