@@ -122,7 +122,8 @@ def test_presets_from_an_unrelated_folder(installed, capsys):
 
 
 def test_short_cosim_from_an_unrelated_folder(installed):
-    test_build_fmus_from_an_unrelated_folder(installed)  # idempotent: the FMUs this run uses
+    if not (installed["work"] / "fmus" / "HoveringController.fmu").is_file():  # run alone (-k)
+        test_build_fmus_from_an_unrelated_folder(installed)
     _run([str(installed["cli"]), "cosim", "--config", "paper", "--scenario", "shaping", "--t-end", "20",
           "--fmu-dir", "fmus", "--out", "out", "--no-figures", "--no-progress"], cwd=installed["work"])
     summary = json.loads((installed["work"] / "out" / "summary.json").read_text())
