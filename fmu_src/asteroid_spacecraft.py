@@ -47,13 +47,24 @@ def _import_package():
     here = Path(__file__).resolve().parent
     if not sys.path or sys.path[0] != str(here):
         sys.path.insert(0, str(here))
-    pkg = importlib.import_module(_BUNDLED_PACKAGE)
-    # Same hash, same code: if another extraction of this build was imported first
-    # (and perhaps deleted since), let its submodules also load from ours.
-    own = str(here / _BUNDLED_PACKAGE)
-    if own not in pkg.__path__:
-        pkg.__path__.append(own)
-    return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
+    try:
+        pkg = importlib.import_module(_BUNDLED_PACKAGE)
+        # Same hash, same code: if another extraction of this build was imported first
+        # (and perhaps deleted since), let its submodules also load from ours.
+        own = str(here / _BUNDLED_PACKAGE)
+        if own not in pkg.__path__:
+            pkg.__path__.append(own)
+        return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
+    except ImportError as exc:
+        # No FMI logger exists yet (the class is being loaded): say it on stderr, which a
+        # host shows even when it reports only that it could not instantiate, and in the error.
+        message = (f"{Path(__file__).stem}: the Python running this FMU ({sys.executable}, Python "
+                   f"{sys.version.split()[0]}) cannot import {exc.name or 'a module'!r}, which the model "
+                   f"needs ({exc}). The FMU needs numpy and scipy importable by that Python; a native "
+                   "(non-Python) importer also needs LD_PRELOAD and PYTHONPATH: see the FMU's "
+                   "documentation/index.html or run `asteroid-hover doctor`.")
+        print(message, file=sys.stderr, flush=True)
+        raise ImportError(message, name=exc.name) from exc
 
 
 _MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base")
@@ -146,12 +157,16 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                 description=text, declared_type="Torque" if kind == "T" else "Force",
                 getter=lambda i=i: self._u[i], setter=lambda v, i=i: self._u.__setitem__(i, v)))
 
+        # In initialisation mode the outputs are z0 and signals of z0 and z_e: they depend on
+        # the parameters (not on the integrator settings) and not on the inputs T, F.
+        initial_knowns = [n for n in self._names(Fmi2Causality.parameter) if n not in ("rtol", "max_step", "min_step")]
         derived = {
             "H": ("Energy", "Hamiltonian H(z) (eq 6): total energy in the rotating frame"),
             "casimir_residual": ("Dimensionless", "max |C_i(z) - C_i(Sigma)| of the six Casimirs (eq 5): "
                                  "drift of the attitude triad from orthonormality"),
             "position_error": ("Length", "|R - R_e|: distance from the reference equilibrium position"),
-            "attitude_error": ("Angle", "rotation angle between the attitude triad and that of z_e"),
+            "attitude_error_deg": ("AngleDeg", "rotation angle between the attitude triad and that of z_e, "
+                                   "in degrees"),
         }
         for i in range(3):
             derived[f"w_rel[{i + 1}]"] = ("AngularVelocity", f"relative angular velocity I^-1 Pi - omega_T gamma, "
@@ -171,7 +186,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=text, declared_type=dtype, dependencies="none",
-                getter=getter))
+                initial_dependencies=initial_knowns, getter=getter))
 
     # ----------------------------------------------------------------- building
     def _default_state(self, p):

@@ -51,13 +51,24 @@ def _import_package():
     here = Path(__file__).resolve().parent
     if not sys.path or sys.path[0] != str(here):
         sys.path.insert(0, str(here))
-    pkg = importlib.import_module(_BUNDLED_PACKAGE)
-    # Same hash, same code: if another extraction of this build was imported first
-    # (and perhaps deleted since), let its submodules also load from ours.
-    own = str(here / _BUNDLED_PACKAGE)
-    if own not in pkg.__path__:
-        pkg.__path__.append(own)
-    return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
+    try:
+        pkg = importlib.import_module(_BUNDLED_PACKAGE)
+        # Same hash, same code: if another extraction of this build was imported first
+        # (and perhaps deleted since), let its submodules also load from ours.
+        own = str(here / _BUNDLED_PACKAGE)
+        if own not in pkg.__path__:
+            pkg.__path__.append(own)
+        return [importlib.import_module(f"{_BUNDLED_PACKAGE}.{sub}") for sub in _MODULES]
+    except ImportError as exc:
+        # No FMI logger exists yet (the class is being loaded): say it on stderr, which a
+        # host shows even when it reports only that it could not instantiate, and in the error.
+        message = (f"{Path(__file__).stem}: the Python running this FMU ({sys.executable}, Python "
+                   f"{sys.version.split()[0]}) cannot import {exc.name or 'a module'!r}, which the model "
+                   f"needs ({exc}). The FMU needs numpy and scipy importable by that Python; a native "
+                   "(non-Python) importer also needs LD_PRELOAD and PYTHONPATH: see the FMU's "
+                   "documentation/index.html or run `asteroid-hover doctor`.")
+        print(message, file=sys.stderr, flush=True)
+        raise ImportError(message, name=exc.name) from exc
 
 
 _MODULES = ("params", "dynamics", "controllers", "components", "fmu_parameters", "slave_base")
@@ -127,8 +138,8 @@ class HoveringController(slave_base.SlaveBase):
     # ----------------------------------------------------------------- variables
     def _register_all(self):
         R, I = TypedReal, TypedInteger
-        self._register_body_parameters("relative equilibrium z_e to hover at: asteroid axis 0 = +u, 1 = -u, "
-                                       "2 = +v, 3 = -v (outer root of eq 16)")
+        body = self._register_body_parameters("relative equilibrium z_e to hover at: asteroid axis 0 = +u, "
+                                              "1 = -u, 2 = +v, 3 = -v (outer root of eq 16)")
         gains = {
             "eta2": ("AngularStiffness", "W_aa(2,2): attitude gain on delta alpha_2 (eqs 45-46)"),
             "eta3": ("AngularStiffness", "W_aa(3,3): attitude gain on delta alpha_3 (eqs 45-46)"),
@@ -182,10 +193,16 @@ class HoveringController(slave_base.SlaveBase):
         outputs["energy_error"] = ("Energy", "F_C(z) - F_C(z_e): modified energy (eq 36) above its "
                                    "equilibrium value; conserved by shaping, driven to 0 by dissipation")
         assert tuple(outputs) == components.CONTROLLER_OUTPUT_NAMES
+        # In initialisation mode as at communication points: T and F depend on the inputs
+        # and on every parameter; F_C - F_C(z_e) (eq 36) only on the inputs, z_e and the gains.
+        inputs = self._names(Fmi2Causality.input)
+        initial_knowns = {name: inputs + self._names(Fmi2Causality.parameter) for name in outputs}
+        initial_knowns["energy_error"] = inputs + body + list(gains)
         for name, (dtype, text) in outputs.items():
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=text, declared_type=dtype, dependencies="inputs",
+                initial_dependencies=initial_knowns[name],
                 getter=(self._energy_error if name == "energy_error" else lambda name=name: self._outputs()[name])))
 
     def _invalidate(self):

@@ -10,8 +10,12 @@ pass over ``modelDescription.xml`` that pythonfmu cannot do itself:
   (:data:`TYPES`, :data:`UNITS`);
 * a complete ``ModelStructure``: ``Outputs`` with their direct dependencies on
   inputs (the plant has none, the controller is direct feedthrough) and the
-  ``InitialUnknowns`` (every output: ``initial="calculated"``), which pythonfmu
-  0.7.0 omits and ``fmpy validate`` requires;
+  ``InitialUnknowns`` (every output: ``initial="calculated"``) with their true
+  dependencies (the plant's on its parameters, not on T and F; the controller's
+  on its inputs and parameters), which pythonfmu 0.7.0 omits and ``fmpy
+  validate`` requires.  Without them FMI 2.0 means "depends on every known", and
+  an importer that builds an initialisation graph (OMSimulator) sees an algebraic
+  loop between the two FMUs;
 * a ``DefaultExperiment`` (the paper's full-control case: 0 to 2e5 s, step 1 s);
 * ``documentation/index.html`` generated from the final variable list.
 
@@ -36,8 +40,9 @@ Intra-package imports are relative; absolute ``asteroid_hover`` imports in the
 bundled sources are rewritten to the unique name at build time.
 
 The FMU's native library (pythonfmu's ``libpythonfmu-export.so``) does not link
-libpython: Python hosts (fmpy, libcosimpy) work as they are, native hosts need
-the settings :func:`fmu_env` prints.
+libpython: Python hosts (fmpy, libcosimpy) need numpy and scipy, native hosts also
+the settings :func:`~asteroid_hover.fmu.host.fmu_env` prints; the model description's
+``description`` and ``documentation/index.html`` say so (:mod:`asteroid_hover.fmu.host`).
 """
 
 from __future__ import annotations
@@ -48,7 +53,6 @@ import html
 import os
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -58,6 +62,7 @@ from xml.etree import ElementTree as ET
 
 from .. import core as _core
 from ..io import atomic_path, atomic_write_bytes
+from .host import RUNTIME_REQUIREMENTS, fmu_env
 
 __all__ = [
     "UNITS", "TYPES", "SLAVES", "BuildError",
@@ -231,11 +236,15 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
 
     The slaves annotate each output's ``ScalarVariable`` with ``_dependencies``:
     ``"none"`` (no direct feedthrough: ``dependencies=""``) or ``"inputs"`` (depends
-    directly on every input); the annotation is removed here.  Without it the
-    ``dependencies`` attribute is omitted (FMI 2.0: depends on all inputs).
+    directly on every input); without it the ``Outputs`` entry has no
+    ``dependencies`` attribute (FMI 2.0: depends on all inputs).  Each output also
+    carries ``_initial_dependencies``, the names of the knowns (inputs, parameters)
+    it depends on in initialisation mode, written as the ``InitialUnknowns``
+    entry's ``dependencies`` (indices, ascending).  Both annotations are removed.
 
-    Raises :class:`BuildError` when a variable lacks a description or a Real lacks
-    a ``declaredType`` known to :data:`TYPES`.
+    Raises :class:`BuildError` when a variable lacks a description, a Real lacks
+    a ``declaredType`` known to :data:`TYPES`, or an initial unknown lacks its
+    initial dependencies or names one that is not an input or a parameter.
     """
     root = ET.fromstring(xml_bytes)
     variables = root.find("ModelVariables")
@@ -283,11 +292,16 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
 
     if root.find("DefaultExperiment") is None:
         root.append(ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+    # Nothing in the FMU can print before its binary loads: the requirements go where a user looks.
+    root.set("description", f"{root.get('description', '').rstrip()} {RUNTIME_REQUIREMENTS}".strip())
 
     # ModelStructure: outputs with their direct dependencies on inputs, and the
     # initial unknowns (every output is initial="calculated").
     index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
     inputs = [index[sv.get("name")] for sv in svs if sv.get("causality") == "input"]
+    # FMI 2.0 knowns of the initial unknowns: inputs and initial="exact" variables
+    # (every parameter: fixed and tunable parameters are initial="exact").
+    knowns = {sv.get("name") for sv in svs if sv.get("causality") in ("input", "parameter")}
     structure = ET.Element("ModelStructure")
     outputs_el = ET.SubElement(structure, "Outputs")
     initial_el = ET.SubElement(structure, "InitialUnknowns")
@@ -301,13 +315,21 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
         elif deps == "none":
             attrib["dependencies"] = ""
         ET.SubElement(outputs_el, "Unknown", attrib)
+        initial_deps = sv.attrib.pop("_initial_dependencies", None)
         if sv.get("initial") in ("calculated", "approx"):
-            ET.SubElement(initial_el, "Unknown", index=str(index[sv.get("name")]))
+            if initial_deps is None:
+                raise BuildError(f"{sv.get('name')}: an initial unknown needs its initial dependencies")
+            unknown = [n for n in initial_deps.split() if n not in knowns]
+            if unknown:
+                raise BuildError(f"{sv.get('name')}: initial dependencies {unknown} are not inputs or parameters")
+            ET.SubElement(initial_el, "Unknown", index=str(index[sv.get("name")]),
+                          dependencies=" ".join(map(str, sorted(index[n] for n in set(initial_deps.split())))))
     for el in (outputs_el, initial_el):
         if len(el) == 0:
             structure.remove(el)
-    for sv in svs:  # annotation consumed (or absent on non-outputs)
+    for sv in svs:  # annotations consumed (or absent on non-outputs)
         sv.attrib.pop("_dependencies", None)
+        sv.attrib.pop("_initial_dependencies", None)
 
     # Reassemble the children in the order of the FMI 2.0 schema.
     children = {c.tag: c for c in list(root)}
@@ -367,14 +389,31 @@ def _documentation_html(root: ET.Element) -> str:
         "<p>FMI 2.0 co-simulation FMU built with "
         f"{e(root.get('generationTool', 'pythonfmu'))} on {e(root.get('generationDateAndTime', ''))}, "
         f"version {e(root.get('version', ''))}.</p>",
-        "<h2>Running it</h2>",
-        "<p>The FMU runs Python code: it needs a Python 3 interpreter with <code>numpy</code> and "
-        "<code>scipy</code> (nothing else: the model code is bundled in <code>resources/</code>). "
-        "Python-based importers (fmpy, libcosimpy) work as they are. The native library does not "
-        "link libpython, so native importers must be started with "
-        "<code>LD_PRELOAD=/path/to/libpython3.x.so</code> and <code>PYTHONPATH</code> pointing at a "
-        "site-packages directory with numpy and scipy (<code>asteroid-hover fmu-env</code> prints the "
-        "settings for a machine).</p>",
+        "<h2>Running it: what the host needs</h2>",
+        "<p>The FMU runs Python code through pythonfmu 0.7.0: it needs a Python 3 interpreter with "
+        "<code>numpy</code> and <code>scipy</code> (nothing else: the model code is bundled in "
+        "<code>resources/</code>).</p>",
+        "<ul>",
+        "<li><b>Python importers</b> (fmpy, libcosimpy, any importer running in a Python process): "
+        "the importing Python needs numpy and scipy. Without scipy, libcosimpy reports only "
+        "<code>Unable to create execution from path</code>; the FMU prints the missing module's name "
+        "on stderr.</li>",
+        "<li><b>Native importers</b> (fmusim, FMI Library, OMSimulator, commercial tools): the native "
+        "library does not link libpython. Start the importer with "
+        "<code>LD_PRELOAD=/path/to/libpython3.x.so</code> (a shared libpython) and "
+        "<code>PYTHONPATH</code> naming a site-packages folder with numpy and scipy for that Python "
+        "version. Without them loading fails with messages that never name them: "
+        "<code>undefined symbol: _Py_NoneStruct</code>, a bind error, or a segmentation fault "
+        "without a message. <code>asteroid-hover fmu-env</code> prints the settings for a machine, "
+        "<code>asteroid-hover doctor</code> checks a setup and says what is missing.</li>",
+        "</ul>",
+        "<p>Known hazards of pythonfmu 0.7.0's wrapper, in native hosts above all: after "
+        "<code>fmi2Fatal</code> (any Python exception; these slaves never raise once loaded) it keeps "
+        "freed pointers, so <code>fmi2FreeInstance</code> frees twice; <code>fmi2FreeFMUstate</code> "
+        "does not clear the state pointer, so freeing a state twice or restoring a freed state "
+        "crashes; the interpreter's finalisation at process exit can touch freed memory. Call "
+        "<code>fmi2FreeInstance</code> once per instance and free each FMU state once. For native "
+        "hosts prefer the project's native C FMUs where available.</p>",
         "<p>pythonfmu forwards log messages only when the FMU is instantiated with "
         "<code>loggingOn = true</code>; invalid parameters and non-finite inputs are reported with "
         "status Error in the log and the next <code>fmi2DoStep</code> returns "
@@ -501,53 +540,3 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
             _rewrite_fmu(raw, final)
             built.append(final)
     return built
-
-
-# ----------------------------------------------------------------------------- environment
-def _libpython() -> Path | None:
-    libdir = sysconfig.get_config_var("LIBDIR") or ""
-    for key in ("INSTSONAME", "LDLIBRARY"):
-        name = sysconfig.get_config_var(key)
-        if name and (name.endswith((".so", ".dylib")) or ".so." in name):
-            path = Path(libdir) / name
-            if path.is_file():
-                return path
-    return None
-
-
-def _site_packages_of(module: str) -> Path | None:
-    import importlib.util
-
-    spec = importlib.util.find_spec(module)
-    if spec is None or not spec.submodule_search_locations:
-        return None
-    return Path(list(spec.submodule_search_locations)[0]).resolve().parent
-
-
-def fmu_env() -> str:
-    """Shell lines that let a *native* FMI importer run these FMUs on this machine.
-
-    The FMUs' native library calls into the Python C API without linking
-    libpython, so a native host must preload it; the embedded interpreter then
-    needs numpy and scipy on ``PYTHONPATH``.  Python hosts (fmpy, libcosimpy)
-    need none of this.
-    """
-    lines = [f"# Python {sys.version.split()[0]} ({sys.executable})"]
-    lib = _libpython()
-    if lib is None:
-        lines.append("# WARNING: this Python has no shared libpython (built without --enable-shared);"
-                     " native FMI importers cannot load the FMUs with it.")
-    else:
-        lines.append(f"export LD_PRELOAD={lib}")
-    paths = []
-    for module in ("numpy", "scipy"):
-        sp = _site_packages_of(module)
-        if sp is None:
-            lines.append(f"# WARNING: {module} is not installed for this Python.")
-        elif str(sp) not in paths:
-            paths.append(str(sp))
-    if paths:
-        lines.append("export PYTHONPATH=" + os.pathsep.join(paths))
-    lines.append(f"# only if the importer cannot find the standard library: export PYTHONHOME={sys.base_prefix}")
-    return "\n".join(lines)
-
