@@ -38,3 +38,27 @@ def test_small_study(tmp_path):
     out = _run("small_study.py", "--n", "6", "--out", str(tmp_path / "mc"), cwd=tmp_path)
     assert "exact asteroid" in out and "2 % model error" in out
     assert len(list((tmp_path / "mc").glob("*/summary.json"))) == 2
+
+
+def test_api_page_documents_the_public_api():
+    """docs/api.md names every public name of the package, and every object it names exists."""
+    import importlib
+    import re
+
+    import asteroid_hover
+
+    text = (EXAMPLES.parent / "docs" / "api.md").read_text(encoding="utf-8")
+    missing = [n for n in asteroid_hover.__all__ if n != "__version__" and f"asteroid_hover.{n}" not in text]
+    assert not missing, f"add to docs/api.md: {missing}"
+    for ref in set(re.findall(r"`(asteroid_hover(?:\.\w+)+)", text)):
+        parts = ref.split(".")
+        for cut in range(len(parts), 0, -1):  # the longest importable module, then attributes
+            try:
+                obj = importlib.import_module(".".join(parts[:cut]))
+            except ImportError:
+                continue
+            for attr in parts[cut:]:
+                obj = getattr(obj, attr)
+            break
+    for script in re.findall(r"`examples/(\w+\.py)`", text):
+        assert (EXAMPLES / script).is_file(), script

@@ -8,9 +8,10 @@
 4. run the linear analysis and write the stability report;
 5. print where everything is and a one-screen summary.
 
-``asteroid-hover demo --horizon S`` shortens the controlled runs (the default is
-the paper's 2e5 s; the uncontrolled run always covers 3e4 s, by which the
-spacecraft has left the equilibrium by kilometres).
+``asteroid-hover demo --horizon S`` shortens the runs (the default is the paper's
+2e5 s for the controlled runs and 3e4 s for the uncontrolled one, by which the
+spacecraft has left the equilibrium by kilometres; a shorter horizon cuts that too).
+``build/results/overview.png`` puts every scenario's errors on one page.
 """
 
 from __future__ import annotations
@@ -19,46 +20,33 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+from tqdm.auto import tqdm
 
 from ..core.params import Config, load_config
 from ..core.scenarios import STANDARD_SCENARIOS
 from ..io import PAPER_CONFIG, atomic_write_text
+from ..sim.plots import plot_overview, run_title
 
-__all__ = ["SCENARIOS", "classify", "run_demo"]
+__all__ = ["SCENARIOS", "run_demo"]
 
 SCENARIOS = tuple(STANDARD_SCENARIOS)
 
 
-def classify(summary: dict[str, Any]) -> str:
-    """Behaviour of a run from its figures: diverges, bounded, converges (or incomplete).
-
-    diverges: the position error grew beyond 10x its initial value or 1 km;
-    converges: final |R - R_e| below 1 % of the maximum and F_C - F_C(z_e) below 1 % of its start;
-    bounded: neither (a libration that keeps its energy).
-    """
-    if summary["status"] != "ok":
-        return "incomplete"
-    pos0 = summary["initial_position_error_m"]
-    if summary["max_position_error_m"] > max(10.0 * pos0, 1000.0):
-        return "diverges"
-    E0, E1 = summary["initial_energy_error_J"], summary["final_energy_error_J"]
-    if summary["final_position_error_m"] < 0.01 * summary["max_position_error_m"] and abs(E1) < 0.01 * abs(E0):
-        return "converges"
-    return "bounded"
-
-
 def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
-               out_dir: str) -> dict[str, Any]:
-    """One co-simulation in a worker process; writes its folder, returns its summary."""
+               out_dir: str) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """One co-simulation in a worker process; writes its folder, returns its summary and
+    (t, |R - R_e|, attitude error [deg]) for the overview figure."""
     from ..cosim.run import cosimulate
 
     config = load_config(config_path)
     result = cosimulate(config, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, progress=False)
     result.write(Path(out_dir) / scenario)
-    return result.summary()
+    return result.summary(), (result.t, result.position_error, result.attitude_error_deg)
 
 
 def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
@@ -86,13 +74,19 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
           f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'})", flush=True)
     results_dir = out / "results"
     jobs = jobs or min(len(SCENARIOS), os.cpu_count() or 1)
+    # --horizon shortens every run, the uncontrolled one only below its own 3e4 s
+    horizons = {name: None if horizon is None else min(horizon, STANDARD_SCENARIOS[name].t_end)
+                for name in SCENARIOS}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {
-            name: pool.submit(_cosim_one, str(config_path), name,
-                              None if name == "uncontrolled" else horizon, step, str(fmu_dir), str(results_dir))
-            for name in SCENARIOS
-        }
-        runs = {name: f.result() for name, f in futures.items()}
+        futures = {pool.submit(_cosim_one, str(config_path), name, horizons[name], step, str(fmu_dir),
+                               str(results_dir)): name for name in SCENARIOS}
+        done = {}
+        for f in tqdm(as_completed(futures), total=len(futures), unit="scenario", desc="      co-simulation"):
+            done[futures[f]] = f.result()
+    runs = {name: done[name][0] for name in SCENARIOS}
+    overview = plot_overview(
+        {name: (*done[name][1], run_title(name, s["behaviour"], s["t_end"], s["status"])) for name, s in runs.items()},
+        results_dir / "overview.png", title="The paper's story: position and attitude error of each scenario")
     print("[4/5] linear analysis and stability report", flush=True)
     linear = linear_summary(config)
     report = write_report(config, out / "report")
@@ -103,7 +97,7 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
     for name, s in runs.items():
         case = linear[lin_case[name]]
         rows.append({
-            "scenario": name, "behaviour": classify(s), "t_end_s": s["t_end"],
+            "scenario": name, "behaviour": s["behaviour"], "t_end_s": s["t_end"],
             "final_position_error_m": s["final_position_error_m"],
             "final_attitude_error_deg": s["final_attitude_error_deg"],
             "final_energy_error_J": s["final_energy_error_J"],
@@ -115,7 +109,7 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
         })
     summary = {
         "config": str(config_path), "fmus": [str(f) for f in fmus], "fmu_validation": problems,
-        "ssp": str(ssp_path), "results": str(results_dir), "report": {k: str(v) for k, v in report.items()},
+        "ssp": str(ssp_path), "results": str(results_dir), "overview": str(overview), "report": {k: str(v) for k, v in report.items()},
         "scenarios": rows, "wall_s": time.perf_counter() - wall0,
     }
     atomic_write_text(out / "demo_summary.json", json.dumps(summary, indent=2, default=str) + "\n")
@@ -130,6 +124,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
         print(f"  FMU        {f}")
     print(f"  SSP        {summary['ssp']}")
     print(f"  results    {summary['results']}/<scenario>/ (timeseries.csv, summary.json, *.png)")
+    print(f"  overview   {summary['overview']}")
     print(f"  report     {summary['report'].get('html', '')}")
     print()
     head = (f"  {'scenario':<13}{'behaviour':<11}{'t_end [s]':>10}{'|R-R_e| [m]':>13}{'att [deg]':>11}"
@@ -142,7 +137,9 @@ def _print_summary(summary: dict[str, Any]) -> None:
               f"{str(r['agreement']):<6}")
         if r["status"] != "ok":
             print(f"    {r['status']}: {r['message']}")
-    print(f"\n  wall time {summary['wall_s']:.0f} s; full summary: demo_summary.json")
+    print("\n  behaviour is judged over each run's t_end: on a short --horizon the dissipative laws show as "
+          "'converging'; over the paper's 2e5 s they converge")
+    print(f"  wall time {summary['wall_s']:.0f} s; full summary: demo_summary.json")
 
 
 def _num(x: float) -> str:

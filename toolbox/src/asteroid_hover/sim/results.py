@@ -19,7 +19,7 @@ from ..core.controllers import HoveringController
 from ..core.dynamics import STATE_NAMES, casimir_residual
 from ..io import atomic_write_text, write_json
 
-__all__ = ["SimulationResult", "write_outputs"]
+__all__ = ["BEHAVIOURS", "behaviour", "SimulationResult", "write_outputs"]
 
 
 @dataclass
@@ -107,6 +107,7 @@ class SimulationResult:
             "wall_s": float(self.stats.get("wall_s", math.nan)),
         }
         s.update({k: v for k, v in self.stats.items() if k not in s and not k.startswith("_")})
+        s["behaviour"] = behaviour(s)
         return s
 
     # ---------------------------------------------------------------- writers
@@ -121,8 +122,9 @@ class SimulationResult:
         return cols
 
     def to_csv(self) -> str:
+        """The columns as CSV; each header names its unit, ``"time [s]"``, ``"R[1] [m]"``."""
         cols = self.columns()
-        header = ",".join(f'"{n}"' for n in cols)
+        header = ",".join(f'"{n} [{_unit(n)}]"' for n in cols)
         data = np.column_stack(list(cols.values()))
         lines = [header] + [",".join(f"{v:.17g}" for v in row) for row in data]
         return "\n".join(lines) + "\n"
@@ -130,6 +132,48 @@ class SimulationResult:
     def write(self, out_dir: str | Path, figures: bool = True) -> dict[str, Path]:
         """Write ``timeseries.csv``, ``summary.json`` and (optionally) PNG figures, each atomically."""
         return write_outputs(self, out_dir, figures)
+
+
+#: Units of the CSV columns, by the name's block (the part before "[").
+_UNITS = {"time": "s", "Pi": "N m s", "alpha": "1", "beta": "1", "gamma": "1", "R": "m", "P": "kg m/s",
+          "T": "N m", "F": "N", "H": "J", "energy_error": "J", "casimir_residual": "1", "position_error": "m",
+          "attitude_error_deg": "deg"}
+
+
+def _unit(name: str) -> str:
+    return _UNITS[name.split("[")[0]]
+
+
+#: Behaviours of a run (:func:`behaviour`), judged on the horizon it ran.
+BEHAVIOURS = ("diverges", "diverging", "converges", "converging", "bounded", "incomplete")
+
+
+def behaviour(summary: dict[str, Any]) -> str:
+    """What the run did over its horizon (``summary["t_end"]``), from its figures of merit.
+
+    ``incomplete``: the run stopped early (its status is not ``ok``);
+    ``diverges``: the position error grew beyond 10x its initial value or 1 km;
+    ``diverging``: not that far yet, but it ends at its largest (within 10 %) and 20 % above
+    its start (an unstable run on a short horizon);
+    ``converges``: final |R - R_e| below 1 % of its maximum and F_C - F_C(z_e) below 1 % of its start;
+    ``converging``: not yet, but F_C never increased, lost at least 10 %, and |R - R_e| ends
+    below its start (a dissipative law on a short horizon);
+    ``bounded``: none of these (a libration that keeps its energy).
+    """
+    if summary["status"] != "ok":
+        return "incomplete"
+    pos0, pos1, pos_max = (summary["initial_position_error_m"], summary["final_position_error_m"],
+                           summary["max_position_error_m"])
+    if pos_max > max(10.0 * pos0, 1000.0):
+        return "diverges"
+    if pos1 >= 0.9 * pos_max and pos1 > 1.2 * pos0:
+        return "diverging"
+    E0, E1 = abs(summary["initial_energy_error_J"]), abs(summary["final_energy_error_J"])
+    if pos1 < 0.01 * pos_max and E1 < 0.01 * E0:
+        return "converges"
+    if summary["energy_non_increasing"] and E1 <= 0.9 * E0 and pos1 < pos0:
+        return "converging"
+    return "bounded"
 
 
 def _settling_time(t: np.ndarray, pos: np.ndarray, att: np.ndarray) -> float | None:
