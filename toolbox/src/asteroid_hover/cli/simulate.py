@@ -113,12 +113,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _fmt(value: Any, spec: str) -> str:
+def _fmt(value: Any, spec: str, unit: str = "") -> str:
+    """``value`` formatted with its unit; ``not reached`` (no unit) for None."""
     if value is None:
         return "not reached"
     if isinstance(value, float) and not math.isfinite(value):
         return "n/a"
-    return format(value, spec)
+    return f"{format(value, spec)} {unit}".rstrip()
 
 
 def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
@@ -127,6 +128,7 @@ def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
     print(f"Scenario {scenario.name} ({source}; {mode}; law {scenario.law}, shaping {scenario.shaping})")
     rows = [
         ("status", s["status"], "s", ""),
+        ("behaviour", f"{s['behaviour']} over the run's t_end", "s", ""),
         ("t_end", s["t_end"], ".6g", "s"),
         ("final |R - R_e|", s["final_position_error_m"], ".4g", "m"),
         ("final attitude error", s["final_attitude_error_deg"], ".4g", "deg"),
@@ -144,5 +146,5 @@ def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
         ("wall time", s["wall_s"], ".3g", "s"),
     ]
     for label, value, spec, unit in rows:
-        text = _fmt(value, spec) if not isinstance(value, str) else value
-        print(f"  {label:<26}{text} {unit}".rstrip())
+        text = _fmt(value, spec, unit) if not isinstance(value, str) else value
+        print(f"  {label:<26}{text}")

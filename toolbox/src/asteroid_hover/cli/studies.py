@@ -182,7 +182,7 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
                     "C20, C22, omega (the controller uses the config's nominal model); optional saturation. "
                     "Success: within --position-bound and --attitude-bound from --deadline to --horizon. Writes "
                     "table.csv (one row per run), distributions.png, envelopes.png, summary.json (success rate "
-                    "with its Wilson 95%% interval, convergence time and delta-v distributions per law).")
+                    "with its Wilson 95 %% interval, convergence time and delta-v distributions per law).")
     _add_common(p, "monte-carlo")
     p.add_argument("-n", "--n", type=int, default=1000, metavar="N", help="runs per law (default: 1000)")
     p.add_argument("--laws", default="paper,damping",
@@ -251,9 +251,10 @@ def _cmd_mc(args: argparse.Namespace) -> int:
         lo, hi = s["wilson95"]
         ct = s["convergence_time_s"]
         dv = s["delta_v_m_s"]
+        converged = (f"convergence median {ct['median']:.4g} s, p95 {ct['p95']:.4g} s" if ct.get("n")
+                     else "no run converged")
         print(f"  {law:<8} success {s['successes']}/{s['cases']} = {s['success_rate']:.3f} "
-              f"(95% CI {lo:.3f}-{hi:.3f}); convergence median "
-              f"{ct.get('median', float('nan')):.4g} s, p95 {ct.get('p95', float('nan')):.4g} s; "
+              f"(Wilson 95 % interval {lo:.3f}-{hi:.3f}); {converged}; "
               f"delta-v median {dv.get('median', float('nan')):.4g} m/s; "
               f"integration failures {s['integration_failures']}, errors {s['errors']}")
     return 0 if all(s["errors"] == 0 for s in summary["laws"].values()) else 1

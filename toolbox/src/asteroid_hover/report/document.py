@@ -492,7 +492,8 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
     if np.any(W - np.diag(np.diag(W))):
         prow.append(["shaping", "off-diagonal W", "present (general eq 39)", "-"])
     prow += [["dissipation", "law (config)", d.law, "-"],
-             ["dissipation", "eta13(t)", f"{_g(d.eta13_base)} x {_g(d.eta13_growth)}^(t/{_g(d.eta13_time)})", "1/s"],
+             ["dissipation", "eta13(t)", f"{_g(d.eta13_base)} x {_g(d.eta13_growth)}^(t/{_g(d.eta13_time)})",
+              "N m/J (torque), 1/m (force)"],
              ["dissipation", "epsilon", _g(d.epsilon), "x omega_T, x omega_T R_e"],
              ["dissipation", "D_w (damping law)", ", ".join(_g(x) for x in d.damping_w), "N m s"],
              ["dissipation", "D_v (damping law)", ", ".join(_g(x) for x in d.damping_v), "N s/m"]]
