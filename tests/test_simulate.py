@@ -168,8 +168,10 @@ def test_csv_columns_and_json_keys(shaping_run, tmp_path):
     assert summary["t_end"] == pytest.approx(2e4)
     assert isinstance(summary["wall_s"], float)
     lines = paths["csv"].read_text().splitlines()
-    header = [h.strip('"') for h in lines[0].split(",")]
-    assert header[0] == "time"
+    labels = [h.strip('"') for h in lines[0].split(",")]
+    assert all(label.endswith("]") and " [" in label for label in labels)  # every column names its unit
+    header = [label.rsplit(" [", 1)[0] for label in labels]
+    assert labels[0] == "time [s]" and labels[13] == "R[1] [m]" and labels[22] == "F[1] [N]"
     expected = [f"{b}[{i}]" for b in ("Pi", "alpha", "beta", "gamma", "R", "P") for i in (1, 2, 3)]
     assert header[1:19] == expected == list(STATE_NAMES)
     assert header[19:25] == ["T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]"]
@@ -350,7 +352,9 @@ def test_cli_simulate_default_out_dir(tmp_path, monkeypatch):
     args = _parse(["simulate", "--config", str(PAPER), "--scenario", "uncontrolled", "--t-end", "100",
                    "--no-figures", "--quiet"])
     assert cli_simulate.run(args) == 0
-    assert (tmp_path / "build" / "results" / "uncontrolled" / "summary.json").is_file()
+    # in-process results beside, never over, the FMU co-simulation's build/results/<scenario>
+    summary = json.loads((tmp_path / "build" / "results" / "in-process" / "uncontrolled" / "summary.json").read_text())
+    assert summary["engine"] == "python"
 
 
 @pytest.mark.parametrize("argv, match", [

@@ -6,7 +6,8 @@
         [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--out DIR] [--no-figures]
 
 Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PNG
-figures to ``--out`` (default ``build/results/<scenario>``) and prints a short
+figures to ``--out`` (default ``build/results/in-process/<scenario>``, beside the FMU
+co-simulation results in ``build/results/<scenario>``, which it never overwrites) and prints a short
 summary.  Exit status: 0 when the run reached its horizon, 1 when it failed or is
 incomplete (the reason is printed; the samples up to the failure are still
 written), 2 on invalid input (a one-line message, no traceback).
@@ -44,7 +45,8 @@ from ..sim.simulate import DEFAULT_RTOL, simulate
 __all__ = ["add_parser", "run"]
 
 PROG = "asteroid-hover"
-DEFAULT_OUT = Path("build/results")
+#: In-process results; the FMU co-simulation (cosim, demo) writes ``build/results/<scenario>``.
+DEFAULT_OUT = Path("build/results/in-process")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -79,7 +81,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help=f"integrator relative tolerance, dimensionless (default: {DEFAULT_RTOL:g}); absolute "
                         "tolerances are rtol times 1e2 N m s (Pi), 1 (direction cosines), 1e3 m (R), 1e3 kg m/s (P)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output folder (default: build/results/<scenario>)")
+                   help="output folder (default: build/results/in-process/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

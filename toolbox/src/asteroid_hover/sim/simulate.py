@@ -39,7 +39,10 @@ from ..core.setup import Setup
 from ..coupling import run_coupled
 from .results import SimulationResult
 
-__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL"]
+__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL", "ENGINE"]
+
+#: The ``engine`` of an in-process result (the co-simulation's is ``fmpy``).
+ENGINE = "python"
 
 
 def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | None = None,
@@ -108,7 +111,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     z = Y[:, :18]
     u = controller.control(t, z)
     stats = {
-        "mode": "continuous", "rtol": rtol,
+        "mode": "continuous", "engine": ENGINE, "rtol": rtol,
         "torque_impulse_Nms": float(Y[-1, 18]), "force_impulse_Ns": float(Y[-1, 19]),
         "peak_torque_Nm": float(np.linalg.norm(u[:, :3], axis=1).max()),
         "peak_force_N": float(np.linalg.norm(u[:, 3:], axis=1).max()),
@@ -125,7 +128,7 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
     record_every = max(1, int(round(scenario.output_step / h)))
     run = run_coupled(plant, ControllerComponent(controller), scenario.t_end, h, scenario.coupling,
                       record_every=record_every, progress=progress)
-    stats = dict(run.stats, mode="sampled", rtol=rtol, rhs_evaluations=plant.integrator.nfev)
+    stats = dict(run.stats, mode="sampled", engine=ENGINE, rtol=rtol, rhs_evaluations=plant.integrator.nfev)
     status = "failed" if run.status != "ok" else "ok"
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
                             status, run.message, stats)
