@@ -43,6 +43,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 # The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
+from .core.effort import held_effort
 from .core.scenarios import COUPLINGS
 
 __all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled"]
@@ -95,9 +96,81 @@ def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
         raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
 
 
+# Each coupling scheme is two moves around the shared plant step of run_coupled:
+# ``input(t, z)``, the input u the plant holds over [t, t + h] (the controller fed and
+# read as the scheme says), and ``after_plant_step(t)``, what the controller does once
+# the plant has stepped.
+
+class _GaussSeidel:
+    """zoh-gauss-seidel: u_k = K(t_k, z_k), then the controller steps."""
+
+    def __init__(self, plant: Plant, controller: Controller, h: float) -> None:
+        self.plant, self.controller, self.h = plant, controller, h
+
+    def input(self, t: float, z: np.ndarray) -> np.ndarray:
+        c = self.controller
+        _guard(c.name, t, c.set_inputs, z)
+        return _guard(c.name, t, c.read_outputs, t)
+
+    def after_plant_step(self, t: float) -> None:
+        _guard(self.controller.name, t, self.controller.do_step, t, self.h)
+
+
+class _Jacobi(_GaussSeidel):
+    """zoh-jacobi: both components step from the values of the previous point."""
+
+    def __init__(self, plant: Plant, controller: Controller, h: float, z0: np.ndarray,
+                 initial_z: np.ndarray | None, initial_u: np.ndarray | None) -> None:
+        super().__init__(plant, controller, h)
+        self.first_z = None if initial_z is None else np.asarray(initial_z, dtype=float)
+        if initial_u is None:
+            initial_u = super().input(0.0, z0 if self.first_z is None else self.first_z)
+        self.u_prev = np.asarray(initial_u, dtype=float)
+
+    def input(self, t: float, z: np.ndarray) -> np.ndarray:
+        # The controller sees the plant's outputs of the previous point (z_in = z_k, not
+        # yet advanced), over the first step jacobi_initial_z if given.
+        z_in = z if self.first_z is None else self.first_z
+        self.first_z = None
+        _guard(self.controller.name, t, self.controller.set_inputs, z_in)
+        return self.u_prev
+
+    def after_plant_step(self, t: float) -> None:
+        super().after_plant_step(t)
+        # the controller's output at t + h, from its input z_in
+        self.u_prev = _guard(self.controller.name, t + self.h, self.controller.read_outputs, t + self.h)
+
+
+class _PredictorCorrector(_GaussSeidel):
+    """predictor-corrector: predict with u_k, roll back, hold (u_k + K(t_k + h, z_pred)) / 2."""
+
+    def __init__(self, plant: Plant, controller: Controller, h: float, stats: dict[str, Any]) -> None:
+        super().__init__(plant, controller, h)
+        self.stats = stats
+
+    def input(self, t: float, z: np.ndarray) -> np.ndarray:
+        p, c, h = self.plant, self.controller, self.h
+        u = super().input(t, z)
+        saved = _guard(p.name, t, p.get_state)
+        _guard(p.name, t, p.set_inputs, u)
+        _guard(p.name, t, p.do_step, t, h)
+        z_pred = _guard(p.name, t, p.read_outputs)
+        # The controller moves to t + h first: its output there is the corrector's.
+        _guard(c.name, t, c.do_step, t, h)
+        _guard(c.name, t + h, c.set_inputs, z_pred)
+        u_pred = _guard(c.name, t + h, c.read_outputs, t + h)
+        _guard(p.name, t, p.set_state, saved)
+        self.stats["plant_steps"] += 1
+        self.stats["rollbacks"] += 1
+        return 0.5 * (u + u_pred)
+
+    def after_plant_step(self, t: float) -> None:
+        pass  # the controller stepped in the prediction
+
+
 def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
                 coupling: str = "predictor-corrector", record_every: int = 1,
-                progress: bool = True, jacobi_initial_u: np.ndarray | None = None,
+                progress: bool = False, jacobi_initial_u: np.ndarray | None = None,
                 jacobi_initial_z: np.ndarray | None = None) -> CoupledRun:
     """Run the closed loop from t = 0 to t_end with communication step ``step``.
 
@@ -111,6 +184,8 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         One of :data:`COUPLINGS`.
     record_every : int
         Record every n-th communication point (the effort integrals use every step).
+    progress : bool
+        Show a progress bar.
     jacobi_initial_u : ndarray, optional
         For ``zoh-jacobi``: the plant's input over the first step (default: the
         controller's output at t = 0 for ``jacobi_initial_z``).
@@ -122,72 +197,44 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
     -------
     CoupledRun
         With ``status`` "ok", or "incomplete" and a ``message`` naming the failing
-        component and time; the samples up to the last good step are kept.
+        component and time; the samples up to the last good step are kept.  The
+        ``stats`` hold the effort figures of :func:`~.core.effort.held_effort`.
     """
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling: must be one of {COUPLINGS}, got {coupling!r}")
     if not (step > 0 and np.isfinite(step)):
         raise ValueError(f"step: must be a finite number > 0, got {step}")
     n_steps = max(1, int(round(t_end / step)))
-    times, states, controls = [], [], []
-    stats = {"steps": 0, "plant_steps": 0, "rollbacks": 0, "torque_impulse_Nms": 0.0,
-             "force_impulse_Ns": 0.0, "peak_torque_Nm": 0.0, "peak_force_N": 0.0,
-             "coupling": coupling, "step_s": step}
+    times, states, controls, applied = [], [], [], []
+    stats: dict[str, Any] = {"steps": 0, "plant_steps": 0, "rollbacks": 0, "coupling": coupling, "step_s": step}
     status, message = "ok", ""
     wall0 = _time.perf_counter()
     t = 0.0
     z = _guard(plant.name, t, plant.read_outputs)
-    u_prev, z_in = None, z
     if coupling == "zoh-jacobi":
-        if jacobi_initial_z is not None:
-            z_in = np.asarray(jacobi_initial_z, dtype=float)
-        if jacobi_initial_u is None:
-            _guard(controller.name, t, controller.set_inputs, z_in)
-            jacobi_initial_u = _guard(controller.name, t, controller.read_outputs, t)
-        u_prev = np.asarray(jacobi_initial_u, dtype=float)
+        scheme = _Jacobi(plant, controller, step, z, jacobi_initial_z, jacobi_initial_u)
+    elif coupling == "predictor-corrector":
+        scheme = _PredictorCorrector(plant, controller, step, stats)
+    else:
+        scheme = _GaussSeidel(plant, controller, step)
     bar = tqdm(total=n_steps, disable=not progress, delay=1.0, unit="step", desc=f"cosim {coupling}")
     try:
         for k in range(n_steps):
             t = k * step
-            if coupling == "zoh-jacobi":
-                u = u_prev
-                _guard(controller.name, t, controller.set_inputs, z_in)
-            else:
-                _guard(controller.name, t, controller.set_inputs, z)
-                u = _guard(controller.name, t, controller.read_outputs, t)
-            if coupling == "predictor-corrector":
-                saved = _guard(plant.name, t, plant.get_state)
-                _guard(plant.name, t, plant.set_inputs, u)
-                _guard(plant.name, t, plant.do_step, t, step)
-                z_pred = _guard(plant.name, t, plant.read_outputs)
-                # The controller moves to t + h first: its output there is the corrector's.
-                _guard(controller.name, t, controller.do_step, t, step)
-                _guard(controller.name, t + step, controller.set_inputs, z_pred)
-                u_pred = _guard(controller.name, t + step, controller.read_outputs, t + step)
-                _guard(plant.name, t, plant.set_state, saved)
-                u = 0.5 * (u + u_pred)
-                stats["plant_steps"] += 1
-                stats["rollbacks"] += 1
+            u = scheme.input(t, z)
             if k % record_every == 0:
                 times.append(t)
                 states.append(z)
                 controls.append(u)
             _guard(plant.name, t, plant.set_inputs, u)
             _guard(plant.name, t, plant.do_step, t, step)
-            if coupling != "predictor-corrector":
-                _guard(controller.name, t, controller.do_step, t, step)
-            if coupling == "zoh-jacobi":  # the controller's output at t + h, from its input z_in
-                u_prev = _guard(controller.name, t + step, controller.read_outputs, t + step)
-            z = z_in = _guard(plant.name, t, plant.read_outputs)
+            scheme.after_plant_step(t)
+            z = _guard(plant.name, t, plant.read_outputs)
             if not np.all(np.isfinite(z)):
                 raise ComponentError(plant.name, t, "non-finite state returned")
+            applied.append(u)
             stats["plant_steps"] += 1
             stats["steps"] += 1
-            nT, nF = float(np.linalg.norm(u[:3])), float(np.linalg.norm(u[3:]))
-            stats["torque_impulse_Nms"] += nT * step
-            stats["force_impulse_Ns"] += nF * step
-            stats["peak_torque_Nm"] = max(stats["peak_torque_Nm"], nT)
-            stats["peak_force_N"] = max(stats["peak_force_N"], nF)
             bar.update(1)
         t = n_steps * step
         times.append(t)
@@ -203,6 +250,7 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         stats["failed_at_s"] = exc.t
     finally:
         bar.close()
+    stats.update(held_effort(np.array(applied), step))
     stats["wall_s"] = _time.perf_counter() - wall0
     if not times:
         times, states, controls = [0.0], [z], [np.zeros(6)]

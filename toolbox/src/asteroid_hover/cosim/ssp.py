@@ -70,6 +70,7 @@ from tqdm.auto import tqdm
 from ..core import __version__
 from ..core.components import INPUT_NAMES
 from ..core.dynamics import STATE_NAMES
+from ..core.effort import held_effort
 from ..core.params import Config, ParameterError
 from ..core.fmu_parameters import controller_values, plant_values
 from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
@@ -610,10 +611,7 @@ def cosimulate_ssp(setup: Setup | Config, scenario: Scenario | str, *, engine: s
     every = max(1, int(round(scenario.output_step / h)))
     keep = np.r_[np.arange(0, run.t.size - 1, every), run.t.size - 1]
     keep = np.unique(keep)
-    applied = run.u[:-1]
-    nT, nF = np.linalg.norm(applied[:, :3], axis=1), np.linalg.norm(applied[:, 3:], axis=1)
     stats = dict(run.stats, mode="ssp", coupling="zoh-jacobi (SSP engine)", rtol=rtol,
-                 torque_impulse_Nms=float(nT.sum() * h), force_impulse_Ns=float(nF.sum() * h),
-                 peak_torque_Nm=float(nT.max(initial=0.0)), peak_force_N=float(nF.max(initial=0.0)))
+                 **held_effort(run.u[:-1], h))
     return SimulationResult(run.t[keep], run.z[keep], run.u[keep], controller, scenario.name, scenario.t_end,
                             run.status, run.message, stats)

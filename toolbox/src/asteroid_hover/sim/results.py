@@ -17,6 +17,7 @@ import numpy as np
 from ..core.components import INPUT_NAMES, attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import STATE_NAMES, casimir_residual
+from ..core.effort import effort_magnitudes
 from ..io import atomic_write_text, write_json
 
 __all__ = ["SimulationResult", "write_outputs"]
@@ -82,6 +83,7 @@ class SimulationResult:
         """Figures of merit (the JSON summary; the co-simulation writes the same keys)."""
         pos, att, E = self.position_error, self.attitude_error_deg, self.energy_error
         m = self.controller.model.m
+        torque, force = effort_magnitudes(self.u.T)
         s = {
             "scenario": self.scenario,
             "status": self.status,
@@ -99,8 +101,8 @@ class SimulationResult:
             "max_relative_energy_change": float(np.max(np.abs(E - E[0])) / max(abs(E[0]), 1e-300)),
             "energy_non_increasing": bool(np.all(np.diff(E) <= 1e-9 * max(abs(E[0]), 1e-300))),
             "max_casimir_drift": float(self.casimir_drift.max()),
-            "peak_torque_Nm": float(self.stats.get("peak_torque_Nm", np.linalg.norm(self.u[:, :3], axis=1).max())),
-            "peak_force_N": float(self.stats.get("peak_force_N", np.linalg.norm(self.u[:, 3:], axis=1).max())),
+            "peak_torque_Nm": float(self.stats.get("peak_torque_Nm", torque.max())),
+            "peak_force_N": float(self.stats.get("peak_force_N", force.max())),
             "torque_impulse_Nms": float(self.stats.get("torque_impulse_Nms", math.nan)),
             "delta_v_m_s": float(self.stats.get("force_impulse_Ns", math.nan)) / m,
             "time_to_1m_0.1deg_s": _settling_time(self.t, pos, att),

@@ -30,8 +30,9 @@ import time as _time
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..core.components import STATE_SCALE, ControllerComponent, PlantComponent
+from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
+from ..core.effort import AUGMENTED_SCALE, closed_loop_with_effort, effort_figures, effort_magnitudes
 from ..core.integrator import DOP853, IntegrationError
 from ..core.params import Config
 from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
@@ -75,19 +76,10 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
 def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
                         rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
     """Integrate plant and controller as one ODE, sampling every ``output_step``."""
-    model = controller.model
-
-    def rhs(t: float, y: np.ndarray) -> list[float]:
-        z = y[:18]
-        u = controller.control(t, z)
-        dz = model.rhs_list(z.tolist(), u.tolist())
-        return [*dz, float(np.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)),
-                float(np.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2))]
-
-    # Scales of the two effort integrals: 1e2 N m s and 1e2 N s.  The step budget per
-    # output interval (a mean step of ~20 ms) ends a chattering run quickly: a smooth
-    # law needs at most ~110 steps per 20 s interval here.
-    ode = DOP853(rhs, rtol=rtol, atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2], min_step=1e-6,
+    # The step budget per output interval (a mean step of ~20 ms) ends a chattering run
+    # quickly: a smooth law needs at most ~110 steps per 20 s interval here.
+    ode = DOP853(closed_loop_with_effort(controller.model, controller), rtol=rtol, atol=rtol * AUGMENTED_SCALE,
+                 min_step=1e-6,
                  max_steps=2_000 + int(50 * scenario.output_step))
     grid = _grid(scenario.t_end, scenario.output_step)
     ys = [np.r_[z0, 0.0, 0.0]]
@@ -108,10 +100,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     z = Y[:, :18]
     u = controller.control(t, z)
     stats = {
-        "mode": "continuous", "rtol": rtol,
-        "torque_impulse_Nms": float(Y[-1, 18]), "force_impulse_Ns": float(Y[-1, 19]),
-        "peak_torque_Nm": float(np.linalg.norm(u[:, :3], axis=1).max()),
-        "peak_force_N": float(np.linalg.norm(u[:, 3:], axis=1).max()),
+        "mode": "continuous", "rtol": rtol, **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
         "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
     }
     return SimulationResult(t, z, u, controller, scenario.name, scenario.t_end, status, message, stats)
