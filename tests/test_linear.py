@@ -191,7 +191,7 @@ def test_summary_json(la):
 
 # --------------------------------------------------------------------------- gains
 def test_min_gains_thresholds_are_sharp(cfg, la):
-    rows = {r.gain: r for r in min_gains(cfg, la.model, la.equilibrium)}
+    rows = {r.gain: r for r in min_gains(la.setup)}
     assert {k: r.factors for k, r in rows.items()} == {
         "eta2": "B", "eta3": "C", "eta6": "D", "eta10": "A", "eta11": "B", "eta12": "C"}
     for name, r in rows.items():
@@ -203,7 +203,7 @@ def test_min_gains_thresholds_are_sharp(cfg, la):
             assert analyse(la.model, la.equilibrium, Shaping.from_etas(**etas)).stable is expect, (name, k)
     assert rows["eta10"].boundary == pytest.approx(1.5078e-3, rel=1e-3)
     assert rows["eta6"].boundary < 0.0          # the D factor is definite without shaping
-    assert common_scale(cfg, la.model, la.equilibrium) == pytest.approx(0.15078, rel=1e-3)
+    assert common_scale(la.setup) == pytest.approx(0.15078, rel=1e-3)
 
 
 def test_recommended_damping_gains(la):

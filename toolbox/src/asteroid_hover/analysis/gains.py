@@ -36,8 +36,9 @@ from scipy.optimize import differential_evolution
 
 from ..core.dynamics import Model
 from .energy_casimir import REQUIRED_SIGNS, analyse
-from ..core.equilibrium import Equilibrium, find_equilibrium
+from ..core.equilibrium import Equilibrium
 from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Shaping
+from ..core.setup import Setup
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum"]
@@ -123,21 +124,27 @@ def _factors_of(model: Model, eq: Equilibrium, k: int, ref: float) -> str:
     return "".join(sorted({n[0] for n in r0 if not np.isclose(r0[n], r1[n], rtol=1e-12, atol=0.0)}))
 
 
-def min_gains(config: Config, model: Model | None = None, equilibrium: Equilibrium | None = None,
-              rtol: float = 1e-6) -> list[GainThreshold]:
+def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
     """Thresholds of eta2, eta3, eta6, eta10, eta11, eta12 (see the module notes).
+
+    Parameters
+    ----------
+    setup : Setup or Config
+        The worked-out setup (a config is worked out here).
+    rtol : float
+        Relative accuracy of the bisections.
 
     Examples
     --------
-    >>> from asteroid_hover.core.params import load_config
+    >>> from asteroid_hover.core.setup import Setup
     >>> from asteroid_hover.io import PAPER_CONFIG
-    >>> rows = {r.gain: r for r in min_gains(load_config(PAPER_CONFIG))}
+    >>> rows = {r.gain: r for r in min_gains(Setup.load(PAPER_CONFIG))}
     >>> rows["eta10"].factors
     'A'
     """
-    model = model or Model(config.asteroid, config.spacecraft)
-    eq = equilibrium or find_equilibrium(config, model)
-    base = _etas(config.shaping)
+    setup = Setup.of(setup)
+    model, eq = setup.model, setup.equilibrium
+    base = _etas(setup.config.shaping)
     out = []
     for k in GAIN_INDICES:
         ref = base[k] if base[k] != 0.0 else PAPER_GAINS[k]
@@ -154,12 +161,11 @@ def min_gains(config: Config, model: Model | None = None, equilibrium: Equilibri
     return out
 
 
-def common_scale(config: Config, model: Model | None = None, equilibrium: Equilibrium | None = None,
-                 rtol: float = 1e-6) -> float:
+def common_scale(setup: Setup | Config, rtol: float = 1e-6) -> float:
     """Smallest s > 0 such that s times the config's six gains is energy-Casimir stable (nan if none)."""
-    model = model or Model(config.asteroid, config.spacecraft)
-    eq = equilibrium or find_equilibrium(config, model)
-    base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(config.shaping).items()}
+    setup = Setup.of(setup)
+    model, eq = setup.model, setup.equilibrium
+    base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(setup.config.shaping).items()}
     s = _threshold(lambda x: _conditions_hold(model, eq, {k: x * v for k, v in base.items()}, "ABCD"),
                    1.0, rtol)
     return float(max(s, 0.0)) if np.isfinite(s) else s

@@ -2,13 +2,13 @@
 
 :func:`write_report` writes ``index.html`` (self-contained: styles inline, figures
 embedded as base64 PNG, nothing else needed to view it), ``report.md`` (with its
-PNG figures next to it) and ``linear.json`` (:func:`linear_summary`).
-:func:`linear_summary` is the JSON of ``asteroid-hover linear``.
-How to read the report: ``docs/report.md``.
+PNG figures next to it) and ``linear.json`` (:func:`~.data.linear_summary`, the
+JSON of ``asteroid-hover linear``).  How to read the report: ``docs/report.md``.
 
-Every number in the report is computed from the config by
-:mod:`asteroid_hover.analysis.energy_casimir`, :mod:`asteroid_hover.analysis.linear` and
-:mod:`asteroid_hover.analysis.gains`, except the column "paper (published)": the values the
+Two steps: :func:`~.data.report_data` computes every number of the report from a
+setup (:mod:`asteroid_hover.report.data`), :func:`render_report` formats them into
+a small document model rendered to HTML and Markdown (one function per section).
+Every number comes from the analysis, except the column "paper (published)": the values the
 paper prints (eqs 26 and 49 coefficients, R_e), typed into :data:`PUBLISHED` for
 display next to ours when the config is the paper's case.  They are a reference
 for the reader and are never used in any computation.
@@ -17,30 +17,27 @@ for the reader and are never used in any computation.
 from __future__ import annotations
 
 import base64
-import datetime as _dt
 import html
 import io
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, NullLocator
 
+from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
+from ..analysis.linear import CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
 from ..core import __version__
-from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, factor_supports
-from ..analysis.gains import common_scale, min_gains, recommend_damping_gains, spectral_verdicts
-from ..analysis.linear import (CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, STATE_SCALE,
-                     LinearAnalysis, dissipation_fd_study, linearize_closed_loop, scheme_rates)
-from ..io import atomic_write_bytes, jsonable, write_json
-from ..core.params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
+from ..core.params import Config
+from ..core.setup import Setup
+from ..io import atomic_write_bytes, write_json
+from .data import DEFAULT_STEPS, ReportData, is_paper_case, linear_summary, report_data
 
 __all__ = ["PUBLISHED", "DEFAULT_STEPS", "is_paper_case", "linear_summary", "build_report", "write_report"]
-
-#: Communication steps [s] of the sampled-data table and JSON.
-DEFAULT_STEPS = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 
 #: REFERENCE ONLY, for display next to our values: the numbers the paper prints
 #: (Wang & Xu; coefficients after eq 66 and R_e after eq 65).  Never used in a computation.
@@ -67,45 +64,6 @@ _CASE_TITLES = {
     "damping": "shaping + damping law",
     "lqr": "LQR baseline (reduced model)",
 }
-
-
-def is_paper_case(config: Config) -> tuple[bool, bool]:
-    """(plant is the paper's eqs 62-65 on the u axis, shaping gains are eq 66).
-
-    The paper's plant is the parameter defaults (:class:`~.params.Asteroid`,
-    :class:`~.params.Spacecraft`); its gains are :data:`~.params.PAPER_GAINS`.
-    """
-    a, s = config.asteroid, config.spacecraft
-    a0, s0 = Asteroid(), Spacecraft()
-    close = lambda x, y: math.isclose(x, y, rel_tol=1e-9, abs_tol=0.0)  # noqa: E731
-    plant = (all(close(getattr(a, k), getattr(a0, k)) for k in ("mu", "c20", "c22", "radius", "omega"))
-             and close(s.mass, s0.mass)
-             and all(close(x, y) for x, y in zip(s.inertia, s0.inertia))
-             and config.equilibrium.axis == "u")
-    expected = Shaping.from_etas(**{f"eta{k}": v for k, v in PAPER_GAINS.items()}).W
-    gains = bool(np.allclose(config.shaping.W, expected, rtol=1e-9, atol=0.0))
-    return bool(plant), bool(plant and gains)
-
-
-def linear_summary(config: Config, steps: Iterable[float] = DEFAULT_STEPS,
-                   analysis: LinearAnalysis | None = None) -> dict[str, Any]:
-    """The JSON of ``asteroid-hover linear`` (issue 6, item 6).
-
-    Per case (``uncontrolled``, ``shaping``, ``full``, ``damping``, ``lqr``):
-    ``eigenvalues_reduced`` (12 [re, im] pairs), ``eigenvalues_full`` (18),
-    ``max_real_part`` (of the reduced model: the six Casimir zeros are excluded),
-    ``energy_casimir_stable``, ``linear_verdict``, ``agreement`` (the cross-check
-    rules hold), ``outcome`` (in words) and ``note``; plus ``sampled_data``: rows
-    with ``scheme`` (``zoh``, ``predictor-corrector``), ``step`` [s],
-    ``max_growth_rate`` [1/s] (max ln|lambda|/h, the potential-shaping loop) and
-    the added rates, ``pumps_energy`` and ``faithful`` (over 2e5 s).
-    """
-    la = analysis or LinearAnalysis(config)
-    out = la.summary(steps)
-    out["config"] = config.source
-    out["max_faithful_step"] = {s: la.max_faithful_step(s) for s in ("zoh", "predictor-corrector")}
-    out["faithful_horizon"] = DEFAULT_HORIZON
-    return jsonable(out)
 
 
 # ----------------------------------------------------------------------------- document
@@ -324,7 +282,6 @@ def _symlog_ticks(lin: float, lim: float, every: int = 1, upper: bool = False) -
 
 
 def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, upper: bool = False) -> None:
-    from matplotlib.ticker import FixedLocator, NullLocator
     ticks, labels = _symlog_ticks(lin, lim, every, upper)
     axis = ax.xaxis if which == "x" else ax.yaxis
     (ax.set_xscale if which == "x" else ax.set_yscale)("symlog", linthresh=lin)
@@ -334,16 +291,16 @@ def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, up
     axis.set_ticklabels(labels)
 
 
-def _pole_map(la: LinearAnalysis) -> bytes:
+def _pole_map(cases: dict[str, Any]) -> bytes:
     fig = Figure(figsize=(11.5, 6.6), layout="constrained")
     axes = fig.subplots(2, 3)
     lin = 1e-5
-    allpoles = np.concatenate([la.case(c).eigenvalues_reduced for c in CASES])
+    allpoles = np.concatenate([cases[c].eigenvalues_reduced for c in CASES])
     lim = 10 ** math.ceil(math.log10(max(np.max(np.abs(allpoles)), 1e-12)))
     for ax, name in zip(axes.flat, list(CASES) + ["all"]):
         names = CASES if name == "all" else (name,)
         for n in names:
-            ev = la.case(n).eigenvalues_reduced
+            ev = cases[n].eigenvalues_reduced
             ax.scatter(ev.real, ev.imag, s=28 if name != "all" else 18, marker="x",
                        color=_CASE_COLORS[n], label=n, linewidths=1.4)
         ax.axvline(0.0, color="#888", lw=0.8)
@@ -357,7 +314,7 @@ def _pole_map(la: LinearAnalysis) -> bytes:
             ax.set_title("all cases", fontsize=10)
             ax.legend(fontsize=7, loc="lower right")
         else:
-            c = la.case(name)
+            c = cases[name]
             ax.set_title(f"{name}: {c.linear_verdict}", fontsize=10, color=_CASE_COLORS[name])
         ax.set_xlabel("Re s [1/s] (symlog)", fontsize=8)
         ax.set_ylabel("Im s [rad/s] (symlog)", fontsize=8)
@@ -366,19 +323,14 @@ def _pole_map(la: LinearAnalysis) -> bytes:
     return _png(fig)
 
 
-def _sampled_figure(la: LinearAnalysis, hs: np.ndarray) -> bytes:
+def _sampled_figure(curves: dict[str, np.ndarray], w: float, damping_rate: float) -> bytes:
+    """The sampled-data figure from :func:`~.data._sampled_curves` (w: fastest shaping frequency)."""
     fig = Figure(figsize=(11.5, 4.4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
-    sh = la.case("shaping")
-    w = la.fastest_frequency("shaping")
-    zoh = [scheme_rates(sh.A_reduced, la.Ar, la.Br, sh.K_reduced, h, "zoh", use_control=False) for h in hs]
-    pc = [scheme_rates(sh.A_reduced, la.Ar, la.Br, sh.K_reduced, h, "predictor-corrector", use_control=False)
-          for h in hs]
-    g_z = np.array([r["max_growth_rate"] for r in zoh])
-    g_p = np.array([r["max_growth_rate"] for r in pc])
-    d_p = np.array([-r["min_added_rate"] for r in pc])
+    hs, g_z, g_p = curves["h"], curves["shaping_zoh_growth"], curves["shaping_pc_growth"]
     ax1.loglog(hs, np.where(g_z > 0, g_z, np.nan), "-", color="#c0392b", lw=2, label="ZOH: max growth rate")
     ax1.loglog(hs, w**2 * hs / 4, ":", color="#555", lw=1.2, label=r"$\omega^2 h/4$, $\omega$ = %.4f rad/s" % w)
+    d_p = curves["shaping_pc_damping"]
     d_p = np.where(d_p * hs > 1e-14, d_p, np.nan)  # below ~50 ulp per step: round-off
     ax1.loglog(hs, d_p, "--", color="#2b5797", lw=2,
                label="predictor-corrector: numerical damping")
@@ -392,14 +344,12 @@ def _sampled_figure(la: LinearAnalysis, hs: np.ndarray) -> bytes:
     ax1.set_title("potential shaping (eq 66): rate added by sampling", fontsize=10)
     ax1.grid(True, which="both", alpha=0.25)
     ax1.legend(fontsize=7.5, loc="upper left")
-    dm = la.case("damping")
-    for scheme, color in (("zoh", "#c0392b"), ("predictor-corrector", "#2b5797")):
-        g = np.array([scheme_rates(dm.A_reduced, la.Ar, la.Br, dm.K_reduced, h, scheme,
-                                   use_control=False)["max_growth_rate"] for h in hs])
-        ax2.semilogx(hs, g, "-", color=color, lw=2, label=f"{scheme}")
-    ax2.axhline(dm.max_real_part, color="#1e8449", ls=":", lw=1.2, label="continuous time")
+    for scheme, key, color in (("zoh", "damping_zoh_growth", "#c0392b"),
+                               ("predictor-corrector", "damping_pc_growth", "#2b5797")):
+        ax2.semilogx(hs, curves[key], "-", color=color, lw=2, label=f"{scheme}")
+    ax2.axhline(damping_rate, color="#1e8449", ls=":", lw=1.2, label="continuous time")
     ax2.axhline(0.0, color="#888", lw=0.8)
-    top = max(1e-6, float(np.nanmax(np.abs(g))), abs(dm.max_real_part))
+    top = max(1e-6, float(np.nanmax(np.abs(curves["damping_pc_growth"]))), abs(damping_rate))
     _symlog_axis(ax2, "y", 1e-6, 10 ** math.ceil(math.log10(top)))
     ax2.set_xlabel("communication step h [s]")
     ax2.set_ylabel(r"max ln|$\lambda$|/h [1/s] (symlog)")
@@ -410,43 +360,14 @@ def _sampled_figure(la: LinearAnalysis, hs: np.ndarray) -> bytes:
 
 
 # ------------------------------------------------------------------------------- report
-def _badge(ok: bool | None) -> str:
-    return "" if ok is None else ("ok" if ok else "bad")
+# ------------------------------------------------------------------------------- report
+# One function per section: each formats numbers of the ReportData, none computes.
 
-
-def _fd_errors(la: LinearAnalysis, name: str) -> tuple[float, float, float]:
-    """(scaled central FD vs analytic, plain python-control vs analytic, max entry) relative errors."""
-    S = STATE_SCALE
-    an = la.analytic_closed_loop(name).A
-    fd = la.fd_closed_loop(name).A
-    plain = linearize_closed_loop(la.model, la.controller(name).control, la.z_e, scale=None, central=False).A
-    sc = lambda M: M * S[None, :] / S[:, None]  # noqa: E731
-    nrm = np.linalg.norm(sc(an))
-    big = np.abs(an) > 1e-12 * np.max(np.abs(an))
-    entry = float(np.max(np.abs(fd - an)[big] / np.abs(an[big])))
-    return (float(np.linalg.norm(sc(fd - an)) / nrm), float(np.linalg.norm(sc(plain - an)) / nrm), entry)
-
-
-def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recommend_damping: bool = True,
-                 analysis: LinearAnalysis | None = None) -> tuple[_Doc, dict[str, Any]]:
-    """The report document and the data it shows (numbers keyed for tests and tools)."""
-    la = analysis or LinearAnalysis(config)
-    model, eq = la.model, la.equilibrium
-    paper_plant, paper_gains = is_paper_case(config)
-    data: dict[str, Any] = {"summary": linear_summary(config, steps, la)}
-    doc = _Doc("Linear stability report: orbit-attitude hovering at a relative equilibrium")
-    when = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    doc.lead.append(f"Config `{config.source}` · asteroid-hover {__version__} · generated {when}.")
-    doc.lead.append("Energy-Casimir certificate (projected Hessian, eqs 18-27 and 43-61) cross-checked "
-                    "with the eigenvalues of the closed loop linearised at z_e (python-control), and the "
-                    "effect of sampling the controller in co-simulation. How to read it: docs/report.md.")
-
-    cases = la.cases()
-    # ---------------------------------------------------------------- 1. verdicts
+def _section_verdicts(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Cross-check verdicts", "verdicts")
     rows, cls = [], []
     for n in CASES:
-        c = cases[n]
+        c = d.cases[n]
         if c.energy_casimir is None:
             ec_txt, ec_cls = "no certificate (not shaping form)", "warn"
         elif c.energy_casimir_stable:
@@ -475,9 +396,11 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
                     "Its convergence is a nonlinear effect the linearisation cannot show; section 6 shows "
                     "the finite difference of the dissipation term tending to 0.")
 
-    # ---------------------------------------------------------------- 2. parameters
+
+def _section_parameters(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Parameters", "parameters")
-    a, sc, d = config.asteroid, config.spacecraft, config.dissipation
+    config = d.config
+    a, sc, diss = config.asteroid, config.spacecraft, config.dissipation
     prow = [["asteroid", "mu", _g(a.mu), "m^3/s^2"], ["asteroid", "C20, C22", f"{_g(a.c20)}, {_g(a.c22)}", "-"],
             ["asteroid", "a_e", _g(a.radius), "m"], ["asteroid", "tau0, tau2", f"{_g(a.tau0)}, {_g(a.tau2)}", "m^2"],
             ["asteroid", "omega_T", _g(a.omega), "rad/s"], ["spacecraft", "m", _g(sc.mass), "kg"],
@@ -489,19 +412,23 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
                  "N m (eta1-9), N/m (eta10-12)"])
     if np.any(W - np.diag(np.diag(W))):
         prow.append(["shaping", "off-diagonal W", "present (general eq 39)", "-"])
-    prow += [["dissipation", "law (config)", d.law, "-"],
-             ["dissipation", "eta13(t)", f"{_g(d.eta13_base)} x {_g(d.eta13_growth)}^(t/{_g(d.eta13_time)})", "1/s"],
-             ["dissipation", "epsilon", _g(d.epsilon), "x omega_T, x omega_T R_e"],
-             ["dissipation", "D_w (damping law)", ", ".join(_g(x) for x in d.damping_w), "N m s"],
-             ["dissipation", "D_v (damping law)", ", ".join(_g(x) for x in d.damping_v), "N s/m"]]
-    if la.damping is not None:
-        prow.append(["dissipation", "D_w, D_v used here", f"{la.damping[0]}, {la.damping[1]}", "override"])
+    prow += [["dissipation", "law (config)", diss.law, "-"],
+             ["dissipation", "eta13(t)", f"{_g(diss.eta13_base)} x {_g(diss.eta13_growth)}^(t/{_g(diss.eta13_time)})",
+              "1/s"],
+             ["dissipation", "epsilon", _g(diss.epsilon), "x omega_T, x omega_T R_e"],
+             ["dissipation", "D_w (damping law)", ", ".join(_g(x) for x in diss.damping_w), "N m s"],
+             ["dissipation", "D_v (damping law)", ", ".join(_g(x) for x in diss.damping_v), "N s/m"]]
+    damping = d.analysis.damping
+    if damping is not None:
+        prow.append(["dissipation", "D_w, D_v used here", f"{damping[0]}, {damping[1]}", "override"])
     s.blocks.append(_Table(["section", "parameter", "value", "unit"], prow, table_id="parameters"))
 
-    # ---------------------------------------------------------------- 3. equilibrium
+
+def _section_equilibrium(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Relative equilibrium", "equilibrium")
+    eq = d.analysis.equilibrium
     z = eq.z_e
-    erow = [["R_e [m]", _g(eq.R_e, 8), _g(PUBLISHED["R_e"]) if paper_plant else "-"],
+    erow = [["R_e [m]", _g(eq.R_e, 8), _g(PUBLISHED["R_e"]) if d.paper_plant else "-"],
             ["roots of the radial balance [m]", ", ".join(_g(r, 7) for r in eq.roots), "-"],
             ["Pi_e [N m s]", ", ".join(_g(x) for x in z[0:3]), "-"],
             ["alpha_e, beta_e, gamma_e", "; ".join(", ".join(_g(x) for x in z[3 * k + 3:3 * k + 6]) for k in range(3)), "-"],
@@ -509,97 +436,84 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
             ["P_e [kg m/s]", ", ".join(_g(x) for x in z[15:18]), "-"],
             ["multipliers mu_1..mu_6 (eq 17)", ", ".join(_g(x) for x in eq.multipliers), "-"],
             ["relative residual of grad F(z_e)", _e(eq.gradient_residual, 2), "-"]]
-    s.blocks.append(_Table(["quantity", "ours", "paper (published)" if paper_plant else "paper"], erow,
+    s.blocks.append(_Table(["quantity", "ours", "paper (published)" if d.paper_plant else "paper"], erow,
                            table_id="equilibrium"))
-    data["R_e"] = eq.R_e
 
-    # ---------------------------------------------------------------- 4. energy-Casimir
-    s = doc.section("Energy-Casimir coefficients and sign conditions", "coefficients")
-    unc, shp = la.ec_uncontrolled, la.ec_shaping
-    s.blocks.append("Coefficients of the characteristic polynomial of the projected Hessian, eq 26 "
-                    "(uncontrolled) and eq 49 (with potential shaping), computed from the model in the "
-                    "paper's normalisation; eq 27 / 61 requires the signs listed. "
-                    + ("The paper's printed values are shown for comparison only (reference table, not "
-                       "used in any computation)." if paper_plant else "The config is not the paper's "
-                       "case, so no published values are shown."))
+
+def _coefficient_rows(d: ReportData) -> tuple[list[list[str]], list[list[str]]]:
+    """Rows of the coefficient table: ours, the published value (paper's case only), met or violated."""
+    unc, shp = d.analysis.ec_uncontrolled, d.analysis.ec_shaping
     crow, ccls = [], []
     for n in COEFFICIENT_NAMES:
-        req = "< 0" if REQUIRED_SIGNS[n] < 0 else "> 0"
-        r = [n, req]
+        r = [n, "< 0" if REQUIRED_SIGNS[n] < 0 else "> 0"]
         cl = ["", ""]
-        for res, key, show in ((unc, "uncontrolled", paper_plant), (shp, "shaping", paper_gains)):
+        for res, key, show in ((unc, "uncontrolled", d.paper_plant), (shp, "shaping", d.paper_gains)):
             if res.coefficients is None:
                 r += ["n/a", "-", "-"]
                 cl += ["", "", ""]
                 continue
             v = res.coefficients[n]
             met = v * REQUIRED_SIGNS[n] > 0
-            r.append(_g(v))
-            cl.append("num")
-            if show:
-                pv = PUBLISHED[key][n]
-                r.append(_g(pv))
-                cl.append("num")
-            else:
-                r.append("-")
-                cl.append("")
-            r.append("met" if met else "violated")
-            cl.append("ok" if met else "bad")
+            r += [_g(v), _g(PUBLISHED[key][n]) if show else "-", "met" if met else "violated"]
+            cl += ["num", "num" if show else "", "ok" if met else "bad"]
         crow.append(r)
         ccls.append(cl)
+    return crow, ccls
+
+
+def _section_coefficients(doc: _Doc, d: ReportData) -> None:
+    s = doc.section("Energy-Casimir coefficients and sign conditions", "coefficients")
+    unc, shp = d.analysis.ec_uncontrolled, d.analysis.ec_shaping
+    s.blocks.append("Coefficients of the characteristic polynomial of the projected Hessian, eq 26 "
+                    "(uncontrolled) and eq 49 (with potential shaping), computed from the model in the "
+                    "paper's normalisation; eq 27 / 61 requires the signs listed. "
+                    + ("The paper's printed values are shown for comparison only (reference table, not "
+                       "used in any computation)." if d.paper_plant else "The config is not the paper's "
+                       "case, so no published values are shown."))
+    crow, ccls = _coefficient_rows(d)
     s.blocks.append(_Table(["coefficient", "required", "uncontrolled (ours)", "uncontrolled (paper, published)",
                             "eq 27", "shaping (ours)", "shaping (paper, published)", "eq 61"], crow,
                            "Coefficients A1 ... D0 (eqs 26, 49) and the sign conditions (eqs 27, 61).",
                            "coefficients", ccls))
     s.blocks.append(f"Violated without control: {', '.join(unc.violated) or 'none'}"
-                    + (f" (paper: {', '.join(PUBLISHED['violated_uncontrolled'])})" if paper_plant else "")
+                    + (f" (paper: {', '.join(PUBLISHED['violated_uncontrolled'])})" if d.paper_plant else "")
                     + f". Violated with shaping: {', '.join(shp.violated) or 'none'}. Verdict: uncontrolled "
                     f"{'stable' if unc.stable else 'unstable'}, with shaping {'stable' if shp.stable else 'not certified'}.")
-    if paper_plant:
+    if d.paper_plant:
         s.blocks.append("> Small differences from the published values come from the paper's rounding "
                         "(R_e = 1156.5 m printed; we solve eq 16 to round-off) and from tiny coefficients "
                         "such as D0 that the paper gives to one or two digits.")
-    supports = factor_supports(eq.axis)
     hrow = []
     for k in ("I", "A", "B", "C", "D"):
         u = unc.block_eigenvalues.get(k)
         v = shp.block_eigenvalues.get(k)
-        hrow.append([k, ", ".join(supports[k]), ", ".join(_e(x, 4) for x in u) if u is not None else "-",
+        hrow.append([k, ", ".join(d.factor_supports[k]), ", ".join(_e(x, 4) for x in u) if u is not None else "-",
                      ", ".join(_e(x, 4) for x in v) if v is not None else "-"])
     s.blocks.append(_Table(["factor", "tangent coordinates", "uncontrolled eigenvalues", "shaping eigenvalues"],
                            hrow, "Projected-Hessian eigenvalues on the tangent space, by factor of eq 26/49 "
                            "(all 12 > 0: a constrained minimum, Lyapunov stable). The other six eigenvalues "
                            "of P Hess P are the Casimir zeros.", "hessian"))
-    data["tangent_eigenvalues"] = {"uncontrolled": unc.tangent_eigenvalues.tolist(),
-                                   "shaping": shp.tangent_eigenvalues.tolist()}
 
-    # ---------------------------------------------------------------- 5. poles
+
+def _section_poles(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Closed-loop poles, damping ratios and natural frequencies", "poles")
     s.blocks.append("The reduced model uses tangent coordinates xi = [dPi, theta, dR, dP] with d b = b_e x "
                     "theta (theta: small rotation of the body relative to the asteroid frame, body axes). "
                     "Natural frequency wn = |s| and damping ratio zeta = -Re s / |s| from `control.damp`; "
                     "complex pairs are listed once (Im s >= 0).")
-    s.blocks.append(_Figure("pole_map.png", _pole_map(la), "Pole maps per case (symlog axes, linear within "
+    s.blocks.append(_Figure("pole_map.png", _pole_map(d.cases), "Pole maps per case (symlog axes, linear within "
                             "1e-5); the shaded half plane is Re s > 0."))
     grid = _Grid([])
     s.blocks.append(grid)
     for n in CASES:
-        c = cases[n]
-        wn, zeta, poles = c.damp()
-        order = np.argsort(wn)
-        prow, pcls = [], []
-        for i in order:
-            p = poles[i]
-            if p.imag < -1e-300 and np.any(np.isclose(poles, np.conj(p), rtol=1e-9, atol=1e-300)):
-                continue
-            tau = 1.0 / abs(p.real) if abs(p.real) > IMAG_AXIS_RTOL * np.max(wn) else float("inf")
-            prow.append([_e(p.real), _e(abs(p.imag)) if p.imag else _e(0.0), _e(wn[i]), _g(zeta[i], 4), _e(tau, 3)])
-            pcls.append(["num", "num", "num", "num", "num"])
+        prow = [[_e(r.pole.real), _e(abs(r.pole.imag)) if r.pole.imag else _e(0.0), _e(r.wn), _g(r.zeta, 4),
+                 _e(r.time_constant, 3)] for r in d.poles[n]]
         grid.blocks.append(_Table(["Re s [1/s]", "Im s [rad/s] (+-)", "wn [rad/s]", "zeta", "1/|Re s| [s]"],
-                                  prow, f"{n}: {_CASE_TITLES[n]} — {c.linear_verdict}", f"poles-{n}", pcls))
-    data["eigenvalues_reduced"] = {n: cases[n].eigenvalues_reduced for n in CASES}
+                                  prow, f"{n}: {_CASE_TITLES[n]} — {d.cases[n].linear_verdict}", f"poles-{n}",
+                                  [["num"] * 5 for _ in prow]))
 
-    # ---------------------------------------------------------------- 6. linearisation checks
+
+def _section_checks(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Linearisation checks", "checks")
     s.blocks.append("Analytic path: `Model.jacobian` plus the controller Jacobian, wrapped with `control.ss`. "
                     "Finite-difference path: plant and controller as `NonlinearIOSystem`s joined by "
@@ -609,28 +523,28 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
                     "one-sided, step 1e-6).")
     krow = []
     for n in CASES:
-        fd, plain, entry = _fd_errors(la, n)
-        c = cases[n]
+        fd, c = d.fd_checks[n], d.cases[n]
         radius = np.max(np.abs(c.eigenvalues_full))
-        krow.append([n, _e(fd, 2), _e(entry, 2), _e(plain, 2), _e(c.reduced_mismatch, 2),
+        krow.append([n, _e(fd.scaled_central, 2), _e(fd.max_entry, 2), _e(fd.plain, 2), _e(c.reduced_mismatch, 2),
                      _e(np.max(np.abs(c.casimir_eigenvalues)) / radius, 2)])
     s.blocks.append(_Table(["case", "scaled central FD vs analytic", "max entry (rel.)",
                             "plain linearize vs analytic", "reduced vs full eigenvalues",
                             "max |Casimir eigenvalue| / radius"], krow,
                            "Relative differences (Frobenius norm of the scaled matrices). For `full` the FD "
                            "includes the dissipation term's O(step) contribution, see below.", "checks"))
-    s.blocks.append(f"Invariance of the tangent space: |A V - V A_r| / |A V| = {_e(la.invariance_residual, 2)}.")
+    s.blocks.append(f"Invariance of the tangent space: |A V - V A_r| / |A V| = {_e(d.analysis.invariance_residual, 2)}.")
     frow = [[_e(r["step"], 0), _e(r["dissipation_norm"], 3),
              _e(r["dissipation_norm"] / r["shaping_norm"], 3) if r["shaping_norm"] > 0 else "-"]
-            for r in dissipation_fd_study(la)]
+            for r in d.dissipation_fd]
     s.blocks.append(_Table(["relative FD step", "|d[T_C2, F_C2]/dx| (scaled)", "ratio to shaping Jacobian"],
                            frow, "Central difference of the paper's dissipation term at z_e: it shrinks "
                            "in proportion to the step, i.e. the derivative is 0 and the full law "
                            "linearises as potential shaping.", "dissipation-fd"))
 
-    # ---------------------------------------------------------------- 7. sampled data
+
+def _section_sampled(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Sampled-data stability (co-simulation coupling)", "sampled")
-    w = la.fastest_frequency("shaping")
+    w = d.fastest_frequency
     s.blocks.append("The controller is sampled every communication step h. Zero-order hold (what "
                     "Gauss-Seidel and Jacobi masters do with a memoryless controller): u_k = K xi_k held over "
                     "the step, discretised with `control.sample_system`. Predictor-corrector: predict with "
@@ -640,9 +554,8 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
                     "< 0 numerical damping).")
     s.blocks.append(f"Potential-shaping loop (the full law has the same linearisation): fastest mode "
                     f"omega = {_g(w, 4)} rad/s, so omega^2 h / 4 = {_e(w * w / 4, 3)} x h 1/s.")
-    rows_ = la.sampled_rows(steps)
     trow, tcls = [], []
-    for r in rows_:
+    for r in d.sampled_shaping:
         ef = 1.0 / r.max_growth_rate if r.pumps_energy else float("inf")
         trow.append([r.scheme, _g(r.step), _e(r.max_growth_rate, 4), _e(ef, 3), _e(r.fastest_mode_added_rate, 3),
                      _e(r.min_added_rate, 3), "yes" if r.pumps_energy else "no", "yes" if r.faithful else "no"])
@@ -652,33 +565,31 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
                             "added rate, fastest mode [1/s]", "min added rate [1/s]", "pumps energy",
                             f"faithful over {DEFAULT_HORIZON:.0e} s"], trow,
                            "Potential shaping (eq 66 gains) sampled per coupling scheme.", "sampled", tcls))
-    mf = data["summary"]["max_faithful_step"]
+    mf = d.summary["max_faithful_step"]
     s.blocks.append(f"Largest faithful step over {DEFAULT_HORIZON:.0e} s (the sampling changes no mode's "
                     f"amplitude by more than {FAITHFUL_TOLERANCE:.0%} anywhere on the horizon; phase not "
                     f"judged): zoh {_e(mf['zoh'], 3)} s, predictor-corrector {_e(mf['predictor-corrector'], 3)} s.")
     drow, dcls = [], []
-    for r in la.sampled_rows(steps, case="damping"):
+    for r in d.sampled_damping:
         drow.append([r.scheme, _g(r.step), _e(r.max_growth_rate, 4), _e(r.max_added_rate, 3),
                      "yes" if r.pumps_energy else "no", "yes" if r.faithful else "no"])
         dcls.append(["", "num", "num", "num", "bad" if r.pumps_energy else "ok", "ok" if r.faithful else "warn"])
+    damping_rate = d.cases["damping"].max_real_part
     s.blocks.append(_Table(["scheme", "h [s]", "max growth rate [1/s]", "max added rate [1/s]", "pumps energy",
                             "faithful"], drow, f"Damping law (D_w, D_v as configured; continuous slowest "
-                           f"rate {_e(cases['damping'].max_real_part, 3)} 1/s).", "sampled-damping", dcls))
-    hs = np.geomspace(min(0.01, min(steps)), max(100.0, max(steps)), 41)
-    s.blocks.append(_Figure("sampled_data.png", _sampled_figure(la, hs), "Left: rate added by sampling the "
+                           f"rate {_e(damping_rate, 3)} 1/s).", "sampled-damping", dcls))
+    s.blocks.append(_Figure("sampled_data.png", _sampled_figure(d.sampled_curves, w, damping_rate),
+                            "Left: rate added by sampling the "
                             "potential-shaping loop, ZOH (grows like omega^2 h / 4) and predictor-corrector "
                             "(neutral to round-off; its numerical damping of the fastest mode grows like h^3); "
                             "the dash-dotted line is the faithfulness threshold. Right: the damping law's "
                             "slowest sampled mode."))
-    data["sampled_rows"] = [r.as_dict() for r in rows_]
 
-    # ---------------------------------------------------------------- 8. minimum gains
+
+def _section_gains(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Minimum shaping gains (energy-Casimir)", "gains")
-    th = min_gains(config, model, eq)
-    scale = common_scale(config, model, eq)
     grow, gcls = [], []
-    for t in th:
-        above, below = spectral_verdicts(la, t.gain, t.boundary) if np.isfinite(t.boundary) else ("-", "-")
+    for t, (above, below) in zip(d.thresholds, d.threshold_verdicts):
         grow.append([t.gain, _g(t.reference), t.factors, _e(t.alone, 4), _g(t.alone_ratio, 4), _e(t.boundary, 4),
                      _g(t.boundary_ratio, 4), f"{above} / {below}"])
         sharp = above != "unstable" and below == "unstable"
@@ -696,8 +607,8 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
     s.blocks.append("The last column checks the boundary against the spectrum: where the linearised "
                     "potential-shaping loop turns unstable exactly at the energy-Casimir boundary, the "
                     "certificate is sharp along that gain (no gyroscopically stabilised window below it).")
-    natural = [t.gain for t in th if t.alone <= 0.0]
-    helped = [t.gain for t in th if t.boundary <= 0.0 < t.alone]
+    natural = [t.gain for t in d.thresholds if t.alone <= 0.0]
+    helped = [t.gain for t in d.thresholds if t.boundary <= 0.0 < t.alone]
     if natural or helped:
         parts = []
         if helped:
@@ -709,46 +620,69 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
                          "without shaping")
         s.blocks.append("With the other gains as configured, these gains could be zero (or of the opposite "
                         "sign) without losing the certificate — " + "; ".join(parts) + ".")
-    s.blocks.append(f"Common scale: s x (all configured gains) is energy-Casimir stable for s > {_g(scale, 5)}.")
-    data["min_gains"] = [t.as_dict() for t in th]
-    data["common_scale"] = scale
-
-    # ---------------------------------------------------------------- 9. damping gains
-    if recommend_damping:
-        s = doc.section("Recommended damping-law gains", "damping-gains")
-        rec = recommend_damping_gains(la)
-        s.blocks.append("Diagonal D_w, D_v for T = -D_w w_rel, F = -D_v v_rel on top of the configured shaping: "
-                        "the largest slowest decay rate sigma* first, then the largest minimum damping ratio "
-                        f"keeping {rec.fraction:.0%} of sigma*, with no pole faster than the shaping loop's "
-                        f"fastest frequency ({_g(w, 4)} rad/s) so the co-simulation step is not shortened.")
-        s.blocks.append(_Table(["quantity", "value"], [
-            ["D_w [N m s]", ", ".join(_g(x, 3) for x in rec.damping_w)],
-            ["D_v [N s/m]", ", ".join(_g(x, 3) for x in rec.damping_v)],
-            ["slowest decay rate [1/s]", _e(rec.slowest_decay_rate, 4)],
-            ["time constant [s]", _g(1.0 / rec.slowest_decay_rate, 4)],
-            ["best achievable slowest decay rate sigma* [1/s]", _e(rec.best_decay_rate, 4)],
-            ["minimum damping ratio", _g(rec.min_damping_ratio, 3)],
-            ["fastest pole |s| [rad/s]", _e(rec.fastest_pole, 3)],
-            ["configured D_w, D_v: slowest decay rate [1/s]", _e(-cases["damping"].max_real_part, 4)],
-        ], table_id="damping-gains"))
-        if rec.slowest_decay_rate <= 0.0:
-            s.blocks.append("> No diagonal damping gains make this loop asymptotically stable: the shaping "
-                            "gains do not make z_e an energy minimum (section 4), and damping alone cannot "
-                            "stabilise a saddle. Fix the shaping gains first (section 8).")
-        data["damping_recommendation"] = rec.as_dict()
-    return doc, data
+    s.blocks.append(f"Common scale: s x (all configured gains) is energy-Casimir stable for s > {_g(d.common_scale, 5)}.")
 
 
-def write_report(config: Config, out_dir: str | Path = "build/report", *, steps: Sequence[float] = DEFAULT_STEPS,
-                 recommend_damping: bool = True, analysis: LinearAnalysis | None = None) -> dict[str, Path]:
+def _section_damping_gains(doc: _Doc, d: ReportData) -> None:
+    rec = d.damping
+    s = doc.section("Recommended damping-law gains", "damping-gains")
+    s.blocks.append("Diagonal D_w, D_v for T = -D_w w_rel, F = -D_v v_rel on top of the configured shaping: "
+                    "the largest slowest decay rate sigma* first, then the largest minimum damping ratio "
+                    f"keeping {rec.fraction:.0%} of sigma*, with no pole faster than the shaping loop's "
+                    f"fastest frequency ({_g(d.fastest_frequency, 4)} rad/s) so the co-simulation step is not "
+                    "shortened.")
+    s.blocks.append(_Table(["quantity", "value"], [
+        ["D_w [N m s]", ", ".join(_g(x, 3) for x in rec.damping_w)],
+        ["D_v [N s/m]", ", ".join(_g(x, 3) for x in rec.damping_v)],
+        ["slowest decay rate [1/s]", _e(rec.slowest_decay_rate, 4)],
+        ["time constant [s]", _g(1.0 / rec.slowest_decay_rate, 4)],
+        ["best achievable slowest decay rate sigma* [1/s]", _e(rec.best_decay_rate, 4)],
+        ["minimum damping ratio", _g(rec.min_damping_ratio, 3)],
+        ["fastest pole |s| [rad/s]", _e(rec.fastest_pole, 3)],
+        ["configured D_w, D_v: slowest decay rate [1/s]", _e(-d.cases["damping"].max_real_part, 4)],
+    ], table_id="damping-gains"))
+    if rec.slowest_decay_rate <= 0.0:
+        s.blocks.append("> No diagonal damping gains make this loop asymptotically stable: the shaping "
+                        "gains do not make z_e an energy minimum (section 4), and damping alone cannot "
+                        "stabilise a saddle. Fix the shaping gains first (section 8).")
+
+
+def render_report(d: ReportData) -> _Doc:
+    """The report document of computed :class:`~.data.ReportData` (formatting only)."""
+    doc = _Doc("Linear stability report: orbit-attitude hovering at a relative equilibrium")
+    doc.lead.append(f"Config `{d.config.source}` · asteroid-hover {__version__} · generated {d.generated}.")
+    doc.lead.append("Energy-Casimir certificate (projected Hessian, eqs 18-27 and 43-61) cross-checked "
+                    "with the eigenvalues of the closed loop linearised at z_e (python-control), and the "
+                    "effect of sampling the controller in co-simulation. How to read it: docs/report.md.")
+    for section in (_section_verdicts, _section_parameters, _section_equilibrium, _section_coefficients,
+                    _section_poles, _section_checks, _section_sampled, _section_gains):
+        section(doc, d)
+    if d.damping is not None:
+        _section_damping_gains(doc, d)
+    return doc
+
+
+def build_report(setup: Setup | Config, steps: Sequence[float] = DEFAULT_STEPS, recommend_damping: bool = True,
+                 analysis: LinearAnalysis | None = None) -> tuple[_Doc, ReportData]:
+    """The report document and the data it shows: :func:`~.data.report_data`, then :func:`render_report`."""
+    data = report_data(setup, steps, recommend_damping, analysis)
+    return render_report(data), data
+
+
+def write_report(setup: Setup | Config, out_dir: str | Path = "build/report", *,
+                 steps: Sequence[float] = DEFAULT_STEPS, recommend_damping: bool = True,
+                 analysis: LinearAnalysis | None = None) -> dict[str, Path]:
     """Write ``index.html`` (self-contained), ``report.md`` + PNGs and ``linear.json`` into ``out_dir``.
+
+    ``setup`` is the worked-out setup (a config is worked out here); ``analysis``, when
+    given, its linear analysis (reused, not built again).
 
     Returns the paths: ``html``, ``markdown``, ``json`` and one per figure (``pole_map``,
     ``sampled_data``).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    doc, data = build_report(config, steps, recommend_damping, analysis)
+    doc, data = build_report(setup, steps, recommend_damping, analysis)
     paths: dict[str, Path] = {}
     for fig in doc.figures():
         p = out / fig.name
@@ -759,5 +693,5 @@ def write_report(config: Config, out_dir: str | Path = "build/report", *, steps:
     paths["markdown"] = out / "report.md"
     atomic_write_bytes(paths["markdown"], doc.markdown().encode("utf-8"))
     paths["json"] = out / "linear.json"
-    write_json(paths["json"], data["summary"])
+    write_json(paths["json"], data.summary)
     return paths

@@ -1,0 +1,213 @@
+"""The numbers of the stability report, computed in one step before anything is formatted.
+
+:func:`report_data` works out everything the report shows from a setup (through
+:mod:`asteroid_hover.analysis.energy_casimir`, :mod:`asteroid_hover.analysis.linear`
+and :mod:`asteroid_hover.analysis.gains`) into a :class:`ReportData`;
+:mod:`asteroid_hover.report.document` only formats it.  :func:`linear_summary` is
+the JSON of ``asteroid-hover linear`` (and the report's ``linear.json``).
+
+Examples
+--------
+>>> from asteroid_hover.core.setup import Setup
+>>> from asteroid_hover.io import PAPER_CONFIG
+>>> is_paper_case(Setup.load(PAPER_CONFIG).config)
+(True, True)
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from ..analysis.energy_casimir import factor_supports
+from ..analysis.gains import (DampingRecommendation, GainThreshold, common_scale, min_gains,
+                              recommend_damping_gains, spectral_verdicts)
+from ..analysis.linear import (CASES, DEFAULT_HORIZON, IMAG_AXIS_RTOL, STATE_SCALE, CaseResult, LinearAnalysis,
+                               SampledRow, dissipation_fd_study, linearize_closed_loop, scheme_rates)
+from ..core.params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
+from ..core.setup import Setup
+from ..io import jsonable
+
+__all__ = ["DEFAULT_STEPS", "ReportData", "is_paper_case", "linear_summary", "report_data"]
+
+#: Communication steps [s] of the sampled-data table and JSON.
+DEFAULT_STEPS = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+
+
+def is_paper_case(config: Config) -> tuple[bool, bool]:
+    """(plant is the paper's eqs 62-65 on the u axis, shaping gains are eq 66).
+
+    The paper's plant is the parameter defaults (:class:`~.params.Asteroid`,
+    :class:`~.params.Spacecraft`); its gains are :data:`~.params.PAPER_GAINS`.
+    """
+    a, s = config.asteroid, config.spacecraft
+    a0, s0 = Asteroid(), Spacecraft()
+    close = lambda x, y: math.isclose(x, y, rel_tol=1e-9, abs_tol=0.0)  # noqa: E731
+    plant = (all(close(getattr(a, k), getattr(a0, k)) for k in ("mu", "c20", "c22", "radius", "omega"))
+             and close(s.mass, s0.mass)
+             and all(close(x, y) for x, y in zip(s.inertia, s0.inertia))
+             and config.equilibrium.axis == "u")
+    expected = Shaping.from_etas(**{f"eta{k}": v for k, v in PAPER_GAINS.items()}).W
+    gains = bool(np.allclose(config.shaping.W, expected, rtol=1e-9, atol=0.0))
+    return bool(plant), bool(plant and gains)
+
+
+def linear_summary(setup: Setup | Config, steps: Iterable[float] = DEFAULT_STEPS,
+                   analysis: LinearAnalysis | None = None) -> dict[str, Any]:
+    """The JSON of ``asteroid-hover linear`` (issue 6, item 6).
+
+    Per case (``uncontrolled``, ``shaping``, ``full``, ``damping``, ``lqr``):
+    ``eigenvalues_reduced`` (12 [re, im] pairs), ``eigenvalues_full`` (18),
+    ``max_real_part`` (of the reduced model: the six Casimir zeros are excluded),
+    ``energy_casimir_stable``, ``linear_verdict``, ``agreement`` (the cross-check
+    rules hold), ``outcome`` (in words) and ``note``; plus ``sampled_data``: rows
+    with ``scheme`` (``zoh``, ``predictor-corrector``), ``step`` [s],
+    ``max_growth_rate`` [1/s] (max ln|lambda|/h, the potential-shaping loop) and
+    the added rates, ``pumps_energy`` and ``faithful`` (over 2e5 s).
+
+    ``analysis``, when given, is the setup's linear analysis (it is not worked out again).
+    """
+    la = analysis or LinearAnalysis(setup)
+    out = la.summary(steps)
+    out["config"] = la.config.source
+    out["max_faithful_step"] = {s: la.max_faithful_step(s) for s in ("zoh", "predictor-corrector")}
+    out["faithful_horizon"] = DEFAULT_HORIZON
+    return jsonable(out)
+
+
+@dataclass(frozen=True)
+class PoleRow:
+    """One pole of a case's table (complex pairs once, Im s >= 0)."""
+
+    pole: complex
+    wn: float
+    zeta: float
+    time_constant: float  # 1/|Re s| [s], inf on the imaginary axis
+
+
+@dataclass(frozen=True)
+class FDCheck:
+    """Relative differences of the finite-difference linearisations from the analytic one (scaled)."""
+
+    scaled_central: float
+    max_entry: float
+    plain: float
+
+
+@dataclass
+class ReportData:
+    """Everything the report shows, computed (see :func:`report_data`)."""
+
+    analysis: LinearAnalysis
+    steps: tuple[float, ...]
+    generated: str
+    paper_plant: bool
+    paper_gains: bool
+    summary: dict[str, Any]
+    cases: dict[str, CaseResult]
+    factor_supports: dict[str, Any]
+    poles: dict[str, list[PoleRow]]
+    fd_checks: dict[str, FDCheck]
+    dissipation_fd: list[dict[str, float]]
+    fastest_frequency: float
+    sampled_shaping: list[SampledRow]
+    sampled_damping: list[SampledRow]
+    sampled_curves: dict[str, np.ndarray]
+    thresholds: list[GainThreshold]
+    threshold_verdicts: list[tuple[str, str]]
+    common_scale: float
+    damping: DampingRecommendation | None
+
+    @property
+    def setup(self) -> Setup:
+        return self.analysis.setup
+
+    @property
+    def config(self) -> Config:
+        return self.analysis.config
+
+
+def _pole_rows(case: CaseResult) -> list[PoleRow]:
+    wn, zeta, poles = case.damp()
+    rows = []
+    for i in np.argsort(wn):
+        p = poles[i]
+        if p.imag < -1e-300 and np.any(np.isclose(poles, np.conj(p), rtol=1e-9, atol=1e-300)):
+            continue  # the conjugate is listed
+        tau = 1.0 / abs(p.real) if abs(p.real) > IMAG_AXIS_RTOL * np.max(wn) else float("inf")
+        rows.append(PoleRow(p, float(wn[i]), float(zeta[i]), tau))
+    return rows
+
+
+def _fd_check(la: LinearAnalysis, name: str) -> FDCheck:
+    """Scaled central FD and python-control's plain call against the analytic Jacobian."""
+    S = STATE_SCALE
+    an = la.analytic_closed_loop(name).A
+    fd = la.fd_closed_loop(name).A
+    plain = linearize_closed_loop(la.model, la.controller(name).control, la.z_e, scale=None, central=False).A
+    sc = lambda M: M * S[None, :] / S[:, None]  # noqa: E731
+    nrm = np.linalg.norm(sc(an))
+    big = np.abs(an) > 1e-12 * np.max(np.abs(an))
+    entry = float(np.max(np.abs(fd - an)[big] / np.abs(an[big])))
+    return FDCheck(float(np.linalg.norm(sc(fd - an)) / nrm), entry, float(np.linalg.norm(sc(plain - an)) / nrm))
+
+
+def _sampled_curves(la: LinearAnalysis, hs: np.ndarray) -> dict[str, np.ndarray]:
+    """Growth and added rates versus the step h, for the sampled-data figure."""
+    def rates(case: str, scheme: str) -> list[dict[str, float]]:
+        c = la.case(case)
+        return [scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme, use_control=False) for h in hs]
+
+    zoh, pc = rates("shaping", "zoh"), rates("shaping", "predictor-corrector")
+    return {
+        "h": hs,
+        "shaping_zoh_growth": np.array([r["max_growth_rate"] for r in zoh]),
+        "shaping_pc_growth": np.array([r["max_growth_rate"] for r in pc]),
+        "shaping_pc_damping": np.array([-r["min_added_rate"] for r in pc]),
+        "damping_zoh_growth": np.array([r["max_growth_rate"] for r in rates("damping", "zoh")]),
+        "damping_pc_growth": np.array([r["max_growth_rate"] for r in rates("damping", "predictor-corrector")]),
+    }
+
+
+def report_data(setup: Setup | Config, steps: Sequence[float] = DEFAULT_STEPS, recommend_damping: bool = True,
+                analysis: LinearAnalysis | None = None) -> ReportData:
+    """Compute every number of the report (the render step only formats them).
+
+    Parameters
+    ----------
+    setup : Setup or Config
+        The worked-out setup (a config is worked out here).
+    steps : sequence of float
+        Communication steps [s] of the sampled-data tables.
+    recommend_damping : bool
+        Also search recommended damping-law gains (a differential evolution, seconds).
+    analysis : LinearAnalysis, optional
+        The setup's linear analysis, if already built (its cached cases are reused).
+    """
+    la = analysis or LinearAnalysis(setup)
+    steps = tuple(float(h) for h in steps)
+    paper_plant, paper_gains = is_paper_case(la.config)
+    cases = la.cases()
+    thresholds = min_gains(la.setup)
+    return ReportData(
+        analysis=la, steps=steps,
+        generated=_dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        paper_plant=paper_plant, paper_gains=paper_gains,
+        summary=linear_summary(la.setup, steps, la), cases=cases,
+        factor_supports=factor_supports(la.equilibrium.axis),
+        poles={n: _pole_rows(cases[n]) for n in CASES},
+        fd_checks={n: _fd_check(la, n) for n in CASES},
+        dissipation_fd=dissipation_fd_study(la),
+        fastest_frequency=la.fastest_frequency("shaping"),
+        sampled_shaping=la.sampled_rows(steps), sampled_damping=la.sampled_rows(steps, case="damping"),
+        sampled_curves=_sampled_curves(la, np.geomspace(min(0.01, min(steps)), max(100.0, max(steps)), 41)),
+        thresholds=thresholds,
+        threshold_verdicts=[spectral_verdicts(la, t.gain, t.boundary) if np.isfinite(t.boundary) else ("-", "-")
+                            for t in thresholds],
+        common_scale=common_scale(la.setup),
+        damping=recommend_damping_gains(la) if recommend_damping else None,
+    )
