@@ -8,7 +8,6 @@ a minute; the longest test is the 2e4 s predictor-corrector comparison.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import subprocess
@@ -22,6 +21,7 @@ import numpy as np
 import pytest
 
 from asteroid_hover.cli import cosim as cli_cosim
+from asteroid_hover.cli.main import main as cli_main
 from asteroid_hover.core.components import ControllerComponent, PlantComponent
 from asteroid_hover.core.controllers import make_controller
 from asteroid_hover.coupling import run_coupled
@@ -274,12 +274,7 @@ def test_zoh_pumps_energy_predictor_corrector_does_not(fmu_dir, paper):
 
 # ----------------------------------------------------------------------------- CLI
 def _cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="asteroid-hover")
-    sub = parser.add_subparsers(dest="command", required=True)
-    cli_cosim.add_parser(sub)
-    cli_cosim.add_ssp_parser(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return cli_main(argv)
 
 
 def test_cli_warns_for_pumping_choice(fmu_dir, tmp_path, capsys):

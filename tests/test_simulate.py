@@ -18,6 +18,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from asteroid_hover.cli import simulate as cli_simulate
+from asteroid_hover.cli.main import main as cli_main
 from asteroid_hover import io as fileio_module
 from asteroid_hover.core.components import STATE_SCALE
 from asteroid_hover.core.dynamics import STATE_NAMES, Model, casimir_residual
@@ -316,7 +317,7 @@ def test_dop853_bad_arguments():
 # ------------------------------------------------------------------ CLI
 def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="asteroid-hover")
-    cli_simulate.add_parser(parser.add_subparsers(dest="command", required=True))
+    cli_simulate.register(parser.add_subparsers(dest="command", required=True))
     return parser.parse_args(argv)
 
 
@@ -361,9 +362,9 @@ def test_cli_simulate_default_out_dir(tmp_path, monkeypatch):
     (["--scenario", "shaping", "--rtol", "2"], "--rtol"),
 ])
 def test_cli_simulate_bad_input_exits_2(tmp_path, capsys, argv, match):
-    args = _parse(["simulate", "--config", str(PAPER), "--out", str(tmp_path / "x"), "--no-figures",
-                   "--quiet", *argv])
-    assert cli_simulate.run(args) == 2
+    # Through the entry point: only main turns bad input into exit status 2.
+    assert cli_main(["simulate", "--config", str(PAPER), "--out", str(tmp_path / "x"), "--no-figures",
+                     "--quiet", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("asteroid-hover: error:") and match in err
     assert err.count("\n") == 1 and "Traceback" not in err
@@ -371,8 +372,7 @@ def test_cli_simulate_bad_input_exits_2(tmp_path, capsys, argv, match):
 
 
 def test_cli_simulate_missing_config_exits_2(tmp_path, capsys):
-    args = _parse(["simulate", "--config", str(tmp_path / "none.toml"), "--scenario", "shaping", "--quiet"])
-    assert cli_simulate.run(args) == 2
+    assert cli_main(["simulate", "--config", str(tmp_path / "none.toml"), "--scenario", "shaping", "--quiet"]) == 2
     assert capsys.readouterr().err.startswith("asteroid-hover: error:")
 
 

@@ -29,20 +29,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def cli(argv: list[str]) -> int:
-    """The study subcommands as ``asteroid-hover`` runs them (cli_studies.register, the CLI's error rule)."""
-    import argparse
-    import sys
+    """The study subcommands as ``asteroid-hover`` runs them (the CLI's entry point and its error rule)."""
+    from asteroid_hover.cli.main import main
 
-    from asteroid_hover.cli.studies import register
+    return main(argv)
 
-    parser = argparse.ArgumentParser(prog="asteroid-hover")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except ParameterError as exc:
-        print(f"asteroid-hover: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+
 PAPER = ROOT / "models" / "paper.toml"
 
 

@@ -22,7 +22,7 @@ summary says ``"status": "incomplete"``); 2 invalid input.
 
 ``ssp`` writes the SSP 1.0 archive only (:func:`asteroid_hover.cosim.ssp.write_ssp`).
 
-Wiring (``cli.py``): ``add_parser`` / ``run`` and ``add_ssp_parser`` / ``run_ssp``.
+Wiring: :func:`register` adds both commands (:mod:`asteroid_hover.cli.main`).
 """
 
 from __future__ import annotations
@@ -32,16 +32,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from ..coupling import COUPLINGS
+from ..analysis.linear import LinearAnalysis, pumps_energy
 from ..core.params import ParameterError
-from ..core.scenarios import DEFAULT_RTOL, STANDARD_SCENARIOS
+from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, Scenario, get_scenario
+from ..core.setup import Setup
+from ..coupling import ComponentError
+from ..cosim.run import CONTROLLER_FMU, PLANT_FMU, cosimulate
+from ..cosim.ssp import cosimulate_ssp, write_ssp
+from ..fmu.build import build_fmus
+from .common import PROG, add_command, add_config, add_out, add_progress, positive, warn
 
-__all__ = ["add_parser", "run", "add_ssp_parser", "run_ssp", "ensure_fmus", "sampling_check",
-           "ENGINES", "SCENARIOS"]
+__all__ = ["register", "run", "run_ssp", "ensure_fmus", "sampling_check", "ENGINES", "SCENARIOS"]
 
-PROG = "asteroid-hover"
 ENGINES = ("fmpy", "ssp", "libcosim")
 SCENARIOS = tuple(STANDARD_SCENARIOS)
 #: Linear-analysis case whose spectrum governs a scenario's sampled loop.
@@ -49,58 +51,33 @@ _CASE_OF_LAW = {"none": "shaping", "paper": "full", "damping": "damping"}
 
 
 # ----------------------------------------------------------------------------- helpers
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return value
-
-
-def _error(message: str) -> int:
-    print(f"{PROG}: error: {' '.join(message.split())}", file=sys.stderr)
-    return 2
-
-
-def _warn(message: str) -> None:
-    print(f"{PROG}: warning: {message}", file=sys.stderr)
-
-
 def ensure_fmus(fmu_dir: str | Path, quiet: bool = False) -> list[Path]:
     """The plant and controller FMUs in ``fmu_dir``, built there first if either is missing."""
-    from ..cosim.run import CONTROLLER_FMU, PLANT_FMU
-
     fmu_dir = Path(fmu_dir)
     paths = [fmu_dir / PLANT_FMU, fmu_dir / CONTROLLER_FMU]
     if not all(p.is_file() for p in paths):
-        from ..fmu.build import build_fmus
-
         if not quiet:
             print(f"{PROG}: building the FMUs into {fmu_dir} ...", file=sys.stderr)
         paths = build_fmus(fmu_dir)
     return paths
 
 
-def sampling_check(config: Any, coupling: str, step: float, case: str = "shaping",
-                   analysis: Any = None) -> dict[str, Any]:
+def sampling_check(setup: Setup | Any, coupling: str, step: float, case: str = "shaping",
+                   analysis: LinearAnalysis | None = None) -> dict[str, Any]:
     """Does ``coupling`` at ``step`` pump energy into the closed loop of ``case`` (linear analysis)?
 
     The dict of :func:`asteroid_hover.analysis.linear.pumps_energy` (``pumps``,
     ``max_growth_rate``, ``e_folding_s``, ...).
     """
-    from ..analysis.linear import pumps_energy
-
-    return pumps_energy(config, coupling, step, case=case, analysis=analysis)
+    return pumps_energy(setup, coupling, step, case=case, analysis=analysis)
 
 
-def _pumping_warning(config: Any, scenario: Any, coupling: str, step: float) -> str | None:
+def _pumping_warning(setup: Setup, scenario: Scenario, coupling: str, step: float) -> str | None:
     if not scenario.shaping:
         return None  # no feedback, nothing to pump
     case = _CASE_OF_LAW.get(scenario.law, "shaping")
     try:
-        w = sampling_check(config, coupling, step, case=case)
+        w = sampling_check(setup, coupling, step, case=case, analysis=LinearAnalysis(setup))
     except Exception as exc:  # the analysis is advisory: never stop a run over it
         return f"could not check the coupling against the linear analysis ({type(exc).__name__}: {exc})"
     if not w["pumps"]:
@@ -113,87 +90,76 @@ def _pumping_warning(config: Any, scenario: Any, coupling: str, step: float) -> 
 
 
 # ----------------------------------------------------------------------------- cosim
-def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register ``cosim``."""
-    parser = subparsers.add_parser(
-        "cosim",
+def _add_cosim(subparsers: argparse._SubParsersAction) -> None:
+    parser = add_command(
+        subparsers, "cosim", run,
         help="co-simulate a scenario with the plant and controller FMUs (fmpy, SSP or libcosim)",
         description="Run a closed-loop scenario through the FMUs and write timeseries.csv, summary.json and "
                     "figures (the same set as `simulate`). Warns when the coupling/step pumps energy per the "
                     "linear analysis. Exit 0: done; 1: stopped early (partial results written, summary "
                     "status 'incomplete'); 2: invalid input.",
     )
-    parser.add_argument("--config", required=True, type=Path, metavar="FILE",
-                        help="TOML parameter file, e.g. models/paper.toml")
+    add_config(parser)
     parser.add_argument("--scenario", required=True, choices=SCENARIOS, help="which experiment")
-    parser.add_argument("--step", type=_positive, metavar="S",
+    parser.add_argument("--step", type=positive, metavar="S",
                         help="communication step [s] (default: the scenario's sample_step, else 1)")
     parser.add_argument("--coupling", choices=COUPLINGS,
                         help="coupling scheme (default: the scenario's, predictor-corrector; "
                              "the ssp and libcosim engines are zoh-jacobi)")
-    parser.add_argument("--t-end", type=_positive, metavar="S", help="horizon [s] (default: the scenario's)")
-    parser.add_argument("--output-step", type=_positive, metavar="S",
+    parser.add_argument("--t-end", type=positive, metavar="S", help="horizon [s] (default: the scenario's)")
+    parser.add_argument("--output-step", type=positive, metavar="S",
                         help="spacing of the recorded samples [s] (default: the scenario's)")
-    parser.add_argument("--out", type=Path, metavar="DIR", help="output folder (default build/results/SCENARIO)")
+    add_out(parser, default=None, help="output folder (default build/results/SCENARIO)")
     parser.add_argument("--engine", choices=ENGINES, default="fmpy",
                         help="fmpy: the package's master over fmpy (default); ssp: fmpy's SSP runner; "
                              "libcosim: the OSP libcosim engine")
     parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"), metavar="DIR",
                         help="folder of the FMUs, built there if missing (default build/fmus)")
-    parser.add_argument("--rtol", type=_positive, default=DEFAULT_RTOL,
-                        help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
+    parser.add_argument("--rtol", type=positive, default=PLANT_RTOL,
+                        help=f"plant integrator tolerance (default {PLANT_RTOL:g})")
     parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run)
-    return parser
+    add_progress(parser)
+
+
+def _cosim_scenario(setup: Setup, args: argparse.Namespace) -> tuple[Scenario, float]:
+    """The scenario and step of ``args``, checked against the engine (raises ParameterError)."""
+    coupling = args.coupling
+    if args.engine in ("ssp", "libcosim"):
+        if coupling not in (None, "zoh-jacobi"):
+            raise ParameterError(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {coupling}")
+        coupling = "zoh-jacobi"
+    scenario = get_scenario(setup.config, args.scenario, t_end=args.t_end, coupling=coupling,
+                            output_step=args.output_step)
+    step = float(args.step or scenario.communication_step)
+    if step > scenario.t_end:
+        raise ParameterError(f"--step: {step:g} s is longer than the horizon {scenario.t_end:g} s")
+    if args.engine == "libcosim":
+        try:
+            import libcosimpy  # noqa: F401  (optional: the cosim extra)
+        except ImportError:
+            raise ParameterError("--engine libcosim needs libcosimpy (pip install 'asteroid-hover[cosim]')") \
+                from None
+    return scenario, step
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``cosim``; returns the exit status."""
-    from ..core.params import load_config
-    from ..core.scenarios import get_scenario
-
+    """Run ``cosim``; returns the exit status (raises ParameterError on invalid input)."""
+    setup = Setup.load(args.config)
+    scenario, step = _cosim_scenario(setup, args)
+    ensure_fmus(args.fmu_dir)
+    message = _pumping_warning(setup, scenario, scenario.coupling, step)
+    if message:
+        warn(message)
     try:
-        config = load_config(args.config)
-        coupling = args.coupling
-        if args.engine in ("ssp", "libcosim"):
-            if coupling not in (None, "zoh-jacobi"):
-                return _error(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {coupling}")
-            coupling = "zoh-jacobi"
-        scenario = get_scenario(config, args.scenario, t_end=args.t_end, coupling=coupling,
-                                output_step=args.output_step)
-        step = float(args.step or scenario.communication_step)
-        if step > scenario.t_end:
-            return _error(f"--step: {step:g} s is longer than the horizon {scenario.t_end:g} s")
-        if args.engine == "libcosim":
-            try:
-                import libcosimpy  # noqa: F401
-            except ImportError:
-                return _error("--engine libcosim needs libcosimpy (pip install 'asteroid-hover[cosim]')")
-        ensure_fmus(args.fmu_dir)
-        message = _pumping_warning(config, scenario, scenario.coupling, step)
-        if message:
-            _warn(message)
-        progress = not args.no_progress
         if args.engine == "fmpy":
-            from ..cosim.run import cosimulate
-
-            result = cosimulate(config, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
-                                progress=progress)
+            result = cosimulate(setup, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
+                                progress=args.progress)
         else:
-            from ..cosim.ssp import cosimulate_ssp
-
-            result = cosimulate_ssp(config, scenario, engine="fmpy" if args.engine == "ssp" else "libcosim",
-                                    fmu_dir=args.fmu_dir, step=step, rtol=args.rtol, progress=progress)
-    except ParameterError as exc:
-        return _error(str(exc))
-    except Exception as exc:  # an FMU that cannot even be instantiated: nothing to save
-        from ..coupling import ComponentError
-
-        if isinstance(exc, ComponentError):
-            print(f"{PROG}: {exc}", file=sys.stderr)
-            return 1
-        raise
+            result = cosimulate_ssp(setup, scenario, engine="fmpy" if args.engine == "ssp" else "libcosim",
+                                    fmu_dir=args.fmu_dir, step=step, rtol=args.rtol, progress=args.progress)
+    except ComponentError as exc:  # an FMU that cannot even be instantiated: nothing to save
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
     out = args.out or Path("build/results") / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     s = result.summary()
@@ -214,43 +180,39 @@ def run(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------------------- ssp
-def add_ssp_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register ``ssp``."""
-    parser = subparsers.add_parser(
-        "ssp",
+def _add_ssp(subparsers: argparse._SubParsersAction) -> None:
+    parser = add_command(
+        subparsers, "ssp", run_ssp,
         help="write the closed loop as an SSP 1.0 archive (both FMUs, connections, parameters)",
         description="Write SystemStructure.ssd, both FMUs and the config's parameter values (inline "
                     "ParameterBindings, which libcosim applies, and resources/parameters.ssv with names like "
                     "plant.mass, for fmpy's simulate_ssp(parameter_set=...)). See docs/cosimulation.md.",
     )
-    parser.add_argument("--config", required=True, type=Path, metavar="FILE",
-                        help="TOML parameter file, e.g. models/paper.toml")
-    parser.add_argument("--out", type=Path, default=Path("build/HoveringClosedLoop.ssp"), metavar="FILE",
-                        help="the archive to write (default build/HoveringClosedLoop.ssp)")
+    add_config(parser)
+    add_out(parser, default=Path("build/HoveringClosedLoop.ssp"), metavar="FILE",
+            help="the archive to write (default build/HoveringClosedLoop.ssp)")
     parser.add_argument("--scenario", choices=SCENARIOS, default="full",
                         help="selects the controller law and the default stop time (default full)")
-    parser.add_argument("--step", type=_positive, default=1.0, metavar="S",
+    parser.add_argument("--step", type=positive, default=1.0, metavar="S",
                         help="communication step written to the DefaultExperiment [s] (default 1)")
     parser.add_argument("--fmu-dir", type=Path, default=Path("build/fmus"), metavar="DIR",
                         help="folder of the FMUs, built there if missing (default build/fmus)")
-    parser.add_argument("--rtol", type=_positive, default=DEFAULT_RTOL,
-                        help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
-    parser.set_defaults(func=run_ssp)
-    return parser
+    parser.add_argument("--rtol", type=positive, default=PLANT_RTOL,
+                        help=f"plant integrator tolerance (default {PLANT_RTOL:g})")
 
 
 def run_ssp(args: argparse.Namespace) -> int:
-    """Run ``ssp``; returns the exit status."""
-    from ..core.params import load_config
-    from ..cosim.ssp import write_ssp
-
-    try:
-        config = load_config(args.config)
-        ensure_fmus(args.fmu_dir)
-        path = write_ssp(config, args.out, args.scenario, args.fmu_dir, args.step, rtol=args.rtol)
-    except ParameterError as exc:
-        return _error(str(exc))
+    """Run ``ssp``; returns the exit status (raises ParameterError on invalid input)."""
+    setup = Setup.load(args.config)
+    ensure_fmus(args.fmu_dir)
+    path = write_ssp(setup, args.out, args.scenario, args.fmu_dir, args.step, rtol=args.rtol)
     print(f"wrote {path} (scenario {args.scenario}, step {args.step:g} s)")
     print("  libcosim: CosimExecution.from_ssp_file(path) applies the inline parameter sets")
     print("  fmpy:     simulate_ssp(path, parameter_set=asteroid_hover.cosim.ssp.read_parameter_set(path))")
     return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``cosim`` (run by :func:`run`) and ``ssp`` (:func:`run_ssp`)."""
+    _add_cosim(subparsers)
+    _add_ssp(subparsers)

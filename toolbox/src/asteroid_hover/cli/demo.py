@@ -15,6 +15,7 @@ spacecraft has left the equilibrium by kilometres).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -23,11 +24,19 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from ..core.params import Config, load_config
-from ..core.scenarios import STANDARD_SCENARIOS
-from ..io import atomic_write_text
+from fmpy.validation import validate_fmu
 
-__all__ = ["SCENARIOS", "classify", "run_demo"]
+from ..analysis.linear import LinearAnalysis
+from ..core.scenarios import STANDARD_SCENARIOS
+from ..core.setup import Setup
+from ..cosim.run import cosimulate
+from ..cosim.ssp import write_ssp
+from ..fmu.build import build_fmus
+from ..io import atomic_write_text
+from ..report.data import linear_summary
+from .common import add_command, add_config, add_out
+
+__all__ = ["SCENARIOS", "classify", "run_demo", "register"]
 
 SCENARIOS = tuple(STANDARD_SCENARIOS)
 
@@ -50,28 +59,26 @@ def classify(summary: dict[str, Any]) -> str:
     return "bounded"
 
 
-def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
+def _cosim_one(setup: Setup, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
                out_dir: str) -> dict[str, Any]:
-    """One co-simulation in a worker process; writes its folder, returns its summary."""
-    from ..cosim.run import cosimulate
-
-    config = load_config(config_path)
-    result = cosimulate(config, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, progress=False)
+    """One co-simulation in a worker process (the setup arrives worked out); writes its folder, returns its summary."""
+    result = cosimulate(setup, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end)
     result.write(Path(out_dir) / scenario)
     return result.summary()
 
 
 def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "build",
              horizon: float | None = None, step: float | None = None, jobs: int | None = None) -> dict[str, Any]:
-    """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``."""
-    from fmpy.validation import validate_fmu
+    """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``.
 
-    from ..fmu.build import build_fmus
-    from ..report.document import linear_summary, write_report
-    from ..cosim.ssp import write_ssp
+    The config is worked out once (one :class:`~asteroid_hover.core.setup.Setup`, sent
+    to the worker processes as it is) and analysed once (one
+    :class:`~asteroid_hover.analysis.linear.LinearAnalysis` for the summary and the report).
+    """
+    from ..report.document import write_report  # matplotlib, in the main process only
 
     out = Path(out)
-    config: Config = load_config(config_path)
+    setup = Setup.load(config_path)
     wall0 = time.perf_counter()
     fmu_dir = out / "fmus"
     print(f"[1/5] building the FMUs into {fmu_dir}", flush=True)
@@ -80,7 +87,7 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     for name, found in problems.items():
         print(f"      {name}: {'valid' if not found else 'PROBLEMS: ' + '; '.join(found)}")
     print("[2/5] writing the SSP archive", flush=True)
-    ssp_path = write_ssp(config, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_dir, step=step or 1.0)
+    ssp_path = write_ssp(setup, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_dir, step=step or 1.0)
     steps = "each scenario's step" if step is None else f"h = {step:g} s"
     print(f"[3/5] co-simulating {', '.join(SCENARIOS)} through the FMUs (fmpy, predictor-corrector, "
           f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'})", flush=True)
@@ -88,14 +95,15 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     jobs = jobs or min(len(SCENARIOS), os.cpu_count() or 1)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {
-            name: pool.submit(_cosim_one, str(config_path), name,
+            name: pool.submit(_cosim_one, setup, name,
                               None if name == "uncontrolled" else horizon, step, str(fmu_dir), str(results_dir))
             for name in SCENARIOS
         }
         runs = {name: f.result() for name, f in futures.items()}
     print("[4/5] linear analysis and stability report", flush=True)
-    linear = linear_summary(config)
-    report = write_report(config, out / "report")
+    analysis = LinearAnalysis(setup)
+    linear = linear_summary(setup, analysis=analysis)
+    report = write_report(setup, out / "report", analysis=analysis)
     print("[5/5] done", flush=True)
 
     lin_case = {"uncontrolled": "uncontrolled", "shaping": "shaping", "full": "full", "damping": "damping"}
@@ -147,3 +155,27 @@ def _print_summary(summary: dict[str, Any]) -> None:
 
 def _num(x: float) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
+
+
+# ------------------------------------------------------------------ the command
+def _cmd_demo(args: argparse.Namespace) -> int:
+    summary = run_demo(args.config, args.out, horizon=args.horizon, step=args.step, jobs=args.jobs)
+    return 0 if all(r["status"] == "ok" for r in summary["scenarios"]) else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``demo``."""
+    p = add_command(
+        subparsers, "demo", _cmd_demo,
+        help="the main job: build and validate the FMUs, co-simulate the paper's scenarios, report",
+        description="Build and validate both FMUs, write the SSP archive, co-simulate the uncontrolled, "
+                    "potential-shaping, full-law and damping-law scenarios through fmpy "
+                    "(predictor-corrector coupling), run the linear analysis, write the stability report "
+                    "and print a summary.")
+    add_config(p)
+    add_out(p, default=Path("build"), help="output folder (default: build)")
+    p.add_argument("--horizon", type=float, default=None, metavar="S",
+                   help="horizon of the controlled scenarios in s (default: the paper's 2e5 s)")
+    p.add_argument("--step", type=float, default=None, metavar="S",
+                   help="communication step in s (default: each scenario's: 1 s, 0.5 s for shaping)")
+    p.add_argument("--jobs", type=int, default=None, help="parallel co-simulations (default: the cores)")

@@ -9,21 +9,14 @@ Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PN
 figures to ``--out`` (default ``build/results/<scenario>``) and prints a short
 summary.  Exit status: 0 when the run reached its horizon, 1 when it failed or is
 incomplete (the reason is printed; the samples up to the failure are still
-written), 2 on invalid input (a one-line message, no traceback).
-
-The module provides :func:`add_parser` and :func:`run` so that :mod:`asteroid_hover.cli.main`
-can register it like its other subcommands.
+written), 2 on invalid input (a one-line message, no traceback, from
+:func:`asteroid_hover.cli.main.main`).
 
 Examples
 --------
->>> import argparse
->>> from asteroid_hover.cli import simulate as cli_simulate
->>> parser = argparse.ArgumentParser(prog="asteroid-hover")
->>> sub = parser.add_subparsers(dest="command")
->>> _ = cli_simulate.add_parser(sub)
->>> args = parser.parse_args(["simulate", "--config", "models/paper.toml", "--scenario", "shaping",
-...                           "--t-end", "1000", "--no-figures", "--out", "build/results/doctest"])
->>> cli_simulate.run(args)  # doctest: +SKIP
+>>> from asteroid_hover.cli.main import main
+>>> main(["simulate", "--config", "models/paper.toml", "--scenario", "shaping", "--t-end", "1000",
+...       "--no-figures", "--out", "build/results/doctest"])  # doctest: +SKIP
 0
 """
 
@@ -35,22 +28,22 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..coupling import COUPLINGS
-from ..core.params import ParameterError, load_config
-from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
-from ..sim.simulate import DEFAULT_RTOL, simulate
+from ..core.params import ParameterError
+from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
+from ..core.setup import Setup
+from ..sim.simulate import simulate
+from .common import PROG, add_command, add_config, add_out, add_progress
 
-__all__ = ["add_parser", "run"]
+__all__ = ["register", "run"]
 
-PROG = "asteroid-hover"
 DEFAULT_OUT = Path("build/results")
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register ``simulate`` on ``subparsers``; sets ``func=run``."""
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``simulate``, run by :func:`run`."""
     names = ",".join(STANDARD_SCENARIOS)
-    p = subparsers.add_parser(
-        "simulate",
+    p = add_command(
+        subparsers, "simulate", run,
         help="run a closed-loop scenario in-process (plant + controller) and write CSV, JSON and figures",
         description="Integrate the plant with the hovering controller in-process, from the initial state "
                     "of [initial] (eq 67), for one scenario: uncontrolled (no control), shaping (potential "
@@ -60,8 +53,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                     "and coupled as in co-simulation. Writes timeseries.csv, summary.json and PNG figures. "
                     "Exit status 0: completed; 1: the run failed or stopped early; 2: invalid input.",
     )
-    p.add_argument("--config", required=True, type=Path, metavar="FILE",
-                   help="TOML parameter file in SI units (m, kg, s, rad), e.g. models/paper.toml")
+    add_config(p)
     p.add_argument("--scenario", required=True, metavar=f"{{{names}}}",
                    help="scenario name: one of the standard four or a [scenario.NAME] table of the config")
     p.add_argument("--t-end", type=float, default=None, metavar="S",
@@ -73,32 +65,28 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         + " (default: predictor-corrector); needs --sample-step")
     p.add_argument("--output-step", type=float, default=None, metavar="S",
                    help="spacing of the recorded samples in s (default: the scenario's, 20 s)")
-    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="TOL",
-                   help=f"integrator relative tolerance, dimensionless (default: {DEFAULT_RTOL:g}); absolute "
+    p.add_argument("--rtol", type=float, default=PLANT_RTOL, metavar="TOL",
+                   help=f"integrator relative tolerance, dimensionless (default: {PLANT_RTOL:g}); absolute "
                         "tolerances are rtol times 1e2 N m s (Pi), 1 (direction cosines), 1e3 m (R), 1e3 kg m/s (P)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output folder (default: build/results/<scenario>)")
+    add_out(p, default=None, help="output folder (default: build/results/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
-    return p
+    add_progress(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 2 bad input)."""
-    try:
-        config = load_config(args.config)
-        scenario = get_scenario(config, args.scenario, t_end=args.t_end, sample_step=args.sample_step,
-                                coupling=args.coupling, output_step=args.output_step)
-        if args.coupling is not None and scenario.sample_step is None:
-            raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
-        if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
-            raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
-        result = simulate(config, scenario, rtol=args.rtol, progress=not getattr(args, "quiet", False))
-    except ParameterError as exc:
-        message = " ".join(str(exc).split())
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        return 2
+    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete).
+
+    Raises ParameterError on invalid input, before anything is written.
+    """
+    setup = Setup.load(args.config)
+    config = setup.config
+    scenario = get_scenario(config, args.scenario, t_end=args.t_end, sample_step=args.sample_step,
+                            coupling=args.coupling, output_step=args.output_step)
+    if args.coupling is not None and scenario.sample_step is None:
+        raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
+    if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
+        raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
+    result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress)
     out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     summary = result.summary()

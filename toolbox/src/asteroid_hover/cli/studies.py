@@ -18,22 +18,26 @@ on this machine); ``--backend serial`` runs in-process.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import Any
 
+from ..io import write_json, write_table
+from ..studies.batch import StudySpecError
+from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
+from ..studies.montecarlo import MC_EPSILON, Dispersion, MonteCarloSpec, run_monte_carlo
+from .common import add_command, add_config, add_json, add_out, add_progress, print_json
+
 __all__ = ["register"]
 
 _DEFAULT_CONFIG = Path("models/paper.toml")
+_JSON_HELP = "print the JSON summary instead of the short report"
 
 
 def _add_common(p: argparse.ArgumentParser, name: str) -> None:
-    p.add_argument("--config", type=Path, default=_DEFAULT_CONFIG, metavar="FILE",
-                   help="base TOML parameter file, SI units (default: models/paper.toml)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help=f"output folder (default: build/studies/{name}); holds table.csv (also as "
-                        "table.parquet), *.png, summary.json and the per-case store results.jsonl")
+    add_config(p, default=_DEFAULT_CONFIG, help="base TOML parameter file, SI units (default: models/paper.toml)")
+    add_out(p, default=None, help=f"output folder (default: build/studies/{name}); holds table.csv (also as "
+                                  "table.parquet), *.png, summary.json and the per-case store results.jsonl")
     p.add_argument("--backend", choices=("local", "dask", "serial"), default="local",
                    help="local processes on all cores (default), Dask, or in this process")
     p.add_argument("--workers", type=int, default=None, metavar="N",
@@ -45,26 +49,20 @@ def _add_common(p: argparse.ArgumentParser, name: str) -> None:
                    help="discard the finished cases stored in --out (default: resume, skipping them)")
     p.add_argument("--retry-failed", action="store_true", help="re-run the cases recorded with an error")
     p.add_argument("--no-figures", action="store_true", help="write the table and summary only")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--json", action="store_true", help="print the JSON summary instead of the short report")
+    add_progress(p)
+    add_json(p, help=_JSON_HELP)
 
 
 def _run_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     backend = "dask" if (args.dask or args.scheduler) else args.backend
     return dict(backend=backend, workers=args.workers, scheduler=args.scheduler, resume=not args.fresh,
-                retry_failed=args.retry_failed, progress=not args.no_progress)
-
-
-def _print_json(obj: Any) -> None:
-    from ..io import jsonable
-
-    print(json.dumps(jsonable(obj), indent=2, allow_nan=False))
+                retry_failed=args.retry_failed, progress=args.progress)
 
 
 # ------------------------------------------------------------------ map-stability
 def _add_map(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "map-stability",
+    p = add_command(
+        subparsers, "map-stability", _cmd_map,
         help="stability map of the natural equilibrium over (sigma_x, sigma_y) or asteroid parameters",
         description="Energy-Casimir verdict (eqs 25-27) and linear verdict (eigenvalues of the reduced 12-state "
                     "linearisation) of the natural relative equilibrium at every point of a grid. Regions: "
@@ -78,25 +76,20 @@ def _add_map(subparsers: argparse._SubParsersAction) -> None:
                         "ixx_per_mass [m^2] (default: sigma_x=-1:1:101 and sigma_y=-1:1:101)")
     p.add_argument("--axis", choices=("u", "-u", "v", "-v"), default=None,
                    help="asteroid axis of the equilibrium (default: the config's [equilibrium] axis)")
-    p.set_defaults(func=_cmd_map)
 
 
 def _cmd_map(args: argparse.Namespace) -> int:
-    from ..studies.design import parse_grid, run_stability_map
-
     specs = args.grid or ["sigma_x=-1:1:101", "sigma_y=-1:1:101"]
     grid: dict[str, list[float]] = {}
     for s in specs:
         name, values = parse_grid(s)
         if name in grid:
-            from ..studies.batch import StudySpecError
-
             raise StudySpecError(f"grid {name}: given twice")
         grid[name] = values
     summary = run_stability_map(args.config, grid, args.out, axis=args.axis, figures=not args.no_figures,
                                 **_run_kwargs(args))
     if args.json:
-        _print_json(summary)
+        print_json(summary)
         return 0
     run = summary["run"]
     print(f"map-stability: {summary['cases']} points over {' x '.join(summary['varied'])} "
@@ -114,8 +107,8 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ gain-study
 def _add_gain(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "gain-study",
+    p = add_command(
+        subparsers, "gain-study", _cmd_gain,
         help="stability boundaries of the shaping gains (sign conditions of eq 61), checked by simulation",
         description="For each of the paper's gains eta2, eta3, eta6 [N m], eta10, eta11, eta12 [N/m]: the "
                     "threshold alone and with the others at the config's values (bisection on the sign "
@@ -134,13 +127,9 @@ def _add_gain(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--horizon", type=float, default=4e4, metavar="S",
                    help="horizon of the simulation checks in s (default: 4e4)")
     p.add_argument("--no-simulate", action="store_true", help="skip the simulation checks")
-    p.set_defaults(func=_cmd_gain)
 
 
 def _cmd_gain(args: argparse.Namespace) -> int:
-    from ..studies.batch import StudySpecError
-    from ..studies.design import gain_study
-
     try:
         pairs = [tuple(s.split(":")) for s in args.pairs.split(",") if s.strip()]
         lo, hi = (float(x) for x in args.decades.split(":"))
@@ -151,7 +140,7 @@ def _cmd_gain(args: argparse.Namespace) -> int:
     summary = gain_study(args.config, args.out, pairs=pairs, n=args.points, decades=(lo, hi), horizon=args.horizon,
                          simulate=not args.no_simulate, figures=not args.no_figures, **_run_kwargs(args))
     if args.json:
-        _print_json(summary)
+        print_json(summary)
         return 0
     print(f"gain-study ({summary['config']}): thresholds from the sign conditions of eq 61")
     print(f"  {'gain':<6} {'factors':<8} {'alone':>12} {'boundary':>12} {'config':>10}")
@@ -171,10 +160,8 @@ def _cmd_gain(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ monte-carlo
 def _add_mc(subparsers: argparse._SubParsersAction) -> None:
-    from ..studies.montecarlo import MC_EPSILON
-
-    p = subparsers.add_parser(
-        "monte-carlo",
+    p = add_command(
+        subparsers, "monte-carlo", _cmd_mc,
         help="closed-loop Monte Carlo: dispersed insertion, asteroid model errors, actuator limits",
         description="N closed-loop runs per law (vectorised ensembles) with dispersed initial position [m], "
                     "attitude [deg], angular rate [rad/s], velocity [m/s] and relative errors of the plant's mu, "
@@ -222,12 +209,9 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
                    help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
     p.add_argument("--ensemble-size", type=int, default=None, metavar="N",
                    help="cases integrated together per task (default: N / workers, at most 500)")
-    p.set_defaults(func=_cmd_mc)
 
 
 def _cmd_mc(args: argparse.Namespace) -> int:
-    from ..studies.montecarlo import Dispersion, MonteCarloSpec, run_monte_carlo
-
     disp = Dispersion(position_m=args.position, attitude_deg=args.attitude, rate_rad_s=args.rate,
                       velocity_m_s=args.velocity, mu=args.mu_error, c20=args.c20_error, c22=args.c22_error,
                       omega=args.omega_error, distribution=args.distribution)
@@ -240,7 +224,7 @@ def _cmd_mc(args: argparse.Namespace) -> int:
         ensemble_size=args.ensemble_size)
     summary = run_monte_carlo(args.config, spec, args.out, figures=not args.no_figures, **_run_kwargs(args))
     if args.json:
-        _print_json(summary)
+        print_json(summary)
         return 0
     run = summary["run"]
     print(f"monte-carlo: {run['cases']} runs ({run['executed']} computed, {run['done_before']} resumed) in "
@@ -260,32 +244,27 @@ def _cmd_mc(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ presets
 def _add_presets(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser(
-        "presets",
+    p = add_command(
+        subparsers, "presets", _cmd_presets,
         help="equilibria and stability of the paper's spacecraft at the asteroid presets",
         description="For each models/asteroids/*.toml (or the given files) and each axis u, -u, v, -v: the "
                     "roots R_e [m] of eq 16, R_e over the body's circumscribing radius, the natural "
                     "energy-Casimir and linear verdicts (max Re(s) [1/s]) and the energy-Casimir verdict with the "
                     "file's shaping gains.")
     p.add_argument("files", nargs="*", type=Path, help="parameter files (default: models/asteroids/*.toml)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="also write presets.csv and presets.json into DIR")
-    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    p.set_defaults(func=_cmd_presets)
+    add_out(p, default=None, help="also write presets.csv and presets.json into DIR")
+    add_json(p, help="print JSON instead of the table")
 
 
 def _cmd_presets(args: argparse.Namespace) -> int:
-    from ..io import write_json, write_table
-    from ..studies.design import preset_report
-
     rows = preset_report(args.files or None)
     if args.out is not None:
-        import pandas as pd
+        import pandas as pd  # optional (the studies extra)
 
         write_table(Path(args.out) / "presets.csv", pd.DataFrame(rows))
         write_json(Path(args.out) / "presets.json", rows)
     if args.json:
-        _print_json(rows)
+        print_json(rows)
         return 0
     print(f"  {'preset':<10} {'axis':<4} {'R_e [m]':>12} {'R_e/body':>9} {'natural':<24} {'max Re(s)':>11} "
           f"{'EC with shaping':<15}")

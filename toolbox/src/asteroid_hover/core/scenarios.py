@@ -24,11 +24,11 @@ from scipy.spatial.transform import Rotation
 from .equilibrium import Equilibrium
 from .params import DISSIPATION_LAWS, Config, ParameterError
 
-__all__ = ["Scenario", "STANDARD_SCENARIOS", "get_scenario", "initial_state", "DEFAULT_RTOL"]
+__all__ = ["Scenario", "STANDARD_SCENARIOS", "get_scenario", "initial_state", "PLANT_RTOL"]
 
 #: Relative tolerance of the plant integrator in the reference scenario runs (in-process
 #: and through the FMUs): the Casimir drift stays at round-off.
-DEFAULT_RTOL = 1e-11
+PLANT_RTOL = 1e-11
 
 #: Coupling schemes of the co-simulation master (:func:`asteroid_hover.coupling.run_coupled`).
 COUPLINGS = ("zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector")

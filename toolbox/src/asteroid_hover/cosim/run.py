@@ -18,7 +18,7 @@ from ..core.params import Config
 from ..core.setup import Setup
 from .components import FMUController, FMUPlant
 from ..sim.results import SimulationResult
-from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 
 __all__ = ["PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
 
@@ -29,8 +29,8 @@ CONTROLLER_FMU = "HoveringController.fmu"
 def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str | Path = "build/fmus",
                plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None,
                step: float | None = None, coupling: str | None = None, t_end: float | None = None,
-               output_step: float | None = None, rtol: float = DEFAULT_RTOL,
-               progress: bool = True) -> SimulationResult:
+               output_step: float | None = None, rtol: float = PLANT_RTOL,
+               progress: bool = False) -> SimulationResult:
     """Co-simulate a scenario with the plant and controller FMUs.
 
     Parameters
@@ -49,6 +49,8 @@ def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str 
         ``zoh-gauss-seidel``, ``zoh-jacobi`` or ``predictor-corrector`` (the default).
     rtol : float
         The plant FMU's integrator tolerance.
+    progress : bool
+        Show a progress bar (off by default: library calls are quiet; the CLI asks for it).
 
     Returns
     -------

@@ -73,7 +73,7 @@ from ..core.dynamics import STATE_NAMES
 from ..core.effort import held_effort
 from ..core.params import Config, ParameterError
 from ..core.fmu_parameters import controller_values, plant_values
-from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
 from ..io import atomic_path
 
@@ -115,7 +115,7 @@ def _q(tag: str) -> str:
 
 # ----------------------------------------------------------------------------- parameters
 def parameter_values(setup: Setup | Config, scenario: Scenario | str = "full",
-                     rtol: float = DEFAULT_RTOL) -> dict[str, dict[str, Any]]:
+                     rtol: float = PLANT_RTOL) -> dict[str, dict[str, Any]]:
     """FMU parameter values per component for a setup and scenario (the FMU masters' values)."""
     setup = Setup.of(setup)
     if isinstance(scenario, str):
@@ -153,7 +153,7 @@ def _parameter_set_element(name: str, values: Mapping[str, Any], types: Mapping[
 
 # ----------------------------------------------------------------------------- writer
 def write_ssp(setup: Setup | Config, out_path: str | Path, scenario: Scenario | str = "full",
-              fmu_dir: str | Path = "build/fmus", step: float = 1.0, *, rtol: float = DEFAULT_RTOL,
+              fmu_dir: str | Path = "build/fmus", step: float = 1.0, *, rtol: float = PLANT_RTOL,
               plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None) -> Path:
     """Write the closed loop of a scenario as an SSP 1.0 archive (atomically).
 
@@ -453,7 +453,7 @@ class _FmpyRecorder:
 
 
 def run_ssp_fmpy(ssp_path: str | Path, setup: Setup | Config | None = None, t_end: float | None = None,
-                 step: float | None = None, *, scenario: Scenario | str = "full", rtol: float = DEFAULT_RTOL,
+                 step: float | None = None, *, scenario: Scenario | str = "full", rtol: float = PLANT_RTOL,
                  progress: bool = False) -> SSPRun:
     """Run the archive with fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``).
 
@@ -583,7 +583,7 @@ def run_ssp_libcosim(ssp_path: str | Path, t_end: float | None = None, step: flo
 # ----------------------------------------------------------------------------- scenario runs
 def cosimulate_ssp(setup: Setup | Config, scenario: Scenario | str, *, engine: str = "fmpy",
                    fmu_dir: str | Path = "build/fmus", step: float | None = None, t_end: float | None = None,
-                   output_step: float | None = None, rtol: float = DEFAULT_RTOL, progress: bool = True):
+                   output_step: float | None = None, rtol: float = PLANT_RTOL, progress: bool = False):
     """A scenario through an SSP engine (``fmpy`` SSP runner or ``libcosim``): a SimulationResult.
 
     Writes the archive into a temporary folder, runs it, and evaluates the

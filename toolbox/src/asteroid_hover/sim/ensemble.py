@@ -62,10 +62,10 @@ from ..core.integrator import ERROR_EXPONENT as _EXPONENT, MAX_FACTOR as _MAX_FA
 from ..core.integrator import SAFETY as _SAFETY
 
 __all__ = ["PlantBatch", "EnsembleSolution", "solve_ensemble", "ClosedLoopEnsemble", "run_closed_loop",
-           "reference_solve_ivp", "output_grid", "DEFAULT_RTOL"]
+           "reference_solve_ivp", "output_grid", "ENSEMBLE_RTOL"]
 
 #: Default relative tolerance of the ensemble runs (absolute: rtol x STATE_SCALE).
-DEFAULT_RTOL = 1e-8
+ENSEMBLE_RTOL = 1e-8
 
 
 _PARAMS = ("mu", "m", "Ixx", "Iyy", "Izz", "omega", "tau0", "tau2", "c", "k3", "mt0", "mt2")
@@ -193,7 +193,7 @@ def _initial_steps(fun: Callable, t: np.ndarray, y: np.ndarray, f0: np.ndarray, 
 
 
 def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]],
-                   y0: np.ndarray, t_out: np.ndarray, *, rtol: float = DEFAULT_RTOL,
+                   y0: np.ndarray, t_out: np.ndarray, *, rtol: float = ENSEMBLE_RTOL,
                    atol: float | np.ndarray = 1e-8, max_step: float = np.inf, min_step: float = 1e-6,
                    max_steps: int = 1_000_000, keep: bool = True,
                    on_output: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
@@ -426,7 +426,7 @@ class ClosedLoopEnsemble:
 
 
 def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.ndarray, t_end: float,
-                    output_step: float, *, rtol: float = DEFAULT_RTOL, min_step: float = 1e-6,
+                    output_step: float, *, rtol: float = ENSEMBLE_RTOL, min_step: float = 1e-6,
                     max_step: float = np.inf, max_steps: int = 1_000_000, keep_states: bool = False,
                     stiff_fallback: str | None = None, fallback_timeout: float = 600.0,
                     progress: Callable[[int], None] | None = None) -> ClosedLoopEnsemble:
@@ -549,7 +549,7 @@ class _FallbackTimeout(Exception):
 
 
 def reference_solve_ivp(plant: Model, controller: HoveringController, z0: np.ndarray, t_end: float,
-                        output_step: float, *, rtol: float = DEFAULT_RTOL, method: str = "DOP853",
+                        output_step: float, *, rtol: float = ENSEMBLE_RTOL, method: str = "DOP853",
                         timeout: float | None = None) -> dict[str, Any]:
     """One case with ``scipy.integrate.solve_ivp`` (DOP853 by default): the per-case reference.
 

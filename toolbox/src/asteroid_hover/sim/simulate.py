@@ -35,18 +35,18 @@ from ..core.controllers import HoveringController
 from ..core.effort import AUGMENTED_SCALE, closed_loop_with_effort, effort_figures, effort_magnitudes
 from ..core.integrator import DOP853, IntegrationError
 from ..core.params import Config
-from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
 from ..coupling import run_coupled
 from .results import SimulationResult
 
-__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL"]
+__all__ = ["simulate", "simulate_continuous", "simulate_sampled"]
 
 
 def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | None = None,
              sample_step: float | None = None, coupling: str | None = None,
-             output_step: float | None = None, rtol: float = DEFAULT_RTOL,
-             progress: bool = True) -> SimulationResult:
+             output_step: float | None = None, rtol: float = PLANT_RTOL,
+             progress: bool = False) -> SimulationResult:
     """Run a scenario in-process; keyword arguments override the scenario's settings.
 
     Parameters
@@ -62,6 +62,8 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
         Coupling of a sampled controller.
     rtol : float
         Integrator relative tolerance (absolute tolerances scaled per component).
+    progress : bool
+        Show a progress bar (off by default: library calls are quiet; the CLI asks for it).
     """
     setup = Setup.of(setup)
     if isinstance(scenario, str):
@@ -74,7 +76,7 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
 
 
 def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
-                        rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
+                        rtol: float = PLANT_RTOL, progress: bool = False) -> SimulationResult:
     """Integrate plant and controller as one ODE, sampling every ``output_step``."""
     # The step budget per output interval (a mean step of ~20 ms) ends a chattering run
     # quickly: a smooth law needs at most ~110 steps per 20 s interval here.
@@ -107,7 +109,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
 
 
 def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
-                     rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
+                     rtol: float = PLANT_RTOL, progress: bool = False) -> SimulationResult:
     """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling``."""
     plant = PlantComponent(controller.model, z0, controller.equilibrium, rtol=rtol)
     h = float(scenario.sample_step)

@@ -39,14 +39,24 @@ import re
 import time as _time
 import tomllib
 from copy import deepcopy
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..analysis.energy_casimir import analyse, tangent_basis
+from ..analysis.gains import common_scale, min_gains
+from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model
+from ..core.equilibrium import radial_roots
+from ..core.params import (GAIN_INDICES, PAPER_GAINS, Config, EquilibriumChoice, ParameterError, Shaping,
+                           config_from_dict, load_config)
+from ..core.setup import Setup
 from ..io import PRESET_DIR, jsonable, write_json, write_table
+from ..sim.simulate import simulate
 from .batch import Study, StudySpecError, per_case, run_study
-from ..core.params import GAIN_INDICES, PAPER_GAINS, ParameterError, config_from_dict
 
 __all__ = [
     "PARAMETERS", "REGIONS", "StudySpecError", "resolve_name", "load_base", "apply_overrides", "parse_grid",
@@ -210,26 +220,20 @@ def default_out(name: str) -> Path:
 
 
 # --------------------------------------------------------------------------- natural stability
-def natural_stability(config, shaping=None) -> dict[str, Any]:
+def natural_stability(setup: Setup | Config, shaping: Shaping | None = None) -> dict[str, Any]:
     """Energy-Casimir and linear verdicts of the configured relative equilibrium.
 
-    ``shaping=None``: the natural (uncontrolled) equilibrium.  Returns R_e [m], the
+    ``setup`` is the worked-out setup (a config is worked out here: once per grid
+    point); ``shaping=None``: the natural (uncontrolled) equilibrium.  Returns R_e [m], the
     energy-Casimir verdict, the violated sign conditions, the number of non-positive
     tangent eigenvalues, the largest real part of the reduced linearisation [1/s],
     the linear verdict and the region (see :data:`REGIONS`).
     """
-    from ..core.dynamics import Model
-    from ..analysis.energy_casimir import analyse, tangent_basis
-    from ..core.equilibrium import find_equilibrium
-    from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant
-
-    model = Model(config.asteroid, config.spacecraft)
-    eq = find_equilibrium(config, model)
+    setup = Setup.of(setup)
+    model, eq = setup.model, setup.equilibrium
     ec = analyse(model, eq, shaping)
     Ar, Br, V, _ = reduced_plant(model, eq.z_e)
     if shaping is not None and not shaping.is_zero:
-        from ..core.controllers import HoveringController
-
         Ar = Ar + Br @ controller_jacobian(HoveringController(model, eq, shaping), eq.z_e) @ V
     ev = np.linalg.eigvals(Ar * REDUCED_SCALE[None, :] / REDUCED_SCALE[:, None])
     verdict = classify_spectrum(ev)
@@ -321,9 +325,7 @@ def write_stability_map(run, study: Study, out: Path, base: Mapping[str, Any], b
     counts = {r: int((table["region"] == r).sum()) for r in REGIONS}
     base_point = {}
     try:
-        from ..core.params import config_from_dict as _cfd
-
-        cfg = _cfd(base)
+        cfg = config_from_dict(base)
         base_values = {n: _base_value(cfg, n, base) for n in varied}
         res = natural_stability(cfg)
         base_point = {"values": base_values, "region": res["region"], "max_real_part": res["max_real_part"],
@@ -428,15 +430,13 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
 
 def pd_float(series) -> np.ndarray:
     """A table column as floats (missing values NaN)."""
-    import pandas as pd
+    import pandas as pd  # optional (the studies extra)
 
     return pd.to_numeric(series, errors="coerce").to_numpy(dtype=float)
 
 
 # --------------------------------------------------------------------------- gain study
 def _gain_point(params: dict, context: dict) -> dict:
-    from ..core.params import Shaping
-
     cfg = apply_overrides(context["base"], {k: v for k, v in params.items() if k != "pair"})
     etas = {f"eta{k}": cfg.shaping.eta(k) for k in range(1, 13)}
     out = natural_stability(cfg, Shaping.from_etas(**etas))
@@ -451,10 +451,6 @@ def gain_pair_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
 
 
 def _gain_sim(params: dict, context: dict) -> dict:
-    from ..sim.simulate import simulate
-
-    from dataclasses import replace
-
     cfg = apply_overrides(context["base"], {k: v for k, v in params.items() if k.startswith("eta")})
     pert = context["perturbations"][params["perturbation"]]
     cfg = cfg.with_(initial=replace(cfg.initial, position_offset=tuple(pert["position_offset"]),
@@ -535,9 +531,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
     whether the simulation agrees.  The "large" runs are reported, not judged: they show
     how far the certified neighbourhood reaches.
     """
-    import pandas as pd
-
-    from ..analysis.gains import common_scale, min_gains
+    import pandas as pd  # optional (the studies extra)
 
     if not (horizon > 0 and output_step > 0 and horizon >= 10 * output_step):
         raise StudySpecError("gain-study: need horizon > 0, output step > 0 and at least 10 samples")
@@ -545,12 +539,13 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
         for g in check_gains:
             resolve_name(g, [f"eta{k}" for k in GAIN_INDICES])
     base = load_base(base_path)
-    cfg = config_from_dict(base)
+    setup = Setup.from_config(config_from_dict(base))
+    cfg = setup.config
     out = Path(out_dir) if out_dir is not None else default_out("gain-study")
     pair_study = gain_pair_study(base, pairs, n, decades)
     t0 = _time.perf_counter()
-    rows = [r.as_dict() for r in min_gains(cfg)]
-    scale = common_scale(cfg)
+    rows = [r.as_dict() for r in min_gains(setup)]
+    scale = common_scale(setup)
     thresholds = pd.DataFrame(rows)
     thresholds["unit"] = ["N/m" if g in ("eta10", "eta11", "eta12") else "N m" for g in thresholds["gain"]]
     t_thr = _time.perf_counter() - t0
@@ -581,8 +576,6 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
             over = {c["gain"]: c[c["gain"]]}
             cfg_c = apply_overrides(base, over)
             etas = {f"eta{k}": cfg_c.shaping.eta(k) for k in range(1, 13)}
-            from ..core.params import Shaping
-
             v = natural_stability(cfg_c, Shaping.from_etas(**etas))
             verdicts.append(v)
         sims["value"] = [c[c["gain"]] for _, c in sims.iterrows()]
@@ -680,12 +673,6 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
     radius, the natural verdicts (energy-Casimir, linear, region) and the energy-Casimir
     verdict with the preset's shaping gains (the paper's eq 66 values).
     """
-    from dataclasses import replace
-
-    from ..core.dynamics import Model
-    from ..core.equilibrium import radial_roots
-    from ..core.params import EquilibriumChoice, load_config
-
     files = [Path(p) for p in paths] if paths else sorted(PRESET_DIR.glob("*.toml"))
     if not files:
         raise StudySpecError(f"presets: no parameter files found in {PRESET_DIR}")
@@ -701,7 +688,7 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
                              "region": "no equilibrium"})
                 continue
             for i, r in enumerate(roots):
-                c = replace(cfg, equilibrium=EquilibriumChoice(axis=axis, root=i))
+                c = Setup.from_config(replace(cfg, equilibrium=EquilibriumChoice(axis=axis, root=i)))
                 row = {"preset": path.stem, "axis": axis, "root": i}
                 row.update(natural_stability(c))
                 row["R_e_over_body_radius"] = r / body if body else math.nan

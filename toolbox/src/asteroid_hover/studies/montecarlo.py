@@ -51,6 +51,7 @@ as a failure.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -58,8 +59,14 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .batch import Study, StudySpecError, run_study
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model
 from ..core.params import DISSIPATION_LAWS, ParameterError, config_from_dict
+from ..core.setup import Setup
+from ..io import write_json, write_table
+from ..sim.ensemble import PlantBatch, output_grid, run_closed_loop
+from .batch import Study, StudySpecError, run_study
+from .design import default_out, load_base
 
 __all__ = ["Dispersion", "MonteCarloSpec", "monte_carlo_study", "monte_carlo_chunk", "run_monte_carlo",
            "wilson_interval", "MC_EPSILON", "summarise"]
@@ -234,8 +241,6 @@ def draw_sample(dispersion: Dispersion, seed: int, i: int) -> dict[str, float]:
 
 def monte_carlo_study(base: Mapping[str, Any], spec: MonteCarloSpec, workers: int | None = None) -> Study:
     """The Monte Carlo as a batch study: one case per (law, sample), chunks of ``ensemble_size`` cases."""
-    import os
-
     try:
         config_from_dict(base)
     except ParameterError as exc:
@@ -248,27 +253,18 @@ def monte_carlo_study(base: Mapping[str, Any], spec: MonteCarloSpec, workers: in
                  table_exclude=("series_position_m", "series_attitude_deg"))
 
 
-def _nominal(base: Mapping[str, Any], spec: Mapping[str, Any], law: str):
-    from ..core.controllers import HoveringController
-    from ..core.dynamics import Model
-    from ..core.equilibrium import find_equilibrium
-    from ..core.scenarios import initial_state
-
-    cfg = config_from_dict(base)
-    diss = replace(cfg.dissipation, law=law)
+def _nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tuple[HoveringController, np.ndarray]:
+    """The controller of ``law`` (nominal model, the spec's epsilon and actuator limits) and the nominal z0."""
+    diss = replace(setup.config.dissipation, law=law)
     if spec["epsilon"] is not None:
         diss = replace(diss, epsilon=spec["epsilon"])
-    model = Model(cfg.asteroid, cfg.spacecraft)
-    eq = find_equilibrium(cfg, model)
-    ctrl = HoveringController(model, eq, cfg.shaping, diss, max_torque=spec["max_torque"],
-                              max_force=spec["max_force"])
-    z0 = initial_state(cfg, eq) if spec["around"] == "initial" else eq.z_e.copy()
-    return cfg, model, eq, ctrl, z0
+    ctrl = HoveringController(setup.model, setup.equilibrium, setup.config.shaping, diss,
+                              max_torque=spec["max_torque"], max_force=spec["max_force"])
+    z0 = setup.z0 if spec["around"] == "initial" else setup.z_e.copy()
+    return ctrl, z0
 
 
 def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
-    from ..core.dynamics import Model
-
     a = cfg.asteroid
     ast = replace(a, mu=a.mu * (1 + p["mu_err"]), c20=a.c20 * (1 + p["c20_err"]), c22=a.c22 * (1 + p["c22_err"]),
                   omega=a.omega * (1 + p["omega_err"]))
@@ -285,15 +281,14 @@ def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
 
 def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
     """Batch runner: the chunk's cases as vectorised ensembles (one per law)."""
-    from ..sim.ensemble import PlantBatch, run_closed_loop
-
     spec = context["spec"]
-    base = context["base"]
+    setup = Setup.from_config(config_from_dict(context["base"]))  # one nominal setup for all the chunk's cases
+    cfg, model = setup.config, setup.model
     out: list[dict | None] = [None] * len(params_list)
     laws = list(dict.fromkeys(p["law"] for p in params_list))
     for law in laws:
         idx = [i for i, p in enumerate(params_list) if p["law"] == law]
-        cfg, model, eq, ctrl, z_nom = _nominal(base, spec, law)
+        ctrl, z_nom = _nominal_controller(setup, spec, law)
         plants, z0s, ok_idx = [], [], []
         for i in idx:
             try:
@@ -393,9 +388,6 @@ def summarise(table, spec: MonteCarloSpec) -> dict[str, Any]:
 def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | Path | None = None, *,
                     figures: bool = True, **run_kwargs: Any) -> dict[str, Any]:
     """Run the Monte Carlo and write ``table.csv``, ``summary.json``, ``distributions.png``, ``envelopes.png``."""
-    from ..io import write_json, write_table
-    from .design import default_out, load_base
-
     base = load_base(base_path)
     study = monte_carlo_study(base, spec, workers=run_kwargs.get("workers"))
     out = Path(out_dir) if out_dir is not None else default_out("monte-carlo")
@@ -417,7 +409,6 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..sim.ensemble import output_grid
     from ..sim.plots import save_figure
 
     colors = {"paper": "#d62728", "damping": "#1f77b4", "none": "#7f7f7f"}

@@ -1,0 +1,90 @@
+"""What every command of ``asteroid-hover`` shares: registration and the common options.
+
+The convention (see :mod:`asteroid_hover.cli.main`): each command module has one
+``register(subparsers)`` that adds its commands with :func:`add_command`; each
+command is a function ``args -> exit status``.  The options several commands take
+are defined here once: :func:`add_config` (``--config``), :func:`add_out`
+(``--out``), :func:`add_json` (``--json``) and :func:`add_progress`
+(``--no-progress``, alias ``--quiet``, giving ``args.progress``).  A command raises
+:class:`~asteroid_hover.core.params.ParameterError` on bad input; only
+:func:`asteroid_hover.cli.main.main` turns it into exit status 2.
+
+Examples
+--------
+>>> import argparse
+>>> parser = argparse.ArgumentParser(prog=PROG)
+>>> add_progress(parser)
+>>> parser.parse_args(["--quiet"]).progress, parser.parse_args([]).progress
+(False, True)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+from ..io import jsonable
+
+__all__ = ["PROG", "CONFIG_HELP", "add_command", "add_config", "add_out", "add_json", "add_progress", "positive",
+           "print_json", "warn"]
+
+PROG = "asteroid-hover"
+CONFIG_HELP = ("TOML parameter file in SI units (m, kg, s, rad), e.g. models/paper.toml; "
+               "format in docs/parameters.md")
+
+Command = Callable[[argparse.Namespace], int]
+
+
+def add_command(subparsers: argparse._SubParsersAction, name: str, func: Command, *, help: str,
+                description: str) -> argparse.ArgumentParser:
+    """Add the command ``name`` run by ``func(args) -> exit status``; returns its parser for its options."""
+    parser = subparsers.add_parser(name, help=help, description=description)
+    parser.set_defaults(func=func)
+    return parser
+
+
+def add_config(parser: argparse.ArgumentParser, *, default: Path | None = None, help: str = CONFIG_HELP) -> None:
+    """``--config FILE``: required unless a default is given."""
+    parser.add_argument("--config", required=default is None, default=default, type=Path, metavar="FILE",
+                        help=help)
+
+
+def add_out(parser: argparse.ArgumentParser, *, default: Path | None, help: str, metavar: str = "DIR") -> None:
+    """``--out DIR`` (or FILE), the output location of the command."""
+    parser.add_argument("--out", type=Path, default=default, metavar=metavar, help=help)
+
+
+def add_json(parser: argparse.ArgumentParser, *,
+             help: str = "print one JSON object (SI units, as in the tables) instead of the tables") -> None:
+    """``--json``: machine-readable output on stdout."""
+    parser.add_argument("--json", action="store_true", help=help)
+
+
+def print_json(obj: Any) -> None:
+    """The ``--json`` output: one JSON object (non-finite numbers as null, :func:`~asteroid_hover.io.jsonable`)."""
+    print(json.dumps(jsonable(obj), indent=2, allow_nan=False))
+
+
+def add_progress(parser: argparse.ArgumentParser) -> None:
+    """``--no-progress`` (alias ``--quiet``): no progress bar; ``args.progress`` is the flag."""
+    parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false", help="no progress bar")
+
+
+def positive(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def warn(message: str) -> None:
+    """One warning line on stderr."""
+    print(f"{PROG}: warning: {message}", file=sys.stderr)
