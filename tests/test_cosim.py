@@ -348,3 +348,26 @@ def test_example_script_runs_under_60s(fmu_dir, tmp_path):
     assert elapsed < 60.0
     assert "full law, predictor-corrector" in proc.stdout and "zoh-gauss-seidel" in proc.stdout
     assert (tmp_path / "example" / "summary.json").is_file()
+
+
+# ----------------------------------------------------------------------------- one setup, worked out once
+def test_one_equilibrium_per_cosim(fmu_dir, tmp_path, monkeypatch, capsys):
+    """The host finds z_e once per config: cosimulate of a Setup not at all, the cosim command once.
+
+    Counted at the only place a Setup finds it (core.setup binds find_equilibrium at import);
+    the FMU slaves work out their own from their bundled copy of the core, which is not
+    the host's module and not counted.
+    """
+    import asteroid_hover.core.setup as setup_module
+
+    calls = []
+    original = setup_module.find_equilibrium
+    monkeypatch.setattr(setup_module, "find_equilibrium", lambda *a, **k: calls.append(1) or original(*a, **k))
+    setup = Setup.load(PAPER)
+    assert len(calls) == 1
+    res = cosimulate(setup, "full", fmu_dir=fmu_dir, t_end=4.0)
+    assert res.status == "ok" and len(calls) == 1  # the setup's z_e, not found again
+    calls.clear()
+    assert cli_main(["cosim", "--config", str(PAPER), "--scenario", "full", "--t-end", "4", "--fmu-dir",
+                     str(fmu_dir), "--out", str(tmp_path / "full"), "--no-figures", "--no-progress"]) == 0
+    assert len(calls) == 1  # the pumping check and the run share the command's one Setup

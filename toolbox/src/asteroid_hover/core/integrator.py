@@ -13,18 +13,53 @@ On an (N, n) batch all cases share the step size, chosen for the worst case.
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Sequence
 
 import numpy as np
 
 from .dop853_tableau import A, B, C, E3, E5, N_STAGES
 
-__all__ = ["IntegrationError", "DOP853"]
+__all__ = ["IntegrationError", "DOP853", "step_factor", "accepted_step"]
 
-# The step-size controller (scipy's constants), shared with the batched integrator of
-# :mod:`asteroid_hover.sim.ensemble`.
+# The step-size controller (scipy's constants): one controller for the single-state
+# integrator below and the batched one of :mod:`asteroid_hover.sim.ensemble`.
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1.0 / 8.0
+
+
+def step_factor(err: float | np.ndarray) -> float | np.ndarray:
+    """Factor on the step size after an attempt with error norm ``err`` (elementwise).
+
+    SAFETY err^(-1/8) within [MIN_FACTOR, MAX_FACTOR]: err = 0 grows by MAX_FACTOR, a
+    non-finite err shrinks by MIN_FACTOR.  A rejected attempt (err >= 1) retries with
+    h times this factor.  A number is computed in plain floats (fast, and Python's
+    ``pow``), an array with numpy.
+    """
+    if np.ndim(err) == 0:
+        err = float(err)
+        if err == 0.0:
+            return MAX_FACTOR
+        return min(MAX_FACTOR, max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)) if math.isfinite(err) else MIN_FACTOR
+    with np.errstate(divide="ignore", invalid="ignore"):
+        raw = np.where(np.isfinite(err), SAFETY * err**ERROR_EXPONENT, MIN_FACTOR)
+    return np.where(err == 0.0, MAX_FACTOR, np.minimum(MAX_FACTOR, np.maximum(MIN_FACTOR, raw)))
+
+
+def accepted_step(h: float | np.ndarray, h_natural: float | np.ndarray, err: float | np.ndarray,
+                  after_rejection: bool | np.ndarray) -> float | np.ndarray:
+    """The step size proposed after an accepted step h (elementwise, as :func:`step_factor`).
+
+    No growth right after a rejection; a step clipped to land on an output time
+    (h < h_natural) keeps the natural size for the next one.
+    """
+    factor = step_factor(err)
+    if np.ndim(h) == 0:
+        if after_rejection:
+            factor = min(1.0, factor)
+        return max(h_natural if h < h_natural else 0.0, h * factor)
+    factor = np.where(after_rejection, np.minimum(1.0, factor), factor)
+    return np.maximum(np.where(h < h_natural, h_natural, 0.0), h * factor)
 
 
 class IntegrationError(RuntimeError):
@@ -175,14 +210,10 @@ class DOP853:
                 if not np.isfinite(err):
                     raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s")
                 if err < 1.0:
-                    factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ERROR_EXPONENT)
-                    if rejected:
-                        factor = min(1.0, factor)
-                    # Keep the natural step when the step was clipped to t1.
-                    self.h = max(h_abs if h < h_abs else 0.0, h * factor)
+                    self.h = accepted_step(h, h_abs, err, rejected)
                     self.naccept += 1
                     break
-                h_abs = h * max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)
+                h_abs = h * step_factor(err)
                 rejected = True
                 self.nreject += 1
             t = t1 if h == t1 - t else t + h

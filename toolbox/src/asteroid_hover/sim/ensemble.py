@@ -57,9 +57,8 @@ import numpy as np
 from ..core.components import STATE_SCALE, attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
-from ..core.integrator import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
-from ..core.integrator import ERROR_EXPONENT as _EXPONENT, MAX_FACTOR as _MAX_FACTOR, MIN_FACTOR as _MIN_FACTOR
-from ..core.integrator import SAFETY as _SAFETY
+from ..core.dop853_tableau import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
+from ..core.integrator import accepted_step, step_factor
 
 __all__ = ["PlantBatch", "EnsembleSolution", "solve_ensemble", "ClosedLoopEnsemble", "run_closed_loop",
            "reference_solve_ivp", "output_grid", "ENSEMBLE_RTOL"]
@@ -192,6 +191,74 @@ def _initial_steps(fun: Callable, t: np.ndarray, y: np.ndarray, f0: np.ndarray, 
     return np.minimum(np.minimum(100.0 * h0, h1), max_step)
 
 
+class _Landings:
+    """The states at the output times: stored (``keep``) and/or delivered to ``on_output`` in batches."""
+
+    def __init__(self, t_out: np.ndarray, y0: np.ndarray, keep: bool,
+                 on_output: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None) -> None:
+        N, n = y0.shape
+        self.Y = np.full((t_out.size, N, n), np.nan) if keep else None
+        self.on_output = on_output
+        self.buf: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.buffered = 0
+        if keep:
+            self.Y[0] = y0
+        if on_output is not None:
+            on_output(np.zeros(N, dtype=np.int64), np.arange(N), y0)
+
+    def land(self, ks: np.ndarray, cases: np.ndarray, ys: np.ndarray, active: int) -> None:
+        """Cases ``cases`` reached t_out[ks] with states ``ys`` (rows)."""
+        if self.Y is not None:
+            self.Y[ks, cases] = ys
+        if self.on_output is not None:
+            self.buf.append((ks.copy(), cases, ys))
+            self.buffered += cases.size
+            if self.buffered >= max(256, active):
+                self.flush()
+
+    def flush(self) -> None:
+        if self.buffered and self.on_output is not None:
+            self.on_output(*(np.concatenate(part) for part in zip(*self.buf)))
+        self.buf.clear()
+        self.buffered = 0
+
+
+def _attempt(fun: Callable[[np.ndarray, np.ndarray], np.ndarray], t: np.ndarray, y: np.ndarray, f: np.ndarray,
+             hh: np.ndarray, K: np.ndarray, rtol: float, atol_c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One DOP853 step attempt of every active case (its own step hh): y_new, f_new and the error norms.
+
+    The stages and the error estimate of :class:`~asteroid_hover.core.integrator.DOP853` on
+    component-major (n, Na) arrays; a non-finite result has the error norm inf (rejected).
+    """
+    n = y.shape[0]
+    K[0] = f
+    for s in range(1, _S):
+        dy = np.tensordot(_A[s, :s], K[:s], axes=1)
+        K[s] = fun(t + _C[s] * hh, y + hh * dy)
+    y_new = y + hh * np.tensordot(_B, K[:_S], axes=1)
+    f_new = np.asarray(fun(t + hh, y_new), dtype=float)
+    K[_S] = f_new
+    scale = atol_c + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+    err5 = np.tensordot(_E5, K, axes=1) / scale
+    err3 = np.tensordot(_E3, K, axes=1) / scale
+    e5 = np.sum(err5 * err5, axis=0)
+    e3 = np.sum(err3 * err3, axis=0)
+    denom = e5 + 0.01 * e3
+    with np.errstate(invalid="ignore", divide="ignore"):
+        err = np.where(denom > 0.0, hh * e5 / np.sqrt(np.where(denom > 0.0, denom, 1.0) * n), 0.0)
+    finite = np.isfinite(err) & np.all(np.isfinite(y_new), axis=0)
+    return y_new, f_new, np.where(finite, err, np.inf)
+
+
+def _failure(reason_budget: bool, finite: bool, t: float, h: float, min_step: float, max_steps: int) -> str:
+    if reason_budget:
+        return f"more than {max_steps} steps (t = {t:.9g} s)"
+    if not finite:
+        return f"non-finite state or derivative near t = {t:.9g} s"
+    return (f"step size collapsed to {h:.3g} s at t = {t:.9g} s (below min_step = "
+            f"{min_step:g} s): the closed loop is too stiff here for an explicit integrator")
+
+
 def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]],
                    y0: np.ndarray, t_out: np.ndarray, *, rtol: float = ENSEMBLE_RTOL,
                    atol: float | np.ndarray = 1e-8, max_step: float = np.inf, min_step: float = 1e-6,
@@ -202,7 +269,9 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
 
     Internally the states are stored component-major, shape (n, Na): each component of
     the active cases is one contiguous row, so the component arithmetic of eq 9 runs on
-    contiguous arrays.
+    contiguous arrays.  The tableau and the step-size controller are those of
+    :class:`~asteroid_hover.core.integrator.DOP853` (:func:`~asteroid_hover.core.integrator.step_factor`,
+    :func:`~asteroid_hover.core.integrator.accepted_step`), applied per case.
 
     Parameters
     ----------
@@ -238,26 +307,7 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
         raise ValueError("t_out: must be at least two increasing times")
     atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
     atol_c = atol[:, None]
-    Y = np.full((t_out.size, N, n), np.nan) if keep else None
-    all_idx = np.arange(N)
-    if keep:
-        Y[0] = y0
-    if on_output is not None:
-        on_output(np.zeros(N, dtype=np.int64), all_idx, y0)
-    buf_k: list[np.ndarray] = []
-    buf_i: list[np.ndarray] = []
-    buf_y: list[np.ndarray] = []
-    buffered = 0
-
-    def flush() -> None:
-        nonlocal buffered
-        if buffered and on_output is not None:
-            on_output(np.concatenate(buf_k), np.concatenate(buf_i), np.concatenate(buf_y))
-        buf_k.clear()
-        buf_i.clear()
-        buf_y.clear()
-        buffered = 0
-
+    landings = _Landings(t_out, y0, keep, on_output)
     status = np.array(["ok"] * N, dtype=object)
     message = [""] * N
     steps = np.zeros(N, dtype=np.int64)
@@ -266,31 +316,26 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
     y_final = y0.copy()
 
     # Active-set arrays (compressed when cases leave); y, f are (n, Na).
-    idx = all_idx.copy()
+    idx = np.arange(N)
     fun = make_fun(idx)
     t = np.full(N, t_out[0])
     y = np.ascontiguousarray(y0.T)
-    nfev = 0
     f = np.asarray(fun(t, y), dtype=float)
-    nfev += 1
-    bad = ~np.all(np.isfinite(f), axis=0)
     h = _initial_steps(fun, t, y, np.where(np.isfinite(f), f, 0.0), rtol, atol, max_step)
-    nfev += 1
+    nfev = 2
     k_next = np.ones(N, dtype=np.int64)
     was_rejected = np.zeros(N, dtype=bool)
-    K = np.empty((_S + 1, n, N))
     iterations = 0
-    leave = bad.copy()
-    for i in np.flatnonzero(bad):
+    leave = ~np.all(np.isfinite(f), axis=0)
+    for i in np.flatnonzero(leave):
         status[idx[i]], message[idx[i]] = "failed", f"non-finite derivative at t = {t[i]:.9g} s"
 
     while True:
         if np.any(leave):
-            flush()  # the leaving cases' last outputs are delivered before they leave
+            landings.flush()  # the leaving cases' last outputs are delivered before they leave
             stay = ~leave
-            for i in np.flatnonzero(leave):
-                t_final[idx[i]] = t[i]
-                y_final[idx[i]] = y[:, i]
+            t_final[idx[leave]] = t[leave]
+            y_final[idx[leave]] = y[:, leave].T
             if progress is not None:
                 progress(int(np.count_nonzero(leave)))
             idx, t, h, k_next, was_rejected = (a[stay] for a in (idx, t, h, k_next, was_rejected))
@@ -298,39 +343,14 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
             if idx.size == 0:
                 break
             fun = make_fun(idx)
-            K = np.empty((_S + 1, n, idx.size))
         iterations += 1
         target = t_out[k_next]
         h_nat = np.minimum(h, max_step)
         hh = np.minimum(h_nat, target - t)
-        clipped = hh < h_nat
-        K[0] = f
-        for s in range(1, _S):
-            dy = np.tensordot(_A[s, :s], K[:s], axes=1)
-            K[s] = fun(t + _C[s] * hh, y + hh * dy)
-        y_new = y + hh * np.tensordot(_B, K[:_S], axes=1)
-        f_new = np.asarray(fun(t + hh, y_new), dtype=float)
-        K[_S] = f_new
+        y_new, f_new, err = _attempt(fun, t, y, f, hh, np.empty((_S + 1, n, idx.size)), rtol, atol_c)
         nfev += _S
-        scale = atol_c + np.maximum(np.abs(y), np.abs(y_new)) * rtol
-        err5 = np.tensordot(_E5, K, axes=1) / scale
-        err3 = np.tensordot(_E3, K, axes=1) / scale
-        e5 = np.sum(err5 * err5, axis=0)
-        e3 = np.sum(err3 * err3, axis=0)
-        denom = e5 + 0.01 * e3
-        with np.errstate(invalid="ignore", divide="ignore"):
-            err = np.where(denom > 0.0, hh * e5 / np.sqrt(np.where(denom > 0.0, denom, 1.0) * n), 0.0)
-        finite = np.isfinite(err) & np.all(np.isfinite(y_new), axis=0)
-        err = np.where(finite, err, np.inf)
         acc = err < 1.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            fac = np.where(err == 0.0, _MAX_FACTOR, np.minimum(_MAX_FACTOR, _SAFETY * err ** _EXPONENT))
-        # accepted: grow (not after a rejection); a step clipped to an output time keeps the natural size
-        fac_acc = np.where(was_rejected, np.minimum(1.0, fac), fac)
-        h_acc = np.maximum(np.where(clipped, h_nat, 0.0), hh * fac_acc)
-        # rejected: shrink
-        h_rej = hh * np.maximum(_MIN_FACTOR, np.where(np.isfinite(err), _SAFETY * err ** _EXPONENT, _MIN_FACTOR))
-        h = np.where(acc, h_acc, h_rej)
+        h = np.where(acc, accepted_step(hh, h_nat, err, was_rejected), hh * step_factor(err))
         was_rejected = ~acc
         landed = acc & (hh >= target - t)
         t = np.where(acc, np.where(landed, target, t + hh), t)
@@ -343,34 +363,17 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
         rejected[idx[~acc]] += 1
         if np.any(landed):
             li = np.flatnonzero(landed)
-            ks = k_next[li]
-            ys = y[:, li].T
-            if keep:
-                Y[ks, idx[li]] = ys
-            if on_output is not None:
-                buf_k.append(ks.copy())
-                buf_i.append(idx[li])
-                buf_y.append(ys)
-                buffered += li.size
-                if buffered >= max(256, idx.size):
-                    flush()
+            landings.land(k_next[li], idx[li], y[:, li].T, idx.size)
             k_next[li] += 1
         finished = k_next >= t_out.size
         collapse = ~acc & (h < min_step)
         budget = steps[idx] > max_steps
         leave = finished | collapse | budget
         for i in np.flatnonzero(leave & ~finished):
-            j = idx[i]
-            status[j] = "failed"
-            if budget[i]:
-                message[j] = f"more than {max_steps} steps (t = {t[i]:.9g} s)"
-            elif not finite[i]:
-                message[j] = f"non-finite state or derivative near t = {t[i]:.9g} s"
-            else:
-                message[j] = (f"step size collapsed to {h[i]:.3g} s at t = {t[i]:.9g} s (below min_step = "
-                              f"{min_step:g} s): the closed loop is too stiff here for an explicit integrator")
-    flush()
-    return EnsembleSolution(t_out, Y, y_final, t_final, status, message, steps, rejected, nfev, iterations,
+            status[idx[i]] = "failed"
+            message[idx[i]] = _failure(bool(budget[i]), bool(np.isfinite(err[i])), t[i], h[i], min_step, max_steps)
+    landings.flush()
+    return EnsembleSolution(t_out, landings.Y, y_final, t_final, status, message, steps, rejected, nfev, iterations,
                             _time.perf_counter() - wall0)
 
 
