@@ -54,9 +54,12 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..core.components import STATE_SCALE, attitude_error
+from scipy.integrate import solve_ivp
+
+from ..core.components import attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
+from ..core.effort import AUGMENTED_SCALE, closed_loop_with_effort, effort_magnitudes
 from ..core.dop853_tableau import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
 from ..core.integrator import accepted_step, step_factor
 
@@ -468,8 +471,7 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
             out = np.empty_like(y)
             for k, v in enumerate(sub._eq9(*y[:18], *u)):
                 out[k] = v
-            out[18] = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-            out[19] = np.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5])
+            out[18], out[19] = effort_magnitudes(u)
             return out
 
         return fun
@@ -485,14 +487,14 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
         pos[idx, ks] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
         att[idx, ks] = np.rad2deg(attitude_error(z, z_e))
         energy[idx, ks] = controller.energy_error(z)
-        u = controller.control(t_out[ks], z)
-        np.maximum.at(peak_T, idx, np.linalg.norm(u[:, :3], axis=1))
-        np.maximum.at(peak_F, idx, np.linalg.norm(u[:, 3:], axis=1))
+        torque, force = effort_magnitudes(controller.control(t_out[ks], z).T)
+        np.maximum.at(peak_T, idx, torque)
+        np.maximum.at(peak_F, idx, force)
         if states is not None:
             states[ks, idx] = z
 
     y0 = np.c_[z0, np.zeros((N, 2))]
-    atol = rtol * np.r_[STATE_SCALE, 1e2, 1e2]
+    atol = rtol * AUGMENTED_SCALE
     sol = solve_ensemble(make_fun, y0, t_out, rtol=rtol, atol=atol, max_step=max_step, min_step=min_step,
                          max_steps=max_steps, keep=False, on_output=on_output, progress=progress)
     status = sol.status.copy()
@@ -500,38 +502,18 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     method = ["ensemble"] * N
     y_final = sol.y_final.copy()
     t_reached = sol.t_final.copy()
-    fallback_wall = 0.0
-    n_fallback = 0
+    fallback_wall, n_fallback = 0.0, 0
     if stiff_fallback is not None:
-        from scipy.integrate import solve_ivp
-
         for j in np.flatnonzero(status != "ok"):
             if message[j].startswith("non-finite"):
                 continue
-            w0 = _time.perf_counter()
-            one = plant.case(int(j))
-
-            def rhs(t: float, y: np.ndarray, one=one, w0=w0) -> list[float]:
-                if _time.perf_counter() - w0 > fallback_timeout:
-                    raise _FallbackTimeout
-                z = y[:18]
-                u = controller.control(t, z)
-                dz = one.rhs_list(z.tolist(), u.tolist())
-                return [*dz, math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2),
-                        math.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2)]
-
             k0 = int(last_k[j])
-            why = message[j]
-            try:
-                r = solve_ivp(rhs, (t_out[k0], t_out[-1]), last_y[j], method=stiff_fallback,
-                              t_eval=t_out[k0 + 1:], rtol=rtol, atol=atol)
-                ok = bool(r.success) and r.t.size == t_out.size - k0 - 1
-                note = r.message
-            except _FallbackTimeout:
-                ok, note = False, f"timed out after {fallback_timeout:g} s"
-            fallback_wall += _time.perf_counter() - w0
+            r, note, wall = _finish_alone(plant.case(int(j)), controller, t_out, k0, last_y[j], stiff_fallback,
+                                          rtol, atol, fallback_timeout)
+            fallback_wall += wall
             n_fallback += 1
-            if not ok:
+            why = message[j]
+            if r is None:
                 message[j] = f"{why}; {stiff_fallback} fallback from t = {t_out[k0]:g} s failed: {note}"
                 continue
             on_output(np.arange(k0 + 1, t_out.size), np.full(t_out.size - k0 - 1, j), r.y.T)
@@ -551,6 +533,34 @@ class _FallbackTimeout(Exception):
     pass
 
 
+def _timed(rhs: Callable[[float, np.ndarray], list[float]], timeout: float | None,
+           reached: list[float] | None = None) -> Callable[[float, np.ndarray], list[float]]:
+    """``rhs`` that raises _FallbackTimeout after ``timeout`` s of wall time (and records the time reached)."""
+    w0 = _time.perf_counter()
+
+    def timed(t: float, y: np.ndarray) -> list[float]:
+        if timeout is not None and _time.perf_counter() - w0 > timeout:
+            raise _FallbackTimeout
+        if reached is not None:
+            reached[0] = max(reached[0], t)
+        return rhs(t, y)
+
+    return timed
+
+
+def _finish_alone(one: PlantBatch, controller: HoveringController, t_out: np.ndarray, k0: int, y0: np.ndarray,
+                  method: str, rtol: float, atol: np.ndarray, timeout: float) -> tuple[Any, str, float]:
+    """Finish one case alone with ``solve_ivp(method)`` from t_out[k0]: (result or None, note, wall time)."""
+    w0 = _time.perf_counter()
+    rhs = _timed(closed_loop_with_effort(one, controller), timeout)
+    try:
+        r = solve_ivp(rhs, (t_out[k0], t_out[-1]), y0, method=method, t_eval=t_out[k0 + 1:], rtol=rtol, atol=atol)
+        ok, note = bool(r.success) and r.t.size == t_out.size - k0 - 1, r.message
+    except _FallbackTimeout:
+        r, ok, note = None, False, f"timed out after {timeout:g} s"
+    return (r if ok else None), note, _time.perf_counter() - w0
+
+
 def reference_solve_ivp(plant: Model, controller: HoveringController, z0: np.ndarray, t_end: float,
                         output_step: float, *, rtol: float = ENSEMBLE_RTOL, method: str = "DOP853",
                         timeout: float | None = None) -> dict[str, Any]:
@@ -561,24 +571,13 @@ def reference_solve_ivp(plant: Model, controller: HoveringController, z0: np.nda
     ``timeout`` seconds of wall time exceeded, t_reached then says how far it got), nfev
     and wall_s.
     """
-    from scipy.integrate import solve_ivp
-
     t_out = output_grid(t_end, output_step)
     wall0 = _time.perf_counter()
     reached = [0.0]
-
-    def rhs(t: float, y: np.ndarray) -> list[float]:
-        if timeout is not None and _time.perf_counter() - wall0 > timeout:
-            raise _FallbackTimeout
-        reached[0] = max(reached[0], t)
-        z = y[:18]
-        u = controller.control(t, z)
-        dz = plant.rhs_list(z.tolist(), u.tolist())
-        return [*dz, math.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2), math.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2)]
-
+    rhs = _timed(closed_loop_with_effort(plant, controller), timeout, reached)
     try:
         sol = solve_ivp(rhs, (0.0, t_out[-1]), np.r_[z0, 0.0, 0.0], method=method, t_eval=t_out, rtol=rtol,
-                        atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2])
+                        atol=rtol * AUGMENTED_SCALE)
     except _FallbackTimeout:
         return {"t": t_out[:0], "z": np.empty((0, 18)), "status": "timeout", "t_reached": reached[0],
                 "message": f"stopped after {timeout:g} s of wall time at t = {reached[0]:.6g} s",
