@@ -34,11 +34,13 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from ..core.dynamics import Model
-from .energy_casimir import REQUIRED_SIGNS, analyse
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model, hat
 from ..core.equilibrium import Equilibrium
-from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Shaping
+from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
 from ..core.setup import Setup
+from .energy_casimir import REQUIRED_SIGNS, analyse
+from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_jacobian
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum"]
@@ -178,9 +180,6 @@ def spectral_verdicts(analysis: Any, gain: str, value: float, rel: float = 1e-3)
     Hessian eigenvalue crosses zero; if the spectrum changes there too, the
     certificate is sharp along that direction (no gyroscopic window).
     """
-    from ..core.controllers import HoveringController
-    from .linear import classify_spectrum, controller_jacobian, REDUCED_SCALE, _eig_scaled
-    from ..core.params import Dissipation
     k = int(gain[3:])
     base = _etas(analysis.config.shaping)
     out = []
@@ -197,7 +196,6 @@ def spectral_verdicts(analysis: Any, gain: str, value: float, rel: float = 1e-3)
 # ------------------------------------------------------------------- damping law
 def _damping_blocks(model: Model, z_e: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """dw/dxi and dv/dxi (3x12 each) at z_e, for T = -D_w w, F = -D_v v."""
-    from ..core.dynamics import hat
     dw = np.zeros((3, 18))
     dw[:, 0:3] = np.diag(1.0 / model.inertia)
     dw[:, 9:12] = -model.omega * np.eye(3)
@@ -210,7 +208,6 @@ def _damping_blocks(model: Model, z_e: np.ndarray, V: np.ndarray) -> tuple[np.nd
 
 def damping_spectrum(analysis: Any, damping_w: Sequence[float], damping_v: Sequence[float]) -> np.ndarray:
     """Reduced closed-loop poles (12) of shaping plus the damping law with the given diagonal gains."""
-    from .linear import REDUCED_SCALE, _eig_scaled
     dw, dv = _damping_blocks(analysis.model, analysis.z_e, analysis.V)
     A0 = analysis.case("shaping").A_reduced
     K = -np.vstack([np.asarray(damping_w, float)[:, None] * dw, np.asarray(damping_v, float)[:, None] * dv])

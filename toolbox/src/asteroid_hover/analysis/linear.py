@@ -80,10 +80,7 @@ from ..core.equilibrium import Equilibrium
 from ..core.params import Config
 from ..core.setup import Setup
 
-try:  # the co-simulation's state scales, if that module is present
-    from ..core.components import STATE_SCALE as _STATE_SCALE
-except Exception:  # pragma: no cover - components.py is optional for this module
-    _STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 6)
+from ..core.components import STATE_SCALE as _STATE_SCALE
 
 __all__ = [
     "CASES", "SCHEMES", "STATE_SCALE", "REDUCED_SCALE", "STATE_SIGNALS", "INPUT_SIGNALS",

@@ -151,7 +151,7 @@ def write_outputs(result: SimulationResult, out_dir: str | Path, figures: bool =
         "json": write_json(out / "summary.json", result.summary()),
     }
     if figures:
-        from .plots import plot_result
+        from .plots import plot_result  # matplotlib: only when figures are asked for
 
         paths.update(plot_result(result, out))
     return paths
