@@ -75,9 +75,10 @@ from tqdm.auto import tqdm
 from ..core import __version__
 from ..core.components import INPUT_NAMES
 from ..core.dynamics import STATE_NAMES
+from ..core.effort import held_effort
 from ..core.params import Config, ParameterError
 from ..core.fmu_parameters import controller_values, plant_values
-from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
 from ..io import atomic_path
 
@@ -130,7 +131,7 @@ def parameter_set_name(scenario: Scenario | str) -> str:
 
 
 def parameter_values(setup: Setup | Config, scenario: Scenario | str = "full",
-                     rtol: float = DEFAULT_RTOL) -> dict[str, dict[str, Any]]:
+                     rtol: float = PLANT_RTOL) -> dict[str, dict[str, Any]]:
     """FMU parameter values per component for a setup and scenario (the FMU masters' values)."""
     setup = Setup.of(setup)
     if isinstance(scenario, str):
@@ -175,7 +176,7 @@ def _parameter_set_element(name: str, values: Mapping[str, Any], types: Mapping[
 
 # ----------------------------------------------------------------------------- writer
 def write_ssp(setup: Setup | Config, out_path: str | Path, scenario: Scenario | str = "full",
-              fmu_dir: str | Path = "build/fmus", step: float = 1.0, *, rtol: float = DEFAULT_RTOL,
+              fmu_dir: str | Path = "build/fmus", step: float = 1.0, *, rtol: float = PLANT_RTOL,
               plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None) -> Path:
     """Write the closed loop of a scenario as an SSP 1.0 archive (atomically).
 
@@ -486,7 +487,7 @@ class _FmpyRecorder:
 
 
 def run_ssp_fmpy(ssp_path: str | Path, setup: Setup | Config | None = None, t_end: float | None = None,
-                 step: float | None = None, *, scenario: Scenario | str = "full", rtol: float = DEFAULT_RTOL,
+                 step: float | None = None, *, scenario: Scenario | str = "full", rtol: float = PLANT_RTOL,
                  progress: bool = False) -> SSPRun:
     """Run the archive with fmpy's SSP runner (``fmpy.ssp.simulation.simulate_ssp``).
 
@@ -616,7 +617,7 @@ def run_ssp_libcosim(ssp_path: str | Path, t_end: float | None = None, step: flo
 # ----------------------------------------------------------------------------- scenario runs
 def cosimulate_ssp(setup: Setup | Config, scenario: Scenario | str, *, engine: str = "fmpy",
                    fmu_dir: str | Path = "build/fmus", step: float | None = None, t_end: float | None = None,
-                   output_step: float | None = None, rtol: float = DEFAULT_RTOL, progress: bool = True):
+                   output_step: float | None = None, rtol: float = PLANT_RTOL, progress: bool = False):
     """A scenario through an SSP engine (``fmpy`` SSP runner or ``libcosim``): a SimulationResult.
 
     Writes the archive into a temporary folder, runs it, and evaluates the
@@ -644,10 +645,7 @@ def cosimulate_ssp(setup: Setup | Config, scenario: Scenario | str, *, engine: s
     every = max(1, int(round(scenario.output_step / h)))
     keep = np.r_[np.arange(0, run.t.size - 1, every), run.t.size - 1]
     keep = np.unique(keep)
-    applied = run.u[:-1]
-    nT, nF = np.linalg.norm(applied[:, :3], axis=1), np.linalg.norm(applied[:, 3:], axis=1)
     stats = dict(run.stats, mode="ssp", coupling="zoh-jacobi (SSP engine)", rtol=rtol,
-                 torque_impulse_Nms=float(nT.sum() * h), force_impulse_Ns=float(nF.sum() * h),
-                 peak_torque_Nm=float(nT.max(initial=0.0)), peak_force_N=float(nF.max(initial=0.0)))
+                 **held_effort(run.u[:-1], h))
     return SimulationResult(run.t[keep], run.z[keep], run.u[keep], controller, scenario.name, scenario.t_end,
                             run.status, run.message, stats)
