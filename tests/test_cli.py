@@ -133,3 +133,31 @@ def test_usage_errors_exit_2(capsys) -> None:
             main(argv)
         assert info.value.code == 2
     assert "asteroid-hover: error:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["cosim", "--config", "paper", "--scenario", "shaping", "--t-end", "-5"], "--t-end"),
+    (["cosim", "--config", "paper", "--scenario", "shaping", "--step", "0"], "--step"),
+    (["simulate", "--config", "paper"], "--scenario"),
+    (["linear", "--config", "paper", "--bogus"], "--bogus"),
+])
+def test_usage_errors_are_one_line(argv, option, capsys):
+    """A usage error reads like every other error: one line naming the option, exit 2, no usage block."""
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and option in err[0] and err[0].startswith("asteroid-hover"), err
+    assert "usage:" not in err[0]
+
+
+def test_cosim_runs_a_scenario_of_the_config(tmp_path, fmu_dir, capsys):
+    """Every scenario a config defines runs through the FMUs too, as it does in-process."""
+    cfg = tmp_path / "mine.toml"
+    cfg.write_text(PAPER.read_text() + '\n[scenario.mine]\nlaw = "damping"\nt_end = 40.0\noutput_step = 10.0\n')
+    assert main(["cosim", "--config", str(cfg), "--scenario", "mine", "--fmu-dir", str(fmu_dir),
+                 "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["scenario"] == "mine" and summary["t_end"] == pytest.approx(40.0)
+    assert main(["cosim", "--config", str(cfg), "--scenario", "theirs", "--fmu-dir", str(fmu_dir)]) == 2
+    assert "unknown scenario 'theirs'" in capsys.readouterr().err

@@ -25,11 +25,11 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NoReturn
 
 from ..io import SHIPPED_CONFIGS, config_path, jsonable
 
-__all__ = ["PROG", "CONFIG_HELP", "add_command", "add_config", "add_out", "add_json", "add_progress", "positive",
+__all__ = ["PROG", "CONFIG_HELP", "Parser", "add_command", "add_config", "add_out", "add_json", "add_progress", "positive",
            "print_json", "warn"]
 
 PROG = "asteroid-hover"
@@ -37,6 +37,18 @@ CONFIG_HELP = ("TOML parameter file in SI units (m, kg, s, rad), or a shipped ca
                f"{', '.join(SHIPPED_CONFIGS)}; format in docs/parameters.md")
 
 Command = Callable[[argparse.Namespace], int]
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line, like every other error of the CLI.
+
+    ``asteroid-hover cosim: error: argument --step: must be a finite number > 0, got 0
+    (asteroid-hover cosim --help)`` on stderr, exit status 2; the usage block appears only
+    with ``--help``.  Sub-command parsers inherit the class.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
 def add_command(subparsers: argparse._SubParsersAction, name: str, func: Command, *, help: str,

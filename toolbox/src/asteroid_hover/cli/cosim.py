@@ -101,7 +101,8 @@ def _add_cosim(subparsers: argparse._SubParsersAction) -> None:
                     "status 'incomplete'); 2: invalid input.",
     )
     add_config(parser)
-    parser.add_argument("--scenario", required=True, choices=SCENARIOS, help="which experiment")
+    parser.add_argument("--scenario", required=True, metavar="NAME",
+                        help=f"which experiment: {', '.join(SCENARIOS)} or a [scenario.NAME] table of the config")
     parser.add_argument("--step", type=positive, metavar="S",
                         help="communication step [s] (default: the scenario's sample_step, else 1)")
     parser.add_argument("--coupling", choices=COUPLINGS,
@@ -192,7 +193,7 @@ def _add_ssp(subparsers: argparse._SubParsersAction) -> None:
     add_config(parser)
     add_out(parser, default=Path("build/HoveringClosedLoop.ssp"), metavar="FILE",
             help="the archive to write (default build/HoveringClosedLoop.ssp)")
-    parser.add_argument("--scenario", choices=SCENARIOS, default="full",
+    parser.add_argument("--scenario", default="full", metavar="NAME",
                         help="selects the controller law and the default stop time (default full)")
     parser.add_argument("--step", type=positive, default=1.0, metavar="S",
                         help="communication step written to the DefaultExperiment [s] (default 1)")

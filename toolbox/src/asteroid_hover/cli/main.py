@@ -29,7 +29,7 @@ from typing import Sequence
 from ..core import __version__
 from ..core.params import ParameterError
 from . import cosim, demo, model, simulate, studies
-from .common import PROG
+from .common import PROG, Parser
 
 __all__ = ["main", "COMMAND_MODULES"]
 
@@ -38,7 +38,7 @@ COMMAND_MODULES = (model, simulate, cosim, studies, demo)
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog=PROG,
         description="Orbit-attitude hovering at the relative equilibria of a uniformly rotating "
                     "asteroid (Wang & Xu). All quantities in SI units.",
