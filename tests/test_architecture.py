@@ -104,3 +104,23 @@ def test_no_private_imports_from_other_packages():
             if _layer(name) is None and any(p.startswith("_") and p != "__future__" for p in name.split(".")):
                 bad.append(f"{module}: {name}")
     assert not bad, bad
+
+
+def _function_lengths() -> list[tuple[int, str]]:
+    """(lines, place) of every function of the package and the FMU slaves (fmu_src/)."""
+    roots = [PACKAGE, PACKAGE.parents[2] / "fmu_src"]
+    rows = []
+    for root in roots:
+        for path in sorted(root.rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    rows.append((node.end_lineno - node.lineno + 1, f"{path.name}:{node.lineno} {node.name}"))
+    return sorted(rows, reverse=True)
+
+
+def test_functions_are_short():
+    """No function over 150 lines and at most three over 100 (docstrings included): long
+    functions that mix jobs are split (issue 12)."""
+    rows = _function_lengths()
+    assert rows and not [r for r in rows if r[0] > 150], rows[:3]
+    assert len([r for r in rows if r[0] > 100]) <= 3, rows[:5]
