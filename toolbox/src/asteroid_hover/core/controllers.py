@@ -25,6 +25,25 @@ the second line, with eta13 < 0, is the correct rate.)
 
 *The damping law* (beyond the paper) ``T_C2 = -D_w w``, ``F_C2 = -D_v v`` gives
 dF_C/dt = -(w' D_w w + v' D_v v) <= 0 and, by LaSalle, asymptotic stability.
+
+*The robust law* (beyond the paper, docs/control_laws.md section 6) keeps shaping and
+damping but forms the relative rates with an *estimate* omega_hat of the asteroid's
+rotation rate, and adds integral action: it has eight internal states
+x = [phi_hat, omega_hat, I_theta (3), I_R (3)].  From the measured attitude
+(alpha, beta, gamma) and the target triad of z_e it takes the attitude error
+theta = 1/2 sum_b b x b_e (the small rotation of d b = b_e x theta) and the yaw about
+the spin axis phi = theta . gamma_e, whose rate is s . w_rel with
+s = 1/2 [(sum_b b . b_e) gamma_e - sum_b (b . gamma_e) b_e] (exact); with the gyros'
+Omega = I^-1 Pi and the inertial velocity V = P/m:
+
+    w_hat = Omega - omega_hat gamma,   v_hat = V - omega_hat gamma x R
+    T_C2 = -D_w w_hat - K_theta I_theta,   F_C2 = -D_v v_hat - K_R I_R
+    phi_hat' = s . w_hat + l1 (phi - phi_hat),   omega_hat' = -l2 (phi - phi_hat)
+    I_theta' = theta,   I_R' = R - R_e
+
+The observer error obeys e'' + l1 e' + (s . gamma) l2 e = 0: it converges whatever
+the control does (to first order), and omega_hat -> omega_T.  The integrators remove
+the constant force and torque a wrong gravity model leaves at the commanded point.
 """
 
 from __future__ import annotations
@@ -38,10 +57,13 @@ from .dynamics import Model, _components, _cross, _pack
 from .equilibrium import Equilibrium, find_equilibrium
 from .params import Config, Dissipation, ParameterError, Shaping
 
-__all__ = ["HoveringController", "make_controller", "LAW_CODES"]
+__all__ = ["HoveringController", "make_controller", "LAW_CODES", "ROBUST_STATE_NAMES"]
 
 #: Integer codes of the controller FMU's ``law`` parameter.
-LAW_CODES = {"none": 0, "paper": 1, "damping": 2}
+LAW_CODES = {"none": 0, "paper": 1, "damping": 2, "robust": 3}
+#: Internal states of the robust law, in order (``x`` of :meth:`HoveringController.control`).
+ROBUST_STATE_NAMES = ("phi_hat", "omega_hat", "I_theta[1]", "I_theta[2]", "I_theta[3]",
+                      "I_R[1]", "I_R[2]", "I_R[3]")
 
 
 @dataclass(frozen=True)
@@ -75,6 +97,9 @@ class HoveringController:
                 raise ParameterError(f"controller.{name}: must be > 0 (inf for unlimited), got {value}")
         F_e = float(self._F(self.equilibrium.z_e))
         object.__setattr__(self, "energy_at_equilibrium", F_e)
+        object.__setattr__(self, "_target", self.equilibrium.z_e.tolist())
+        rest = self.model._eq9(*self._target)  # ~0: z_e is an equilibrium to round-off
+        object.__setattr__(self, "_rest_rates", [*rest[0:3], *rest[15:18]])
 
     # ------------------------------------------------------------- energies
     # The hot paths below use the component arithmetic of :mod:`.dynamics` (floats for
@@ -118,13 +143,17 @@ class HoveringController:
         d = self.dissipation
         return d.eta13_base * d.eta13_growth ** (t / d.eta13_time)
 
-    def dissipation_control(self, t: float | np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Energy dissipation torque and force [T_C2, F_C2] (eqs 68-69, or the damping law)."""
+    def dissipation_control(self, t: float | np.ndarray, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """Energy dissipation torque and force [T_C2, F_C2] (eqs 68-69, the damping or the robust law)."""
         d = self.dissipation
         if d.law == "none":
             return np.zeros(np.shape(z)[:-1] + (6,))
         m = self.model
         c = _components(z)
+        if d.law == "robust":
+            if x is None:
+                raise ValueError("the robust law has internal states: pass x (see HoveringController.initial_state)")
+            return _pack(self._robust_control(c, _components(x)), z)
         w = [c[i] / I - m.omega * c[9 + i] for i, I in enumerate((m.Ixx, m.Iyy, m.Izz))]
         v = _components(m.relative_velocity(z))
         if d.law == "damping":
@@ -134,10 +163,112 @@ class HoveringController:
         e_v = d.epsilon * m.omega * self.equilibrium.R_e
         return _pack((*_unit(w, e_w, gain), *_unit(v, e_v, gain)), z)
 
-    def control(self, t: float | np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Full law u = [T_C, F_C] = shaping + dissipation (eqs 71-72), saturated to the limits."""
-        u = self.shaping_control(z) + self.dissipation_control(t, z)
+    def control(self, t: float | np.ndarray, z: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+        """Full law u = [T_C, F_C] = shaping + dissipation (eqs 71-72), saturated to the limits.
+
+        ``x`` holds the internal states of a law that has them (the robust law: shape
+        (n_states,) or (N, n_states), see :meth:`initial_state`); the static laws ignore it.
+        """
+        u = self.shaping_control(z) + self.dissipation_control(t, z, x)
         return _saturate(_saturate(u, slice(0, 3), self.max_torque), slice(3, 6), self.max_force)
+
+    # ------------------------------------------------------------- internal states
+    @property
+    def n_states(self) -> int:
+        """Number of internal states: 8 for the robust law (:data:`ROBUST_STATE_NAMES`), else 0."""
+        return len(ROBUST_STATE_NAMES) if self.dissipation.law == "robust" else 0
+
+    @property
+    def state_scale(self) -> np.ndarray:
+        """Typical magnitudes of the internal states (absolute tolerances are rtol times these):
+        1 rad, omega_T, and 1e-2 for the disturbance observers' p (N m s / s, N s / s)."""
+        return np.array([1.0, self.model.omega] + [1e-2] * 6)[:self.n_states]
+
+    def initial_state(self, z: np.ndarray) -> np.ndarray:
+        """The internal states at the first measurement z: phi_hat = phi(z), omega_hat = the
+        model's omega_T, zero disturbance estimates (p = -L y).  Shape (n_states,) or (N, n_states)."""
+        if not self.n_states:
+            return np.zeros(np.shape(z)[:-1] + (0,))
+        d = self.dissipation
+        c = _components(z)
+        phi = self._attitude_terms(c)[1]
+        return _pack((phi, 0.0 * phi + self.model.omega, *(-d.dob_torque * c[i] for i in range(3)),
+                      *(-d.dob_force * c[15 + i] for i in range(3))), z)
+
+    def state_derivative(self, t: float | np.ndarray, z: np.ndarray, x: np.ndarray,
+                         u: np.ndarray | None = None) -> np.ndarray:
+        """dx/dt of the internal states (robust law: the omega_T observer and the disturbance
+        observers); ``u`` is the control applied (default: :meth:`control` at t, z, x)."""
+        if not self.n_states:
+            return np.zeros(np.shape(z)[:-1] + (0,))
+        d = self.dissipation
+        c, xc = _components(z), _components(x)
+        uc = _components(self.control(t, z, x) if u is None else u)
+        _, phi, s = self._attitude_terms(c)
+        w, _ = self._estimated_rates(c, xc)
+        innovation = phi - xc[0]
+        # Eq 9's Pi and P rows with the nominal model and the applied u: the observers'
+        # prediction; p' = -L (d_hat + f) gives d_hat' = L (d - d_hat).
+        f = self.model._eq9(*c, *uc)
+        dT, dF = self._disturbance(c, xc)
+        return _pack((s[0] * w[0] + s[1] * w[1] + s[2] * w[2] + d.observer_l1 * innovation,
+                      -d.observer_l2 * innovation,
+                      *(-d.dob_torque * (dT[i] + f[i]) for i in range(3)),
+                      *(-d.dob_force * (dF[i] + f[15 + i]) for i in range(3))), z)
+
+    def _robust_control(self, c: Any, xc: Any) -> tuple:
+        """[T_C2, F_C2] of the robust law: damping on the estimated rates, the hover
+        feedforward at the estimated spin, minus the estimated disturbances."""
+        d = self.dissipation
+        w, v = self._estimated_rates(c, xc)
+        ff = self._feedforward(xc[1])
+        dT, dF = self._disturbance(c, xc)
+        return (*(-d.robust_damping_w[i] * w[i] + ff[i] - dT[i] for i in range(3)),
+                *(-d.robust_damping_v[i] * v[i] + ff[3 + i] - dF[i] for i in range(3)))
+
+    def _attitude_terms(self, c: Any) -> tuple[list, Any, list]:
+        """theta = 1/2 sum_b b x b_e, phi = theta . gamma_e and s with phi' = s . w_rel (exact)."""
+        e = self._target
+        g_e = e[9:12]
+        theta, s, trace = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.0
+        for k in range(3):  # b = alpha, beta, gamma against their targets b_e
+            b, b_e = c[3 + 3 * k:6 + 3 * k], e[3 + 3 * k:6 + 3 * k]
+            cr = _cross(*b, *b_e)
+            bg = b[0] * g_e[0] + b[1] * g_e[1] + b[2] * g_e[2]
+            trace = trace + b[0] * b_e[0] + b[1] * b_e[1] + b[2] * b_e[2]
+            theta = [theta[i] + 0.5 * cr[i] for i in range(3)]
+            s = [s[i] - 0.5 * bg * b_e[i] for i in range(3)]
+        s = [s[i] + 0.5 * trace * g_e[i] for i in range(3)]
+        phi = theta[0] * g_e[0] + theta[1] * g_e[1] + theta[2] * g_e[2]
+        return theta, phi, s
+
+    def _estimated_rates(self, c: Any, xc: Any) -> tuple[list, list]:
+        """w_hat = Omega - omega_hat gamma and v_hat = V - omega_hat gamma x R, with the
+        gyros' Omega = I^-1 Pi and the inertial velocity V = P/m (robust law)."""
+        m = self.model
+        om = xc[1]
+        w = [c[i] / I - om * c[9 + i] for i, I in enumerate((m.Ixx, m.Iyy, m.Izz))]
+        gR = _cross(*c[9:12], *c[12:15])
+        v = [c[15 + i] / m.m - om * gR[i] for i in range(3)]
+        return w, v
+
+    def _disturbance(self, c: Any, xc: Any) -> tuple[list, list]:
+        """The estimated residual torque and force d_hat = p + L y (y = Pi, P)."""
+        d = self.dissipation
+        return ([xc[2 + i] + d.dob_torque * c[i] for i in range(3)],
+                [xc[5 + i] + d.dob_force * c[15 + i] for i in range(3)])
+
+    def _feedforward(self, omega_hat: Any) -> list:
+        """The torque and force that hold the commanded pose of z_e spinning at omega_hat:
+        minus eq 9's Pi and P rates there, less their (round-off) value at z_e itself."""
+        m, e = self.model, self._target
+        g_e = e[9:12]
+        gR = _cross(*g_e, *e[12:15])
+        z_cmd = ([omega_hat * I * g for I, g in zip((m.Ixx, m.Iyy, m.Izz), g_e)] + e[3:15]
+                 + [omega_hat * m.m * gR[i] for i in range(3)])
+        f = m._eq9(*z_cmd)
+        r = self._rest_rates
+        return [r[i] - f[i] for i in range(3)] + [r[3 + i] - f[15 + i] for i in range(3)]
 
 
 def _unit(v: list, eps: float, gain: Any) -> tuple:

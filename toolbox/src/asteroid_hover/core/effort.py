@@ -8,7 +8,8 @@ They are computed here once:
 * :func:`effort_magnitudes`: |T| and |F| of a control u = [T, F];
 * :func:`closed_loop_with_effort`: the closed loop of eq 9 with the two integrals
   riding along as states 18 and 19 (continuous runs: the integrals are exact to the
-  integrator's tolerance);
+  integrator's tolerance), and the controller's internal states (the robust law's
+  observer and integrators) after them;
 * :func:`held_effort`: a sampled run, each input held over a step h (co-simulation);
 * :func:`effort_figures`: the dict of the four figures from integrals and samples.
 
@@ -29,8 +30,8 @@ import numpy as np
 from .components import STATE_SCALE
 from .controllers import HoveringController
 
-__all__ = ["EFFORT_KEYS", "EFFORT_SCALE", "AUGMENTED_SCALE", "effort_magnitudes", "effort_figures",
-           "held_effort", "closed_loop_with_effort"]
+__all__ = ["EFFORT_KEYS", "EFFORT_SCALE", "AUGMENTED_SCALE", "augmented_scale", "effort_magnitudes",
+           "effort_figures", "held_effort", "closed_loop_with_effort"]
 
 #: The summary keys of the effort figures, in the order :func:`effort_figures` gives them.
 EFFORT_KEYS = ("torque_impulse_Nms", "force_impulse_Ns", "peak_torque_Nm", "peak_force_N")
@@ -65,19 +66,35 @@ def held_effort(u: np.ndarray, h: float) -> dict[str, float]:
     return effort_figures(torque.sum() * h, force.sum() * h, torque, force)
 
 
-def closed_loop_with_effort(plant: Any, controller: HoveringController) -> Callable[[float, Any], list[float]]:
-    """``rhs(t, y)`` of the closed loop on the 20-state y = [z, int |T| dt, int |F| dt].
+def augmented_scale(controller: HoveringController) -> np.ndarray:
+    """:data:`AUGMENTED_SCALE` followed by the controller's internal-state scales (its y layout)."""
+    return np.r_[AUGMENTED_SCALE, controller.state_scale]
+
+
+def closed_loop_with_effort(plant: Any, controller: HoveringController,
+                            measure: Callable[[float, np.ndarray], np.ndarray] | None = None
+                            ) -> Callable[[float, Any], list[float]]:
+    """``rhs(t, y)`` of the closed loop on y = [z, int |T| dt, int |F| dt, x].
 
     ``plant`` is anything with ``rhs_list(z, u)`` (eq 9 on plain lists: a
     :class:`~.dynamics.Model`, or one case of a dispersed batch); the controller
-    sees z only.  One state at a time (scalar path); tolerances: :data:`AUGMENTED_SCALE`.
+    sees z only (or ``measure(t, z)``, what its sensors give), and its internal states
+    x (:attr:`~.controllers.HoveringController.n_states` of them, none for a static
+    law) ride along after the two integrals.  One state at a time (scalar path);
+    tolerances: :func:`augmented_scale`.
     """
     control, eq9 = controller.control, plant.rhs_list
+    derivative = controller.state_derivative if controller.n_states else None
 
     def rhs(t: float, y: Any) -> list[float]:
         z = y[:18]
-        u = control(t, z)
+        seen = z if measure is None else measure(t, z)
+        x = y[20:]
+        u = control(t, seen, x)
         torque, force = effort_magnitudes(u)
-        return [*eq9(z.tolist(), u.tolist()), float(torque), float(force)]
+        out = [*eq9(z.tolist(), u.tolist()), float(torque), float(force)]
+        if derivative is not None:
+            out.extend(derivative(t, seen, x, u).tolist())
+        return out
 
     return rhs

@@ -265,7 +265,7 @@ GAIN_INDICES = (2, 3, 6, 10, 11, 12)
 #: Their values in the paper's simulations (eq 66): N m for eta2, eta3, eta6; N/m for eta10-12.
 PAPER_GAINS = {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 1e-2, 11: 1e-4, 12: 1e-4}
 
-DISSIPATION_LAWS = ("none", "paper", "damping")
+DISSIPATION_LAWS = ("none", "paper", "damping", "robust")
 
 
 @dataclass(frozen=True)
@@ -274,10 +274,13 @@ class Dissipation:
 
     Attributes
     ----------
-    law : {"none", "paper", "damping"}
+    law : {"none", "paper", "damping", "robust"}
         "paper": eqs 68-69 with the schedule
         eta13(t) = eta13_base * eta13_growth**(t / eta13_time);
-        "damping": linear damping T = -D_w w_rel, F = -D_v v_rel.
+        "damping": linear damping T = -D_w w_rel, F = -D_v v_rel;
+        "robust": the damping law on the relative rates formed with an estimate of
+        omega_T, plus integral action on the attitude and position errors
+        (docs/control_laws.md section 6).
     eta13_base : float
         Gain at t = 0 (the paper: -1e-2); must be <= 0.  It multiplies an energy [J]:
         [N m/J] = [-] in the torque of eq 68, [N/J] = [1/m] in the force of eq 69.
@@ -290,6 +293,14 @@ class Dissipation:
         Angular damping D_w [N m s] (diagonal), damping law only.
     damping_v : tuple of float
         Linear damping D_v [N s/m] (diagonal), damping law only.
+    robust_damping_w, robust_damping_v : tuple of float
+        The robust law's damping gains [N m s], [N s/m] (diagonal, >= 0).
+    observer_l1, observer_l2 : float
+        Robust law: gains of the omega_T observer [1/s], [1/s^2] (> 0): its error
+        obeys s^2 + l1 s + l2 = 0 to first order.
+    dob_torque, dob_force : float
+        Robust law: bandwidths of the disturbance observers of the residual torque
+        and force [1/s] (> 0): their errors decay as exp(-L t).
     """
 
     law: str = "none"
@@ -301,6 +312,14 @@ class Dissipation:
     # slowest decay rate 1.43e-4 1/s, damping ratios >= 0.97.
     damping_w: tuple[float, float, float] = (80.0, 8000.0, 10500.0)
     damping_v: tuple[float, float, float] = (14.2, 1.84, 3.5)
+    # The robust law's defaults: tuned on the linearisation with the observer and
+    # integrator states (docs/control_laws.md section 6.3).
+    robust_damping_w: tuple[float, float, float] = (80.0, 8000.0, 10500.0)
+    robust_damping_v: tuple[float, float, float] = (1.5, 1.5, 1.5)
+    observer_l1: float = 2e-3
+    observer_l2: float = 1e-6
+    dob_torque: float = 1e-4
+    dob_force: float = 1e-4
 
     def __post_init__(self) -> None:
         if self.law not in DISSIPATION_LAWS:
@@ -315,11 +334,13 @@ class Dissipation:
         if eps < 0.0:
             raise ParameterError(f"dissipation.epsilon: must be >= 0, got {eps}")
         object.__setattr__(self, "epsilon", eps)
-        for key in ("damping_w", "damping_v"):
+        for key in ("damping_w", "damping_v", "robust_damping_w", "robust_damping_v"):
             vec = _vector(f"dissipation.{key}", getattr(self, key))
             if min(vec) < 0.0:
                 raise ParameterError(f"dissipation.{key}: entries must be >= 0, got {vec}")
             object.__setattr__(self, key, vec)
+        for key in ("observer_l1", "observer_l2", "dob_torque", "dob_force"):
+            object.__setattr__(self, key, _positive(f"dissipation.{key}", getattr(self, key)))
 
 
 @dataclass(frozen=True)
@@ -377,6 +398,7 @@ _KEYS: dict[str, set[str]] = {
     "shaping": {f"eta{k}" for k in range(1, 13)} | set(_W_BLOCKS),
     "dissipation": {
         "law", "eta13_base", "eta13_growth", "eta13_time", "epsilon", "damping_w", "damping_v",
+        "robust_damping_w", "robust_damping_v", "observer_l1", "observer_l2", "dob_torque", "dob_force",
     },
     "initial": {"rotation_deg", "position_offset", "rate_scale", "state"},
 }

@@ -59,7 +59,7 @@ from scipy.integrate import solve_ivp
 from ..core.components import attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
-from ..core.effort import AUGMENTED_SCALE, closed_loop_with_effort, effort_magnitudes
+from ..core.effort import augmented_scale, closed_loop_with_effort, effort_magnitudes
 from ..core.dop853_tableau import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
 from ..core.integrator import accepted_step, step_factor
 
@@ -267,7 +267,8 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
                    atol: float | np.ndarray = 1e-8, max_step: float = np.inf, min_step: float = 1e-6,
                    max_steps: int = 1_000_000, keep: bool = True,
                    on_output: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
-                   progress: Callable[[int], None] | None = None) -> EnsembleSolution:
+                   progress: Callable[[int], None] | None = None,
+                   refresh_at_landings: bool = False) -> EnsembleSolution:
     """Integrate N independent ODEs with per-case adaptive DOP853 steps, in lock step.
 
     Internally the states are stored component-major, shape (n, Na): each component of
@@ -299,6 +300,11 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
         step loop; every landing is delivered before the function returns.
     progress : callable, optional
         Called with the number of cases that just left the active set.
+    refresh_at_landings : bool
+        The right-hand side jumps at the output times (an input held over each interval
+        (t_k, t_k+1], e.g. sampled measurement noise): after a case lands on t_k, its
+        derivative is evaluated again just after t_k (``np.nextafter``) instead of reusing
+        the last stage of the step that ended there.
     """
     wall0 = _time.perf_counter()
     y0 = np.array(y0, dtype=float)
@@ -368,6 +374,9 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
             li = np.flatnonzero(landed)
             landings.land(k_next[li], idx[li], y[:, li].T, idx.size)
             k_next[li] += 1
+            if refresh_at_landings:
+                f[:, li] = np.asarray(fun(np.where(landed, np.nextafter(t, np.inf), t), y), dtype=float)[:, li]
+                nfev += 1
         finished = k_next >= t_out.size
         collapse = ~acc & (h < min_step)
         budget = steps[idx] > max_steps
@@ -411,6 +420,8 @@ class ClosedLoopEnsemble:
         "ensemble" or "ensemble+LSODA" (finished by the stiff fallback).
     z : ndarray (n_out, N, 18) or None
         Full states at the output times (``keep_states=True``).
+    x_final : ndarray (N, n_states) or None
+        The controller's internal states at the end (the robust law's estimates).
     """
 
     t: np.ndarray
@@ -429,19 +440,34 @@ class ClosedLoopEnsemble:
     method: list[str]
     z: np.ndarray | None = None
     stats: dict[str, Any] = field(default_factory=dict)
+    x_final: np.ndarray | None = None
+
+
+#: ``sensor(t, idx, z) -> z_seen``: what the controller reads for the cases ``idx`` at the
+#: times ``t`` (both (Na,)) when the plant's states are ``z`` (Na, 18).
+Sensor = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
 def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.ndarray, t_end: float,
                     output_step: float, *, rtol: float = ENSEMBLE_RTOL, min_step: float = 1e-6,
                     max_step: float = np.inf, max_steps: int = 1_000_000, keep_states: bool = False,
                     stiff_fallback: str | None = None, fallback_timeout: float = 600.0,
-                    progress: Callable[[int], None] | None = None) -> ClosedLoopEnsemble:
+                    progress: Callable[[int], None] | None = None, sensor: Sensor | None = None,
+                    sample_step: float | None = None) -> ClosedLoopEnsemble:
     """Integrate plant batch + controller for every case from z0 (N, 18) to t_end.
 
-    The controller (one law, its own model and z_e) sees the plant's state only; the
-    plant may have other parameters per case.  Absolute tolerances are rtol times
-    :data:`~asteroid_hover.core.components.STATE_SCALE` (and 1e2 N m s, 1e2 N s for the effort
-    integrals), as in :func:`~asteroid_hover.sim.simulate.simulate_continuous`.
+    The controller (one law, its own model and z_e) sees the plant's state only, or
+    what ``sensor`` makes of it (e.g. gyro and velocity readings of a dispersed
+    spacecraft, measurement noise); the plant may have other parameters per case.  A
+    controller with internal states (the robust law) integrates them with the plant:
+    y = [z, int |T| dt, int |F| dt, x], x starting at ``controller.initial_state`` of
+    the first measurement.  Absolute tolerances are rtol times
+    :func:`~asteroid_hover.core.effort.augmented_scale`, as in
+    :func:`~asteroid_hover.sim.simulate.simulate_continuous`.
+
+    ``sample_step`` [s]: the sensor's readings are held over each interval
+    (k h, (k + 1) h] (sampled noise); every case then lands on each sample time and its
+    derivative is refreshed there (``output_step`` must be a multiple of it).
 
     ``stiff_fallback="LSODA"`` (or "Radau", "BDF"): a case that leaves the ensemble
     because its step budget ran out or its step size collapsed (a stiff stretch, e.g. the
@@ -454,49 +480,45 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
         raise ValueError(f"z0: must have shape ({len(plant)}, 18), got {z0.shape}")
     N = z0.shape[0]
     t_out = output_grid(t_end, output_step)
-    z_e = controller.equilibrium.z_e
-    pos = np.full((N, t_out.size), np.nan)
-    att = np.full((N, t_out.size), np.nan)
-    energy = np.full((N, t_out.size), np.nan)
-    peak_T = np.zeros(N)
-    peak_F = np.zeros(N)
-    states = np.full((t_out.size, N, 18), np.nan) if keep_states else None
+    t_land, record = _landing_grid(t_out, t_end, output_step, sample_step)
+    rec = _Recorder(controller, t_out, N, keep_states, sensor)
+    seen = (lambda t, idx, z: z) if sensor is None else sensor
+    n_x = controller.n_states
 
     def make_fun(idx: np.ndarray) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
         sub = plant.take(idx)
 
         def fun(t: np.ndarray, y: np.ndarray) -> np.ndarray:
-            # y is component-major (20, Na); the controller takes (Na, 18): a transposed view.
-            u = np.ascontiguousarray(controller.control(t, y[:18].T).T)
+            # y is component-major (20 + n_x, Na); the controller takes (Na, 18): a transposed view.
+            z = seen(t, idx, y[:18].T)
+            x = y[20:].T
+            u = controller.control(t, z, x)
             out = np.empty_like(y)
-            for k, v in enumerate(sub._eq9(*y[:18], *u)):
+            for k, v in enumerate(sub._eq9(*y[:18], *u.T)):
                 out[k] = v
-            out[18], out[19] = effort_magnitudes(u)
+            out[18], out[19] = effort_magnitudes(u.T)
+            if n_x:
+                out[20:] = controller.state_derivative(t, z, x, u).T
             return out
 
         return fun
 
     last_k = np.zeros(N, dtype=np.int64)
-    last_y = np.c_[z0, np.zeros((N, 2))]
+    y0 = np.c_[z0, np.zeros((N, 2)), controller.initial_state(seen(np.zeros(N), np.arange(N), z0))]
+    last_y = y0.copy()
 
     def on_output(ks: np.ndarray, idx: np.ndarray, y: np.ndarray) -> None:
+        keep = record[ks] >= 0
+        ks, idx, y = record[ks[keep]], idx[keep], y[keep]
         np.maximum.at(last_k, idx, ks)
         latest = ks == last_k[idx]
         last_y[idx[latest]] = y[latest]
-        z = y[:, :18]
-        pos[idx, ks] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
-        att[idx, ks] = np.rad2deg(attitude_error(z, z_e))
-        energy[idx, ks] = controller.energy_error(z)
-        torque, force = effort_magnitudes(controller.control(t_out[ks], z).T)
-        np.maximum.at(peak_T, idx, torque)
-        np.maximum.at(peak_F, idx, force)
-        if states is not None:
-            states[ks, idx] = z
+        rec.record(ks, idx, y)
 
-    y0 = np.c_[z0, np.zeros((N, 2))]
-    atol = rtol * AUGMENTED_SCALE
-    sol = solve_ensemble(make_fun, y0, t_out, rtol=rtol, atol=atol, max_step=max_step, min_step=min_step,
-                         max_steps=max_steps, keep=False, on_output=on_output, progress=progress)
+    atol = rtol * augmented_scale(controller)
+    sol = solve_ensemble(make_fun, y0, t_land, rtol=rtol, atol=atol, max_step=max_step, min_step=min_step,
+                         max_steps=max_steps, keep=False, on_output=on_output, progress=progress,
+                         refresh_at_landings=sample_step is not None)
     status = sol.status.copy()
     message = list(sol.message)
     method = ["ensemble"] * N
@@ -508,15 +530,16 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
             if message[j].startswith("non-finite"):
                 continue
             k0 = int(last_k[j])
+            measure = None if sensor is None else _one_case_sensor(sensor, int(j))
             r, note, wall = _finish_alone(plant.case(int(j)), controller, t_out, k0, last_y[j], stiff_fallback,
-                                          rtol, atol, fallback_timeout)
+                                          rtol, atol, fallback_timeout, measure)
             fallback_wall += wall
             n_fallback += 1
             why = message[j]
             if r is None:
                 message[j] = f"{why}; {stiff_fallback} fallback from t = {t_out[k0]:g} s failed: {note}"
                 continue
-            on_output(np.arange(k0 + 1, t_out.size), np.full(t_out.size - k0 - 1, j), r.y.T)
+            rec.record(np.arange(k0 + 1, t_out.size), np.full(t_out.size - k0 - 1, j), r.y.T)
             status[j] = "ok"
             method[j] = f"ensemble+{stiff_fallback}"
             message[j] = f"{why}; finished by {stiff_fallback} from t = {t_out[k0]:g} s ({r.nfev} evaluations)"
@@ -525,8 +548,58 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     stats = {"wall_s": sol.wall_s + fallback_wall, "ensemble_wall_s": sol.wall_s, "fallback_wall_s": fallback_wall,
              "fallback_cases": n_fallback, "iterations": sol.iterations, "nfev": sol.nfev,
              "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": N}
-    return ClosedLoopEnsemble(t_out, pos, att, energy, y_final[:, :18], y_final[:, 18], y_final[:, 19], peak_T,
-                              peak_F, sol, status, message, t_reached, method, states, stats)
+    return ClosedLoopEnsemble(t_out, rec.pos, rec.att, rec.energy, y_final[:, :18], y_final[:, 18], y_final[:, 19],
+                              rec.peak_T, rec.peak_F, sol, status, message, t_reached, method, rec.states, stats,
+                              x_final=y_final[:, 20:])
+
+
+def _landing_grid(t_out: np.ndarray, t_end: float, output_step: float,
+                  sample_step: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The times every case lands on and, for each, its index in t_out (-1: not recorded)."""
+    if sample_step is None:
+        return t_out, np.arange(t_out.size)
+    ratio = output_step / sample_step
+    if not (sample_step > 0 and abs(ratio - round(ratio)) <= 1e-9 * ratio):
+        raise ValueError(f"sample_step: must divide output_step ({output_step} s), got {sample_step}")
+    t_land = output_grid(t_end, sample_step)
+    record = np.full(t_land.size, -1, dtype=np.int64)
+    k = np.searchsorted(t_out, t_land)
+    hit = (k < t_out.size) & (np.abs(t_out[np.minimum(k, t_out.size - 1)] - t_land) <= 1e-9 * t_end)
+    record[hit] = k[hit]
+    return t_land, record
+
+
+class _Recorder:
+    """Errors against the controller's z_e, F_C - F_C(z_e) and peak effort at the recorded times."""
+
+    def __init__(self, controller: HoveringController, t_out: np.ndarray, N: int, keep_states: bool,
+                 sensor: Sensor | None) -> None:
+        self.controller, self.t_out, self.sensor = controller, t_out, sensor
+        self.pos, self.att, self.energy = (np.full((N, t_out.size), np.nan) for _ in range(3))
+        self.peak_T = np.zeros(N)
+        self.peak_F = np.zeros(N)
+        self.states = np.full((t_out.size, N, 18), np.nan) if keep_states else None
+
+    def record(self, ks: np.ndarray, idx: np.ndarray, y: np.ndarray) -> None:
+        """Cases ``idx`` at t_out[ks] with the augmented states ``y`` (rows)."""
+        ctrl, z_e = self.controller, self.controller.equilibrium.z_e
+        z = y[:, :18]
+        self.pos[idx, ks] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
+        self.att[idx, ks] = np.rad2deg(attitude_error(z, z_e))
+        self.energy[idx, ks] = ctrl.energy_error(z)
+        t = self.t_out[ks]
+        seen = z if self.sensor is None else self.sensor(t, idx, z)
+        torque, force = effort_magnitudes(ctrl.control(t, seen, y[:, 20:]).T)
+        np.maximum.at(self.peak_T, idx, torque)
+        np.maximum.at(self.peak_F, idx, force)
+        if self.states is not None:
+            self.states[ks, idx] = z
+
+
+def _one_case_sensor(sensor: Sensor, j: int) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``sensor`` for case j alone, on one state (the fallback's scalar path)."""
+    case = np.array([j])
+    return lambda t, z: sensor(np.array([t]), case, z[None, :])[0]
 
 
 class _FallbackTimeout(Exception):
@@ -549,10 +622,11 @@ def _timed(rhs: Callable[[float, np.ndarray], list[float]], timeout: float | Non
 
 
 def _finish_alone(one: PlantBatch, controller: HoveringController, t_out: np.ndarray, k0: int, y0: np.ndarray,
-                  method: str, rtol: float, atol: np.ndarray, timeout: float) -> tuple[Any, str, float]:
+                  method: str, rtol: float, atol: np.ndarray, timeout: float,
+                  measure: Callable[[float, np.ndarray], np.ndarray] | None = None) -> tuple[Any, str, float]:
     """Finish one case alone with ``solve_ivp(method)`` from t_out[k0]: (result or None, note, wall time)."""
     w0 = _time.perf_counter()
-    rhs = _timed(closed_loop_with_effort(one, controller), timeout)
+    rhs = _timed(closed_loop_with_effort(one, controller, measure), timeout)
     try:
         r = solve_ivp(rhs, (t_out[k0], t_out[-1]), y0, method=method, t_eval=t_out[k0 + 1:], rtol=rtol, atol=atol)
         ok, note = bool(r.success) and r.t.size == t_out.size - k0 - 1, r.message
@@ -576,8 +650,8 @@ def reference_solve_ivp(plant: Model, controller: HoveringController, z0: np.nda
     reached = [0.0]
     rhs = _timed(closed_loop_with_effort(plant, controller), timeout, reached)
     try:
-        sol = solve_ivp(rhs, (0.0, t_out[-1]), np.r_[z0, 0.0, 0.0], method=method, t_eval=t_out, rtol=rtol,
-                        atol=rtol * AUGMENTED_SCALE)
+        sol = solve_ivp(rhs, (0.0, t_out[-1]), np.r_[z0, 0.0, 0.0, controller.initial_state(z0)], method=method,
+                        t_eval=t_out, rtol=rtol, atol=rtol * augmented_scale(controller))
     except _FallbackTimeout:
         return {"t": t_out[:0], "z": np.empty((0, 18)), "status": "timeout", "t_reached": reached[0],
                 "message": f"stopped after {timeout:g} s of wall time at t = {reached[0]:.6g} s",

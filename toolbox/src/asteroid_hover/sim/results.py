@@ -43,6 +43,10 @@ class SimulationResult:
         Effort integrals and run statistics: ``torque_impulse_Nms`` (integral of |T| dt),
         ``force_impulse_Ns`` (integral of |F| dt), ``peak_torque_Nm``, ``peak_force_N``,
         ``wall_s``, ``steps``, ``rhs_evaluations``, ...
+    x : ndarray, shape (n, n_states), or None
+        The controller's internal states at the sample times (the robust law's
+        observer and integrators, :data:`~asteroid_hover.core.controllers.ROBUST_STATE_NAMES`),
+        None for a static law or when the runner does not record them.
     """
 
     t: np.ndarray
@@ -54,6 +58,7 @@ class SimulationResult:
     status: str = "ok"
     message: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
+    x: np.ndarray | None = None
 
     # ---------------------------------------------------------------- signals
     @property

@@ -32,7 +32,7 @@ from tqdm.auto import tqdm
 
 from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
-from ..core.effort import AUGMENTED_SCALE, closed_loop_with_effort, effort_figures, effort_magnitudes
+from ..core.effort import augmented_scale, closed_loop_with_effort, effort_figures, effort_magnitudes
 from ..core.integrator import DOP853, IntegrationError
 from ..core.params import Config
 from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
@@ -83,11 +83,12 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     """Integrate plant and controller as one ODE, sampling every ``output_step``."""
     # The step budget per output interval (a mean step of ~20 ms) ends a chattering run
     # quickly: a smooth law needs at most ~110 steps per 20 s interval here.
-    ode = DOP853(closed_loop_with_effort(controller.model, controller), rtol=rtol, atol=rtol * AUGMENTED_SCALE,
-                 min_step=1e-6,
+    # y = [z, int |T| dt, int |F| dt, the controller's internal states (robust law)]
+    ode = DOP853(closed_loop_with_effort(controller.model, controller), rtol=rtol,
+                 atol=rtol * augmented_scale(controller), min_step=1e-6,
                  max_steps=2_000 + int(50 * scenario.output_step))
     grid = _grid(scenario.t_end, scenario.output_step)
-    ys = [np.r_[z0, 0.0, 0.0]]
+    ys = [np.r_[z0, 0.0, 0.0, controller.initial_state(z0)]]
     status, message = "ok", ""
     wall0 = _time.perf_counter()
     with tqdm(total=grid.size - 1, disable=not progress, delay=1.0, unit="sample",
@@ -102,14 +103,15 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     wall = _time.perf_counter() - wall0
     Y = np.array(ys)
     t = grid[:Y.shape[0]]
-    z = Y[:, :18]
-    u = controller.control(t, z)
+    z, x = Y[:, :18], Y[:, 20:]
+    u = controller.control(t, z, x)
     stats = {
         "mode": "continuous", "engine": ENGINE, "rtol": rtol,
         **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
         "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
     }
-    return SimulationResult(t, z, u, controller, scenario.name, scenario.t_end, status, message, stats)
+    return SimulationResult(t, z, u, controller, scenario.name, scenario.t_end, status, message, stats,
+                            x=x if controller.n_states else None)
 
 
 def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
