@@ -140,9 +140,15 @@ class PlantComponent:
 
 
 class ControllerComponent:
-    """A :class:`~.controllers.HoveringController` as a (memoryless) co-simulation component.
+    """A :class:`~.controllers.HoveringController` as a co-simulation component.
 
-    Its outputs at time t depend only on the inputs set at t (direct feedthrough).
+    Its outputs at time t depend on the inputs set at t (direct feedthrough) and, for a
+    law with internal states (the robust law's observers), on those states.  The states
+    start from the first measurement (:meth:`~.controllers.HoveringController.initial_state`
+    of the inputs at the first read or step) and :meth:`do_step` integrates them over
+    [t, t + h] with the inputs held, by classical Runge-Kutta 4 in equal sub-steps of at
+    most 0.1 / (the fastest observer rate).  :meth:`get_state` and :meth:`set_state` save
+    and restore inputs and states bit for bit (floats in a JSON-able dict).
     """
 
     name = "controller (in-process)"
@@ -150,6 +156,7 @@ class ControllerComponent:
     def __init__(self, controller: HoveringController) -> None:
         self.controller = controller
         self._z = controller.equilibrium.z_e.copy()
+        self._x: np.ndarray | None = None
 
     def set_inputs(self, z: np.ndarray) -> None:
         z = np.asarray(z, dtype=float).ravel()
@@ -160,12 +167,36 @@ class ControllerComponent:
             raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
         self._z = z
 
+    @property
+    def states(self) -> np.ndarray:
+        """The internal states (initialised from the current inputs on first use)."""
+        if self._x is None:
+            self._x = self.controller.initial_state(self._z)
+        return self._x
+
     def read_outputs(self, t: float) -> np.ndarray:
-        """u = [T, F] at time t for the current inputs."""
-        return self.controller.control(t, self._z)
+        """u = [T, F] at time t for the current inputs and internal states."""
+        return self.controller.control(t, self._z, self.states)
 
     def do_step(self, t: float, h: float) -> None:
-        """Nothing to integrate: the control law is static."""
+        """Integrate the internal states over [t, t + h] with the inputs held (none: nothing to do)."""
+        ctrl = self.controller
+        if not ctrl.n_states:
+            return
+        x, z = self.states, self._z
+        n = max(1, math.ceil(h * ctrl.observer_rate / 0.1))
+        dt = h / n
+        f = lambda s, x: ctrl.state_derivative(s, z, x)  # noqa: E731
+        for k in range(n):
+            s = t + k * dt
+            k1 = f(s, x)
+            k2 = f(s + 0.5 * dt, x + 0.5 * dt * k1)
+            k3 = f(s + 0.5 * dt, x + 0.5 * dt * k2)
+            k4 = f(s + dt, x + dt * k3)
+            x = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"internal states became non-finite over [{t:.9g}, {t + h:.9g}] s")
+        self._x = x
 
     def energy_error(self) -> float:
         """F_C - F_C(z_e) [J] at the current inputs (eq 36; monitored, not fed back)."""
@@ -177,7 +208,9 @@ class ControllerComponent:
         return values
 
     def get_state(self) -> dict[str, Any]:
-        return {"inputs": self._z.tolist()}
+        return {"inputs": self._z.tolist(), "states": None if self._x is None else self._x.tolist()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self._z = np.array(state["inputs"], dtype=float)
+        x = state.get("states")
+        self._x = None if x is None else np.array(x, dtype=float)

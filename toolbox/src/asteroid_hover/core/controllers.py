@@ -184,6 +184,15 @@ class HoveringController:
         1 rad, omega_T, and 1e-2 for the disturbance observers' p (N m s / s, N s / s)."""
         return np.array([1.0, self.model.omega] + [1e-2] * 6)[:self.n_states]
 
+    @property
+    def observer_rate(self) -> float:
+        """The fastest rate of the internal states' own dynamics [1/s] (0 for a static law):
+        max(l1, sqrt(l2), L_T, L_F); sets the sub-steps of a sampled controller."""
+        if not self.n_states:
+            return 0.0
+        d = self.dissipation
+        return max(d.observer_l1, d.observer_l2 ** 0.5, d.dob_torque, d.dob_force)
+
     def initial_state(self, z: np.ndarray) -> np.ndarray:
         """The internal states at the first measurement z: phi_hat = phi(z), omega_hat = the
         model's omega_T, zero disturbance estimates (p = -L y).  Shape (n_states,) or (N, n_states)."""

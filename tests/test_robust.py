@@ -1,0 +1,200 @@
+"""The robust law (issue 18): its observers' identities, its nominal behaviour, its states.
+
+Pointwise identities on random states (no simulation) check the three claims the
+design rests on (docs/control_laws.md section 6):
+
+* the measured yaw phi = theta . gamma_e about the spin axis has the rate s . w_rel
+  exactly, so the omega_T observer's error obeys e' = -(s . gamma) e_omega - l1 e;
+* the disturbance estimate obeys d_hat' = L (d - d_hat), d being what the nominal
+  model misses of the true plant's Pi' and P' (a wrong asteroid, a wrong spacecraft);
+* with exact estimates (omega_hat = omega_T, d_hat = 0) the law is the damping law
+  with the robust gains: the nominal closed loop is the damping law's.
+
+Then short closed-loop runs: the nominal convergence against the damping law (the
+issue's acceptance test), the sampled component's exact rollback.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from asteroid_hover.core.components import ControllerComponent
+from asteroid_hover.core.controllers import ROBUST_STATE_NAMES, HoveringController
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.params import Spacecraft
+from asteroid_hover.core.scenarios import initial_state
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.sim.simulate import simulate_continuous
+from asteroid_hover.core.scenarios import get_scenario
+
+
+@pytest.fixture(scope="module")
+def robust(cfg, model, eq) -> HoveringController:
+    return HoveringController(model, eq, cfg.shaping, replace(cfg.dissipation, law="robust"))
+
+
+def _states(eq, n: int, seed: int = 7) -> np.ndarray:
+    """States on the Casimir manifold near z_e (rotations ~10 deg, |dR| ~ 30 m)."""
+    rng = np.random.default_rng(seed)
+    Z = np.empty((n, 18))
+    for k in range(n):
+        rot = Rotation.from_rotvec(rng.normal(scale=0.15, size=3))
+        z = eq.z_e.copy()
+        for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
+            z[blk] = rot.apply(eq.z_e[blk])
+        z[12:15] += rng.normal(scale=30.0, size=3)
+        z[0:3] = eq.z_e[0:3] * (1 + rng.normal(scale=0.05, size=3)) + rng.normal(scale=5.0, size=3)
+        z[15:18] = eq.z_e[15:18] * (1 + rng.normal(scale=0.05, size=3)) + rng.normal(scale=2.0, size=3)
+        Z[k] = z
+    return Z
+
+
+def _random_internal(robust: HoveringController, Z: np.ndarray, seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    X = robust.initial_state(Z)
+    X[:, 0] += rng.normal(scale=0.05, size=len(Z))
+    X[:, 1] *= 1 + rng.normal(scale=0.02, size=len(Z))
+    X[:, 2:] += rng.normal(scale=1e-2, size=(len(Z), 6))
+    return X
+
+
+def test_law_code_and_states(robust):
+    assert robust.n_states == len(ROBUST_STATE_NAMES) == 8
+    assert robust.state_scale.shape == (8,)
+    with pytest.raises(ValueError, match="internal states"):
+        robust.control(0.0, robust.equilibrium.z_e)
+
+
+def test_zero_at_the_equilibrium(robust, eq):
+    x = robust.initial_state(eq.z_e)
+    assert np.all(robust.control(0.0, eq.z_e, x) == 0.0)
+    # the state derivative vanishes up to the equilibrium's round-off (eq 9 at z_e ~ 1e-17)
+    assert np.max(np.abs(robust.state_derivative(0.0, eq.z_e, x))) < 1e-18
+
+
+def test_exact_estimates_give_the_damping_law(cfg, model, eq, robust):
+    d = robust.dissipation
+    damping = HoveringController(model, eq, cfg.shaping, replace(d, law="damping", damping_w=d.robust_damping_w,
+                                                                 damping_v=d.robust_damping_v))
+    Z = _states(eq, 30)
+    X = robust.initial_state(Z)  # omega_hat = omega_T, d_hat = 0
+    # same arithmetic up to the order of the sums: round-off of |u| ~ 10 N m
+    np.testing.assert_allclose(robust.control(0.0, Z, X), damping.control(0.0, Z), rtol=0, atol=1e-12)
+
+
+def test_yaw_rate_is_s_dot_w_rel(robust, model, eq):
+    """phi(z(t)) differentiated along eq 9 equals s . w_rel (central difference, dt = 1e-3 s)."""
+    Z = _states(eq, 20)
+    dt = 1e-3
+    for z in Z:
+        zdot = model.vector_field(z)
+        phi = lambda z: robust._attitude_terms(z.tolist())[1]  # noqa: E731
+        rate = (phi(z + dt * zdot) - phi(z - dt * zdot)) / (2 * dt)
+        s = np.array(robust._attitude_terms(z.tolist())[2])
+        w_rel = model.relative_angular_velocity(z)
+        # central difference error ~ dt^2 |phi'''| ~ 1e-6 * 1e-9: far below |s . w| ~ 1e-4
+        assert rate == pytest.approx(float(s @ w_rel), rel=1e-7, abs=1e-13)
+
+
+def test_observer_error_dynamics(robust, model, eq):
+    """e_phi' = -(s . gamma) e_omega - l1 e_phi for the plant's true omega_T."""
+    d = robust.dissipation
+    Z = _states(eq, 20)
+    X = _random_internal(robust, Z)
+    for z, x in zip(Z, X):
+        _, phi, s = robust._attitude_terms(z.tolist())
+        phi_dot = float(np.array(s) @ model.relative_angular_velocity(z))
+        e, e_om = phi - x[0], model.omega - x[1]
+        e_dot = phi_dot - robust.state_derivative(0.0, z, x)[0]
+        expected = -float(np.array(s) @ z[9:12]) * e_om - d.observer_l1 * e
+        assert e_dot == pytest.approx(expected, rel=1e-9, abs=1e-15)
+        assert robust.state_derivative(0.0, z, x)[1] == pytest.approx(-d.observer_l2 * e, rel=1e-12)
+
+
+def test_disturbance_observer_tracks_the_model_error(cfg, robust, eq):
+    """d_hat' = L (d - d_hat), d = true (Pi', P') - nominal prediction, for a wrong asteroid and spacecraft."""
+    d = robust.dissipation
+    a, sc = cfg.asteroid, cfg.spacecraft
+    true = Model(replace(a, mu=a.mu * 1.03, c20=a.c20 * 0.97, c22=a.c22 * 1.02, omega=a.omega * 1.02),
+                 Spacecraft(mass=sc.mass * 1.02, inertia=tuple(np.array(sc.inertia) * [0.98, 1.01, 1.02])))
+    Z = _states(eq, 20)
+    X = _random_internal(robust, Z)
+    for z, x in zip(Z, X):
+        u = robust.control(0.0, z, x)
+        xdot = robust.state_derivative(0.0, z, x, u)
+        ydot = true.vector_field(z, u)  # the true plant's response to the same u
+        nominal = robust.model.vector_field(z, u)
+        for blk, L, rows in ((slice(2, 5), d.dob_torque, slice(0, 3)), (slice(5, 8), d.dob_force, slice(15, 18))):
+            d_hat = x[blk] + L * z[rows]
+            d_hat_dot = xdot[blk] + L * ydot[rows]
+            dist = ydot[rows] - nominal[rows]
+            np.testing.assert_allclose(d_hat_dot, L * (dist - d_hat), rtol=1e-8,
+                                       atol=1e-12 * L * np.max(np.abs(z[rows])))
+
+
+def test_batch_equals_loop(robust, eq):
+    Z = _states(eq, 10)
+    X = _random_internal(robust, Z)
+    t = np.linspace(0, 1e4, 10)
+    np.testing.assert_allclose(robust.control(t, Z, X), [robust.control(ti, z, x) for ti, z, x in zip(t, Z, X)],
+                               rtol=1e-13, atol=1e-300)
+    np.testing.assert_allclose(robust.state_derivative(t, Z, X),
+                               [robust.state_derivative(ti, z, x) for ti, z, x in zip(t, Z, X)],
+                               rtol=1e-13, atol=1e-300)
+    np.testing.assert_array_equal(robust.initial_state(Z), [robust.initial_state(z) for z in Z])
+
+
+def test_component_rollback_is_exact(robust, eq):
+    """get_state/set_state restore inputs and observer states bit for bit (predictor-corrector's rollback)."""
+    comp = ControllerComponent(robust)
+    Z = _states(eq, 3)
+    comp.set_inputs(Z[0])
+    u0 = comp.read_outputs(0.0)
+    comp.do_step(0.0, 10.0)
+    saved = comp.get_state()
+    comp.set_inputs(Z[1])
+    comp.do_step(10.0, 10.0)
+    after = (comp.read_outputs(20.0), comp.states.copy())
+    comp.set_state(saved)
+    comp.set_inputs(Z[1])
+    comp.do_step(10.0, 10.0)
+    assert np.array_equal(comp.read_outputs(20.0), after[0]) and np.array_equal(comp.states, after[1])
+    assert not np.array_equal(u0, after[0])
+    # a fresh component takes its states from its first measurement
+    fresh = ControllerComponent(robust)
+    fresh.set_inputs(Z[2])
+    assert np.array_equal(fresh.states, robust.initial_state(Z[2]))
+
+
+@pytest.fixture(scope="module")
+def nominal_runs(cfg):
+    """The paper's case (eq 67), no model error, no noise: robust against damping, 2e5 s continuous."""
+    setup = Setup.from_config(cfg)
+    out = {}
+    for law in ("damping", "robust"):
+        sc = get_scenario(cfg, "damping", t_end=2e5, output_step=20.0)
+        out[law] = simulate_continuous(setup.controller(law), setup.z0, sc, rtol=1e-9)
+    return out
+
+
+def _settling(res, pos_m: float, att_deg: float) -> float:
+    ok = (res.position_error <= pos_m) & (res.attitude_error_deg <= att_deg)
+    bad = np.flatnonzero(~ok)
+    return 0.0 if bad.size == 0 else float(res.t[bad[-1] + 1])
+
+
+def test_nominal_convergence_at_least_as_fast_as_damping(nominal_runs):
+    """Issue 18's acceptance test: as fast as the damping law, delta-v within 20 %."""
+    damping, robust = nominal_runs["damping"], nominal_runs["robust"]
+    assert damping.status == robust.status == "ok"
+    for bounds in ((5.0, 1.0), (1.0, 0.1)):  # the Monte Carlo's bounds, and the docs' 1 m / 0.1 deg
+        assert _settling(robust, *bounds) <= _settling(damping, *bounds)
+    dv_r, dv_d = (r.summary()["delta_v_m_s"] for r in (robust, damping))
+    assert abs(dv_r - dv_d) <= 0.2 * dv_d
+    # the estimates stay exact: nothing to learn in the nominal case
+    assert np.max(np.abs(robust.x[:, 1] / robust.controller.model.omega - 1)) < 1e-9
+    assert robust.position_error[-1] < 1e-6 and robust.attitude_error_deg[-1] < 1e-6
