@@ -14,7 +14,7 @@ from asteroid_hover.analysis.gains import common_scale, damping_spectrum, min_ga
 from asteroid_hover.analysis.linear import (
     CASES, STATE_SCALE, _central_fd, classify_spectrum, closed_loop_system,
     controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
-    plant_system, pumps_energy, scheme_rates, zoh_matrices,
+    match_eigenvalues, plant_system, pumps_energy, scheme_rates, zoh_matrices,
 )
 from asteroid_hover.core.params import Dissipation, Shaping
 
@@ -228,3 +228,27 @@ def test_fd_linearize_plain_python_control_is_less_accurate(la):
     plain = linearize_closed_loop(la.model, la.controller("uncontrolled").control, la.z_e,
                                   scale=None, central=False).A
     assert _scaled_rel(plain, an) > 100 * _scaled_rel(la.fd_closed_loop("uncontrolled").A, an)
+
+
+def test_robust_law_spectrum_separates(la):
+    """The robust loop with its 8 observer states: the damping law's spectrum (robust gains) plus
+    the observers' roots (s^2 + l1 s + l2, and -L_T, -L_F three times each): the separation that
+    docs/control_laws.md section 6.3 claims, from two independent linearisations."""
+    from dataclasses import replace
+
+    from asteroid_hover.core.controllers import HoveringController
+
+    r = la.case("robust")
+    d = r.controller.dissipation
+    assert r.A_reduced.shape == (20, 20) and r.eigenvalues_full.size == 26
+    assert r.linear_verdict == "asymptotically stable" and r.agreement
+    damping = HoveringController(la.model, la.equilibrium, la.config.shaping,
+                                 replace(d, law="damping", damping_w=d.robust_damping_w, damping_v=d.robust_damping_v))
+    K = controller_jacobian(damping, la.z_e) @ la.V
+    expected = np.r_[np.linalg.eigvals(la.Ar + la.Br @ K), np.roots([1.0, d.observer_l1, d.observer_l2]),
+                     [-d.dob_torque] * 3, [-d.dob_force] * 3]
+    mismatch, rest = match_eigenvalues(r.eigenvalues_reduced, np.r_[expected, np.zeros(6)])
+    # FD Jacobians (relative step 1e-6, error ~1e-12) against the closed forms; the double observer
+    # root splits by ~sqrt(round-off) ~ 1e-8 of its 1e-3: tolerance 1e-5 of the spectral radius
+    assert mismatch < 1e-5
+    assert np.max(np.abs(rest)) < 1e-12

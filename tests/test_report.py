@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from asteroid_hover.analysis.linear import CASES
+from asteroid_hover.analysis.linear import ALL_CASES, CASES
 from asteroid_hover.core.params import Shaping
 from asteroid_hover.report.document import PUBLISHED, is_paper_case, linear_summary, write_report
 
@@ -96,8 +96,8 @@ def test_html_is_self_contained(report):
 
 def test_verdict_table_matches_model(report, la):
     rows = {r["case"]: r for r in _md_table(report["markdown"].read_text(), "case", "linear verdict")}
-    assert set(rows) == set(CASES)
-    for n in CASES:
+    assert set(rows) == set(ALL_CASES)
+    for n in ALL_CASES:
         c = la.case(n)
         assert rows[n]["linear verdict"] == c.linear_verdict
         assert rows[n]["agreement"] == ("yes" if c.agreement else "NO")

@@ -64,7 +64,7 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any, Callable, Iterable, Sequence
 
@@ -73,7 +73,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import linear_sum_assignment
 
-from ..core.controllers import HoveringController
+from ..core.controllers import ROBUST_STATE_NAMES, HoveringController
 from ..core.dynamics import ALPHA, BETA, GAMMA, Model, hat
 from .energy_casimir import StabilityResult, analyse
 from ..core.equilibrium import Equilibrium
@@ -83,7 +83,7 @@ from ..core.setup import Setup
 from ..core.components import STATE_SCALE as _STATE_SCALE
 
 __all__ = [
-    "CASES", "SCHEMES", "STATE_SCALE", "REDUCED_SCALE", "STATE_SIGNALS", "INPUT_SIGNALS",
+    "CASES", "DYNAMIC_CASES", "ALL_CASES", "SCHEMES", "controller_state_jacobians", "STATE_SCALE", "REDUCED_SCALE", "STATE_SIGNALS", "INPUT_SIGNALS",
     "REDUCED_NAMES", "LinearFeedback", "CaseResult", "LinearAnalysis",
     "plant_system", "controller_system", "closed_loop_system", "linearize_closed_loop",
     "controller_jacobian", "analytic_closed_loop", "reduced_basis", "reduced_plant",
@@ -92,8 +92,12 @@ __all__ = [
     "pumps_energy", "dissipation_fd_study",
 ]
 
-#: The closed-loop cases of the cross-check, in report order.
+#: The closed-loop cases of the cross-check, in report order (static state feedback).
 CASES = ("uncontrolled", "shaping", "full", "damping", "lqr")
+#: Cases whose controller has internal states (the robust law's observers): linearised
+#: with those states appended, 20 reduced states; shown beside CASES.
+DYNAMIC_CASES = ("robust",)
+ALL_CASES = CASES + DYNAMIC_CASES
 #: Coupling schemes of the sampled-data analysis.
 SCHEMES = ("zoh", "predictor-corrector")
 _SCHEME_ALIASES = {
@@ -317,9 +321,32 @@ def reduced_plant(model: Model, z_e: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return Ar, Br, V, float(res)
 
 
-def _reduced_ss(Ar: np.ndarray, Br: np.ndarray, name: str) -> ct.StateSpace:
-    return ct.ss(Ar, Br, np.eye(12), np.zeros((12, 6)), states=list(REDUCED_NAMES),
-                 inputs=list(INPUT_SIGNALS), outputs=list(REDUCED_NAMES), name=name)
+def _reduced_ss(Ar: np.ndarray, Br: np.ndarray, name: str,
+                names: Sequence[str] = REDUCED_NAMES) -> ct.StateSpace:
+    n = len(names)
+    return ct.ss(Ar, Br, np.eye(n), np.zeros((n, 6)), states=list(names),
+                 inputs=list(INPUT_SIGNALS), outputs=list(names), name=name)
+
+
+def controller_state_jacobians(controller: HoveringController, z: np.ndarray | None = None,
+                               step: float = 1e-6) -> tuple[np.ndarray, ...]:
+    """du/dz, du/dx, dx'/dz, dx'/dx of a controller with internal states x, at z (default z_e)
+    and x = its :meth:`~asteroid_hover.core.controllers.HoveringController.initial_state` there.
+
+    du/dz is the shaping's closed form plus a central difference of the dissipation
+    term; the rest are central differences with relative steps ``step`` times the state
+    scales (the robust law is smooth and at most cubic in the states: error ~ step^2).
+    """
+    z = controller.equilibrium.z_e if z is None else np.asarray(z, dtype=float)
+    x = controller.initial_state(z)
+    sx = controller.state_scale
+    Kz = _shaping_jacobian(controller, z) + _central_fd(lambda t, zz: controller.dissipation_control(t, zz, x),
+                                                        0.0, z, step)
+    Xz = np.column_stack([(controller.state_derivative(0.0, z + dz, x) - controller.state_derivative(0.0, z - dz, x))
+                          / (2 * dz[k]) for k, dz in enumerate(np.diag(step * STATE_SCALE))])
+    Kx, Xx = (np.column_stack([(f(x + dx) - f(x - dx)) / (2 * dx[k]) for k, dx in enumerate(np.diag(step * sx))])
+              for f in (lambda xx: controller.control(0.0, z, xx), lambda xx: controller.state_derivative(0.0, z, xx)))
+    return Kz, Kx, Xz, Xx
 
 
 def _eig_scaled(A: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -599,6 +626,9 @@ class CaseResult:
     agreement: bool
     outcome: str
     note: str = ""
+    #: Names and scales of the reduced states: xi, then a dynamic controller's internal states.
+    reduced_names: tuple[str, ...] = REDUCED_NAMES
+    reduced_scale: np.ndarray = field(default_factory=lambda: REDUCED_SCALE)
 
     @property
     def max_real_part(self) -> float:
@@ -606,13 +636,14 @@ class CaseResult:
 
     @property
     def reduced_ss(self) -> ct.StateSpace:
-        return _reduced_ss(self.A_reduced, self.B_reduced, f"{self.name}_reduced")
+        return _reduced_ss(self.A_reduced, self.B_reduced, f"{self.name}_reduced", self.reduced_names)
 
     def damp(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(wn, zeta, poles) of the reduced closed loop via ``control.damp`` (no printing)."""
-        D = REDUCED_SCALE  # similarity transform: same poles, better conditioned
+        D = self.reduced_scale  # similarity transform: same poles, better conditioned
+        n = D.size
         As = self.A_reduced * D[None, :] / D[:, None]
-        wn, zeta, poles = ct.damp(ct.ss(As, np.zeros((12, 1)), np.eye(12), np.zeros((12, 1))), doprint=False)
+        wn, zeta, poles = ct.damp(ct.ss(As, np.zeros((n, 1)), np.eye(n), np.zeros((n, 1))), doprint=False)
         return np.asarray(wn), np.asarray(zeta), np.asarray(poles)
 
     def as_dict(self) -> dict[str, Any]:
@@ -670,7 +701,9 @@ class LinearAnalysis:
             return ctrl
         if case == "lqr":
             return LinearFeedback(self.lqr_gain @ np.linalg.pinv(self.V), self.z_e)
-        raise ValueError(f"case: must be one of {CASES}, got {case!r}")
+        if case == "robust":
+            return setup.controller("robust")
+        raise ValueError(f"case: must be one of {ALL_CASES}, got {case!r}")
 
     @cached_property
     def lqr_gain(self) -> np.ndarray:
@@ -694,7 +727,43 @@ class LinearAnalysis:
     def cases(self) -> dict[str, CaseResult]:
         return {n: self.case(n) for n in CASES}
 
+    def _analyse_dynamic_case(self, name: str) -> CaseResult:
+        """A controller with internal states x: the loop [z, x] (26 states), reduced to [xi, x] (20).
+
+        The robust law's observer errors are decoupled to first order (separation): its
+        spectrum is the damping law's with the robust gains, plus the omega_T observer's
+        s^2 + l1 s + l2 and the disturbance observers' -L_T, -L_F (three each).
+        """
+        ctrl = self.controller(name)
+        A, G = self.model.jacobian(self.z_e)
+        Kz, Kx, Xz, Xx = controller_state_jacobians(ctrl)
+        n_x = ctrl.n_states
+        A_full = np.block([[A + G @ Kz, G @ Kx], [Xz, Xx]])
+        A_red = np.block([[self.Ar + self.Br @ Kz @ self.V, self.Br @ Kx], [Xz @ self.V, Xx]])
+        B_red = np.vstack([self.Br, np.zeros((n_x, 6))])
+        scale_full = np.r_[STATE_SCALE, ctrl.state_scale]
+        scale_red = np.r_[REDUCED_SCALE, ctrl.state_scale]
+        ev_full = _sort_eigs(_eig_scaled(A_full, scale_full))
+        ev_red = _sort_eigs(_eig_scaled(A_red, scale_red))
+        mismatch, rest = match_eigenvalues(ev_red, ev_full)
+        verdict = classify_spectrum(ev_red)
+        ec = self.ec_shaping
+        agreement, outcome = cross_check(bool(ec.stable), verdict, True)
+        d = ctrl.dissipation
+        note = ("shaping + damping on rates formed with the estimated omega_T, hover feedforward and "
+                "disturbance observers; the observer errors decouple to first order, so the spectrum is the "
+                f"damping law's (robust gains) plus the omega_T observer (s^2 + {d.observer_l1:g} s + "
+                f"{d.observer_l2:g}) and -{d.dob_torque:g}, -{d.dob_force:g} 1/s (disturbance observers, "
+                "three each). The energy-Casimir certificate is the shaping's; F_C is not a Lyapunov function "
+                "of the loop with its observers.")
+        K_full = np.hstack([Kz, Kx])
+        return CaseResult(name, ctrl, A_full, A_red, K_full, np.hstack([Kz @ self.V, Kx]), ev_full, ev_red, rest,
+                          mismatch, B_red, ec, bool(ec.stable), True, verdict, agreement, outcome, note,
+                          reduced_names=REDUCED_NAMES + tuple(ROBUST_STATE_NAMES), reduced_scale=scale_red)
+
     def _analyse_case(self, name: str) -> CaseResult:
+        if name in DYNAMIC_CASES:
+            return self._analyse_dynamic_case(name)
         ctrl = self.controller(name)
         A, G = self.model.jacobian(self.z_e)
         K = controller_jacobian(ctrl, self.z_e)
@@ -758,7 +827,7 @@ class LinearAnalysis:
 
     def summary(self, steps: Iterable[float] = (0.1, 0.2, 0.5, 1, 2, 5, 10, 20, 50)) -> dict[str, Any]:
         """The JSON of ``asteroid-hover linear``: per case, plus ``sampled_data`` (shaping case)."""
-        out: dict[str, Any] = {n: self.case(n).as_dict() for n in CASES}
+        out: dict[str, Any] = {n: self.case(n).as_dict() for n in ALL_CASES}
         out["sampled_data"] = [
             {"case": r.case, "scheme": r.scheme, "step": r.step, "max_growth_rate": r.max_growth_rate,
              "max_added_rate": r.max_added_rate, "min_added_rate": r.min_added_rate,

@@ -265,7 +265,7 @@ def _cmd_linear(args: argparse.Namespace) -> int:
         return 0
     print(f"Closed-loop linearisation at z_e ({config.source})")
     print(f"  {'case':<14}{'max Re [1/s]':>14}  {'EC stable':<10}{'linear verdict':<34}{'agreement'}")
-    for case in ("uncontrolled", "shaping", "full", "damping", "lqr"):
+    for case in ALL_CASES:
         c = summary[case]
         print(f"  {case:<14}{c['max_real_part']:>14.4e}  {str(c['energy_casimir_stable']):<10}"
               f"{c['linear_verdict']:<34}{c['agreement']}")

@@ -25,7 +25,8 @@ from typing import Any
 from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path, write_json, write_table
 from ..studies.batch import StudySpecError
 from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
-from ..studies.montecarlo import MC_EPSILON, Dispersion, MonteCarloSpec, run_monte_carlo
+from ..studies.montecarlo import (DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, MC_EPSILON, Dispersion, MonteCarloSpec, Noise,
+                                 run_monte_carlo)
 from .common import add_command, add_config, add_json, add_out, add_progress, print_json
 
 __all__ = ["register"]
@@ -171,8 +172,9 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
                     "with its Wilson 95 %% interval, convergence time and delta-v distributions per law).")
     _add_common(p, "monte-carlo")
     p.add_argument("-n", "--n", type=int, default=1000, metavar="N", help="runs per law (default: 1000)")
-    p.add_argument("--laws", default="paper,damping",
-                   help="dissipation laws, comma-separated: paper, damping, none (default: paper,damping)")
+    p.add_argument("--laws", default="paper,damping,robust",
+                   help="dissipation laws, comma-separated: paper, damping, robust, none "
+                        "(default: paper,damping,robust)")
     p.add_argument("--seed", type=int, default=1, help="random seed (default: 1)")
     p.add_argument("--position", type=float, default=10.0, metavar="M",
                    help="1-sigma initial position error per axis [m] (default: 10)")
@@ -185,12 +187,34 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
     for key in ("mu", "c20", "c22", "omega"):
         p.add_argument(f"--{key}-error", type=float, default=0.02, metavar="FRAC",
                        help=f"1-sigma relative error of the plant's {key} [-] (default: 0.02)")
+    for key in ("mass", "inertia"):
+        p.add_argument(f"--{key}-error", type=float, default=0.02, metavar="FRAC",
+                       help=f"1-sigma relative error of the spacecraft's {key} (each principal moment) [-] "
+                            "(default: 0.02)")
     p.add_argument("--distribution", choices=("normal", "uniform"), default="normal",
                    help="normal (values are 1-sigma) or uniform (values are half-widths)")
-    p.add_argument("--max-force", type=float, default=math.inf, metavar="N",
-                   help="actuator limit on |F| [N] (default: unlimited)")
-    p.add_argument("--max-torque", type=float, default=math.inf, metavar="NM",
-                   help="actuator limit on |T| [N m] (default: unlimited)")
+    p.add_argument("--max-force", type=float, default=DEFAULT_MAX_FORCE, metavar="N",
+                   help=f"actuator limit on |F| [N] (default: {DEFAULT_MAX_FORCE:g}, a pair of 1 N thrusters; "
+                        "inf: unlimited)")
+    p.add_argument("--max-torque", type=float, default=DEFAULT_MAX_TORQUE, metavar="NM",
+                   help=f"actuator limit on |T| [N m] (default: {DEFAULT_MAX_TORQUE:g}, reaction wheels; "
+                        "inf: unlimited)")
+    noise = Noise()
+    p.add_argument("--noise-position", type=float, default=noise.position_m, metavar="M",
+                   help=f"1-sigma measurement noise on R [m] (default: {noise.position_m:g})")
+    p.add_argument("--noise-velocity", type=float, default=noise.velocity_m_s, metavar="M_S",
+                   help=f"1-sigma measurement noise on the velocity [m/s] (default: {noise.velocity_m_s:g})")
+    p.add_argument("--noise-attitude", type=float, default=noise.attitude_deg, metavar="DEG",
+                   help=f"1-sigma measurement noise on the attitude [deg] (default: {noise.attitude_deg:g})")
+    p.add_argument("--noise-rate", type=float, default=noise.rate_rad_s, metavar="RAD_S",
+                   help=f"1-sigma gyro noise [rad/s] (default: {noise.rate_rad_s:g})")
+    p.add_argument("--sample-step", type=float, default=noise.sample_step_s, metavar="S",
+                   help=f"controller sample period: the noise is white at this rate [s] (default: "
+                        f"{noise.sample_step_s:g})")
+    p.add_argument("--no-noise", action="store_true", help="the controller reads the plant's state exactly")
+    p.add_argument("--asteroid-errors-only", action="store_true",
+                   help="switch the spacecraft dispersions, the noise and the actuator limits off (the study "
+                        "before issue 18: insertion and asteroid errors only)")
     p.add_argument("--position-bound", type=float, default=5.0, metavar="M",
                    help="success bound on |R - R_e| [m] (default: 5)")
     p.add_argument("--attitude-bound", type=float, default=1.0, metavar="DEG",
@@ -212,12 +236,18 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_mc(args: argparse.Namespace) -> int:
+    legacy = args.asteroid_errors_only
     disp = Dispersion(position_m=args.position, attitude_deg=args.attitude, rate_rad_s=args.rate,
                       velocity_m_s=args.velocity, mu=args.mu_error, c20=args.c20_error, c22=args.c22_error,
-                      omega=args.omega_error, distribution=args.distribution)
+                      omega=args.omega_error, mass=0.0 if legacy else args.mass_error,
+                      inertia=0.0 if legacy else args.inertia_error, distribution=args.distribution)
+    noise = None if (legacy or args.no_noise) else Noise(
+        position_m=args.noise_position, velocity_m_s=args.noise_velocity, attitude_deg=args.noise_attitude,
+        rate_rad_s=args.noise_rate, sample_step_s=args.sample_step)
     spec = MonteCarloSpec(
         n=args.n, laws=tuple(s.strip() for s in args.laws.split(",") if s.strip()), seed=args.seed,
-        dispersion=disp, max_force=args.max_force, max_torque=args.max_torque,
+        dispersion=disp, max_force=math.inf if legacy else args.max_force,
+        max_torque=math.inf if legacy else args.max_torque, noise=noise,
         position_bound_m=args.position_bound, attitude_bound_deg=args.attitude_bound, deadline_s=args.deadline,
         horizon_s=args.horizon if args.horizon is not None else args.deadline, output_step_s=args.output_step,
         rtol=args.rtol, epsilon=None if args.epsilon < 0 else args.epsilon, around=args.around,

@@ -27,7 +27,7 @@ from ..analysis.energy_casimir import factor_supports
 from ..analysis.gains import (DampingRecommendation, GainThreshold, common_scale, min_gains,
                               recommend_damping_gains, spectral_verdicts)
 from ..analysis.export import input_margins
-from ..analysis.linear import (CASES, DEFAULT_HORIZON, IMAG_AXIS_RTOL, STATE_SCALE, CaseResult, LinearAnalysis,
+from ..analysis.linear import (ALL_CASES, CASES, DEFAULT_HORIZON, IMAG_AXIS_RTOL, STATE_SCALE, CaseResult, LinearAnalysis,
                                SampledRow, dissipation_fd_study, linearize_closed_loop, scheme_rates)
 from ..core.params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
 from ..core.setup import Setup
@@ -61,7 +61,8 @@ def linear_summary(setup: Setup | Config, steps: Iterable[float] = DEFAULT_STEPS
                    analysis: LinearAnalysis | None = None) -> dict[str, Any]:
     """The JSON of ``asteroid-hover linear`` (issue 6, item 6).
 
-    Per case (``uncontrolled``, ``shaping``, ``full``, ``damping``, ``lqr``):
+    Per case (``uncontrolled``, ``shaping``, ``full``, ``damping``, ``lqr``, and ``robust``,
+    whose controller's eight internal states are appended: 20 and 26 eigenvalues):
     ``eigenvalues_reduced`` (12 [re, im] pairs), ``eigenvalues_full`` (18),
     ``max_real_part`` (of the reduced model: the six Casimir zeros are excluded),
     ``energy_casimir_stable``, ``linear_verdict``, ``agreement`` (the cross-check
@@ -193,7 +194,7 @@ def report_data(setup: Setup | Config, steps: Sequence[float] = DEFAULT_STEPS, r
     la = analysis or LinearAnalysis(setup)
     steps = tuple(float(h) for h in steps)
     paper_plant, paper_gains = is_paper_case(la.config)
-    cases = la.cases()
+    cases = {n: la.case(n) for n in ALL_CASES}
     thresholds = min_gains(la.setup)
     return ReportData(
         analysis=la, steps=steps,
@@ -201,7 +202,7 @@ def report_data(setup: Setup | Config, steps: Sequence[float] = DEFAULT_STEPS, r
         paper_plant=paper_plant, paper_gains=paper_gains,
         summary=linear_summary(la.setup, steps, la), cases=cases,
         factor_supports=factor_supports(la.equilibrium.axis),
-        poles={n: _pole_rows(cases[n]) for n in CASES},
+        poles={n: _pole_rows(cases[n]) for n in ALL_CASES},
         fd_checks={n: _fd_check(la, n) for n in CASES},
         dissipation_fd=dissipation_fd_study(la),
         fastest_frequency=la.fastest_frequency("shaping"),

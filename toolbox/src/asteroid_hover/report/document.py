@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, NullLocator
 
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
-from ..analysis.linear import CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
+from ..analysis.linear import ALL_CASES, CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
 from ..core import __version__
 from ..core.params import Config
 from ..core.setup import Setup
@@ -63,6 +63,7 @@ _CASE_TITLES = {
     "full": "full law: shaping + paper's dissipation (eqs 68-72)",
     "damping": "shaping + damping law",
     "lqr": "LQR baseline (reduced model)",
+    "robust": "robust law: damping on estimated rates, omega_T and disturbance observers (20 states)",
 }
 
 
@@ -267,7 +268,7 @@ def _png(fig: Figure) -> bytes:
 
 # ------------------------------------------------------------------------------- figures
 _CASE_COLORS = {"uncontrolled": "#c0392b", "shaping": "#2b5797", "full": "#7d3c98",
-                "damping": "#1e8449", "lqr": "#d68910"}
+                "damping": "#1e8449", "lqr": "#d68910", "robust": "#17a589"}
 
 
 def _symlog_ticks(lin: float, lim: float, every: int = 1, upper: bool = False) -> tuple[list[float], list[str]]:
@@ -292,13 +293,14 @@ def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, up
 
 
 def _pole_map(cases: dict[str, Any]) -> bytes:
-    fig = Figure(figsize=(11.5, 6.6), layout="constrained")
-    axes = fig.subplots(2, 3)
+    fig = Figure(figsize=(14.5, 6.6), layout="constrained")
+    axes = fig.subplots(2, 4)
+    axes.flat[-1].set_axis_off()
     lin = 1e-5
-    allpoles = np.concatenate([cases[c].eigenvalues_reduced for c in CASES])
+    allpoles = np.concatenate([cases[c].eigenvalues_reduced for c in ALL_CASES])
     lim = 10 ** math.ceil(math.log10(max(np.max(np.abs(allpoles)), 1e-12)))
-    for ax, name in zip(axes.flat, list(CASES) + ["all"]):
-        names = CASES if name == "all" else (name,)
+    for ax, name in zip(axes.flat, list(ALL_CASES) + ["all"]):
+        names = ALL_CASES if name == "all" else (name,)
         for n in names:
             ev = cases[n].eigenvalues_reduced
             ax.scatter(ev.real, ev.imag, s=28 if name != "all" else 18, marker="x",
@@ -318,7 +320,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
             ax.set_title(f"{name}: {c.linear_verdict}", fontsize=10, color=_CASE_COLORS[name])
         ax.set_xlabel("Re s [1/s] (symlog)", fontsize=8)
         ax.set_ylabel("Im s [rad/s] (symlog)", fontsize=8)
-    fig.suptitle("Closed-loop poles of the reduced (12-state) linearisation at z_e "
+    fig.suptitle("Closed-loop poles of the reduced (12-state; robust: 20 with its observers) linearisation at z_e "
                  "(upper half plane; the spectrum is conjugate-symmetric)", fontsize=12)
     return _png(fig)
 
@@ -366,7 +368,7 @@ def _sampled_figure(curves: dict[str, np.ndarray], w: float, damping_rate: float
 def _section_verdicts(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Cross-check verdicts", "verdicts")
     rows, cls = [], []
-    for n in CASES:
+    for n in ALL_CASES:
         c = d.cases[n]
         if c.energy_casimir is None:
             ec_txt, ec_cls = "no certificate (not shaping form)", "warn"
@@ -500,12 +502,15 @@ def _section_poles(doc: _Doc, d: ReportData) -> None:
     s.blocks.append("The reduced model uses tangent coordinates xi = [dPi, theta, dR, dP] with d b = b_e x "
                     "theta (theta: small rotation of the body relative to the asteroid frame, body axes). "
                     "Natural frequency wn = |s| and damping ratio zeta = -Re s / |s| from `control.damp`; "
-                    "complex pairs are listed once (Im s >= 0).")
+                    "complex pairs are listed once (Im s >= 0). The robust case appends its controller's "
+                    "eight internal states (omega_T observer, disturbance observers) to xi: 20 states, whose "
+                    "spectrum separates into the damping law's (robust gains) and the observers' "
+                    "(docs/control_laws.md section 6).")
     s.blocks.append(_Figure("pole_map.png", _pole_map(d.cases), "Pole maps per case (symlog axes, linear within "
                             "1e-5); the shaded half plane is Re s > 0."))
     grid = _Grid([])
     s.blocks.append(grid)
-    for n in CASES:
+    for n in ALL_CASES:
         prow = [[_e(r.pole.real), _e(abs(r.pole.imag)) if r.pole.imag else _e(0.0), _e(r.wn), _g(r.zeta, 4),
                  _e(r.time_constant, 3)] for r in d.poles[n]]
         grid.blocks.append(_Table(["Re s [1/s]", "Im s [rad/s] (+-)", "wn [rad/s]", "zeta", "1/|Re s| [s]"],

@@ -60,16 +60,17 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..core.controllers import HoveringController
-from ..core.dynamics import Model
-from ..core.params import DISSIPATION_LAWS, ParameterError, config_from_dict
+from ..core.dynamics import Model, _cross
+from ..core.params import DISSIPATION_LAWS, ParameterError, Spacecraft, config_from_dict
 from ..core.setup import Setup
 from ..io import write_json, write_table
 from ..sim.ensemble import PlantBatch, output_grid, run_closed_loop
 from .batch import Study, StudySpecError, run_study
 from .design import default_out, load_base
 
-__all__ = ["Dispersion", "MonteCarloSpec", "monte_carlo_study", "monte_carlo_chunk", "run_monte_carlo",
-           "wilson_interval", "MC_EPSILON", "summarise"]
+__all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
+           "run_monte_carlo", "wilson_interval", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
+           "DEFAULT_MAX_TORQUE", "summarise"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
@@ -91,6 +92,9 @@ class Dispersion:
         Initial velocity error per axis [m/s].
     mu, c20, c22, omega : float
         Relative errors of the plant's asteroid parameters [-] (0.02 = 2 %).
+    mass, inertia : float
+        Relative errors of the plant's spacecraft mass and of each principal moment of
+        inertia [-] (the controller keeps the nominal values).
     distribution : {"normal", "uniform"}
     """
 
@@ -102,19 +106,66 @@ class Dispersion:
     c20: float = 0.02
     c22: float = 0.02
     omega: float = 0.02
+    mass: float = 0.02
+    inertia: float = 0.02
     distribution: str = "normal"
 
     def __post_init__(self) -> None:
-        for key in ("position_m", "attitude_deg", "rate_rad_s", "velocity_m_s", "mu", "c20", "c22", "omega"):
+        for key in ("position_m", "attitude_deg", "rate_rad_s", "velocity_m_s", "mu", "c20", "c22", "omega",
+                    "mass", "inertia"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
                 raise StudySpecError(f"monte-carlo: dispersion {key} must be a finite number >= 0, got {v!r}")
         if self.distribution not in ("normal", "uniform"):
             raise StudySpecError(f"monte-carlo: distribution must be 'normal' or 'uniform', got {self.distribution!r}")
-        for key in ("mu", "omega"):
+        for key in ("mu", "omega", "mass", "inertia"):
             if getattr(self, key) >= (0.3 if self.distribution == "normal" else 1.0):
                 raise StudySpecError(f"monte-carlo: dispersion {key} = {getattr(self, key)} would give "
                                      f"non-positive {key} (use a relative error below 0.3)")
+
+
+@dataclass(frozen=True)
+class Noise:
+    """White measurement noise on what the controller reads, 1-sigma per axis, drawn once per
+    controller sample and held over it (seeded per sample i: the same sequence for every law).
+
+    Attributes
+    ----------
+    position_m : float
+        On R [m].
+    velocity_m_s : float
+        On the velocity P/m [m/s].
+    attitude_deg : float
+        On the attitude triad alpha, beta, gamma: a rotation vector [deg].
+    rate_rad_s : float
+        On the gyros' angular velocity I^-1 Pi [rad/s].
+    sample_step_s : float
+        The controller's sample period [s]: the noise is white at this rate.
+    """
+
+    position_m: float = 1.0
+    velocity_m_s: float = 1e-3
+    attitude_deg: float = 0.05
+    rate_rad_s: float = 1e-6
+    sample_step_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for key in ("position_m", "velocity_m_s", "attitude_deg", "rate_rad_s"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
+                raise StudySpecError(f"monte-carlo: noise {key} must be a finite number >= 0, got {v!r}")
+        if not (math.isfinite(self.sample_step_s) and self.sample_step_s > 0):
+            raise StudySpecError(f"monte-carlo: noise sample_step_s must be finite and > 0, got {self.sample_step_s}")
+
+    @property
+    def is_zero(self) -> bool:
+        return not any((self.position_m, self.velocity_m_s, self.attitude_deg, self.rate_rad_s))
+
+
+#: Actuator limits of a 5 t spacecraft (docs/studies.md): |T| from four reaction wheels of
+#: 0.2 N m class in a pyramid, |F| from a pair of 1 N-class hydrazine thrusters per direction.
+DEFAULT_MAX_TORQUE = 0.2
+DEFAULT_MAX_FORCE = 2.0
 
 
 @dataclass(frozen=True)
@@ -130,7 +181,10 @@ class MonteCarloSpec:
     seed : int
     dispersion : Dispersion
     max_force, max_torque : float
-        Actuator limits [N], [N m] (inf: unlimited).
+        Actuator limits [N], [N m] (inf: unlimited; defaults :data:`DEFAULT_MAX_FORCE`,
+        :data:`DEFAULT_MAX_TORQUE`).
+    noise : Noise or None
+        Measurement noise (None: the controller reads the plant's state exactly).
     position_bound_m, attitude_bound_deg : float
         Success bounds [m], [deg].
     deadline_s, horizon_s : float
@@ -155,11 +209,12 @@ class MonteCarloSpec:
     """
 
     n: int = 1000
-    laws: tuple[str, ...] = ("paper", "damping")
+    laws: tuple[str, ...] = ("paper", "damping", "robust")
     seed: int = 1
     dispersion: Dispersion = field(default_factory=Dispersion)
-    max_force: float = math.inf
-    max_torque: float = math.inf
+    max_force: float = DEFAULT_MAX_FORCE
+    max_torque: float = DEFAULT_MAX_TORQUE
+    noise: Noise | None = field(default_factory=Noise)
     position_bound_m: float = 5.0
     attitude_bound_deg: float = 1.0
     deadline_s: float = 2e5
@@ -211,6 +266,13 @@ class MonteCarloSpec:
             raise StudySpecError(f"monte-carlo: ensemble size must be >= 1, got {self.ensemble_size}")
         if not isinstance(self.dispersion, Dispersion):
             object.__setattr__(self, "dispersion", Dispersion(**dict(self.dispersion)))
+        if self.noise is not None and not isinstance(self.noise, Noise):
+            object.__setattr__(self, "noise", Noise(**dict(self.noise)))
+        if self.noise is not None:
+            ratio = self.output_step_s / self.noise.sample_step_s
+            if abs(ratio - round(ratio)) > 1e-9 * ratio or ratio < 1:
+                raise StudySpecError(f"monte-carlo: the output step ({self.output_step_s} s) must be a multiple of "
+                                     f"the noise sample step ({self.noise.sample_step_s} s)")
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -227,15 +289,23 @@ class MonteCarloSpec:
 
 
 _DRAW_KEYS = ("dx_m", "dy_m", "dz_m", "rx_deg", "ry_deg", "rz_deg", "wx_rad_s", "wy_rad_s", "wz_rad_s",
-              "vx_m_s", "vy_m_s", "vz_m_s", "mu_err", "c20_err", "c22_err", "omega_err")
+              "vx_m_s", "vy_m_s", "vz_m_s", "mu_err", "c20_err", "c22_err", "omega_err",
+              "mass_err", "ixx_err", "iyy_err", "izz_err")
 
 
 def draw_sample(dispersion: Dispersion, seed: int, i: int) -> dict[str, float]:
-    """Dispersions of sample i (independent of N and of the chunking: its own generator)."""
+    """Dispersions of sample i (independent of N and of the chunking: its own generator).
+
+    The first 16 draws are those of the asteroid and insertion errors; the spacecraft's
+    four come after them, so a sample's other dispersions do not depend on whether the
+    spacecraft is dispersed.
+    """
     rng = np.random.default_rng([seed, i])
-    x = rng.standard_normal(16) if dispersion.distribution == "normal" else rng.uniform(-1.0, 1.0, 16)
+    n = len(_DRAW_KEYS)
+    x = rng.standard_normal(n) if dispersion.distribution == "normal" else rng.uniform(-1.0, 1.0, n)
     s = np.r_[[dispersion.position_m] * 3, [dispersion.attitude_deg] * 3, [dispersion.rate_rad_s] * 3,
-              [dispersion.velocity_m_s] * 3, dispersion.mu, dispersion.c20, dispersion.c22, dispersion.omega]
+              [dispersion.velocity_m_s] * 3, dispersion.mu, dispersion.c20, dispersion.c22, dispersion.omega,
+              dispersion.mass, [dispersion.inertia] * 3]
     return {k: float(v) for k, v in zip(_DRAW_KEYS, x * s)}
 
 
@@ -265,18 +335,136 @@ def _nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tupl
 
 
 def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
-    a = cfg.asteroid
+    a, sc = cfg.asteroid, cfg.spacecraft
     ast = replace(a, mu=a.mu * (1 + p["mu_err"]), c20=a.c20 * (1 + p["c20_err"]), c22=a.c22 * (1 + p["c22_err"]),
                   omega=a.omega * (1 + p["omega_err"]))
-    plant = Model(ast, cfg.spacecraft)
+    spacecraft = Spacecraft(mass=sc.mass * (1 + p.get("mass_err", 0.0)),
+                            inertia=tuple(I * (1 + p.get(k, 0.0)) for I, k in zip(sc.inertia,
+                                                                                   ("ixx_err", "iyy_err", "izz_err"))))
+    plant = Model(ast, spacecraft)
     z = z_nom.copy()
     rot = Rotation.from_rotvec(np.deg2rad([p["rx_deg"], p["ry_deg"], p["rz_deg"]]))
     for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
         z[blk] = rot.apply(z_nom[blk])
     z[12:15] += [p["dx_m"], p["dy_m"], p["dz_m"]]
-    z[0:3] += model.inertia * np.array([p["wx_rad_s"], p["wy_rad_s"], p["wz_rad_s"]])
-    z[15:18] += model.m * np.array([p["vx_m_s"], p["vy_m_s"], p["vz_m_s"]])
+    # the insertion is dispersed in angular velocity and velocity, the momenta are the plant's
+    z[0:3] = plant.inertia * (z_nom[0:3] / model.inertia + [p["wx_rad_s"], p["wy_rad_s"], p["wz_rad_s"]])
+    z[15:18] = plant.m * (z_nom[15:18] / model.m + np.array([p["vx_m_s"], p["vy_m_s"], p["vz_m_s"]]))
     return plant, z
+
+
+class Sensors:
+    """What the controller reads of the dispersed plants: an :data:`~asteroid_hover.sim.ensemble.Sensor`.
+
+    The controller takes a state z and reads from it the gyros' angular velocity
+    I^-1 Pi and the velocity P/m with its *nominal* I and m, and the relative attitude
+    and position as they are.  The sensors of a dispersed spacecraft measure its true
+    Omega = I_true^-1 Pi and P/m_true, so the state handed over carries
+    Pi = I_nominal (Omega + n_w) and P = m_nominal (P/m_true + n_v), with R + n_R and the
+    triad rotated by n_theta.  The noise n (:class:`Noise`, 1-sigma per axis) is drawn for
+    each controller sample k (held over (t_k, t_k+1]) from a counter-based generator keyed
+    by the sample's seed, so any case and any sample are reproducible in any order.
+
+    Parameters
+    ----------
+    nominal : Model
+        The controller's model.
+    plants : sequence of Model
+        The dispersed plants, one per case.
+    keys : ndarray of uint64
+        One noise key per case.
+    noise : Noise or None
+    sample_times : ndarray or None
+        The controller's sample times (the ensemble's landing grid) when there is noise.
+    """
+
+    def __init__(self, nominal: Model, plants: Sequence[Model], keys: np.ndarray, noise: Noise | None,
+                 sample_times: np.ndarray | None) -> None:
+        self.inertia_ratio = nominal.inertia / np.array([p.inertia for p in plants])
+        self.mass_ratio = nominal.m / np.array([p.m for p in plants])
+        self.nominal = nominal
+        self.keys = np.asarray(keys, dtype=np.uint64)
+        self.noise = None if noise is None or noise.is_zero else noise
+        self.sample_times = sample_times
+        if self.noise is not None:
+            n = self.noise
+            self.sigma = np.r_[[n.position_m] * 3, [n.velocity_m_s] * 3, [math.radians(n.attitude_deg)] * 3,
+                               [n.rate_rad_s] * 3]
+
+    def __call__(self, t: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
+        seen = np.array(z, dtype=float)
+        seen[:, 0:3] *= self.inertia_ratio[idx]
+        seen[:, 15:18] *= self.mass_ratio[idx, None]
+        if self.noise is None:
+            return seen
+        # sample k holds over (t_k, t_k+1]: t_k itself still reads sample k - 1
+        k = np.maximum(np.searchsorted(self.sample_times, np.broadcast_to(t, idx.shape), side="left") - 1, 0)
+        n = self._noise(idx, k)
+        seen[:, 12:15] += n[:, 0:3]
+        seen[:, 15:18] += self.nominal.m * n[:, 3:6]
+        seen[:, 0:3] += self.nominal.inertia * n[:, 9:12]
+        # the triad turned by the small rotation vector r (first order: |r| ~ 1e-3 rad, so the
+        # triad stays orthonormal to ~1e-6, far below the noise itself)
+        r = n[:, 6:9].T
+        for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
+            b = seen[:, blk].T
+            seen[:, blk] += np.array(_cross(*r, *b)).T
+        return seen
+
+    def _noise(self, idx: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """The noise of cases idx at samples k, drawn once per (case, sample) (the stages of a
+        step all read the same sample)."""
+        if not hasattr(self, "_k"):
+            self._k = np.full(self.keys.size, -1, dtype=np.int64)
+            self._n = np.zeros((self.keys.size, 12))
+        new = self._k[idx] != k
+        if np.any(new):
+            rows = idx[new]
+            self._n[rows] = counter_normals(self.keys[rows], k[new], 12) * self.sigma
+            self._k[rows] = k[new]
+        return self._n[idx]
+
+
+def _mix(x: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser (wrapping uint64 arithmetic)."""
+    x = x ^ (x >> np.uint64(30))
+    x = x * np.uint64(0xBF58476D1CE4E5B9)
+    x = x ^ (x >> np.uint64(27))
+    x = x * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def counter_normals(keys: np.ndarray, k: np.ndarray, n: int) -> np.ndarray:
+    """Standard normals (len(keys), n), a pure function of (key, k, component): counter-based
+    (splitmix64 hashes of the counter, Box-Muller), so no stream has to be stored or replayed."""
+    with np.errstate(over="ignore"):
+        base = _mix(np.asarray(keys, dtype=np.uint64)[:, None]
+                    ^ (np.asarray(k, dtype=np.uint64)[:, None] * np.uint64(0x9E3779B97F4A7C15)))
+        j = np.arange(2 * n, dtype=np.uint64)[None, :] * np.uint64(0xD1B54A32D192ED03)
+        h = _mix(base + j)
+    u = ((h >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0 ** -53
+    u1, u2 = u[:, :n], u[:, n:]
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+
+
+def noise_key(seed: int, i: int) -> int:
+    """The noise key of sample i (its own stream, independent of the dispersions' generator)."""
+    return int(np.random.default_rng([seed, i, 0x5E4]).integers(0, 2**63))
+
+
+def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], samples: Sequence[int]) -> dict:
+    """run_closed_loop's sensor, sample step and step budget for these cases (no sensor when
+    the controller reads the plant's state exactly: no noise, no spacecraft dispersion)."""
+    noise = None if spec["noise"] is None else Noise(**spec["noise"])
+    noisy = noise is not None and not noise.is_zero
+    same_body = all(np.array_equal(p.inertia, model.inertia) and p.m == model.m for p in plants)
+    if not noisy and same_body:
+        return {"max_steps": spec["max_steps"]}
+    step = noise.sample_step_s if noisy else None
+    times = output_grid(spec["horizon_s"], step) if noisy else None
+    keys = np.array([noise_key(spec["seed"], i) for i in samples], dtype=np.uint64)
+    budget = spec["max_steps"] + (0 if times is None else times.size)  # every sample time is a step end
+    return {"sensor": Sensors(model, plants, keys, noise, times), "sample_step": step, "max_steps": budget}
 
 
 def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
@@ -302,8 +490,9 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
         if not ok_idx:
             continue
         res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
-                              rtol=spec["rtol"], max_steps=spec["max_steps"], min_step=1e-3,
-                              stiff_fallback=spec["stiff_fallback"], fallback_timeout=spec["fallback_timeout_s"])
+                              rtol=spec["rtol"], min_step=1e-3, stiff_fallback=spec["stiff_fallback"],
+                              fallback_timeout=spec["fallback_timeout_s"],
+                              **_sensing(spec, model, plants, [params_list[i]["sample"] for i in ok_idx]))
         wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t
         late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
