@@ -21,7 +21,7 @@ import numpy as np
 
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from ..analysis.export import write_mat, write_npz
-from ..analysis.linear import LinearAnalysis
+from ..analysis.linear import ALL_CASES, LinearAnalysis
 from ..core.dynamics import STATE_NAMES
 from ..core.equilibrium import Equilibrium
 from ..core.params import Config
