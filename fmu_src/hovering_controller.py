@@ -3,12 +3,15 @@
 A thin wrapper over :class:`asteroid_hover.core.components.ControllerComponent`
 (:class:`asteroid_hover.core.controllers.HoveringController`): potential shaping
 (eqs 41-48) plus an energy-dissipation law (``law``: 0 none, 1 the paper's
-scheduled law eqs 68-69, 2 linear damping), about the relative equilibrium z_e
-that it computes itself from the same asteroid and spacecraft parameters as the
-plant.  It is memoryless with direct feedthrough: the outputs T, F and the
-monitored F_C - F_C(z_e) at the current communication point depend on the
-inputs (the 18 state components) set at that point; ``doStep`` only advances
-the time that the paper's gain schedule eta13(t) uses.
+scheduled law eqs 68-69, 2 linear damping, 3 the robust law), about the relative
+equilibrium z_e that it computes itself from the same asteroid and spacecraft
+parameters as the plant.  It has direct feedthrough: the outputs T, F and the
+monitored F_C - F_C(z_e) at the current communication point depend on the inputs
+(the 18 state components) set at that point.  ``doStep`` advances the time that the
+paper's gain schedule eta13(t) uses and, for law 3, integrates the observers' eight
+internal states over the step with the inputs held (they start from the first
+measurement after initialisation); getFMUstate/setFMUstate and the serialised state
+carry them bit for bit.
 
 Built into ``HoveringController.fmu`` by :func:`asteroid_hover.fmu.build.build_fmus`,
 which bundles asteroid_hover.core under a unique name and sets ``_BUNDLED_PACKAGE``.
@@ -153,7 +156,8 @@ class HoveringController(slave_base.SlaveBase):
                         declared_type=dtype)
         self._param("law", I, "energy dissipation law: 0 = potential shaping only, 1 = the paper's scheduled "
                     "law (eqs 68-69, full law eqs 71-72), 2 = shaping plus linear damping "
-                    "T = -D_w w_rel, F = -D_v v_rel", min=0, max=2)
+                    "T = -D_w w_rel, F = -D_v v_rel, 3 = the robust law (damping on rates formed with an "
+                    "omega_T estimate, hover feedforward, disturbance observers; internal states)", min=0, max=3)
         self._param("eta13_base", R, "law 1: gain eta13 at t = 0 (< 0); the schedule is eta13(t) = eta13_base "
                     "eta13_growth^(t / eta13_time); torque = eta13 (F_C - F_C(z_e)) w/|w| [N m per J], force "
                     "likewise [N per J]", declared_type="EnergyGain", max=0.0)
@@ -170,6 +174,20 @@ class HoveringController(slave_base.SlaveBase):
         for i in range(3):
             self._param(f"damping_v[{i + 1}]", R, f"law 2: linear damping D_v, diagonal entry {i + 1} (>= 0)",
                         declared_type="LinearDamping", min=0.0)
+        for i in range(3):
+            self._param(f"robust_damping_w[{i + 1}]", R, f"law 3: angular damping D_w, diagonal entry {i + 1} "
+                        "(>= 0)", declared_type="AngularDamping", min=0.0)
+        for i in range(3):
+            self._param(f"robust_damping_v[{i + 1}]", R, f"law 3: linear damping D_v, diagonal entry {i + 1} "
+                        "(>= 0)", declared_type="LinearDamping", min=0.0)
+        self._param("observer_l1", R, "law 3: omega_T observer gain l1 (> 0; error s^2 + l1 s + l2)",
+                    declared_type="ObserverRate", min=0.0)
+        self._param("observer_l2", R, "law 3: omega_T observer gain l2 (> 0)", declared_type="ObserverRate2",
+                    min=0.0)
+        self._param("dob_torque", R, "law 3: bandwidth of the residual-torque observer (> 0)",
+                    declared_type="ObserverRate", min=0.0)
+        self._param("dob_force", R, "law 3: bandwidth of the residual-force observer (> 0)",
+                    declared_type="ObserverRate", min=0.0)
         self._param("max_torque", R, "actuator limit on |T| (the vector is scaled down, direction kept); "
                     "0 = unlimited", declared_type="Torque", min=0.0)
         self._param("max_force", R, "actuator limit on |F| (the vector is scaled down, direction kept); "
@@ -195,8 +213,12 @@ class HoveringController(slave_base.SlaveBase):
         assert tuple(outputs) == components.CONTROLLER_OUTPUT_NAMES
         # In initialisation mode as at communication points: T and F depend on the inputs
         # and on every parameter; F_C - F_C(z_e) (eq 36) only on the inputs, z_e and the gains.
+        # Law 3's observer gains act through the internal states only, which start from the
+        # first measurement whatever the gains: T and F do not depend on them at initialisation.
         inputs = self._names(Fmi2Causality.input)
-        initial_knowns = {name: inputs + self._names(Fmi2Causality.parameter) for name in outputs}
+        observers = {"observer_l1", "observer_l2", "dob_torque", "dob_force"}
+        parameters = [n for n in self._names(Fmi2Causality.parameter) if n not in observers]
+        initial_knowns = {name: inputs + parameters for name in outputs}
         initial_knowns["energy_error"] = inputs + body + list(gains)
         for name, (dtype, text) in outputs.items():
             self.register_variable(TypedReal(
@@ -242,7 +264,8 @@ class HoveringController(slave_base.SlaveBase):
         self._time = self._start_time
 
     def exit_initialization_mode(self):
-        self._ensure_component()
+        if self._ensure_component() is not None:
+            self._component.reset_states()  # law 3: the observers start from the first measurement
         self._phase = slave_base.PHASE_STEPPING
         self._time = self._start_time
         self._out = None
@@ -260,6 +283,9 @@ class HoveringController(slave_base.SlaveBase):
                 self.log(f"{self.instance_name}: {error} at t = {current_time:.9g} s; step discarded",
                          Fmi2Status.error)
                 return False
+            if _casimir_residual(self._z) <= OFF_MANIFOLD:  # law 3: integrate the observers over the step
+                self._component.set_inputs(self._z)
+                self._component.do_step(current_time, step_size)
             self._time = current_time + step_size
             self._out = None
             return True
@@ -294,6 +320,8 @@ class HoveringController(slave_base.SlaveBase):
                     out["energy_error"] = math.nan
                 else:
                     try:
+                        if self._phase != slave_base.PHASE_STEPPING:
+                            comp.reset_states()  # law 3: before the first step the states follow the inputs
                         comp.set_inputs(self._z)
                         out = dict(zip(components.INPUT_NAMES, comp.read_outputs(self._time).tolist()))
                         out["energy_error"] = None  # computed when read: the loop reads only T, F
@@ -322,6 +350,7 @@ class HoveringController(slave_base.SlaveBase):
             "params": dict(self._p), "inputs": list(self._z), "time": self._time,
             "start_time": self._start_time, "phase": self._phase, "failure": self._failure,
             "built": self._component is not None and self._built_from == self._p,
+            "component": None if self._component is None else self._component.get_state(),
         }
 
     def _set_fmu_state(self, state):
@@ -337,3 +366,5 @@ class HoveringController(slave_base.SlaveBase):
             return
         if self._ensure_component() is None:
             self.log(f"{self.instance_name}: cannot restore the FMU state: {self._failure}", Fmi2Status.error)
+        elif state.get("component") is not None:  # the observers' states (law 3), bit for bit
+            self._component.set_state(state["component"])

@@ -18,6 +18,7 @@ import textwrap
 import venv
 import zipfile
 from ctypes import byref
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -276,7 +277,7 @@ def test_controller_initial_unknowns(fmus, paper):
     """T and F depend on the 18 inputs and on every parameter; F_C - F_C(z_e) only on the
     inputs, z_e's parameters and the shaping gains.  Observed as for the plant, with the
     inputs at a state off z_e in every block and at t = 1000 s (so that the gain schedule
-    eta13(t) depends on its growth and time constant), under law 1 and law 2."""
+    eta13(t) depends on its growth and time constant), under laws 1, 2 and 3."""
     declared = _initial_unknowns(fmus[CONTROLLER])
     assert set(declared) == set(CONTROLLER_OUTPUT_NAMES)
     config, _, eq = paper
@@ -286,15 +287,16 @@ def test_controller_initial_unknowns(fmus, paper):
     z[:2] = 0.01 * z[2]  # spin about every axis too (Pi_e is along gamma_e = z)
     z = dict(zip(STATE_NAMES, map(float, z)))
     observed = [_observed_initial_dependencies(fmus[CONTROLLER], {**z, "law": law}, start=1000.0)
-                for law in (1, 2)]
+                for law in (1, 2, 3)]
     for out, deps in declared.items():
-        assert observed[0][out] | observed[1][out] <= deps, out
+        assert set().union(*(o[out] for o in observed)) <= deps, out
     # each declared known is observed on some output of its kind (a single component of T
     # or F may be independent of a known at one particular state)
     control = set(INPUT_NAMES)
-    assert set().union(*(observed[k][o] for k in (0, 1) for o in control)) == set().union(
+    assert set().union(*(observed[k][o] for k in (0, 1, 2) for o in control)) == set().union(
         *(declared[o] for o in control))
-    assert observed[0]["energy_error"] | observed[1]["energy_error"] == declared["energy_error"]
+    assert set().union(*(o["energy_error"] for o in observed)) == declared["energy_error"]
+    assert not declared["T[1]"] & {"observer_l1", "dob_force"}  # law 3's states start from the measurement
     assert set(STATE_NAMES) <= declared["energy_error"]
     assert not declared["energy_error"] & {"law", "eta13_base", "max_torque", "damping_w[1]"}
 
@@ -521,6 +523,37 @@ def test_controller_rollback(instances, paper):
     fmu.t = 0.0
     fmu.step(5e4)
     assert np.array_equal(fmu.get(CONTROLLER_OUTPUT_NAMES), later)
+
+
+def test_robust_controller_states_roll_back(instances, paper):
+    """Law 3: the observers' states are in getFMUstate/setFMUstate and its serialisation, bit for bit,
+    and doStep integrates them as the in-process component does."""
+    config, model, eq = paper
+    cfg = load_config(ROOT / "models" / "paper.toml")
+    comp = ControllerComponent(HoveringController(model, eq, cfg.shaping, replace(cfg.dissipation, law="robust")))
+    fmu = instances(CONTROLLER).init(law=LAW_CODES["robust"])
+    zs = _random_states(eq, 3, seed=11)
+    outs = []
+    for k, z in enumerate(zs):
+        fmu.set_reals(STATE_NAMES, z)
+        comp.set_inputs(z)
+        out = fmu.get(CONTROLLER_OUTPUT_NAMES)
+        # same arithmetic in the FMU's bundled copy of the core: equal to round-off
+        np.testing.assert_allclose(out[:6], comp.read_outputs(fmu.t), rtol=1e-12, atol=1e-15)
+        if k == 0:
+            saved = fmu.fmu.getFMUstate()
+            blob = fmu.fmu.serializeFMUstate(saved)
+        fmu.step(100.0)
+        comp.do_step(100.0 * k, 100.0)
+        outs.append(fmu.get(CONTROLLER_OUTPUT_NAMES))
+    for blob_or_state in (saved, fmu.fmu.deSerializeFMUstate(blob)):
+        fmu.fmu.setFMUstate(blob_or_state)
+        fmu.t = 0.0
+        for k, z in enumerate(zs):
+            fmu.set_reals(STATE_NAMES, z)
+            fmu.step(100.0)
+            assert np.array_equal(fmu.get(CONTROLLER_OUTPUT_NAMES), outs[k])
+    assert not np.array_equal(outs[0], outs[1])
 
 
 # --------------------------------------------------------------------------- robustness

@@ -167,6 +167,10 @@ class ControllerComponent:
             raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
         self._z = z
 
+    def reset_states(self) -> None:
+        """Forget the internal states: they start again from the next measurement."""
+        self._x = None
+
     @property
     def states(self) -> np.ndarray:
         """The internal states (initialised from the current inputs on first use)."""

@@ -40,6 +40,10 @@ __all__ = ["INITIAL_STATE_NAMES", "LAWS", "body_values", "plant_values", "contro
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
 #: Controller ``law`` parameter: code -> dissipation law name.
 LAWS = {code: law for law, code in LAW_CODES.items()}
+#: The [dissipation] gains that are 3-vectors (FMU parameters ``NAME[1]`` ... ``NAME[3]``) and the
+#: robust law's scalar gains.
+_VECTORS = ("damping_w", "damping_v", "robust_damping_w", "robust_damping_v")
+_ROBUST_SCALARS = ("observer_l1", "observer_l2", "dob_torque", "dob_force")
 
 
 def body_values(config: Config) -> dict[str, Any]:
@@ -80,9 +84,10 @@ def controller_values(config: Config, law: str, shaping: bool = True) -> dict[st
     d = config.dissipation
     values.update({"law": LAW_CODES[law], "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth,
                    "eta13_time": d.eta13_time, "epsilon": d.epsilon})
-    for i in range(3):
-        values[f"damping_w[{i + 1}]"] = d.damping_w[i]
-        values[f"damping_v[{i + 1}]"] = d.damping_v[i]
+    for key in _VECTORS:
+        for i in range(3):
+            values[f"{key}[{i + 1}]"] = getattr(d, key)[i]
+    values.update({key: getattr(d, key) for key in _ROBUST_SCALARS})
     return values
 
 
@@ -106,11 +111,11 @@ def controller_config(p: Mapping[str, Any]) -> Config:
     """
     law = int(p["law"])
     if law not in LAWS:
-        raise ParameterError(f"law: must be 0 (shaping only), 1 (paper) or 2 (damping), got {law}")
+        raise ParameterError(f"law: must be 0 (shaping only), 1 (paper), 2 (damping) or 3 (robust), got {law}")
     shaping = Shaping.from_etas(**{f"eta{k}": p[f"eta{k}"] for k in GAIN_INDICES})
     dissipation = Dissipation(
         law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],
         eta13_time=p["eta13_time"], epsilon=p["epsilon"],
-        damping_w=[p[f"damping_w[{i}]"] for i in (1, 2, 3)],
-        damping_v=[p[f"damping_v[{i}]"] for i in (1, 2, 3)])
+        **{key: [p[f"{key}[{i}]"] for i in (1, 2, 3)] for key in _VECTORS},
+        **{key: p[key] for key in _ROBUST_SCALARS})
     return body_config(p).with_(shaping=shaping, dissipation=dissipation)

@@ -112,6 +112,8 @@ UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
     "kg.m/s": ({"kg": 1, "m": 1, "s": -1}, 1.0, {}),
     "N.m.s": ({"kg": 1, "m": 2, "s": -1}, 1.0, {}),
     "N.s/m": ({"kg": 1, "s": -1}, 1.0, {}),
+    "1/s": ({"s": -1}, 1.0, {}),
+    "1/s2": ({"s": -2}, 1.0, {}),
 }
 
 #: Real types: name -> attributes of ``<SimpleType><Real .../>`` (quantity, unit,
@@ -139,6 +141,8 @@ TYPES: dict[str, dict[str, str]] = {
     "AngularDamping": {"quantity": "RotationalDampingConstant", "unit": "N.m.s"},
     "LinearDamping": {"quantity": "TranslationalDampingConstant", "unit": "N.s/m"},
     "EnergyGain": {"unit": "1"},
+    "ObserverRate": {"unit": "1/s"},
+    "ObserverRate2": {"unit": "1/s2"},
 }
 
 #: The paper's full-control case (eqs 62-72): 2e5 s at a 1 s communication step.

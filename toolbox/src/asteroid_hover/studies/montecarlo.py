@@ -147,7 +147,7 @@ class Noise:
     velocity_m_s: float = 1e-3
     attitude_deg: float = 0.05
     rate_rad_s: float = 1e-6
-    sample_step_s: float = 10.0
+    sample_step_s: float = 50.0
 
     def __post_init__(self) -> None:
         for key in ("position_m", "velocity_m_s", "attitude_deg", "rate_rad_s"):
