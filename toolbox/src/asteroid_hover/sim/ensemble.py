@@ -262,6 +262,29 @@ def _failure(reason_budget: bool, finite: bool, t: float, h: float, min_step: fl
             f"{min_step:g} s): the closed loop is too stiff here for an explicit integrator")
 
 
+def _checked(y0: Any, t_out: Any) -> tuple[np.ndarray, np.ndarray]:
+    y0 = np.array(y0, dtype=float)
+    if y0.ndim != 2:
+        raise ValueError(f"y0: must have shape (N, n), got {y0.shape}")
+    t_out = np.asarray(t_out, dtype=float)
+    if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
+        raise ValueError("t_out: must be at least two increasing times")
+    return y0, t_out
+
+
+def _land(landings: _Landings, landed: np.ndarray, k_next: np.ndarray, idx: np.ndarray, t: np.ndarray,
+          y: np.ndarray, f: np.ndarray, refresh: Callable | None) -> int:
+    """Deliver the landed cases' states, advance their targets and, with ``refresh``, evaluate
+    their derivative again just after the landing time (in place); returns the evaluations."""
+    li = np.flatnonzero(landed)
+    landings.land(k_next[li], idx[li], y[:, li].T, idx.size)
+    k_next[li] += 1
+    if refresh is None:
+        return 0
+    f[:, li] = np.asarray(refresh(np.where(landed, np.nextafter(t, np.inf), t), y), dtype=float)[:, li]
+    return 1
+
+
 def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.ndarray], np.ndarray]],
                    y0: np.ndarray, t_out: np.ndarray, *, rtol: float = ENSEMBLE_RTOL,
                    atol: float | np.ndarray = 1e-8, max_step: float = np.inf, min_step: float = 1e-6,
@@ -271,56 +294,35 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
                    refresh_at_landings: bool = False) -> EnsembleSolution:
     """Integrate N independent ODEs with per-case adaptive DOP853 steps, in lock step.
 
-    Internally the states are stored component-major, shape (n, Na): each component of
-    the active cases is one contiguous row, so the component arithmetic of eq 9 runs on
-    contiguous arrays.  The tableau and the step-size controller are those of
-    :class:`~asteroid_hover.core.integrator.DOP853` (:func:`~asteroid_hover.core.integrator.step_factor`,
-    :func:`~asteroid_hover.core.integrator.accepted_step`), applied per case.
-
     Parameters
     ----------
     make_fun : callable
-        ``make_fun(idx) -> fun`` with ``fun(t, y) -> dy/dt`` for the cases ``idx``:
-        ``t`` of shape (Na,) (one time per case), ``y`` of shape **(n, Na)**
-        (component-major), result of the same shape.  Called again whenever the active
-        set shrinks, so per-case parameters can be sub-selected once.
+        ``make_fun(idx) -> fun`` with ``fun(t, y) -> dy/dt`` for the cases ``idx``: ``t`` (Na,),
+        ``y`` (n, Na) component-major; called again whenever the active set shrinks.
     y0 : ndarray (N, n)
     t_out : ndarray (n_out,)
-        Increasing output times; t_out[0] is the initial time for every case.
+        Increasing output times; t_out[0] is every case's initial time.
     rtol, atol, max_step, min_step, max_steps
-        As :class:`~asteroid_hover.core.integrator.DOP853` (atol per component, shape (n,));
-        a rejected step below ``min_step`` or more than ``max_steps`` accepted steps
-        fails the case (the others go on).
+        As DOP853 (atol per component); a step below min_step or max_steps exceeded fails the case.
     keep : bool
-        Store the states at every output time (memory n_out x N x n doubles).
+        Store the states at every output time (DOP853's tableau and step control, per case).
     on_output : callable, optional
-        ``on_output(ks, idx, y)``: case ``idx[i]`` has reached t_out[ks[i]] with state
-        ``y[i]`` (shape (len(idx), n)).  Calls are batched (rows of several output times
-        and cases at once, in time order per case) to keep the per-call overhead off the
-        step loop; every landing is delivered before the function returns.
+        ``on_output(ks, idx, y)``: cases ``idx[i]`` reached t_out[ks[i]] with states ``y[i]``;
+        batched, in time order per case, all delivered before the function returns.
     progress : callable, optional
-        Called with the number of cases that just left the active set.
+        ``progress(k)``: k cases just left the active set (component-major (n, Na) states inside).
     refresh_at_landings : bool
-        The right-hand side jumps at the output times (an input held over each interval
-        (t_k, t_k+1], e.g. sampled measurement noise): after a case lands on t_k, its
-        derivative is evaluated again just after t_k (``np.nextafter``) instead of reusing
-        the last stage of the step that ended there.
+        The right-hand side jumps at the output times (an input held over (t_k, t_k+1]):
+        after landing on t_k a case's derivative is evaluated again just after t_k.
     """
     wall0 = _time.perf_counter()
-    y0 = np.array(y0, dtype=float)
-    if y0.ndim != 2:
-        raise ValueError(f"y0: must have shape (N, n), got {y0.shape}")
+    y0, t_out = _checked(y0, t_out)
     N, n = y0.shape
-    t_out = np.asarray(t_out, dtype=float)
-    if t_out.ndim != 1 or t_out.size < 2 or np.any(np.diff(t_out) <= 0):
-        raise ValueError("t_out: must be at least two increasing times")
     atol = np.broadcast_to(np.asarray(atol, dtype=float), (n,)).copy()
     atol_c = atol[:, None]
     landings = _Landings(t_out, y0, keep, on_output)
-    status = np.array(["ok"] * N, dtype=object)
-    message = [""] * N
-    steps = np.zeros(N, dtype=np.int64)
-    rejected = np.zeros(N, dtype=np.int64)
+    status, message = np.array(["ok"] * N, dtype=object), [""] * N
+    steps, rejected = np.zeros(N, dtype=np.int64), np.zeros(N, dtype=np.int64)
     t_final = np.full(N, t_out[0])
     y_final = y0.copy()
 
@@ -371,12 +373,7 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
         steps[idx[acc]] += 1
         rejected[idx[~acc]] += 1
         if np.any(landed):
-            li = np.flatnonzero(landed)
-            landings.land(k_next[li], idx[li], y[:, li].T, idx.size)
-            k_next[li] += 1
-            if refresh_at_landings:
-                f[:, li] = np.asarray(fun(np.where(landed, np.nextafter(t, np.inf), t), y), dtype=float)[:, li]
-                nfev += 1
+            nfev += _land(landings, landed, k_next, idx, t, y, f, fun if refresh_at_landings else None)
         finished = k_next >= t_out.size
         collapse = ~acc & (h < min_step)
         budget = steps[idx] > max_steps
@@ -519,6 +516,21 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     sol = solve_ensemble(make_fun, y0, t_land, rtol=rtol, atol=atol, max_step=max_step, min_step=min_step,
                          max_steps=max_steps, keep=False, on_output=on_output, progress=progress,
                          refresh_at_landings=sample_step is not None)
+    status, message, method, y_final, t_reached, fallback_wall, n_fallback = _fallbacks(
+        sol, plant, controller, t_out, last_k, last_y, rec, sensor, stiff_fallback, rtol, atol, fallback_timeout)
+    stats = {"wall_s": sol.wall_s + fallback_wall, "ensemble_wall_s": sol.wall_s, "fallback_wall_s": fallback_wall,
+             "fallback_cases": n_fallback, "iterations": sol.iterations, "nfev": sol.nfev,
+             "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": N}
+    return ClosedLoopEnsemble(t_out, rec.pos, rec.att, rec.energy, y_final[:, :18], y_final[:, 18], y_final[:, 19],
+                              rec.peak_T, rec.peak_F, sol, status, message, t_reached, method, rec.states, stats,
+                              x_final=y_final[:, 20:])
+
+
+def _fallbacks(sol: EnsembleSolution, plant: PlantBatch, controller: HoveringController, t_out: np.ndarray,
+               last_k: np.ndarray, last_y: np.ndarray, rec: "_Recorder", sensor: "Sensor | None",
+               stiff_fallback: str | None, rtol: float, atol: np.ndarray, fallback_timeout: float) -> tuple:
+    """The cases the ensemble gave up on, finished alone by ``stiff_fallback`` (see run_closed_loop)."""
+    N = sol.status.size
     status = sol.status.copy()
     message = list(sol.message)
     method = ["ensemble"] * N
@@ -545,12 +557,7 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
             message[j] = f"{why}; finished by {stiff_fallback} from t = {t_out[k0]:g} s ({r.nfev} evaluations)"
             y_final[j] = r.y[:, -1]
             t_reached[j] = t_out[-1]
-    stats = {"wall_s": sol.wall_s + fallback_wall, "ensemble_wall_s": sol.wall_s, "fallback_wall_s": fallback_wall,
-             "fallback_cases": n_fallback, "iterations": sol.iterations, "nfev": sol.nfev,
-             "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": N}
-    return ClosedLoopEnsemble(t_out, rec.pos, rec.att, rec.energy, y_final[:, :18], y_final[:, 18], y_final[:, 19],
-                              rec.peak_T, rec.peak_F, sol, status, message, t_reached, method, rec.states, stats,
-                              x_final=y_final[:, 20:])
+    return status, message, method, y_final, t_reached, fallback_wall, n_fallback
 
 
 def _landing_grid(t_out: np.ndarray, t_end: float, output_step: float,

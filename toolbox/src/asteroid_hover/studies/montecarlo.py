@@ -600,9 +600,11 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
 
     from ..sim.plots import save_figure
 
-    colors = {"paper": "#d62728", "damping": "#1f77b4", "none": "#7f7f7f"}
-    label = {"paper": "paper's law (eqs 68-72)", "damping": "damping law", "none": "shaping only"}
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5), constrained_layout=True)
+    colors = {"paper": "#d62728", "damping": "#1f77b4", "none": "#7f7f7f", "robust": "#17a589"}
+    label = {"paper": "paper's law (eqs 68-72)", "damping": "damping law", "none": "shaping only",
+             "robust": "robust law"}
+    fig, grid = plt.subplots(2, 3, figsize=(16, 8.5), constrained_layout=True)
+    axes = grid[0]
     ok = table[table["status"] == "ok"]
     summ = summarise(table, spec)
     succ_all = ok[ok["success"].fillna(False).astype(bool)]
@@ -633,6 +635,24 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
         inside = r > 0.2
         axes[2].text(x, r / 2 if inside else r + hi[x] + 0.02, f"{r:.3f}", ha="center",
                      color="white" if inside else "black", fontweight="bold")
+    for ax, key, name in zip(grid[1], ("peak_force_N", "peak_torque_Nm", "final_position_error_m"),
+                             ("peak |F| [N]", "peak |T| [N m]", "final |R - R_e| [m]")):
+        values = ok[key].dropna()
+        values = values[values > 0]
+        if not len(values):
+            continue
+        bins = np.geomspace(values.min(), values.max() * 1.0001, 40) if values.max() > values.min() else 10
+        for law in spec.laws:
+            sub = ok[(ok["law"] == law) & (ok[key] > 0)]
+            if len(sub):
+                ax.hist(sub[key], bins=bins, alpha=0.55, color=colors[law], label=label[law])
+        ax.set_xscale("log")
+        ax.set_xlabel(name + " (all runs)")
+        ax.set_ylabel("cases")
+        ax.legend(fontsize=8)
+    for limit, ax in ((spec.max_force, grid[1][0]), (spec.max_torque, grid[1][1])):
+        if math.isfinite(limit):
+            ax.axvline(limit, color="k", ls="--", lw=1, label="actuator limit")
     fig.suptitle(f"Monte Carlo, N = {spec.n} per law: within {spec.position_bound_m:g} m and "
                  f"{spec.attitude_bound_deg:g} deg from {spec.deadline_s:g} s on")
     paths = {"distributions": str(save_figure(fig, out / "distributions.png"))}
