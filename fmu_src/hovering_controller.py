@@ -71,11 +71,8 @@ TypedReal, TypedInteger = slave_base.TypedReal, slave_base.TypedInteger
 
 #: The paper's gains (eq 66) by parameter name; the other diagonal gains of eqs 45-48 are zero.
 PAPER_GAINS = {f"eta{k}": value for k, value in params.PAPER_GAINS.items()}
-#: An input state farther than this from the Casimir manifold (eq 5, max |C_i - C_i(Sigma)|)
-#: is no measurement (e.g. the all-zero initial connector values of fmpy's SSP runner, 0.5
-#: off, where F_C is undefined at R = 0): the outputs are then T = F = 0 and energy_error
-#: NaN.  Grossly invalid only: the perturbed test states used to check the law reach 0.34.
-OFF_MANIFOLD = 0.4
+#: Off-manifold threshold of the input state (see components.OFF_MANIFOLD).
+OFF_MANIFOLD = components.OFF_MANIFOLD
 
 
 def _casimir_residual(z):

@@ -20,8 +20,8 @@ PACKAGE = Path(asteroid_hover.__file__).parent
 
 #: Lowest first; equal ranks are peers.
 LAYERS = {
-    "io": 0, "core": 1, "coupling": 2, "analysis": 3, "sim": 4, "fmu": 5, "cosim": 6,
-    "studies": 7, "report": 7, "cli": 8,
+    "io": 0, "core": 1, "coupling": 2, "codegen": 3, "analysis": 4, "sim": 5, "fmu": 6, "cosim": 7,
+    "studies": 8, "report": 8, "cli": 9,
 }
 CORE_THIRD_PARTY = {"numpy", "scipy"}
 

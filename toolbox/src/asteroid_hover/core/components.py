@@ -12,18 +12,21 @@ dict, so a step can be rolled back and replayed exactly.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from .controllers import HoveringController
-from .dynamics import STATE_NAMES, Model, casimir_residual
+from .dynamics import STATE_NAMES, Model, _components, casimir_residual_components
 from .equilibrium import Equilibrium
 from .integrator import DOP853
+from .ops import NUMERIC
 
 __all__ = [
     "STATE_SCALE", "INPUT_NAMES", "PLANT_OUTPUT_NAMES", "CONTROLLER_OUTPUT_NAMES",
-    "attitude_error", "PlantComponent", "ControllerComponent",
+    "DERIVED_NAMES", "OFF_MANIFOLD", "attitude_error", "attitude_error_components", "derived_outputs", "PlantComponent",
+    "ControllerComponent",
 ]
 
 #: Typical magnitude of each state component (Pi ~ 1e2 N m s, direction cosines ~ 1,
@@ -34,6 +37,15 @@ DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error",
                  "w_rel[1]", "w_rel[2]", "w_rel[3]", "v_rel[1]", "v_rel[2]", "v_rel[3]")
 PLANT_OUTPUT_NAMES = STATE_NAMES + DERIVED_NAMES
 CONTROLLER_OUTPUT_NAMES = INPUT_NAMES + ("energy_error",)
+#: The controller FMUs treat an input state farther than this from the Casimir manifold
+#: (eq 5, max |C_i - C_i(Sigma)|) as no measurement (e.g. the all-zero initial connector
+#: values of fmpy's SSP runner, 0.5 off, where F_C is undefined at R = 0): the outputs are
+#: then T = F = 0 and energy_error NaN.  Grossly invalid only: the perturbed test states
+#: used to check the law reach 0.34.
+OFF_MANIFOLD = 0.4
+
+
+_TWO_SQRT2 = 2.0 * math.sqrt(2.0)
 
 
 def attitude_error(z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
@@ -42,9 +54,26 @@ def attitude_error(z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
     Uses theta = 2 asin(|C - C_e|_F / (2 sqrt 2)) with C = [alpha beta gamma],
     accurate for small angles (arccos of the trace is not).
     """
-    d = np.asarray(z, dtype=float)[..., 3:12] - z_e[3:12]
-    s = np.sqrt(np.sum(d * d, axis=-1)) / (2.0 * np.sqrt(2.0))
-    return 2.0 * np.arcsin(np.clip(s, 0.0, 1.0))
+    return attitude_error_components(_components(z)[3:12], np.asarray(z_e, dtype=float)[3:12].tolist())
+
+
+def attitude_error_components(triad: Any, triad_e: Any, ops: Any = NUMERIC) -> Any:
+    """:func:`attitude_error` on the 9 components of (alpha, beta, gamma) and those of z_e."""
+    s = ops.sqrt(sum((a - b) * (a - b) for a, b in zip(triad, triad_e))) / _TWO_SQRT2
+    return 2.0 * ops.arcsin(ops.minimum(s, 1.0))
+
+
+def derived_outputs(model: Model, z_e: Any, c: Any, ops: Any = NUMERIC) -> tuple:
+    """The plant's derived outputs (:data:`DERIVED_NAMES`) on the 18 state components.
+
+    H (eq 6), the Casimir residual (eq 5), |R - R_e|, the attitude error, the relative
+    angular velocity and velocity (dH/dPi, dH/dP).
+    """
+    dR = [c[12 + i] - z_e[12 + i] for i in range(3)]
+    return (model._hamiltonian(*c), casimir_residual_components(*c[3:12], ops=ops),
+            ops.sqrt(dR[0] * dR[0] + dR[1] * dR[1] + dR[2] * dR[2]),
+            attitude_error_components(c[3:12], z_e[3:12], ops),
+            *model._relative_angular_velocity(*c), *model._relative_velocity(*c))
 
 
 class PlantComponent:
@@ -113,15 +142,10 @@ class PlantComponent:
 
     def outputs(self) -> dict[str, float]:
         """The state and the derived signals, by the FMU's variable names."""
-        z = self.state
-        m, eq = self.model, self.equilibrium
-        values = dict(zip(STATE_NAMES, z.tolist()))
-        values["H"] = float(m.hamiltonian(z))
-        values["casimir_residual"] = float(casimir_residual(z))
-        values["position_error"] = float(np.linalg.norm(z[12:15] - eq.z_e[12:15]))
-        values["attitude_error"] = float(attitude_error(z, eq.z_e))
-        for name, v in zip(DERIVED_NAMES[4:], np.r_[m.relative_angular_velocity(z), m.relative_velocity(z)]):
-            values[name] = float(v)
+        z = self.state.tolist()
+        values = dict(zip(STATE_NAMES, z))
+        derived = derived_outputs(self.model, self.equilibrium.z_e.tolist(), z)
+        values.update(zip(DERIVED_NAMES, map(float, derived)))
         return values
 
     def get_state(self) -> dict[str, Any]:

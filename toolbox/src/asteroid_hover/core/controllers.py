@@ -29,13 +29,15 @@ dF_C/dt = -(w' D_w w + v' D_v v) <= 0 and, by LaSalle, asymptotic stability.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from .dynamics import Model, _components, _cross, _pack
+from .dynamics import Model, _components, _cross, _pack, casimir_values
 from .equilibrium import Equilibrium, find_equilibrium
+from .ops import NUMERIC
 from .params import Config, Dissipation, ParameterError, Shaping
 
 __all__ = ["HoveringController", "make_controller", "LAW_CODES"]
@@ -73,45 +75,68 @@ class HoveringController:
             value = getattr(self, name)
             if not value > 0.0:
                 raise ParameterError(f"controller.{name}: must be > 0 (inf for unlimited), got {value}")
-        F_e = float(self._F(self.equilibrium.z_e))
+        # Plain floats and lists for the component-wise laws below (one state, or the
+        # columns of a batch; the code generator runs them on symbols).
+        W = self.shaping.W
+        object.__setattr__(self, "_w_terms", [(i, j, float(W[i, j])) for i, j in zip(*np.nonzero(W))])
+        object.__setattr__(self, "_z_e", self.equilibrium.z_e.tolist())
+        object.__setattr__(self, "_R_e", float(self.equilibrium.R_e))
+        object.__setattr__(self, "_mu", self.equilibrium.multipliers.tolist())
+        object.__setattr__(self, "energy_at_equilibrium", 0.0)
+        F_e = float(self._modified_energy(self._z_e))
         object.__setattr__(self, "energy_at_equilibrium", F_e)
 
     # ------------------------------------------------------------- energies
-    # The hot paths below use the component arithmetic of :mod:`.dynamics` (floats for
-    # one state, columns for a batch): np.cross on 3-vectors costs ~15 us a call.
-    def _F(self, z: np.ndarray) -> np.ndarray:
-        """Variational Lagrangian F = H - sum mu_i C_i (eq 12)."""
-        c = _components(z)
-        a, b, g = c[3:6], c[6:9], c[9:12]
-        dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
-        C = (0.5 * dot(a, a), 0.5 * dot(b, b), 0.5 * dot(g, g), dot(a, b), dot(a, g), dot(b, g))
-        mu = self.equilibrium.multipliers.tolist()
-        return self.model.hamiltonian(z) - sum(m * ci for m, ci in zip(mu, C))
+    # The component arithmetic of :mod:`.dynamics` (floats for one state, columns for a
+    # batch, symbols for the generated C): np.cross on 3-vectors costs ~15 us a call.
+    def _F(self, c: Any) -> Any:
+        """Variational Lagrangian F = H - sum mu_i C_i (eq 12) on the 18 state components."""
+        C = casimir_values(*c[3:12])
+        return self.model._hamiltonian(*c) - sum(m * ci for m, ci in zip(self._mu, C))
+
+    def _delta(self, c: Any) -> list:
+        """delta = [dalpha, dbeta, dgamma, dR] = z[3:15] - z_e[3:15] (eq 39)."""
+        return [c[3 + i] - self._z_e[3 + i] for i in range(12)]
+
+    def _artificial_potential(self, c: Any) -> Any:
+        d = self._delta(c)
+        return 0.5 * sum(w * d[i] * d[j] for i, j, w in self._w_terms)
+
+    def _modified_energy(self, c: Any) -> Any:
+        return self._F(c) + self._artificial_potential(c)
+
+    def energy_error_components(self, c: Any) -> Any:
+        """:meth:`energy_error` on the 18 state components."""
+        return self._modified_energy(c) - self.energy_at_equilibrium
 
     def artificial_potential(self, z: np.ndarray) -> np.ndarray:
         """Delta V (eq 39) [J]."""
-        d = np.asarray(z, dtype=float)[..., 3:15] - self.equilibrium.z_e[3:15]
-        return 0.5 * np.sum((d @ self.shaping.W) * d, axis=-1)
+        return self._artificial_potential(_components(z))
 
     def modified_energy(self, z: np.ndarray) -> np.ndarray:
         """F_C(z) = F(z) + Delta V (eq 36) [J]: conserved under potential shaping."""
-        return self._F(z) + self.artificial_potential(z)
+        return self._modified_energy(_components(z))
 
     def energy_error(self, z: np.ndarray) -> np.ndarray:
         """F_C(z) - F_C(z_e) [J]: >= 0 near a stable z_e, driven to 0 by dissipation."""
-        return self.modified_energy(z) - self.energy_at_equilibrium
+        return self.energy_error_components(_components(z))
 
     # ------------------------------------------------------------- control laws
     def shaping_control(self, z: np.ndarray) -> np.ndarray:
         """Potential shaping torque and force [T_C1, F_C1] (eqs 41-42)."""
-        z = np.asarray(z, dtype=float)
-        g = _components((z[..., 3:15] - self.equilibrium.z_e[3:15]) @ self.shaping.W)
-        c = _components(z)
+        return _pack(self.shaping_components(_components(z)), z)
+
+    def shaping_components(self, c: Any) -> tuple:
+        """:meth:`shaping_control` on the 18 state components."""
+        d = self._delta(c)
+        g = [0.0] * 12  # g = W delta, the gradient of Delta V
+        for i, j, w in self._w_terms:
+            g[j] = g[j] + d[i] * w
         T = [0.0, 0.0, 0.0]
         for k in range(4):  # alpha x g_alpha + beta x g_beta + gamma x g_gamma + R x g_R
             cr = _cross(*c[3 + 3 * k:6 + 3 * k], *g[3 * k:3 * k + 3])
             T = [T[i] + cr[i] for i in range(3)]
-        return _pack((*T, -g[9], -g[10], -g[11]), z)
+        return (*T, -g[9], -g[10], -g[11])
 
     def eta13(self, t: float | np.ndarray) -> float | np.ndarray:
         """Scheduled gain eta13(t) = base * growth**(t / time) (the paper: -1.6^(t/1e4) 1e-2)."""
@@ -120,42 +145,49 @@ class HoveringController:
 
     def dissipation_control(self, t: float | np.ndarray, z: np.ndarray) -> np.ndarray:
         """Energy dissipation torque and force [T_C2, F_C2] (eqs 68-69, or the damping law)."""
+        if self.dissipation.law == "none":
+            return np.zeros(np.shape(z)[:-1] + (6,))
+        return _pack(self.dissipation_components(t, _components(z)), z)
+
+    def dissipation_components(self, t: Any, c: Any, ops: Any = NUMERIC) -> tuple:
+        """:meth:`dissipation_control` on the 18 state components."""
         d = self.dissipation
         if d.law == "none":
-            return np.zeros(np.shape(z)[:-1] + (6,))
+            return (0.0,) * 6
         m = self.model
-        c = _components(z)
-        w = [c[i] / I - m.omega * c[9 + i] for i, I in enumerate((m.Ixx, m.Iyy, m.Izz))]
-        v = _components(m.relative_velocity(z))
+        w = m._relative_angular_velocity(*c)
+        v = m._relative_velocity(*c)
         if d.law == "damping":
-            return _pack(tuple(-k * x for k, x in zip(d.damping_w + d.damping_v, (*w, *v))), z)
-        gain = self.eta13(t) * self.energy_error(z)  # t: a time, or one per state
+            return tuple(-k * x for k, x in zip((*d.damping_w, *d.damping_v), (*w, *v)))
+        gain = self.eta13(t) * self.energy_error_components(c)  # t: a time, or one per state
         e_w = d.epsilon * m.omega
-        e_v = d.epsilon * m.omega * self.equilibrium.R_e
-        return _pack((*_unit(w, e_w, gain), *_unit(v, e_v, gain)), z)
+        e_v = d.epsilon * m.omega * self._R_e
+        return (*_unit(w, e_w, gain, ops), *_unit(v, e_v, gain, ops))
 
     def control(self, t: float | np.ndarray, z: np.ndarray) -> np.ndarray:
         """Full law u = [T_C, F_C] = shaping + dissipation (eqs 71-72), saturated to the limits."""
-        u = self.shaping_control(z) + self.dissipation_control(t, z)
-        return _saturate(_saturate(u, slice(0, 3), self.max_torque), slice(3, 6), self.max_force)
+        return _pack(self.control_components(t, _components(z)), z)
+
+    def control_components(self, t: Any, c: Any, ops: Any = NUMERIC) -> tuple:
+        """:meth:`control` on the 18 state components."""
+        u = [a + b for a, b in zip(self.shaping_components(c), self.dissipation_components(t, c, ops))]
+        return (*_saturate(u[:3], self.max_torque, ops), *_saturate(u[3:], self.max_force, ops))
 
 
-def _unit(v: list, eps: float, gain: Any) -> tuple:
+def _unit(v: Any, eps: Any, gain: Any, ops: Any) -> tuple:
     """gain * v / sqrt(|v|^2 + eps^2); for eps = 0 the exact unit vector with 0/0 taken as 0."""
     n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + eps * eps) ** 0.5
-    k = np.divide(gain, n, out=np.zeros_like(n, dtype=float), where=n > 0.0) if np.ndim(n) else \
-        (gain / n if n > 0.0 else 0.0 * gain)
+    k = ops.div_or_zero(gain, n)
     return k * v[0], k * v[1], k * v[2]
 
 
-def _saturate(u: np.ndarray, part: slice, limit: float) -> np.ndarray:
-    if not np.isfinite(limit):
-        return u
-    n = np.linalg.norm(u[..., part], axis=-1, keepdims=True)
-    scale = np.minimum(1.0, limit / np.maximum(n, 1e-300))
-    u = u.copy()
-    u[..., part] *= scale
-    return u
+def _saturate(u: list, limit: Any, ops: Any) -> tuple:
+    """u scaled down to |u| <= limit, direction kept (an infinite limit leaves u as it is)."""
+    if isinstance(limit, float) and not math.isfinite(limit):
+        return tuple(u)
+    n = (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) ** 0.5
+    scale = ops.minimum(1.0, limit / ops.maximum(n, 1e-300))
+    return tuple(x * scale for x in u)
 
 
 def make_controller(config: Config, law: str | None = None, model: Model | None = None,

@@ -21,11 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from .params import Asteroid, Spacecraft
+from .ops import NUMERIC
+from .params import Asteroid, Spacecraft, harmonic_coefficient
 
 __all__ = [
     "PI", "ALPHA", "BETA", "GAMMA", "R", "P", "STATE_NAMES", "BLOCK_NAMES",
-    "Model", "hat", "poisson_tensor",
+    "Model", "hat", "poisson_tensor", "model_constants", "casimirs", "casimir_values", "casimir_residual",
+    "CASIMIR_VALUES",
 ]
 
 PI, ALPHA, BETA, GAMMA, R, P = (slice(3 * i, 3 * i + 3) for i in range(6))
@@ -58,6 +60,20 @@ def _cross(a1: Any, a2: Any, a3: Any, b1: Any, b2: Any, b3: Any) -> tuple[Any, A
     return a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1
 
 
+def model_constants(mu, c20, c22, radius, omega, mass, Ixx, Iyy, Izz) -> dict[str, Any]:
+    """The constants of eqs 6-7 from the asteroid and spacecraft parameters.
+
+    Component-wise arithmetic: runs on floats, arrays and symbols (the generated C).
+    """
+    tau0, tau2 = harmonic_coefficient(radius, c20), harmonic_coefficient(radius, c22)
+    return dict(
+        mu=mu, m=mass, Ixx=Ixx, Iyy=Iyy, Izz=Izz, omega=omega, tau0=tau0, tau2=tau2,
+        c=1.5 * mu,                                  # Q prefactor
+        k3=0.5 * mu * (Ixx + Iyy + Izz - mass * tau0),
+        mt0=mass * tau0, mt2=mass * tau2,
+    )
+
+
 @dataclass(frozen=True)
 class Model:
     """The asteroid-spacecraft system with the second degree and order field (eqs 6-11).
@@ -81,16 +97,8 @@ class Model:
 
     def __post_init__(self) -> None:
         a, s = self.asteroid, self.spacecraft
-        Ixx, Iyy, Izz = s.inertia
-        m = s.mass
         # Plain floats, read once: the hot paths below never touch a dataclass.
-        consts = dict(
-            mu=a.mu, m=m, Ixx=Ixx, Iyy=Iyy, Izz=Izz, omega=a.omega,
-            tau0=a.tau0, tau2=a.tau2,
-            c=1.5 * a.mu,                                # Q prefactor
-            k3=0.5 * a.mu * (Ixx + Iyy + Izz - m * a.tau0),
-            mt0=m * a.tau0, mt2=m * a.tau2,
-        )
+        consts = model_constants(a.mu, a.c20, a.c22, a.radius, a.omega, s.mass, *s.inertia)
         for key, value in consts.items():
             object.__setattr__(self, key, float(value))
         object.__setattr__(self, "inertia", np.array(s.inertia))
@@ -112,8 +120,11 @@ class Model:
 
     def potential(self, z: np.ndarray) -> Any:
         """Gravitational potential V(R, alpha, beta, gamma) (eq 7) [J]; z of shape (18,) or (N, 18)."""
-        c = _components(z)
-        ir1, _, ir3, ir5, _, _, _, Q = self._potential_terms(*c[3:15])
+        return self._potential(*_components(z)[3:15])
+
+    def _potential(self, a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz):
+        """V (eq 7) on the components of alpha, beta, gamma, R."""
+        ir1, _, ir3, ir5, _, _, _, Q = self._potential_terms(a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz)
         return -self.mu * self.m * ir1 - self.k3 * ir3 + Q * ir5
 
     def potential_gradient(self, z: np.ndarray) -> np.ndarray:
@@ -146,16 +157,22 @@ class Model:
     # ---------------------------------------------------------------- Hamiltonian
     def hamiltonian(self, z: np.ndarray) -> Any:
         """H(z) (eq 6) [J]; a float for one state, an (N,) array for a batch."""
-        (p1, p2, p3, a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz, q1, q2, q3) = _components(z)
+        return self._hamiltonian(*_components(z))
+
+    def _hamiltonian(self, p1, p2, p3, a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz, q1, q2, q3):
+        """H (eq 6) on the 18 state components."""
         kin = 0.5 * (p1 * p1 / self.Ixx + p2 * p2 / self.Iyy + p3 * p3 / self.Izz)
         kin = kin + 0.5 * (q1 * q1 + q2 * q2 + q3 * q3) / self.m
         gx, gy, gz = _cross(g1, g2, g3, x, y, zz)
         coriolis = -self.omega * (p1 * g1 + p2 * g2 + p3 * g3) - self.omega * (q1 * gx + q2 * gy + q3 * gz)
-        return kin + coriolis + self.potential(z)
+        return kin + coriolis + self._potential(a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz)
 
     def hamiltonian_gradient(self, z: np.ndarray) -> np.ndarray:
         """grad_z H (the middle column of eq 9), shape (18,) or (N, 18)."""
-        (p1, p2, p3, a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz, q1, q2, q3) = _components(z)
+        return _pack(self._hamiltonian_gradient(*_components(z)), z)
+
+    def _hamiltonian_gradient(self, p1, p2, p3, a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz, q1, q2, q3):
+        """grad_z H on the 18 state components (an 18-tuple)."""
         w = self.omega
         dV = self._potential_gradient(a1, a2, a3, b1, b2, b3, g1, g2, g3, x, y, zz)
         rp = _cross(x, y, zz, q1, q2, q3)
@@ -168,7 +185,7 @@ class Model:
             -w * pg[0] + dV[9], -w * pg[1] + dV[10], -w * pg[2] + dV[11],
             q1 / self.m - w * gR[0], q2 / self.m - w * gR[1], q3 / self.m - w * gR[2],
         )
-        return _pack(out, z)
+        return out
 
     # ------------------------------------------------------------ equations of motion
     def vector_field(self, z: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
@@ -230,15 +247,20 @@ class Model:
     # ------------------------------------------------------------------ relative motion
     def relative_angular_velocity(self, z: np.ndarray) -> np.ndarray:
         """I^-1 Pi - omega_T gamma [rad/s]: angular velocity relative to the asteroid (dH/dPi)."""
-        z = np.asarray(z, dtype=float)
-        return z[..., PI] / self.inertia - self.omega * z[..., GAMMA]
+        return _pack(self._relative_angular_velocity(*_components(z)), z)
+
+    def _relative_angular_velocity(self, p1, p2, p3, a1, a2, a3, b1, b2, b3, g1, g2, g3, *_):
+        o = self.omega
+        return p1 / self.Ixx - o * g1, p2 / self.Iyy - o * g2, p3 / self.Izz - o * g3
 
     def relative_velocity(self, z: np.ndarray) -> np.ndarray:
         """P/m - omega_T gamma x R [m/s]: velocity relative to the asteroid, body frame (dH/dP)."""
-        c = _components(z)
+        return _pack(self._relative_velocity(*_components(z)), z)
+
+    def _relative_velocity(self, *c):
         gR = _cross(*c[9:12], *c[12:15])
         o, im = self.omega, 1.0 / self.m
-        return _pack((c[15] * im - o * gR[0], c[16] * im - o * gR[1], c[17] * im - o * gR[2]), z)
+        return c[15] * im - o * gR[0], c[16] * im - o * gR[1], c[17] * im - o * gR[2]
 
     # -------------------------------------------------------------------- Hessians
     def potential_hessian(self, z: np.ndarray) -> np.ndarray:
@@ -311,10 +333,15 @@ class Model:
 # ------------------------------------------------------------------ Casimirs (eq 5)
 def casimirs(z: np.ndarray) -> np.ndarray:
     """C1..C6 (eq 5): alpha.alpha/2, beta.beta/2, gamma.gamma/2, alpha.beta, alpha.gamma, beta.gamma."""
-    z = np.asarray(z, dtype=float)
-    a, b, g = z[..., ALPHA], z[..., BETA], z[..., GAMMA]
-    dot = lambda u, v: np.sum(u * v, axis=-1)  # noqa: E731
-    return np.stack([dot(a, a) / 2, dot(b, b) / 2, dot(g, g) / 2, dot(a, b), dot(a, g), dot(b, g)], axis=-1)
+    c = _components(z)
+    return _pack(casimir_values(*c[3:12]), z)
+
+
+def casimir_values(a1, a2, a3, b1, b2, b3, g1, g2, g3) -> tuple[Any, ...]:
+    """The six Casimirs (eq 5) on the components of alpha, beta, gamma."""
+    a, b, g = (a1, a2, a3), (b1, b2, b3), (g1, g2, g3)
+    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
+    return 0.5 * dot(a, a), 0.5 * dot(b, b), 0.5 * dot(g, g), dot(a, b), dot(a, g), dot(b, g)
 
 
 #: Values of the Casimirs on the invariant manifold Sigma (eq 5).
@@ -323,7 +350,13 @@ CASIMIR_VALUES = np.array([0.5, 0.5, 0.5, 0.0, 0.0, 0.0])
 
 def casimir_residual(z: np.ndarray) -> Any:
     """max_i |C_i(z) - C_i(Sigma)|: distance of the state from the manifold (eq 5)."""
-    return np.max(np.abs(casimirs(z) - CASIMIR_VALUES), axis=-1)
+    return casimir_residual_components(*_components(z)[3:12])
+
+
+def casimir_residual_components(a1, a2, a3, b1, b2, b3, g1, g2, g3, ops: Any = NUMERIC) -> Any:
+    """:func:`casimir_residual` on the components of alpha, beta, gamma."""
+    values = casimir_values(a1, a2, a3, b1, b2, b3, g1, g2, g3)
+    return ops.max_abs([ci - c0 for ci, c0 in zip(values, CASIMIR_VALUES.tolist())])
 
 
 def casimir_gradients(z: np.ndarray) -> np.ndarray:

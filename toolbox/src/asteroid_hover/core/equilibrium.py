@@ -21,16 +21,18 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
-from .dynamics import Model, casimir_gradients
+from .dynamics import Model, _cross, casimir_gradients
 from .params import Config, EquilibriumChoice, ParameterError
 
-__all__ = ["Equilibrium", "radial_balance", "radial_roots", "find_equilibrium", "equilibrium_state"]
+__all__ = ["Equilibrium", "radial_balance", "radial_roots", "find_equilibrium", "equilibrium_state",
+           "equilibrium_components", "radial_balance_components", "AXIS_DIRECTIONS"]
 
-_AXIS_DIRECTIONS = {
+AXIS_DIRECTIONS = {
     "u": np.array([1.0, 0.0, 0.0]),
     "-u": np.array([-1.0, 0.0, 0.0]),
     "v": np.array([0.0, 1.0, 0.0]),
@@ -68,20 +70,27 @@ class Equilibrium:
     @property
     def direction(self) -> np.ndarray:
         """Unit vector of the hovering axis, body frame (= asteroid frame at z_e)."""
-        return _AXIS_DIRECTIONS[self.axis]
+        return AXIS_DIRECTIONS[self.axis]
 
 
 def equilibrium_state(model: Model, axis: str, R_e: float) -> np.ndarray:
     """z_e for the hovering axis and radius (eqs 14-15)."""
-    n = _AXIS_DIRECTIONS[axis]
-    gamma = np.array([0.0, 0.0, 1.0])
-    R = R_e * n
-    z = np.zeros(18)
-    z[3:12] = np.eye(3).ravel()          # alpha_e, beta_e, gamma_e = e1, e2, e3
-    z[0:3] = model.inertia * model.omega * gamma        # Pi_e = I omega gamma_e
-    z[12:15] = R
-    z[15:18] = model.m * model.omega * np.cross(gamma, R)  # P_e (eq 13f)
-    return z
+    return np.array(equilibrium_components(model, AXIS_DIRECTIONS[axis].tolist(), R_e), dtype=float)
+
+
+def equilibrium_components(model: Model, n: Any, R_e: Any) -> tuple[Any, ...]:
+    """z_e (eqs 14-15) as 18 components, for the axis direction n and the radius R_e.
+
+    alpha_e, beta_e, gamma_e = e1, e2, e3; Pi_e = I omega gamma_e; R_e n;
+    P_e = m omega gamma_e x R (eq 13f).  Floats, columns or symbols.
+    """
+    g = (0.0, 0.0, 1.0)
+    R = (R_e * n[0], R_e * n[1], R_e * n[2])
+    w = model.omega
+    P = _cross(*g, *R)
+    return (model.Ixx * w * g[0], model.Iyy * w * g[1], model.Izz * w * g[2],
+            1.0, 0.0, 0.0, 0.0, 1.0, 0.0, *g, *R,
+            model.m * w * P[0], model.m * w * P[1], model.m * w * P[2])
 
 
 def radial_balance(model: Model, axis: str, r: float | np.ndarray) -> np.ndarray:
@@ -90,21 +99,35 @@ def radial_balance(model: Model, axis: str, r: float | np.ndarray) -> np.ndarray
     For axis "u" this is eq 16 rearranged; its roots are the equilibrium radii.
     """
     r = np.atleast_1d(np.asarray(r, dtype=float))
-    n = _AXIS_DIRECTIONS[axis]
-    z = np.tile(equilibrium_state(model, axis, 1.0), (r.size, 1))
-    z[:, 12:15] = r[:, None] * n
-    dV_dR = model.potential_gradient(z)[:, 9:12]
-    return dV_dR @ n / model.m - model.omega**2 * r
+    return radial_balance_components(model, AXIS_DIRECTIONS[axis].tolist(), r)
 
 
-def radial_roots(model: Model, axis: str, samples: int = 4000) -> list[float]:
+def radial_balance_components(model: Model, n: Any, r: Any) -> Any:
+    """:func:`radial_balance` for the axis direction n (floats, columns or symbols)."""
+    z = equilibrium_components(model, n, r)
+    d = model._potential_gradient(*z[3:15])
+    return (d[9] * n[0] + d[10] * n[1] + d[11] * n[2]) / model.m - model.omega**2 * r
+
+
+#: The bracketing grid of :func:`radial_roots`: geometric, from ROOT_GRID_SPAN[0] to
+#: ROOT_GRID_SPAN[1] times the synchronous radius, ROOT_GRID_SAMPLES points; Brent's
+#: method then refines each bracket to ROOT_XTOL times its left end (and 4 eps relative).
+ROOT_GRID_SPAN, ROOT_GRID_SAMPLES, ROOT_XTOL, ROOT_MAXITER = (1e-3, 1e3), 4000, 1e-14, 200
+
+
+def synchronous_radius(model: Model) -> Any:
+    """(mu / omega^2)^(1/3) [m]: where a point mass would orbit with the asteroid's rotation."""
+    return (model.mu / model.omega**2) ** (1.0 / 3.0)
+
+
+def radial_roots(model: Model, axis: str, samples: int = ROOT_GRID_SAMPLES) -> list[float]:
     """All roots of the radial balance on an axis, bracketed on a log grid and refined by Brent's method.
 
     The grid spans 1e-3 to 1e3 times the synchronous radius (mu/omega^2)^(1/3), which
     contains every root of the second-order field for physical parameters.
     """
-    r_sync = (model.mu / model.omega**2) ** (1.0 / 3.0)
-    grid = np.geomspace(1e-3 * r_sync, 1e3 * r_sync, samples)
+    r_sync = synchronous_radius(model)
+    grid = np.geomspace(ROOT_GRID_SPAN[0] * r_sync, ROOT_GRID_SPAN[1] * r_sync, samples)
     f = radial_balance(model, axis, grid)
     roots = []
     for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
@@ -112,7 +135,7 @@ def radial_roots(model: Model, axis: str, samples: int = 4000) -> list[float]:
             roots.append(float(grid[i]))
             continue
         roots.append(brentq(lambda r: radial_balance(model, axis, r)[0], grid[i], grid[i + 1],
-                            xtol=1e-14 * grid[i], rtol=4 * np.finfo(float).eps, maxiter=200))
+                            xtol=ROOT_XTOL * grid[i], rtol=4 * np.finfo(float).eps, maxiter=ROOT_MAXITER))
     return sorted(set(roots))
 
 

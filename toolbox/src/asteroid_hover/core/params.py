@@ -106,12 +106,17 @@ class Asteroid:
     @property
     def tau0(self) -> float:
         """tau0 = a_e^2 C20 [m^2] (eq 7)."""
-        return self.radius**2 * self.c20
+        return harmonic_coefficient(self.radius, self.c20)
 
     @property
     def tau2(self) -> float:
         """tau2 = a_e^2 C22 [m^2] (eq 7)."""
-        return self.radius**2 * self.c22
+        return harmonic_coefficient(self.radius, self.c22)
+
+
+def harmonic_coefficient(radius: Any, harmonic: Any) -> Any:
+    """tau = a_e^2 C (eq 7): tau0 from C20, tau2 from C22 (floats, arrays or symbols)."""
+    return radius**2 * harmonic
 
 
 @dataclass(frozen=True)

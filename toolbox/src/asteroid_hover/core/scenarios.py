@@ -15,16 +15,18 @@ damping       shaping + linear damping             2e5 s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from .dynamics import _cross
 from .equilibrium import Equilibrium
+from .ops import NUMERIC
 from .params import DISSIPATION_LAWS, Config, ParameterError
 
-__all__ = ["Scenario", "STANDARD_SCENARIOS", "get_scenario", "initial_state", "DEFAULT_RTOL"]
+__all__ = ["Scenario", "STANDARD_SCENARIOS", "get_scenario", "initial_state", "initial_components", "DEFAULT_RTOL"]
 
 #: Relative tolerance of the plant integrator in the reference scenario runs (in-process
 #: and through the FMUs): the Casimir drift stays at round-off.
@@ -128,11 +130,28 @@ def initial_state(config: Config, eq: Equilibrium) -> np.ndarray:
     ic = config.initial
     if ic.state is not None:
         return np.array(ic.state, dtype=float)
-    rot = Rotation.from_rotvec(np.deg2rad(ic.rotation_deg))
-    z = eq.z_e.copy()
-    for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
-        z[blk] = rot.apply(eq.z_e[blk])
-    z[12:15] = eq.z_e[12:15] + eq.R_e * np.asarray(ic.position_offset)
-    z[0:3] = ic.rate_scale * eq.z_e[0:3]
-    z[15:18] = ic.rate_scale * eq.z_e[15:18]
-    return z
+    return np.array(initial_components(eq.z_e.tolist(), eq.R_e, ic.rotation_deg, ic.position_offset,
+                                       ic.rate_scale), dtype=float)
+
+
+def initial_components(z_e: Sequence[Any], R_e: Any, rotation_deg: Sequence[Any], position_offset: Sequence[Any],
+                       rate_scale: Any, ops: Any = NUMERIC) -> tuple[Any, ...]:
+    """:func:`initial_state` from offsets, as 18 components (floats or symbols).
+
+    The rotation by the vector r = rotation_deg (in degrees) is Rodrigues' formula
+    v' = v cos(theta) + (k x v) sin(theta) + k (k.v)(1 - cos(theta)), k = r/theta.
+    """
+    r = [x * (math.pi / 180.0) for x in rotation_deg]
+    theta = ops.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    k = [ops.div_or_zero(x, theta) for x in r]
+    c, s = ops.cos(theta), ops.sin(theta)
+    z = list(z_e)
+    for i in (3, 6, 9):
+        v = z_e[i:i + 3]
+        kv = _cross(*k, *v)
+        kd = k[0] * v[0] + k[1] * v[1] + k[2] * v[2]
+        z[i:i + 3] = [v[j] * c + kv[j] * s + k[j] * kd * (1.0 - c) for j in range(3)]
+    z[12:15] = [z_e[12 + j] + R_e * position_offset[j] for j in range(3)]
+    z[0:3] = [rate_scale * x for x in z_e[0:3]]
+    z[15:18] = [rate_scale * x for x in z_e[15:18]]
+    return tuple(z)

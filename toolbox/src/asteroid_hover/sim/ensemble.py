@@ -87,8 +87,12 @@ class PlantBatch:
     _potential_terms = Model._potential_terms
     _potential_gradient = Model._potential_gradient
     _eq9 = Model._eq9
+    _potential = Model._potential
     potential = Model.potential
+    _hamiltonian = Model._hamiltonian
     hamiltonian = Model.hamiltonian
+    _relative_angular_velocity = Model._relative_angular_velocity
+    _relative_velocity = Model._relative_velocity
     relative_velocity = Model.relative_velocity
 
     def __init__(self, models: Sequence[Model]) -> None:

@@ -1,0 +1,304 @@
+/* Numerics of the native FMUs (hand-written): root bracketing and Brent's method for the
+ * radial balance, the least-squares multipliers, the DOP853 loop of core/integrator.py,
+ * the controller's law selection.  Every equation comes from ah_equations.c. */
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "ah_model.h"
+
+void ah_repr(double x, char *buf, size_t n)
+{
+    if (isnan(x)) { snprintf(buf, n, "nan"); return; }
+    if (isinf(x)) { snprintf(buf, n, x > 0 ? "inf" : "-inf"); return; }
+    for (int prec = 1; prec <= 17; prec++) {   /* shortest round-trip, as Python's repr */
+        char tmp[64];
+        snprintf(tmp, sizeof tmp, "%.*g", prec, x);
+        if (strtod(tmp, NULL) == x) {
+            char *e = strchr(tmp, 'e');
+            int exp10 = e ? atoi(e + 1) : 0;
+            if (e && exp10 >= -4 && exp10 < 16) {       /* Python writes these positionally */
+                snprintf(tmp, sizeof tmp, "%.*f", prec - 1 - exp10 > 0 ? prec - 1 - exp10 : 0, x);
+                e = NULL;
+            }
+            if (e) {   /* Python: 1e+300, 1.5e-05 (two exponent digits at least) */
+                char mant[32];
+                size_t len = (size_t)(e - tmp);
+                memcpy(mant, tmp, len); mant[len] = 0;
+                snprintf(buf, n, "%se%c%02d", mant, exp10 < 0 ? '-' : '+', abs(exp10));
+            } else if (!strchr(tmp, '.')) {
+                snprintf(buf, n, "%s.0", tmp);
+            } else {
+                snprintf(buf, n, "%s", tmp);
+            }
+            return;
+        }
+    }
+}
+
+/* ------------------------------------------------------------------ equilibrium */
+/* scipy's brentq (scipy/optimize/Zeros/brentq.c), for f(r) = ah_radial_balance(k, n, r). */
+static double brentq(const double *k, const double *nvec, double xa, double xb, double xtol, double rtol,
+                     int iter)
+{
+    double xpre = xa, xcur = xb, xblk = 0.0, fpre, fcur, fblk = 0.0, spre = 0.0, scur = 0.0, sbis;
+    double delta, stry, dpre, dblk;
+    fpre = ah_radial_balance(k, nvec, xpre);
+    fcur = ah_radial_balance(k, nvec, xcur);
+    if (fpre == 0) return xpre;
+    if (fcur == 0) return xcur;
+    for (int i = 0; i < iter; i++) {
+        if (fpre != 0 && fcur != 0 && (signbit(fpre) != signbit(fcur))) {
+            xblk = xpre; fblk = fpre; spre = scur = xcur - xpre;
+        }
+        if (fabs(fblk) < fabs(fcur)) {
+            xpre = xcur; xcur = xblk; xblk = xpre;
+            fpre = fcur; fcur = fblk; fblk = fpre;
+        }
+        delta = (xtol + rtol * fabs(xcur)) / 2;
+        sbis = (xblk - xcur) / 2;
+        if (fcur == 0 || fabs(sbis) < delta) return xcur;
+        if (fabs(spre) > delta && fabs(fcur) < fabs(fpre)) {
+            if (xpre == xblk) {
+                stry = -fcur * (xcur - xpre) / (fcur - fpre);   /* interpolate */
+            } else {                                          /* extrapolate */
+                dpre = (fpre - fcur) / (xpre - xcur);
+                dblk = (fblk - fcur) / (xblk - xcur);
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre));
+            }
+            if (2 * fabs(stry) < fmin(fabs(spre), 3 * fabs(sbis) - delta)) {
+                spre = scur; scur = stry;                     /* good short step */
+            } else {
+                spre = sbis; scur = sbis;                     /* bisect */
+            }
+        } else {
+            spre = sbis; scur = sbis;
+        }
+        xpre = xcur; fpre = fcur;
+        if (fabs(scur) > delta) xcur += scur;
+        else xcur += (sbis > 0 ? delta : -delta);
+        fcur = ah_radial_balance(k, nvec, xcur);
+    }
+    return xcur;
+}
+
+/* Solve the least-squares problem min |K mu - g| (18 x 6) by the normal equations. */
+static int lstsq6(const double K[18 * 6], const double g[18], double mu[6])
+{
+    double A[6][7];
+    for (int i = 0; i < 6; i++) {
+        for (int j = 0; j < 6; j++) {
+            double s = 0.0;
+            for (int r = 0; r < 18; r++) s += K[r * 6 + i] * K[r * 6 + j];
+            A[i][j] = s;
+        }
+        double s = 0.0;
+        for (int r = 0; r < 18; r++) s += K[r * 6 + i] * g[r];
+        A[i][6] = s;
+    }
+    for (int c = 0; c < 6; c++) {              /* Gauss-Jordan with partial pivoting */
+        int piv = c;
+        for (int r = c + 1; r < 6; r++) if (fabs(A[r][c]) > fabs(A[piv][c])) piv = r;
+        if (!(fabs(A[piv][c]) > 0.0)) return -1;
+        if (piv != c) for (int j = 0; j < 7; j++) { double t = A[c][j]; A[c][j] = A[piv][j]; A[piv][j] = t; }
+        for (int r = 0; r < 6; r++) {
+            if (r == c) continue;
+            double f = A[r][c] / A[c][c];
+            for (int j = c; j < 7; j++) A[r][j] -= f * A[c][j];
+        }
+    }
+    for (int i = 0; i < 6; i++) mu[i] = A[i][6] / A[i][i];
+    return 0;
+}
+
+static const char *AXIS_NAMES[AH_N_AXES] = {"u", "-u", "v", "-v"};
+
+int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n)
+{
+    const double *dir = &ah_axis_directions[3 * body->axis];
+    ah_model_constants(body->p, ref->k);
+    /* The roots of the radial balance on a geometric grid (core.equilibrium.radial_roots):
+     * the outer (largest) one. */
+    double r_sync = ah_synchronous_radius(ref->k);
+    double lo = log10(AH_ROOT_GRID_LOW * r_sync), hi = log10(AH_ROOT_GRID_HIGH * r_sync);
+    double step = (hi - lo) / (AH_ROOT_GRID_SAMPLES - 1);
+    double r_prev = AH_ROOT_GRID_LOW * r_sync, f_prev = ah_radial_balance(ref->k, dir, r_prev);
+    double outer = NAN;
+    for (int i = 1; i < AH_ROOT_GRID_SAMPLES; i++) {
+        double r = i == AH_ROOT_GRID_SAMPLES - 1 ? AH_ROOT_GRID_HIGH * r_sync : pow(10.0, lo + i * step);
+        double f = ah_radial_balance(ref->k, dir, r);
+        double sp = f_prev > 0 ? 1.0 : (f_prev < 0 ? -1.0 : 0.0), sc = f > 0 ? 1.0 : (f < 0 ? -1.0 : 0.0);
+        if (sp * sc <= 0 && !isnan(f_prev) && !isnan(f)) {
+            double root = f_prev == 0.0 ? r_prev
+                : brentq(ref->k, dir, r_prev, r, AH_ROOT_XTOL * r_prev, 4 * DBL_EPSILON, AH_ROOT_MAXITER);
+            if (isnan(outer) || root > outer) outer = root;
+        }
+        r_prev = r;
+        f_prev = f;
+    }
+    if (isnan(outer)) {
+        snprintf(msg, n, "equilibrium.axis: no relative equilibrium on the %s axis (the radial balance, "
+                 "eq 16, has no root)", AXIS_NAMES[body->axis]);
+        return -1;
+    }
+    ref->R_e = outer;
+    ah_equilibrium_state(ref->k, dir, outer, ref->z_e);
+    double K[18 * 6], grad[18];
+    ah_casimir_gradients(ref->z_e, K);
+    ah_hamiltonian_gradient(ref->k, ref->z_e, grad);
+    if (lstsq6(K, grad, ref->mu) != 0) {
+        snprintf(msg, n, "equilibrium: the multipliers of eq 17 are undetermined at z_e");
+        return -1;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ plant: DOP853 */
+void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18])
+{
+    ah_rhs(pl->ref.k, z, pl->u, dz);
+}
+
+static int all_finite(const double *x, int n)
+{
+    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+static double rms_scaled(const double *x, const double *scale)
+{
+    double s = 0.0;
+    for (int i = 0; i < 18; i++) { double v = x[i] / scale[i]; s += v * v; }
+    return sqrt(s / 18.0);
+}
+
+/* Hairer's starting step (core.integrator.DOP853._initial_step). */
+static double initial_step(AhPlant *pl, double t, const double y[18], const double f0[18])
+{
+    AhIntegrator *o = &pl->ode;
+    double scale[18], y1[18], f1[18], df[18];
+    for (int i = 0; i < 18; i++) scale[i] = o->atol[i] + fabs(y[i]) * o->rtol;
+    double d0 = rms_scaled(y, scale), d1 = rms_scaled(f0, scale);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    for (int i = 0; i < 18; i++) y1[i] = y[i] + h0 * f0[i];
+    (void)t;
+    ah_plant_rhs(pl, y1, f1);
+    o->nfev += 1;
+    for (int i = 0; i < 18; i++) df[i] = f1[i] - f0[i];
+    double d2 = rms_scaled(df, scale) / h0;
+    double dm = fmax(d1, d2);
+    double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 8.0);
+    return fmin(fmin(100.0 * h0, h1), o->max_step);
+}
+
+static double error_norm(const double K[AH_N_STAGES + 1][18], double h, const double scale[18])
+{
+    double e5 = 0.0, e3 = 0.0;
+    for (int i = 0; i < 18; i++) {
+        double s5 = 0.0, s3 = 0.0;
+        for (int s = 0; s <= AH_N_STAGES; s++) { s5 += ah_dop853_e5[s] * K[s][i]; s3 += ah_dop853_e3[s] * K[s][i]; }
+        s5 /= scale[i]; s3 /= scale[i];
+        e5 += s5 * s5; e3 += s3 * s3;
+    }
+    double denom = e5 + 0.01 * e3;
+    return denom > 0.0 ? h * e5 / sqrt(denom * 18.0) : 0.0;
+}
+
+int ah_plant_step(AhPlant *pl, double t0, double hstep, char *msg, size_t n)
+{
+    AhIntegrator *o = &pl->ode;
+    double t = t0, t1 = t0 + hstep;
+    double y[18], f[18], K[AH_N_STAGES + 1][18], ys[18], y_new[18], scale[18];
+    double max_steps = 10000.0 + floor(100.0 * hstep);   /* PlantComponent.do_step's budget */
+    memcpy(y, pl->z, sizeof y);
+    if (t1 == t) { pl->t = t1; return 0; }
+    ah_plant_rhs(pl, y, f);
+    o->nfev += 1;
+    if (!all_finite(f, 18)) { snprintf(msg, n, "non-finite derivative at t = %.9g", t); return -1; }
+    if (isnan(o->h)) o->h = initial_step(pl, t, y, f);
+    long steps = 0;
+    while (t < t1) {
+        double h_abs = fmin(o->h, o->max_step), h;
+        int rejected = 0;
+        for (;;) {
+            h = fmin(h_abs, t1 - t);
+            if (h_abs < o->min_step) {
+                snprintf(msg, n, "step size collapsed to %.3g s at t = %.9g s (below min_step = %g s): the "
+                         "right-hand side is not smooth here (e.g. a discontinuous control law) or the tolerance "
+                         "is too tight for double precision", h_abs, t, o->min_step);
+                return -1;
+            }
+            memcpy(K[0], f, sizeof f);
+            for (int s = 1; s < AH_N_STAGES; s++) {
+                for (int i = 0; i < 18; i++) {
+                    double acc = 0.0;
+                    for (int j = 0; j < s; j++) acc += (h * ah_dop853_a[s * AH_N_STAGES + j]) * K[j][i];
+                    ys[i] = y[i] + acc;
+                }
+                ah_plant_rhs(pl, ys, K[s]);
+            }
+            for (int i = 0; i < 18; i++) {
+                double acc = 0.0;
+                for (int s = 0; s < AH_N_STAGES; s++) acc += (h * ah_dop853_b[s]) * K[s][i];
+                y_new[i] = y[i] + acc;
+            }
+            ah_plant_rhs(pl, y_new, K[AH_N_STAGES]);
+            o->nfev += AH_N_STAGES;
+            for (int i = 0; i < 18; i++) scale[i] = o->atol[i] + fmax(fabs(y[i]), fabs(y_new[i])) * o->rtol;
+            double err = error_norm((const double (*)[18])K, h, scale);
+            if (!isfinite(err)) {
+                snprintf(msg, n, "non-finite state or derivative near t = %.9g s", t);
+                return -1;
+            }
+            if (err < 1.0) {
+                double factor = err == 0.0 ? AH_MAX_FACTOR : fmin(AH_MAX_FACTOR, AH_SAFETY * pow(err, AH_ERROR_EXPONENT));
+                if (rejected) factor = fmin(1.0, factor);
+                o->h = fmax(h < h_abs ? h_abs : 0.0, h * factor);
+                o->naccept += 1;
+                break;
+            }
+            h_abs = h * fmax(AH_MIN_FACTOR, AH_SAFETY * pow(err, AH_ERROR_EXPONENT));
+            rejected = 1;
+            o->nreject += 1;
+        }
+        t = (h == t1 - t) ? t1 : t + h;
+        memcpy(y, y_new, sizeof y);
+        memcpy(f, K[AH_N_STAGES], sizeof f);
+        steps++;
+        if ((double)steps > max_steps) {
+            snprintf(msg, n, "step size collapsed: more than %.0f steps between t = %.9g s and %.9g s (mean step "
+                     "%.3g s, stuck near t = %.9g s): the right-hand side is not smooth here (e.g. a discontinuous "
+                     "control law)", max_steps, t0, t1, (t - t0) / steps, t);
+            return -1;
+        }
+    }
+    memcpy(pl->z, y, sizeof y);
+    pl->t = t1;
+    return 0;
+}
+
+/* ------------------------------------------------------------------ controller */
+void ah_controller_output(const AhController *c, double t, const double z[18], double u[6])
+{
+    switch (c->law) {
+    case AH_LAW_PAPER: ah_control_paper(c->ref.k, c->g, t, z, u); break;
+    case AH_LAW_DAMPING: ah_control_damping(c->ref.k, c->g, t, z, u); break;
+    default: ah_control_none(c->ref.k, c->g, t, z, u); break;
+    }
+}
+
+double ah_controller_energy_error(const AhController *c, const double z[18])
+{
+    return ah_energy_error(c->ref.k, c->g, z);
+}
+
+void ah_controller_finish(AhController *c)
+{
+    memcpy(&c->g[AH_G_z_e], c->ref.z_e, sizeof c->ref.z_e);
+    c->g[AH_G_R_e] = c->ref.R_e;
+    memcpy(&c->g[AH_G_mu], c->ref.mu, sizeof c->ref.mu);
+    c->g[AH_G_F_e] = 0.0;
+    c->g[AH_G_F_e] = ah_energy_error(c->ref.k, c->g, c->ref.z_e);
+}

@@ -1,0 +1,61 @@
+/* The native plant and controller: everything but the FMI glue (hand-written; no equations:
+ * those are in the generated ah_equations.c).  No global mutable state: all of an instance
+ * is in its struct, which is plain data (an FMU state is a copy of it). */
+#ifndef AH_MODEL_H
+#define AH_MODEL_H
+
+#include <stddef.h>
+#include "ah_equations.h"
+
+#define AH_MSG 512
+
+/* The asteroid, spacecraft and equilibrium-axis parameters of both FMUs. */
+typedef struct {
+    double p[AH_NP];    /* mu, c20, c22, radius, omega, mass, Ixx, Iyy, Izz (AH_P_*) */
+    int axis;           /* 0 = +u, 1 = -u, 2 = +v, 3 = -v */
+} AhBody;
+
+/* The body worked out: model constants and the relative equilibrium (eqs 12-17). */
+typedef struct {
+    double k[AH_NK];
+    double R_e;
+    double z_e[18];
+    double mu[6];       /* multipliers (eq 17) */
+} AhReference;
+
+/* The error-controlled DOP853 of core/integrator.py (state: the proposed step h). */
+typedef struct {
+    double rtol, atol[18], max_step, min_step;
+    double h;           /* NAN: no step proposed yet */
+    double nfev, naccept, nreject;
+} AhIntegrator;
+
+typedef struct {
+    AhReference ref;
+    AhIntegrator ode;
+    double t, z[18], u[6];
+} AhPlant;
+
+typedef struct {
+    AhReference ref;
+    double g[AH_NG];
+    int law;
+} AhController;
+
+/* Python-like repr of a double ("1.0", "-0.5", "1e+300", "nan", "inf"). */
+void ah_repr(double x, char *buf, size_t n);
+
+/* The reference (constants, R_e, z_e, multipliers) of a body; 0, or -1 with msg set. */
+int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n);
+
+/* Integrate the plant from t0 over h with the inputs held; 0, or -1 with msg (state kept). */
+int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n);
+void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18]);
+
+/* The controller outputs u = [T, F] at t for the state z, and F_C(z) - F_C(z_e). */
+void ah_controller_output(const AhController *c, double t, const double z[18], double u[6]);
+double ah_controller_energy_error(const AhController *c, const double z[18]);
+/* Fill c->g from the reference and the law parameters (g[AH_G_F_e] computed here). */
+void ah_controller_finish(AhController *c);
+
+#endif

@@ -1,0 +1,166 @@
+"""The model's functions on sympy symbols: each generated C function as expressions.
+
+Every expression comes from running a function of :mod:`asteroid_hover.core` on
+symbols named like the C arrays they stand for (``z[0]``, ``k[3]``), so that the C
+printer writes them as array accesses.  Nothing here states an equation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Sequence
+
+import sympy as sp
+
+from ..core import components, controllers, dynamics, equilibrium, params, scenarios
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model
+
+__all__ = ["SymbolicOps", "Function", "MODEL_CONSTANTS", "CONTROLLER_DATA", "functions"]
+
+
+class SymbolicOps:
+    """The :mod:`asteroid_hover.core.ops` operations on sympy expressions (C: sqrt, fmin, ...)."""
+
+    sqrt = staticmethod(sp.sqrt)
+    sin = staticmethod(sp.sin)
+    cos = staticmethod(sp.cos)
+    arcsin = staticmethod(sp.asin)
+    minimum = staticmethod(sp.Min)
+    maximum = staticmethod(sp.Max)
+
+    @staticmethod
+    def max_abs(values: Sequence[Any]) -> Any:
+        return sp.Max(*[sp.Abs(v) for v in values])
+
+    @staticmethod
+    def div_or_zero(num: Any, den: Any) -> Any:
+        return sp.Piecewise((num / den, den > 0), (0.0, True))
+
+
+SYM = SymbolicOps()
+
+#: Names of the model constants (the C array ``k``), in the order of dynamics.model_constants.
+MODEL_CONSTANTS = tuple(dynamics.model_constants(*range(9)))
+#: The model parameters dynamics.model_constants takes (the C array ``p`` of ah_model_constants).
+MODEL_PARAMETERS = ("mu", "c20", "c22", "radius", "omega", "mass", "Ixx", "Iyy", "Izz")
+
+
+def _layout(blocks: Sequence[tuple[str, int]]) -> dict[str, tuple[int, int]]:
+    out, at = {}, 0
+    for name, size in blocks:
+        out[name] = (at, size)
+        at += size
+    return out
+
+
+#: The controller's data (the C array ``g``): name -> (offset, size).  ``eta`` holds the
+#: diagonal gains eta_k of params.GAIN_INDICES; ``F_e`` is F_C(z_e).
+CONTROLLER_DATA = _layout([
+    ("z_e", 18), ("R_e", 1), ("mu", 6), ("eta", len(params.GAIN_INDICES)), ("eta13_base", 1),
+    ("eta13_growth", 1), ("eta13_time", 1), ("epsilon", 1), ("damping_w", 3), ("damping_v", 3),
+    ("max_torque", 1), ("max_force", 1), ("F_e", 1),
+])
+
+
+@dataclass(frozen=True)
+class Function:
+    """One generated C function: ``void name(args..., double *out)`` or ``double name(args...)``.
+
+    Attributes
+    ----------
+    name, doc
+        C name and the comment above it (the equations, by number).
+    args
+        C parameter declarations (``const double z[18]``), in order.
+    outputs
+        The expressions; a single one is returned, several are written to ``out``.
+    """
+
+    name: str
+    doc: str
+    args: tuple[str, ...]
+    outputs: tuple[Any, ...]
+    returns_scalar: bool = False
+
+
+def _vec(name: str, n: int) -> list[sp.Symbol]:
+    return [sp.Symbol(f"{name}[{i}]", real=True) for i in range(n)]
+
+
+def _model() -> Model:
+    """A Model whose constants are the symbols k[0], k[1], ... (no float conversion)."""
+    model = object.__new__(Model)
+    for name, sym in zip(MODEL_CONSTANTS, _vec("k", len(MODEL_CONSTANTS))):
+        object.__setattr__(model, name, sym)
+    return model
+
+
+def _g(name: str) -> Any:
+    at, size = CONTROLLER_DATA[name]
+    syms = [sp.Symbol(f"g[{at + i}]", real=True) for i in range(size)]
+    return syms[0] if size == 1 else syms
+
+
+def _controller(model: Model, law: str) -> HoveringController:
+    """A HoveringController on symbols: the model's k, the controller data g."""
+    ctrl = object.__new__(HoveringController)
+    diss = SimpleNamespace(law=law, eta13_base=_g("eta13_base"), eta13_growth=_g("eta13_growth"),
+                           eta13_time=_g("eta13_time"), epsilon=_g("epsilon"),
+                           damping_w=tuple(_g("damping_w")), damping_v=tuple(_g("damping_v")))
+    values = dict(model=model, dissipation=diss, max_torque=_g("max_torque"), max_force=_g("max_force"),
+                  _w_terms=[(k - 1, k - 1, e) for k, e in zip(params.GAIN_INDICES, _g("eta"))],
+                  _z_e=_g("z_e"), _R_e=_g("R_e"), _mu=_g("mu"), energy_at_equilibrium=_g("F_e"))
+    for key, value in values.items():
+        object.__setattr__(ctrl, key, value)
+    return ctrl
+
+
+def functions() -> list[Function]:
+    """Every generated function, traced from the core's Python."""
+    K = f"const double k[{len(MODEL_CONSTANTS)}]"
+    G = f"const double g[{sum(s for _, s in CONTROLLER_DATA.values())}]"
+    model = _model()
+    z, u, n = _vec("z", 18), _vec("u", 6), _vec("n", 3)
+    r, t, R_e, rate = (sp.Symbol(s, real=True) for s in ("r", "t", "R_e", "rate_scale"))
+    z_e = _vec("z_e", 18)
+    cas = dynamics.casimir_values(*z[3:12])
+    out = [
+        Function("ah_model_constants", "The model constants k (dynamics.model_constants; eqs 6-7) from the "
+                 "parameters p = " + ", ".join(MODEL_PARAMETERS) + ".",
+                 (f"const double p[{len(MODEL_PARAMETERS)}]",), tuple(dynamics.model_constants(*_vec("p", 9)).values())),
+        Function("ah_rhs", "Equations of motion (eq 9) with the control u = [T, F].", (K, "const double z[18]",
+                 "const double u[6]"), model.rhs_list(z, u)),
+        Function("ah_hamiltonian", "The Hamiltonian H(z) (eq 6).", (K, "const double z[18]"),
+                 (model._hamiltonian(*z),), True),
+        Function("ah_hamiltonian_gradient", "grad H(z) (eq 9, middle column).", (K, "const double z[18]"),
+                 model._hamiltonian_gradient(*z)),
+        Function("ah_casimir_gradients", "K(z) = [grad C_1 ... grad C_6] (eq 19), row-major 18 x 6.",
+                 ("const double z[18]",), tuple(sp.diff(c, zi) for zi in z for c in cas)),
+        Function("ah_synchronous_radius", "(mu / omega^2)^(1/3): the scale of the root bracketing grid.",
+                 (K,), (equilibrium.synchronous_radius(model),), True),
+        Function("ah_radial_balance", "Radial balance (eq 16, general axis n) per unit mass at radius r.",
+                 (K, "const double n[3]", "double r"), (equilibrium.radial_balance_components(model, n, r),), True),
+        Function("ah_equilibrium_state", "z_e on the axis n at radius R_e (eqs 14-15).",
+                 (K, "const double n[3]", "double R_e"), equilibrium.equilibrium_components(model, n, R_e)),
+        Function("ah_initial_state", "z0 from the offsets of eq 67 about z_e.",
+                 ("const double z_e[18]", "double R_e", "const double rotation_deg[3]",
+                  "const double position_offset[3]", "double rate_scale"),
+                 scenarios.initial_components(z_e, R_e, _vec("rotation_deg", 3), _vec("position_offset", 3),
+                                              rate, SYM)),
+        Function("ah_plant_outputs", "Derived plant outputs (" + ", ".join(components.DERIVED_NAMES) + ").",
+                 (K, "const double z_e[18]", "const double z[18]"), components.derived_outputs(model, z_e, z, SYM)),
+        Function("ah_casimir_residual", "max |C_i(z) - C_i(Sigma)| (eq 5).", ("const double z[18]",),
+                 (dynamics.casimir_residual_components(*z[3:12], ops=SYM),), True),
+    ]
+    for law, code in controllers.LAW_CODES.items():
+        ctrl = _controller(model, law)
+        out.append(Function(f"ah_control_{law}", f"Control law {code} ({law!r}): u = [T, F] (eqs 41-42, 71-72"
+                            + {"none": ")", "paper": ", 68-69)", "damping": ", the damping law)"}[law]
+                            + ", saturated.", (K, G, "double t", "const double z[18]"),
+                            ctrl.control_components(t, z, SYM)))
+    out.append(Function("ah_energy_error", "F_C(z) - F_C(z_e) (eqs 12, 36, 39); with g[F_e] = 0 it is F_C(z).",
+                        (K, G, "const double z[18]"), (_controller(model, "none").energy_error_components(z),),
+                        True))
+    return out

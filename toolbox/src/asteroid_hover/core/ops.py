@@ -1,0 +1,48 @@
+"""The few non-arithmetic operations of the component-wise model functions.
+
+The model's expressions (:mod:`.dynamics`, :mod:`.controllers`, :mod:`.components`)
+are plain arithmetic on floats, on the columns of a batch, or on symbols: the code
+generator (:mod:`asteroid_hover.codegen`) runs the same functions on sympy symbols to
+print the native FMUs' C.  The operations arithmetic cannot express (a square root
+where a branch matters, a minimum, a guarded division) take an ``ops`` argument:
+:data:`NUMERIC` here (floats and arrays), a symbolic twin in the code generator.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["NumericOps", "NUMERIC"]
+
+
+class NumericOps:
+    """The operations on floats and numpy arrays."""
+
+    sqrt = staticmethod(np.sqrt)
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    arcsin = staticmethod(np.arcsin)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+
+    @staticmethod
+    def max_abs(values: Sequence[Any]) -> Any:
+        """max_i |values_i| (elementwise over a batch)."""
+        if not np.ndim(values[0]):
+            return max(abs(v) for v in values)
+        out = np.abs(values[0])
+        for v in values[1:]:
+            out = np.maximum(out, np.abs(v))
+        return out
+
+    @staticmethod
+    def div_or_zero(num: Any, den: Any) -> Any:
+        """num / den where den > 0, else 0 (the 0/0 = 0 convention of a unit vector)."""
+        if np.ndim(den):
+            return np.divide(num, den, out=np.zeros(np.broadcast(num, den).shape), where=den > 0.0)
+        return num / den if den > 0.0 else 0.0 * num
+
+
+NUMERIC = NumericOps()
