@@ -185,12 +185,8 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
 
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
-        explicit = None
-        if not p["use_offsets"]:
-            explicit = [p[n] for n in fmu_parameters.INITIAL_STATE_NAMES]
-            for n, v in zip(fmu_parameters.INITIAL_STATE_NAMES, explicit):
-                if not math.isfinite(v):
-                    raise params.ParameterError(f"{n}: initial state must be finite, got {v}")
+        fmu_parameters.check_parameters(fmu_parameters.PLANT_RULES, p)
+        explicit = None if p["use_offsets"] else [p[n] for n in fmu_parameters.INITIAL_STATE_NAMES]
         initial = params.InitialCondition(
             rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
             position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)],
@@ -200,11 +196,6 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         if z0_only:
             return z0
         rtol, max_step, min_step = float(p["rtol"]), float(p["max_step"]), float(p["min_step"])
-        for key, value in (("rtol", rtol), ("max_step", max_step), ("min_step", min_step)):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise params.ParameterError(f"{key}: must be finite and >= 0, got {value}")
-        if not 0.0 < rtol < 1.0:
-            raise params.ParameterError(f"rtol: must be in (0, 1), got {rtol}")
         comp = components.PlantComponent(setup.model, z0, setup.equilibrium, rtol=rtol,
                                          max_step=max_step if max_step > 0.0 else math.inf, min_step=min_step)
         comp.time = self._start_time

@@ -204,14 +204,10 @@ class HoveringController(slave_base.SlaveBase):
 
         Raises ParameterError (or ValueError) with a message naming the parameter.
         """
+        fmu_parameters.check_parameters(fmu_parameters.CONTROLLER_RULES, p)
         config = fmu_parameters.controller_config(p)
         setup = self._setup(config)
-        limits = {}
-        for key in ("max_torque", "max_force"):
-            value = float(p[key])
-            if not (math.isfinite(value) and value >= 0.0):
-                raise params.ParameterError(f"{key}: must be finite and >= 0 (0 = unlimited), got {value}")
-            limits[key] = value if value > 0.0 else math.inf
+        limits = {key: float(p[key]) if float(p[key]) > 0.0 else math.inf for key in ("max_torque", "max_force")}
         ctrl = controllers.HoveringController(setup.model, setup.equilibrium, config.shaping, config.dissipation,
                                              **limits)
         return components.ControllerComponent(ctrl)

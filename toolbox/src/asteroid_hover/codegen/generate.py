@@ -16,7 +16,7 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .. import core
-from ..core import components, controllers, dop853_tableau, equilibrium, integrator, params
+from ..core import components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator, params
 from . import C_DIR, symbolic
 
 __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE"]
@@ -124,8 +124,35 @@ def generate() -> tuple[str, str]:
         _array("ah_dop853_e3", dop853_tableau.E3.tolist()),
         _array("ah_dop853_e5", dop853_tableau.E5.tolist()),
     ]
+    names = [("ah_state_names", dynamics.STATE_NAMES), ("ah_input_names", components.INPUT_NAMES),
+             ("ah_derived_names", components.DERIVED_NAMES),
+             ("ah_initial_state_names", fmu_parameters.INITIAL_STATE_NAMES),
+             ("ah_controller_output_names", components.CONTROLLER_OUTPUT_NAMES),
+             ("ah_model_parameter_names", symbolic.MODEL_PARAMETERS)]
+    for name, values in names:
+        arrays.append((f"extern const char *const {name}[{len(values)}];",
+                       f"const char *const {name}[{len(values)}] = {{"
+                       + ", ".join(f'"{v}"' for v in values) + "};"))
     h += [decl for decl, _ in arrays] + [""]
     c += [defn for _, defn in arrays] + [""]
+    # The parameter checks (core.params.RULE_TEXT, core.fmu_parameters.PLANT_RULES and CONTROLLER_RULES).
+    h.append("/* The parameter rules of core.params.RULE_TEXT and their checks in order "
+             "(core.fmu_parameters). */")
+    for i, rule in enumerate(params.RULE_TEXT):
+        define(f"AH_RULE_{rule.upper()}", i)
+    define("AH_N_RULE_KINDS", len(params.RULE_TEXT))
+    h.append("typedef struct { const char *parameter; const char *label; int rule; } AhRule;")
+    h.append(f"extern const char *const ah_rule_text[{len(params.RULE_TEXT)}];")
+    c.append(f"const char *const ah_rule_text[{len(params.RULE_TEXT)}] = {{"
+             + ", ".join(f'"{t}"' for t in params.RULE_TEXT.values()) + "};")
+    for kind, rules in (("plant", fmu_parameters.PLANT_RULES), ("controller", fmu_parameters.CONTROLLER_RULES)):
+        define(f"AH_N_{kind.upper()}_RULES", len(rules))
+        h.append(f"extern const AhRule ah_{kind}_rules[{len(rules)}];")
+        c.append(f"const AhRule ah_{kind}_rules[{len(rules)}] = {{\n"
+                 + ",\n".join(f'    {{"{n}", "{label}", AH_RULE_{rule.upper()}}}' for n, label, rule in rules)
+                 + "\n};")
+    h.append("")
+    c.append("")
     for f in fns:
         h.append(f"/* {f.doc} */")
         h.append(_signature(f) + ";")

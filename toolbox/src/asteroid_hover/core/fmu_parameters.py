@@ -29,17 +29,62 @@ import numpy as np
 
 from .controllers import LAW_CODES
 from .dynamics import STATE_NAMES
-from .params import (AXES, GAIN_INDICES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError, Shaping,
-                     Spacecraft)
+from .params import (AXES, FIELD_RULES, GAIN_INDICES, Asteroid, Config, Dissipation, EquilibriumChoice,
+                     ParameterError, Shaping, Spacecraft, check_rule)
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "LAWS", "body_values", "plant_values", "controller_values", "body_config",
+__all__ = ["INITIAL_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_parameters", "body_values", "plant_values", "controller_values", "body_config",
            "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
 #: Controller ``law`` parameter: code -> dissipation law name.
 LAWS = {code: law for law, code in LAW_CODES.items()}
+
+
+def _config_rules(prefix: str, names: tuple[str, ...]) -> tuple[tuple[str, str, str], ...]:
+    return tuple((n, f"{prefix}.{n}", FIELD_RULES[f"{prefix}.{n}"]) for n in names)
+
+
+_BODY_RULES = (("axis", "axis", "axis"),) + _config_rules("asteroid", ("mu", "radius", "omega", "c20", "c22")) + (
+    ("mass", "spacecraft.mass", "positive"),
+    *((f"I{a}", f"spacecraft.inertia[{i + 1}]", "finite") for i, a in enumerate(("xx", "yy", "zz"))))
+
+#: The simple checks of the plant FMU's parameters, in order: (parameter, name in the
+#: message, rule of params.RULE_TEXT).  Both kinds of FMU check this list first (the
+#: pythonfmu slaves in Python, the native FMUs in C generated from it); the checks that
+#: relate several values (the inertia's triangle inequality, the equilibrium's existence)
+#: follow.  ``initial_state`` applies only when use_offsets is false.
+PLANT_RULES = (
+    *((n, n, "initial_state") for n in INITIAL_STATE_NAMES),
+    *((f"rotation_deg[{i}]", f"initial.rotation_deg[{i}]", "finite") for i in (1, 2, 3)),
+    *((f"position_offset[{i}]", f"initial.position_offset[{i}]", "finite") for i in (1, 2, 3)),
+    ("rate_scale", "initial.rate_scale", "finite"),
+    *_BODY_RULES,
+    ("rtol", "rtol", "finite_nonnegative"), ("max_step", "max_step", "finite_nonnegative"),
+    ("min_step", "min_step", "finite_nonnegative"), ("rtol", "rtol", "open_unit"),
+)
+#: The simple checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
+CONTROLLER_RULES = (
+    ("law", "law", "law"),
+    *((f"eta{k}", f"shaping.eta{k}", "finite") for k in GAIN_INDICES),
+    *_config_rules("dissipation", ("eta13_base", "eta13_growth", "eta13_time", "epsilon")),
+    *((f"damping_{b}[{i}]", f"dissipation.damping_{b}[{i}]", "finite") for b in "wv" for i in (1, 2, 3)),
+    *_BODY_RULES,
+    ("max_torque", "max_torque", "limit"), ("max_force", "max_force", "limit"),
+)
+
+
+def check_parameters(rules: tuple[tuple[str, str, str], ...], p: Mapping[str, Any]) -> None:
+    """Apply :data:`PLANT_RULES` or :data:`CONTROLLER_RULES` to the parameter values ``p``.
+
+    Raises ParameterError naming the parameter and the rule (the first violation).
+    """
+    for name, label, rule in rules:
+        if rule == "initial_state" and p.get("use_offsets", True):
+            continue
+        value = p[name]
+        check_rule(label, rule, int(value) if rule in ("axis", "law") else float(value))
 
 
 def body_values(config: Config) -> dict[str, Any]:
@@ -91,9 +136,7 @@ def body_config(p: Mapping[str, Any]) -> Config:
 
     Raises ParameterError naming the parameter.
     """
-    axis = int(p["axis"])
-    if not 0 <= axis < len(AXES):
-        raise ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
+    axis = check_rule("axis", "axis", int(p["axis"]))
     asteroid = Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
     spacecraft = Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
     return Config(asteroid=asteroid, spacecraft=spacecraft, equilibrium=EquilibriumChoice(axis=AXES[axis]))
@@ -104,9 +147,7 @@ def controller_config(p: Mapping[str, Any]) -> Config:
 
     Raises ParameterError naming the parameter.
     """
-    law = int(p["law"])
-    if law not in LAWS:
-        raise ParameterError(f"law: must be 0 (shaping only), 1 (paper) or 2 (damping), got {law}")
+    law = check_rule("law", "law", int(p["law"]))
     shaping = Shaping.from_etas(**{f"eta{k}": p[f"eta{k}"] for k in GAIN_INDICES})
     dissipation = Dissipation(
         law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],

@@ -28,6 +28,10 @@ import numpy as np
 
 __all__ = [
     "ParameterError",
+    "RULE_TEXT",
+    "RULE_PASSES",
+    "FIELD_RULES",
+    "check_rule",
     "Asteroid",
     "Spacecraft",
     "EquilibriumChoice",
@@ -46,21 +50,67 @@ class ParameterError(ValueError):
     """An invalid parameter; the message names the field and the rule."""
 
 
+#: The rules of the parameter checks and their text.  A violation reads
+#: ``"{field}: {RULE_TEXT[rule]}, got {value!r}"``.  The Python checks and the native
+#: FMUs' C (generated from :data:`FIELD_RULES` and the FMU tables of
+#: :mod:`.fmu_parameters`) apply this one list.
+RULE_TEXT = {
+    "finite": "must be finite",
+    "positive": "must be > 0",
+    "nonnegative": "must be >= 0",
+    "eta13_sign": "must be <= 0 (eq 70 needs eta13 < 0)",
+    "finite_nonnegative": "must be finite and >= 0",
+    "limit": "must be finite and >= 0 (0 = unlimited)",
+    "open_unit": "must be in (0, 1)",
+    "initial_state": "initial state must be finite",
+    "axis": "must be 0, 1, 2 or 3 (+u, -u, +v, -v)",
+    "law": "must be 0 (shaping only), 1 (paper) or 2 (damping)",
+}
+#: Which values pass each rule (the C twins are in codegen/c/ah_rules.c).
+RULE_PASSES = {
+    "finite": math.isfinite,
+    "positive": lambda x: math.isfinite(x) and x > 0.0,
+    "nonnegative": lambda x: math.isfinite(x) and x >= 0.0,
+    "eta13_sign": lambda x: math.isfinite(x) and x <= 0.0,
+    "finite_nonnegative": lambda x: math.isfinite(x) and x >= 0.0,
+    "limit": lambda x: math.isfinite(x) and x >= 0.0,
+    "open_unit": lambda x: 0.0 < x < 1.0,
+    "initial_state": math.isfinite,
+    "axis": lambda x: 0 <= x < 4,
+    "law": lambda x: 0 <= x < 3,
+}
+#: The rule of each scalar config field with a range (every number must also be finite).
+FIELD_RULES = {
+    "asteroid.mu": "positive", "asteroid.radius": "positive", "asteroid.omega": "positive",
+    "asteroid.c20": "finite", "asteroid.c22": "finite",
+    "spacecraft.mass": "positive",
+    "dissipation.eta13_base": "eta13_sign", "dissipation.eta13_growth": "positive",
+    "dissipation.eta13_time": "positive", "dissipation.epsilon": "nonnegative",
+}
+
+
+def check_rule(name: str, rule: str, value: Any) -> Any:
+    """``value`` if it passes ``rule`` (a key of :data:`RULE_TEXT`), else ParameterError."""
+    if not RULE_PASSES[rule](value):
+        raise ParameterError(f"{name}: {RULE_TEXT[rule]}, got {value!r}")
+    return value
+
+
+def _field(name: str, value: Any) -> float:
+    """A config field checked against its rule in :data:`FIELD_RULES`."""
+    return check_rule(name, FIELD_RULES[name], _finite(name, value))
+
+
 def _finite(name: str, value: Any) -> float:
     try:
         x = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name}: must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise ParameterError(f"{name}: must be finite, got {x}")
-    return x
+    return check_rule(name, "finite", x)
 
 
 def _positive(name: str, value: Any) -> float:
-    x = _finite(name, value)
-    if x <= 0.0:
-        raise ParameterError(f"{name}: must be > 0, got {x}")
-    return x
+    return check_rule(name, "positive", _finite(name, value))
 
 
 def _vector(name: str, value: Any, n: int = 3) -> tuple[float, ...]:
@@ -98,10 +148,8 @@ class Asteroid:
     omega: float = 2.9089e-4
 
     def __post_init__(self) -> None:
-        for key in ("mu", "radius", "omega"):
-            object.__setattr__(self, key, _positive(f"asteroid.{key}", getattr(self, key)))
-        for key in ("c20", "c22"):
-            object.__setattr__(self, key, _finite(f"asteroid.{key}", getattr(self, key)))
+        for key in ("mu", "radius", "omega", "c20", "c22"):
+            object.__setattr__(self, key, _field(f"asteroid.{key}", getattr(self, key)))
 
     @property
     def tau0(self) -> float:
@@ -136,7 +184,7 @@ class Spacecraft:
     inertia: tuple[float, float, float] = (250000.0, 125000.0, 200000.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass", _positive("spacecraft.mass", self.mass))
+        object.__setattr__(self, "mass", _field("spacecraft.mass", self.mass))
         inertia = _vector("spacecraft.inertia", self.inertia)
         for i, name in enumerate(("Ixx", "Iyy", "Izz")):
             if inertia[i] <= 0.0:
@@ -310,16 +358,8 @@ class Dissipation:
     def __post_init__(self) -> None:
         if self.law not in DISSIPATION_LAWS:
             raise ParameterError(f"dissipation.law: must be one of {DISSIPATION_LAWS}, got {self.law!r}")
-        base = _finite("dissipation.eta13_base", self.eta13_base)
-        if base > 0.0:
-            raise ParameterError(f"dissipation.eta13_base: must be <= 0 (eq 70 needs eta13 < 0), got {base}")
-        object.__setattr__(self, "eta13_base", base)
-        object.__setattr__(self, "eta13_growth", _positive("dissipation.eta13_growth", self.eta13_growth))
-        object.__setattr__(self, "eta13_time", _positive("dissipation.eta13_time", self.eta13_time))
-        eps = _finite("dissipation.epsilon", self.epsilon)
-        if eps < 0.0:
-            raise ParameterError(f"dissipation.epsilon: must be >= 0, got {eps}")
-        object.__setattr__(self, "epsilon", eps)
+        for key in ("eta13_base", "eta13_growth", "eta13_time", "epsilon"):
+            object.__setattr__(self, key, _field(f"dissipation.{key}", getattr(self, key)))
         for key in ("damping_w", "damping_v"):
             vec = _vector(f"dissipation.{key}", getattr(self, key))
             if min(vec) < 0.0:

@@ -1,0 +1,394 @@
+"""Build the native FMUs: the plant and the controller compiled from the generated C.
+
+The native FMUs need no Python at run time.  They present exactly the interface of the
+pythonfmu FMUs (:mod:`.build`): the model description of each is derived from the
+pythonfmu FMU's post-processed ``modelDescription.xml`` (the one variable list; the
+value references, names, causalities, variabilities, units, descriptions, start values,
+DefaultExperiment and ModelStructure are carried over), and the C variable table
+``ah_variables.h`` is written from the same description.  What is added:
+
+* the plant's ModelExchange interface (FMI 2.0: ``der(...)`` variables after the
+  interface's own, the ``Derivatives`` of ModelStructure);
+* the FMI 3.0 form of both descriptions (the same variables as ``Float64``, ``Int32``,
+  ``Boolean``) and ``sources/buildDescription.xml``.
+
+Layout of the output folder (``build/fmus/native`` by default)::
+
+    fmi2/AsteroidSpacecraft.fmu   FMI 2.0 CoSimulation + ModelExchange
+    fmi2/HoveringController.fmu   FMI 2.0 CoSimulation
+    fmi3/AsteroidSpacecraft.fmu   FMI 3.0 CoSimulation + ModelExchange
+    fmi3/HoveringController.fmu   FMI 3.0 CoSimulation
+
+Each holds ``binaries/linux64`` (compiled here with ``cc``), ``binaries/win64`` when the
+mingw-w64 cross compiler ``x86_64-w64-mingw32-gcc`` is on the PATH, ``sources/`` (all
+the C and the FMI headers: ``cc -shared -fPIC -O2 -I. *.c -lm`` builds it anywhere) and
+``documentation/index.html``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import html
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.dom import minidom
+from xml.etree import ElementTree as ET
+
+import fmpy
+
+from ..codegen import C_DIR
+from ..core import components, dynamics
+from ..io import atomic_path
+from .build import BuildError, _variable_rows
+
+__all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "build_native_fmus", "cross_compiler", "native_paths"]
+
+#: Sub-folder of the FMU output folder that holds the native FMUs (one folder per FMI version).
+NATIVE_SUBDIR = "native"
+FMI_VERSIONS = (2, 3)
+#: The model-independent C (equations, numerics, FMU logic); the glue is fmi2.c or fmi3.c.
+C_SOURCES = ("ah_equations.c", "ah_model.c", "ah_fmu.c")
+C_HEADERS = ("ah_equations.h", "ah_model.h", "ah_fmu.h")
+FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+FMI_HEADER_DIR = Path(fmpy.__file__).resolve().parent / "c-code"
+MINGW = "x86_64-w64-mingw32-gcc"
+PLANT = "AsteroidSpacecraft"
+
+_TYPES = {"Real": "AH_TYPE_REAL", "Integer": "AH_TYPE_INTEGER", "Boolean": "AH_TYPE_BOOLEAN"}
+_FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+_CAUSALITIES = ("parameter", "input", "output", "local")
+#: The time derivative of each state block: (declaredType, what it is).
+_DERIVATIVE_DOC = {
+    "Pi": ("Torque", "rate of the angular momentum (eq 9)"),
+    "alpha": (None, "rate of the asteroid axis u in the body frame (eq 9) [1/s]"),
+    "beta": (None, "rate of the asteroid axis v in the body frame (eq 9) [1/s]"),
+    "gamma": (None, "rate of the asteroid axis w in the body frame (eq 9) [1/s]"),
+    "R": ("Velocity", "rate of the position (eq 9)"),
+    "P": ("Force", "rate of the linear momentum (eq 9)"),
+}
+
+
+def cross_compiler() -> str | None:
+    """The mingw-w64 cross compiler for win64 binaries, if installed."""
+    return shutil.which(MINGW)
+
+
+def native_paths(out_dir: str | Path = "build/fmus", fmi_version: int = 2) -> dict[str, Path]:
+    """Where :func:`build_native_fmus` puts the plant and the controller (model id -> path)."""
+    base = Path(out_dir) / NATIVE_SUBDIR / f"fmi{fmi_version}"
+    return {name: base / f"{name}.fmu" for name in (PLANT, "HoveringController")}
+
+
+# ----------------------------------------------------------------------------- variables
+def _variables(root: ET.Element) -> list[dict]:
+    """The pythonfmu description's variables in value-reference order, plus the plant's derivatives."""
+    out = []
+    for sv in root.find("ModelVariables"):
+        value = sv[0]
+        out.append({"name": sv.get("name"), "vr": int(sv.get("valueReference")), "type": value.tag,
+                    "causality": sv.get("causality", "local"), "variability": sv.get("variability", "continuous"),
+                    "initial": sv.get("initial"), "description": sv.get("description", ""),
+                    "attrib": {k: v for k, v in value.attrib.items()}})
+    if [v["vr"] for v in out] != list(range(len(out))):
+        raise BuildError("the pythonfmu value references are not 0, 1, 2, ...: cannot index the C table by them")
+    if root.get("modelName") == PLANT:
+        index = {v["name"]: i + 1 for i, v in enumerate(out)}
+        for name in dynamics.STATE_NAMES:
+            block, idx = name.split("[")
+            dtype, text = _DERIVATIVE_DOC[block]
+            attrib = {"derivative": str(index[name])}
+            if dtype:
+                attrib["declaredType"] = dtype
+            out.append({"name": f"der({name})", "vr": len(out), "type": "Real", "causality": "local",
+                        "variability": "continuous", "initial": "calculated", "attrib": attrib,
+                        "description": f"{text}, component {idx[0]}", "state": name})
+    return out
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _variables_header(model_id: str, guid: str, variables: list[dict]) -> str:
+    lines = [
+        f"/* GENERATED by asteroid_hover.fmu.native from the model description of {model_id}: do not edit. */",
+        "#ifndef AH_VARIABLES_H", "#define AH_VARIABLES_H", "",
+        "#define AH_PLANT 1" if model_id == PLANT else "#define AH_CONTROLLER 1",
+        f"#define AH_MODEL_IDENTIFIER {model_id}", f"#define AH_GUID {_c_string(guid)}",
+        f"#define AH_NV {len(variables)}", "",
+        "enum { AH_TYPE_REAL, AH_TYPE_INTEGER, AH_TYPE_BOOLEAN };",
+        "enum { " + ", ".join(f"AH_CAUSALITY_{c.upper()}" for c in _CAUSALITIES) + " };",
+        "typedef struct { const char *name; int type; int causality; double start; } AhVariable;", "",
+        f"static const AhVariable ah_variables[AH_NV] = {{",
+    ]
+    for v in variables:
+        start = v["attrib"].get("start")
+        if start is None:
+            start = "0.0"
+        elif v["type"] == "Boolean":
+            start = "1.0" if start == "true" else "0.0"
+        else:
+            start = repr(float(start))
+        lines.append(f"    {{{_c_string(v['name'])}, {_TYPES[v['type']]}, "
+                     f"AH_CAUSALITY_{v['causality'].upper()}, {start}}},  /* vr {v['vr']} */")
+    lines += ["};", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def _guid(model_id: str, xml_variables: bytes) -> str:
+    """Deterministic: the same variables and C sources give the same GUID."""
+    h = hashlib.sha256(model_id.encode() + xml_variables)
+    for name in sorted(p.name for p in C_DIR.iterdir() if p.suffix in (".c", ".h")):
+        h.update((C_DIR / name).read_bytes())
+    return "{" + str(uuid.UUID(h.hexdigest()[:32])) + "}"
+
+
+# ----------------------------------------------------------------------------- FMI 2.0
+def _fmi2_description(root: ET.Element, variables: list[dict], guid: str) -> ET.Element:
+    """The pythonfmu description with the native FMU's capabilities (and the plant's ME part)."""
+    model_id = root.get("modelName")
+    md = ET.fromstring(ET.tostring(root))
+    md.set("guid", guid)
+    md.set("generationTool", "asteroid-hover native (C generated from the model's Python equations)")
+    md.attrib.pop("generationDateAndTime", None)
+    for tag in ("CoSimulation", "ModelExchange"):
+        for node in md.findall(tag):
+            md.remove(node)
+    common = {"modelIdentifier": model_id, "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true",
+              "canNotUseMemoryManagementFunctions": "true", "canBeInstantiatedOnlyOncePerProcess": "false"}
+    cs = ET.Element("CoSimulation", {**common, "needsExecutionTool": "false",
+                                      "canHandleVariableCommunicationStepSize": "true",
+                                      "canInterpolateInputs": "false"})
+    md.insert(0, cs)
+    if model_id == PLANT:
+        md.insert(0, ET.Element("ModelExchange", {**common, "needsExecutionTool": "false",
+                                                  "completedIntegratorStepNotNeeded": "true"}))
+        md.set("numberOfEventIndicators", "0")
+        mv = md.find("ModelVariables")
+        for v in variables[len(mv):]:
+            sv = ET.SubElement(mv, "ScalarVariable", name=v["name"], valueReference=str(v["vr"]),
+                               description=v["description"], causality="local", variability="continuous",
+                               initial="calculated")
+            ET.SubElement(sv, "Real", v["attrib"])
+        structure = md.find("ModelStructure")
+        derivs = ET.Element("Derivatives")
+        for i, v in enumerate(variables):
+            if "state" in v:
+                ET.SubElement(derivs, "Unknown", index=str(i + 1))
+        outputs = structure.find("Outputs")
+        structure.insert(list(structure).index(outputs) + 1, derivs)
+        initial = structure.find("InitialUnknowns")
+        for i, v in enumerate(variables):
+            if "state" in v:
+                ET.SubElement(initial, "Unknown", index=str(i + 1))
+    return md
+
+
+# ----------------------------------------------------------------------------- FMI 3.0
+def _fmi3_description(root: ET.Element, variables: list[dict], guid: str) -> ET.Element:
+    """The same model as FMI 3.0: the variables as Float64/Int32/Boolean, structure by value reference."""
+    model_id = root.get("modelName")
+    md = ET.Element("fmiModelDescription", {
+        "fmiVersion": "3.0", "modelName": model_id, "instantiationToken": guid,
+        "description": root.get("description", ""), "author": root.get("author", ""),
+        "version": root.get("version", ""), "license": root.get("license", ""),
+        "generationTool": "asteroid-hover native (C generated from the model's Python equations)",
+        "variableNamingConvention": "structured"})
+    common = {"modelIdentifier": model_id, "canGetAndSetFMUState": "true", "canSerializeFMUState": "true"}
+    if model_id == PLANT:
+        ET.SubElement(md, "ModelExchange", {**common, "needsCompletedIntegratorStep": "false"})
+    ET.SubElement(md, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true",
+                                        "providesIntermediateUpdate": "false", "canReturnEarlyAfterIntermediateUpdate":
+                                        "false", "hasEventMode": "false"})
+    units = root.find("UnitDefinitions")
+    if units is not None:
+        md.append(ET.fromstring(ET.tostring(units)))
+    types = root.find("TypeDefinitions")
+    if types is not None:
+        t3 = ET.SubElement(md, "TypeDefinitions")
+        for st in types:
+            ET.SubElement(t3, "Float64Type", {"name": st.get("name"), **st[0].attrib})
+    de = root.find("DefaultExperiment")
+    if de is not None:
+        md.append(ET.fromstring(ET.tostring(de)))
+    mv = ET.SubElement(md, "ModelVariables")
+    time_vr = len(variables)
+    ET.SubElement(mv, "Float64", name="time", valueReference=str(time_vr), causality="independent",
+                  variability="continuous", description="simulation time")
+    vr_of = {v["name"]: v["vr"] for v in variables}
+    for v in variables:
+        attrib = {"name": v["name"], "valueReference": str(v["vr"]), "description": v["description"],
+                  "causality": v["causality"], "variability": v["variability"]}
+        if v["initial"]:
+            attrib["initial"] = v["initial"]
+        for key, value in v["attrib"].items():
+            if key == "derivative":
+                attrib["derivative"] = str(vr_of[v["state"]])
+            elif key == "start" and v["type"] == "Boolean":
+                attrib["start"] = value
+            else:
+                attrib[key] = value
+        ET.SubElement(mv, _FMI3_TYPES[v["type"]], attrib)
+    structure = ET.SubElement(md, "ModelStructure")
+    old = root.find("ModelStructure")
+    by_index = {i + 1: v for i, v in enumerate(variables)}
+    for u in old.find("Outputs"):
+        attrib = {"valueReference": str(by_index[int(u.get("index"))]["vr"])}
+        deps = u.get("dependencies")
+        if deps is not None:
+            attrib["dependencies"] = " ".join(str(by_index[int(i)]["vr"]) for i in deps.split())
+            if not deps.split():
+                attrib.pop("dependencies")
+                attrib["dependencies"] = ""
+        ET.SubElement(structure, "Output", attrib)
+    states = [v for v in variables if "state" in v]
+    for v in states:
+        ET.SubElement(structure, "ContinuousStateDerivative", valueReference=str(v["vr"]))
+    for u in old.find("InitialUnknowns"):
+        ET.SubElement(structure, "InitialUnknown", valueReference=str(by_index[int(u.get("index"))]["vr"]))
+    for v in states:
+        ET.SubElement(structure, "InitialUnknown", valueReference=str(v["vr"]))
+    return md
+
+
+def _build_description(model_id: str, sources: list[str]) -> bytes:
+    root = ET.Element("fmiBuildDescription", fmiVersion="3.0")
+    bc = ET.SubElement(root, "BuildConfiguration", modelIdentifier=model_id,
+                       description="cc -shared -fPIC -O2 -I. *.c -lm (any C99 compiler)")
+    sfs = ET.SubElement(bc, "SourceFileSet", language="C99")
+    for name in sources:
+        ET.SubElement(sfs, "SourceFile", name=name)
+    ET.SubElement(bc, "Library", name="m", description="the C math library (Unix)")
+    return _pretty(root)
+
+
+# ----------------------------------------------------------------------------- compiling
+def _compile(compiler: str, src: Path, sources: list[str], out: Path, windows: bool = False) -> None:
+    flags = ["-shared", "-O2", "-std=c99", f"-I{src}", "-o", str(out)]
+    if windows:
+        flags += ["-static-libgcc"]
+    else:
+        flags += ["-fPIC", "-fvisibility=hidden", "-Wl,-Bsymbolic"]
+    proc = subprocess.run([compiler, *flags, *(str(src / s) for s in sources), "-lm"], capture_output=True,
+                          text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"{compiler} failed to compile {out.name}:\n{proc.stderr.strip()}")
+
+
+def _pretty(root: ET.Element) -> bytes:
+    return minidom.parseString(ET.tostring(root, encoding="utf-8")).toprettyxml(indent="  ", encoding="UTF-8")
+
+
+def _documentation(md: ET.Element, rows_root: ET.Element, fmi_version: int, win64: bool) -> str:
+    e = html.escape
+    name = md.get("modelName")
+    kinds = "CoSimulation and ModelExchange" if name == PLANT else "CoSimulation"
+    parts = [
+        "<!DOCTYPE html>", '<html lang="en">', '<head><meta charset="utf-8">', f"<title>{e(name)}</title>",
+        "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto}table{border-collapse:collapse}"
+        "td,th{border:1px solid #bbb;padding:2px 6px;text-align:left;vertical-align:top}</style></head><body>",
+        f"<h1>{e(name)} (native, FMI {fmi_version}.0)</h1>", f"<p>{e(md.get('description', ''))}</p>",
+        f"<p>FMI {fmi_version}.0 {kinds} FMU compiled from C generated out of the model's Python equations "
+        "(asteroid-hover). It needs nothing at run time: no Python, no environment settings. Binaries: "
+        f"linux64{', win64' if win64 else ''}; <code>sources/</code> builds it on any platform with a C99 "
+        "compiler (<code>cc -shared -fPIC -O2 -I. *.c -lm</code>). The variables are those of the pythonfmu FMU "
+        "of the same name.</p>",
+        "<p>An invalid parameter makes exitInitializationMode return Error, with a logged message naming the "
+        "parameter and the rule; a non-finite input discards the step with a message; the FMU state "
+        "(get/set/serialise) restores everything.</p>",
+        "<table><tr><th>Name</th><th>Causality</th><th>Variability</th><th>Start</th><th>Unit</th>"
+        "<th>Description</th></tr>",
+    ]
+    for r in _variable_rows(rows_root):
+        parts.append("<tr>" + "".join(f"<td>{e(str(r[k]))}</td>" for k in
+                                      ("name", "causality", "variability", "start", "unit", "description")) + "</tr>")
+    parts += ["</table>", "</body></html>", ""]
+    return "\n".join(parts)
+
+
+def _pythonfmu_description(fmu: Path) -> ET.Element:
+    with zipfile.ZipFile(fmu) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[Path] | None = None,
+                      fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> list[Path]:
+    """Build the native plant and controller FMUs into ``out_dir/native/fmi2`` and ``fmi3``.
+
+    Parameters
+    ----------
+    out_dir
+        The FMU folder (the pythonfmu FMUs' folder; the native ones go in its
+        :data:`NATIVE_SUBDIR`).
+    pythonfmu_fmus
+        The pythonfmu FMUs whose model descriptions define the interface (default:
+        built now into a temporary folder with :func:`asteroid_hover.fmu.build.build_fmus`).
+    fmi_versions
+        Which FMI versions to build (2, 3).
+
+    Returns
+    -------
+    list of Path
+        The FMUs, plant then controller for each version.
+
+    Raises
+    ------
+    BuildError
+        When ``cc`` is missing or fails.
+    """
+    if shutil.which("cc") is None:
+        raise BuildError("the native FMUs need a C compiler: `cc` is not on the PATH")
+    with tempfile.TemporaryDirectory(prefix="asteroid_hover_native_") as tmp:
+        tmp = Path(tmp)
+        if pythonfmu_fmus is None:
+            from .build import build_fmus
+
+            pythonfmu_fmus = build_fmus(tmp / "pythonfmu")
+        built = []
+        for version in fmi_versions:
+            for fmu in pythonfmu_fmus:
+                built.append(_build_one(_pythonfmu_description(Path(fmu)), version, Path(out_dir), tmp))
+    return built
+
+
+def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path) -> Path:
+    model_id = root.get("modelName")
+    variables = _variables(root)
+    guid = _guid(model_id, ET.tostring(root.find("ModelVariables")))
+    src = tmp / f"src{version}_{model_id}"
+    src.mkdir()
+    glue = f"fmi{version}.c"
+    names = [*C_SOURCES, glue]
+    for name in (*names, *C_HEADERS):
+        shutil.copy(C_DIR / name, src / name)
+    for name in FMI_HEADERS[version]:
+        shutil.copy(FMI_HEADER_DIR / name, src / name)
+    (src / "ah_variables.h").write_text(_variables_header(model_id, guid, variables), encoding="utf-8")
+    md = _fmi2_description(root, variables, guid) if version == 2 else _fmi3_description(root, variables, guid)
+    bins = {"linux64": ("cc", ".so", False)}
+    if version == 3:
+        bins = {"x86_64-linux": ("cc", ".so", False)}
+    mingw = cross_compiler()
+    if mingw:
+        bins["win64" if version == 2 else "x86_64-windows"] = (mingw, ".dll", True)
+    for platform, (compiler, ext, windows) in bins.items():
+        (tmp / platform).mkdir(exist_ok=True)
+        _compile(compiler, src, names, tmp / platform / f"{model_id}{version}{ext}", windows)
+    final = out_dir / NATIVE_SUBDIR / f"fmi{version}" / f"{model_id}.fmu"
+    final.parent.mkdir(parents=True, exist_ok=True)
+    rows_root = _fmi2_description(root, variables, guid)
+    with atomic_path(final) as path, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", _pretty(md))
+        for platform, (_, ext, _) in bins.items():
+            z.write(tmp / platform / f"{model_id}{version}{ext}", f"binaries/{platform}/{model_id}{ext}")
+        for f in sorted(src.iterdir()):
+            z.write(f, f"sources/{f.name}")
+        if version == 3:
+            z.writestr("sources/buildDescription.xml", _build_description(model_id, names))
+        z.writestr("documentation/index.html", _documentation(md, rows_root, version, bool(mingw)))
+    return final
