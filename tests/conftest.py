@@ -51,3 +51,12 @@ def fmu_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("fmus_shared")
     build_fmus(out)
     return out
+
+
+@pytest.fixture(scope="session")
+def native_fmus(fmu_dir: Path) -> dict[int, dict[str, Path]]:
+    """The native FMUs built from the session's pythonfmu FMUs: {fmi version: {model id: path}}."""
+    from asteroid_hover.fmu.native import FMI_VERSIONS, build_native_fmus, native_paths
+
+    build_native_fmus(fmu_dir, pythonfmu_fmus=[fmu_dir / "AsteroidSpacecraft.fmu", fmu_dir / "HoveringController.fmu"])
+    return {v: native_paths(fmu_dir, v) for v in FMI_VERSIONS}

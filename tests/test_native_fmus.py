@@ -1,0 +1,96 @@
+"""The native FMUs (C generated from the model's equations): valid, the same interface as
+the pythonfmu FMUs, and the same numbers.
+
+Tolerances: the native plant runs the same DOP853 tableau and step-size control as the
+Python plant on the same expressions evaluated in another order, so one step agrees to
+round-off; over a closed loop the round-off differences can change an accept/reject
+decision of the step-size control, after which the two differ by the local error
+(rtol = 1e-11 relative): 1e-9 relative to each state block's scale (STATE_SCALE) allows
+for that and fails on any real difference (a wrong term shows at 1e-6 or more).
+"""
+
+from __future__ import annotations
+
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from asteroid_hover.core.components import STATE_SCALE
+from asteroid_hover.core.dynamics import STATE_NAMES
+from asteroid_hover.core.fmu_parameters import plant_values
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.cosim.components import FMUPlant
+from asteroid_hover.cosim.run import cosimulate
+from asteroid_hover.io import PAPER_CONFIG
+
+PLANT, CONTROLLER = "AsteroidSpacecraft", "HoveringController"
+
+
+@pytest.fixture(scope="module")
+def setup() -> Setup:
+    return Setup.load(PAPER_CONFIG)
+
+
+def test_fmpy_validate_all_six(fmu_dir, native_fmus):
+    fmus = [fmu_dir / f"{PLANT}.fmu", fmu_dir / f"{CONTROLLER}.fmu"]
+    fmus += [p for paths in native_fmus.values() for p in paths.values()]
+    assert len(fmus) == 6
+    for fmu in fmus:
+        assert validate_fmu(str(fmu)) == [], fmu
+
+
+def _interface(md):
+    return [(v.name, v.valueReference, v.causality, v.variability, v.type if v.type != "Float64" else "Real",
+             v.start, v.description, v.declaredType.name if v.declaredType else None) for v in md.modelVariables
+            if v.causality != "independent" and not v.name.startswith("der(")]
+
+
+@pytest.mark.parametrize("model", [PLANT, CONTROLLER])
+def test_same_interface_as_pythonfmu(fmu_dir, native_fmus, model):
+    py = read_model_description(str(fmu_dir / f"{model}.fmu"))
+    for version, paths in native_fmus.items():
+        md = read_model_description(str(paths[model]))
+        mine = _interface(md)
+        theirs = _interface(py)
+        if version == 3:  # FMI 3.0 names the integer type Int32
+            mine = [(*v[:4], {"Int32": "Integer"}.get(v[4], v[4]), *v[5:]) for v in mine]
+        assert mine == theirs
+        de, de_py = md.defaultExperiment, py.defaultExperiment
+        assert (de.startTime, de.stopTime, de.stepSize) == (de_py.startTime, de_py.stopTime, de_py.stepSize)
+        with zipfile.ZipFile(paths[model]) as z:
+            names = z.namelist()
+        assert any(n.startswith("binaries/") and n.endswith(".so") for n in names)
+        assert "documentation/index.html" in names and "sources/ah_equations.c" in names
+        if version == 3:
+            assert "sources/buildDescription.xml" in names
+
+
+def _one_step(path, setup, rtol):
+    with FMUPlant(path, plant_values(setup, rtol=rtol)) as plant:
+        plant.set_inputs([0.3, -0.2, 0.05, 0.01, 0.02, -0.015])
+        plant.do_step(0.0, 1.0)
+        return plant.read_outputs()
+
+
+def test_one_plant_step_equals_pythonfmu(fmu_dir, native_fmus, setup):
+    for rtol in (1e-10, 1e-12):
+        py = _one_step(fmu_dir / f"{PLANT}.fmu", setup, rtol)
+        native = _one_step(native_fmus[2][PLANT], setup, rtol)
+        err = np.abs(native - py) / STATE_SCALE
+        assert err.max() <= 1e-12, dict(zip(STATE_NAMES, err))  # one step: round-off only
+
+
+def test_full_law_closed_loop_equals_pythonfmu(fmu_dir, native_fmus, setup):
+    """The paper's full law (eqs 71-72), 2e4 s at h = 1 s, predictor-corrector, both kinds of FMU."""
+    runs = {}
+    for kind, plant, ctrl in (("native", native_fmus[2][PLANT], native_fmus[2][CONTROLLER]),
+                              ("pythonfmu", fmu_dir / f"{PLANT}.fmu", fmu_dir / f"{CONTROLLER}.fmu")):
+        res = cosimulate(setup, "full", plant_fmu=plant, controller_fmu=ctrl, t_end=2e4,
+                         coupling="predictor-corrector", step=1.0, progress=False)
+        assert res.status == "ok", res.message
+        runs[kind] = res
+    err = np.abs(runs["native"].z - runs["pythonfmu"].z) / STATE_SCALE
+    assert err.max() <= 1e-9, dict(zip(STATE_NAMES, err.max(axis=0)))

@@ -1,0 +1,411 @@
+/* FMI 3.0 glue (CoSimulation, and ModelExchange for the plant) over ah_fmu.c (hand-written).
+ * The variables are those of the FMI 2.0 FMU (Float64, Int32, Boolean) plus "time" at
+ * value reference AH_NV. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi3Functions.h"
+#include "ah_fmu.h"
+
+typedef struct {
+    AhInstance *in;
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;
+    int me;
+} Fmi3Instance;
+
+static void logger(void *host, AhStatus status, const char *category, const char *message)
+{
+    Fmi3Instance *fi = host;
+    if (fi->log) fi->log(fi->env, (fmi3Status)status, category, message);
+}
+
+#define INST(c) (((Fmi3Instance *)(c))->in)
+#define CHECK(c) do { if ((c) == NULL) return fmi3Error; } while (0)
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+static fmi3Instance instantiate(fmi3String name, fmi3String token, fmi3Boolean loggingOn,
+                                fmi3InstanceEnvironment env, fmi3LogMessageCallback log, int me)
+{
+    name = name ? name : "";
+    if (token == NULL || strcmp(token, AH_GUID) != 0) {
+        if (log) log(env, fmi3Error, "logStatusError", "fmi3Instantiate: wrong instantiationToken");
+        return NULL;
+    }
+    Fmi3Instance *fi = calloc(1, sizeof *fi);
+    if (fi == NULL) return NULL;
+    fi->env = env;
+    fi->log = log;
+    fi->me = me;
+    fi->in = ah_new(name, logger, fi, loggingOn);
+    if (fi->in == NULL) { free(fi); return NULL; }
+    return fi;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage)
+{
+    (void)resourcePath; (void)visible;
+#ifdef AH_PLANT
+    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage, 1);
+#else
+    (void)instanceName; (void)instantiationToken; (void)loggingOn;
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                               "the controller is a CoSimulation FMU only");
+    return NULL;
+#endif
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
+                                         fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                         fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+                                         const fmi3ValueReference requiredIntermediateVariables[],
+                                         size_t nRequiredIntermediateVariables,
+                                         fmi3InstanceEnvironment instanceEnvironment,
+                                         fmi3LogMessageCallback logMessage,
+                                         fmi3IntermediateUpdateCallback intermediateUpdate)
+{
+    (void)resourcePath; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed;
+    (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
+    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage, 0);
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
+                                               fmi3String resourcePath, fmi3Boolean visible, fmi3Boolean loggingOn,
+                                               fmi3InstanceEnvironment instanceEnvironment,
+                                               fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+                                               fmi3LockPreemptionCallback lockPreemption,
+                                               fmi3UnlockPreemptionCallback unlockPreemption)
+{
+    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
+    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
+    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "no scheduled execution");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance c)
+{
+    if (c == NULL) return;
+    ah_free(INST(c));
+    free(c);
+}
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t n, const fmi3String categories[])
+{
+    CHECK(c); (void)n; (void)categories;
+    INST(c)->logging_on = loggingOn;
+    return fmi3OK;
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
+                                       fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
+{
+    CHECK(c); (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    return (fmi3Status)ah_enter_initialisation(INST(c), startTime);
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance c) { CHECK(c); return (fmi3Status)ah_exit_initialisation(INST(c)); }
+fmi3Status fmi3EnterEventMode(fmi3Instance c) { CHECK(c); return fmi3OK; }
+fmi3Status fmi3Terminate(fmi3Instance c) { CHECK(c); return (fmi3Status)ah_terminate(INST(c)); }
+fmi3Status fmi3Reset(fmi3Instance c) { CHECK(c); return (fmi3Status)ah_reset(INST(c)); }
+
+/* ------------------------------------------------------------------ variables */
+static fmi3Status get(fmi3Instance c, const fmi3ValueReference vr[], size_t n, int type, double *out)
+{
+    AhStatus worst = AH_OK;
+    for (size_t i = 0; i < n; i++) {
+        AhStatus st;
+        if (type == AH_TYPE_REAL && vr[i] == AH_NV) { out[i] = INST(c)->s.time; st = AH_OK; }  /* time */
+        else st = ah_get(INST(c), vr[i], type, &out[i]);
+        if (st > worst) worst = st;
+    }
+    return (fmi3Status)worst;
+}
+
+static fmi3Status set(fmi3Instance c, const fmi3ValueReference vr[], size_t n, int type, const double *v)
+{
+    AhStatus worst = AH_OK;
+    for (size_t i = 0; i < n; i++) {
+        AhStatus st = ah_set(INST(c), vr[i], type, v[i]);
+        if (st > worst) worst = st;
+    }
+    return (fmi3Status)worst;
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 values[], size_t nv)
+{
+    CHECK(c);
+    if (nv != nvr || (nvr && (vr == NULL || values == NULL))) return fmi3Error;
+    return get(c, vr, nvr, AH_TYPE_REAL, values);
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Float64 values[],
+                          size_t nv)
+{
+    CHECK(c);
+    if (nv != nvr || (nvr && (vr == NULL || values == NULL))) return fmi3Error;
+    return set(c, vr, nvr, AH_TYPE_REAL, values);
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Int32 values[], size_t nv)
+{
+    CHECK(c);
+    if (nv != nvr) return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        double x;
+        fmi3Status st = get(c, &vr[i], 1, AH_TYPE_INTEGER, &x);
+        if (st >= fmi3Error) return st;
+        values[i] = (fmi3Int32)x;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Int32 values[], size_t nv)
+{
+    CHECK(c);
+    if (nv != nvr) return fmi3Error;
+    fmi3Status worst = fmi3OK;
+    for (size_t i = 0; i < nvr; i++) {
+        double x = values[i];
+        fmi3Status st = set(c, &vr[i], 1, AH_TYPE_INTEGER, &x);
+        if (st > worst) worst = st;
+    }
+    return worst;
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[], size_t nv)
+{
+    CHECK(c);
+    if (nv != nvr) return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        double x;
+        fmi3Status st = get(c, &vr[i], 1, AH_TYPE_BOOLEAN, &x);
+        if (st >= fmi3Error) return st;
+        values[i] = x != 0.0;
+    }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Boolean values[],
+                          size_t nv)
+{
+    CHECK(c);
+    if (nv != nvr) return fmi3Error;
+    fmi3Status worst = fmi3OK;
+    for (size_t i = 0; i < nvr; i++) {
+        double x = values[i] ? 1.0 : 0.0;
+        fmi3Status st = set(c, &vr[i], 1, AH_TYPE_BOOLEAN, &x);
+        if (st > worst) worst = st;
+    }
+    return worst;
+}
+
+static fmi3Status no_such_type(fmi3Instance c, size_t n, const char *type)
+{
+    CHECK(c);
+    if (n == 0) return fmi3OK;
+    ah_log(INST(c), AH_ERROR, "%s: the model has no %s variables", INST(c)->name, type);
+    return fmi3Error;
+}
+
+#define NO_GET(T, CT) fmi3Status fmi3Get##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, CT values[], \
+    size_t nv) { (void)vr; (void)values; (void)nv; return no_such_type(c, nvr, #T); }
+#define NO_SET(T, CT) fmi3Status fmi3Set##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, \
+    const CT values[], size_t nv) { (void)vr; (void)values; (void)nv; return no_such_type(c, nvr, #T); }
+NO_GET(Float32, fmi3Float32) NO_SET(Float32, fmi3Float32)
+NO_GET(Int8, fmi3Int8) NO_SET(Int8, fmi3Int8)
+NO_GET(UInt8, fmi3UInt8) NO_SET(UInt8, fmi3UInt8)
+NO_GET(Int16, fmi3Int16) NO_SET(Int16, fmi3Int16)
+NO_GET(UInt16, fmi3UInt16) NO_SET(UInt16, fmi3UInt16)
+NO_GET(UInt32, fmi3UInt32) NO_SET(UInt32, fmi3UInt32)
+NO_GET(Int64, fmi3Int64) NO_SET(Int64, fmi3Int64)
+NO_GET(UInt64, fmi3UInt64) NO_SET(UInt64, fmi3UInt64)
+NO_GET(String, fmi3String) NO_SET(String, fmi3String)
+
+fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, size_t sizes[],
+                         fmi3Binary values[], size_t nv)
+{ (void)vr; (void)sizes; (void)values; (void)nv; return no_such_type(c, nvr, "Binary"); }
+fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const size_t sizes[],
+                         const fmi3Binary values[], size_t nv)
+{ (void)vr; (void)sizes; (void)values; (void)nv; return no_such_type(c, nvr, "Binary"); }
+fmi3Status fmi3GetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])
+{ (void)vr; (void)values; return no_such_type(c, nvr, "Clock"); }
+fmi3Status fmi3SetClock(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[])
+{ (void)vr; (void)values; return no_such_type(c, nvr, "Clock"); }
+
+static fmi3Status unsupported(fmi3Instance c, const char *what)
+{
+    CHECK(c);
+    ah_log(INST(c), AH_ERROR, "%s: %s is not supported", INST(c)->name, what);
+    return fmi3Error;
+}
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference vr, size_t *n)
+{ (void)vr; (void)n; return unsupported(c, "fmi3GetNumberOfVariableDependencies (see ModelStructure)"); }
+fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dependent, size_t e1[],
+                                       fmi3ValueReference independents[], size_t e2[], fmi3DependencyKind kinds[],
+                                       size_t n)
+{ (void)dependent; (void)e1; (void)independents; (void)e2; (void)kinds; (void)n;
+  return unsupported(c, "fmi3GetVariableDependencies (see ModelStructure)"); }
+
+/* ------------------------------------------------------------------ FMU state */
+fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state)
+{
+    CHECK(c);
+    if (state == NULL) return fmi3Error;
+    AhState *s = *state ? (AhState *)*state : malloc(sizeof *s);
+    if (s == NULL) return fmi3Error;
+    *s = INST(c)->s;
+    *state = s;
+    return fmi3OK;
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state)
+{
+    CHECK(c);
+    if (state == NULL || ((AhState *)state)->magic != INST(c)->s.magic) return unsupported(c, "a foreign FMU state");
+    INST(c)->s = *(AhState *)state;
+    return fmi3OK;
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state)
+{
+    CHECK(c);
+    if (state) { free(*state); *state = NULL; }
+    return fmi3OK;
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState state, size_t *size)
+{ CHECK(c); (void)state; *size = ah_state_size(); return fmi3OK; }
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState state, fmi3Byte bytes[], size_t size)
+{
+    CHECK(c);
+    if (state == NULL) return fmi3Error;
+    return (fmi3Status)ah_state_serialise((AhState *)state, (unsigned char *)bytes, size);
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte bytes[], size_t size, fmi3FMUState *state)
+{
+    CHECK(c);
+    AhState *s = malloc(sizeof *s);
+    if (s == NULL) return fmi3Error;
+    if (ah_state_deserialise(INST(c), (const unsigned char *)bytes, size, s) != AH_OK) { free(s); return fmi3Error; }
+    if (state && *state) free(*state);
+    *state = s;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
+                                        const fmi3ValueReference k[], size_t nk, const fmi3Float64 seed[],
+                                        size_t ns, fmi3Float64 sens[], size_t nsens)
+{ (void)u; (void)nu; (void)k; (void)nk; (void)seed; (void)ns; (void)sens; (void)nsens;
+  return unsupported(c, "fmi3GetDirectionalDerivative"); }
+fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference u[], size_t nu,
+                                    const fmi3ValueReference k[], size_t nk, const fmi3Float64 seed[],
+                                    size_t ns, fmi3Float64 sens[], size_t nsens)
+{ (void)u; (void)nu; (void)k; (void)nk; (void)seed; (void)ns; (void)sens; (void)nsens;
+  return unsupported(c, "fmi3GetAdjointDerivative"); }
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance c) { return unsupported(c, "configuration mode"); }
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance c) { return unsupported(c, "configuration mode"); }
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 iv[],
+                                  fmi3IntervalQualifier q[])
+{ (void)vr; (void)n; (void)iv; (void)q; return unsupported(c, "clocks"); }
+fmi3Status fmi3GetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3UInt64 cnt[],
+                                   fmi3UInt64 res[], fmi3IntervalQualifier q[])
+{ (void)vr; (void)n; (void)cnt; (void)res; (void)q; return unsupported(c, "clocks"); }
+fmi3Status fmi3GetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 s[])
+{ (void)vr; (void)n; (void)s; return unsupported(c, "clocks"); }
+fmi3Status fmi3GetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3UInt64 cnt[],
+                                fmi3UInt64 res[])
+{ (void)vr; (void)n; (void)cnt; (void)res; return unsupported(c, "clocks"); }
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 iv[])
+{ (void)vr; (void)n; (void)iv; return unsupported(c, "clocks"); }
+fmi3Status fmi3SetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3UInt64 cnt[],
+                                   const fmi3UInt64 res[])
+{ (void)vr; (void)n; (void)cnt; (void)res; return unsupported(c, "clocks"); }
+fmi3Status fmi3SetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Float64 s[])
+{ (void)vr; (void)n; (void)s; return unsupported(c, "clocks"); }
+fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3UInt64 cnt[],
+                                const fmi3UInt64 res[])
+{ (void)vr; (void)n; (void)cnt; (void)res; return unsupported(c, "clocks"); }
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c) { CHECK(c); return fmi3OK; }
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsChanged,
+                                    fmi3Boolean *valuesChanged, fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime)
+{
+    CHECK(c);
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (nominalsChanged) *nominalsChanged = fmi3False;
+    if (valuesChanged) *valuesChanged = fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
+    if (nextEventTime) *nextEventTime = 0.0;
+    return fmi3OK;
+}
+
+/* ------------------------------------------------------------------ ModelExchange */
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c) { CHECK(c); return fmi3OK; }
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
+{
+    CHECK(c); (void)noSetFMUStatePriorToCurrentPoint;
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
+}
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { CHECK(c); *n = 0; return fmi3OK; }
+fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 ind[], size_t n)
+{ CHECK(c); (void)ind; return n == 0 ? fmi3OK : fmi3Error; }
+#ifdef AH_PLANT
+fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) { CHECK(c); return (fmi3Status)ah_me_set_time(INST(c), time); }
+fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n)
+{ CHECK(c); return (fmi3Status)ah_me_set_states(INST(c), x, n); }
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n)
+{ CHECK(c); return (fmi3Status)ah_me_get_derivatives(INST(c), dx, n); }
+fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
+{ CHECK(c); return (fmi3Status)ah_me_get_states(INST(c), x, n); }
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
+{ CHECK(c); return (fmi3Status)ah_me_get_nominals(INST(c), x, n); }
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { CHECK(c); *n = 18; return fmi3OK; }
+#else
+fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) { (void)time; return unsupported(c, "ModelExchange"); }
+fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n)
+{ (void)x; (void)n; return unsupported(c, "ModelExchange"); }
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n)
+{ (void)dx; (void)n; return unsupported(c, "ModelExchange"); }
+fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
+{ (void)x; (void)n; return unsupported(c, "ModelExchange"); }
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
+{ (void)x; (void)n; return unsupported(c, "ModelExchange"); }
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { CHECK(c); *n = 0; return fmi3OK; }
+#endif
+
+/* ------------------------------------------------------------------ CoSimulation */
+fmi3Status fmi3EnterStepMode(fmi3Instance c) { CHECK(c); return fmi3OK; }
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Int32 o[],
+                                    fmi3Float64 v[], size_t nv)
+{ (void)vr; (void)n; (void)o; (void)v; (void)nv; return unsupported(c, "fmi3GetOutputDerivatives"); }
+
+fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
+                      fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
+{
+    CHECK(c); (void)noSetFMUStatePriorToCurrentPoint;
+    if (((Fmi3Instance *)c)->me) return unsupported(c, "fmi3DoStep on a ModelExchange instance");
+    fmi3Status st = (fmi3Status)ah_do_step(INST(c), currentCommunicationPoint, communicationStepSize);
+    if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
+    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (earlyReturn) *earlyReturn = fmi3False;
+    if (lastSuccessfulTime) *lastSuccessfulTime = INST(c)->s.time;
+    return st;
+}
+
+fmi3Status fmi3ActivateModelPartition(fmi3Instance c, fmi3ValueReference clockReference, fmi3Float64 activationTime)
+{ (void)clockReference; (void)activationTime; return unsupported(c, "scheduled execution"); }
