@@ -47,3 +47,70 @@ def vec(cfunc, n: int, *args) -> np.ndarray:
     out = (D * n)()
     cfunc(*args, out)
     return np.array(out[:])
+
+
+# ------------------------------------------------------------------ an FMI 2.0 instance through fmpy
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # noqa: E402
+from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE  # noqa: E402
+
+
+class Fmi2:
+    """One FMI 2.0 CS instance (fmpy) that records its log; calls return the fmi2Status."""
+
+    _extracted: dict[str, tuple] = {}
+
+    def __init__(self, fmu: Path, name: str = "inst") -> None:
+        key = str(fmu)
+        if key not in self._extracted:
+            self._extracted[key] = (read_model_description(key), extract(key))
+        self.md, unzipdir = self._extracted[key]
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.log: list[tuple[int, str]] = []
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(
+            lambda env, inst, status, cat, msg: self.log.append((status, msg.decode(errors="replace"))))
+        libc = ctypes.CDLL(None)
+        libc.calloc.restype = ctypes.c_void_p
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(lambda n, size: libc.calloc(n, size))
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(lambda p: libc.free(ctypes.c_void_p(p)))
+        self._cb = cb
+        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+
+    def status(self, fn, *args) -> int:
+        """The status of an fmpy call (fmpy raises on Error and worse)."""
+        try:
+            fn(*args)
+            return 0
+        except FMICallException as exc:
+            return exc.status
+
+    def set(self, name: str, value) -> int:
+        kind = self.types[name]
+        fn = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean}[kind]
+        cast = {"Real": float, "Integer": int, "Boolean": bool}[kind]
+        return self.status(fn, [self.vr[name]], [cast(value)])
+
+    def get(self, names) -> np.ndarray:
+        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
+
+    def init(self, params: dict | None = None, start: float = 0.0) -> int:
+        self.fmu.setupExperiment(startTime=start)
+        self.fmu.enterInitializationMode()
+        for k, v in (params or {}).items():
+            self.set(k, v)
+        return self.status(self.fmu.exitInitializationMode)
+
+    def step(self, t: float, h: float) -> int:
+        return self.status(self.fmu.doStep, t, h)
+
+    def close(self) -> None:
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()  # the library stays loaded: other instances may share it

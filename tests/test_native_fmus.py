@@ -94,3 +94,85 @@ def test_full_law_closed_loop_equals_pythonfmu(fmu_dir, native_fmus, setup):
         runs[kind] = res
     err = np.abs(runs["native"].z - runs["pythonfmu"].z) / STATE_SCALE
     assert err.max() <= 1e-9, dict(zip(STATE_NAMES, err.max(axis=0)))
+
+
+def _simulate(path, **kw):
+    res = simulate_fmu(str(path), stop_time=200.0, output_interval=10.0, output=list(STATE_NAMES),
+                       start_values={"rtol": 1e-12}, **kw)
+    return np.array([list(row)[1:] for row in res])
+
+
+def test_fmi3_equals_fmi2(native_fmus):
+    """The same C behind two APIs: the same numbers (bit for bit: one binary's arithmetic)."""
+    z2 = _simulate(native_fmus[2][PLANT])
+    z3 = _simulate(native_fmus[3][PLANT])
+    assert np.array_equal(z2, z3)
+
+
+def test_model_exchange_agrees_with_cosimulation(native_fmus):
+    """fmpy's CVode on the ME plant against the CS plant's DOP853 (rtol 1e-12): within CVode's
+    tolerance.  CVode's global error over 200 s at rtol 1e-10 stays below 1e-7 of the block
+    scales (measured ~1e-9): 1e-6 still fails on any wrong derivative (which shows at 1e-3)."""
+    cs = _simulate(native_fmus[2][PLANT])
+    for version in (2, 3):
+        me = _simulate(native_fmus[version][PLANT], fmi_type="ModelExchange", solver="CVode",
+                       relative_tolerance=1e-10)
+        err = np.abs(me - cs) / STATE_SCALE
+        assert err.max() <= 1e-6, err.max(axis=0)
+
+
+U_TEST = [0.3, -0.2, 0.05, 0.01, 0.02, -0.015]
+
+
+def test_rollback_and_serialisation_replay_bit_for_bit(native_fmus, setup):
+    from native_lib import Fmi2
+
+    for version_paths in (native_fmus[2],):
+        a, b = Fmi2(version_paths[PLANT], "a"), Fmi2(version_paths[PLANT], "b")
+        try:
+            for inst in (a, b):
+                assert inst.init(plant_values(setup)) == 0
+            for k, name in enumerate(("T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]")):
+                a.set(name, U_TEST[k])
+            a.step(0.0, 1.0)
+            saved = a.fmu.getFMUstate()
+            blob = a.fmu.serializeFMUstate(saved)
+            for i in range(3):
+                a.step(1.0 + i, 1.0)
+            first = a.get(STATE_NAMES + ("H",))
+            a.fmu.setFMUstate(saved)
+            for i in range(3):
+                a.step(1.0 + i, 1.0)
+            assert np.array_equal(a.get(STATE_NAMES + ("H",)), first)
+            # The serialised state restores into another instance of the same FMU.
+            b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))
+            for i in range(3):
+                b.step(1.0 + i, 1.0)
+            assert np.array_equal(b.get(STATE_NAMES + ("H",)), first)
+            a.fmu.freeFMUstate(saved)
+        finally:
+            a.close()
+            b.close()
+
+
+def test_many_instances_are_independent(native_fmus, setup):
+    from native_lib import Fmi2
+
+    insts = [Fmi2(native_fmus[2][PLANT], f"p{i}") for i in range(4)]
+    try:
+        for i, inst in enumerate(insts):
+            assert inst.init(plant_values(setup)) == 0
+            inst.set("T[1]", 0.1 * i)
+        for inst in insts:
+            inst.step(0.0, 5.0)
+        finals = [inst.get(["Pi[1]"])[0] for inst in insts]
+        # Each follows its own input: a shared state would make them equal or mixed up.
+        solo = Fmi2(native_fmus[2][PLANT], "solo")
+        solo.init(plant_values(setup))
+        solo.set("T[1]", 0.1 * 3)
+        solo.step(0.0, 5.0)
+        assert solo.get(["Pi[1]"])[0] == finals[3] and len(set(finals)) == 4
+        solo.close()
+    finally:
+        for inst in insts:
+            inst.close()
