@@ -176,3 +176,76 @@ def test_many_instances_are_independent(native_fmus, setup):
     finally:
         for inst in insts:
             inst.close()
+
+
+# ------------------------------------------------------------------ parameter checks: one list, one message
+_BAD = {"finite": float("nan"), "initial_state": float("inf"), "positive": -1.0, "nonnegative": -0.5,
+        "eta13_sign": 0.25, "finite_nonnegative": float("-inf"), "limit": -3.0, "open_unit": 1.5,
+        "axis": 7, "law": 5}
+
+
+def _defaults(md) -> dict:
+    cast = {"Real": float, "Integer": int, "Boolean": lambda s: s in (True, "true", "1", 1)}
+    return {v.name: cast[v.type](v.start) for v in md.modelVariables if v.causality == "parameter"}
+
+
+def _python_message(model: str, p: dict) -> str | None:
+    """What the pythonfmu slaves' _build raises for the parameter values p (their code path)."""
+    from asteroid_hover.core import fmu_parameters as fp
+    from asteroid_hover.core.params import InitialCondition, ParameterError
+
+    try:
+        if model == PLANT:
+            fp.check_parameters(fp.PLANT_RULES, p)
+            initial = InitialCondition(
+                rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
+                position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)], rate_scale=p["rate_scale"],
+                state=None if p["use_offsets"] else [p[n] for n in fp.INITIAL_STATE_NAMES])
+            Setup.from_config(fp.body_config(p).with_(initial=initial))
+        else:
+            fp.check_parameters(fp.CONTROLLER_RULES, p)
+            Setup.from_config(fp.controller_config(p))
+    except ParameterError as exc:
+        return str(exc)
+    return None
+
+
+def _cases(model):
+    from asteroid_hover.core import fmu_parameters as fp
+
+    rules = fp.PLANT_RULES if model == PLANT else fp.CONTROLLER_RULES
+    for name, _, rule in rules:
+        yield {name: _BAD[rule], **({"use_offsets": False} if rule == "initial_state" else {})}
+    yield {"Ixx": -2.0}
+    yield {"Iyy": 1e7}  # triangle inequality
+    yield {"axis": 2}   # the paper's body has no equilibrium on +v
+    yield {"mu": 1e300}
+    if model == CONTROLLER:
+        yield {"damping_w[2]": -1.0}
+        yield {"damping_v[3]": -1e-300}
+
+
+@pytest.mark.parametrize("model", [PLANT, CONTROLLER])
+def test_parameter_checks_equal_python(native_fmus, model):
+    """Every rule of core.fmu_parameters, and the checks that relate several values: the native
+    FMU refuses to initialise (fmi2Error) and logs the Python validation's message word for word."""
+    from native_lib import Fmi2
+
+    path = native_fmus[2][model]
+    defaults = _defaults(read_model_description(str(path)))
+    n_bad = 0
+    for case in _cases(model):
+        p = {**defaults, **case}
+        expected = _python_message(model, p)
+        inst = Fmi2(path, "chk")
+        try:
+            status = inst.init(case)
+            if expected is None:
+                assert status == 0, (case, inst.log)
+                continue
+            n_bad += 1
+            assert status == 3, case
+            assert f"chk: invalid parameter: {expected}" in [m for _, m in inst.log], (case, expected, inst.log)
+        finally:
+            inst.close()
+    assert n_bad >= 30
