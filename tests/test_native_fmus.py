@@ -192,7 +192,8 @@ def _defaults(md) -> dict:
 def _python_message(model: str, p: dict) -> str | None:
     """What the pythonfmu slaves' _build raises for the parameter values p (their code path)."""
     from asteroid_hover.core import fmu_parameters as fp
-    from asteroid_hover.core.params import InitialCondition, ParameterError
+    from asteroid_hover.core.components import PlantComponent
+    from asteroid_hover.core.params import InitialCondition
 
     try:
         if model == PLANT:
@@ -201,11 +202,12 @@ def _python_message(model: str, p: dict) -> str | None:
                 rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
                 position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)], rate_scale=p["rate_scale"],
                 state=None if p["use_offsets"] else [p[n] for n in fp.INITIAL_STATE_NAMES])
-            Setup.from_config(fp.body_config(p).with_(initial=initial))
+            setup = Setup.from_config(fp.body_config(p).with_(initial=initial))
+            PlantComponent(setup.model, setup.z0, setup.equilibrium, rtol=p["rtol"])  # checks z0
         else:
             fp.check_parameters(fp.CONTROLLER_RULES, p)
             Setup.from_config(fp.controller_config(p))
-    except ParameterError as exc:
+    except ValueError as exc:  # ParameterError, or PlantComponent's z0 check
         return str(exc)
     return None
 

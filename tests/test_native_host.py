@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +106,9 @@ def test_win64_binaries_under_wine(extracted, native_fmus, tmp_path, host):
         pytest.skip("the FMUs were built without win64 binaries (no mingw-w64 at build time)")
     exe = _compile(mingw, tmp_path / "host.exe")
     cfg = _config(extracted, tmp_path / "host_win.cfg", "win64", ".dll", win=True)
-    env = {"PATH": os.environ.get("PATH", ""), "HOME": str(tmp_path), "WINEPREFIX": str(tmp_path / "wine"),
+    # One wine prefix per machine (creating it takes ~20 s; later runs reuse it).
+    prefix = Path(tempfile.gettempdir()) / f"asteroid_hover_wine_{os.getuid()}"
+    env = {"PATH": os.environ.get("PATH", ""), "HOME": str(tmp_path), "WINEPREFIX": str(prefix),
            "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
     proc = subprocess.run([wine, str(exe), "run", "Z:" + str(cfg).replace("/", "\\"), str(N_STEPS)], env=env,
                           capture_output=True, text=True, timeout=300)
@@ -116,3 +119,95 @@ def test_win64_binaries_under_wine(extracted, native_fmus, tmp_path, host):
     z_lin = np.array([float(x) for x in lin.stdout.split()])
     err = np.abs(z_win - z_lin) / STATE_SCALE
     assert err.max() <= 1e-12, err
+
+
+# ------------------------------------------------------------------ fuzz
+_VALUES = ["-1", "0", "nan", "inf", "-inf", "1e300", "-1e300"]
+_INPUTS = ["nan", "inf", "-inf", "1e308", "-1e308"]
+_STEPS = ["0", "-1", "1e-12", "1e6", "nan", "inf"]
+
+
+def _trials(extracted, n: int, seed: int = 13):
+    """(model, ops, expectation) triples; an expectation maps an op index to "bad" (a non-OK
+    status with at least one log line), "ok", or "any" (OK, or non-OK with a log line)."""
+    from test_native_fmus import _defaults, _python_message
+
+    rng = np.random.default_rng(seed)
+    mds = {m: extracted[m][0] for m in (PLANT, CONTROLLER)}
+    params = {m: [v for v in mds[m].modelVariables if v.causality == "parameter"] for m in mds}
+    kinds = {"Real": "sr", "Integer": "si", "Boolean": "sb"}
+    for _ in range(n):
+        mi = int(rng.integers(2))
+        m = (PLANT, CONTROLLER)[mi]
+        vr = {v.name: v.valueReference for v in mds[m].modelVariables}
+        kind = rng.choice(["parameter", "input", "step", "order"], p=[0.4, 0.25, 0.15, 0.2])
+        if kind == "parameter":
+            v = params[m][int(rng.integers(len(params[m])))]
+            value = str(rng.choice(_VALUES))
+            if v.type != "Real":
+                value = {"nan": "0", "inf": "9", "-inf": "-9", "1e300": "99", "-1e300": "-99"}.get(value, value)
+            p = {**_defaults(mds[m]), v.name: float(value) if v.type == "Real" else int(value)}
+            try:
+                bad = _python_message(m, p) is not None
+            except ArithmeticError:  # e.g. radius = 1e300: radius**2 overflows in Python
+                bad = True
+            ops = ["i", f"{kinds[v.type]} {v.valueReference} {value}", "x", "d 0 1"]
+            yield mi, ops, {2: "bad", 3: "bad"} if bad else {2: "ok", 3: "any"}
+        elif kind == "input":
+            names = INPUT_NAMES if m == PLANT else STATE_NAMES
+            name = names[int(rng.integers(len(names)))]
+            value = str(rng.choice(_INPUTS))
+            out = vr["Pi[1]" if m == PLANT else "T[1]"]
+            finite = value in ("1e308", "-1e308")
+            # A huge finite input may fail the integration (Discard) or give outputs that are not
+            # finite (getReal: Error); a non-finite one must be refused.
+            yield mi, ["i", "x", f"sr {vr[name]} {value}", "d 0 1", f"g {out}"], \
+                {3: "any", 4: "any"} if finite else {3: "bad"}
+        elif kind == "step":
+            h = str(rng.choice(_STEPS))
+            yield mi, ["i", "x", f"d 0 {h}"], {2: "ok" if h == "1e-12" else "any" if h == "1e6" else "bad"}
+        else:
+            name = params[m][int(rng.integers(len(params[m])))]
+            seqs = [
+                (["d 0 1"], {0: "bad"}),
+                (["x"], {0: "bad"}),
+                (["i", "i"], {1: "bad"}),
+                (["i", "x", "x"], {2: "bad"}),
+                (["i", "x", f"{kinds[name.type]} {name.valueReference} 1"], {2: "bad"}),
+                (["i", "x", "t", "d 0 1"], {3: "bad"}),
+                (["i", "x", f"sr {vr['Pi[1]' if m == PLANT else 'T[1]']} 1"], {2: "bad"}),
+                (["i", "x", f"g {len(mds[m].modelVariables) + 5}"], {2: "bad"}),
+                (["i", "x", "S", "d 0 1", "S"], {2: "ok", 3: "ok", 4: "ok"}),
+            ]
+            ops, exp = seqs[int(rng.integers(len(seqs)))]
+            yield mi, ops, exp
+
+
+def test_fuzz_no_crash_and_every_bad_input_reported(host, extracted, tmp_path):
+    """1200 trials in two host processes (a crash would kill the host: zero crashes means both
+    finish), each trial a fresh instance; every bad input returns non-OK with a log line."""
+    cfg = _config(extracted, tmp_path / "host.cfg")
+    trials = list(_trials(extracted, 1200))
+    checked = 0
+    for part in (trials[:600], trials[600:]):
+        script = tmp_path / "trials.txt"
+        script.write_text("".join(f"{mi} {' ; '.join(ops)}\n" for mi, ops, _ in part))
+        proc = subprocess.run(["env", "-i", str(host), "fuzz", str(cfg), str(script)], capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 0, f"host crashed ({proc.returncode}): {proc.stderr[-500:]}"
+        lines = proc.stdout.splitlines()
+        assert len(lines) == len(part)
+        for (mi, ops, expect), out in zip(part, lines):
+            nums = [int(x) for x in out.split()]
+            statuses, logs = nums[0::2], nums[1::2]
+            assert len(statuses) == len(ops)
+            for k, what in expect.items():
+                st, lg = statuses[k], logs[k]
+                if what == "bad":
+                    assert st >= 2 and lg >= 1, (mi, ops, k, statuses, logs)
+                elif what == "ok":
+                    assert st == 0, (mi, ops, k, statuses, logs)
+                else:
+                    assert st == 0 or lg >= 1, (mi, ops, k, statuses, logs)
+                checked += 1
+    assert checked >= 1000
