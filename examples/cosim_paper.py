@@ -25,8 +25,7 @@ import numpy as np
 
 from asteroid_hover.core.controllers import make_controller
 from asteroid_hover.coupling import run_coupled
-from asteroid_hover.cosim.run import CONTROLLER_FMU, PLANT_FMU, cosimulate
-from asteroid_hover.fmu.build import build_fmus
+from asteroid_hover.cosim.run import cosimulate, ensure_fmus
 from asteroid_hover.core.fmu_parameters import controller_values, plant_values
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import FMUController, FMUPlant
@@ -44,8 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     config = load_config(args.config)
-    if not ((args.fmu_dir / PLANT_FMU).is_file() and (args.fmu_dir / CONTROLLER_FMU).is_file()):
-        build_fmus(args.fmu_dir)
+    plant_fmu, controller_fmu = ensure_fmus(args.fmu_dir)  # the native FMUs (built if missing)
 
     # -- high level: a scenario through the FMUs, the same files as `asteroid-hover simulate`
     t0 = time.perf_counter()
@@ -60,8 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     # -- low level: FMU components and the master (any controller FMU with the same names plugs in)
     shaping = make_controller(config, law="none")
     for coupling in ("zoh-gauss-seidel", "predictor-corrector"):
-        with FMUPlant(args.fmu_dir / PLANT_FMU, plant_values(Setup.from_config(config), rtol=1e-11)) as plant, \
-                FMUController(args.fmu_dir / CONTROLLER_FMU, controller_values(config, "none")) as ctrl:
+        with FMUPlant(plant_fmu, plant_values(Setup.from_config(config), rtol=1e-11)) as plant, \
+                FMUController(controller_fmu, controller_values(config, "none")) as ctrl:
             run = run_coupled(plant, ctrl, t_end=2000.0, step=10.0, coupling=coupling, progress=False)
         E = shaping.energy_error(run.z)          # F_C - F_C(z_e): conserved by shaping
         drift = float(np.max(np.abs(E - E[0])) / abs(E[0]))

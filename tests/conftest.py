@@ -46,17 +46,18 @@ def la(cfg: Config):
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory) -> Path:
+    """The FMU folder of the session: the pythonfmu FMUs, and the native ones in native/."""
     from asteroid_hover.fmu.build import build_fmus
+    from asteroid_hover.fmu.native import build_native_fmus
 
     out = tmp_path_factory.mktemp("fmus_shared")
-    build_fmus(out)
+    build_native_fmus(out, pythonfmu_fmus=build_fmus(out))
     return out
 
 
 @pytest.fixture(scope="session")
 def native_fmus(fmu_dir: Path) -> dict[int, dict[str, Path]]:
     """The native FMUs built from the session's pythonfmu FMUs: {fmi version: {model id: path}}."""
-    from asteroid_hover.fmu.native import FMI_VERSIONS, build_native_fmus, native_paths
+    from asteroid_hover.fmu.native import FMI_VERSIONS, native_paths
 
-    build_native_fmus(fmu_dir, pythonfmu_fmus=[fmu_dir / "AsteroidSpacecraft.fmu", fmu_dir / "HoveringController.fmu"])
     return {v: native_paths(fmu_dir, v) for v in FMI_VERSIONS}

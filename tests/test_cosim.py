@@ -25,7 +25,7 @@ from asteroid_hover.cli import cosim as cli_cosim
 from asteroid_hover.core.components import ControllerComponent, PlantComponent
 from asteroid_hover.core.controllers import make_controller
 from asteroid_hover.coupling import run_coupled
-from asteroid_hover.cosim.run import CONTROLLER_FMU, PLANT_FMU, cosimulate
+from asteroid_hover.cosim.run import CONTROLLER_FMU, FMU_KINDS, PLANT_FMU, cosimulate, fmu_folder
 from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.equilibrium import find_equilibrium
 from asteroid_hover.core.fmu_parameters import controller_values, plant_values
@@ -135,9 +135,15 @@ def test_fmu_equals_in_process_predictor_corrector_2e4s(fmu_dir, paper):
 
 
 # ----------------------------------------------------------------------------- SSP
+@pytest.fixture(scope="module", params=FMU_KINDS)
+def kind_dir(request, fmu_dir):
+    """The folder of the native or the pythonfmu FMUs (the SSP tests run with both)."""
+    return fmu_folder(fmu_dir, request.param)
+
+
 @pytest.fixture(scope="module")
-def ssp_other(fmu_dir, other, tmp_path_factory):
-    return write_ssp(other, tmp_path_factory.mktemp("ssp") / "HoveringClosedLoop.ssp", "full", fmu_dir, 1.0)
+def ssp_other(kind_dir, other, tmp_path_factory):
+    return write_ssp(other, tmp_path_factory.mktemp("ssp") / "HoveringClosedLoop.ssp", "full", kind_dir, 1.0)
 
 
 def test_ssp_archive_content(ssp_other, other):
@@ -169,7 +175,7 @@ def test_fmpy_string_booleans_are_converted(ssp_other):
     assert typed["plant.use_offsets"] is False and typed["controller.law"] == 1
 
 
-def test_master_jacobi_equals_fmpy_ssp_and_libcosim(fmu_dir, other, ssp_other, private_tmp):
+def test_master_jacobi_equals_fmpy_ssp_and_libcosim(kind_dir, other, ssp_other, private_tmp):
     """fmpy master (zoh-jacobi), fmpy's SSP runner and libcosim: the same trajectories to 1e-9.
 
     The engines differ only in the values the components see over the first step
@@ -180,7 +186,7 @@ def test_master_jacobi_equals_fmpy_ssp_and_libcosim(fmu_dir, other, ssp_other, p
     h, t_end = 1.0, 120.0
     runs = {}
     for label, kwargs in (("fmpy-init", FMPY_SSP_JACOBI), ("libcosim-init", {})):
-        plant, ctrl = _fmu_pair(fmu_dir, other)
+        plant, ctrl = _fmu_pair(kind_dir, other)
         with plant, ctrl:
             runs[label] = run_coupled(plant, ctrl, t_end, h, "zoh-jacobi", progress=False, **kwargs)
     a = run_ssp_fmpy(ssp_other, t_end=t_end, step=h)

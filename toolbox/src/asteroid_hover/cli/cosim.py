@@ -68,19 +68,11 @@ def _warn(message: str) -> None:
     print(f"{PROG}: warning: {message}", file=sys.stderr)
 
 
-def ensure_fmus(fmu_dir: str | Path, quiet: bool = False) -> list[Path]:
-    """The plant and controller FMUs in ``fmu_dir``, built there first if either is missing."""
-    from ..cosim.run import CONTROLLER_FMU, PLANT_FMU
+def ensure_fmus(fmu_dir: str | Path, kind: str = "native", quiet: bool = False) -> list[Path]:
+    """The plant and controller FMUs of ``kind`` under ``fmu_dir``, built there first if missing."""
+    from ..cosim.run import ensure_fmus as ensure
 
-    fmu_dir = Path(fmu_dir)
-    paths = [fmu_dir / PLANT_FMU, fmu_dir / CONTROLLER_FMU]
-    if not all(p.is_file() for p in paths):
-        from ..fmu.build import build_fmus
-
-        if not quiet:
-            print(f"{PROG}: building the FMUs into {fmu_dir} ...", file=sys.stderr)
-        paths = build_fmus(fmu_dir)
-    return paths
+    return ensure(fmu_dir, kind, log=None if quiet else (lambda m: print(f"{PROG}: {m}", file=sys.stderr)))
 
 
 def sampling_check(config: Any, coupling: str, step: float, case: str = "shaping",
@@ -110,6 +102,12 @@ def _pumping_warning(config: Any, scenario: Any, coupling: str, step: float) -> 
             f"the discrete-time linearisation grows at {growth:.3g} 1/s (e-folding in {w['e_folding_s']:.3g} s, "
             f"a factor e^{growth * horizon:.3g} in amplitude over the {horizon:g} s horizon); "
             "use --coupling predictor-corrector (neutral to round-off) or a smaller step")
+
+
+def _add_fmus_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fmus", choices=("native", "pythonfmu"), default="native",
+                        help="which FMUs: native (compiled C, no Python at run time; default) or pythonfmu "
+                             "(the Python slaves); both are built into --fmu-dir when missing")
 
 
 # ----------------------------------------------------------------------------- cosim
@@ -142,6 +140,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help="folder of the FMUs, built there if missing (default build/fmus)")
     parser.add_argument("--rtol", type=_positive, default=DEFAULT_RTOL,
                         help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
+    _add_fmus_option(parser)
     parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
@@ -170,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
                 import libcosimpy  # noqa: F401
             except ImportError:
                 return _error("--engine libcosim needs libcosimpy (pip install 'asteroid-hover[cosim]')")
-        ensure_fmus(args.fmu_dir)
+        ensure_fmus(args.fmu_dir, args.fmus)
         message = _pumping_warning(config, scenario, scenario.coupling, step)
         if message:
             _warn(message)
@@ -179,12 +178,14 @@ def run(args: argparse.Namespace) -> int:
             from ..cosim.run import cosimulate
 
             result = cosimulate(config, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
-                                progress=progress)
+                                progress=progress, fmus=args.fmus)
         else:
+            from ..cosim.run import fmu_folder
             from ..cosim.ssp import cosimulate_ssp
 
             result = cosimulate_ssp(config, scenario, engine="fmpy" if args.engine == "ssp" else "libcosim",
-                                    fmu_dir=args.fmu_dir, step=step, rtol=args.rtol, progress=progress)
+                                    fmu_dir=fmu_folder(args.fmu_dir, args.fmus), step=step, rtol=args.rtol,
+                                    progress=progress)
     except ParameterError as exc:
         return _error(str(exc))
     except Exception as exc:  # an FMU that cannot even be instantiated: nothing to save
@@ -235,6 +236,7 @@ def add_ssp_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
                         help="folder of the FMUs, built there if missing (default build/fmus)")
     parser.add_argument("--rtol", type=_positive, default=DEFAULT_RTOL,
                         help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
+    _add_fmus_option(parser)
     parser.set_defaults(func=run_ssp)
     return parser
 
@@ -242,15 +244,17 @@ def add_ssp_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentP
 def run_ssp(args: argparse.Namespace) -> int:
     """Run ``ssp``; returns the exit status."""
     from ..core.params import load_config
+    from ..cosim.run import fmu_folder
     from ..cosim.ssp import write_ssp
 
     try:
         config = load_config(args.config)
-        ensure_fmus(args.fmu_dir)
-        path = write_ssp(config, args.out, args.scenario, args.fmu_dir, args.step, rtol=args.rtol)
+        ensure_fmus(args.fmu_dir, args.fmus)
+        path = write_ssp(config, args.out, args.scenario, fmu_folder(args.fmu_dir, args.fmus), args.step,
+                         rtol=args.rtol)
     except ParameterError as exc:
         return _error(str(exc))
-    print(f"wrote {path} (scenario {args.scenario}, step {args.step:g} s)")
+    print(f"wrote {path} (scenario {args.scenario}, step {args.step:g} s, {args.fmus} FMUs)")
     print("  libcosim: CosimExecution.from_ssp_file(path) applies the inline parameter sets")
     print("  fmpy:     simulate_ssp(path, parameter_set=asteroid_hover.cosim.ssp.read_parameter_set(path))")
     return 0

@@ -23,6 +23,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..core.params import Config, load_config
 from ..core.scenarios import STANDARD_SCENARIOS
 from ..io import atomic_write_text
@@ -51,14 +53,29 @@ def classify(summary: dict[str, Any]) -> str:
 
 
 def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
-               out_dir: str) -> dict[str, Any]:
-    """One co-simulation in a worker process; writes its folder, returns its summary."""
+               out_dir: str, fmus: str = "native") -> dict[str, Any]:
+    """One co-simulation in a worker process; writes its folder, returns its summary (and the states)."""
     from ..cosim.run import cosimulate
 
     config = load_config(config_path)
-    result = cosimulate(config, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, progress=False)
-    result.write(Path(out_dir) / scenario)
-    return result.summary()
+    result = cosimulate(config, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, progress=False, fmus=fmus)
+    result.write(Path(out_dir) / (scenario if fmus == "native" else f"{scenario}_{fmus}"))
+    return {**result.summary(), "_t": result.t, "_z": result.z}
+
+
+#: The scenario the demo also runs through the pythonfmu FMUs, and its horizon: the agreement
+#: of the two kinds of FMU (2e4 s of the paper's full law through pythonfmu take ~25 s).
+AGREEMENT_SCENARIO, AGREEMENT_HORIZON = "full", 2e4
+
+
+def fmu_agreement(native: dict[str, Any], python: dict[str, Any]) -> float:
+    """max |z_native - z_pythonfmu| / STATE_SCALE over the common samples of two runs."""
+    from ..core.components import STATE_SCALE
+
+    n = min(len(native["_t"]), len(python["_t"]))
+    if n == 0 or not np.array_equal(native["_t"][:n], python["_t"][:n]):
+        return math.nan
+    return float(np.max(np.abs(native["_z"][:n] - python["_z"][:n]) / STATE_SCALE))
 
 
 def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "build",
@@ -66,7 +83,9 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``."""
     from fmpy.validation import validate_fmu
 
+    from ..cosim.run import fmu_folder
     from ..fmu.build import build_fmus
+    from ..fmu.native import build_native_fmus
     from ..report.document import linear_summary, write_report
     from ..cosim.ssp import write_ssp
 
@@ -74,25 +93,37 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     config: Config = load_config(config_path)
     wall0 = time.perf_counter()
     fmu_dir = out / "fmus"
-    print(f"[1/5] building the FMUs into {fmu_dir}", flush=True)
-    fmus = build_fmus(fmu_dir)
-    problems = {Path(f).name: validate_fmu(str(f)) for f in fmus}
+    print(f"[1/5] building the FMUs into {fmu_dir} (pythonfmu; native in {fmu_folder(fmu_dir).parent})",
+          flush=True)
+    python_fmus = build_fmus(fmu_dir)
+    fmus = python_fmus + build_native_fmus(fmu_dir, pythonfmu_fmus=python_fmus)
+    problems = {str(Path(f).relative_to(fmu_dir)): validate_fmu(str(f)) for f in fmus}
     for name, found in problems.items():
         print(f"      {name}: {'valid' if not found else 'PROBLEMS: ' + '; '.join(found)}")
-    print("[2/5] writing the SSP archive", flush=True)
-    ssp_path = write_ssp(config, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_dir, step=step or 1.0)
+    print("[2/5] writing the SSP archive (native FMUs)", flush=True)
+    ssp_path = write_ssp(config, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_folder(fmu_dir), step=step or 1.0)
     steps = "each scenario's step" if step is None else f"h = {step:g} s"
-    print(f"[3/5] co-simulating {', '.join(SCENARIOS)} through the FMUs (fmpy, predictor-corrector, "
-          f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'})", flush=True)
+    agree_t = AGREEMENT_HORIZON if horizon is None else min(horizon, AGREEMENT_HORIZON)
+    print(f"[3/5] co-simulating {', '.join(SCENARIOS)} through the native FMUs (fmpy, predictor-corrector, "
+          f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'}), and {AGREEMENT_SCENARIO} over "
+          f"{agree_t:g} s through the pythonfmu FMUs", flush=True)
     results_dir = out / "results"
-    jobs = jobs or min(len(SCENARIOS), os.cpu_count() or 1)
+    jobs = jobs or min(len(SCENARIOS) + 1, os.cpu_count() or 1)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {
             name: pool.submit(_cosim_one, str(config_path), name,
                               None if name == "uncontrolled" else horizon, step, str(fmu_dir), str(results_dir))
             for name in SCENARIOS
         }
+        python_run = pool.submit(_cosim_one, str(config_path), AGREEMENT_SCENARIO, agree_t, step, str(fmu_dir),
+                                 str(results_dir), "pythonfmu")
         runs = {name: f.result() for name, f in futures.items()}
+        python_summary = python_run.result()
+    agreement = {"scenario": AGREEMENT_SCENARIO, "t_end_s": python_summary["t_end"],
+                 "max_state_difference_per_scale": fmu_agreement(runs[AGREEMENT_SCENARIO], python_summary),
+                 "wall_s": {"native": runs[AGREEMENT_SCENARIO]["wall_s"], "pythonfmu": python_summary["wall_s"]}}
+    for r in (*runs.values(), python_summary):
+        r.pop("_t"), r.pop("_z")
     print("[4/5] linear analysis and stability report", flush=True)
     linear = linear_summary(config)
     report = write_report(config, out / "report")
@@ -116,7 +147,7 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     summary = {
         "config": str(config_path), "fmus": [str(f) for f in fmus], "fmu_validation": problems,
         "ssp": str(ssp_path), "results": str(results_dir), "report": {k: str(v) for k, v in report.items()},
-        "scenarios": rows, "wall_s": time.perf_counter() - wall0,
+        "scenarios": rows, "fmu_agreement": agreement, "wall_s": time.perf_counter() - wall0,
     }
     atomic_write_text(out / "demo_summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     _print_summary(summary)
@@ -142,6 +173,11 @@ def _print_summary(summary: dict[str, Any]) -> None:
               f"{str(r['agreement']):<6}")
         if r["status"] != "ok":
             print(f"    {r['status']}: {r['message']}")
+    a = summary.get("fmu_agreement")
+    if a:
+        print(f"\n  native vs pythonfmu FMUs, {a['scenario']} over {a['t_end_s']:g} s: max |dz| / state scale = "
+              f"{a['max_state_difference_per_scale']:.2e} (wall {a['wall_s']['native']:.3g} s native, "
+              f"{a['wall_s']['pythonfmu']:.3g} s pythonfmu)")
     print(f"\n  wall time {summary['wall_s']:.0f} s; full summary: demo_summary.json")
 
 

@@ -214,9 +214,11 @@ def _verdict(res: StabilityResult) -> str:
 # ------------------------------------------------------------------ FMUs
 def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "build-fmus", help="build AsteroidSpacecraft.fmu and HoveringController.fmu (FMI 2.0 CS)",
-        description="Build the plant and controller FMUs with pythonfmu, bundling the package code, "
-                    "and post-process their model descriptions (units, structure, documentation).")
+        "build-fmus", help="build the plant and controller FMUs: pythonfmu and native (FMI 2.0, 3.0)",
+        description="Build the plant and controller FMUs of both kinds: with pythonfmu (bundling the package "
+                    "code; post-processed model descriptions: units, structure, documentation) into OUT, and "
+                    "native (compiled C generated from the model's equations, no Python at run time; the same "
+                    "variables) into OUT/native/fmi2 and OUT/native/fmi3. See docs/fmus.md.")
     p.add_argument("--out", type=Path, default=Path("build/fmus"), help="output folder (default: build/fmus)")
     p.add_argument("--docs", type=Path, default=None,
                    help="also regenerate the variable tables in this Markdown file (e.g. docs/fmus.md)")
@@ -225,10 +227,17 @@ def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_build_fmus(args: argparse.Namespace) -> int:
     from ..fmu.build import build_fmus, write_variable_docs
+    from ..fmu.native import build_native_fmus, cross_compiler
 
     fmus = build_fmus(args.out)
+    print("pythonfmu FMUs (FMI 2.0 CS; need Python with numpy and scipy, see fmu-env):")
     for path in fmus:
-        print(path)
+        print(f"  {path}")
+    native = build_native_fmus(args.out, pythonfmu_fmus=fmus)
+    platforms = "linux64" + (" and win64" if cross_compiler() else " (no win64: x86_64-w64-mingw32-gcc missing)")
+    print(f"native FMUs (compiled C, {platforms}, sources/ inside; need nothing at run time):")
+    for path in native:
+        print(f"  {path}")
     if args.docs:
         print(write_variable_docs(args.docs, fmus))
     return 0
@@ -236,15 +245,18 @@ def _cmd_build_fmus(args: argparse.Namespace) -> int:
 
 def _add_fmu_env(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
-        "fmu-env", help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need",
-        description="The FMUs' native library does not link libpython: a native (non-Python) importer "
-                    "must preload it and find numpy and scipy. Prints shell lines for this machine.")
+        "fmu-env", help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need (pythonfmu FMUs)",
+        description="The native FMUs (build-fmus: OUT/native/) need nothing. The pythonfmu FMUs' library does "
+                    "not link libpython: a native (non-Python) importer must preload it and find numpy and "
+                    "scipy. Prints shell lines for this machine.")
     p.set_defaults(func=_cmd_fmu_env)
 
 
 def _cmd_fmu_env(args: argparse.Namespace) -> int:
     from ..fmu.build import fmu_env
 
+    print("# The native FMUs (build/fmus/native/fmi2, fmi3) need nothing: no Python, no settings.")
+    print("# For the pythonfmu FMUs (build/fmus/*.fmu) in a native importer:")
     print(fmu_env())
     return 0
 

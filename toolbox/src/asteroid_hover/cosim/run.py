@@ -11,26 +11,62 @@ states with the package's controller code, the same code the controller FMU runs
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from ..coupling import run_coupled
 from ..core.fmu_parameters import controller_values, plant_values
-from ..core.params import Config
+from ..core.params import Config, ParameterError
+from ..fmu.build import build_fmus
+from ..fmu.native import NATIVE_SUBDIR, build_native_fmus
 from ..core.setup import Setup
 from .components import FMUController, FMUPlant
 from ..sim.results import SimulationResult
 from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
 
-__all__ = ["PLANT_FMU", "CONTROLLER_FMU", "cosimulate"]
+__all__ = ["PLANT_FMU", "CONTROLLER_FMU", "FMU_KINDS", "fmu_folder", "ensure_fmus", "cosimulate"]
 
 PLANT_FMU = "AsteroidSpacecraft.fmu"
 CONTROLLER_FMU = "HoveringController.fmu"
+#: The two kinds of FMU: "native" (compiled C, no Python at run time; FMI 2.0 from
+#: ``<fmu_dir>/native/fmi2``) and "pythonfmu" (the Python slaves, ``<fmu_dir>`` itself).
+FMU_KINDS = ("native", "pythonfmu")
+
+
+def fmu_folder(fmu_dir: str | Path, kind: str = "native") -> Path:
+    """The folder holding the plant and controller FMUs of ``kind`` under the FMU folder ``fmu_dir``."""
+    if kind not in FMU_KINDS:
+        raise ParameterError(f"fmus: must be one of {FMU_KINDS}, got {kind!r}")
+    return Path(fmu_dir) if kind == "pythonfmu" else Path(fmu_dir) / NATIVE_SUBDIR / "fmi2"
+
+
+def ensure_fmus(fmu_dir: str | Path, kind: str = "native", log: Callable[[str], None] | None = None) -> list[Path]:
+    """The plant and controller FMUs of ``kind``, built into ``fmu_dir`` first if either is missing.
+
+    The native FMUs are derived from the pythonfmu FMUs' model descriptions, so those are
+    built first when missing too.
+    """
+    folder = fmu_folder(fmu_dir, kind)
+    paths = [folder / PLANT_FMU, folder / CONTROLLER_FMU]
+    if all(p.is_file() for p in paths):
+        return paths
+    fmu_dir = Path(fmu_dir)
+    python_fmus = [fmu_dir / PLANT_FMU, fmu_dir / CONTROLLER_FMU]
+    if not all(p.is_file() for p in python_fmus):
+        if log:
+            log(f"building the pythonfmu FMUs into {fmu_dir} ...")
+        python_fmus = build_fmus(fmu_dir)
+    if kind == "native":
+        if log:
+            log(f"building the native FMUs into {folder.parent} ...")
+        build_native_fmus(fmu_dir, pythonfmu_fmus=python_fmus)
+    return paths
 
 
 def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str | Path = "build/fmus",
                plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None,
                step: float | None = None, coupling: str | None = None, t_end: float | None = None,
                output_step: float | None = None, rtol: float = DEFAULT_RTOL,
-               progress: bool = True) -> SimulationResult:
+               progress: bool = True, fmus: str = "native") -> SimulationResult:
     """Co-simulate a scenario with the plant and controller FMUs.
 
     Parameters
@@ -39,7 +75,9 @@ def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str 
         The worked-out setup (a config is worked out here).
     scenario : Scenario or str
     fmu_dir : path
-        Folder holding ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu``.
+        The FMU folder (``asteroid-hover build-fmus --out``): the pythonfmu FMUs
+        ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu``, the native ones in
+        ``native/fmi2/`` (see :func:`fmu_folder`).
     plant_fmu, controller_fmu : path, optional
         Other FMUs with the same variable names (a user's own controller plugs in here).
     step : float, optional
@@ -49,6 +87,8 @@ def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str 
         ``zoh-gauss-seidel``, ``zoh-jacobi`` or ``predictor-corrector`` (the default).
     rtol : float
         The plant FMU's integrator tolerance.
+    fmus : {"native", "pythonfmu"}
+        Which kind of FMU from ``fmu_dir`` (native by default: no Python in the FMUs).
 
     Returns
     -------
@@ -62,7 +102,7 @@ def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str 
         scenario = get_scenario(config, scenario, t_end=t_end, coupling=coupling, output_step=output_step)
     h = float(step or scenario.communication_step)
     controller = setup.scenario_controller(scenario)
-    fmu_dir = Path(fmu_dir)
+    fmu_dir = fmu_folder(fmu_dir, fmus)
     plant_path = Path(plant_fmu or fmu_dir / PLANT_FMU)
     ctrl_path = Path(controller_fmu or fmu_dir / CONTROLLER_FMU)
     record_every = max(1, int(round(scenario.output_step / h)))
@@ -70,7 +110,7 @@ def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str 
             FMUController(ctrl_path, controller_values(config, scenario.law, scenario.shaping)) as ctrl:
         run = run_coupled(plant, ctrl, scenario.t_end, h, scenario.coupling,
                           record_every=record_every, progress=progress)
-        stats = dict(run.stats, mode="fmu", engine="fmpy", rtol=rtol,
+        stats = dict(run.stats, mode="fmu", engine="fmpy", rtol=rtol, fmus=fmus,
                      fmi_calls=plant.calls + ctrl.calls, plant_fmu=str(plant_path), controller_fmu=str(ctrl_path))
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
                             run.status, run.message, stats)

@@ -46,6 +46,15 @@ AhInstance *ah_new(const char *name, AhLogger log, void *host, int logging_on)
 {
     AhInstance *in = calloc(1, sizeof *in);
     if (in == NULL) return NULL;
+    for (int i = 0; i < 18; i++) {
+        char der[40];
+        snprintf(der, sizeof der, "der(%s)", ah_state_names[i]);
+        in->vr_z[i] = vr_of(ah_state_names[i]);
+        in->vr_der[i] = vr_of(der);
+    }
+    for (int i = 0; i < 6; i++) in->vr_u[i] = vr_of(ah_input_names[i]);
+    for (int i = 0; i < 10; i++) in->vr_derived[i] = vr_of(ah_derived_names[i]);
+    for (int i = 0; i < 7; i++) in->vr_out[i] = vr_of(ah_controller_output_names[i]);
     snprintf(in->name, sizeof in->name, "%s", name ? name : "");
     in->log = log;
     in->host = host;
@@ -258,14 +267,15 @@ AhStatus ah_set(AhInstance *in, unsigned vr, int type, double value)
     s->input_error_logged = 0;
     if (var->causality == AH_CAUSALITY_PARAMETER) s->built = 0;
 #ifdef AH_PLANT
-    for (int i = 0; i < 6; i++) if (strcmp(var->name, ah_input_names[i]) == 0) s->pl.u[i] = value;
+    for (int i = 0; i < 6; i++) if ((int)vr == in->vr_u[i]) s->pl.u[i] = value;
 #endif
     return AH_OK;
 }
 
-static int first_nonfinite(const AhInstance *in, const char *const *names, int n)
+/* The first of n variables (by value reference) that is not finite, or -1. */
+static int first_nonfinite(const AhInstance *in, const int *vrs, int n)
 {
-    for (int i = 0; i < n; i++) if (!isfinite(value_of(in, names[i]))) return i;
+    for (int i = 0; i < n; i++) if (!isfinite(in->s.v[vrs[i]])) return i;
     return -1;
 }
 
@@ -275,15 +285,12 @@ static void compute_outputs(AhInstance *in)
     AhState *s = &in->s;
     double derived[10];
     ah_plant_outputs(s->pl.ref.k, s->pl.ref.z_e, s->pl.z, derived);
-    for (int i = 0; i < 18; i++) s->v[vr_of(ah_state_names[i])] = s->pl.z[i];
-    for (int i = 0; i < 10; i++) s->v[vr_of(ah_derived_names[i])] = derived[i];
-    double dz[18];
-    ah_plant_rhs(&s->pl, s->pl.z, dz);
-    for (int i = 0; i < 18; i++) {
-        char name[40];
-        snprintf(name, sizeof name, "der(%s)", ah_state_names[i]);
-        int vr = vr_of(name);
-        if (vr >= 0) s->v[vr] = dz[i];
+    for (int i = 0; i < 18; i++) s->v[in->vr_z[i]] = s->pl.z[i];
+    for (int i = 0; i < 10; i++) s->v[in->vr_derived[i]] = derived[i];
+    if (in->vr_der[0] >= 0) {   /* ModelExchange: the derivatives are variables too */
+        double dz[18];
+        ah_plant_rhs(&s->pl, s->pl.z, dz);
+        for (int i = 0; i < 18; i++) s->v[in->vr_der[i]] = dz[i];
     }
 }
 #else
@@ -291,8 +298,8 @@ static void compute_outputs(AhInstance *in)
 {
     AhState *s = &in->s;
     double z[18], u[6], e = NAN;
-    for (int i = 0; i < 18; i++) z[i] = value_of(in, ah_state_names[i]);
-    int bad = first_nonfinite(in, ah_state_names, 18);
+    for (int i = 0; i < 18; i++) z[i] = s->v[in->vr_z[i]];
+    int bad = first_nonfinite(in, in->vr_z, 18);
     if (bad >= 0) {
         for (int i = 0; i < 6; i++) u[i] = NAN;
         if (!s->input_error_logged) {
@@ -317,8 +324,8 @@ static void compute_outputs(AhInstance *in)
             e = ah_controller_energy_error(&s->ctl, z);
         }
     }
-    for (int i = 0; i < 6; i++) s->v[vr_of(ah_controller_output_names[i])] = u[i];
-    s->v[vr_of(ah_controller_output_names[6])] = e;
+    for (int i = 0; i < 6; i++) s->v[in->vr_out[i]] = u[i];
+    s->v[in->vr_out[6]] = e;
 }
 #endif
 
@@ -341,8 +348,10 @@ AhStatus ah_get(AhInstance *in, unsigned vr, int type, double *value)
     }
     *value = s->v[vr];
     if (type == AH_TYPE_REAL && !isfinite(*value)) {
-        ah_log(in, AH_ERROR, "%s: %s is not finite (%g)", in->name, var->name, *value);
-        return AH_ERROR;   /* a non-finite number never leaves with an OK status */
+        /* A non-finite number never leaves with an OK status; a Warning lets a host read the
+         * other outputs (e.g. energy_error off the Casimir manifold, where F_C is undefined). */
+        ah_log(in, AH_WARNING, "%s: %s is not finite (%g)", in->name, var->name, *value);
+        return AH_WARNING;
     }
     return AH_OK;
 }
@@ -414,11 +423,11 @@ AhStatus ah_do_step(AhInstance *in, double t, double h)
         return AH_ERROR;
     }
 #ifdef AH_PLANT
-    int bad = first_nonfinite(in, ah_input_names, 6);
+    int bad = first_nonfinite(in, in->vr_u, 6);
     if (bad >= 0) {
         char list[128] = "";
         for (int i = 0; i < 6; i++) {
-            if (isfinite(value_of(in, ah_input_names[i]))) continue;
+            if (isfinite(s->v[in->vr_u[i]])) continue;
             if (list[0]) strcat(list, ", ");
             strcat(list, ah_input_names[i]);
         }
@@ -432,10 +441,10 @@ AhStatus ah_do_step(AhInstance *in, double t, double h)
         return AH_DISCARD;
     }
 #else
-    int bad = first_nonfinite(in, ah_state_names, 18);
+    int bad = first_nonfinite(in, in->vr_z, 18);
     if (bad >= 0) {
         char got[64];
-        ah_repr(value_of(in, ah_state_names[bad]), got, sizeof got);
+        ah_repr(s->v[in->vr_z[bad]], got, sizeof got);
         ah_log(in, AH_ERROR, "%s: non-finite input %s = %s at t = %.9g s; step discarded", in->name,
                ah_state_names[bad], got, t);
         return AH_DISCARD;
@@ -505,7 +514,7 @@ AhStatus ah_me_get_derivatives(AhInstance *in, double *dx, size_t n)
 {
     AhStatus st = me_ready(in, "getDerivatives", n);
     if (st != AH_OK) return st;
-    int bad = first_nonfinite(in, ah_input_names, 6);
+    int bad = first_nonfinite(in, in->vr_u, 6);
     if (bad >= 0) {
         ah_log(in, AH_ERROR, "%s: getDerivatives: non-finite input %s", in->name, ah_input_names[bad]);
         return AH_ERROR;
