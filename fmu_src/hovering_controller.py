@@ -75,18 +75,6 @@ PAPER_GAINS = {f"eta{k}": value for k, value in params.PAPER_GAINS.items()}
 OFF_MANIFOLD = components.OFF_MANIFOLD
 
 
-def _casimir_residual(z):
-    """:func:`asteroid_hover.core.dynamics.casimir_residual` (eq 5) on a list of 18 floats.
-
-    It runs on every controller evaluation, where numpy's version costs about 24 us
-    and this one about 1 us.
-    """
-    a, b, g = z[3:6], z[6:9], z[9:12]
-    dot = lambda u, v: u[0] * v[0] + u[1] * v[1] + u[2] * v[2]  # noqa: E731
-    return max(abs(0.5 * dot(a, a) - 0.5), abs(0.5 * dot(b, b) - 0.5), abs(0.5 * dot(g, g) - 0.5),
-               abs(dot(a, b)), abs(dot(a, g)), abs(dot(b, g)))
-
-
 class HoveringController(slave_base.SlaveBase):
     """Potential shaping plus energy dissipation about a relative equilibrium (eqs 28-48, 68-72)."""
 
@@ -260,7 +248,7 @@ class HoveringController(slave_base.SlaveBase):
                     if error != self._input_error:  # once per bad input set, not once per getReal
                         self.log(f"{self.instance_name}: {error} at t = {self._time:.9g} s; outputs are NaN",
                                  Fmi2Status.error)
-                elif (residual := _casimir_residual(self._z)) > OFF_MANIFOLD:
+                elif (residual := dynamics.casimir_residual_components(*self._z[3:12])) > OFF_MANIFOLD:
                     if not self._warned_off_manifold:  # once per instance
                         self.log(f"{self.instance_name}: the input state is off the Casimir manifold by "
                                  f"{residual:.3g} (> {OFF_MANIFOLD}) at t = {self._time:.9g} s: "

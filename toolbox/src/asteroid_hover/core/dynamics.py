@@ -346,6 +346,7 @@ def casimir_values(a1, a2, a3, b1, b2, b3, g1, g2, g3) -> tuple[Any, ...]:
 
 #: Values of the Casimirs on the invariant manifold Sigma (eq 5).
 CASIMIR_VALUES = np.array([0.5, 0.5, 0.5, 0.0, 0.0, 0.0])
+_CASIMIR_SIGMA = tuple(CASIMIR_VALUES.tolist())
 
 
 def casimir_residual(z: np.ndarray) -> Any:
@@ -356,7 +357,7 @@ def casimir_residual(z: np.ndarray) -> Any:
 def casimir_residual_components(a1, a2, a3, b1, b2, b3, g1, g2, g3, ops: Any = NUMERIC) -> Any:
     """:func:`casimir_residual` on the components of alpha, beta, gamma."""
     values = casimir_values(a1, a2, a3, b1, b2, b3, g1, g2, g3)
-    return ops.max_abs([ci - c0 for ci, c0 in zip(values, CASIMIR_VALUES.tolist())])
+    return ops.max_abs([ci - c0 for ci, c0 in zip(values, _CASIMIR_SIGMA)])
 
 
 def casimir_gradients(z: np.ndarray) -> np.ndarray:

@@ -30,8 +30,8 @@ class NumericOps:
     @staticmethod
     def max_abs(values: Sequence[Any]) -> Any:
         """max_i |values_i| (elementwise over a batch)."""
-        if not np.ndim(values[0]):
-            return max(abs(v) for v in values)
+        if isinstance(values[0], float):  # one state: plain floats (fast)
+            return max(map(abs, values))
         out = np.abs(values[0])
         for v in values[1:]:
             out = np.maximum(out, np.abs(v))
