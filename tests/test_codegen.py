@@ -31,11 +31,13 @@ RTOL = 1e-13
 
 
 def test_generated_c_is_up_to_date():
-    header, source = generate.generate()
+    header, source, structure = generate.generate()
     assert generate.HEADER.read_text(encoding="utf-8") == header, \
         "ah_equations.h is stale: run `python -m asteroid_hover.codegen` and commit"
     assert generate.SOURCE.read_text(encoding="utf-8") == source, \
         "ah_equations.c is stale: run `python -m asteroid_hover.codegen` and commit"
+    assert generate.STRUCTURE.read_text(encoding="utf-8") == structure, \
+        "ah_structure.json is stale: run `python -m asteroid_hover.codegen` and commit"
     assert generate.source_hash() in header
 
 

@@ -251,3 +251,18 @@ def test_parameter_checks_equal_python(native_fmus, model):
         finally:
             inst.close()
     assert n_bad >= 30
+
+
+def test_controller_in_every_interface_gives_the_same_outputs(native_fmus, setup):
+    """The controller (no continuous states) through FMI 2.0 and 3.0, CS and ME, on a state off
+    the equilibrium: the same law at the same times, so the same bits (paper's law, t = 0 ... 50 s)."""
+    inputs = dict(zip(STATE_NAMES, setup.z0.tolist()))
+    runs = []
+    for version in (2, 3):
+        for kind in ("CoSimulation", "ModelExchange"):
+            res = simulate_fmu(str(native_fmus[version][CONTROLLER]), stop_time=50.0, output_interval=10.0,
+                               fmi_type=kind, start_values=inputs, output=["T[1]", "T[3]", "F[2]", "energy_error"])
+            runs.append(np.array([list(r) for r in res]))
+    assert np.any(runs[0][:, 1:] != 0.0)  # a real control action, not the zeros at z_e
+    for other in runs[1:]:
+        assert np.array_equal(other, runs[0])

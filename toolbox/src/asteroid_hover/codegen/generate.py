@@ -9,6 +9,7 @@ files are stale.
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 from typing import Iterable
 
@@ -19,13 +20,16 @@ from .. import core
 from ..core import components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator, params
 from . import C_DIR, symbolic
 
-__all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE"]
+__all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "STRUCTURE"]
 
 _CORE = Path(core.__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
 #: The Python files the generated C is traced from (and the generator itself).
 SOURCES = tuple(sorted(_CORE.glob("*.py"))) + (_HERE / "symbolic.py", _HERE / "generate.py")
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
+#: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
+#: plant's ModelExchange interface), read by asteroid_hover.fmu.native.
+STRUCTURE = C_DIR / "ah_structure.json"
 
 
 def source_hash() -> str:
@@ -74,8 +78,19 @@ def _array(name: str, values: Iterable[float], ctype: str = "double") -> tuple[s
     return decl + ";", f"const {ctype} {name}[{len(vals)}] = {{{', '.join(repr(v) for v in vals)}}};"
 
 
-def generate() -> tuple[str, str]:
-    """The header and the C file, as text."""
+def _structure(fns: list[symbolic.Function], digest: str) -> str:
+    """The dependencies of each component of eq 9 on z and u: the free symbols of its expression."""
+    rhs = next(f for f in fns if f.name == "ah_rhs")
+    deps = []
+    for expr in rhs.outputs:
+        names = {str(sym) for sym in expr.free_symbols}
+        deps.append({"states": [i for i in range(18) if f"z[{i}]" in names],
+                     "inputs": [j for j in range(6) if f"u[{j}]" in names]})
+    return json.dumps({"generated_from_sha256": digest, "derivatives": deps}, indent=1) + "\n"
+
+
+def generate() -> tuple[str, str, str]:
+    """The header, the C file and the structure (JSON), as text."""
     digest = source_hash()
     printer = _Printer()
     fns = symbolic.functions()
@@ -159,12 +174,13 @@ def generate() -> tuple[str, str]:
         c.append(f"/* {f.doc} */")
         c.append(_signature(f) + "\n{\n" + _body(f, printer) + "\n}\n")
     h += ["", "#endif", ""]
-    return "\n".join(h), "\n".join(c)
+    return "\n".join(h), "\n".join(c), _structure(fns, digest)
 
 
 def write() -> list[Path]:
     """(Re)write the committed generated files."""
-    header, source = generate()
+    header, source, structure = generate()
     HEADER.write_text(header, encoding="utf-8")
     SOURCE.write_text(source, encoding="utf-8")
-    return [HEADER, SOURCE]
+    STRUCTURE.write_text(structure, encoding="utf-8")
+    return [HEADER, SOURCE, STRUCTURE]

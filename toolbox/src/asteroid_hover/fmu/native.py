@@ -7,17 +7,18 @@ value references, names, causalities, variabilities, units, descriptions, start 
 DefaultExperiment and ModelStructure are carried over), and the C variable table
 ``ah_variables.h`` is written from the same description.  What is added:
 
-* the plant's ModelExchange interface (FMI 2.0: ``der(...)`` variables after the
-  interface's own, the ``Derivatives`` of ModelStructure);
+* the ModelExchange interface (the plant: ``der(...)`` variables after the interface's
+  own, the ``Derivatives`` of ModelStructure with the dependencies of eq 9's expressions;
+  the controller has no continuous states);
 * the FMI 3.0 form of both descriptions (the same variables as ``Float64``, ``Int32``,
   ``Boolean``) and ``sources/buildDescription.xml``.
 
 Layout of the output folder (``build/fmus/native`` by default)::
 
-    fmi2/AsteroidSpacecraft.fmu   FMI 2.0 CoSimulation + ModelExchange
-    fmi2/HoveringController.fmu   FMI 2.0 CoSimulation
+    fmi2/AsteroidSpacecraft.fmu   FMI 2.0 CoSimulation + ModelExchange (18 states)
+    fmi2/HoveringController.fmu   FMI 2.0 CoSimulation + ModelExchange (no states)
     fmi3/AsteroidSpacecraft.fmu   FMI 3.0 CoSimulation + ModelExchange
-    fmi3/HoveringController.fmu   FMI 3.0 CoSimulation
+    fmi3/HoveringController.fmu   FMI 3.0 CoSimulation + ModelExchange
 
 Each holds ``binaries/linux64`` (compiled here with ``cc``), ``binaries/win64`` when the
 mingw-w64 cross compiler ``x86_64-w64-mingw32-gcc`` is on the PATH, ``sources/`` (all
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import hashlib
 import html
+import json
 import shutil
 import subprocess
 import tempfile
@@ -57,6 +59,7 @@ FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 FMI_HEADER_DIR = Path(fmpy.__file__).resolve().parent / "c-code"
 MINGW = "x86_64-w64-mingw32-gcc"
+STRUCTURE = C_DIR / "ah_structure.json"
 PLANT = "AsteroidSpacecraft"
 
 _TYPES = {"Real": "AH_TYPE_REAL", "Integer": "AH_TYPE_INTEGER", "Boolean": "AH_TYPE_BOOLEAN"}
@@ -108,6 +111,14 @@ def _variables(root: ET.Element) -> list[dict]:
                         "variability": "continuous", "initial": "calculated", "attrib": attrib,
                         "description": f"{text}, component {idx[0]}", "state": name})
     return out
+
+
+def _derivative_dependencies() -> list[list[str]]:
+    """For each state's derivative, the names of the states and inputs it depends on (eq 9's
+    expressions: ``codegen/c/ah_structure.json``, generated with the C)."""
+    data = json.loads(STRUCTURE.read_text(encoding="utf-8"))
+    return [[dynamics.STATE_NAMES[i] for i in d["states"]] + [components.INPUT_NAMES[j] for j in d["inputs"]]
+            for d in data["derivatives"]]
 
 
 def _c_string(text: str) -> str:
@@ -165,10 +176,10 @@ def _fmi2_description(root: ET.Element, variables: list[dict], guid: str) -> ET.
                                       "canHandleVariableCommunicationStepSize": "true",
                                       "canInterpolateInputs": "false"})
     md.insert(0, cs)
+    md.insert(0, ET.Element("ModelExchange", {**common, "needsExecutionTool": "false",
+                                              "completedIntegratorStepNotNeeded": "true"}))
+    md.set("numberOfEventIndicators", "0")
     if model_id == PLANT:
-        md.insert(0, ET.Element("ModelExchange", {**common, "needsExecutionTool": "false",
-                                                  "completedIntegratorStepNotNeeded": "true"}))
-        md.set("numberOfEventIndicators", "0")
         mv = md.find("ModelVariables")
         for v in variables[len(mv):]:
             sv = ET.SubElement(mv, "ScalarVariable", name=v["name"], valueReference=str(v["vr"]),
@@ -177,9 +188,10 @@ def _fmi2_description(root: ET.Element, variables: list[dict], guid: str) -> ET.
             ET.SubElement(sv, "Real", v["attrib"])
         structure = md.find("ModelStructure")
         derivs = ET.Element("Derivatives")
-        for i, v in enumerate(variables):
-            if "state" in v:
-                ET.SubElement(derivs, "Unknown", index=str(i + 1))
+        index = {v["name"]: i + 1 for i, v in enumerate(variables)}
+        for v, deps in zip((v for v in variables if "state" in v), _derivative_dependencies()):
+            ET.SubElement(derivs, "Unknown", index=str(index[v["name"]]),
+                          dependencies=" ".join(str(index[n]) for n in deps))
         outputs = structure.find("Outputs")
         structure.insert(list(structure).index(outputs) + 1, derivs)
         initial = structure.find("InitialUnknowns")
@@ -200,8 +212,7 @@ def _fmi3_description(root: ET.Element, variables: list[dict], guid: str) -> ET.
         "generationTool": "asteroid-hover native (C generated from the model's Python equations)",
         "variableNamingConvention": "structured"})
     common = {"modelIdentifier": model_id, "canGetAndSetFMUState": "true", "canSerializeFMUState": "true"}
-    if model_id == PLANT:
-        ET.SubElement(md, "ModelExchange", {**common, "needsCompletedIntegratorStep": "false"})
+    ET.SubElement(md, "ModelExchange", {**common, "needsCompletedIntegratorStep": "false"})
     ET.SubElement(md, "CoSimulation", {**common, "canHandleVariableCommunicationStepSize": "true",
                                         "providesIntermediateUpdate": "false", "canReturnEarlyAfterIntermediateUpdate":
                                         "false", "hasEventMode": "false"})
@@ -247,8 +258,9 @@ def _fmi3_description(root: ET.Element, variables: list[dict], guid: str) -> ET.
                 attrib["dependencies"] = ""
         ET.SubElement(structure, "Output", attrib)
     states = [v for v in variables if "state" in v]
-    for v in states:
-        ET.SubElement(structure, "ContinuousStateDerivative", valueReference=str(v["vr"]))
+    for v, deps in zip(states, _derivative_dependencies()):
+        ET.SubElement(structure, "ContinuousStateDerivative", valueReference=str(v["vr"]),
+                      dependencies=" ".join(str(vr_of[n]) for n in deps))
     for u in old.find("InitialUnknowns"):
         ET.SubElement(structure, "InitialUnknown", valueReference=str(by_index[int(u.get("index"))]["vr"]))
     for v in states:
@@ -287,7 +299,7 @@ def _pretty(root: ET.Element) -> bytes:
 def _documentation(md: ET.Element, rows_root: ET.Element, fmi_version: int, win64: bool) -> str:
     e = html.escape
     name = md.get("modelName")
-    kinds = "CoSimulation and ModelExchange" if name == PLANT else "CoSimulation"
+    kinds = "CoSimulation and ModelExchange"
     parts = [
         "<!DOCTYPE html>", '<html lang="en">', '<head><meta charset="utf-8">', f"<title>{e(name)}</title>",
         "<style>body{font-family:sans-serif;max-width:70em;margin:2em auto}table{border-collapse:collapse}"

@@ -462,11 +462,12 @@ AhStatus ah_terminate(AhInstance *in)
 }
 
 /* ------------------------------------------------------------------ ModelExchange */
-#ifdef AH_PLANT
+/* The plant's 18 continuous states are z; the controller has none (its outputs follow the
+ * inputs and the time). */
 static AhStatus me_ready(AhInstance *in, const char *what, size_t n)
 {
-    if (n != 18) {
-        ah_log(in, AH_ERROR, "%s: %s: the plant has 18 continuous states, not %zu", in->name, what, n);
+    if (n != AH_N_STATES) {
+        ah_log(in, AH_ERROR, "%s: %s: the model has %d continuous states, not %zu", in->name, what, AH_N_STATES, n);
         return AH_ERROR;
     }
     if (ensure_built(in) != 0) {
@@ -482,7 +483,10 @@ AhStatus ah_me_set_time(AhInstance *in, double t)
         ah_log(in, AH_ERROR, "%s: setTime: the time must be finite, got %g", in->name, t);
         return AH_ERROR;
     }
-    in->s.time = in->s.pl.t = t;
+    in->s.time = t;
+#ifdef AH_PLANT
+    in->s.pl.t = t;
+#endif
     in->s.outputs_valid = 0;
     return AH_OK;
 }
@@ -498,7 +502,9 @@ AhStatus ah_me_set_states(AhInstance *in, const double *x, size_t n)
             return AH_ERROR;
         }
     }
+#ifdef AH_PLANT
     memcpy(in->s.pl.z, x, 18 * sizeof(double));
+#endif
     in->s.outputs_valid = 0;
     return AH_OK;
 }
@@ -506,7 +512,11 @@ AhStatus ah_me_set_states(AhInstance *in, const double *x, size_t n)
 AhStatus ah_me_get_states(AhInstance *in, double *x, size_t n)
 {
     AhStatus st = me_ready(in, "getContinuousStates", n);
+#ifdef AH_PLANT
     if (st == AH_OK) memcpy(x, in->s.pl.z, 18 * sizeof(double));
+#else
+    (void)x;
+#endif
     return st;
 }
 
@@ -514,6 +524,7 @@ AhStatus ah_me_get_derivatives(AhInstance *in, double *dx, size_t n)
 {
     AhStatus st = me_ready(in, "getDerivatives", n);
     if (st != AH_OK) return st;
+#ifdef AH_PLANT
     int bad = first_nonfinite(in, in->vr_u, 6);
     if (bad >= 0) {
         ah_log(in, AH_ERROR, "%s: getDerivatives: non-finite input %s", in->name, ah_input_names[bad]);
@@ -526,16 +537,18 @@ AhStatus ah_me_get_derivatives(AhInstance *in, double *dx, size_t n)
             return AH_ERROR;
         }
     }
+#else
+    (void)dx;
+#endif
     return AH_OK;
 }
 
 AhStatus ah_me_get_nominals(AhInstance *in, double *x, size_t n)
 {
-    if (n != 18) return me_ready(in, "getNominalsOfContinuousStates", n);
-    memcpy(x, ah_state_scale, 18 * sizeof(double));
+    if (n != AH_N_STATES) return me_ready(in, "getNominalsOfContinuousStates", n);
+    memcpy(x, ah_state_scale, n * sizeof(double));
     return AH_OK;
 }
-#endif
 
 /* ------------------------------------------------------------------ FMU state */
 typedef struct { char guid[64]; unsigned long size; } AhStateHeader;

@@ -60,14 +60,18 @@ AhStatus ah_exit_initialisation(AhInstance *in);
 AhStatus ah_do_step(AhInstance *in, double t, double h);
 AhStatus ah_terminate(AhInstance *in);
 
+/* ModelExchange: the plant's 18 states z and their derivatives (eq 9 with the held inputs);
+ * the controller has no states. */
 #ifdef AH_PLANT
-/* ModelExchange: the 18 states z, their derivatives (eq 9 with the held inputs). */
+#define AH_N_STATES 18
+#else
+#define AH_N_STATES 0
+#endif
 AhStatus ah_me_set_time(AhInstance *in, double t);
 AhStatus ah_me_set_states(AhInstance *in, const double *x, size_t n);
 AhStatus ah_me_get_states(AhInstance *in, double *x, size_t n);
 AhStatus ah_me_get_derivatives(AhInstance *in, double *dx, size_t n);
 AhStatus ah_me_get_nominals(AhInstance *in, double *x, size_t n);
-#endif
 
 /* FMU state as bytes (the AhState, after a header that identifies the build). */
 size_t ah_state_size(void);

@@ -43,13 +43,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                                                  "fmi2Instantiate: wrong GUID (not this FMU's model description)");
         return NULL;
     }
-#ifndef AH_PLANT
-    if (fmuType != fmi2CoSimulation) {
-        if (functions->logger) functions->logger(functions->componentEnvironment, name, fmi2Error, "logStatusError",
-                                                 "fmi2Instantiate: the controller is a CoSimulation FMU only");
-        return NULL;
-    }
-#endif
     Fmi2Instance *fi = calloc(1, sizeof *fi);
     if (fi == NULL) return NULL;
     fi->cb = *functions;
@@ -308,7 +301,6 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 { CHECK(c); (void)s; (void)value; return no_status(c); }
 
 /* ------------------------------------------------------------------ ModelExchange */
-#ifdef AH_PLANT
 #define ME_ONLY(c) do { CHECK(c); } while (0)
 fmi2Status fmi2EnterEventMode(fmi2Component c) { ME_ONLY(c); return fmi2OK; }
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info)
@@ -342,4 +334,3 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 { ME_ONLY(c); return (fmi2Status)ah_me_get_states(INST(c), x, nx); }
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
 { ME_ONLY(c); return (fmi2Status)ah_me_get_nominals(INST(c), x_nominal, nx); }
-#endif

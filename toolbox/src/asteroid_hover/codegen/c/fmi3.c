@@ -50,14 +50,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3LogMessageCallback logMessage)
 {
     (void)resourcePath; (void)visible;
-#ifdef AH_PLANT
     return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage, 1);
-#else
-    (void)instanceName; (void)instantiationToken; (void)loggingOn;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                               "the controller is a CoSimulation FMU only");
-    return NULL;
-#endif
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -363,7 +356,6 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUState
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { CHECK(c); *n = 0; return fmi3OK; }
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 ind[], size_t n)
 { CHECK(c); (void)ind; return n == 0 ? fmi3OK : fmi3Error; }
-#ifdef AH_PLANT
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) { CHECK(c); return (fmi3Status)ah_me_set_time(INST(c), time); }
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n)
 { CHECK(c); return (fmi3Status)ah_me_set_states(INST(c), x, n); }
@@ -373,19 +365,7 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
 { CHECK(c); return (fmi3Status)ah_me_get_states(INST(c), x, n); }
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
 { CHECK(c); return (fmi3Status)ah_me_get_nominals(INST(c), x, n); }
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { CHECK(c); *n = 18; return fmi3OK; }
-#else
-fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time) { (void)time; return unsupported(c, "ModelExchange"); }
-fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n)
-{ (void)x; (void)n; return unsupported(c, "ModelExchange"); }
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n)
-{ (void)dx; (void)n; return unsupported(c, "ModelExchange"); }
-fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
-{ (void)x; (void)n; return unsupported(c, "ModelExchange"); }
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n)
-{ (void)x; (void)n; return unsupported(c, "ModelExchange"); }
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { CHECK(c); *n = 0; return fmi3OK; }
-#endif
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *n) { CHECK(c); *n = AH_N_STATES; return fmi3OK; }
 
 /* ------------------------------------------------------------------ CoSimulation */
 fmi3Status fmi3EnterStepMode(fmi3Instance c) { CHECK(c); return fmi3OK; }
