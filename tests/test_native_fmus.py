@@ -266,3 +266,21 @@ def test_controller_in_every_interface_gives_the_same_outputs(native_fmus, setup
     assert np.any(runs[0][:, 1:] != 0.0)  # a real control action, not the zeros at z_e
     for other in runs[1:]:
         assert np.array_equal(other, runs[0])
+
+
+def test_sources_compile_as_documented(native_fmus, tmp_path):
+    """docs/fmus.md: `cc -shared -fPIC -O2 -std=c99 -Isources -o LIB sources/*.c -lm` builds each FMU."""
+    import ctypes
+    import subprocess
+
+    for version, paths in native_fmus.items():
+        for model, path in paths.items():
+            root = tmp_path / f"{model}{version}"
+            with zipfile.ZipFile(path) as z:
+                z.extractall(root)
+            lib = root / f"{model}.so"
+            sources = sorted(str(p) for p in (root / "sources").glob("*.c"))
+            subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-std=c99", f"-I{root / 'sources'}", "-o", str(lib),
+                            *sources, "-lm"], check=True)
+            dll = ctypes.CDLL(str(lib))
+            assert hasattr(dll, f"fmi{version}Instantiate" if version == 2 else "fmi3InstantiateCoSimulation")

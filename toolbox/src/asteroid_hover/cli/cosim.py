@@ -105,7 +105,9 @@ def _pumping_warning(config: Any, scenario: Any, coupling: str, step: float) -> 
 
 
 def _add_fmus_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--fmus", choices=("native", "pythonfmu"), default="native",
+    from ..cosim.run import FMU_KINDS
+
+    parser.add_argument("--fmus", choices=FMU_KINDS, default=FMU_KINDS[0],
                         help="which FMUs: native (compiled C, no Python at run time; default) or pythonfmu "
                              "(the Python slaves); both are built into --fmu-dir when missing")
 

@@ -62,6 +62,8 @@ MINGW = "x86_64-w64-mingw32-gcc"
 STRUCTURE = C_DIR / "ah_structure.json"
 PLANT = "AsteroidSpacecraft"
 
+#: The binaries/ folder names of Linux and Windows (x86_64) in FMI 2.0 and FMI 3.0.
+_PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
 _TYPES = {"Real": "AH_TYPE_REAL", "Integer": "AH_TYPE_INTEGER", "Boolean": "AH_TYPE_BOOLEAN"}
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 _CAUSALITIES = ("parameter", "input", "output", "local")
@@ -251,11 +253,8 @@ def _fmi3_description(root: ET.Element, variables: list[dict], guid: str) -> ET.
     for u in old.find("Outputs"):
         attrib = {"valueReference": str(by_index[int(u.get("index"))]["vr"])}
         deps = u.get("dependencies")
-        if deps is not None:
+        if deps is not None:  # "" (no direct feedthrough) stays ""
             attrib["dependencies"] = " ".join(str(by_index[int(i)]["vr"]) for i in deps.split())
-            if not deps.split():
-                attrib.pop("dependencies")
-                attrib["dependencies"] = ""
         ET.SubElement(structure, "Output", attrib)
     states = [v for v in variables if "state" in v]
     for v, deps in zip(states, _derivative_dependencies()):
@@ -382,12 +381,11 @@ def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path) -> Path
         shutil.copy(FMI_HEADER_DIR / name, src / name)
     (src / "ah_variables.h").write_text(_variables_header(model_id, guid, variables), encoding="utf-8")
     md = _fmi2_description(root, variables, guid) if version == 2 else _fmi3_description(root, variables, guid)
-    bins = {"linux64": ("cc", ".so", False)}
-    if version == 3:
-        bins = {"x86_64-linux": ("cc", ".so", False)}
+    linux, windows = _PLATFORMS[version]
+    bins = {linux: ("cc", ".so", False)}
     mingw = cross_compiler()
     if mingw:
-        bins["win64" if version == 2 else "x86_64-windows"] = (mingw, ".dll", True)
+        bins[windows] = (mingw, ".dll", True)
     for platform, (compiler, ext, windows) in bins.items():
         (tmp / platform).mkdir(exist_ok=True)
         _compile(compiler, src, names, tmp / platform / f"{model_id}{version}{ext}", windows)
