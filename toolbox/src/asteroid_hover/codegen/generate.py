@@ -24,8 +24,10 @@ __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "S
 
 _CORE = Path(core.__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
-#: The Python files the generated C is traced from (and the generator itself).
-SOURCES = tuple(sorted(_CORE.glob("*.py"))) + (_HERE / "symbolic.py", _HERE / "generate.py")
+#: The Python files the generated C is traced from or takes data from (and the generator itself).
+SOURCES = tuple(_CORE / f"{m}.py" for m in (
+    "components", "controllers", "dop853_tableau", "dynamics", "equilibrium", "fmu_parameters", "integrator",
+    "ops", "params", "scenarios")) + (_HERE / "symbolic.py", _HERE / "generate.py")
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
 #: plant's ModelExchange interface), read by asteroid_hover.fmu.native.
