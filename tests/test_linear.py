@@ -37,7 +37,7 @@ def test_uncontrolled_has_three_unstable_real_pairs_and_agrees(la):
     assert pos.size == 3                                   # three real pairs +-sigma
     assert np.allclose(np.sort(-real[real < 0]), np.sort(pos), rtol=1e-9)
     assert c.max_real_part == pytest.approx(3.4e-4, rel=0.02)
-    assert c.linear_verdict == "unstable"
+    assert c.linear_verdict == "linearly unstable"
     assert c.energy_casimir_stable is False
     assert c.agreement is True
 
@@ -46,7 +46,7 @@ def test_shaping_spectrum_on_imaginary_axis_and_certified(la):
     c = la.case("shaping")
     ev = c.eigenvalues_reduced
     assert np.max(np.abs(ev.real)) <= 1e-12 * np.max(np.abs(ev))
-    assert c.linear_verdict == "marginally stable"
+    assert c.linear_verdict == "spectrally stable (marginal)"
     assert c.energy_casimir_stable and c.agreement
     assert la.fastest_frequency() == pytest.approx(0.0327, rel=0.01)
 
@@ -75,16 +75,17 @@ def test_lqr_baseline_spectrally_stable_not_certified(la):
     c = la.case("lqr")
     assert c.linear_verdict == "asymptotically stable"
     assert c.energy_casimir_stable is False and c.agreement is True
-    assert c.outcome.startswith("spectrally stable but not energy-Casimir certified")
+    assert c.outcome == "consistent: asymptotically stable but not energy-Casimir certified"
+    assert c.certified is None and c.verdict[0] == "asymptotically stable"   # no energy-Casimir test for LQR
 
 
 def test_cross_check_rules():
-    assert cross_check(True, "unstable", False)[0] is False
+    assert cross_check(True, "linearly unstable", False)[0] is False
     assert cross_check(True, "asymptotically stable", False)[0] is False   # Hamiltonian loop off the axis
     assert cross_check(True, "asymptotically stable", True)[0] is True
-    ok, outcome = cross_check(False, "marginally stable", False)
-    assert ok and outcome.startswith("spectrally stable but not energy-Casimir certified")
-    assert classify_spectrum(np.array([1j, -1j, -1.0])) == "marginally stable (closed LHP)"
+    ok, outcome = cross_check(False, "spectrally stable (marginal)", False)
+    assert ok and outcome == "consistent: spectrally stable (marginal) but not energy-Casimir certified"
+    assert classify_spectrum(np.array([1j, -1j, -1.0])) == "spectrally stable (marginal)"
 
 
 # ------------------------------------------------------------------ linearisations

@@ -95,19 +95,20 @@ def test_html_is_self_contained(report):
 
 
 def test_verdict_table_matches_model(report, la):
-    rows = {r["case"]: r for r in _md_table(report["markdown"].read_text(), "case", "linear verdict")}
+    rows = {r["case"]: r for r in _md_table(report["markdown"].read_text(), "case", "spectrum")}
     assert set(rows) == set(CASES)
     for n in CASES:
         c = la.case(n)
-        assert rows[n]["linear verdict"] == c.linear_verdict
-        assert rows[n]["agreement"] == ("yes" if c.agreement else "NO")
+        assert rows[n]["spectrum"] == c.linear_verdict
+        assert rows[n]["verdict"].startswith(c.verdict[0] + ":")
+        assert rows[n]["tests agree"] == ("yes" if c.agreement else "NO")
         assert float(rows[n]["max Re s [1/s]"]) == pytest.approx(c.max_real_part, rel=1e-4, abs=1e-18)
     assert float(rows["uncontrolled"]["max Re s [1/s]"]) == pytest.approx(3.4e-4, rel=0.02)
     # and the HTML shows the same table
     p = _Tables()
     p.feed(report["html"].read_text())
     html_rows = {r[0]: r for r in p.tables["verdicts"][1:]}
-    assert html_rows["lqr"][6].startswith("spectrally stable but not energy-Casimir certified")
+    assert html_rows["lqr"][4] == "not applicable" and html_rows["lqr"][5].startswith("asymptotically stable:")
 
 
 def test_coefficient_table_ours_and_published(report, la):
@@ -145,7 +146,7 @@ def test_min_gain_and_damping_tables(report):
     md = report["markdown"].read_text()
     gains = {r["gain"]: r for r in _md_table(md, "gain", "boundary")}
     assert float(gains["eta10"]["boundary: min value"]) == pytest.approx(1.5078e-3, rel=1e-3)
-    assert all(r["linearisation 0.1% above / below the boundary"].endswith("/ unstable") for r in gains.values())
+    assert all(r["linearisation 0.1% above / below the boundary"].endswith("/ linearly unstable") for r in gains.values())
     rec = {r["quantity"]: r["value"] for r in _md_table(md, "quantity", "value")}
     assert float(rec["slowest decay rate [1/s]"]) > 1.2e-4
 
@@ -157,7 +158,7 @@ def test_linear_summary_json(cfg, la, report):
     assert {r["scheme"] for r in js["sampled_data"]} == {"zoh", "predictor-corrector"}
     direct = linear_summary(cfg, steps=(1.0,), analysis=la)
     json.dumps(direct, allow_nan=False)
-    assert direct["shaping"]["linear_verdict"] == "marginally stable"
+    assert direct["shaping"]["linear_verdict"] == "spectrally stable (marginal)"
 
 
 def test_paper_detection(cfg):
@@ -241,3 +242,45 @@ def test_report_renders_in_headless_chromium(report, tmp_path):
     assert grey[:100].mean() < 0.5             # the dark header rendered (styles applied)
     if shutil.which("cp") and os.environ.get("REPORT_SCREENSHOT"):
         shutil.copy(shot, os.environ["REPORT_SCREENSHOT"])
+
+
+def test_gyroscopic_case_has_one_verdict_everywhere(tmp_path, capsys):
+    """A nearly axisymmetric spacecraft on the v axis is spectrally stable but not certified.
+
+    `stability`, `linear`, `map-stability` and the report must all say so in the same words:
+    not certified (not "unstable"), spectrally stable (marginal), verdict undecided.
+    """
+    from asteroid_hover.cli.main import main
+    from asteroid_hover.core.setup import Setup
+    from asteroid_hover.io import PAPER_CONFIG
+
+    text = PAPER_CONFIG.read_text()
+    for old, new in (("c22 = 0.2", "c22 = 0.01"), ("omega = 2.9089e-4", "omega = 2.5e-4"),
+                     ("sigma_x = 0.3", "sigma_x = 0.6"), ("sigma_y = -0.4", "sigma_y = 0.3"),
+                     ('axis = "u"', 'axis = "v"')):
+        assert old in text
+        text = text.replace(old, new)
+    cfg = tmp_path / "gyro.toml"
+    cfg.write_text(text)
+
+    assert main(["stability", "--config", str(cfg), "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert (st["energy_casimir"], st["linear_verdict"], st["verdict"]) == \
+        ("not certified", "spectrally stable (marginal)", "undecided")
+
+    assert main(["linear", "--config", str(cfg), "--json"]) == 0
+    lin = json.loads(capsys.readouterr().out)["uncontrolled"]
+    assert (lin["energy_casimir"], lin["linear_verdict"], lin["verdict"]) == \
+        (st["energy_casimir"], st["linear_verdict"], st["verdict"])
+
+    assert main(["map-stability", "--config", str(cfg), "--grid", "sigma_x=0.6:0.6:1", "--grid",
+                 "sigma_y=0.3:0.3:1", "--out", str(tmp_path / "map"), "--backend", "serial", "--json",
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    summary = json.loads((tmp_path / "map" / "summary.json").read_text())
+    assert summary["regions"]["spectrally stable (marginal), not certified"] == 1
+
+    md = write_report(Setup.load(cfg), tmp_path / "report")["markdown"].read_text()
+    row = next(r for r in _md_table(md, "case", "verdict") if r["case"] == "uncontrolled")
+    assert row["energy-Casimir"] == "not certified" and row["spectrum"] == "spectrally stable (marginal)"
+    assert row["verdict"].startswith("undecided")

@@ -56,13 +56,13 @@ def test_stability_map_of_the_paper_case(paper_map):
     assert (table["status"] == "ok").all()
     # The paper's spacecraft (0.3, -0.4) is in the unstable region (grid point and base point).
     row = table[(table["sigma_x"] == 0.3) & (table["sigma_y"] == -0.4)].iloc[0]
-    assert row["region"] == "unstable" and row["max_real_part"] == pytest.approx(3.375e-4, rel=1e-3)
-    assert summary["base_point"]["region"] == "unstable"
+    assert row["region"] == "linearly unstable" and row["max_real_part"] == pytest.approx(3.375e-4, rel=1e-3)
+    assert summary["base_point"]["region"] == "linearly unstable"
     # sigma_y = 1 has no rigid body (eq 65); the natural equilibrium is never energy-Casimir stable here.
     assert (table.loc[table["sigma_y"] == 1.0, "region"] == "non-physical").all()
-    assert summary["regions"]["energy-casimir stable"] == 0
+    assert summary["regions"]["energy-Casimir certified"] == 0
     phys = table[table["region"] != "non-physical"]
-    assert (phys["region"] == "unstable").all() and (phys["max_real_part"] > 0).all()
+    assert (phys["region"] == "linearly unstable").all() and (phys["max_real_part"] > 0).all()
     for name in ("map.png", "summary.json", "results.jsonl", "study.json"):
         assert (out / name).stat().st_size > 0
     # The Parquet copy holds the same table with its types: the verdict stays a (nullable:
@@ -81,7 +81,7 @@ def test_stability_map_regions_over_asteroid_parameters(tmp_path):
     grid = {"c22": [0.05, 0.2], "omega": [2.9089e-4, 6e-4]}
     summary = run_stability_map(PAPER, grid, tmp_path, backend="serial", progress=False, axis="v", figures=False)
     table = pd.read_csv(tmp_path / "table.csv")
-    assert set(table["region"]) <= {"energy-casimir stable", "spectrally stable only", "unstable", "non-physical",
+    assert set(table["region"]) <= {"energy-Casimir certified", "spectrally stable (marginal), not certified", "linearly unstable", "non-physical",
                                     "no equilibrium"}
     assert summary["cases"] == 4 and summary["errors"] == 0
 
@@ -333,7 +333,7 @@ def test_presets_have_sources_and_equilibria(capsys):
     rows = preset_report(files, axes=("u",))
     assert {r["preset"] for r in rows} == {"eros", "itokawa", "bennu", "kleopatra"}
     for r in rows:
-        assert r["R_e"] > 0 and r["region"] == "unstable"       # hovering on the long axis: a saddle
+        assert r["R_e"] > 0 and r["region"] == "linearly unstable"       # hovering on the long axis: a saddle
         assert r["ec_stable_with_shaping"] is True             # the paper's gains stabilise it
     assert cli(["presets", *map(str, files[:1])]) == 0
     assert "R_e" in capsys.readouterr().out

@@ -38,6 +38,7 @@ import scipy.io
 
 from ..io import atomic_path
 from .linear import CASES, INPUT_SIGNALS, REDUCED_NAMES, STATE_SIGNALS, LinearAnalysis
+from .verdicts import ASYMPTOTICALLY_STABLE, LINEARLY_UNSTABLE
 
 __all__ = ["STATE_UNITS", "INPUT_UNITS", "REDUCED_UNITS", "plant_ss", "closed_loop_ss", "reduced_ss",
            "loop_transfer", "input_margins", "model_arrays", "write_npz", "write_mat"]
@@ -109,8 +110,8 @@ def input_margins(la: LinearAnalysis, case: str, omega: np.ndarray | None = None
         (default: 1e-7 to 1 rad/s, 600 points).
     """
     c = la.case(case)
-    if c.linear_verdict != "asymptotically stable":
-        why = ("it is unstable" if c.linear_verdict == "unstable" else
+    if c.linear_verdict != ASYMPTOTICALLY_STABLE:
+        why = ("it is unstable" if c.linear_verdict == LINEARLY_UNSTABLE else
                "its poles on the imaginary axis make the sensitivity unbounded (Lyapunov stability, "
                "certified by energy-Casimir, is what applies)")
         return {"applies": False,

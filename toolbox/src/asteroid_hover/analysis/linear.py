@@ -59,7 +59,7 @@ Examples
 >>> la = LinearAnalysis(load_config(PAPER_CONFIG))
 >>> r = la.case("uncontrolled")
 >>> r.linear_verdict, r.energy_casimir_stable, r.agreement
-('unstable', False, True)
+('linearly unstable', False, True)
 """
 
 from __future__ import annotations
@@ -76,6 +76,7 @@ from scipy.optimize import linear_sum_assignment
 from ..core.controllers import HoveringController
 from ..core.dynamics import ALPHA, BETA, GAMMA, Model, hat
 from .energy_casimir import StabilityResult, analyse
+from .verdicts import ASYMPTOTICALLY_STABLE, LINEARLY_UNSTABLE, SPECTRALLY_STABLE, combined, ec_word
 from ..core.equilibrium import Equilibrium
 from ..core.params import Config
 from ..core.setup import Setup
@@ -349,18 +350,17 @@ def match_eigenvalues(reduced: np.ndarray, full: np.ndarray) -> tuple[float, np.
 
 # --------------------------------------------------------------------- verdict logic
 def classify_spectrum(eigs: np.ndarray, rtol: float = IMAG_AXIS_RTOL) -> str:
-    """'unstable' | 'asymptotically stable' | 'marginally stable' (all on the imaginary axis)
-    | 'marginally stable (closed LHP)' (some on the axis, the rest in the open LHP)."""
+    """The spectrum's verdict (:mod:`.verdicts`): ``linearly unstable`` (some Re s > 0),
+    ``asymptotically stable`` (all Re s < 0) or ``spectrally stable (marginal)`` (the rest:
+    eigenvalues on the imaginary axis, within ``rtol`` of the spectral radius)."""
     eigs = np.asarray(eigs)
     tol = rtol * max(np.max(np.abs(eigs)), 1e-300)
     re = eigs.real
     if np.any(re > tol):
-        return "unstable"
+        return LINEARLY_UNSTABLE
     if np.all(re < -tol):
-        return "asymptotically stable"
-    if np.all(np.abs(re) <= tol):
-        return "marginally stable"
-    return "marginally stable (closed LHP)"
+        return ASYMPTOTICALLY_STABLE
+    return SPECTRALLY_STABLE
 
 
 def cross_check(ec_stable: bool, verdict: str, dissipative: bool) -> tuple[bool, str]:
@@ -373,15 +373,15 @@ def cross_check(ec_stable: bool, verdict: str, dissipative: bool) -> tuple[bool,
       outcome (gyroscopic stabilisation, or a law that is not of shaping form):
       consistent, reported as such.
     """
-    if verdict == "unstable":
+    if verdict == LINEARLY_UNSTABLE:
         if ec_stable:
-            return False, "contradiction: energy-Casimir definite but an eigenvalue has Re > 0"
-        return True, "agree: unstable (eigenvalue with Re > 0, Hessian indefinite)"
+            return False, "contradiction: energy-Casimir certified but an eigenvalue has Re > 0"
+        return True, "agree: linearly unstable and not certified (eigenvalue with Re > 0, Hessian indefinite)"
     if ec_stable:
-        if not dissipative and verdict != "marginally stable":
+        if not dissipative and verdict != SPECTRALLY_STABLE:
             return False, "contradiction: Hamiltonian closed loop with eigenvalues off the imaginary axis"
-        return True, f"agree: stable (energy-Casimir definite, {verdict})"
-    return True, f"spectrally stable but not energy-Casimir certified ({verdict})"
+        return True, f"agree: energy-Casimir certified and {verdict}"
+    return True, f"consistent: {verdict} but not energy-Casimir certified"
 
 
 # ------------------------------------------------------------------------------ LQR
@@ -605,6 +605,16 @@ class CaseResult:
         return float(np.max(self.eigenvalues_reduced.real))
 
     @property
+    def certified(self) -> bool | None:
+        """The energy-Casimir certificate (None: the test does not apply to this law)."""
+        return None if self.energy_casimir is None else self.energy_casimir_stable
+
+    @property
+    def verdict(self) -> tuple[str, str]:
+        """The combined verdict and its reason (:func:`.verdicts.combined`)."""
+        return combined(self.certified, self.linear_verdict)
+
+    @property
     def reduced_ss(self) -> ct.StateSpace:
         return _reduced_ss(self.A_reduced, self.B_reduced, f"{self.name}_reduced")
 
@@ -623,7 +633,10 @@ class CaseResult:
             "eigenvalues_full": pairs(self.eigenvalues_full),
             "max_real_part": self.max_real_part,
             "energy_casimir_stable": self.energy_casimir_stable,
+            "energy_casimir": ec_word(self.certified),
             "linear_verdict": self.linear_verdict,
+            "verdict": self.verdict[0],
+            "verdict_reason": self.verdict[1],
             "agreement": self.agreement,
             "outcome": self.outcome,
             "reduced_vs_full_mismatch": self.reduced_mismatch,

@@ -21,7 +21,8 @@ import numpy as np
 
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from ..analysis.export import write_mat, write_npz
-from ..analysis.linear import LinearAnalysis
+from ..analysis.linear import CASES, LinearAnalysis
+from ..analysis.verdicts import ec_word
 from ..core.dynamics import STATE_NAMES
 from ..core.equilibrium import Equilibrium
 from ..core.params import Config
@@ -117,6 +118,8 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     config, model, eq = setup.config, setup.model, setup.equilibrium
     free = analyse(model, eq)
     shaped = analyse(model, eq, config.shaping)
+    la = LinearAnalysis(setup)
+    cases = {"uncontrolled": la.case("uncontrolled"), "controlled": la.case("shaping")}
     if args.json:
         print_json({
             **_equilibrium_json(config, eq),
@@ -130,6 +133,12 @@ def _cmd_stability(args: argparse.Namespace) -> int:
             "violated_controlled": shaped.violated,
             "stable": free.stable,
             "stable_controlled": shaped.stable,
+            "energy_casimir": ec_word(free.stable),
+            "energy_casimir_controlled": ec_word(shaped.stable),
+            **{f"{k}{'' if label == 'uncontrolled' else '_controlled'}": v
+               for label, c in cases.items()
+               for k, v in (("linear_verdict", c.linear_verdict), ("verdict", c.verdict[0]),
+                            ("verdict_reason", c.verdict[1]))},
         })
         return 0
     columns = [("uncontrolled", free)] if args.uncontrolled else [("uncontrolled", free), ("controlled", shaped)]
@@ -149,7 +158,9 @@ def _cmd_stability(args: argparse.Namespace) -> int:
         print(f"  {'':<13}" + "".join(values[6:]))
     print()
     for label, res in columns:
-        print(f"  {label:<13}{_verdict(res)}")
+        c = cases[label]
+        print(f"  {label:<13}{_verdict(res)}; spectrum: {c.linear_verdict}")
+        print(f"  {'':<13}verdict: {c.verdict[0]} ({c.verdict[1]})")
     return 0
 
 
@@ -171,11 +182,12 @@ def _print_coefficient_table(columns: list[tuple[str, StabilityResult]]) -> None
 
 
 def _verdict(res: StabilityResult) -> str:
+    """The energy-Casimir test in the project's words: certified, or not certified and why."""
     if res.stable:
-        return "STABLE (all 12 tangent eigenvalues > 0)"
+        return f"{ec_word(True)} (all 12 tangent eigenvalues > 0)"
     negative = int(np.sum(res.tangent_eigenvalues <= 0.0))
     failed = f"; violated: {', '.join(res.violated)}" if res.violated else ""
-    return f"UNSTABLE ({negative} of 12 tangent eigenvalues <= 0{failed})"
+    return f"{ec_word(False)} ({negative} of 12 tangent eigenvalues <= 0{failed})"
 
 
 # ------------------------------------------------------------------ FMUs
@@ -264,11 +276,13 @@ def _cmd_linear(args: argparse.Namespace) -> int:
         print_json(summary)
         return 0
     print(f"Closed-loop linearisation at z_e ({config.source})")
-    print(f"  {'case':<14}{'max Re [1/s]':>14}  {'EC stable':<10}{'linear verdict':<34}{'agreement'}")
-    for case in ("uncontrolled", "shaping", "full", "damping", "lqr"):
+    print(f"  {'case':<14}{'max Re [1/s]':>14}  {'energy-Casimir':<26}{'spectrum':<30}{'verdict'}")
+    for case in CASES:
         c = summary[case]
-        print(f"  {case:<14}{c['max_real_part']:>14.4e}  {str(c['energy_casimir_stable']):<10}"
-              f"{c['linear_verdict']:<34}{c['agreement']}")
+        print(f"  {case:<14}{c['max_real_part']:>14.4e}  {c['energy_casimir']:<26}{c['linear_verdict']:<30}"
+              f"{c['verdict']}")
+    print("  (energy-Casimir: the sufficient test of eqs 25-27/61; spectrum: the linearisation; the verdict joins "
+          "them. --json gives the reasons.)")
     print("\n  balanced disk margins at the plant input (loop at a time: the weakest channel; all six at once: "
           "a lower bound)")
     for case, m in summary["input_margins"].items():

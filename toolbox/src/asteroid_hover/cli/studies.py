@@ -66,7 +66,8 @@ def _add_map(subparsers: argparse._SubParsersAction) -> None:
         help="stability map of the natural equilibrium over (sigma_x, sigma_y) or asteroid parameters",
         description="Energy-Casimir verdict (eqs 25-27) and linear verdict (eigenvalues of the reduced 12-state "
                     "linearisation) of the natural relative equilibrium at every point of a grid. Regions: "
-                    "energy-casimir stable, spectrally stable only, unstable (plus non-physical, no equilibrium). "
+                    "energy-Casimir certified, spectrally stable (marginal) but not certified, linearly unstable (plus "
+                    "non-physical, no equilibrium). "
                     "Writes table.csv (one row per point: the varied parameters, energy_casimir_stable, "
                     "max_real_part [1/s], region, ...), map.png and summary.json.")
     _add_common(p, "map-stability")

@@ -31,6 +31,7 @@ from matplotlib.ticker import FixedLocator, NullLocator
 
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
 from ..analysis.linear import CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
+from ..analysis.verdicts import ASYMPTOTICALLY_STABLE, LINEARLY_UNSTABLE, ec_word
 from ..core import __version__
 from ..core.params import Config
 from ..core.setup import Setup
@@ -368,27 +369,28 @@ def _section_verdicts(doc: _Doc, d: ReportData) -> None:
     rows, cls = [], []
     for n in CASES:
         c = d.cases[n]
-        if c.energy_casimir is None:
-            ec_txt, ec_cls = "no certificate (not shaping form)", "warn"
-        elif c.energy_casimir_stable:
-            ec_txt, ec_cls = "stable (definite)", "ok"
-        else:
-            ec_txt, ec_cls = "unstable (indefinite)", "bad"
+        ec_txt = ec_word(c.certified)
+        ec_cls = {None: "warn", True: "ok", False: "bad"}[c.certified]
+        verdict, reason = c.verdict
         rows.append([n, _CASE_TITLES[n], _e(c.max_real_part), c.linear_verdict, ec_txt,
-                     "yes" if c.agreement else "NO", c.outcome])
-        agree_cls = "ok" if c.agreement and not c.outcome.startswith("spectrally") else (
+                     f"{verdict}: {reason}", "yes" if c.agreement else "NO"])
+        agree_cls = "ok" if c.agreement and not c.outcome.startswith("consistent") else (
             "warn" if c.agreement else "bad")
-        lin_cls = "bad" if c.linear_verdict == "unstable" else ("ok" if c.linear_verdict == "asymptotically stable" else "warn")
-        cls.append(["", "", "num", lin_cls, ec_cls, agree_cls, ""])
-    s.blocks.append(_Table(["case", "closed loop", "max Re s [1/s]", "linear verdict", "energy-Casimir",
-                            "agreement", "outcome"], rows, "Verdict per case (reduced 12-state model; the "
+        lin_cls = {LINEARLY_UNSTABLE: "bad", ASYMPTOTICALLY_STABLE: "ok"}.get(c.linear_verdict, "warn")
+        verdict_cls = {"unstable": "bad", "undecided": "warn"}.get(verdict, "ok")
+        cls.append(["", "", "num", lin_cls, ec_cls, verdict_cls, agree_cls])
+    s.blocks.append(_Table(["case", "closed loop", "max Re s [1/s]", "spectrum", "energy-Casimir",
+                            "verdict", "tests agree"], rows, "Verdict per case (reduced 12-state model; the "
                            "six Casimir zeros of the 18-state model are excluded).", "verdicts", cls))
-    s.blocks.append("- energy-Casimir definite => all eigenvalues on the imaginary axis (Hamiltonian loop: "
-                    "uncontrolled or potential shaping) or in the closed left half plane (with dissipation).\n"
-                    "- an eigenvalue with Re s > 0 => unstable, and the projected Hessian cannot be definite.\n"
-                    "- spectrally stable without an energy-Casimir certificate is a real outcome "
-                    "(gyroscopic stabilisation, or a law not of potential-shaping form such as LQR) and is "
-                    "reported as such.\n"
+    s.blocks.append("- energy-Casimir certified (a sufficient condition: the projected Hessian is definite) "
+                    "=> all eigenvalues on the imaginary axis (Hamiltonian loop: uncontrolled or potential "
+                    "shaping) or in the closed left half plane (with dissipation). Not certified means the "
+                    "sufficient test failed, not that the loop is unstable.\n"
+                    "- an eigenvalue with Re s > 0 => linearly unstable, and the projected Hessian cannot be "
+                    "definite.\n"
+                    "- spectrally stable (marginal) without a certificate is a real outcome (gyroscopic "
+                    "stabilisation) and is undecided nonlinearly; an asymptotically stable spectrum decides "
+                    "on its own (LQR, a law not of potential-shaping form, has no energy-Casimir test).\n"
                     f"- |Re s| <= {IMAG_AXIS_RTOL:g} x spectral radius counts as on the imaginary axis.")
     s.blocks.append("> The paper's dissipation law (eqs 68-69) is eta13 (F_C - F_C(z_e)) times a unit "
                     "vector: quadratic in the deviation, it has no first-order term, so the full law "
@@ -477,8 +479,8 @@ def _section_coefficients(doc: _Doc, d: ReportData) -> None:
                            "coefficients", ccls))
     s.blocks.append(f"Violated without control: {', '.join(unc.violated) or 'none'}"
                     + (f" (paper: {', '.join(PUBLISHED['violated_uncontrolled'])})" if d.paper_plant else "")
-                    + f". Violated with shaping: {', '.join(shp.violated) or 'none'}. Verdict: uncontrolled "
-                    f"{'stable' if unc.stable else 'unstable'}, with shaping {'stable' if shp.stable else 'not certified'}.")
+                    + f". Violated with shaping: {', '.join(shp.violated) or 'none'}. Uncontrolled: "
+                    f"{ec_word(unc.stable)}; with shaping: {ec_word(shp.stable)}.")
     if d.paper_plant:
         s.blocks.append("> Small differences from the published values come from the paper's rounding "
                         "(R_e = 1156.5 m printed; we solve eq 16 to round-off) and from tiny coefficients "
@@ -592,7 +594,7 @@ def _section_gains(doc: _Doc, d: ReportData) -> None:
     for t, (above, below) in zip(d.thresholds, d.threshold_verdicts):
         grow.append([t.gain, _g(t.reference), t.factors, _e(t.alone, 4), _g(t.alone_ratio, 4), _e(t.boundary, 4),
                      _g(t.boundary_ratio, 4), f"{above} / {below}"])
-        sharp = above != "unstable" and below == "unstable"
+        sharp = above != LINEARLY_UNSTABLE and below == LINEARLY_UNSTABLE
         gcls.append(["", "num", "", "num", "num", "num", "num", "ok" if sharp else "warn"])
     s.blocks.append("Along each gain the projected Hessian grows monotonically, so each sign condition has one "
                     "threshold (bisection with `energy_casimir.analyse`). 'Alone': all other gains zero, "

@@ -16,9 +16,10 @@ overrides (:func:`asteroid_hover.studies.batch.case_id`).
     energy-Casimir verdict (:func:`~asteroid_hover.analysis.energy_casimir.analyse`) and the
     linear verdict (eigenvalues of the reduced 12-state linearisation,
     :func:`~asteroid_hover.analysis.linear.reduced_plant`), with the region
-    ``energy-casimir stable`` (certified: Lyapunov stable), ``spectrally stable only``
-    (all eigenvalues on the imaginary axis, no certificate: e.g. gyroscopic
-    stabilisation) or ``unstable`` (an eigenvalue with Re > 0); grid points without
+    ``energy-Casimir certified`` (Lyapunov stable), ``spectrally stable (marginal), not
+    certified`` (all eigenvalues on the imaginary axis, no certificate: e.g. gyroscopic
+    stabilisation; undecided nonlinearly) or ``linearly unstable`` (an eigenvalue with
+    Re > 0), the words of :mod:`asteroid_hover.analysis.verdicts`; grid points without
     a physical spacecraft are ``non-physical``, those where eq 16 has no root
     ``no equilibrium``.
 ``gain-study``  (:func:`gain_study`)
@@ -48,6 +49,7 @@ import numpy as np
 from ..analysis.energy_casimir import analyse, tangent_basis
 from ..analysis.gains import common_scale, min_gains
 from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant
+from ..analysis.verdicts import EC_CERTIFIED, EC_NOT_CERTIFIED, LINEARLY_UNSTABLE, SPECTRALLY_STABLE, combined
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.equilibrium import radial_roots
@@ -81,7 +83,8 @@ PARAMETERS: dict[str, tuple[str, str, str]] = {
 _DOTTED = {v[0]: k for k, v in PARAMETERS.items()}
 
 #: Regions of the stability map.
-REGIONS = ("energy-casimir stable", "spectrally stable only", "unstable", "non-physical", "no equilibrium")
+REGIONS = (EC_CERTIFIED, f"{SPECTRALLY_STABLE}, {EC_NOT_CERTIFIED}", LINEARLY_UNSTABLE, "non-physical",
+           "no equilibrium")
 REGION_COLORS = ("#2ca02c", "#1f77b4", "#d62728", "#bbbbbb", "#444444")
 
 #: The preset folder (repository layout).
@@ -248,7 +251,7 @@ def natural_stability(setup: Setup | Config, shaping: Shaping | None = None) -> 
     index = int(np.sum(np.linalg.eigvalsh(M * d[:, None] * d[None, :]) <= 0.0))
     if ec.stable:
         region = REGIONS[0]
-    elif verdict != "unstable":
+    elif verdict != LINEARLY_UNSTABLE:
         region = REGIONS[1]
     else:
         region = REGIONS[2]
@@ -261,6 +264,7 @@ def natural_stability(setup: Setup | Config, shaping: Shaping | None = None) -> 
         "min_tangent_eigenvalue": float(ec.tangent_eigenvalues[0]),
         "max_real_part": float(np.max(ev.real)),
         "linear_verdict": verdict,
+        "verdict": combined(bool(ec.stable), verdict)[0],
         "region": region,
     }
 
@@ -284,7 +288,7 @@ def stability_map_chunk(params_list: Sequence[dict], context: dict) -> list[dict
 
 
 _MAP_COLUMNS = ("R_e", "n_roots", "energy_casimir_stable", "violated", "n_nonpositive", "min_tangent_eigenvalue",
-                "max_real_part", "linear_verdict", "region", "note")
+                "max_real_part", "linear_verdict", "verdict", "region", "note")
 
 
 def stability_map_study(base: Mapping[str, Any], grid: Mapping[str, Sequence[float]], name: str = "map-stability",
@@ -402,7 +406,7 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
             i, j = iy[y] if len(varied) > 1 else 0, ix[x]
             C[i, j] = region_code.get(reg, np.nan)
             Nn[i, j] = nn
-            M[i, j] = np.log10(mrp) if (reg == "unstable" and mrp > 0) else np.nan
+            M[i, j] = np.log10(mrp) if (reg == LINEARLY_UNSTABLE and mrp > 0) else np.nan
         X, Y = edges(xs), edges(ys)
         row[0].pcolormesh(X, Y, np.ma.masked_invalid(C), cmap=cmap, norm=norm)
         top = int(np.nanmax(Nn)) if np.any(np.isfinite(Nn)) else 1
@@ -412,7 +416,7 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
                      ticks=range(top + 1))
         pm = row[2].pcolormesh(X, Y, np.ma.masked_invalid(M), cmap="magma")
         fig.colorbar(pm, ax=row[2], label="log10 max Re(s) [1/s]")
-        titles = ("region", "Hessian index (0: energy-Casimir stable)", "largest real part (unstable points)")
+        titles = ("region", "Hessian index (0: energy-Casimir certified)", "largest real part (unstable points)")
         for ax, title in zip(row, titles):
             ax.set_xlabel(f"{varied[0]} [{PARAMETERS[varied[0]][1]}]")
             ax.set_ylabel(f"{varied[1]} [{PARAMETERS[varied[1]][1]}]" if len(varied) > 1 else "")
@@ -592,7 +596,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
                 consistent.append(None)  # reported, not judged
             elif c["energy_casimir_stable"]:
                 consistent.append(bool(c["sim_bounded"]))
-            elif c["linear_verdict"] == "unstable" and c["predicted_growth"] > 50 * growth_limit:
+            elif c["linear_verdict"] == LINEARLY_UNSTABLE and c["predicted_growth"] > 50 * growth_limit:
                 consistent.append(not bool(c["sim_bounded"]))
             else:
                 consistent.append(None)  # not decisive: marginal spectrum or slow growth
@@ -644,7 +648,7 @@ def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
         for _, r in sub.iterrows():
             ok = r["energy_casimir_stable"]
             lin = r["linear_verdict"]
-            S[iy[r[b]], ix[r[a]]] = 2 if ok is True else (1 if lin != "unstable" else 0)
+            S[iy[r[b]], ix[r[a]]] = 2 if ok is True else (1 if lin != LINEARLY_UNSTABLE else 0)
         from matplotlib.colors import ListedColormap
 
         ax.pcolormesh(xs, ys, S, cmap=ListedColormap([REGION_COLORS[2], REGION_COLORS[1], REGION_COLORS[0]]),
@@ -655,7 +659,8 @@ def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
         ax.set_xlabel(f"{a} [{PARAMETERS[a][1]}]")
         ax.set_ylabel(f"{b} [{PARAMETERS[b][1]}]")
         ax.set_title(f"{pair} (others at the config's values)")
-    fig.suptitle("Potential shaping: green energy-Casimir stable, blue spectrally stable only, red unstable")
+    fig.suptitle("Potential shaping: green energy-Casimir certified, blue spectrally stable (marginal) but not "
+                 "certified, red linearly unstable")
     return {"pairs_figure": str(save_figure(fig, out / "pairs.png"))}
 
 
