@@ -106,7 +106,10 @@ class DOP853:
         e3 = np.sum(err3 * err3, axis=-1)
         denom = e5 + 0.01 * e3
         n = scale.shape[-1]
-        norm = np.where(denom > 0.0, h * e5 / np.sqrt(np.where(denom > 0.0, denom, 1.0) * n), 0.0)
+        # A zero error is a perfect step; a NaN one (a state or derivative that became
+        # non-finite) must stay NaN so that the step is rejected, never counted as perfect.
+        zero_or_nan = np.where(np.isnan(denom), np.nan, 0.0)
+        norm = np.where(denom > 0.0, h * e5 / np.sqrt(np.where(denom > 0.0, denom, 1.0) * n), zero_or_nan)
         return float(np.max(norm))
 
     def _initial_step(self, t: float, y: np.ndarray, f0: np.ndarray) -> float:
@@ -127,8 +130,16 @@ class DOP853:
         ------
         IntegrationError
             On a step below ``min_step``, more than ``max_steps`` steps, or a
-            non-finite state or derivative.
+            non-finite state or derivative (an overflow included: such a step is
+            rejected, never accepted with a NaN error taken as zero).
         """
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected, not warned about
+            try:
+                return self._advance(t0, y0, t1)
+            except (OverflowError, ZeroDivisionError) as exc:  # float arithmetic in fun
+                raise IntegrationError(f"non-finite state or derivative after t = {t0:.9g} s ({exc})") from None
+
+    def _advance(self, t0: float, y0: np.ndarray, t1: float) -> np.ndarray:
         y = np.array(y0, dtype=float)
         t = float(t0)
         if t1 < t:
@@ -172,7 +183,7 @@ class DOP853:
                 K[N_STAGES] = f_new.ravel()
                 scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol
                 err = self._error_norm(K, h, scale)
-                if not np.isfinite(err):
+                if not (np.isfinite(err) and np.isfinite(y_new).all()):
                     raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s")
                 if err < 1.0:
                     factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err**ERROR_EXPONENT)
