@@ -9,12 +9,13 @@ outputs are :meth:`PlantComponent.outputs`.
 Built into ``AsteroidSpacecraft.fmu`` by :func:`asteroid_hover.fmu.build.build_fmus`,
 which bundles asteroid_hover.core under a unique name and sets ``_BUNDLED_PACKAGE``.
 
-Failures never raise into pythonfmu (an exception there is fmi2Fatal, with the
-message visible only with debug logging): invalid parameters are logged with
-status Error when the FMU leaves initialisation (pythonfmu 0.7.0 cannot return
-fmi2Error from Python) and every following ``doStep`` returns fmi2Discard with
-the reason logged again; a non-finite input or an integration failure logs the
-reason and discards that step, leaving the state at the last good time.
+Failures never raise into pythonfmu (see :mod:`slave_base`): invalid parameters are
+logged with status Error when the FMU leaves initialisation (pythonfmu 0.7.0 cannot
+return fmi2Error from Python), the outputs then read as 0 with an Error line, and
+every following ``doStep`` returns fmi2Discard with the reason logged again; a
+non-finite input, a step that does not advance time, an integration failure or a
+state whose energy overflows logs the reason and discards that step, leaving the
+state at the last good time.
 """
 
 from __future__ import annotations
@@ -210,42 +211,34 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         comp.time = self._start_time
         return comp
 
-    # ----------------------------------------------------------------- FMI
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._start_time = float(start_time or 0.0)
+    # ----------------------------------------------------------------- FMI (hooks of SlaveBase)
+    def _on_setup_experiment(self, start_time):
+        self._start_time = start_time
 
-    def exit_initialization_mode(self):
-        self._ensure_component()
-        self._phase = slave_base.PHASE_STEPPING
-        if self._failure is not None:
-            self.log(f"{self.instance_name}: {self._failure}", Fmi2Status.error)
-        else:
+    def _on_exit_initialization(self):
+        if self._failure is None:
             self._component.time = self._start_time
 
-    def do_step(self, current_time, step_size):
+    def _on_do_step(self, t, h):
+        comp = self._component
         try:
-            if self._failure is not None or self._component is None:
-                self.log(f"{self.instance_name}: cannot step, {self._failure or 'not initialised'}",
-                         Fmi2Status.error)
-                return False
-            comp = self._component
-            try:
-                comp.set_inputs(self._u)  # raises ValueError naming a non-finite input
-            except ValueError as exc:
-                self.log(f"{self.instance_name}: {exc} at t = {current_time:.9g} s; step discarded",
-                         Fmi2Status.error)
-                return False
-            comp.do_step(current_time, step_size)
-            self._invalidate()
-            return True
+            comp.set_inputs(self._u)  # raises ValueError naming a non-finite input
+        except ValueError as exc:
+            self._error("doStep", f"{exc} at t = {t:.9g} s; step discarded")
+            return False
+        saved = comp.get_state()
+        try:
+            comp.do_step(t, h)
         except integrator.IntegrationError as exc:
-            self.log(f"{self.instance_name}: integration failed on [{current_time:.9g}, "
-                     f"{current_time + step_size:.9g}] s: {exc}; step discarded", Fmi2Status.error)
+            comp.set_state(saved)
+            self._error("doStep", f"integration failed on [{t:.9g}, {t + h:.9g}] s: {exc}; step discarded")
             return False
-        except Exception:
-            self.log(f"{self.instance_name}: doStep at t = {current_time!r} failed:\n{traceback.format_exc()}",
-                     Fmi2Status.error)
+        if not math.isfinite(float(comp.model.hamiltonian(comp.state))):  # the state overflowed its energy
+            comp.set_state(saved)
+            self._error("doStep", f"the state at t = {t + h:.9g} s has a non-finite energy H; step discarded")
             return False
+        self._invalidate()
+        return True
 
     def _invalidate(self):
         self._zl = None
@@ -272,8 +265,8 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         self._derived = out if out is not None else dict.fromkeys(components.PLANT_OUTPUT_NAMES, math.nan)
         return self._derived
 
-    # ----------------------------------------------------------------- FMU state
-    def _get_fmu_state(self):
+    # ----------------------------------------------------------------- FMU state (hooks of SlaveBase)
+    def _state(self):
         comp = self._component
         return {
             "params": dict(self._p), "inputs": list(self._u), "start_time": self._start_time,
@@ -281,7 +274,26 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             "component": comp.get_state() if comp is not None and self._built_from == self._p else None,
         }
 
-    def _set_fmu_state(self, state):
+    def _check_state(self, state):
+        numbers = slave_base.numbers
+        if not numbers(state.get("inputs"), 6, finite=False):
+            return "malformed inputs"
+        if not numbers([state.get("start_time")], 1):
+            return "malformed start time"
+        comp = state.get("component")
+        if comp is None:
+            return None
+        if not (isinstance(comp, dict) and set(comp) == {"time", "state", "inputs", "integrator"}):
+            return "malformed component state"
+        if not (numbers([comp["time"]], 1) and numbers(comp["state"], 18) and numbers(comp["inputs"], 6)):
+            return "the component state is not 18 finite numbers at a finite time with 6 finite inputs"
+        ode = comp["integrator"]
+        if not (isinstance(ode, dict) and set(ode) == {"h"}
+                and (ode["h"] is None or (numbers([ode["h"]], 1) and ode["h"] > 0))):
+            return "malformed integrator state"
+        return None
+
+    def _restore(self, state):
         self._p = dict(state["params"])
         self._u = [float(v) for v in state["inputs"]]
         self._start_time = float(state["start_time"])
@@ -292,7 +304,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             return
         comp = self._ensure_component()
         if comp is None:
-            self.log(f"{self.instance_name}: cannot restore the FMU state: {self._failure}", Fmi2Status.error)
+            self._error("setFMUstate", f"cannot restore the FMU state: {self._failure}")
             return
         comp.set_state(copy.deepcopy(state["component"]))
         self._failure = None

@@ -13,13 +13,15 @@ the time that the paper's gain schedule eta13(t) uses.
 Built into ``HoveringController.fmu`` by :func:`asteroid_hover.fmu.build.build_fmus`,
 which bundles asteroid_hover.core under a unique name and sets ``_BUNDLED_PACKAGE``.
 
-Failures never raise into pythonfmu (an exception there is fmi2Fatal): invalid
-parameters are logged with status Error when the FMU leaves initialisation and
-every following ``doStep`` returns fmi2Discard; non-finite inputs give NaN
-outputs, a logged Error and a discarded step.  An input state off the Casimir
-manifold by more than :data:`OFF_MANIFOLD` (no measurement: e.g. the all-zero
-initial connector values of fmpy's SSP runner) gives T = F = 0 (energy_error
-NaN) and one logged Warning.
+Failures never raise into pythonfmu (see :mod:`slave_base`): invalid parameters are
+logged with status Error when the FMU leaves initialisation and every following
+``doStep`` returns fmi2Discard; non-finite inputs, or a control law without a finite
+value (an overflowing input, the gain schedule overflowing late in a run), give
+outputs that read as 0 with a logged Error and a discarded step; ``doStep`` also
+discards a step into a time where the schedule eta13 overflows.  An input state off
+the Casimir manifold by more than :data:`OFF_MANIFOLD` (no measurement: e.g. the
+all-zero initial connector values of fmpy's SSP runner) gives T = F = 0 (and
+energy_error 0) and one logged Warning.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ PAPER_GAINS = {f"eta{k}": value for k, value in params.PAPER_GAINS.items()}
 #: An input state farther than this from the Casimir manifold (eq 5, max |C_i - C_i(Sigma)|)
 #: is no measurement (e.g. the all-zero initial connector values of fmpy's SSP runner, 0.5
 #: off, where F_C is undefined at R = 0): the outputs are then T = F = 0 and energy_error
-#: NaN.  Grossly invalid only: the perturbed test states used to check the law reach 0.34.
+#: 0 (with a Warning).  Grossly invalid only: the perturbed test states used to check the law reach 0.34.
 OFF_MANIFOLD = 0.4
 
 
@@ -219,37 +221,39 @@ class HoveringController(slave_base.SlaveBase):
                                              **limits)
         return components.ControllerComponent(ctrl)
 
-    # ----------------------------------------------------------------- FMI
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._start_time = float(start_time or 0.0)
-        self._time = self._start_time
+    # ----------------------------------------------------------------- FMI (hooks of SlaveBase)
+    def _on_setup_experiment(self, start_time):
+        self._start_time = start_time
+        self._time = start_time
 
-    def exit_initialization_mode(self):
-        self._ensure_component()
-        self._phase = slave_base.PHASE_STEPPING
+    def _on_exit_initialization(self):
         self._time = self._start_time
         self._out = None
-        if self._failure is not None:
-            self.log(f"{self.instance_name}: {self._failure}", Fmi2Status.error)
 
-    def do_step(self, current_time, step_size):
-        try:
-            if self._failure is not None or self._component is None:
-                self.log(f"{self.instance_name}: cannot step, {self._failure or 'not initialised'}",
-                         Fmi2Status.error)
-                return False
-            error = self._check_inputs()
-            if error is not None:
-                self.log(f"{self.instance_name}: {error} at t = {current_time:.9g} s; step discarded",
-                         Fmi2Status.error)
-                return False
-            self._time = current_time + step_size
-            self._out = None
-            return True
-        except Exception:
-            self.log(f"{self.instance_name}: doStep at t = {current_time!r} failed:\n{traceback.format_exc()}",
-                     Fmi2Status.error)
+    def _on_do_step(self, t, h):
+        error = self._check_inputs()
+        if error is None:  # the outputs at this communication point must have been finite
+            out = self._outputs()
+            if not all(math.isfinite(out[n]) for n in components.INPUT_NAMES):
+                error = self._input_error or "the control law has no finite value"
+        if error is None and self._component.controller.dissipation.law == "paper":
+            eta = self._eta13(t + h)
+            if eta is None:
+                error = f"the gain schedule eta13 overflows at t = {t + h:.9g} s"
+        if error is not None:
+            self._error("doStep", f"{error} at t = {t:.9g} s; step discarded")
             return False
+        self._time = t + h
+        self._out = None
+        return True
+
+    def _eta13(self, t):
+        """eta13(t) of the paper's schedule, or None when it is not a finite number."""
+        try:
+            eta = float(self._component.controller.eta13(t))
+        except (OverflowError, ZeroDivisionError):
+            return None
+        return eta if math.isfinite(eta) else None
 
     def _check_inputs(self):
         for name, v in zip(dynamics.STATE_NAMES, self._z):
@@ -265,24 +269,30 @@ class HoveringController(slave_base.SlaveBase):
                 error = self._check_inputs()
                 if error is not None:
                     if error != self._input_error:  # once per bad input set, not once per getReal
-                        self.log(f"{self.instance_name}: {error} at t = {self._time:.9g} s; outputs are NaN",
-                                 Fmi2Status.error)
+                        self._error("getReal", f"{error} at t = {self._time:.9g} s")
                 elif (residual := _casimir_residual(self._z)) > OFF_MANIFOLD:
                     if not self._warned_off_manifold:  # once per instance
                         self.log(f"{self.instance_name}: the input state is off the Casimir manifold by "
                                  f"{residual:.3g} (> {OFF_MANIFOLD}) at t = {self._time:.9g} s: "
                                  "not a measurement; T = F = 0 until a valid state arrives", Fmi2Status.warning)
                         self._warned_off_manifold = True
-                    out = dict.fromkeys(components.CONTROLLER_OUTPUT_NAMES, 0.0)
-                    out["energy_error"] = math.nan
+                    out = dict.fromkeys(components.CONTROLLER_OUTPUT_NAMES, 0.0)  # energy_error too
                 else:
                     try:
                         comp.set_inputs(self._z)
-                        out = dict(zip(components.INPUT_NAMES, comp.read_outputs(self._time).tolist()))
+                        u = comp.read_outputs(self._time).tolist()
+                    except ArithmeticError as exc:  # e.g. the gain schedule overflowing
+                        u, error = None, f"the control law overflows ({exc})"
+                    except Exception as exc:
+                        u, error = None, f"cannot evaluate the control law ({type(exc).__name__}: {exc})"
+                    if u is not None and not all(map(math.isfinite, u)):
+                        bad = [f"{n} = {v!r}" for n, v in zip(components.INPUT_NAMES, u) if not math.isfinite(v)]
+                        u, error = None, f"the control law has no finite value ({', '.join(bad)})"
+                    if u is not None:
+                        out = dict(zip(components.INPUT_NAMES, u))
                         out["energy_error"] = None  # computed when read: the loop reads only T, F
-                    except Exception:
-                        error = "cannot evaluate the control law"
-                        self.log(f"{self.instance_name}: {error}:\n{traceback.format_exc()}", Fmi2Status.error)
+                    elif error != self._input_error:  # once per bad input set, not once per getReal
+                        self._error("getReal", f"{error} at t = {self._time:.9g} s")
                 self._input_error = error
             if out is None:
                 out = dict.fromkeys(components.CONTROLLER_OUTPUT_NAMES, math.nan)
@@ -296,18 +306,28 @@ class HoveringController(slave_base.SlaveBase):
             try:
                 out["energy_error"] = self._component.energy_error()
             except Exception:
-                self.log(f"{self.instance_name}: cannot evaluate F_C:\n{traceback.format_exc()}", Fmi2Status.error)
+                self._error("getReal", f"cannot evaluate F_C:\n{traceback.format_exc()}")
         return out["energy_error"]
 
-    # ----------------------------------------------------------------- FMU state
-    def _get_fmu_state(self):
+    # ----------------------------------------------------------------- FMU state (hooks of SlaveBase)
+    def _state(self):
         return {
             "params": dict(self._p), "inputs": list(self._z), "time": self._time,
             "start_time": self._start_time, "phase": self._phase, "failure": self._failure,
             "built": self._component is not None and self._built_from == self._p,
         }
 
-    def _set_fmu_state(self, state):
+    def _check_state(self, state):
+        numbers = slave_base.numbers
+        if not numbers(state.get("inputs"), 18, finite=False):
+            return "malformed inputs"
+        if not numbers([state.get("time"), state.get("start_time")], 2):
+            return "malformed time"
+        if not isinstance(state.get("built"), bool):
+            return "malformed built flag"
+        return None
+
+    def _restore(self, state):
         self._p = dict(state["params"])
         self._z = [float(v) for v in state["inputs"]]
         self._time = float(state["time"])
@@ -319,4 +339,4 @@ class HoveringController(slave_base.SlaveBase):
             self._component, self._built_from, self._failure = None, None, state["failure"]
             return
         if self._ensure_component() is None:
-            self.log(f"{self.instance_name}: cannot restore the FMU state: {self._failure}", Fmi2Status.error)
+            self._error("setFMUstate", f"cannot restore the FMU state: {self._failure}")

@@ -14,6 +14,16 @@ holds their common part:
 * :func:`finalize_python_before_library_teardown`: the exit-order fix for native
   hosts (see the function).
 
+**No entry point raises.**  pythonfmu 0.7.0 turns an exception into fmi2Fatal (and then
+frees the instance twice), and from Python it can return only fmi2OK for every call
+but ``doStep``, which may also return fmi2Discard (``do_step`` returning False).  So
+:class:`SlaveBase` owns every FMI entry point, validates what the host passes before
+touching the instance, and reports a fault the closest way pythonfmu allows: a log
+line with status Error naming the call, the call ignored (the instance unchanged), and
+fmi2Discard for ``doStep``.  A variable that has no finite value (an invalid parameter
+set, a control law that overflows) reads as 0 with such a log line, and the next
+``doStep`` is discarded: a non-finite number never leaves the FMU with an OK status.
+
 The build copies it into each FMU's bundle, beside the modules of
 :mod:`asteroid_hover.core`, so its relative imports (``from . import dynamics``) name
 the FMU's own copy of the core.  It imports pythonfmu, which every FMU carries in
@@ -23,21 +33,28 @@ the FMU's own copy of the core.  It imports pythonfmu, which every FMU carries i
 from __future__ import annotations
 
 import ctypes
+import json
+import math
 import sys
 import traceback
 from pathlib import Path
 from typing import Any, Callable
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
 
 from . import params
 from .setup import Setup
 
-__all__ = ["PHASE_INSTANTIATED", "PHASE_INITIALISATION", "PHASE_STEPPING", "STATE_DOC",
+__all__ = ["PHASE_INSTANTIATED", "PHASE_INITIALISATION", "PHASE_STEPPING", "PHASE_TERMINATED", "STATE_DOC",
            "TypedReal", "TypedInteger", "SlaveBase", "finalize_python_before_library_teardown"]
 
 PHASE_INSTANTIATED, PHASE_INITIALISATION, PHASE_STEPPING = "instantiated", "initialisation", "stepping"
+PHASE_TERMINATED = "terminated"
+PHASES = (PHASE_INSTANTIATED, PHASE_INITIALISATION, PHASE_STEPPING, PHASE_TERMINATED)
+#: What each variable type reads as when it cannot be read (unknown reference, wrong type).
+_FALLBACK = {Real: 0.0, Integer: 0, Boolean: False, String: ""}
+_TYPE_NAMES = {Real: "Real", Integer: "Integer", Boolean: "Boolean", String: "String"}
 
 #: State block -> (declaredType, description) of the 18 state variables.
 STATE_DOC = {
@@ -179,33 +196,259 @@ class SlaveBase(Fmi2Slave):
         self._invalidate()
         return self._component
 
-    def enter_initialization_mode(self):
-        self._phase = PHASE_INITIALISATION
+    # ----------------------------------------------------------------- faults
+    def _error(self, call: str, message: str) -> None:
+        """Log a fault of the FMI call ``call`` (status Error, one line naming the call)."""
+        self.log(f"{self.instance_name}: {call}: {' '.join(str(message).split())}", Fmi2Status.error)
 
-    # ----------------------------------------------------------------- fast Real access
+    def _crash(self, call: str) -> None:
+        """An unexpected exception inside ``call``: logged (with the traceback), never raised."""
+        self.log(f"{self.instance_name}: {call}: internal error:\n{traceback.format_exc()}", Fmi2Status.error)
+
+    def _out_of_order(self, call: str, allowed: str) -> None:
+        self._error(call, f"called in the {self._phase} phase; allowed {allowed} (FMI 2.0 state machine); "
+                          "ignored, the instance is unchanged")
+
+    # ----------------------------------------------------------------- FMI state machine
+    # Subclass hooks: _on_setup_experiment(t0), _on_exit_initialization(), _on_do_step(t, h) -> bool,
+    # _on_terminate(), _state() -> dict, _check_state(state) -> reason or None, _restore(state).
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            if self._phase != PHASE_INSTANTIATED:
+                return self._out_of_order("setupExperiment", "only after instantiation, before "
+                                                             "enterInitializationMode")
+            t0 = _as_float(start_time)
+            if t0 is None or not math.isfinite(t0):
+                return self._error("setupExperiment", f"startTime must be finite, got {start_time!r}; ignored")
+            self._on_setup_experiment(t0)
+        except Exception:
+            self._crash("setupExperiment")
+
+    def enter_initialization_mode(self):
+        try:
+            if self._phase != PHASE_INSTANTIATED:
+                return self._out_of_order("enterInitializationMode", "once, after instantiation")
+            self._phase = PHASE_INITIALISATION
+        except Exception:
+            self._crash("enterInitializationMode")
+
+    def exit_initialization_mode(self):
+        try:
+            if self._phase != PHASE_INITIALISATION:
+                return self._out_of_order("exitInitializationMode", "once, after enterInitializationMode")
+            self._ensure_component()
+            self._phase = PHASE_STEPPING
+            self._on_exit_initialization()
+            if self._failure is not None:
+                self._error("exitInitializationMode", self._failure)
+        except Exception:
+            self._crash("exitInitializationMode")
+
+    def do_step(self, current_time, step_size):
+        """fmi2DoStep: True is fmi2OK, False fmi2Discard (with the reason logged)."""
+        try:
+            if self._phase != PHASE_STEPPING:
+                self._out_of_order("doStep", "between exitInitializationMode and terminate")
+                return False
+            t, h = _as_float(current_time), _as_float(step_size)
+            if t is None or h is None or not (math.isfinite(t) and math.isfinite(h)):
+                self._error("doStep", f"currentCommunicationPoint and communicationStepSize must be finite, got "
+                                      f"({current_time!r}, {step_size!r}); step discarded")
+                return False
+            if not (h > 0.0 and t + h > t):
+                self._error("doStep", f"the step [{t!r}, {t!r} + {h!r}] does not advance time (the step size must be "
+                                      "> 0 and resolvable at this time); step discarded")
+                return False
+            if self._failure is not None or self._component is None:
+                self._error("doStep", f"cannot step, {self._failure or 'not initialised'}; step discarded")
+                return False
+            if self._fault is not None:
+                fault, self._fault = self._fault, None
+                self._error("doStep", f"{fault}; step discarded")
+                return False
+            return bool(self._on_do_step(t, h))
+        except Exception:
+            self._crash("doStep")
+            return False
+
+    def terminate(self):
+        try:
+            self._phase = PHASE_TERMINATED
+        except Exception:
+            self._crash("terminate")
+
+    # ----------------------------------------------------------------- variable access
     # pythonfmu's get_real/set_real check every variable's type on every call; the
     # co-simulation calls them twice per step, so look the accessors up in tables
-    # built once (a wrong type still raises TypeError, as in pythonfmu).
+    # built once.  Every reference and value is validated; nothing raises.
     def _real_accessors(self) -> None:
         reals = {vr: v for vr, v in self.vars.items() if isinstance(v, Real)}
         self._real_get: dict[int, Callable[[], float]] = {vr: v.getter for vr, v in reals.items()}
         self._real_set: dict[int, Callable[[float], None]] = {
             vr: v.setter for vr, v in reals.items() if v.setter is not None}
+        self._fault = None  # a fault to report at the next doStep (a variable without a finite value)
+
+    def _variable(self, call: str, vr: Any, kind: type) -> Any:
+        """The variable of reference ``vr`` if it exists and is of type ``kind``, else None (logged)."""
+        var = self.vars.get(vr) if isinstance(vr, int) else None
+        if var is None:
+            self._error(call, f"no variable with value reference {vr!r}; reads as {_FALLBACK[kind]!r}, "
+                              "writes are ignored")
+            return None
+        if not isinstance(var, kind):
+            actual = next((n for t, n in _TYPE_NAMES.items() if isinstance(var, t)), type(var).__name__)
+            self._error(call, f"variable {var.name} (value reference {vr}) is a {actual}, not a "
+                              f"{_TYPE_NAMES[kind]}; reads as {_FALLBACK[kind]!r}, writes are ignored")
+            return None
+        return var
+
+    def _get(self, call: str, vrs, kind: type, convert: Callable[[Any], Any]) -> list:
+        try:
+            vrs = list(vrs)
+        except Exception:
+            self._crash(call)
+            return []
+        out = []
+        for vr in vrs:
+            value = _FALLBACK[kind]
+            try:
+                var = self._variable(call, vr, kind)
+                if var is not None:
+                    value = convert(var.getter())
+            except Exception:
+                self._crash(call)
+            out.append(value)
+        return out
+
+    def _set(self, call: str, vrs, values, kind: type, valid: Callable[[Any], bool]) -> None:
+        try:
+            pairs = list(zip(vrs, values))
+        except Exception:
+            return self._crash(call)
+        for vr, value in pairs:
+            try:
+                var = self._variable(call, vr, kind)
+                if var is None:
+                    continue
+                if var.setter is None:
+                    self._error(call, f"variable {var.name} cannot be set; ignored")
+                elif not valid(value):
+                    self._error(call, f"{value!r} is not a valid {_TYPE_NAMES[kind]} for {var.name}; ignored")
+                else:
+                    var.setter(value)
+            except Exception:
+                self._crash(call)
 
     def get_real(self, vrs):
         try:
             get = self._real_get
-            return [float(get[vr]()) for vr in vrs]
-        except (KeyError, AttributeError):
-            return super().get_real(vrs)
+            values = [float(get[vr]()) for vr in vrs]
+        except Exception:  # an unknown or non-Real reference, a getter that failed: the slow path logs it
+            values = self._get("getReal", vrs, Real, float)
+        if not all(map(math.isfinite, values)):
+            values = self._finite_outputs(list(vrs), values)
+        return values
+
+    def _finite_outputs(self, vrs: list, values: list[float]) -> list[float]:
+        """Replace non-finite values by 0, log which, and have the next doStep discarded."""
+        bad = [self.vars[vr].name for vr, v in zip(vrs, values) if not math.isfinite(v) and vr in self.vars]
+        reason = f"{', '.join(bad)} {'has' if len(bad) == 1 else 'have'} no finite value"
+        why = self._failure or getattr(self, "_input_error", None)
+        self._error("getReal", f"{reason}{f' ({why})' if why else ''}; read as 0, the next doStep is discarded")
+        self._fault = f"{reason} at the last getReal"
+        return [v if math.isfinite(v) else 0.0 for v in values]
 
     def set_real(self, vrs, values):
         try:
             put = self._real_set
             for vr, value in zip(vrs, values):
-                put[vr](value)
-        except (KeyError, AttributeError):
-            super().set_real(vrs, values)
+                put[vr](float(value))
+        except Exception:
+            self._set("setReal", vrs, values, Real, lambda v: isinstance(v, (int, float)) and not isinstance(v, bool))
+
+    def get_integer(self, vrs):
+        return self._get("getInteger", vrs, Integer, int)
+
+    def get_boolean(self, vrs):
+        return self._get("getBoolean", vrs, Boolean, bool)
+
+    def get_string(self, vrs):
+        return self._get("getString", vrs, String, str)
+
+    def set_integer(self, vrs, values):
+        self._set("setInteger", vrs, values, Integer, lambda v: isinstance(v, int) and not isinstance(v, bool))
+
+    def set_boolean(self, vrs, values):
+        self._set("setBoolean", vrs, values, Boolean, lambda v: isinstance(v, (bool, int)))
+
+    def set_string(self, vrs, values):
+        self._set("setString", vrs, values, String, lambda v: isinstance(v, str))
+
+    # ----------------------------------------------------------------- FMU state
+    def _get_fmu_state(self):
+        try:
+            return {"fmu": type(self).__name__, **self._state()}
+        except Exception:
+            self._crash("getFMUstate")
+            return {"fmu": None, "invalid": "the state could not be taken (see the log)"}
+
+    def _set_fmu_state(self, state):
+        try:
+            reason = self._foreign_state_reason(state)
+            if reason is not None:
+                return self._error("setFMUstate", f"{reason}; ignored, the instance is unchanged")
+            self._restore(state)
+            self._fault = None
+        except Exception:
+            self._crash("setFMUstate")
+
+    def _foreign_state_reason(self, state: Any) -> str | None:
+        """Why ``state`` is not a state of this FMU (None: it is one, safe to restore)."""
+        if not isinstance(state, dict):
+            return f"not an FMU state of {type(self).__name__} (a {type(state).__name__})"
+        if state.get("fmu") != type(self).__name__:
+            why = state.get("invalid") if isinstance(state.get("invalid"), str) else \
+                f"a state of {state.get('fmu')!r}"
+            return f"not an FMU state of {type(self).__name__}: {why}"
+        params = state.get("params")
+        if not isinstance(params, dict) or set(params) != set(self._p):
+            return "the state's parameter set is not this FMU's"
+        for name, value in params.items():
+            if not isinstance(value, type(self._p[name])) and not (
+                    isinstance(value, (int, float)) and isinstance(self._p[name], float)):
+                return f"parameter {name} has the wrong type in the state ({type(value).__name__})"
+        if state.get("phase") not in PHASES:
+            return f"unknown phase {state.get('phase')!r}"
+        if not (state.get("failure") is None or isinstance(state.get("failure"), str)):
+            return "malformed failure field"
+        return self._check_state(state)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        try:
+            return json.dumps(state).encode("utf-8")
+        except Exception:  # not a state of ours: serialise a marker that setFMUstate rejects
+            return json.dumps({"fmu": None, "invalid": "the state could not be serialised"}).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state):
+        try:
+            return json.loads(bytes(state).decode("utf-8"))
+        except Exception as exc:  # foreign bytes: a marker that setFMUstate rejects, with the reason
+            return {"fmu": None, "invalid": f"the bytes are no serialised state of this FMU ({type(exc).__name__})"}
+
+
+def _as_float(value: Any) -> float | None:
+    """``value`` as a float if it is a real number (not a bool), else None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value)
+
+
+def numbers(value: Any, n: int, finite: bool = True) -> bool:
+    """Is ``value`` a list of ``n`` real numbers (all finite when ``finite``)?"""
+    return (isinstance(value, list) and len(value) == n
+            and all(_as_float(v) is not None and (not finite or math.isfinite(v)) for v in value))
 
 
 def finalize_python_before_library_teardown(fmu_root: Path) -> None:

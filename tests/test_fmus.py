@@ -298,9 +298,21 @@ def test_plant_do_step_equals_in_process(instances, paper, h):
 
 def test_plant_explicit_initial_state(instances, paper):
     config, model, eq = paper
-    z0 = initial_state(config, eq) + 1e-3 * np.arange(18)
+    # Perturb Pi, R and P only: the attitude triad must stay on the Casimir manifold (eq 5).
+    z0 = initial_state(config, eq) + 1e-3 * np.arange(18) * np.r_[np.ones(3), np.zeros(9), np.ones(6)]
     fmu = instances(PLANT).init(use_offsets=False, **{f"{n.replace('[', '0[')}": v for n, v in zip(STATE_NAMES, z0)})
     np.testing.assert_array_equal(fmu.get(STATE_NAMES), z0)
+
+
+def test_plant_explicit_initial_state_off_the_casimir_manifold_is_rejected(instances, paper):
+    """|alpha| = 2 is no attitude: the plant refuses it at initialisation, like `simulate`."""
+    config, model, eq = paper
+    z0 = initial_state(config, eq)
+    z0[3:6] *= 2.0
+    fmu = instances(PLANT).init(use_offsets=False, **{f"{n.replace('[', '0[')}": v for n, v in zip(STATE_NAMES, z0)})
+    assert "initial.state: off the Casimir manifold" in messages(fmu.name, min_status=3)[0]
+    with pytest.raises(FMICallException):
+        fmu.step(1.0)
 
 
 def _random_states(eq, n, seed=7):
@@ -418,7 +430,9 @@ def test_bad_parameter_gives_error_log_and_discard(instances, which, params, rea
     errors = messages(fmu.name, min_status=3)
     assert errors and reason in errors[0], LOG[-3:]
     outputs = PLANT_OUTPUT_NAMES if which == PLANT else CONTROLLER_OUTPUT_NAMES
-    assert np.all(np.isnan(fmu.get(outputs)))
+    # No value: the outputs read as 0 (never NaN with fmi2OK), with an Error line naming them.
+    assert np.all(fmu.get(outputs) == 0.0)
+    assert "no finite value" in messages(fmu.name, min_status=3)[-1]
     with pytest.raises(FMICallException) as exc:
         fmu.step(1.0)
     assert exc.value.status == 2  # fmi2Discard
@@ -448,8 +462,8 @@ def test_plant_nan_input_discards_the_step(instances):
 def test_controller_non_finite_input(instances):
     fmu = instances(CONTROLLER).init()
     fmu.set(**{"R[1]": math.inf})
-    assert np.all(np.isnan(fmu.get(CONTROLLER_OUTPUT_NAMES)))
-    assert "non-finite input R[1]" in messages(fmu.name, min_status=3)[-1]
+    assert np.all(fmu.get(CONTROLLER_OUTPUT_NAMES) == 0.0)  # read as 0 with an Error line, never NaN
+    assert any("non-finite input R[1]" in m for m in messages(fmu.name, min_status=3)[-2:])
     with pytest.raises(FMICallException) as exc:
         fmu.fmu.doStep(0.0, 1.0)
     assert exc.value.status == 2

@@ -28,7 +28,8 @@ from scipy.optimize import brentq
 from .dynamics import Model, casimir_gradients
 from .params import Config, EquilibriumChoice, ParameterError
 
-__all__ = ["Equilibrium", "radial_balance", "radial_roots", "find_equilibrium", "equilibrium_state"]
+__all__ = ["Equilibrium", "radial_balance", "radial_roots", "find_equilibrium", "equilibrium_state",
+           "inside_body_message", "check_outside_body"]
 
 _AXIS_DIRECTIONS = {
     "u": np.array([1.0, 0.0, 0.0]),
@@ -105,7 +106,11 @@ def radial_roots(model: Model, axis: str, samples: int = 4000) -> list[float]:
     """
     r_sync = (model.mu / model.omega**2) ** (1.0 / 3.0)
     grid = np.geomspace(1e-3 * r_sync, 1e3 * r_sync, samples)
-    f = radial_balance(model, axis, grid)
+    with np.errstate(all="ignore"):  # far ends of the grid may over- or underflow: no root there
+        f = radial_balance(model, axis, grid)
+    if not np.all(np.isfinite(f)):
+        keep = np.isfinite(f)
+        grid, f = grid[keep], f[keep]
     roots = []
     for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
         if f[i] == 0.0:
@@ -154,5 +159,36 @@ def find_equilibrium(config: Config, model: Model | None = None,
                 f"{[round(r, 3) for r in roots]}"
             ) from None
     z_e = equilibrium_state(model, choice.axis, R_e)
-    mu, residual = multipliers(model, z_e)
+    with np.errstate(all="ignore"):
+        mu, residual = multipliers(model, z_e)
+    if not (np.all(np.isfinite(z_e)) and np.all(np.isfinite(mu))):
+        raise ParameterError(
+            "asteroid, spacecraft: the relative equilibrium is not representable in double precision "
+            f"(R_e = {R_e:g} m; non-finite momenta or multipliers): the parameters are too extreme together")
     return Equilibrium(choice.axis, float(R_e), z_e, mu, tuple(roots), residual)
+
+
+def inside_body_message(config: Config, eq: Equilibrium) -> str | None:
+    """A warning when z_e lies inside the body's circumscribing sphere, else None.
+
+    Inside ``asteroid.body_radius`` the spacecraft would be inside the asteroid, and the
+    second-degree field (eq 7) is not valid there: such an equilibrium is no hovering point.
+    """
+    body = config.asteroid.body_radius
+    if eq.R_e >= body:
+        return None
+    return (f"the relative equilibrium R_e = {eq.R_e:.4g} m on the {eq.axis} axis is INSIDE the body "
+            f"(asteroid.body_radius = {body:g} m, R_e / body radius = {eq.R_e / body:.3g}): the second-degree "
+            "field is not valid there and the spacecraft would be inside the asteroid")
+
+
+def check_outside_body(config: Config, eq: Equilibrium, allow: bool = False) -> str | None:
+    """Raise ParameterError (``equilibrium``) for an equilibrium inside the body, unless ``allow``.
+
+    Returns the warning of :func:`inside_body_message` when allowed (None when outside).
+    """
+    message = inside_body_message(config, eq)
+    if message is not None and not allow:
+        raise ParameterError(f"equilibrium: {message}; run anyway with --allow-inside-body "
+                             "(allow_inside_body=True)")
+    return message

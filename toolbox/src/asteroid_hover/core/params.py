@@ -28,6 +28,8 @@ import numpy as np
 
 __all__ = [
     "ParameterError",
+    "Rule",
+    "RULES",
     "Asteroid",
     "Spacecraft",
     "EquilibriumChoice",
@@ -46,27 +48,95 @@ class ParameterError(ValueError):
     """An invalid parameter; the message names the field and the rule."""
 
 
-def _finite(name: str, value: Any) -> float:
+@dataclass(frozen=True)
+class Rule:
+    """The range rule of one scalar field, as data (so that other languages can be generated from it).
+
+    A value x passes when ``low < x`` (``low_open``) or ``low <= x``, and ``x <= high``;
+    ``message`` is the rule as the error states it.  The bounds keep every derived
+    quantity (tau0, Ixx, the synchronous radius (mu / omega^2)^(1/3), eta13(t)) far from
+    overflow and underflow in double precision while admitting every physical case.
+    """
+
+    field: str
+    low: float
+    high: float
+    low_open: bool
+    message: str
+
+    def check(self, x: float, name: str | None = None) -> float:
+        """x itself, or ParameterError naming ``name`` (default: the rule's field)."""
+        ok = (x > self.low if self.low_open else x >= self.low) and x <= self.high
+        if not ok:
+            raise ParameterError(f"{name or self.field}: must be {self.message}, got {x:g}")
+        return x
+
+
+def _rule(field: str, low: float, high: float, low_open: bool, why: str = "") -> Rule:
+    lo = f"> {low:g}" if low_open else f">= {low:g}"
+    text = f"{lo} and <= {high:g}" if not (low == -high and not low_open) else f"within +-{high:g}"
+    return Rule(field, low, high, low_open, text + (f" ({why})" if why else ""))
+
+
+#: Range rules of the scalar fields (vector fields apply theirs to each entry), by field.
+RULES: dict[str, Rule] = {r.field: r for r in (
+    _rule("asteroid.mu", 0.0, 1e22, True, "m^3/s^2; the Sun is 1.3e20"),
+    _rule("asteroid.c20", -100.0, 100.0, False),
+    _rule("asteroid.c22", -100.0, 100.0, False),
+    _rule("asteroid.radius", 1e-3, 1e10, False, "m"),
+    _rule("asteroid.omega", 1e-12, 1e3, False, "rad/s"),
+    _rule("asteroid.body_radius", 0.0, 1e10, True, "m"),
+    _rule("spacecraft.mass", 1e-6, 1e12, False, "kg"),
+    _rule("spacecraft.inertia", 1e-12, 1e24, False, "kg m^2"),
+    _rule("spacecraft.ixx_per_mass", 1e-12, 1e8, False, "m^2"),
+    _rule("spacecraft.sigma_x", -1e6, 1e6, False),
+    _rule("spacecraft.sigma_y", -1e6, 1e6, False),
+    _rule("shaping.W", -1e15, 1e15, False, "N m, N/m or N"),
+    _rule("dissipation.eta13_base", -1e15, 0.0, False, "eq 70 needs eta13 < 0"),
+    _rule("dissipation.eta13_growth", 0.0, 1e6, True),
+    _rule("dissipation.eta13_time", 1e-9, 1e15, False, "s"),
+    _rule("dissipation.epsilon", 0.0, 1e6, False),
+    _rule("dissipation.damping_w", 0.0, 1e15, False, "N m s"),
+    _rule("dissipation.damping_v", 0.0, 1e15, False, "N s/m"),
+    _rule("initial.rotation_deg", -1e4, 1e4, False, "deg"),
+    _rule("initial.position_offset", -1e3, 1e3, False, "fraction of R_e"),
+    _rule("initial.rate_scale", -1e6, 1e6, False),
+    _rule("initial.state", -1e30, 1e30, False),
+)}
+
+
+def _number(name: str, value: Any) -> float:
+    """A finite float from an int or float (TOML booleans and strings are no numbers)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name}: must be a number, got {value!r}")
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: must be a number, got {value!r}") from None
+    except OverflowError:  # an integer beyond the float range
+        raise ParameterError(f"{name}: must be finite, got {value}") from None
     if not math.isfinite(x):
         raise ParameterError(f"{name}: must be finite, got {x}")
     return x
 
 
-def _positive(name: str, value: Any) -> float:
-    x = _finite(name, value)
+def _finite(name: str, value: Any, rule: str | None = None) -> float:
+    """A finite number, within ``RULES[rule or name]`` when there is one (``name`` may be ``field[i]``)."""
+    x = _number(name, value)
+    key = rule or name
+    return RULES[key].check(x, name) if key in RULES else x
+
+
+def _positive(name: str, value: Any, rule: str | None = None) -> float:
+    x = _number(name, value)
     if x <= 0.0:
         raise ParameterError(f"{name}: must be > 0, got {x}")
-    return x
+    return _finite(name, x, rule)
 
 
-def _vector(name: str, value: Any, n: int = 3) -> tuple[float, ...]:
+def _vector(name: str, value: Any, n: int = 3, rule: str | None = None) -> tuple[float, ...]:
+    """n finite numbers, each within ``RULES[rule or name]`` (``rule=""``: finite only)."""
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != n:
         raise ParameterError(f"{name}: must be a list of {n} numbers, got {value!r}")
-    return tuple(_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(value))
+    return tuple(_finite(f"{name}[{i + 1}]", v, name if rule is None else rule) for i, v in enumerate(value))
 
 
 def _matrix3(name: str, value: Any) -> np.ndarray:
@@ -89,6 +159,10 @@ class Asteroid:
         Reference (mean equatorial) radius a_e [m].
     omega : float
         Rotation rate omega_T about the maximum-moment axis w [rad/s].
+    body_radius : float or None
+        Circumscribing radius of the body [m]: the largest distance of its surface from
+        the centre.  A relative equilibrium inside it is inside the body, where the
+        second-degree field is not valid.  None (the default) takes ``radius``.
     """
 
     mu: float = 94.0
@@ -96,12 +170,15 @@ class Asteroid:
     c22: float = 0.2
     radius: float = 500.0
     omega: float = 2.9089e-4
+    body_radius: float | None = None
 
     def __post_init__(self) -> None:
         for key in ("mu", "radius", "omega"):
             object.__setattr__(self, key, _positive(f"asteroid.{key}", getattr(self, key)))
         for key in ("c20", "c22"):
             object.__setattr__(self, key, _finite(f"asteroid.{key}", getattr(self, key)))
+        body = self.radius if self.body_radius is None else _positive("asteroid.body_radius", self.body_radius)
+        object.__setattr__(self, "body_radius", body)
 
     @property
     def tau0(self) -> float:
@@ -132,10 +209,11 @@ class Spacecraft:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mass", _positive("spacecraft.mass", self.mass))
-        inertia = _vector("spacecraft.inertia", self.inertia)
+        inertia = _vector("spacecraft.inertia", self.inertia, rule="")
         for i, name in enumerate(("Ixx", "Iyy", "Izz")):
             if inertia[i] <= 0.0:
                 raise ParameterError(f"spacecraft.inertia: {name} must be > 0, got {inertia[i]}")
+            _finite(f"spacecraft.inertia[{i + 1}] ({name})", inertia[i], "spacecraft.inertia")
         tol = 1e-12 * sum(inertia)
         for i, name in enumerate(("Ixx", "Iyy", "Izz")):
             others = sum(inertia) - inertia[i]
@@ -154,7 +232,8 @@ class Spacecraft:
         Iyy = Ixx (1 - sigma_x)/(1 - sigma_y)... solved exactly below.
         """
         m = _positive("spacecraft.mass", mass)
-        ixx = m * _positive("spacecraft.ixx_per_mass", ixx_per_mass)
+        ixx = RULES["spacecraft.inertia"].check(m * _positive("spacecraft.ixx_per_mass", ixx_per_mass),
+                                                "spacecraft.mass * ixx_per_mass (= Ixx, eq 64)")
         sx = _finite("spacecraft.sigma_x", sigma_x)
         sy = _finite("spacecraft.sigma_y", sigma_y)
         # Izz - Iyy = sx Ixx and Izz - Ixx = sy Iyy  =>  Iyy = Ixx (1 - sx)/(1 - sy).
@@ -230,6 +309,7 @@ class Shaping:
             raise ParameterError(f"shaping.W: must be 12x12, got shape {W.shape}")
         if not np.all(np.isfinite(W)):
             raise ParameterError("shaping.W: entries must be finite")
+        RULES["shaping.W"].check(float(np.abs(W).max(initial=0.0)), "shaping.W (largest |entry|)")
         if not np.allclose(W, W.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(W).max())):
             raise ParameterError("shaping.W: must be symmetric (eq 39)")
         W.setflags(write=False)
@@ -305,21 +385,12 @@ class Dissipation:
     def __post_init__(self) -> None:
         if self.law not in DISSIPATION_LAWS:
             raise ParameterError(f"dissipation.law: must be one of {DISSIPATION_LAWS}, got {self.law!r}")
-        base = _finite("dissipation.eta13_base", self.eta13_base)
-        if base > 0.0:
-            raise ParameterError(f"dissipation.eta13_base: must be <= 0 (eq 70 needs eta13 < 0), got {base}")
-        object.__setattr__(self, "eta13_base", base)
+        object.__setattr__(self, "eta13_base", _finite("dissipation.eta13_base", self.eta13_base))
         object.__setattr__(self, "eta13_growth", _positive("dissipation.eta13_growth", self.eta13_growth))
         object.__setattr__(self, "eta13_time", _positive("dissipation.eta13_time", self.eta13_time))
-        eps = _finite("dissipation.epsilon", self.epsilon)
-        if eps < 0.0:
-            raise ParameterError(f"dissipation.epsilon: must be >= 0, got {eps}")
-        object.__setattr__(self, "epsilon", eps)
+        object.__setattr__(self, "epsilon", _finite("dissipation.epsilon", self.epsilon))
         for key in ("damping_w", "damping_v"):
-            vec = _vector(f"dissipation.{key}", getattr(self, key))
-            if min(vec) < 0.0:
-                raise ParameterError(f"dissipation.{key}: entries must be >= 0, got {vec}")
-            object.__setattr__(self, key, vec)
+            object.__setattr__(self, key, _vector(f"dissipation.{key}", getattr(self, key)))
 
 
 @dataclass(frozen=True)
@@ -371,7 +442,7 @@ class Config:
 
 
 _KEYS: dict[str, set[str]] = {
-    "asteroid": {"mu", "c20", "c22", "radius", "omega"},
+    "asteroid": {"mu", "c20", "c22", "radius", "omega", "body_radius"},
     "spacecraft": {"mass", "inertia", "ixx_per_mass", "sigma_x", "sigma_y"},
     "equilibrium": {"axis", "root"},
     "shaping": {f"eta{k}" for k in range(1, 13)} | set(_W_BLOCKS),
@@ -481,6 +552,9 @@ def load_config(path: str | Path) -> Config:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                             "TOML files are UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -15,16 +15,24 @@ damping       shaping + linear damping             2e5 s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .dynamics import casimir_residual
 from .equilibrium import Equilibrium
 from .params import DISSIPATION_LAWS, Config, ParameterError
 
-__all__ = ["Scenario", "STANDARD_SCENARIOS", "get_scenario", "initial_state", "DEFAULT_RTOL"]
+__all__ = ["Scenario", "STANDARD_SCENARIOS", "get_scenario", "initial_state", "DEFAULT_RTOL",
+           "CASIMIR_TOLERANCE", "MAX_SAMPLES", "MAX_STEPS"]
+
+#: Largest Casimir residual max |C_i(z0) - C_i(Sigma)| (eq 5) of an explicit ``[initial] state``:
+#: direction cosines typed with 7 significant digits stay well inside it, while a state off the
+#: manifold (not a rigid-body attitude) is rejected rather than integrated.
+CASIMIR_TOLERANCE = 1e-6
 
 #: Relative tolerance of the plant integrator in the reference scenario runs (in-process
 #: and through the FMUs): the Casimir drift stays at round-off.
@@ -98,10 +106,37 @@ STANDARD_SCENARIOS = {
 }
 
 
-def get_scenario(config: Config, name: str, **overrides: Any) -> Scenario:
+#: Most samples a run may record (t_end / output_step + 1): 20 times the paper's 2e5 s run at
+#: 20 s, about 70 MB of samples in memory and 140 MB of CSV.  Checked before any work.
+MAX_SAMPLES = 200_000
+#: Most communication steps a sampled or co-simulated run may take (t_end / step): about
+#: three hours of co-simulation at 1 ms a step.  Checked before any work.
+MAX_STEPS = 10_000_000
+#: Largest |eta13(t)| the paper's gain schedule may reach within the horizon [N m/J]: beyond
+#: it the dissipation torque overflows long before the schedule itself does (the paper: 121).
+MAX_ETA13 = 1e100
+
+
+def get_scenario(config: Config, name: str, *, step: float | None = None,
+                 labels: Mapping[str, str] | None = None, **overrides: Any) -> Scenario:
     """The scenario ``name``: built-in defaults, then ``[scenario.NAME]``, then ``overrides``.
 
     Overrides whose value is None are ignored (so CLI options can be passed as they are).
+    Everything a run needs is checked here, before any work: the fields, the number of
+    recorded samples (:data:`MAX_SAMPLES`) and of communication steps (:data:`MAX_STEPS`,
+    with ``step`` the communication step of a co-simulation, default the scenario's), and
+    the gain schedule of the paper's law over the horizon (:data:`MAX_ETA13`).
+
+    Parameters
+    ----------
+    labels : mapping, optional
+        How the user spelled each override (``{"t_end": "--t-end"}``): an error about a
+        value given as an override names it so, not the scenario table's key.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field (or its label) and the rule.
     """
     table = dict(config.scenarios.get(name, {}))
     if name not in STANDARD_SCENARIOS and not table:
@@ -111,11 +146,51 @@ def get_scenario(config: Config, name: str, **overrides: Any) -> Scenario:
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise ParameterError(f"scenario.{name}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(allowed))})")
+    given = {k: v for k, v in overrides.items() if v is not None}
+    labels = dict(labels or {})
+
+    def label(attr: str) -> str:
+        return labels[attr] if attr in given and attr in labels else f"scenario.{name}.{attr}"
+
     base = STANDARD_SCENARIOS.get(name, Scenario(name))
     values = {f.name: getattr(base, f.name) for f in fields(Scenario)}
     values.update(table)
-    values.update({k: v for k, v in overrides.items() if v is not None})
-    return Scenario(**values)
+    values.update(given)
+    try:
+        scenario = Scenario(**values)
+    except ParameterError as exc:
+        text = str(exc)
+        for attr in given:
+            if text.startswith(f"scenario.{name}.{attr}:"):
+                raise ParameterError(label(attr) + text[len(f"scenario.{name}.{attr}"):]) from None
+        raise
+    h = scenario.communication_step if step is None else step
+    h_label = labels.get("step", "step") if step is not None else label(
+        "sample_step" if scenario.sample_step is not None else "cosim_step")
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise ParameterError(f"{h_label}: must be a finite number > 0, got {h!r}")
+    if h > scenario.t_end:
+        raise ParameterError(f"{h_label}: {h:g} s is longer than the horizon {scenario.t_end:g} s "
+                             f"({label('t_end')})")
+    samples = scenario.t_end / scenario.output_step + 1
+    if samples > MAX_SAMPLES:
+        raise ParameterError(
+            f"{label('t_end')}, {label('output_step')}: {scenario.t_end:g} s every {scenario.output_step:g} s "
+            f"would record {samples:.3g} samples (limit {MAX_SAMPLES:,}); shorten the horizon or record less often")
+    if scenario.t_end / h > MAX_STEPS:
+        raise ParameterError(
+            f"{label('t_end')}, {h_label}: {scenario.t_end:g} s at {h:g} s is {scenario.t_end / h:.3g} "
+            f"communication steps (limit {MAX_STEPS:,})")
+    if scenario.law == "paper":
+        d = config.dissipation
+        if d.eta13_base != 0.0:
+            log10 = math.log10(-d.eta13_base) + scenario.t_end / d.eta13_time * math.log10(d.eta13_growth)
+            if log10 > math.log10(MAX_ETA13):
+                raise ParameterError(
+                    f"{label('t_end')}: the gain schedule eta13(t) = eta13_base eta13_growth^(t / eta13_time) "
+                    f"reaches 1e{log10:.0f} N m/J at t_end = {scenario.t_end:g} s (limit {MAX_ETA13:g}: the "
+                    "dissipation would overflow); shorten the horizon or lower dissipation.eta13_growth")
+    return scenario
 
 
 def initial_state(config: Config, eq: Equilibrium) -> np.ndarray:
@@ -127,7 +202,13 @@ def initial_state(config: Config, eq: Equilibrium) -> np.ndarray:
     """
     ic = config.initial
     if ic.state is not None:
-        return np.array(ic.state, dtype=float)
+        z = np.array(ic.state, dtype=float)
+        residual = float(casimir_residual(z))
+        if not residual <= CASIMIR_TOLERANCE:
+            raise ParameterError(
+                f"initial.state: off the Casimir manifold (eq 5) by {residual:.3g} (> {CASIMIR_TOLERANCE:g}): "
+                "alpha, beta, gamma must be orthonormal unit vectors (max |C_i(z) - C_i(Sigma)|)")
+        return z
     rot = Rotation.from_rotvec(np.deg2rad(ic.rotation_deg))
     z = eq.z_e.copy()
     for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
