@@ -29,6 +29,9 @@ __all__ = [
 #: Typical magnitude of each state component (Pi ~ 1e2 N m s, direction cosines ~ 1,
 #: R ~ 1e3 m, P ~ 1e3 kg m/s): absolute tolerances are rtol times these.
 STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 3 + [1e3] * 3)
+#: Most internal steps of one communication step (about 5 s of work): a step that needs more
+#: is a collapse or far longer than the dynamics allow, and fails instead of running on.
+MAX_INTERNAL_STEPS = 50_000
 INPUT_NAMES = ("T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]")
 DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error",
                  "w_rel[1]", "w_rel[2]", "w_rel[3]", "v_rel[1]", "v_rel[2]", "v_rel[3]")
@@ -100,10 +103,11 @@ class PlantComponent:
     def do_step(self, t: float, h: float) -> None:
         """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure).
 
-        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps)
-        counts as a collapse: a tumbling or chattering run then fails in seconds.
+        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps),
+        and never more than :data:`MAX_INTERNAL_STEPS`, counts as a collapse: a tumbling
+        or chattering run, or an absurdly long step, then fails in seconds.
         """
-        self.integrator.max_steps = 10_000 + int(100.0 * h)
+        self.integrator.max_steps = int(min(10_000 + 100.0 * h, MAX_INTERNAL_STEPS))
         self.state = self.integrator.integrate(t, self.state, t + h)
         self.time = t + h
 
