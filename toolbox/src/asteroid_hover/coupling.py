@@ -35,9 +35,12 @@ Coupling schemes
 
 from __future__ import annotations
 
+import signal
+import threading
 import time as _time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Iterator, Protocol
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -45,7 +48,43 @@ from tqdm.auto import tqdm
 # The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
 from .core.scenarios import COUPLINGS
 
-__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled"]
+__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled", "interruptible", "stop_requested"]
+
+_STOP = threading.Event()
+
+
+@contextmanager
+def interruptible() -> Iterator[threading.Event]:
+    """Within this block Ctrl-C (SIGINT) asks the running loop to stop instead of raising.
+
+    The simulation loops (:func:`run_coupled`, the continuous simulator) poll
+    :func:`stop_requested` once per step and end with status ``"interrupted"``, keeping
+    what is done.  Raising KeyboardInterrupt at an arbitrary bytecode would also raise it
+    inside an FMU's Python code, which pythonfmu turns into fmi2Fatal and a crash at
+    teardown.  A second Ctrl-C raises KeyboardInterrupt as usual.  Outside the main
+    thread this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield _STOP
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        if _STOP.is_set():
+            raise KeyboardInterrupt
+        _STOP.set()
+
+    _STOP.clear()
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield _STOP
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _STOP.clear()
+
+
+def stop_requested() -> bool:
+    """Has Ctrl-C been pressed inside :func:`interruptible`?"""
+    return _STOP.is_set()
 
 
 class ComponentError(RuntimeError):
@@ -149,6 +188,8 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
     try:
         for k in range(n_steps):
             t = k * step
+            if _STOP.is_set():
+                raise KeyboardInterrupt
             if coupling == "zoh-jacobi":
                 u = u_prev
                 _guard(controller.name, t, controller.set_inputs, z_in)
@@ -201,6 +242,8 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         status, message = "incomplete", str(exc)
         stats["failed_component"] = exc.component
         stats["failed_at_s"] = exc.t
+    except KeyboardInterrupt:  # Ctrl-C: keep the communication points done
+        status, message = "interrupted", f"interrupted (Ctrl-C) at t = {times[-1] if times else 0.0:g} s"
     finally:
         bar.close()
     stats["wall_s"] = _time.perf_counter() - wall0

@@ -18,7 +18,8 @@ the closed loop's undamped modes is warned about on stderr.
 
 Exit status: 0 the run completed; 1 it stopped early (the message says which FMU
 failed, when and why; the samples up to the last good step are written and the
-summary says ``"status": "incomplete"``); 2 invalid input.
+summary says ``"status": "incomplete"``); 2 invalid input (checked before the FMUs
+are built or run); 130 Ctrl-C (engine fmpy: the samples so far are written).
 
 ``ssp`` writes the SSP 1.0 archive only (:func:`asteroid_hover.cosim.ssp.write_ssp`).
 
@@ -34,9 +35,10 @@ from typing import Any
 
 import numpy as np
 
-from ..coupling import COUPLINGS
+from ..coupling import COUPLINGS, interruptible
 from ..core.params import ParameterError
 from ..core.scenarios import DEFAULT_RTOL, STANDARD_SCENARIOS
+from .simulate import EXIT_INTERRUPTED, add_inside_body_option, checked_setup, report_interrupt
 
 __all__ = ["add_parser", "run", "add_ssp_parser", "run_ssp", "ensure_fmus", "sampling_check",
            "ENGINES", "SCENARIOS"]
@@ -144,27 +146,21 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help=f"plant integrator tolerance (default {DEFAULT_RTOL:g})")
     parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_inside_body_option(parser)
     parser.set_defaults(func=run)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``cosim``; returns the exit status."""
-    from ..core.params import load_config
-    from ..core.scenarios import get_scenario
-
     try:
-        config = load_config(args.config)
-        coupling = args.coupling
         if args.engine in ("ssp", "libcosim"):
-            if coupling not in (None, "zoh-jacobi"):
-                return _error(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {coupling}")
-            coupling = "zoh-jacobi"
-        scenario = get_scenario(config, args.scenario, t_end=args.t_end, coupling=coupling,
-                                output_step=args.output_step)
+            if args.coupling not in (None, "zoh-jacobi"):
+                return _error(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {args.coupling}")
+            args.coupling = "zoh-jacobi"
+        setup, scenario = checked_setup(args)
+        config = setup.config
         step = float(args.step or scenario.communication_step)
-        if step > scenario.t_end:
-            return _error(f"--step: {step:g} s is longer than the horizon {scenario.t_end:g} s")
         if args.engine == "libcosim":
             try:
                 import libcosimpy  # noqa: F401
@@ -178,8 +174,9 @@ def run(args: argparse.Namespace) -> int:
         if args.engine == "fmpy":
             from ..cosim.run import cosimulate
 
-            result = cosimulate(config, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
-                                progress=progress)
+            with interruptible():  # Ctrl-C ends the loop between FMI calls, never inside one
+                result = cosimulate(setup, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
+                                    progress=progress)
         else:
             from ..cosim.ssp import cosimulate_ssp
 
@@ -194,6 +191,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"{PROG}: {exc}", file=sys.stderr)
             return 1
         raise
+    except KeyboardInterrupt:  # the ssp and libcosim engines run their own loop: nothing to keep
+        print(f"{PROG}: interrupted; nothing was written (the {args.engine} engine keeps no partial run); "
+              "rerun the same command", file=sys.stderr)
+        return EXIT_INTERRUPTED
     out = args.out or Path("build/results") / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     s = result.summary()
@@ -203,6 +204,8 @@ def run(args: argparse.Namespace) -> int:
           f"{s['final_attitude_error_deg']:.4g} deg, max |dF_C|/|F_C(0)| = {s['max_relative_energy_change']:.3g}")
     for key in sorted(paths):
         print(f"  {key:<12} {paths[key]}")
+    if result.status == "interrupted":
+        return report_interrupt(result, out)
     if result.status != "ok":
         failed = s.get("failed_component")
         fmu = s.get(f"{failed}_fmu") if failed else None

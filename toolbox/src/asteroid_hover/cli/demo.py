@@ -23,7 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from ..core.params import Config, load_config
+from ..core.params import Config, ParameterError, load_config
 from ..core.scenarios import STANDARD_SCENARIOS
 from ..io import atomic_write_text
 
@@ -61,6 +61,19 @@ def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float
     return result.summary()
 
 
+def _validate(config: Config, horizon: float | None, step: float | None, jobs: int | None) -> None:
+    """Every option and scenario of the demo, as the user typed them (raises ParameterError)."""
+    from ..core.equilibrium import check_outside_body, find_equilibrium
+    from ..core.scenarios import get_scenario
+
+    labels = {"t_end": "--horizon", "step": "--step"}
+    for name in SCENARIOS:
+        get_scenario(config, name, step=step, labels=labels, t_end=None if name == "uncontrolled" else horizon)
+    if jobs is not None and jobs < 1:
+        raise ParameterError(f"--jobs: must be >= 1, got {jobs}")
+    check_outside_body(config, find_equilibrium(config))
+
+
 def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "build",
              horizon: float | None = None, step: float | None = None, jobs: int | None = None) -> dict[str, Any]:
     """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``."""
@@ -72,6 +85,7 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
 
     out = Path(out)
     config: Config = load_config(config_path)
+    _validate(config, horizon, step, jobs)  # before any work: the FMU build alone takes ~30 s
     wall0 = time.perf_counter()
     fmu_dir = out / "fmus"
     print(f"[1/5] building the FMUs into {fmu_dir}", flush=True)

@@ -33,7 +33,7 @@ from . import simulate as cli_simulate
 from . import studies as cli_studies
 from ..core.dynamics import STATE_NAMES, Model
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
-from ..core.equilibrium import Equilibrium, find_equilibrium
+from ..core.equilibrium import Equilibrium, find_equilibrium, inside_body_message
 from ..core.params import Config, ParameterError, load_config
 
 __all__ = ["main"]
@@ -61,10 +61,18 @@ def _add_json_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _load(path: Path) -> tuple[Config, Model, Equilibrium]:
-    """Parameters, model and the configured relative equilibrium (raises ParameterError)."""
+    """Parameters, model and the configured relative equilibrium (raises ParameterError).
+
+    An equilibrium inside the body's circumscribing radius is a loud warning on stderr
+    (and ``inside_body`` in the JSON of the commands that print it).
+    """
     config = load_config(path)
     model = Model(config.asteroid, config.spacecraft)
-    return config, model, find_equilibrium(config, model)
+    eq = find_equilibrium(config, model)
+    message = inside_body_message(config, eq)
+    if message:
+        print(f"{PROG}: WARNING: {message}", file=sys.stderr)
+    return config, model, eq
 
 
 def _print_json(obj: dict[str, Any]) -> None:
@@ -90,6 +98,8 @@ def _equilibrium_json(config: Config, eq: Equilibrium) -> dict[str, Any]:
         "state_names": list(STATE_NAMES),
         "multipliers": _floats(eq.multipliers),
         "gradient_residual": eq.gradient_residual,
+        "body_radius": config.asteroid.body_radius,
+        "inside_body": inside_body_message(config, eq) is not None,
     }
 
 
@@ -113,6 +123,7 @@ def _cmd_equilibrium(args: argparse.Namespace) -> int:
         return 0
     roots = ", ".join(f"{r:.6f}" for r in eq.roots)
     print(f"Relative equilibrium on the {eq.axis} axis ({config.source})")
+    _print_inside_body(config, eq)
     print(f"  R_e                 {eq.R_e:.6f} m")
     print(f"  roots of eq 16      {roots} m")
     print(f"  |grad F(z_e)|       {eq.gradient_residual:.1e} (relative to |grad H(z_e)|)")
@@ -146,10 +157,22 @@ def _add_stability(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=_cmd_stability)
 
 
+def _print_inside_body(config: Config, eq: Equilibrium) -> None:
+    message = inside_body_message(config, eq)
+    if message:
+        print(f"  WARNING: {message}")
+
+
 def _cmd_stability(args: argparse.Namespace) -> int:
     config, model, eq = _load(args.config)
-    free = analyse(model, eq)
-    shaped = analyse(model, eq, config.shaping)
+    with np.errstate(all="ignore"):  # non-finite results are reported below, not warned about
+        free = analyse(model, eq)
+        shaped = analyse(model, eq, config.shaping)
+    for res in (free, shaped):
+        values = list((res.coefficients or {}).values()) + list(np.ravel(res.tangent_eigenvalues))
+        if not np.all(np.isfinite(values)):
+            raise ParameterError("asteroid, spacecraft: the energy-Casimir coefficients (eqs 26, 49) are not "
+                                 "finite for these parameters (their scales are too far apart for double precision)")
     if args.json:
         _print_json({
             **_equilibrium_json(config, eq),
@@ -167,6 +190,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
         return 0
     columns = [("uncontrolled", free)] if args.uncontrolled else [("uncontrolled", free), ("controlled", shaped)]
     print(f"Energy-Casimir stability on the {eq.axis} axis, R_e = {eq.R_e:.6f} m ({config.source})")
+    _print_inside_body(config, eq)
     if not args.uncontrolled:
         gains = ", ".join(f"{k} = {v:g}" for k, v in _gains(config).items()) or "none"
         print(f"  potential-shaping gains: {gains}  (eta1-9 in N m, eta10-12 in N/m)")
@@ -356,7 +380,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        Exit status: 0 on success, 2 on invalid input (usage errors exit 2 through argparse).
+        Exit status: 0 on success, 2 on invalid input (usage errors exit 2 through argparse),
+        130 after Ctrl-C.
     """
     args = _parser().parse_args(argv)
     try:
@@ -365,6 +390,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # commands that keep partial work say so themselves
+        print(f"{PROG}: interrupted (Ctrl-C); files are written whole or not at all, rerun the command",
+              file=sys.stderr)
+        return 130
     except BrokenPipeError:
         # Output piped into e.g. `head`: stop quietly, and keep Python's exit-time flush silent.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

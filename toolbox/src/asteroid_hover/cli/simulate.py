@@ -9,7 +9,9 @@ Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PN
 figures to ``--out`` (default ``build/results/<scenario>``) and prints a short
 summary.  Exit status: 0 when the run reached its horizon, 1 when it failed or is
 incomplete (the reason is printed; the samples up to the failure are still
-written), 2 on invalid input (a one-line message, no traceback).
+written), 2 on invalid input (a one-line message, no traceback; everything,
+including the number of samples to record, is checked before the run starts),
+130 after Ctrl-C (the samples so far are written, one line says so).
 
 The module provides :func:`add_parser` and :func:`run` so that :mod:`asteroid_hover.cli.main`
 can register it like its other subcommands.
@@ -35,12 +37,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..coupling import COUPLINGS
-from ..core.params import ParameterError, load_config
+from ..coupling import COUPLINGS, interruptible
+from ..core.equilibrium import check_outside_body
+from ..core.params import ParameterError
 from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
+from ..core.setup import Setup
 from ..sim.simulate import DEFAULT_RTOL, simulate
 
-__all__ = ["add_parser", "run"]
+__all__ = ["add_parser", "run", "checked_setup", "add_inside_body_option", "report_interrupt", "OPTION_LABELS",
+           "EXIT_INTERRUPTED"]
 
 PROG = "asteroid-hover"
 DEFAULT_OUT = Path("build/results")
@@ -80,31 +85,70 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="output folder (default: build/results/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_inside_body_option(p)
     p.set_defaults(func=run)
     return p
 
 
+#: How the options of ``simulate`` and ``cosim`` name the scenario fields they override.
+OPTION_LABELS = {"t_end": "--t-end", "sample_step": "--sample-step", "output_step": "--output-step",
+                 "coupling": "--coupling", "step": "--step"}
+#: Exit status after Ctrl-C (128 + SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 130
+
+
+def add_inside_body_option(parser: argparse.ArgumentParser) -> None:
+    """``--allow-inside-body``: run although z_e lies inside the body's circumscribing radius."""
+    parser.add_argument("--allow-inside-body", action="store_true",
+                        help="run even when the relative equilibrium lies inside the body's circumscribing "
+                             "radius ([asteroid] body_radius), where the second-degree field is not valid "
+                             "(default: an error)")
+
+
+def checked_setup(args: argparse.Namespace) -> tuple[Setup, Any]:
+    """The setup and scenario of ``args``, everything validated before any work (ParameterError)."""
+    setup = Setup.load(args.config)
+    scenario = get_scenario(setup.config, args.scenario, labels=OPTION_LABELS, step=getattr(args, "step", None),
+                            t_end=args.t_end, sample_step=getattr(args, "sample_step", None),
+                            coupling=args.coupling, output_step=args.output_step)
+    message = check_outside_body(setup.config, setup.equilibrium, allow=args.allow_inside_body)
+    if message:
+        print(f"{PROG}: WARNING: {message} (--allow-inside-body)", file=sys.stderr)
+    return setup, scenario
+
+
+def report_interrupt(result: Any, out: Path) -> int:
+    """The one line after Ctrl-C: what was kept and how to run again; returns exit status 130."""
+    print(f"{PROG}: interrupted at t = {result.t[-1]:g} s of {result.t_end:g} s: kept {result.t.size} samples "
+          f"in {out} (summary status 'interrupted'); rerun the same command to run it in full "
+          "(a run restarts from t = 0)", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 2 bad input)."""
+    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 2 bad input,
+    130 interrupted)."""
     try:
-        config = load_config(args.config)
-        scenario = get_scenario(config, args.scenario, t_end=args.t_end, sample_step=args.sample_step,
-                                coupling=args.coupling, output_step=args.output_step)
+        setup, scenario = checked_setup(args)
         if args.coupling is not None and scenario.sample_step is None:
             raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
         if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
             raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
-        result = simulate(config, scenario, rtol=args.rtol, progress=not getattr(args, "quiet", False))
+        with interruptible():
+            result = simulate(setup, scenario, rtol=args.rtol, progress=not getattr(args, "quiet", False))
     except ParameterError as exc:
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)
         return 2
+    config = setup.config
     out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     summary = result.summary()
     _print_summary(summary, scenario, config.source)
     for key, path in paths.items():
         print(f"  {key:<26}{path}")
+    if result.status == "interrupted":
+        return report_interrupt(result, out)
     if result.status != "ok":
         print(f"{PROG}: run {result.status}: {' '.join(result.message.split())}", file=sys.stderr)
         return 1

@@ -18,12 +18,35 @@ on this machine); ``--backend serial`` runs in-process.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 __all__ = ["register"]
+
+PROG = "asteroid-hover"
+
+
+def _resumable(name: str) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
+    """Ctrl-C in a study: one line saying how many cases are kept and how to resume; exit 130."""
+    def wrap(cmd: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+        @functools.wraps(cmd)
+        def run(args: argparse.Namespace) -> int:
+            try:
+                return cmd(args)
+            except KeyboardInterrupt:
+                from ..studies.batch import RESULTS_FILE, load_records
+
+                out = Path(args.out) if args.out is not None else Path("build/studies") / name
+                kept = sum(len(load_records(p)) for p in sorted(out.rglob(RESULTS_FILE)))
+                print(f"{PROG}: interrupted: {kept} finished case(s) kept in {out}/**/{RESULTS_FILE}; rerun the "
+                      "same command to resume (finished cases are skipped)", file=sys.stderr)
+                return 130
+        return run
+    return wrap
 
 _DEFAULT_CONFIG = Path("models/paper.toml")
 
@@ -81,6 +104,7 @@ def _add_map(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_map)
 
 
+@_resumable("stability-map")
 def _cmd_map(args: argparse.Namespace) -> int:
     from ..studies.design import parse_grid, run_stability_map
 
@@ -137,6 +161,7 @@ def _add_gain(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_gain)
 
 
+@_resumable("gain-study")
 def _cmd_gain(args: argparse.Namespace) -> int:
     from ..studies.batch import StudySpecError
     from ..studies.design import gain_study
@@ -225,6 +250,7 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_mc)
 
 
+@_resumable("monte-carlo")
 def _cmd_mc(args: argparse.Namespace) -> int:
     from ..studies.montecarlo import Dispersion, MonteCarloSpec, run_monte_carlo
 
@@ -294,8 +320,14 @@ def _cmd_presets(args: argparse.Namespace) -> int:
             print(f"  {r['preset']:<10} {r['axis']:<4} {'-':>12} {'-':>9} {'no equilibrium':<24}")
             continue
         ws = r.get("ec_stable_with_shaping")
+        inside = "  INSIDE THE BODY" if r.get("inside_body") else ""
         print(f"  {r['preset']:<10} {r['axis']:<4} {r['R_e']:>12.1f} {r['R_e_over_body_radius']:>9.2f} "
-              f"{r['region']:<24} {r['max_real_part']:>11.3e} {'-' if ws is None else ('stable' if ws else 'not'):<15}")
+              f"{r['region']:<24} {r['max_real_part']:>11.3e} {'-' if ws is None else ('stable' if ws else 'not'):<15}"
+              f"{inside}")
+    inside = sum(1 for r in rows if r.get("inside_body"))
+    if inside:
+        print(f"{PROG}: WARNING: {inside} of these equilibria lie INSIDE the body's circumscribing radius "
+              "([asteroid] body_radius, R_e/body < 1): the second-degree field is not valid there", file=sys.stderr)
     return 0
 
 

@@ -37,7 +37,7 @@ class SimulationResult:
     controller : HoveringController
         Defines z_e and the modified energy F_C used for the monitored signals.
     status : str
-        "ok", or "incomplete" / "failed" with ``message`` saying why.
+        "ok", or "incomplete" / "failed" / "interrupted" (Ctrl-C) with ``message`` saying why.
     stats : dict
         Effort integrals and run statistics: ``torque_impulse_Nms`` (integral of |T| dt),
         ``force_impulse_Ns`` (integral of |F| dt), ``peak_torque_Nm``, ``peak_force_N``,

@@ -36,7 +36,7 @@ from ..core.integrator import DOP853, IntegrationError
 from ..core.params import Config
 from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
-from ..coupling import run_coupled
+from ..coupling import run_coupled, stop_requested
 from .results import SimulationResult
 
 __all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL"]
@@ -97,9 +97,14 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
               desc=f"simulate {scenario.name}") as bar:
         for t0, t1 in zip(grid[:-1], grid[1:]):
             try:
+                if stop_requested():
+                    raise KeyboardInterrupt
                 ys.append(ode.integrate(t0, ys[-1], t1))
             except IntegrationError as exc:
                 status, message = "failed", f"integration stopped: {exc}"
+                break
+            except KeyboardInterrupt:  # Ctrl-C: keep the samples done
+                status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t0:g} s"
                 break
             bar.update(1)
     wall = _time.perf_counter() - wall0
@@ -126,7 +131,7 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
     run = run_coupled(plant, ControllerComponent(controller), scenario.t_end, h, scenario.coupling,
                       record_every=record_every, progress=progress)
     stats = dict(run.stats, mode="sampled", rtol=rtol, rhs_evaluations=plant.integrator.nfev)
-    status = "failed" if run.status != "ok" else "ok"
+    status = run.status if run.status in ("ok", "interrupted") else "failed"
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
                             status, run.message, stats)
 

@@ -21,7 +21,11 @@ Robustness
   ``<out>/results.jsonl`` and ``fsync``'ed as soon as it arrives (a single writer:
   the process that runs the study).  An interrupted study (Ctrl-C, a crash, a lost
   cluster) is resumed by running it again: finished cases are read back and skipped.
-  A torn last line (killed while writing) is dropped.  ``<out>/study.json`` holds the
+  A torn last line (killed while writing) is dropped; a corrupt line elsewhere is skipped
+  and reported (:class:`StudyWarning`), the records after it kept.  When a study starts,
+  the previous table, summary and figures in ``<out>`` are removed (:data:`STUDY_OUTPUTS`), so
+  they never sit beside other results.  Pool workers ignore Ctrl-C (the parent stops them)
+  and exit when the parent dies.  ``<out>/study.json`` holds the
   study's fingerprint (name + context); resuming into a folder of a different study
   is refused.
 * **Failures**: the runner catches an exception of one case and returns it as a
@@ -55,6 +59,7 @@ import os
 import socket
 import time as _time
 import traceback
+import warnings
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -66,8 +71,8 @@ import numpy as np
 from ..core.params import ParameterError
 from ..io import jsonable
 
-__all__ = ["StudySpecError", "Study", "StudyRun", "case_id", "run_study", "per_case", "echo_chunk",
-           "BACKENDS", "load_records"]
+__all__ = ["StudySpecError", "StudyWarning", "Study", "StudyRun", "case_id", "run_study", "per_case", "echo_chunk",
+           "BACKENDS", "load_records", "clear_outputs", "STUDY_OUTPUTS"]
 
 BACKENDS = ("local", "dask", "serial")
 RESULTS_FILE = "results.jsonl"
@@ -190,10 +195,12 @@ class StudyRun:
     stats: dict[str, Any]
 
 
-def load_records(path: Path) -> dict[str, dict]:
+def load_records(path: Path, corrupt: list[int] | None = None) -> dict[str, dict]:
     """Records of a results.jsonl by case id (the first "ok" record, else the last one).
 
     A torn last line (the writer was killed mid-line) is dropped and cut off the file.
+    A corrupt complete line elsewhere is skipped (its case runs again) and the records
+    after it are kept; its line number (1-based) is appended to ``corrupt``.
     """
     records: dict[str, dict] = {}
     if not path.exists():
@@ -201,19 +208,22 @@ def load_records(path: Path) -> dict[str, dict]:
     data = path.read_bytes()
     good_end = 0
     pos = 0
-    for line in data.splitlines(keepends=True):
+    for number, line in enumerate(data.splitlines(keepends=True), start=1):
         pos += len(line)
         if not line.endswith(b"\n"):
             break  # torn last line
+        good_end = pos
         try:
             rec = json.loads(line)
-        except json.JSONDecodeError:
-            break
-        good_end = pos
-        if isinstance(rec, dict) and "case_id" in rec:
-            old = records.get(rec["case_id"])
-            if old is None or old.get("status") != "ok":  # an ok record is final; an error may be retried
-                records[rec["case_id"]] = rec
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            rec = None
+        if not (isinstance(rec, dict) and isinstance(rec.get("case_id"), str)):
+            if line.strip() and corrupt is not None:
+                corrupt.append(number)
+            continue
+        old = records.get(rec["case_id"])
+        if old is None or old.get("status") != "ok":  # an ok record is final; an error may be retried
+            records[rec["case_id"]] = rec
     if good_end < len(data):
         with open(path, "r+b") as fh:
             fh.truncate(good_end)
@@ -243,6 +253,46 @@ class _Recorder:
     def close(self) -> None:
         if self.fh is not None:
             self.fh.close()
+
+
+#: What a finished study writes beside its results: removed when a study (re)starts in the
+#: folder, so that a table or summary never describes other results than those beside it.
+STUDY_OUTPUTS = ("table.csv", "table.parquet", "summary.json", "thresholds.csv", "thresholds.parquet",
+                 "checks.csv", "checks.parquet", "map.png", "pairs.png", "distributions.png", "envelopes.png")
+
+
+class StudyWarning(UserWarning):
+    """Something about the stored results a user should know (e.g. corrupt lines skipped)."""
+
+
+def clear_outputs(out: Path) -> list[Path]:
+    """Remove the previous study's :data:`STUDY_OUTPUTS` from ``out``; returns what was removed."""
+    removed = []
+    for name in STUDY_OUTPUTS:
+        path = Path(out) / name
+        if path.is_file():
+            path.unlink()
+            removed.append(path)
+    return removed
+
+
+def _worker_init() -> None:
+    """Pool worker: leave Ctrl-C to the parent, and exit when the parent dies (SIGKILL, SIGTERM).
+
+    The parent is the study's process (fork) or the fork server, which exits with it.
+    """
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            _time.sleep(0.5)
+        os._exit(1)  # orphaned: the study's main process is gone
+
+    threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
 
 
 def _run_chunk(runner: Callable, chunk: list[tuple[str, dict]], context: dict) -> list[dict]:
@@ -324,7 +374,13 @@ def run_study(study: Study, out_dir: str | Path | None, *, backend: str = "local
         from ..io import atomic_write_text
 
         atomic_write_text(manifest, json.dumps(info, indent=2) + "\n")
-        records = load_records(path)
+        clear_outputs(out)
+        corrupt: list[int] = []
+        records = load_records(path, corrupt)
+        if corrupt:
+            lines = ", ".join(map(str, corrupt[:10])) + (" ..." if len(corrupt) > 10 else "")
+            warnings.warn(f"{path}: skipped {len(corrupt)} corrupt line(s) ({lines}); kept the other "
+                          f"{len(records)} record(s), the skipped cases run again", StudyWarning, stacklevel=2)
     wanted = dict(zip(study.case_ids, study.cases))
     done_before = sum(1 for cid in wanted if cid in records and
                       (records[cid].get("status") == "ok" or not retry_failed))
@@ -408,7 +464,7 @@ def _run_local(study: Study, chunks: list, n_workers: int, take: Callable, max_r
     attempts = [0] * len(chunks)
     resubmitted = 0
     while pending:
-        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=_mp_context())
+        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=_mp_context(), initializer=_worker_init)
         futures = {}
         broken = False
         try:
@@ -436,7 +492,10 @@ def _run_local(study: Study, chunks: list, n_workers: int, take: Callable, max_r
                             remaining.add(nf)
                 if broken:
                     break
-        except BaseException:
+        except BaseException:  # Ctrl-C or an error here: stop the workers now, the records are on disk
+            # (ProcessPoolExecutor has no public way to stop running workers before Python 3.14)
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=not broken, cancel_futures=True)

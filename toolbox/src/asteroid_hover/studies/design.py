@@ -45,7 +45,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..io import PRESET_DIR, jsonable, write_json, write_table
-from .batch import Study, StudySpecError, per_case, run_study
+from .batch import Study, StudySpecError, clear_outputs, per_case, run_study
 from ..core.params import GAIN_INDICES, PAPER_GAINS, ParameterError, config_from_dict
 
 __all__ = [
@@ -547,6 +547,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
     base = load_base(base_path)
     cfg = config_from_dict(base)
     out = Path(out_dir) if out_dir is not None else default_out("gain-study")
+    clear_outputs(out)  # its studies run in out/pairs and out/checks; its own table is here
     pair_study = gain_pair_study(base, pairs, n, decades)
     t0 = _time.perf_counter()
     rows = [r.as_dict() for r in min_gains(cfg)]
@@ -667,11 +668,6 @@ def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
 
 
 # --------------------------------------------------------------------------- presets
-#: Largest distance of the body's surface from its centre [m] (approximate, see the TOML comments):
-#: the second-degree field is meaningless inside the circumscribing (Brillouin) sphere.
-PRESET_BODY_RADIUS = {"eros": 17_700.0, "itokawa": 270.0, "bennu": 290.0, "kleopatra": 140_000.0}
-
-
 def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str] = ("u", "-u", "v", "-v")) \
         -> list[dict[str, Any]]:
     """Equilibria of each preset's spacecraft on each axis, with their stability.
@@ -693,7 +689,7 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
     for path in files:
         cfg = load_config(path)
         model = Model(cfg.asteroid, cfg.spacecraft)
-        body = PRESET_BODY_RADIUS.get(path.stem)
+        body = cfg.asteroid.body_radius  # the circumscribing radius: inside it, degree 2 is not valid
         for axis in axes:
             roots = radial_roots(model, axis)
             if not roots:
@@ -704,7 +700,8 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
                 c = replace(cfg, equilibrium=EquilibriumChoice(axis=axis, root=i))
                 row = {"preset": path.stem, "axis": axis, "root": i}
                 row.update(natural_stability(c))
-                row["R_e_over_body_radius"] = r / body if body else math.nan
+                row["R_e_over_body_radius"] = r / body
+                row["inside_body"] = bool(r < body)
                 ctrl = natural_stability(c, cfg.shaping) if not cfg.shaping.is_zero else {}
                 row["ec_stable_with_shaping"] = ctrl.get("energy_casimir_stable")
                 row["linear_verdict_with_shaping"] = ctrl.get("linear_verdict")
