@@ -354,8 +354,8 @@ def test_cli_simulate_default_out_dir(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--scenario", "shaping", "--t-end", "-5"], "t_end"),
-    (["--scenario", "shaping", "--sample-step", "0"], "sample_step"),
+    (["--scenario", "shaping", "--t-end", "-5"], "--t-end"),  # the option typed, not the table key
+    (["--scenario", "shaping", "--sample-step", "0"], "--sample-step"),
     (["--scenario", "nonsense"], "unknown scenario"),
     (["--scenario", "shaping", "--coupling", "zoh-jacobi"], "--sample-step"),
     (["--scenario", "shaping", "--rtol", "2"], "--rtol"),

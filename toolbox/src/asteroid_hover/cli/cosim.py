@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
             if args.coupling not in (None, "zoh-jacobi"):
                 return _error(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {args.coupling}")
             args.coupling = "zoh-jacobi"
-        setup, scenario = checked_setup(args)
+        setup, scenario = checked_setup(args, cosim=True)
         config = setup.config
         step = float(args.step or scenario.communication_step)
         if args.engine == "libcosim":

@@ -68,7 +68,8 @@ def _validate(config: Config, horizon: float | None, step: float | None, jobs: i
 
     labels = {"t_end": "--horizon", "step": "--step"}
     for name in SCENARIOS:
-        get_scenario(config, name, step=step, labels=labels, t_end=None if name == "uncontrolled" else horizon)
+        get_scenario(config, name, step=step, cosim=True, labels=labels,
+                     t_end=None if name == "uncontrolled" else horizon)
     if jobs is not None and jobs < 1:
         raise ParameterError(f"--jobs: must be >= 1, got {jobs}")
     check_outside_body(config, find_equilibrium(config))

@@ -105,10 +105,12 @@ def add_inside_body_option(parser: argparse.ArgumentParser) -> None:
                              "(default: an error)")
 
 
-def checked_setup(args: argparse.Namespace) -> tuple[Setup, Any]:
-    """The setup and scenario of ``args``, everything validated before any work (ParameterError)."""
+def checked_setup(args: argparse.Namespace, cosim: bool = False) -> tuple[Setup, Any]:
+    """The setup and scenario of ``args`` (of ``cosim`` when ``cosim``), everything validated
+    before any work (ParameterError naming the option typed)."""
     setup = Setup.load(args.config)
     scenario = get_scenario(setup.config, args.scenario, labels=OPTION_LABELS, step=getattr(args, "step", None),
+                            cosim=cosim,
                             t_end=args.t_end, sample_step=getattr(args, "sample_step", None),
                             coupling=args.coupling, output_step=args.output_step)
     message = check_outside_body(setup.config, setup.equilibrium, allow=args.allow_inside_body)

@@ -104,7 +104,7 @@ def _add_map(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_map)
 
 
-@_resumable("stability-map")
+@_resumable("map-stability")
 def _cmd_map(args: argparse.Namespace) -> int:
     from ..studies.design import parse_grid, run_stability_map
 

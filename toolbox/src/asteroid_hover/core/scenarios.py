@@ -117,14 +117,15 @@ MAX_STEPS = 10_000_000
 MAX_ETA13 = 1e100
 
 
-def get_scenario(config: Config, name: str, *, step: float | None = None,
+def get_scenario(config: Config, name: str, *, step: float | None = None, cosim: bool = False,
                  labels: Mapping[str, str] | None = None, **overrides: Any) -> Scenario:
     """The scenario ``name``: built-in defaults, then ``[scenario.NAME]``, then ``overrides``.
 
     Overrides whose value is None are ignored (so CLI options can be passed as they are).
     Everything a run needs is checked here, before any work: the fields, the number of
-    recorded samples (:data:`MAX_SAMPLES`) and of communication steps (:data:`MAX_STEPS`,
-    with ``step`` the communication step of a co-simulation, default the scenario's), and
+    recorded samples (:data:`MAX_SAMPLES`) and of communication steps (:data:`MAX_STEPS`:
+    of a sampled controller, or with ``cosim`` of a co-simulation at ``step``, default the
+    scenario's ``communication_step``), and
     the gain schedule of the paper's law over the horizon (:data:`MAX_ETA13`).
 
     Parameters
@@ -164,23 +165,24 @@ def get_scenario(config: Config, name: str, *, step: float | None = None,
             if text.startswith(f"scenario.{name}.{attr}:"):
                 raise ParameterError(label(attr) + text[len(f"scenario.{name}.{attr}"):]) from None
         raise
-    h = scenario.communication_step if step is None else step
+    h = step if step is not None else scenario.communication_step if cosim else scenario.sample_step
     h_label = labels.get("step", "step") if step is not None else label(
         "sample_step" if scenario.sample_step is not None else "cosim_step")
-    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
-        raise ParameterError(f"{h_label}: must be a finite number > 0, got {h!r}")
-    if h > scenario.t_end:
-        raise ParameterError(f"{h_label}: {h:g} s is longer than the horizon {scenario.t_end:g} s "
-                             f"({label('t_end')})")
+    if h is not None:
+        if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+            raise ParameterError(f"{h_label}: must be a finite number > 0, got {h!r}")
+        if h > scenario.t_end:
+            raise ParameterError(f"{h_label}: {h:g} s is longer than the horizon {scenario.t_end:g} s "
+                                 f"({label('t_end')})")
+        if scenario.t_end / h > MAX_STEPS:
+            raise ParameterError(
+                f"{label('t_end')}, {h_label}: {scenario.t_end:g} s at {h:g} s is {scenario.t_end / h:.3g} "
+                f"communication steps (limit {MAX_STEPS:,})")
     samples = scenario.t_end / scenario.output_step + 1
     if samples > MAX_SAMPLES:
         raise ParameterError(
             f"{label('t_end')}, {label('output_step')}: {scenario.t_end:g} s every {scenario.output_step:g} s "
             f"would record {samples:.3g} samples (limit {MAX_SAMPLES:,}); shorten the horizon or record less often")
-    if scenario.t_end / h > MAX_STEPS:
-        raise ParameterError(
-            f"{label('t_end')}, {h_label}: {scenario.t_end:g} s at {h:g} s is {scenario.t_end / h:.3g} "
-            f"communication steps (limit {MAX_STEPS:,})")
     if scenario.law == "paper":
         d = config.dissipation
         if d.eta13_base != 0.0:
