@@ -36,6 +36,7 @@ from ..analysis.linear import (CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_
                      LinearAnalysis, dissipation_fd_study, linearize_closed_loop, scheme_rates)
 from ..io import atomic_write_bytes, jsonable, write_json
 from ..core.params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
+from ..core.equilibrium import inside_body_message
 
 __all__ = ["PUBLISHED", "DEFAULT_STEPS", "is_paper_case", "linear_summary", "build_report", "write_report"]
 
@@ -500,6 +501,10 @@ def build_report(config: Config, steps: Sequence[float] = DEFAULT_STEPS, recomme
 
     # ---------------------------------------------------------------- 3. equilibrium
     s = doc.section("Relative equilibrium", "equilibrium")
+    inside = inside_body_message(config, eq)
+    if inside:
+        s.blocks.append(f"> **WARNING**: {inside}.")
+    data["inside_body"] = inside is not None
     z = eq.z_e
     erow = [["R_e [m]", _g(eq.R_e, 8), _g(PUBLISHED["R_e"]) if paper_plant else "-"],
             ["roots of the radial balance [m]", ", ".join(_g(r, 7) for r in eq.roots), "-"],
