@@ -173,9 +173,13 @@ def _cli(*args: str) -> list[str]:
     return [sys.executable, "-c", "import sys; from asteroid_hover.cli.main import main; sys.exit(main())", *args]
 
 
-def _interrupt(argv: list[str], cwd: Path, after_s: float) -> subprocess.CompletedProcess:
+def _interrupt(argv: list[str], cwd: Path, after_s: float, ready=None) -> subprocess.CompletedProcess:
+    """Start ``argv``, wait ``after_s`` (and until ``ready()``), then Ctrl-C it."""
     proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(after_s)
+    deadline = time.time() + 60
+    while ready is not None and not ready() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
@@ -194,11 +198,12 @@ def _assert_one_interrupt_line(res: subprocess.CompletedProcess, *words: str) ->
 
 def test_ctrl_c_in_simulate_keeps_the_samples(tmp_path):
     out = tmp_path / "run"
-    res = _interrupt(_cli("simulate", "--config", str(PAPER), "--scenario", "full", "--no-figures", "--quiet",
-                          "--out", str(out)), tmp_path, after_s=6.0)
+    # a long smooth run (damping law, 3e6 s: ~1 min), interrupted after a few seconds
+    res = _interrupt(_cli("simulate", "--config", str(PAPER), "--scenario", "damping", "--t-end", "3e6",
+                          "--no-figures", "--quiet", "--out", str(out)), tmp_path, after_s=5.0)
     _assert_one_interrupt_line(res, "kept", "rerun the same command")
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and 0 < summary["t_end"] < 2e5
+    assert summary["status"] == "interrupted" and 0 < summary["t_end"] < 3e6
     assert (out / "timeseries.csv").is_file()
 
 
@@ -216,7 +221,9 @@ def test_ctrl_c_in_a_study_then_resume(tmp_path):
     out = tmp_path / "map"
     argv = _cli("map-stability", "--config", str(PAPER), "--grid", "sigma_x=-0.9:0.9:40", "--grid",
                 "sigma_y=-0.9:0.9:40", "--workers", "2", "--no-figures", "--no-progress", "--out", str(out))
-    res = _interrupt(argv, tmp_path, after_s=7.0)
+    store = out / "results.jsonl"
+    # Ctrl-C as soon as some cases are stored (the whole map takes ~5 s)
+    res = _interrupt(argv, tmp_path, after_s=0.5, ready=lambda: store.exists() and store.stat().st_size > 0)
     line = _assert_one_interrupt_line(res, "resume")
     from asteroid_hover.studies.batch import load_records
 
