@@ -30,7 +30,9 @@ from fmpy.validation import validate_fmu
 from tqdm.auto import tqdm
 
 from ..analysis.linear import LinearAnalysis
-from ..core.scenarios import STANDARD_SCENARIOS
+from ..core.equilibrium import check_outside_body
+from ..core.params import ParameterError
+from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
 from ..core.setup import Setup
 from ..cosim.run import cosimulate
 from ..cosim.ssp import write_ssp
@@ -54,6 +56,21 @@ def _cosim_one(setup: Setup, scenario: str, t_end: float | None, step: float | N
     return result.summary(), (result.t, result.position_error, result.attitude_error_deg)
 
 
+def _horizons(horizon: float | None) -> dict[str, float | None]:
+    """--horizon shortens every run, the uncontrolled one only below its own 3e4 s."""
+    return {name: None if horizon is None else min(horizon, STANDARD_SCENARIOS[name].t_end) for name in SCENARIOS}
+
+
+def _validate(setup: Setup, horizons: dict[str, float | None], step: float | None, jobs: int | None) -> None:
+    """Every option and scenario of the demo, as the user typed them (raises ParameterError)."""
+    labels = {"t_end": "--horizon", "step": "--step"}
+    for name in SCENARIOS:
+        get_scenario(setup.config, name, step=step, cosim=True, labels=labels, t_end=horizons[name])
+    if jobs is not None and jobs < 1:
+        raise ParameterError(f"--jobs: must be >= 1, got {jobs}")
+    check_outside_body(setup.config, setup.equilibrium)
+
+
 def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
              horizon: float | None = None, step: float | None = None, jobs: int | None = None) -> dict[str, Any]:
     """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``.
@@ -66,6 +83,8 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
 
     out = Path(out)
     setup = Setup.load(config_path)
+    horizons = _horizons(horizon)
+    _validate(setup, horizons, step, jobs)  # before any work: the FMU build alone takes ~30 s
     wall0 = time.perf_counter()
     fmu_dir = out / "fmus"
     print(f"[1/5] building the FMUs into {fmu_dir}", flush=True)
@@ -80,9 +99,6 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
           f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'})", flush=True)
     results_dir = out / "results"
     jobs = jobs or min(len(SCENARIOS), os.cpu_count() or 1)
-    # --horizon shortens every run, the uncontrolled one only below its own 3e4 s
-    horizons = {name: None if horizon is None else min(horizon, STANDARD_SCENARIOS[name].t_end)
-                for name in SCENARIOS}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_cosim_one, setup, name, horizons[name], step, str(fmu_dir), str(results_dir)): name
                    for name in SCENARIOS}

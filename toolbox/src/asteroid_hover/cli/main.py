@@ -62,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     -------
     int
         Exit status: 0 on success, 1 when a run failed or stopped early, 2 on invalid
-        input (usage errors exit 2 through argparse).
+        input (usage errors exit 2 through argparse), 130 after Ctrl-C.
     """
     args = _parser().parse_args(argv)
     try:
@@ -71,6 +71,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         message = " ".join(str(exc).split())
         print(f"{PROG}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # commands that keep partial work say so themselves
+        print(f"{PROG}: interrupted (Ctrl-C); files are written whole or not at all, rerun the command",
+              file=sys.stderr)
+        return 130
     except BrokenPipeError:
         # Output piped into e.g. `head`: stop quietly, and keep Python's exit-time flush silent.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -24,13 +24,13 @@ from ..analysis.export import write_mat, write_npz
 from ..analysis.linear import CASES, LinearAnalysis
 from ..analysis.verdicts import ec_word
 from ..core.dynamics import STATE_NAMES
-from ..core.equilibrium import Equilibrium
-from ..core.params import Config
+from ..core.equilibrium import Equilibrium, inside_body_message
+from ..core.params import Config, ParameterError
 from ..core.setup import Setup
 from ..fmu.build import build_fmus, write_variable_docs
 from ..fmu.host import check_host, fmu_env
 from ..report.data import linear_summary
-from .common import add_command, add_config, add_json, add_out, print_json
+from .common import add_command, add_config, add_json, add_out, print_json, warn
 
 __all__ = ["register"]
 
@@ -39,6 +39,22 @@ _BLOCK_UNITS = {"Pi": "kg m^2/s", "alpha": "-", "beta": "-", "gamma": "-", "R": 
 
 
 # ------------------------------------------------------------------ shared pieces
+def _setup(path: Path) -> Setup:
+    """The worked-out setup (raises ParameterError); an equilibrium inside the body's
+    circumscribing radius is a loud warning on stderr (and ``inside_body`` in the JSON)."""
+    setup = Setup.load(path)
+    message = inside_body_message(setup.config, setup.equilibrium)
+    if message:
+        warn(message)
+    return setup
+
+
+def _print_inside_body(config: Config, eq: Equilibrium) -> None:
+    message = inside_body_message(config, eq)
+    if message:
+        print(f"  WARNING: {message}")
+
+
 def _floats(values: np.ndarray | Sequence[float]) -> list[float]:
     return [float(v) for v in np.ravel(values)]
 
@@ -58,6 +74,8 @@ def _equilibrium_json(config: Config, eq: Equilibrium) -> dict[str, Any]:
         "state_names": list(STATE_NAMES),
         "multipliers": _floats(eq.multipliers),
         "gradient_residual": eq.gradient_residual,
+        "body_radius": config.asteroid.body_radius,
+        "inside_body": inside_body_message(config, eq) is not None,
     }
 
 
@@ -74,13 +92,14 @@ def _add_equilibrium(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_equilibrium(args: argparse.Namespace) -> int:
-    setup = Setup.load(args.config)
+    setup = _setup(args.config)
     config, eq = setup.config, setup.equilibrium
     if args.json:
         print_json(_equilibrium_json(config, eq))
         return 0
     roots = ", ".join(f"{r:.6f}" for r in eq.roots)
     print(f"Relative equilibrium on the {eq.axis} axis ({config.source})")
+    _print_inside_body(config, eq)
     print(f"  R_e                 {eq.R_e:.6f} m")
     print(f"  roots of eq 16      {roots} m")
     print(f"  |grad F(z_e)|       {eq.gradient_residual:.1e} (relative to |grad H(z_e)|)")
@@ -114,10 +133,16 @@ def _add_stability(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
-    setup = Setup.load(args.config)
+    setup = _setup(args.config)
     config, model, eq = setup.config, setup.model, setup.equilibrium
-    free = analyse(model, eq)
-    shaped = analyse(model, eq, config.shaping)
+    with np.errstate(all="ignore"):  # non-finite results are reported below, not warned about
+        free = analyse(model, eq)
+        shaped = analyse(model, eq, config.shaping)
+    for res in (free, shaped):
+        values = list((res.coefficients or {}).values()) + list(np.ravel(res.tangent_eigenvalues))
+        if not np.all(np.isfinite(values)):
+            raise ParameterError("asteroid, spacecraft: the energy-Casimir coefficients (eqs 26, 49) are not "
+                                 "finite for these parameters (their scales are too far apart for double precision)")
     la = LinearAnalysis(setup)
     cases = {"uncontrolled": la.case("uncontrolled"), "controlled": la.case("shaping")}
     if args.json:
@@ -143,6 +168,7 @@ def _cmd_stability(args: argparse.Namespace) -> int:
         return 0
     columns = [("uncontrolled", free)] if args.uncontrolled else [("uncontrolled", free), ("controlled", shaped)]
     print(f"Energy-Casimir stability on the {eq.axis} axis, R_e = {eq.R_e:.6f} m ({config.source})")
+    _print_inside_body(config, eq)
     if not args.uncontrolled:
         gains = ", ".join(f"{k} = {v:g}" for k, v in _gains(config).items()) or "none"
         print(f"  potential-shaping gains: {gains}  (eta1-9 in N m, eta10-12 in N/m)")

@@ -30,6 +30,7 @@ from ..analysis.export import input_margins
 from ..analysis.linear import (CASES, DEFAULT_HORIZON, IMAG_AXIS_RTOL, STATE_SCALE, CaseResult, LinearAnalysis,
                                SampledRow, dissipation_fd_study, linearize_closed_loop, scheme_rates)
 from ..core.params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
+from ..core.equilibrium import inside_body_message
 from ..core.setup import Setup
 from ..io import jsonable
 
@@ -78,6 +79,7 @@ def linear_summary(setup: Setup | Config, steps: Iterable[float] = DEFAULT_STEPS
     out["max_faithful_step"] = {s: la.max_faithful_step(s) for s in ("zoh", "predictor-corrector")}
     out["faithful_horizon"] = DEFAULT_HORIZON
     out["input_margins"] = {case: input_margins(la, case) for case in CASES}
+    out["inside_body"] = inside_body_message(la.config, la.equilibrium) is not None
     return jsonable(out)
 
 

@@ -33,6 +33,7 @@ from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
 from ..analysis.linear import CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
 from ..analysis.verdicts import ASYMPTOTICALLY_STABLE, LINEARLY_UNSTABLE, ec_word
 from ..core import __version__
+from ..core.equilibrium import inside_body_message
 from ..core.params import Config
 from ..core.setup import Setup
 from ..io import atomic_write_bytes, write_json
@@ -429,6 +430,9 @@ def _section_parameters(doc: _Doc, d: ReportData) -> None:
 def _section_equilibrium(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Relative equilibrium", "equilibrium")
     eq = d.analysis.equilibrium
+    inside = inside_body_message(d.analysis.config, eq)
+    if inside:
+        s.blocks.append(f"> **WARNING**: {inside}.")
     z = eq.z_e
     erow = [["R_e [m]", _g(eq.R_e, 8), _g(PUBLISHED["R_e"]) if d.paper_plant else "-"],
             ["roots of the radial balance [m]", ", ".join(_g(r, 7) for r in eq.roots), "-"],
