@@ -30,7 +30,7 @@ from ..core.setup import Setup
 from ..fmu.build import build_fmus, write_variable_docs
 from ..fmu.host import check_host, fmu_env
 from ..report.data import linear_summary
-from .common import add_command, add_config, add_json, add_out, print_json, warn
+from .common import PROG, add_command, add_config, add_json, add_out, print_json
 
 __all__ = ["register"]
 
@@ -45,7 +45,7 @@ def _setup(path: Path) -> Setup:
     setup = Setup.load(path)
     message = inside_body_message(setup.config, setup.equilibrium)
     if message:
-        warn(message)
+        print(f"{PROG}: WARNING: {message}", file=sys.stderr)  # loud: an equilibrium the body would hit
     return setup
 
 
