@@ -251,8 +251,34 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
     if variables is None:
         raise BuildError("modelDescription.xml has no ModelVariables")
     svs = list(variables)
+    used_types = _checked_types(svs)
+    for tag in ("UnitDefinitions", "TypeDefinitions", "ModelStructure"):
+        for node in root.findall(tag):
+            root.remove(node)
+    units_el, types_el = _unit_and_type_definitions(used_types)
+    structure = _model_structure(svs)
+    if root.find("DefaultExperiment") is None:
+        root.append(ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+    # Nothing in the FMU can print before its binary loads: the requirements go where a user looks.
+    root.set("description", f"{root.get('description', '').rstrip()} {RUNTIME_REQUIREMENTS}".strip())
 
-    used_types: list[str] = []
+    # Reassemble the children in the order of the FMI 2.0 schema.
+    children = {c.tag: c for c in list(root)}
+    children.update(UnitDefinitions=units_el, TypeDefinitions=types_el, ModelStructure=structure)
+    for c in list(root):
+        root.remove(c)
+    for tag in _FMI2_ORDER:
+        if tag in children:
+            root.append(children[tag])
+    return root
+
+
+def _checked_types(svs: list[ET.Element]) -> list[str]:
+    """The declared types in use, in the order of :data:`TYPES`; outputs get ``initial="calculated"``.
+
+    Raises BuildError for a variable without a description or a Real without a known type.
+    """
+    used: set[str] = set()
     problems = []
     for sv in svs:
         name = sv.get("name")
@@ -263,18 +289,17 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
             declared = real.get("declaredType")
             if declared not in TYPES:
                 problems.append(f"{name}: declaredType {declared!r} is not one of TYPES")
-            elif declared not in used_types:
-                used_types.append(declared)
+            else:
+                used.add(declared)
         if sv.get("causality") == "output" and sv.get("initial") is None:
             sv.set("initial", "calculated")
     if problems:
         raise BuildError("incomplete variable metadata:\n  " + "\n  ".join(problems))
+    return [t for t in TYPES if t in used]  # deterministic order: as in TYPES
 
-    # Unit and type definitions: only those in use, in the order of UNITS and TYPES.
-    for tag in ("UnitDefinitions", "TypeDefinitions", "ModelStructure"):
-        for node in root.findall(tag):
-            root.remove(node)
-    used_types = [t for t in TYPES if t in used_types]  # deterministic order: as in TYPES
+
+def _unit_and_type_definitions(used_types: list[str]) -> tuple[ET.Element, ET.Element]:
+    """``UnitDefinitions`` and ``TypeDefinitions``: only those in use, in the order of UNITS and TYPES."""
     units_el = ET.Element("UnitDefinitions")
     used_units = {TYPES[t]["unit"] for t in used_types}
     for unit in (u for u in UNITS if u in used_units):
@@ -289,14 +314,12 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
     for t in used_types:
         st = ET.SubElement(types_el, "SimpleType", name=t)
         ET.SubElement(st, "Real", TYPES[t])
+    return units_el, types_el
 
-    if root.find("DefaultExperiment") is None:
-        root.append(ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
-    # Nothing in the FMU can print before its binary loads: the requirements go where a user looks.
-    root.set("description", f"{root.get('description', '').rstrip()} {RUNTIME_REQUIREMENTS}".strip())
 
-    # ModelStructure: outputs with their direct dependencies on inputs, and the
-    # initial unknowns (every output is initial="calculated").
+def _model_structure(svs: list[ET.Element]) -> ET.Element:
+    """``ModelStructure``: the outputs with their direct dependencies on inputs, and the initial
+    unknowns (every output is initial="calculated") with theirs; consumes the annotations."""
     index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}
     inputs = [index[sv.get("name")] for sv in svs if sv.get("causality") == "input"]
     # FMI 2.0 knowns of the initial unknowns: inputs and initial="exact" variables
@@ -330,16 +353,7 @@ def postprocess_model_description(xml_bytes: bytes) -> ET.Element:
     for sv in svs:  # annotations consumed (or absent on non-outputs)
         sv.attrib.pop("_dependencies", None)
         sv.attrib.pop("_initial_dependencies", None)
-
-    # Reassemble the children in the order of the FMI 2.0 schema.
-    children = {c.tag: c for c in list(root)}
-    children.update(UnitDefinitions=units_el, TypeDefinitions=types_el, ModelStructure=structure)
-    for c in list(root):
-        root.remove(c)
-    for tag in _FMI2_ORDER:
-        if tag in children:
-            root.append(children[tag])
-    return root
+    return structure
 
 
 def _xml_bytes(root: ET.Element) -> bytes:
