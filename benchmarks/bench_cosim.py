@@ -213,14 +213,12 @@ def paper_ic_drift(config, scheme, h, t_end=2000.0):
 
 
 def figure(rows, omega, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     from asteroid_hover.sim.plots import save_figure
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.8), constrained_layout=True)
+    fig = Figure(figsize=(7.5, 4.8), layout="constrained")
+    ax = fig.subplots()
     colours = {"zoh-gauss-seidel": "tab:red", "zoh-jacobi": "tab:orange", "predictor-corrector": "tab:blue"}
     hh = np.geomspace(0.3, 15, 60)
     for scheme in SCHEMES:

@@ -124,3 +124,11 @@ def test_functions_are_short():
     rows = _function_lengths()
     assert rows and not [r for r in rows if r[0] > 150], rows[:3]
     assert len([r for r in rows if r[0] > 100]) <= 3, rows[:5]
+
+
+def test_no_pyplot_and_no_backend_chosen():
+    """Figures are Figure objects drawn without pyplot: importing the package selects no backend
+    and keeps no global figure state (a host application keeps its own)."""
+    bad = [f"{m}: {n}" for m, p in MODULES for n in _imports(m, p) if n in ("matplotlib.pyplot", "pylab")]
+    bad += [m for m, p in MODULES if "matplotlib.use(" in p.read_text(encoding="utf-8")]
+    assert not bad, bad

@@ -293,6 +293,14 @@ def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, up
     axis.set_ticklabels(labels)
 
 
+def _upper_half(ev: np.ndarray) -> np.ndarray:
+    """One pole of each conjugate pair (Im s > 0) and the real poles on Im s = 0 exactly."""
+    ev = np.asarray(ev, dtype=complex)
+    tol = 1e-9 * max(float(np.max(np.abs(ev))), 1e-300)
+    real = np.abs(ev.imag) <= tol
+    return np.concatenate([ev[real].real + 0j, ev[~real & (ev.imag > 0)]])
+
+
 def _pole_map(cases: dict[str, Any]) -> bytes:
     fig = Figure(figsize=(11.5, 6.6), layout="constrained")
     axes = fig.subplots(2, 3)
@@ -302,7 +310,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
     for ax, name in zip(axes.flat, list(CASES) + ["all"]):
         names = CASES if name == "all" else (name,)
         for n in names:
-            ev = cases[n].eigenvalues_reduced
+            ev = _upper_half(cases[n].eigenvalues_reduced)
             ax.scatter(ev.real, ev.imag, s=28 if name != "all" else 18, marker="x",
                        color=_CASE_COLORS[n], label=n, linewidths=1.4)
         ax.axvline(0.0, color="#888", lw=0.8)
@@ -314,7 +322,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
         ax.tick_params(labelsize=7)
         if name == "all":
             ax.set_title("all cases", fontsize=10)
-            ax.legend(fontsize=7, loc="lower right")
+            ax.legend(fontsize=7, loc="upper right")  # Re s > 0, high Im s: empty for a stabilised loop
         else:
             c = cases[name]
             ax.set_title(f"{name}: {c.linear_verdict}", fontsize=10, color=_CASE_COLORS[name])
@@ -335,7 +343,7 @@ def _sampled_figure(curves: dict[str, np.ndarray], w: float, damping_rate: float
     d_p = curves["shaping_pc_damping"]
     d_p = np.where(d_p * hs > 1e-14, d_p, np.nan)  # below ~50 ulp per step: round-off
     ax1.loglog(hs, d_p, "--", color="#2b5797", lw=2,
-               label="predictor-corrector: numerical damping")
+               label="predictor-corrector: numerical damping (|rate|, the rate is negative)")
     ax1.loglog(hs, np.where(g_p > 1e-12 / hs, g_p, np.nan), "-", color="#2b5797", lw=2,
                label="predictor-corrector: max growth rate")
     thr = FAITHFUL_TOLERANCE / DEFAULT_HORIZON

@@ -14,7 +14,6 @@ importing this module selects no backend and touches no global state.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping
 
@@ -33,14 +32,9 @@ _BLOCKS = (("Pi", 0, "N m s"), ("alpha", 3, "-"), ("beta", 6, "-"), ("gamma", 9,
 
 
 def save_figure(fig: Figure, path: Path) -> Path:
-    """Save a figure atomically (whole file or none); a pyplot figure is closed afterwards."""
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-    finally:
-        pyplot = sys.modules.get("matplotlib.pyplot")
-        if pyplot is not None:
-            pyplot.close(fig)
+    """Save a figure atomically (whole file or none)."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     return path
 
 

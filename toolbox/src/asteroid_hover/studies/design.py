@@ -366,15 +366,14 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
     """``map.png``: region, Hessian index and log10 of the largest real part over the first two varied parameters.
 
     Panels: the region; the number of non-positive tangent eigenvalues of the
-    projected Hessian (0 = energy-Casimir stable); log10 of the largest real part of
+    projected Hessian (0 = energy-Casimir certified); log10 of the largest real part of
     the linearisation at the unstable points.  A third varied parameter gives one
     row of panels per value (up to 6); one varied parameter gives strips.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib import colormaps
     from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     from ..sim.plots import save_figure
@@ -384,8 +383,8 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
     facets = sorted(table[varied[2]].unique())[:6] if len(varied) > 2 else [None]
     cmap = ListedColormap(REGION_COLORS)
     norm = BoundaryNorm(np.arange(-0.5, len(REGIONS) + 0.5), cmap.N)
-    fig, axes = plt.subplots(len(facets), 3, figsize=(17, 4.8 * len(facets)), squeeze=False,
-                             constrained_layout=True)
+    fig = Figure(figsize=(17, 4.8 * len(facets)), layout="constrained")
+    axes = fig.subplots(len(facets), 3, squeeze=False)
 
     def edges(v: list[float]) -> np.ndarray:
         v = np.asarray(v, float)
@@ -410,7 +409,7 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
         X, Y = edges(xs), edges(ys)
         row[0].pcolormesh(X, Y, np.ma.masked_invalid(C), cmap=cmap, norm=norm)
         top = int(np.nanmax(Nn)) if np.any(np.isfinite(Nn)) else 1
-        pn = row[1].pcolormesh(X, Y, np.ma.masked_invalid(Nn), cmap=plt.get_cmap("viridis", top + 1),
+        pn = row[1].pcolormesh(X, Y, np.ma.masked_invalid(Nn), cmap=colormaps["viridis"].resampled(top + 1),
                                vmin=-0.5, vmax=top + 0.5)
         fig.colorbar(pn, ax=row[1], label="non-positive tangent eigenvalues of the Hessian",
                      ticks=range(top + 1))
@@ -426,7 +425,7 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
                 by = base_values[varied[1]] if len(varied) > 1 else 0.0
                 ax.plot([bx], [by], marker="*", ms=14, mfc="yellow", mec="black", ls="none")
     handles = [Patch(color=c, label=r) for r, c in zip(REGIONS, REGION_COLORS)]
-    handles.append(plt.Line2D([], [], marker="*", ms=12, mfc="yellow", mec="black", ls="none", label="base config"))
+    handles.append(Line2D([], [], marker="*", ms=12, mfc="yellow", mec="black", ls="none", label="base config"))
     fig.legend(handles=handles, fontsize=8, loc="outside lower center", ncol=len(handles))
     fig.suptitle("Natural relative equilibrium: energy-Casimir and linear verdicts")
     return {"map": str(save_figure(fig, out / "map.png"))}
@@ -628,19 +627,20 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
 
 
 def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """``pairs.png``: the region over each gain pair, and the config's own point with its own verdict."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
 
     from ..sim.plots import save_figure
 
     table = table[table["status"] == "ok"]
     if "energy_casimir_stable" not in table.columns or not len(table):
         return {}
+    # The config's point is judged itself, not read off the (coarse) grid cell it falls in.
+    own = natural_stability(cfg, shaping=cfg.shaping)["region"]
     pairs = list(dict.fromkeys(table["pair"]))
-    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.6), squeeze=False, constrained_layout=True)
-    for ax, pair in zip(axes[0], pairs):
+    fig = Figure(figsize=(5.6 * len(pairs), 5.0), layout="constrained")
+    for ax, pair in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs):
         a, b = pair.split(":")
         sub = table[(table["pair"] == pair) & (table[a] > 0) & (table[b] > 0)]
         xs, ys = sorted(sub[a].unique()), sorted(sub[b].unique())
@@ -650,18 +650,19 @@ def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
             ok = r["energy_casimir_stable"]
             lin = r["linear_verdict"]
             S[iy[r[b]], ix[r[a]]] = 2 if ok is True else (1 if lin != LINEARLY_UNSTABLE else 0)
-        from matplotlib.colors import ListedColormap
-
         ax.pcolormesh(xs, ys, S, cmap=ListedColormap([REGION_COLORS[2], REGION_COLORS[1], REGION_COLORS[0]]),
                       vmin=-0.5, vmax=2.5, shading="nearest")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.plot([cfg.shaping.eta(int(a[3:]))], [cfg.shaping.eta(int(b[3:]))], "*", ms=14, mfc="yellow", mec="k")
+        ax.plot([cfg.shaping.eta(int(a[3:]))], [cfg.shaping.eta(int(b[3:]))], "*", ms=16,
+                mfc=REGION_COLORS[REGIONS.index(own)], mec="k", mew=1.2, label=f"the config: {own}")
+        ax.legend(fontsize=7, loc="lower right")
         ax.set_xlabel(f"{a} [{PARAMETERS[a][1]}]")
         ax.set_ylabel(f"{b} [{PARAMETERS[b][1]}]")
-        ax.set_title(f"{pair} (others at the config's values)")
-    fig.suptitle("Potential shaping: green energy-Casimir certified, blue spectrally stable (marginal) but not "
-                 "certified, red linearly unstable")
+        ax.set_title(f"{pair} (others at the config's values)", fontsize=10)
+    fig.suptitle("Potential shaping over gain pairs: green energy-Casimir certified, blue spectrally stable "
+                 "(marginal) but not certified,\nred linearly unstable; the star is the config itself, "
+                 "coloured by its own verdict", fontsize=11)
     return {"pairs_figure": str(save_figure(fig, out / "pairs.png"))}
 
 

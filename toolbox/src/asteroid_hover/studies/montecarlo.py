@@ -404,16 +404,15 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
 
 
 def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, out: Path) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """``distributions.png`` (convergence time, delta-v, success rates) and ``envelopes.png``."""
+    from matplotlib.figure import Figure
 
     from ..sim.plots import save_figure
 
     colors = {"paper": "#d62728", "damping": "#1f77b4", "none": "#7f7f7f"}
     label = {"paper": "paper's law (eqs 68-72)", "damping": "damping law", "none": "shaping only"}
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5), constrained_layout=True)
+    fig = Figure(figsize=(16, 4.5), layout="constrained")
+    axes = fig.subplots(1, 3)
     ok = table[table["status"] == "ok"]
     summ = summarise(table, spec)
     succ_all = ok[ok["success"].fillna(False).astype(bool)]
@@ -427,6 +426,9 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
                          label=label[law])
         if len(sub):
             axes[1].hist(sub["delta_v_m_s"], bins=dv_bins, alpha=0.55, color=colors[law], label=label[law])
+    if not len(succ_all):
+        axes[0].text(0.5, 0.5, "no successful case:\nno convergence time to show", ha="center", va="center",
+                     transform=axes[0].transAxes, fontsize=11, color="#666")
     axes[0].axvline(spec.deadline_s / 1e3, color="k", ls="--", lw=1, label="deadline")
     axes[0].set_xlabel("convergence time [ks] (successful cases)")
     axes[1].set_xlabel("delta-v = integral |F| dt / m [m/s]")
@@ -451,7 +453,8 @@ def plot_monte_carlo(table, records: Mapping[str, dict], spec: MonteCarloSpec, o
     t = output_grid(spec.horizon_s, spec.output_step_s)
     keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
     ts = t[keep] / 1e3
-    fig, axes = plt.subplots(1, 2, figsize=(14, 4.5), constrained_layout=True)
+    fig = Figure(figsize=(14, 4.5), layout="constrained")
+    axes = fig.subplots(1, 2)
     for law in spec.laws:
         for ax, key in zip(axes, ("series_position_m", "series_attitude_deg")):
             rows = [r["result"][key] for r in records.values()
