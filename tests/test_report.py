@@ -284,3 +284,23 @@ def test_gyroscopic_case_has_one_verdict_everywhere(tmp_path, capsys):
     row = next(r for r in _md_table(md, "case", "verdict") if r["case"] == "uncontrolled")
     assert row["energy-Casimir"] == "not certified" and row["spectrum"] == "spectrally stable (marginal)"
     assert row["verdict"].startswith("undecided")
+
+
+def test_margins_section_says_where_margins_apply(report, la):
+    """The report's margin table: numbers for the asymptotically stable loops, the reason for the others."""
+    rows = {r["case"]: r for r in _md_table(report["markdown"].read_text(), "case", "weakest channel")}
+    for n in CASES:
+        applies = la.case(n).linear_verdict == "asymptotically stable"
+        assert (rows[n]["why none"] == "") is applies, n
+    assert rows["damping"]["weakest channel"] in ("T_x", "T_y", "T_z", "F_x", "F_y", "F_z")
+
+
+def test_pole_map_draws_one_pole_per_conjugate_pair():
+    """The pole map's title says upper half plane: each pair once, real poles exactly on the axis."""
+    import numpy as np
+
+    from asteroid_hover.report.document import _upper_half
+
+    ev = np.array([-1 + 2j, -1 - 2j, -3 + 1e-15j, 0.5 - 1e-16j, 4j, -4j])
+    half = _upper_half(ev)
+    assert sorted(half.tolist(), key=lambda z: (z.real, z.imag)) == [-3 + 0j, -1 + 2j, 4j, 0.5 + 0j]

@@ -661,6 +661,35 @@ def _section_damping_gains(doc: _Doc, d: ReportData) -> None:
                         "stabilise a saddle. Fix the shaping gains first (section 8).")
 
 
+def _section_margins(doc: _Doc, d: ReportData) -> None:
+    s = doc.section("Loop at the plant input: disk margins", "margins")
+    s.blocks.append("The loop broken at the plant input is L(s) = -K (sI - A)^-1 B (the closed loop is "
+                    "(I + L)^-1). A balanced disk margin (Seiler, Packard and Gahinet, 2020) is a range of "
+                    "gain and phase that every channel may take without losing asymptotic stability: per "
+                    "channel with the other five loops closed (loop at a time, the weakest channel shown), "
+                    "and a lower bound for all six channels perturbed together. `asteroid-hover linear "
+                    "--export DIR` gives the matrices for other tools.")
+    rows = []
+    for n in CASES:
+        m = d.summary["input_margins"][n]
+        if not m["applies"]:
+            rows.append([n, "-", "-", "-", "-", m["reason"].split(": ", 1)[1]])
+            continue
+        ch, w = min(m["loop_at_a_time"].items(), key=lambda kv: kv[1]["disk_margin"])
+        b = m["multiloop_bound"]
+        rows.append([n, ch, f"{_g(w['gain_margin'][0], 3)} to {_g(w['gain_margin'][1], 3)}",
+                     f"+-{_g(w['phase_margin_deg'], 3)}", f"{_g(b['gain_margin'][0], 3)} to "
+                     f"{_g(b['gain_margin'][1], 3)}, +-{_g(b['phase_margin_deg'], 3)} deg", ""])
+    s.blocks.append(_Table(["case", "weakest channel", "its gain range", "its phase [deg]",
+                            "all six at once: gain, phase", "why none"], rows,
+                           "Balanced disk margins at the plant input (loop at a time and the multiloop bound).",
+                           "margins"))
+    s.blocks.append("> Margins measure the distance to the loss of *asymptotic* stability. Potential shaping "
+                    "and the paper's law (whose linearisation is shaping alone) keep poles on the imaginary "
+                    "axis: their sensitivity is unbounded there and no margin exists. Their stability is "
+                    "Lyapunov stability, and the energy-Casimir certificate (section 1) is what applies.")
+
+
 def render_report(d: ReportData) -> _Doc:
     """The report document of computed :class:`~.data.ReportData` (formatting only)."""
     doc = _Doc("Linear stability report: orbit-attitude hovering at a relative equilibrium")
@@ -673,6 +702,7 @@ def render_report(d: ReportData) -> _Doc:
         section(doc, d)
     if d.damping is not None:
         _section_damping_gains(doc, d)
+    _section_margins(doc, d)
     return doc
 
 
