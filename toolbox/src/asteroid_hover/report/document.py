@@ -293,6 +293,14 @@ def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, up
     axis.set_ticklabels(labels)
 
 
+def _upper_half(ev: np.ndarray) -> np.ndarray:
+    """One pole of each conjugate pair (Im s > 0) and the real poles on Im s = 0 exactly."""
+    ev = np.asarray(ev, dtype=complex)
+    tol = 1e-9 * max(float(np.max(np.abs(ev))), 1e-300)
+    real = np.abs(ev.imag) <= tol
+    return np.concatenate([ev[real].real + 0j, ev[~real & (ev.imag > 0)]])
+
+
 def _pole_map(cases: dict[str, Any]) -> bytes:
     fig = Figure(figsize=(11.5, 6.6), layout="constrained")
     axes = fig.subplots(2, 3)
@@ -302,7 +310,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
     for ax, name in zip(axes.flat, list(CASES) + ["all"]):
         names = CASES if name == "all" else (name,)
         for n in names:
-            ev = cases[n].eigenvalues_reduced
+            ev = _upper_half(cases[n].eigenvalues_reduced)
             ax.scatter(ev.real, ev.imag, s=28 if name != "all" else 18, marker="x",
                        color=_CASE_COLORS[n], label=n, linewidths=1.4)
         ax.axvline(0.0, color="#888", lw=0.8)
@@ -314,7 +322,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
         ax.tick_params(labelsize=7)
         if name == "all":
             ax.set_title("all cases", fontsize=10)
-            ax.legend(fontsize=7, loc="lower right")
+            ax.legend(fontsize=7, loc="upper right")  # Re s > 0, high Im s: empty for a stabilised loop
         else:
             c = cases[name]
             ax.set_title(f"{name}: {c.linear_verdict}", fontsize=10, color=_CASE_COLORS[name])
@@ -335,7 +343,7 @@ def _sampled_figure(curves: dict[str, np.ndarray], w: float, damping_rate: float
     d_p = curves["shaping_pc_damping"]
     d_p = np.where(d_p * hs > 1e-14, d_p, np.nan)  # below ~50 ulp per step: round-off
     ax1.loglog(hs, d_p, "--", color="#2b5797", lw=2,
-               label="predictor-corrector: numerical damping")
+               label="predictor-corrector: numerical damping (|rate|, the rate is negative)")
     ax1.loglog(hs, np.where(g_p > 1e-12 / hs, g_p, np.nan), "-", color="#2b5797", lw=2,
                label="predictor-corrector: max growth rate")
     thr = FAITHFUL_TOLERANCE / DEFAULT_HORIZON
@@ -653,6 +661,35 @@ def _section_damping_gains(doc: _Doc, d: ReportData) -> None:
                         "stabilise a saddle. Fix the shaping gains first (section 8).")
 
 
+def _section_margins(doc: _Doc, d: ReportData) -> None:
+    s = doc.section("Loop at the plant input: disk margins", "margins")
+    s.blocks.append("The loop broken at the plant input is L(s) = -K (sI - A)^-1 B (the closed loop is "
+                    "(I + L)^-1). A balanced disk margin (Seiler, Packard and Gahinet, 2020) is a range of "
+                    "gain and phase that every channel may take without losing asymptotic stability: per "
+                    "channel with the other five loops closed (loop at a time, the weakest channel shown), "
+                    "and a lower bound for all six channels perturbed together. `asteroid-hover linear "
+                    "--export DIR` gives the matrices for other tools.")
+    rows = []
+    for n in CASES:
+        m = d.summary["input_margins"][n]
+        if not m["applies"]:
+            rows.append([n, "-", "-", "-", "-", m["reason"].split(": ", 1)[1]])
+            continue
+        ch, w = min(m["loop_at_a_time"].items(), key=lambda kv: kv[1]["disk_margin"])
+        b = m["multiloop_bound"]
+        rows.append([n, ch, f"{_g(w['gain_margin'][0], 3)} to {_g(w['gain_margin'][1], 3)}",
+                     f"+-{_g(w['phase_margin_deg'], 3)}", f"{_g(b['gain_margin'][0], 3)} to "
+                     f"{_g(b['gain_margin'][1], 3)}, +-{_g(b['phase_margin_deg'], 3)} deg", ""])
+    s.blocks.append(_Table(["case", "weakest channel", "its gain range", "its phase [deg]",
+                            "all six at once: gain, phase", "why none"], rows,
+                           "Balanced disk margins at the plant input (loop at a time and the multiloop bound).",
+                           "margins"))
+    s.blocks.append("> Margins measure the distance to the loss of *asymptotic* stability. Potential shaping "
+                    "and the paper's law (whose linearisation is shaping alone) keep poles on the imaginary "
+                    "axis: their sensitivity is unbounded there and no margin exists. Their stability is "
+                    "Lyapunov stability, and the energy-Casimir certificate (section 1) is what applies.")
+
+
 def render_report(d: ReportData) -> _Doc:
     """The report document of computed :class:`~.data.ReportData` (formatting only)."""
     doc = _Doc("Linear stability report: orbit-attitude hovering at a relative equilibrium")
@@ -665,6 +702,7 @@ def render_report(d: ReportData) -> _Doc:
         section(doc, d)
     if d.damping is not None:
         _section_damping_gains(doc, d)
+    _section_margins(doc, d)
     return doc
 
 
