@@ -28,7 +28,7 @@ import numpy as np
 
 from asteroid_hover.core.components import STATE_SCALE
 from asteroid_hover.core.fmu_parameters import controller_values, plant_values
-from asteroid_hover.core.scenarios import DEFAULT_RTOL
+from asteroid_hover.core.scenarios import PLANT_RTOL
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import FMUController, FMUPlant
 from asteroid_hover.cosim.run import FMU_KINDS, cosimulate, ensure_fmus
@@ -46,7 +46,7 @@ def fmi_step_cost(kind: str, fmu_dir: Path, setup: Setup, block: int, reps: int)
     """
     plant_fmu, ctrl_fmu = ensure_fmus(fmu_dir, kind)
     best = np.inf
-    with FMUPlant(plant_fmu, plant_values(setup, rtol=DEFAULT_RTOL)) as plant, \
+    with FMUPlant(plant_fmu, plant_values(setup, rtol=PLANT_RTOL)) as plant, \
             FMUController(ctrl_fmu, controller_values(setup.config, "paper")) as ctrl:
         p, c = plant.fmu, ctrl.fmu
         pc, cc = p.component, c.component
@@ -71,7 +71,7 @@ def step_cost(kind: str, fmu_dir: Path, setup: Setup, coupling: str, block: int,
     plant_fmu, ctrl_fmu = ensure_fmus(fmu_dir, kind)
     best = np.inf
     for _ in range(reps):
-        with FMUPlant(plant_fmu, plant_values(setup, rtol=DEFAULT_RTOL)) as plant, \
+        with FMUPlant(plant_fmu, plant_values(setup, rtol=PLANT_RTOL)) as plant, \
                 FMUController(ctrl_fmu, controller_values(setup.config, "paper")) as ctrl:
             t0 = time.perf_counter()
             run = run_coupled(plant, ctrl, float(block), 1.0, coupling, record_every=block, progress=False)

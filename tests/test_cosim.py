@@ -8,20 +8,23 @@ a minute; the longest test is the 2e4 s predictor-corrector comparison.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
+import os
+import stat
 import subprocess
 import sys
 import tempfile
 import time
 import zipfile
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
 
 from asteroid_hover.cli import cosim as cli_cosim
+from asteroid_hover.cli.main import main as cli_main
 from asteroid_hover.core.components import ControllerComponent, PlantComponent
 from asteroid_hover.core.controllers import make_controller
 from asteroid_hover.coupling import run_coupled
@@ -34,8 +37,9 @@ from asteroid_hover.cosim.components import FMUController, FMUPlant
 from asteroid_hover.core.params import load_config
 from asteroid_hover.sim.results import SimulationResult
 from asteroid_hover.core.scenarios import initial_state
-from asteroid_hover.cosim.ssp import (CONNECTIONS, FMPY_SSP_JACOBI, PARAMETER_SET, read_parameter_set, read_ssp_info,
-                                run_ssp_fmpy, run_ssp_libcosim, write_ssp)
+from asteroid_hover.cosim.ssp import NS as SSP_NS
+from asteroid_hover.cosim.ssp import (CONNECTIONS, CONTROLLER, FMPY_SSP_JACOBI, PARAMETER_SET, PLANT, parameter_set_name,
+                                      read_parameter_set, read_ssp_info, run_ssp_fmpy, run_ssp_libcosim, write_ssp)
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
@@ -204,6 +208,76 @@ def test_master_jacobi_equals_fmpy_ssp_and_libcosim(kind_dir, other, ssp_other, 
     assert list(private_tmp.iterdir()) == []
 
 
+def test_ssp_one_parameter_set_name_per_scenario(fmu_dir, other, ssp_other, tmp_path):
+    """Every parameter set of an archive (both components' and the .ssv) has the scenario's
+    name: an engine that applies one named set (OSP/ecos) applies it to both components."""
+    for scenario, ssp in (("full", ssp_other), ("damping", write_ssp(other, tmp_path / "d.ssp", "damping", fmu_dir))):
+        with zipfile.ZipFile(ssp) as zf:
+            ssvs = [n for n in zf.namelist() if n.endswith(".ssv")]
+            names = {ET.fromstring(zf.read(n)).get("name") for n in ssvs}
+            ssd = ET.fromstring(zf.read("SystemStructure.ssd"))
+        assert ssvs == [PARAMETER_SET]  # one .ssv per scenario
+        inline = ssd.findall("ssd:System/ssd:Elements/ssd:Component/ssd:ParameterBindings/ssd:ParameterBinding/"
+                             "ssd:ParameterValues/ssv:ParameterSet", SSP_NS)
+        assert len(inline) == 2
+        names |= {p.get("name") for p in inline}
+        assert names == {parameter_set_name(scenario)} == {scenario}
+        assert read_ssp_info(ssp).parameter_set == scenario
+
+
+def test_ssp_has_the_openmodelica_fixed_step_master(fmu_dir, paper, tmp_path):
+    """OMSimulator reads the system type from this annotation (pugixml: literal ``oms:`` names)."""
+    ssp = write_ssp(paper, tmp_path / "s.ssp", "full", fmu_dir, 0.5)
+    with zipfile.ZipFile(ssp) as zf:
+        raw = zf.read("SystemStructure.ssd")
+    master = ET.fromstring(raw).find(
+        "ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
+        "oms:SimulationInformation/oms:FixedStepMaster", SSP_NS)
+    assert master is not None and master.get("description") == "oms-ma" and float(master.get("stepSize")) == 0.5
+    for literal in (b"<ssd:Annotations>", b'<ssc:Annotation type="org.openmodelica">', b"<oms:Annotations>",
+                    b"<oms:SimulationInformation>", b"<oms:FixedStepMaster ", f'xmlns:oms="{SSP_NS["oms"]}"'.encode()):
+        assert literal in raw
+    from fmpy.ssp.ssd import read_ssd
+
+    read_ssd(str(ssp))  # still valid SSP 1.0 (the system's Annotations come last, as the schema orders them)
+
+
+def test_ssp_archive_has_the_usual_file_mode(ssp_other, tmp_path):
+    plain = tmp_path / "plain"
+    plain.write_bytes(b"")  # what open() gives every other output under this umask (0644 under 022)
+    assert stat.S_IMODE(ssp_other.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(ssp_other.stat().st_mode) == 0o666 & ~umask
+
+
+def test_libcosim_applies_every_parameter_from_the_archive_alone(ssp_other, other):
+    """libcosim (libcosimpy, nothing passed by hand) loads the archive; each FMU then holds
+    exactly the archive's value of every one of its parameters, and the archive has a value
+    for every parameter of both FMUs (none is left at an FMU default)."""
+    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    info = read_ssp_info(ssp_other)
+    execution = CosimExecution.from_ssp_file(str(ssp_other), step_size=10**9)
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    assert execution.step()
+    read = {CosimVariableType.REAL.value: observer.last_real_values,
+            CosimVariableType.INTEGER.value: observer.last_integer_values,
+            CosimVariableType.BOOLEAN.value: observer.last_boolean_values}
+    for comp in (PLANT, CONTROLLER):
+        idx = execution.slave_index_from_instance_name(comp)
+        params = {v.name.decode(): v for v in execution.slave_variables(idx)
+                  if v.causality == CosimVariableCausality.PARAMETER.value}
+        archive = {k.split(".", 1)[1]: v for k, (_, v) in info.parameters.items() if k.startswith(comp + ".")}
+        assert set(params) == set(archive), comp
+        held = {name: read[v.type](idx, [v.reference])[0] for name, v in params.items()}
+        assert held == archive, comp  # exact: the values round-trip through repr()
+    assert info.parameters["plant.mass"] == ("Real", other.spacecraft.mass)  # a value unlike the FMU default
+
+
 def test_ssp_engine_failure_is_reported(fmu_dir, paper, tmp_path, private_tmp):
     ssp = write_ssp(paper, tmp_path / "bad.ssp", "full", fmu_dir, 1.0, rtol=1e-30)
     a = run_ssp_fmpy(ssp, t_end=5.0, step=1.0)
@@ -280,12 +354,7 @@ def test_zoh_pumps_energy_predictor_corrector_does_not(fmu_dir, paper):
 
 # ----------------------------------------------------------------------------- CLI
 def _cli(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="asteroid-hover")
-    sub = parser.add_subparsers(dest="command", required=True)
-    cli_cosim.add_parser(sub)
-    cli_cosim.add_ssp_parser(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
+    return cli_main(argv)
 
 
 def test_cli_warns_for_pumping_choice(fmu_dir, tmp_path, capsys):
@@ -359,3 +428,26 @@ def test_example_script_runs_under_60s(fmu_dir, tmp_path):
     assert elapsed < 60.0
     assert "full law, predictor-corrector" in proc.stdout and "zoh-gauss-seidel" in proc.stdout
     assert (tmp_path / "example" / "summary.json").is_file()
+
+
+# ----------------------------------------------------------------------------- one setup, worked out once
+def test_one_equilibrium_per_cosim(fmu_dir, tmp_path, monkeypatch, capsys):
+    """The host finds z_e once per config: cosimulate of a Setup not at all, the cosim command once.
+
+    Counted at the only place a Setup finds it (core.setup binds find_equilibrium at import);
+    the FMU slaves work out their own from their bundled copy of the core, which is not
+    the host's module and not counted.
+    """
+    import asteroid_hover.core.setup as setup_module
+
+    calls = []
+    original = setup_module.find_equilibrium
+    monkeypatch.setattr(setup_module, "find_equilibrium", lambda *a, **k: calls.append(1) or original(*a, **k))
+    setup = Setup.load(PAPER)
+    assert len(calls) == 1
+    res = cosimulate(setup, "full", fmu_dir=fmu_dir, t_end=4.0)
+    assert res.status == "ok" and len(calls) == 1  # the setup's z_e, not found again
+    calls.clear()
+    assert cli_main(["cosim", "--config", str(PAPER), "--scenario", "full", "--t-end", "4", "--fmu-dir",
+                     str(fmu_dir), "--out", str(tmp_path / "full"), "--no-figures", "--no-progress"]) == 0
+    assert len(calls) == 1  # the pumping check and the run share the command's one Setup

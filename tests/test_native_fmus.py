@@ -179,9 +179,17 @@ def test_many_instances_are_independent(native_fmus, setup):
 
 
 # ------------------------------------------------------------------ parameter checks: one list, one message
-_BAD = {"finite": float("nan"), "initial_state": float("inf"), "positive": -1.0, "nonnegative": -0.5,
-        "eta13_sign": 0.25, "finite_nonnegative": float("-inf"), "limit": -3.0, "open_unit": 1.5,
-        "axis": 7, "law": 5}
+def _bad_values(rule: str, integer: bool) -> list:
+    """Values that break the range rule ``rule`` of core.params.RULES: just outside each bound
+    (the bound itself where it is open), and the non-finite ones for a Real."""
+    from asteroid_hover.core.params import RULES
+
+    r = RULES[rule]
+    below = r.low if r.low_open else r.low - max(1.0, abs(r.low))
+    above = r.high if r.high_open else r.high + max(1.0, abs(r.high))
+    if integer:
+        return [int(below), int(above)]
+    return [float("nan"), float("-inf"), below, above]
 
 
 def _defaults(md) -> dict:
@@ -217,13 +225,15 @@ def _cases(model):
 
     rules = fp.PLANT_RULES if model == PLANT else fp.CONTROLLER_RULES
     for name, _, rule in rules:
-        yield {name: _BAD[rule], **({"use_offsets": False} if rule == "initial_state" else {})}
+        for value in _bad_values(rule, integer=name in ("axis", "law")):
+            yield {name: value, **({"use_offsets": False} if rule == "initial.state" else {})}
     yield {"Ixx": -2.0}
     yield {"Iyy": 1e7}  # triangle inequality
     yield {"axis": 2}   # the paper's body has no equilibrium on +v
     yield {"mu": 1e300}
+    if model == PLANT:  # an explicit state off the Casimir manifold (core.scenarios.initial_state)
+        yield {"use_offsets": False, "alpha0[1]": 0.5}
     if model == CONTROLLER:
-        yield {"damping_w[2]": -1.0}
         yield {"damping_v[3]": -1e-300}
 
 
@@ -250,7 +260,7 @@ def test_parameter_checks_equal_python(native_fmus, model):
             assert f"chk: invalid parameter: {expected}" in [m for _, m in inst.log], (case, expected, inst.log)
         finally:
             inst.close()
-    assert n_bad >= 30
+    assert n_bad >= 100
 
 
 def test_controller_in_every_interface_gives_the_same_outputs(native_fmus, setup):

@@ -18,6 +18,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from asteroid_hover.cli import simulate as cli_simulate
+from asteroid_hover.cli.main import main as cli_main
 from asteroid_hover import io as fileio_module
 from asteroid_hover.core.components import STATE_SCALE
 from asteroid_hover.core.dynamics import STATE_NAMES, Model, casimir_residual
@@ -168,8 +169,10 @@ def test_csv_columns_and_json_keys(shaping_run, tmp_path):
     assert summary["t_end"] == pytest.approx(2e4)
     assert isinstance(summary["wall_s"], float)
     lines = paths["csv"].read_text().splitlines()
-    header = [h.strip('"') for h in lines[0].split(",")]
-    assert header[0] == "time"
+    labels = [h.strip('"') for h in lines[0].split(",")]
+    assert all(label.endswith("]") and " [" in label for label in labels)  # every column names its unit
+    header = [label.rsplit(" [", 1)[0] for label in labels]
+    assert labels[0] == "time [s]" and labels[13] == "R[1] [m]" and labels[22] == "F[1] [N]"
     expected = [f"{b}[{i}]" for b in ("Pi", "alpha", "beta", "gamma", "R", "P") for i in (1, 2, 3)]
     assert header[1:19] == expected == list(STATE_NAMES)
     assert header[19:25] == ["T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]"]
@@ -316,7 +319,7 @@ def test_dop853_bad_arguments():
 # ------------------------------------------------------------------ CLI
 def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="asteroid-hover")
-    cli_simulate.add_parser(parser.add_subparsers(dest="command", required=True))
+    cli_simulate.register(parser.add_subparsers(dest="command", required=True))
     return parser.parse_args(argv)
 
 
@@ -350,20 +353,22 @@ def test_cli_simulate_default_out_dir(tmp_path, monkeypatch):
     args = _parse(["simulate", "--config", str(PAPER), "--scenario", "uncontrolled", "--t-end", "100",
                    "--no-figures", "--quiet"])
     assert cli_simulate.run(args) == 0
-    assert (tmp_path / "build" / "results" / "uncontrolled" / "summary.json").is_file()
+    # in-process results beside, never over, the FMU co-simulation's build/results/<scenario>
+    summary = json.loads((tmp_path / "build" / "results" / "in-process" / "uncontrolled" / "summary.json").read_text())
+    assert summary["engine"] == "python"
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--scenario", "shaping", "--t-end", "-5"], "t_end"),
-    (["--scenario", "shaping", "--sample-step", "0"], "sample_step"),
+    (["--scenario", "shaping", "--t-end", "-5"], "--t-end"),  # the option typed, not the table key
+    (["--scenario", "shaping", "--sample-step", "0"], "--sample-step"),
     (["--scenario", "nonsense"], "unknown scenario"),
     (["--scenario", "shaping", "--coupling", "zoh-jacobi"], "--sample-step"),
     (["--scenario", "shaping", "--rtol", "2"], "--rtol"),
 ])
 def test_cli_simulate_bad_input_exits_2(tmp_path, capsys, argv, match):
-    args = _parse(["simulate", "--config", str(PAPER), "--out", str(tmp_path / "x"), "--no-figures",
-                   "--quiet", *argv])
-    assert cli_simulate.run(args) == 2
+    # Through the entry point: only main turns bad input into exit status 2.
+    assert cli_main(["simulate", "--config", str(PAPER), "--out", str(tmp_path / "x"), "--no-figures",
+                     "--quiet", *argv]) == 2
     err = capsys.readouterr().err
     assert err.startswith("asteroid-hover: error:") and match in err
     assert err.count("\n") == 1 and "Traceback" not in err
@@ -371,8 +376,7 @@ def test_cli_simulate_bad_input_exits_2(tmp_path, capsys, argv, match):
 
 
 def test_cli_simulate_missing_config_exits_2(tmp_path, capsys):
-    args = _parse(["simulate", "--config", str(tmp_path / "none.toml"), "--scenario", "shaping", "--quiet"])
-    assert cli_simulate.run(args) == 2
+    assert cli_main(["simulate", "--config", str(tmp_path / "none.toml"), "--scenario", "shaping", "--quiet"]) == 2
     assert capsys.readouterr().err.startswith("asteroid-hover: error:")
 
 

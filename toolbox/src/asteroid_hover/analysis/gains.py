@@ -34,10 +34,13 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from ..core.dynamics import Model
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model, hat
+from ..core.equilibrium import Equilibrium
+from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
+from ..core.setup import Setup
 from .energy_casimir import REQUIRED_SIGNS, analyse
-from ..core.equilibrium import Equilibrium, find_equilibrium
-from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Shaping
+from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_jacobian
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum"]
@@ -123,21 +126,27 @@ def _factors_of(model: Model, eq: Equilibrium, k: int, ref: float) -> str:
     return "".join(sorted({n[0] for n in r0 if not np.isclose(r0[n], r1[n], rtol=1e-12, atol=0.0)}))
 
 
-def min_gains(config: Config, model: Model | None = None, equilibrium: Equilibrium | None = None,
-              rtol: float = 1e-6) -> list[GainThreshold]:
+def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
     """Thresholds of eta2, eta3, eta6, eta10, eta11, eta12 (see the module notes).
+
+    Parameters
+    ----------
+    setup : Setup or Config
+        The worked-out setup (a config is worked out here).
+    rtol : float
+        Relative accuracy of the bisections.
 
     Examples
     --------
-    >>> from asteroid_hover.core.params import load_config
+    >>> from asteroid_hover.core.setup import Setup
     >>> from asteroid_hover.io import PAPER_CONFIG
-    >>> rows = {r.gain: r for r in min_gains(load_config(PAPER_CONFIG))}
+    >>> rows = {r.gain: r for r in min_gains(Setup.load(PAPER_CONFIG))}
     >>> rows["eta10"].factors
     'A'
     """
-    model = model or Model(config.asteroid, config.spacecraft)
-    eq = equilibrium or find_equilibrium(config, model)
-    base = _etas(config.shaping)
+    setup = Setup.of(setup)
+    model, eq = setup.model, setup.equilibrium
+    base = _etas(setup.config.shaping)
     out = []
     for k in GAIN_INDICES:
         ref = base[k] if base[k] != 0.0 else PAPER_GAINS[k]
@@ -154,12 +163,11 @@ def min_gains(config: Config, model: Model | None = None, equilibrium: Equilibri
     return out
 
 
-def common_scale(config: Config, model: Model | None = None, equilibrium: Equilibrium | None = None,
-                 rtol: float = 1e-6) -> float:
+def common_scale(setup: Setup | Config, rtol: float = 1e-6) -> float:
     """Smallest s > 0 such that s times the config's six gains is energy-Casimir stable (nan if none)."""
-    model = model or Model(config.asteroid, config.spacecraft)
-    eq = equilibrium or find_equilibrium(config, model)
-    base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(config.shaping).items()}
+    setup = Setup.of(setup)
+    model, eq = setup.model, setup.equilibrium
+    base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(setup.config.shaping).items()}
     s = _threshold(lambda x: _conditions_hold(model, eq, {k: x * v for k, v in base.items()}, "ABCD"),
                    1.0, rtol)
     return float(max(s, 0.0)) if np.isfinite(s) else s
@@ -172,9 +180,6 @@ def spectral_verdicts(analysis: Any, gain: str, value: float, rel: float = 1e-3)
     Hessian eigenvalue crosses zero; if the spectrum changes there too, the
     certificate is sharp along that direction (no gyroscopic window).
     """
-    from ..core.controllers import HoveringController
-    from .linear import classify_spectrum, controller_jacobian, REDUCED_SCALE, _eig_scaled
-    from ..core.params import Dissipation
     k = int(gain[3:])
     base = _etas(analysis.config.shaping)
     out = []
@@ -191,7 +196,6 @@ def spectral_verdicts(analysis: Any, gain: str, value: float, rel: float = 1e-3)
 # ------------------------------------------------------------------- damping law
 def _damping_blocks(model: Model, z_e: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """dw/dxi and dv/dxi (3x12 each) at z_e, for T = -D_w w, F = -D_v v."""
-    from ..core.dynamics import hat
     dw = np.zeros((3, 18))
     dw[:, 0:3] = np.diag(1.0 / model.inertia)
     dw[:, 9:12] = -model.omega * np.eye(3)
@@ -204,7 +208,6 @@ def _damping_blocks(model: Model, z_e: np.ndarray, V: np.ndarray) -> tuple[np.nd
 
 def damping_spectrum(analysis: Any, damping_w: Sequence[float], damping_v: Sequence[float]) -> np.ndarray:
     """Reduced closed-loop poles (12) of shaping plus the damping law with the given diagonal gains."""
-    from .linear import REDUCED_SCALE, _eig_scaled
     dw, dv = _damping_blocks(analysis.model, analysis.z_e, analysis.V)
     A0 = analysis.case("shaping").A_reduced
     K = -np.vstack([np.asarray(damping_w, float)[:, None] * dw, np.asarray(damping_v, float)[:, None] * dv])

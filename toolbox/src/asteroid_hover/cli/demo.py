@@ -8,59 +8,55 @@
 4. run the linear analysis and write the stability report;
 5. print where everything is and a one-screen summary.
 
-``asteroid-hover demo --horizon S`` shortens the controlled runs (the default is
-the paper's 2e5 s; the uncontrolled run always covers 3e4 s, by which the
-spacecraft has left the equilibrium by kilometres).
+``asteroid-hover demo --horizon S`` shortens the runs (the default is the paper's
+2e5 s for the controlled runs and 3e4 s for the uncontrolled one, by which the
+spacecraft has left the equilibrium by kilometres; a shorter horizon cuts that too).
+``build/results/overview.png`` puts every scenario's errors on one page.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from fmpy.validation import validate_fmu
+from tqdm.auto import tqdm
 
-from ..core.params import Config, load_config
-from ..core.scenarios import STANDARD_SCENARIOS
-from ..io import atomic_write_text
+from ..analysis.linear import LinearAnalysis
+from ..core.components import STATE_SCALE
+from ..core.equilibrium import check_outside_body
+from ..core.params import ParameterError
+from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
+from ..core.setup import Setup
+from ..cosim.run import cosimulate, fmu_folder
+from ..cosim.ssp import write_ssp
+from ..fmu.build import build_fmus
+from ..fmu.native import build_native_fmus
+from ..io import PAPER_CONFIG, atomic_write_text
+from ..report.data import linear_summary
+from ..sim.plots import plot_overview, run_title
+from .common import add_command, add_config, add_out
 
-__all__ = ["SCENARIOS", "classify", "run_demo"]
+__all__ = ["SCENARIOS", "run_demo", "register"]
 
 SCENARIOS = tuple(STANDARD_SCENARIOS)
 
 
-def classify(summary: dict[str, Any]) -> str:
-    """Behaviour of a run from its figures: diverges, bounded, converges (or incomplete).
-
-    diverges: the position error grew beyond 10x its initial value or 1 km;
-    converges: final |R - R_e| below 1 % of the maximum and F_C - F_C(z_e) below 1 % of its start;
-    bounded: neither (a libration that keeps its energy).
-    """
-    if summary["status"] != "ok":
-        return "incomplete"
-    pos0 = summary["initial_position_error_m"]
-    if summary["max_position_error_m"] > max(10.0 * pos0, 1000.0):
-        return "diverges"
-    E0, E1 = summary["initial_energy_error_J"], summary["final_energy_error_J"]
-    if summary["final_position_error_m"] < 0.01 * summary["max_position_error_m"] and abs(E1) < 0.01 * abs(E0):
-        return "converges"
-    return "bounded"
-
-
-def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
-               out_dir: str, fmus: str = "native") -> dict[str, Any]:
-    """One co-simulation in a worker process; writes its folder, returns its summary (and the states)."""
-    from ..cosim.run import cosimulate
-
-    config = load_config(config_path)
-    result = cosimulate(config, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, progress=False, fmus=fmus)
+def _cosim_one(setup: Setup, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
+               out_dir: str, fmus: str = "native") -> tuple[dict[str, Any], tuple[np.ndarray, ...]]:
+    """One co-simulation in a worker process (the setup arrives worked out); writes its folder,
+    returns its summary and (t, |R - R_e|, attitude error [deg], z) for the overview figure and
+    the agreement of the two kinds of FMU."""
+    result = cosimulate(setup, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, fmus=fmus)
     result.write(Path(out_dir) / (scenario if fmus == "native" else f"{scenario}_{fmus}"))
-    return {**result.summary(), "_t": result.t, "_z": result.z}
+    return result.summary(), (result.t, result.position_error, result.attitude_error_deg, result.z)
 
 
 #: The scenario the demo also runs through the pythonfmu FMUs, and its horizon: the agreement
@@ -68,29 +64,44 @@ def _cosim_one(config_path: str, scenario: str, t_end: float | None, step: float
 AGREEMENT_SCENARIO, AGREEMENT_HORIZON = "full", 2e4
 
 
-def fmu_agreement(native: dict[str, Any], python: dict[str, Any]) -> float:
-    """max |z_native - z_pythonfmu| / STATE_SCALE over the common samples of two runs."""
-    from ..core.components import STATE_SCALE
-
-    n = min(len(native["_t"]), len(python["_t"]))
-    if n == 0 or not np.array_equal(native["_t"][:n], python["_t"][:n]):
+def fmu_agreement(native: tuple[np.ndarray, ...], python: tuple[np.ndarray, ...]) -> float:
+    """max |z_native - z_pythonfmu| / STATE_SCALE over the common samples of two runs' (t, ..., z)."""
+    (t_n, *_, z_n), (t_p, *_, z_p) = native, python
+    n = min(len(t_n), len(t_p))
+    if n == 0 or not np.array_equal(t_n[:n], t_p[:n]):
         return math.nan
-    return float(np.max(np.abs(native["_z"][:n] - python["_z"][:n]) / STATE_SCALE))
+    return float(np.max(np.abs(z_n[:n] - z_p[:n]) / STATE_SCALE))
 
 
-def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "build",
+def _horizons(horizon: float | None) -> dict[str, float | None]:
+    """--horizon shortens every run, the uncontrolled one only below its own 3e4 s."""
+    return {name: None if horizon is None else min(horizon, STANDARD_SCENARIOS[name].t_end) for name in SCENARIOS}
+
+
+def _validate(setup: Setup, horizons: dict[str, float | None], step: float | None, jobs: int | None) -> None:
+    """Every option and scenario of the demo, as the user typed them (raises ParameterError)."""
+    labels = {"t_end": "--horizon", "step": "--step"}
+    for name in SCENARIOS:
+        get_scenario(setup.config, name, step=step, cosim=True, labels=labels, t_end=horizons[name])
+    if jobs is not None and jobs < 1:
+        raise ParameterError(f"--jobs: must be >= 1, got {jobs}")
+    check_outside_body(setup.config, setup.equilibrium)
+
+
+def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
              horizon: float | None = None, step: float | None = None, jobs: int | None = None) -> dict[str, Any]:
-    """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``."""
-    from fmpy.validation import validate_fmu
+    """Run the main job; returns the summary it also writes to ``<out>/demo_summary.json``.
 
-    from ..cosim.run import fmu_folder
-    from ..fmu.build import build_fmus
-    from ..fmu.native import build_native_fmus
-    from ..report.document import linear_summary, write_report
-    from ..cosim.ssp import write_ssp
+    The config is worked out once (one :class:`~asteroid_hover.core.setup.Setup`, sent
+    to the worker processes as it is) and analysed once (one
+    :class:`~asteroid_hover.analysis.linear.LinearAnalysis` for the summary and the report).
+    """
+    from ..report.document import write_report  # matplotlib, in the main process only
 
     out = Path(out)
-    config: Config = load_config(config_path)
+    setup = Setup.load(config_path)
+    horizons = _horizons(horizon)
+    _validate(setup, horizons, step, jobs)  # before any work: the FMU build alone takes ~30 s
     wall0 = time.perf_counter()
     fmu_dir = out / "fmus"
     print(f"[1/5] building the FMUs into {fmu_dir} (pythonfmu; native in {fmu_folder(fmu_dir).parent})",
@@ -101,7 +112,7 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     for name, found in problems.items():
         print(f"      {name}: {'valid' if not found else 'PROBLEMS: ' + '; '.join(found)}")
     print("[2/5] writing the SSP archive (native FMUs)", flush=True)
-    ssp_path = write_ssp(config, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_folder(fmu_dir), step=step or 1.0)
+    ssp_path = write_ssp(setup, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_folder(fmu_dir), step=step or 1.0)
     steps = "each scenario's step" if step is None else f"h = {step:g} s"
     agree_t = AGREEMENT_HORIZON if horizon is None else min(horizon, AGREEMENT_HORIZON)
     print(f"[3/5] co-simulating {', '.join(SCENARIOS)} through the native FMUs (fmpy, predictor-corrector, "
@@ -110,23 +121,27 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     results_dir = out / "results"
     jobs = jobs or min(len(SCENARIOS) + 1, os.cpu_count() or 1)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {
-            name: pool.submit(_cosim_one, str(config_path), name,
-                              None if name == "uncontrolled" else horizon, step, str(fmu_dir), str(results_dir))
-            for name in SCENARIOS
-        }
-        python_run = pool.submit(_cosim_one, str(config_path), AGREEMENT_SCENARIO, agree_t, step, str(fmu_dir),
+        futures = {pool.submit(_cosim_one, setup, name, horizons[name], step, str(fmu_dir), str(results_dir)): name
+                   for name in SCENARIOS}
+        python_run = pool.submit(_cosim_one, setup, AGREEMENT_SCENARIO, agree_t, step, str(fmu_dir),
                                  str(results_dir), "pythonfmu")
-        runs = {name: f.result() for name, f in futures.items()}
-        python_summary = python_run.result()
+        futures[python_run] = "pythonfmu"
+        done = {}
+        for f in tqdm(as_completed(futures), total=len(futures), unit="run", desc="      co-simulation"):
+            done[futures[f]] = f.result()
+    runs = {name: done[name][0] for name in SCENARIOS}
+    python_summary = done["pythonfmu"][0]
     agreement = {"scenario": AGREEMENT_SCENARIO, "t_end_s": python_summary["t_end"],
-                 "max_state_difference_per_scale": fmu_agreement(runs[AGREEMENT_SCENARIO], python_summary),
+                 "max_state_difference_per_scale": fmu_agreement(done[AGREEMENT_SCENARIO][1], done["pythonfmu"][1]),
                  "wall_s": {"native": runs[AGREEMENT_SCENARIO]["wall_s"], "pythonfmu": python_summary["wall_s"]}}
-    for r in (*runs.values(), python_summary):
-        r.pop("_t"), r.pop("_z")
+    overview = plot_overview(
+        {name: (*done[name][1][:3], run_title(name, s["behaviour"], s["t_end"], s["status"]))
+         for name, s in runs.items()},
+        results_dir / "overview.png", title="The paper's story: position and attitude error of each scenario")
     print("[4/5] linear analysis and stability report", flush=True)
-    linear = linear_summary(config)
-    report = write_report(config, out / "report")
+    analysis = LinearAnalysis(setup)
+    linear = linear_summary(setup, analysis=analysis)
+    report = write_report(setup, out / "report", analysis=analysis)
     print("[5/5] done", flush=True)
 
     lin_case = {"uncontrolled": "uncontrolled", "shaping": "shaping", "full": "full", "damping": "damping"}
@@ -134,7 +149,7 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
     for name, s in runs.items():
         case = linear[lin_case[name]]
         rows.append({
-            "scenario": name, "behaviour": classify(s), "t_end_s": s["t_end"],
+            "scenario": name, "behaviour": s["behaviour"], "t_end_s": s["t_end"],
             "final_position_error_m": s["final_position_error_m"],
             "final_attitude_error_deg": s["final_attitude_error_deg"],
             "final_energy_error_J": s["final_energy_error_J"],
@@ -146,7 +161,8 @@ def run_demo(config_path: str | Path = "models/paper.toml", out: str | Path = "b
         })
     summary = {
         "config": str(config_path), "fmus": [str(f) for f in fmus], "fmu_validation": problems,
-        "ssp": str(ssp_path), "results": str(results_dir), "report": {k: str(v) for k, v in report.items()},
+        "ssp": str(ssp_path), "results": str(results_dir), "overview": str(overview),
+        "report": {k: str(v) for k, v in report.items()},
         "scenarios": rows, "fmu_agreement": agreement, "wall_s": time.perf_counter() - wall0,
     }
     atomic_write_text(out / "demo_summary.json", json.dumps(summary, indent=2, default=str) + "\n")
@@ -161,6 +177,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
         print(f"  FMU        {f}")
     print(f"  SSP        {summary['ssp']}")
     print(f"  results    {summary['results']}/<scenario>/ (timeseries.csv, summary.json, *.png)")
+    print(f"  overview   {summary['overview']}")
     print(f"  report     {summary['report'].get('html', '')}")
     print()
     head = (f"  {'scenario':<13}{'behaviour':<11}{'t_end [s]':>10}{'|R-R_e| [m]':>13}{'att [deg]':>11}"
@@ -178,8 +195,34 @@ def _print_summary(summary: dict[str, Any]) -> None:
         print(f"\n  native vs pythonfmu FMUs, {a['scenario']} over {a['t_end_s']:g} s: max |dz| / state scale = "
               f"{a['max_state_difference_per_scale']:.2e} (wall {a['wall_s']['native']:.3g} s native, "
               f"{a['wall_s']['pythonfmu']:.3g} s pythonfmu)")
-    print(f"\n  wall time {summary['wall_s']:.0f} s; full summary: demo_summary.json")
+    print("\n  behaviour is judged over each run's t_end: on a short --horizon the dissipative laws show as "
+          "'converging'; over the paper's 2e5 s they converge")
+    print(f"  wall time {summary['wall_s']:.0f} s; full summary: demo_summary.json")
 
 
 def _num(x: float) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
+
+
+# ------------------------------------------------------------------ the command
+def _cmd_demo(args: argparse.Namespace) -> int:
+    summary = run_demo(args.config, args.out, horizon=args.horizon, step=args.step, jobs=args.jobs)
+    return 0 if all(r["status"] == "ok" for r in summary["scenarios"]) else 1
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``demo``."""
+    p = add_command(
+        subparsers, "demo", _cmd_demo,
+        help="the main job: build and validate the FMUs, co-simulate the paper's scenarios, report",
+        description="Build and validate both FMUs, write the SSP archive, co-simulate the uncontrolled, "
+                    "potential-shaping, full-law and damping-law scenarios through fmpy "
+                    "(predictor-corrector coupling), run the linear analysis, write the stability report "
+                    "and print a summary.")
+    add_config(p)
+    add_out(p, default=Path("build"), help="output folder (default: build)")
+    p.add_argument("--horizon", type=float, default=None, metavar="S",
+                   help="horizon of the controlled scenarios in s (default: the paper's 2e5 s)")
+    p.add_argument("--step", type=float, default=None, metavar="S",
+                   help="communication step in s (default: each scenario's: 1 s, 0.5 s for shaping)")
+    p.add_argument("--jobs", type=int, default=None, help="parallel co-simulations (default: the cores)")

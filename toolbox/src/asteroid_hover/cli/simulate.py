@@ -6,24 +6,20 @@
         [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--out DIR] [--no-figures]
 
 Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PNG
-figures to ``--out`` (default ``build/results/<scenario>``) and prints a short
+figures to ``--out`` (default ``build/results/in-process/<scenario>``, beside the FMU
+co-simulation results in ``build/results/<scenario>``, which it never overwrites) and prints a short
 summary.  Exit status: 0 when the run reached its horizon, 1 when it failed or is
 incomplete (the reason is printed; the samples up to the failure are still
-written), 2 on invalid input (a one-line message, no traceback).
-
-The module provides :func:`add_parser` and :func:`run` so that :mod:`asteroid_hover.cli.main`
-can register it like its other subcommands.
+written), 2 on invalid input (a one-line message, no traceback, from
+:func:`asteroid_hover.cli.main.main`; everything, including the number of samples to
+record, is checked before the run starts), 130 after Ctrl-C (the samples so far are
+written, one line says so).
 
 Examples
 --------
->>> import argparse
->>> from asteroid_hover.cli import simulate as cli_simulate
->>> parser = argparse.ArgumentParser(prog="asteroid-hover")
->>> sub = parser.add_subparsers(dest="command")
->>> _ = cli_simulate.add_parser(sub)
->>> args = parser.parse_args(["simulate", "--config", "models/paper.toml", "--scenario", "shaping",
-...                           "--t-end", "1000", "--no-figures", "--out", "build/results/doctest"])
->>> cli_simulate.run(args)  # doctest: +SKIP
+>>> from asteroid_hover.cli.main import main
+>>> main(["simulate", "--config", "models/paper.toml", "--scenario", "shaping", "--t-end", "1000",
+...       "--no-figures", "--out", "build/results/doctest"])  # doctest: +SKIP
 0
 """
 
@@ -35,22 +31,26 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..coupling import COUPLINGS
-from ..core.params import ParameterError, load_config
-from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
-from ..sim.simulate import DEFAULT_RTOL, simulate
+from ..core.equilibrium import check_outside_body
+from ..core.params import ParameterError
+from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
+from ..core.setup import Setup
+from ..coupling import interruptible
+from ..sim.simulate import simulate
+from .common import PROG, add_command, add_config, add_out, add_progress
 
-__all__ = ["add_parser", "run"]
+__all__ = ["register", "run", "checked_setup", "add_inside_body_option", "report_interrupt", "OPTION_LABELS",
+           "EXIT_INTERRUPTED"]
 
-PROG = "asteroid-hover"
-DEFAULT_OUT = Path("build/results")
+#: In-process results; the FMU co-simulation (cosim, demo) writes ``build/results/<scenario>``.
+DEFAULT_OUT = Path("build/results/in-process")
 
 
-def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register ``simulate`` on ``subparsers``; sets ``func=run``."""
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``simulate``, run by :func:`run`."""
     names = ",".join(STANDARD_SCENARIOS)
-    p = subparsers.add_parser(
-        "simulate",
+    p = add_command(
+        subparsers, "simulate", run,
         help="run a closed-loop scenario in-process (plant + controller) and write CSV, JSON and figures",
         description="Integrate the plant with the hovering controller in-process, from the initial state "
                     "of [initial] (eq 67), for one scenario: uncontrolled (no control), shaping (potential "
@@ -60,8 +60,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                     "and coupled as in co-simulation. Writes timeseries.csv, summary.json and PNG figures. "
                     "Exit status 0: completed; 1: the run failed or stopped early; 2: invalid input.",
     )
-    p.add_argument("--config", required=True, type=Path, metavar="FILE",
-                   help="TOML parameter file in SI units (m, kg, s, rad), e.g. models/paper.toml")
+    add_config(p)
     p.add_argument("--scenario", required=True, metavar=f"{{{names}}}",
                    help="scenario name: one of the standard four or a [scenario.NAME] table of the config")
     p.add_argument("--t-end", type=float, default=None, metavar="S",
@@ -73,50 +72,86 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         + " (default: predictor-corrector); needs --sample-step")
     p.add_argument("--output-step", type=float, default=None, metavar="S",
                    help="spacing of the recorded samples in s (default: the scenario's, 20 s)")
-    p.add_argument("--rtol", type=float, default=DEFAULT_RTOL, metavar="TOL",
-                   help=f"integrator relative tolerance, dimensionless (default: {DEFAULT_RTOL:g}); absolute "
+    p.add_argument("--rtol", type=float, default=PLANT_RTOL, metavar="TOL",
+                   help=f"integrator relative tolerance, dimensionless (default: {PLANT_RTOL:g}); absolute "
                         "tolerances are rtol times 1e2 N m s (Pi), 1 (direction cosines), 1e3 m (R), 1e3 kg m/s (P)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
-                   help="output folder (default: build/results/<scenario>)")
+    add_out(p, default=None, help="output folder (default: build/results/in-process/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
-    return p
+    add_progress(p)
+    add_inside_body_option(p)
+
+
+#: How the options of ``simulate`` and ``cosim`` name the scenario fields they override.
+OPTION_LABELS = {"t_end": "--t-end", "sample_step": "--sample-step", "output_step": "--output-step",
+                 "coupling": "--coupling", "step": "--step"}
+#: Exit status after Ctrl-C (128 + SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 130
+
+
+def add_inside_body_option(parser: argparse.ArgumentParser) -> None:
+    """``--allow-inside-body``: run although z_e lies inside the body's circumscribing radius."""
+    parser.add_argument("--allow-inside-body", action="store_true",
+                        help="run even when the relative equilibrium lies inside the body's circumscribing "
+                             "radius ([asteroid] body_radius), where the second-degree field is not valid "
+                             "(default: an error)")
+
+
+def checked_setup(args: argparse.Namespace, cosim: bool = False) -> tuple[Setup, Any]:
+    """The setup and scenario of ``args`` (of ``cosim`` when ``cosim``), everything validated
+    before any work (ParameterError naming the option typed)."""
+    setup = Setup.load(args.config)
+    scenario = get_scenario(setup.config, args.scenario, labels=OPTION_LABELS, step=getattr(args, "step", None),
+                            cosim=cosim,
+                            t_end=args.t_end, sample_step=getattr(args, "sample_step", None),
+                            coupling=args.coupling, output_step=args.output_step)
+    message = check_outside_body(setup.config, setup.equilibrium, allow=args.allow_inside_body)
+    if message:
+        print(f"{PROG}: WARNING: {message} (--allow-inside-body)", file=sys.stderr)
+    return setup, scenario
+
+
+def report_interrupt(result: Any, out: Path) -> int:
+    """The one line after Ctrl-C: what was kept and how to run again; returns exit status 130."""
+    print(f"{PROG}: interrupted at t = {result.t[-1]:g} s of {result.t_end:g} s: kept {result.t.size} samples "
+          f"in {out} (summary status 'interrupted'); rerun the same command to run it in full "
+          "(a run restarts from t = 0)", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 2 bad input)."""
-    try:
-        config = load_config(args.config)
-        scenario = get_scenario(config, args.scenario, t_end=args.t_end, sample_step=args.sample_step,
-                                coupling=args.coupling, output_step=args.output_step)
-        if args.coupling is not None and scenario.sample_step is None:
-            raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
-        if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
-            raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
-        result = simulate(config, scenario, rtol=args.rtol, progress=not getattr(args, "quiet", False))
-    except ParameterError as exc:
-        message = " ".join(str(exc).split())
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        return 2
+    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 130 interrupted).
+
+    Raises ParameterError on invalid input, before anything is written.
+    """
+    setup, scenario = checked_setup(args)
+    if args.coupling is not None and scenario.sample_step is None:
+        raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
+    if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
+        raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
+    with interruptible():
+        result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress)
+    config = setup.config
     out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     summary = result.summary()
     _print_summary(summary, scenario, config.source)
     for key, path in paths.items():
         print(f"  {key:<26}{path}")
+    if result.status == "interrupted":
+        return report_interrupt(result, out)
     if result.status != "ok":
         print(f"{PROG}: run {result.status}: {' '.join(result.message.split())}", file=sys.stderr)
         return 1
     return 0
 
 
-def _fmt(value: Any, spec: str) -> str:
+def _fmt(value: Any, spec: str, unit: str = "") -> str:
+    """``value`` formatted with its unit; ``not reached`` (no unit) for None."""
     if value is None:
         return "not reached"
     if isinstance(value, float) and not math.isfinite(value):
         return "n/a"
-    return format(value, spec)
+    return f"{format(value, spec)} {unit}".rstrip()
 
 
 def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
@@ -125,6 +160,7 @@ def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
     print(f"Scenario {scenario.name} ({source}; {mode}; law {scenario.law}, shaping {scenario.shaping})")
     rows = [
         ("status", s["status"], "s", ""),
+        ("behaviour", f"{s['behaviour']} over the run's t_end", "s", ""),
         ("t_end", s["t_end"], ".6g", "s"),
         ("final |R - R_e|", s["final_position_error_m"], ".4g", "m"),
         ("final attitude error", s["final_attitude_error_deg"], ".4g", "deg"),
@@ -142,5 +178,5 @@ def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
         ("wall time", s["wall_s"], ".3g", "s"),
     ]
     for label, value, spec, unit in rows:
-        text = _fmt(value, spec) if not isinstance(value, str) else value
-        print(f"  {label:<26}{text} {unit}".rstrip())
+        text = _fmt(value, spec, unit) if not isinstance(value, str) else value
+        print(f"  {label:<26}{text}")

@@ -17,7 +17,8 @@ import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
 from .. import core
-from ..core import components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator, params
+from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
+                   params, scenarios)
 from . import C_DIR, symbolic
 
 __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "STRUCTURE"]
@@ -125,6 +126,7 @@ def generate() -> tuple[str, str, str]:
     define("AH_ROOT_XTOL", repr(equilibrium.ROOT_XTOL))
     define("AH_ROOT_MAXITER", equilibrium.ROOT_MAXITER)
     define("AH_OFF_MANIFOLD", repr(components.OFF_MANIFOLD))
+    define("AH_MAX_INTERNAL_STEPS", components.MAX_INTERNAL_STEPS)
     define("AH_N_STAGES", dop853_tableau.N_STAGES)
     define("AH_SAFETY", repr(integrator.SAFETY))
     define("AH_MIN_FACTOR", repr(integrator.MIN_FACTOR))
@@ -152,22 +154,30 @@ def generate() -> tuple[str, str, str]:
                        + ", ".join(f'"{v}"' for v in values) + "};"))
     h += [decl for decl, _ in arrays] + [""]
     c += [defn for _, defn in arrays] + [""]
-    # The parameter checks (core.params.RULE_TEXT, core.fmu_parameters.PLANT_RULES and CONTROLLER_RULES).
-    h.append("/* The parameter rules of core.params.RULE_TEXT and their checks in order "
-             "(core.fmu_parameters). */")
-    for i, rule in enumerate(params.RULE_TEXT):
-        define(f"AH_RULE_{rule.upper()}", i)
-    define("AH_N_RULE_KINDS", len(params.RULE_TEXT))
-    h.append("typedef struct { const char *parameter; const char *label; int rule; } AhRule;")
-    h.append(f"extern const char *const ah_rule_text[{len(params.RULE_TEXT)}];")
-    c.append(f"const char *const ah_rule_text[{len(params.RULE_TEXT)}] = {{"
-             + ", ".join(f'"{t}"' for t in params.RULE_TEXT.values()) + "};")
-    for kind, rules in (("plant", fmu_parameters.PLANT_RULES), ("controller", fmu_parameters.CONTROLLER_RULES)):
+    # The parameter checks: the range rules of core.params.RULES that the FMU parameters use,
+    # and the tables of core.fmu_parameters (PLANT_RULES, CONTROLLER_RULES) referring to them.
+    tables = (("plant", fmu_parameters.PLANT_RULES), ("controller", fmu_parameters.CONTROLLER_RULES))
+    used = sorted({rule for _, rules in tables for _, _, rule in rules})
+    h.append("/* The range rules of core.params.RULES the FMU parameters use (a value passes when it is finite,\n"
+             " * > or >= low and < or <= high; the error reads \"<label>: must be <message>, got <value>\"),\n"
+             " * and the checks of core.fmu_parameters in order (explicit_state: only when use_offsets is 0). */")
+    for i, rule in enumerate(used):
+        define(f"AH_RANGE_{rule.replace('.', '_').upper()}", i)
+    define("AH_N_RANGES", len(used))
+    define("AH_CASIMIR_TOLERANCE", repr(scenarios.CASIMIR_TOLERANCE))
+    h.append("typedef struct { const char *field; double low, high; int low_open, high_open; const char *message; } "
+             "AhRange;")
+    h.append("typedef struct { const char *parameter; const char *label; int range; int explicit_state; } AhRule;")
+    h.append(f"extern const AhRange ah_ranges[{len(used)}];")
+    c.append(f"const AhRange ah_ranges[{len(used)}] = {{\n" + ",\n".join(
+        f'    {{"{r.field}", {float(r.low)!r}, {float(r.high)!r}, {int(r.low_open)}, {int(r.high_open)}, '
+        f'"{r.message}"}}' for r in (params.RULES[k] for k in used)) + "\n};")
+    for kind, rules in tables:
         define(f"AH_N_{kind.upper()}_RULES", len(rules))
         h.append(f"extern const AhRule ah_{kind}_rules[{len(rules)}];")
-        c.append(f"const AhRule ah_{kind}_rules[{len(rules)}] = {{\n"
-                 + ",\n".join(f'    {{"{n}", "{label}", AH_RULE_{rule.upper()}}}' for n, label, rule in rules)
-                 + "\n};")
+        c.append(f"const AhRule ah_{kind}_rules[{len(rules)}] = {{\n" + ",\n".join(
+            f'    {{"{n}", "{label}", AH_RANGE_{rule.replace(".", "_").upper()}, {int(rule == "initial.state")}}}'
+            for n, label, rule in rules) + "\n};")
     h.append("")
     c.append("")
     for f in fns:

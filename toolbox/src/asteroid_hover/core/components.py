@@ -32,20 +32,26 @@ __all__ = [
 #: Typical magnitude of each state component (Pi ~ 1e2 N m s, direction cosines ~ 1,
 #: R ~ 1e3 m, P ~ 1e3 kg m/s): absolute tolerances are rtol times these.
 STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 3 + [1e3] * 3)
+#: Most internal steps of one communication step (about 5 s of work): a step that needs more
+#: is a collapse or far longer than the dynamics allow, and fails instead of running on.
+MAX_INTERNAL_STEPS = 50_000
 INPUT_NAMES = ("T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]")
-DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error",
+#: Angles a user reads are in degrees, named ``*_deg`` (as rotation_deg and the CSV columns).
+DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error_deg",
                  "w_rel[1]", "w_rel[2]", "w_rel[3]", "v_rel[1]", "v_rel[2]", "v_rel[3]")
 PLANT_OUTPUT_NAMES = STATE_NAMES + DERIVED_NAMES
 CONTROLLER_OUTPUT_NAMES = INPUT_NAMES + ("energy_error",)
 #: The controller FMUs treat an input state farther than this from the Casimir manifold
 #: (eq 5, max |C_i - C_i(Sigma)|) as no measurement (e.g. the all-zero initial connector
 #: values of fmpy's SSP runner, 0.5 off, where F_C is undefined at R = 0): the outputs are
-#: then T = F = 0 and energy_error NaN.  Grossly invalid only: the perturbed test states
+#: then T = F = 0 and energy_error 0.  Grossly invalid only: the perturbed test states
 #: used to check the law reach 0.34.
 OFF_MANIFOLD = 0.4
 
 
 _TWO_SQRT2 = 2.0 * math.sqrt(2.0)
+#: Degrees per radian (``x * DEG_PER_RAD`` is exactly ``math.degrees(x)``).
+DEG_PER_RAD = 180.0 / math.pi
 
 
 def attitude_error(z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
@@ -66,13 +72,13 @@ def attitude_error_components(triad: Any, triad_e: Any, ops: Any = NUMERIC) -> A
 def derived_outputs(model: Model, z_e: Any, c: Any, ops: Any = NUMERIC) -> tuple:
     """The plant's derived outputs (:data:`DERIVED_NAMES`) on the 18 state components.
 
-    H (eq 6), the Casimir residual (eq 5), |R - R_e|, the attitude error, the relative
-    angular velocity and velocity (dH/dPi, dH/dP).
+    H (eq 6), the Casimir residual (eq 5), |R - R_e|, the attitude error in degrees,
+    the relative angular velocity and velocity (dH/dPi, dH/dP).
     """
     dR = [c[12 + i] - z_e[12 + i] for i in range(3)]
     return (model._hamiltonian(*c), casimir_residual_components(*c[3:12], ops=ops),
             ops.sqrt(dR[0] * dR[0] + dR[1] * dR[1] + dR[2] * dR[2]),
-            attitude_error_components(c[3:12], z_e[3:12], ops),
+            attitude_error_components(c[3:12], z_e[3:12], ops) * DEG_PER_RAD,
             *model._relative_angular_velocity(*c), *model._relative_velocity(*c))
 
 
@@ -129,10 +135,11 @@ class PlantComponent:
     def do_step(self, t: float, h: float) -> None:
         """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure).
 
-        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps)
-        counts as a collapse: a tumbling or chattering run then fails in seconds.
+        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps),
+        and never more than :data:`MAX_INTERNAL_STEPS`, counts as a collapse: a tumbling
+        or chattering run, or an absurdly long step, then fails in seconds.
         """
-        self.integrator.max_steps = 10_000 + int(100.0 * h)
+        self.integrator.max_steps = int(min(10_000 + 100.0 * h, MAX_INTERNAL_STEPS))
         self.state = self.integrator.integrate(t, self.state, t + h)
         self.time = t + h
 

@@ -23,18 +23,19 @@ True
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
 
 from .controllers import LAW_CODES
 from .dynamics import STATE_NAMES
-from .params import (AXES, FIELD_RULES, GAIN_INDICES, Asteroid, Config, Dissipation, EquilibriumChoice,
-                     ParameterError, Shaping, Spacecraft, check_rule)
+from .params import (AXES, GAIN_INDICES, RULES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError,
+                     Shaping, Spacecraft)
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_parameters", "body_values", "plant_values", "controller_values", "body_config",
-           "controller_config"]
+__all__ = ["INITIAL_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_value", "check_parameters",
+           "body_values", "plant_values", "controller_values", "body_config", "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
@@ -42,49 +43,64 @@ INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
 LAWS = {code: law for law, code in LAW_CODES.items()}
 
 
-def _config_rules(prefix: str, names: tuple[str, ...]) -> tuple[tuple[str, str, str], ...]:
-    return tuple((n, f"{prefix}.{n}", FIELD_RULES[f"{prefix}.{n}"]) for n in names)
+#: One entry of the FMU rule tables: (parameter, name in the message, key of params.RULES).
+FmuRule = tuple[str, str, str]
 
 
-_BODY_RULES = (("axis", "axis", "axis"),) + _config_rules("asteroid", ("mu", "radius", "omega", "c20", "c22")) + (
-    ("mass", "spacecraft.mass", "positive"),
-    *((f"I{a}", f"spacecraft.inertia[{i + 1}]", "finite") for i, a in enumerate(("xx", "yy", "zz"))))
+def _config_rules(prefix: str, names: tuple[str, ...]) -> tuple[FmuRule, ...]:
+    return tuple((n, f"{prefix}.{n}", f"{prefix}.{n}") for n in names)
 
-#: The simple checks of the plant FMU's parameters, in order: (parameter, name in the
-#: message, rule of params.RULE_TEXT).  Both kinds of FMU check this list first (the
-#: pythonfmu slaves in Python, the native FMUs in C generated from it); the checks that
-#: relate several values (the inertia's triangle inequality, the equilibrium's existence)
-#: follow.  ``initial_state`` applies only when use_offsets is false.
-PLANT_RULES = (
-    *((n, n, "initial_state") for n in INITIAL_STATE_NAMES),
-    *((f"rotation_deg[{i}]", f"initial.rotation_deg[{i}]", "finite") for i in (1, 2, 3)),
-    *((f"position_offset[{i}]", f"initial.position_offset[{i}]", "finite") for i in (1, 2, 3)),
-    ("rate_scale", "initial.rate_scale", "finite"),
+
+def _vector_rules(parameter: str, field: str) -> tuple[FmuRule, ...]:
+    return tuple((f"{parameter}[{i}]", f"{field}[{i}]", field) for i in (1, 2, 3))
+
+
+_BODY_RULES = (("axis", "axis", "fmu.axis"),) + _config_rules("asteroid", ("mu", "radius", "omega", "c20", "c22")) + (
+    ("mass", "spacecraft.mass", "spacecraft.mass"),
+    *((f"I{a}", f"spacecraft.inertia[{i + 1}]", "spacecraft.inertia") for i, a in enumerate(("xx", "yy", "zz"))))
+
+#: The range checks of the plant FMU's parameters, in order: (parameter, name in the
+#: message, key of :data:`params.RULES <.params.RULES>`).  Both kinds of FMU check this list
+#: first (the pythonfmu slaves in Python, the native FMUs in C generated from it), every
+#: value also having to be finite; the checks that relate several values (the inertia's
+#: triangle inequality, the equilibrium's existence, the explicit state on the Casimir
+#: manifold) follow.  The ``initial.state`` rules apply only when use_offsets is false.
+PLANT_RULES: tuple[FmuRule, ...] = (
+    *((n, n, "initial.state") for n in INITIAL_STATE_NAMES),
+    *_vector_rules("rotation_deg", "initial.rotation_deg"),
+    *_vector_rules("position_offset", "initial.position_offset"),
+    ("rate_scale", "initial.rate_scale", "initial.rate_scale"),
     *_BODY_RULES,
-    ("rtol", "rtol", "finite_nonnegative"), ("max_step", "max_step", "finite_nonnegative"),
-    ("min_step", "min_step", "finite_nonnegative"), ("rtol", "rtol", "open_unit"),
+    ("rtol", "rtol", "fmu.rtol"), ("max_step", "max_step", "fmu.max_step"), ("min_step", "min_step", "fmu.min_step"),
 )
-#: The simple checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
-CONTROLLER_RULES = (
-    ("law", "law", "law"),
-    *((f"eta{k}", f"shaping.eta{k}", "finite") for k in GAIN_INDICES),
+#: The range checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
+CONTROLLER_RULES: tuple[FmuRule, ...] = (
+    ("law", "law", "fmu.law"),
+    *((f"eta{k}", f"shaping.eta{k}", "shaping.W") for k in GAIN_INDICES),
     *_config_rules("dissipation", ("eta13_base", "eta13_growth", "eta13_time", "epsilon")),
-    *((f"damping_{b}[{i}]", f"dissipation.damping_{b}[{i}]", "finite") for b in "wv" for i in (1, 2, 3)),
+    *_vector_rules("damping_w", "dissipation.damping_w"), *_vector_rules("damping_v", "dissipation.damping_v"),
     *_BODY_RULES,
-    ("max_torque", "max_torque", "limit"), ("max_force", "max_force", "limit"),
+    ("max_torque", "max_torque", "fmu.max_torque"), ("max_force", "max_force", "fmu.max_force"),
 )
 
 
-def check_parameters(rules: tuple[tuple[str, str, str], ...], p: Mapping[str, Any]) -> None:
+def check_value(label: str, rule: str, value: Any) -> float:
+    """``value`` as a float if it is finite and passes ``RULES[rule]``, else ParameterError naming ``label``."""
+    x = float(value)
+    if not math.isfinite(x):
+        raise ParameterError(f"{label}: must be finite, got {x}")
+    return RULES[rule].check(x, label)
+
+
+def check_parameters(rules: tuple[FmuRule, ...], p: Mapping[str, Any]) -> None:
     """Apply :data:`PLANT_RULES` or :data:`CONTROLLER_RULES` to the parameter values ``p``.
 
     Raises ParameterError naming the parameter and the rule (the first violation).
     """
     for name, label, rule in rules:
-        if rule == "initial_state" and p.get("use_offsets", True):
+        if rule == "initial.state" and p.get("use_offsets", True):
             continue
-        value = p[name]
-        check_rule(label, rule, int(value) if rule in ("axis", "law") else float(value))
+        check_value(label, rule, p[name])
 
 
 def body_values(config: Config) -> dict[str, Any]:
@@ -136,7 +152,7 @@ def body_config(p: Mapping[str, Any]) -> Config:
 
     Raises ParameterError naming the parameter.
     """
-    axis = check_rule("axis", "axis", int(p["axis"]))
+    axis = int(check_value("axis", "fmu.axis", p["axis"]))
     asteroid = Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
     spacecraft = Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
     return Config(asteroid=asteroid, spacecraft=spacecraft, equilibrium=EquilibriumChoice(axis=AXES[axis]))
@@ -147,7 +163,7 @@ def controller_config(p: Mapping[str, Any]) -> Config:
 
     Raises ParameterError naming the parameter.
     """
-    law = check_rule("law", "law", int(p["law"]))
+    law = int(check_value("law", "fmu.law", p["law"]))
     shaping = Shaping.from_etas(**{f"eta{k}": p[f"eta{k}"] for k in GAIN_INDICES})
     dissipation = Dissipation(
         law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],

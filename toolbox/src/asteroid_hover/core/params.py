@@ -28,10 +28,8 @@ import numpy as np
 
 __all__ = [
     "ParameterError",
-    "RULE_TEXT",
-    "RULE_PASSES",
-    "FIELD_RULES",
-    "check_rule",
+    "Rule",
+    "RULES",
     "Asteroid",
     "Spacecraft",
     "EquilibriumChoice",
@@ -50,73 +48,115 @@ class ParameterError(ValueError):
     """An invalid parameter; the message names the field and the rule."""
 
 
-#: The rules of the parameter checks and their text.  A violation reads
-#: ``"{field}: {RULE_TEXT[rule]}, got {value!r}"``.  The Python checks and the native
-#: FMUs' C (generated from :data:`FIELD_RULES` and the FMU tables of
-#: :mod:`.fmu_parameters`) apply this one list.
-RULE_TEXT = {
-    "finite": "must be finite",
-    "positive": "must be > 0",
-    "nonnegative": "must be >= 0",
-    "eta13_sign": "must be <= 0 (eq 70 needs eta13 < 0)",
-    "finite_nonnegative": "must be finite and >= 0",
-    "limit": "must be finite and >= 0 (0 = unlimited)",
-    "open_unit": "must be in (0, 1)",
-    "initial_state": "initial state must be finite",
-    "axis": "must be 0, 1, 2 or 3 (+u, -u, +v, -v)",
-    "law": "must be 0 (shaping only), 1 (paper) or 2 (damping)",
-}
-#: Which values pass each rule (the C twins are in codegen/c/ah_rules.c).
-RULE_PASSES = {
-    "finite": math.isfinite,
-    "positive": lambda x: math.isfinite(x) and x > 0.0,
-    "nonnegative": lambda x: math.isfinite(x) and x >= 0.0,
-    "eta13_sign": lambda x: math.isfinite(x) and x <= 0.0,
-    "finite_nonnegative": lambda x: math.isfinite(x) and x >= 0.0,
-    "limit": lambda x: math.isfinite(x) and x >= 0.0,
-    "open_unit": lambda x: 0.0 < x < 1.0,
-    "initial_state": math.isfinite,
-    "axis": lambda x: 0 <= x < 4,
-    "law": lambda x: 0 <= x < 3,
-}
-#: The rule of each scalar config field with a range (every number must also be finite).
-FIELD_RULES = {
-    "asteroid.mu": "positive", "asteroid.radius": "positive", "asteroid.omega": "positive",
-    "asteroid.c20": "finite", "asteroid.c22": "finite",
-    "spacecraft.mass": "positive",
-    "dissipation.eta13_base": "eta13_sign", "dissipation.eta13_growth": "positive",
-    "dissipation.eta13_time": "positive", "dissipation.epsilon": "nonnegative",
-}
+@dataclass(frozen=True)
+class Rule:
+    """The range rule of one scalar field, as data (so that other languages can be generated from it).
+
+    A value x passes when ``low < x`` (``low_open``) or ``low <= x``, and ``x <= high``
+    (``x < high`` when ``high_open``); ``message`` is the rule as the error states it.
+    The native FMUs' C applies the same rules with the same messages (generated from
+    :data:`RULES` by :mod:`asteroid_hover.codegen`).  The bounds keep every derived
+    quantity (tau0, Ixx, the synchronous radius (mu / omega^2)^(1/3), eta13(t)) far from
+    overflow and underflow in double precision while admitting every physical case.
+    """
+
+    field: str
+    low: float
+    high: float
+    low_open: bool
+    message: str
+    high_open: bool = False
+
+    def passes(self, x: float) -> bool:
+        """Whether x is within the bounds (a NaN never is)."""
+        return (x > self.low if self.low_open else x >= self.low) and (x < self.high if self.high_open
+                                                                         else x <= self.high)
+
+    def check(self, x: float, name: str | None = None) -> float:
+        """x itself, or ParameterError naming ``name`` (default: the rule's field)."""
+        ok = self.passes(x)
+        if not ok:
+            raise ParameterError(f"{name or self.field}: must be {self.message}, got {x:g}")
+        return x
 
 
-def check_rule(name: str, rule: str, value: Any) -> Any:
-    """``value`` if it passes ``rule`` (a key of :data:`RULE_TEXT`), else ParameterError."""
-    if not RULE_PASSES[rule](value):
-        raise ParameterError(f"{name}: {RULE_TEXT[rule]}, got {value!r}")
-    return value
+def _rule(field: str, low: float, high: float, low_open: bool, why: str = "", high_open: bool = False) -> Rule:
+    lo = f"> {low:g}" if low_open else f">= {low:g}"
+    hi = f"< {high:g}" if high_open else f"<= {high:g}"
+    symmetric = low == -high and not (low_open or high_open)
+    text = f"within +-{high:g}" if symmetric else f"{lo} and {hi}"
+    return Rule(field, low, high, low_open, text + (f" ({why})" if why else ""), high_open)
 
 
-def _field(name: str, value: Any) -> float:
-    """A config field checked against its rule in :data:`FIELD_RULES`."""
-    return check_rule(name, FIELD_RULES[name], _finite(name, value))
+#: Range rules of the scalar fields (vector fields apply theirs to each entry), by field;
+#: the ``fmu.*`` rules are those of the FMU parameters that are no config field (the
+#: integrator settings, the actuator limits, the integer codes of the axis and the law).
+#: One list: the config checks, the pythonfmu slaves and the native FMUs' C apply it.
+RULES: dict[str, Rule] = {r.field: r for r in (
+    _rule("asteroid.mu", 0.0, 1e22, True, "m^3/s^2; the Sun is 1.3e20"),
+    _rule("asteroid.c20", -100.0, 100.0, False),
+    _rule("asteroid.c22", -100.0, 100.0, False),
+    _rule("asteroid.radius", 1e-3, 1e10, False, "m"),
+    _rule("asteroid.omega", 1e-12, 1e3, False, "rad/s"),
+    _rule("asteroid.body_radius", 0.0, 1e10, True, "m"),
+    _rule("spacecraft.mass", 1e-6, 1e12, False, "kg"),
+    _rule("spacecraft.inertia", 1e-12, 1e24, False, "kg m^2"),
+    _rule("spacecraft.ixx_per_mass", 1e-12, 1e8, False, "m^2"),
+    _rule("spacecraft.sigma_x", -1e6, 1e6, False),
+    _rule("spacecraft.sigma_y", -1e6, 1e6, False),
+    _rule("shaping.W", -1e15, 1e15, False, "N m, N/m or N"),
+    _rule("dissipation.eta13_base", -1e15, 0.0, False, "eq 70 needs eta13 < 0"),
+    _rule("dissipation.eta13_growth", 0.0, 1e6, True),
+    _rule("dissipation.eta13_time", 1e-9, 1e15, False, "s"),
+    _rule("dissipation.epsilon", 0.0, 1e6, False),
+    _rule("dissipation.damping_w", 0.0, 1e15, False, "N m s"),
+    _rule("dissipation.damping_v", 0.0, 1e15, False, "N s/m"),
+    _rule("initial.rotation_deg", -1e4, 1e4, False, "deg"),
+    _rule("initial.position_offset", -1e3, 1e3, False, "fraction of R_e"),
+    _rule("initial.rate_scale", -1e6, 1e6, False),
+    _rule("initial.state", -1e30, 1e30, False),
+    _rule("fmu.axis", 0, 3, False, "0, 1, 2, 3 = +u, -u, +v, -v"),
+    _rule("fmu.law", 0, 2, False, "0 = shaping only, 1 = paper, 2 = damping"),
+    _rule("fmu.rtol", 0.0, 1.0, True, "relative tolerance", high_open=True),
+    _rule("fmu.max_step", 0.0, 1e15, False, "s; 0 = unlimited"),
+    _rule("fmu.min_step", 0.0, 1e15, False, "s"),
+    _rule("fmu.max_torque", 0.0, 1e15, False, "N m; 0 = unlimited"),
+    _rule("fmu.max_force", 0.0, 1e15, False, "N; 0 = unlimited"),
+)}
 
 
-def _finite(name: str, value: Any) -> float:
+def _number(name: str, value: Any) -> float:
+    """A finite float from an int or float (TOML booleans and strings are no numbers)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name}: must be a number, got {value!r}")
     try:
         x = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: must be a number, got {value!r}") from None
-    return check_rule(name, "finite", x)
+    except OverflowError:  # an integer beyond the float range
+        raise ParameterError(f"{name}: must be finite, got {value}") from None
+    if not math.isfinite(x):
+        raise ParameterError(f"{name}: must be finite, got {x}")
+    return x
 
 
-def _positive(name: str, value: Any) -> float:
-    return check_rule(name, "positive", _finite(name, value))
+def _finite(name: str, value: Any, rule: str | None = None) -> float:
+    """A finite number, within ``RULES[rule or name]`` when there is one (``name`` may be ``field[i]``)."""
+    x = _number(name, value)
+    key = rule or name
+    return RULES[key].check(x, name) if key in RULES else x
 
 
-def _vector(name: str, value: Any, n: int = 3) -> tuple[float, ...]:
+def _positive(name: str, value: Any, rule: str | None = None) -> float:
+    x = _number(name, value)
+    if x <= 0.0:
+        raise ParameterError(f"{name}: must be > 0, got {x}")
+    return _finite(name, x, rule)
+
+
+def _vector(name: str, value: Any, n: int = 3, rule: str | None = None) -> tuple[float, ...]:
+    """n finite numbers, each within ``RULES[rule or name]`` (``rule=""``: finite only)."""
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) != n:
         raise ParameterError(f"{name}: must be a list of {n} numbers, got {value!r}")
-    return tuple(_finite(f"{name}[{i + 1}]", v) for i, v in enumerate(value))
+    return tuple(_finite(f"{name}[{i + 1}]", v, name if rule is None else rule) for i, v in enumerate(value))
 
 
 def _matrix3(name: str, value: Any) -> np.ndarray:
@@ -139,6 +179,10 @@ class Asteroid:
         Reference (mean equatorial) radius a_e [m].
     omega : float
         Rotation rate omega_T about the maximum-moment axis w [rad/s].
+    body_radius : float or None
+        Circumscribing radius of the body [m]: the largest distance of its surface from
+        the centre.  A relative equilibrium inside it is inside the body, where the
+        second-degree field is not valid.  None (the default) takes ``radius``.
     """
 
     mu: float = 94.0
@@ -146,10 +190,15 @@ class Asteroid:
     c22: float = 0.2
     radius: float = 500.0
     omega: float = 2.9089e-4
+    body_radius: float | None = None
 
     def __post_init__(self) -> None:
-        for key in ("mu", "radius", "omega", "c20", "c22"):
-            object.__setattr__(self, key, _field(f"asteroid.{key}", getattr(self, key)))
+        for key in ("mu", "radius", "omega"):
+            object.__setattr__(self, key, _positive(f"asteroid.{key}", getattr(self, key)))
+        for key in ("c20", "c22"):
+            object.__setattr__(self, key, _finite(f"asteroid.{key}", getattr(self, key)))
+        body = self.radius if self.body_radius is None else _positive("asteroid.body_radius", self.body_radius)
+        object.__setattr__(self, "body_radius", body)
 
     @property
     def tau0(self) -> float:
@@ -184,11 +233,12 @@ class Spacecraft:
     inertia: tuple[float, float, float] = (250000.0, 125000.0, 200000.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "mass", _field("spacecraft.mass", self.mass))
-        inertia = _vector("spacecraft.inertia", self.inertia)
+        object.__setattr__(self, "mass", _positive("spacecraft.mass", self.mass))
+        inertia = _vector("spacecraft.inertia", self.inertia, rule="")
         for i, name in enumerate(("Ixx", "Iyy", "Izz")):
             if inertia[i] <= 0.0:
                 raise ParameterError(f"spacecraft.inertia: {name} must be > 0, got {inertia[i]}")
+            _finite(f"spacecraft.inertia[{i + 1}] ({name})", inertia[i], "spacecraft.inertia")
         tol = 1e-12 * sum(inertia)
         for i, name in enumerate(("Ixx", "Iyy", "Izz")):
             others = sum(inertia) - inertia[i]
@@ -207,7 +257,8 @@ class Spacecraft:
         Iyy = Ixx (1 - sigma_x)/(1 - sigma_y)... solved exactly below.
         """
         m = _positive("spacecraft.mass", mass)
-        ixx = m * _positive("spacecraft.ixx_per_mass", ixx_per_mass)
+        ixx = RULES["spacecraft.inertia"].check(m * _positive("spacecraft.ixx_per_mass", ixx_per_mass),
+                                                "spacecraft.mass * ixx_per_mass (= Ixx, eq 64)")
         sx = _finite("spacecraft.sigma_x", sigma_x)
         sy = _finite("spacecraft.sigma_y", sigma_y)
         # Izz - Iyy = sx Ixx and Izz - Ixx = sy Iyy  =>  Iyy = Ixx (1 - sx)/(1 - sy).
@@ -283,6 +334,7 @@ class Shaping:
             raise ParameterError(f"shaping.W: must be 12x12, got shape {W.shape}")
         if not np.all(np.isfinite(W)):
             raise ParameterError("shaping.W: entries must be finite")
+        RULES["shaping.W"].check(float(np.abs(W).max(initial=0.0)), "shaping.W (largest |entry|)")
         if not np.allclose(W, W.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(W).max())):
             raise ParameterError("shaping.W: must be symmetric (eq 39)")
         W.setflags(write=False)
@@ -358,13 +410,12 @@ class Dissipation:
     def __post_init__(self) -> None:
         if self.law not in DISSIPATION_LAWS:
             raise ParameterError(f"dissipation.law: must be one of {DISSIPATION_LAWS}, got {self.law!r}")
-        for key in ("eta13_base", "eta13_growth", "eta13_time", "epsilon"):
-            object.__setattr__(self, key, _field(f"dissipation.{key}", getattr(self, key)))
+        object.__setattr__(self, "eta13_base", _finite("dissipation.eta13_base", self.eta13_base))
+        object.__setattr__(self, "eta13_growth", _positive("dissipation.eta13_growth", self.eta13_growth))
+        object.__setattr__(self, "eta13_time", _positive("dissipation.eta13_time", self.eta13_time))
+        object.__setattr__(self, "epsilon", _finite("dissipation.epsilon", self.epsilon))
         for key in ("damping_w", "damping_v"):
-            vec = _vector(f"dissipation.{key}", getattr(self, key))
-            if min(vec) < 0.0:
-                raise ParameterError(f"dissipation.{key}: entries must be >= 0, got {vec}")
-            object.__setattr__(self, key, vec)
+            object.__setattr__(self, key, _vector(f"dissipation.{key}", getattr(self, key)))
 
 
 @dataclass(frozen=True)
@@ -416,7 +467,7 @@ class Config:
 
 
 _KEYS: dict[str, set[str]] = {
-    "asteroid": {"mu", "c20", "c22", "radius", "omega"},
+    "asteroid": {"mu", "c20", "c22", "radius", "omega", "body_radius"},
     "spacecraft": {"mass", "inertia", "ixx_per_mass", "sigma_x", "sigma_y"},
     "equilibrium": {"axis", "root"},
     "shaping": {f"eta{k}" for k in range(1, 13)} | set(_W_BLOCKS),
@@ -526,6 +577,9 @@ def load_config(path: str | Path) -> Config:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                             "TOML files are UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

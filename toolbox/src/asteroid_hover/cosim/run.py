@@ -21,7 +21,7 @@ from ..fmu.native import NATIVE_SUBDIR, build_native_fmus
 from ..core.setup import Setup
 from .components import FMUController, FMUPlant
 from ..sim.results import SimulationResult
-from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 
 __all__ = ["PLANT_FMU", "CONTROLLER_FMU", "FMU_KINDS", "fmu_folder", "ensure_fmus", "cosimulate"]
 
@@ -65,8 +65,8 @@ def ensure_fmus(fmu_dir: str | Path, kind: str = "native", log: Callable[[str], 
 def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str | Path = "build/fmus",
                plant_fmu: str | Path | None = None, controller_fmu: str | Path | None = None,
                step: float | None = None, coupling: str | None = None, t_end: float | None = None,
-               output_step: float | None = None, rtol: float = DEFAULT_RTOL,
-               progress: bool = True, fmus: str = "native") -> SimulationResult:
+               output_step: float | None = None, rtol: float = PLANT_RTOL,
+               progress: bool = False, fmus: str = "native") -> SimulationResult:
     """Co-simulate a scenario with the plant and controller FMUs.
 
     Parameters
@@ -87,6 +87,8 @@ def cosimulate(setup: Setup | Config, scenario: Scenario | str, *, fmu_dir: str 
         ``zoh-gauss-seidel``, ``zoh-jacobi`` or ``predictor-corrector`` (the default).
     rtol : float
         The plant FMU's integrator tolerance.
+    progress : bool
+        Show a progress bar (off by default: library calls are quiet; the CLI asks for it).
     fmus : {"native", "pythonfmu"}
         Which kind of FMU from ``fmu_dir`` (native by default: no Python in the FMUs).
 

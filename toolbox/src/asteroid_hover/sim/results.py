@@ -17,9 +17,10 @@ import numpy as np
 from ..core.components import INPUT_NAMES, attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import STATE_NAMES, casimir_residual
+from ..core.effort import effort_magnitudes
 from ..io import atomic_write_text, write_json
 
-__all__ = ["SimulationResult", "write_outputs"]
+__all__ = ["BEHAVIOURS", "behaviour", "SimulationResult", "write_outputs"]
 
 
 @dataclass
@@ -37,7 +38,7 @@ class SimulationResult:
     controller : HoveringController
         Defines z_e and the modified energy F_C used for the monitored signals.
     status : str
-        "ok", or "incomplete" / "failed" with ``message`` saying why.
+        "ok", or "incomplete" / "failed" / "interrupted" (Ctrl-C) with ``message`` saying why.
     stats : dict
         Effort integrals and run statistics: ``torque_impulse_Nms`` (integral of |T| dt),
         ``force_impulse_Ns`` (integral of |F| dt), ``peak_torque_Nm``, ``peak_force_N``,
@@ -82,6 +83,7 @@ class SimulationResult:
         """Figures of merit (the JSON summary; the co-simulation writes the same keys)."""
         pos, att, E = self.position_error, self.attitude_error_deg, self.energy_error
         m = self.controller.model.m
+        torque, force = effort_magnitudes(self.u.T)
         s = {
             "scenario": self.scenario,
             "status": self.status,
@@ -99,14 +101,15 @@ class SimulationResult:
             "max_relative_energy_change": float(np.max(np.abs(E - E[0])) / max(abs(E[0]), 1e-300)),
             "energy_non_increasing": bool(np.all(np.diff(E) <= 1e-9 * max(abs(E[0]), 1e-300))),
             "max_casimir_drift": float(self.casimir_drift.max()),
-            "peak_torque_Nm": float(self.stats.get("peak_torque_Nm", np.linalg.norm(self.u[:, :3], axis=1).max())),
-            "peak_force_N": float(self.stats.get("peak_force_N", np.linalg.norm(self.u[:, 3:], axis=1).max())),
+            "peak_torque_Nm": float(self.stats.get("peak_torque_Nm", torque.max())),
+            "peak_force_N": float(self.stats.get("peak_force_N", force.max())),
             "torque_impulse_Nms": float(self.stats.get("torque_impulse_Nms", math.nan)),
             "delta_v_m_s": float(self.stats.get("force_impulse_Ns", math.nan)) / m,
             "time_to_1m_0.1deg_s": _settling_time(self.t, pos, att),
             "wall_s": float(self.stats.get("wall_s", math.nan)),
         }
         s.update({k: v for k, v in self.stats.items() if k not in s and not k.startswith("_")})
+        s["behaviour"] = behaviour(s)
         return s
 
     # ---------------------------------------------------------------- writers
@@ -121,8 +124,9 @@ class SimulationResult:
         return cols
 
     def to_csv(self) -> str:
+        """The columns as CSV; each header names its unit, ``"time [s]"``, ``"R[1] [m]"``."""
         cols = self.columns()
-        header = ",".join(f'"{n}"' for n in cols)
+        header = ",".join(f'"{n} [{_unit(n)}]"' for n in cols)
         data = np.column_stack(list(cols.values()))
         lines = [header] + [",".join(f"{v:.17g}" for v in row) for row in data]
         return "\n".join(lines) + "\n"
@@ -130,6 +134,48 @@ class SimulationResult:
     def write(self, out_dir: str | Path, figures: bool = True) -> dict[str, Path]:
         """Write ``timeseries.csv``, ``summary.json`` and (optionally) PNG figures, each atomically."""
         return write_outputs(self, out_dir, figures)
+
+
+#: Units of the CSV columns, by the name's block (the part before "[").
+_UNITS = {"time": "s", "Pi": "N m s", "alpha": "1", "beta": "1", "gamma": "1", "R": "m", "P": "kg m/s",
+          "T": "N m", "F": "N", "H": "J", "energy_error": "J", "casimir_residual": "1", "position_error": "m",
+          "attitude_error_deg": "deg"}
+
+
+def _unit(name: str) -> str:
+    return _UNITS[name.split("[")[0]]
+
+
+#: Behaviours of a run (:func:`behaviour`), judged on the horizon it ran.
+BEHAVIOURS = ("diverges", "diverging", "converges", "converging", "bounded", "incomplete")
+
+
+def behaviour(summary: dict[str, Any]) -> str:
+    """What the run did over its horizon (``summary["t_end"]``), from its figures of merit.
+
+    ``incomplete``: the run stopped early (its status is not ``ok``);
+    ``diverges``: the position error grew beyond 10x its initial value or 1 km;
+    ``diverging``: not that far yet, but it ends at its largest (within 10 %) and 20 % above
+    its start (an unstable run on a short horizon);
+    ``converges``: final |R - R_e| below 1 % of its maximum and F_C - F_C(z_e) below 1 % of its start;
+    ``converging``: not yet, but F_C never increased, lost at least 10 %, and |R - R_e| ends
+    below its start (a dissipative law on a short horizon);
+    ``bounded``: none of these (a libration that keeps its energy).
+    """
+    if summary["status"] != "ok":
+        return "incomplete"
+    pos0, pos1, pos_max = (summary["initial_position_error_m"], summary["final_position_error_m"],
+                           summary["max_position_error_m"])
+    if pos_max > max(10.0 * pos0, 1000.0):
+        return "diverges"
+    if pos1 >= 0.9 * pos_max and pos1 > 1.2 * pos0:
+        return "diverging"
+    E0, E1 = abs(summary["initial_energy_error_J"]), abs(summary["final_energy_error_J"])
+    if pos1 < 0.01 * pos_max and E1 < 0.01 * E0:
+        return "converges"
+    if summary["energy_non_increasing"] and E1 <= 0.9 * E0 and pos1 < pos0:
+        return "converging"
+    return "bounded"
 
 
 def _settling_time(t: np.ndarray, pos: np.ndarray, att: np.ndarray) -> float | None:
@@ -149,7 +195,7 @@ def write_outputs(result: SimulationResult, out_dir: str | Path, figures: bool =
         "json": write_json(out / "summary.json", result.summary()),
     }
     if figures:
-        from .plots import plot_result
+        from .plots import plot_result  # matplotlib: only when figures are asked for
 
         paths.update(plot_result(result, out))
     return paths

@@ -30,22 +30,26 @@ import time as _time
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..core.components import STATE_SCALE, ControllerComponent, PlantComponent
+from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
+from ..core.effort import AUGMENTED_SCALE, closed_loop_with_effort, effort_figures, effort_magnitudes
 from ..core.integrator import DOP853, IntegrationError
 from ..core.params import Config
-from ..core.scenarios import DEFAULT_RTOL, Scenario, get_scenario
+from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
-from ..coupling import run_coupled
+from ..coupling import run_coupled, stop_requested
 from .results import SimulationResult
 
-__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "DEFAULT_RTOL"]
+__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "ENGINE"]
+
+#: The ``engine`` of an in-process result (the co-simulation's is ``fmpy``).
+ENGINE = "python"
 
 
 def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | None = None,
              sample_step: float | None = None, coupling: str | None = None,
-             output_step: float | None = None, rtol: float = DEFAULT_RTOL,
-             progress: bool = True) -> SimulationResult:
+             output_step: float | None = None, rtol: float = PLANT_RTOL,
+             progress: bool = False) -> SimulationResult:
     """Run a scenario in-process; keyword arguments override the scenario's settings.
 
     Parameters
@@ -61,6 +65,8 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
         Coupling of a sampled controller.
     rtol : float
         Integrator relative tolerance (absolute tolerances scaled per component).
+    progress : bool
+        Show a progress bar (off by default: library calls are quiet; the CLI asks for it).
     """
     setup = Setup.of(setup)
     if isinstance(scenario, str):
@@ -73,21 +79,12 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
 
 
 def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
-                        rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
+                        rtol: float = PLANT_RTOL, progress: bool = False) -> SimulationResult:
     """Integrate plant and controller as one ODE, sampling every ``output_step``."""
-    model = controller.model
-
-    def rhs(t: float, y: np.ndarray) -> list[float]:
-        z = y[:18]
-        u = controller.control(t, z)
-        dz = model.rhs_list(z.tolist(), u.tolist())
-        return [*dz, float(np.sqrt(u[0] ** 2 + u[1] ** 2 + u[2] ** 2)),
-                float(np.sqrt(u[3] ** 2 + u[4] ** 2 + u[5] ** 2))]
-
-    # Scales of the two effort integrals: 1e2 N m s and 1e2 N s.  The step budget per
-    # output interval (a mean step of ~20 ms) ends a chattering run quickly: a smooth
-    # law needs at most ~110 steps per 20 s interval here.
-    ode = DOP853(rhs, rtol=rtol, atol=rtol * np.r_[STATE_SCALE, 1e2, 1e2], min_step=1e-6,
+    # The step budget per output interval (a mean step of ~20 ms) ends a chattering run
+    # quickly: a smooth law needs at most ~110 steps per 20 s interval here.
+    ode = DOP853(closed_loop_with_effort(controller.model, controller), rtol=rtol, atol=rtol * AUGMENTED_SCALE,
+                 min_step=1e-6,
                  max_steps=2_000 + int(50 * scenario.output_step))
     grid = _grid(scenario.t_end, scenario.output_step)
     ys = [np.r_[z0, 0.0, 0.0]]
@@ -97,9 +94,14 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
               desc=f"simulate {scenario.name}") as bar:
         for t0, t1 in zip(grid[:-1], grid[1:]):
             try:
+                if stop_requested():
+                    raise KeyboardInterrupt
                 ys.append(ode.integrate(t0, ys[-1], t1))
             except IntegrationError as exc:
                 status, message = "failed", f"integration stopped: {exc}"
+                break
+            except KeyboardInterrupt:  # Ctrl-C: keep the samples done
+                status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t0:g} s"
                 break
             bar.update(1)
     wall = _time.perf_counter() - wall0
@@ -108,25 +110,23 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     z = Y[:, :18]
     u = controller.control(t, z)
     stats = {
-        "mode": "continuous", "rtol": rtol,
-        "torque_impulse_Nms": float(Y[-1, 18]), "force_impulse_Ns": float(Y[-1, 19]),
-        "peak_torque_Nm": float(np.linalg.norm(u[:, :3], axis=1).max()),
-        "peak_force_N": float(np.linalg.norm(u[:, 3:], axis=1).max()),
+        "mode": "continuous", "engine": ENGINE, "rtol": rtol,
+        **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
         "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
     }
     return SimulationResult(t, z, u, controller, scenario.name, scenario.t_end, status, message, stats)
 
 
 def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
-                     rtol: float = DEFAULT_RTOL, progress: bool = True) -> SimulationResult:
+                     rtol: float = PLANT_RTOL, progress: bool = False) -> SimulationResult:
     """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling``."""
     plant = PlantComponent(controller.model, z0, controller.equilibrium, rtol=rtol)
     h = float(scenario.sample_step)
     record_every = max(1, int(round(scenario.output_step / h)))
     run = run_coupled(plant, ControllerComponent(controller), scenario.t_end, h, scenario.coupling,
                       record_every=record_every, progress=progress)
-    stats = dict(run.stats, mode="sampled", rtol=rtol, rhs_evaluations=plant.integrator.nfev)
-    status = "failed" if run.status != "ok" else "ok"
+    stats = dict(run.stats, mode="sampled", engine=ENGINE, rtol=rtol, rhs_evaluations=plant.integrator.nfev)
+    status = run.status if run.status in ("ok", "interrupted") else "failed"
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
                             status, run.message, stats)
 

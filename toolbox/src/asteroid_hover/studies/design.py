@@ -16,9 +16,10 @@ overrides (:func:`asteroid_hover.studies.batch.case_id`).
     energy-Casimir verdict (:func:`~asteroid_hover.analysis.energy_casimir.analyse`) and the
     linear verdict (eigenvalues of the reduced 12-state linearisation,
     :func:`~asteroid_hover.analysis.linear.reduced_plant`), with the region
-    ``energy-casimir stable`` (certified: Lyapunov stable), ``spectrally stable only``
-    (all eigenvalues on the imaginary axis, no certificate: e.g. gyroscopic
-    stabilisation) or ``unstable`` (an eigenvalue with Re > 0); grid points without
+    ``energy-Casimir certified`` (Lyapunov stable), ``spectrally stable (marginal), not
+    certified`` (all eigenvalues on the imaginary axis, no certificate: e.g. gyroscopic
+    stabilisation; undecided nonlinearly) or ``linearly unstable`` (an eigenvalue with
+    Re > 0), the words of :mod:`asteroid_hover.analysis.verdicts`; grid points without
     a physical spacecraft are ``non-physical``, those where eq 16 has no root
     ``no equilibrium``.
 ``gain-study``  (:func:`gain_study`)
@@ -39,14 +40,25 @@ import re
 import time as _time
 import tomllib
 from copy import deepcopy
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..analysis.energy_casimir import analyse, tangent_basis
+from ..analysis.gains import common_scale, min_gains
+from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant
+from ..analysis.verdicts import EC_CERTIFIED, EC_NOT_CERTIFIED, LINEARLY_UNSTABLE, SPECTRALLY_STABLE, combined
+from ..core.controllers import HoveringController
+from ..core.dynamics import Model
+from ..core.equilibrium import radial_roots
+from ..core.params import (GAIN_INDICES, PAPER_GAINS, Config, EquilibriumChoice, ParameterError, Shaping,
+                           config_from_dict, load_config)
+from ..core.setup import Setup
 from ..io import PRESET_DIR, jsonable, write_json, write_table
-from .batch import Study, StudySpecError, per_case, run_study
-from ..core.params import GAIN_INDICES, PAPER_GAINS, ParameterError, config_from_dict
+from ..sim.simulate import simulate
+from .batch import Study, StudySpecError, clear_outputs, per_case, run_study
 
 __all__ = [
     "PARAMETERS", "REGIONS", "StudySpecError", "resolve_name", "load_base", "apply_overrides", "parse_grid",
@@ -71,7 +83,8 @@ PARAMETERS: dict[str, tuple[str, str, str]] = {
 _DOTTED = {v[0]: k for k, v in PARAMETERS.items()}
 
 #: Regions of the stability map.
-REGIONS = ("energy-casimir stable", "spectrally stable only", "unstable", "non-physical", "no equilibrium")
+REGIONS = (EC_CERTIFIED, f"{SPECTRALLY_STABLE}, {EC_NOT_CERTIFIED}", LINEARLY_UNSTABLE, "non-physical",
+           "no equilibrium")
 REGION_COLORS = ("#2ca02c", "#1f77b4", "#d62728", "#bbbbbb", "#444444")
 
 #: The preset folder (repository layout).
@@ -210,26 +223,20 @@ def default_out(name: str) -> Path:
 
 
 # --------------------------------------------------------------------------- natural stability
-def natural_stability(config, shaping=None) -> dict[str, Any]:
+def natural_stability(setup: Setup | Config, shaping: Shaping | None = None) -> dict[str, Any]:
     """Energy-Casimir and linear verdicts of the configured relative equilibrium.
 
-    ``shaping=None``: the natural (uncontrolled) equilibrium.  Returns R_e [m], the
+    ``setup`` is the worked-out setup (a config is worked out here: once per grid
+    point); ``shaping=None``: the natural (uncontrolled) equilibrium.  Returns R_e [m], the
     energy-Casimir verdict, the violated sign conditions, the number of non-positive
     tangent eigenvalues, the largest real part of the reduced linearisation [1/s],
     the linear verdict and the region (see :data:`REGIONS`).
     """
-    from ..core.dynamics import Model
-    from ..analysis.energy_casimir import analyse, tangent_basis
-    from ..core.equilibrium import find_equilibrium
-    from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant
-
-    model = Model(config.asteroid, config.spacecraft)
-    eq = find_equilibrium(config, model)
+    setup = Setup.of(setup)
+    model, eq = setup.model, setup.equilibrium
     ec = analyse(model, eq, shaping)
     Ar, Br, V, _ = reduced_plant(model, eq.z_e)
     if shaping is not None and not shaping.is_zero:
-        from ..core.controllers import HoveringController
-
         Ar = Ar + Br @ controller_jacobian(HoveringController(model, eq, shaping), eq.z_e) @ V
     ev = np.linalg.eigvals(Ar * REDUCED_SCALE[None, :] / REDUCED_SCALE[:, None])
     verdict = classify_spectrum(ev)
@@ -244,7 +251,7 @@ def natural_stability(config, shaping=None) -> dict[str, Any]:
     index = int(np.sum(np.linalg.eigvalsh(M * d[:, None] * d[None, :]) <= 0.0))
     if ec.stable:
         region = REGIONS[0]
-    elif verdict != "unstable":
+    elif verdict != LINEARLY_UNSTABLE:
         region = REGIONS[1]
     else:
         region = REGIONS[2]
@@ -257,6 +264,7 @@ def natural_stability(config, shaping=None) -> dict[str, Any]:
         "min_tangent_eigenvalue": float(ec.tangent_eigenvalues[0]),
         "max_real_part": float(np.max(ev.real)),
         "linear_verdict": verdict,
+        "verdict": combined(bool(ec.stable), verdict)[0],
         "region": region,
     }
 
@@ -280,7 +288,7 @@ def stability_map_chunk(params_list: Sequence[dict], context: dict) -> list[dict
 
 
 _MAP_COLUMNS = ("R_e", "n_roots", "energy_casimir_stable", "violated", "n_nonpositive", "min_tangent_eigenvalue",
-                "max_real_part", "linear_verdict", "region", "note")
+                "max_real_part", "linear_verdict", "verdict", "region", "note")
 
 
 def stability_map_study(base: Mapping[str, Any], grid: Mapping[str, Sequence[float]], name: str = "map-stability",
@@ -321,9 +329,7 @@ def write_stability_map(run, study: Study, out: Path, base: Mapping[str, Any], b
     counts = {r: int((table["region"] == r).sum()) for r in REGIONS}
     base_point = {}
     try:
-        from ..core.params import config_from_dict as _cfd
-
-        cfg = _cfd(base)
+        cfg = config_from_dict(base)
         base_values = {n: _base_value(cfg, n, base) for n in varied}
         res = natural_stability(cfg)
         base_point = {"values": base_values, "region": res["region"], "max_real_part": res["max_real_part"],
@@ -360,15 +366,14 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
     """``map.png``: region, Hessian index and log10 of the largest real part over the first two varied parameters.
 
     Panels: the region; the number of non-positive tangent eigenvalues of the
-    projected Hessian (0 = energy-Casimir stable); log10 of the largest real part of
+    projected Hessian (0 = energy-Casimir certified); log10 of the largest real part of
     the linearisation at the unstable points.  A third varied parameter gives one
     row of panels per value (up to 6); one varied parameter gives strips.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib import colormaps
     from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
     from ..sim.plots import save_figure
@@ -378,8 +383,8 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
     facets = sorted(table[varied[2]].unique())[:6] if len(varied) > 2 else [None]
     cmap = ListedColormap(REGION_COLORS)
     norm = BoundaryNorm(np.arange(-0.5, len(REGIONS) + 0.5), cmap.N)
-    fig, axes = plt.subplots(len(facets), 3, figsize=(17, 4.8 * len(facets)), squeeze=False,
-                             constrained_layout=True)
+    fig = Figure(figsize=(17, 4.8 * len(facets)), layout="constrained")
+    axes = fig.subplots(len(facets), 3, squeeze=False)
 
     def edges(v: list[float]) -> np.ndarray:
         v = np.asarray(v, float)
@@ -400,17 +405,17 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
             i, j = iy[y] if len(varied) > 1 else 0, ix[x]
             C[i, j] = region_code.get(reg, np.nan)
             Nn[i, j] = nn
-            M[i, j] = np.log10(mrp) if (reg == "unstable" and mrp > 0) else np.nan
+            M[i, j] = np.log10(mrp) if (reg == LINEARLY_UNSTABLE and mrp > 0) else np.nan
         X, Y = edges(xs), edges(ys)
         row[0].pcolormesh(X, Y, np.ma.masked_invalid(C), cmap=cmap, norm=norm)
         top = int(np.nanmax(Nn)) if np.any(np.isfinite(Nn)) else 1
-        pn = row[1].pcolormesh(X, Y, np.ma.masked_invalid(Nn), cmap=plt.get_cmap("viridis", top + 1),
+        pn = row[1].pcolormesh(X, Y, np.ma.masked_invalid(Nn), cmap=colormaps["viridis"].resampled(top + 1),
                                vmin=-0.5, vmax=top + 0.5)
         fig.colorbar(pn, ax=row[1], label="non-positive tangent eigenvalues of the Hessian",
                      ticks=range(top + 1))
         pm = row[2].pcolormesh(X, Y, np.ma.masked_invalid(M), cmap="magma")
         fig.colorbar(pm, ax=row[2], label="log10 max Re(s) [1/s]")
-        titles = ("region", "Hessian index (0: energy-Casimir stable)", "largest real part (unstable points)")
+        titles = ("region", "Hessian index (0: energy-Casimir certified)", "largest real part (unstable points)")
         for ax, title in zip(row, titles):
             ax.set_xlabel(f"{varied[0]} [{PARAMETERS[varied[0]][1]}]")
             ax.set_ylabel(f"{varied[1]} [{PARAMETERS[varied[1]][1]}]" if len(varied) > 1 else "")
@@ -420,7 +425,7 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
                 by = base_values[varied[1]] if len(varied) > 1 else 0.0
                 ax.plot([bx], [by], marker="*", ms=14, mfc="yellow", mec="black", ls="none")
     handles = [Patch(color=c, label=r) for r, c in zip(REGIONS, REGION_COLORS)]
-    handles.append(plt.Line2D([], [], marker="*", ms=12, mfc="yellow", mec="black", ls="none", label="base config"))
+    handles.append(Line2D([], [], marker="*", ms=12, mfc="yellow", mec="black", ls="none", label="base config"))
     fig.legend(handles=handles, fontsize=8, loc="outside lower center", ncol=len(handles))
     fig.suptitle("Natural relative equilibrium: energy-Casimir and linear verdicts")
     return {"map": str(save_figure(fig, out / "map.png"))}
@@ -428,15 +433,13 @@ def plot_stability_map(table, varied: list[str], out: Path, base_values: dict | 
 
 def pd_float(series) -> np.ndarray:
     """A table column as floats (missing values NaN)."""
-    import pandas as pd
+    import pandas as pd  # optional (the studies extra)
 
     return pd.to_numeric(series, errors="coerce").to_numpy(dtype=float)
 
 
 # --------------------------------------------------------------------------- gain study
 def _gain_point(params: dict, context: dict) -> dict:
-    from ..core.params import Shaping
-
     cfg = apply_overrides(context["base"], {k: v for k, v in params.items() if k != "pair"})
     etas = {f"eta{k}": cfg.shaping.eta(k) for k in range(1, 13)}
     out = natural_stability(cfg, Shaping.from_etas(**etas))
@@ -451,10 +454,6 @@ def gain_pair_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
 
 
 def _gain_sim(params: dict, context: dict) -> dict:
-    from ..sim.simulate import simulate
-
-    from dataclasses import replace
-
     cfg = apply_overrides(context["base"], {k: v for k, v in params.items() if k.startswith("eta")})
     pert = context["perturbations"][params["perturbation"]]
     cfg = cfg.with_(initial=replace(cfg.initial, position_offset=tuple(pert["position_offset"]),
@@ -535,9 +534,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
     whether the simulation agrees.  The "large" runs are reported, not judged: they show
     how far the certified neighbourhood reaches.
     """
-    import pandas as pd
-
-    from ..analysis.gains import common_scale, min_gains
+    import pandas as pd  # optional (the studies extra)
 
     if not (horizon > 0 and output_step > 0 and horizon >= 10 * output_step):
         raise StudySpecError("gain-study: need horizon > 0, output step > 0 and at least 10 samples")
@@ -545,12 +542,14 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
         for g in check_gains:
             resolve_name(g, [f"eta{k}" for k in GAIN_INDICES])
     base = load_base(base_path)
-    cfg = config_from_dict(base)
+    setup = Setup.from_config(config_from_dict(base))
+    cfg = setup.config
     out = Path(out_dir) if out_dir is not None else default_out("gain-study")
+    clear_outputs(out)  # its studies run in out/pairs and out/checks; its own table is here
     pair_study = gain_pair_study(base, pairs, n, decades)
     t0 = _time.perf_counter()
-    rows = [r.as_dict() for r in min_gains(cfg)]
-    scale = common_scale(cfg)
+    rows = [r.as_dict() for r in min_gains(setup)]
+    scale = common_scale(setup)
     thresholds = pd.DataFrame(rows)
     thresholds["unit"] = ["N/m" if g in ("eta10", "eta11", "eta12") else "N m" for g in thresholds["gain"]]
     t_thr = _time.perf_counter() - t0
@@ -581,8 +580,6 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
             over = {c["gain"]: c[c["gain"]]}
             cfg_c = apply_overrides(base, over)
             etas = {f"eta{k}": cfg_c.shaping.eta(k) for k in range(1, 13)}
-            from ..core.params import Shaping
-
             v = natural_stability(cfg_c, Shaping.from_etas(**etas))
             verdicts.append(v)
         sims["value"] = [c[c["gain"]] for _, c in sims.iterrows()]
@@ -599,7 +596,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
                 consistent.append(None)  # reported, not judged
             elif c["energy_casimir_stable"]:
                 consistent.append(bool(c["sim_bounded"]))
-            elif c["linear_verdict"] == "unstable" and c["predicted_growth"] > 50 * growth_limit:
+            elif c["linear_verdict"] == LINEARLY_UNSTABLE and c["predicted_growth"] > 50 * growth_limit:
                 consistent.append(not bool(c["sim_bounded"]))
             else:
                 consistent.append(None)  # not decisive: marginal spectrum or slow growth
@@ -630,19 +627,20 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
 
 
 def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """``pairs.png``: the region over each gain pair, and the config's own point with its own verdict."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.figure import Figure
 
     from ..sim.plots import save_figure
 
     table = table[table["status"] == "ok"]
     if "energy_casimir_stable" not in table.columns or not len(table):
         return {}
+    # The config's point is judged itself, not read off the (coarse) grid cell it falls in.
+    own = natural_stability(cfg, shaping=cfg.shaping)["region"]
     pairs = list(dict.fromkeys(table["pair"]))
-    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.6), squeeze=False, constrained_layout=True)
-    for ax, pair in zip(axes[0], pairs):
+    fig = Figure(figsize=(5.6 * len(pairs), 5.0), layout="constrained")
+    for ax, pair in zip(fig.subplots(1, len(pairs), squeeze=False)[0], pairs):
         a, b = pair.split(":")
         sub = table[(table["pair"] == pair) & (table[a] > 0) & (table[b] > 0)]
         xs, ys = sorted(sub[a].unique()), sorted(sub[b].unique())
@@ -651,27 +649,24 @@ def _plot_gain_pairs(table, cfg, out: Path) -> dict[str, str]:
         for _, r in sub.iterrows():
             ok = r["energy_casimir_stable"]
             lin = r["linear_verdict"]
-            S[iy[r[b]], ix[r[a]]] = 2 if ok is True else (1 if lin != "unstable" else 0)
-        from matplotlib.colors import ListedColormap
-
+            S[iy[r[b]], ix[r[a]]] = 2 if ok is True else (1 if lin != LINEARLY_UNSTABLE else 0)
         ax.pcolormesh(xs, ys, S, cmap=ListedColormap([REGION_COLORS[2], REGION_COLORS[1], REGION_COLORS[0]]),
                       vmin=-0.5, vmax=2.5, shading="nearest")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.plot([cfg.shaping.eta(int(a[3:]))], [cfg.shaping.eta(int(b[3:]))], "*", ms=14, mfc="yellow", mec="k")
+        ax.plot([cfg.shaping.eta(int(a[3:]))], [cfg.shaping.eta(int(b[3:]))], "*", ms=16,
+                mfc=REGION_COLORS[REGIONS.index(own)], mec="k", mew=1.2, label=f"the config: {own}")
+        ax.legend(fontsize=7, loc="lower right")
         ax.set_xlabel(f"{a} [{PARAMETERS[a][1]}]")
         ax.set_ylabel(f"{b} [{PARAMETERS[b][1]}]")
-        ax.set_title(f"{pair} (others at the config's values)")
-    fig.suptitle("Potential shaping: green energy-Casimir stable, blue spectrally stable only, red unstable")
+        ax.set_title(f"{pair} (others at the config's values)", fontsize=10)
+    fig.suptitle("Potential shaping over gain pairs: green energy-Casimir certified, blue spectrally stable "
+                 "(marginal) but not certified,\nred linearly unstable; the star is the config itself, "
+                 "coloured by its own verdict", fontsize=11)
     return {"pairs_figure": str(save_figure(fig, out / "pairs.png"))}
 
 
 # --------------------------------------------------------------------------- presets
-#: Largest distance of the body's surface from its centre [m] (approximate, see the TOML comments):
-#: the second-degree field is meaningless inside the circumscribing (Brillouin) sphere.
-PRESET_BODY_RADIUS = {"eros": 17_700.0, "itokawa": 270.0, "bennu": 290.0, "kleopatra": 140_000.0}
-
-
 def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str] = ("u", "-u", "v", "-v")) \
         -> list[dict[str, Any]]:
     """Equilibria of each preset's spacecraft on each axis, with their stability.
@@ -680,12 +675,6 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
     radius, the natural verdicts (energy-Casimir, linear, region) and the energy-Casimir
     verdict with the preset's shaping gains (the paper's eq 66 values).
     """
-    from dataclasses import replace
-
-    from ..core.dynamics import Model
-    from ..core.equilibrium import radial_roots
-    from ..core.params import EquilibriumChoice, load_config
-
     files = [Path(p) for p in paths] if paths else sorted(PRESET_DIR.glob("*.toml"))
     if not files:
         raise StudySpecError(f"presets: no parameter files found in {PRESET_DIR}")
@@ -693,7 +682,7 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
     for path in files:
         cfg = load_config(path)
         model = Model(cfg.asteroid, cfg.spacecraft)
-        body = PRESET_BODY_RADIUS.get(path.stem)
+        body = cfg.asteroid.body_radius  # the circumscribing radius: inside it, degree 2 is not valid
         for axis in axes:
             roots = radial_roots(model, axis)
             if not roots:
@@ -701,10 +690,11 @@ def preset_report(paths: Sequence[str | Path] | None = None, axes: Sequence[str]
                              "region": "no equilibrium"})
                 continue
             for i, r in enumerate(roots):
-                c = replace(cfg, equilibrium=EquilibriumChoice(axis=axis, root=i))
+                c = Setup.from_config(replace(cfg, equilibrium=EquilibriumChoice(axis=axis, root=i)))
                 row = {"preset": path.stem, "axis": axis, "root": i}
                 row.update(natural_stability(c))
-                row["R_e_over_body_radius"] = r / body if body else math.nan
+                row["R_e_over_body_radius"] = r / body
+                row["inside_body"] = bool(r < body)
                 ctrl = natural_stability(c, cfg.shaping) if not cfg.shaping.is_zero else {}
                 row["ec_stable_with_shaping"] = ctrl.get("energy_casimir_stable")
                 row["linear_verdict_with_shaping"] = ctrl.get("linear_verdict")

@@ -72,32 +72,27 @@ AhStatus ah_reset(AhInstance *in)
 }
 
 /* ------------------------------------------------------------------ building */
-static int rule_passes(int rule, double x)
+/* core.params.Rule.passes: within the bounds (a NaN never is). */
+static int range_passes(const AhRange *r, double x)
 {
-    switch (rule) {   /* the predicates of core.params.RULE_PASSES */
-    case AH_RULE_FINITE: case AH_RULE_INITIAL_STATE: return isfinite(x);
-    case AH_RULE_POSITIVE: return isfinite(x) && x > 0.0;
-    case AH_RULE_NONNEGATIVE: case AH_RULE_FINITE_NONNEGATIVE: case AH_RULE_LIMIT: return isfinite(x) && x >= 0.0;
-    case AH_RULE_ETA13_SIGN: return isfinite(x) && x <= 0.0;
-    case AH_RULE_OPEN_UNIT: return x > 0.0 && x < 1.0;
-    case AH_RULE_AXIS: return x >= 0 && x < 4;
-    case AH_RULE_LAW: return x >= 0 && x < 3;
-    default: return 0;
-    }
+    return (r->low_open ? x > r->low : x >= r->low) && (r->high_open ? x < r->high : x <= r->high);
 }
 
-/* The first violated rule of the table (core.fmu_parameters.check_parameters): 0 or -1. */
+/* The first violated rule of the table (core.fmu_parameters.check_parameters, with the
+ * messages of core.fmu_parameters.check_value and core.params.Rule.check): 0 or -1. */
 static int check_rules(const AhInstance *in, const AhRule *rules, int n, char *msg, size_t len)
 {
     for (int i = 0; i < n; i++) {
         const AhRule *r = &rules[i];
-        if (r->rule == AH_RULE_INITIAL_STATE && value_of(in, "use_offsets") != 0.0) continue;
+        if (r->explicit_state && value_of(in, "use_offsets") != 0.0) continue;
         double x = value_of(in, r->parameter);
-        if (!rule_passes(r->rule, x)) {
-            char got[64];
-            if (r->rule == AH_RULE_AXIS || r->rule == AH_RULE_LAW) snprintf(got, sizeof got, "%d", (int)x);
-            else ah_repr(x, got, sizeof got);
-            snprintf(msg, len, "%s: %s, got %s", r->label, ah_rule_text[r->rule], got);
+        if (!isfinite(x)) {
+            snprintf(msg, len, "%s: must be finite, got %s", r->label, isnan(x) ? "nan" : x > 0 ? "inf" : "-inf");
+            return -1;
+        }
+        const AhRange *range = &ah_ranges[r->range];
+        if (!range_passes(range, x)) {
+            snprintf(msg, len, "%s: must be %s, got %g", r->label, range->message, x);
             return -1;
         }
     }
@@ -149,8 +144,14 @@ static int build(AhInstance *in, char *msg, size_t len)
             off[i] = value_of(in, name);
         }
         ah_initial_state(pl->ref.z_e, pl->ref.R_e, rot, off, value_of(in, "rate_scale"), pl->z);
-    } else {
+    } else {   /* an explicit state (core.scenarios.initial_state): on the Casimir manifold */
         for (int i = 0; i < 18; i++) pl->z[i] = value_of(in, ah_initial_state_names[i]);
+        double residual = ah_casimir_residual(pl->z);
+        if (!(residual <= AH_CASIMIR_TOLERANCE)) {
+            snprintf(msg, len, "initial.state: off the Casimir manifold (eq 5) by %.3g (> %g): alpha, beta, gamma "
+                     "must be orthonormal unit vectors (max |C_i(z) - C_i(Sigma)|)", residual, AH_CASIMIR_TOLERANCE);
+            return -1;
+        }
     }
     for (int i = 0; i < 18; i++) {
         if (!isfinite(pl->z[i])) {
@@ -175,23 +176,12 @@ static int build(AhInstance *in, char *msg, size_t len)
     AhController *c = &in->s.ctl;
     memset(c, 0, sizeof *c);
     if (check_rules(in, ah_controller_rules, AH_N_CONTROLLER_RULES, msg, len) != 0) return -1;
-    for (int b = 0; b < 2; b++) {   /* core.params.Dissipation: damping entries >= 0 */
-        const char *key = b ? "damping_v" : "damping_w";
-        double d[3];
-        int bad = 0;
+    for (int b = 0; b < 2; b++) {   /* the damping entries (their range checked by the table) */
         for (int i = 0; i < 3; i++) {
             char name[32];
-            snprintf(name, sizeof name, "%s[%d]", key, i + 1);
-            d[i] = value_of(in, name);
-            bad |= d[i] < 0.0;
+            snprintf(name, sizeof name, "%s[%d]", b ? "damping_v" : "damping_w", i + 1);
+            c->g[(b ? AH_G_damping_v : AH_G_damping_w) + i] = value_of(in, name);
         }
-        if (bad) {
-            char r0[64], r1[64], r2[64];
-            ah_repr(d[0], r0, sizeof r0); ah_repr(d[1], r1, sizeof r1); ah_repr(d[2], r2, sizeof r2);
-            snprintf(msg, len, "dissipation.%s: entries must be >= 0, got (%s, %s, %s)", key, r0, r1, r2);
-            return -1;
-        }
-        for (int i = 0; i < 3; i++) c->g[(b ? AH_G_damping_v : AH_G_damping_w) + i] = d[i];
     }
     if (body_reference(in, &c->ref, msg, len) != 0) return -1;
     for (int i = 0; i < AH_N_GAINS; i++) {
@@ -435,9 +425,16 @@ AhStatus ah_do_step(AhInstance *in, double t, double h)
         return AH_DISCARD;
     }
     char msg[AH_MSG];
+    AhPlant saved = s->pl;   /* a discarded step leaves the component as it was (the integrator too) */
     if (ah_plant_step(&s->pl, t, h, msg, sizeof msg) != 0) {
+        s->pl = saved;
         ah_log(in, AH_ERROR, "%s: integration failed on [%.9g, %.9g] s: %s; step discarded", in->name, t, t + h,
                msg);
+        return AH_DISCARD;
+    }
+    if (!isfinite(ah_hamiltonian(s->pl.ref.k, s->pl.z))) {   /* the state overflowed its energy */
+        s->pl = saved;
+        ah_log(in, AH_ERROR, "%s: the state at t = %.9g s has a non-finite energy H; step discarded", in->name, t + h);
         return AH_DISCARD;
     }
 #else

@@ -203,6 +203,9 @@ static double error_norm(const double K[AH_N_STAGES + 1][18], double h, const do
         e5 += s5 * s5; e3 += s3 * s3;
     }
     double denom = e5 + 0.01 * e3;
+    /* A zero error is a perfect step; a NaN one (a non-finite state or derivative) stays NaN so
+     * that the step fails, never counts as perfect (core.integrator.DOP853._error_norm). */
+    if (isnan(denom)) return NAN;
     return denom > 0.0 ? h * e5 / sqrt(denom * 18.0) : 0.0;
 }
 
@@ -211,7 +214,8 @@ int ah_plant_step(AhPlant *pl, double t0, double hstep, char *msg, size_t n)
     AhIntegrator *o = &pl->ode;
     double t = t0, t1 = t0 + hstep;
     double y[18], f[18], K[AH_N_STAGES + 1][18], ys[18], y_new[18], scale[18];
-    double max_steps = 10000.0 + floor(100.0 * hstep);   /* PlantComponent.do_step's budget */
+    /* PlantComponent.do_step's budget: 10,000 + 100 h steps, never more than MAX_INTERNAL_STEPS */
+    double max_steps = floor(fmin(10000.0 + 100.0 * hstep, AH_MAX_INTERNAL_STEPS));
     memcpy(y, pl->z, sizeof y);
     if (t1 == t) { pl->t = t1; return 0; }
     ah_plant_rhs(pl, y, f);
@@ -248,7 +252,7 @@ int ah_plant_step(AhPlant *pl, double t0, double hstep, char *msg, size_t n)
             o->nfev += AH_N_STAGES;
             for (int i = 0; i < 18; i++) scale[i] = o->atol[i] + fmax(fabs(y[i]), fabs(y_new[i])) * o->rtol;
             double err = error_norm((const double (*)[18])K, h, scale);
-            if (!isfinite(err)) {
+            if (!isfinite(err) || !all_finite(y_new, 18)) {
                 snprintf(msg, n, "non-finite state or derivative near t = %.9g s", t);
                 return -1;
             }

@@ -1,0 +1,370 @@
+"""The model commands: ``equilibrium``, ``stability``, ``linear``, ``report``, ``build-fmus``, ``fmu-env``, ``doctor``.
+
+The numbers come from :class:`~asteroid_hover.core.setup.Setup` (the equilibrium,
+found once per command), :func:`asteroid_hover.analysis.energy_casimir.analyse`,
+the linear analysis and the report; these commands only print them.
+
+Examples
+--------
+>>> from asteroid_hover.cli.main import main
+>>> main(["stability", "--config", "models/paper.toml", "--json"])  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
+from ..analysis.export import write_mat, write_npz
+from ..analysis.linear import CASES, LinearAnalysis
+from ..analysis.verdicts import ec_word
+from ..core.dynamics import STATE_NAMES
+from ..core.equilibrium import Equilibrium, inside_body_message
+from ..core.params import Config, ParameterError
+from ..core.setup import Setup
+from ..fmu.build import build_fmus, write_variable_docs
+from ..fmu.host import check_host, fmu_env
+from ..fmu.native import build_native_fmus, cross_compiler
+from ..report.data import linear_summary
+from .common import PROG, add_command, add_config, add_json, add_out, print_json
+
+__all__ = ["register"]
+
+#: Units of the six state blocks of eq 1, for the tables.
+_BLOCK_UNITS = {"Pi": "kg m^2/s", "alpha": "-", "beta": "-", "gamma": "-", "R": "m", "P": "kg m/s"}
+
+
+# ------------------------------------------------------------------ shared pieces
+def _setup(path: Path) -> Setup:
+    """The worked-out setup (raises ParameterError); an equilibrium inside the body's
+    circumscribing radius is a loud warning on stderr (and ``inside_body`` in the JSON)."""
+    setup = Setup.load(path)
+    message = inside_body_message(setup.config, setup.equilibrium)
+    if message:
+        print(f"{PROG}: WARNING: {message}", file=sys.stderr)  # loud: an equilibrium the body would hit
+    return setup
+
+
+def _print_inside_body(config: Config, eq: Equilibrium) -> None:
+    message = inside_body_message(config, eq)
+    if message:
+        print(f"  WARNING: {message}")
+
+
+def _floats(values: np.ndarray | Sequence[float]) -> list[float]:
+    return [float(v) for v in np.ravel(values)]
+
+
+def _gains(config: Config) -> dict[str, float]:
+    """Non-zero diagonal gains eta_k of eqs 46-47 (the off-diagonal W is reported separately)."""
+    return {f"eta{k}": config.shaping.eta(k) for k in range(1, 13) if config.shaping.eta(k) != 0.0}
+
+
+def _equilibrium_json(config: Config, eq: Equilibrium) -> dict[str, Any]:
+    return {
+        "config": config.source,
+        "axis": eq.axis,
+        "R_e": eq.R_e,
+        "roots": list(eq.roots),
+        "z_e": _floats(eq.z_e),
+        "state_names": list(STATE_NAMES),
+        "multipliers": _floats(eq.multipliers),
+        "gradient_residual": eq.gradient_residual,
+        "body_radius": config.asteroid.body_radius,
+        "inside_body": inside_body_message(config, eq) is not None,
+    }
+
+
+# ------------------------------------------------------------------ equilibrium
+def _add_equilibrium(subparsers: argparse._SubParsersAction) -> None:
+    parser = add_command(
+        subparsers, "equilibrium", _cmd_equilibrium,
+        help="relative equilibrium z_e (eqs 14-17) on the configured axis",
+        description="Solve the radial balance (eq 16) on the axis of [equilibrium] and print "
+                    "R_e [m], all roots [m], z_e (eqs 14-15) and the multipliers mu_i [J] (eq 17).",
+    )
+    add_config(parser)
+    add_json(parser)
+
+
+def _cmd_equilibrium(args: argparse.Namespace) -> int:
+    setup = _setup(args.config)
+    config, eq = setup.config, setup.equilibrium
+    if args.json:
+        print_json(_equilibrium_json(config, eq))
+        return 0
+    roots = ", ".join(f"{r:.6f}" for r in eq.roots)
+    print(f"Relative equilibrium on the {eq.axis} axis ({config.source})")
+    _print_inside_body(config, eq)
+    print(f"  R_e                 {eq.R_e:.6f} m")
+    print(f"  roots of eq 16      {roots} m")
+    print(f"  |grad F(z_e)|       {eq.gradient_residual:.1e} (relative to |grad H(z_e)|)")
+    print()
+    print(f"  {'state z_e':<9} {'unit':<10} {'x':>14} {'y':>14} {'z':>14}")
+    for k, (block, unit) in enumerate(_BLOCK_UNITS.items()):
+        values = "".join(f"{v:>15.6e}" for v in eq.z_e[3 * k:3 * k + 3])
+        print(f"  {block:<9} {unit:<10}{values}")
+    print()
+    print("  multipliers (eq 17) [J]")
+    for i, value in enumerate(eq.multipliers, start=1):
+        print(f"  mu_{i}  {value:>15.6e}")
+    return 0
+
+
+# ------------------------------------------------------------------ stability
+def _add_stability(subparsers: argparse._SubParsersAction) -> None:
+    parser = add_command(
+        subparsers, "stability", _cmd_stability,
+        help="energy-Casimir stability of z_e, uncontrolled and with potential shaping",
+        description="Coefficients A1 ... D0 of eqs 26/49, the sign conditions of eqs 27/61 and the "
+                    "12 tangent eigenvalues of the projected Hessian (eqs 25/44), without control "
+                    "and with the [shaping] gains of the config (eqs 39, 45-48).",
+    )
+    add_config(parser)
+    parser.add_argument(
+        "--uncontrolled", action="store_true",
+        help="show only the uncontrolled analysis in the table (--json always has both)",
+    )
+    add_json(parser)
+
+
+def _cmd_stability(args: argparse.Namespace) -> int:
+    setup = _setup(args.config)
+    config, model, eq = setup.config, setup.model, setup.equilibrium
+    with np.errstate(all="ignore"):  # non-finite results are reported below, not warned about
+        free = analyse(model, eq)
+        shaped = analyse(model, eq, config.shaping)
+    for res in (free, shaped):
+        values = list((res.coefficients or {}).values()) + list(np.ravel(res.tangent_eigenvalues))
+        if not np.all(np.isfinite(values)):
+            raise ParameterError("asteroid, spacecraft: the energy-Casimir coefficients (eqs 26, 49) are not "
+                                 "finite for these parameters (their scales are too far apart for double precision)")
+    la = LinearAnalysis(setup)
+    cases = {"uncontrolled": la.case("uncontrolled"), "controlled": la.case("shaping")}
+    if args.json:
+        print_json({
+            **_equilibrium_json(config, eq),
+            "gains": _gains(config),
+            "shaping_W": config.shaping.W.tolist(),
+            "coefficients": free.coefficients,
+            "coefficients_controlled": shaped.coefficients,
+            "tangent_eigenvalues": _floats(free.tangent_eigenvalues),
+            "tangent_eigenvalues_controlled": _floats(shaped.tangent_eigenvalues),
+            "violated": free.violated,
+            "violated_controlled": shaped.violated,
+            "stable": free.stable,
+            "stable_controlled": shaped.stable,
+            "energy_casimir": ec_word(free.stable),
+            "energy_casimir_controlled": ec_word(shaped.stable),
+            **{f"{k}{'' if label == 'uncontrolled' else '_controlled'}": v
+               for label, c in cases.items()
+               for k, v in (("linear_verdict", c.linear_verdict), ("verdict", c.verdict[0]),
+                            ("verdict_reason", c.verdict[1]))},
+        })
+        return 0
+    columns = [("uncontrolled", free)] if args.uncontrolled else [("uncontrolled", free), ("controlled", shaped)]
+    print(f"Energy-Casimir stability on the {eq.axis} axis, R_e = {eq.R_e:.6f} m ({config.source})")
+    _print_inside_body(config, eq)
+    if not args.uncontrolled:
+        gains = ", ".join(f"{k} = {v:g}" for k, v in _gains(config).items()) or "none"
+        print(f"  potential-shaping gains: {gains}  (eta1-9 in N m, eta10-12 in N/m)")
+        if np.any(config.shaping.W - np.diag(np.diag(config.shaping.W))):
+            print("  plus off-diagonal blocks of W (eq 39)")
+    print()
+    _print_coefficient_table(columns)
+    print()
+    print("  tangent eigenvalues of P Hess P (eq 25 / 44), ascending:")
+    for label, res in columns:
+        values = [f"{v:>12.4e}" for v in res.tangent_eigenvalues]
+        print(f"  {label:<13}" + "".join(values[:6]))
+        print(f"  {'':<13}" + "".join(values[6:]))
+    print()
+    for label, res in columns:
+        c = cases[label]
+        print(f"  {label:<13}{_verdict(res)}; spectrum: {c.linear_verdict}")
+        print(f"  {'':<13}verdict: {c.verdict[0]} ({c.verdict[1]})")
+    return 0
+
+
+def _print_coefficient_table(columns: list[tuple[str, StabilityResult]]) -> None:
+    """Coefficients of eq 26 / 49 with the required sign of eq 27 / 61, one column per analysis."""
+    header = f"  {'coef':<5} {'required':<9}" + "".join(f"{label:>18}     " for label, _ in columns)
+    print(header)
+    for name in COEFFICIENT_NAMES:
+        row = f"  {name:<5} {'< 0' if REQUIRED_SIGNS[name] < 0 else '> 0':<9}"
+        for _, res in columns:
+            if res.coefficients is None:
+                row += f"{'n/a':>18}     "
+            else:
+                mark = "FAIL" if name in res.violated else "ok"
+                row += f"{res.coefficients[name]:>18.4e} {mark:<4}"
+        print(row)
+    if any(res.coefficients is None for _, res in columns):
+        print("  n/a: the gains couple the factors of eq 49; the eigenvalues decide")
+
+
+def _verdict(res: StabilityResult) -> str:
+    """The energy-Casimir test in the project's words: certified, or not certified and why."""
+    if res.stable:
+        return f"{ec_word(True)} (all 12 tangent eigenvalues > 0)"
+    negative = int(np.sum(res.tangent_eigenvalues <= 0.0))
+    failed = f"; violated: {', '.join(res.violated)}" if res.violated else ""
+    return f"{ec_word(False)} ({negative} of 12 tangent eigenvalues <= 0{failed})"
+
+
+# ------------------------------------------------------------------ FMUs
+def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "build-fmus", _cmd_build_fmus,
+        help="build the plant and controller FMUs: pythonfmu and native (FMI 2.0, 3.0)",
+        description="Build the plant and controller FMUs of both kinds: with pythonfmu (bundling the package "
+                    "code; post-processed model descriptions: units, structure, documentation) into OUT, and "
+                    "native (compiled C generated from the model's equations, no Python at run time; the same "
+                    "variables) into OUT/native/fmi2 and OUT/native/fmi3. See docs/fmus.md.")
+    add_out(p, default=Path("build/fmus"), help="output folder (default: build/fmus)")
+    p.add_argument("--docs", type=Path, default=None,
+                   help="also regenerate the variable tables in this Markdown file (e.g. docs/fmus.md)")
+
+
+def _cmd_build_fmus(args: argparse.Namespace) -> int:
+    fmus = build_fmus(args.out)
+    print("pythonfmu FMUs (FMI 2.0 CS; need Python with numpy and scipy, see fmu-env and doctor):")
+    for path in fmus:
+        print(f"  {path}")
+    native = build_native_fmus(args.out, pythonfmu_fmus=fmus)
+    platforms = "linux64" + (" and win64" if cross_compiler() else " (no win64: x86_64-w64-mingw32-gcc missing)")
+    print(f"native FMUs (compiled C, {platforms}, sources/ inside; need nothing at run time):")
+    for path in native:
+        print(f"  {path}")
+    if args.docs:
+        print(write_variable_docs(args.docs, fmus))
+    return 0
+
+
+def _add_fmu_env(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "fmu-env", _cmd_fmu_env,
+        help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need (pythonfmu FMUs)",
+        description="The native FMUs (build-fmus: OUT/native/) need nothing. The pythonfmu FMUs' library does "
+                    "not link libpython: a native (non-Python) importer must preload it and find numpy and "
+                    "scipy. Prints shell lines for this machine.")
+    p.add_argument("--python", type=Path, default=None, metavar="EXE",
+                   help="the Python the host embeds (default: the one running this command)")
+
+
+def _cmd_fmu_env(args: argparse.Namespace) -> int:
+    print("# The native FMUs (build/fmus/native/fmi2, fmi3) need nothing: no Python, no settings.")
+    print("# For the pythonfmu FMUs (build/fmus/*.fmu) in a native importer:")
+    print(fmu_env(args.python))
+    return 0
+
+
+def _add_doctor(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "doctor", _cmd_doctor, help="check a host setup for the pythonfmu FMUs and print what is missing",
+        description="Check what an FMI host needs to run the FMUs: numpy and scipy importable by the Python "
+                    "it uses or embeds and, for a native (non-Python) host, a shared libpython, LD_PRELOAD "
+                    "naming it and numpy/scipy importable from PYTHONPATH alone. Checks this shell's "
+                    "environment. Exit 0: all present; 1: something is missing (the fix is printed).")
+    p.add_argument("--python", type=Path, default=None, metavar="EXE",
+                   help="the Python the host uses or embeds (default: the one running this command)")
+    p.add_argument("--host", choices=("native", "python"), default="native",
+                   help="native: a C/C++ importer (default); python: fmpy, libcosimpy or another Python importer")
+
+
+def _cmd_doctor(args: argparse.Namespace) -> int:
+    checks = check_host(args.python, native=args.host == "native")
+    for c in checks:
+        print(f"  {'ok' if c.ok else 'MISSING':<8} {c.what}: {c.detail}")
+        if not c.ok and c.fix:
+            print(f"  {'':<8} fix: {c.fix}")
+    missing = sum(not c.ok for c in checks)
+    print(f"{args.host} host: " + ("everything the FMUs need is there" if not missing else f"{missing} missing"))
+    return 0 if not missing else 1
+
+
+# ------------------------------------------------------------------ linear analysis
+def _add_linear(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "linear", _cmd_linear, help="python-control linearisation of the closed loop at z_e, cross-checked with energy-Casimir",
+        description="Linearise the closed loop at z_e for each case (uncontrolled, shaping, full law, damping "
+                    "law, an LQR baseline), compare the poles with the energy-Casimir verdict, and give the "
+                    "growth rate of sampled-data coupling (ZOH, predictor-corrector) versus the step h [s]. "
+                    "Eigenvalues in 1/s (rad/s for the imaginary parts).")
+    add_config(p)
+    add_json(p)
+    p.add_argument("--export", type=Path, default=None, metavar="DIR",
+                   help="also write the linear models (plant A, B, C, D at z_e; per case the gain K and the "
+                        "closed loop; the reduced 12-state model and its basis V; names and units) to "
+                        "DIR/linear_model.npz and DIR/linear_model.mat")
+
+
+def _cmd_linear(args: argparse.Namespace) -> int:
+    setup = Setup.load(args.config)
+    config = setup.config
+    la = LinearAnalysis(setup)
+    summary = linear_summary(setup, analysis=la)
+    if args.export is not None:
+        written = [write_npz(la, args.export / "linear_model.npz"), write_mat(la, args.export / "linear_model.mat")]
+        print(f"linear models written: {', '.join(map(str, written))}", file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print_json(summary)
+        return 0
+    print(f"Closed-loop linearisation at z_e ({config.source})")
+    print(f"  {'case':<14}{'max Re [1/s]':>14}  {'energy-Casimir':<26}{'spectrum':<30}{'verdict'}")
+    for case in CASES:
+        c = summary[case]
+        print(f"  {case:<14}{c['max_real_part']:>14.4e}  {c['energy_casimir']:<26}{c['linear_verdict']:<30}"
+              f"{c['verdict']}")
+    print("  (energy-Casimir: the sufficient test of eqs 25-27/61; spectrum: the linearisation; the verdict joins "
+          "them. --json gives the reasons.)")
+    print("\n  balanced disk margins at the plant input (loop at a time: the weakest channel; all six at once: "
+          "a lower bound)")
+    for case, m in summary["input_margins"].items():
+        if not m["applies"]:
+            print(f"  {case:<14}{m['reason'].split(': ', 1)[1]}")
+            continue
+        weakest = min(m["loop_at_a_time"].items(), key=lambda kv: kv[1]["disk_margin"])
+        b = m["multiloop_bound"]
+        print(f"  {case:<14}{weakest[0]}: gain x[{weakest[1]['gain_margin'][0]:.3g}, "
+              f"{weakest[1]['gain_margin'][1]:.3g}], phase +-{weakest[1]['phase_margin_deg']:.1f} deg; "
+              f"all six: gain x[{b['gain_margin'][0]:.3g}, {b['gain_margin'][1]:.3g}], "
+              f"phase +-{b['phase_margin_deg']:.1f} deg")
+    print("\n  sampled data (potential-shaping loop): max growth rate ln|lambda|/h [1/s]")
+    print(f"  {'step [s]':>10}{'zoh':>14}{'predictor-corrector':>22}")
+    rows: dict[float, dict[str, float]] = {}
+    for r in summary["sampled_data"]:
+        rows.setdefault(r["step"], {})[r["scheme"]] = r["max_growth_rate"]
+    for h, r in sorted(rows.items()):
+        print(f"  {h:>10g}{r.get('zoh', float('nan')):>14.3e}{r.get('predictor-corrector', float('nan')):>22.3e}")
+    return 0
+
+
+def _add_report(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "report", _cmd_report, help="write the linear stability report (self-contained HTML and Markdown)",
+        description="Write the stability report: parameters, equilibrium, energy-Casimir coefficients and "
+                    "verdicts, closed-loop poles and pole map, cross-check, sampled-data growth rates "
+                    "versus the communication step, minimum gains. How to read it: docs/report.md.")
+    add_config(p)
+    add_out(p, default=Path("build/report"), help="output folder (default: build/report); index.html is the report")
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from ..report.document import write_report  # matplotlib: only the report command pays for it
+
+    for key, path in write_report(Setup.load(args.config), args.out).items():
+        print(f"{key:<14}{path}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``equilibrium``, ``stability``, ``build-fmus``, ``fmu-env``, ``doctor``, ``linear`` and ``report``."""
+    for add in (_add_equilibrium, _add_stability, _add_build_fmus, _add_fmu_env, _add_doctor, _add_linear,
+                _add_report):
+        add(subparsers)
