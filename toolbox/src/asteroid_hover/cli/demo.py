@@ -155,8 +155,8 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
             "final_energy_error_J": s["final_energy_error_J"],
             "max_relative_energy_change": s["max_relative_energy_change"],
             "delta_v_m_s": s["delta_v_m_s"],
-            "energy_casimir_stable": case["energy_casimir_stable"],
-            "linear_verdict": case["linear_verdict"], "agreement": case["agreement"],
+            "energy_casimir_stable": case["energy_casimir_stable"], "energy_casimir": case["energy_casimir"],
+            "linear_verdict": case["linear_verdict"], "verdict": case["verdict"], "agreement": case["agreement"],
             "status": s["status"], "message": s["message"],
         })
     summary = {
@@ -181,13 +181,12 @@ def _print_summary(summary: dict[str, Any]) -> None:
     print(f"  report     {summary['report'].get('html', '')}")
     print()
     head = (f"  {'scenario':<13}{'behaviour':<11}{'t_end [s]':>10}{'|R-R_e| [m]':>13}{'att [deg]':>11}"
-            f"{'F_C-F_Ce [J]':>14}{'dv [m/s]':>10}  {'EC stable':<10}{'linear':<22}{'agree':<6}")
+            f"{'F_C-F_Ce [J]':>14}{'dv [m/s]':>10}  {'energy-Casimir':<26}{'spectrum':<30}{'verdict'}")
     print(head)
     for r in summary["scenarios"]:
         print(f"  {r['scenario']:<13}{r['behaviour']:<11}{r['t_end_s']:>10.4g}{r['final_position_error_m']:>13.3e}"
               f"{r['final_attitude_error_deg']:>11.3e}{r['final_energy_error_J']:>14.3e}"
-              f"{_num(r['delta_v_m_s']):>10}  {str(r['energy_casimir_stable']):<10}{r['linear_verdict']:<22}"
-              f"{str(r['agreement']):<6}")
+              f"{_num(r['delta_v_m_s']):>10}  {r['energy_casimir']:<26}{r['linear_verdict']:<30}{r['verdict']}")
         if r["status"] != "ok":
             print(f"    {r['status']}: {r['message']}")
     a = summary.get("fmu_agreement")
