@@ -20,8 +20,8 @@ PACKAGE = Path(asteroid_hover.__file__).parent
 
 #: Lowest first; equal ranks are peers.
 LAYERS = {
-    "io": 0, "core": 1, "coupling": 2, "analysis": 3, "sim": 4, "fmu": 5, "cosim": 6,
-    "studies": 7, "report": 7, "cli": 8,
+    "io": 0, "core": 1, "coupling": 2, "codegen": 3, "analysis": 4, "sim": 5, "fmu": 6, "cosim": 7,
+    "studies": 8, "report": 8, "cli": 9,
 }
 CORE_THIRD_PARTY = {"numpy", "scipy"}
 
@@ -124,3 +124,11 @@ def test_functions_are_short():
     rows = _function_lengths()
     assert rows and not [r for r in rows if r[0] > 150], rows[:3]
     assert len([r for r in rows if r[0] > 100]) <= 3, rows[:5]
+
+
+def test_no_pyplot_and_no_backend_chosen():
+    """Figures are Figure objects drawn without pyplot: importing the package selects no backend
+    and keeps no global figure state (a host application keeps its own)."""
+    bad = [f"{m}: {n}" for m, p in MODULES for n in _imports(m, p) if n in ("matplotlib.pyplot", "pylab")]
+    bad += [m for m, p in MODULES if "matplotlib.use(" in p.read_text(encoding="utf-8")]
+    assert not bad, bad

@@ -95,9 +95,12 @@ def test_the_installed_package_is_the_wheel(installed):
 
 
 def test_build_fmus_from_an_unrelated_folder(installed):
+    """Both kinds: the pythonfmu FMUs, and the native ones compiled from the C the wheel carries."""
     out = _run([str(installed["cli"]), "build-fmus", "--out", "fmus"], cwd=installed["work"])
-    fmus = [installed["work"] / line for line in out.split()]
-    assert [f.name for f in fmus] == ["AsteroidSpacecraft.fmu", "HoveringController.fmu"]
+    fmus = [installed["work"] / line.strip() for line in out.splitlines() if line.startswith("  ")]
+    names = ["AsteroidSpacecraft.fmu", "HoveringController.fmu"]
+    assert [f.relative_to(installed["work"] / "fmus").as_posix() for f in fmus] == [
+        *names, *(f"native/{v}/{n}" for v in ("fmi2", "fmi3") for n in names)]
     assert all(f.is_file() for f in fmus)
 
 

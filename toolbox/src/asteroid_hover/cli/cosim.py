@@ -18,7 +18,8 @@ the closed loop's undamped modes is warned about on stderr.
 
 Exit status: 0 the run completed; 1 it stopped early (the message says which FMU
 failed, when and why; the samples up to the last good step are written and the
-summary says ``"status": "incomplete"``); 2 invalid input.
+summary says ``"status": "incomplete"``); 2 invalid input (checked before the FMUs
+are built or run); 130 Ctrl-C (engine fmpy: the samples so far are written).
 
 ``ssp`` writes the SSP 1.0 archive only (:func:`asteroid_hover.cosim.ssp.write_ssp`).
 
@@ -35,13 +36,14 @@ from typing import Any
 
 from ..analysis.linear import LinearAnalysis, pumps_energy
 from ..core.params import ParameterError
-from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, Scenario, get_scenario
+from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, Scenario
 from ..core.setup import Setup
-from ..coupling import ComponentError
-from ..cosim.run import CONTROLLER_FMU, PLANT_FMU, cosimulate
+from ..coupling import ComponentError, interruptible
+from ..cosim.run import FMU_KINDS, cosimulate, fmu_folder
+from ..cosim.run import ensure_fmus as ensure
 from ..cosim.ssp import cosimulate_ssp, write_ssp
-from ..fmu.build import build_fmus
 from .common import PROG, add_command, add_config, add_out, add_progress, positive, warn
+from .simulate import EXIT_INTERRUPTED, add_inside_body_option, checked_setup, report_interrupt
 
 __all__ = ["register", "run", "run_ssp", "ensure_fmus", "sampling_check", "ENGINES", "SCENARIOS"]
 
@@ -52,15 +54,9 @@ _CASE_OF_LAW = {"none": "shaping", "paper": "full", "damping": "damping"}
 
 
 # ----------------------------------------------------------------------------- helpers
-def ensure_fmus(fmu_dir: str | Path, quiet: bool = False) -> list[Path]:
-    """The plant and controller FMUs in ``fmu_dir``, built there first if either is missing."""
-    fmu_dir = Path(fmu_dir)
-    paths = [fmu_dir / PLANT_FMU, fmu_dir / CONTROLLER_FMU]
-    if not all(p.is_file() for p in paths):
-        if not quiet:
-            print(f"{PROG}: building the FMUs into {fmu_dir} ...", file=sys.stderr)
-        paths = build_fmus(fmu_dir)
-    return paths
+def ensure_fmus(fmu_dir: str | Path, kind: str = "native", quiet: bool = False) -> list[Path]:
+    """The plant and controller FMUs of ``kind`` under ``fmu_dir``, built there first if missing."""
+    return ensure(fmu_dir, kind, log=None if quiet else (lambda m: print(f"{PROG}: {m}", file=sys.stderr)))
 
 
 def sampling_check(setup: Setup | Any, coupling: str, step: float, case: str = "shaping",
@@ -88,6 +84,12 @@ def _pumping_warning(setup: Setup, scenario: Scenario, coupling: str, step: floa
             f"the discrete-time linearisation grows at {growth:.3g} 1/s (e-folding in {w['e_folding_s']:.3g} s, "
             f"a factor e^{growth * horizon:.3g} in amplitude over the {horizon:g} s horizon); "
             "use --coupling predictor-corrector (neutral to round-off) or a smaller step")
+
+
+def _add_fmus_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--fmus", choices=FMU_KINDS, default=FMU_KINDS[0],
+                        help="which FMUs: native (compiled C, no Python at run time; default) or pythonfmu "
+                             "(the Python slaves); both are built into --fmu-dir when missing")
 
 
 # ----------------------------------------------------------------------------- cosim
@@ -119,49 +121,46 @@ def _add_cosim(subparsers: argparse._SubParsersAction) -> None:
                         help="folder of the FMUs, built there if missing (default build/fmus)")
     parser.add_argument("--rtol", type=positive, default=PLANT_RTOL,
                         help=f"plant integrator tolerance (default {PLANT_RTOL:g})")
+    _add_fmus_option(parser)
     parser.add_argument("--no-figures", action="store_true", help="write CSV and JSON only")
     add_progress(parser)
+    add_inside_body_option(parser)
 
 
-def _cosim_scenario(setup: Setup, args: argparse.Namespace) -> tuple[Scenario, float]:
-    """The scenario and step of ``args``, checked against the engine (raises ParameterError)."""
-    coupling = args.coupling
+def run(args: argparse.Namespace) -> int:
+    """Run ``cosim``; returns the exit status (raises ParameterError on invalid input, before any work)."""
     if args.engine in ("ssp", "libcosim"):
-        if coupling not in (None, "zoh-jacobi"):
-            raise ParameterError(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {coupling}")
-        coupling = "zoh-jacobi"
-    scenario = get_scenario(setup.config, args.scenario, t_end=args.t_end, coupling=coupling,
-                            output_step=args.output_step)
+        if args.coupling not in (None, "zoh-jacobi"):
+            raise ParameterError(f"--coupling: the {args.engine} engine couples zoh-jacobi only, got {args.coupling}")
+        args.coupling = "zoh-jacobi"
+    setup, scenario = checked_setup(args, cosim=True)
     step = float(args.step or scenario.communication_step)
-    if step > scenario.t_end:
-        raise ParameterError(f"--step: {step:g} s is longer than the horizon {scenario.t_end:g} s")
     if args.engine == "libcosim":
         try:
             import libcosimpy  # noqa: F401  (optional: the cosim extra)
         except ImportError:
             raise ParameterError("--engine libcosim needs libcosimpy (pip install 'asteroid-hover[cosim]')") \
                 from None
-    return scenario, step
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``cosim``; returns the exit status (raises ParameterError on invalid input)."""
-    setup = Setup.load(args.config)
-    scenario, step = _cosim_scenario(setup, args)
-    ensure_fmus(args.fmu_dir)
+    ensure_fmus(args.fmu_dir, args.fmus)
     message = _pumping_warning(setup, scenario, scenario.coupling, step)
     if message:
         warn(message)
     try:
         if args.engine == "fmpy":
-            result = cosimulate(setup, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
-                                progress=args.progress)
+            with interruptible():  # Ctrl-C ends the loop between FMI calls, never inside one
+                result = cosimulate(setup, scenario, fmu_dir=args.fmu_dir, step=step, rtol=args.rtol,
+                                    progress=args.progress, fmus=args.fmus)
         else:
             result = cosimulate_ssp(setup, scenario, engine="fmpy" if args.engine == "ssp" else "libcosim",
-                                    fmu_dir=args.fmu_dir, step=step, rtol=args.rtol, progress=args.progress)
+                                    fmu_dir=fmu_folder(args.fmu_dir, args.fmus), step=step, rtol=args.rtol,
+                                    progress=args.progress)
     except ComponentError as exc:  # an FMU that cannot even be instantiated: nothing to save
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # the ssp and libcosim engines run their own loop: nothing to keep
+        print(f"{PROG}: interrupted; nothing was written (the {args.engine} engine keeps no partial run); "
+              "rerun the same command", file=sys.stderr)
+        return EXIT_INTERRUPTED
     out = args.out or Path("build/results") / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     s = result.summary()
@@ -171,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
           f"{s['final_attitude_error_deg']:.4g} deg, max |dF_C|/|F_C(0)| = {s['max_relative_energy_change']:.3g}")
     for key in sorted(paths):
         print(f"  {key:<12} {paths[key]}")
+    if result.status == "interrupted":
+        return report_interrupt(result, out)
     if result.status != "ok":
         failed = s.get("failed_component")
         fmu = s.get(f"{failed}_fmu") if failed else None
@@ -201,14 +202,15 @@ def _add_ssp(subparsers: argparse._SubParsersAction) -> None:
                         help="folder of the FMUs, built there if missing (default build/fmus)")
     parser.add_argument("--rtol", type=positive, default=PLANT_RTOL,
                         help=f"plant integrator tolerance (default {PLANT_RTOL:g})")
+    _add_fmus_option(parser)
 
 
 def run_ssp(args: argparse.Namespace) -> int:
     """Run ``ssp``; returns the exit status (raises ParameterError on invalid input)."""
     setup = Setup.load(args.config)
-    ensure_fmus(args.fmu_dir)
-    path = write_ssp(setup, args.out, args.scenario, args.fmu_dir, args.step, rtol=args.rtol)
-    print(f"wrote {path} (scenario {args.scenario}, step {args.step:g} s)")
+    ensure_fmus(args.fmu_dir, args.fmus)
+    path = write_ssp(setup, args.out, args.scenario, fmu_folder(args.fmu_dir, args.fmus), args.step, rtol=args.rtol)
+    print(f"wrote {path} (scenario {args.scenario}, step {args.step:g} s, {args.fmus} FMUs)")
     print("  libcosim: CosimExecution.from_ssp_file(path) applies the inline parameter sets")
     print("  fmpy:     simulate_ssp(path, parameter_set=asteroid_hover.cosim.ssp.read_parameter_set(path))")
     return 0

@@ -30,11 +30,15 @@ from fmpy.validation import validate_fmu
 from tqdm.auto import tqdm
 
 from ..analysis.linear import LinearAnalysis
-from ..core.scenarios import STANDARD_SCENARIOS
+from ..core.components import STATE_SCALE
+from ..core.equilibrium import check_outside_body
+from ..core.params import ParameterError
+from ..core.scenarios import STANDARD_SCENARIOS, get_scenario
 from ..core.setup import Setup
-from ..cosim.run import cosimulate
+from ..cosim.run import cosimulate, fmu_folder
 from ..cosim.ssp import write_ssp
 from ..fmu.build import build_fmus
+from ..fmu.native import build_native_fmus
 from ..io import PAPER_CONFIG, atomic_write_text
 from ..report.data import linear_summary
 from ..sim.plots import plot_overview, run_title
@@ -46,12 +50,42 @@ SCENARIOS = tuple(STANDARD_SCENARIOS)
 
 
 def _cosim_one(setup: Setup, scenario: str, t_end: float | None, step: float | None, fmu_dir: str,
-               out_dir: str) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+               out_dir: str, fmus: str = "native") -> tuple[dict[str, Any], tuple[np.ndarray, ...]]:
     """One co-simulation in a worker process (the setup arrives worked out); writes its folder,
-    returns its summary and (t, |R - R_e|, attitude error [deg]) for the overview figure."""
-    result = cosimulate(setup, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end)
-    result.write(Path(out_dir) / scenario)
-    return result.summary(), (result.t, result.position_error, result.attitude_error_deg)
+    returns its summary and (t, |R - R_e|, attitude error [deg], z) for the overview figure and
+    the agreement of the two kinds of FMU."""
+    result = cosimulate(setup, scenario, fmu_dir=fmu_dir, step=step, t_end=t_end, fmus=fmus)
+    result.write(Path(out_dir) / (scenario if fmus == "native" else f"{scenario}_{fmus}"))
+    return result.summary(), (result.t, result.position_error, result.attitude_error_deg, result.z)
+
+
+#: The scenario the demo also runs through the pythonfmu FMUs, and its horizon: the agreement
+#: of the two kinds of FMU (2e4 s of the paper's full law through pythonfmu take ~25 s).
+AGREEMENT_SCENARIO, AGREEMENT_HORIZON = "full", 2e4
+
+
+def fmu_agreement(native: tuple[np.ndarray, ...], python: tuple[np.ndarray, ...]) -> float:
+    """max |z_native - z_pythonfmu| / STATE_SCALE over the common samples of two runs' (t, ..., z)."""
+    (t_n, *_, z_n), (t_p, *_, z_p) = native, python
+    n = min(len(t_n), len(t_p))
+    if n == 0 or not np.array_equal(t_n[:n], t_p[:n]):
+        return math.nan
+    return float(np.max(np.abs(z_n[:n] - z_p[:n]) / STATE_SCALE))
+
+
+def _horizons(horizon: float | None) -> dict[str, float | None]:
+    """--horizon shortens every run, the uncontrolled one only below its own 3e4 s."""
+    return {name: None if horizon is None else min(horizon, STANDARD_SCENARIOS[name].t_end) for name in SCENARIOS}
+
+
+def _validate(setup: Setup, horizons: dict[str, float | None], step: float | None, jobs: int | None) -> None:
+    """Every option and scenario of the demo, as the user typed them (raises ParameterError)."""
+    labels = {"t_end": "--horizon", "step": "--step"}
+    for name in SCENARIOS:
+        get_scenario(setup.config, name, step=step, cosim=True, labels=labels, t_end=horizons[name])
+    if jobs is not None and jobs < 1:
+        raise ParameterError(f"--jobs: must be >= 1, got {jobs}")
+    check_outside_body(setup.config, setup.equilibrium)
 
 
 def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
@@ -66,32 +100,43 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
 
     out = Path(out)
     setup = Setup.load(config_path)
+    horizons = _horizons(horizon)
+    _validate(setup, horizons, step, jobs)  # before any work: the FMU build alone takes ~30 s
     wall0 = time.perf_counter()
     fmu_dir = out / "fmus"
-    print(f"[1/5] building the FMUs into {fmu_dir}", flush=True)
-    fmus = build_fmus(fmu_dir)
-    problems = {Path(f).name: validate_fmu(str(f)) for f in fmus}
+    print(f"[1/5] building the FMUs into {fmu_dir} (pythonfmu; native in {fmu_folder(fmu_dir).parent})",
+          flush=True)
+    python_fmus = build_fmus(fmu_dir)
+    fmus = python_fmus + build_native_fmus(fmu_dir, pythonfmu_fmus=python_fmus)
+    problems = {str(Path(f).relative_to(fmu_dir)): validate_fmu(str(f)) for f in fmus}
     for name, found in problems.items():
         print(f"      {name}: {'valid' if not found else 'PROBLEMS: ' + '; '.join(found)}")
-    print("[2/5] writing the SSP archive", flush=True)
-    ssp_path = write_ssp(setup, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_dir, step=step or 1.0)
+    print("[2/5] writing the SSP archive (native FMUs)", flush=True)
+    ssp_path = write_ssp(setup, out / "HoveringClosedLoop.ssp", fmu_dir=fmu_folder(fmu_dir), step=step or 1.0)
     steps = "each scenario's step" if step is None else f"h = {step:g} s"
-    print(f"[3/5] co-simulating {', '.join(SCENARIOS)} through the FMUs (fmpy, predictor-corrector, "
-          f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'})", flush=True)
+    agree_t = AGREEMENT_HORIZON if horizon is None else min(horizon, AGREEMENT_HORIZON)
+    print(f"[3/5] co-simulating {', '.join(SCENARIOS)} through the native FMUs (fmpy, predictor-corrector, "
+          f"{steps}{'' if horizon is None else f', horizon {horizon:g} s'}), and {AGREEMENT_SCENARIO} over "
+          f"{agree_t:g} s through the pythonfmu FMUs", flush=True)
     results_dir = out / "results"
-    jobs = jobs or min(len(SCENARIOS), os.cpu_count() or 1)
-    # --horizon shortens every run, the uncontrolled one only below its own 3e4 s
-    horizons = {name: None if horizon is None else min(horizon, STANDARD_SCENARIOS[name].t_end)
-                for name in SCENARIOS}
+    jobs = jobs or min(len(SCENARIOS) + 1, os.cpu_count() or 1)
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_cosim_one, setup, name, horizons[name], step, str(fmu_dir), str(results_dir)): name
                    for name in SCENARIOS}
+        python_run = pool.submit(_cosim_one, setup, AGREEMENT_SCENARIO, agree_t, step, str(fmu_dir),
+                                 str(results_dir), "pythonfmu")
+        futures[python_run] = "pythonfmu"
         done = {}
-        for f in tqdm(as_completed(futures), total=len(futures), unit="scenario", desc="      co-simulation"):
+        for f in tqdm(as_completed(futures), total=len(futures), unit="run", desc="      co-simulation"):
             done[futures[f]] = f.result()
     runs = {name: done[name][0] for name in SCENARIOS}
+    python_summary = done["pythonfmu"][0]
+    agreement = {"scenario": AGREEMENT_SCENARIO, "t_end_s": python_summary["t_end"],
+                 "max_state_difference_per_scale": fmu_agreement(done[AGREEMENT_SCENARIO][1], done["pythonfmu"][1]),
+                 "wall_s": {"native": runs[AGREEMENT_SCENARIO]["wall_s"], "pythonfmu": python_summary["wall_s"]}}
     overview = plot_overview(
-        {name: (*done[name][1], run_title(name, s["behaviour"], s["t_end"], s["status"])) for name, s in runs.items()},
+        {name: (*done[name][1][:3], run_title(name, s["behaviour"], s["t_end"], s["status"]))
+         for name, s in runs.items()},
         results_dir / "overview.png", title="The paper's story: position and attitude error of each scenario")
     print("[4/5] linear analysis and stability report", flush=True)
     analysis = LinearAnalysis(setup)
@@ -110,14 +155,15 @@ def run_demo(config_path: str | Path = PAPER_CONFIG, out: str | Path = "build",
             "final_energy_error_J": s["final_energy_error_J"],
             "max_relative_energy_change": s["max_relative_energy_change"],
             "delta_v_m_s": s["delta_v_m_s"],
-            "energy_casimir_stable": case["energy_casimir_stable"],
-            "linear_verdict": case["linear_verdict"], "agreement": case["agreement"],
+            "energy_casimir_stable": case["energy_casimir_stable"], "energy_casimir": case["energy_casimir"],
+            "linear_verdict": case["linear_verdict"], "verdict": case["verdict"], "agreement": case["agreement"],
             "status": s["status"], "message": s["message"],
         })
     summary = {
         "config": str(config_path), "fmus": [str(f) for f in fmus], "fmu_validation": problems,
-        "ssp": str(ssp_path), "results": str(results_dir), "overview": str(overview), "report": {k: str(v) for k, v in report.items()},
-        "scenarios": rows, "wall_s": time.perf_counter() - wall0,
+        "ssp": str(ssp_path), "results": str(results_dir), "overview": str(overview),
+        "report": {k: str(v) for k, v in report.items()},
+        "scenarios": rows, "fmu_agreement": agreement, "wall_s": time.perf_counter() - wall0,
     }
     atomic_write_text(out / "demo_summary.json", json.dumps(summary, indent=2, default=str) + "\n")
     _print_summary(summary)
@@ -135,15 +181,19 @@ def _print_summary(summary: dict[str, Any]) -> None:
     print(f"  report     {summary['report'].get('html', '')}")
     print()
     head = (f"  {'scenario':<13}{'behaviour':<11}{'t_end [s]':>10}{'|R-R_e| [m]':>13}{'att [deg]':>11}"
-            f"{'F_C-F_Ce [J]':>14}{'dv [m/s]':>10}  {'EC stable':<10}{'linear':<22}{'agree':<6}")
+            f"{'F_C-F_Ce [J]':>14}{'dv [m/s]':>10}  {'energy-Casimir':<26}{'spectrum':<30}{'verdict'}")
     print(head)
     for r in summary["scenarios"]:
         print(f"  {r['scenario']:<13}{r['behaviour']:<11}{r['t_end_s']:>10.4g}{r['final_position_error_m']:>13.3e}"
               f"{r['final_attitude_error_deg']:>11.3e}{r['final_energy_error_J']:>14.3e}"
-              f"{_num(r['delta_v_m_s']):>10}  {str(r['energy_casimir_stable']):<10}{r['linear_verdict']:<22}"
-              f"{str(r['agreement']):<6}")
+              f"{_num(r['delta_v_m_s']):>10}  {r['energy_casimir']:<26}{r['linear_verdict']:<30}{r['verdict']}")
         if r["status"] != "ok":
             print(f"    {r['status']}: {r['message']}")
+    a = summary.get("fmu_agreement")
+    if a:
+        print(f"\n  native vs pythonfmu FMUs, {a['scenario']} over {a['t_end_s']:g} s: max |dz| / state scale = "
+              f"{a['max_state_difference_per_scale']:.2e} (wall {a['wall_s']['native']:.3g} s native, "
+              f"{a['wall_s']['pythonfmu']:.3g} s pythonfmu)")
     print("\n  behaviour is judged over each run's t_end: on a short --horizon the dissipative laws show as "
           "'converging'; over the paper's 2e5 s they converge")
     print(f"  wall time {summary['wall_s']:.0f} s; full summary: demo_summary.json")

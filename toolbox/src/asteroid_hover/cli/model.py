@@ -22,14 +22,16 @@ import numpy as np
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, StabilityResult, analyse
 from ..analysis.export import write_mat, write_npz
 from ..analysis.linear import ALL_CASES, LinearAnalysis
+from ..analysis.verdicts import ec_word
 from ..core.dynamics import STATE_NAMES
-from ..core.equilibrium import Equilibrium
-from ..core.params import Config
+from ..core.equilibrium import Equilibrium, inside_body_message
+from ..core.params import Config, ParameterError
 from ..core.setup import Setup
 from ..fmu.build import build_fmus, write_variable_docs
 from ..fmu.host import check_host, fmu_env
+from ..fmu.native import build_native_fmus, cross_compiler
 from ..report.data import linear_summary
-from .common import add_command, add_config, add_json, add_out, print_json
+from .common import PROG, add_command, add_config, add_json, add_out, print_json
 
 __all__ = ["register"]
 
@@ -38,6 +40,22 @@ _BLOCK_UNITS = {"Pi": "kg m^2/s", "alpha": "-", "beta": "-", "gamma": "-", "R": 
 
 
 # ------------------------------------------------------------------ shared pieces
+def _setup(path: Path) -> Setup:
+    """The worked-out setup (raises ParameterError); an equilibrium inside the body's
+    circumscribing radius is a loud warning on stderr (and ``inside_body`` in the JSON)."""
+    setup = Setup.load(path)
+    message = inside_body_message(setup.config, setup.equilibrium)
+    if message:
+        print(f"{PROG}: WARNING: {message}", file=sys.stderr)  # loud: an equilibrium the body would hit
+    return setup
+
+
+def _print_inside_body(config: Config, eq: Equilibrium) -> None:
+    message = inside_body_message(config, eq)
+    if message:
+        print(f"  WARNING: {message}")
+
+
 def _floats(values: np.ndarray | Sequence[float]) -> list[float]:
     return [float(v) for v in np.ravel(values)]
 
@@ -57,6 +75,8 @@ def _equilibrium_json(config: Config, eq: Equilibrium) -> dict[str, Any]:
         "state_names": list(STATE_NAMES),
         "multipliers": _floats(eq.multipliers),
         "gradient_residual": eq.gradient_residual,
+        "body_radius": config.asteroid.body_radius,
+        "inside_body": inside_body_message(config, eq) is not None,
     }
 
 
@@ -73,13 +93,14 @@ def _add_equilibrium(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_equilibrium(args: argparse.Namespace) -> int:
-    setup = Setup.load(args.config)
+    setup = _setup(args.config)
     config, eq = setup.config, setup.equilibrium
     if args.json:
         print_json(_equilibrium_json(config, eq))
         return 0
     roots = ", ".join(f"{r:.6f}" for r in eq.roots)
     print(f"Relative equilibrium on the {eq.axis} axis ({config.source})")
+    _print_inside_body(config, eq)
     print(f"  R_e                 {eq.R_e:.6f} m")
     print(f"  roots of eq 16      {roots} m")
     print(f"  |grad F(z_e)|       {eq.gradient_residual:.1e} (relative to |grad H(z_e)|)")
@@ -113,10 +134,18 @@ def _add_stability(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
-    setup = Setup.load(args.config)
+    setup = _setup(args.config)
     config, model, eq = setup.config, setup.model, setup.equilibrium
-    free = analyse(model, eq)
-    shaped = analyse(model, eq, config.shaping)
+    with np.errstate(all="ignore"):  # non-finite results are reported below, not warned about
+        free = analyse(model, eq)
+        shaped = analyse(model, eq, config.shaping)
+    for res in (free, shaped):
+        values = list((res.coefficients or {}).values()) + list(np.ravel(res.tangent_eigenvalues))
+        if not np.all(np.isfinite(values)):
+            raise ParameterError("asteroid, spacecraft: the energy-Casimir coefficients (eqs 26, 49) are not "
+                                 "finite for these parameters (their scales are too far apart for double precision)")
+    la = LinearAnalysis(setup)
+    cases = {"uncontrolled": la.case("uncontrolled"), "controlled": la.case("shaping")}
     if args.json:
         print_json({
             **_equilibrium_json(config, eq),
@@ -130,10 +159,17 @@ def _cmd_stability(args: argparse.Namespace) -> int:
             "violated_controlled": shaped.violated,
             "stable": free.stable,
             "stable_controlled": shaped.stable,
+            "energy_casimir": ec_word(free.stable),
+            "energy_casimir_controlled": ec_word(shaped.stable),
+            **{f"{k}{'' if label == 'uncontrolled' else '_controlled'}": v
+               for label, c in cases.items()
+               for k, v in (("linear_verdict", c.linear_verdict), ("verdict", c.verdict[0]),
+                            ("verdict_reason", c.verdict[1]))},
         })
         return 0
     columns = [("uncontrolled", free)] if args.uncontrolled else [("uncontrolled", free), ("controlled", shaped)]
     print(f"Energy-Casimir stability on the {eq.axis} axis, R_e = {eq.R_e:.6f} m ({config.source})")
+    _print_inside_body(config, eq)
     if not args.uncontrolled:
         gains = ", ".join(f"{k} = {v:g}" for k, v in _gains(config).items()) or "none"
         print(f"  potential-shaping gains: {gains}  (eta1-9 in N m, eta10-12 in N/m)")
@@ -149,7 +185,9 @@ def _cmd_stability(args: argparse.Namespace) -> int:
         print(f"  {'':<13}" + "".join(values[6:]))
     print()
     for label, res in columns:
-        print(f"  {label:<13}{_verdict(res)}")
+        c = cases[label]
+        print(f"  {label:<13}{_verdict(res)}; spectrum: {c.linear_verdict}")
+        print(f"  {'':<13}verdict: {c.verdict[0]} ({c.verdict[1]})")
     return 0
 
 
@@ -171,19 +209,23 @@ def _print_coefficient_table(columns: list[tuple[str, StabilityResult]]) -> None
 
 
 def _verdict(res: StabilityResult) -> str:
+    """The energy-Casimir test in the project's words: certified, or not certified and why."""
     if res.stable:
-        return "STABLE (all 12 tangent eigenvalues > 0)"
+        return f"{ec_word(True)} (all 12 tangent eigenvalues > 0)"
     negative = int(np.sum(res.tangent_eigenvalues <= 0.0))
     failed = f"; violated: {', '.join(res.violated)}" if res.violated else ""
-    return f"UNSTABLE ({negative} of 12 tangent eigenvalues <= 0{failed})"
+    return f"{ec_word(False)} ({negative} of 12 tangent eigenvalues <= 0{failed})"
 
 
 # ------------------------------------------------------------------ FMUs
 def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
     p = add_command(
-        subparsers, "build-fmus", _cmd_build_fmus, help="build AsteroidSpacecraft.fmu and HoveringController.fmu (FMI 2.0 CS)",
-        description="Build the plant and controller FMUs with pythonfmu, bundling the package code, "
-                    "and post-process their model descriptions (units, structure, documentation).")
+        subparsers, "build-fmus", _cmd_build_fmus,
+        help="build the plant and controller FMUs: pythonfmu and native (FMI 2.0, 3.0)",
+        description="Build the plant and controller FMUs of both kinds: with pythonfmu (bundling the package "
+                    "code; post-processed model descriptions: units, structure, documentation) into OUT, and "
+                    "native (compiled C generated from the model's equations, no Python at run time; the same "
+                    "variables) into OUT/native/fmi2 and OUT/native/fmi3. See docs/fmus.md.")
     add_out(p, default=Path("build/fmus"), help="output folder (default: build/fmus)")
     p.add_argument("--docs", type=Path, default=None,
                    help="also regenerate the variable tables in this Markdown file (e.g. docs/fmus.md)")
@@ -191,8 +233,14 @@ def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_build_fmus(args: argparse.Namespace) -> int:
     fmus = build_fmus(args.out)
+    print("pythonfmu FMUs (FMI 2.0 CS; need Python with numpy and scipy, see fmu-env and doctor):")
     for path in fmus:
-        print(path)
+        print(f"  {path}")
+    native = build_native_fmus(args.out, pythonfmu_fmus=fmus)
+    platforms = "linux64" + (" and win64" if cross_compiler() else " (no win64: x86_64-w64-mingw32-gcc missing)")
+    print(f"native FMUs (compiled C, {platforms}, sources/ inside; need nothing at run time):")
+    for path in native:
+        print(f"  {path}")
     if args.docs:
         print(write_variable_docs(args.docs, fmus))
     return 0
@@ -200,14 +248,18 @@ def _cmd_build_fmus(args: argparse.Namespace) -> int:
 
 def _add_fmu_env(subparsers: argparse._SubParsersAction) -> None:
     p = add_command(
-        subparsers, "fmu-env", _cmd_fmu_env, help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need",
-        description="The FMUs' native library does not link libpython: a native (non-Python) importer "
-                    "must preload it and find numpy and scipy. Prints shell lines for this machine.")
+        subparsers, "fmu-env", _cmd_fmu_env,
+        help="print the LD_PRELOAD/PYTHONPATH settings native FMI importers need (pythonfmu FMUs)",
+        description="The native FMUs (build-fmus: OUT/native/) need nothing. The pythonfmu FMUs' library does "
+                    "not link libpython: a native (non-Python) importer must preload it and find numpy and "
+                    "scipy. Prints shell lines for this machine.")
     p.add_argument("--python", type=Path, default=None, metavar="EXE",
                    help="the Python the host embeds (default: the one running this command)")
 
 
 def _cmd_fmu_env(args: argparse.Namespace) -> int:
+    print("# The native FMUs (build/fmus/native/fmi2, fmi3) need nothing: no Python, no settings.")
+    print("# For the pythonfmu FMUs (build/fmus/*.fmu) in a native importer:")
     print(fmu_env(args.python))
     return 0
 
@@ -264,11 +316,13 @@ def _cmd_linear(args: argparse.Namespace) -> int:
         print_json(summary)
         return 0
     print(f"Closed-loop linearisation at z_e ({config.source})")
-    print(f"  {'case':<14}{'max Re [1/s]':>14}  {'EC stable':<10}{'linear verdict':<34}{'agreement'}")
+    print(f"  {'case':<14}{'max Re [1/s]':>14}  {'energy-Casimir':<26}{'spectrum':<30}{'verdict'}")
     for case in ALL_CASES:
         c = summary[case]
-        print(f"  {case:<14}{c['max_real_part']:>14.4e}  {str(c['energy_casimir_stable']):<10}"
-              f"{c['linear_verdict']:<34}{c['agreement']}")
+        print(f"  {case:<14}{c['max_real_part']:>14.4e}  {c['energy_casimir']:<26}{c['linear_verdict']:<30}"
+              f"{c['verdict']}")
+    print("  (energy-Casimir: the sufficient test of eqs 25-27/61; spectrum: the linearisation; the verdict joins "
+          "them. --json gives the reasons.)")
     print("\n  balanced disk margins at the plant input (loop at a time: the weakest channel; all six at once: "
           "a lower bound)")
     for case, m in summary["input_margins"].items():

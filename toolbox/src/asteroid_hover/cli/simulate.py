@@ -11,7 +11,9 @@ co-simulation results in ``build/results/<scenario>``, which it never overwrites
 summary.  Exit status: 0 when the run reached its horizon, 1 when it failed or is
 incomplete (the reason is printed; the samples up to the failure are still
 written), 2 on invalid input (a one-line message, no traceback, from
-:func:`asteroid_hover.cli.main.main`).
+:func:`asteroid_hover.cli.main.main`; everything, including the number of samples to
+record, is checked before the run starts), 130 after Ctrl-C (the samples so far are
+written, one line says so).
 
 Examples
 --------
@@ -29,13 +31,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..core.equilibrium import check_outside_body
 from ..core.params import ParameterError
 from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
 from ..core.setup import Setup
+from ..coupling import interruptible
 from ..sim.simulate import simulate
 from .common import PROG, add_command, add_config, add_out, add_progress
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "checked_setup", "add_inside_body_option", "report_interrupt", "OPTION_LABELS",
+           "EXIT_INTERRUPTED"]
 
 #: In-process results; the FMU co-simulation (cosim, demo) writes ``build/results/<scenario>``.
 DEFAULT_OUT = Path("build/results/in-process")
@@ -73,28 +78,67 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_out(p, default=None, help="output folder (default: build/results/in-process/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
     add_progress(p)
+    add_inside_body_option(p)
+
+
+#: How the options of ``simulate`` and ``cosim`` name the scenario fields they override.
+OPTION_LABELS = {"t_end": "--t-end", "sample_step": "--sample-step", "output_step": "--output-step",
+                 "coupling": "--coupling", "step": "--step"}
+#: Exit status after Ctrl-C (128 + SIGINT), as a shell reports it.
+EXIT_INTERRUPTED = 130
+
+
+def add_inside_body_option(parser: argparse.ArgumentParser) -> None:
+    """``--allow-inside-body``: run although z_e lies inside the body's circumscribing radius."""
+    parser.add_argument("--allow-inside-body", action="store_true",
+                        help="run even when the relative equilibrium lies inside the body's circumscribing "
+                             "radius ([asteroid] body_radius), where the second-degree field is not valid "
+                             "(default: an error)")
+
+
+def checked_setup(args: argparse.Namespace, cosim: bool = False) -> tuple[Setup, Any]:
+    """The setup and scenario of ``args`` (of ``cosim`` when ``cosim``), everything validated
+    before any work (ParameterError naming the option typed)."""
+    setup = Setup.load(args.config)
+    scenario = get_scenario(setup.config, args.scenario, labels=OPTION_LABELS, step=getattr(args, "step", None),
+                            cosim=cosim,
+                            t_end=args.t_end, sample_step=getattr(args, "sample_step", None),
+                            coupling=args.coupling, output_step=args.output_step)
+    message = check_outside_body(setup.config, setup.equilibrium, allow=args.allow_inside_body)
+    if message:
+        print(f"{PROG}: WARNING: {message} (--allow-inside-body)", file=sys.stderr)
+    return setup, scenario
+
+
+def report_interrupt(result: Any, out: Path) -> int:
+    """The one line after Ctrl-C: what was kept and how to run again; returns exit status 130."""
+    print(f"{PROG}: interrupted at t = {result.t[-1]:g} s of {result.t_end:g} s: kept {result.t.size} samples "
+          f"in {out} (summary status 'interrupted'); rerun the same command to run it in full "
+          "(a run restarts from t = 0)", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete).
+    """Run the scenario of ``args``; returns the exit status (0 ok, 1 failed/incomplete, 130 interrupted).
 
     Raises ParameterError on invalid input, before anything is written.
     """
-    setup = Setup.load(args.config)
-    config = setup.config
-    scenario = get_scenario(config, args.scenario, t_end=args.t_end, sample_step=args.sample_step,
-                            coupling=args.coupling, output_step=args.output_step)
+    setup, scenario = checked_setup(args)
     if args.coupling is not None and scenario.sample_step is None:
         raise ParameterError("--coupling: applies to a sampled controller only; give --sample-step S as well")
     if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
         raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
-    result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress)
+    with interruptible():
+        result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress)
+    config = setup.config
     out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
     paths = result.write(out, figures=not args.no_figures)
     summary = result.summary()
     _print_summary(summary, scenario, config.source)
     for key, path in paths.items():
         print(f"  {key:<26}{path}")
+    if result.status == "interrupted":
+        return report_interrupt(result, out)
     if result.status != "ok":
         print(f"{PROG}: run {result.status}: {' '.join(result.message.split())}", file=sys.stderr)
         return 1

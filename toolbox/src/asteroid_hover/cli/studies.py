@@ -18,20 +18,40 @@ on this machine); ``--backend serial`` runs in-process.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path, write_json, write_table
-from ..studies.batch import StudySpecError
+from ..studies.batch import RESULTS_FILE, StudySpecError, load_records
 from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
 from ..studies.montecarlo import (DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, MC_EPSILON, Dispersion, MonteCarloSpec, Noise,
                                  run_monte_carlo)
-from .common import add_command, add_config, add_json, add_out, add_progress, print_json
+from .common import PROG, add_command, add_config, add_json, add_out, add_progress, print_json
+from .simulate import EXIT_INTERRUPTED
 
 __all__ = ["register"]
 
 _JSON_HELP = "print the JSON summary instead of the short report"
+
+
+def _resumable(name: str) -> Callable[[Callable[[argparse.Namespace], int]], Callable[[argparse.Namespace], int]]:
+    """Ctrl-C in a study: one line saying how many cases are kept and how to resume; exit 130."""
+    def wrap(cmd: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+        @functools.wraps(cmd)
+        def run(args: argparse.Namespace) -> int:
+            try:
+                return cmd(args)
+            except KeyboardInterrupt:
+                out = Path(args.out) if args.out is not None else Path("build/studies") / name
+                kept = sum(len(load_records(p)) for p in sorted(out.rglob(RESULTS_FILE)))
+                print(f"{PROG}: interrupted: {kept} finished case(s) kept in {out}/**/{RESULTS_FILE}; rerun the "
+                      "same command to resume (finished cases are skipped)", file=sys.stderr)
+                return EXIT_INTERRUPTED
+        return run
+    return wrap
 
 
 def _add_common(p: argparse.ArgumentParser, name: str) -> None:
@@ -67,7 +87,8 @@ def _add_map(subparsers: argparse._SubParsersAction) -> None:
         help="stability map of the natural equilibrium over (sigma_x, sigma_y) or asteroid parameters",
         description="Energy-Casimir verdict (eqs 25-27) and linear verdict (eigenvalues of the reduced 12-state "
                     "linearisation) of the natural relative equilibrium at every point of a grid. Regions: "
-                    "energy-casimir stable, spectrally stable only, unstable (plus non-physical, no equilibrium). "
+                    "energy-Casimir certified, spectrally stable (marginal) but not certified, linearly unstable (plus "
+                    "non-physical, no equilibrium). "
                     "Writes table.csv (one row per point: the varied parameters, energy_casimir_stable, "
                     "max_real_part [1/s], region, ...), map.png and summary.json.")
     _add_common(p, "map-stability")
@@ -79,6 +100,7 @@ def _add_map(subparsers: argparse._SubParsersAction) -> None:
                    help="asteroid axis of the equilibrium (default: the config's [equilibrium] axis)")
 
 
+@_resumable("map-stability")
 def _cmd_map(args: argparse.Namespace) -> int:
     specs = args.grid or ["sigma_x=-1:1:101", "sigma_y=-1:1:101"]
     grid: dict[str, list[float]] = {}
@@ -130,6 +152,7 @@ def _add_gain(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-simulate", action="store_true", help="skip the simulation checks")
 
 
+@_resumable("gain-study")
 def _cmd_gain(args: argparse.Namespace) -> int:
     try:
         pairs = [tuple(s.split(":")) for s in args.pairs.split(",") if s.strip()]
@@ -235,6 +258,7 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
                    help="cases integrated together per task (default: N / workers, at most 500)")
 
 
+@_resumable("monte-carlo")
 def _cmd_mc(args: argparse.Namespace) -> int:
     legacy = args.asteroid_errors_only
     disp = Dispersion(position_m=args.position, attitude_deg=args.attitude, rate_rad_s=args.rate,
@@ -305,8 +329,14 @@ def _cmd_presets(args: argparse.Namespace) -> int:
             print(f"  {r['preset']:<10} {r['axis']:<4} {'-':>12} {'-':>9} {'no equilibrium':<24}")
             continue
         ws = r.get("ec_stable_with_shaping")
+        inside = "  INSIDE THE BODY" if r.get("inside_body") else ""
         print(f"  {r['preset']:<10} {r['axis']:<4} {r['R_e']:>12.1f} {r['R_e_over_body_radius']:>9.2f} "
-              f"{r['region']:<24} {r['max_real_part']:>11.3e} {'-' if ws is None else ('stable' if ws else 'not'):<15}")
+              f"{r['region']:<24} {r['max_real_part']:>11.3e} {'-' if ws is None else ('stable' if ws else 'not'):<15}"
+              f"{inside}")
+    inside = sum(1 for r in rows if r.get("inside_body"))
+    if inside:
+        print(f"{PROG}: WARNING: {inside} of these equilibria lie INSIDE the body's circumscribing radius "
+              "([asteroid] body_radius, R_e/body < 1): the second-degree field is not valid there", file=sys.stderr)
     return 0
 
 

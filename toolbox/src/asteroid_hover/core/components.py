@@ -18,24 +18,44 @@ from typing import Any
 import numpy as np
 
 from .controllers import HoveringController
-from .dynamics import STATE_NAMES, Model, casimir_residual
+from .dynamics import STATE_NAMES, Model, _components, casimir_residual_components
 from .equilibrium import Equilibrium
 from .integrator import DOP853
+from .ops import NUMERIC
 
 __all__ = [
     "STATE_SCALE", "INPUT_NAMES", "PLANT_OUTPUT_NAMES", "CONTROLLER_OUTPUT_NAMES",
-    "attitude_error", "PlantComponent", "ControllerComponent",
+    "DERIVED_NAMES", "OFF_MANIFOLD", "OBSERVER_STEP",
+    "attitude_error", "attitude_error_components", "derived_outputs", "PlantComponent",
+    "ControllerComponent",
 ]
 
 #: Typical magnitude of each state component (Pi ~ 1e2 N m s, direction cosines ~ 1,
 #: R ~ 1e3 m, P ~ 1e3 kg m/s): absolute tolerances are rtol times these.
 STATE_SCALE = np.array([1e2] * 3 + [1.0] * 9 + [1e3] * 3 + [1e3] * 3)
+#: Most internal steps of one communication step (about 5 s of work): a step that needs more
+#: is a collapse or far longer than the dynamics allow, and fails instead of running on.
+MAX_INTERNAL_STEPS = 50_000
+#: The controller's internal states (the robust law's observers) are integrated by RK4 in
+#: sub-steps of at most OBSERVER_STEP / observer_rate (0.1 of their fastest time constant).
+OBSERVER_STEP = 0.1
 INPUT_NAMES = ("T[1]", "T[2]", "T[3]", "F[1]", "F[2]", "F[3]")
 #: Angles a user reads are in degrees, named ``*_deg`` (as rotation_deg and the CSV columns).
 DERIVED_NAMES = ("H", "casimir_residual", "position_error", "attitude_error_deg",
                  "w_rel[1]", "w_rel[2]", "w_rel[3]", "v_rel[1]", "v_rel[2]", "v_rel[3]")
 PLANT_OUTPUT_NAMES = STATE_NAMES + DERIVED_NAMES
 CONTROLLER_OUTPUT_NAMES = INPUT_NAMES + ("energy_error",)
+#: The controller FMUs treat an input state farther than this from the Casimir manifold
+#: (eq 5, max |C_i - C_i(Sigma)|) as no measurement (e.g. the all-zero initial connector
+#: values of fmpy's SSP runner, 0.5 off, where F_C is undefined at R = 0): the outputs are
+#: then T = F = 0 and energy_error 0.  Grossly invalid only: the perturbed test states
+#: used to check the law reach 0.34.
+OFF_MANIFOLD = 0.4
+
+
+_TWO_SQRT2 = 2.0 * math.sqrt(2.0)
+#: Degrees per radian (``x * DEG_PER_RAD`` is exactly ``math.degrees(x)``).
+DEG_PER_RAD = 180.0 / math.pi
 
 
 def attitude_error(z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
@@ -44,9 +64,26 @@ def attitude_error(z: np.ndarray, z_e: np.ndarray) -> np.ndarray:
     Uses theta = 2 asin(|C - C_e|_F / (2 sqrt 2)) with C = [alpha beta gamma],
     accurate for small angles (arccos of the trace is not).
     """
-    d = np.asarray(z, dtype=float)[..., 3:12] - z_e[3:12]
-    s = np.sqrt(np.sum(d * d, axis=-1)) / (2.0 * np.sqrt(2.0))
-    return 2.0 * np.arcsin(np.clip(s, 0.0, 1.0))
+    return attitude_error_components(_components(z)[3:12], np.asarray(z_e, dtype=float)[3:12].tolist())
+
+
+def attitude_error_components(triad: Any, triad_e: Any, ops: Any = NUMERIC) -> Any:
+    """:func:`attitude_error` on the 9 components of (alpha, beta, gamma) and those of z_e."""
+    s = ops.sqrt(sum((a - b) * (a - b) for a, b in zip(triad, triad_e))) / _TWO_SQRT2
+    return 2.0 * ops.arcsin(ops.minimum(s, 1.0))
+
+
+def derived_outputs(model: Model, z_e: Any, c: Any, ops: Any = NUMERIC) -> tuple:
+    """The plant's derived outputs (:data:`DERIVED_NAMES`) on the 18 state components.
+
+    H (eq 6), the Casimir residual (eq 5), |R - R_e|, the attitude error in degrees,
+    the relative angular velocity and velocity (dH/dPi, dH/dP).
+    """
+    dR = [c[12 + i] - z_e[12 + i] for i in range(3)]
+    return (model._hamiltonian(*c), casimir_residual_components(*c[3:12], ops=ops),
+            ops.sqrt(dR[0] * dR[0] + dR[1] * dR[1] + dR[2] * dR[2]),
+            attitude_error_components(c[3:12], z_e[3:12], ops) * DEG_PER_RAD,
+            *model._relative_angular_velocity(*c), *model._relative_velocity(*c))
 
 
 class PlantComponent:
@@ -102,10 +139,11 @@ class PlantComponent:
     def do_step(self, t: float, h: float) -> None:
         """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure).
 
-        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps)
-        counts as a collapse: a tumbling or chattering run then fails in seconds.
+        More than 10,000 + 100 h internal steps (a mean step below ~10 ms on long steps),
+        and never more than :data:`MAX_INTERNAL_STEPS`, counts as a collapse: a tumbling
+        or chattering run, or an absurdly long step, then fails in seconds.
         """
-        self.integrator.max_steps = 10_000 + int(100.0 * h)
+        self.integrator.max_steps = int(min(10_000 + 100.0 * h, MAX_INTERNAL_STEPS))
         self.state = self.integrator.integrate(t, self.state, t + h)
         self.time = t + h
 
@@ -115,15 +153,10 @@ class PlantComponent:
 
     def outputs(self) -> dict[str, float]:
         """The state and the derived signals, by the FMU's variable names."""
-        z = self.state
-        m, eq = self.model, self.equilibrium
-        values = dict(zip(STATE_NAMES, z.tolist()))
-        values["H"] = float(m.hamiltonian(z))
-        values["casimir_residual"] = float(casimir_residual(z))
-        values["position_error"] = float(np.linalg.norm(z[12:15] - eq.z_e[12:15]))
-        values["attitude_error_deg"] = math.degrees(float(attitude_error(z, eq.z_e)))
-        for name, v in zip(DERIVED_NAMES[4:], np.r_[m.relative_angular_velocity(z), m.relative_velocity(z)]):
-            values[name] = float(v)
+        z = self.state.tolist()
+        values = dict(zip(STATE_NAMES, z))
+        derived = derived_outputs(self.model, self.equilibrium.z_e.tolist(), z)
+        values.update(zip(DERIVED_NAMES, map(float, derived)))
         return values
 
     def get_state(self) -> dict[str, Any]:
@@ -188,7 +221,7 @@ class ControllerComponent:
         if not ctrl.n_states:
             return
         x, z = self.states, self._z
-        n = max(1, math.ceil(h * ctrl.observer_rate / 0.1))
+        n = max(1, math.ceil(h * ctrl.observer_rate / OBSERVER_STEP))
         dt = h / n
         f = lambda s, x: ctrl.state_derivative(s, z, x)  # noqa: E731
         for k in range(n):

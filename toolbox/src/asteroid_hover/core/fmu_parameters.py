@@ -23,18 +23,19 @@ True
 
 from __future__ import annotations
 
+import math
 from typing import Any, Mapping
 
 import numpy as np
 
 from .controllers import LAW_CODES
 from .dynamics import STATE_NAMES
-from .params import (AXES, GAIN_INDICES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError, Shaping,
-                     Spacecraft)
+from .params import (AXES, GAIN_INDICES, RULES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError,
+                     Shaping, Spacecraft)
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "LAWS", "body_values", "plant_values", "controller_values", "body_config",
-           "controller_config"]
+__all__ = ["INITIAL_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_value", "check_parameters",
+           "body_values", "plant_values", "controller_values", "body_config", "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
@@ -44,6 +45,67 @@ LAWS = {code: law for law, code in LAW_CODES.items()}
 #: robust law's scalar gains.
 _VECTORS = ("damping_w", "damping_v", "robust_damping_w", "robust_damping_v")
 _ROBUST_SCALARS = ("observer_l1", "observer_l2", "dob_torque", "dob_force")
+
+
+#: One entry of the FMU rule tables: (parameter, name in the message, key of params.RULES).
+FmuRule = tuple[str, str, str]
+
+
+def _config_rules(prefix: str, names: tuple[str, ...]) -> tuple[FmuRule, ...]:
+    return tuple((n, f"{prefix}.{n}", f"{prefix}.{n}") for n in names)
+
+
+def _vector_rules(parameter: str, field: str) -> tuple[FmuRule, ...]:
+    return tuple((f"{parameter}[{i}]", f"{field}[{i}]", field) for i in (1, 2, 3))
+
+
+_BODY_RULES = (("axis", "axis", "fmu.axis"),) + _config_rules("asteroid", ("mu", "radius", "omega", "c20", "c22")) + (
+    ("mass", "spacecraft.mass", "spacecraft.mass"),
+    *((f"I{a}", f"spacecraft.inertia[{i + 1}]", "spacecraft.inertia") for i, a in enumerate(("xx", "yy", "zz"))))
+
+#: The range checks of the plant FMU's parameters, in order: (parameter, name in the
+#: message, key of :data:`params.RULES <.params.RULES>`).  Both kinds of FMU check this list
+#: first (the pythonfmu slaves in Python, the native FMUs in C generated from it), every
+#: value also having to be finite; the checks that relate several values (the inertia's
+#: triangle inequality, the equilibrium's existence, the explicit state on the Casimir
+#: manifold) follow.  The ``initial.state`` rules apply only when use_offsets is false.
+PLANT_RULES: tuple[FmuRule, ...] = (
+    *((n, n, "initial.state") for n in INITIAL_STATE_NAMES),
+    *_vector_rules("rotation_deg", "initial.rotation_deg"),
+    *_vector_rules("position_offset", "initial.position_offset"),
+    ("rate_scale", "initial.rate_scale", "initial.rate_scale"),
+    *_BODY_RULES,
+    ("rtol", "rtol", "fmu.rtol"), ("max_step", "max_step", "fmu.max_step"), ("min_step", "min_step", "fmu.min_step"),
+)
+#: The range checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
+CONTROLLER_RULES: tuple[FmuRule, ...] = (
+    ("law", "law", "fmu.law"),
+    *((f"eta{k}", f"shaping.eta{k}", "shaping.W") for k in GAIN_INDICES),
+    *_config_rules("dissipation", ("eta13_base", "eta13_growth", "eta13_time", "epsilon")),
+    *(r for key in _VECTORS for r in _vector_rules(key, f"dissipation.{key}")),
+    *_config_rules("dissipation", _ROBUST_SCALARS),
+    *_BODY_RULES,
+    ("max_torque", "max_torque", "fmu.max_torque"), ("max_force", "max_force", "fmu.max_force"),
+)
+
+
+def check_value(label: str, rule: str, value: Any) -> float:
+    """``value`` as a float if it is finite and passes ``RULES[rule]``, else ParameterError naming ``label``."""
+    x = float(value)
+    if not math.isfinite(x):
+        raise ParameterError(f"{label}: must be finite, got {x}")
+    return RULES[rule].check(x, label)
+
+
+def check_parameters(rules: tuple[FmuRule, ...], p: Mapping[str, Any]) -> None:
+    """Apply :data:`PLANT_RULES` or :data:`CONTROLLER_RULES` to the parameter values ``p``.
+
+    Raises ParameterError naming the parameter and the rule (the first violation).
+    """
+    for name, label, rule in rules:
+        if rule == "initial.state" and p.get("use_offsets", True):
+            continue
+        check_value(label, rule, p[name])
 
 
 def body_values(config: Config) -> dict[str, Any]:
@@ -96,9 +158,7 @@ def body_config(p: Mapping[str, Any]) -> Config:
 
     Raises ParameterError naming the parameter.
     """
-    axis = int(p["axis"])
-    if not 0 <= axis < len(AXES):
-        raise ParameterError(f"axis: must be 0, 1, 2 or 3 (+u, -u, +v, -v), got {axis}")
+    axis = int(check_value("axis", "fmu.axis", p["axis"]))
     asteroid = Asteroid(mu=p["mu"], c20=p["c20"], c22=p["c22"], radius=p["radius"], omega=p["omega"])
     spacecraft = Spacecraft(mass=p["mass"], inertia=(p["Ixx"], p["Iyy"], p["Izz"]))
     return Config(asteroid=asteroid, spacecraft=spacecraft, equilibrium=EquilibriumChoice(axis=AXES[axis]))
@@ -109,9 +169,7 @@ def controller_config(p: Mapping[str, Any]) -> Config:
 
     Raises ParameterError naming the parameter.
     """
-    law = int(p["law"])
-    if law not in LAWS:
-        raise ParameterError(f"law: must be 0 (shaping only), 1 (paper), 2 (damping) or 3 (robust), got {law}")
+    law = int(check_value("law", "fmu.law", p["law"]))
     shaping = Shaping.from_etas(**{f"eta{k}": p[f"eta{k}"] for k in GAIN_INDICES})
     dissipation = Dissipation(
         law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],

@@ -31,7 +31,9 @@ from matplotlib.ticker import FixedLocator, NullLocator
 
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
 from ..analysis.linear import ALL_CASES, CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
+from ..analysis.verdicts import ASYMPTOTICALLY_STABLE, LINEARLY_UNSTABLE, ec_word
 from ..core import __version__
+from ..core.equilibrium import inside_body_message
 from ..core.params import Config
 from ..core.setup import Setup
 from ..io import atomic_write_bytes, write_json
@@ -292,6 +294,14 @@ def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, up
     axis.set_ticklabels(labels)
 
 
+def _upper_half(ev: np.ndarray) -> np.ndarray:
+    """One pole of each conjugate pair (Im s > 0) and the real poles on Im s = 0 exactly."""
+    ev = np.asarray(ev, dtype=complex)
+    tol = 1e-9 * max(float(np.max(np.abs(ev))), 1e-300)
+    real = np.abs(ev.imag) <= tol
+    return np.concatenate([ev[real].real + 0j, ev[~real & (ev.imag > 0)]])
+
+
 def _pole_map(cases: dict[str, Any]) -> bytes:
     fig = Figure(figsize=(14.5, 6.6), layout="constrained")
     axes = fig.subplots(2, 4)
@@ -302,7 +312,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
     for ax, name in zip(axes.flat, list(ALL_CASES) + ["all"]):
         names = ALL_CASES if name == "all" else (name,)
         for n in names:
-            ev = cases[n].eigenvalues_reduced
+            ev = _upper_half(cases[n].eigenvalues_reduced)
             ax.scatter(ev.real, ev.imag, s=28 if name != "all" else 18, marker="x",
                        color=_CASE_COLORS[n], label=n, linewidths=1.4)
         ax.axvline(0.0, color="#888", lw=0.8)
@@ -314,7 +324,7 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
         ax.tick_params(labelsize=7)
         if name == "all":
             ax.set_title("all cases", fontsize=10)
-            ax.legend(fontsize=7, loc="lower right")
+            ax.legend(fontsize=7, loc="upper right")  # Re s > 0, high Im s: empty for a stabilised loop
         else:
             c = cases[name]
             ax.set_title(f"{name}: {c.linear_verdict}", fontsize=10, color=_CASE_COLORS[name])
@@ -335,7 +345,7 @@ def _sampled_figure(curves: dict[str, np.ndarray], w: float, damping_rate: float
     d_p = curves["shaping_pc_damping"]
     d_p = np.where(d_p * hs > 1e-14, d_p, np.nan)  # below ~50 ulp per step: round-off
     ax1.loglog(hs, d_p, "--", color="#2b5797", lw=2,
-               label="predictor-corrector: numerical damping")
+               label="predictor-corrector: numerical damping (|rate|, the rate is negative)")
     ax1.loglog(hs, np.where(g_p > 1e-12 / hs, g_p, np.nan), "-", color="#2b5797", lw=2,
                label="predictor-corrector: max growth rate")
     thr = FAITHFUL_TOLERANCE / DEFAULT_HORIZON
@@ -370,27 +380,28 @@ def _section_verdicts(doc: _Doc, d: ReportData) -> None:
     rows, cls = [], []
     for n in ALL_CASES:
         c = d.cases[n]
-        if c.energy_casimir is None:
-            ec_txt, ec_cls = "no certificate (not shaping form)", "warn"
-        elif c.energy_casimir_stable:
-            ec_txt, ec_cls = "stable (definite)", "ok"
-        else:
-            ec_txt, ec_cls = "unstable (indefinite)", "bad"
+        ec_txt = ec_word(c.certified)
+        ec_cls = {None: "warn", True: "ok", False: "bad"}[c.certified]
+        verdict, reason = c.verdict
         rows.append([n, _CASE_TITLES[n], _e(c.max_real_part), c.linear_verdict, ec_txt,
-                     "yes" if c.agreement else "NO", c.outcome])
-        agree_cls = "ok" if c.agreement and not c.outcome.startswith("spectrally") else (
+                     f"{verdict}: {reason}", "yes" if c.agreement else "NO"])
+        agree_cls = "ok" if c.agreement and not c.outcome.startswith("consistent") else (
             "warn" if c.agreement else "bad")
-        lin_cls = "bad" if c.linear_verdict == "unstable" else ("ok" if c.linear_verdict == "asymptotically stable" else "warn")
-        cls.append(["", "", "num", lin_cls, ec_cls, agree_cls, ""])
-    s.blocks.append(_Table(["case", "closed loop", "max Re s [1/s]", "linear verdict", "energy-Casimir",
-                            "agreement", "outcome"], rows, "Verdict per case (reduced 12-state model; the "
+        lin_cls = {LINEARLY_UNSTABLE: "bad", ASYMPTOTICALLY_STABLE: "ok"}.get(c.linear_verdict, "warn")
+        verdict_cls = {"unstable": "bad", "undecided": "warn"}.get(verdict, "ok")
+        cls.append(["", "", "num", lin_cls, ec_cls, verdict_cls, agree_cls])
+    s.blocks.append(_Table(["case", "closed loop", "max Re s [1/s]", "spectrum", "energy-Casimir",
+                            "verdict", "tests agree"], rows, "Verdict per case (reduced 12-state model; the "
                            "six Casimir zeros of the 18-state model are excluded).", "verdicts", cls))
-    s.blocks.append("- energy-Casimir definite => all eigenvalues on the imaginary axis (Hamiltonian loop: "
-                    "uncontrolled or potential shaping) or in the closed left half plane (with dissipation).\n"
-                    "- an eigenvalue with Re s > 0 => unstable, and the projected Hessian cannot be definite.\n"
-                    "- spectrally stable without an energy-Casimir certificate is a real outcome "
-                    "(gyroscopic stabilisation, or a law not of potential-shaping form such as LQR) and is "
-                    "reported as such.\n"
+    s.blocks.append("- energy-Casimir certified (a sufficient condition: the projected Hessian is definite) "
+                    "=> all eigenvalues on the imaginary axis (Hamiltonian loop: uncontrolled or potential "
+                    "shaping) or in the closed left half plane (with dissipation). Not certified means the "
+                    "sufficient test failed, not that the loop is unstable.\n"
+                    "- an eigenvalue with Re s > 0 => linearly unstable, and the projected Hessian cannot be "
+                    "definite.\n"
+                    "- spectrally stable (marginal) without a certificate is a real outcome (gyroscopic "
+                    "stabilisation) and is undecided nonlinearly; an asymptotically stable spectrum decides "
+                    "on its own (LQR, a law not of potential-shaping form, has no energy-Casimir test).\n"
                     f"- |Re s| <= {IMAG_AXIS_RTOL:g} x spectral radius counts as on the imaginary axis.")
     s.blocks.append("> The paper's dissipation law (eqs 68-69) is eta13 (F_C - F_C(z_e)) times a unit "
                     "vector: quadratic in the deviation, it has no first-order term, so the full law "
@@ -429,6 +440,9 @@ def _section_parameters(doc: _Doc, d: ReportData) -> None:
 def _section_equilibrium(doc: _Doc, d: ReportData) -> None:
     s = doc.section("Relative equilibrium", "equilibrium")
     eq = d.analysis.equilibrium
+    inside = inside_body_message(d.analysis.config, eq)
+    if inside:
+        s.blocks.append(f"> **WARNING**: {inside}.")
     z = eq.z_e
     erow = [["R_e [m]", _g(eq.R_e, 8), _g(PUBLISHED["R_e"]) if d.paper_plant else "-"],
             ["roots of the radial balance [m]", ", ".join(_g(r, 7) for r in eq.roots), "-"],
@@ -479,8 +493,8 @@ def _section_coefficients(doc: _Doc, d: ReportData) -> None:
                            "coefficients", ccls))
     s.blocks.append(f"Violated without control: {', '.join(unc.violated) or 'none'}"
                     + (f" (paper: {', '.join(PUBLISHED['violated_uncontrolled'])})" if d.paper_plant else "")
-                    + f". Violated with shaping: {', '.join(shp.violated) or 'none'}. Verdict: uncontrolled "
-                    f"{'stable' if unc.stable else 'unstable'}, with shaping {'stable' if shp.stable else 'not certified'}.")
+                    + f". Violated with shaping: {', '.join(shp.violated) or 'none'}. Uncontrolled: "
+                    f"{ec_word(unc.stable)}; with shaping: {ec_word(shp.stable)}.")
     if d.paper_plant:
         s.blocks.append("> Small differences from the published values come from the paper's rounding "
                         "(R_e = 1156.5 m printed; we solve eq 16 to round-off) and from tiny coefficients "
@@ -597,7 +611,7 @@ def _section_gains(doc: _Doc, d: ReportData) -> None:
     for t, (above, below) in zip(d.thresholds, d.threshold_verdicts):
         grow.append([t.gain, _g(t.reference), t.factors, _e(t.alone, 4), _g(t.alone_ratio, 4), _e(t.boundary, 4),
                      _g(t.boundary_ratio, 4), f"{above} / {below}"])
-        sharp = above != "unstable" and below == "unstable"
+        sharp = above != LINEARLY_UNSTABLE and below == LINEARLY_UNSTABLE
         gcls.append(["", "num", "", "num", "num", "num", "num", "ok" if sharp else "warn"])
     s.blocks.append("Along each gain the projected Hessian grows monotonically, so each sign condition has one "
                     "threshold (bisection with `energy_casimir.analyse`). 'Alone': all other gains zero, "
@@ -652,6 +666,35 @@ def _section_damping_gains(doc: _Doc, d: ReportData) -> None:
                         "stabilise a saddle. Fix the shaping gains first (section 8).")
 
 
+def _section_margins(doc: _Doc, d: ReportData) -> None:
+    s = doc.section("Loop at the plant input: disk margins", "margins")
+    s.blocks.append("The loop broken at the plant input is L(s) = -K (sI - A)^-1 B (the closed loop is "
+                    "(I + L)^-1). A balanced disk margin (Seiler, Packard and Gahinet, 2020) is a range of "
+                    "gain and phase that every channel may take without losing asymptotic stability: per "
+                    "channel with the other five loops closed (loop at a time, the weakest channel shown), "
+                    "and a lower bound for all six channels perturbed together. `asteroid-hover linear "
+                    "--export DIR` gives the matrices for other tools.")
+    rows = []
+    for n in CASES:
+        m = d.summary["input_margins"][n]
+        if not m["applies"]:
+            rows.append([n, "-", "-", "-", "-", m["reason"].split(": ", 1)[1]])
+            continue
+        ch, w = min(m["loop_at_a_time"].items(), key=lambda kv: kv[1]["disk_margin"])
+        b = m["multiloop_bound"]
+        rows.append([n, ch, f"{_g(w['gain_margin'][0], 3)} to {_g(w['gain_margin'][1], 3)}",
+                     f"+-{_g(w['phase_margin_deg'], 3)}", f"{_g(b['gain_margin'][0], 3)} to "
+                     f"{_g(b['gain_margin'][1], 3)}, +-{_g(b['phase_margin_deg'], 3)} deg", ""])
+    s.blocks.append(_Table(["case", "weakest channel", "its gain range", "its phase [deg]",
+                            "all six at once: gain, phase", "why none"], rows,
+                           "Balanced disk margins at the plant input (loop at a time and the multiloop bound).",
+                           "margins"))
+    s.blocks.append("> Margins measure the distance to the loss of *asymptotic* stability. Potential shaping "
+                    "and the paper's law (whose linearisation is shaping alone) keep poles on the imaginary "
+                    "axis: their sensitivity is unbounded there and no margin exists. Their stability is "
+                    "Lyapunov stability, and the energy-Casimir certificate (section 1) is what applies.")
+
+
 def render_report(d: ReportData) -> _Doc:
     """The report document of computed :class:`~.data.ReportData` (formatting only)."""
     doc = _Doc("Linear stability report: orbit-attitude hovering at a relative equilibrium")
@@ -664,6 +707,7 @@ def render_report(d: ReportData) -> _Doc:
         section(doc, d)
     if d.damping is not None:
         _section_damping_gains(doc, d)
+    _section_margins(doc, d)
     return doc
 
 
