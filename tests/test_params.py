@@ -134,6 +134,11 @@ _INVALID = [
     ("shaping", {"W_RR": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}, ["shaping.W_RR", "either"]),
     ("dissipation", {"law": "magic"}, ["dissipation.law", "one of"]),
     ("dissipation", {"eta13_base": 0.01}, ["dissipation.eta13_base", "<= 0"]),
+    # the robust law's gains: the same rule data (params.RULES) as the other fields
+    ("dissipation", {"robust_damping_v": [1.0, -1.0, 1.0]}, ["dissipation.robust_damping_v[2]", ">= 0"]),
+    ("dissipation", {"observer_l1": 0.0}, ["dissipation.observer_l1", "> 0"]),
+    ("dissipation", {"observer_l2": 1e9}, ["dissipation.observer_l2", "<= 1e+06"]),
+    ("dissipation", {"dob_force": -1e-4}, ["dissipation.dob_force", "> 0"]),
     ("initial", {"state": [0.0] * 17}, ["initial.state", "18"]),
 ]
 
