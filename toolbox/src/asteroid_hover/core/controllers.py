@@ -28,22 +28,27 @@ dF_C/dt = -(w' D_w w + v' D_v v) <= 0 and, by LaSalle, asymptotic stability.
 
 *The robust law* (beyond the paper, docs/control_laws.md section 6) keeps shaping and
 damping but forms the relative rates with an *estimate* omega_hat of the asteroid's
-rotation rate, and adds integral action: it has eight internal states
-x = [phi_hat, omega_hat, I_theta (3), I_R (3)].  From the measured attitude
-(alpha, beta, gamma) and the target triad of z_e it takes the attitude error
+rotation rate, feeds forward the force and torque that hold the commanded pose at that
+spin, and removes the residual gravity force and torque with disturbance observers: it
+has eight internal states x = [phi_hat, omega_hat, p_T (3), p_F (3)].  From the measured
+attitude (alpha, beta, gamma) and the target triad of z_e it takes the attitude error
 theta = 1/2 sum_b b x b_e (the small rotation of d b = b_e x theta) and the yaw about
 the spin axis phi = theta . gamma_e, whose rate is s . w_rel with
 s = 1/2 [(sum_b b . b_e) gamma_e - sum_b (b . gamma_e) b_e] (exact); with the gyros'
 Omega = I^-1 Pi and the inertial velocity V = P/m:
 
     w_hat = Omega - omega_hat gamma,   v_hat = V - omega_hat gamma x R
-    T_C2 = -D_w w_hat - K_theta I_theta,   F_C2 = -D_v v_hat - K_R I_R
+    d_T = p_T + L_T Pi,   d_F = p_F + L_F P                     (residual torque, force)
+    T_C2 = -D_w w_hat + T_ff(omega_hat) - d_T,   F_C2 = -D_v v_hat + F_ff(omega_hat) - d_F
     phi_hat' = s . w_hat + l1 (phi - phi_hat),   omega_hat' = -l2 (phi - phi_hat)
-    I_theta' = theta,   I_R' = R - R_e
+    p_T' = -L_T (d_T + f_Pi),   p_F' = -L_F (d_F + f_P)
 
-The observer error obeys e'' + l1 e' + (s . gamma) l2 e = 0: it converges whatever
-the control does (to first order), and omega_hat -> omega_T.  The integrators remove
-the constant force and torque a wrong gravity model leaves at the commanded point.
+with f_Pi, f_P the Pi and P rows of eq 9 for the nominal model and the applied control.
+The observer error obeys e'' + l1 e' + (s . gamma) l2 e = 0: it converges whatever the
+control does (to first order), and omega_hat -> omega_T; the disturbance estimates obey
+d_hat' = L (d - d_hat), so they track the constant force and torque a wrong gravity model
+leaves at the commanded point, and (driven by the applied control) do not wind up under
+saturation.
 """
 
 from __future__ import annotations
@@ -64,8 +69,7 @@ __all__ = ["HoveringController", "make_controller", "LAW_CODES", "ROBUST_STATE_N
 #: Integer codes of the controller FMU's ``law`` parameter.
 LAW_CODES = {"none": 0, "paper": 1, "damping": 2, "robust": 3}
 #: Internal states of the robust law, in order (``x`` of :meth:`HoveringController.control`).
-ROBUST_STATE_NAMES = ("phi_hat", "omega_hat", "I_theta[1]", "I_theta[2]", "I_theta[3]",
-                      "I_R[1]", "I_R[2]", "I_R[3]")
+ROBUST_STATE_NAMES = ("phi_hat", "omega_hat", "p_T[1]", "p_T[2]", "p_T[3]", "p_F[1]", "p_F[2]", "p_F[3]")
 
 
 @dataclass(frozen=True)

@@ -45,7 +45,7 @@ class SimulationResult:
         ``wall_s``, ``steps``, ``rhs_evaluations``, ...
     x : ndarray, shape (n, n_states), or None
         The controller's internal states at the sample times (the robust law's
-        observer and integrators, :data:`~asteroid_hover.core.controllers.ROBUST_STATE_NAMES`),
+        observer and disturbance observers, :data:`~asteroid_hover.core.controllers.ROBUST_STATE_NAMES`),
         None for a static law or when the runner does not record them.
     """
 
