@@ -295,12 +295,19 @@ def test_margins_section_says_where_margins_apply(report, la):
     assert rows["damping"]["weakest channel"] in ("T_x", "T_y", "T_z", "F_x", "F_y", "F_z")
 
 
-def test_pole_map_draws_one_pole_per_conjugate_pair():
-    """The pole map's title says upper half plane: each pair once, real poles exactly on the axis."""
+def test_pole_map_draws_one_pole_per_conjugate_pair(la):
+    """The pole map (and the tables it draws from) shows each conjugate pair once: every eigenvalue
+    is a listed pole or the conjugate of one, and no pair is listed twice."""
     import numpy as np
 
-    from asteroid_hover.report.document import _upper_half
+    from asteroid_hover.report.data import _pole_rows
 
-    ev = np.array([-1 + 2j, -1 - 2j, -3 + 1e-15j, 0.5 - 1e-16j, 4j, -4j])
-    half = _upper_half(ev)
-    assert sorted(half.tolist(), key=lambda z: (z.real, z.imag)) == [-3 + 0j, -1 + 2j, 4j, 0.5 + 0j]
+    for n in CASES:
+        ev = la.case(n).eigenvalues_reduced
+        listed = np.array([r.pole for r in _pole_rows(la.case(n))])
+        scale = np.max(np.abs(ev))
+        for e in ev:
+            assert np.min(np.abs(np.r_[listed, np.conj(listed)] - e)) <= 1e-6 * scale, (n, e)
+        tol = 1e-9 * scale
+        assert np.all(listed.imag >= -tol), n                  # the upper half plane and the real axis
+        assert len(listed) == np.sum(ev.imag >= -tol), n       # each pair once, each real pole once

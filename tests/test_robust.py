@@ -26,7 +26,6 @@ from asteroid_hover.core.components import ControllerComponent
 from asteroid_hover.core.controllers import ROBUST_STATE_NAMES, HoveringController
 from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.params import Spacecraft
-from asteroid_hover.core.scenarios import initial_state
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.sim.simulate import simulate_continuous
 from asteroid_hover.core.scenarios import get_scenario

@@ -294,15 +294,9 @@ def _symlog_axis(ax: Any, which: str, lin: float, lim: float, every: int = 1, up
     axis.set_ticklabels(labels)
 
 
-def _upper_half(ev: np.ndarray) -> np.ndarray:
-    """One pole of each conjugate pair (Im s > 0) and the real poles on Im s = 0 exactly."""
-    ev = np.asarray(ev, dtype=complex)
-    tol = 1e-9 * max(float(np.max(np.abs(ev))), 1e-300)
-    real = np.abs(ev.imag) <= tol
-    return np.concatenate([ev[real].real + 0j, ev[~real & (ev.imag > 0)]])
-
-
-def _pole_map(cases: dict[str, Any]) -> bytes:
+def _pole_map(d: ReportData) -> bytes:
+    """The pole tables' poles (each conjugate pair once, :func:`~.data._pole_rows`) on symlog axes."""
+    cases = d.cases
     fig = Figure(figsize=(14.5, 6.6), layout="constrained")
     axes = fig.subplots(2, 4)
     axes.flat[-1].set_axis_off()
@@ -312,8 +306,8 @@ def _pole_map(cases: dict[str, Any]) -> bytes:
     for ax, name in zip(axes.flat, list(ALL_CASES) + ["all"]):
         names = ALL_CASES if name == "all" else (name,)
         for n in names:
-            ev = _upper_half(cases[n].eigenvalues_reduced)
-            ax.scatter(ev.real, ev.imag, s=28 if name != "all" else 18, marker="x",
+            ev = np.array([r.pole for r in d.poles[n]])
+            ax.scatter(ev.real, np.abs(ev.imag), s=28 if name != "all" else 18, marker="x",
                        color=_CASE_COLORS[n], label=n, linewidths=1.4)
         ax.axvline(0.0, color="#888", lw=0.8)
         ax.axhline(0.0, color="#888", lw=0.8)
@@ -520,7 +514,7 @@ def _section_poles(doc: _Doc, d: ReportData) -> None:
                     "eight internal states (omega_T observer, disturbance observers) to xi: 20 states, whose "
                     "spectrum separates into the damping law's (robust gains) and the observers' "
                     "(docs/control_laws.md section 6).")
-    s.blocks.append(_Figure("pole_map.png", _pole_map(d.cases), "Pole maps per case (symlog axes, linear within "
+    s.blocks.append(_Figure("pole_map.png", _pole_map(d), "Pole maps per case (symlog axes, linear within "
                             "1e-5); the shaded half plane is Re s > 0."))
     grid = _Grid([])
     s.blocks.append(grid)
