@@ -47,9 +47,10 @@ def _run_child(extracted: dict, first: int, n: int) -> tuple[list[dict], int]:
         lines = [json.loads(x) for x in proc.stdout.splitlines() if x.startswith("{")]
         done += lines
         index += len(lines)
-        if proc.returncode != 0:  # the trial `index` crashed the host process
+        if proc.returncode != 0:  # the trial `index` (or, past the last one, the exit) crashed the host
             crashes += 1
-            done.append({"trial": index, "crashed": proc.returncode, "stderr": proc.stderr[-2000:]})
+            done.append({"trial": index, "crashed": proc.returncode, "at_exit": index >= first + n,
+                         "stderr": proc.stderr[-2000:]})
             index += 1
     return done, crashes
 
@@ -74,8 +75,8 @@ def test_fmu_fuzz(extracted, capsys):
         print(f"\nFMU fuzz: {len(trials)} trials in {CHILDREN}+{crashes} processes, "
               f"{sum(t.get('calls', 0) for t in trials)} calls, statuses {counts}, crashes {crashes}, "
               f"OK with non-finite {len(ok_nonfinite)}, unlogged non-OK {len(unlogged)}, {wall:.1f} s")
-    assert len(trials) == CHILDREN * TRIALS_PER_CHILD
     assert crashes == 0, [t for t in trials if "crashed" in t][:2]
+    assert len(trials) == CHILDREN * TRIALS_PER_CHILD
     assert counts.get("Fatal", 0) == 0
     assert not ok_nonfinite, ok_nonfinite[:5]
     assert not unlogged, unlogged[:5]
