@@ -1,0 +1,30 @@
+/* The integrators' view of an ODE (hand-written, no equations): y' = f(t, y) of dimension n,
+ * with an optional Jacobian.  The explicit DOP853 and the stiff solver both take an AhOde, so
+ * the plant step of the native FMUs and the compiled closed loop share one integrator each. */
+#ifndef AH_ODE_H
+#define AH_ODE_H
+
+#include <stddef.h>
+
+/* The largest state an integrator handles: the 18 states of eq 9, the two effort integrals
+ * and the robust law's internal states, with room to spare. */
+#define AH_ODE_MAX 32
+
+/* dy = f(t, y); ctx is the caller's data (a plant, a closed loop). */
+typedef void (*AhOdeFun)(void *ctx, double t, const double *y, double *dy);
+/* jac[i * n + j] = d f_i / d y_j at (t, y) (row-major, n x n). */
+typedef void (*AhOdeJac)(void *ctx, double t, const double *y, double *jac);
+
+typedef struct {
+    int n;          /* 1 .. AH_ODE_MAX */
+    AhOdeFun fun;
+    AhOdeJac jac;   /* NULL: none (explicit methods do not need one) */
+    void *ctx;
+} AhOde;
+
+/* What an integration cost; the counters add up over calls. */
+typedef struct {
+    double nfev, njev, naccept, nreject, ndecomp;
+} AhOdeCounters;
+
+#endif
