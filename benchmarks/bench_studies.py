@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from asteroid_hover.io import jsonable
-from asteroid_hover.studies.montecarlo import MonteCarloSpec, _dispersed, _nominal, draw_sample, run_monte_carlo
+from asteroid_hover.studies.montecarlo import MonteCarloSpec, dispersed, draw_sample, nominal_controller, run_monte_carlo
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
@@ -87,15 +87,15 @@ def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | N
     (such a case counts with ``timeout`` seconds: the speed-up is then a lower bound).
     """
     from asteroid_hover.sim.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
-    from asteroid_hover.studies.design import load_base
+    from asteroid_hover.core.setup import Setup
 
-    spec = MonteCarloSpec(n=subset, laws=(law,))
-    base = load_base(PAPER)
-    ctx = spec.context(base)["spec"]
-    cfg, model, eq, ctrl, z_nom = _nominal(base, ctx, law)
+    spec = MonteCarloSpec(n=subset, laws=(law,)).asteroid_errors_only()  # no sensor model: the plain closed loop
+    setup = Setup.load(PAPER)
+    cfg, model, eq = setup.config, setup.model, setup.equilibrium
+    ctrl, z_nom = nominal_controller(setup, spec.as_dict(), law)
     plants, z0s = [], []
     for i in range(max(subset, ensemble_n)):
-        p, z = _dispersed(cfg, model, z_nom, draw_sample(spec.dispersion, spec.seed, i))
+        p, z = dispersed(cfg, model, z_nom, draw_sample(spec.dispersion, spec.seed, i))
         plants.append(p)
         z0s.append(z)
 

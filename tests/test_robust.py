@@ -114,17 +114,25 @@ def test_observer_error_dynamics(robust, model, eq):
         assert robust.state_derivative(0.0, z, x)[1] == pytest.approx(-d.observer_l2 * e, rel=1e-12)
 
 
-def test_disturbance_observer_tracks_the_model_error(cfg, robust, eq):
-    """d_hat' = L (d - d_hat), d = true (Pi', P') - nominal prediction, for a wrong asteroid and spacecraft."""
+@pytest.mark.parametrize("limits", [(np.inf, np.inf), (0.2, 0.02)], ids=["unlimited", "saturated"])
+def test_disturbance_observer_tracks_the_model_error(cfg, robust, eq, limits):
+    """d_hat' = L (d - d_hat), d = true (Pi', P') - nominal prediction, for a wrong asteroid and spacecraft;
+    with the actuator limits binding too (no windup: the observers are driven by the applied control)."""
+    free = robust
+    robust = replace(robust, max_torque=limits[0], max_force=limits[1])
     d = robust.dissipation
     a, sc = cfg.asteroid, cfg.spacecraft
     true = Model(replace(a, mu=a.mu * 1.03, c20=a.c20 * 0.97, c22=a.c22 * 1.02, omega=a.omega * 1.02),
                  Spacecraft(mass=sc.mass * 1.02, inertia=tuple(np.array(sc.inertia) * [0.98, 1.01, 1.02])))
     Z = _states(eq, 20)
     X = _random_internal(robust, Z)
+    if np.isfinite(limits[0]):  # the commanded torque and force exceed both limits in every state
+        u_cmd = free.control(0.0, Z, X)
+        assert np.all(np.linalg.norm(u_cmd[:, :3], axis=1) > limits[0])
+        assert np.all(np.linalg.norm(u_cmd[:, 3:], axis=1) > limits[1])
     for z, x in zip(Z, X):
         u = robust.control(0.0, z, x)
-        xdot = robust.state_derivative(0.0, z, x, u)
+        xdot = robust.state_derivative(0.0, z, x)  # with the law's own (saturated) control
         ydot = true.vector_field(z, u)  # the true plant's response to the same u
         nominal = robust.model.vector_field(z, u)
         for blk, L, rows in ((slice(2, 5), d.dob_torque, slice(0, 3)), (slice(5, 8), d.dob_force, slice(15, 18))):

@@ -1,6 +1,6 @@
-"""CLI of the design studies: ``map-stability``, ``gain-study``, ``monte-carlo``, ``presets``.
+"""CLI of the design studies: ``map-stability``, ``gain-study``, ``monte-carlo``, ``saturation``, ``presets``.
 
-:func:`register` adds the four subcommands to the ``asteroid-hover`` parser (see
+:func:`register` adds the five subcommands to the ``asteroid-hover`` parser (see
 :mod:`asteroid_hover.cli.main`).  Each study writes into ``--out`` (default
 ``build/studies/<name>``): ``table.csv`` (and ``table.parquet``), PNG figures and
 ``summary.json`` (each written atomically), plus the per-case store ``results.jsonl``
@@ -29,6 +29,7 @@ from ..studies.batch import RESULTS_FILE, StudySpecError, load_records
 from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
 from ..studies.montecarlo import (DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, MC_EPSILON, Dispersion, MonteCarloSpec, Noise,
                                  run_monte_carlo)
+from ..studies.saturation import run_saturation
 from .common import PROG, add_command, add_config, add_json, add_out, add_progress, print_json
 from .simulate import EXIT_INTERRUPTED
 
@@ -183,21 +184,14 @@ def _cmd_gain(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------ monte-carlo
-def _add_mc(subparsers: argparse._SubParsersAction) -> None:
-    p = add_command(
-        subparsers, "monte-carlo", _cmd_mc,
-        help="closed-loop Monte Carlo: dispersed insertion, asteroid model errors, actuator limits",
-        description="N closed-loop runs per law (vectorised ensembles) with dispersed initial position [m], "
-                    "attitude [deg], angular rate [rad/s], velocity [m/s] and relative errors of the plant's mu, "
-                    "C20, C22, omega (the controller uses the config's nominal model); optional saturation. "
-                    "Success: within --position-bound and --attitude-bound from --deadline to --horizon. Writes "
-                    "table.csv (one row per run), distributions.png, envelopes.png, summary.json (success rate "
-                    "with its Wilson 95 %% interval, convergence time and delta-v distributions per law).")
-    _add_common(p, "monte-carlo")
-    p.add_argument("-n", "--n", type=int, default=1000, metavar="N", help="runs per law (default: 1000)")
+def _add_laws(p: argparse.ArgumentParser) -> None:
     p.add_argument("--laws", default="paper,damping,robust",
                    help="dissipation laws, comma-separated: paper, damping, robust, none "
                         "(default: paper,damping,robust)")
+
+
+def _add_mc_options(p: argparse.ArgumentParser) -> None:
+    """The Monte Carlo's dispersions, sensors, actuators and success test (monte-carlo, saturation)."""
     p.add_argument("--seed", type=int, default=1, help="random seed (default: 1)")
     p.add_argument("--position", type=float, default=10.0, metavar="M",
                    help="1-sigma initial position error per axis [m] (default: 10)")
@@ -212,8 +206,8 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
                        help=f"1-sigma relative error of the plant's {key} [-] (default: 0.02)")
     for key in ("mass", "inertia"):
         p.add_argument(f"--{key}-error", type=float, default=0.02, metavar="FRAC",
-                       help=f"1-sigma relative error of the spacecraft's {key} (each principal moment) [-] "
-                            "(default: 0.02)")
+                       help=f"1-sigma relative error of the spacecraft's {key}"
+                            f"{' (each principal moment)' if key == 'inertia' else ''} [-] (default: 0.02)")
     p.add_argument("--distribution", choices=("normal", "uniform"), default="normal",
                    help="normal (values are 1-sigma) or uniform (values are half-widths)")
     p.add_argument("--max-force", type=float, default=DEFAULT_MAX_FORCE, metavar="N",
@@ -254,28 +248,48 @@ def _add_mc(subparsers: argparse._SubParsersAction) -> None:
                         f"(default: {MC_EPSILON:g}; a negative value takes the config's)")
     p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
                    help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
+
+
+def _mc_spec(args: argparse.Namespace, n: int, ensemble_size: int | None = None) -> MonteCarloSpec:
+    """The MonteCarloSpec of the options of :func:`_add_mc_options`."""
+    disp = Dispersion(position_m=args.position, attitude_deg=args.attitude, rate_rad_s=args.rate,
+                      velocity_m_s=args.velocity, mu=args.mu_error, c20=args.c20_error, c22=args.c22_error,
+                      omega=args.omega_error, mass=args.mass_error, inertia=args.inertia_error,
+                      distribution=args.distribution)
+    noise = None if args.no_noise else Noise(
+        position_m=args.noise_position, velocity_m_s=args.noise_velocity, attitude_deg=args.noise_attitude,
+        rate_rad_s=args.noise_rate, sample_step_s=args.sample_step)
+    spec = MonteCarloSpec(
+        n=n, laws=tuple(s.strip() for s in args.laws.split(",") if s.strip()), seed=args.seed,
+        dispersion=disp, max_force=args.max_force, max_torque=args.max_torque, noise=noise,
+        position_bound_m=args.position_bound, attitude_bound_deg=args.attitude_bound, deadline_s=args.deadline,
+        horizon_s=args.horizon if args.horizon is not None else args.deadline, output_step_s=args.output_step,
+        rtol=args.rtol, epsilon=None if args.epsilon < 0 else args.epsilon, around=args.around,
+        ensemble_size=ensemble_size)
+    return spec.asteroid_errors_only() if args.asteroid_errors_only else spec
+
+
+def _add_mc(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "monte-carlo", _cmd_mc,
+        help="closed-loop Monte Carlo: dispersed insertion, asteroid model errors, actuator limits",
+        description="N closed-loop runs per law (vectorised ensembles) with dispersed initial position [m], "
+                    "attitude [deg], angular rate [rad/s], velocity [m/s] and relative errors of the plant's mu, "
+                    "C20, C22, omega (the controller uses the config's nominal model); optional saturation. "
+                    "Success: within --position-bound and --attitude-bound from --deadline to --horizon. Writes "
+                    "table.csv (one row per run), distributions.png, envelopes.png, summary.json (success rate "
+                    "with its Wilson 95 %% interval, convergence time and delta-v distributions per law).")
+    _add_common(p, "monte-carlo")
+    p.add_argument("-n", "--n", type=int, default=1000, metavar="N", help="runs per law (default: 1000)")
+    _add_laws(p)
+    _add_mc_options(p)
     p.add_argument("--ensemble-size", type=int, default=None, metavar="N",
                    help="cases integrated together per task (default: N / workers, at most 500)")
 
 
 @_resumable("monte-carlo")
 def _cmd_mc(args: argparse.Namespace) -> int:
-    legacy = args.asteroid_errors_only
-    disp = Dispersion(position_m=args.position, attitude_deg=args.attitude, rate_rad_s=args.rate,
-                      velocity_m_s=args.velocity, mu=args.mu_error, c20=args.c20_error, c22=args.c22_error,
-                      omega=args.omega_error, mass=0.0 if legacy else args.mass_error,
-                      inertia=0.0 if legacy else args.inertia_error, distribution=args.distribution)
-    noise = None if (legacy or args.no_noise) else Noise(
-        position_m=args.noise_position, velocity_m_s=args.noise_velocity, attitude_deg=args.noise_attitude,
-        rate_rad_s=args.noise_rate, sample_step_s=args.sample_step)
-    spec = MonteCarloSpec(
-        n=args.n, laws=tuple(s.strip() for s in args.laws.split(",") if s.strip()), seed=args.seed,
-        dispersion=disp, max_force=math.inf if legacy else args.max_force,
-        max_torque=math.inf if legacy else args.max_torque, noise=noise,
-        position_bound_m=args.position_bound, attitude_bound_deg=args.attitude_bound, deadline_s=args.deadline,
-        horizon_s=args.horizon if args.horizon is not None else args.deadline, output_step_s=args.output_step,
-        rtol=args.rtol, epsilon=None if args.epsilon < 0 else args.epsilon, around=args.around,
-        ensemble_size=args.ensemble_size)
+    spec = _mc_spec(args, args.n, args.ensemble_size)
     summary = run_monte_carlo(args.config, spec, args.out, figures=not args.no_figures, **_run_kwargs(args))
     if args.json:
         print_json(summary)
@@ -294,6 +308,48 @@ def _cmd_mc(args: argparse.Namespace) -> int:
               f"(Wilson 95 % interval {lo:.3f}-{hi:.3f}); {converged}; "
               f"delta-v median {dv.get('median', float('nan')):.4g} m/s; "
               f"integration failures {s['integration_failures']}, errors {s['errors']}")
+    return 0 if all(s["errors"] == 0 for s in summary["laws"].values()) else 1
+
+
+# ------------------------------------------------------------------ saturation
+def _add_saturation(subparsers: argparse._SubParsersAction) -> None:
+    p = add_command(
+        subparsers, "saturation", _cmd_saturation,
+        help="actuator saturation in the Monte Carlo: how often and how long |T| and |F| bind, per law",
+        description="Traces the Monte Carlo's samples 0..N-1 (the options of monte-carlo: the same dispersions, "
+                    "sensors and noise) one case at a time, at every controller sample, with and without the "
+                    "actuator limits. Per law: the cases whose commanded |T| or |F| exceeds the limit (Wilson "
+                    "95 %% interval), the time saturated [s], success and convergence time with and without the "
+                    "limits, and for the robust law the estimate errors when the last saturation ends (windup). "
+                    "Writes table.csv, summary.json and saturation.png.")
+    _add_common(p, "saturation")
+    p.add_argument("-n", "--n", type=int, default=20, metavar="N",
+                   help="samples per law: the Monte Carlo's samples 0..N-1 (default: 20)")
+    _add_laws(p)
+    _add_mc_options(p)
+
+
+@_resumable("saturation")
+def _cmd_saturation(args: argparse.Namespace) -> int:
+    spec = _mc_spec(args, args.n)
+    summary = run_saturation(args.config, spec, range(args.n), args.out, figures=not args.no_figures,
+                             **_run_kwargs(args))
+    if args.json:
+        print_json(summary)
+        return 0
+    run = summary["run"]
+    print(f"saturation: {run['cases']} traces ({run['executed']} computed, {run['done_before']} resumed) in "
+          f"{run['wall_s']:.1f} s; limits |T| <= {spec.max_torque:g} N m, |F| <= {spec.max_force:g} N")
+    for law, s in summary["laws"].items():
+        parts = []
+        for name, unit in (("torque", "T"), ("force", "F")):
+            t, first = s[f"{name}_saturated_time_s"], s[f"{name}_saturated_first_duration_s"]
+            late = s[f"{name}_saturated_late_fraction"]
+            parts.append(f"|{unit}| saturates in {s[f'{name}_saturating_cases']}/{s['cases']} cases"
+                         + (f" (medians: first episode {first['median']:.4g} s, in all {t['median']:.4g} s, "
+                            f"{late['median']:.1%} of the second half)" if t.get("n") else ""))
+        print(f"  {law:<8} {'; '.join(parts)}; success {s['successes']}/{s['cases']} "
+              f"(unlimited {s['unlimited_successes']}/{s['cases']}), errors {s['errors']}")
     return 0 if all(s["errors"] == 0 for s in summary["laws"].values()) else 1
 
 
@@ -341,8 +397,9 @@ def _cmd_presets(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``map-stability``, ``gain-study``, ``monte-carlo`` and ``presets`` to the CLI."""
+    """Add ``map-stability``, ``gain-study``, ``monte-carlo``, ``saturation`` and ``presets`` to the CLI."""
     _add_map(subparsers)
     _add_gain(subparsers)
     _add_mc(subparsers)
+    _add_saturation(subparsers)
     _add_presets(subparsers)

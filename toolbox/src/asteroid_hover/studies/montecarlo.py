@@ -69,8 +69,9 @@ from .batch import Study, StudySpecError, run_study
 from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
-           "run_monte_carlo", "wilson_interval", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "summarise"]
+           "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
+           "DEFAULT_MAX_TORQUE", "summarise", "dispersed", "nominal_controller", "summary_stats",
+           "draw_sample", "noise_key"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
@@ -274,6 +275,12 @@ class MonteCarloSpec:
                 raise StudySpecError(f"monte-carlo: the output step ({self.output_step_s} s) must be a multiple of "
                                      f"the noise sample step ({self.noise.sample_step_s} s)")
 
+    def asteroid_errors_only(self) -> "MonteCarloSpec":
+        """This study without issue 18's dispersions: the spacecraft exact, no measurement noise,
+        unlimited actuators (insertion and asteroid errors only, the study of issue 7)."""
+        return replace(self, dispersion=replace(self.dispersion, mass=0.0, inertia=0.0), noise=None,
+                       max_force=math.inf, max_torque=math.inf)
+
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["laws"] = list(self.laws)
@@ -323,7 +330,7 @@ def monte_carlo_study(base: Mapping[str, Any], spec: MonteCarloSpec, workers: in
                  table_exclude=("series_position_m", "series_attitude_deg"))
 
 
-def _nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tuple[HoveringController, np.ndarray]:
+def nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tuple[HoveringController, np.ndarray]:
     """The controller of ``law`` (nominal model, the spec's epsilon and actuator limits) and the nominal z0."""
     diss = replace(setup.config.dissipation, law=law)
     if spec["epsilon"] is not None:
@@ -334,7 +341,7 @@ def _nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tupl
     return ctrl, z0
 
 
-def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
+def dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
     a, sc = cfg.asteroid, cfg.spacecraft
     ast = replace(a, mu=a.mu * (1 + p["mu_err"]), c20=a.c20 * (1 + p["c20_err"]), c22=a.c22 * (1 + p["c22_err"]),
                   omega=a.omega * (1 + p["omega_err"]))
@@ -392,13 +399,20 @@ class Sensors:
                                [n.rate_rad_s] * 3]
 
     def __call__(self, t: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
+        if self.noise is None:
+            return self.read(idx, None, z)
+        # sample k holds over (t_k, t_k+1]: t_k itself still reads sample k - 1
+        k = np.maximum(np.searchsorted(self.sample_times, np.broadcast_to(t, idx.shape), side="left") - 1, 0)
+        return self.read(idx, k, z)
+
+    def read(self, idx: np.ndarray, k: np.ndarray | None, z: np.ndarray) -> np.ndarray:
+        """What the controller reads of cases idx (states z, rows) during their samples k
+        (None: without noise)."""
         seen = np.array(z, dtype=float)
         seen[:, 0:3] *= self.inertia_ratio[idx]
         seen[:, 15:18] *= self.mass_ratio[idx, None]
-        if self.noise is None:
+        if self.noise is None or k is None:
             return seen
-        # sample k holds over (t_k, t_k+1]: t_k itself still reads sample k - 1
-        k = np.maximum(np.searchsorted(self.sample_times, np.broadcast_to(t, idx.shape), side="left") - 1, 0)
         n = self._noise(idx, k)
         seen[:, 12:15] += n[:, 0:3]
         seen[:, 15:18] += self.nominal.m * n[:, 3:6]
@@ -463,7 +477,7 @@ def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], sam
     step = noise.sample_step_s if noisy else None
     times = output_grid(spec["horizon_s"], step) if noisy else None
     keys = np.array([noise_key(spec["seed"], i) for i in samples], dtype=np.uint64)
-    budget = spec["max_steps"] + (0 if times is None else times.size)  # every sample time is a step end
+    budget = spec["max_steps"] + (0 if times is None else 3 * times.size)  # every sample time is a step end
     return {"sensor": Sensors(model, plants, keys, noise, times), "sample_step": step, "max_steps": budget}
 
 
@@ -476,11 +490,11 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
     laws = list(dict.fromkeys(p["law"] for p in params_list))
     for law in laws:
         idx = [i for i, p in enumerate(params_list) if p["law"] == law]
-        ctrl, z_nom = _nominal_controller(setup, spec, law)
+        ctrl, z_nom = nominal_controller(setup, spec, law)
         plants, z0s, ok_idx = [], [], []
         for i in idx:
             try:
-                plant, z0 = _dispersed(cfg, model, z_nom, params_list[i])
+                plant, z0 = dispersed(cfg, model, z_nom, params_list[i])
             except ParameterError as exc:
                 out[i] = {"status": "error", "error": f"ParameterError: {exc}", "result": {}}
                 continue
@@ -495,18 +509,11 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
                               **_sensing(spec, model, plants, [params_list[i]["sample"] for i in ok_idx]))
         wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t
-        late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
         keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
         for k, i in enumerate(ok_idx):
             pos, att = res.position_error[k], res.attitude_error_deg[k]
             integ = res.status[k]
-            inb = (pos <= spec["position_bound_m"]) & (att <= spec["attitude_bound_deg"])
-            if integ == "ok":
-                bad = np.flatnonzero(~inb)
-                conv = 0.0 if bad.size == 0 else (float(t[bad[-1] + 1]) if bad[-1] < t.size - 1 else math.nan)
-                success = bool(np.all(inb[late]))
-            else:
-                conv, success = math.nan, False
+            success, conv = judge(t, pos, att, spec) if integ == "ok" else (False, math.nan)
             last = np.flatnonzero(np.isfinite(pos))[-1]
             m_plant = plants[k].m
             result = {
@@ -526,6 +533,21 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
     return [r if r is not None else {"status": "error", "error": "not run", "result": {}} for r in out]
 
 
+def judge(t: np.ndarray, position_error: np.ndarray, attitude_error_deg: np.ndarray,
+          spec: Mapping[str, Any]) -> tuple[bool, float]:
+    """The success test of a finished run recorded at the times t: (success, convergence time [s]).
+
+    Success: every sample from the deadline on is within ``position_bound_m`` [m] and
+    ``attitude_bound_deg`` [deg]; the convergence time is the first sample time after which
+    the bounds hold to the end (NaN when the last sample is out of bounds).
+    """
+    inb = (position_error <= spec["position_bound_m"]) & (attitude_error_deg <= spec["attitude_bound_deg"])
+    late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
+    bad = np.flatnonzero(~inb)
+    conv = 0.0 if bad.size == 0 else (float(t[bad[-1] + 1]) if bad[-1] < t.size - 1 else math.nan)
+    return bool(np.all(inb[late])), conv
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion (95 % by default)."""
     if n == 0:
@@ -539,7 +561,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     return (lo, hi)
 
 
-def _stats(x: np.ndarray) -> dict[str, float]:
+def summary_stats(x: np.ndarray) -> dict[str, float]:
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if x.size == 0:
@@ -563,13 +585,13 @@ def summarise(table, spec: MonteCarloSpec) -> dict[str, Any]:
             "integration_failures": int((ran["integration"] != "ok").sum()) if len(ran) else 0,
             "stiff_fallbacks": int(ran["method"].astype(str).str.contains(r"\+").sum()) if len(ran) else 0,
             "successes": k, "success_rate": k / n if n else math.nan, "wilson95": [lo, hi],
-            "convergence_time_s": _stats(ran.loc[succ.values, "convergence_time_s"]) if k else {"n": 0},
-            "delta_v_m_s": _stats(ran["delta_v_m_s"]) if len(ran) else {"n": 0},
-            "delta_v_m_s_successes": _stats(ran.loc[succ.values, "delta_v_m_s"]) if k else {"n": 0},
-            "peak_force_N": _stats(ran["peak_force_N"]) if len(ran) else {"n": 0},
-            "peak_torque_Nm": _stats(ran["peak_torque_Nm"]) if len(ran) else {"n": 0},
-            "final_position_error_m": _stats(ran["final_position_error_m"]) if len(ran) else {"n": 0},
-            "final_attitude_error_deg": _stats(ran["final_attitude_error_deg"]) if len(ran) else {"n": 0},
+            "convergence_time_s": summary_stats(ran.loc[succ.values, "convergence_time_s"]) if k else {"n": 0},
+            "delta_v_m_s": summary_stats(ran["delta_v_m_s"]) if len(ran) else {"n": 0},
+            "delta_v_m_s_successes": summary_stats(ran.loc[succ.values, "delta_v_m_s"]) if k else {"n": 0},
+            "peak_force_N": summary_stats(ran["peak_force_N"]) if len(ran) else {"n": 0},
+            "peak_torque_Nm": summary_stats(ran["peak_torque_Nm"]) if len(ran) else {"n": 0},
+            "final_position_error_m": summary_stats(ran["final_position_error_m"]) if len(ran) else {"n": 0},
+            "final_attitude_error_deg": summary_stats(ran["final_attitude_error_deg"]) if len(ran) else {"n": 0},
         }
     return out
 
