@@ -36,7 +36,7 @@ def compile_library(out_dir: Path) -> ctypes.CDLL:
         import pytest
         pytest.skip("no C compiler (cc) on this machine")
     lib = out_dir / "libah_model.so"
-    sources = [str(C_DIR / "ah_equations.c"), str(C_DIR / "ah_model.c")]
+    sources = [str(C_DIR / name) for name in ("ah_equations.c", "ah_dop853.c", "ah_model.c")]
     subprocess.run(["cc", "-O2", "-std=c99", "-fPIC", "-shared", "-o", str(lib), *sources, "-lm"], check=True)
     return ctypes.CDLL(str(lib))
 

@@ -20,8 +20,8 @@ PACKAGE = Path(asteroid_hover.__file__).parent
 
 #: Lowest first; equal ranks are peers.
 LAYERS = {
-    "io": 0, "core": 1, "coupling": 2, "codegen": 3, "analysis": 4, "sim": 5, "fmu": 6, "cosim": 7,
-    "studies": 8, "report": 8, "cli": 9,
+    "io": 0, "core": 1, "coupling": 2, "codegen": 3, "compiled": 4, "analysis": 5, "sim": 6, "fmu": 7, "cosim": 8,
+    "studies": 9, "report": 9, "cli": 10,
 }
 CORE_THIRD_PARTY = {"numpy", "scipy"}
 

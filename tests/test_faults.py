@@ -196,14 +196,25 @@ def _assert_one_interrupt_line(res: subprocess.CompletedProcess, *words: str) ->
     return lines[0]
 
 
-def test_ctrl_c_in_simulate_keeps_the_samples(tmp_path):
+@pytest.mark.parametrize("engine, t_end, output_step", [
+    ("python", "3e6", "20"),     # a long smooth run (damping law, 3e6 s: ~1 min in Python)
+    ("compiled", "1e9", "1e5"),  # ~3 min in C (the C loop stops after its current output interval)
+])
+def test_ctrl_c_in_simulate_keeps_the_samples(tmp_path, engine, t_end, output_step):
+    if engine == "compiled":
+        from asteroid_hover.compiled.library import library
+
+        if library() is None:  # built here, in the cache the child uses: its run starts at once
+            pytest.skip("no C compiler")
     out = tmp_path / "run"
-    # a long smooth run (damping law, 3e6 s: ~1 min), interrupted after a few seconds
-    res = _interrupt(_cli("simulate", "--config", str(PAPER), "--scenario", "damping", "--t-end", "3e6",
-                          "--no-figures", "--quiet", "--out", str(out)), tmp_path, after_s=5.0)
+    # interrupted after a few seconds
+    res = _interrupt(_cli("simulate", "--config", str(PAPER), "--scenario", "damping", "--t-end", t_end,
+                          "--output-step", output_step, "--engine", engine, "--no-figures", "--quiet", "--out",
+                          str(out)), tmp_path, after_s=5.0)
     _assert_one_interrupt_line(res, "kept", "rerun the same command")
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and 0 < summary["t_end"] < 3e6
+    assert summary["status"] == "interrupted" and 0 < summary["t_end"] < float(t_end)
+    assert summary["engine"] == engine
     assert (out / "timeseries.csv").is_file()
 
 

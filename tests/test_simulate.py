@@ -355,7 +355,7 @@ def test_cli_simulate_default_out_dir(tmp_path, monkeypatch):
     assert cli_simulate.run(args) == 0
     # in-process results beside, never over, the FMU co-simulation's build/results/<scenario>
     summary = json.loads((tmp_path / "build" / "results" / "in-process" / "uncontrolled" / "summary.json").read_text())
-    assert summary["engine"] == "python"
+    assert summary["engine"] in ("compiled", "python")  # in-process (the co-simulation's is fmpy)
 
 
 @pytest.mark.parametrize("argv, match", [

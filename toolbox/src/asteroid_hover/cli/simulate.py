@@ -3,7 +3,8 @@
 ::
 
     asteroid-hover simulate --config models/paper.toml --scenario {uncontrolled,shaping,full,damping}
-        [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--out DIR] [--no-figures]
+        [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--engine {compiled,python}]
+        [--out DIR] [--no-figures]
 
 Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PNG
 figures to ``--out`` (default ``build/results/in-process/<scenario>``, beside the FMU
@@ -31,6 +32,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..compiled.engine import ENGINES
 from ..core.equilibrium import check_outside_body
 from ..core.params import ParameterError
 from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
@@ -75,6 +77,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rtol", type=float, default=PLANT_RTOL, metavar="TOL",
                    help=f"integrator relative tolerance, dimensionless (default: {PLANT_RTOL:g}); absolute "
                         "tolerances are rtol times 1e2 N m s (Pi), 1 (direction cosines), 1e3 m (R), 1e3 kg m/s (P)")
+    p.add_argument("--engine", choices=ENGINES, default=None,
+                   help="compiled: the generated C, built on first use with the system C compiler; python: the "
+                        "reference implementation, about 50 times slower (default: compiled when a C compiler "
+                        "is found, else python with a warning)")
     add_out(p, default=None, help="output folder (default: build/results/in-process/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
     add_progress(p)
@@ -129,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
         raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
     with interruptible():
-        result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress)
+        result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress, engine=args.engine)
     config = setup.config
     out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
     paths = result.write(out, figures=not args.no_figures)
@@ -157,7 +163,8 @@ def _fmt(value: Any, spec: str, unit: str = "") -> str:
 def _print_summary(s: dict[str, Any], scenario: Any, source: str) -> None:
     mode = "continuous" if scenario.sample_step is None else \
         f"sampled, h = {scenario.sample_step:g} s, {scenario.coupling}"
-    print(f"Scenario {scenario.name} ({source}; {mode}; law {scenario.law}, shaping {scenario.shaping})")
+    print(f"Scenario {scenario.name} ({source}; {mode}; law {scenario.law}, shaping {scenario.shaping}; "
+          f"{s.get('engine', '?')} engine)")
     rows = [
         ("status", s["status"], "s", ""),
         ("behaviour", f"{s['behaviour']} over the run's t_end", "s", ""),

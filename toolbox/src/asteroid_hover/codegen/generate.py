@@ -18,7 +18,7 @@ from sympy.printing.c import C99CodePrinter
 
 from .. import core
 from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
-                   params, scenarios)
+                   params, scenarios, sensing)
 from . import C_DIR, symbolic
 
 __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "STRUCTURE"]
@@ -27,8 +27,8 @@ _CORE = Path(core.__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
 #: The Python files the generated C is traced from or takes data from (and the generator itself).
 SOURCES = tuple(_CORE / f"{m}.py" for m in (
-    "components", "controllers", "dop853_tableau", "dynamics", "equilibrium", "fmu_parameters", "integrator",
-    "ops", "params", "scenarios")) + (_HERE / "symbolic.py", _HERE / "generate.py")
+    "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
+    "integrator", "ops", "params", "scenarios", "sensing")) + (_HERE / "symbolic.py", _HERE / "generate.py")
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
 #: plant's ModelExchange interface), read by asteroid_hover.fmu.native.
@@ -113,9 +113,12 @@ def generate() -> tuple[str, str, str]:
     define("AH_NG", sum(s for _, s in symbolic.CONTROLLER_DATA.values()))
     for name, (at, _) in symbolic.CONTROLLER_DATA.items():
         define(f"AH_G_{name}", at)
+    define("AH_NS", sum(s for _, s in symbolic.SENSOR_DATA.values()))
+    for name, (at, _) in symbolic.SENSOR_DATA.items():
+        define(f"AH_S_{name}", at)
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
-             "core.integrator, core.dop853_tableau). */")
+             "core.integrator, core.dop853_tableau, core.sensing). */")
     define("AH_N_GAINS", len(params.GAIN_INDICES))
     for law, code in controllers.LAW_CODES.items():
         define(f"AH_LAW_{law.upper()}", code)
@@ -134,6 +137,15 @@ def generate() -> tuple[str, str, str]:
     define("AH_MIN_FACTOR", repr(integrator.MIN_FACTOR))
     define("AH_MAX_FACTOR", repr(integrator.MAX_FACTOR))
     define("AH_ERROR_EXPONENT", repr(integrator.ERROR_EXPONENT))
+    h.append("/* The counter-based noise of core.sensing (splitmix64, Box-Muller). */")
+    define("AH_N_NOISE", sensing.N_NOISE)
+    for i, shift in enumerate(sensing.MIX_SHIFTS):
+        define(f"AH_MIX_SHIFT{i + 1}", shift)
+    for i, mult in enumerate(sensing.MIX_MULTIPLIERS):
+        define(f"AH_MIX_MULT{i + 1}", f"0x{mult:016X}ULL")
+    define("AH_COUNTER_STEP", f"0x{sensing.COUNTER_STEP:016X}ULL")
+    define("AH_COMPONENT_STEP", f"0x{sensing.COMPONENT_STEP:016X}ULL")
+    define("AH_TWO_PI", repr(sensing._TWO_PI))
     h.append("")
     arrays = [
         _array("ah_gain_indices", params.GAIN_INDICES, "int"),

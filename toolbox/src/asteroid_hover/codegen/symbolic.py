@@ -13,11 +13,11 @@ from typing import Any, Sequence
 
 import sympy as sp
 
-from ..core import components, controllers, dynamics, equilibrium, params, scenarios
+from ..core import components, controllers, dynamics, effort, equilibrium, params, scenarios, sensing
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 
-__all__ = ["SymbolicOps", "Function", "MODEL_CONSTANTS", "CONTROLLER_DATA", "functions"]
+__all__ = ["SymbolicOps", "Function", "MODEL_CONSTANTS", "CONTROLLER_DATA", "SENSOR_DATA", "functions"]
 
 
 class SymbolicOps:
@@ -170,6 +170,7 @@ def functions() -> list[Function]:
                             + ", saturated.", (K, G, "double t", "const double z[18]"),
                             ctrl.control_components(t, z, SYM)))
     out += _robust_functions(model, K, G, z, t)
+    out += _loop_functions(u)
     out.append(Function("ah_energy_error", "F_C(z) - F_C(z_e) (eqs 12, 36, 39); with g[F_e] = 0 it is F_C(z).",
                         (K, G, "const double z[18]"), (_controller(model, "none").energy_error_components(z),),
                         True))
@@ -193,4 +194,28 @@ def _robust_functions(model: Model, K: str, G: str, z: list, t: Any) -> list[Fun
         Function("ah_robust_state_rates", "dx/dt of the robust law's internal states with the applied "
                  "u = ah_control_robust(t, z, x).", (K, G, "double t", "const double z[18]", X),
                  ctrl.state_derivative_components(z, x, u)),
+    ]
+
+
+#: The layout of the sensor data (the C array ``s`` of ah_sensed_state): name -> (offset, size).
+SENSOR_DATA = _layout(sensing.SENSOR_DATA)
+
+
+def _loop_functions(u: list) -> list[Function]:
+    """What the compiled closed loop adds: the sensors' readings (with the noise) and |T|, |F|."""
+    z = _vec("z", 18)
+    s = [sp.Symbol(f"s[{i}]", real=True) for i in range(sum(n for _, n in sensing.SENSOR_DATA))]
+    at = {name: offset for name, (offset, _) in SENSOR_DATA.items()}
+    noise = sensing.scaled_noise(_vec("normals", sensing.N_NOISE), _vec("sigma", sensing.N_NOISE))
+    seen = sensing.sensed_components(z, s[at["inertia_ratio"]:at["inertia_ratio"] + 3], s[at["mass_ratio"]],
+                                     s[at["inertia"]:at["inertia"] + 3], s[at["mass"]], noise)
+    S = f"const double s[{len(s)}]"
+    N = f"const double normals[{sensing.N_NOISE}]"
+    return [
+        Function("ah_sensed_state", "What the controller reads of the state z (core.sensing): the gyros and the "
+                 "velocity of a dispersed spacecraft through the nominal I and m, with the noise normals * sigma "
+                 "(zero normals: exact readings).", ("const double z[18]", S, N, f"const double sigma[{sensing.N_NOISE}]"),
+                 seen),
+        Function("ah_effort", "|T| and |F| of u = [T, F] (core.effort.effort_magnitudes).", ("const double u[6]",),
+                 effort.effort_magnitudes(u, SYM)),
     ]

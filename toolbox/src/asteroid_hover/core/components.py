@@ -26,8 +26,8 @@ from .ops import NUMERIC
 __all__ = [
     "STATE_SCALE", "INPUT_NAMES", "PLANT_OUTPUT_NAMES", "CONTROLLER_OUTPUT_NAMES",
     "DERIVED_NAMES", "OFF_MANIFOLD", "OBSERVER_STEP",
-    "attitude_error", "attitude_error_components", "derived_outputs", "PlantComponent",
-    "ControllerComponent",
+    "attitude_error", "attitude_error_components", "derived_outputs", "checked_state", "checked_inputs",
+    "checked_measurement", "PlantComponent", "ControllerComponent",
 ]
 
 #: Typical magnitude of each state component (Pi ~ 1e2 N m s, direction cosines ~ 1,
@@ -86,6 +86,36 @@ def derived_outputs(model: Model, z_e: Any, c: Any, ops: Any = NUMERIC) -> tuple
             *model._relative_angular_velocity(*c), *model._relative_velocity(*c))
 
 
+def checked_state(z0: Any) -> np.ndarray:
+    """A plant's initial state z0: 18 finite numbers (ValueError otherwise)."""
+    z0 = np.array(z0, dtype=float)
+    if z0.shape != (18,) or not np.all(np.isfinite(z0)):
+        raise ValueError("z0: must be 18 finite numbers [Pi, alpha, beta, gamma, R, P]")
+    return z0
+
+
+def checked_inputs(u: Any) -> np.ndarray:
+    """The plant's inputs u = [T, F]: 6 finite numbers (ValueError naming the bad ones)."""
+    u = np.asarray(u, dtype=float).ravel()
+    if u.shape != (6,):
+        raise ValueError(f"inputs: expected 6 values [T, F], got {u.size}")
+    if not np.all(np.isfinite(u)):
+        bad = [INPUT_NAMES[i] for i in np.flatnonzero(~np.isfinite(u))]
+        raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
+    return u
+
+
+def checked_measurement(z: Any) -> np.ndarray:
+    """The controller's inputs: the 18 state components, finite (ValueError naming the bad ones)."""
+    z = np.asarray(z, dtype=float).ravel()
+    if z.shape != (18,):
+        raise ValueError(f"inputs: expected the 18 state components, got {z.size}")
+    if not np.all(np.isfinite(z)):
+        bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(z))]
+        raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
+    return z
+
+
 class PlantComponent:
     """The asteroid-spacecraft plant as a co-simulation component.
 
@@ -108,9 +138,7 @@ class PlantComponent:
     def __init__(self, model: Model, z0: np.ndarray, equilibrium: Equilibrium,
                  rtol: float = 1e-10, max_step: float = np.inf, min_step: float = 1e-9) -> None:
         self.name = "plant (in-process)"
-        z0 = np.array(z0, dtype=float)
-        if z0.shape != (18,) or not np.all(np.isfinite(z0)):
-            raise ValueError("z0: must be 18 finite numbers [Pi, alpha, beta, gamma, R, P]")
+        z0 = checked_state(z0)
         self.model = model
         self.equilibrium = equilibrium
         self.time = 0.0
@@ -128,13 +156,7 @@ class PlantComponent:
 
     def set_inputs(self, u: np.ndarray) -> None:
         """Hold u = [T, F] (body frame, N m and N) over the next step."""
-        u = np.asarray(u, dtype=float).ravel()
-        if u.shape != (6,):
-            raise ValueError(f"inputs: expected 6 values [T, F], got {u.size}")
-        if not np.all(np.isfinite(u)):
-            bad = [INPUT_NAMES[i] for i in np.flatnonzero(~np.isfinite(u))]
-            raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
-        self._u = u.tolist()
+        self._u = checked_inputs(u).tolist()
 
     def do_step(self, t: float, h: float) -> None:
         """Integrate over [t, t + h] with the held inputs (raises IntegrationError on failure).
@@ -192,13 +214,7 @@ class ControllerComponent:
         self._x: np.ndarray | None = None
 
     def set_inputs(self, z: np.ndarray) -> None:
-        z = np.asarray(z, dtype=float).ravel()
-        if z.shape != (18,):
-            raise ValueError(f"inputs: expected the 18 state components, got {z.size}")
-        if not np.all(np.isfinite(z)):
-            bad = [STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(z))]
-            raise ValueError(f"inputs: non-finite value in {', '.join(bad)}")
-        self._z = z
+        self._z = checked_measurement(z)
 
     def reset_states(self) -> None:
         """Forget the internal states: they start again from the next measurement."""

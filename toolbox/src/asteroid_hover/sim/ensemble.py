@@ -48,6 +48,7 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -56,12 +57,15 @@ import numpy as np
 
 from scipy.integrate import solve_ivp
 
+from ..compiled.engine import resolve_engine
+from ..compiled.loop import Grid, RunOptions, run_cases
 from ..core.components import attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_magnitudes
 from ..core.dop853_tableau import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
 from ..core.integrator import accepted_step, step_factor
+from ..core.sensing import Sensors
 
 __all__ = ["PlantBatch", "EnsembleSolution", "solve_ensemble", "ClosedLoopEnsemble", "run_closed_loop",
            "reference_solve_ivp", "output_grid", "ENSEMBLE_RTOL"]
@@ -454,7 +458,8 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
                     max_step: float = np.inf, max_steps: int = 1_000_000, keep_states: bool = False,
                     stiff_fallback: str | None = None, fallback_timeout: float = 600.0,
                     progress: Callable[[int], None] | None = None, sensor: Sensor | None = None,
-                    sample_step: float | None = None) -> ClosedLoopEnsemble:
+                    sample_step: float | None = None, engine: str | None = "python",
+                    threads: int | None = None) -> ClosedLoopEnsemble:
     """Integrate plant batch + controller for every case from z0 (N, 18) to t_end.
 
     The controller (one law, its own model and z_e) sees the plant's state only, or
@@ -475,6 +480,15 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     paper's law sliding along w_rel = 0) is finished alone by that implicit-capable
     ``solve_ivp`` method, from its last output time, so that one stiff case does not hold
     the whole ensemble in lock step; ``fallback_timeout`` [s of wall time] bounds it.
+
+    ``engine="compiled"`` (None: compiled when available, see :func:`~.simulate.simulate`)
+    runs the cases one by one in C (:func:`asteroid_hover.compiled.loop.run_cases`, the
+    DOP853 of the native FMUs, each case with its own step size) on ``threads`` threads
+    (default: one per core), with the same result: the same tolerances, landing grid,
+    budget (``max_steps`` accepted steps per case) and fallback.  Its ``sensor`` must then be
+    a :class:`~asteroid_hover.core.sensing.Sensors` (the C draws the same noise); its
+    ``solution.nfev`` counts every case's evaluations and ``solution.iterations`` the step
+    attempts of the longest case.
     """
     z0 = np.array(z0, dtype=float)
     if z0.ndim != 2 or z0.shape[1] != 18 or z0.shape[0] != len(plant):
@@ -483,6 +497,11 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     t_out = output_grid(t_end, output_step)
     t_land, record = _landing_grid(t_out, t_end, output_step, sample_step)
     rec = _Recorder(controller, t_out, N, keep_states, sensor)
+    if resolve_engine(engine, controller) == "compiled":
+        return _compiled_closed_loop(plant, controller, z0, t_out, Grid.of(t_land, record), rec,
+                                     dict(rtol=rtol, min_step=min_step, max_step=max_step, max_steps=max_steps,
+                                          stiff_fallback=stiff_fallback, fallback_timeout=fallback_timeout),
+                                     progress, sensor, threads)
     seen = (lambda t, idx, z: z) if sensor is None else sensor
     n_x = controller.n_states
 
@@ -520,14 +539,67 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     sol = solve_ensemble(make_fun, y0, t_land, rtol=rtol, atol=atol, max_step=max_step, min_step=min_step,
                          max_steps=max_steps, keep=False, on_output=on_output, progress=progress,
                          refresh_at_landings=sample_step is not None)
+    return _finished(sol, plant, controller, t_out, last_k, last_y, rec, sensor, stiff_fallback, rtol, atol,
+                     fallback_timeout, "python")
+
+
+def _finished(sol: EnsembleSolution, plant: PlantBatch, controller: HoveringController, t_out: np.ndarray,
+              last_k: np.ndarray, last_y: np.ndarray, rec: "_Recorder", sensor: "Sensor | None",
+              stiff_fallback: str | None, rtol: float, atol: np.ndarray, fallback_timeout: float,
+              engine: str) -> ClosedLoopEnsemble:
+    """The ensemble's result after the fallbacks (both engines)."""
     status, message, method, y_final, t_reached, fallback_wall, n_fallback = _fallbacks(
         sol, plant, controller, t_out, last_k, last_y, rec, sensor, stiff_fallback, rtol, atol, fallback_timeout)
     stats = {"wall_s": sol.wall_s + fallback_wall, "ensemble_wall_s": sol.wall_s, "fallback_wall_s": fallback_wall,
              "fallback_cases": n_fallback, "iterations": sol.iterations, "nfev": sol.nfev,
-             "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": N}
+             "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": len(plant),
+             "engine": engine}
     return ClosedLoopEnsemble(t_out, rec.pos, rec.att, rec.energy, y_final[:, :18], y_final[:, 18], y_final[:, 19],
                               rec.peak_T, rec.peak_F, sol, status, message, t_reached, method, rec.states, stats,
                               x_final=y_final[:, 20:])
+
+
+def _compiled_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.ndarray, t_out: np.ndarray,
+                          grid: Grid, rec: "_Recorder", opts: dict[str, Any], progress: Callable[[int], None] | None,
+                          sensor: Sensor | None, threads: int | None) -> ClosedLoopEnsemble:
+    """:func:`run_closed_loop` through the compiled engine (case by case in C, on a thread pool)."""
+    if sensor is not None and not isinstance(sensor, Sensors):
+        raise ValueError("sensor: the compiled engine runs a core.sensing.Sensors only (a Python callable cannot "
+                         "run in C); use engine='python'")
+    N, ny = z0.shape[0], 20 + controller.n_states
+    atol = opts["rtol"] * augmented_scale(controller)
+    options = RunOptions(rtol=opts["rtol"], atol=atol, min_step=opts["min_step"], max_step=opts["max_step"],
+                         total_steps=opts["max_steps"])
+    last_k, last_y = np.zeros(N, dtype=np.int64), np.full((N, ny), np.nan)
+
+    def on_chunk(cases: slice, Y: np.ndarray, U: np.ndarray) -> None:
+        reached = np.isfinite(Y[:, :, 0])
+        i, ks = np.nonzero(reached)
+        idx = cases.start + i
+        rec.record(ks, idx, Y[i, ks], U[i, ks])
+        last = reached.shape[1] - 1 - np.argmax(reached[:, ::-1], axis=1)
+        last_k[cases] = last
+        last_y[cases] = Y[np.arange(Y.shape[0]), last]
+
+    done = [0]
+
+    def on_progress(cases: int, intervals: int) -> None:
+        if progress is not None and cases > done[0]:
+            progress(cases - done[0])
+            done[0] = cases
+
+    runs = run_cases(controller, plant, z0, grid, options, sensors=sensor, threads=threads or os.cpu_count() or 1,
+                     on_chunk=on_chunk, on_progress=on_progress)
+    if np.any(runs.code == 4):  # Ctrl-C inside asteroid_hover.coupling.interruptible
+        raise KeyboardInterrupt
+    failed = runs.code != 0
+    message = ["" if not bad else _failure(runs.code[j] == 2, runs.code[j] != 3, runs.t_reached[j], runs.h[j],
+                                           opts["min_step"], opts["max_steps"]) for j, bad in enumerate(failed)]
+    sol = EnsembleSolution(grid.t_land, None, runs.y_final, runs.t_reached, np.where(failed, "failed", "ok").astype(object),
+                           message, runs.steps.astype(np.int64), runs.rejected.astype(np.int64), int(runs.nfev.sum()),
+                           int((runs.steps + runs.rejected).max()), runs.wall_s)
+    return _finished(sol, plant, controller, t_out, last_k, last_y, rec, sensor, opts["stiff_fallback"],
+                     opts["rtol"], atol, opts["fallback_timeout"], "compiled")
 
 
 def _fallbacks(sol: EnsembleSolution, plant: PlantBatch, controller: HoveringController, t_out: np.ndarray,
@@ -591,16 +663,19 @@ class _Recorder:
         self.peak_F = np.zeros(N)
         self.states = np.full((t_out.size, N, 18), np.nan) if keep_states else None
 
-    def record(self, ks: np.ndarray, idx: np.ndarray, y: np.ndarray) -> None:
-        """Cases ``idx`` at t_out[ks] with the augmented states ``y`` (rows)."""
+    def record(self, ks: np.ndarray, idx: np.ndarray, y: np.ndarray, u: np.ndarray | None = None) -> None:
+        """Cases ``idx`` at t_out[ks] with the augmented states ``y`` (rows) and, when known, the
+        control ``u`` applied just before (rows; else computed here from what the sensors read)."""
         ctrl, z_e = self.controller, self.controller.equilibrium.z_e
         z = y[:, :18]
         self.pos[idx, ks] = np.linalg.norm(z[:, 12:15] - z_e[12:15], axis=1)
         self.att[idx, ks] = np.rad2deg(attitude_error(z, z_e))
         self.energy[idx, ks] = ctrl.energy_error(z)
-        t = self.t_out[ks]
-        seen = z if self.sensor is None else self.sensor(t, idx, z)
-        torque, force = effort_magnitudes(ctrl.control(t, seen, y[:, 20:]).T)
+        if u is None:
+            t = self.t_out[ks]
+            seen = z if self.sensor is None else self.sensor(t, idx, z)
+            u = ctrl.control(t, seen, y[:, 20:])
+        torque, force = effort_magnitudes(u.T)
         np.maximum.at(self.peak_T, idx, torque)
         np.maximum.at(self.peak_F, idx, force)
         if self.states is not None:

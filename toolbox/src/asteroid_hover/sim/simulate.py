@@ -1,17 +1,21 @@
 """In-process closed-loop simulator: the reference the FMU co-simulation is checked against.
 
-Two modes:
+Two modes, each with two engines (``engine``): the compiled core (:mod:`asteroid_hover.compiled`:
+the generated C, built on first use; the default when a C compiler is found) and the Python
+reference (the fallback, with one warning, on a machine without one).  Both run the same
+method with the same step control and tolerances; results say which in ``stats["engine"]``.
 
 continuous
     plant + controller integrated as one ODE by :class:`~.integrator.DOP853`
     (the integrals of |T| and |F| ride along as two extra states, so the effort
-    figures are exact).  A discontinuous law (the paper's eqs 68-69 with
+    figures are exact); compiled: one C call (``ah_loop.c``) for the whole run.  A discontinuous law (the paper's eqs 68-69 with
     epsilon = 0) makes the step size collapse; the run then stops with status
     "failed" and says so instead of hanging.
 sampled
     the controller is sampled at ``sample_step`` and coupled by one of the
     co-simulation schemes, using the very master of :mod:`asteroid_hover.coupling`
-    with in-process components.
+    with in-process components (compiled: the plant and controller in C,
+    :mod:`asteroid_hover.compiled.components`).
 
 Examples
 --------
@@ -19,8 +23,8 @@ Examples
 >>> from asteroid_hover.io import PAPER_CONFIG
 >>> from asteroid_hover.sim.simulate import simulate
 >>> res = simulate(load_config(PAPER_CONFIG), "shaping", t_end=2000.0, progress=False)
->>> res.status
-'ok'
+>>> res.status, res.stats["engine"] in ("compiled", "python")
+('ok', True)
 """
 
 from __future__ import annotations
@@ -30,6 +34,9 @@ import time as _time
 import numpy as np
 from tqdm.auto import tqdm
 
+from ..compiled.components import CompiledController, CompiledPlant
+from ..compiled.engine import resolve_engine
+from ..compiled.loop import Grid, RunOptions, run_cases
 from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_figures, effort_magnitudes
@@ -40,16 +47,13 @@ from ..core.setup import Setup
 from ..coupling import run_coupled, stop_requested
 from .results import SimulationResult
 
-__all__ = ["simulate", "simulate_continuous", "simulate_sampled", "ENGINE"]
-
-#: The ``engine`` of an in-process result (the co-simulation's is ``fmpy``).
-ENGINE = "python"
+__all__ = ["simulate", "simulate_continuous", "simulate_sampled"]
 
 
 def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | None = None,
              sample_step: float | None = None, coupling: str | None = None,
              output_step: float | None = None, rtol: float = PLANT_RTOL,
-             progress: bool = False) -> SimulationResult:
+             progress: bool = False, engine: str | None = None) -> SimulationResult:
     """Run a scenario in-process; keyword arguments override the scenario's settings.
 
     Parameters
@@ -67,26 +71,37 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
         Integrator relative tolerance (absolute tolerances scaled per component).
     progress : bool
         Show a progress bar (off by default: library calls are quiet; the CLI asks for it).
+    engine : {"compiled", "python"}, optional
+        The compiled core or the Python reference; None: compiled when a C compiler is
+        found (else Python, after one warning per process) and the controller is one the
+        generated C runs.
     """
     setup = Setup.of(setup)
     if isinstance(scenario, str):
         scenario = get_scenario(setup.config, scenario, t_end=t_end, sample_step=sample_step,
                                 coupling=coupling, output_step=output_step)
     controller = setup.scenario_controller(scenario)
-    if scenario.sample_step is None:
-        return simulate_continuous(controller, setup.z0, scenario, rtol=rtol, progress=progress)
-    return simulate_sampled(controller, setup.z0, scenario, rtol=rtol, progress=progress)
+    run = simulate_continuous if scenario.sample_step is None else simulate_sampled
+    return run(controller, setup.z0, scenario, rtol=rtol, progress=progress, engine=engine)
+
+
+def _interval_steps(output_step: float) -> int:
+    """The step budget per output interval of a continuous run (a mean step of ~20 ms): it ends a
+    chattering run quickly; a smooth law needs at most ~110 steps per 20 s interval here."""
+    return 2_000 + int(50 * output_step)
 
 
 def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
-                        rtol: float = PLANT_RTOL, progress: bool = False) -> SimulationResult:
-    """Integrate plant and controller as one ODE, sampling every ``output_step``."""
-    # The step budget per output interval (a mean step of ~20 ms) ends a chattering run
-    # quickly: a smooth law needs at most ~110 steps per 20 s interval here.
+                        rtol: float = PLANT_RTOL, progress: bool = False,
+                        engine: str | None = None) -> SimulationResult:
+    """Integrate plant and controller as one ODE, sampling every ``output_step`` (``engine``: see
+    :func:`simulate`)."""
+    if resolve_engine(engine, controller) == "compiled":
+        return _continuous_compiled(controller, z0, scenario, rtol, progress)
     # y = [z, int |T| dt, int |F| dt, the controller's internal states (robust law)]
     ode = DOP853(closed_loop_with_effort(controller.model, controller), rtol=rtol,
                  atol=rtol * augmented_scale(controller), min_step=1e-6,
-                 max_steps=2_000 + int(50 * scenario.output_step))
+                 max_steps=_interval_steps(scenario.output_step))
     grid = _grid(scenario.t_end, scenario.output_step)
     ys = [np.r_[z0, 0.0, 0.0, controller.initial_state(z0)]]
     status, message = "ok", ""
@@ -111,7 +126,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     z, x = Y[:, :18], Y[:, 20:]
     u = controller.control(t, z, x)
     stats = {
-        "mode": "continuous", "engine": ENGINE, "rtol": rtol,
+        "mode": "continuous", "engine": "python", "rtol": rtol,
         **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
         "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
     }
@@ -119,15 +134,48 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
                             x=x if controller.n_states else None)
 
 
+def _continuous_compiled(controller: HoveringController, z0: np.ndarray, scenario: Scenario, rtol: float,
+                         progress: bool) -> SimulationResult:
+    """:func:`simulate_continuous` in one C call: the same method, step control, budget and messages."""
+    grid = _grid(scenario.t_end, scenario.output_step)
+    options = RunOptions(rtol=rtol, atol=rtol * augmented_scale(controller), min_step=1e-6,
+                         interval_steps=_interval_steps(scenario.output_step))
+    with tqdm(total=grid.size - 1, disable=not progress, delay=1.0, unit="sample",
+              desc=f"simulate {scenario.name}") as bar:
+        runs = run_cases(controller, [controller.model], np.asarray(z0, dtype=float)[None, :], Grid.of(grid),
+                         options, on_progress=lambda cases, intervals: bar.update(intervals - bar.n))
+    n, code = int(runs.n_recorded[0]), runs.status(0)
+    Y, u = runs.Y[0, :n], runs.U[0, :n]
+    status, message = {"ok": ("ok", ""), "interrupted": ("interrupted", runs.message[0])}.get(
+        code, ("failed", f"integration stopped: {runs.message[0]}"))
+    stats = {
+        "mode": "continuous", "engine": "compiled", "method": "dop853", "rtol": rtol,
+        **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
+        "wall_s": runs.wall_s, "rhs_evaluations": int(runs.nfev[0]), "steps": int(runs.steps[0]),
+        "rejected_steps": int(runs.rejected[0]),
+    }
+    return SimulationResult(grid[:n], Y[:, :18], u, controller, scenario.name, scenario.t_end, status, message,
+                            stats, x=Y[:, 20:] if controller.n_states else None)
+
+
 def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
-                     rtol: float = PLANT_RTOL, progress: bool = False) -> SimulationResult:
-    """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling``."""
-    plant = PlantComponent(controller.model, z0, controller.equilibrium, rtol=rtol)
+                     rtol: float = PLANT_RTOL, progress: bool = False,
+                     engine: str | None = None) -> SimulationResult:
+    """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling`` (``engine``:
+    see :func:`simulate`; compiled: the components in C, the same Python master)."""
+    engine = resolve_engine(engine, controller)
+    if engine == "compiled":
+        plant, ctrl = CompiledPlant(controller.model, z0, controller.equilibrium, rtol=rtol), \
+            CompiledController(controller)
+    else:
+        plant, ctrl = PlantComponent(controller.model, z0, controller.equilibrium, rtol=rtol), \
+            ControllerComponent(controller)
     h = float(scenario.sample_step)
     record_every = max(1, int(round(scenario.output_step / h)))
-    run = run_coupled(plant, ControllerComponent(controller), scenario.t_end, h, scenario.coupling,
-                      record_every=record_every, progress=progress)
-    stats = dict(run.stats, mode="sampled", engine=ENGINE, rtol=rtol, rhs_evaluations=plant.integrator.nfev)
+    run = run_coupled(plant, ctrl, scenario.t_end, h, scenario.coupling, record_every=record_every,
+                      progress=progress)
+    nfev = plant.nfev if engine == "compiled" else plant.integrator.nfev
+    stats = dict(run.stats, mode="sampled", engine=engine, rtol=rtol, rhs_evaluations=nfev)
     status = run.status if run.status in ("ok", "interrupted") else "failed"
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
                             status, run.message, stats)

@@ -60,8 +60,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..core.controllers import HoveringController
-from ..core.dynamics import Model, _cross
+from ..core.dynamics import Model
 from ..core.params import DISSIPATION_LAWS, ParameterError, Spacecraft, config_from_dict
+from ..core.sensing import Sensors, counter_normals
 from ..core.setup import Setup
 from ..io import write_json, write_table
 from ..sim.ensemble import PlantBatch, output_grid, run_closed_loop
@@ -160,6 +161,12 @@ class Noise:
     @property
     def is_zero(self) -> bool:
         return not any((self.position_m, self.velocity_m_s, self.attitude_deg, self.rate_rad_s))
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """1-sigma of the 12 noise components of :mod:`asteroid_hover.core.sensing` (n_R, n_v, n_theta [rad], n_w)."""
+        return np.r_[[self.position_m] * 3, [self.velocity_m_s] * 3, [math.radians(self.attitude_deg)] * 3,
+                     [self.rate_rad_s] * 3]
 
 
 #: Actuator limits of a 5 t spacecraft (docs/studies.md): |T| from four reaction wheels of
@@ -353,100 +360,6 @@ def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
     return plant, z
 
 
-class Sensors:
-    """What the controller reads of the dispersed plants: an :data:`~asteroid_hover.sim.ensemble.Sensor`.
-
-    The controller takes a state z and reads from it the gyros' angular velocity
-    I^-1 Pi and the velocity P/m with its *nominal* I and m, and the relative attitude
-    and position as they are.  The sensors of a dispersed spacecraft measure its true
-    Omega = I_true^-1 Pi and P/m_true, so the state handed over carries
-    Pi = I_nominal (Omega + n_w) and P = m_nominal (P/m_true + n_v), with R + n_R and the
-    triad rotated by n_theta.  The noise n (:class:`Noise`, 1-sigma per axis) is drawn for
-    each controller sample k (held over (t_k, t_k+1]) from a counter-based generator keyed
-    by the sample's seed, so any case and any sample are reproducible in any order.
-
-    Parameters
-    ----------
-    nominal : Model
-        The controller's model.
-    plants : sequence of Model
-        The dispersed plants, one per case.
-    keys : ndarray of uint64
-        One noise key per case.
-    noise : Noise or None
-    sample_times : ndarray or None
-        The controller's sample times (the ensemble's landing grid) when there is noise.
-    """
-
-    def __init__(self, nominal: Model, plants: Sequence[Model], keys: np.ndarray, noise: Noise | None,
-                 sample_times: np.ndarray | None) -> None:
-        self.inertia_ratio = nominal.inertia / np.array([p.inertia for p in plants])
-        self.mass_ratio = nominal.m / np.array([p.m for p in plants])
-        self.nominal = nominal
-        self.keys = np.asarray(keys, dtype=np.uint64)
-        self.noise = None if noise is None or noise.is_zero else noise
-        self.sample_times = sample_times
-        if self.noise is not None:
-            n = self.noise
-            self.sigma = np.r_[[n.position_m] * 3, [n.velocity_m_s] * 3, [math.radians(n.attitude_deg)] * 3,
-                               [n.rate_rad_s] * 3]
-
-    def __call__(self, t: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
-        seen = np.array(z, dtype=float)
-        seen[:, 0:3] *= self.inertia_ratio[idx]
-        seen[:, 15:18] *= self.mass_ratio[idx, None]
-        if self.noise is None:
-            return seen
-        # sample k holds over (t_k, t_k+1]: t_k itself still reads sample k - 1
-        k = np.maximum(np.searchsorted(self.sample_times, np.broadcast_to(t, idx.shape), side="left") - 1, 0)
-        n = self._noise(idx, k)
-        seen[:, 12:15] += n[:, 0:3]
-        seen[:, 15:18] += self.nominal.m * n[:, 3:6]
-        seen[:, 0:3] += self.nominal.inertia * n[:, 9:12]
-        # the triad turned by the small rotation vector r (first order: |r| ~ 1e-3 rad, so the
-        # triad stays orthonormal to ~1e-6, far below the noise itself)
-        r = n[:, 6:9].T
-        for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
-            b = seen[:, blk].T
-            seen[:, blk] += np.array(_cross(*r, *b)).T
-        return seen
-
-    def _noise(self, idx: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """The noise of cases idx at samples k, drawn once per (case, sample) (the stages of a
-        step all read the same sample)."""
-        if not hasattr(self, "_k"):
-            self._k = np.full(self.keys.size, -1, dtype=np.int64)
-            self._n = np.zeros((self.keys.size, 12))
-        new = self._k[idx] != k
-        if np.any(new):
-            rows = idx[new]
-            self._n[rows] = counter_normals(self.keys[rows], k[new], 12) * self.sigma
-            self._k[rows] = k[new]
-        return self._n[idx]
-
-
-def _mix(x: np.ndarray) -> np.ndarray:
-    """splitmix64's finaliser (wrapping uint64 arithmetic)."""
-    x = x ^ (x >> np.uint64(30))
-    x = x * np.uint64(0xBF58476D1CE4E5B9)
-    x = x ^ (x >> np.uint64(27))
-    x = x * np.uint64(0x94D049BB133111EB)
-    return x ^ (x >> np.uint64(31))
-
-
-def counter_normals(keys: np.ndarray, k: np.ndarray, n: int) -> np.ndarray:
-    """Standard normals (len(keys), n), a pure function of (key, k, component): counter-based
-    (splitmix64 hashes of the counter, Box-Muller), so no stream has to be stored or replayed."""
-    with np.errstate(over="ignore"):
-        base = _mix(np.asarray(keys, dtype=np.uint64)[:, None]
-                    ^ (np.asarray(k, dtype=np.uint64)[:, None] * np.uint64(0x9E3779B97F4A7C15)))
-        j = np.arange(2 * n, dtype=np.uint64)[None, :] * np.uint64(0xD1B54A32D192ED03)
-        h = _mix(base + j)
-    u = ((h >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0 ** -53
-    u1, u2 = u[:, :n], u[:, n:]
-    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
-
-
 def noise_key(seed: int, i: int) -> int:
     """The noise key of sample i (its own stream, independent of the dispersions' generator)."""
     return int(np.random.default_rng([seed, i, 0x5E4]).integers(0, 2**63))
@@ -464,7 +377,8 @@ def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], sam
     times = output_grid(spec["horizon_s"], step) if noisy else None
     keys = np.array([noise_key(spec["seed"], i) for i in samples], dtype=np.uint64)
     budget = spec["max_steps"] + (0 if times is None else times.size)  # every sample time is a step end
-    return {"sensor": Sensors(model, plants, keys, noise, times), "sample_step": step, "max_steps": budget}
+    return {"sensor": Sensors(model, plants, keys, noise.sigma if noisy else None, times), "sample_step": step,
+            "max_steps": budget}
 
 
 def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:

@@ -159,7 +159,7 @@ static int build(AhInstance *in, char *msg, size_t len)
             return -1;
         }
     }
-    AhIntegrator *o = &pl->ode;
+    AhDop853 *o = &pl->ode;
     o->rtol = value_of(in, "rtol");
     for (int i = 0; i < 18; i++) o->atol[i] = o->rtol * ah_state_scale[i];
     double max_step = value_of(in, "max_step");

@@ -1,5 +1,5 @@
 /* Numerics of the native FMUs (hand-written): root bracketing and Brent's method for the
- * radial balance, the least-squares multipliers, the DOP853 loop of core/integrator.py,
+ * radial balance, the least-squares multipliers, the plant's step (DOP853: ah_dop853.c),
  * the controller's law selection.  Every equation comes from ah_equations.c. */
 #include <float.h>
 #include <math.h>
@@ -155,131 +155,30 @@ int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n)
     return 0;
 }
 
-/* ------------------------------------------------------------------ plant: DOP853 */
+/* ------------------------------------------------------------------ plant */
 void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18])
 {
     ah_rhs(pl->ref.k, z, pl->u, dz);
 }
 
-static int all_finite(const double *x, int n)
+static void plant_fun(void *ctx, double t, const double *y, double *dy)
 {
-    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
-    return 1;
-}
-
-static double rms_scaled(const double *x, const double *scale)
-{
-    double s = 0.0;
-    for (int i = 0; i < 18; i++) { double v = x[i] / scale[i]; s += v * v; }
-    return sqrt(s / 18.0);
-}
-
-/* Hairer's starting step (core.integrator.DOP853._initial_step). */
-static double initial_step(AhPlant *pl, double t, const double y[18], const double f0[18])
-{
-    AhIntegrator *o = &pl->ode;
-    double scale[18], y1[18], f1[18], df[18];
-    for (int i = 0; i < 18; i++) scale[i] = o->atol[i] + fabs(y[i]) * o->rtol;
-    double d0 = rms_scaled(y, scale), d1 = rms_scaled(f0, scale);
-    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
-    for (int i = 0; i < 18; i++) y1[i] = y[i] + h0 * f0[i];
-    (void)t;
-    ah_plant_rhs(pl, y1, f1);
-    o->nfev += 1;
-    for (int i = 0; i < 18; i++) df[i] = f1[i] - f0[i];
-    double d2 = rms_scaled(df, scale) / h0;
-    double dm = fmax(d1, d2);
-    double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / 8.0);
-    return fmin(fmin(100.0 * h0, h1), o->max_step);
-}
-
-static double error_norm(const double K[AH_N_STAGES + 1][18], double h, const double scale[18])
-{
-    double e5 = 0.0, e3 = 0.0;
-    for (int i = 0; i < 18; i++) {
-        double s5 = 0.0, s3 = 0.0;
-        for (int s = 0; s <= AH_N_STAGES; s++) { s5 += ah_dop853_e5[s] * K[s][i]; s3 += ah_dop853_e3[s] * K[s][i]; }
-        s5 /= scale[i]; s3 /= scale[i];
-        e5 += s5 * s5; e3 += s3 * s3;
-    }
-    double denom = e5 + 0.01 * e3;
-    /* A zero error is a perfect step; a NaN one (a non-finite state or derivative) stays NaN so
-     * that the step fails, never counts as perfect (core.integrator.DOP853._error_norm). */
-    if (isnan(denom)) return NAN;
-    return denom > 0.0 ? h * e5 / sqrt(denom * 18.0) : 0.0;
+    (void)t;   /* eq 9 with the inputs held is autonomous */
+    ah_plant_rhs((const AhPlant *)ctx, y, dy);
 }
 
 int ah_plant_step(AhPlant *pl, double t0, double hstep, char *msg, size_t n)
 {
-    AhIntegrator *o = &pl->ode;
-    double t = t0, t1 = t0 + hstep;
-    double y[18], f[18], K[AH_N_STAGES + 1][18], ys[18], y_new[18], scale[18];
+    AhOde ode = {18, plant_fun, NULL, pl};
+    double t = t0, y[18];
     /* PlantComponent.do_step's budget: 10,000 + 100 h steps, never more than MAX_INTERNAL_STEPS */
     double max_steps = floor(fmin(10000.0 + 100.0 * hstep, AH_MAX_INTERNAL_STEPS));
     memcpy(y, pl->z, sizeof y);
-    if (t1 == t) { pl->t = t1; return 0; }
-    ah_plant_rhs(pl, y, f);
-    o->nfev += 1;
-    if (!all_finite(f, 18)) { snprintf(msg, n, "non-finite derivative at t = %.9g", t); return -1; }
-    if (isnan(o->h)) o->h = initial_step(pl, t, y, f);
-    long steps = 0;
-    while (t < t1) {
-        double h_abs = fmin(o->h, o->max_step), h;
-        int rejected = 0;
-        for (;;) {
-            h = fmin(h_abs, t1 - t);
-            if (h_abs < o->min_step) {
-                snprintf(msg, n, "step size collapsed to %.3g s at t = %.9g s (below min_step = %g s): the "
-                         "right-hand side is not smooth here (e.g. a discontinuous control law) or the tolerance "
-                         "is too tight for double precision", h_abs, t, o->min_step);
-                return -1;
-            }
-            memcpy(K[0], f, sizeof f);
-            for (int s = 1; s < AH_N_STAGES; s++) {
-                for (int i = 0; i < 18; i++) {
-                    double acc = 0.0;
-                    for (int j = 0; j < s; j++) acc += (h * ah_dop853_a[s * AH_N_STAGES + j]) * K[j][i];
-                    ys[i] = y[i] + acc;
-                }
-                ah_plant_rhs(pl, ys, K[s]);
-            }
-            for (int i = 0; i < 18; i++) {
-                double acc = 0.0;
-                for (int s = 0; s < AH_N_STAGES; s++) acc += (h * ah_dop853_b[s]) * K[s][i];
-                y_new[i] = y[i] + acc;
-            }
-            ah_plant_rhs(pl, y_new, K[AH_N_STAGES]);
-            o->nfev += AH_N_STAGES;
-            for (int i = 0; i < 18; i++) scale[i] = o->atol[i] + fmax(fabs(y[i]), fabs(y_new[i])) * o->rtol;
-            double err = error_norm((const double (*)[18])K, h, scale);
-            if (!isfinite(err) || !all_finite(y_new, 18)) {
-                snprintf(msg, n, "non-finite state or derivative near t = %.9g s", t);
-                return -1;
-            }
-            if (err < 1.0) {
-                double factor = err == 0.0 ? AH_MAX_FACTOR : fmin(AH_MAX_FACTOR, AH_SAFETY * pow(err, AH_ERROR_EXPONENT));
-                if (rejected) factor = fmin(1.0, factor);
-                o->h = fmax(h < h_abs ? h_abs : 0.0, h * factor);
-                o->naccept += 1;
-                break;
-            }
-            h_abs = h * fmax(AH_MIN_FACTOR, AH_SAFETY * pow(err, AH_ERROR_EXPONENT));
-            rejected = 1;
-            o->nreject += 1;
-        }
-        t = (h == t1 - t) ? t1 : t + h;
-        memcpy(y, y_new, sizeof y);
-        memcpy(f, K[AH_N_STAGES], sizeof f);
-        steps++;
-        if ((double)steps > max_steps) {
-            snprintf(msg, n, "step size collapsed: more than %.0f steps between t = %.9g s and %.9g s (mean step "
-                     "%.3g s, stuck near t = %.9g s): the right-hand side is not smooth here (e.g. a discontinuous "
-                     "control law)", max_steps, t0, t1, (t - t0) / steps, t);
-            return -1;
-        }
+    if (ah_dop853_integrate(&pl->ode, &ode, &t, y, t0 + hstep, max_steps, &pl->count, msg, n) != AH_ODE_OK) {
+        return -1;
     }
     memcpy(pl->z, y, sizeof y);
-    pl->t = t1;
+    pl->t = t0 + hstep;
     return 0;
 }
 
@@ -292,17 +191,20 @@ static void start_states(AhController *c, const double z[18])
     }
 }
 
-void ah_controller_output(AhController *c, double t, const double z[18], double u[6])
+void ah_control_law(const AhController *c, double t, const double z[18], const double *x, double u[6])
 {
     switch (c->law) {
     case AH_LAW_PAPER: ah_control_paper(c->ref.k, c->g, t, z, u); break;
     case AH_LAW_DAMPING: ah_control_damping(c->ref.k, c->g, t, z, u); break;
-    case AH_LAW_ROBUST:
-        start_states(c, z);
-        ah_control_robust(c->ref.k, c->g, t, z, c->x, u);
-        break;
+    case AH_LAW_ROBUST: ah_control_robust(c->ref.k, c->g, t, z, x, u); break;
     default: ah_control_none(c->ref.k, c->g, t, z, u); break;
     }
+}
+
+void ah_controller_output(AhController *c, double t, const double z[18], double u[6])
+{
+    start_states(c, z);
+    ah_control_law(c, t, z, c->x, u);
 }
 
 int ah_controller_step(AhController *c, double t, double h, const double z[18], char *msg, size_t n)

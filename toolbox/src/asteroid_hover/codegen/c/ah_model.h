@@ -5,6 +5,7 @@
 #define AH_MODEL_H
 
 #include <stddef.h>
+#include "ah_dop853.h"
 #include "ah_equations.h"
 
 #define AH_MSG 512
@@ -23,16 +24,11 @@ typedef struct {
     double mu[6];       /* multipliers (eq 17) */
 } AhReference;
 
-/* The error-controlled DOP853 of core/integrator.py (state: the proposed step h). */
-typedef struct {
-    double rtol, atol[18], max_step, min_step;
-    double h;           /* NAN: no step proposed yet */
-    double nfev, naccept, nreject;
-} AhIntegrator;
-
+/* The plant: eq 9 with the inputs u held, integrated by DOP853 (ah_dop853.h; atol: 18 used). */
 typedef struct {
     AhReference ref;
-    AhIntegrator ode;
+    AhDop853 ode;
+    AhOdeCounters count;
     double t, z[18], u[6];
 } AhPlant;
 
@@ -54,8 +50,11 @@ int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n);
 int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n);
 void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18]);
 
-/* The controller outputs u = [T, F] at t for the state z, and F_C(z) - F_C(z_e); a law with
- * internal states (law 3) starts them from z if they have not started yet. */
+/* u = [T, F] of the controller's law at t for the state z and the internal states x (law 3;
+ * the static laws ignore x): the generated ah_control_* of c->law. */
+void ah_control_law(const AhController *c, double t, const double z[18], const double *x, double u[6]);
+/* The controller outputs u = [T, F] at t for the state z; a law with internal states (law 3)
+ * starts them from z if they have not started yet. */
 void ah_controller_output(AhController *c, double t, const double z[18], double u[6]);
 /* Integrate the internal states (law 3; the others have none) over [t, t + h] with z held:
  * RK4 as core.components.ControllerComponent.do_step; 0, or -1 with msg (states kept). */

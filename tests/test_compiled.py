@@ -1,0 +1,299 @@
+"""The compiled engine (asteroid_hover.compiled): the same runs as the Python engine, faster.
+
+Tolerances.  Both engines run the same DOP853 tableau and step-size control on the same
+expressions (the C is generated from the Python), evaluated in another order: one step
+agrees to round-off; over a run the round-off can flip an accept/reject decision, after
+which the two differ by the local error (rtol relative).  At rtol = 1e-11 (the scenarios'
+PLANT_RTOL) 1e-9 of each state block's scale (STATE_SCALE) allows for that and fails on any
+real difference (a wrong term shows at 1e-6 or more); measured: 3e-12 (uncontrolled, 3e4 s),
+2e-15 (damping), 4e-13 (full law, 2e4 s).  The ensembles run at rtol 1e-10, where the
+measured differences are below 1e-6 m and 1e-6 deg; the noise draws are equal bit for bit.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from asteroid_hover.codegen import C_DIR
+from asteroid_hover.compiled import build, library as L
+from asteroid_hover.compiled.engine import resolve_engine
+from asteroid_hover.compiled.loop import Grid, RunOptions, run_cases
+from asteroid_hover.core.components import STATE_SCALE
+from asteroid_hover.core.effort import augmented_scale
+from asteroid_hover.core.params import ParameterError, Shaping
+from asteroid_hover.core.scenarios import get_scenario
+from asteroid_hover.core.sensing import counter_normals
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.sim.ensemble import PlantBatch, run_closed_loop
+from asteroid_hover.sim.simulate import simulate, simulate_continuous
+from asteroid_hover.studies import montecarlo as mc
+
+from conftest import PAPER
+
+
+@pytest.fixture(scope="module")
+def lib():
+    lib = L.library()
+    if lib is None:
+        pytest.skip("no C compiler: the compiled engine is not available (the Python engine runs the rest)")
+    return lib
+
+
+@pytest.fixture(scope="module")
+def setup() -> Setup:
+    return Setup.load(PAPER)
+
+
+def _both(setup, scenario, **kw):
+    return simulate(setup, scenario, engine="python", **kw), simulate(setup, scenario, engine="compiled", **kw)
+
+
+def _scaled_difference(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a - b) / STATE_SCALE))
+
+
+@pytest.mark.parametrize("scenario, t_end", [("uncontrolled", 3e4), ("damping", 2e4), ("full", 1e4)])
+def test_final_state_agrees_with_python(lib, setup, scenario, t_end):
+    py, c = _both(setup, scenario, t_end=t_end)
+    assert py.status == c.status == "ok"
+    assert (py.stats["engine"], c.stats["engine"]) == ("python", "compiled")
+    np.testing.assert_array_equal(py.t, c.t)
+    assert _scaled_difference(py.z[-1], c.z[-1]) <= 1e-9
+    assert np.linalg.norm(py.z[-1] - c.z[-1]) <= 1e-9 * np.linalg.norm(py.z[-1])
+    for key in ("torque_impulse_Nms", "force_impulse_Ns", "peak_torque_Nm", "peak_force_N"):
+        assert c.stats[key] == pytest.approx(py.stats[key], rel=1e-8, abs=1e-12)
+    assert c.stats["rhs_evaluations"] == pytest.approx(py.stats["rhs_evaluations"], rel=0.02)
+
+
+def test_shaping_envelopes_agree(lib, setup):
+    py, c = _both(setup, "shaping", t_end=2e4)
+    sp, sc = py.summary(), c.summary()
+    for key in ("max_position_error_m", "max_attitude_error_deg", "max_relative_energy_change"):
+        assert sc[key] == pytest.approx(sp[key], rel=1e-6), key
+    E_py, E_c = py.energy_error, c.energy_error
+    assert np.max(np.abs(E_c - E_c[0])) == pytest.approx(np.max(np.abs(E_py - E_py[0])), rel=1e-2)
+    assert np.max(np.abs(E_c - E_c[0])) <= 1e-8 * abs(E_c[0])  # F_C conserved by both
+
+
+def test_robust_law_agrees_with_python(lib, setup):
+    sc = get_scenario(setup.config, "damping", t_end=1e4)
+    ctrl = setup.controller("robust")
+    py = simulate_continuous(ctrl, setup.z0, sc, engine="python")
+    c = simulate_continuous(ctrl, setup.z0, sc, engine="compiled")
+    assert py.status == c.status == "ok"
+    assert _scaled_difference(py.z[-1], c.z[-1]) <= 1e-9
+    assert np.max(np.abs(c.x - py.x) / ctrl.state_scale) <= 1e-9  # the internal states too
+
+
+@pytest.mark.parametrize("coupling", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
+@pytest.mark.parametrize("law", ["damping", "robust"])
+def test_sampled_components_agree_with_python(lib, setup, coupling, law):
+    """The compiled plant and controller under the one Python master: the same runs."""
+    sc = get_scenario(setup.config, "damping", t_end=300.0, sample_step=1.0, coupling=coupling, output_step=10.0)
+    ctrl = setup.controller(law)
+    from asteroid_hover.sim.simulate import simulate_sampled
+
+    py = simulate_sampled(ctrl, setup.z0, sc, engine="python")
+    c = simulate_sampled(ctrl, setup.z0, sc, engine="compiled")
+    assert py.status == c.status == "ok" and c.stats["engine"] == "compiled"
+    assert c.stats["rollbacks"] == py.stats["rollbacks"] and c.stats["plant_steps"] == py.stats["plant_steps"]
+    assert max(_scaled_difference(a, b) for a, b in zip(py.z, c.z)) <= 1e-9
+    np.testing.assert_allclose(c.u, py.u, rtol=1e-8, atol=1e-12)
+
+
+def test_failure_and_its_message_as_python(lib, setup):
+    """The exact paper's law (epsilon = 0) collapses the step: both engines fail there, saying so."""
+    from dataclasses import replace
+
+    exact = Setup.from_config(setup.config.with_(dissipation=replace(setup.config.dissipation, epsilon=0.0)))
+    c = simulate(exact, "full", t_end=2e4, engine="compiled")
+    assert c.status == "failed" and "step size collapsed" in c.message and "not smooth" in c.message
+    assert 1e4 < c.t[-1] < 2e4 and np.all(np.isfinite(c.z))
+
+
+def test_noise_is_drawn_bit_for_bit(lib):
+    keys = np.array([0, 1, 2**63 + 12345, 2**64 - 1, 987654321], dtype=np.uint64)
+    out = (ctypes.c_double * 12)()
+    for k in (0, 1, 7, 4000, 2**31 - 1):
+        ref = counter_normals(keys, np.full(keys.size, k), 12)
+        for key, row in zip(keys, ref):
+            lib.ah_counter_normals(int(key), k, out)
+            assert np.array_equal(np.array(out), row)
+
+
+def _monte_carlo_cases(setup, law: str, n: int):
+    """Dispersed plants, initial states and sensors (dispersed spacecraft, noise) as the Monte Carlo's."""
+    spec = mc.MonteCarloSpec(n=n, laws=(law,), horizon_s=2000.0, deadline_s=2000.0).context({})["spec"]
+    ctrl, z_nom = mc._nominal_controller(setup, spec, law)
+    plants, z0 = [], []
+    for i in range(n):
+        plant, z = mc._dispersed(setup.config, setup.model, z_nom, {"sample": i, **mc.draw_sample(
+            mc.Dispersion(), spec["seed"], i)})
+        plants.append(plant)
+        z0.append(z)
+    return spec, ctrl, plants, np.array(z0), mc._sensing(spec, setup.model, plants, list(range(n)))
+
+
+@pytest.mark.parametrize("law", ["damping", "robust"])
+def test_ensemble_with_saturation_and_noise_agrees_case_by_case(lib, setup, law):
+    spec, ctrl, plants, z0, sensing = _monte_carlo_cases(setup, law, 2)
+    assert np.isfinite(ctrl.max_force) and "sensor" in sensing and sensing["sensor"].sigma is not None
+    kw = dict(rtol=1e-10, min_step=1e-3, **sensing)
+    py = run_closed_loop(PlantBatch(plants), ctrl, z0, spec["horizon_s"], spec["output_step_s"], engine="python", **kw)
+    c = run_closed_loop(PlantBatch(plants), ctrl, z0, spec["horizon_s"], spec["output_step_s"], engine="compiled",
+                        threads=2, **kw)
+    assert py.status.tolist() == c.status.tolist() == ["ok", "ok"] and c.stats["engine"] == "compiled"
+    np.testing.assert_allclose(c.position_error, py.position_error, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(c.attitude_error_deg, py.attitude_error_deg, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(c.peak_torque_Nm, py.peak_torque_Nm, rtol=1e-8)
+    np.testing.assert_allclose(c.peak_force_N, py.peak_force_N, rtol=1e-8)
+    assert np.all(c.peak_torque_Nm <= ctrl.max_torque * (1 + 1e-12))  # saturated: the limit holds
+    np.testing.assert_allclose(c.force_impulse_Ns, py.force_impulse_Ns, rtol=1e-8)
+    assert np.max(np.abs(c.z_final - py.z_final) / STATE_SCALE) <= 1e-8
+    np.testing.assert_allclose(c.solution.steps, py.solution.steps, rtol=0.02)
+
+
+def test_batch_equals_per_case_runs(lib, setup):
+    """N cases on two threads in blocks of two: each bit for bit its own run alone."""
+    spec, ctrl, plants, z0, sensing = _monte_carlo_cases(setup, "damping", 5)
+    sensors = sensing["sensor"]
+    from asteroid_hover.sim.ensemble import _landing_grid, output_grid
+
+    t_out = output_grid(spec["horizon_s"], spec["output_step_s"])
+    grid = Grid.of(*_landing_grid(t_out, spec["horizon_s"], spec["output_step_s"], sensing["sample_step"]))
+    options = RunOptions(rtol=1e-8, atol=1e-8 * augmented_scale(ctrl), min_step=1e-3)
+    batch = run_cases(ctrl, plants, z0, grid, options, sensors=sensors, threads=2, chunk_size=2)
+    for i in range(5):
+        one = mc.Sensors(setup.model, [plants[i]], sensors.keys[i:i + 1], sensors.sigma, sensors.sample_times)
+        alone = run_cases(ctrl, plants[i:i + 1], z0[i:i + 1], grid, options, sensors=one)
+        assert np.array_equal(alone.Y[0], batch.Y[i]) and np.array_equal(alone.U[0], batch.U[i])
+        assert alone.nfev[0] == batch.nfev[i] and alone.steps[0] == batch.steps[i]
+
+
+def test_engine_choice(lib, setup):
+    ctrl = setup.controller("damping")
+    assert resolve_engine(None, ctrl) == resolve_engine("compiled", ctrl) == "compiled"
+    assert resolve_engine("python", ctrl) == "python"
+    with pytest.raises(ParameterError, match="engine: must be one of compiled, python"):
+        resolve_engine("fortran", ctrl)
+    # a shaping gain the generated laws do not take: the Python engine runs it
+    W = setup.config.shaping.W.copy()
+    W[0, 1] = W[1, 0] = 1e-5
+    odd = Setup.from_config(setup.config.with_(shaping=Shaping(W))).controller("damping")
+    assert resolve_engine(None, odd) == "python"
+    with pytest.raises(ParameterError, match="off the diagonal gains"):
+        resolve_engine("compiled", odd)
+    with pytest.raises(ValueError, match="method: must be one of"):
+        RunOptions(rtol=1e-8, atol=1e-8, method="euler").spec(Grid.of(np.array([0.0, 1.0])), 20)
+
+
+# ------------------------------------------------------------------ the build and its cache
+_STUB = {name: "int ah_stub(void) { return 42; }\n" if name == "ah_loop.c" else "/* stub */\n"
+         for name in build.SOURCES + build.HEADERS}
+
+
+def _stub_sources(folder: Path) -> Path:
+    folder.mkdir(parents=True)
+    for name, text in _STUB.items():
+        (folder / name).write_text(text)
+    return folder
+
+
+def test_cache_rebuilds_when_the_sources_change(tmp_path, monkeypatch):
+    if build.compiler() is None:
+        pytest.skip("no C compiler")
+    src, cache = _stub_sources(tmp_path / "src"), tmp_path / "cache"
+    first = build.build_library(src, cache)
+    assert build.build_library(src, cache) == first  # cached: not rebuilt
+    mtime = first.stat().st_mtime_ns
+    (src / "ah_model.h").write_text("/* changed */\n")
+    second = build.build_library(src, cache)
+    assert second != first and second.exists() and first.stat().st_mtime_ns == mtime
+    assert ctypes.CDLL(str(second)).ah_stub() == 42
+    assert sorted(p.name for p in cache.iterdir()) == sorted([first.name, second.name])  # no temporary left
+    monkeypatch.setenv(build.CACHE_ENV, str(tmp_path / "elsewhere"))
+    assert build.cache_dir() == tmp_path / "elsewhere"
+
+
+def test_concurrent_first_builds_both_succeed(tmp_path):
+    """Two processes building the same library at once into an empty cache: both load it."""
+    cc = build.compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    slow = tmp_path / "slowcc"  # a compiler that takes a second, so that the two builds overlap
+    slow.write_text(f'#!/bin/sh\n[ "$1" = "--version" ] || sleep 1\nexec {cc[0]} "$@"\n')
+    slow.chmod(0o755)
+    src, cache = _stub_sources(tmp_path / "src"), tmp_path / "cache"
+    code = textwrap.dedent(f"""
+        import ctypes
+        from pathlib import Path
+        from asteroid_hover.compiled import build
+        path = build.build_library(Path({str(src)!r}), Path({str(cache)!r}))
+        print(path, ctypes.CDLL(str(path)).ah_stub())
+    """)
+    env = {**os.environ, "CC": str(slow)}
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=120) for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    lines = {out.strip() for out, _ in outs}
+    assert len(lines) == 1 and lines.pop().endswith(" 42")
+    assert len(list(cache.iterdir())) == 1  # one library, no temporary file left
+
+
+def test_without_a_compiler_python_engine_and_one_warning(tmp_path):
+    """PATH without cc, CC unset, an empty cache: simulate still works, through Python, warning once."""
+    code = textwrap.dedent(f"""
+        import warnings
+        import numpy as np
+        from asteroid_hover import simulate, Setup
+        from asteroid_hover.compiled.build import CompiledEngineWarning
+        from asteroid_hover.core.params import ParameterError
+        from asteroid_hover.sim.ensemble import PlantBatch, run_closed_loop
+        setup = Setup.load({str(PAPER)!r})
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            a = simulate(setup, "damping", t_end=200.0)
+            b = simulate(setup, "shaping", t_end=200.0, sample_step=5.0)
+            e = run_closed_loop(PlantBatch([setup.model]), setup.controller("damping"), setup.z0[None], 200.0, 100.0,
+                                engine=None)
+        ours = [w for w in caught if issubclass(w.category, CompiledEngineWarning)]
+        assert len(ours) == 1, [str(w.message) for w in caught]
+        text = str(ours[0].message)
+        assert "Python engine" in text and "50 times" in text and "CC" in text, text
+        assert a.status == b.status == "ok" and a.stats["engine"] == b.stats["engine"] == "python"
+        assert e.stats["engine"] == "python" and e.status.tolist() == ["ok"]
+        try:
+            simulate(setup, "damping", t_end=200.0, engine="compiled")
+        except ParameterError as exc:
+            assert "no C compiler" in str(exc)
+        else:
+            raise AssertionError("engine compiled ran without a compiler")
+        print("ok")
+    """)
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "CC"}
+    env.update(PATH=str(empty), ASTEROID_HOVER_CACHE=str(tmp_path / "cache"))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300,
+                          cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-3000:]
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir())
+
+
+def test_sources_ship_with_the_package():
+    """What the build compiles is package data of asteroid_hover.codegen (pyproject: c/*.c, c/*.h)."""
+    assert all((C_DIR / name).is_file() for name in build.SOURCES + build.HEADERS)
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert '"asteroid_hover.codegen" = ["c/*.c", "c/*.h", "c/*.json"]' in text
+    assert '"asteroid_hover.compiled"' in text
+    assert shutil.which("cc") is None or build.compiler() is not None

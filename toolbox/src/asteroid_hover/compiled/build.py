@@ -1,0 +1,155 @@
+"""Compile the in-process library from ``codegen/c`` on first use, into a per-user cache.
+
+The library is the generated equations (``ah_equations.c``), the DOP853 of the native FMUs
+(``ah_dop853.c``), the plant and controller numerics (``ah_model.c``) and the closed loop
+(``ah_loop.c``), compiled with the system C compiler (``$CC``, else ``cc``, ``gcc`` or
+``clang`` on the PATH) as one shared library.
+
+Why on first use rather than at install time: the package is pure Python (one wheel for
+every platform, ``pip install`` needs no compiler and never fails for want of one), the C
+sources ship inside it, and the machine that runs a simulation is the one that compiles
+it, with its own compiler; a machine without one still runs everything through the Python
+engine (one warning says so).  The cost is one compilation of about two seconds, once per
+user, C sources and compiler.
+
+The cache folder is ``$ASTEROID_HOVER_CACHE`` or the user's cache folder
+(``platformdirs.user_cache_dir("asteroid-hover")``: ``~/.cache/asteroid-hover`` on Linux);
+the file name carries the sha256 of the C sources, the compiler (its path and its
+``--version``) and the flags, so that a changed source or another compiler builds a new
+library and never loads a stale one.  A build goes to a temporary file in the cache folder
+and is renamed into place (atomic on one file system): two processes building at once both
+succeed and load a complete library.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+
+import platformdirs
+
+from ..codegen import C_DIR
+
+__all__ = ["SOURCES", "HEADERS", "FLAGS", "CACHE_ENV", "BuildError", "CompiledEngineWarning", "compiler",
+           "cache_dir", "library_path", "build_library", "load_library"]
+
+#: The C files of the library (in ``codegen/c``) and the headers they include.
+SOURCES = ("ah_equations.c", "ah_dop853.c", "ah_model.c", "ah_loop.c")
+HEADERS = ("ah_equations.h", "ah_ode.h", "ah_dop853.h", "ah_model.h", "ah_loop.h")
+#: C99, optimised; no contraction into fused multiply-adds, so that the arithmetic is that of the
+#: source on every target (the noise generator matches core.sensing bit for bit).
+FLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
+#: Environment variable naming the cache folder.
+CACHE_ENV = "ASTEROID_HOVER_CACHE"
+_SUFFIX = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+
+
+class BuildError(RuntimeError):
+    """No C compiler, or the compiler failed (the message says which and why)."""
+
+
+class CompiledEngineWarning(RuntimeWarning):
+    """The compiled engine is not available: in-process runs use the Python engine."""
+
+
+def compiler() -> list[str] | None:
+    """The compiler command: ``$CC`` (split like a shell word list), else cc, gcc or clang; None if none."""
+    cc = os.environ.get("CC", "").strip()
+    if cc:
+        argv = shlex.split(cc)
+        exe = shutil.which(argv[0])
+        return [exe, *argv[1:]] if exe else None
+    for name in ("cc", "gcc", "clang"):
+        exe = shutil.which(name)
+        if exe:
+            return [exe]
+    return None
+
+
+def cache_dir() -> Path:
+    """``$ASTEROID_HOVER_CACHE``, else the user's cache folder for asteroid-hover."""
+    return Path(os.environ.get(CACHE_ENV) or platformdirs.user_cache_dir("asteroid-hover"))
+
+
+def _identity(cc: list[str]) -> bytes:
+    """The compiler's path, arguments and ``--version`` text (part of the cache key)."""
+    try:
+        proc = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
+        version = proc.stdout + proc.stderr
+    except (OSError, subprocess.SubprocessError) as exc:
+        version = f"(no --version: {exc})"
+    return "\0".join([*cc, version]).encode()
+
+
+def library_path(cc: list[str], source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
+    """Where the library of these sources, compiler and flags lives in the cache."""
+    h = hashlib.sha256()
+    for name in (*SOURCES, *HEADERS):
+        h.update(name.encode() + b"\0" + (Path(source_dir) / name).read_bytes())
+    h.update(_identity(cc))
+    h.update("\0".join(FLAGS).encode())
+    return (cache or cache_dir()) / f"libah_loop-{h.hexdigest()[:24]}{_SUFFIX}"
+
+
+def build_library(source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
+    """The compiled library of ``source_dir``: from the cache, or compiled into it now.
+
+    Raises
+    ------
+    BuildError
+        No compiler (``$CC`` unset or not found, no cc/gcc/clang on the PATH), or it failed.
+    """
+    cc = compiler()
+    if cc is None:
+        cc_env = os.environ.get("CC", "").strip()
+        raise BuildError(f"CC={cc_env!r} is not found" if cc_env else "no C compiler (cc, gcc, clang) on the PATH")
+    path = library_path(cc, Path(source_dir), cache)
+    if path.exists():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp" + _SUFFIX, dir=path.parent)
+    os.close(fd)
+    try:
+        sources = [str(Path(source_dir) / name) for name in SOURCES]
+        proc = subprocess.run([*cc, *FLAGS, f"-I{source_dir}", "-o", tmp, *sources, "-lm"], capture_output=True,
+                              text=True, timeout=600)
+        if proc.returncode != 0:
+            raise BuildError(f"{shlex.join(cc)} failed (exit {proc.returncode}): {proc.stderr.strip()[-2000:]}")
+        os.chmod(tmp, 0o755)
+        os.replace(tmp, path)  # atomic: a concurrent build renames an identical library over it
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+_LOCK = threading.Lock()
+_STATE: dict[str, object] = {}
+
+
+def load_library() -> ctypes.CDLL | None:
+    """The process's compiled library (built on first use), or None with one warning per process.
+
+    The warning (:class:`CompiledEngineWarning`) says that in-process runs use the Python
+    engine, about 50 times slower, and how to get the compiled one.
+    """
+    with _LOCK:
+        if "lib" not in _STATE:
+            try:
+                _STATE["lib"] = ctypes.CDLL(str(build_library()))
+            except (BuildError, OSError, subprocess.SubprocessError) as exc:
+                _STATE["lib"] = None
+                warnings.warn(f"asteroid_hover: the compiled engine is not available ({exc}): in-process runs use "
+                              "the Python engine, slower by about 50 times. Install a C compiler (e.g. gcc) or set "
+                              "CC to one; pass engine='python' (--engine python) to choose it without this warning.",
+                              CompiledEngineWarning, stacklevel=3)
+        return _STATE["lib"]

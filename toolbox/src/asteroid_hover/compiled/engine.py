@@ -1,0 +1,46 @@
+"""Which engine runs an in-process simulation: the compiled core or the Python reference.
+
+``engine=None`` (the default of :func:`asteroid_hover.simulate`) takes the compiled engine
+when the library builds (a C compiler is found) and the controller is one it runs, else
+the Python engine (without a compiler: after one warning per process,
+:class:`~.build.CompiledEngineWarning`).  ``"compiled"`` insists (a clear error when it
+cannot run), ``"python"`` never builds anything.
+"""
+
+from __future__ import annotations
+
+from ..core.controllers import HoveringController
+from ..core.params import ParameterError
+from .library import library, unsupported
+
+__all__ = ["ENGINES", "resolve_engine"]
+
+#: The in-process engines (the ``engine`` of results' stats).
+ENGINES = ("compiled", "python")
+
+
+def resolve_engine(engine: str | None, controller: HoveringController | None = None) -> str:
+    """``"compiled"`` or ``"python"`` for the requested ``engine`` (None: the compiled one when available).
+
+    Raises
+    ------
+    ParameterError
+        An unknown engine, or ``"compiled"`` where it cannot run (no C compiler, or a
+        controller the generated C does not cover), naming the reason.
+    """
+    if engine not in (None, *ENGINES):
+        raise ParameterError(f"engine: must be one of {', '.join(ENGINES)} (or None: compiled when available), "
+                             f"got {engine!r}")
+    if engine == "python":
+        return "python"
+    why = unsupported(controller) if controller is not None else None
+    if why is not None:
+        if engine == "compiled":
+            raise ParameterError(f"engine compiled: cannot run this controller: {why}; use engine python")
+        return "python"
+    if library() is None:
+        if engine == "compiled":
+            raise ParameterError("engine compiled: no C compiler to build it with (install one, e.g. gcc, or set "
+                                 "CC); use engine python")
+        return "python"
+    return "compiled"

@@ -1,0 +1,177 @@
+"""The compiled library's C types and functions (ctypes), and the Python objects in C form.
+
+The struct declarations mirror ``ah_model.h``, ``ah_dop853.h`` and ``ah_loop.h``; their
+sizes are checked against the library's own (``ah_loop_sizes``) when it is loaded, so a
+mismatch fails at once instead of corrupting memory.  The array sizes and offsets come
+from the generated header ``ah_equations.h`` (``AH_NK``, ``AH_G_*``, ...), the one layout.
+
+A ctypes call releases the GIL for its duration: threads calling the library share the
+work of a batch.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+from typing import Any
+
+import numpy as np
+
+from ..codegen import C_DIR
+from ..core.controllers import LAW_CODES, HoveringController
+from ..core.params import GAIN_INDICES
+from .build import load_library
+
+__all__ = ["DEFINES", "NK", "NG", "NS", "NX", "N_NOISE", "ODE_MAX", "MSG", "STATUS_NAMES", "Reference",
+           "Controller", "Dop853", "Counters", "Plant", "LoopCase", "LoopSpec", "LoopResult", "LoopControl",
+           "library", "unsupported", "model_constants", "controller_struct", "pointer"]
+
+#: The #defines of the generated header (names -> text).
+DEFINES = dict(re.findall(r"#define (AH_\w+) (\S+)", (C_DIR / "ah_equations.h").read_text(encoding="utf-8")))
+NK, NG, NS, NX, N_NOISE = (int(DEFINES[n]) for n in ("AH_NK", "AH_NG", "AH_NS", "AH_N_ROBUST_STATES",
+                                                     "AH_N_NOISE"))
+#: AH_ODE_MAX (ah_ode.h) and AH_MSG (ah_model.h).
+ODE_MAX = int(re.search(r"#define AH_ODE_MAX (\d+)", (C_DIR / "ah_ode.h").read_text(encoding="utf-8")).group(1))
+MSG = int(re.search(r"#define AH_MSG (\d+)", (C_DIR / "ah_model.h").read_text(encoding="utf-8")).group(1))
+#: A run's status codes (AH_ODE_* of ah_ode.h, AH_LOOP_* of ah_loop.h).
+STATUS_NAMES = {0: "ok", 1: "collapse", 2: "budget", 3: "non-finite", 4: "interrupted", 5: "invalid"}
+
+D = ctypes.c_double
+
+
+class Reference(ctypes.Structure):
+    _fields_ = [("k", D * NK), ("R_e", D), ("z_e", D * 18), ("mu", D * 6)]
+
+
+class Controller(ctypes.Structure):
+    _fields_ = [("ref", Reference), ("g", D * NG), ("law", ctypes.c_int), ("x", D * NX), ("have_x", ctypes.c_int)]
+
+
+class Dop853(ctypes.Structure):
+    _fields_ = [("rtol", D), ("atol", D * ODE_MAX), ("max_step", D), ("min_step", D), ("h", D)]
+
+
+class Counters(ctypes.Structure):
+    _fields_ = [("nfev", D), ("njev", D), ("naccept", D), ("nreject", D), ("ndecomp", D)]
+
+
+class Plant(ctypes.Structure):
+    _fields_ = [("ref", Reference), ("ode", Dop853), ("count", Counters), ("t", D), ("z", D * 18), ("u", D * 6)]
+
+
+class LoopCase(ctypes.Structure):
+    _fields_ = [("k", D * NK), ("ctl", Controller), ("sensor", ctypes.c_int), ("s", D * NS),
+                ("sigma", D * N_NOISE), ("key", ctypes.c_ulonglong), ("z0", D * 18)]
+
+
+class LoopSpec(ctypes.Structure):
+    _fields_ = [("method", ctypes.c_int), ("rtol", D), ("atol", D * ODE_MAX), ("min_step", D), ("max_step", D),
+                ("interval_steps", D), ("total_steps", D), ("n_land", ctypes.c_int),
+                ("t_land", ctypes.POINTER(D)), ("record", ctypes.POINTER(ctypes.c_int)), ("n_out", ctypes.c_int)]
+
+
+class LoopResult(ctypes.Structure):
+    _fields_ = [("status", ctypes.c_int), ("n_recorded", ctypes.c_int), ("t_reached", D), ("h", D),
+                ("y_final", D * ODE_MAX), ("count", Counters), ("message", ctypes.c_char * MSG)]
+
+
+class LoopControl(ctypes.Structure):
+    _fields_ = [("stop", ctypes.c_int), ("intervals", ctypes.c_long), ("cases", ctypes.c_long)]
+
+
+_P = ctypes.POINTER
+_SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
+    "ah_loop_run": (ctypes.c_int, [_P(LoopCase), _P(LoopSpec), _P(D), _P(D), _P(LoopResult), _P(LoopControl)]),
+    "ah_loop_run_batch": (None, [ctypes.c_int, _P(LoopCase), _P(LoopSpec), _P(D), _P(D), _P(LoopResult),
+                                 _P(LoopControl)]),
+    "ah_loop_dimension": (ctypes.c_int, [_P(LoopCase)]),
+    "ah_loop_sizes": (None, [_P(ctypes.c_size_t)]),
+    "ah_rhs_repeat": (None, [_P(D), _P(D), _P(D), ctypes.c_long, _P(D)]),
+    "ah_counter_normals": (None, [ctypes.c_ulonglong, ctypes.c_long, _P(D)]),
+    "ah_rhs": (None, [_P(D), _P(D), _P(D), _P(D)]),
+    "ah_plant_step": (ctypes.c_int, [_P(Plant), D, D, ctypes.c_char_p, ctypes.c_size_t]),
+    "ah_controller_output": (None, [_P(Controller), D, _P(D), _P(D)]),
+    "ah_controller_step": (ctypes.c_int, [_P(Controller), D, D, _P(D), ctypes.c_char_p, ctypes.c_size_t]),
+}
+_STRUCTS = (LoopCase, LoopSpec, LoopResult, LoopControl, Plant, Controller)
+
+
+def library() -> ctypes.CDLL | None:
+    """The compiled library with its functions' signatures set (None without a compiler: one warning)."""
+    lib = load_library()
+    if lib is not None and not getattr(lib, "_ah_checked", False):
+        for name, (restype, argtypes) in _SIGNATURES.items():
+            fn = getattr(lib, name)
+            fn.restype, fn.argtypes = restype, argtypes
+        sizes = (ctypes.c_size_t * len(_STRUCTS))()
+        lib.ah_loop_sizes(sizes)
+        ours = [ctypes.sizeof(s) for s in _STRUCTS]
+        if list(sizes) != ours:
+            raise RuntimeError(f"asteroid_hover.compiled: the C structs ({list(sizes)} bytes) and their ctypes "
+                               f"declarations ({ours} bytes) differ: {', '.join(s.__name__ for s in _STRUCTS)}")
+        lib._ah_checked = True
+    return lib
+
+
+def pointer(a: np.ndarray, ctype: Any = D) -> Any:
+    """A ctypes pointer to the data of the C-contiguous array ``a`` (which must outlive its use)."""
+    return a.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+def model_constants(model: Any) -> np.ndarray:
+    """The model constants k (``AH_K_*``) of a Model or of one case of a PlantBatch."""
+    k = np.empty(NK)
+    for key, value in DEFINES.items():
+        if key.startswith("AH_K_"):
+            k[int(value)] = float(getattr(model, key[5:]))
+    return k
+
+
+def unsupported(controller: HoveringController) -> str | None:
+    """Why the compiled engine cannot run this controller (None: it can).
+
+    The generated laws take the diagonal shaping gains eta_k of params.GAIN_INDICES (eq 48);
+    another entry of W needs the Python engine.
+    """
+    W = controller.shaping.W
+    mask = np.zeros((12, 12), dtype=bool)
+    mask[[k - 1 for k in GAIN_INDICES], [k - 1 for k in GAIN_INDICES]] = True
+    if np.any(W[~mask]):
+        return ("its shaping matrix W has entries off the diagonal gains eta_k, k in "
+                f"{list(GAIN_INDICES)} (eq 48) that the generated control laws take")
+    return None
+
+
+def _put(g: ctypes.Array, name: str, values: Any) -> None:
+    at = int(DEFINES[f"AH_G_{name}"])
+    for i, v in enumerate(np.ravel(np.asarray(values, dtype=float))):
+        g[at + i] = float(v)
+
+
+def controller_struct(controller: HoveringController) -> Controller:
+    """The controller in C form (ah_model.h's AhController): its nominal model, z_e, gains and limits
+    exactly as the Python controller holds them, the law code; the internal states not started."""
+    why = unsupported(controller)
+    if why is not None:
+        raise ValueError(f"the compiled engine cannot run this controller: {why}")
+    c = Controller()
+    eq, d = controller.equilibrium, controller.dissipation
+    c.ref.k[:] = model_constants(controller.model).tolist()
+    c.ref.R_e = float(eq.R_e)
+    c.ref.z_e[:] = np.asarray(eq.z_e, dtype=float).tolist()
+    c.ref.mu[:] = np.asarray(eq.multipliers, dtype=float).tolist()
+    values = {
+        "z_e": eq.z_e, "R_e": eq.R_e, "mu": eq.multipliers,
+        "eta": [controller.shaping.eta(k) for k in GAIN_INDICES],
+        "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth, "eta13_time": d.eta13_time,
+        "epsilon": d.epsilon, "damping_w": d.damping_w, "damping_v": d.damping_v,
+        "max_torque": controller.max_torque, "max_force": controller.max_force,
+        "F_e": controller.energy_at_equilibrium, "robust_damping_w": d.robust_damping_w,
+        "robust_damping_v": d.robust_damping_v, "observer_l1": d.observer_l1, "observer_l2": d.observer_l2,
+        "dob_torque": d.dob_torque, "dob_force": d.dob_force, "rest_rates": controller._rest_rates,
+    }
+    for name, value in values.items():
+        _put(c.g, name, value)
+    c.law = LAW_CODES[d.law]
+    c.have_x = 0
+    return c
