@@ -35,16 +35,19 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ..compiled.engine import resolve_engine
+from ..compiled.loop import Grid, RunOptions, run_cases
 from ..core.components import attitude_error
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_magnitudes
 from ..core.integrator import DOP853, IntegrationError
 from ..core.params import config_from_dict
+from ..core.sensing import Sensors
 from ..core.setup import Setup
 from ..io import write_json, write_table
 from ..sim.ensemble import output_grid
 from .batch import Study, StudySpecError, per_case, run_study
 from .design import default_out, load_base
-from .montecarlo import (Dispersion, MonteCarloSpec, Noise, Sensors, dispersed, draw_sample, judge, noise_key,
+from .montecarlo import (Dispersion, MonteCarloSpec, Noise, dispersed, draw_sample, judge, noise_key,
                          nominal_controller, summary_stats, wilson_interval)
 
 __all__ = ["trace_case", "saturation_metrics", "saturation_study", "run_saturation", "summarise_saturation",
@@ -54,7 +57,8 @@ __all__ = ["trace_case", "saturation_metrics", "saturation_study", "run_saturati
 RECORD_STEP = 50.0
 
 
-def trace_case(setup: Setup, spec: Mapping[str, Any], law: str, sample: int, limited: bool = True) -> dict:
+def trace_case(setup: Setup, spec: Mapping[str, Any], law: str, sample: int, limited: bool = True,
+               engine: str | None = None) -> dict:
     """One Monte Carlo sample of ``law`` traced at every controller sample time.
 
     Parameters
@@ -68,56 +72,83 @@ def trace_case(setup: Setup, spec: Mapping[str, Any], law: str, sample: int, lim
         The sample index i (its dispersions and noise are the Monte Carlo's sample i).
     limited : bool
         Apply the spec's actuator limits (False: unlimited actuators, the same noise).
+    engine : {"compiled", "python"}, optional
+        Who integrates (None: compiled when available, :func:`~asteroid_hover.compiled.engine.resolve_engine`).
 
     Returns
     -------
     dict
-        ``t`` (n,), ``z`` (n, 18), ``x`` (n, n_states), ``u`` applied and ``u_cmd`` commanded
-        (n, 6), ``limits`` (|T|, |F| limits), ``plant`` (the dispersed Model), ``sensors``
-        and ``controller``, ``method`` ("DOP853" or "DOP853+LSODA").
+        ``t`` (n,), ``z`` (n, 18), ``x`` (n, n_states), ``seen`` (what the sensors read over
+        (t_k, t_k+1]), ``u`` applied and ``u_cmd`` commanded there (n, 6), ``limits`` (|T|, |F|),
+        ``plant`` (the dispersed Model), ``sensors``, ``exact`` (the noise-free sensors),
+        ``controller`` and ``method`` (e.g. "compiled", "compiled+python+LSODA").
     """
     lim = {} if limited else {"max_torque": math.inf, "max_force": math.inf}
     ctrl, z_nom = nominal_controller(setup, {**spec, **lim}, law)
-    free = replace(ctrl, max_torque=math.inf, max_force=math.inf)
     draws = draw_sample(Dispersion(**spec["dispersion"]), spec["seed"], sample)
     plant, z0 = dispersed(setup.config, setup.model, z_nom, draws)
-    noise = spec["noise"]
-    step = noise["sample_step_s"] if noise is not None else RECORD_STEP
-    t = output_grid(spec["horizon_s"], step)
-    sensors = Sensors(setup.model, [plant], np.array([noise_key(spec["seed"], sample)], dtype=np.uint64),
-                      None if noise is None else Noise(**noise), t)
-    case, hold = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    noise = None if spec["noise"] is None else Noise(**spec["noise"])
+    t = output_grid(spec["horizon_s"], noise.sample_step_s if noise is not None else RECORD_STEP)
+    key = np.array([noise_key(spec["seed"], sample)], dtype=np.uint64)
+    sensors = Sensors(setup.model, [plant], key, None if noise is None else noise.sigma, t)
+    Y, method = _integrate(ctrl, plant, z0, sensors, t, spec, engine)
+    # the readings over (t_k, t_k+1]: at mid-interval (the last row: over the last interval)
+    mid = np.r_[0.5 * (t[:-1] + t[1:]), 0.5 * (t[-2] + t[-1])]
+    seen = sensors(mid, np.zeros(t.size, dtype=np.int64), Y[:, :18])
+    X = Y[:, 20:]
+    free = replace(ctrl, max_torque=math.inf, max_force=math.inf)
+    return {"t": t, "z": Y[:, :18], "x": X, "seen": seen, "u": ctrl.control(t, seen, X),
+            "u_cmd": free.control(t, seen, X), "limits": (ctrl.max_torque, ctrl.max_force), "plant": plant,
+            "sensors": sensors, "exact": Sensors(setup.model, [plant], key, None, None), "controller": ctrl,
+            "method": method}
+
+
+def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spec: Mapping[str, Any],
+               engine: str | None) -> tuple[np.ndarray, str]:
+    """y = [z, int |T| dt, int |F| dt, x] at the times t: the compiled loop (per case, recording every
+    landing) and, from where it stops (its step budget: a stiff stretch), the Python loop."""
+    atol = spec["rtol"] * augmented_scale(ctrl)
+    if resolve_engine(engine, ctrl) == "compiled":
+        runs = run_cases(ctrl, [plant], z0[None, :], Grid.of(t), sensors=sensors,
+                         options=RunOptions(rtol=spec["rtol"], atol=atol, min_step=1e-3,
+                                            total_steps=spec["max_steps"] + 3 * t.size))
+        Y, n = runs.Y[0], int(runs.n_recorded[0])
+        if runs.code[0] == 0:
+            return Y, "compiled"
+        if n == 0 or runs.status(0) not in ("budget", "collapse"):
+            raise IntegrationError(f"compiled loop: {runs.message[0]}")
+        return _python_loop(ctrl, plant, sensors, t, Y, n - 1, spec["rtol"], atol, "compiled+python")
+    Y = np.full((t.size, 20 + ctrl.n_states), np.nan)
+    Y[0] = np.r_[z0, 0.0, 0.0, ctrl.initial_state(sensors(np.array([0.5 * t[1]]), np.zeros(1, dtype=np.int64),
+                                                          z0[None, :])[0])]
+    return _python_loop(ctrl, plant, sensors, t, Y, 0, spec["rtol"], atol, "python")
+
+
+def _python_loop(ctrl, plant, sensors: Sensors, t: np.ndarray, Y: np.ndarray, k0: int, rtol: float,
+                 atol: np.ndarray, method: str) -> tuple[np.ndarray, str]:
+    """Rows k0 + 1 ... of Y, each controller sample interval alone (its noise held) by the core's
+    DOP853, or LSODA from the first interval DOP853 cannot finish within its budget (stiff)."""
+    case, mid = np.zeros(1, dtype=np.int64), np.zeros(1)
 
     def measure(_t: float, z: np.ndarray) -> np.ndarray:
-        return sensors.read(case, hold, z[None, :])[0]
+        return sensors(mid, case, z[None, :])[0]
 
     rhs = closed_loop_with_effort(plant, ctrl, measure)
-    atol = spec["rtol"] * augmented_scale(ctrl)
-    ode = DOP853(rhs, rtol=spec["rtol"], atol=atol, min_step=1e-3, max_steps=2_000)
-    Y = np.empty((t.size, 20 + ctrl.n_states))
-    Y[0] = np.r_[z0, 0.0, 0.0, ctrl.initial_state(measure(0.0, z0))]
+    ode = DOP853(rhs, rtol=rtol, atol=atol, min_step=1e-3, max_steps=2_000)
     stiff = False
-    for k in range(t.size - 1):
-        hold[0] = k
+    for k in range(k0, t.size - 1):
+        mid[0] = 0.5 * (t[k] + t[k + 1])  # reads sample k
         if not stiff:
             try:
                 Y[k + 1] = ode.integrate(t[k], Y[k], t[k + 1])
                 continue
             except IntegrationError:
                 stiff = True
-        r = solve_ivp(rhs, (t[k], t[k + 1]), Y[k], method="LSODA", rtol=spec["rtol"], atol=atol)
+        r = solve_ivp(rhs, (t[k], t[k + 1]), Y[k], method="LSODA", rtol=rtol, atol=atol)
         if not r.success:
-            raise IntegrationError(f"{law}, sample {sample}: LSODA failed at t = {t[k]:g} s: {r.message}")
+            raise IntegrationError(f"LSODA failed at t = {t[k]:g} s: {r.message}")
         Y[k + 1] = r.y[:, -1]
-    idx = np.zeros(t.size, dtype=np.int64)
-    seen = sensors.read(idx, np.minimum(np.arange(t.size), t.size - 2), Y[:, :18])  # the reading over (t_k, t_k+1]
-    X = Y[:, 20:]
-    return {"t": t, "z": Y[:, :18], "x": X, "seen": seen, "u": ctrl.control(t, seen, X),
-            "u_cmd": free.control(t, seen, X), "limits": (spec["max_torque"], spec["max_force"]) if limited
-            else (math.inf, math.inf), "plant": plant, "sensors": sensors, "controller": ctrl,
-            "method": "DOP853+LSODA" if stiff else "DOP853"}
-
-
+    return Y, method + ("+LSODA" if stiff else "")
 
 
 def _episodes(flag: np.ndarray, t: np.ndarray) -> dict[str, float]:
@@ -139,9 +170,9 @@ def observer_errors(trace: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """The robust law's estimate errors along a trace: omega_hat / omega_T - 1, and |d_hat - d|
     for the torque [N m] and the force [N], d being what the nominal model misses of the true
     (Pi', P') under the applied control (read as the sensors hand Pi and P over)."""
-    ctrl, plant, sensors = trace["controller"], trace["plant"], trace["sensors"]
+    ctrl, plant, sensors = trace["controller"], trace["plant"], trace["exact"]
     z, x, u, seen = trace["z"], trace["x"], trace["u"], trace["seen"]
-    exact = sensors.read(np.zeros(len(z), dtype=np.int64), None, z)  # the noise-free readings
+    exact = sensors(trace["t"], np.zeros(len(z), dtype=np.int64), z)  # the noise-free readings
     f_true = plant.vector_field(z, u)
     f_true[:, 0:3] *= sensors.inertia_ratio[0]  # d/dt of the readings I_nom Omega, m_nom V
     f_true[:, 15:18] *= sensors.mass_ratio[0]
