@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
+from ..compiled.engine import ENGINES
 from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path, write_json, write_table
 from ..studies.batch import RESULTS_FILE, StudySpecError, load_records
 from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
@@ -248,6 +249,9 @@ def _add_mc_options(p: argparse.ArgumentParser) -> None:
                         f"(default: {MC_EPSILON:g}; a negative value takes the config's)")
     p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
                    help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
+    p.add_argument("--engine", choices=ENGINES, default=None,
+                   help="who integrates: the compiled core (C, built on first use) or the Python ensemble "
+                        "(default: compiled when a C compiler is found); recorded in summary.json")
 
 
 def _mc_spec(args: argparse.Namespace, n: int, ensemble_size: int | None = None) -> MonteCarloSpec:
@@ -265,7 +269,7 @@ def _mc_spec(args: argparse.Namespace, n: int, ensemble_size: int | None = None)
         position_bound_m=args.position_bound, attitude_bound_deg=args.attitude_bound, deadline_s=args.deadline,
         horizon_s=args.horizon if args.horizon is not None else args.deadline, output_step_s=args.output_step,
         rtol=args.rtol, epsilon=None if args.epsilon < 0 else args.epsilon, around=args.around,
-        ensemble_size=ensemble_size)
+        ensemble_size=ensemble_size, engine=args.engine)
     return spec.asteroid_errors_only() if args.asteroid_errors_only else spec
 
 
@@ -296,8 +300,8 @@ def _cmd_mc(args: argparse.Namespace) -> int:
         return 0
     run = summary["run"]
     print(f"monte-carlo: {run['cases']} runs ({run['executed']} computed, {run['done_before']} resumed) in "
-          f"{run['wall_s']:.1f} s [{run['backend']}, {run['workers']} workers, ensembles of "
-          f"{summary['ensemble_size']}]")
+          f"{run['wall_s']:.1f} s [{summary['engine']} engine, {run['backend']}, {run['workers']} workers, "
+          f"tasks of {summary['ensemble_size']}]")
     for law, s in summary["laws"].items():
         lo, hi = s["wilson95"]
         ct = s["convergence_time_s"]
@@ -339,7 +343,7 @@ def _cmd_saturation(args: argparse.Namespace) -> int:
         return 0
     run = summary["run"]
     print(f"saturation: {run['cases']} traces ({run['executed']} computed, {run['done_before']} resumed) in "
-          f"{run['wall_s']:.1f} s; limits |T| <= {spec.max_torque:g} N m, |F| <= {spec.max_force:g} N")
+          f"{run['wall_s']:.1f} s [{summary['engine']} engine]; limits |T| <= {spec.max_torque:g} N m, |F| <= {spec.max_force:g} N")
     for law, s in summary["laws"].items():
         parts = []
         for name, unit in (("torque", "T"), ("force", "F")):

@@ -462,7 +462,8 @@ def _gain_sim(params: dict, context: dict) -> dict:
                    rtol=context["rtol"], progress=False)
     pos, att = res.position_error, res.attitude_error_deg
     growth = float(max(pos.max() / max(pos[0], 1e-3), att.max() / max(att[0], 1e-4)))
-    return {"sim_status": res.status, "sim_message": res.message[:200], "t_reached": float(res.t[-1]),
+    return {"sim_status": res.status, "sim_message": res.message[:200], "engine": res.stats["engine"],
+            "t_reached": float(res.t[-1]),
             "max_position_error_m": float(pos.max()), "max_attitude_error_deg": float(att.max()),
             "growth": growth if res.status == "ok" else math.inf,
             "sim_bounded": bool(res.status == "ok" and growth < context["growth_limit"])}

@@ -59,6 +59,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..compiled.engine import ENGINES, resolve_engine
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.params import DISSIPATION_LAWS, ParameterError, Spacecraft, config_from_dict
@@ -214,6 +215,10 @@ class MonteCarloSpec:
         ``solve_ivp`` method for those cases ("LSODA"; None: they count as failures).
     fallback_timeout_s : float
         Wall-time limit of one fallback run [s].
+    engine : {"compiled", "python"} or None
+        Who integrates the ensembles (None: the compiled core when it builds, else the Python
+        ensemble; :func:`asteroid_hover.compiled.engine.resolve_engine`).  Each case records the
+        engine that ran it, ``summary.json`` the engines of the study.
     """
 
     n: int = 1000
@@ -235,6 +240,7 @@ class MonteCarloSpec:
     max_steps: int = 6_000
     stiff_fallback: str | None = "LSODA"
     fallback_timeout_s: float = 300.0
+    engine: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < 1:
@@ -268,6 +274,9 @@ class MonteCarloSpec:
         if self.stiff_fallback not in (None, "LSODA", "Radau", "BDF"):
             raise StudySpecError(f"monte-carlo: stiff_fallback must be LSODA, Radau, BDF or None, got "
                                  f"{self.stiff_fallback!r}")
+        if self.engine not in (None, *ENGINES):
+            raise StudySpecError(f"monte-carlo: engine must be one of {', '.join(ENGINES)} or None, got "
+                                 f"{self.engine!r}")
         if self.max_steps < 1:
             raise StudySpecError(f"monte-carlo: max_steps must be >= 1, got {self.max_steps}")
         if self.ensemble_size is not None and self.ensemble_size < 1:
@@ -332,7 +341,10 @@ def monte_carlo_study(base: Mapping[str, Any], spec: MonteCarloSpec, workers: in
     cases = [{"law": law, "sample": i, **draw_sample(spec.dispersion, spec.seed, i)}
              for law in spec.laws for i in range(spec.n)]
     w = workers or os.cpu_count() or 1
-    size = spec.ensemble_size or max(1, min(500, math.ceil(spec.n / w)))
+    # the Python ensemble gains from large ensembles; the compiled loop runs case by case, and
+    # smaller tasks share the cores better (the paper's law's stiff fallbacks take longer)
+    most = 100 if spec.engine == "compiled" else 500
+    size = spec.ensemble_size or max(1, min(most, math.ceil(spec.n / w)))
     return Study("monte-carlo", monte_carlo_chunk, cases, context=spec.context(base), chunk_size=size,
                  table_exclude=("series_position_m", "series_attitude_deg"))
 
@@ -414,7 +426,7 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
             continue
         res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
                               rtol=spec["rtol"], min_step=1e-3, stiff_fallback=spec["stiff_fallback"],
-                              fallback_timeout=spec["fallback_timeout_s"],
+                              fallback_timeout=spec["fallback_timeout_s"], engine=spec.get("engine"), threads=1,
                               **_sensing(spec, model, plants, [params_list[i]["sample"] for i in ok_idx]))
         wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t
@@ -433,7 +445,8 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
                 "final_position_error_m": float(pos[last]), "final_attitude_error_deg": float(att[last]),
                 "max_position_error_m": float(np.nanmax(pos)), "max_attitude_error_deg": float(np.nanmax(att)),
                 "final_energy_error_J": float(res.energy_error[k, last]),
-                "integration": integ, "method": res.method[k], "integration_message": res.message[k],
+                "integration": integ, "engine": res.stats["engine"], "method": res.method[k],
+                "integration_message": res.message[k],
                 "t_reached_s": float(res.t_reached[k]), "steps": int(res.solution.steps[k]),
                 "series_position_m": [float(f"{v:.4g}") for v in pos[keep]],
                 "series_attitude_deg": [float(f"{v:.4g}") for v in att[keep]],
@@ -509,6 +522,7 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
                     figures: bool = True, **run_kwargs: Any) -> dict[str, Any]:
     """Run the Monte Carlo and write ``table.csv``, ``summary.json``, ``distributions.png``, ``envelopes.png``."""
     base = load_base(base_path)
+    spec = replace(spec, engine=resolve_engine(spec.engine))  # the engine that runs it: part of the fingerprint
     study = monte_carlo_study(base, spec, workers=run_kwargs.get("workers"))
     out = Path(out_dir) if out_dir is not None else default_out("monte-carlo")
     run = run_study(study, out, **run_kwargs)
@@ -517,7 +531,9 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
     per_law = summarise(table, spec)
     if figures:
         paths.update(plot_monte_carlo(table, run.records, spec, out))
+    engines = table["engine"].value_counts().to_dict() if "engine" in table else {}
     summary = {"study": "monte-carlo", "config": str(base_path), "spec": spec.as_dict(),
+               "engine": spec.engine, "engines": {str(k): int(v) for k, v in engines.items()},
                "ensemble_size": study.chunk_size, "laws": per_law, "run": run.stats, "files": paths}
     paths["summary"] = str(write_json(out / "summary.json", summary))
     return summary

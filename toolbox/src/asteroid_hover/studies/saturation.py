@@ -207,8 +207,8 @@ def _chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
 
 
 def _one(setup: Setup, spec: Mapping[str, Any], p: Mapping[str, Any]) -> dict:
-    limited = trace_case(setup, spec, p["law"], p["sample"], limited=True)
-    free = trace_case(setup, spec, p["law"], p["sample"], limited=False)
+    limited = trace_case(setup, spec, p["law"], p["sample"], limited=True, engine=spec["engine"])
+    free = trace_case(setup, spec, p["law"], p["sample"], limited=False, engine=spec["engine"])
     out = saturation_metrics(limited, spec)
     ref = saturation_metrics(free, spec)
     out.update({"unlimited_success": ref["success"], "unlimited_convergence_time_s": ref["convergence_time_s"]})
@@ -264,6 +264,7 @@ def run_saturation(base_path: str | Path, spec: MonteCarloSpec, samples: Sequenc
     """Trace ``samples`` of the Monte Carlo ``spec`` per law; write ``table.csv``, ``summary.json``
     and ``saturation.png``."""
     base = load_base(base_path)
+    spec = replace(spec, engine=resolve_engine(spec.engine))  # the engine that runs it: part of the fingerprint
     study = saturation_study(base, spec, samples)
     out = Path(out_dir) if out_dir is not None else default_out("saturation")
     run = run_study(study, out, **run_kwargs)
@@ -271,50 +272,60 @@ def run_saturation(base_path: str | Path, spec: MonteCarloSpec, samples: Sequenc
     per_law = summarise_saturation(run.table, spec)
     if figures:
         paths.update(plot_saturation(run.table, spec, out, base))
-    summary = {"study": "saturation", "config": str(base_path), "spec": spec.as_dict(),
+    summary = {"study": "saturation", "config": str(base_path), "spec": spec.as_dict(), "engine": spec.engine,
                "samples": [int(i) for i in samples], "laws": per_law, "run": run.stats, "files": paths}
     paths["summary"] = str(write_json(out / "summary.json", summary))
     return summary
 
 
 def plot_saturation(table, spec: MonteCarloSpec, out: Path, base: Mapping[str, Any]) -> dict[str, str]:
-    """``saturation.png``: the time |T| saturates per law, and one robust case's trace with and
-    without the limits (commanded and applied |T|, the torque estimate's error)."""
+    """``saturation.png``: the fraction of time |T| saturates per law; one robust case with and
+    without the limits: the commanded and applied |T| over the transient, and the disturbance
+    estimates' errors (running RMS over 20 samples) over the run."""
     from matplotlib.figure import Figure
 
     from ..sim.plots import save_figure
 
     colors = {"paper": "#d62728", "damping": "#1f77b4", "none": "#7f7f7f", "robust": "#17a589"}
-    fig = Figure(figsize=(16, 4.8), layout="constrained")
+    fig = Figure(figsize=(17, 4.8), layout="constrained")
     ax = fig.subplots(1, 3)
     ok = table[table["status"] == "ok"]
+    bins = np.linspace(0.0, 1.0, 41)
     for law in spec.laws:
         sub = ok[ok["law"] == law]
         if len(sub):
-            ax[0].hist(sub["torque_saturated_time_s"] / 1e3, bins=20, alpha=0.55, color=colors[law], label=law)
-    ax[0].set_xlabel("time |T| saturated [ks]")
+            ax[0].hist(sub["torque_saturated_fraction"], bins=bins, alpha=0.55, color=colors[law],
+                       label=f"{law} ({len(sub)} cases)")
+    ax[0].set_xlabel(f"fraction of the run with the commanded |T| above {spec.max_torque:g} N m")
     ax[0].set_ylabel("cases")
     ax[0].legend(fontsize=8)
     if "robust" in spec.laws and len(ok[ok["law"] == "robust"]):
         setup = Setup.from_config(config_from_dict(base))
         sample = int(ok[ok["law"] == "robust"]["sample"].iloc[0])
-        sd = spec.as_dict()
         for limited, ls in ((True, "-"), (False, "--")):
-            tr = trace_case(setup, sd, "robust", sample, limited=limited)
+            tr = trace_case(setup, spec.as_dict(), "robust", sample, limited=limited, engine=spec.engine)
             tag = "limited" if limited else "unlimited"
-            ts = tr["t"] / 1e3
-            ax[1].plot(ts, effort_magnitudes(tr["u_cmd"].T)[0], ls, color="#17a589", lw=1, label=f"|T| commanded, {tag}")
+            first = tr["t"] <= 3e3
+            ax[1].plot(tr["t"][first], effort_magnitudes(tr["u_cmd"][first].T)[0], ls, color="#17a589", lw=1,
+                       label=f"|T| commanded, {tag}")
             if limited:
-                ax[1].plot(ts, effort_magnitudes(tr["u"].T)[0], color="k", lw=1, label="|T| applied, limited")
-            ax[2].plot(ts, observer_errors(tr)["torque"], ls, color="#17a589", lw=1, label=f"|d_T hat - d_T|, {tag}")
+                ax[1].plot(tr["t"][first], effort_magnitudes(tr["u"][first].T)[0], color="k", lw=1,
+                           label="|T| applied, limited")
+            err = observer_errors(tr)
+            for name, c in (("torque", "#17a589"), ("force", "#8e44ad")):
+                rms = np.sqrt(np.convolve(err[name] ** 2, np.full(20, 1 / 20), mode="same"))
+                ax[2].plot(tr["t"] / 1e3, rms, ls, color=c, lw=1,
+                           label=f"{'|d_T hat - d_T| [N m]' if name == 'torque' else '|d_F hat - d_F| [N]'}, {tag}")
         ax[1].axhline(spec.max_torque, color="k", ls=":", lw=1, label="limit")
-        for a, name in ((ax[1], "|T| [N m]"), (ax[2], "torque estimate error [N m]")):
+        ax[1].set_xlabel("t [s]")
+        ax[1].set_ylabel("|T| [N m]")
+        ax[1].set_title(f"robust law, sample {sample}: the transient")
+        ax[2].set_xlabel("t [ks]")
+        ax[2].set_ylabel("estimate error (running RMS, 20 samples)")
+        ax[2].set_title("disturbance estimates with and without the limits")
+        for a in ax[1:]:
             a.set_yscale("log")
-            a.set_xlabel("t [ks]")
-            a.set_ylabel(name)
-            a.set_xlim(0, min(spec.horizon_s, 6e4) / 1e3)
             a.grid(alpha=0.3, which="both")
             a.legend(fontsize=8)
-        ax[1].set_title(f"robust law, sample {sample}")
     fig.suptitle("Actuator saturation: how long |T| binds, and the robust law's estimates under it")
     return {"saturation": str(save_figure(fig, out / "saturation.png"))}
