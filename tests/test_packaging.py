@@ -84,8 +84,12 @@ def test_wheel_carries_the_run_time_files(installed):
         names = set(zf.namelist())
     for required in ("asteroid_hover/fmu/slaves/asteroid_spacecraft.py", "asteroid_hover/fmu/slaves/hovering_controller.py",
                      "asteroid_hover/fmu/slaves/slave_base.py", "asteroid_hover/models/paper.toml",
-                     "asteroid_hover/models/asteroids/eros.toml"):
+                     "asteroid_hover/models/asteroids/eros.toml", "asteroid_hover/compiled/loop.py"):
         assert required in names
+    from asteroid_hover.compiled.build import HEADERS, SOURCES  # what the compiled engine builds at run time
+
+    for name in SOURCES + HEADERS:
+        assert f"asteroid_hover/codegen/c/{name}" in names, name
 
 
 def test_the_installed_package_is_the_wheel(installed):
@@ -132,3 +136,18 @@ def test_short_cosim_from_an_unrelated_folder(installed):
     summary = json.loads((installed["work"] / "out" / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["t_end"] == 20.0
     assert (installed["work"] / "out" / "timeseries.csv").is_file()
+
+
+def test_compiled_engine_from_an_unrelated_folder(installed, tmp_path):
+    """The installed package builds its compiled engine from the C the wheel carries, into a fresh cache."""
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    cache = tmp_path / "cache"
+    env = {**_env(), "ASTEROID_HOVER_CACHE": str(cache)}
+    proc = subprocess.run([str(installed["cli"]), "simulate", "--config", "paper", "--scenario", "damping",
+                           "--t-end", "2000", "--engine", "compiled", "--out", "sim", "--no-figures", "--quiet"],
+                          cwd=installed["work"], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((installed["work"] / "sim" / "summary.json").read_text())
+    assert summary["engine"] == "compiled" and summary["status"] == "ok"
+    assert [p.suffix for p in cache.iterdir()] == [".so"]

@@ -45,9 +45,10 @@ __all__ = ["SOURCES", "HEADERS", "FLAGS", "CACHE_ENV", "BuildError", "CompiledEn
 #: The C files of the library (in ``codegen/c``) and the headers they include.
 SOURCES = ("ah_equations.c", "ah_dop853.c", "ah_model.c", "ah_loop.c")
 HEADERS = ("ah_equations.h", "ah_ode.h", "ah_dop853.h", "ah_model.h", "ah_loop.h")
-#: C99, optimised; no contraction into fused multiply-adds, so that the arithmetic is that of the
-#: source on every target (the noise generator matches core.sensing bit for bit).
-FLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
+#: C99, optimised (-O3: the same arithmetic as -O2, faster); no contraction into fused
+#: multiply-adds, so that the arithmetic is that of the source on every target (the noise
+#: generator matches core.sensing bit for bit).
+FLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
 #: Environment variable naming the cache folder.
 CACHE_ENV = "ASTEROID_HOVER_CACHE"
 _SUFFIX = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")

@@ -39,14 +39,18 @@ static double initial_step(const AhDop853 *o, const AhOde *ode, double t, const 
     return fmin(fmin(100.0 * h0, h1), o->max_step);
 }
 
+/* The sums below run over the stages for each component i in the order of the formula, with
+ * the component loop innermost (vectorisable): the same arithmetic, hence the same bits, as a
+ * component-by-component loop. */
 static double error_norm(const double K[AH_N_STAGES + 1][AH_ODE_MAX], double h, const double *scale, int n)
 {
-    double e5 = 0.0, e3 = 0.0;
+    double s5[AH_ODE_MAX] = {0.0}, s3[AH_ODE_MAX] = {0.0}, e5 = 0.0, e3 = 0.0;
+    for (int s = 0; s <= AH_N_STAGES; s++) {
+        for (int i = 0; i < n; i++) { s5[i] += ah_dop853_e5[s] * K[s][i]; s3[i] += ah_dop853_e3[s] * K[s][i]; }
+    }
     for (int i = 0; i < n; i++) {
-        double s5 = 0.0, s3 = 0.0;
-        for (int s = 0; s <= AH_N_STAGES; s++) { s5 += ah_dop853_e5[s] * K[s][i]; s3 += ah_dop853_e3[s] * K[s][i]; }
-        s5 /= scale[i]; s3 /= scale[i];
-        e5 += s5 * s5; e3 += s3 * s3;
+        double v5 = s5[i] / scale[i], v3 = s3[i] / scale[i];
+        e5 += v5 * v5; e3 += v3 * v3;
     }
     double denom = e5 + 0.01 * e3;
     /* A zero error is a perfect step; a NaN one (a non-finite state or derivative) stays NaN so
@@ -62,20 +66,23 @@ static double attempt(const AhDop853 *o, const AhOde *ode, double t, const doubl
 {
     int n = ode->n;
     double ys[AH_ODE_MAX], scale[AH_ODE_MAX];
+    double acc[AH_ODE_MAX];
     memcpy(K[0], f, (size_t)n * sizeof *f);
     for (int s = 1; s < AH_N_STAGES; s++) {
-        for (int i = 0; i < n; i++) {
-            double acc = 0.0;
-            for (int j = 0; j < s; j++) acc += (h * ah_dop853_a[s * AH_N_STAGES + j]) * K[j][i];
-            ys[i] = y[i] + acc;
+        for (int i = 0; i < n; i++) acc[i] = 0.0;
+        for (int j = 0; j < s; j++) {
+            double ha = h * ah_dop853_a[s * AH_N_STAGES + j];
+            for (int i = 0; i < n; i++) acc[i] += ha * K[j][i];
         }
+        for (int i = 0; i < n; i++) ys[i] = y[i] + acc[i];
         ode->fun(ode->ctx, t + ah_dop853_c[s] * h, ys, K[s]);
     }
-    for (int i = 0; i < n; i++) {
-        double acc = 0.0;
-        for (int s = 0; s < AH_N_STAGES; s++) acc += (h * ah_dop853_b[s]) * K[s][i];
-        y_new[i] = y[i] + acc;
+    for (int i = 0; i < n; i++) acc[i] = 0.0;
+    for (int s = 0; s < AH_N_STAGES; s++) {
+        double hb = h * ah_dop853_b[s];
+        for (int i = 0; i < n; i++) acc[i] += hb * K[s][i];
     }
+    for (int i = 0; i < n; i++) y_new[i] = y[i] + acc[i];
     ode->fun(ode->ctx, t + h, y_new, K[AH_N_STAGES]);
     for (int i = 0; i < n; i++) scale[i] = o->atol[i] + fmax(fabs(y[i]), fabs(y_new[i])) * o->rtol;
     return error_norm((const double (*)[AH_ODE_MAX])K, h, scale, n);
