@@ -57,10 +57,6 @@ class CompiledPlant:
         self._msg = ctypes.create_string_buffer(L.MSG)
 
     @property
-    def time(self) -> float:
-        return float(self._p.t)
-
-    @property
     def nfev(self) -> int:
         """Right-hand-side evaluations so far (a statistic: not rolled back)."""
         return int(self._p.count.nfev)

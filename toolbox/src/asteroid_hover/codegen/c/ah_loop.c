@@ -82,7 +82,8 @@ static int integrate(const AhLoopSpec *sp, AhDop853 *o, const AhOde *ode, double
     }
 }
 
-int ah_loop_dimension(const AhLoopCase *c)
+/* The dimension ny of a case's state y. */
+static int dimension(const AhLoopCase *c)
 {
     return 20 + (c->ctl.law == AH_LAW_ROBUST ? AH_N_ROBUST_STATES : 0);
 }
@@ -90,7 +91,7 @@ int ah_loop_dimension(const AhLoopCase *c)
 int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U, AhLoopResult *r,
                 AhLoopControl *ctl)
 {
-    Work w = {c, ah_loop_dimension(c) - 20, {0.0}};
+    Work w = {c, dimension(c) - 20, {0.0}};
     int ny = 20 + w.nx, noise = noisy(c);
     AhOde ode = {ny, loop_fun, NULL, &w};
     AhDop853 o;
@@ -139,7 +140,7 @@ void ah_loop_run_batch(int n, const AhLoopCase *cases, const AhLoopSpec *sp, dou
                        AhLoopResult *res, AhLoopControl *ctl)
 {
     for (int i = 0; i < n; i++) {
-        size_t ny = (size_t)ah_loop_dimension(&cases[i]);
+        size_t ny = (size_t)dimension(&cases[i]);
         ah_loop_run(&cases[i], sp, Y + (size_t)i * sp->n_out * ny, U + (size_t)i * sp->n_out * 6, &res[i], ctl);
         if (ctl) ctl->cases++;
     }

@@ -68,8 +68,6 @@ int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *spec, double *Y, double *
 /* The cases one after the other; case i writes Y + i n_out ny and U + i n_out 6. */
 void ah_loop_run_batch(int n, const AhLoopCase *cases, const AhLoopSpec *spec, double *Y, double *U,
                        AhLoopResult *res, AhLoopControl *ctl);
-/* The dimension ny of a case's state y. */
-int ah_loop_dimension(const AhLoopCase *c);
 /* sizeof of the shared structs (AhLoopCase, AhLoopSpec, AhLoopResult, AhLoopControl, AhPlant,
  * AhController), for the caller's check of its own declarations. */
 void ah_loop_sizes(size_t out[6]);
