@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from asteroid_hover.io import jsonable
-from asteroid_hover.studies.montecarlo import MonteCarloSpec, dispersed, draw_sample, nominal_controller, run_monte_carlo
+from asteroid_hover.studies.montecarlo import MAX_STEPS, MonteCarloSpec, dispersed, draw_sample, nominal_controller, run_monte_carlo
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
@@ -102,7 +102,7 @@ def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | N
     def ensemble(n: int):
         t0 = time.perf_counter()
         r = run_closed_loop(PlantBatch(plants[:n]), ctrl, np.array(z0s[:n]), spec.horizon_s, spec.output_step_s,
-                            rtol=spec.rtol, max_steps=spec.max_steps, min_step=1e-3,
+                            rtol=spec.rtol, max_steps=MAX_STEPS["python"], min_step=1e-3,
                             stiff_fallback=spec.stiff_fallback, fallback_timeout=spec.fallback_timeout_s)
         return r, time.perf_counter() - t0
 

@@ -72,11 +72,14 @@ from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
            "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "summarise", "dispersed", "nominal_controller", "summary_stats",
+           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "step_budget", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
            "draw_sample", "noise_key"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
+#: The default step budget per case (``MonteCarloSpec.max_steps`` None): the Python ensemble, the
+#: compiled loop, and the compiled loop with measurement noise (see :func:`step_budget`).
+MAX_STEPS = {"python": 6_000, "compiled": 6_000, "compiled+noise": 10_000_000}
 
 
 @dataclass(frozen=True)
@@ -207,10 +210,12 @@ class MonteCarloSpec:
     around : {"initial", "equilibrium"}
         Nominal initial state: the file's [initial] (eq 67) or z_e.
     ensemble_size : int or None
-        Cases integrated together in one task (default: n / workers, at most 500).
-    max_steps : int
+        Cases integrated together in one task (default: n / workers, at most 500; at most 100 with
+        the compiled engine).
+    max_steps : int or None
         Step budget per case in the ensemble; a case that needs more (a stiff stretch) is
-        finished alone by ``stiff_fallback``.
+        finished alone by ``stiff_fallback``.  None: :data:`MAX_STEPS` of the engine
+        (:func:`step_budget` says why).
     stiff_fallback : str or None
         ``solve_ivp`` method for those cases ("LSODA"; None: they count as failures).
     fallback_timeout_s : float
@@ -237,7 +242,7 @@ class MonteCarloSpec:
     epsilon: float | None = MC_EPSILON
     around: str = "initial"
     ensemble_size: int | None = None
-    max_steps: int = 6_000
+    max_steps: int | None = None
     stiff_fallback: str | None = "LSODA"
     fallback_timeout_s: float = 300.0
     engine: str | None = None
@@ -277,7 +282,7 @@ class MonteCarloSpec:
         if self.engine not in (None, *ENGINES):
             raise StudySpecError(f"monte-carlo: engine must be one of {', '.join(ENGINES)} or None, got "
                                  f"{self.engine!r}")
-        if self.max_steps < 1:
+        if self.max_steps is not None and self.max_steps < 1:
             raise StudySpecError(f"monte-carlo: max_steps must be >= 1, got {self.max_steps}")
         if self.ensemble_size is not None and self.ensemble_size < 1:
             raise StudySpecError(f"monte-carlo: ensemble size must be >= 1, got {self.ensemble_size}")
@@ -384,6 +389,30 @@ def noise_key(seed: int, i: int) -> int:
     return int(np.random.default_rng([seed, i, 0x5E4]).integers(0, 2**63))
 
 
+def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
+    """``spec`` with the engine that runs it and its step budget (both part of the fingerprint)."""
+    spec = replace(spec, engine=resolve_engine(spec.engine))
+    return replace(spec, max_steps=step_budget(spec.as_dict()))
+
+
+def step_budget(spec: Mapping[str, Any]) -> int:
+    """The spec's ``max_steps``, or the :data:`MAX_STEPS` of its engine when it is None.
+
+    A case over budget goes to the stiff fallback (``solve_ivp``, Python, one case at a time).
+    The Python ensemble advances its cases in lock step, so one stiff case would hold all:
+    6000 steps.  The compiled loop runs each case alone: without noise the fallback is cheap
+    (the paper's law: 10 cases in 1.9 s with 6000 steps, against 512 s for explicit steps to
+    the end, the same results to 1e-4 m), with noise it must cross a jump of the input at every
+    controller sample, and explicit steps in C cost less (the paper's law needs up to 6.4e6).
+    """
+    if spec["max_steps"]:
+        return int(spec["max_steps"])
+    engine = resolve_engine(spec.get("engine"))
+    noise = spec["noise"]
+    noisy = noise is not None and not Noise(**noise).is_zero
+    return MAX_STEPS["compiled+noise" if engine == "compiled" and noisy else engine]
+
+
 def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], samples: Sequence[int]) -> dict:
     """run_closed_loop's sensor, sample step and step budget for these cases (no sensor when
     the controller reads the plant's state exactly: no noise, no spacecraft dispersion)."""
@@ -391,13 +420,13 @@ def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], sam
     noisy = noise is not None and not noise.is_zero
     same_body = all(np.array_equal(p.inertia, model.inertia) and p.m == model.m for p in plants)
     if not noisy and same_body:
-        return {"max_steps": spec["max_steps"]}
+        return {"max_steps": step_budget(spec)}
     step = noise.sample_step_s if noisy else None
     times = output_grid(spec["horizon_s"], step) if noisy else None
     keys = np.array([noise_key(spec["seed"], i) for i in samples], dtype=np.uint64)
     # every sample time is a step end, and a step restarts after each (the input jumps): up to three
     # steps per sample interval, measured, before the budget sends a smooth case to the stiff fallback
-    budget = spec["max_steps"] + (0 if times is None else 3 * times.size)
+    budget = step_budget(spec) + (0 if times is None else 3 * times.size)
     return {"sensor": Sensors(model, plants, keys, noise.sigma if noisy else None, times), "sample_step": step,
             "max_steps": budget}
 
@@ -522,7 +551,7 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
                     figures: bool = True, **run_kwargs: Any) -> dict[str, Any]:
     """Run the Monte Carlo and write ``table.csv``, ``summary.json``, ``distributions.png``, ``envelopes.png``."""
     base = load_base(base_path)
-    spec = replace(spec, engine=resolve_engine(spec.engine))  # the engine that runs it: part of the fingerprint
+    spec = resolved(spec)
     study = monte_carlo_study(base, spec, workers=run_kwargs.get("workers"))
     out = Path(out_dir) if out_dir is not None else default_out("monte-carlo")
     run = run_study(study, out, **run_kwargs)

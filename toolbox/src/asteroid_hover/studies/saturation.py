@@ -48,7 +48,7 @@ from ..sim.ensemble import output_grid
 from .batch import Study, StudySpecError, per_case, run_study
 from .design import default_out, load_base
 from .montecarlo import (Dispersion, MonteCarloSpec, Noise, dispersed, draw_sample, judge, noise_key,
-                         nominal_controller, summary_stats, wilson_interval)
+                         nominal_controller, resolved, step_budget, summary_stats, wilson_interval)
 
 __all__ = ["trace_case", "saturation_metrics", "saturation_study", "run_saturation", "summarise_saturation",
            "RECORD_STEP"]
@@ -111,7 +111,7 @@ def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spe
     if resolve_engine(engine, ctrl) == "compiled":
         runs = run_cases(ctrl, [plant], z0[None, :], Grid.of(t), sensors=sensors,
                          options=RunOptions(rtol=spec["rtol"], atol=atol, min_step=1e-3,
-                                            total_steps=spec["max_steps"] + 3 * t.size))
+                                            total_steps=step_budget(spec) + 3 * t.size))
         Y, n = runs.Y[0], int(runs.n_recorded[0])
         if runs.code[0] == 0:
             return Y, "compiled"
@@ -230,8 +230,8 @@ def saturation_study(base: Mapping[str, Any], spec: MonteCarloSpec, samples: Seq
     if spec.noise is not None and spec.output_step_s % spec.noise.sample_step_s:
         raise StudySpecError("saturation: the output step must be a multiple of the sample step")
     cases = [{"law": law, "sample": int(i)} for law in spec.laws for i in samples]
-    return Study("saturation", _chunk, cases, context={"study": "saturation", "base": dict(base),
-                                                          "spec": spec.as_dict()}, chunk_size=1)
+    # the Monte Carlo's fingerprint (N and the laws left out: more samples or another law reuse the folder)
+    return Study("saturation", _chunk, cases, context={**spec.context(base), "study": "saturation"}, chunk_size=1)
 
 
 def summarise_saturation(table, spec: MonteCarloSpec) -> dict[str, Any]:
@@ -264,7 +264,7 @@ def run_saturation(base_path: str | Path, spec: MonteCarloSpec, samples: Sequenc
     """Trace ``samples`` of the Monte Carlo ``spec`` per law; write ``table.csv``, ``summary.json``
     and ``saturation.png``."""
     base = load_base(base_path)
-    spec = replace(spec, engine=resolve_engine(spec.engine))  # the engine that runs it: part of the fingerprint
+    spec = resolved(spec)
     study = saturation_study(base, spec, samples)
     out = Path(out_dir) if out_dir is not None else default_out("saturation")
     run = run_study(study, out, **run_kwargs)
