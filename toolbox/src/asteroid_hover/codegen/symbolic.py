@@ -209,13 +209,12 @@ def _loop_functions(u: list) -> list[Function]:
     noise = sensing.scaled_noise(_vec("normals", sensing.N_NOISE), _vec("sigma", sensing.N_NOISE))
     seen = sensing.sensed_components(z, s[at["inertia_ratio"]:at["inertia_ratio"] + 3], s[at["mass_ratio"]],
                                      s[at["inertia"]:at["inertia"] + 3], s[at["mass"]], noise)
-    S = f"const double s[{len(s)}]"
-    N = f"const double normals[{sensing.N_NOISE}]"
+    args = ("const double z[18]", f"const double s[{len(s)}]", f"const double normals[{sensing.N_NOISE}]",
+            f"const double sigma[{sensing.N_NOISE}]")
     return [
         Function("ah_sensed_state", "What the controller reads of the state z (core.sensing): the gyros and the "
                  "velocity of a dispersed spacecraft through the nominal I and m, with the noise normals * sigma "
-                 "(zero normals: exact readings).", ("const double z[18]", S, N, f"const double sigma[{sensing.N_NOISE}]"),
-                 seen),
+                 "(zero normals: exact readings).", args, seen),
         Function("ah_effort", "|T| and |F| of u = [T, F] (core.effort.effort_magnitudes).", ("const double u[6]",),
                  effort.effort_magnitudes(u, SYM)),
     ]

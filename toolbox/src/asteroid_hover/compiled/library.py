@@ -22,9 +22,9 @@ from ..core.controllers import LAW_CODES, HoveringController
 from ..core.params import GAIN_INDICES
 from .build import load_library
 
-__all__ = ["DEFINES", "NK", "NG", "NS", "NX", "N_NOISE", "ODE_MAX", "MSG", "STATUS_NAMES", "Reference",
-           "Controller", "Dop853", "Counters", "Plant", "LoopCase", "LoopSpec", "LoopResult", "LoopControl",
-           "library", "unsupported", "model_constants", "controller_struct", "pointer"]
+__all__ = ["DEFINES", "NK", "NG", "NS", "NX", "N_NOISE", "ODE_MAX", "MSG", "STATUS_NAMES", "STATUS_CODES",
+           "Reference", "Controller", "Dop853", "Counters", "Plant", "LoopCase", "LoopSpec", "LoopResult",
+           "LoopControl", "library", "unsupported", "model_constants", "controller_struct", "pointer"]
 
 #: The #defines of the generated header (names -> text).
 DEFINES = dict(re.findall(r"#define (AH_\w+) (\S+)", (C_DIR / "ah_equations.h").read_text(encoding="utf-8")))
@@ -35,6 +35,8 @@ ODE_MAX = int(re.search(r"#define AH_ODE_MAX (\d+)", (C_DIR / "ah_ode.h").read_t
 MSG = int(re.search(r"#define AH_MSG (\d+)", (C_DIR / "ah_model.h").read_text(encoding="utf-8")).group(1))
 #: A run's status codes (AH_ODE_* of ah_ode.h, AH_LOOP_* of ah_loop.h).
 STATUS_NAMES = {0: "ok", 1: "collapse", 2: "budget", 3: "non-finite", 4: "interrupted", 5: "invalid"}
+#: The status codes by name.
+STATUS_CODES = {name: code for code, name in STATUS_NAMES.items()}
 
 D = ctypes.c_double
 

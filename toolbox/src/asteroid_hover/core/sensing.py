@@ -135,14 +135,20 @@ class Sensors:
         self.sample_times = sample_times
 
     def __call__(self, t: np.ndarray, idx: np.ndarray, z: np.ndarray) -> np.ndarray:
-        c = _components(np.asarray(z, dtype=float))
-        ratio = self.inertia_ratio[idx].T
+        z = np.asarray(z, dtype=float)
         noise = None
         if self.sigma is not None:
             # sample k holds over (t_k, t_k+1]: t_k itself still reads sample k - 1
             k = np.maximum(np.searchsorted(self.sample_times, np.broadcast_to(t, idx.shape), side="left") - 1, 0)
-            noise = list(self._noise(idx, k).T)
-        seen = sensed_components(c, ratio, self.mass_ratio[idx], self.nominal.inertia, self.nominal.m, noise)
+            noise = self._noise(idx, k)
+        if z.shape[0] == 1:  # one case (a fallback's scalar path): plain floats, the same arithmetic
+            i = int(idx[0])
+            seen = sensed_components(z[0].tolist(), self.inertia_ratio[i].tolist(), float(self.mass_ratio[i]),
+                                     self.nominal.inertia.tolist(), float(self.nominal.m),
+                                     None if noise is None else noise[0].tolist())
+            return np.array(seen)[None, :]
+        seen = sensed_components(_components(z), self.inertia_ratio[idx].T, self.mass_ratio[idx],
+                                 self.nominal.inertia, self.nominal.m, None if noise is None else list(noise.T))
         return np.stack(seen, axis=-1)
 
     def _noise(self, idx: np.ndarray, k: np.ndarray) -> np.ndarray:

@@ -58,6 +58,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ..compiled.engine import resolve_engine
+from ..compiled.library import STATUS_CODES
 from ..compiled.loop import Grid, RunOptions, run_cases
 from ..core.components import attitude_error
 from ..core.controllers import HoveringController
@@ -590,13 +591,16 @@ def _compiled_closed_loop(plant: PlantBatch, controller: HoveringController, z0:
 
     runs = run_cases(controller, plant, z0, grid, options, sensors=sensor, threads=threads or os.cpu_count() or 1,
                      on_chunk=on_chunk, on_progress=on_progress)
-    if np.any(runs.code == 4):  # Ctrl-C inside asteroid_hover.coupling.interruptible
+    code = STATUS_CODES
+    if np.any(runs.code == code["interrupted"]):  # Ctrl-C inside asteroid_hover.coupling.interruptible
         raise KeyboardInterrupt
-    failed = runs.code != 0
-    message = ["" if not bad else _failure(runs.code[j] == 2, runs.code[j] != 3, runs.t_reached[j], runs.h[j],
-                                           opts["min_step"], opts["max_steps"]) for j, bad in enumerate(failed)]
-    sol = EnsembleSolution(grid.t_land, None, runs.y_final, runs.t_reached, np.where(failed, "failed", "ok").astype(object),
-                           message, runs.steps.astype(np.int64), runs.rejected.astype(np.int64), int(runs.nfev.sum()),
+    failed = runs.code != code["ok"]
+    message = ["" if not bad else _failure(runs.code[j] == code["budget"], runs.code[j] != code["non-finite"],
+                                           runs.t_reached[j], runs.h[j], opts["min_step"], opts["max_steps"])
+               for j, bad in enumerate(failed)]
+    status = np.where(failed, "failed", "ok").astype(object)
+    sol = EnsembleSolution(grid.t_land, None, runs.y_final, runs.t_reached, status, message,
+                           runs.steps.astype(np.int64), runs.rejected.astype(np.int64), int(runs.nfev.sum()),
                            int((runs.steps + runs.rejected).max()), runs.wall_s)
     return _finished(sol, plant, controller, t_out, last_k, last_y, rec, sensor, opts["stiff_fallback"],
                      opts["rtol"], atol, opts["fallback_timeout"], "compiled")

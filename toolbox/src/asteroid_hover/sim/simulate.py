@@ -8,9 +8,10 @@ method with the same step control and tolerances; results say which in ``stats["
 continuous
     plant + controller integrated as one ODE by :class:`~.integrator.DOP853`
     (the integrals of |T| and |F| ride along as two extra states, so the effort
-    figures are exact); compiled: one C call (``ah_loop.c``) for the whole run.  A discontinuous law (the paper's eqs 68-69 with
-    epsilon = 0) makes the step size collapse; the run then stops with status
-    "failed" and says so instead of hanging.
+    figures are exact); compiled: one C call (``ah_loop.c``) for the whole run.
+    A discontinuous law (the paper's eqs 68-69 with epsilon = 0) makes the step
+    size collapse; the run then stops with status "failed" and says so instead
+    of hanging.
 sampled
     the controller is sampled at ``sample_step`` and coupled by one of the
     co-simulation schemes, using the very master of :mod:`asteroid_hover.coupling`
