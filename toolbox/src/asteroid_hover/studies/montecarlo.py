@@ -1,12 +1,18 @@
-"""Monte Carlo robustness of the hovering laws: dispersed insertion, wrong asteroid model, actuator limits.
+"""Monte Carlo robustness of the hovering laws: dispersed insertion, a wrong asteroid model, a
+dispersed spacecraft, noisy sensors, limited actuators.
 
 Each case is one closed-loop run from a dispersed initial state, with a *dispersed
-plant* (mu, C20, C22, omega of the asteroid off by a few percent) and the
-*nominal controller* (it is designed on the parameter file's model and hovers at
-its z_e), optionally with saturated actuators (``max_force`` [N] on |F|,
-``max_torque`` [N m] on |T|, direction kept).  The same samples (sample i has the
-same dispersions for every law) are run for each law, so the laws are compared on
-identical cases: the paper's law (eqs 68-72) and the damping law side by side.
+plant* (mu, C20, C22, omega of the asteroid, and the spacecraft's mass and principal
+inertias, off by a few percent) and the *nominal controller* (it is designed on the
+parameter file's model and hovers at its z_e), reading the plant through
+:class:`~asteroid_hover.core.sensing.Sensors` (the dispersed spacecraft's true gyro and
+velocity readings, seeded white noise held over each controller sample: :class:`Noise`),
+with saturated actuators (``max_force`` [N] on |F|, ``max_torque`` [N m] on |T|, direction
+kept; :data:`DEFAULT_MAX_FORCE`, :data:`DEFAULT_MAX_TORQUE`).  The same samples (sample i
+has the same dispersions and noise for every law) are run for each law, so the laws are
+compared on identical cases: the paper's law (eqs 68-72), the damping law and the robust law
+side by side.  :meth:`MonteCarloSpec.asteroid_errors_only` switches the spacecraft
+dispersions, the noise and the limits off.
 
 Dispersions (1-sigma per axis, ``normal``; or half-widths, ``uniform``):
 
@@ -26,7 +32,8 @@ convergence time is the first output time after which the bounds hold to the end
 The success rate is given with its Wilson 95 % interval.
 
 Integration: :func:`asteroid_hover.sim.ensemble.run_closed_loop` (per-case adaptive
-DOP853, the whole ensemble on (N, 18) arrays).  The paper's law is discontinuous in
+DOP853) on ``engine``: the compiled loop, case by case in C (the default when it builds), or
+the Python ensemble on (N, 18) arrays.  The paper's law is discontinuous in
 the relative velocities (unit vectors of eqs 68-69); its regularisation ``epsilon``
 (v/sqrt(|v|^2 + e^2), e = epsilon omega_T or epsilon omega_T R_e) sets how stiff the
 closed loop is near w_rel = 0 or v_rel = 0.  There the law acts like Coulomb friction
@@ -39,8 +46,8 @@ constants well below a second).  Two measures keep a 1000-case run affordable:
   file's 1e-6; in the paper's nominal case this moves the time to 1 m / 0.1 deg from
   1.43e5 s to 1.24e5 s and the delta-v from 0.195 to 0.231 m/s (docs/studies.md);
   ``epsilon=None`` takes the file's value;
-* a case that needs more than ``max_steps`` ensemble steps (a stiff stretch) is finished
-  alone by ``solve_ivp(method="LSODA")`` from its last output time
+* a case that needs more than its step budget (a stiff stretch; :func:`step_budget`) is
+  finished alone by ``solve_ivp(method="LSODA")`` from its last output time
   (``stiff_fallback``); on a stuck case LSODA agrees with a 22 000-step explicit run to
   4 digits in position, attitude and energy.
 

@@ -6,13 +6,16 @@ peaks, integrals); a saturation figure needs the *commanded* control, before the
 and, for the robust law, its internal states along the run.  This study traces chosen
 samples of a Monte Carlo one case at a time, with the Monte Carlo's own dispersions, sensor
 model and noise (:func:`~.montecarlo.draw_sample`, :func:`~.montecarlo.dispersed`,
-:class:`~.montecarlo.Sensors`): every controller sample interval (t_k, t_k+1], over which
-the noise is held, is integrated by the core's :class:`~asteroid_hover.core.integrator.DOP853`
-(the closed loop of :func:`~asteroid_hover.core.effort.closed_loop_with_effort`; a case
-that turns stiff, the paper's law sliding along w_rel = 0, goes on with ``solve_ivp``'s
-LSODA, as the ensembles' fallback), and at each t_k the applied and the commanded control
-are recorded.  Each case runs twice on the same noise: with the spec's actuator limits and
-without them, so the limits' effect on success and convergence time is measured case by case.
+:class:`~asteroid_hover.core.sensing.Sensors`), recording the state y = [z, int |T|, int |F|, x]
+at every controller sample t_k (the noise is held over (t_k, t_k+1]).  The compiled loop
+(:func:`asteroid_hover.compiled.loop.run_cases`, every landing recorded) integrates it; where
+it stops (its step budget: a stiff stretch of the paper's law) or without a C compiler, the
+Python loop goes on, each sample interval alone by the core's
+:class:`~asteroid_hover.core.integrator.DOP853` on
+:func:`~asteroid_hover.core.effort.closed_loop_with_effort`, then by ``solve_ivp``'s LSODA once
+stiff.  At each t_k the reading over (t_k, t_k+1] gives the applied and the commanded control.
+Each case runs twice on the same noise, with the spec's actuator limits and without them, so
+the limits' effect on success and convergence time is measured case by case.
 
 Saturated at t_k: the commanded |T| (or |F|) exceeds the limit; the time saturated counts
 each saturated sample's interval (resolution: the controller sample, 50 s by default).
@@ -20,9 +23,9 @@ each saturated sample's interval (resolution: the controller sample, 50 s by def
 Windup.  The robust law's disturbance estimates d_hat = p + L y obey d_hat' = L (d - d_hat)
 with d what the nominal model misses of the true (Pi', P') under the *applied* control
 (docs/control_laws.md section 6.2), and its omega_T observer does not see the control at
-all.  The trace records d (from the plant's true eq 9 and the noise-free readings), the
-estimates and omega_hat - omega_T; a windup would show as a larger estimate error when the
-last saturation ends than the unlimited run's at the same time.
+all.  :func:`observer_errors` gives omega_hat / omega_T - 1 and |d_hat - d| (d from the plant's
+true eq 9 and the noise-free readings) along a trace; a windup would show as larger errors
+after a saturated stretch than the unlimited run's at the same times.
 """
 
 from __future__ import annotations
@@ -50,8 +53,8 @@ from .design import default_out, load_base
 from .montecarlo import (Dispersion, MonteCarloSpec, Noise, dispersed, draw_sample, judge, noise_key,
                          nominal_controller, resolved, step_budget, summary_stats, wilson_interval)
 
-__all__ = ["trace_case", "saturation_metrics", "saturation_study", "run_saturation", "summarise_saturation",
-           "RECORD_STEP"]
+__all__ = ["trace_case", "observer_errors", "saturation_metrics", "saturation_study", "run_saturation",
+           "summarise_saturation", "plot_saturation", "RECORD_STEP"]
 
 #: Recording step without noise [s] (with noise: the controller's sample step).
 RECORD_STEP = 50.0
