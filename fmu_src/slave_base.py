@@ -33,7 +33,6 @@ the FMU's own copy of the core.  It imports pythonfmu, which every FMU carries i
 
 from __future__ import annotations
 
-import atexit
 import ctypes
 import json
 import math
@@ -69,8 +68,6 @@ STATE_DOC = {
 }
 
 _KEEP: list[ctypes.CDLL] = []
-#: The libraries whose finaliser is registered (each once per process).
-_FINALIZERS: set[str] = set()
 
 
 class _Typed:
@@ -472,23 +469,15 @@ def numbers(value: Any, n: int, finite: bool = True) -> bool:
 
 
 def finalize_python_before_library_teardown(fmu_root: Path) -> None:
-    """Finalise pythonfmu's interpreter state at exit, before shared-library teardown.
+    """Native hosts only: finalise the embedded interpreter at exit, before shared-library teardown.
 
-    pythonfmu 0.7.0 keeps its interpreter state in a global that its library's own
-    destructor releases at process exit, which is too late in both kinds of host:
-
-    * a native importer: pythonfmu started the interpreter and finalises it after the
-      destructors of numpy's bundled OpenBLAS/libgfortran have run, and the process
-      aborts at exit ("free(): corrupted unsorted chunks", after all FMI calls have
-      completed).  Registering the exported ``finalizePythonInterpreter`` with
-      ``__cxa_atexit`` runs it before that teardown;
-    * a Python host (fmpy, libcosimpy): the destructor's cleanup touches an interpreter
-      that has already been finalised, which may crash the host at exit (seen in CI
-      after all FMI calls had returned).  A Python ``atexit`` handler runs the same
-      function while the interpreter is alive; the call goes through ``ctypes.CDLL``,
-      which releases the GIL, so pythonfmu's own interpreter thread can take it.
-
-    The later call from the library destructor then finds nothing left to release.
+    In a native importer, pythonfmu's library starts the interpreter and finalises it
+    from its own destructor, which runs after the destructors of numpy's bundled
+    OpenBLAS/libgfortran: the process then aborts at exit ("free(): corrupted unsorted
+    chunks", after all FMI calls have completed).  Registering pythonfmu's exported
+    ``finalizePythonInterpreter`` with ``__cxa_atexit`` runs it before that teardown.
+    It is a no-op when the host started the interpreter itself (fmpy, libcosimpy: then
+    pythonfmu does not own it), so this is only done for an embedded interpreter.
 
     Parameters
     ----------
@@ -497,21 +486,14 @@ def finalize_python_before_library_teardown(fmu_root: Path) -> None:
         its own FMU: the bundled package, and so this module, is shared by all FMUs
         of one build in a process.
     """
-    if not sys.platform.startswith("linux"):
-        return
-    embedded = not getattr(sys, "orig_argv", [""])  # no command line: a native host started Python
+    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", [""]):
+        return  # a Python process (it has a command line): nothing to do
     for lib_path in sorted((Path(fmu_root) / "binaries" / "linux64").glob("*.so")):
-        if str(lib_path) in _FINALIZERS:
-            continue
         lib = ctypes.CDLL(str(lib_path))  # keeps the library loaded while the handler is registered
         fn = getattr(lib, "finalizePythonInterpreter", None)
         if fn is None:
             continue
-        if embedded:
-            libc = ctypes.CDLL(None)
-            libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-            libc.__cxa_atexit(ctypes.cast(fn, ctypes.c_void_p), None, None)
-        else:
-            atexit.register(fn)
+        libc = ctypes.CDLL(None)
+        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        libc.__cxa_atexit(ctypes.cast(fn, ctypes.c_void_p), None, None)
         _KEEP.append(lib)
-        _FINALIZERS.add(str(lib_path))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import random
 import sys
 from ctypes import byref
@@ -214,6 +215,12 @@ def main() -> None:
     plant_dir, controller_dir, seed, first, n = sys.argv[1], sys.argv[2], *map(int, sys.argv[3:6])
     for index in range(first, first + n):
         print(json.dumps(run_trial(plant_dir, controller_dir, seed, index)), flush=True)
+    # What is fuzzed ends here, every instance freed.  The process's own teardown is not
+    # part of it: pythonfmu 0.7.0's library teardown at interpreter exit is a known hazard
+    # (docs/fmus.md, "Known hazards"), seen in CI as a crash of these children after their
+    # last trial; the native FMUs' clean exit is checked by tests/test_native_host.py.
+    sys.stderr.flush()
+    os._exit(0)
 
 
 if __name__ == "__main__":
