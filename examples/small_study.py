@@ -4,7 +4,9 @@
 
 Runs n dispersed closed loops (insertion errors: 10 m, 2 deg, 1e-5 rad/s, 1e-3 m/s per
 axis) twice: once with the asteroid known exactly and once with 2 % errors in mu, C20,
-C22 and omega_T (the controller keeps the nominal model), through the vectorised
+C22 and omega_T (the controller keeps the nominal model); the spacecraft is known
+exactly and the controller reads its state without noise (the study's other
+dispersions, which ``asteroid-hover monte-carlo`` applies by default), through the vectorised
 ensembles on local processes; writes ``table.csv``/``table.parquet``, the figures and
 ``summary.json`` per run, and prints the success rates with their Wilson 95 %
 intervals.  About 15 s with the defaults; the full study is ``asteroid-hover monte-carlo``.
@@ -26,8 +28,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     for label, model_error in (("exact asteroid", 0.0), ("2 % model error", 0.02)):
-        dispersion = Dispersion(mu=model_error, c20=model_error, c22=model_error, omega=model_error)
-        spec = MonteCarloSpec(n=args.n, laws=("damping",), dispersion=dispersion)
+        dispersion = Dispersion(mu=model_error, c20=model_error, c22=model_error, omega=model_error,
+                                mass=0.0, inertia=0.0)
+        spec = MonteCarloSpec(n=args.n, laws=("damping",), dispersion=dispersion, noise=None)
         summary = run_monte_carlo(PAPER_CONFIG, spec, args.out / label.split()[0], progress=False)
         law = summary["laws"]["damping"]
         lo, hi = law["wilson95"]
