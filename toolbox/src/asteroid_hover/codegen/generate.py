@@ -18,8 +18,8 @@ from sympy.printing.c import C99CodePrinter
 
 from .. import core
 from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
-                   params, scenarios)
-from . import C_DIR, symbolic
+                   params, rosenbrock_tableau, scenarios)
+from . import C_DIR, jacobians, symbolic
 
 __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "STRUCTURE"]
 
@@ -27,8 +27,9 @@ _CORE = Path(core.__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
 #: The Python files the generated C is traced from or takes data from (and the generator itself).
 SOURCES = tuple(_CORE / f"{m}.py" for m in (
-    "components", "controllers", "dop853_tableau", "dynamics", "equilibrium", "fmu_parameters", "integrator",
-    "ops", "params", "scenarios")) + (_HERE / "symbolic.py", _HERE / "generate.py")
+    "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
+    "integrator", "ops", "params", "rosenbrock_tableau", "scenarios")) + tuple(
+    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "generate"))
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
 #: plant's ModelExchange interface), read by asteroid_hover.fmu.native.
@@ -96,7 +97,7 @@ def generate() -> tuple[str, str, str]:
     """The header, the C file and the structure (JSON), as text."""
     digest = source_hash()
     printer = _Printer()
-    fns = symbolic.functions()
+    fns = symbolic.functions() + jacobians.functions()
     h = [_banner(digest), "#ifndef AH_EQUATIONS_H", "#define AH_EQUATIONS_H", ""]
     c = [_banner(digest), "#include <math.h>", '#include "ah_equations.h"', ""]
 
@@ -115,7 +116,7 @@ def generate() -> tuple[str, str, str]:
         define(f"AH_G_{name}", at)
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
-             "core.integrator, core.dop853_tableau). */")
+             "core.integrator, core.dop853_tableau, core.rosenbrock_tableau). */")
     define("AH_N_GAINS", len(params.GAIN_INDICES))
     for law, code in controllers.LAW_CODES.items():
         define(f"AH_LAW_{law.upper()}", code)
@@ -134,6 +135,14 @@ def generate() -> tuple[str, str, str]:
     define("AH_MIN_FACTOR", repr(integrator.MIN_FACTOR))
     define("AH_MAX_FACTOR", repr(integrator.MAX_FACTOR))
     define("AH_ERROR_EXPONENT", repr(integrator.ERROR_EXPONENT))
+    ros = rosenbrock_tableau
+    define("AH_ROS_N_STAGES", ros.N_STAGES)
+    define("AH_ROS_ORDER", ros.ORDER)
+    define("AH_ROS_GAMMA", repr(ros.GAMMA))
+    define("AH_ROS_SAFETY", repr(ros.SAFETY))
+    define("AH_ROS_MIN_FACTOR", repr(ros.MIN_FACTOR))
+    define("AH_ROS_MAX_FACTOR", repr(ros.MAX_FACTOR))
+    define("AH_ROS_ERROR_EXPONENT", repr(ros.ERROR_EXPONENT))
     h.append("")
     arrays = [
         _array("ah_gain_indices", params.GAIN_INDICES, "int"),
@@ -144,6 +153,12 @@ def generate() -> tuple[str, str, str]:
         _array("ah_dop853_c", dop853_tableau.C.tolist()),
         _array("ah_dop853_e3", dop853_tableau.E3.tolist()),
         _array("ah_dop853_e5", dop853_tableau.E5.tolist()),
+        _array("ah_ros_a", ros.A.ravel().tolist()),
+        _array("ah_ros_c", ros.C.ravel().tolist()),
+        _array("ah_ros_nodes", ros.NODES.tolist()),
+        _array("ah_ros_d", ros.D.tolist()),
+        _array("ah_ros_m", ros.M.tolist()),
+        _array("ah_ros_e", ros.E.tolist()),
     ]
     names = [("ah_state_names", dynamics.STATE_NAMES), ("ah_input_names", components.INPUT_NAMES),
              ("ah_derived_names", components.DERIVED_NAMES),

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import sympy as sp
 
-from ..core import components, controllers, dynamics, equilibrium, params, scenarios
+from ..core import components, controllers, dynamics, effort, equilibrium, params, scenarios
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 
@@ -160,6 +160,8 @@ def functions() -> list[Function]:
                  (K, "const double z_e[18]", "const double z[18]"), components.derived_outputs(model, z_e, z, SYM)),
         Function("ah_casimir_residual", "max |C_i(z) - C_i(Sigma)| (eq 5).", ("const double z[18]",),
                  (dynamics.casimir_residual_components(*z[3:12], ops=SYM),), True),
+        Function("ah_effort", "The effort rates |T| and |F| of u = [T, F] (core.effort).", ("const double u[6]",),
+                 effort.effort_magnitudes(u, SYM)),
     ]
     for law, code in controllers.LAW_CODES.items():
         if law == "robust":  # traced with its internal states (_robust_functions)

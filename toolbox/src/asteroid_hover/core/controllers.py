@@ -205,7 +205,15 @@ class HoveringController:
 
     def control_components(self, t: Any, c: Any, ops: Any = NUMERIC, xc: Any = None) -> tuple:
         """:meth:`control` on the 18 state components (``xc``: the internal states' components)."""
-        u = [a + b for a, b in zip(self.shaping_components(c), self.dissipation_components(t, c, ops, xc))]
+        return self.saturation_components(self.unsaturated_control_components(t, c, ops, xc), ops)
+
+    def unsaturated_control_components(self, t: Any, c: Any, ops: Any = NUMERIC, xc: Any = None) -> list:
+        """Shaping plus dissipation [T_C, F_C] (eqs 71-72) before the actuator limits, on the components."""
+        return [a + b for a, b in zip(self.shaping_components(c), self.dissipation_components(t, c, ops, xc))]
+
+    def saturation_components(self, u: Any, ops: Any = NUMERIC) -> tuple:
+        """The actuator limits on the six components of u = [T, F]: |T| <= max_torque, |F| <= max_force,
+        each vector scaled down with its direction kept."""
         return (*_saturate(u[:3], self.max_torque, ops), *_saturate(u[3:], self.max_force, ops))
 
     def _state_components(self, x: np.ndarray | None) -> Any:

@@ -29,6 +29,7 @@ import numpy as np
 
 from .components import STATE_SCALE
 from .controllers import HoveringController
+from .ops import NUMERIC
 
 __all__ = ["EFFORT_KEYS", "EFFORT_SCALE", "AUGMENTED_SCALE", "augmented_scale", "effort_magnitudes",
            "effort_figures", "held_effort", "closed_loop_with_effort"]
@@ -42,14 +43,15 @@ EFFORT_SCALE = np.array([1e2, 1e2])
 AUGMENTED_SCALE = np.r_[STATE_SCALE, EFFORT_SCALE]
 
 
-def effort_magnitudes(u: Any) -> tuple[Any, Any]:
+def effort_magnitudes(u: Any, ops: Any = NUMERIC) -> tuple[Any, Any]:
     """|T| and |F| of u = [T, F], the six components along the first axis.
 
     ``u`` of shape (6,) gives two numbers, (6, N) (component-major) two (N,) arrays;
-    pass ``u.T`` for rows of shape (n, 6).
+    pass ``u.T`` for rows of shape (n, 6).  ``ops``: :data:`~.ops.NUMERIC`, or the code
+    generator's symbolic twin (the generated effort rows of the closed-loop Jacobian).
     """
-    return (np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]),
-            np.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5]))
+    return (ops.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]),
+            ops.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5]))
 
 
 def effort_figures(torque_impulse: float, force_impulse: float, torque: np.ndarray,

@@ -22,6 +22,10 @@ typedef struct {
     void *ctx;
 } AhOde;
 
+/* What an integrator call returns: done, or why it stopped (a step below the smallest allowed,
+ * the step budget spent, a non-finite state or derivative). */
+enum { AH_ODE_OK = 0, AH_ODE_COLLAPSE = 1, AH_ODE_BUDGET = 2, AH_ODE_NONFINITE = 3 };
+
 /* What an integration cost; the counters add up over calls. */
 typedef struct {
     double nfev, njev, naccept, nreject, ndecomp;

@@ -1,0 +1,274 @@
+/* RODAS4 on an AhOde (hand-written numerics: LU, the stage loop, the step-size controller; the
+ * tableau comes from core/rosenbrock_tableau.py through ah_equations.h). */
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "ah_equations.h"
+#include "ah_rosenbrock.h"
+
+enum { NS = AH_ROS_N_STAGES, NMAX = AH_ODE_MAX, MAX_NONFINITE = 10 };
+
+int ah_rosenbrock_init(AhRosenbrock *s, int n, double rtol, const double *atol, double max_step, double min_step,
+                       char *msg, size_t nmsg)
+{
+    if (n < 1 || n > AH_ODE_MAX) { snprintf(msg, nmsg, "n: must be 1 .. %d, got %d", AH_ODE_MAX, n); return -1; }
+    if (!(rtol > 0.0 && rtol < 1.0)) { snprintf(msg, nmsg, "rtol: must be > 0 and < 1, got %g", rtol); return -1; }
+    if (!(max_step > 0.0)) { snprintf(msg, nmsg, "max_step: must be > 0, got %g", max_step); return -1; }
+    if (!(min_step >= 0.0 && isfinite(min_step))) {
+        snprintf(msg, nmsg, "min_step: must be finite and >= 0, got %g", min_step);
+        return -1;
+    }
+    memset(s, 0, sizeof *s);
+    for (int i = 0; i < n; i++) {
+        if (!(atol[i] > 0.0 && isfinite(atol[i]))) {
+            snprintf(msg, nmsg, "atol[%d]: must be finite and > 0, got %g", i, atol[i]);
+            return -1;
+        }
+        s->atol[i] = atol[i];
+    }
+    s->rtol = rtol;
+    s->max_step = max_step;
+    s->min_step = min_step;
+    s->h = s->h_prev = s->err_prev = NAN;
+    return 0;
+}
+
+static int all_finite(const double *x, int n)
+{
+    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+/* In-place LU with partial pivoting of a (n x n, row-major): 0, or -1 when singular. */
+static int lu_factor(double *a, int n, int *piv)
+{
+    for (int c = 0; c < n; c++) {
+        int p = c;
+        double best = fabs(a[c * n + c]);
+        for (int r = c + 1; r < n; r++) {
+            if (fabs(a[r * n + c]) > best) { best = fabs(a[r * n + c]); p = r; }
+        }
+        if (!(best > 0.0) || !isfinite(best)) return -1;
+        piv[c] = p;
+        if (p != c) {
+            for (int j = 0; j < n; j++) { double tmp = a[c * n + j]; a[c * n + j] = a[p * n + j]; a[p * n + j] = tmp; }
+        }
+        double inv = 1.0 / a[c * n + c];
+        for (int r = c + 1; r < n; r++) {
+            double f = a[r * n + c] * inv;
+            a[r * n + c] = f;
+            if (f != 0.0) for (int j = c + 1; j < n; j++) a[r * n + j] -= f * a[c * n + j];
+        }
+    }
+    return 0;
+}
+
+static void lu_solve(const double *a, int n, const int *piv, double *b)
+{
+    for (int c = 0; c < n; c++) {
+        if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
+    }
+    for (int i = 1; i < n; i++) for (int j = 0; j < i; j++) b[i] -= a[i * n + j] * b[j];
+    for (int i = n - 1; i >= 0; i--) {
+        for (int j = i + 1; j < n; j++) b[i] -= a[i * n + j] * b[j];
+        b[i] /= a[i * n + i];
+    }
+}
+
+static double rms_scaled(const double *x, const double *scale, int n)
+{
+    double acc = 0.0;
+    for (int i = 0; i < n; i++) { double v = x[i] / scale[i]; acc += v * v; }
+    return sqrt(acc / n);
+}
+
+/* Hairer's starting step (scipy's select_initial_step) for a method of order AH_ROS_ORDER. */
+static double initial_step(const AhRosenbrock *s, const AhOde *ode, double t, const double *y, const double *f0,
+                           AhOdeCounters *count)
+{
+    const int n = ode->n;
+    double scale[NMAX], y1[NMAX], f1[NMAX], df[NMAX];
+    for (int i = 0; i < n; i++) scale[i] = s->atol[i] + fabs(y[i]) * s->rtol;
+    double d0 = rms_scaled(y, scale, n), d1 = rms_scaled(f0, scale, n);
+    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    for (int i = 0; i < n; i++) y1[i] = y[i] + h0 * f0[i];
+    ode->fun(ode->ctx, t + h0, y1, f1);
+    count->nfev += 1;
+    for (int i = 0; i < n; i++) df[i] = f1[i] - f0[i];
+    double dm = fmax(d1, rms_scaled(df, scale, n) / h0);
+    double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / (AH_ROS_ORDER + 1));
+    return fmin(fmin(100.0 * h0, h1), s->max_step);
+}
+
+/* J = df/dy at (t, y): ode->jac, or forward differences with steps sqrt(eps) max(|y_j|, atol_j / rtol). */
+static void jacobian(const AhRosenbrock *s, const AhOde *ode, double t, const double *y, const double *f0,
+                     double *J, AhOdeCounters *count)
+{
+    const int n = ode->n;
+    if (ode->jac) {
+        ode->jac(ode->ctx, t, y, J);
+        count->njev += 1;
+        return;
+    }
+    double yp[NMAX], fp[NMAX];
+    memcpy(yp, y, sizeof(double) * (size_t)n);
+    for (int j = 0; j < n; j++) {
+        yp[j] = y[j] + sqrt(DBL_EPSILON) * fmax(fabs(y[j]), s->atol[j] / s->rtol);
+        double d = yp[j] - y[j];
+        ode->fun(ode->ctx, t, yp, fp);
+        for (int i = 0; i < n; i++) J[i * n + j] = (fp[i] - f0[i]) / d;
+        yp[j] = y[j];
+    }
+    count->nfev += n;
+}
+
+/* df/dt at (t, y) by a difference over sqrt(eps max(1e-5, |t|)) (rodas.f), backwards when the
+ * forward point would pass t1 (so that fun is only called on [t0, t1]: held inputs stay held). */
+static void time_derivative(const AhOde *ode, double t, const double *y, const double *f0, double t1, double *fx,
+                            AhOdeCounters *count)
+{
+    const int n = ode->n;
+    double d = sqrt(DBL_EPSILON * fmax(1e-5, fabs(t))), fp[NMAX];
+    double tp = t + d <= t1 ? t + d : t - d;
+    d = tp - t;
+    ode->fun(ode->ctx, tp, y, fp);
+    count->nfev += 1;
+    for (int i = 0; i < n; i++) fx[i] = (fp[i] - f0[i]) / d;
+}
+
+/* One attempt of step h from (t, y): y_new and the error norm (inf: singular or non-finite). */
+static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const double *y, const double *f0,
+                      const double *fx, const double *J, double h, double *y_new, AhOdeCounters *count)
+{
+    const int n = ode->n;
+    double W[NMAX * NMAX], u[NS][NMAX], rhs[NMAX], ys[NMAX], err[NMAX], scale[NMAX];
+    int piv[NMAX];
+    for (int i = 0; i < n * n; i++) W[i] = -J[i];
+    for (int i = 0; i < n; i++) W[i * n + i] += 1.0 / (AH_ROS_GAMMA * h);
+    count->ndecomp += 1;
+    if (lu_factor(W, n, piv) != 0) return INFINITY;
+    for (int st = 0; st < NS; st++) {
+        if (st == 0) {
+            memcpy(rhs, f0, sizeof(double) * (size_t)n);
+        } else {
+            for (int c = 0; c < n; c++) {
+                double acc = y[c];
+                for (int j = 0; j < st; j++) acc += ah_ros_a[st * NS + j] * u[j][c];
+                ys[c] = acc;
+            }
+            ode->fun(ode->ctx, t + ah_ros_nodes[st] * h, ys, rhs);
+            count->nfev += 1;
+        }
+        for (int c = 0; c < n; c++) {
+            double acc = 0.0;
+            for (int j = 0; j < st; j++) acc += ah_ros_c[st * NS + j] * u[j][c];
+            rhs[c] += acc / h + h * ah_ros_d[st] * fx[c];
+        }
+        lu_solve(W, n, piv, rhs);
+        memcpy(u[st], rhs, sizeof(double) * (size_t)n);
+    }
+    for (int c = 0; c < n; c++) {
+        double acc = y[c], e = 0.0;
+        for (int st = 0; st < NS; st++) { acc += ah_ros_m[st] * u[st][c]; e += ah_ros_e[st] * u[st][c]; }
+        y_new[c] = acc;
+        err[c] = e;
+        scale[c] = s->atol[c] + s->rtol * fmax(fabs(y[c]), fabs(acc));
+    }
+    double norm = rms_scaled(err, scale, n);
+    return (isfinite(norm) && all_finite(y_new, n)) ? norm : INFINITY;
+}
+
+/* The step-size factor after an accepted step of error err (Hairer's controller with
+ * Gustafsson's prediction from the previous accepted step), and the memory update. */
+static double accepted_factor(AhRosenbrock *s, double h, double err)
+{
+    double fac = err == 0.0 ? AH_ROS_MAX_FACTOR : AH_ROS_SAFETY * pow(err, AH_ROS_ERROR_EXPONENT);
+    fac = fmin(AH_ROS_MAX_FACTOR, fmax(AH_ROS_MIN_FACTOR, fac));
+    if (!isnan(s->h_prev) && err > 0.0) {
+        double gus = AH_ROS_SAFETY * (h / s->h_prev) * pow(err * err / s->err_prev, AH_ROS_ERROR_EXPONENT);
+        fac = fmin(fac, fmin(AH_ROS_MAX_FACTOR, fmax(AH_ROS_MIN_FACTOR, gus)));
+    }
+    s->h_prev = h;
+    s->err_prev = fmax(1e-2, err);
+    return fac;
+}
+
+int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, double *y, double t1, double max_steps,
+                            AhOdeCounters *count, char *msg, size_t nmsg)
+{
+    const int n = ode->n;
+    const double t0 = *tp;
+    double t = t0, f0[NMAX], fx[NMAX], J[NMAX * NMAX], y_new[NMAX];
+    AhOdeCounters spare = {0};
+    if (!count) count = &spare;
+    if (t1 == t) return AH_ODE_OK;
+    ode->fun(ode->ctx, t, y, f0);
+    count->nfev += 1;
+    if (!all_finite(f0, n)) {
+        snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
+        return AH_ODE_NONFINITE;
+    }
+    if (isnan(s->h)) s->h = initial_step(s, ode, t, y, f0, count);
+    double steps = 0.0;
+    while (t < t1) {
+        jacobian(s, ode, t, y, f0, J, count);
+        time_derivative(ode, t, y, f0, t1, fx, count);
+        double h_abs = fmin(s->h, s->max_step), h;
+        int rejected = 0, nonfinite = 0;
+        for (;;) {
+            h = fmin(h_abs, t1 - t);   /* the last step lands on t1; a clipped step is no collapse */
+            if (h_abs < s->min_step) {
+                snprintf(msg, nmsg, "step size collapsed to %.3g s at t = %.9g s (below min_step = %g s): the "
+                         "right-hand side is not smooth enough here even for the stiff integrator, or the "
+                         "tolerance is too tight for double precision", h_abs, t, s->min_step);
+                *tp = t;
+                return AH_ODE_COLLAPSE;
+            }
+            double err = attempt(s, ode, t, y, f0, fx, J, h, y_new, count);
+            if (!isfinite(err)) {             /* singular W or a non-finite stage: a smaller step */
+                count->nreject += 1;
+                if (++nonfinite >= MAX_NONFINITE) {
+                    snprintf(msg, nmsg, "non-finite state or derivative near t = %.9g s (%d attempts down to "
+                             "h = %.3g s)", t, MAX_NONFINITE, h);
+                    *tp = t;
+                    return AH_ODE_NONFINITE;
+                }
+                h_abs = h * AH_ROS_MIN_FACTOR;
+                rejected = 1;
+                continue;
+            }
+            if (err <= 1.0) {
+                double fac = accepted_factor(s, h, err);
+                if (rejected) fac = fmin(1.0, fac);
+                s->h = fmax(h < h_abs ? h_abs : 0.0, h * fac);   /* a landing keeps the natural step */
+                count->naccept += 1;
+                break;
+            }
+            h_abs = h * fmax(AH_ROS_MIN_FACTOR, AH_ROS_SAFETY * pow(err, AH_ROS_ERROR_EXPONENT));
+            rejected = 1;
+            count->nreject += 1;
+        }
+        t = (h == t1 - t) ? t1 : t + h;
+        memcpy(y, y_new, sizeof(double) * (size_t)n);
+        steps += 1.0;
+        if (t < t1) {
+            if (steps >= max_steps) {
+                snprintf(msg, nmsg, "more than %.0f steps between t = %.9g s and %.9g s (mean step %.3g s, at "
+                         "t = %.9g s): the step budget is spent", max_steps, t0, t1, (t - t0) / steps, t);
+                *tp = t;
+                return AH_ODE_BUDGET;
+            }
+            ode->fun(ode->ctx, t, y, f0);
+            count->nfev += 1;
+            if (!all_finite(f0, n)) {
+                snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
+                *tp = t;
+                return AH_ODE_NONFINITE;
+            }
+        }
+    }
+    *tp = t1;
+    return AH_ODE_OK;
+}
