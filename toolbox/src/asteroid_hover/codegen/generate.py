@@ -18,7 +18,7 @@ from sympy.printing.c import C99CodePrinter
 
 from .. import core
 from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
-                   params, rosenbrock_tableau, scenarios)
+                   params, rosenbrock_tableau, scenarios, sensing)
 from . import C_DIR, jacobians, symbolic
 
 __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "STRUCTURE"]
@@ -28,7 +28,7 @@ _HERE = Path(__file__).resolve().parent
 #: The Python files the generated C is traced from or takes data from (and the generator itself).
 SOURCES = tuple(_CORE / f"{m}.py" for m in (
     "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
-    "integrator", "ops", "params", "rosenbrock_tableau", "scenarios")) + tuple(
+    "integrator", "ops", "params", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
     _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "generate"))
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
@@ -97,7 +97,8 @@ def generate() -> tuple[str, str, str]:
     """The header, the C file and the structure (JSON), as text."""
     digest = source_hash()
     printer = _Printer()
-    fns = symbolic.functions() + jacobians.functions()
+    fns = symbolic.functions()
+    fns += jacobians.functions(fns)
     h = [_banner(digest), "#ifndef AH_EQUATIONS_H", "#define AH_EQUATIONS_H", ""]
     c = [_banner(digest), "#include <math.h>", '#include "ah_equations.h"', ""]
 
@@ -114,9 +115,12 @@ def generate() -> tuple[str, str, str]:
     define("AH_NG", sum(s for _, s in symbolic.CONTROLLER_DATA.values()))
     for name, (at, _) in symbolic.CONTROLLER_DATA.items():
         define(f"AH_G_{name}", at)
+    define("AH_NS", sum(s for _, s in symbolic.SENSOR_DATA.values()))
+    for name, (at, _) in symbolic.SENSOR_DATA.items():
+        define(f"AH_S_{name}", at)
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
-             "core.integrator, core.dop853_tableau, core.rosenbrock_tableau). */")
+             "core.integrator, core.dop853_tableau, core.rosenbrock_tableau, core.sensing). */")
     define("AH_N_GAINS", len(params.GAIN_INDICES))
     for law, code in controllers.LAW_CODES.items():
         define(f"AH_LAW_{law.upper()}", code)
@@ -143,6 +147,15 @@ def generate() -> tuple[str, str, str]:
     define("AH_ROS_MIN_FACTOR", repr(ros.MIN_FACTOR))
     define("AH_ROS_MAX_FACTOR", repr(ros.MAX_FACTOR))
     define("AH_ROS_ERROR_EXPONENT", repr(ros.ERROR_EXPONENT))
+    h.append("/* The counter-based noise of core.sensing (splitmix64, Box-Muller). */")
+    define("AH_N_NOISE", sensing.N_NOISE)
+    for i, shift in enumerate(sensing.MIX_SHIFTS):
+        define(f"AH_MIX_SHIFT{i + 1}", shift)
+    for i, mult in enumerate(sensing.MIX_MULTIPLIERS):
+        define(f"AH_MIX_MULT{i + 1}", f"0x{mult:016X}ULL")
+    define("AH_COUNTER_STEP", f"0x{sensing.COUNTER_STEP:016X}ULL")
+    define("AH_COMPONENT_STEP", f"0x{sensing.COMPONENT_STEP:016X}ULL")
+    define("AH_TWO_PI", repr(sensing._TWO_PI))
     h.append("")
     arrays = [
         _array("ah_gain_indices", params.GAIN_INDICES, "int"),

@@ -7,10 +7,16 @@ the core's own component-wise functions (as in :mod:`.symbolic`): nothing is
 differentiated by hand.  The hand-written ``c/ah_closed_loop_jac.c`` multiplies them
 by the chain rule.
 
-Each generated function writes its value first, then its derivatives (row-major),
-so that one call (one common-subexpression pass) gives both:
+The derivatives of functions :mod:`.symbolic` traces (taken from its list, so they are
+differentiated exactly as they were traced), row-major:
 
 * ``ah_rhs_jacobian``: d(eq 9)/dz; ``ah_rhs_input_jacobian``: d(eq 9)/du;
+* ``ah_sensed_state_jacobian``: ds/dz of the sensors' reading (core.sensing; affine in z);
+* ``ah_hamiltonian_hessian``: the Hessian of H (eq 6), as analysis.energy_casimir uses it.
+
+The pieces of the controller, each writing its value first and then its derivatives, so
+that one call (one common-subexpression pass) gives both:
+
 * ``ah_control_<law>_jacobian``: [u, du/ds (, du/dx)] of shaping plus dissipation
   (eqs 41-42, 68-72, the damping and robust laws) *before* the actuator limits;
 * ``ah_saturation_jacobian``: [sat(u), d sat(u)/du] of the limits (|T| <= max_torque,
@@ -18,8 +24,7 @@ so that one call (one common-subexpression pass) gives both:
 * ``ah_effort_jacobian``: [|T|, |F|, d(|T|, |F|)/du]; at |T| = 0 (|F| = 0) the derivative
   is taken as 0 (the subgradient at the kink of the norm);
 * ``ah_robust_state_rates_jacobian``: [X, dX/ds, dX/dx, dX/du] of the robust law's
-  internal states with the applied u an independent input;
-* ``ah_hamiltonian_hessian``: the Hessian of H (eq 6), as analysis.energy_casimir uses it.
+  internal states with the applied u an independent input.
 
 The minimum and maximum of the saturation are traced as :class:`sympy.Piecewise`
 (:class:`DifferentiableOps`), whose derivative is the derivative of the active branch
@@ -66,22 +71,27 @@ def _norm_guarded(derivatives: list[Any], squared_norm: Any) -> list[Any]:
     return [sp.Piecewise((d, squared_norm > 0), (0.0, True)) for d in derivatives]
 
 
-def functions() -> list[Function]:
-    """The generated Jacobian pieces (see the module docstring)."""
+def functions(traced: Sequence[Function]) -> list[Function]:
+    """The generated Jacobian pieces (see the module docstring); ``traced``: :func:`.symbolic.functions`,
+    whose eq 9, grad H and sensor readings are differentiated as they were traced."""
     K = f"const double k[{len(MODEL_CONSTANTS)}]"
     G = f"const double g[{sum(s for _, s in CONTROLLER_DATA.values())}]"
     X = f"const double x[{_N_X}]"
     model = _model()
     z, s, u, x = _vec("z", 18), _vec("s", 18), _vec("u", 6), _vec("x", _N_X)
     t = sp.Symbol("t", real=True)
-    rhs = model.rhs_list(z, u)
+    fn = {f.name: f for f in traced}
+    rhs, sensed = fn["ah_rhs"], fn["ah_sensed_state"]
     out = [
-        Function("ah_rhs_jacobian", "d(eq 9)/dz at (z, u), row-major 18 x 18.", (K, "const double z[18]",
-                 "const double u[6]"), tuple(_jacobian(rhs, z))),
-        Function("ah_rhs_input_jacobian", "d(eq 9)/du at (z, u), row-major 18 x 6.", (K, "const double z[18]",
-                 "const double u[6]"), tuple(_jacobian(rhs, u))),
-        Function("ah_hamiltonian_hessian", "The Hessian of H(z) (eq 6), row-major 18 x 18.",
-                 (K, "const double z[18]"), tuple(_jacobian(model._hamiltonian_gradient(*z), z))),
+        Function("ah_rhs_jacobian", "d(eq 9)/dz at (z, u), row-major 18 x 18.", rhs.args,
+                 tuple(_jacobian(rhs.outputs, z))),
+        Function("ah_rhs_input_jacobian", "d(eq 9)/du at (z, u), row-major 18 x 6.", rhs.args,
+                 tuple(_jacobian(rhs.outputs, u))),
+        Function("ah_hamiltonian_hessian", "The Hessian of H(z) (eq 6): d(grad H)/dz, row-major 18 x 18.",
+                 fn["ah_hamiltonian_gradient"].args, tuple(_jacobian(fn["ah_hamiltonian_gradient"].outputs, z))),
+        Function("ah_sensed_state_jacobian", "d(ah_sensed_state)/dz, row-major 18 x 18: the sensor's ds/dz "
+                 "(constant over a controller sample: the reading is affine in z).", sensed.args,
+                 tuple(_jacobian(sensed.outputs, z))),
     ]
     for law, code in controllers.LAW_CODES.items():
         ctrl = _controller(model, law)

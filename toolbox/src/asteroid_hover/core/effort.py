@@ -47,8 +47,8 @@ def effort_magnitudes(u: Any, ops: Any = NUMERIC) -> tuple[Any, Any]:
     """|T| and |F| of u = [T, F], the six components along the first axis.
 
     ``u`` of shape (6,) gives two numbers, (6, N) (component-major) two (N,) arrays;
-    pass ``u.T`` for rows of shape (n, 6).  ``ops``: :data:`~.ops.NUMERIC`, or the code
-    generator's symbolic twin (the generated effort rows of the closed-loop Jacobian).
+    pass ``u.T`` for rows of shape (n, 6).  Component-wise (the generated C's ``ah_effort``, and the
+    effort rows of the closed-loop Jacobian).
     """
     return (ops.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]),
             ops.sqrt(u[3] * u[3] + u[4] * u[4] + u[5] * u[5]))

@@ -219,6 +219,12 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
         int rejected = 0, nonfinite = 0;
         for (;;) {
             h = fmin(h_abs, t1 - t);   /* the last step lands on t1; a clipped step is no collapse */
+            if (h_abs < s->min_step && nonfinite) {
+                snprintf(msg, nmsg, "non-finite state or derivative near t = %.9g s (the step shrank to %.3g s, "
+                         "below min_step = %g s)", t, h_abs, s->min_step);
+                *tp = t;
+                return AH_ODE_NONFINITE;
+            }
             if (h_abs < s->min_step) {
                 snprintf(msg, nmsg, "step size collapsed to %.3g s at t = %.9g s (below min_step = %g s): the "
                          "right-hand side is not smooth enough here even for the stiff integrator, or the "
@@ -239,6 +245,7 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
                 rejected = 1;
                 continue;
             }
+            nonfinite = 0;
             if (err <= 1.0) {
                 double fac = accepted_factor(s, h, err);
                 if (rejected) fac = fmin(1.0, fac);

@@ -5,7 +5,7 @@
 
 void ah_stiff_choice_init(AhStiffChoice *c)
 {
-    c->method = AH_METHOD_EXPLICIT;
+    c->method = AH_CHOICE_EXPLICIT;
     c->hits = 0;
     c->switches = 0.0;
     c->sigma = NAN;
@@ -37,7 +37,7 @@ static int vote(AhStiffChoice *c, int for_other)
 {
     c->hits = for_other ? c->hits + 1 : 0;
     if (c->hits >= AH_CHOICE_HITS) {
-        c->method = c->method == AH_METHOD_EXPLICIT ? AH_METHOD_STIFF : AH_METHOD_EXPLICIT;
+        c->method = c->method == AH_CHOICE_EXPLICIT ? AH_CHOICE_STIFF : AH_CHOICE_EXPLICIT;
         c->hits = 0;
         c->switches += 1.0;
     }
@@ -49,17 +49,17 @@ int ah_stiff_choice_update(AhStiffChoice *c, const AhOde *ode, double t, const d
 {
     c->sigma = NAN;
     if (status == AH_ODE_NONFINITE) return c->method;
-    if (c->method == AH_METHOD_EXPLICIT && (status == AH_ODE_BUDGET || status == AH_ODE_COLLAPSE)) {
-        c->method = AH_METHOD_STIFF;
+    if (c->method == AH_CHOICE_EXPLICIT && (status == AH_ODE_BUDGET || status == AH_ODE_COLLAPSE)) {
+        c->method = AH_CHOICE_STIFF;
         c->hits = 0;
         c->switches += 1.0;
         return c->method;
     }
-    if (!ode->jac || (c->method == AH_METHOD_EXPLICIT && steps < AH_STIFF_MIN_STEPS)) return vote(c, 0);
+    if (!ode->jac || (c->method == AH_CHOICE_EXPLICIT && steps < AH_STIFF_MIN_STEPS)) return vote(c, 0);
     double J[AH_ODE_MAX * AH_ODE_MAX];
     ode->jac(ode->ctx, t, y, J);
     if (count) count->njev += 1;
     c->sigma = h * ah_spectral_radius(J, ode->n, scale);
     if (isnan(c->sigma)) return vote(c, 0);
-    return vote(c, c->method == AH_METHOD_EXPLICIT ? c->sigma >= AH_STIFF_SIGMA : c->sigma < AH_NONSTIFF_SIGMA);
+    return vote(c, c->method == AH_CHOICE_EXPLICIT ? c->sigma >= AH_STIFF_SIGMA : c->sigma < AH_NONSTIFF_SIGMA);
 }

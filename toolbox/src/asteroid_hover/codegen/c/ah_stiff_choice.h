@@ -10,7 +10,7 @@
  * DOP853 (order 8, no Jacobian, no LU) is then the cheaper one.
  *
  * The rule:
- *   - every case starts with the explicit method (AH_METHOD_EXPLICIT);
+ *   - every case starts with the explicit method (AH_CHOICE_EXPLICIT);
  *   - explicit -> stiff at once when the explicit method stops on its step budget or a step-size
  *     collapse (AH_ODE_BUDGET, AH_ODE_COLLAPSE: the caller continues from the point it reached),
  *     or after AH_CHOICE_HITS stretches in a row with sigma >= AH_STIFF_SIGMA that each took at
@@ -26,7 +26,8 @@
 
 #include "ah_ode.h"
 
-enum { AH_METHOD_EXPLICIT = 0, AH_METHOD_STIFF = 1 };
+/* The methods (the values of ah_loop.h's AH_METHOD_DOP853 and AH_METHOD_ROSENBROCK). */
+enum { AH_CHOICE_EXPLICIT = 0, AH_CHOICE_STIFF = 1 };
 
 #define AH_STIFF_SIGMA 3.0
 #define AH_NONSTIFF_SIGMA 1.0
@@ -36,7 +37,7 @@ enum { AH_METHOD_EXPLICIT = 0, AH_METHOD_STIFF = 1 };
 #define AH_POWER_ITERATIONS 40
 
 typedef struct {
-    int method;         /* AH_METHOD_EXPLICIT or AH_METHOD_STIFF: the method of the next stretch */
+    int method;         /* AH_CHOICE_EXPLICIT or AH_CHOICE_STIFF: the method of the next stretch */
     int hits;           /* consecutive stretches that voted for the other method */
     double switches;    /* switches so far */
     double sigma;       /* the last stretch's h rho(J) (NAN: not computed) */
