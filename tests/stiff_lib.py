@@ -1,9 +1,11 @@
 """The stiff integrator, the closed-loop Jacobian and a closed-loop harness (tests/c_stiff) compiled
 with ``cc`` and bound with ctypes, for tests/test_stiff.py and benchmarks/bench_stiff.py.
 
-Until the compiled engine (``ah_loop.c``) is there, :class:`Loop` is its stand-in: the closed
-loop y = [z, int |T| dt, int |F| dt, x] of a true plant and the nominal controller with an
-affine sensor s = S z + c, every equation from the generated C.
+Until the compiled engine (``ah_loop.c``) runs RODAS4, :class:`Loop` is its stand-in: the closed
+loop y = [z, int |T| dt, int |F| dt, x] of a true plant and the nominal controller, reading the
+dispersed spacecraft's sensors (core.sensing, the generated ``ah_sensed_state``) or the state,
+every equation from the generated C; :func:`integrate_auto` drives DOP853 and RODAS4 stretch
+by stretch with the rule of ``ah_stiff_choice.h``.
 """
 
 from __future__ import annotations
@@ -75,8 +77,8 @@ def compile_library(out_dir: Path) -> ctypes.CDLL:
                     *map(str, SOURCES), str(HERE / "c_stiff" / "loop_harness.c"), "-lm"], check=True)
     lib = ctypes.CDLL(str(lib_path))
     lib.ah_spectral_radius.restype = D
-    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_stiff_choice_update", "harness_ode", "ah_dop853_integrate",
-                 "ah_closed_loop_jacobian"):
+    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_stiff_choice_update", "harness_ode",
+                 "ah_dop853_integrate", "ah_closed_loop_jacobian"):
         getattr(lib, name).restype = ctypes.c_int
     return lib
 
