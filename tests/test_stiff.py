@@ -257,6 +257,10 @@ def test_rosenbrock_budgets_and_messages(lib):
     s = S.rosenbrock(lib, 1, 1e-6, np.array([1e-6]))
     r = S.integrate_grid(lib, bad.ode, np.array([1.0]), np.array([0.0, 1.0]), s)
     assert r["status"] == "nonfinite" and "non-finite" in r["message"] and r["t"] <= 0.5
+    t = S.D(1.0)
+    assert lib.ah_rosenbrock_integrate(ctypes.byref(s), ctypes.byref(bad.ode), ctypes.byref(t), S.arr([1.0]),
+                                       S.D(0.5), S.D(10), None, msg, 512) == -1 and t.value == 1.0
+    assert msg.value.decode() == "t1 = 0.5 s is before t = 1 s (or not a number)"
     s = S.Rosenbrock()
     assert lib.ah_rosenbrock_init(ctypes.byref(s), 2, S.D(0.0), S.arr([1e-6, 1e-6], S.ODE_MAX), S.D(np.inf), S.D(0.0),
                                   msg, 512) == -1

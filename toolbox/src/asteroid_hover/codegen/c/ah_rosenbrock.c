@@ -203,6 +203,10 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
     double t = t0, f0[NMAX], fx[NMAX], J[NMAX * NMAX], y_new[NMAX];
     AhOdeCounters spare = {0};
     if (!count) count = &spare;
+    if (!(t1 >= t)) {
+        snprintf(msg, nmsg, "t1 = %.9g s is before t = %.9g s (or not a number)", t1, t);
+        return -1;
+    }
     if (t1 == t) return AH_ODE_OK;
     ode->fun(ode->ctx, t, y, f0);
     count->nfev += 1;

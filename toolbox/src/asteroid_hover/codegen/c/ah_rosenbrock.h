@@ -33,7 +33,7 @@ int ah_rosenbrock_init(AhRosenbrock *s, int n, double rtol, const double *atol, 
  * point, msg says why, and the status is AH_ODE_COLLAPSE (a step below min_step), AH_ODE_BUDGET
  * (more than max_steps steps) or AH_ODE_NONFINITE (a non-finite derivative at an accepted
  * point, ten attempts in a row with a non-finite stage or a singular matrix, or the step shrunk
- * below min_step by such attempts).  The counters add up: nfev
+ * below min_step by such attempts); -1 when t1 is before *t or not a number (nothing done).  The counters add up: nfev
  * (right-hand sides, df/dt and difference Jacobians included), njev (ode->jac calls),
  * naccept, nreject, ndecomp (LU factorisations). */
 int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *t, double *y, double t1, double max_steps,
