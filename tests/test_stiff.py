@@ -272,14 +272,23 @@ def test_rosenbrock_budgets_and_messages(lib):
 
 def test_rosenbrock_lands_exactly_and_keeps_its_step(lib):
     """Output times are hit exactly and the step clipped to land there does not shrink the next one:
-    one call over [0, 2] and many over a fine grid reach the same state to the tolerance."""
-    f, j = _vdp()
+    one call over [0, 2] and many over a fine grid reach the same state to the tolerance.  Every
+    call evaluates f within its own interval only (an input held over it stays held)."""
+    f0, j = _vdp()
+    seen: list[float] = []
+    f = lambda t, y: (seen.append(t), f0(t, y))[1]  # noqa: E731
     ode = S.Ode(2, f, j)
     one = S.integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.array([0.0, 2.0]),
                            S.rosenbrock(lib, 2, 1e-6, np.full(2, 1e-6)))
     fine = S.integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.linspace(0.0, 2.0, 201),
                             S.rosenbrock(lib, 2, 1e-6, np.full(2, 1e-6)))
     assert fine["t"] == 2.0
+    grid = np.array([0.0, 1e-7, 2e-7, 0.5, 2.0])   # two intervals shorter than the df/dt quotient's step
+    for a, b in zip(grid[:-1], grid[1:]):
+        seen.clear()
+        S.integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.array([a, b]),
+                         S.rosenbrock(lib, 2, 1e-6, np.full(2, 1e-6)))
+        assert a <= min(seen) and max(seen) <= b
     assert np.max(np.abs(fine["Y"][-1] - one["Y"][-1])) <= 3e-6
     assert fine["naccept"] < 1.5 * one["naccept"] + 200   # the 200 landings cost a step each, no more
 

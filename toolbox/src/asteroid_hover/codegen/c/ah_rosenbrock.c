@@ -84,15 +84,16 @@ static double rms_scaled(const double *x, const double *scale, int n)
     return sqrt(acc / n);
 }
 
-/* Hairer's starting step (scipy's select_initial_step) for a method of order AH_ROS_ORDER. */
+/* Hairer's starting step (scipy's select_initial_step) for a method of order AH_ROS_ORDER; its
+ * probe of f stays within [t, t1]. */
 static double initial_step(const AhRosenbrock *s, const AhOde *ode, double t, const double *y, const double *f0,
-                           AhOdeCounters *count)
+                           double t1, AhOdeCounters *count)
 {
     const int n = ode->n;
     double scale[NMAX], y1[NMAX], f1[NMAX], df[NMAX];
     for (int i = 0; i < n; i++) scale[i] = s->atol[i] + fabs(y[i]) * s->rtol;
     double d0 = rms_scaled(y, scale, n), d1 = rms_scaled(f0, scale, n);
-    double h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1;
+    double h0 = fmin((d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1, t1 - t);
     for (int i = 0; i < n; i++) y1[i] = y[i] + h0 * f0[i];
     ode->fun(ode->ctx, t + h0, y1, f1);
     count->nfev += 1;
@@ -125,13 +126,14 @@ static void jacobian(const AhRosenbrock *s, const AhOde *ode, double t, const do
 }
 
 /* df/dt at (t, y) by a difference over sqrt(eps max(1e-5, |t|)) (rodas.f), backwards when the
- * forward point would pass t1 (so that fun is only called on [t0, t1]: held inputs stay held). */
-static void time_derivative(const AhOde *ode, double t, const double *y, const double *f0, double t1, double *fx,
-                            AhOdeCounters *count)
+ * forward point would pass t1, over t1 - t when the call's interval [t0, t1] is shorter (so that
+ * fun is only called on [t0, t1]: held inputs stay held). */
+static void time_derivative(const AhOde *ode, double t, const double *y, const double *f0, double t0, double t1,
+                            double *fx, AhOdeCounters *count)
 {
     const int n = ode->n;
     double d = sqrt(DBL_EPSILON * fmax(1e-5, fabs(t))), fp[NMAX];
-    double tp = t + d <= t1 ? t + d : t - d;
+    double tp = t + d <= t1 ? t + d : (t - d >= t0 ? t - d : t1);
     d = tp - t;
     ode->fun(ode->ctx, tp, y, fp);
     count->nfev += 1;
@@ -214,11 +216,11 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
         snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
         return AH_ODE_NONFINITE;
     }
-    if (isnan(s->h)) s->h = initial_step(s, ode, t, y, f0, count);
+    if (isnan(s->h)) s->h = initial_step(s, ode, t, y, f0, t1, count);
     double steps = 0.0;
     while (t < t1) {
         jacobian(s, ode, t, y, f0, J, count);
-        time_derivative(ode, t, y, f0, t1, fx, count);
+        time_derivative(ode, t, y, f0, t0, t1, fx, count);
         double h_abs = fmin(s->h, s->max_step), h;
         int rejected = 0, nonfinite = 0;
         for (;;) {
