@@ -5,6 +5,11 @@ when the library builds (a C compiler is found) and the controller is one it run
 the Python engine (without a compiler: after one warning per process,
 :class:`~.build.CompiledEngineWarning`).  ``"compiled"`` insists (a clear error when it
 cannot run), ``"python"`` never builds anything.
+
+``method`` (:func:`resolve_method`) is the compiled engine's integrator: "auto" (its
+default: DOP853, and RODAS4 with the loop's analytic Jacobian on the stiff stretches,
+docs/stiff.md), "dop853" or "rosenbrock".  The Python engine integrates with DOP853 only
+(its ensembles hand stiff cases to ``stiff_fallback``).
 """
 
 from __future__ import annotations
@@ -13,10 +18,12 @@ from ..core.controllers import HoveringController
 from ..core.params import ParameterError
 from .library import library, unsupported
 
-__all__ = ["ENGINES", "resolve_engine"]
+__all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method"]
 
 #: The in-process engines (the ``engine`` of results' stats).
 ENGINES = ("compiled", "python")
+#: The compiled engine's integration methods (compiled.loop.METHODS; the Python engine: "dop853").
+METHODS = ("auto", "dop853", "rosenbrock")
 
 
 def resolve_engine(engine: str | None, controller: HoveringController | None = None) -> str:
@@ -44,3 +51,23 @@ def resolve_engine(engine: str | None, controller: HoveringController | None = N
                                  "CC); use engine python")
         return "python"
     return "compiled"
+
+
+def resolve_method(method: str | None, engine: str) -> str:
+    """The integration method of a run on ``engine`` (a resolved one): None gives "auto" on the
+    compiled engine and "dop853" on the Python one.
+
+    Raises
+    ------
+    ParameterError
+        An unknown method, or a stiff one ("auto", "rosenbrock") on the Python engine.
+    """
+    if method not in (None, *METHODS):
+        raise ParameterError(f"method: must be one of {', '.join(METHODS)} (or None: auto on the compiled engine), "
+                             f"got {method!r}")
+    if engine == "python":
+        if method not in (None, "dop853"):
+            raise ParameterError(f"method {method}: the Python engine integrates with dop853 only (the stiff method "
+                                 "is the compiled engine's); use engine compiled")
+        return "dop853"
+    return method or "auto"

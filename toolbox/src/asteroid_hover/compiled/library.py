@@ -74,7 +74,8 @@ class LoopSpec(ctypes.Structure):
 
 class LoopResult(ctypes.Structure):
     _fields_ = [("status", ctypes.c_int), ("n_recorded", ctypes.c_int), ("t_reached", D), ("h", D),
-                ("y_final", D * ODE_MAX), ("count", Counters), ("message", ctypes.c_char * MSG)]
+                ("y_final", D * ODE_MAX), ("count", Counters), ("method_time", D * 2), ("method_steps", D * 2),
+                ("switches", D), ("t_first_stiff", D), ("message", ctypes.c_char * MSG)]
 
 
 class LoopControl(ctypes.Structure):

@@ -1,9 +1,10 @@
 """The compiled closed loop: whole runs of N cases in C, on a thread pool, into numpy arrays.
 
 One C call (``ah_loop_run_batch``) integrates a block of cases over the landing grid, each
-case alone with its own step size (DOP853 of the native FMUs on the loop of
-``ah_loop.c``: the true plant, the nominal controller, its sensors, the effort integrals
-and the robust law's internal states), and writes the recorded rows of
+case alone with its own step size (on the loop of ``ah_loop.c``: the true plant, the
+nominal controller, its sensors, the effort integrals and the robust law's internal
+states; by the DOP853 of the native FMUs, the stiff RODAS4 with the loop's analytic
+Jacobian, or the automatic choice between them, docs/stiff.md), and writes the recorded rows of
 y = [z, int |T| dt, int |F| dt, x] and of the control u into caller-provided arrays.
 ctypes releases the GIL during the call, so a thread pool shares the blocks; the calling
 thread only waits, polls Ctrl-C (:func:`asteroid_hover.coupling.stop_requested`: the C
@@ -38,11 +39,13 @@ from ..core.sensing import Sensors
 from ..coupling import stop_requested
 from . import library as L
 
-__all__ = ["METHODS", "Grid", "RunOptions", "LoopRuns", "run_cases", "plant_constants"]
+__all__ = ["METHODS", "METHOD_NAMES", "Grid", "RunOptions", "LoopRuns", "run_cases", "plant_constants"]
 
-#: The loop's integration methods (AhLoopSpec.method).  The stiff Rosenbrock method
-#: (AH_METHOD_ROSENBROCK = 1 in ah_loop.h) is added here with its integrator.
-METHODS = {"dop853": 0}
+#: The loop's integration methods (AhLoopSpec.method, AH_METHOD_* of ah_loop.h): DOP853
+#: throughout, RODAS4 throughout, or the automatic choice of ah_stiff_choice.h (the default).
+METHODS = {"dop853": 0, "rosenbrock": 1, "auto": 2}
+#: The integrators by their index in LoopRuns.method_time and method_steps.
+METHOD_NAMES = ("dop853", "rosenbrock")
 
 
 @dataclass(frozen=True)
@@ -90,9 +93,12 @@ class RunOptions:
     min_step, max_step : float
         Smallest and largest step [s] (a step below min_step ends a run: a collapse).
     interval_steps, total_steps : float
-        Step budgets per landing interval and over the run (inf: none).
+        Step budgets per landing interval and over the run (inf: none); each method's
+        steps count against its own (auto: a case that DOP853 gives up on goes on with
+        RODAS4 and its whole budget).
     method : str
-        One of :data:`METHODS`.
+        One of :data:`METHODS`: "dop853", "rosenbrock" or "auto" (DOP853 first, RODAS4
+        on the stiff stretches: docs/stiff.md).
     """
 
     rtol: float
@@ -101,7 +107,7 @@ class RunOptions:
     max_step: float = math.inf
     interval_steps: float = math.inf
     total_steps: float = math.inf
-    method: str = "dop853"
+    method: str = "auto"
 
     def spec(self, grid: Grid, ny: int) -> L.LoopSpec:
         """The C struct (pointing into ``grid``'s arrays, which must outlive it)."""
@@ -142,6 +148,14 @@ class LoopRuns:
         The state reached.
     nfev, steps, rejected : ndarray (N,)
         Right-hand-side evaluations, accepted and rejected steps per case.
+    jacobians : ndarray (N,)
+        Closed-loop Jacobians evaluated (RODAS4's steps and the automatic choice's checks).
+    method_time, method_steps : ndarray (N, 2)
+        The time [s] integrated and the steps taken by each method (:data:`METHOD_NAMES`).
+    switches : ndarray (N,)
+        Switches between the methods (auto).
+    t_first_stiff : ndarray (N,)
+        Where RODAS4 first took over [s] (NaN: never).
     Y, U : ndarray (N, n_out, ny), (N, n_out, 6) or None
         The recorded rows of y and of u (NaN where not reached); None when ``on_chunk`` took them.
     wall_s : float
@@ -156,6 +170,11 @@ class LoopRuns:
     nfev: np.ndarray
     steps: np.ndarray
     rejected: np.ndarray
+    jacobians: np.ndarray
+    method_time: np.ndarray
+    method_steps: np.ndarray
+    switches: np.ndarray
+    t_first_stiff: np.ndarray
     Y: np.ndarray | None
     U: np.ndarray | None
     wall_s: float
@@ -163,6 +182,10 @@ class LoopRuns:
     def status(self, i: int) -> str:
         """The status name of case i."""
         return L.STATUS_NAMES[int(self.code[i])]
+
+    def methods_used(self, i: int) -> str:
+        """The methods that integrated case i: "dop853", "rosenbrock" or "dop853/rosenbrock" ("" if none)."""
+        return "/".join(name for name, s in zip(METHOD_NAMES, self.method_time[i]) if s > 0.0)
 
 
 def plant_constants(plants: Any) -> np.ndarray:
@@ -313,4 +336,8 @@ def _collect(results: ctypes.Array, ny: int, Y: np.ndarray | None, U: np.ndarray
         t_reached=np.array([r.t_reached for r in rs]), h=np.array([r.h for r in rs]),
         y_final=np.array([r.y_final[:ny] for r in rs]).reshape(len(rs), ny),
         nfev=np.array([r.count.nfev for r in rs]), steps=np.array([r.count.naccept for r in rs]),
-        rejected=np.array([r.count.nreject for r in rs]), Y=Y, U=U, wall_s=wall)
+        rejected=np.array([r.count.nreject for r in rs]), jacobians=np.array([r.count.njev for r in rs]),
+        method_time=np.array([list(r.method_time) for r in rs]).reshape(len(rs), 2),
+        method_steps=np.array([list(r.method_steps) for r in rs]).reshape(len(rs), 2),
+        switches=np.array([r.switches for r in rs]), t_first_stiff=np.array([r.t_first_stiff for r in rs]),
+        Y=Y, U=U, wall_s=wall)

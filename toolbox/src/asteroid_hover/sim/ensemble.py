@@ -57,9 +57,9 @@ import numpy as np
 
 from scipy.integrate import solve_ivp
 
-from ..compiled.engine import resolve_engine
+from ..compiled.engine import resolve_engine, resolve_method
 from ..compiled.library import STATUS_CODES
-from ..compiled.loop import Grid, RunOptions, run_cases
+from ..compiled.loop import METHOD_NAMES, Grid, RunOptions, run_cases
 from ..core.components import attitude_error
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
@@ -423,7 +423,10 @@ class ClosedLoopEnsemble:
     t_reached : ndarray (N,)
         Time reached per case [s].
     method : list of str
-        "ensemble" or "ensemble+LSODA" (finished by the stiff fallback).
+        What integrated each case: the Python engine "ensemble" or "ensemble+LSODA" (finished
+        by the stiff fallback); the compiled engine the methods used, "dop853", "rosenbrock"
+        or "dop853/rosenbrock" (the automatic choice switched), "+LSODA" after a fallback
+        (method "dop853" only).
     z : ndarray (n_out, N, 18) or None
         Full states at the output times (``keep_states=True``).
     x_final : ndarray (N, n_states) or None
@@ -460,7 +463,7 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
                     stiff_fallback: str | None = None, fallback_timeout: float = 600.0,
                     progress: Callable[[int], None] | None = None, sensor: Sensor | None = None,
                     sample_step: float | None = None, engine: str | None = "python",
-                    threads: int | None = None) -> ClosedLoopEnsemble:
+                    threads: int | None = None, method: str | None = None) -> ClosedLoopEnsemble:
     """Integrate plant batch + controller for every case from z0 (N, 18) to t_end.
 
     The controller (one law, its own model and z_e) sees the plant's state only, or
@@ -490,6 +493,16 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     a :class:`~asteroid_hover.core.sensing.Sensors` (the C draws the same noise); its
     ``solution.nfev`` counts every case's evaluations and ``solution.iterations`` the step
     attempts of the longest case.
+
+    ``method`` (compiled engine): "auto" (None, the default) starts every case with DOP853 and
+    switches to the stiff RODAS4 (the closed loop's analytic Jacobian) when DOP853 spends its
+    budget, collapses or the loop stays stiff, and back (docs/stiff.md); each method has the
+    ``max_steps`` budget of its own.  A stiff case is then finished in C: ``stiff_fallback``
+    applies to the Python engine and to ``method="dop853"`` only.  "rosenbrock": RODAS4
+    throughout.  The stats hold, per case, the time integrated by each method
+    (``dop853_s``, ``rosenbrock_s``, (N,) arrays), ``method_switches``, ``first_stiff_s``
+    (NaN: never) and ``stiff_cases`` (how many used RODAS4).  The Python engine takes
+    ``method`` None or "dop853".
     """
     z0 = np.array(z0, dtype=float)
     if z0.ndim != 2 or z0.shape[1] != 18 or z0.shape[0] != len(plant):
@@ -498,10 +511,13 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     t_out = output_grid(t_end, output_step)
     t_land, record = _landing_grid(t_out, t_end, output_step, sample_step)
     rec = _Recorder(controller, t_out, N, keep_states, sensor)
-    if resolve_engine(engine, controller) == "compiled":
+    engine = resolve_engine(engine, controller)
+    method = resolve_method(method, engine)
+    if engine == "compiled":
         return _compiled_closed_loop(plant, controller, z0, t_out, Grid.of(t_land, record), rec,
                                      dict(rtol=rtol, min_step=min_step, max_step=max_step, max_steps=max_steps,
-                                          stiff_fallback=stiff_fallback, fallback_timeout=fallback_timeout),
+                                          stiff_fallback=stiff_fallback if method == "dop853" else None,
+                                          fallback_timeout=fallback_timeout, method=method),
                                      progress, sensor, threads)
     seen = (lambda t, idx, z: z) if sensor is None else sensor
     n_x = controller.n_states
@@ -554,7 +570,7 @@ def _finished(sol: EnsembleSolution, plant: PlantBatch, controller: HoveringCont
     stats = {"wall_s": sol.wall_s + fallback_wall, "ensemble_wall_s": sol.wall_s, "fallback_wall_s": fallback_wall,
              "fallback_cases": n_fallback, "iterations": sol.iterations, "nfev": sol.nfev,
              "steps_max": int(sol.steps.max()), "steps_mean": float(sol.steps.mean()), "cases": len(plant),
-             "engine": engine}
+             "engine": engine, "method": "dop853"}
     return ClosedLoopEnsemble(t_out, rec.pos, rec.att, rec.energy, y_final[:, :18], y_final[:, 18], y_final[:, 19],
                               rec.peak_T, rec.peak_F, sol, status, message, t_reached, method, rec.states, stats,
                               x_final=y_final[:, 20:])
@@ -570,7 +586,7 @@ def _compiled_closed_loop(plant: PlantBatch, controller: HoveringController, z0:
     N, ny = z0.shape[0], 20 + controller.n_states
     atol = opts["rtol"] * augmented_scale(controller)
     options = RunOptions(rtol=opts["rtol"], atol=atol, min_step=opts["min_step"], max_step=opts["max_step"],
-                         total_steps=opts["max_steps"])
+                         total_steps=opts["max_steps"], method=opts["method"])
     last_k, last_y = np.zeros(N, dtype=np.int64), np.full((N, ny), np.nan)
 
     def on_chunk(cases: slice, Y: np.ndarray, U: np.ndarray) -> None:
@@ -602,8 +618,14 @@ def _compiled_closed_loop(plant: PlantBatch, controller: HoveringController, z0:
     sol = EnsembleSolution(grid.t_land, None, runs.y_final, runs.t_reached, status, message,
                            runs.steps.astype(np.int64), runs.rejected.astype(np.int64), int(runs.nfev.sum()),
                            int((runs.steps + runs.rejected).max()), runs.wall_s)
-    return _finished(sol, plant, controller, t_out, last_k, last_y, rec, sensor, opts["stiff_fallback"],
-                     opts["rtol"], atol, opts["fallback_timeout"], "compiled")
+    res = _finished(sol, plant, controller, t_out, last_k, last_y, rec, sensor, opts["stiff_fallback"],
+                    opts["rtol"], atol, opts["fallback_timeout"], "compiled")
+    for j in range(N):
+        res.method[j] = res.method[j].replace("ensemble", runs.methods_used(j) or opts["method"], 1)
+    res.stats.update({f"{name}_s": runs.method_time[:, k] for k, name in enumerate(METHOD_NAMES)},
+                     method=opts["method"], method_switches=runs.switches, first_stiff_s=runs.t_first_stiff,
+                     stiff_cases=int(np.count_nonzero(runs.method_time[:, 1] > 0.0)))
+    return res
 
 
 def _fallbacks(sol: EnsembleSolution, plant: PlantBatch, controller: HoveringController, t_out: np.ndarray,

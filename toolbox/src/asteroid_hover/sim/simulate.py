@@ -3,7 +3,9 @@
 Two modes, each with two engines (``engine``): the compiled core (:mod:`asteroid_hover.compiled`:
 the generated C, built on first use; the default when a C compiler is found) and the Python
 reference (the fallback, with one warning, on a machine without one).  Both run the same
-method with the same step control and tolerances; results say which in ``stats["engine"]``.
+DOP853 with the same step control and tolerances; the compiled engine's continuous mode
+adds the stiff RODAS4 (``method``: "auto", its default, switches to it on stiff stretches
+only, docs/stiff.md).  Results say which in ``stats["engine"]`` and ``stats["method"]``.
 
 continuous
     plant + controller integrated as one ODE by :class:`~.integrator.DOP853`
@@ -36,13 +38,13 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..compiled.components import CompiledController, CompiledPlant
-from ..compiled.engine import resolve_engine
-from ..compiled.loop import Grid, RunOptions, run_cases
+from ..compiled.engine import resolve_engine, resolve_method
+from ..compiled.loop import METHOD_NAMES, Grid, LoopRuns, RunOptions, run_cases
 from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_figures, effort_magnitudes
 from ..core.integrator import DOP853, IntegrationError
-from ..core.params import Config
+from ..core.params import Config, ParameterError
 from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
 from ..coupling import run_coupled, stop_requested
@@ -54,7 +56,7 @@ __all__ = ["simulate", "simulate_continuous", "simulate_sampled"]
 def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | None = None,
              sample_step: float | None = None, coupling: str | None = None,
              output_step: float | None = None, rtol: float = PLANT_RTOL,
-             progress: bool = False, engine: str | None = None) -> SimulationResult:
+             progress: bool = False, engine: str | None = None, method: str | None = None) -> SimulationResult:
     """Run a scenario in-process; keyword arguments override the scenario's settings.
 
     Parameters
@@ -76,14 +78,24 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
         The compiled core or the Python reference; None: compiled when a C compiler is
         found (else Python, after one warning per process) and the controller is one the
         generated C runs.
+    method : {"auto", "dop853", "rosenbrock"}, optional
+        The compiled engine's integrator in the continuous mode (None: "auto", DOP853 with a
+        switch to the stiff RODAS4 where the loop turns stiff, docs/stiff.md); the Python
+        engine and the sampled mode run DOP853 ("dop853").  ``stats`` records the time
+        integrated by each method and the switches.
     """
     setup = Setup.of(setup)
     if isinstance(scenario, str):
         scenario = get_scenario(setup.config, scenario, t_end=t_end, sample_step=sample_step,
                                 coupling=coupling, output_step=output_step)
     controller = setup.scenario_controller(scenario)
-    run = simulate_continuous if scenario.sample_step is None else simulate_sampled
-    return run(controller, setup.z0, scenario, rtol=rtol, progress=progress, engine=engine)
+    if scenario.sample_step is None:
+        return simulate_continuous(controller, setup.z0, scenario, rtol=rtol, progress=progress, engine=engine,
+                                   method=method)
+    if method not in (None, "dop853"):
+        raise ParameterError(f"method {method}: the sampled mode steps the plant with dop853 (a stiff method is "
+                             "for the continuous mode)")
+    return simulate_sampled(controller, setup.z0, scenario, rtol=rtol, progress=progress, engine=engine)
 
 
 def _interval_steps(output_step: float) -> int:
@@ -94,11 +106,13 @@ def _interval_steps(output_step: float) -> int:
 
 def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
                         rtol: float = PLANT_RTOL, progress: bool = False,
-                        engine: str | None = None) -> SimulationResult:
-    """Integrate plant and controller as one ODE, sampling every ``output_step`` (``engine``: see
-    :func:`simulate`)."""
-    if resolve_engine(engine, controller) == "compiled":
-        return _continuous_compiled(controller, z0, scenario, rtol, progress)
+                        engine: str | None = None, method: str | None = None) -> SimulationResult:
+    """Integrate plant and controller as one ODE, sampling every ``output_step`` (``engine``,
+    ``method``: see :func:`simulate`)."""
+    engine = resolve_engine(engine, controller)
+    method = resolve_method(method, engine)
+    if engine == "compiled":
+        return _continuous_compiled(controller, z0, scenario, rtol, progress, method)
     # y = [z, int |T| dt, int |F| dt, the controller's internal states (robust law)]
     ode = DOP853(closed_loop_with_effort(controller.model, controller), rtol=rtol,
                  atol=rtol * augmented_scale(controller), min_step=1e-6,
@@ -127,7 +141,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
     z, x = Y[:, :18], Y[:, 20:]
     u = controller.control(t, z, x)
     stats = {
-        "mode": "continuous", "engine": "python", "rtol": rtol,
+        "mode": "continuous", "engine": "python", "method": "dop853", "rtol": rtol,
         **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
         "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
     }
@@ -135,12 +149,26 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
                             x=x if controller.n_states else None)
 
 
+def _method_stats(runs: LoopRuns, i: int) -> dict:
+    """What case i of a compiled run says of its methods: the methods used, the time [s] and the steps
+    of each (``dop853_s``, ``rosenbrock_s``, ``dop853_steps``, ...), the switches, where RODAS4 first
+    took over (NaN: never) and the closed-loop Jacobians evaluated."""
+    out: dict = {"methods_used": runs.methods_used(i)}
+    for k, name in enumerate(METHOD_NAMES):
+        out[f"{name}_s"] = float(runs.method_time[i, k])
+        out[f"{name}_steps"] = int(runs.method_steps[i, k])
+    out.update(method_switches=int(runs.switches[i]), first_stiff_s=float(runs.t_first_stiff[i]),
+               jacobians=int(runs.jacobians[i]))
+    return out
+
+
 def _continuous_compiled(controller: HoveringController, z0: np.ndarray, scenario: Scenario, rtol: float,
-                         progress: bool) -> SimulationResult:
-    """:func:`simulate_continuous` in one C call: the same method, step control, budget and messages."""
+                         progress: bool, method: str) -> SimulationResult:
+    """:func:`simulate_continuous` in one C call: the same step control, budget and messages (DOP853;
+    ``method`` "auto" or "rosenbrock" adds RODAS4)."""
     grid = _grid(scenario.t_end, scenario.output_step)
     options = RunOptions(rtol=rtol, atol=rtol * augmented_scale(controller), min_step=1e-6,
-                         interval_steps=_interval_steps(scenario.output_step))
+                         interval_steps=_interval_steps(scenario.output_step), method=method)
     with tqdm(total=grid.size - 1, disable=not progress, delay=1.0, unit="sample",
               desc=f"simulate {scenario.name}") as bar:
         runs = run_cases(controller, [controller.model], np.asarray(z0, dtype=float)[None, :], Grid.of(grid),
@@ -150,10 +178,10 @@ def _continuous_compiled(controller: HoveringController, z0: np.ndarray, scenari
     status, message = {"ok": ("ok", ""), "interrupted": ("interrupted", runs.message[0])}.get(
         code, ("failed", f"integration stopped: {runs.message[0]}"))
     stats = {
-        "mode": "continuous", "engine": "compiled", "method": "dop853", "rtol": rtol,
+        "mode": "continuous", "engine": "compiled", "method": method, "rtol": rtol,
         **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
         "wall_s": runs.wall_s, "rhs_evaluations": int(runs.nfev[0]), "steps": int(runs.steps[0]),
-        "rejected_steps": int(runs.rejected[0]),
+        "rejected_steps": int(runs.rejected[0]), **_method_stats(runs, 0),
     }
     return SimulationResult(grid[:n], Y[:, :18], u, controller, scenario.name, scenario.t_end, status, message,
                             stats, x=Y[:, 20:] if controller.n_states else None)
@@ -176,7 +204,7 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
     run = run_coupled(plant, ctrl, scenario.t_end, h, scenario.coupling, record_every=record_every,
                       progress=progress)
     nfev = plant.nfev if engine == "compiled" else plant.integrator.nfev
-    stats = dict(run.stats, mode="sampled", engine=engine, rtol=rtol, rhs_evaluations=nfev)
+    stats = dict(run.stats, mode="sampled", engine=engine, method="dop853", rtol=rtol, rhs_evaluations=nfev)
     status = run.status if run.status in ("ok", "interrupted") else "failed"
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
                             status, run.message, stats)

@@ -1,12 +1,14 @@
 /* The compiled closed loop (hand-written glue): ah_loop.h.  The equations (eq 9, the control
  * laws with their saturation, the robust law's internal states, the sensors' readings, |T| and
- * |F|) are the generated functions of ah_equations.c; the noise generator is core.sensing's
+ * |F|) and their derivatives are the generated functions of ah_equations.c (composed by
+ * ah_closed_loop_jac.c); the noise generator is core.sensing's
  * counter-based splitmix64 and Box-Muller with its generated constants. */
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
+#include "ah_closed_loop_jac.h"
 #include "ah_loop.h"
 
 /* The right-hand side's data: the case and the noise of the current controller sample. */
@@ -63,6 +65,17 @@ static void loop_fun(void *ctx, double t, const double *y, double *dy)
     if (w->nx) ah_robust_state_rates(c->ctl.ref.k, c->ctl.g, t, seen, y + 20, dy + 20);
 }
 
+/* The Jacobian of loop_fun (ah_closed_loop_jacobian; the reading and its ds/dz when there are sensors). */
+static void loop_jac(void *ctx, double t, const double *y, double *jac)
+{
+    const Work *w = ctx;
+    const AhLoopCase *c = w->c;
+    double buf[18], ds_dz[18 * 18];
+    const double *seen = seen_state(w, y, buf);
+    if (c->sensor) ah_sensed_state_jacobian(y, c->s, w->normals, c->sigma, ds_dz);
+    ah_closed_loop_jacobian(c->k, c->ctl.ref.k, c->ctl.g, c->ctl.law, t, y, seen, c->sensor ? ds_dz : NULL, jac);
+}
+
 static void record(const Work *w, double t, const double *y, int ny, double *Y, double *U)
 {
     double buf[18];
@@ -70,38 +83,98 @@ static void record(const Work *w, double t, const double *y, int ny, double *Y, 
     ah_control_law(&w->c->ctl, t, seen_state(w, y, buf), y + 20, U);
 }
 
-/* The method switch: one integrator call from *t to t1 (the state kept between calls in o). */
-static int integrate(const AhLoopSpec *sp, AhDop853 *o, const AhOde *ode, double *t, double *y, double t1,
-                     double max_steps, AhOdeCounters *count, char *msg, size_t n)
+/* The integrators of a run and the choice between them (kept between landing intervals). */
+typedef struct {
+    AhDop853 dop;
+    AhRosenbrock ros;
+    AhStiffChoice choice;
+    double scale[AH_ODE_MAX];       /* atol / rtol: the choice's scaling of the Jacobian */
+} Methods;
+
+static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, size_t n)
 {
-    switch (sp->method) {
-    case AH_METHOD_DOP853: return ah_dop853_integrate(o, ode, t, y, t1, max_steps, count, msg, n);
-    default:
-        snprintf(msg, n, "integration method %d is not available in this build", sp->method);
-        return AH_LOOP_INVALID;
+    m->dop.rtol = sp->rtol;
+    memcpy(m->dop.atol, sp->atol, sizeof m->dop.atol);
+    m->dop.max_step = sp->max_step;
+    m->dop.min_step = sp->min_step;
+    m->dop.h = NAN;
+    for (int i = 0; i < ny; i++) m->scale[i] = sp->atol[i] / sp->rtol;
+    ah_stiff_choice_init(&m->choice);
+    if (sp->method == AH_METHOD_ROSENBROCK) m->choice.method = AH_CHOICE_STIFF;
+    if (sp->method < AH_METHOD_DOP853 || sp->method > AH_METHOD_AUTO) {
+        snprintf(msg, n, "integration method %d: must be %d (DOP853), %d (RODAS4) or %d (auto)", sp->method,
+                 AH_METHOD_DOP853, AH_METHOD_ROSENBROCK, AH_METHOD_AUTO);
+        return -1;
+    }
+    return ah_rosenbrock_init(&m->ros, ny, sp->rtol, sp->atol, sp->max_step, sp->min_step, msg, n);
+}
+
+/* One call of the current method from *t to t1, its time and steps added to the result's. */
+static int call(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double *t, double *y, double t1,
+                AhLoopResult *r)
+{
+    int k = m->choice.method;
+    double t0 = *t, steps0 = r->count.naccept;
+    double budget = fmin(sp->interval_steps, sp->total_steps - r->method_steps[k]);
+    int status = k == AH_METHOD_DOP853 ? ah_dop853_integrate(&m->dop, ode, t, y, t1, budget, &r->count, r->message,
+                                                             AH_MSG)
+                                       : ah_rosenbrock_integrate(&m->ros, ode, t, y, t1, budget, &r->count,
+                                                                 r->message, AH_MSG);
+    r->method_time[k] += *t - t0;
+    r->method_steps[k] += r->count.naccept - steps0;
+    return status;
+}
+
+/* One landing interval: the method switch.  auto: after the call the rule picks the method of the
+ * next interval; when DOP853 stopped on its budget or a collapse and the rule hands over to RODAS4,
+ * RODAS4 goes on from the point reached (its own budget).  A failure of RODAS4 ends the run, and
+ * once DOP853 has spent its budget of the run RODAS4 keeps the rest. */
+static int integrate(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double *t, double *y, double t1,
+                     AhLoopResult *r)
+{
+    for (;;) {
+        int k = m->choice.method;
+        double steps0 = r->method_steps[k];
+        int status = call(m, sp, ode, t, y, t1, r);
+        if (sp->method != AH_METHOD_AUTO) return status;
+        if (k == AH_METHOD_ROSENBROCK && sp->total_steps - r->method_steps[AH_METHOD_DOP853] <= 0.0)
+            return status;   /* DOP853 spent its budget of the run: RODAS4 is the only method left */
+        double h = k == AH_METHOD_DOP853 ? m->dop.h : m->ros.h;
+        int next = ah_stiff_choice_update(&m->choice, ode, *t, y, m->scale, status, h, r->method_steps[k] - steps0,
+                                          &r->count);
+        if (next != k) {
+            r->switches = m->choice.switches;
+            if (next == AH_METHOD_DOP853) m->dop.h = m->ros.h;   /* DOP853 starts from RODAS4's step */
+            else if (isnan(r->t_first_stiff)) r->t_first_stiff = *t;
+        }
+        if (status == AH_ODE_OK || next != AH_METHOD_ROSENBROCK || k != AH_METHOD_DOP853) return status;
+        r->message[0] = '\0';   /* DOP853 gave up within the interval: RODAS4 finishes it */
     }
 }
 
-/* The dimension ny of a case's state y. */
+/* The dimension ny of a case's state y (-1: an unknown law). */
 static int dimension(const AhLoopCase *c)
 {
-    return 20 + (c->ctl.law == AH_LAW_ROBUST ? AH_N_ROBUST_STATES : 0);
+    return ah_closed_loop_size(c->ctl.law);
 }
 
 int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U, AhLoopResult *r,
                 AhLoopControl *ctl)
 {
-    Work w = {c, dimension(c) - 20, {0.0}};
-    int ny = 20 + w.nx, noise = noisy(c);
-    AhOde ode = {ny, loop_fun, NULL, &w};
-    AhDop853 o;
+    int ny = dimension(c);
+    Work w = {c, ny - 20, {0.0}};
+    int noise = noisy(c);
+    AhOde ode = {ny, loop_fun, loop_jac, &w};
+    Methods m;
     double y[AH_ODE_MAX], t = sp->t_land[0];
     memset(r, 0, sizeof *r);
-    o.rtol = sp->rtol;
-    memcpy(o.atol, sp->atol, sizeof o.atol);
-    o.max_step = sp->max_step;
-    o.min_step = sp->min_step;
-    o.h = NAN;
+    r->t_first_stiff = sp->method == AH_METHOD_ROSENBROCK ? t : NAN;
+    r->t_reached = t;
+    if (ny < 0) {
+        snprintf(r->message, AH_MSG, "law %d: unknown", c->ctl.law);
+        return r->status = AH_LOOP_INVALID;
+    }
+    if (start_methods(&m, sp, ny, r->message, AH_MSG) != 0) return r->status = AH_LOOP_INVALID;
     if (noise) ah_counter_normals(c->key, 0, w.normals);
     memcpy(y, c->z0, 18 * sizeof *y);
     y[18] = y[19] = 0.0;
@@ -120,8 +193,7 @@ int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U,
             break;
         }
         if (noise && j > 0) ah_counter_normals(c->key, j, w.normals);
-        double budget = fmin(sp->interval_steps, sp->total_steps - r->count.naccept);
-        r->status = integrate(sp, &o, &ode, &t, y, sp->t_land[j + 1], budget, &r->count, r->message, AH_MSG);
+        r->status = integrate(&m, sp, &ode, &t, y, sp->t_land[j + 1], r);
         if (r->status != AH_ODE_OK) break;
         int row = sp->record[j + 1];
         if (row >= 0) {
@@ -131,7 +203,7 @@ int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U,
         if (ctl) ctl->intervals++;
     }
     r->t_reached = t;
-    r->h = o.h;
+    r->h = m.choice.method == AH_METHOD_DOP853 ? m.dop.h : m.ros.h;
     memcpy(r->y_final, y, (size_t)ny * sizeof *y);
     return r->status;
 }
@@ -140,7 +212,7 @@ void ah_loop_run_batch(int n, const AhLoopCase *cases, const AhLoopSpec *sp, dou
                        AhLoopResult *res, AhLoopControl *ctl)
 {
     for (int i = 0; i < n; i++) {
-        size_t ny = (size_t)dimension(&cases[i]);
+        size_t ny = (size_t)(dimension(&cases[i]) < 0 ? 0 : dimension(&cases[i]));
         ah_loop_run(&cases[i], sp, Y + (size_t)i * sp->n_out * ny, U + (size_t)i * sp->n_out * 6, &res[i], ctl);
         if (ctl) ctl->cases++;
     }

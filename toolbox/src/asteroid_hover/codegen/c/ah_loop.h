@@ -12,9 +12,15 @@
 #include <stddef.h>
 #include "ah_dop853.h"
 #include "ah_model.h"
+#include "ah_rosenbrock.h"
+#include "ah_stiff_choice.h"
 
-/* The integration methods of the loop (AhLoopSpec.method). */
-enum { AH_METHOD_DOP853 = 0, AH_METHOD_ROSENBROCK = 1 };
+/* The integration methods of the loop (AhLoopSpec.method): DOP853 throughout, RODAS4 throughout
+ * (with the closed loop's analytic Jacobian, ah_closed_loop_jac.h), or the automatic choice of
+ * ah_stiff_choice.h (DOP853 first; RODAS4 when DOP853 stops on its budget or a collapse, or the
+ * loop stays stiff; back to DOP853 when it is not any more), stretch by stretch (the landing
+ * intervals).  The methods' values are AH_CHOICE_EXPLICIT and AH_CHOICE_STIFF. */
+enum { AH_METHOD_DOP853 = AH_CHOICE_EXPLICIT, AH_METHOD_ROSENBROCK = AH_CHOICE_STIFF, AH_METHOD_AUTO = 2 };
 /* A run's status: AH_ODE_OK, AH_ODE_COLLAPSE, AH_ODE_BUDGET, AH_ODE_NONFINITE, or: */
 enum { AH_LOOP_INTERRUPTED = 4, AH_LOOP_INVALID = 5 };
 
@@ -34,8 +40,9 @@ typedef struct {
 typedef struct {
     int method;                     /* AH_METHOD_* */
     double rtol, atol[AH_ODE_MAX], min_step, max_step;
-    double interval_steps;          /* step budget per landing interval */
-    double total_steps;             /* step budget over the run */
+    double interval_steps;          /* step budget per landing interval (and integrator call) */
+    double total_steps;             /* step budget over the run, of each method's own steps (auto: a
+                                     * case DOP853 gave up on has the whole budget for RODAS4) */
     int n_land;                     /* the times every run lands on: t_land[0] (start) .. t_land[n_land - 1] */
     const double *t_land;
     const int *record;              /* for each landing time its output row, or -1 (not recorded) */
@@ -48,7 +55,11 @@ typedef struct {
     int n_recorded;                 /* output rows written (0 .. n_out) */
     double t_reached, h;            /* the time reached, the step size proposed there */
     double y_final[AH_ODE_MAX];     /* the state reached */
-    AhOdeCounters count;
+    AhOdeCounters count;            /* both methods' work (njev: Jacobians, those of the choice too) */
+    double method_time[2];          /* the time [s] integrated by each method (AH_METHOD_DOP853, _ROSENBROCK) */
+    double method_steps[2];         /* the accepted steps of each method */
+    double switches;                /* switches between the methods (auto) */
+    double t_first_stiff;           /* where RODAS4 first took over (NAN: never; t_land[0]: method rosenbrock) */
     char message[AH_MSG];           /* why it stopped ("" when ok) */
 } AhLoopResult;
 
