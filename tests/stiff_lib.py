@@ -1,52 +1,33 @@
-"""The stiff integrator, the closed-loop Jacobian and a closed-loop harness (tests/c_stiff) compiled
-with ``cc`` and bound with ctypes, for tests/test_stiff.py and benchmarks/bench_stiff.py.
-
-Until the compiled engine (``ah_loop.c``) runs RODAS4, :class:`Loop` is its stand-in: the closed
-loop y = [z, int |T| dt, int |F| dt, x] of a true plant and the nominal controller, reading the
-dispersed spacecraft's sensors (core.sensing, the generated ``ah_sensed_state``) or the state,
-every equation from the generated C; :func:`integrate_auto` drives DOP853 and RODAS4 stretch
-by stretch with the rule of ``ah_stiff_choice.h``.
+"""ctypes views of the compiled engine's stiff numerics for tests/test_stiff.py: RODAS4 and the
+explicit/stiff choice (``ah_rosenbrock.h``, ``ah_stiff_choice.h``) on ODEs given as Python
+callbacks, and the closed loop of one case of the real engine (``ah_loop_derivatives`` of
+``ah_loop.c``: its right-hand side and analytic Jacobian at any (t, y)).  The library is the
+compiled engine's own (:func:`asteroid_hover.compiled.library.library`).
 """
 
 from __future__ import annotations
 
 import ctypes
-import shutil
-import subprocess
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from asteroid_hover.codegen import C_DIR
-from asteroid_hover.codegen.symbolic import CONTROLLER_DATA, MODEL_CONSTANTS, SENSOR_DATA
-from asteroid_hover.core.controllers import LAW_CODES, HoveringController
+from asteroid_hover.compiled import library as L
+from asteroid_hover.compiled.loop import _cases, plant_constants
+from asteroid_hover.core.controllers import HoveringController
 from asteroid_hover.core.dynamics import Model
-from asteroid_hover.core.params import GAIN_INDICES
-from asteroid_hover.core.sensing import N_NOISE, scaled_noise, sensed_components, sensor_data
+from asteroid_hover.core.sensing import N_NOISE, Sensors, scaled_noise, sensed_components
 
 D = ctypes.c_double
 P = ctypes.POINTER(D)
-NK, NG = len(MODEL_CONSTANTS), sum(s for _, s in CONTROLLER_DATA.values())
-NS = sum(s for _, s in SENSOR_DATA.values())
-ODE_MAX = 32
+ODE_MAX = L.ODE_MAX
 FUN = ctypes.CFUNCTYPE(None, ctypes.c_void_p, D, P, P)
 JAC = ctypes.CFUNCTYPE(None, ctypes.c_void_p, D, P, P)
 STATUS = {0: "ok", 1: "collapse", 2: "budget", 3: "nonfinite"}
-HERE = Path(__file__).resolve().parent
-SOURCES = [C_DIR / f for f in ("ah_equations.c", "ah_closed_loop_jac.c", "ah_rosenbrock.c", "ah_stiff_choice.c",
-                                "ah_dop853.c")]
 
 
 class AhOde(ctypes.Structure):
     _fields_ = [("n", ctypes.c_int), ("fun", ctypes.c_void_p), ("jac", ctypes.c_void_p), ("ctx", ctypes.c_void_p)]
-
-
-class Counters(ctypes.Structure):
-    _fields_ = [(k, D) for k in ("nfev", "njev", "naccept", "nreject", "ndecomp")]
-
-    def as_dict(self) -> dict[str, float]:
-        return {k: getattr(self, k) for k, _ in self._fields_}
 
 
 class Rosenbrock(ctypes.Structure):
@@ -58,27 +39,15 @@ class StiffChoice(ctypes.Structure):
     _fields_ = [("method", ctypes.c_int), ("hits", ctypes.c_int), ("switches", D), ("sigma", D)]
 
 
-class Dop853(ctypes.Structure):
-    _fields_ = [("rtol", D), ("atol", D * ODE_MAX), ("max_step", D), ("min_step", D), ("h", D)]
-
-
-class HarnessLoop(ctypes.Structure):
-    _fields_ = [("k_plant", D * NK), ("k_ctrl", D * NK), ("g", D * NG), ("law", ctypes.c_int),
-                ("sensor", ctypes.c_int), ("s", D * NS), ("normals", D * N_NOISE), ("sigma", D * N_NOISE)]
-
-
-def compile_library(out_dir: Path) -> ctypes.CDLL:
-    """cc -O2 the generated equations, the Jacobian, the integrator, the choice rule and the harness."""
-    if shutil.which("cc") is None:
+def library() -> ctypes.CDLL:
+    """The compiled engine's library with the return types of the stiff functions set (skip without cc)."""
+    lib = L.library()
+    if lib is None:
         import pytest
-        pytest.skip("no C compiler (cc) on this machine")
-    lib_path = out_dir / "libah_stiff.so"
-    subprocess.run(["cc", "-O2", "-std=c99", "-fPIC", "-shared", "-I", str(C_DIR), "-o", str(lib_path),
-                    *map(str, SOURCES), str(HERE / "c_stiff" / "loop_harness.c"), "-lm"], check=True)
-    lib = ctypes.CDLL(str(lib_path))
+        pytest.skip("no C compiler: the compiled engine is not available")
     lib.ah_spectral_radius.restype = D
-    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_stiff_choice_update", "harness_ode",
-                 "ah_dop853_integrate", "ah_closed_loop_jacobian"):
+    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_stiff_choice_update",
+                 "ah_closed_loop_jacobian"):
         getattr(lib, name).restype = ctypes.c_int
     return lib
 
@@ -86,29 +55,6 @@ def compile_library(out_dir: Path) -> ctypes.CDLL:
 def arr(values, n: int | None = None) -> ctypes.Array:
     values = np.asarray(values, dtype=float).ravel()
     return (D * (n or values.size))(*values.tolist())
-
-
-def constants(model: Model) -> list[float]:
-    """The model constants k (ah_model_constants' order) of a Model."""
-    return [float(getattr(model, name)) for name in MODEL_CONSTANTS]
-
-
-def controller_data(ctrl: HoveringController) -> np.ndarray:
-    """The controller data g of the generated laws (ah_controller_finish's layout) from a HoveringController."""
-    d, eq, model = ctrl.dissipation, ctrl.equilibrium, ctrl.model
-    rest = model.vector_field(eq.z_e)
-    values = {"z_e": eq.z_e, "R_e": eq.R_e, "mu": eq.multipliers, "eta": [ctrl.shaping.eta(i) for i in GAIN_INDICES],
-              "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth, "eta13_time": d.eta13_time,
-              "epsilon": d.epsilon, "damping_w": d.damping_w, "damping_v": d.damping_v,
-              "max_torque": ctrl.max_torque, "max_force": ctrl.max_force, "F_e": ctrl.energy_at_equilibrium,
-              "robust_damping_w": d.robust_damping_w, "robust_damping_v": d.robust_damping_v,
-              "observer_l1": d.observer_l1, "observer_l2": d.observer_l2, "dob_torque": d.dob_torque,
-              "dob_force": d.dob_force, "rest_rates": np.r_[rest[0:3], rest[15:18]]}
-    g = np.zeros(NG)
-    for name, value in values.items():
-        at, size = CONTROLLER_DATA[name]
-        g[at:at + size] = value
-    return g
 
 
 class Ode:
@@ -130,37 +76,28 @@ class Ode:
 
 
 class Loop:
-    """The harness closed loop of ``plant`` (true) and ``ctrl`` (nominal); with ``sensed=True`` the
-    controller reads the dispersed spacecraft's sensors (core.sensing) with the noise ``normals * sigma``
-    (held: :meth:`set_noise`), else the plant's state."""
+    """One case of the compiled engine's closed loop: the true ``plant``, the nominal ``ctrl``; with
+    ``sensed=True`` the controller reads the dispersed spacecraft's sensors (core.sensing) with the
+    noise ``normals * sigma`` (held: :meth:`set_noise`), else the plant's state."""
 
     def __init__(self, lib: ctypes.CDLL, plant: Model, ctrl: HoveringController, sensed: bool = False,
-                 sigma: np.ndarray | None = None, with_jac: bool = True) -> None:
+                 sigma: np.ndarray | None = None) -> None:
         self.lib, self.plant, self.ctrl = lib, plant, ctrl
-        self.h = HarnessLoop()
-        self.h.k_plant = arr(constants(plant))
-        self.h.k_ctrl = arr(constants(ctrl.model))
-        self.h.g = arr(controller_data(ctrl))
-        self.h.law = LAW_CODES[ctrl.dissipation.law]
-        self.sensed = sensed
-        self.data = sensor_data(ctrl.model, [plant])[0]
+        self.sensors = Sensors(ctrl.model, [plant], np.zeros(1, dtype=np.uint64), sigma,
+                               None if sigma is None else np.array([0.0, 1.0])) if sensed else None
+        self.data = None if self.sensors is None else self.sensors.data[0]
         self.sigma = np.zeros(N_NOISE) if sigma is None else np.asarray(sigma, dtype=float)
+        self.case = _cases(ctrl, plant_constants([plant]), np.zeros((1, 18)), self.sensors)
         self.normals = np.zeros(N_NOISE)
-        if sensed:
-            self.h.sensor = 1
-            self.h.s = arr(self.data)
-            self.h.sigma = arr(self.sigma)
-        self.ode = AhOde()
-        self.n = lib.harness_ode(ctypes.byref(self.h), ctypes.byref(self.ode), int(with_jac))
+        self.n = 20 + ctrl.n_states
 
     def set_noise(self, normals: np.ndarray) -> None:
         """The noise normals of the controller sample that starts now (held until the next call)."""
         self.normals = np.asarray(normals, dtype=float)
-        self.h.normals = arr(self.normals)
 
     def measure(self, t: float, z: np.ndarray) -> np.ndarray:
         """What the controller reads (core.sensing.sensed_components, as the generated ah_sensed_state)."""
-        if not self.sensed:
+        if self.sensors is None:
             return z
         d = self.data
         noise = scaled_noise(self.normals, self.sigma) if np.any(self.sigma) else None
@@ -170,15 +107,19 @@ class Loop:
         """[z0, 0, 0, x0] with the robust law's states from the first reading."""
         return np.r_[z0, 0.0, 0.0, self.ctrl.initial_state(self.measure(0.0, z0))]
 
+    def _eval(self, t: float, y: np.ndarray, jac: bool) -> np.ndarray:
+        out = np.empty(self.n * self.n if jac else self.n)
+        normals, yy = np.ascontiguousarray(self.normals), np.ascontiguousarray(y, dtype=float)
+        p = L.pointer(out)
+        assert self.lib.ah_loop_derivatives(self.case, L.pointer(normals), t, L.pointer(yy), None if jac else p,
+                                            p if jac else None) == self.n
+        return out.reshape(self.n, self.n) if jac else out
+
     def fun(self, t: float, y: np.ndarray) -> np.ndarray:
-        out = (D * self.n)()
-        self.lib.harness_fun(ctypes.byref(self.h), D(t), arr(y), out)
-        return np.array(out[:])
+        return self._eval(t, y, False)
 
     def jac(self, t: float, y: np.ndarray) -> np.ndarray:
-        out = (D * (self.n * self.n))()
-        self.lib.harness_jac(ctypes.byref(self.h), D(t), arr(y), out)
-        return np.array(out[:]).reshape(self.n, self.n)
+        return self._eval(t, y, True)
 
 
 def rosenbrock(lib: ctypes.CDLL, n: int, rtol: float, atol: np.ndarray, max_step: float = np.inf,
@@ -198,7 +139,7 @@ def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarr
     t = D(t_out[0])
     Y = np.full((t_out.size, n), np.nan)
     Y[0] = y0
-    count = Counters()
+    count = L.Counters()
     msg = ctypes.create_string_buffer(512)
     status = 0
     for k in range(1, t_out.size):
@@ -207,57 +148,5 @@ def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarr
         if status:
             break
         Y[k] = y[:n]
-    return {"Y": Y, "status": STATUS[status], "message": msg.value.decode(), "t": t.value, **count.as_dict()}
-
-
-def integrate_auto(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarray, rtol: float, atol: np.ndarray,
-                   min_step: float = 1e-6, interval_steps: float = 1e5,
-                   before: Callable[[int], None] | None = None, explicit_only: bool = False) -> dict:
-    """The closed loop over the stretches t_out[k] -> t_out[k + 1] with the automatic choice of
-    ah_stiff_choice.h: DOP853 first, RODAS4 when the rule says so.  ``before(k)`` runs before
-    stretch k (e.g. the noise of that controller sample).  Returns the states, the status, the
-    method of each stretch (0 DOP853, 1 RODAS4, 2 DOP853 then RODAS4 within it), the switches and
-    both methods' counters.  ``explicit_only``: DOP853 throughout (the rule not applied)."""
-    n = ode.n
-    dop, ros = Dop853(), rosenbrock(lib, n, rtol, atol, min_step=min_step)
-    dop.rtol, dop.atol, dop.min_step, dop.max_step, dop.h = rtol, arr(atol, ODE_MAX), min_step, np.inf, np.nan
-    choice = StiffChoice()
-    lib.ah_stiff_choice_init(ctypes.byref(choice))
-    counts = [Counters(), Counters()]
-    scale = arr(atol / rtol)
-    y, t = arr(y0, n), D(t_out[0])
-    Y = np.full((t_out.size, n), np.nan)
-    Y[0] = y0
-    methods = np.full(t_out.size - 1, -1)
-    msg = ctypes.create_string_buffer(512)
-    status = 0
-    for k in range(t_out.size - 1):
-        if before is not None:
-            before(k)
-        methods[k] = choice.method
-        while True:
-            m = choice.method
-            c = counts[m]
-            steps0 = c.naccept
-            if m == 0:
-                status = lib.ah_dop853_integrate(ctypes.byref(dop), ctypes.byref(ode), ctypes.byref(t), y,
-                                                 D(t_out[k + 1]), D(interval_steps), ctypes.byref(c), msg, 512)
-            else:
-                status = lib.ah_rosenbrock_integrate(ctypes.byref(ros), ctypes.byref(ode), ctypes.byref(t), y,
-                                                     D(t_out[k + 1]), D(interval_steps), ctypes.byref(c), msg, 512)
-            h = dop.h if m == 0 else ros.h
-            if explicit_only:
-                break
-            new = lib.ah_stiff_choice_update(ctypes.byref(choice), ctypes.byref(ode), t, y, scale, status, D(h),
-                                             D(c.naccept - steps0), ctypes.byref(c))
-            if new != m and new == 0:
-                dop.h = ros.h
-            if new != m and status != 0:
-                methods[k] = 2  # DOP853 gave up within the stretch, RODAS4 finished it
-            if status == 0 or new == m:
-                break
-        if status:
-            break
-        Y[k + 1] = y[:n]
-    return {"Y": Y, "status": STATUS[status], "message": msg.value.decode(), "t": t.value, "methods": methods,
-            "switches": choice.switches, "dop853": counts[0].as_dict(), "rodas4": counts[1].as_dict()}
+    return {"Y": Y, "status": STATUS[status], "message": msg.value.decode(), "t": t.value,
+            **{k: getattr(count, k) for k, _ in count._fields_}}

@@ -66,12 +66,46 @@ def test_final_state_agrees_with_python(lib, setup, scenario, t_end):
     py, c = _both(setup, scenario, t_end=t_end)
     assert py.status == c.status == "ok"
     assert (py.stats["engine"], c.stats["engine"]) == ("python", "compiled")
+    # the compiled engine's default, the automatic choice, keeps DOP853 on these (non-stiff) loops
+    assert (c.stats["method"], c.stats["methods_used"], c.stats["method_switches"]) == ("auto", "dop853", 0)
     np.testing.assert_array_equal(py.t, c.t)
     assert _scaled_difference(py.z[-1], c.z[-1]) <= 1e-9
     assert np.linalg.norm(py.z[-1] - c.z[-1]) <= 1e-9 * np.linalg.norm(py.z[-1])
     for key in ("torque_impulse_Nms", "force_impulse_Ns", "peak_torque_Nm", "peak_force_N"):
         assert c.stats[key] == pytest.approx(py.stats[key], rel=1e-8, abs=1e-12)
     assert c.stats["rhs_evaluations"] == pytest.approx(py.stats["rhs_evaluations"], rel=0.02)
+
+
+def test_full_law_keeps_dop853_under_auto(lib, setup):
+    """The paper's nominal full-law scenario over its whole 2e5 s (rtol 1e-11, not stiff: the spectral
+    radius stays <= 0.034 1/s, docs/stiff.md): the automatic choice never leaves DOP853, so its run is
+    the DOP853 run bit for bit (the choice only looks at the Jacobian); RODAS4 alone agrees to its
+    tolerance (1e-6 of the state scales over the run: the two methods' local errors, rtol 1e-11,
+    accumulate over ~1e4 orbit-attitude oscillations)."""
+    runs = {m: simulate(setup, "full", engine="compiled", method=m) for m in ("auto", "dop853", "rosenbrock")}
+    auto, dop = runs["auto"], runs["dop853"]
+    assert auto.status == dop.status == "ok" and auto.t[-1] == 2e5
+    assert (auto.stats["methods_used"], auto.stats["method_switches"], auto.stats["rosenbrock_s"]) == ("dop853", 0, 0)
+    assert auto.stats["dop853_s"] == 2e5 and np.array_equal(auto.z, dop.z) and auto.stats["jacobians"] >= 0
+    ros = runs["rosenbrock"]
+    assert ros.stats["methods_used"] == "rosenbrock" and ros.stats["first_stiff_s"] == 0.0
+    assert _scaled_difference(ros.z[-1], auto.z[-1]) <= 1e-6
+
+
+def test_method_choice(lib, setup):
+    from asteroid_hover.compiled.engine import resolve_method
+
+    assert resolve_method(None, "compiled") == "auto" and resolve_method(None, "python") == "dop853"
+    assert resolve_method("rosenbrock", "compiled") == "rosenbrock"
+    with pytest.raises(ParameterError, match="method: must be one of auto, dop853, rosenbrock"):
+        resolve_method("bdf", "compiled")
+    with pytest.raises(ParameterError, match="the Python engine integrates with dop853 only"):
+        simulate(setup, "damping", t_end=100.0, engine="python", method="auto")
+    with pytest.raises(ParameterError, match="the sampled mode steps the plant with dop853"):
+        simulate(setup, "damping", t_end=100.0, sample_step=1.0, method="rosenbrock")
+    py = run_closed_loop(PlantBatch([setup.model]), setup.controller("damping"), setup.z0[None], 200.0, 100.0,
+                         engine="python")
+    assert py.stats["method"] == "dop853" and py.method == ["ensemble"]
 
 
 def test_shaping_envelopes_agree(lib, setup):

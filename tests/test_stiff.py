@@ -1,8 +1,9 @@
 """The stiff integrator of the compiled core and the generated Jacobians it uses.
 
-The C (``codegen/c``: the generated equations and Jacobian pieces, ``ah_closed_loop_jac.c``,
-``ah_rosenbrock.c``, ``ah_stiff_choice.c``, ``ah_dop853.c``) and a closed-loop harness
-(``tests/c_stiff``) are compiled with ``cc`` and called through ctypes (:mod:`stiff_lib`).
+The compiled engine's library (``codegen/c``: the generated equations and Jacobian pieces,
+``ah_closed_loop_jac.c``, ``ah_rosenbrock.c``, ``ah_stiff_choice.c``, the loop of ``ah_loop.c``)
+is called through ctypes (:mod:`stiff_lib`) and through the engine itself (``run_cases``,
+``run_closed_loop(engine="compiled")``).
 
 * The generated Jacobians equal the analytic Python ones (Model.jacobian, the Hessian of H,
   analysis.linear.controller_jacobian) to round-off, and the composed closed-loop Jacobian
@@ -12,8 +13,8 @@ The C (``codegen/c``: the generated equations and Jacobian pieces, ``ah_closed_l
   stops with clear messages on its budgets.
 * On the paper's law in the Monte Carlo setting (2 % asteroid and spacecraft errors, the
   actuator limits) it matches scipy's LSODA on the Python closed loop over a stretch where
-  the loop turns stiff; the automatic choice starts with DOP853 and hands the stiff tail to
-  RODAS4.
+  the loop turns stiff; the engine's automatic choice starts with DOP853 and hands the stiff
+  tail to RODAS4, on the six stiff Monte Carlo cases without the LSODA fallback.
 """
 
 from __future__ import annotations
@@ -26,13 +27,15 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from asteroid_hover.analysis.linear import controller_jacobian
+from asteroid_hover.compiled import library as L
+from asteroid_hover.compiled.loop import Grid, RunOptions, run_cases
 from asteroid_hover.core.controllers import HoveringController
 from asteroid_hover.core.dynamics import poisson_tensor
 from asteroid_hover.core.effort import augmented_scale, closed_loop_with_effort
 from asteroid_hover.core.sensing import N_NOISE, sensed_components
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.io import PAPER_CONFIG
-from asteroid_hover.sim.ensemble import output_grid
+from asteroid_hover.sim.ensemble import PlantBatch, output_grid, run_closed_loop
 from asteroid_hover.studies import montecarlo as mc
 
 import stiff_lib as S
@@ -44,8 +47,8 @@ SIGMA = np.r_[[1.0] * 3, [1e-3] * 3, [np.radians(0.05)] * 3, [1e-6] * 3]
 
 
 @pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    return S.compile_library(tmp_path_factory.mktemp("stiff_lib"))
+def lib():
+    return S.library()
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +75,7 @@ def test_plant_jacobians_equal_the_analytic_python(lib, setup):
     (both analytic: round-off only, 1e-13 of the largest scaled term, 1e-12 of the Hessian's largest entry)."""
     rng = np.random.default_rng(3)
     for _, plant, z0 in [_case(setup, i) for i in range(2)]:
-        k = S.arr(S.constants(plant))
+        k = S.arr(L.model_constants(plant))
         sc = augmented_scale(setup.controller("none"))[:18]
         for _ in range(5):
             z = z0 + rng.normal(scale=0.02, size=18) * sc
@@ -96,7 +99,7 @@ def test_control_jacobians_equal_the_analytic_python(lib, setup, law):
     analysis.linear.controller_jacobian (exact for any state), limits off."""
     ctrl, plant, z0 = _case(setup, 0, law)
     ctrl = replace(ctrl, max_torque=np.inf, max_force=np.inf)
-    k, g = S.arr(S.constants(ctrl.model)), S.arr(S.controller_data(ctrl))
+    k, g = S.arr(L.model_constants(ctrl.model)), L.controller_struct(ctrl).g
     sc = augmented_scale(ctrl)[:18]
     fn = getattr(lib, f"ah_control_{law}_jacobian")
     for z in (z0, ctrl.equilibrium.z_e + 0.01 * sc):
@@ -173,7 +176,7 @@ def test_closed_loop_jacobian_equals_differences(lib, setup, law, limits, sensed
     raw = np.array(ctrl.unsaturated_control_components(t, seen.tolist(), xc=x))
     binding = np.linalg.norm(raw[:3]) > ctrl.max_torque and np.linalg.norm(raw[3:]) > ctrl.max_force
     assert binding == (limits == "active")
-    # the harness is the Python closed loop (to round-off)
+    # the engine's loop is the Python closed loop (to round-off)
     py = np.array(closed_loop_with_effort(plant, ctrl, loop.measure)(t, y))
     sc = augmented_scale(ctrl)
     assert np.max(np.abs(loop.fun(t, y) - py) / sc) <= 1e-12 * np.max(np.abs(py / sc))
@@ -294,12 +297,18 @@ def test_rosenbrock_lands_exactly_and_keeps_its_step(lib):
 
 
 # ------------------------------------------------------------------ the paper's law: a stiff stretch
-def _state_at(lib, loop: S.Loop, z0: np.ndarray, t: float) -> np.ndarray:
+def _run(loop: S.Loop, z0: np.ndarray, t_land: np.ndarray, method: str, rtol: float, **kw):
+    """The engine's run of the loop's case from z0 at t_land[0] (the effort integrals from 0)."""
     sc = augmented_scale(loop.ctrl)
-    r = S.integrate_grid(lib, loop.ode, loop.y0(z0), np.array([0.0, t]),
-                         S.rosenbrock(lib, loop.n, 1e-10, 1e-10 * sc, min_step=1e-12))
-    assert r["status"] == "ok", r["message"]
-    return r["Y"][-1]
+    kw.setdefault("min_step", 1e-12)
+    return run_cases(loop.ctrl, [loop.plant], z0[None, :], Grid.of(t_land),
+                     RunOptions(rtol=rtol, atol=rtol * sc, method=method, **kw), sensors=loop.sensors)
+
+
+def _state_at(lib, loop: S.Loop, z0: np.ndarray, t: float) -> np.ndarray:
+    r = _run(loop, z0, np.array([0.0, t]), "rosenbrock", 1e-10)
+    assert r.status(0) == "ok", r.message[0]
+    return r.y_final[0]
 
 
 @pytest.mark.parametrize("dispersed", [False, True], ids=["nominal", "dispersed"])
@@ -318,13 +327,14 @@ def test_paper_law_stiff_stretch_matches_lsoda(lib, setup, dispersed):
     ya = _state_at(lib, loop, z0, 1.1e5)
     t_out = np.linspace(1.1e5, 1.2e5, 11)
     sc = augmented_scale(ctrl)
-    r = S.integrate_grid(lib, loop.ode, ya, t_out, S.rosenbrock(lib, loop.n, 1e-10, 1e-10 * sc, min_step=1e-12))
-    assert r["status"] == "ok"
+    r = _run(loop, ya[:18], t_out, "rosenbrock", 1e-10)
+    assert r.status(0) == "ok" and r.method_time[0].tolist() == [0.0, 1e4]
+    Y = r.Y[0] + np.r_[np.zeros(18), ya[18:20]]   # the effort integrals from ya's
     ref = solve_ivp(closed_loop_with_effort(plant, ctrl, loop.measure), (t_out[0], t_out[-1]), ya, method="LSODA",
                     t_eval=t_out, rtol=1e-10, atol=1e-10 * sc)
     assert ref.success
-    assert np.max(np.abs(r["Y"] - ref.y.T) / sc) <= 1e-5
-    rho = lib.ah_spectral_radius(S.arr(loop.jac(t_out[-1], r["Y"][-1])), loop.n, S.arr(sc))
+    assert np.max(np.abs(Y - ref.y.T) / sc) <= 1e-5
+    rho = lib.ah_spectral_radius(S.arr(loop.jac(t_out[-1], Y[-1])), loop.n, S.arr(sc))
     assert (rho > 0.1) == dispersed
 
 
@@ -375,27 +385,56 @@ def test_choice_rule(lib):
     assert update(1, 1e-9, 50) == 1                                       # explicit collapse: at once
 
 
+def _stiff_cases(setup: Setup, n: int = 6):
+    """Monte Carlo samples 0..n-1 of the paper's law: plants, initial states, the sensors' settings."""
+    ctrl, z_nom = mc._nominal_controller(setup, SPEC.as_dict(), "paper")
+    cases = [mc._dispersed(setup.config, setup.model, z_nom, mc.draw_sample(SPEC.dispersion, SPEC.seed, i))
+             for i in range(n)]
+    plants, z0 = [p for p, _ in cases], np.array([z for _, z in cases])
+    return ctrl, plants, z0, mc._sensing(SPEC.as_dict(), setup.model, plants, list(range(n)))
+
+
 def test_auto_choice_on_a_stiff_monte_carlo_case(lib, setup):
-    """Monte Carlo sample 1 of the paper's law over 2e5 s with the automatic choice (rtol 1e-9,
-    the Monte Carlo's 6000-step budget per 500 s stretch): DOP853 integrates the first ~1.5e5 s,
-    RODAS4 the stiff tail (one switch, recorded per stretch), with fewer than a fifth of the steps
-    DOP853 alone needs; the states stay within 1e-5 of the scales (positions within 1 cm) of
-    RODAS4 alone at rtol 1e-11."""
+    """Monte Carlo sample 1 of the paper's law over 2e5 s with the engine's automatic choice (rtol
+    1e-9, the Monte Carlo's 6000-step budget per 500 s stretch): DOP853 integrates the first
+    ~1.5e5 s, RODAS4 the stiff tail (one switch, recorded), with fewer than a fifth of the steps
+    DOP853 alone needs (the same interval budget: it gives up, or takes > 5 times as many)."""
     ctrl, plant, z0 = _case(setup, 1)
     loop = S.Loop(lib, plant, ctrl, sensed=True)
-    sc = augmented_scale(ctrl)
     t_out = output_grid(SPEC.horizon_s, SPEC.output_step_s)
-    auto = S.integrate_auto(lib, loop.ode, loop.y0(z0), t_out, 1e-9, 1e-9 * sc, min_step=1e-3,
-                            interval_steps=SPEC.max_steps)
-    assert auto["status"] == "ok" and auto["switches"] == 1
-    methods = auto["methods"]
-    first = int(np.flatnonzero(methods >= 1)[0])
-    assert np.all(methods[:first] == 0) and np.all(methods[first:] >= 1) and 1e5 < t_out[first] < 1.9e5
-    ref = S.integrate_grid(lib, loop.ode, loop.y0(z0), t_out,
-                           S.rosenbrock(lib, loop.n, 1e-11, 1e-11 * sc, min_step=1e-12))
-    err = np.abs(auto["Y"] - ref["Y"]) / sc
-    assert np.max(err) <= 1e-3 and np.max(err[:, 12:15]) <= 1e-5
-    alone = S.integrate_auto(lib, loop.ode, loop.y0(z0), t_out, 1e-9, 1e-9 * sc, min_step=1e-3,
-                             interval_steps=SPEC.max_steps, explicit_only=True)
-    steps = auto["dop853"]["naccept"] + auto["rodas4"]["naccept"]
-    assert alone["status"] == "ok" and steps < 0.2 * alone["dop853"]["naccept"]
+    auto = _run(loop, z0, t_out, "auto", 1e-9, min_step=1e-3, interval_steps=SPEC.max_steps)
+    assert auto.status(0) == "ok" and auto.switches[0] == 1 and auto.methods_used(0) == "dop853/rosenbrock"
+    first = auto.t_first_stiff[0]
+    assert 1e5 < first < 1.9e5 and auto.method_time[0].tolist() == [first, SPEC.horizon_s - first]
+    alone = _run(loop, z0, t_out, "dop853", 1e-9, min_step=1e-3, interval_steps=SPEC.max_steps)
+    assert alone.methods_used(0) == "dop853" and alone.switches[0] == 0
+    assert alone.status(0) == "budget" or auto.steps[0] < 0.2 * alone.steps[0]
+
+
+def test_auto_on_the_stiff_monte_carlo_cases_matches_rodas4(lib, setup):
+    """The six Monte Carlo samples of the paper's law (all stiff late in the run: DOP853 alone gives
+    up on 5 of 6 with the Monte Carlo's budget), through run_closed_loop(engine="compiled") as the
+    Monte Carlo runs them (rtol 1e-6, the 6000-step budget, stiff_fallback="LSODA" requested): every
+    case finishes in C, DOP853 then RODAS4 (one switch each), and the LSODA fallback is not used.
+    At rtol 1e-9 the automatic choice is within 1e-3 of the state scales and 2 cm in position of
+    RODAS4 at rtol 1e-10 (measured 3.5e-4 and 7.6 mm against RODAS4 at 1e-11, which is within
+    3e-5 m of RODAS4 at 1e-10; at rtol 1e-6 the law's sticking amplifies differences to metres,
+    docs/stiff.md)."""
+    ctrl, plants, z0, sensing = _stiff_cases(setup)
+    res = run_closed_loop(PlantBatch(plants), ctrl, z0, SPEC.horizon_s, SPEC.output_step_s, rtol=SPEC.rtol,
+                          min_step=1e-3, stiff_fallback="LSODA", engine="compiled", threads=2, **sensing)
+    assert res.status.tolist() == ["ok"] * 6 and res.method == ["dop853/rosenbrock"] * 6
+    assert res.stats["fallback_cases"] == 0 and res.stats["stiff_cases"] == 6 and res.stats["method"] == "auto"
+    assert np.all(res.stats["method_switches"] == 1)
+    assert np.allclose(res.stats["dop853_s"] + res.stats["rosenbrock_s"], SPEC.horizon_s)
+    assert np.array_equal(res.stats["first_stiff_s"], res.stats["dop853_s"])
+    sc = augmented_scale(ctrl)
+    grid = Grid.of(output_grid(SPEC.horizon_s, SPEC.output_step_s))
+    runs = {m: run_cases(ctrl, plants, z0, grid, RunOptions(rtol=rtol, atol=rtol * sc, min_step=ms,
+                                                            interval_steps=SPEC.max_steps, method=m),
+                         sensors=sensing["sensor"], threads=2)
+            for m, rtol, ms in (("auto", 1e-9, 1e-3), ("rosenbrock", 1e-10, 1e-12))}
+    auto, ref = runs["auto"], runs["rosenbrock"]
+    assert np.all(auto.code == 0) and np.all(ref.code == 0) and np.all(auto.switches == 1)
+    assert np.max(np.abs(auto.Y - ref.Y) / sc) <= 1e-3
+    assert np.max(np.abs(auto.Y - ref.Y)[:, :, 12:15]) <= 0.02

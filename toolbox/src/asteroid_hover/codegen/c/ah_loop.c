@@ -218,6 +218,17 @@ void ah_loop_run_batch(int n, const AhLoopCase *cases, const AhLoopSpec *sp, dou
     }
 }
 
+int ah_loop_derivatives(const AhLoopCase *c, const double normals[AH_N_NOISE], double t, const double *y,
+                        double *dy, double *jac)
+{
+    Work w = {c, dimension(c) - 20, {0.0}};
+    if (w.nx < 0) return -1;
+    if (noisy(c)) memcpy(w.normals, normals, sizeof w.normals);
+    if (dy) loop_fun(&w, t, y, dy);
+    if (jac) loop_jac(&w, t, y, jac);
+    return w.nx + 20;
+}
+
 void ah_loop_sizes(size_t out[6])
 {
     out[0] = sizeof(AhLoopCase);

@@ -76,6 +76,11 @@ typedef struct {
  * (n_out x 6) into U; returns the status (res->status).  ctl may be NULL. */
 int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *spec, double *Y, double *U, AhLoopResult *res,
                 AhLoopControl *ctl);
+/* The loop's right-hand side dy (ny) and Jacobian jac (ny x ny, row-major; as the integrators see
+ * them) of case c at (t, y), the noise of the current sample being normals; dy or jac may be NULL.
+ * Returns ny, or -1 for an unknown law. */
+int ah_loop_derivatives(const AhLoopCase *c, const double normals[AH_N_NOISE], double t, const double *y,
+                        double *dy, double *jac);
 /* The cases one after the other; case i writes Y + i n_out ny and U + i n_out 6. */
 void ah_loop_run_batch(int n, const AhLoopCase *cases, const AhLoopSpec *spec, double *Y, double *U,
                        AhLoopResult *res, AhLoopControl *ctl);
