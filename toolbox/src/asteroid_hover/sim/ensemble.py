@@ -494,15 +494,13 @@ def run_closed_loop(plant: PlantBatch, controller: HoveringController, z0: np.nd
     ``solution.nfev`` counts every case's evaluations and ``solution.iterations`` the step
     attempts of the longest case.
 
-    ``method`` (compiled engine): "auto" (None, the default) starts every case with DOP853 and
-    switches to the stiff RODAS4 (the closed loop's analytic Jacobian) when DOP853 spends its
-    budget, collapses or the loop stays stiff, and back (docs/stiff.md); each method has the
-    ``max_steps`` budget of its own.  A stiff case is then finished in C: ``stiff_fallback``
-    applies to the Python engine and to ``method="dop853"`` only.  "rosenbrock": RODAS4
-    throughout.  The stats hold, per case, the time integrated by each method
-    (``dop853_s``, ``rosenbrock_s``, (N,) arrays), ``method_switches``, ``first_stiff_s``
-    (NaN: never) and ``stiff_cases`` (how many used RODAS4).  The Python engine takes
-    ``method`` None or "dop853".
+    ``method`` (compiled engine; Python: None or "dop853"): "auto" (None) starts each case with
+    DOP853 and switches to the stiff RODAS4 (the loop's analytic Jacobian) when DOP853 spends its
+    budget, collapses or the loop stays stiff, and back (docs/stiff.md), each method with its own
+    ``max_steps``: stiff cases finish in C, ``stiff_fallback`` applies to the Python engine and
+    ``method="dop853"`` only; "rosenbrock": RODAS4 throughout.  Per case in ``stats`` ((N,)):
+    ``dop853_s``, ``rosenbrock_s`` (time on each), ``method_switches``, ``first_stiff_s`` (NaN:
+    never); ``stiff_cases``: how many used RODAS4.
     """
     z0 = np.array(z0, dtype=float)
     if z0.ndim != 2 or z0.shape[1] != 18 or z0.shape[0] != len(plant):
