@@ -198,7 +198,7 @@ def _assert_one_interrupt_line(res: subprocess.CompletedProcess, *words: str) ->
 
 @pytest.mark.parametrize("engine, t_end, output_step", [
     ("python", "3e6", "20"),     # a long smooth run (damping law, 3e6 s: ~1 min in Python)
-    ("compiled", "1e9", "1e5"),  # ~3 min in C (the C loop stops after its current output interval)
+    ("compiled", "1e9", "1e5"),  # ~3 min in C with DOP853 (the C loop stops after its current output interval)
 ])
 def test_ctrl_c_in_simulate_keeps_the_samples(tmp_path, engine, t_end, output_step):
     if engine == "compiled":
@@ -209,8 +209,8 @@ def test_ctrl_c_in_simulate_keeps_the_samples(tmp_path, engine, t_end, output_st
     out = tmp_path / "run"
     # interrupted after a few seconds
     res = _interrupt(_cli("simulate", "--config", str(PAPER), "--scenario", "damping", "--t-end", t_end,
-                          "--output-step", output_step, "--engine", engine, "--no-figures", "--quiet", "--out",
-                          str(out)), tmp_path, after_s=5.0)
+                          "--output-step", output_step, "--engine", engine, "--method", "dop853", "--no-figures",
+                          "--quiet", "--out", str(out)), tmp_path, after_s=5.0)
     _assert_one_interrupt_line(res, "kept", "rerun the same command")
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and 0 < summary["t_end"] < float(t_end)

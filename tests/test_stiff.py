@@ -305,7 +305,7 @@ def _run(loop: S.Loop, z0: np.ndarray, t_land: np.ndarray, method: str, rtol: fl
                      RunOptions(rtol=rtol, atol=rtol * sc, method=method, **kw), sensors=loop.sensors)
 
 
-def _state_at(lib, loop: S.Loop, z0: np.ndarray, t: float) -> np.ndarray:
+def _state_at(loop: S.Loop, z0: np.ndarray, t: float) -> np.ndarray:
     r = _run(loop, z0, np.array([0.0, t]), "rosenbrock", 1e-10)
     assert r.status(0) == "ok", r.message[0]
     return r.y_final[0]
@@ -324,7 +324,7 @@ def test_paper_law_stiff_stretch_matches_lsoda(lib, setup, dispersed):
     if not dispersed:
         plant, z0 = setup.model, mc._nominal_controller(setup, SPEC.as_dict(), "paper")[1]
     loop = S.Loop(lib, plant, ctrl, sensed=dispersed)
-    ya = _state_at(lib, loop, z0, 1.1e5)
+    ya = _state_at(loop, z0, 1.1e5)
     t_out = np.linspace(1.1e5, 1.2e5, 11)
     sc = augmented_scale(ctrl)
     r = _run(loop, ya[:18], t_out, "rosenbrock", 1e-10)
@@ -346,7 +346,7 @@ def test_spectral_radius_estimate(lib, setup):
     loop = S.Loop(lib, plant, ctrl, sensed=True)
     sc = augmented_scale(ctrl)
     for t in (5e4, 1.8e5):
-        y = _state_at(lib, loop, z0, t)
+        y = _state_at(loop, z0, t)
         J = loop.jac(t, y)
         ev = np.linalg.eigvals(J)
         rho = lib.ah_spectral_radius(S.arr(J), loop.n, S.arr(sc))

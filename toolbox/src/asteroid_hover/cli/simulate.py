@@ -4,7 +4,7 @@
 
     asteroid-hover simulate --config models/paper.toml --scenario {uncontrolled,shaping,full,damping}
         [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--engine {compiled,python}]
-        [--out DIR] [--no-figures]
+        [--method {auto,dop853,rosenbrock}] [--out DIR] [--no-figures]
 
 Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PNG
 figures to ``--out`` (default ``build/results/in-process/<scenario>``, beside the FMU
@@ -32,7 +32,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..compiled.engine import ENGINES
+from ..compiled.engine import ENGINES, METHODS
 from ..core.equilibrium import check_outside_body
 from ..core.params import ParameterError
 from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
@@ -81,6 +81,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="compiled: the generated C, built on first use with the system C compiler; python: the "
                         "reference implementation, about 50 times slower (default: compiled when a C compiler "
                         "is found, else python with a warning)")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="the compiled engine's integrator (continuous mode): auto (default) DOP853 with a switch "
+                        "to the stiff RODAS4 on stiff stretches, dop853, or rosenbrock (docs/stiff.md); the python "
+                        "engine runs dop853")
     add_out(p, default=None, help="output folder (default: build/results/in-process/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
     add_progress(p)
@@ -135,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.rtol) and 0.0 < args.rtol < 1.0):
         raise ParameterError(f"--rtol: must be a number in (0, 1), got {args.rtol}")
     with interruptible():
-        result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress, engine=args.engine)
+        result = simulate(setup, scenario, rtol=args.rtol, progress=args.progress, engine=args.engine,
+                          method=args.method)
     config = setup.config
     out = args.out if args.out is not None else DEFAULT_OUT / scenario.name
     paths = result.write(out, figures=not args.no_figures)
