@@ -59,6 +59,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..compiled.engine import ENGINES, resolve_engine
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.params import DISSIPATION_LAWS, ParameterError, Spacecraft, config_from_dict
@@ -70,11 +71,15 @@ from .batch import Study, StudySpecError, run_study
 from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
-           "run_monte_carlo", "wilson_interval", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "summarise"]
+           "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
+           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "step_budget", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
+           "draw_sample", "noise_key"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
+#: The default step budget per case (``MonteCarloSpec.max_steps`` None): the Python ensemble, the
+#: compiled loop, and the compiled loop with measurement noise (see :func:`step_budget`).
+MAX_STEPS = {"python": 6_000, "compiled": 6_000, "compiled+noise": 10_000_000}
 
 
 @dataclass(frozen=True)
@@ -205,14 +210,20 @@ class MonteCarloSpec:
     around : {"initial", "equilibrium"}
         Nominal initial state: the file's [initial] (eq 67) or z_e.
     ensemble_size : int or None
-        Cases integrated together in one task (default: n / workers, at most 500).
-    max_steps : int
+        Cases integrated together in one task (default: n / workers, at most 500; at most 100 with
+        the compiled engine).
+    max_steps : int or None
         Step budget per case in the ensemble; a case that needs more (a stiff stretch) is
-        finished alone by ``stiff_fallback``.
+        finished alone by ``stiff_fallback``.  None: :data:`MAX_STEPS` of the engine
+        (:func:`step_budget` says why).
     stiff_fallback : str or None
         ``solve_ivp`` method for those cases ("LSODA"; None: they count as failures).
     fallback_timeout_s : float
         Wall-time limit of one fallback run [s].
+    engine : {"compiled", "python"} or None
+        Who integrates the ensembles (None: the compiled core when it builds, else the Python
+        ensemble; :func:`asteroid_hover.compiled.engine.resolve_engine`).  Each case records the
+        engine that ran it, ``summary.json`` the engines of the study.
     """
 
     n: int = 1000
@@ -231,9 +242,10 @@ class MonteCarloSpec:
     epsilon: float | None = MC_EPSILON
     around: str = "initial"
     ensemble_size: int | None = None
-    max_steps: int = 6_000
+    max_steps: int | None = None
     stiff_fallback: str | None = "LSODA"
     fallback_timeout_s: float = 300.0
+    engine: str | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < 1:
@@ -267,7 +279,10 @@ class MonteCarloSpec:
         if self.stiff_fallback not in (None, "LSODA", "Radau", "BDF"):
             raise StudySpecError(f"monte-carlo: stiff_fallback must be LSODA, Radau, BDF or None, got "
                                  f"{self.stiff_fallback!r}")
-        if self.max_steps < 1:
+        if self.engine not in (None, *ENGINES):
+            raise StudySpecError(f"monte-carlo: engine must be one of {', '.join(ENGINES)} or None, got "
+                                 f"{self.engine!r}")
+        if self.max_steps is not None and self.max_steps < 1:
             raise StudySpecError(f"monte-carlo: max_steps must be >= 1, got {self.max_steps}")
         if self.ensemble_size is not None and self.ensemble_size < 1:
             raise StudySpecError(f"monte-carlo: ensemble size must be >= 1, got {self.ensemble_size}")
@@ -280,6 +295,12 @@ class MonteCarloSpec:
             if abs(ratio - round(ratio)) > 1e-9 * ratio or ratio < 1:
                 raise StudySpecError(f"monte-carlo: the output step ({self.output_step_s} s) must be a multiple of "
                                      f"the noise sample step ({self.noise.sample_step_s} s)")
+
+    def asteroid_errors_only(self) -> "MonteCarloSpec":
+        """This study without issue 18's dispersions: the spacecraft exact, no measurement noise,
+        unlimited actuators (insertion and asteroid errors only, the study of issue 7)."""
+        return replace(self, dispersion=replace(self.dispersion, mass=0.0, inertia=0.0), noise=None,
+                       max_force=math.inf, max_torque=math.inf)
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -325,12 +346,15 @@ def monte_carlo_study(base: Mapping[str, Any], spec: MonteCarloSpec, workers: in
     cases = [{"law": law, "sample": i, **draw_sample(spec.dispersion, spec.seed, i)}
              for law in spec.laws for i in range(spec.n)]
     w = workers or os.cpu_count() or 1
-    size = spec.ensemble_size or max(1, min(500, math.ceil(spec.n / w)))
+    # the Python ensemble gains from large ensembles; the compiled loop runs case by case, and
+    # smaller tasks share the cores better (the paper's law's stiff fallbacks take longer)
+    most = 100 if spec.engine == "compiled" else 500
+    size = spec.ensemble_size or max(1, min(most, math.ceil(spec.n / w)))
     return Study("monte-carlo", monte_carlo_chunk, cases, context=spec.context(base), chunk_size=size,
                  table_exclude=("series_position_m", "series_attitude_deg"))
 
 
-def _nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tuple[HoveringController, np.ndarray]:
+def nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tuple[HoveringController, np.ndarray]:
     """The controller of ``law`` (nominal model, the spec's epsilon and actuator limits) and the nominal z0."""
     diss = replace(setup.config.dissipation, law=law)
     if spec["epsilon"] is not None:
@@ -341,7 +365,7 @@ def _nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tupl
     return ctrl, z0
 
 
-def _dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
+def dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
     a, sc = cfg.asteroid, cfg.spacecraft
     ast = replace(a, mu=a.mu * (1 + p["mu_err"]), c20=a.c20 * (1 + p["c20_err"]), c22=a.c22 * (1 + p["c22_err"]),
                   omega=a.omega * (1 + p["omega_err"]))
@@ -365,6 +389,30 @@ def noise_key(seed: int, i: int) -> int:
     return int(np.random.default_rng([seed, i, 0x5E4]).integers(0, 2**63))
 
 
+def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
+    """``spec`` with the engine that runs it and its step budget (both part of the fingerprint)."""
+    spec = replace(spec, engine=resolve_engine(spec.engine))
+    return replace(spec, max_steps=step_budget(spec.as_dict()))
+
+
+def step_budget(spec: Mapping[str, Any]) -> int:
+    """The spec's ``max_steps``, or the :data:`MAX_STEPS` of its engine when it is None.
+
+    A case over budget goes to the stiff fallback (``solve_ivp``, Python, one case at a time).
+    The Python ensemble advances its cases in lock step, so one stiff case would hold all:
+    6000 steps.  The compiled loop runs each case alone: without noise the fallback is cheap
+    (the paper's law: 10 cases in 1.9 s with 6000 steps, against 512 s for explicit steps to
+    the end, the same results to 1e-4 m), with noise it must cross a jump of the input at every
+    controller sample, and explicit steps in C cost less (the paper's law needs up to 6.4e6).
+    """
+    if spec["max_steps"]:
+        return int(spec["max_steps"])
+    engine = resolve_engine(spec.get("engine"))
+    noise = spec["noise"]
+    noisy = noise is not None and not Noise(**noise).is_zero
+    return MAX_STEPS["compiled+noise" if engine == "compiled" and noisy else engine]
+
+
 def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], samples: Sequence[int]) -> dict:
     """run_closed_loop's sensor, sample step and step budget for these cases (no sensor when
     the controller reads the plant's state exactly: no noise, no spacecraft dispersion)."""
@@ -372,11 +420,13 @@ def _sensing(spec: Mapping[str, Any], model: Model, plants: Sequence[Model], sam
     noisy = noise is not None and not noise.is_zero
     same_body = all(np.array_equal(p.inertia, model.inertia) and p.m == model.m for p in plants)
     if not noisy and same_body:
-        return {"max_steps": spec["max_steps"]}
+        return {"max_steps": step_budget(spec)}
     step = noise.sample_step_s if noisy else None
     times = output_grid(spec["horizon_s"], step) if noisy else None
     keys = np.array([noise_key(spec["seed"], i) for i in samples], dtype=np.uint64)
-    budget = spec["max_steps"] + (0 if times is None else times.size)  # every sample time is a step end
+    # every sample time is a step end, and a step restarts after each (the input jumps): up to three
+    # steps per sample interval, measured, before the budget sends a smooth case to the stiff fallback
+    budget = step_budget(spec) + (0 if times is None else 3 * times.size)
     return {"sensor": Sensors(model, plants, keys, noise.sigma if noisy else None, times), "sample_step": step,
             "max_steps": budget}
 
@@ -390,11 +440,11 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
     laws = list(dict.fromkeys(p["law"] for p in params_list))
     for law in laws:
         idx = [i for i, p in enumerate(params_list) if p["law"] == law]
-        ctrl, z_nom = _nominal_controller(setup, spec, law)
+        ctrl, z_nom = nominal_controller(setup, spec, law)
         plants, z0s, ok_idx = [], [], []
         for i in idx:
             try:
-                plant, z0 = _dispersed(cfg, model, z_nom, params_list[i])
+                plant, z0 = dispersed(cfg, model, z_nom, params_list[i])
             except ParameterError as exc:
                 out[i] = {"status": "error", "error": f"ParameterError: {exc}", "result": {}}
                 continue
@@ -405,22 +455,15 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
             continue
         res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
                               rtol=spec["rtol"], min_step=1e-3, stiff_fallback=spec["stiff_fallback"],
-                              fallback_timeout=spec["fallback_timeout_s"],
+                              fallback_timeout=spec["fallback_timeout_s"], engine=spec.get("engine"), threads=1,
                               **_sensing(spec, model, plants, [params_list[i]["sample"] for i in ok_idx]))
         wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t
-        late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
         keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
         for k, i in enumerate(ok_idx):
             pos, att = res.position_error[k], res.attitude_error_deg[k]
             integ = res.status[k]
-            inb = (pos <= spec["position_bound_m"]) & (att <= spec["attitude_bound_deg"])
-            if integ == "ok":
-                bad = np.flatnonzero(~inb)
-                conv = 0.0 if bad.size == 0 else (float(t[bad[-1] + 1]) if bad[-1] < t.size - 1 else math.nan)
-                success = bool(np.all(inb[late]))
-            else:
-                conv, success = math.nan, False
+            success, conv = judge(t, pos, att, spec) if integ == "ok" else (False, math.nan)
             last = np.flatnonzero(np.isfinite(pos))[-1]
             m_plant = plants[k].m
             result = {
@@ -431,13 +474,29 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
                 "final_position_error_m": float(pos[last]), "final_attitude_error_deg": float(att[last]),
                 "max_position_error_m": float(np.nanmax(pos)), "max_attitude_error_deg": float(np.nanmax(att)),
                 "final_energy_error_J": float(res.energy_error[k, last]),
-                "integration": integ, "method": res.method[k], "integration_message": res.message[k],
+                "integration": integ, "engine": res.stats["engine"], "method": res.method[k],
+                "integration_message": res.message[k],
                 "t_reached_s": float(res.t_reached[k]), "steps": int(res.solution.steps[k]),
                 "series_position_m": [float(f"{v:.4g}") for v in pos[keep]],
                 "series_attitude_deg": [float(f"{v:.4g}") for v in att[keep]],
             }
             out[i] = {"status": "ok", "error": "", "result": result, "elapsed_s": wall}
     return [r if r is not None else {"status": "error", "error": "not run", "result": {}} for r in out]
+
+
+def judge(t: np.ndarray, position_error: np.ndarray, attitude_error_deg: np.ndarray,
+          spec: Mapping[str, Any]) -> tuple[bool, float]:
+    """The success test of a finished run recorded at the times t: (success, convergence time [s]).
+
+    Success: every sample from the deadline on is within ``position_bound_m`` [m] and
+    ``attitude_bound_deg`` [deg]; the convergence time is the first sample time after which
+    the bounds hold to the end (NaN when the last sample is out of bounds).
+    """
+    inb = (position_error <= spec["position_bound_m"]) & (attitude_error_deg <= spec["attitude_bound_deg"])
+    late = t >= spec["deadline_s"] - 1e-9 * spec["deadline_s"]
+    bad = np.flatnonzero(~inb)
+    conv = 0.0 if bad.size == 0 else (float(t[bad[-1] + 1]) if bad[-1] < t.size - 1 else math.nan)
+    return bool(np.all(inb[late])), conv
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -453,7 +512,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
     return (lo, hi)
 
 
-def _stats(x: np.ndarray) -> dict[str, float]:
+def summary_stats(x: np.ndarray) -> dict[str, float]:
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     if x.size == 0:
@@ -477,13 +536,13 @@ def summarise(table, spec: MonteCarloSpec) -> dict[str, Any]:
             "integration_failures": int((ran["integration"] != "ok").sum()) if len(ran) else 0,
             "stiff_fallbacks": int(ran["method"].astype(str).str.contains(r"\+").sum()) if len(ran) else 0,
             "successes": k, "success_rate": k / n if n else math.nan, "wilson95": [lo, hi],
-            "convergence_time_s": _stats(ran.loc[succ.values, "convergence_time_s"]) if k else {"n": 0},
-            "delta_v_m_s": _stats(ran["delta_v_m_s"]) if len(ran) else {"n": 0},
-            "delta_v_m_s_successes": _stats(ran.loc[succ.values, "delta_v_m_s"]) if k else {"n": 0},
-            "peak_force_N": _stats(ran["peak_force_N"]) if len(ran) else {"n": 0},
-            "peak_torque_Nm": _stats(ran["peak_torque_Nm"]) if len(ran) else {"n": 0},
-            "final_position_error_m": _stats(ran["final_position_error_m"]) if len(ran) else {"n": 0},
-            "final_attitude_error_deg": _stats(ran["final_attitude_error_deg"]) if len(ran) else {"n": 0},
+            "convergence_time_s": summary_stats(ran.loc[succ.values, "convergence_time_s"]) if k else {"n": 0},
+            "delta_v_m_s": summary_stats(ran["delta_v_m_s"]) if len(ran) else {"n": 0},
+            "delta_v_m_s_successes": summary_stats(ran.loc[succ.values, "delta_v_m_s"]) if k else {"n": 0},
+            "peak_force_N": summary_stats(ran["peak_force_N"]) if len(ran) else {"n": 0},
+            "peak_torque_Nm": summary_stats(ran["peak_torque_Nm"]) if len(ran) else {"n": 0},
+            "final_position_error_m": summary_stats(ran["final_position_error_m"]) if len(ran) else {"n": 0},
+            "final_attitude_error_deg": summary_stats(ran["final_attitude_error_deg"]) if len(ran) else {"n": 0},
         }
     return out
 
@@ -492,6 +551,7 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
                     figures: bool = True, **run_kwargs: Any) -> dict[str, Any]:
     """Run the Monte Carlo and write ``table.csv``, ``summary.json``, ``distributions.png``, ``envelopes.png``."""
     base = load_base(base_path)
+    spec = resolved(spec)
     study = monte_carlo_study(base, spec, workers=run_kwargs.get("workers"))
     out = Path(out_dir) if out_dir is not None else default_out("monte-carlo")
     run = run_study(study, out, **run_kwargs)
@@ -500,7 +560,9 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
     per_law = summarise(table, spec)
     if figures:
         paths.update(plot_monte_carlo(table, run.records, spec, out))
+    engines = table["engine"].value_counts().to_dict() if "engine" in table else {}
     summary = {"study": "monte-carlo", "config": str(base_path), "spec": spec.as_dict(),
+               "engine": spec.engine, "engines": {str(k): int(v) for k, v in engines.items()},
                "ensemble_size": study.chunk_size, "laws": per_law, "run": run.stats, "files": paths}
     paths["summary"] = str(write_json(out / "summary.json", summary))
     return summary
