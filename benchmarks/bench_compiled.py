@@ -93,10 +93,10 @@ def _cases(setup: Setup, n: int, law: str = "damping", sensors: bool = True) -> 
     disp = mc.Dispersion() if sensors else mc.Dispersion(mass=0.0, inertia=0.0)
     spec = mc.MonteCarloSpec(n=n, laws=(law,), dispersion=disp, noise=mc.Noise() if sensors else None)
     ctx = spec.context({})["spec"]
-    ctrl, z_nom = mc._nominal_controller(setup, ctx, law)
+    ctrl, z_nom = mc.nominal_controller(setup, ctx, law)
     plants, z0 = [], []
     for i in range(n):
-        plant, z = mc._dispersed(setup.config, setup.model, z_nom, mc.draw_sample(disp, spec.seed, i))
+        plant, z = mc.dispersed(setup.config, setup.model, z_nom, mc.draw_sample(disp, spec.seed, i))
         plants.append(plant)
         z0.append(z)
     return ctx, ctrl, plants, np.array(z0), mc._sensing(ctx, setup.model, plants, list(range(n)))

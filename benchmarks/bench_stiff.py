@@ -54,8 +54,8 @@ def _ensemble(ctrl, plant, z0, sensing: dict, spec: mc.MonteCarloSpec, horizon: 
 
 def run_case(setup: Setup, spec: mc.MonteCarloSpec, i: int, horizon: float) -> dict:
     """One sample: wall times, steps and the largest position difference from the tight reference."""
-    ctrl, z_nom = mc._nominal_controller(setup, spec.as_dict(), "paper")
-    plant, z0 = mc._dispersed(setup.config, setup.model, z_nom, mc.draw_sample(spec.dispersion, spec.seed, i))
+    ctrl, z_nom = mc.nominal_controller(setup, spec.as_dict(), "paper")
+    plant, z0 = mc.dispersed(setup.config, setup.model, z_nom, mc.draw_sample(spec.dispersion, spec.seed, i))
     sensing = mc._sensing(spec.as_dict(), setup.model, [plant], [i])
     ref = _ensemble(ctrl, plant, z0, sensing, spec, horizon, "rosenbrock", 1e-10, budget=False)
     out: dict = {"case": i,
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--horizon", type=float, default=2e5, help="run length [s] (default 2e5)")
     args = parser.parse_args(argv)
     setup = Setup.load(PAPER_CONFIG)
-    spec = mc.MonteCarloSpec(noise=None)
+    spec = mc.MonteCarloSpec(noise=None, max_steps=mc.MAX_STEPS["compiled"])
     simulate(setup, "damping", t_end=10.0, engine="compiled")  # the library built before any timing
     rows = [run_case(setup, spec, i, args.horizon) for i in range(args.cases)]
     nom = nominal(setup, args.horizon)

@@ -167,10 +167,10 @@ def test_noise_is_drawn_bit_for_bit(lib):
 def _monte_carlo_cases(setup, law: str, n: int):
     """Dispersed plants, initial states and sensors (dispersed spacecraft, noise) as the Monte Carlo's."""
     spec = mc.MonteCarloSpec(n=n, laws=(law,), horizon_s=2000.0, deadline_s=2000.0).context({})["spec"]
-    ctrl, z_nom = mc._nominal_controller(setup, spec, law)
+    ctrl, z_nom = mc.nominal_controller(setup, spec, law)
     plants, z0 = [], []
     for i in range(n):
-        plant, z = mc._dispersed(setup.config, setup.model, z_nom, {"sample": i, **mc.draw_sample(
+        plant, z = mc.dispersed(setup.config, setup.model, z_nom, {"sample": i, **mc.draw_sample(
             mc.Dispersion(), spec["seed"], i)})
         plants.append(plant)
         z0.append(z)

@@ -41,7 +41,7 @@ from asteroid_hover.studies import montecarlo as mc
 import stiff_lib as S
 
 #: The Monte Carlo's settings (rtol 1e-6, epsilon 1e-2, |T| <= 0.2 N m, |F| <= 2 N), exact readings.
-SPEC = mc.MonteCarloSpec(noise=None)
+SPEC = mc.MonteCarloSpec(noise=None, max_steps=mc.MAX_STEPS["compiled"])  # the budget the study resolves
 #: Noise of the sensor cases: the Monte Carlo's default 1-sigma values (R, v, attitude, rate).
 SIGMA = np.r_[[1.0] * 3, [1e-3] * 3, [np.radians(0.05)] * 3, [1e-6] * 3]
 
@@ -58,8 +58,8 @@ def setup() -> Setup:
 
 def _case(setup: Setup, i: int, law: str = "paper"):
     """Monte Carlo sample i (draw_sample, 2 % errors): the nominal controller, the dispersed plant and z0."""
-    ctrl, z_nom = mc._nominal_controller(setup, SPEC.as_dict(), law)
-    plant, z0 = mc._dispersed(setup.config, setup.model, z_nom, mc.draw_sample(SPEC.dispersion, SPEC.seed, i))
+    ctrl, z_nom = mc.nominal_controller(setup, SPEC.as_dict(), law)
+    plant, z0 = mc.dispersed(setup.config, setup.model, z_nom, mc.draw_sample(SPEC.dispersion, SPEC.seed, i))
     return ctrl, plant, z0
 
 
@@ -322,7 +322,7 @@ def test_paper_law_stiff_stretch_matches_lsoda(lib, setup, dispersed):
     Radau and LSODA differ from each other by as much at this tolerance)."""
     ctrl, plant, z0 = _case(setup, 1)
     if not dispersed:
-        plant, z0 = setup.model, mc._nominal_controller(setup, SPEC.as_dict(), "paper")[1]
+        plant, z0 = setup.model, mc.nominal_controller(setup, SPEC.as_dict(), "paper")[1]
     loop = S.Loop(lib, plant, ctrl, sensed=dispersed)
     ya = _state_at(loop, z0, 1.1e5)
     t_out = np.linspace(1.1e5, 1.2e5, 11)
@@ -387,8 +387,8 @@ def test_choice_rule(lib):
 
 def _stiff_cases(setup: Setup, n: int = 6):
     """Monte Carlo samples 0..n-1 of the paper's law: plants, initial states, the sensors' settings."""
-    ctrl, z_nom = mc._nominal_controller(setup, SPEC.as_dict(), "paper")
-    cases = [mc._dispersed(setup.config, setup.model, z_nom, mc.draw_sample(SPEC.dispersion, SPEC.seed, i))
+    ctrl, z_nom = mc.nominal_controller(setup, SPEC.as_dict(), "paper")
+    cases = [mc.dispersed(setup.config, setup.model, z_nom, mc.draw_sample(SPEC.dispersion, SPEC.seed, i))
              for i in range(n)]
     plants, z0 = [p for p, _ in cases], np.array([z for _, z in cases])
     return ctrl, plants, z0, mc._sensing(SPEC.as_dict(), setup.model, plants, list(range(n)))
