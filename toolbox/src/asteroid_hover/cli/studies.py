@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
-from ..compiled.engine import ENGINES
+from ..compiled.engine import ENGINES, METHODS
 from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path, write_json, write_table
 from ..studies.batch import RESULTS_FILE, StudySpecError, load_records
 from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
@@ -249,6 +249,9 @@ def _add_mc_options(p: argparse.ArgumentParser) -> None:
                         f"(default: {MC_EPSILON:g}; a negative value takes the config's)")
     p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
                    help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
+    p.add_argument("--method", choices=METHODS, default=None,
+                   help="the compiled engine's integration method: auto (default: DOP853, RODAS4 where the loop "
+                        "turns stiff), dop853 (then the LSODA fallback) or rosenbrock")
     p.add_argument("--engine", choices=ENGINES, default=None,
                    help="who integrates: the compiled core (C, built on first use) or the Python ensemble "
                         "(default: compiled when a C compiler is found); recorded in summary.json")
@@ -269,7 +272,7 @@ def _mc_spec(args: argparse.Namespace, n: int, ensemble_size: int | None = None)
         position_bound_m=args.position_bound, attitude_bound_deg=args.attitude_bound, deadline_s=args.deadline,
         horizon_s=args.horizon if args.horizon is not None else args.deadline, output_step_s=args.output_step,
         rtol=args.rtol, epsilon=None if args.epsilon < 0 else args.epsilon, around=args.around,
-        ensemble_size=ensemble_size, engine=args.engine)
+        ensemble_size=ensemble_size, engine=args.engine, method=args.method)
     return spec.asteroid_errors_only() if args.asteroid_errors_only else spec
 
 

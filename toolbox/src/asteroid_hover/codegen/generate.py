@@ -18,8 +18,8 @@ from sympy.printing.c import C99CodePrinter
 
 from .. import core
 from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
-                   params, scenarios, sensing)
-from . import C_DIR, symbolic
+                   params, rosenbrock_tableau, scenarios, sensing)
+from . import C_DIR, jacobians, symbolic
 
 __all__ = ["SOURCES", "source_hash", "generate", "write", "HEADER", "SOURCE", "STRUCTURE"]
 
@@ -28,7 +28,8 @@ _HERE = Path(__file__).resolve().parent
 #: The Python files the generated C is traced from or takes data from (and the generator itself).
 SOURCES = tuple(_CORE / f"{m}.py" for m in (
     "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
-    "integrator", "ops", "params", "scenarios", "sensing")) + (_HERE / "symbolic.py", _HERE / "generate.py")
+    "integrator", "ops", "params", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
+    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "generate"))
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
 #: plant's ModelExchange interface), read by asteroid_hover.fmu.native.
@@ -97,6 +98,7 @@ def generate() -> tuple[str, str, str]:
     digest = source_hash()
     printer = _Printer()
     fns = symbolic.functions()
+    fns += jacobians.functions(fns)
     h = [_banner(digest), "#ifndef AH_EQUATIONS_H", "#define AH_EQUATIONS_H", ""]
     c = [_banner(digest), "#include <math.h>", '#include "ah_equations.h"', ""]
 
@@ -118,7 +120,7 @@ def generate() -> tuple[str, str, str]:
         define(f"AH_S_{name}", at)
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
-             "core.integrator, core.dop853_tableau, core.sensing). */")
+             "core.integrator, core.dop853_tableau, core.rosenbrock_tableau, core.sensing). */")
     define("AH_N_GAINS", len(params.GAIN_INDICES))
     for law, code in controllers.LAW_CODES.items():
         define(f"AH_LAW_{law.upper()}", code)
@@ -137,6 +139,14 @@ def generate() -> tuple[str, str, str]:
     define("AH_MIN_FACTOR", repr(integrator.MIN_FACTOR))
     define("AH_MAX_FACTOR", repr(integrator.MAX_FACTOR))
     define("AH_ERROR_EXPONENT", repr(integrator.ERROR_EXPONENT))
+    ros = rosenbrock_tableau
+    define("AH_ROS_N_STAGES", ros.N_STAGES)
+    define("AH_ROS_ORDER", ros.ORDER)
+    define("AH_ROS_GAMMA", repr(ros.GAMMA))
+    define("AH_ROS_SAFETY", repr(ros.SAFETY))
+    define("AH_ROS_MIN_FACTOR", repr(ros.MIN_FACTOR))
+    define("AH_ROS_MAX_FACTOR", repr(ros.MAX_FACTOR))
+    define("AH_ROS_ERROR_EXPONENT", repr(ros.ERROR_EXPONENT))
     h.append("/* The counter-based noise of core.sensing (splitmix64, Box-Muller). */")
     define("AH_N_NOISE", sensing.N_NOISE)
     for i, shift in enumerate(sensing.MIX_SHIFTS):
@@ -156,6 +166,12 @@ def generate() -> tuple[str, str, str]:
         _array("ah_dop853_c", dop853_tableau.C.tolist()),
         _array("ah_dop853_e3", dop853_tableau.E3.tolist()),
         _array("ah_dop853_e5", dop853_tableau.E5.tolist()),
+        _array("ah_ros_a", ros.A.ravel().tolist()),
+        _array("ah_ros_c", ros.C.ravel().tolist()),
+        _array("ah_ros_nodes", ros.NODES.tolist()),
+        _array("ah_ros_d", ros.D.tolist()),
+        _array("ah_ros_m", ros.M.tolist()),
+        _array("ah_ros_e", ros.E.tolist()),
     ]
     names = [("ah_state_names", dynamics.STATE_NAMES), ("ah_input_names", components.INPUT_NAMES),
              ("ah_derived_names", components.DERIVED_NAMES),

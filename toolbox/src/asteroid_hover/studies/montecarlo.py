@@ -66,7 +66,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..compiled.engine import ENGINES, resolve_engine
+from ..compiled.engine import ENGINES, METHODS, resolve_engine, resolve_method
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.params import DISSIPATION_LAWS, ParameterError, Spacecraft, config_from_dict
@@ -79,11 +79,16 @@ from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
            "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "step_budget", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
+           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "step_budget", "min_step", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
            "draw_sample", "noise_key"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
+#: The default smallest step [s] (``MonteCarloSpec.min_step_s`` None) of each method: an explicit
+#: step below 1 ms means a stiff stretch (the fallback takes the case); the stiff method resolves the
+#: paper's law's Coulomb-like stretches under noise with steps below 1 ms (a 1 ms floor stopped 953
+#: of its 1000 runs of the defaults), so its floor only guards against a real collapse.
+MIN_STEP = {"dop853": 1e-3, "auto": 1e-6, "rosenbrock": 1e-6}
 #: The default step budget per case (``MonteCarloSpec.max_steps`` None): the Python ensemble, the
 #: compiled loop, and the compiled loop with measurement noise (see :func:`step_budget`).
 MAX_STEPS = {"python": 6_000, "compiled": 6_000, "compiled+noise": 10_000_000}
@@ -231,6 +236,12 @@ class MonteCarloSpec:
         Who integrates the ensembles (None: the compiled core when it builds, else the Python
         ensemble; :func:`asteroid_hover.compiled.engine.resolve_engine`).  Each case records the
         engine that ran it, ``summary.json`` the engines of the study.
+    method : {"auto", "dop853", "rosenbrock"} or None
+        The compiled engine's integration method (None: "auto", DOP853 switching to RODAS4 where
+        the loop turns stiff; the Python engine: "dop853"; :func:`~asteroid_hover.compiled.engine.resolve_method`).
+    min_step_s : float or None
+        A step below it is a collapse [s] (the case goes to the fallback, or fails); None:
+        :data:`MIN_STEP` of the method.
     """
 
     n: int = 1000
@@ -253,6 +264,8 @@ class MonteCarloSpec:
     stiff_fallback: str | None = "LSODA"
     fallback_timeout_s: float = 300.0
     engine: str | None = None
+    method: str | None = None
+    min_step_s: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < 1:
@@ -286,6 +299,11 @@ class MonteCarloSpec:
         if self.stiff_fallback not in (None, "LSODA", "Radau", "BDF"):
             raise StudySpecError(f"monte-carlo: stiff_fallback must be LSODA, Radau, BDF or None, got "
                                  f"{self.stiff_fallback!r}")
+        if self.method not in (None, *METHODS):
+            raise StudySpecError(f"monte-carlo: method must be one of {', '.join(METHODS)} or None, got "
+                                 f"{self.method!r}")
+        if self.min_step_s is not None and not (math.isfinite(self.min_step_s) and self.min_step_s > 0):
+            raise StudySpecError(f"monte-carlo: min_step_s must be finite and > 0, got {self.min_step_s}")
         if self.engine not in (None, *ENGINES):
             raise StudySpecError(f"monte-carlo: engine must be one of {', '.join(ENGINES)} or None, got "
                                  f"{self.engine!r}")
@@ -397,9 +415,17 @@ def noise_key(seed: int, i: int) -> int:
 
 
 def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
-    """``spec`` with the engine that runs it and its step budget (both part of the fingerprint)."""
-    spec = replace(spec, engine=resolve_engine(spec.engine))
+    """``spec`` with the engine and method that run it, its smallest step and its step budget
+    (all part of the fingerprint)."""
+    engine = resolve_engine(spec.engine)
+    method = resolve_method(spec.method, engine)
+    spec = replace(spec, engine=engine, method=method, min_step_s=spec.min_step_s or MIN_STEP[method])
     return replace(spec, max_steps=step_budget(spec.as_dict()))
+
+
+def min_step(spec: Mapping[str, Any]) -> float:
+    """The spec's ``min_step_s``, or the :data:`MIN_STEP` of its method when it is None."""
+    return spec.get("min_step_s") or MIN_STEP[resolve_method(spec.get("method"), resolve_engine(spec.get("engine")))]
 
 
 def step_budget(spec: Mapping[str, Any]) -> int:
@@ -461,8 +487,9 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
         if not ok_idx:
             continue
         res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
-                              rtol=spec["rtol"], min_step=1e-3, stiff_fallback=spec["stiff_fallback"],
-                              fallback_timeout=spec["fallback_timeout_s"], engine=spec.get("engine"), threads=1,
+                              rtol=spec["rtol"], min_step=min_step(spec), stiff_fallback=spec["stiff_fallback"],
+                              fallback_timeout=spec["fallback_timeout_s"], engine=spec.get("engine"),
+                              method=spec.get("method"), threads=1,
                               **_sensing(spec, model, plants, [params_list[i]["sample"] for i in ok_idx]))
         wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t

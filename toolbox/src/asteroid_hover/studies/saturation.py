@@ -38,7 +38,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ..compiled.engine import resolve_engine
+from ..compiled.engine import resolve_engine, resolve_method
 from ..compiled.loop import Grid, RunOptions, run_cases
 from ..core.components import attitude_error
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_magnitudes
@@ -51,7 +51,8 @@ from ..sim.ensemble import output_grid
 from .batch import Study, StudySpecError, per_case, run_study
 from .design import default_out, load_base
 from .montecarlo import (Dispersion, MonteCarloSpec, Noise, dispersed, draw_sample, judge, noise_key,
-                         nominal_controller, resolved, step_budget, summary_stats, wilson_interval)
+                         MIN_STEP, nominal_controller, resolved, step_budget, summary_stats,
+                         wilson_interval)
 
 __all__ = ["trace_case", "observer_errors", "saturation_metrics", "saturation_study", "run_saturation",
            "summarise_saturation", "plot_saturation", "RECORD_STEP"]
@@ -84,7 +85,7 @@ def trace_case(setup: Setup, spec: Mapping[str, Any], law: str, sample: int, lim
         ``t`` (n,), ``z`` (n, 18), ``x`` (n, n_states), ``seen`` (what the sensors read over
         (t_k, t_k+1]), ``u`` applied and ``u_cmd`` commanded there (n, 6), ``limits`` (|T|, |F|),
         ``plant`` (the dispersed Model), ``sensors``, ``exact`` (the noise-free sensors),
-        ``controller`` and ``method`` (e.g. "compiled", "compiled+python+LSODA").
+        ``controller`` and ``method`` (e.g. "compiled dop853/rosenbrock", "python+LSODA").
     """
     lim = {} if limited else {"max_torque": math.inf, "max_force": math.inf}
     ctrl, z_nom = nominal_controller(setup, {**spec, **lim}, law)
@@ -112,15 +113,18 @@ def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spe
     landing) and, from where it stops (its step budget: a stiff stretch), the Python loop."""
     atol = spec["rtol"] * augmented_scale(ctrl)
     if resolve_engine(engine, ctrl) == "compiled":
+        method = resolve_method(spec.get("method"), "compiled")
         runs = run_cases(ctrl, [plant], z0[None, :], Grid.of(t), sensors=sensors,
-                         options=RunOptions(rtol=spec["rtol"], atol=atol, min_step=1e-3,
-                                            total_steps=step_budget(spec) + 3 * t.size))
+                         options=RunOptions(rtol=spec["rtol"], atol=atol, method=method,
+                                            min_step=spec.get("min_step_s") or MIN_STEP[method],
+                                            total_steps=step_budget({**spec, "engine": "compiled"}) + 3 * t.size))
         Y, n = runs.Y[0], int(runs.n_recorded[0])
         if runs.code[0] == 0:
-            return Y, "compiled"
+            return Y, f"compiled {runs.methods_used(0)}"
         if n == 0 or runs.status(0) not in ("budget", "collapse"):
             raise IntegrationError(f"compiled loop: {runs.message[0]}")
-        return _python_loop(ctrl, plant, sensors, t, Y, n - 1, spec["rtol"], atol, "compiled+python")
+        return _python_loop(ctrl, plant, sensors, t, Y, n - 1, spec["rtol"], atol,
+                            f"compiled {runs.methods_used(0)}+python")
     Y = np.full((t.size, 20 + ctrl.n_states), np.nan)
     Y[0] = np.r_[z0, 0.0, 0.0, ctrl.initial_state(sensors(np.array([0.5 * t[1]]), np.zeros(1, dtype=np.int64),
                                                           z0[None, :])[0])]

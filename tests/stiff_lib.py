@@ -1,0 +1,152 @@
+"""ctypes views of the compiled engine's stiff numerics for tests/test_stiff.py: RODAS4 and the
+explicit/stiff choice (``ah_rosenbrock.h``, ``ah_stiff_choice.h``) on ODEs given as Python
+callbacks, and the closed loop of one case of the real engine (``ah_loop_derivatives`` of
+``ah_loop.c``: its right-hand side and analytic Jacobian at any (t, y)).  The library is the
+compiled engine's own (:func:`asteroid_hover.compiled.library.library`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Callable
+
+import numpy as np
+
+from asteroid_hover.compiled import library as L
+from asteroid_hover.compiled.loop import _cases, plant_constants
+from asteroid_hover.core.controllers import HoveringController
+from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.sensing import N_NOISE, Sensors, scaled_noise, sensed_components
+
+D = ctypes.c_double
+P = ctypes.POINTER(D)
+ODE_MAX = L.ODE_MAX
+FUN = ctypes.CFUNCTYPE(None, ctypes.c_void_p, D, P, P)
+JAC = ctypes.CFUNCTYPE(None, ctypes.c_void_p, D, P, P)
+STATUS = {0: "ok", 1: "collapse", 2: "budget", 3: "nonfinite"}
+
+
+class AhOde(ctypes.Structure):
+    _fields_ = [("n", ctypes.c_int), ("fun", ctypes.c_void_p), ("jac", ctypes.c_void_p), ("ctx", ctypes.c_void_p)]
+
+
+class Rosenbrock(ctypes.Structure):
+    _fields_ = [("rtol", D), ("atol", D * ODE_MAX), ("max_step", D), ("min_step", D), ("h", D), ("h_prev", D),
+                ("err_prev", D)]
+
+
+class StiffChoice(ctypes.Structure):
+    _fields_ = [("method", ctypes.c_int), ("hits", ctypes.c_int), ("switches", D), ("sigma", D)]
+
+
+def library() -> ctypes.CDLL:
+    """The compiled engine's library with the return types of the stiff functions set (skip without cc)."""
+    lib = L.library()
+    if lib is None:
+        import pytest
+        pytest.skip("no C compiler: the compiled engine is not available")
+    lib.ah_spectral_radius.restype = D
+    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_stiff_choice_update",
+                 "ah_closed_loop_jacobian"):
+        getattr(lib, name).restype = ctypes.c_int
+    return lib
+
+
+def arr(values, n: int | None = None) -> ctypes.Array:
+    values = np.asarray(values, dtype=float).ravel()
+    return (D * (n or values.size))(*values.tolist())
+
+
+class Ode:
+    """An AhOde over Python callbacks ``fun(t, y) -> dy`` and optionally ``jac(t, y) -> J`` (tests)."""
+
+    def __init__(self, n: int, fun: Callable, jac: Callable | None = None) -> None:
+        def cfun(ctx, t, y, dy):
+            out = fun(t, np.ctypeslib.as_array(y, (n,)).copy())
+            for i in range(n):
+                dy[i] = out[i]
+
+        def cjac(ctx, t, y, J):
+            out = np.asarray(jac(t, np.ctypeslib.as_array(y, (n,)).copy()), dtype=float).ravel()
+            np.ctypeslib.as_array(J, (n * n,))[:] = out
+
+        self._keep = [FUN(cfun)] + ([JAC(cjac)] if jac is not None else [])
+        self.ode = AhOde(n, ctypes.cast(self._keep[0], ctypes.c_void_p).value,
+                         ctypes.cast(self._keep[1], ctypes.c_void_p).value if jac is not None else None, None)
+
+
+class Loop:
+    """One case of the compiled engine's closed loop: the true ``plant``, the nominal ``ctrl``; with
+    ``sensed=True`` the controller reads the dispersed spacecraft's sensors (core.sensing) with the
+    noise ``normals * sigma`` (held: :meth:`set_noise`), else the plant's state."""
+
+    def __init__(self, lib: ctypes.CDLL, plant: Model, ctrl: HoveringController, sensed: bool = False,
+                 sigma: np.ndarray | None = None) -> None:
+        self.lib, self.plant, self.ctrl = lib, plant, ctrl
+        self.sensors = Sensors(ctrl.model, [plant], np.zeros(1, dtype=np.uint64), sigma,
+                               None if sigma is None else np.array([0.0, 1.0])) if sensed else None
+        self.data = None if self.sensors is None else self.sensors.data[0]
+        self.sigma = np.zeros(N_NOISE) if sigma is None else np.asarray(sigma, dtype=float)
+        self.case = _cases(ctrl, plant_constants([plant]), np.zeros((1, 18)), self.sensors)
+        self.normals = np.zeros(N_NOISE)
+        self.n = 20 + ctrl.n_states
+
+    def set_noise(self, normals: np.ndarray) -> None:
+        """The noise normals of the controller sample that starts now (held until the next call)."""
+        self.normals = np.asarray(normals, dtype=float)
+
+    def measure(self, t: float, z: np.ndarray) -> np.ndarray:
+        """What the controller reads (core.sensing.sensed_components, as the generated ah_sensed_state)."""
+        if self.sensors is None:
+            return z
+        d = self.data
+        noise = scaled_noise(self.normals, self.sigma) if np.any(self.sigma) else None
+        return np.array(sensed_components(np.asarray(z, dtype=float).tolist(), d[0:3], d[3], d[4:7], d[7], noise))
+
+    def y0(self, z0: np.ndarray) -> np.ndarray:
+        """[z0, 0, 0, x0] with the robust law's states from the first reading."""
+        return np.r_[z0, 0.0, 0.0, self.ctrl.initial_state(self.measure(0.0, z0))]
+
+    def _eval(self, t: float, y: np.ndarray, jac: bool) -> np.ndarray:
+        out = np.empty(self.n * self.n if jac else self.n)
+        normals, yy = np.ascontiguousarray(self.normals), np.ascontiguousarray(y, dtype=float)
+        p = L.pointer(out)
+        assert self.lib.ah_loop_derivatives(self.case, L.pointer(normals), t, L.pointer(yy), None if jac else p,
+                                            p if jac else None) == self.n
+        return out.reshape(self.n, self.n) if jac else out
+
+    def fun(self, t: float, y: np.ndarray) -> np.ndarray:
+        return self._eval(t, y, False)
+
+    def jac(self, t: float, y: np.ndarray) -> np.ndarray:
+        return self._eval(t, y, True)
+
+
+def rosenbrock(lib: ctypes.CDLL, n: int, rtol: float, atol: np.ndarray, max_step: float = np.inf,
+               min_step: float = 1e-9) -> Rosenbrock:
+    s = Rosenbrock()
+    msg = ctypes.create_string_buffer(512)
+    assert lib.ah_rosenbrock_init(ctypes.byref(s), n, D(rtol), arr(atol, ODE_MAX), D(max_step), D(min_step), msg,
+                                  512) == 0, msg.value
+    return s
+
+
+def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarray, solver: Rosenbrock,
+                   max_steps: float = 1e6) -> dict:
+    """Rosenbrock from t_out[0] landing on each output time: states (len(t_out), n), status, message, counters."""
+    n = ode.n
+    y = arr(y0, n)
+    t = D(t_out[0])
+    Y = np.full((t_out.size, n), np.nan)
+    Y[0] = y0
+    count = L.Counters()
+    msg = ctypes.create_string_buffer(512)
+    status = 0
+    for k in range(1, t_out.size):
+        status = lib.ah_rosenbrock_integrate(ctypes.byref(solver), ctypes.byref(ode), ctypes.byref(t), y,
+                                             D(t_out[k]), D(max_steps), ctypes.byref(count), msg, 512)
+        if status:
+            break
+        Y[k] = y[:n]
+    return {"Y": Y, "status": STATUS[status], "message": msg.value.decode(), "t": t.value,
+            **{k: getattr(count, k) for k, _ in count._fields_}}
