@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 
 from asteroid_hover.core.setup import Setup
-from asteroid_hover.studies.montecarlo import (DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, MonteCarloSpec, Noise,
+from asteroid_hover.studies.montecarlo import (DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, MIN_STEP, MonteCarloSpec, Noise,
                                                draw_sample, monte_carlo_chunk, run_monte_carlo)
 from asteroid_hover.studies.design import load_base
 from asteroid_hover.studies.saturation import observer_errors, saturation_metrics, trace_case
@@ -54,6 +54,8 @@ def test_noise_saturation_and_dispersions_are_recorded(small):
     assert (spec["noise"]["position_m"], spec["noise"]["attitude_deg"]) == (1.0, 0.05)
     assert stored["engine"] == spec["engine"] in ("compiled", "python")
     assert stored["engines"] == {spec["engine"]: len(table)} and set(table["engine"]) == {spec["engine"]}
+    # the method, its smallest step and the step budget that ran it (resolved: part of the fingerprint)
+    assert spec["min_step_s"] == MIN_STEP[spec["method"]] and spec["max_steps"] >= 6000
     assert (spec["max_torque"], spec["max_force"]) == (DEFAULT_MAX_TORQUE, DEFAULT_MAX_FORCE)
     assert spec["dispersion"]["mass"] == spec["dispersion"]["inertia"] == 0.02
     # the plants are dispersed (mass, inertia), and the torque limit binds in every run
