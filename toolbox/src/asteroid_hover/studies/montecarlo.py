@@ -1,12 +1,18 @@
-"""Monte Carlo robustness of the hovering laws: dispersed insertion, wrong asteroid model, actuator limits.
+"""Monte Carlo robustness of the hovering laws: dispersed insertion, a wrong asteroid model, a
+dispersed spacecraft, noisy sensors, limited actuators.
 
 Each case is one closed-loop run from a dispersed initial state, with a *dispersed
-plant* (mu, C20, C22, omega of the asteroid off by a few percent) and the
-*nominal controller* (it is designed on the parameter file's model and hovers at
-its z_e), optionally with saturated actuators (``max_force`` [N] on |F|,
-``max_torque`` [N m] on |T|, direction kept).  The same samples (sample i has the
-same dispersions for every law) are run for each law, so the laws are compared on
-identical cases: the paper's law (eqs 68-72) and the damping law side by side.
+plant* (mu, C20, C22, omega of the asteroid, and the spacecraft's mass and principal
+inertias, off by a few percent) and the *nominal controller* (it is designed on the
+parameter file's model and hovers at its z_e), reading the plant through
+:class:`~asteroid_hover.core.sensing.Sensors` (the dispersed spacecraft's true gyro and
+velocity readings, seeded white noise held over each controller sample: :class:`Noise`),
+with saturated actuators (``max_force`` [N] on |F|, ``max_torque`` [N m] on |T|, direction
+kept; :data:`DEFAULT_MAX_FORCE`, :data:`DEFAULT_MAX_TORQUE`).  The same samples (sample i
+has the same dispersions and noise for every law) are run for each law, so the laws are
+compared on identical cases: the paper's law (eqs 68-72), the damping law and the robust law
+side by side.  :meth:`MonteCarloSpec.asteroid_errors_only` switches the spacecraft
+dispersions, the noise and the limits off.
 
 Dispersions (1-sigma per axis, ``normal``; or half-widths, ``uniform``):
 
@@ -26,7 +32,8 @@ convergence time is the first output time after which the bounds hold to the end
 The success rate is given with its Wilson 95 % interval.
 
 Integration: :func:`asteroid_hover.sim.ensemble.run_closed_loop` (per-case adaptive
-DOP853, the whole ensemble on (N, 18) arrays).  The paper's law is discontinuous in
+DOP853) on ``engine``: the compiled loop, case by case in C (the default when it builds), or
+the Python ensemble on (N, 18) arrays.  The paper's law is discontinuous in
 the relative velocities (unit vectors of eqs 68-69); its regularisation ``epsilon``
 (v/sqrt(|v|^2 + e^2), e = epsilon omega_T or epsilon omega_T R_e) sets how stiff the
 closed loop is near w_rel = 0 or v_rel = 0.  There the law acts like Coulomb friction
@@ -39,8 +46,8 @@ constants well below a second).  Two measures keep a 1000-case run affordable:
   file's 1e-6; in the paper's nominal case this moves the time to 1 m / 0.1 deg from
   1.43e5 s to 1.24e5 s and the delta-v from 0.195 to 0.231 m/s (docs/studies.md);
   ``epsilon=None`` takes the file's value;
-* a case that needs more than ``max_steps`` ensemble steps (a stiff stretch) is finished
-  alone by ``solve_ivp(method="LSODA")`` from its last output time
+* a case that needs more than its step budget (a stiff stretch; :func:`step_budget`) is
+  finished alone by ``solve_ivp(method="LSODA")`` from its last output time
   (``stiff_fallback``); on a stuck case LSODA agrees with a 22 000-step explicit run to
   4 digits in position, attitude and energy.
 
@@ -59,7 +66,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..compiled.engine import ENGINES, resolve_engine
+from ..compiled.engine import ENGINES, METHODS, resolve_engine, resolve_method
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.params import DISSIPATION_LAWS, ParameterError, Spacecraft, config_from_dict
@@ -72,11 +79,16 @@ from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
            "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "step_budget", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
+           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "step_budget", "min_step", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
            "draw_sample", "noise_key"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
+#: The default smallest step [s] (``MonteCarloSpec.min_step_s`` None) of each method: an explicit
+#: step below 1 ms means a stiff stretch (the fallback takes the case); the stiff method resolves the
+#: paper's law's Coulomb-like stretches under noise with steps below 1 ms (a 1 ms floor stopped 953
+#: of its 1000 runs of the defaults), so its floor only guards against a real collapse.
+MIN_STEP = {"dop853": 1e-3, "auto": 1e-6, "rosenbrock": 1e-6}
 #: The default step budget per case (``MonteCarloSpec.max_steps`` None): the Python ensemble, the
 #: compiled loop, and the compiled loop with measurement noise (see :func:`step_budget`).
 MAX_STEPS = {"python": 6_000, "compiled": 6_000, "compiled+noise": 10_000_000}
@@ -224,6 +236,12 @@ class MonteCarloSpec:
         Who integrates the ensembles (None: the compiled core when it builds, else the Python
         ensemble; :func:`asteroid_hover.compiled.engine.resolve_engine`).  Each case records the
         engine that ran it, ``summary.json`` the engines of the study.
+    method : {"auto", "dop853", "rosenbrock"} or None
+        The compiled engine's integration method (None: "auto", DOP853 switching to RODAS4 where
+        the loop turns stiff; the Python engine: "dop853"; :func:`~asteroid_hover.compiled.engine.resolve_method`).
+    min_step_s : float or None
+        A step below it is a collapse [s] (the case goes to the fallback, or fails); None:
+        :data:`MIN_STEP` of the method.
     """
 
     n: int = 1000
@@ -246,6 +264,8 @@ class MonteCarloSpec:
     stiff_fallback: str | None = "LSODA"
     fallback_timeout_s: float = 300.0
     engine: str | None = None
+    method: str | None = None
+    min_step_s: float | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < 1:
@@ -279,6 +299,11 @@ class MonteCarloSpec:
         if self.stiff_fallback not in (None, "LSODA", "Radau", "BDF"):
             raise StudySpecError(f"monte-carlo: stiff_fallback must be LSODA, Radau, BDF or None, got "
                                  f"{self.stiff_fallback!r}")
+        if self.method not in (None, *METHODS):
+            raise StudySpecError(f"monte-carlo: method must be one of {', '.join(METHODS)} or None, got "
+                                 f"{self.method!r}")
+        if self.min_step_s is not None and not (math.isfinite(self.min_step_s) and self.min_step_s > 0):
+            raise StudySpecError(f"monte-carlo: min_step_s must be finite and > 0, got {self.min_step_s}")
         if self.engine not in (None, *ENGINES):
             raise StudySpecError(f"monte-carlo: engine must be one of {', '.join(ENGINES)} or None, got "
                                  f"{self.engine!r}")
@@ -390,9 +415,17 @@ def noise_key(seed: int, i: int) -> int:
 
 
 def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
-    """``spec`` with the engine that runs it and its step budget (both part of the fingerprint)."""
-    spec = replace(spec, engine=resolve_engine(spec.engine))
+    """``spec`` with the engine and method that run it, its smallest step and its step budget
+    (all part of the fingerprint)."""
+    engine = resolve_engine(spec.engine)
+    method = resolve_method(spec.method, engine)
+    spec = replace(spec, engine=engine, method=method, min_step_s=spec.min_step_s or MIN_STEP[method])
     return replace(spec, max_steps=step_budget(spec.as_dict()))
+
+
+def min_step(spec: Mapping[str, Any]) -> float:
+    """The spec's ``min_step_s``, or the :data:`MIN_STEP` of its method when it is None."""
+    return spec.get("min_step_s") or MIN_STEP[resolve_method(spec.get("method"), resolve_engine(spec.get("engine")))]
 
 
 def step_budget(spec: Mapping[str, Any]) -> int:
@@ -454,8 +487,9 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
         if not ok_idx:
             continue
         res = run_closed_loop(PlantBatch(plants), ctrl, np.array(z0s), spec["horizon_s"], spec["output_step_s"],
-                              rtol=spec["rtol"], min_step=1e-3, stiff_fallback=spec["stiff_fallback"],
-                              fallback_timeout=spec["fallback_timeout_s"], engine=spec.get("engine"), threads=1,
+                              rtol=spec["rtol"], min_step=min_step(spec), stiff_fallback=spec["stiff_fallback"],
+                              fallback_timeout=spec["fallback_timeout_s"], engine=spec.get("engine"),
+                              method=spec.get("method"), threads=1,
                               **_sensing(spec, model, plants, [params_list[i]["sample"] for i in ok_idx]))
         wall = res.stats["wall_s"] / len(ok_idx)  # ensemble + fallback, shared out evenly
         t = res.t
