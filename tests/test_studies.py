@@ -321,6 +321,29 @@ def test_gain_study_small(tmp_path):
     assert not at.loc[("eta10", "outside"), "sim_bounded"]       # 0.1 x threshold: grows
     assert summary["checks"]["decisive"] >= 3
     assert summary["checks"]["consistent"] == summary["checks"]["decisive"]
+    # the engine that ran the checks is resolved up front and recorded (compiled when it builds)
+    assert set(checks["engine"]) == {summary["checks"]["engine"]} and summary["checks"]["engine"] in ("compiled",
+                                                                                                    "python")
+
+
+def test_gain_check_engines_agree():
+    """One gain-study simulation check (eta10 at 0.1 x its threshold, the small perturbation) on both
+    engines: the same DOP853 at rtol 1e-8 on the same shaping loop, so the largest errors agree far
+    below the tolerance's effect on a 2e4 s run (1e-6 relative) and the verdicts are the same."""
+    from asteroid_hover.compiled.library import library
+    from asteroid_hover.studies.design import CHECK_PERTURBATIONS, _gain_sim, load_base
+
+    if library() is None:
+        pytest.skip("no C compiler: the compiled engine is not available")
+    context = {"base": load_base(PAPER), "perturbations": CHECK_PERTURBATIONS, "horizon": 2e4, "output_step": 200.0,
+               "rtol": 1e-8, "growth_limit": 20.0, "method": None}
+    case = {"perturbation": "small", "eta10": 1.5e-4}
+    runs = {e: _gain_sim(case, dict(context, engine=e, method="dop853" if e == "python" else None))
+            for e in ("compiled", "python")}
+    assert {e: r["engine"] for e, r in runs.items()} == {"compiled": "compiled", "python": "python"}
+    assert runs["compiled"]["sim_bounded"] == runs["python"]["sim_bounded"] is False
+    for key in ("max_position_error_m", "max_attitude_error_deg", "growth"):
+        assert runs["compiled"][key] == pytest.approx(runs["python"][key], rel=1e-6)
 
 
 def test_presets_have_sources_and_equilibria(capsys):

@@ -4,8 +4,9 @@ The convention (see :mod:`asteroid_hover.cli.main`): each command module has one
 ``register(subparsers)`` that adds its commands with :func:`add_command`; each
 command is a function ``args -> exit status``.  The options several commands take
 are defined here once: :func:`add_config` (``--config``), :func:`add_out`
-(``--out``), :func:`add_json` (``--json``) and :func:`add_progress`
-(``--no-progress``, alias ``--quiet``, giving ``args.progress``).  A command raises
+(``--out``), :func:`add_json` (``--json``), :func:`add_progress`
+(``--no-progress``, alias ``--quiet``, giving ``args.progress``) and :func:`add_engine`
+(``--engine``, ``--method``: who integrates in-process, and how).  A command raises
 :class:`~asteroid_hover.core.params.ParameterError` on bad input; only
 :func:`asteroid_hover.cli.main.main` turns it into exit status 2.
 
@@ -27,9 +28,11 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, NoReturn
 
+from ..compiled.engine import ENGINES, METHODS
 from ..io import SHIPPED_CONFIGS, config_path, jsonable
 
-__all__ = ["PROG", "CONFIG_HELP", "Parser", "add_command", "add_config", "add_out", "add_json", "add_progress", "positive",
+__all__ = ["PROG", "CONFIG_HELP", "Parser", "add_command", "add_config", "add_out", "add_json", "add_progress", "add_engine",
+           "positive",
            "print_json", "warn"]
 
 PROG = "asteroid-hover"
@@ -85,6 +88,20 @@ def print_json(obj: Any) -> None:
 def add_progress(parser: argparse.ArgumentParser) -> None:
     """``--no-progress`` (alias ``--quiet``): no progress bar; ``args.progress`` is the flag."""
     parser.add_argument("--no-progress", "--quiet", dest="progress", action="store_false", help="no progress bar")
+
+
+def add_engine(parser: argparse.ArgumentParser, *, what: str) -> None:
+    """``--engine {compiled,python}`` and ``--method {auto,dop853,rosenbrock}`` (``args.engine``,
+    ``args.method``; None: the defaults of :func:`~asteroid_hover.compiled.engine.resolve_engine` and
+    :func:`~asteroid_hover.compiled.engine.resolve_method`) for the in-process ``what``."""
+    parser.add_argument("--engine", choices=ENGINES, default=None,
+                        help=f"who integrates {what}: compiled, the generated C built on first use with the system "
+                             "C compiler, or python, the reference implementation, about 50 times slower (default: "
+                             "compiled when a C compiler is found, else python with a warning); results record it")
+    parser.add_argument("--method", choices=METHODS, default=None,
+                        help="the compiled engine's integrator: auto (default) DOP853 with a switch to the stiff "
+                             "RODAS4 where the loop turns stiff, dop853, or rosenbrock (docs/stiff.md); the python "
+                             "engine runs dop853")
 
 
 def positive(text: str) -> float:

@@ -32,14 +32,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..compiled.engine import ENGINES, METHODS
 from ..core.equilibrium import check_outside_body
 from ..core.params import ParameterError
 from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
 from ..core.setup import Setup
 from ..coupling import interruptible
 from ..sim.simulate import simulate
-from .common import PROG, add_command, add_config, add_out, add_progress
+from .common import PROG, add_command, add_config, add_engine, add_out, add_progress
 
 __all__ = ["register", "run", "checked_setup", "add_inside_body_option", "report_interrupt", "OPTION_LABELS",
            "EXIT_INTERRUPTED"]
@@ -77,14 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--rtol", type=float, default=PLANT_RTOL, metavar="TOL",
                    help=f"integrator relative tolerance, dimensionless (default: {PLANT_RTOL:g}); absolute "
                         "tolerances are rtol times 1e2 N m s (Pi), 1 (direction cosines), 1e3 m (R), 1e3 kg m/s (P)")
-    p.add_argument("--engine", choices=ENGINES, default=None,
-                   help="compiled: the generated C, built on first use with the system C compiler; python: the "
-                        "reference implementation, about 50 times slower (default: compiled when a C compiler "
-                        "is found, else python with a warning)")
-    p.add_argument("--method", choices=METHODS, default=None,
-                   help="the compiled engine's integrator (continuous mode): auto (default) DOP853 with a switch "
-                        "to the stiff RODAS4 on stiff stretches, dop853, or rosenbrock (docs/stiff.md); the python "
-                        "engine runs dop853")
+    add_engine(p, what="the scenario (the sampled mode steps the plant with dop853)")
     add_out(p, default=None, help="output folder (default: build/results/in-process/<scenario>)")
     p.add_argument("--no-figures", action="store_true", help="write only the CSV and JSON files, no PNG figures")
     add_progress(p)

@@ -24,14 +24,13 @@ import sys
 from pathlib import Path
 from typing import Any, Callable
 
-from ..compiled.engine import ENGINES, METHODS
 from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path, write_json, write_table
 from ..studies.batch import RESULTS_FILE, StudySpecError, load_records
 from ..studies.design import gain_study, parse_grid, preset_report, run_stability_map
 from ..studies.montecarlo import (DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, MC_EPSILON, Dispersion, MonteCarloSpec, Noise,
                                  run_monte_carlo)
 from ..studies.saturation import run_saturation
-from .common import PROG, add_command, add_config, add_json, add_out, add_progress, print_json
+from .common import PROG, add_command, add_config, add_engine, add_json, add_out, add_progress, print_json
 from .simulate import EXIT_INTERRUPTED
 
 __all__ = ["register"]
@@ -152,6 +151,7 @@ def _add_gain(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--horizon", type=float, default=4e4, metavar="S",
                    help="horizon of the simulation checks in s (default: 4e4)")
     p.add_argument("--no-simulate", action="store_true", help="skip the simulation checks")
+    add_engine(p, what="the simulation checks")
 
 
 @_resumable("gain-study")
@@ -164,7 +164,8 @@ def _cmd_gain(args: argparse.Namespace) -> int:
     if any(len(p) != 2 for p in pairs):
         raise StudySpecError(f"gain-study: --pairs must be A:B,..., got {args.pairs!r}")
     summary = gain_study(args.config, args.out, pairs=pairs, n=args.points, decades=(lo, hi), horizon=args.horizon,
-                         simulate=not args.no_simulate, figures=not args.no_figures, **_run_kwargs(args))
+                         simulate=not args.no_simulate, figures=not args.no_figures, engine=args.engine,
+                         method=args.method, **_run_kwargs(args))
     if args.json:
         print_json(summary)
         return 0
@@ -178,7 +179,8 @@ def _cmd_gain(args: argparse.Namespace) -> int:
     print(f"  pair maps: {summary['pair_cases']} points ({summary['pair_errors']} errors)")
     c = summary.get("checks") or {}
     if c:
-        print(f"  simulation checks: {c['points']} runs of {c['horizon_s']:g} s; small perturbation: "
+        print(f"  simulation checks: {c['points']} runs of {c['horizon_s']:g} s ({c['engine']} engine, "
+              f"{c['method']}); small perturbation: "
               f"{c['consistent']} of {c['decisive']} decisive points consistent with the verdicts; large "
               f"perturbation: {c['large_bounded_inside']} of {c['large_inside']} certified points stay bounded")
     return 0 if summary["pair_errors"] == 0 and c.get("consistent", 0) == c.get("decisive", 0) else 1
@@ -249,12 +251,8 @@ def _add_mc_options(p: argparse.ArgumentParser) -> None:
                         f"(default: {MC_EPSILON:g}; a negative value takes the config's)")
     p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
                    help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
-    p.add_argument("--method", choices=METHODS, default=None,
-                   help="the compiled engine's integration method: auto (default: DOP853, RODAS4 where the loop "
-                        "turns stiff), dop853 (then the LSODA fallback) or rosenbrock")
-    p.add_argument("--engine", choices=ENGINES, default=None,
-                   help="who integrates: the compiled core (C, built on first use) or the Python ensemble "
-                        "(default: compiled when a C compiler is found); recorded in summary.json")
+    add_engine(p, what="the cases (the Python engine: the vectorised ensemble; dop853 hands stiff cases to "
+                        "the LSODA fallback)")
 
 
 def _mc_spec(args: argparse.Namespace, n: int, ensemble_size: int | None = None) -> MonteCarloSpec:

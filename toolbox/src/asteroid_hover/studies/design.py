@@ -50,6 +50,7 @@ from ..analysis.energy_casimir import analyse, tangent_basis
 from ..analysis.gains import common_scale, min_gains
 from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant
 from ..analysis.verdicts import EC_CERTIFIED, EC_NOT_CERTIFIED, LINEARLY_UNSTABLE, SPECTRALLY_STABLE, combined
+from ..compiled.engine import resolve_engine, resolve_method
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.equilibrium import radial_roots
@@ -459,11 +460,11 @@ def _gain_sim(params: dict, context: dict) -> dict:
     cfg = cfg.with_(initial=replace(cfg.initial, position_offset=tuple(pert["position_offset"]),
                                     rotation_deg=tuple(pert["rotation_deg"]), rate_scale=1.0, state=None))
     res = simulate(cfg, "shaping", t_end=context["horizon"], output_step=context["output_step"],
-                   rtol=context["rtol"], progress=False)
+                   rtol=context["rtol"], progress=False, engine=context["engine"], method=context["method"])
     pos, att = res.position_error, res.attitude_error_deg
     growth = float(max(pos.max() / max(pos[0], 1e-3), att.max() / max(att[0], 1e-4)))
     return {"sim_status": res.status, "sim_message": res.message[:200], "engine": res.stats["engine"],
-            "t_reached": float(res.t[-1]),
+            "method": res.stats["method"], "t_reached": float(res.t[-1]),
             "max_position_error_m": float(pos.max()), "max_attitude_error_deg": float(att.max()),
             "growth": growth if res.status == "ok" else math.inf,
             "sim_bounded": bool(res.status == "ok" and growth < context["growth_limit"])}
@@ -516,7 +517,7 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
                decades: tuple[float, float] = (-6.0, 3.0), horizon: float = 4e4, output_step: float = 100.0,
                rtol: float = 1e-8, growth_limit: float = 20.0, perturbations: Mapping[str, Mapping] | None = None,
                check_gains: Sequence[str] | None = None, simulate: bool = True, figures: bool = True,
-               **run_kwargs: Any) -> dict[str, Any]:
+               engine: str | None = None, method: str | None = None, **run_kwargs: Any) -> dict[str, Any]:
     """Gain thresholds (sign conditions of eq 61), pair maps, and simulation checks.
 
     Writes ``thresholds.csv`` (one row per gain: alone / boundary thresholds, factors),
@@ -533,7 +534,9 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
     50 x ``growth_limit`` over the horizon (must not), and the perturbation is "small"
     (the certificate and the sign conditions are local statements); ``consistent`` says
     whether the simulation agrees.  The "large" runs are reported, not judged: they show
-    how far the certified neighbourhood reaches.
+    how far the certified neighbourhood reaches.  ``engine`` and ``method`` run the simulations
+    (:func:`~asteroid_hover.sim.simulate.simulate`; resolved before any work, recorded per check
+    and in the summary).
     """
     import pandas as pd  # optional (the studies extra)
 
@@ -542,6 +545,8 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
     if check_gains is not None:
         for g in check_gains:
             resolve_name(g, [f"eta{k}" for k in GAIN_INDICES])
+    engine = resolve_engine(engine)
+    method = resolve_method(method, engine)
     base = load_base(base_path)
     setup = Setup.from_config(config_from_dict(base))
     cfg = setup.config
@@ -573,7 +578,8 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
                     cases.append({"gain": r["gain"], "side": side, "perturbation": pert, r["gain"]: float(v)})
         sim_study = Study("gain-check", gain_sim_chunk, cases, chunk_size=1,
                           context={"base": base, "horizon": horizon, "output_step": output_step, "rtol": rtol,
-                                   "growth_limit": growth_limit, "study": "gain-check",
+                                   "engine": engine, "method": method, "growth_limit": growth_limit,
+                                   "study": "gain-check",
                                    "perturbations": jsonable(perts)})
         sims = run_study(sim_study, out / "checks", **run_kwargs).table
         verdicts = []
@@ -604,13 +610,15 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
         sims["consistent"] = consistent
         keep = ["gain", "side", "perturbation", "value", "energy_casimir_stable", "linear_verdict", "max_real_part",
                 "predicted_growth", "sim_status", "sim_bounded", "growth",
-                "max_position_error_m", "max_attitude_error_deg", "t_reached", "consistent", "status", "error",
+                "max_position_error_m", "max_attitude_error_deg", "t_reached", "engine", "method", "consistent",
+                "status", "error",
                 "case_id"]
         sims = sims[[k for k in keep if k in sims.columns]]
         paths["checks"] = str(write_table(out / "checks.csv", sims))
         decided = [c for c in consistent if c is not None]
         checks_summary = {"points": len(sims), "decisive": len(decided), "consistent": int(sum(decided)),
                           "horizon_s": horizon, "growth_limit": growth_limit, "perturbations": perts,
+                          "engine": engine, "method": method,
                           "large_bounded_inside": int(((sims["perturbation"] == "large") & (sims["side"] == "inside")
                                                        & (sims["sim_bounded"] == True)).sum()),  # noqa: E712
                           "large_inside": int(((sims["perturbation"] == "large") & (sims["side"] == "inside")).sum())}
