@@ -513,6 +513,67 @@ def gain_pair_study(base: Mapping[str, Any], pairs: Sequence[tuple[str, str]], n
     return Study("gain-study", gain_pair_chunk, cases, context={"base": dict(base), "study": "gain-pairs"})
 
 
+def _gain_checks(base: Mapping[str, Any], rows: Sequence[dict], out_dir: Path,
+                 perturbations: Mapping[str, Mapping], check_gains: Sequence[str] | None,
+                 settings: dict[str, Any], run_kwargs: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+    """The gain study's simulation checks (see :func:`gain_study`): the shaping loop at 10x and
+    0.1x each finite threshold of ``rows`` from each perturbation, judged against the point's
+    verdicts; ``settings``: horizon, output_step, rtol, engine, method, growth_limit.  Returns
+    the checks' table and their summary."""
+    perts = {k: dict(v) for k, v in perturbations.items()}
+    cases = []
+    for r in rows:
+        b = r["boundary"]
+        if not math.isfinite(b) or b == 0.0 or (check_gains is not None and r["gain"] not in check_gains):
+            continue
+        inside, outside = (10 * b, 0.1 * b) if b > 0 else (0.1 * b, 10 * b)
+        for side, v in (("inside", inside), ("outside", outside)):
+            for pert in perts:
+                cases.append({"gain": r["gain"], "side": side, "perturbation": pert, r["gain"]: float(v)})
+    sim_study = Study("gain-check", gain_sim_chunk, cases, chunk_size=1,
+                      context={"base": base, **settings, "study": "gain-check", "perturbations": jsonable(perts)})
+    sims = run_study(sim_study, out_dir, **run_kwargs).table
+    verdicts = []
+    for _, c in sims.iterrows():
+        over = {c["gain"]: c[c["gain"]]}
+        cfg_c = apply_overrides(base, over)
+        etas = {f"eta{k}": cfg_c.shaping.eta(k) for k in range(1, 13)}
+        v = natural_stability(cfg_c, Shaping.from_etas(**etas))
+        verdicts.append(v)
+    sims["value"] = [c[c["gain"]] for _, c in sims.iterrows()]
+    sims["energy_casimir_stable"] = [v["energy_casimir_stable"] for v in verdicts]
+    sims["linear_verdict"] = [v["linear_verdict"] for v in verdicts]
+    sims["max_real_part"] = [v["max_real_part"] for v in verdicts]
+    sims["predicted_growth"] = np.exp(np.clip(sims["max_real_part"] * settings["horizon"], 0.0, 700.0))
+    # EC stable must stay bounded; a clearly unstable linearisation must grow.
+    consistent = []
+    for _, c in sims.iterrows():
+        if c.get("status") != "ok":
+            consistent.append(None)
+        elif c["perturbation"] != "small":
+            consistent.append(None)  # reported, not judged
+        elif c["energy_casimir_stable"]:
+            consistent.append(bool(c["sim_bounded"]))
+        elif c["linear_verdict"] == LINEARLY_UNSTABLE and c["predicted_growth"] > 50 * settings["growth_limit"]:
+            consistent.append(not bool(c["sim_bounded"]))
+        else:
+            consistent.append(None)  # not decisive: marginal spectrum or slow growth
+    sims["consistent"] = consistent
+    keep = ["gain", "side", "perturbation", "value", "energy_casimir_stable", "linear_verdict", "max_real_part",
+            "predicted_growth", "sim_status", "sim_bounded", "growth",
+            "max_position_error_m", "max_attitude_error_deg", "t_reached", "engine", "method", "consistent",
+            "status", "error", "case_id"]
+    sims = sims[[k for k in keep if k in sims.columns]]
+    decided = [c for c in consistent if c is not None]
+    checks_summary = {"points": len(sims), "decisive": len(decided), "consistent": int(sum(decided)),
+                      "horizon_s": settings["horizon"], "growth_limit": settings["growth_limit"],
+                      "perturbations": perts, "engine": settings["engine"], "method": settings["method"],
+                      "large_bounded_inside": int(((sims["perturbation"] == "large") & (sims["side"] == "inside")
+                                                   & (sims["sim_bounded"] == True)).sum()),  # noqa: E712
+                      "large_inside": int(((sims["perturbation"] == "large") & (sims["side"] == "inside")).sum())}
+    return sims, checks_summary
+
+
 def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pairs=DEFAULT_PAIRS, n: int = 41,
                decades: tuple[float, float] = (-6.0, 3.0), horizon: float = 4e4, output_step: float = 100.0,
                rtol: float = 1e-8, growth_limit: float = 20.0, perturbations: Mapping[str, Mapping] | None = None,
@@ -565,63 +626,12 @@ def gain_study(base_path: str | Path, out_dir: str | Path | None = None, *, pair
     paths["table"] = str(write_table(out / "table.csv", table))
 
     checks_summary: dict[str, Any] = {}
-    perts = {k: dict(v) for k, v in (perturbations or CHECK_PERTURBATIONS).items()}
     if simulate:
-        cases = []
-        for r in rows:
-            b = r["boundary"]
-            if not math.isfinite(b) or b == 0.0 or (check_gains is not None and r["gain"] not in check_gains):
-                continue
-            inside, outside = (10 * b, 0.1 * b) if b > 0 else (0.1 * b, 10 * b)
-            for side, v in (("inside", inside), ("outside", outside)):
-                for pert in perts:
-                    cases.append({"gain": r["gain"], "side": side, "perturbation": pert, r["gain"]: float(v)})
-        sim_study = Study("gain-check", gain_sim_chunk, cases, chunk_size=1,
-                          context={"base": base, "horizon": horizon, "output_step": output_step, "rtol": rtol,
-                                   "engine": engine, "method": method, "growth_limit": growth_limit,
-                                   "study": "gain-check",
-                                   "perturbations": jsonable(perts)})
-        sims = run_study(sim_study, out / "checks", **run_kwargs).table
-        verdicts = []
-        for _, c in sims.iterrows():
-            over = {c["gain"]: c[c["gain"]]}
-            cfg_c = apply_overrides(base, over)
-            etas = {f"eta{k}": cfg_c.shaping.eta(k) for k in range(1, 13)}
-            v = natural_stability(cfg_c, Shaping.from_etas(**etas))
-            verdicts.append(v)
-        sims["value"] = [c[c["gain"]] for _, c in sims.iterrows()]
-        sims["energy_casimir_stable"] = [v["energy_casimir_stable"] for v in verdicts]
-        sims["linear_verdict"] = [v["linear_verdict"] for v in verdicts]
-        sims["max_real_part"] = [v["max_real_part"] for v in verdicts]
-        sims["predicted_growth"] = np.exp(np.clip(sims["max_real_part"] * horizon, 0.0, 700.0))
-        # EC stable must stay bounded; a clearly unstable linearisation must grow.
-        consistent = []
-        for _, c in sims.iterrows():
-            if c.get("status") != "ok":
-                consistent.append(None)
-            elif c["perturbation"] != "small":
-                consistent.append(None)  # reported, not judged
-            elif c["energy_casimir_stable"]:
-                consistent.append(bool(c["sim_bounded"]))
-            elif c["linear_verdict"] == LINEARLY_UNSTABLE and c["predicted_growth"] > 50 * growth_limit:
-                consistent.append(not bool(c["sim_bounded"]))
-            else:
-                consistent.append(None)  # not decisive: marginal spectrum or slow growth
-        sims["consistent"] = consistent
-        keep = ["gain", "side", "perturbation", "value", "energy_casimir_stable", "linear_verdict", "max_real_part",
-                "predicted_growth", "sim_status", "sim_bounded", "growth",
-                "max_position_error_m", "max_attitude_error_deg", "t_reached", "engine", "method", "consistent",
-                "status", "error",
-                "case_id"]
-        sims = sims[[k for k in keep if k in sims.columns]]
+        sims, checks_summary = _gain_checks(base, rows, out / "checks", perturbations or CHECK_PERTURBATIONS,
+                                            check_gains, dict(horizon=horizon, output_step=output_step, rtol=rtol,
+                                                              engine=engine, method=method,
+                                                              growth_limit=growth_limit), run_kwargs)
         paths["checks"] = str(write_table(out / "checks.csv", sims))
-        decided = [c for c in consistent if c is not None]
-        checks_summary = {"points": len(sims), "decisive": len(decided), "consistent": int(sum(decided)),
-                          "horizon_s": horizon, "growth_limit": growth_limit, "perturbations": perts,
-                          "engine": engine, "method": method,
-                          "large_bounded_inside": int(((sims["perturbation"] == "large") & (sims["side"] == "inside")
-                                                       & (sims["sim_bounded"] == True)).sum()),  # noqa: E712
-                          "large_inside": int(((sims["perturbation"] == "large") & (sims["side"] == "inside")).sum())}
     if figures:
         paths.update(_plot_gain_pairs(table, cfg, out))
     summary = {
