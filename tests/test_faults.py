@@ -1,9 +1,10 @@
 """Bad input and interrupts (issue 16): exit 2 naming the field, Ctrl-C keeps what is done.
 
 * ``test_malformed_config``: 41 malformed configs and options (and a non-UTF-8 file:
-  ``test_non_utf8_config``), each through the CLI as a user runs it; every one exits 2 with exactly one stderr line ``asteroid-hover: error:``
-  naming the right field (or the option typed), no traceback and no numpy RuntimeWarning,
-  and the commands that build FMUs fail before building them.
+  ``test_non_utf8_config``), each through the CLI as a user runs it; every one exits 2
+  with exactly one stderr line ``asteroid-hover: error:`` naming the right field (or the
+  option typed), no traceback and no numpy RuntimeWarning, and the commands that build
+  FMUs fail before building them.
 * Interrupts: Ctrl-C (SIGINT) of ``simulate``, ``cosim`` and a study exits 130 with one
   line saying what was kept and how to resume, no traceback, no crash; a study's pool
   workers exit when its main process is killed; a corrupt line of ``results.jsonl`` is
