@@ -18,6 +18,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -256,6 +257,24 @@ def test_cache_rebuilds_when_the_sources_change(tmp_path, monkeypatch):
     assert sorted(p.name for p in cache.iterdir()) == sorted([first.name, second.name])  # no temporary left
     monkeypatch.setenv(build.CACHE_ENV, str(tmp_path / "elsewhere"))
     assert build.cache_dir() == tmp_path / "elsewhere"
+
+
+def test_cache_prunes_libraries_unused_for_a_month(tmp_path):
+    """A build removes the other libraries unused for PRUNE_DAYS; a use counts as use (not rebuilt)."""
+    if build.compiler() is None:
+        pytest.skip("no C compiler")
+    src, cache = _stub_sources(tmp_path / "src"), tmp_path / "cache"
+    old = build.build_library(src, cache)
+    (src / "ah_model.h").write_text("/* changed */\n")
+    recent = build.build_library(src, cache)
+    month = time.time() - (build.PRUNE_DAYS + 1) * 86400.0
+    for lib in (old, recent):
+        os.utime(lib, (month, month))
+    (src / "ah_model.h").write_text("/* stub */\n")
+    assert build.build_library(src, cache) == old  # used again: touched, not rebuilt
+    (src / "ah_model.h").write_text("/* third */\n")
+    third = build.build_library(src, cache)
+    assert sorted(p.name for p in cache.iterdir()) == sorted([old.name, third.name])  # the unused one is gone
 
 
 def test_concurrent_first_builds_both_succeed(tmp_path):

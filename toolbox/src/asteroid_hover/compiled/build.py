@@ -19,7 +19,10 @@ the file name carries the sha256 of the C sources, the compiler (its path and it
 ``--version``) and the flags, so that a changed source or another compiler builds a new
 library and never loads a stale one.  A build goes to a temporary file in the cache folder
 and is renamed into place (atomic on one file system): two processes building at once both
-succeed and load a complete library.
+succeed and load a complete library.  Each use touches the library's file; a build
+removes the libraries of other sources, compilers or flags not used for :data:`PRUNE_DAYS`
+days (a library in use by another process stays readable where the system allows its
+removal, and is kept where it does not).
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 import warnings
 from pathlib import Path
 
@@ -41,7 +45,7 @@ import platformdirs
 from ..codegen import C_DIR
 
 __all__ = ["SOURCES", "HEADERS", "FLAGS", "CACHE_ENV", "BuildError", "CompiledEngineWarning", "compiler",
-           "cache_dir", "library_path", "build_library", "load_library"]
+           "cache_dir", "library_path", "build_library", "load_library", "PRUNE_DAYS"]
 
 #: The C files of the library (in ``codegen/c``) and the headers they include.
 SOURCES = ("ah_equations.c", "ah_dop853.c", "ah_rosenbrock.c", "ah_closed_loop_jac.c", "ah_stiff_choice.c",
@@ -52,6 +56,8 @@ HEADERS = ("ah_equations.h", "ah_ode.h", "ah_dop853.h", "ah_rosenbrock.h", "ah_c
 #: multiply-adds, so that the arithmetic is that of the source on every target (the noise
 #: generator matches core.sensing bit for bit).
 FLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
+#: A cached library of other sources unused for this many days is removed by the next build.
+PRUNE_DAYS = 30
 #: Environment variable naming the cache folder.
 CACHE_ENV = "ASTEROID_HOVER_CACHE"
 _SUFFIX = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
@@ -118,6 +124,7 @@ def build_library(source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
         raise BuildError(f"CC={cc_env!r} is not found" if cc_env else "no C compiler (cc, gcc, clang) on the PATH")
     path = library_path(cc, Path(source_dir), cache)
     if path.exists():
+        os.utime(path)  # its last use, for the pruning of other builds
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp" + _SUFFIX, dir=path.parent)
@@ -133,7 +140,19 @@ def build_library(source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+    _prune(path)
     return path
+
+
+def _prune(keep: Path) -> None:
+    """Remove the cache's other libraries (and left-over temporary files) unused for PRUNE_DAYS."""
+    cutoff = time.time() - PRUNE_DAYS * 86400.0
+    for old in keep.parent.glob("libah_loop-*"):
+        try:
+            if old != keep and old.stat().st_mtime < cutoff:
+                old.unlink()
+        except OSError:  # gone already, or loaded elsewhere where the system forbids removal
+            pass
 
 
 _LOCK = threading.Lock()
