@@ -46,12 +46,16 @@ import numpy as np
 from tqdm.auto import tqdm
 
 # The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
+from .core.components import checked_inputs, checked_measurement
 from .core.effort import held_effort
 from .core.scenarios import COUPLINGS
 
-__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled", "interruptible", "stop_requested"]
+__all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled", "communication_steps", "checked_jacobi_initial",
+           "progress_bar", "NON_FINITE_STATE", "interruptible", "stop_requested"]
 
 _STOP = threading.Event()
+#: Why a plant's step failed when it returned a non-finite state (the master's own check).
+NON_FINITE_STATE = "non-finite state returned"
 
 
 @contextmanager
@@ -124,6 +128,65 @@ class CoupledRun:
     status: str = "ok"
     message: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def finished(cls, t: np.ndarray, z: np.ndarray, u: np.ndarray, applied: np.ndarray, stats: dict[str, Any],
+                 wall0: float, error: ComponentError | None = None, interrupted: bool = False) -> "CoupledRun":
+        """A master's run from its recorded points (at least one) and every input applied.
+
+        Parameters
+        ----------
+        t, z, u : ndarray (n,), (n, 18), (n, 6)
+            The recorded communication points: time, plant outputs, input held from there.
+        applied : ndarray (steps, 6)
+            Every input held, one per communication step done (the effort integrals).
+        stats : dict
+            The master's counters (``steps``, ``plant_steps``, ``rollbacks``, ``coupling``,
+            ``step_s``); the effort figures of :func:`~.core.effort.held_effort`, ``wall_s``
+            and, on a failure, ``failed_component`` and ``failed_at_s`` are added.
+        wall0 : float
+            ``time.perf_counter()`` at the start.
+        error : ComponentError, optional
+            What ended the run (status "incomplete", its text the message).
+        interrupted : bool
+            Ctrl-C ended it (status "interrupted").
+        """
+        status, message = "ok", ""
+        if error is not None:
+            status, message = "incomplete", str(error)
+            stats["failed_component"], stats["failed_at_s"] = error.component, error.t
+        elif interrupted:
+            status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t[-1]:g} s"
+        stats.update(held_effort(applied, stats["step_s"]))
+        stats["wall_s"] = _time.perf_counter() - wall0
+        return cls(t, z, u, status, message, stats)
+
+
+def communication_steps(coupling: str, t_end: float, step: float) -> int:
+    """The number of communication steps of size ``step`` over [0, t_end] (at least one; ValueError
+    for an unknown ``coupling`` or a step that is not a finite number > 0)."""
+    if coupling not in COUPLINGS:
+        raise ValueError(f"coupling: must be one of {COUPLINGS}, got {coupling!r}")
+    if not (step > 0 and np.isfinite(step)):
+        raise ValueError(f"step: must be a finite number > 0, got {step}")
+    return max(1, int(round(t_end / step)))
+
+
+def checked_jacobi_initial(initial_z: Any, initial_u: Any) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``jacobi_initial_z`` (18 finite numbers) and ``jacobi_initial_u`` (6), or None (ValueError naming the field)."""
+    out = []
+    for name, value, check in (("jacobi_initial_z", initial_z, checked_measurement),
+                               ("jacobi_initial_u", initial_u, checked_inputs)):
+        try:
+            out.append(None if value is None else np.array(check(value)))
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
+    return out[0], out[1]
+
+
+def progress_bar(n_steps: int, coupling: str, progress: bool) -> tqdm:
+    """The master's progress bar over ``n_steps`` communication steps (shown after 1 s, if ``progress``)."""
+    return tqdm(total=n_steps, disable=not progress, delay=1.0, unit="step", desc=f"cosim {coupling}")
 
 
 def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
@@ -239,14 +302,11 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         component and time; the samples up to the last good step are kept.  The
         ``stats`` hold the effort figures of :func:`~.core.effort.held_effort`.
     """
-    if coupling not in COUPLINGS:
-        raise ValueError(f"coupling: must be one of {COUPLINGS}, got {coupling!r}")
-    if not (step > 0 and np.isfinite(step)):
-        raise ValueError(f"step: must be a finite number > 0, got {step}")
-    n_steps = max(1, int(round(t_end / step)))
+    n_steps = communication_steps(coupling, t_end, step)
+    jacobi_initial_z, jacobi_initial_u = checked_jacobi_initial(jacobi_initial_z, jacobi_initial_u)
     times, states, controls, applied = [], [], [], []
     stats: dict[str, Any] = {"steps": 0, "plant_steps": 0, "rollbacks": 0, "coupling": coupling, "step_s": step}
-    status, message = "ok", ""
+    error, interrupted = None, False
     wall0 = _time.perf_counter()
     t = 0.0
     z = _guard(plant.name, t, plant.read_outputs)
@@ -256,7 +316,7 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         scheme = _PredictorCorrector(plant, controller, step, stats)
     else:
         scheme = _GaussSeidel(plant, controller, step)
-    bar = tqdm(total=n_steps, disable=not progress, delay=1.0, unit="step", desc=f"cosim {coupling}")
+    bar = progress_bar(n_steps, coupling, progress)
     try:
         for k in range(n_steps):
             t = k * step
@@ -270,9 +330,10 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
             _guard(plant.name, t, plant.set_inputs, u)
             _guard(plant.name, t, plant.do_step, t, step)
             scheme.after_plant_step(t)
-            z = _guard(plant.name, t, plant.read_outputs)
-            if not np.all(np.isfinite(z)):
-                raise ComponentError(plant.name, t, "non-finite state returned")
+            z_new = _guard(plant.name, t, plant.read_outputs)
+            if not np.all(np.isfinite(z_new)):  # z stays the last good point
+                raise ComponentError(plant.name, t, NON_FINITE_STATE)
+            z = z_new
             applied.append(u)
             stats["plant_steps"] += 1
             stats["steps"] += 1
@@ -286,15 +347,12 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
             times.append(t)
             states.append(z)
             controls.append(controls[-1])
-        status, message = "incomplete", str(exc)
-        stats["failed_component"] = exc.component
-        stats["failed_at_s"] = exc.t
+        error = exc
     except KeyboardInterrupt:  # Ctrl-C: keep the communication points done
-        status, message = "interrupted", f"interrupted (Ctrl-C) at t = {times[-1] if times else 0.0:g} s"
+        interrupted = True
     finally:
         bar.close()
-    stats.update(held_effort(np.array(applied), step))
-    stats["wall_s"] = _time.perf_counter() - wall0
     if not times:
         times, states, controls = [0.0], [z], [np.zeros(6)]
-    return CoupledRun(np.array(times), np.array(states), np.array(controls), status, message, stats)
+    return CoupledRun.finished(np.array(times), np.array(states), np.array(controls),
+                               np.array(applied).reshape(-1, 6), stats, wall0, error, interrupted)

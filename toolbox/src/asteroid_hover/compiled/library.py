@@ -1,9 +1,10 @@
 """The compiled library's C types and functions (ctypes), and the Python objects in C form.
 
-The struct declarations mirror ``ah_model.h``, ``ah_dop853.h`` and ``ah_loop.h``; their
-sizes are checked against the library's own (``ah_loop_sizes``) when it is loaded, so a
-mismatch fails at once instead of corrupting memory.  The array sizes and offsets come
-from the generated header ``ah_equations.h`` (``AH_NK``, ``AH_G_*``, ...), the one layout.
+The struct declarations mirror ``ah_model.h``, ``ah_dop853.h``, ``ah_loop.h`` and
+``ah_coupled.h``; their sizes are checked against the library's own (``ah_loop_sizes``,
+``ah_coupled_sizes``) when it is loaded, so a mismatch fails at once instead of corrupting
+memory.  The array sizes and offsets come from the generated header ``ah_equations.h``
+(``AH_NK``, ``AH_G_*``, ...), the one layout.
 
 A ctypes call releases the GIL for its duration: threads calling the library share the
 work of a batch.
@@ -22,9 +23,10 @@ from ..core.controllers import LAW_CODES, HoveringController
 from ..core.params import GAIN_INDICES
 from .build import load_library
 
-__all__ = ["DEFINES", "NK", "NG", "NS", "NX", "N_NOISE", "ODE_MAX", "MSG", "STATUS_NAMES", "STATUS_CODES",
+__all__ = ["DEFINES", "COUPLED", "NK", "NG", "NS", "NX", "N_NOISE", "ODE_MAX", "MSG", "STATUS_NAMES", "STATUS_CODES",
            "Reference", "Controller", "Dop853", "Counters", "Plant", "LoopCase", "LoopSpec", "LoopResult",
-           "LoopControl", "library", "unsupported", "model_constants", "controller_struct", "pointer"]
+           "LoopControl", "CoupledSpec", "CoupledResult", "library", "unsupported", "model_constants",
+           "controller_struct", "pointer"]
 
 #: The #defines of the generated header (names -> text).
 DEFINES = dict(re.findall(r"#define (AH_\w+) (\S+)", (C_DIR / "ah_equations.h").read_text(encoding="utf-8")))
@@ -33,6 +35,9 @@ NK, NG, NS, NX, N_NOISE = (int(DEFINES[n]) for n in ("AH_NK", "AH_NG", "AH_NS", 
 #: AH_ODE_MAX (ah_ode.h) and AH_MSG (ah_model.h).
 ODE_MAX = int(re.search(r"#define AH_ODE_MAX (\d+)", (C_DIR / "ah_ode.h").read_text(encoding="utf-8")).group(1))
 MSG = int(re.search(r"#define AH_MSG (\d+)", (C_DIR / "ah_model.h").read_text(encoding="utf-8")).group(1))
+#: The constants of the C master (ah_coupled.h): AH_SCHEME_*, AH_COUPLED_* (statuses) and AH_FAIL_*.
+COUPLED = {name: int(value) for name, value in
+           re.findall(r"(AH_(?:SCHEME|COUPLED|FAIL)_\w+) = (\d+)", (C_DIR / "ah_coupled.h").read_text(encoding="utf-8"))}
 #: A run's status codes (AH_ODE_* of ah_ode.h, AH_LOOP_* of ah_loop.h).
 STATUS_NAMES = {0: "ok", 1: "collapse", 2: "budget", 3: "non-finite", 4: "interrupted", 5: "invalid"}
 #: The status codes by name.
@@ -82,6 +87,18 @@ class LoopControl(ctypes.Structure):
     _fields_ = [("stop", ctypes.c_int), ("intervals", ctypes.c_long), ("cases", ctypes.c_long)]
 
 
+class CoupledSpec(ctypes.Structure):
+    _fields_ = [("scheme", ctypes.c_int), ("h", D), ("n_steps", ctypes.c_long), ("record_every", ctypes.c_long),
+                ("have_initial_z", ctypes.c_int), ("have_initial_u", ctypes.c_int), ("initial_z", D * 18),
+                ("initial_u", D * 6)]
+
+
+class CoupledResult(ctypes.Structure):
+    _fields_ = [("status", ctypes.c_int), ("failure", ctypes.c_int), ("failed_at", D), ("bad", D * 18),
+                ("n_recorded", ctypes.c_long), ("steps", ctypes.c_long), ("plant_steps", ctypes.c_long),
+                ("rollbacks", ctypes.c_long), ("message", ctypes.c_char * MSG)]
+
+
 _P = ctypes.POINTER
 _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "ah_loop_run": (ctypes.c_int, [_P(LoopCase), _P(LoopSpec), _P(D), _P(D), _P(LoopResult), _P(LoopControl)]),
@@ -95,8 +112,13 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "ah_plant_step": (ctypes.c_int, [_P(Plant), D, D, ctypes.c_char_p, ctypes.c_size_t]),
     "ah_controller_output": (None, [_P(Controller), D, _P(D), _P(D)]),
     "ah_controller_step": (ctypes.c_int, [_P(Controller), D, D, _P(D), ctypes.c_char_p, ctypes.c_size_t]),
+    "ah_coupled_run": (ctypes.c_int, [_P(Plant), _P(Controller), _P(D), _P(CoupledSpec), _P(D), _P(D), _P(D), _P(D),
+                                      _P(CoupledResult), _P(LoopControl)]),
+    "ah_coupled_sizes": (None, [_P(ctypes.c_size_t)]),
 }
-_STRUCTS = (LoopCase, LoopSpec, LoopResult, LoopControl, Plant, Controller)
+#: The shared structs, in the order each size function of the library lists them.
+_SIZES = {"ah_loop_sizes": (LoopCase, LoopSpec, LoopResult, LoopControl, Plant, Controller),
+          "ah_coupled_sizes": (CoupledSpec, CoupledResult)}
 
 
 def library() -> ctypes.CDLL | None:
@@ -106,12 +128,13 @@ def library() -> ctypes.CDLL | None:
         for name, (restype, argtypes) in _SIGNATURES.items():
             fn = getattr(lib, name)
             fn.restype, fn.argtypes = restype, argtypes
-        sizes = (ctypes.c_size_t * len(_STRUCTS))()
-        lib.ah_loop_sizes(sizes)
-        ours = [ctypes.sizeof(s) for s in _STRUCTS]
-        if list(sizes) != ours:
-            raise RuntimeError(f"asteroid_hover.compiled: the C structs ({list(sizes)} bytes) and their ctypes "
-                               f"declarations ({ours} bytes) differ: {', '.join(s.__name__ for s in _STRUCTS)}")
+        for function, structs in _SIZES.items():
+            sizes = (ctypes.c_size_t * len(structs))()
+            getattr(lib, function)(sizes)
+            ours = [ctypes.sizeof(s) for s in structs]
+            if list(sizes) != ours:
+                raise RuntimeError(f"asteroid_hover.compiled: the C structs ({list(sizes)} bytes) and their ctypes "
+                                   f"declarations ({ours} bytes) differ: {', '.join(s.__name__ for s in structs)}")
         lib._ah_checked = True
     return lib
 

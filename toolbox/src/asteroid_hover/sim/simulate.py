@@ -38,6 +38,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..compiled.components import CompiledController, CompiledPlant
+from ..compiled.coupled import run_coupled_compiled
 from ..compiled.engine import resolve_engine, resolve_method
 from ..compiled.loop import METHOD_NAMES, Grid, LoopRuns, RunOptions, run_cases
 from ..core.components import ControllerComponent, PlantComponent
@@ -191,18 +192,20 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
                      rtol: float = PLANT_RTOL, progress: bool = False,
                      engine: str | None = None) -> SimulationResult:
     """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling`` (``engine``:
-    see :func:`simulate`; compiled: the components in C, the same Python master)."""
+    see :func:`simulate`; compiled: the components and the master in C, one call, the run of the
+    Python master on those components bit for bit)."""
     engine = resolve_engine(engine, controller)
     if engine == "compiled":
         plant, ctrl = CompiledPlant(controller.model, z0, controller.equilibrium, rtol=rtol), \
             CompiledController(controller)
+        master = run_coupled_compiled
     else:
         plant, ctrl = PlantComponent(controller.model, z0, controller.equilibrium, rtol=rtol), \
             ControllerComponent(controller)
+        master = run_coupled
     h = float(scenario.sample_step)
     record_every = max(1, int(round(scenario.output_step / h)))
-    run = run_coupled(plant, ctrl, scenario.t_end, h, scenario.coupling, record_every=record_every,
-                      progress=progress)
+    run = master(plant, ctrl, scenario.t_end, h, scenario.coupling, record_every=record_every, progress=progress)
     nfev = plant.nfev if engine == "compiled" else plant.integrator.nfev
     stats = dict(run.stats, mode="sampled", engine=engine, method="dop853", rtol=rtol, rhs_evaluations=nfev)
     status = run.status if run.status in ("ok", "interrupted") else "failed"
