@@ -25,6 +25,8 @@ import pytest
 
 from asteroid_hover.codegen import C_DIR
 from asteroid_hover.compiled import build, library as L
+from asteroid_hover.compiled.components import CompiledController, CompiledPlant
+from asteroid_hover.compiled.coupled import run_coupled_compiled
 from asteroid_hover.compiled.engine import resolve_engine
 from asteroid_hover.compiled.loop import Grid, RunOptions, run_cases
 from asteroid_hover.core.components import STATE_SCALE
@@ -33,6 +35,7 @@ from asteroid_hover.core.params import ParameterError, Shaping
 from asteroid_hover.core.scenarios import get_scenario
 from asteroid_hover.core.sensing import counter_normals
 from asteroid_hover.core.setup import Setup
+from asteroid_hover.coupling import run_coupled
 from asteroid_hover.sim.ensemble import PlantBatch, run_closed_loop
 from asteroid_hover.sim.simulate import simulate, simulate_continuous
 from asteroid_hover.studies import montecarlo as mc
@@ -152,6 +155,126 @@ def test_failure_and_its_message_as_python(lib, setup):
     c = simulate(exact, "full", t_end=2e4, engine="compiled")
     assert c.status == "failed" and "step size collapsed" in c.message and "not smooth" in c.message
     assert 1e4 < c.t[-1] < 2e4 and np.all(np.isfinite(c.z))
+
+
+# ------------------------------------------------------------------ the co-simulation master in C
+def _compiled_components(setup: Setup, law: str, **plant_options):
+    ctrl = setup.controller(law)
+    return CompiledPlant(ctrl.model, setup.z0, ctrl.equilibrium, **plant_options), CompiledController(ctrl)
+
+
+def _both_masters(setup: Setup, law: str, t_end: float, step: float, coupling: str, plant_options=None, **kw):
+    """The Python master and the C master, each on its own fresh compiled components: the runs and the
+    components' whole C state afterwards (plant struct with its work counters, controller struct and inputs)."""
+    out = []
+    for master in (run_coupled, run_coupled_compiled):
+        plant, ctrl = _compiled_components(setup, law, **(plant_options or {}))
+        run = master(plant, ctrl, t_end, step, coupling, **kw)
+        out.append((run, bytes(plant._p), bytes(ctrl._c), ctrl._z.tobytes()))
+    return out
+
+
+def _assert_same_run(py, c):
+    (a, *state_a), (b, *state_b) = py, c
+    assert (a.status, a.message) == (b.status, b.message)
+    for name in ("t", "z", "u"):  # bit for bit (NaN where NaN)
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    drop = {"wall_s"}
+    assert {k: v for k, v in a.stats.items() if k not in drop} == {k: v for k, v in b.stats.items() if k not in drop}
+    assert state_a == state_b  # the components are left as the Python master leaves them
+
+
+@pytest.mark.parametrize("coupling", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
+@pytest.mark.parametrize("law", ["paper", "robust"])
+def test_c_master_is_the_python_master_bit_for_bit(lib, setup, coupling, law):
+    """The same component calls in the same order on the same C structs: the same run bit for bit
+    (t, z, u, the effort figures and counters, the final C states), the robust law's internal states
+    (the controller's do_step) included; 3000 steps, the last point off the recording grid."""
+    py, c = _both_masters(setup, law, 3000.0, 1.0, coupling, record_every=7)
+    _assert_same_run(py, c)
+    run = c[0]
+    assert run.status == "ok" and run.t[-1] == 3000.0 and run.t[-2] == 2996.0 and run.stats["steps"] == 3000
+    pc = coupling == "predictor-corrector"
+    assert run.stats["plant_steps"] == 3000 * (2 if pc else 1) and run.stats["rollbacks"] == (3000 if pc else 0)
+
+
+@pytest.mark.parametrize("given", ["z", "u", "z and u"])
+def test_c_master_jacobi_initial_values(lib, setup, given):
+    """zoh-jacobi's values over the first step (libcosim's propagation, or given): as the Python master."""
+    kw = {}
+    if "z" in given:
+        kw["jacobi_initial_z"] = setup.z0 + 1e-3 * STATE_SCALE * np.sin(np.arange(18))
+    if "u" in given:
+        kw["jacobi_initial_u"] = np.array([1e-3, -2e-3, 3e-3, 0.05, -0.1, 0.02])
+    py, c = _both_masters(setup, "robust", 1000.0, 1.0, "zoh-jacobi", record_every=3, **kw)
+    _assert_same_run(py, c)
+    default, _ = _both_masters(setup, "robust", 1000.0, 1.0, "zoh-jacobi", record_every=3)
+    assert c[0].status == "ok" and not np.array_equal(default[0].u[0], c[0].u[0])
+
+
+@pytest.mark.parametrize("coupling, case", [(c, case) for case in ("diverging h = 100 s", "rtol 1e-30")
+                                             for c in ("zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector")]
+                         + [("zoh-jacobi", "NaN inputs")])
+def test_c_master_failures_as_python(lib, setup, coupling, case):
+    """A failing component ends both masters at the same call: the same status, the same message
+    (component, time, reason), the same samples (the last good point kept) and effort so far.
+    h = 100 s makes the paper's law's sampled loop unstable (a mode growing like omega^2 h): the plant's
+    step collapses a few hundred seconds in, off the recording grid; rtol 1e-30 fails the first
+    step (the predictor-corrector's in its prediction, before any point is recorded); zero initial
+    Jacobi inputs (fmpy's SSP runner's) give the law NaN at R = 0: the plant refuses its inputs."""
+    step, kw, options = 1.0, {"record_every": 3}, None
+    if case == "diverging h = 100 s":
+        step = 100.0
+    elif case == "rtol 1e-30":
+        options = {"rtol": 1e-30}
+    else:
+        kw["jacobi_initial_z"] = np.zeros(18)
+    py, c = _both_masters(setup, "paper", 2e4, step, coupling, options, **kw)
+    _assert_same_run(py, c)
+    run = c[0]
+    assert run.status == "incomplete" and run.message.startswith("plant (compiled) failed at t = ")
+    assert run.stats["failed_component"] == "plant (compiled)" and np.all(np.isfinite(run.z))
+    if case == "diverging h = 100 s":
+        assert "step size collapsed" in run.message and run.t[-1] == run.stats["failed_at_s"] > 100.0
+        assert run.t[-1] % (3 * step) != 0.0  # the kept last good point is off the recording grid
+    elif case == "NaN inputs":
+        assert "ValueError: inputs: non-finite value in T[1]" in run.message and np.all(np.isnan(run.u[0]))
+
+
+def test_c_master_interrupted_by_ctrl_c(lib, setup):
+    """Ctrl-C within coupling.interruptible stops the C master before its next step (the calling thread
+    relays it): status interrupted, the points done kept, each as in an uninterrupted run."""
+    import signal
+    import threading
+
+    from asteroid_hover.coupling import interruptible
+
+    plant, ctrl = _compiled_components(setup, "damping")
+    timer = threading.Timer(0.05, lambda: os.kill(os.getpid(), signal.SIGINT))
+    with interruptible():
+        timer.start()
+        run = run_coupled_compiled(plant, ctrl, 2e5, 1.0, "zoh-gauss-seidel", record_every=10, progress=True)
+    timer.join()
+    n, steps = run.t.size, run.stats["steps"]
+    assert run.status == "interrupted" and run.message == f"interrupted (Ctrl-C) at t = {run.t[-1]:g} s"
+    assert 0 < steps < 2e5 and n == (steps + 9) // 10
+    plant, ctrl = _compiled_components(setup, "damping")
+    whole = run_coupled_compiled(plant, ctrl, steps * 1.0, 1.0, "zoh-gauss-seidel", record_every=10)
+    assert np.array_equal(whole.t[:n], run.t) and np.array_equal(whole.z[:n], run.z)
+    assert whole.stats["torque_impulse_Nms"] == run.stats["torque_impulse_Nms"]
+
+
+def test_c_master_bad_arguments(lib, setup):
+    plant, ctrl = _compiled_components(setup, "damping")
+    with pytest.raises(ValueError, match="record_every: must be an integer >= 1"):
+        run_coupled_compiled(plant, ctrl, 10.0, 1.0, record_every=0)
+    with pytest.raises(ValueError, match="coupling: must be one of"):
+        run_coupled_compiled(plant, ctrl, 10.0, 1.0, "jacobi")
+    bad = np.zeros(6)
+    bad[4] = np.nan
+    for master in (run_coupled, run_coupled_compiled):
+        with pytest.raises(ValueError, match=r"jacobi_initial_u: inputs: non-finite value in F\[2\]"):
+            master(plant, ctrl, 10.0, 1.0, "zoh-jacobi", jacobi_initial_u=bad)
 
 
 def test_noise_is_drawn_bit_for_bit(lib):
