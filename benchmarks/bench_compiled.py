@@ -15,11 +15,21 @@
    ``run_closed_loop(engine="compiled")`` on 1 and on ``--threads`` threads (wall and CPU time:
    on a loaded machine the threads may not get two cores).
 
+5. ``sampled``: the paper's full-law scenario sampled at h = 1 s, coupled by the
+   predictor-corrector (rtol 1e-11, output every 20 s; ``--horizons``, default 2e4 and 2e5 s)
+   under three masters: the Python master (``coupling.run_coupled``) on the Python components,
+   the Python master on the compiled components, and the C master
+   (``compiled.coupled.run_coupled_compiled``) on the compiled components: us per
+   communication step, their ratios, and whether the C master's run is the Python master's on
+   the same components bit for bit.  ``--python-horizon`` caps the horizon of the first
+   (slowest: 2e5 s takes minutes).
+
 The machine is shared: the ratios (both sides measured in the same run) are the figures;
 the load average is recorded.  Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_compiled.py [--only rhs,scenario,solve_ivp,ensemble]
-        [--subset 4] [--n 1000] [--threads 2] [--out build/bench]
+    .venv/bin/python benchmarks/bench_compiled.py [--only rhs,scenario,solve_ivp,ensemble,sampled]
+        [--subset 4] [--n 1000] [--threads 2] [--horizons 2e4,2e5] [--python-horizon 2e5]
+        [--out build/bench]
 
 Writes ``<out>/bench_compiled.json``.
 """
@@ -37,10 +47,15 @@ from pathlib import Path
 import numpy as np
 
 from asteroid_hover.compiled import library as L
+from asteroid_hover.compiled.components import CompiledController, CompiledPlant
+from asteroid_hover.compiled.coupled import run_coupled_compiled
+from asteroid_hover.core.components import ControllerComponent, PlantComponent
 from asteroid_hover.core.components import STATE_SCALE
+from asteroid_hover.core.scenarios import PLANT_RTOL, get_scenario
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.io import jsonable
 from asteroid_hover.sim.ensemble import PlantBatch, reference_solve_ivp, run_closed_loop
+from asteroid_hover.coupling import run_coupled
 from asteroid_hover.sim.simulate import simulate
 from asteroid_hover.studies import montecarlo as mc
 
@@ -135,12 +150,52 @@ def bench_ensemble(setup: Setup, n: int, threads: int) -> dict:
     return out
 
 
+#: The sampled masters: (components, master) by name.
+MASTERS = {"python_master_python_components": ((PlantComponent, ControllerComponent), run_coupled),
+           "python_master_compiled_components": ((CompiledPlant, CompiledController), run_coupled),
+           "c_master": ((CompiledPlant, CompiledController), run_coupled_compiled)}
+
+
+def bench_sampled(setup: Setup, horizons: list[float], python_horizon: float) -> dict:
+    out = {}
+    for t_end in horizons:
+        sc = get_scenario(setup.config, "full", t_end=t_end, sample_step=1.0, coupling="predictor-corrector")
+        ctrl = setup.scenario_controller(sc)
+        h = float(sc.sample_step)
+        record_every = max(1, int(round(sc.output_step / h)))
+        row: dict = {"scenario": "full", "coupling": sc.coupling, "step_s": h, "horizon_s": t_end}
+        runs = {}
+        for name, ((plant_cls, ctrl_cls), master) in MASTERS.items():
+            if name == "python_master_python_components" and t_end > python_horizon:
+                continue
+            plant, comp = plant_cls(ctrl.model, setup.z0, ctrl.equilibrium, rtol=PLANT_RTOL), ctrl_cls(ctrl)
+            t0 = time.perf_counter()
+            run = master(plant, comp, t_end, h, sc.coupling, record_every=record_every)
+            wall = time.perf_counter() - t0
+            runs[name] = run
+            row[name] = {"wall_s": wall, "us_per_step": 1e6 * wall / run.stats["steps"], "status": run.status,
+                         "steps": run.stats["steps"], "load_after": _load()}
+        c, pm = runs["c_master"], runs["python_master_compiled_components"]
+        row["c_master_bit_identical"] = bool(np.array_equal(c.z, pm.z) and np.array_equal(c.u, pm.u)
+                                             and c.stats["torque_impulse_Nms"] == pm.stats["torque_impulse_Nms"])
+        for name in runs.keys() - {"c_master"}:
+            row[f"ratio_{name}_over_c_master"] = row[name]["wall_s"] / row["c_master"]["wall_s"]
+        if "python_master_python_components" in runs:
+            py = runs["python_master_python_components"]
+            row["python_components_max_difference_over_scale"] = float(np.max(np.abs(py.z - c.z) / STATE_SCALE))
+        out[f"{t_end:g}"] = row
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", default="rhs,scenario,solve_ivp,ensemble")
+    ap.add_argument("--only", default="rhs,scenario,solve_ivp,ensemble,sampled")
     ap.add_argument("--subset", type=int, default=4, help="cases of the solve_ivp comparison")
     ap.add_argument("--n", type=int, default=1000, help="cases of the ensemble timing")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--horizons", default="2e4,2e5", help="horizons [s] of the sampled comparison")
+    ap.add_argument("--python-horizon", type=float, default=2e5,
+                    help="longest horizon [s] of the Python master on the Python components")
     ap.add_argument("--out", type=Path, default=Path("build/bench"))
     args = ap.parse_args()
     lib = L.library()
@@ -149,7 +204,9 @@ def main() -> None:
     setup = Setup.load(PAPER)
     parts = {"rhs": lambda: bench_rhs(setup, lib), "scenario": lambda: bench_scenario(setup),
              "solve_ivp": lambda: bench_solve_ivp(setup, args.subset),
-             "ensemble": lambda: bench_ensemble(setup, args.n, args.threads)}
+             "ensemble": lambda: bench_ensemble(setup, args.n, args.threads),
+             "sampled": lambda: bench_sampled(setup, [float(x) for x in args.horizons.split(",")],
+                                              args.python_horizon)}
     results = {"load_before": _load(), "cpus": os.cpu_count()}
     for name in args.only.split(","):
         t0 = time.perf_counter()

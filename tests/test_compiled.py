@@ -8,6 +8,8 @@ PLANT_RTOL) 1e-9 of each state block's scale (STATE_SCALE) allows for that and f
 real difference (a wrong term shows at 1e-6 or more); measured: 3e-12 (uncontrolled, 3e4 s),
 2e-15 (damping), 4e-13 (full law, 2e4 s).  The ensembles run at rtol 1e-10, where the
 measured differences are below 1e-6 m and 1e-6 deg; the noise draws are equal bit for bit.
+The C co-simulation master makes the Python master's calls on the same C structs: its runs
+are compared bit for bit.
 """
 
 from __future__ import annotations
@@ -134,7 +136,8 @@ def test_robust_law_agrees_with_python(lib, setup):
 @pytest.mark.parametrize("coupling", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
 @pytest.mark.parametrize("law", ["damping", "robust"])
 def test_sampled_components_agree_with_python(lib, setup, coupling, law):
-    """The compiled plant and controller under the one Python master: the same runs."""
+    """The C master over the compiled components against the Python master over the Python
+    components (the engines' round-off: 1e-9 of the scales, as the continuous runs)."""
     sc = get_scenario(setup.config, "damping", t_end=300.0, sample_step=1.0, coupling=coupling, output_step=10.0)
     ctrl = setup.controller(law)
     from asteroid_hover.sim.simulate import simulate_sampled
@@ -275,6 +278,10 @@ def test_c_master_bad_arguments(lib, setup):
     for master in (run_coupled, run_coupled_compiled):
         with pytest.raises(ValueError, match=r"jacobi_initial_u: inputs: non-finite value in F\[2\]"):
             master(plant, ctrl, 10.0, 1.0, "zoh-jacobi", jacobi_initial_u=bad)
+    from asteroid_hover.core.components import PlantComponent
+
+    with pytest.raises(TypeError, match="the C master couples a CompiledPlant and a CompiledController"):
+        run_coupled_compiled(PlantComponent(setup.model, setup.z0, setup.equilibrium), ctrl, 10.0, 1.0)
 
 
 def test_noise_is_drawn_bit_for_bit(lib):

@@ -5,7 +5,8 @@ plant and controller numerics) plus the closed loop of ``codegen/c/ah_loop.c``, 
 on first use into a per-user cache (:mod:`.build`) and called through ctypes
 (:mod:`.library`): :mod:`.loop` runs whole closed-loop runs of N cases in C (continuous
 mode; the GIL released, so threads share a batch), :mod:`.components` are the plant and
-the controller as co-simulation components for the one Python master
-(:func:`asteroid_hover.coupling.run_coupled`, sampled mode), :mod:`.engine` picks the
-engine.  Without a C compiler everything runs through the Python engine (one warning).
+the controller as co-simulation components (for :func:`asteroid_hover.coupling.run_coupled`),
+:mod:`.coupled` couples them in one C call (``ah_coupled.c``, the same master in C: the
+sampled mode), :mod:`.engine` picks the engine.  Without a C compiler everything runs
+through the Python engine (one warning).
 """

@@ -2,9 +2,10 @@
 
 They satisfy the component interface of :func:`asteroid_hover.coupling.run_coupled`, as
 :class:`~asteroid_hover.core.components.PlantComponent` and
-:class:`~asteroid_hover.core.components.ControllerComponent` do, so that the one Python
+:class:`~asteroid_hover.core.components.ControllerComponent` do, so that the Python
 master couples them with every scheme (zoh-gauss-seidel, zoh-jacobi, predictor-corrector
-with exact rollback).  The plant's communication step is ``ah_plant_step`` (the DOP853 of
+with exact rollback); :func:`~.coupled.run_coupled_compiled` runs the same master in C on
+their structs (one call for a whole run).  The plant's communication step is ``ah_plant_step`` (the DOP853 of
 the native FMUs, the same budget as PlantComponent.do_step); its state is the C struct,
 copied whole by :meth:`CompiledPlant.get_state` (a rollback replays bit for bit).  The
 controller runs the generated law and, for the robust law, the RK4 step of its internal

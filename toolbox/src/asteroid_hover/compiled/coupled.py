@@ -110,6 +110,9 @@ def run_coupled_compiled(plant: CompiledPlant, controller: CompiledController, t
     -------
     CoupledRun
     """
+    if not (isinstance(plant, CompiledPlant) and isinstance(controller, CompiledController)):
+        raise TypeError(f"the C master couples a CompiledPlant and a CompiledController, got {type(plant).__name__} "
+                        f"and {type(controller).__name__} (coupling.run_coupled drives any components)")
     n_steps = communication_steps(coupling, t_end, step)
     if not (isinstance(record_every, (int, np.integer)) and record_every >= 1):
         raise ValueError(f"record_every: must be an integer >= 1, got {record_every!r}")
