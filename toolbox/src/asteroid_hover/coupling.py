@@ -2,7 +2,9 @@
 
 The coupling algorithm is written once and drives components through a small
 interface, so the same code runs the FMUs (through fmpy) and the package's
-in-process components:
+in-process components (for the compiled components its C twin,
+:func:`asteroid_hover.compiled.coupled.run_coupled_compiled`, makes the same calls in one
+C call and shares the argument checks and :meth:`CoupledRun.finished` here):
 
 plant
     ``set_inputs(u)``, ``do_step(t, h)``, ``read_outputs() -> z``,
@@ -45,9 +47,9 @@ from typing import Any, Iterator, Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
-# The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
 from .core.components import checked_inputs, checked_measurement
 from .core.effort import held_effort
+# The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
 from .core.scenarios import COUPLINGS
 
 __all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled", "communication_steps", "checked_jacobi_initial",
@@ -293,7 +295,8 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         controller's output at t = 0 for ``jacobi_initial_z``).
     jacobi_initial_z : ndarray, optional
         For ``zoh-jacobi``: the controller's input over the first step (default: the
-        plant's initial outputs z_0).  fmpy's SSP runner: zeros for both.
+        plant's initial outputs z_0).  fmpy's SSP runner: zeros for both.  Both must be
+        finite (ValueError naming the field).
 
     Returns
     -------
