@@ -110,7 +110,8 @@ def trace_case(setup: Setup, spec: Mapping[str, Any], law: str, sample: int, lim
 def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spec: Mapping[str, Any],
                engine: str | None) -> tuple[np.ndarray, str]:
     """y = [z, int |T| dt, int |F| dt, x] at the times t: the compiled loop (per case, recording every
-    landing) and, from where it stops (its step budget: a stiff stretch), the Python loop."""
+    landing) and, from where it stops (its step budget: a stiff stretch; a non-finite trial step), the
+    Python loop."""
     atol = spec["rtol"] * augmented_scale(ctrl)
     if resolve_engine(engine, ctrl) == "compiled":
         method = resolve_method(spec.get("method"), "compiled")
@@ -121,7 +122,9 @@ def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spe
         Y, n = runs.Y[0], int(runs.n_recorded[0])
         if runs.code[0] == 0:
             return Y, f"compiled {runs.methods_used(0)}"
-        if n == 0 or runs.status(0) not in ("budget", "collapse"):
+        # a stiff stretch (budget, collapse) or a non-finite trial step (the compiled DOP853 stops there
+        # instead of rejecting it: the unlimited paper's law near the horizon) goes on from the last landing
+        if n == 0 or runs.status(0) not in ("budget", "collapse", "non-finite"):
             raise IntegrationError(f"compiled loop: {runs.message[0]}")
         return _python_loop(ctrl, plant, sensors, t, Y, n - 1, spec["rtol"], atol,
                             f"compiled {runs.methods_used(0)}+python")
