@@ -9,8 +9,8 @@ model and noise (:func:`~.montecarlo.draw_sample`, :func:`~.montecarlo.dispersed
 :class:`~asteroid_hover.core.sensing.Sensors`), recording the state y = [z, int |T|, int |F|, x]
 at every controller sample t_k (the noise is held over (t_k, t_k+1]).  The compiled loop
 (:func:`asteroid_hover.compiled.loop.run_cases`, every landing recorded) integrates it; where
-it stops (its step budget: a stiff stretch of the paper's law) or without a C compiler, the
-Python loop goes on, each sample interval alone by the core's
+it stops (its step budget: a stiff stretch of the paper's law; a non-finite trial step) or without a
+C compiler, the Python loop goes on, each sample interval alone by the core's
 :class:`~asteroid_hover.core.integrator.DOP853` on
 :func:`~asteroid_hover.core.effort.closed_loop_with_effort`, then by ``solve_ivp``'s LSODA once
 stiff.  At each t_k the reading over (t_k, t_k+1] gives the applied and the commanded control.
