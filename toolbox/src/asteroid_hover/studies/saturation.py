@@ -9,8 +9,8 @@ model and noise (:func:`~.montecarlo.draw_sample`, :func:`~.montecarlo.dispersed
 :class:`~asteroid_hover.core.sensing.Sensors`), recording the state y = [z, int |T|, int |F|, x]
 at every controller sample t_k (the noise is held over (t_k, t_k+1]).  The compiled loop
 (:func:`asteroid_hover.compiled.loop.run_cases`, every landing recorded) integrates it; where
-it stops (its step budget: a stiff stretch of the paper's law) or without a C compiler, the
-Python loop goes on, each sample interval alone by the core's
+it stops (its step budget: a stiff stretch of the paper's law; a non-finite trial step) or without a
+C compiler, the Python loop goes on, each sample interval alone by the core's
 :class:`~asteroid_hover.core.integrator.DOP853` on
 :func:`~asteroid_hover.core.effort.closed_loop_with_effort`, then by ``solve_ivp``'s LSODA once
 stiff.  At each t_k the reading over (t_k, t_k+1] gives the applied and the commanded control.
@@ -110,7 +110,8 @@ def trace_case(setup: Setup, spec: Mapping[str, Any], law: str, sample: int, lim
 def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spec: Mapping[str, Any],
                engine: str | None) -> tuple[np.ndarray, str]:
     """y = [z, int |T| dt, int |F| dt, x] at the times t: the compiled loop (per case, recording every
-    landing) and, from where it stops (its step budget: a stiff stretch), the Python loop."""
+    landing) and, from where it stops (its step budget: a stiff stretch; a non-finite trial step), the
+    Python loop."""
     atol = spec["rtol"] * augmented_scale(ctrl)
     if resolve_engine(engine, ctrl) == "compiled":
         method = resolve_method(spec.get("method"), "compiled")
@@ -121,7 +122,9 @@ def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spe
         Y, n = runs.Y[0], int(runs.n_recorded[0])
         if runs.code[0] == 0:
             return Y, f"compiled {runs.methods_used(0)}"
-        if n == 0 or runs.status(0) not in ("budget", "collapse"):
+        # a stiff stretch (budget, collapse) or a non-finite trial step (the compiled DOP853 stops there
+        # instead of rejecting it: the unlimited paper's law near the horizon) goes on from the last landing
+        if n == 0 or runs.status(0) not in ("budget", "collapse", "non-finite"):
             raise IntegrationError(f"compiled loop: {runs.message[0]}")
         return _python_loop(ctrl, plant, sensors, t, Y, n - 1, spec["rtol"], atol,
                             f"compiled {runs.methods_used(0)}+python")
