@@ -36,7 +36,7 @@ class Rosenbrock(ctypes.Structure):
 
 
 class StiffChoice(ctypes.Structure):
-    _fields_ = [("method", ctypes.c_int), ("hits", ctypes.c_int), ("switches", D), ("sigma", D)]
+    _fields_ = [("method", ctypes.c_int), ("hits", ctypes.c_int), ("switches", D), ("sigma", D), ("steps", D)]
 
 
 def library() -> ctypes.CDLL:

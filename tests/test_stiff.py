@@ -20,6 +20,7 @@ is called through ctypes (:mod:`stiff_lib`) and through the engine itself (``run
 from __future__ import annotations
 
 import ctypes
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -362,9 +363,10 @@ def _linear(lam: float) -> S.Ode:
 
 
 def test_choice_rule(lib):
-    """The rule of ah_stiff_choice.h on a linear ODE with rho = 1: explicit stretches of >= 200
-    steps with h rho >= 3 switch after two in a row, cheap ones never; a budget or a collapse
-    switches at once; stiff stretches with h rho < 1 switch back after two; a non-finite stop keeps."""
+    """The rule of ah_stiff_choice.h on a linear ODE with rho = 1: a check every 200 explicit steps
+    (counted over stretches), eight checks in a row with h rho >= 3 switch, one below resets; a
+    budget or a collapse switches at once; stiff checks every 20 steps, two in a row with h rho < 1
+    switch back; a non-finite stop keeps the method."""
     ode = _linear(1.0)
     y, sc = S.arr([1.0, 1.0]), S.arr([1.0, 1.0])
     c = S.StiffChoice()
@@ -374,15 +376,18 @@ def test_choice_rule(lib):
                                           S.D(steps), None)
 
     lib.ah_stiff_choice_init(ctypes.byref(c))
-    assert [update(0, 5.0, 100) for _ in range(5)] == [0] * 5            # cheap: no vote
-    assert [update(0, 5.0, 300), update(0, 1.0, 300), update(0, 5.0, 300)] == [0, 0, 0]  # not in a row
-    assert update(0, 5.0, 300) == 1 and c.switches == 1 and abs(c.sigma - 5.0) < 1e-9
-    assert [update(0, 0.5, 10), update(0, 2.0, 10), update(0, 0.5, 10), update(0, 0.5, 10)] == [1, 1, 1, 0]
-    assert update(3, 5.0, 300) == 0                                       # non-finite: kept
-    assert update(2, 5.0, 300) == 1 and c.switches == 3                   # budget: at once
-    assert update(1, 0.1, 1) == 1                                         # a stiff collapse is no vote
+    assert update(0, 5.0, 150) == 0 and math.isnan(c.sigma)                  # < 200 steps: no check
+    assert update(0, 5.0, 50) == 0 and abs(c.sigma - 5.0) < 1e-9 and c.hits == 1   # 200 over two stretches
+    assert [update(0, 5.0, 200) for _ in range(6)] == [0] * 6 and c.hits == 7
+    assert update(0, 1.0, 200) == 0 and c.hits == 0                          # not in a row
+    assert [update(0, 5.0, 200) for _ in range(8)] == [0] * 7 + [1] and c.switches == 1
+    assert [update(0, 0.5, 10), update(0, 0.5, 10), update(0, 2.0, 20), update(0, 0.5, 20),
+            update(0, 0.5, 20)] == [1, 1, 1, 1, 0] and c.switches == 2
+    assert update(3, 5.0, 300) == 0                                          # non-finite: kept
+    assert update(2, 5.0, 300) == 1 and c.switches == 3                      # budget: at once
+    assert update(1, 0.1, 1) == 1                                            # a stiff collapse is no vote
     lib.ah_stiff_choice_init(ctypes.byref(c))
-    assert update(1, 1e-9, 50) == 1                                       # explicit collapse: at once
+    assert update(1, 1e-9, 50) == 1                                          # explicit collapse: at once
 
 
 def _stiff_cases(setup: Setup, n: int = 6):

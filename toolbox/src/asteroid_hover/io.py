@@ -122,8 +122,8 @@ def jsonable(obj: Any) -> Any:
     """
     if isinstance(obj, Mapping):
         return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
+    if isinstance(obj, (list, tuple)):  # plain finite floats as they are (the long series of a study's records)
+        return [v if type(v) is float and math.isfinite(v) else jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
         return [jsonable(v) for v in obj.tolist()]
     if isinstance(obj, (bool, np.bool_)):

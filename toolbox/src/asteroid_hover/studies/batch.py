@@ -18,9 +18,10 @@ Robustness
 * **Case ids** are a stable hash of the overrides (:func:`case_id`), so a case is
   the same case in every run, on every backend, whatever the grid around it.
 * **Per-case storage**: every result is appended as one JSON line to
-  ``<out>/results.jsonl`` and ``fsync``'ed as soon as it arrives (a single writer:
-  the process that runs the study).  An interrupted study (Ctrl-C, a crash, a lost
-  cluster) is resumed by running it again: finished cases are read back and skipped.
+  ``<out>/results.jsonl`` and ``fsync``'ed as soon as it arrives (a chunk's records arrive
+  together and share one fsync; a single writer: the process that runs the study).  An
+  interrupted study (Ctrl-C, a crash, a lost cluster) is resumed by running it again:
+  finished cases are read back and skipped.
   A torn last line (killed while writing) is dropped; a corrupt line elsewhere is skipped
   and reported (:class:`StudyWarning`), the records after it kept.  When a study starts,
   the previous table, summary and figures in ``<out>`` are removed (:data:`STUDY_OUTPUTS`), so
@@ -231,7 +232,7 @@ def load_records(path: Path, corrupt: list[int] | None = None) -> dict[str, dict
 
 
 class _Recorder:
-    """Appends one JSON line per case and fsyncs; ignores a case id already recorded."""
+    """Appends one JSON line per case, one fsync per batch; ignores a case id already recorded."""
 
     def __init__(self, path: Path | None, records: dict[str, dict]) -> None:
         self.path = path
@@ -239,16 +240,26 @@ class _Recorder:
         self.fh = open(path, "a", encoding="utf-8") if path is not None else None
         self.duplicates = 0
 
-    def add(self, rec: dict) -> bool:
-        if rec["case_id"] in self.records and self.records[rec["case_id"]].get("status") == "ok":
-            self.duplicates += 1
-            return False
-        self.records[rec["case_id"]] = rec
-        if self.fh is not None:
-            self.fh.write(json.dumps(jsonable(rec), allow_nan=False) + "\n")
-            self.fh.flush()
-            os.fsync(self.fh.fileno())
-        return True
+    def add(self, recs: Sequence[dict]) -> list[dict]:
+        """Record the new ones of ``recs`` (a chunk's records, as they arrive): one line each, written
+        and fsync'ed together (one fsync per batch, not per case: at the disk's 5 ms a sync, one per
+        case bounded a study at 200 cases a second); returns the records taken."""
+        taken, lines = [], []
+        try:
+            for rec in recs:
+                old = self.records.get(rec["case_id"])
+                if old is not None and old.get("status") == "ok":
+                    self.duplicates += 1
+                    continue
+                lines.append(json.dumps(jsonable(rec), allow_nan=False) + "\n")
+                self.records[rec["case_id"]] = rec
+                taken.append(rec)
+        finally:  # the lines before a record that cannot be written are kept
+            if self.fh is not None and lines:
+                self.fh.write("".join(lines))
+                self.fh.flush()
+                os.fsync(self.fh.fileno())
+        return taken
 
     def close(self) -> None:
         if self.fh is not None:
@@ -404,14 +415,12 @@ def run_study(study: Study, out_dir: str | Path | None, *, backend: str = "local
 
     def take(recs: list[dict]) -> None:
         nonlocal executed
-        for rec in recs:
-            if rec["case_id"] not in wanted:
-                continue
-            if recorder.add(rec):
-                executed += 1
-                bar.update(1)
-                if on_record is not None:
-                    on_record(rec)
+        taken = recorder.add([rec for rec in recs if rec["case_id"] in wanted])
+        executed += len(taken)
+        bar.update(len(taken))
+        if on_record is not None:
+            for rec in taken:
+                on_record(rec)
 
     try:
         if chunks:

@@ -132,6 +132,7 @@ static int call(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double *t, d
 static int integrate(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double *t, double *y, double t1,
                      AhLoopResult *r)
 {
+    const double t0 = *t;
     for (;;) {
         int k = m->choice.method;
         double steps0 = r->method_steps[k];
@@ -139,7 +140,9 @@ static int integrate(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double 
         if (sp->method != AH_METHOD_AUTO) return status;
         if (k == AH_METHOD_ROSENBROCK && sp->total_steps - r->method_steps[AH_METHOD_DOP853] <= 0.0)
             return status;   /* DOP853 spent its budget of the run: RODAS4 is the only method left */
-        double h = k == AH_METHOD_DOP853 ? m->dop.h : m->ros.h;
+        /* the step the method can take here: the proposed one, at most the interval (a step the
+         * landings clip is bounded by them, not by stability) */
+        double h = fmin(k == AH_METHOD_DOP853 ? m->dop.h : m->ros.h, t1 - t0);
         int next = ah_stiff_choice_update(&m->choice, ode, *t, y, m->scale, status, h, r->method_steps[k] - steps0,
                                           &r->count);
         if (next != k) {

@@ -70,10 +70,17 @@ static void lu_solve(const double *a, int n, const int *piv, double *b)
     for (int c = 0; c < n; c++) {
         if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
     }
-    for (int i = 1; i < n; i++) for (int j = 0; j < i; j++) b[i] -= a[i * n + j] * b[j];
+    /* the sums in a register (b may alias nothing here, but the compiler cannot know): the same
+     * operations in the same order, without a store and a reload per term */
+    for (int i = 1; i < n; i++) {
+        double acc = b[i];
+        for (int j = 0; j < i; j++) acc -= a[i * n + j] * b[j];
+        b[i] = acc;
+    }
     for (int i = n - 1; i >= 0; i--) {
-        for (int j = i + 1; j < n; j++) b[i] -= a[i * n + j] * b[j];
-        b[i] /= a[i * n + i];
+        double acc = b[i];
+        for (int j = i + 1; j < n; j++) acc -= a[i * n + j] * b[j];
+        b[i] = acc / a[i * n + i];
     }
 }
 

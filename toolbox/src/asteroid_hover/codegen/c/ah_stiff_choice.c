@@ -9,6 +9,7 @@ void ah_stiff_choice_init(AhStiffChoice *c)
     c->hits = 0;
     c->switches = 0.0;
     c->sigma = NAN;
+    c->steps = 0.0;
 }
 
 double ah_spectral_radius(const double *J, int n, const double *scale)
@@ -36,10 +37,11 @@ double ah_spectral_radius(const double *J, int n, const double *scale)
 static int vote(AhStiffChoice *c, int for_other)
 {
     c->hits = for_other ? c->hits + 1 : 0;
-    if (c->hits >= AH_CHOICE_HITS) {
+    if (c->hits >= (c->method == AH_CHOICE_EXPLICIT ? AH_STIFF_HITS : AH_NONSTIFF_HITS)) {
         c->method = c->method == AH_CHOICE_EXPLICIT ? AH_CHOICE_STIFF : AH_CHOICE_EXPLICIT;
         c->hits = 0;
         c->switches += 1.0;
+        c->steps = 0.0;
     }
     return c->method;
 }
@@ -53,9 +55,13 @@ int ah_stiff_choice_update(AhStiffChoice *c, const AhOde *ode, double t, const d
         c->method = AH_CHOICE_STIFF;
         c->hits = 0;
         c->switches += 1.0;
+        c->steps = 0.0;
         return c->method;
     }
-    if (!ode->jac || (c->method == AH_CHOICE_EXPLICIT && steps < AH_STIFF_MIN_STEPS)) return vote(c, 0);
+    if (!ode->jac) return vote(c, 0);
+    c->steps += steps;
+    if (c->steps < (c->method == AH_CHOICE_EXPLICIT ? AH_STIFF_MIN_STEPS : AH_NONSTIFF_MIN_STEPS)) return c->method;
+    c->steps = 0.0;
     double J[AH_ODE_MAX * AH_ODE_MAX];
     ode->jac(ode->ctx, t, y, J);
     if (count) count->njev += 1;
