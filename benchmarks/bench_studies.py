@@ -12,10 +12,17 @@
    on a subset of the Monte Carlo cases, against the ensemble on the same subset, on a
    500-case ensemble in the same process (the one-core speed-up) and against the
    per-case cost inside the 1000-case run.
+4. ``cost``: the Monte Carlo commands of docs/simulation.md's timing table, each as the command
+   line runs it (a fresh process: imports, pool, the C runs, the per-case store, the table),
+   timed in wall and in CPU (user + sys of the process and its pool workers, the figure to
+   compare on a shared machine): the paper's law and the damping law with insertion and
+   asteroid errors only (1000 and 10,000 cases) and the paper's law with the defaults (noise,
+   dispersed spacecraft, actuator limits; 100 cases).  ``PYTHONPATH`` pointing at another
+   checkout's ``toolbox/src`` times that one in the same session (before / after).
 
 Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_studies.py [--only map,mc,speedup] [--workers 2]
+    .venv/bin/python benchmarks/bench_studies.py [--only map,mc,speedup,cost] [--workers 2]
         [--mc-laws paper,damping] [--subset 6] [--ensemble-n 500] [--out build/studies/bench]
 
 Writes ``<out>/bench_studies.json`` (parts run separately accumulate there); the study
@@ -70,6 +77,42 @@ def bench_mc(out: Path, workers: int, laws: tuple[str, ...], n: int = 1000) -> d
             "ensemble_size": s["ensemble_size"], "workers": workers, "laws": laws_out,
             "settings": {k: s["spec"][k] for k in ("deadline_s", "horizon_s", "rtol", "epsilon", "output_step_s",
                                                     "position_bound_m", "attitude_bound_deg", "max_steps")}}
+
+
+#: The runs of ``cost``: name, monte-carlo arguments.
+COST_RUNS = (("paper_asteroid_errors_1000", ["--asteroid-errors-only", "--laws", "paper", "-n", "1000"]),
+             ("damping_asteroid_errors_10000", ["--asteroid-errors-only", "--laws", "damping", "-n", "10000"]),
+             ("paper_defaults_100", ["--laws", "paper", "-n", "100"]))
+
+
+def bench_cost(out: Path, workers: int, names: set[str] | None = None) -> dict:
+    """Each run of :data:`COST_RUNS` as ``asteroid-hover monte-carlo`` in a fresh process: wall and CPU."""
+    import resource
+    import subprocess
+    import sys
+
+    cli = "import sys; from asteroid_hover.cli.main import main; sys.exit(main())"
+    report = {}
+    for name, args in COST_RUNS:
+        if names and name not in names:
+            continue
+        folder = out / f"cost_{name}"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", cli, "monte-carlo", *args, "--workers", str(workers),
+                               "--out", str(folder), "--fresh", "--no-figures", "--no-progress", "--json"],
+                              capture_output=True, text=True, check=True)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        summary = json.loads(proc.stdout)
+        n = sum(law["cases"] for law in summary["laws"].values())
+        report[name] = {"command": "asteroid-hover monte-carlo " + " ".join(args), "cases": n, "wall_s": wall,
+                        "cpu_s": cpu, "cpu_per_case_ms": 1e3 * cpu / n, "study_wall_s": summary["run"]["wall_s"],
+                        "successes": {k: v["successes"] for k, v in summary["laws"].items()},
+                        "load_after": _load(), "workers": workers}
+        print(json.dumps(jsonable({name: report[name]}), indent=1))
+    return report
 
 
 def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | None = None,
@@ -151,6 +194,7 @@ def main() -> None:
     ap.add_argument("--subset", type=int, default=6, help="cases of the solve_ivp comparison")
     ap.add_argument("--speedup-laws", default="paper,damping", help="laws of the solve_ivp comparison")
     ap.add_argument("--ensemble-n", type=int, default=500, help="cases of the one-core ensemble timing")
+    ap.add_argument("--cost-runs", default="", help="runs of the cost part (default: all of COST_RUNS)")
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "studies" / "bench")
     args = ap.parse_args()
     parts = set(args.only.split(","))
@@ -176,6 +220,8 @@ def main() -> None:
             report["speedup"][law] = bench_speedup(args.subset, law=law, mc_per_case_core_s=per_case,
                                                    ensemble_n=args.ensemble_n)
             print(json.dumps(jsonable(report["speedup"][law]), indent=1))
+    if "cost" in parts:
+        report["cost"] = bench_cost(args.out, args.workers, set(filter(None, args.cost_runs.split(","))))
     report["load_after"] = _load()
     path.write_text(json.dumps(jsonable(report), indent=2) + "\n")
     print(f"written {path}")

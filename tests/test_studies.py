@@ -160,6 +160,22 @@ def test_resume_after_interruption_skips_finished_cases(tmp_path):
         run_study(Study("resume", echo_chunk, cases, context={"sleep_s": 0.0}), tmp_path, backend="serial")
 
 
+def test_a_chunks_records_share_one_fsync(tmp_path, monkeypatch):
+    """Each record is one line of results.jsonl, and the records of a chunk, arriving together,
+    are synced together: one fsync of the store per chunk (at 5 ms a sync, one per case bounded a
+    study at 200 cases a second)."""
+    import os
+
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(os.fstat(fd).st_ino), real(fd))[1])
+    run = run_study(Study("sync", echo_chunk, [{"x": float(i)} for i in range(10)], chunk_size=4), tmp_path,
+                    backend="serial", progress=False)
+    assert run.stats["executed"] == 10 and (run.table["status"] == "ok").all()
+    assert synced.count((tmp_path / "results.jsonl").stat().st_ino) == 3
+    assert len(load_records(tmp_path / "results.jsonl")) == 10
+
+
 def test_a_failing_case_is_recorded_and_the_study_goes_on(tmp_path):
     cases = [{"x": 1.0}, {"x": 2.0, "fail": True}, {"x": 3.0}]
     run = run_study(Study("fail", echo_chunk, cases, chunk_size=2), tmp_path, backend="local", workers=2,

@@ -70,8 +70,10 @@ static void lu_solve(const double *a, int n, const int *piv, double *b)
     for (int c = 0; c < n; c++) {
         if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
     }
-    /* the sums in a register (b may alias nothing here, but the compiler cannot know): the same
-     * operations in the same order, without a store and a reload per term */
+    /* Each row's sum in a register, its terms in the order that leaves the value just solved for
+     * (b[i - 1], b[i + 1]) last: the other terms are summed while it is computed (the back
+     * substitution in the opposite order waited on each division: about 30 % of the C time of a
+     * Monte Carlo case with noise). */
     for (int i = 1; i < n; i++) {
         double acc = b[i];
         for (int j = 0; j < i; j++) acc -= a[i * n + j] * b[j];
@@ -79,7 +81,7 @@ static void lu_solve(const double *a, int n, const int *piv, double *b)
     }
     for (int i = n - 1; i >= 0; i--) {
         double acc = b[i];
-        for (int j = i + 1; j < n; j++) acc -= a[i * n + j] * b[j];
+        for (int j = n - 1; j > i; j--) acc -= a[i * n + j] * b[j];
         b[i] = acc / a[i * n + i];
     }
 }
