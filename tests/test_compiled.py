@@ -83,8 +83,9 @@ def test_final_state_agrees_with_python(lib, setup, scenario, t_end):
 
 
 def test_full_law_keeps_dop853_under_auto(lib, setup):
-    """The paper's nominal full-law scenario over its whole 2e5 s (rtol 1e-11, not stiff: the spectral
-    radius stays <= 0.034 1/s, docs/stiff.md): the automatic choice never leaves DOP853, so its run is
+    """The paper's nominal full-law scenario over its whole 2e5 s (rtol 1e-11, barely stiff: the spectral
+    radius stays <= 0.034 1/s but for short episodes of up to 1349 stability-bound steps, below the 1600
+    the choice waits for, docs/stiff.md): the automatic choice never leaves DOP853, so its run is
     the DOP853 run bit for bit (the choice only looks at the Jacobian); RODAS4 alone agrees to its
     tolerance (1e-6 of the state scales over the run: the two methods' local errors, rtol 1e-11,
     accumulate over ~1e4 orbit-attitude oscillations)."""
