@@ -19,12 +19,6 @@ typedef struct {
     const double *first_z;          /* zoh-jacobi: the controller's inputs over the first step, or NULL */
 } Master;
 
-static int all_finite(const double *x, int n)
-{
-    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
-    return 1;
-}
-
 /* End the run: `failure` at communication time t (bad: the non-finite inputs, or NULL). */
 static int fail(Master *m, int failure, double t, const double *bad, int n)
 {
@@ -38,7 +32,7 @@ static int fail(Master *m, int failure, double t, const double *bad, int n)
 /* ------------------------------------------------------------------ the component calls */
 static int controller_set(Master *m, double t, const double z[18])
 {
-    if (!all_finite(z, 18)) return fail(m, AH_FAIL_CONTROLLER_INPUTS, t, z, 18);
+    if (!ah_all_finite(z, 18)) return fail(m, AH_FAIL_CONTROLLER_INPUTS, t, z, 18);
     memcpy(m->zc, z, 18 * sizeof *z);
     return 0;
 }
@@ -58,7 +52,7 @@ static int controller_step(Master *m, double t)
 /* The plant holds u over [t, t + h] and steps. */
 static int plant_step(Master *m, double t, const double u[6])
 {
-    if (!all_finite(u, 6)) return fail(m, AH_FAIL_PLANT_INPUTS, t, u, 6);
+    if (!ah_all_finite(u, 6)) return fail(m, AH_FAIL_PLANT_INPUTS, t, u, 6);
     memcpy(m->pl->u, u, sizeof m->pl->u);
     if (ah_plant_step(m->pl, t, m->sp->h, m->r->message, AH_MSG) != 0) return fail(m, AH_FAIL_PLANT_STEP, t, NULL, 0);
     return 0;
@@ -156,7 +150,7 @@ int ah_coupled_run(AhPlant *pl, AhController *c, double zc[18], const AhCoupledS
         if (scheme_input(&m, t, z, u) != 0) break;
         if (k % sp->record_every == 0) record(r, t, z, u, T, Z, U);
         if (plant_step(&m, t, u) != 0 || scheme_after_plant_step(&m, t) != 0) break;
-        if (!all_finite(pl->z, 18)) {   /* the master's check: a step never returns a non-finite state */
+        if (!ah_all_finite(pl->z, 18)) {   /* the master's check: a step never returns a non-finite state */
             fail(&m, AH_FAIL_PLANT_STATE, t, NULL, 0);
             break;
         }

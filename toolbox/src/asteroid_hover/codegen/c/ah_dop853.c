@@ -7,12 +7,6 @@
 #include "ah_dop853.h"
 #include "ah_equations.h"
 
-static int all_finite(const double *x, int n)
-{
-    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
-    return 1;
-}
-
 static double rms_scaled(const double *x, const double *scale, int n)
 {
     double s = 0.0;
@@ -97,7 +91,7 @@ int ah_dop853_integrate(AhDop853 *o, const AhOde *ode, double *tp, double *y, do
     if (t1 == t) return AH_ODE_OK;
     ode->fun(ode->ctx, t, y, f);
     count->nfev += 1;
-    if (!all_finite(f, dim)) { snprintf(msg, n, "non-finite derivative at t = %.9g", t); return AH_ODE_NONFINITE; }
+    if (!ah_all_finite(f, dim)) { snprintf(msg, n, "non-finite derivative at t = %.9g", t); return AH_ODE_NONFINITE; }
     if (isnan(o->h)) o->h = initial_step(o, ode, t, y, f, count);
     long steps = 0;
     while (t < t1) {
@@ -115,7 +109,7 @@ int ah_dop853_integrate(AhDop853 *o, const AhOde *ode, double *tp, double *y, do
             }
             double err = attempt(o, ode, t, y, f, h, K, y_new);
             count->nfev += AH_N_STAGES;
-            if (!isfinite(err) || !all_finite(y_new, dim)) {
+            if (!isfinite(err) || !ah_all_finite(y_new, dim)) {
                 snprintf(msg, n, "non-finite state or derivative near t = %.9g s", t);
                 return AH_ODE_NONFINITE;
             }

@@ -4,6 +4,7 @@
 #ifndef AH_ODE_H
 #define AH_ODE_H
 
+#include <math.h>
 #include <stddef.h>
 
 /* The largest state an integrator handles: the 18 states of eq 9, the two effort integrals
@@ -25,6 +26,13 @@ typedef struct {
 /* What an integrator call returns: done, or why it stopped (a step below the smallest allowed,
  * the step budget spent, a non-finite state or derivative). */
 enum { AH_ODE_OK = 0, AH_ODE_COLLAPSE = 1, AH_ODE_BUDGET = 2, AH_ODE_NONFINITE = 3 };
+
+/* 1 if the n values of x are all finite, else 0 (the integrators' and the master's check). */
+static inline int ah_all_finite(const double *x, int n)
+{
+    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
+    return 1;
+}
 
 /* What an integration cost; the counters add up over calls. */
 typedef struct {

@@ -35,12 +35,6 @@ int ah_rosenbrock_init(AhRosenbrock *s, int n, double rtol, const double *atol, 
     return 0;
 }
 
-static int all_finite(const double *x, int n)
-{
-    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
-    return 1;
-}
-
 /* In-place LU with partial pivoting of a (n x n, row-major): 0, or -1 when singular. */
 static int lu_factor(double *a, int n, int *piv)
 {
@@ -188,7 +182,7 @@ static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const d
         scale[c] = s->atol[c] + s->rtol * fmax(fabs(y[c]), fabs(acc));
     }
     double norm = rms_scaled(err, scale, n);
-    return (isfinite(norm) && all_finite(y_new, n)) ? norm : INFINITY;
+    return (isfinite(norm) && ah_all_finite(y_new, n)) ? norm : INFINITY;
 }
 
 /* The step-size factor after an accepted step of error err (Hairer's controller with
@@ -221,7 +215,7 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
     if (t1 == t) return AH_ODE_OK;
     ode->fun(ode->ctx, t, y, f0);
     count->nfev += 1;
-    if (!all_finite(f0, n)) {
+    if (!ah_all_finite(f0, n)) {
         snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
         return AH_ODE_NONFINITE;
     }
@@ -284,7 +278,7 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
             }
             ode->fun(ode->ctx, t, y, f0);
             count->nfev += 1;
-            if (!all_finite(f0, n)) {
+            if (!ah_all_finite(f0, n)) {
                 snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
                 *tp = t;
                 return AH_ODE_NONFINITE;
