@@ -16,14 +16,15 @@ from __future__ import annotations
 
 from ..core.controllers import HoveringController
 from ..core.params import ParameterError
+from . import loop
 from .library import library, unsupported
 
 __all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method"]
 
 #: The in-process engines (the ``engine`` of results' stats).
 ENGINES = ("compiled", "python")
-#: The compiled engine's integration methods (compiled.loop.METHODS; the Python engine: "dop853").
-METHODS = ("auto", "dop853", "rosenbrock")
+#: The compiled engine's integration methods, those of the loop (the Python engine: "dop853").
+METHODS = tuple(loop.METHODS)
 
 
 def resolve_engine(engine: str | None, controller: HoveringController | None = None) -> str:

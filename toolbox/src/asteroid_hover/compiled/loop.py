@@ -43,7 +43,7 @@ __all__ = ["METHODS", "METHOD_NAMES", "Grid", "RunOptions", "LoopRuns", "run_cas
 
 #: The loop's integration methods (AhLoopSpec.method, AH_METHOD_* of ah_loop.h): DOP853
 #: throughout, RODAS4 throughout, or the automatic choice of ah_stiff_choice.h (the default).
-METHODS = {"dop853": 0, "rosenbrock": 1, "auto": 2}
+METHODS = {"auto": 2, "dop853": 0, "rosenbrock": 1}
 #: The integrators by their index in LoopRuns.method_time and method_steps.
 METHOD_NAMES = ("dop853", "rosenbrock")
 
