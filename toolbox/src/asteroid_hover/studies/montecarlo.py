@@ -79,8 +79,8 @@ from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
            "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "step_budget", "min_step", "resolved", "summarise", "dispersed", "nominal_controller", "summary_stats",
-           "draw_sample", "noise_key"]
+           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "step_budget", "min_step", "resolved", "summarise",
+           "dispersed", "nominal_controller", "summary_stats", "draw_sample", "noise_key"]
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
@@ -418,9 +418,8 @@ def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
     """``spec`` with the engine and method that run it, its smallest step and its step budget
     (all part of the fingerprint)."""
     engine = resolve_engine(spec.engine)
-    method = resolve_method(spec.method, engine)
-    spec = replace(spec, engine=engine, method=method, min_step_s=spec.min_step_s or MIN_STEP[method])
-    return replace(spec, max_steps=step_budget(spec.as_dict()))
+    spec = replace(spec, engine=engine, method=resolve_method(spec.method, engine))
+    return replace(spec, min_step_s=min_step(spec.as_dict()), max_steps=step_budget(spec.as_dict()))
 
 
 def min_step(spec: Mapping[str, Any]) -> float:
