@@ -50,9 +50,8 @@ from ..io import write_json, write_table
 from ..sim.ensemble import output_grid
 from .batch import Study, StudySpecError, per_case, run_study
 from .design import default_out, load_base
-from .montecarlo import (Dispersion, MonteCarloSpec, Noise, dispersed, draw_sample, judge, noise_key,
-                         MIN_STEP, nominal_controller, resolved, step_budget, summary_stats,
-                         wilson_interval)
+from .montecarlo import (Dispersion, MonteCarloSpec, Noise, dispersed, draw_sample, judge, min_step, noise_key,
+                         nominal_controller, resolved, step_budget, summary_stats, wilson_interval)
 
 __all__ = ["trace_case", "observer_errors", "saturation_metrics", "saturation_study", "run_saturation",
            "summarise_saturation", "plot_saturation", "RECORD_STEP"]
@@ -114,11 +113,12 @@ def _integrate(ctrl, plant, z0: np.ndarray, sensors: Sensors, t: np.ndarray, spe
     Python loop."""
     atol = spec["rtol"] * augmented_scale(ctrl)
     if resolve_engine(engine, ctrl) == "compiled":
-        method = resolve_method(spec.get("method"), "compiled")
+        compiled = {**spec, "engine": "compiled"}
         runs = run_cases(ctrl, [plant], z0[None, :], Grid.of(t), sensors=sensors,
-                         options=RunOptions(rtol=spec["rtol"], atol=atol, method=method,
-                                            min_step=spec.get("min_step_s") or MIN_STEP[method],
-                                            total_steps=step_budget({**spec, "engine": "compiled"}) + 3 * t.size))
+                         options=RunOptions(rtol=spec["rtol"], atol=atol,
+                                            method=resolve_method(spec.get("method"), "compiled"),
+                                            min_step=min_step(compiled),
+                                            total_steps=step_budget(compiled) + 3 * t.size))
         Y, n = runs.Y[0], int(runs.n_recorded[0])
         if runs.code[0] == 0:
             return Y, f"compiled {runs.methods_used(0)}"
