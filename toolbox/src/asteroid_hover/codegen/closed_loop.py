@@ -21,7 +21,9 @@ into ``c``; the right-hand side reads ``c``, t and y (:func:`split_constant`).
 The plant's gravity enters eq 9 only through ``Model._potential_gradient`` (dV/d(alpha,
 beta, gamma, R), eqs 7, 10-11): :func:`loop_outputs` takes another one (``potential_gradient``)
 to trace the same loop with another field, e.g. one whose derivative tensors at R are inputs
-from a field kernel (docs/simulation.md, *The fused closed loop*).
+from a field kernel (docs/simulation.md, *The fused closed loop*); ``plant_rhs`` another plant
+altogether (:mod:`.forces`: eq 9 with the Sun's tide and SRP at time t, whose data ``env`` is a
+per-sample input as well, :data:`FORCED_ARRAYS`).
 """
 
 from __future__ import annotations
@@ -34,12 +36,14 @@ import sympy as sp
 from ..core import controllers, effort, sensing
 from .symbolic import SYM, SENSOR_DATA, _controller, _model, _vec
 
-__all__ = ["LoopFunction", "loop_outputs", "loop_functions", "split_constant", "CONSTANT_ARRAYS"]
+__all__ = ["LoopFunction", "loop_outputs", "loop_functions", "split_constant", "CONSTANT_ARRAYS", "FORCED_ARRAYS"]
 
 #: The per-sample inputs of a fused loop (the arrays of its prepare function): the true plant's
 #: constants, the controller's (nominal) constants, the controller data g, the sensor data s, the
 #: noise normals of the sample and their 1-sigma.
 CONSTANT_ARRAYS = ("kp", "kc", "g", "s", "normals", "sigma")
+#: The per-sample inputs the loops with the environment add (:mod:`.forces`): its data.
+FORCED_ARRAYS = ("env",)
 
 
 @dataclass(frozen=True)
@@ -66,11 +70,14 @@ class LoopFunction:
 
 
 def loop_outputs(law: str, sensed: bool,
-                 potential_gradient: Callable[..., Sequence[Any]] | None = None) -> tuple[Any, ...]:
+                 potential_gradient: Callable[..., Sequence[Any]] | None = None,
+                 plant_rhs: Callable[[Any, Sequence[Any], Sequence[Any]], Sequence[Any]] | None = None
+                 ) -> tuple[Any, ...]:
     """dy of the closed loop of ``law`` on the symbols y[i], t and the arrays of :data:`CONSTANT_ARRAYS`.
 
     ``potential_gradient``: the plant's dV/d(alpha, beta, gamma, R) on the 12 components (the
     signature of ``Model._potential_gradient``); None: the model's own (eq 7, degree 2).
+    ``plant_rhs``: the plant's right-hand side ``plant_rhs(t, z, u)`` instead of eq 9 of that model.
     """
     plant, nominal = _model("kp"), _model("kc")
     if potential_gradient is not None:
@@ -88,7 +95,7 @@ def loop_outputs(law: str, sensed: bool,
         seen = list(sensing.sensed_components(z, s[at["inertia_ratio"]:at["inertia_ratio"] + 3], s[at["mass_ratio"]],
                                               s[at["inertia"]:at["inertia"] + 3], s[at["mass"]], noise))
     u = ctrl.control_components(t, seen, SYM, x)
-    out = list(plant.rhs_list(z, u)) + list(effort.effort_magnitudes(u, SYM))
+    out = list(plant.rhs_list(z, u) if plant_rhs is None else plant_rhs(t, z, u)) + list(effort.effort_magnitudes(u, SYM))
     if n_x:
         out += list(ctrl.state_derivative_components(seen, x, u))
     return tuple(out)
@@ -107,7 +114,7 @@ def _is_constant(expr: Any) -> bool:
 
 def _constant_symbol(sym: Any) -> bool:
     name = str(sym)
-    return name.split("[")[0] in CONSTANT_ARRAYS or name.startswith("_c")
+    return name.split("[")[0] in CONSTANT_ARRAYS + FORCED_ARRAYS or name.startswith("_c")
 
 
 def split_constant(outputs: Sequence[Any]) -> tuple[list[tuple[sp.Symbol, Any]], list[Any]]:

@@ -19,10 +19,10 @@ from sympy.printing.c import C99CodePrinter
 from .. import core
 from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
                    params, rosenbrock_tableau, scenarios, sensing)
-from . import C_DIR, closed_loop, jacobians, symbolic
+from . import C_DIR, closed_loop, forces, jacobians, symbolic
 
-__all__ = ["SOURCES", "source_hash", "generate", "generate_loop", "write", "HEADER", "SOURCE", "STRUCTURE",
-           "LOOP_HEADER", "LOOP_SOURCE"]
+__all__ = ["SOURCES", "source_hash", "generate", "generate_loop", "generate_forces", "write", "HEADER", "SOURCE",
+           "STRUCTURE", "LOOP_HEADER", "LOOP_SOURCE", "FORCES_HEADER", "FORCES_SOURCE"]
 
 _CORE = Path(core.__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
@@ -30,10 +30,13 @@ _HERE = Path(__file__).resolve().parent
 SOURCES = tuple(_CORE / f"{m}.py" for m in (
     "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
     "integrator", "ops", "params", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
-    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "closed_loop", "generate"))
+    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "closed_loop", "generate", "forces")) + tuple(
+    _CORE / "environment" / f"{m}.py" for m in ("ephemeris", "forces", "plant"))
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: The fused closed loops of the compiled engine (:func:`generate_loop`).
 LOOP_HEADER, LOOP_SOURCE = C_DIR / "ah_loop_rhs.h", C_DIR / "ah_loop_rhs.c"
+#: The forces beyond gravity and the fused loops with them (:func:`generate_forces`).
+FORCES_HEADER, FORCES_SOURCE = C_DIR / "ah_forces.h", C_DIR / "ah_forces.c"
 #: Which states and inputs each derivative of eq 9 depends on (the ModelStructure of the
 #: plant's ModelExchange interface), read by asteroid_hover.fmu.native.
 STRUCTURE = C_DIR / "ah_structure.json"
@@ -311,8 +314,10 @@ def generate() -> tuple[str, str, str]:
     return "\n".join(h), "\n".join(c), _structure(fns, digest)
 
 
-def _fused(f: closed_loop.LoopFunction, printer: _Printer) -> tuple[int, str, str]:
-    """The prepare and right-hand-side bodies of one fused loop, and the number of constants c."""
+def _fused(f: closed_loop.LoopFunction, printer: _Printer,
+           arrays: Sequence[str] = closed_loop.CONSTANT_ARRAYS) -> tuple[int, str, str]:
+    """The prepare and right-hand-side bodies of one fused loop (its prepare function taking ``arrays``),
+    and the number of constants c."""
     defs, outputs = closed_loop.split_constant(_lower(f.outputs, exp_log=True))
     repl, reduced = sp.cse(outputs, symbols=sp.numbered_symbols("x"))
     # the constants the right-hand side reads: the hoisted subexpressions and the inputs it uses as they are
@@ -326,7 +331,7 @@ def _fused(f: closed_loop.LoopFunction, printer: _Printer) -> tuple[int, str, st
     body = [f"    const double {printer.doprint(s)} = {printer.doprint(e.xreplace(index))};" for s, e in repl]
     body += [f"    dy[{i}] = {printer.doprint(e.xreplace(index))};" for i, e in enumerate(reduced)]
     args = {str(a).split("[")[0] for a in used} | {str(a).split("[")[0] for _, e in defs for a in e.free_symbols}
-    voids = [f"    (void){name};" for name in closed_loop.CONSTANT_ARRAYS if name not in args]
+    voids = [f"    (void){name};" for name in arrays if name not in args]
     names = {str(a).split("[")[0] for e in reduced for a in e.free_symbols} | {
         str(a).split("[")[0] for _, e in repl for a in e.free_symbols}
     voids_rhs = [f"    (void){name};" for name in ("t", "y") if name not in names]
@@ -369,6 +374,54 @@ def generate_loop() -> tuple[str, str]:
     return "\n".join(h), "\n".join(c)
 
 
+def generate_forces() -> tuple[str, str]:
+    """The forces (:mod:`.forces`): ``c/ah_forces.h`` and ``c/ah_forces.c``, as text."""
+    digest = source_hash()
+    printer = _Printer()
+    fns = forces.functions()
+    loops = forces.loop_functions()
+    arrays = closed_loop.CONSTANT_ARRAYS + closed_loop.FORCED_ARRAYS
+    parts = [(f, *_fused(f, printer, arrays)) for f in loops]
+    n_c = max(n for _, n, _, _ in parts)
+    prep_args = ("const double kp[AH_NK], const double kc[AH_NK], const double g[AH_NG], const double s[AH_NS], "
+                 "const double normals[AH_N_NOISE], const double sigma[AH_N_NOISE], const double env[AH_NENV], "
+                 "double c[AH_FORCED_NC]")
+    h = [_banner(digest), "#ifndef AH_FORCES_H", "#define AH_FORCES_H", "", '#include "ah_equations.h"', "",
+         "/* The forces beyond gravity (codegen/forces.py): the layout of the environment data env\n"
+         " * (core.environment.plant.ENVIRONMENT_DATA). */"]
+    h.append(f"#define AH_NENV {forces.N_ENV}")
+    h += [f"#define AH_ENV_{name} {at}" for name, (at, _) in forces.ENV_LAYOUT.items()]
+    h.append("")
+    c = [_banner(digest), "#include <math.h>", '#include "ah_forces.h"', ""]
+    for f in fns:
+        h.append(f"/* {f.doc} */")
+        h.append(_signature(f) + ";")
+        c.append(f"/* {f.doc} */")
+        c.append(_signature(f) + "\n{\n" + _body(f, printer) + "\n}\n")
+    h += ["", "/* The fused closed loops with the environment (ah_loop_rhs.h's, the plant eq 9 with the tide and SRP,\n"
+          " * the Sun sun = (s_A, d) at t an input: ah_sun_direction(env, t)): the prepare functions take env too. */",
+          f"#define AH_FORCED_NC {n_c}",
+          f"typedef void (*AhForcedPrepare)({prep_args});",
+          "typedef void (*AhForcedRhs)(const double c[AH_FORCED_NC], double t, const double *y, const double sun[4],\n"
+          "                            double *dy);",
+          "typedef struct { AhForcedPrepare prepare; AhForcedRhs rhs; int ny; } AhForcedKernel;",
+          "/* [law code][0: z read exactly, 1: sensed] */",
+          f"extern const AhForcedKernel ah_forced_kernels[{len(loops) // 2}][2];", "", "#endif", ""]
+    for f, n, prep, body in parts:
+        c.append(f"/* Law {f.law!r} with the environment, {'sensed' if f.sensed else 'reading z'}: the {n} constants. */")
+        c.append(f"static void prepare_{f.name}({prep_args})\n{{\n{prep}\n}}\n")
+        c.append(f"/* Law {f.law!r} with the environment, {'sensed' if f.sensed else 'reading z'}: dy ({len(f.outputs)}). */")
+        c.append(f"static void rhs_{f.name}(const double c[AH_FORCED_NC], double t, const double *y, "
+                 f"const double sun[4], double *dy)\n{{\n{body}\n}}\n")
+    rows = []
+    for i in range(0, len(loops), 2):
+        a, b = loops[i], loops[i + 1]
+        rows.append(f"    {{{{prepare_{a.name}, rhs_{a.name}, {len(a.outputs)}}}, "
+                    f"{{prepare_{b.name}, rhs_{b.name}, {len(b.outputs)}}}}}")
+    c.append(f"const AhForcedKernel ah_forced_kernels[{len(loops) // 2}][2] = {{\n" + ",\n".join(rows) + "\n};\n")
+    return "\n".join(h), "\n".join(c)
+
+
 def write() -> list[Path]:
     """(Re)write the committed generated files."""
     header, source, structure = generate()
@@ -378,4 +431,7 @@ def write() -> list[Path]:
     loop_header, loop_source = generate_loop()
     LOOP_HEADER.write_text(loop_header, encoding="utf-8")
     LOOP_SOURCE.write_text(loop_source, encoding="utf-8")
-    return [HEADER, SOURCE, STRUCTURE, LOOP_HEADER, LOOP_SOURCE]
+    forces_header, forces_source = generate_forces()
+    FORCES_HEADER.write_text(forces_header, encoding="utf-8")
+    FORCES_SOURCE.write_text(forces_source, encoding="utf-8")
+    return [HEADER, SOURCE, STRUCTURE, LOOP_HEADER, LOOP_SOURCE, FORCES_HEADER, FORCES_SOURCE]

@@ -38,6 +38,10 @@ class SymbolicOps:
     def div_or_zero(num: Any, den: Any) -> Any:
         return sp.Piecewise((num / den, den > 0), (0.0, True))
 
+    @staticmethod
+    def where(condition: Any, a: Any, b: Any) -> Any:
+        return sp.Piecewise((a, condition), (b, True))
+
 
 SYM = SymbolicOps()
 

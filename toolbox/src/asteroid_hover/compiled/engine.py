@@ -14,12 +14,16 @@ docs/stiff.md), "dop853" or "rosenbrock".  The Python engine integrates with DOP
 
 from __future__ import annotations
 
+from typing import Any, Sequence
+
 from ..core.controllers import HoveringController
+from ..core.environment.plant import ForcedModel
 from ..core.params import ParameterError
 from . import loop
 from .library import library, unsupported
 
-__all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method", "resolve_truth_engine"]
+__all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method", "resolve_truth_engine", "truth_unsupported",
+           "TRUTH_FIELD_PYTHON_ONLY"]
 
 #: The in-process engines (the ``engine`` of results' stats).
 ENGINES = ("compiled", "python")
@@ -54,18 +58,41 @@ def resolve_engine(engine: str | None, controller: HoveringController | None = N
     return "compiled"
 
 
-def resolve_truth_engine(engine: str | None) -> str:
+#: Why the compiled engine cannot run a truth plant whose gravity is not eq 7's.
+TRUTH_FIELD_PYTHON_ONLY = ("the truth environment's gravity field (a plant apart from eq 7) runs on the Python "
+                           "engine (the compiled engine has eq 7 with the Sun's tide and SRP)")
+
+
+def truth_unsupported(plants: Sequence[Any]) -> str | None:
+    """Why the compiled engine cannot run these truth plants (None: it can: eq 7, with or without the
+    forces of :class:`~asteroid_hover.core.environment.plant.ForcedModel`)."""
+    for p in plants:
+        if getattr(p.base if isinstance(p, ForcedModel) else p, "field", None) is not None:
+            return TRUTH_FIELD_PYTHON_ONLY
+    return None
+
+
+#: Why a single run (simulate) in a truth environment runs on the Python engine.
+TRUTH_RUN_PYTHON_ONLY = ("the truth environment (a plant apart from the design model, [srp], [tide]) runs on the "
+                         "Python engine in a single run (the ensemble and the Monte Carlo run eq 7 with the Sun's "
+                         "forces compiled)")
+
+
+def resolve_truth_engine(engine: str | None, why_not: str | None = TRUTH_RUN_PYTHON_ONLY,
+                         controller: HoveringController | None = None) -> str:
     """The engine of a run in a truth environment (a plant apart from the design model: another field,
-    SRP, the tide): the Python engine, until the generated C has them (issue 24, phase B).
+    SRP, the tide).  ``why_not``: why the compiled engine cannot run its plant (:func:`truth_unsupported`;
+    None: it can, and the choice is :func:`resolve_engine`'s); else the Python engine.
 
     Raises
     ------
     ParameterError
-        An unknown engine, or ``"compiled"``.
+        An unknown engine, or ``"compiled"`` where it cannot run.
     """
+    if why_not is None:
+        return resolve_engine(engine, controller)
     if engine == "compiled":
-        raise ParameterError("engine compiled: the truth environment (a plant apart from the design model, "
-                             "[srp], [tide]) runs on the Python engine; use engine python")
+        raise ParameterError(f"engine compiled: {why_not}; use engine python")
     return resolve_engine("python" if engine is None else engine)
 
 

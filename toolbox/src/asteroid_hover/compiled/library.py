@@ -33,6 +33,8 @@ DEFINES = dict(re.findall(r"#define (AH_\w+) (\S+)", (C_DIR / "ah_equations.h").
 NK, NG, NS, NX, N_NOISE = (int(DEFINES[n]) for n in ("AH_NK", "AH_NG", "AH_NS", "AH_N_ROBUST_STATES",
                                                      "AH_N_NOISE"))
 #: AH_ODE_MAX (ah_ode.h) and AH_MSG (ah_model.h).
+#: The size of the environment data (ah_forces.h; core.environment.plant.ENVIRONMENT_DATA).
+NENV = int(re.search(r"#define AH_NENV (\d+)", (C_DIR / "ah_forces.h").read_text(encoding="utf-8")).group(1))
 ODE_MAX = int(re.search(r"#define AH_ODE_MAX (\d+)", (C_DIR / "ah_ode.h").read_text(encoding="utf-8")).group(1))
 MSG = int(re.search(r"#define AH_MSG (\d+)", (C_DIR / "ah_model.h").read_text(encoding="utf-8")).group(1))
 #: The constants of the C master (ah_coupled.h): AH_SCHEME_*, AH_COUPLED_* (statuses) and AH_FAIL_*.
@@ -68,7 +70,7 @@ class Plant(ctypes.Structure):
 
 class LoopCase(ctypes.Structure):
     _fields_ = [("k", D * NK), ("ctl", Controller), ("sensor", ctypes.c_int), ("s", D * NS),
-                ("sigma", D * N_NOISE), ("key", ctypes.c_ulonglong), ("z0", D * 18)]
+                ("sigma", D * N_NOISE), ("key", ctypes.c_ulonglong), ("z0", D * 18), ("env", ctypes.POINTER(D))]
 
 
 class LoopSpec(ctypes.Structure):
@@ -110,6 +112,10 @@ _SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
     "ah_loop_rhs_repeat": (ctypes.c_int, [_P(LoopCase), D, _P(D), ctypes.c_long, _P(D)]),
     "ah_counter_normals": (None, [ctypes.c_ulonglong, ctypes.c_long, _P(D)]),
     "ah_rhs": (None, [_P(D), _P(D), _P(D), _P(D)]),
+    "ah_sun_direction": (None, [_P(D), D, _P(D)]),
+    "ah_environment_wrench": (None, [_P(D), _P(D), _P(D), _P(D), _P(D)]),
+    "ah_environment_jacobian": (None, [_P(D), _P(D), _P(D), _P(D), _P(D)]),
+    "ah_rhs_forced": (None, [_P(D), _P(D), _P(D), _P(D), _P(D), _P(D)]),
     "ah_plant_step": (ctypes.c_int, [_P(Plant), D, D, ctypes.c_char_p, ctypes.c_size_t]),
     "ah_controller_output": (None, [_P(Controller), D, _P(D), _P(D)]),
     "ah_controller_step": (ctypes.c_int, [_P(Controller), D, D, _P(D), ctypes.c_char_p, ctypes.c_size_t]),

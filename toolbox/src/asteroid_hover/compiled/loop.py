@@ -35,11 +35,13 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..core.controllers import HoveringController
+from ..core.environment.plant import ForcedModel
 from ..core.sensing import Sensors
 from ..coupling import stop_requested
 from . import library as L
 
-__all__ = ["METHODS", "METHOD_NAMES", "Grid", "RunOptions", "LoopRuns", "run_cases", "plant_constants"]
+__all__ = ["METHODS", "METHOD_NAMES", "Grid", "RunOptions", "LoopRuns", "run_cases", "plant_constants",
+           "environment_data"]
 
 #: The loop's integration methods (AhLoopSpec.method, AH_METHOD_* of ah_loop.h): DOP853
 #: throughout, RODAS4 throughout, or the automatic choice of ah_stiff_choice.h (the default).
@@ -189,10 +191,26 @@ class LoopRuns:
 
 
 def plant_constants(plants: Any) -> np.ndarray:
-    """The model constants (N, NK) of a sequence of Models, or of a PlantBatch ((N,) parameter arrays)."""
+    """The model constants (N, NK) of a sequence of Models, of a PlantBatch ((N,) parameter arrays), or of a
+    TruthBatch (its plants' eq 7; the forces are :func:`environment_data`)."""
+    if hasattr(plants, "plants"):
+        return plant_constants([p.base if isinstance(p, ForcedModel) else p for p in plants.plants])
     if hasattr(plants, "m") and np.ndim(plants.m) == 1:
         return np.column_stack([np.asarray(c, dtype=float) for c in _by_index(plants)])
     return np.array([L.model_constants(p) for p in plants], dtype=float).reshape(-1, L.NK)
+
+
+def environment_data(plants: Any) -> np.ndarray | None:
+    """The environment data (N, NENV) of a TruthBatch's ForcedModels (a row of NaN: a case without
+    one), or None (no case has forces)."""
+    cases = getattr(plants, "plants", None)
+    if cases is None or not any(isinstance(p, ForcedModel) for p in cases):
+        return None
+    out = np.full((len(cases), L.NENV), np.nan)
+    for i, p in enumerate(cases):
+        if isinstance(p, ForcedModel):
+            out[i] = p.environment_data()
+    return out
 
 
 def _by_index(batch: Any) -> list[np.ndarray]:
@@ -203,8 +221,9 @@ def _by_index(batch: Any) -> list[np.ndarray]:
     return out
 
 
-def _cases(controller: HoveringController, k: np.ndarray, z0: np.ndarray, sensors: Sensors | None) -> ctypes.Array:
-    """The AhLoopCase array of the N cases."""
+def _cases(controller: HoveringController, k: np.ndarray, z0: np.ndarray, sensors: Sensors | None,
+           env: np.ndarray | None = None) -> ctypes.Array:
+    """The AhLoopCase array of the N cases (``env``: their environment data, which must outlive the array)."""
     N = z0.shape[0]
     ctl = L.controller_struct(controller)
     cases = (L.LoopCase * N)()
@@ -213,6 +232,8 @@ def _cases(controller: HoveringController, k: np.ndarray, z0: np.ndarray, sensor
         c.k[:] = k[i].tolist()
         c.ctl = ctl
         c.z0[:] = z0[i].tolist()
+        if env is not None and np.isfinite(env[i, 0]):
+            c.env = L.pointer(env[i])
         if sensors is not None:
             c.sensor = 1
             c.s[:] = sensors.data[i].tolist()
@@ -278,7 +299,8 @@ def run_cases(controller: HoveringController, plants: Any, z0: np.ndarray, grid:
     _checked(controller, k, z0, grid, sensors)
     N, ny = z0.shape[0], 20 + controller.n_states
     spec = options.spec(grid, ny)
-    cases = _cases(controller, k, z0, sensors)
+    env = environment_data(plants)
+    cases = _cases(controller, k, z0, sensors, env)
     results = (L.LoopResult * N)()
     size = chunk_size or max(1, min(64, math.ceil(N / (4 * max(1, threads)))))
     blocks = [slice(a, min(N, a + size)) for a in range(0, N, size)]

@@ -57,7 +57,7 @@ import numpy as np
 
 from scipy.integrate import solve_ivp
 
-from ..compiled.engine import resolve_engine, resolve_method, resolve_truth_engine
+from ..compiled.engine import resolve_engine, resolve_method, resolve_truth_engine, truth_unsupported
 from ..compiled.library import STATUS_CODES
 from ..compiled.loop import METHOD_NAMES, Grid, RunOptions, run_cases
 from ..core.components import attitude_error
@@ -523,7 +523,8 @@ def run_closed_loop(plant: PlantBatch | TruthBatch, controller: HoveringControll
     t_out = output_grid(t_end, output_step)
     t_land, record = _landing_grid(t_out, t_end, output_step, sample_step)
     rec = _Recorder(controller, t_out, N, keep_states, sensor)
-    engine = resolve_truth_engine(engine) if isinstance(plant, TruthBatch) else resolve_engine(engine, controller)
+    engine = resolve_truth_engine(engine, truth_unsupported(plant.plants), controller) if isinstance(plant, TruthBatch) \
+        else resolve_engine(engine, controller)
     method = resolve_method(method, engine)
     if engine == "compiled":
         return _compiled_closed_loop(plant, controller, z0, t_out, Grid.of(t_land, record), rec,

@@ -10,32 +10,39 @@
 #include <string.h>
 
 #include "ah_closed_loop_jac.h"
+#include "ah_forces.h"
 #include "ah_loop.h"
 #include "ah_loop_rhs.h"
 
 /* The right-hand side's data: the case, the noise of the current controller sample, the fused
- * loop of the case's law and its constants for this sample. */
+ * loop of the case's law (with the environment: forced) and its constants for this sample. */
+#define WORK_NC (AH_LOOP_NC > AH_FORCED_NC ? AH_LOOP_NC : AH_FORCED_NC)
 typedef struct {
     const AhLoopCase *c;
     int nx;
     double normals[AH_N_NOISE];
     const AhLoopKernel *kernel;
-    double k[AH_LOOP_NC];
+    const AhForcedKernel *forced;
+    double k[WORK_NC];
 } Work;
 
 /* The fused loop's constants for the current sample (after a change of w->normals). */
 static void prepare(Work *w)
 {
     const AhLoopCase *c = w->c;
-    w->kernel->prepare(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, w->k);
+    if (w->forced)
+        w->forced->prepare(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, c->env, w->k);
+    else
+        w->kernel->prepare(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, w->k);
 }
 
 /* A Work for case c (kernel NULL: an unknown law). */
 static Work work_of(const AhLoopCase *c)
 {
-    Work w = {c, ah_closed_loop_size(c->ctl.law) - 20, {0.0}, NULL, {0.0}};
+    Work w = {c, ah_closed_loop_size(c->ctl.law) - 20, {0.0}, NULL, NULL, {0.0}};
     if (w.nx >= 0) {
         w.kernel = &ah_loop_kernels[c->ctl.law][c->sensor ? 1 : 0];
+        if (c->env) w.forced = &ah_forced_kernels[c->ctl.law][c->sensor ? 1 : 0];
         prepare(&w);
     }
     return w;
@@ -79,7 +86,28 @@ static const double *seen_state(const Work *w, const double *z, double buf[18])
 static void loop_fun(void *ctx, double t, const double *y, double *dy)
 {
     const Work *w = ctx;
-    w->kernel->rhs(w->k, t, y, dy);
+    if (w->forced) {
+        double sun[4];
+        ah_sun_direction(w->c->env, t, sun);
+        w->forced->rhs(w->k, t, y, sun, dy);
+    } else
+        w->kernel->rhs(w->k, t, y, dy);
+}
+
+/* The environment's part of the Jacobian (n x n, row-major): eq 9 is linear in the wrench e(t, z)
+ * the environment adds to u, so d f/dz gains (d f/du)(d e/dz). */
+static void add_environment_jacobian(const AhLoopCase *c, double t, const double *y, int n, double *jac)
+{
+    double sun[4], de[6 * 18], b[18 * 6], u0[6] = {0.0};
+    ah_sun_direction(c->env, t, sun);
+    ah_environment_jacobian(c->k, c->env, sun, y, de);
+    ah_rhs_input_jacobian(c->k, y, u0, b);
+    for (int i = 0; i < 18; i++)
+        for (int j = 0; j < 18; j++) {
+            double sum = 0.0;
+            for (int l = 0; l < 6; l++) sum += b[i * 6 + l] * de[l * 18 + j];
+            jac[i * n + j] += sum;
+        }
 }
 
 /* The Jacobian of loop_fun (ah_closed_loop_jacobian; the reading and its ds/dz when there are sensors). */
@@ -91,6 +119,7 @@ static void loop_jac(void *ctx, double t, const double *y, double *jac)
     const double *seen = seen_state(w, y, buf);
     if (c->sensor) ah_sensed_state_jacobian(y, c->s, w->normals, c->sigma, ds_dz);
     ah_closed_loop_jacobian(c->k, c->ctl.ref.k, c->ctl.g, c->ctl.law, t, y, seen, c->sensor ? ds_dz : NULL, jac);
+    if (c->env) add_environment_jacobian(c, t, y, ah_closed_loop_size(c->ctl.law), jac);
 }
 
 static void record(const Work *w, double t, const double *y, int ny, double *Y, double *U)

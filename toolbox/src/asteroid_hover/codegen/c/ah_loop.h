@@ -5,7 +5,8 @@
  *
  * The state is y = [z (18), int |T| dt, int |F| dt, x] with x the controller's internal states
  * (the robust law, law 3: AH_N_ROBUST_STATES; none for the static laws), as
- * core.effort.closed_loop_with_effort. */
+ * core.effort.closed_loop_with_effort.  A case with an environment (AhLoopCase.env) runs the fused loops
+ * of ah_forces.h, whose plant has the Sun's tide and radiation pressure at time t. */
 #ifndef AH_LOOP_H
 #define AH_LOOP_H
 
@@ -34,6 +35,8 @@ typedef struct {
     double sigma[AH_N_NOISE];       /* 1-sigma of the noise (all zero: none) */
     unsigned long long key;         /* the noise key (core.sensing.counter_normals) */
     double z0[18];                  /* the initial state */
+    const double *env;              /* the true plant's environment beyond gravity (the Sun's tide, SRP;
+                                     * ah_forces.h's AH_NENV data, the caller's), NULL: none */
 } AhLoopCase;
 
 /* How the cases are run. */

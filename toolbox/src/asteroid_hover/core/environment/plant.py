@@ -25,7 +25,16 @@ from ..params import RadiationPressure, Tide
 from .ephemeris import AU, GM_SUN, Ephemeris, body_direction
 from .forces import potential_wrench, radiation_pressure, shadow_factor, srp_wrench, tide_gradient, tide_potential
 
-__all__ = ["ForcedModel", "TruthBatch"]
+__all__ = ["ForcedModel", "TruthBatch", "ENVIRONMENT_DATA"]
+
+#: The data of a forced plant the generated C reads (the C array ``env``, codegen/forces.py), in
+#: order, with sizes: the tide's GM_sun (0: the tide off), C_r A (0: SRP off) and the flux at 1 AU,
+#: the centre of pressure, the shadow's 1/a^2 of the body's semi-axes (0: no shadow; the quadric
+#: x'Dx = 1 with D = 0 is empty), and the ephemeris (:class:`.Ephemeris`: a, b, e, the mean
+#: motion, M0, W0, omega_T and the constant rotation's two columns, row-major).
+ENVIRONMENT_DATA = (("tide_gm", 1), ("cr_area", 1), ("flux", 1), ("r_cp", 3), ("shadow_q", 3), ("orbit_a", 1),
+                    ("orbit_b", 1), ("eccentricity", 1), ("mean_motion", 1), ("M0", 1), ("W0", 1),
+                    ("omega", 1), ("sun_matrix", 6))
 
 
 @dataclass(frozen=True)
@@ -56,6 +65,7 @@ class ForcedModel:
         object.__setattr__(self, "_I", (b.Ixx, b.Iyy, b.Izz))
         object.__setattr__(self, "_cr_area", self.srp.reflectivity * self.srp.area_m2)
         object.__setattr__(self, "_r_cp", tuple(self.srp.centre_of_pressure_m))
+        object.__setattr__(self, "_tide_gm", GM_SUN)
 
     # the spacecraft and asteroid constants the consumers of a plant read
     m = property(lambda self: self.base.m)
@@ -80,7 +90,7 @@ class ForcedModel:
         zero = (0.0,) * 6
         tide = zero
         if self.tide.enabled:
-            k = GM_SUN / (d * d * d)
+            k = self._tide_gm / (d * d * d)
             tide = potential_wrench(al, be, ga, R, tide_gradient(k, self.base.m, self._I, s_A, s_B, R))
         srp = zero
         if self.srp.enabled:
@@ -106,6 +116,15 @@ class ForcedModel:
         """Eq 9 with the environment at time t (the ephemeris's Sun)."""
         s_A, d = self.ephemeris.direction(t, ops)
         return self._eq9_sun(s_A, d, c, u, ops)
+
+    def environment_data(self) -> list[float]:
+        """The values of :data:`ENVIRONMENT_DATA` (the generated C's ``env``) of this plant."""
+        e = self.ephemeris
+        q = [0.0] * 3 if self.shadow_axes is None or not self.srp.enabled else [1.0 / (a * a) for a in self.shadow_axes]
+        values = [self._tide_gm if self.tide.enabled else 0.0, self._cr_area if self.srp.enabled else 0.0,
+                  self.srp.flux_w_m2, *self._r_cp, *q, e.a, e._b, e.e, e.mean_motion, e.M0, e.W0, e.omega,
+                  *(x for row in e._M for x in row)]
+        return [float(v) for v in values]
 
     # ------------------------------------------------------------------ arrays
     def rhs_at(self, t: float, z: list[float], u: list[float]) -> tuple[float, ...]:

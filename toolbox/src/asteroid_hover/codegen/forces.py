@@ -1,0 +1,114 @@
+"""The forces beyond gravity in the generated C: the Sun, its tide and its radiation pressure.
+
+Everything here is traced from :mod:`asteroid_hover.core.environment` on symbols: a
+:class:`~asteroid_hover.core.environment.plant.ForcedModel` whose data are the C array ``env``
+(the layout :data:`~asteroid_hover.core.environment.plant.ENVIRONMENT_DATA`; the plant's own
+constants are ``k``/``kp`` as in :mod:`.symbolic`) and whose Ephemeris is the same array's
+orbit.  Each force is switched by its data, not by a branch, so that one traced function
+serves every combination: the tide's GM_sun is 0 when it is off, C_r A is 0 without SRP, and
+the shadow's 1/a^2 are 0 without a shadow (the quadric x'Dx = 1 with D = 0 is empty: nothing
+shadows).  Nothing here states an equation.
+
+The generated functions (``c/ah_forces.[ch]``, :func:`functions`):
+
+* ``ah_sun_direction``: the ephemeris, (s_A, d) at time t (:meth:`.Ephemeris.direction`, the
+  Kepler solve by its fixed Newton steps);
+* ``ah_environment_wrench`` and its Jacobian in z: the wrench (T, F) the tide (from its
+  potential, eqs 10-11 of dV_t) and SRP (the non-conservative input) add to the control, the
+  Sun given (``sun`` = s_A, d: the FMUs' Sun input);
+* ``ah_rhs_forced``: eq 9 with it (:meth:`.ForcedModel._eq9_sun`);
+
+and the fused closed loops with the environment (:func:`loop_functions`): the loops of
+:mod:`.closed_loop` whose plant is the ForcedModel with the Sun ``sun`` = (s_A, d) an input of
+the right-hand side (``ah_loop.c`` computes it by ``ah_sun_direction`` at each t: the Kepler
+solve's Newton steps stay one loop, not an expression nested eight deep), the environment data
+a per-sample input of their prepare function beside the others.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+from typing import Any
+
+import sympy as sp
+
+from ..core import controllers
+from ..core.environment.ephemeris import Ephemeris
+from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel
+from .closed_loop import LoopFunction, loop_outputs
+from .symbolic import SYM, Function, MODEL_CONSTANTS, _layout, _model, _vec
+
+__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "forced_model", "functions", "loop_functions"]
+
+#: name -> (offset, size) in ``env``.
+ENV_LAYOUT = _layout(ENVIRONMENT_DATA)
+N_ENV = sum(size for _, size in ENVIRONMENT_DATA)
+#: The C array of the environment data.
+ENV_ARRAY = "env"
+
+
+def _env(name: str) -> Any:
+    at, size = ENV_LAYOUT[name]
+    syms = [sp.Symbol(f"{ENV_ARRAY}[{at + i}]", real=True) for i in range(size)]
+    return syms[0] if size == 1 else syms
+
+
+def _ephemeris() -> Ephemeris:
+    """An Ephemeris whose orbit, pole and rotation are the symbols of ``env``."""
+    eph = object.__new__(Ephemeris)
+    M = _env("sun_matrix")
+    values = dict(a=_env("orbit_a"), _b=_env("orbit_b"), e=_env("eccentricity"), mean_motion=_env("mean_motion"),
+                  M0=_env("M0"), W0=_env("W0"), omega=_env("omega"), _M=[M[0:2], M[2:4], M[4:6]])
+    for key, value in values.items():
+        setattr(eph, key, value)
+    return eph
+
+
+def forced_model(array: str = "k") -> ForcedModel:
+    """A ForcedModel on symbols: eq 7's constants ``array``[i], the environment ``env``[i], every force traced."""
+    base = _model(array)
+    plant = object.__new__(ForcedModel)
+    r_cp, q = _env("r_cp"), _env("shadow_q")
+    values = dict(base=base, ephemeris=_ephemeris(), srp=SimpleNamespace(enabled=True, flux_w_m2=_env("flux")),
+                  tide=SimpleNamespace(enabled=True), shadow_axes=tuple(1 / sp.sqrt(qi) for qi in q),
+                  _I=(base.Ixx, base.Iyy, base.Izz), _cr_area=_env("cr_area"), _r_cp=tuple(r_cp),
+                  _tide_gm=_env("tide_gm"))
+    for key, value in values.items():
+        object.__setattr__(plant, key, value)
+    return plant
+
+
+def functions() -> list[Function]:
+    """The generated functions of the forces (module docstring)."""
+    K, E = f"const double k[{len(MODEL_CONSTANTS)}]", f"const double {ENV_ARRAY}[{N_ENV}]"
+    plant = forced_model()
+    z, u, sun = _vec("z", 18), _vec("u", 6), _vec("sun", 4)
+    t = sp.Symbol("t", real=True)
+    s_A, d = sun[:3], sun[3]
+    s, dist = plant.ephemeris.direction(t, SYM)
+    wrench = plant.environment_components(s_A, d, z, SYM)
+    return [
+        Function("ah_sun_direction", "The Sun at time t: sun = (s_A, d), the unit vector to it in the asteroid frame "
+                 "and its distance [m] (core.environment.ephemeris).", (E, "double t"), (*s, dist)),
+        Function("ah_environment_wrench", "The wrench (T, F) the tide (eqs 10-11 of dV_t) and SRP add to the "
+                 "control u, the Sun given (sun = s_A, d).", (K, E, "const double sun[4]", "const double z[18]"),
+                 wrench),
+        Function("ah_environment_jacobian", "d(T, F)/dz of ah_environment_wrench, row-major 6 x 18.",
+                 (K, E, "const double sun[4]", "const double z[18]"),
+                 tuple(sp.diff(w, zj) for w in wrench for zj in z)),
+        Function("ah_rhs_forced", "Eq 9 with the environment (tide and SRP), the Sun given, the control u.",
+                 (K, E, "const double sun[4]", "const double z[18]", "const double u[6]"),
+                 plant._eq9_sun(s_A, d, z, u, SYM)),
+    ]
+
+
+def loop_functions() -> list[LoopFunction]:
+    """The fused loops with the environment: every law, with and without sensors, in the order of the codes."""
+    plant = forced_model("kp")
+    sun = _vec("sun", 4)
+
+    def rhs(t: Any, z: Any, u: Any) -> Any:
+        return plant._eq9_sun(sun[:3], sun[3], z, u, SYM)
+
+    return [LoopFunction(law, sensed, loop_outputs(law, sensed, plant_rhs=rhs))
+            for law in sorted(controllers.LAW_CODES, key=controllers.LAW_CODES.get) for sensed in (False, True)]
