@@ -118,9 +118,10 @@ def test_cli_station_keeping_and_monte_carlo_truth(tmp_path, capsys):
     assert "station keeping (medians)" in text
     summary = json.loads((tmp_path / "mc" / "summary.json").read_text())
     assert summary["spec"]["truth"] == ["srp", "tide"] and summary["spec"]["design"] == "degree2"
-    assert main(["monte-carlo", "--config", "paper", "--truth", "srp", "-n", "1", "--engine", "compiled",
+    # the compiled engine runs eq 7 with the forces (tests/test_forces_compiled.py), not a truth field yet
+    assert main(["monte-carlo", "--config", "paper", "--truth", "ellipsoid,srp", "-n", "1", "--engine", "compiled",
                  "--out", str(tmp_path / "mc2")]) == 2
-    assert "truth environment" in capsys.readouterr().err
+    assert "gravity field" in capsys.readouterr().err
 
 
 def test_report_truth_section():
