@@ -1,5 +1,8 @@
 """Building the FMUs: pythonfmu (:mod:`.build`), native C (:mod:`.native`), host checks (:mod:`.host`)."""
 
-#: The two kinds of FMU: "native" (compiled C, no Python at run time; FMI 2.0 from
-#: ``<fmu_dir>/native/fmi2``) and "pythonfmu" (the Python slaves, ``<fmu_dir>`` itself).
+#: The two kinds of FMU: "native" (compiled C, no Python at run time; FMI 2.0 and 3.0 in
+#: ``<fmu_dir>/native/fmi2`` and ``fmi3``) and "pythonfmu" (the Python slaves, FMI 2.0,
+#: ``<fmu_dir>`` itself).
 FMU_KINDS = ("native", "pythonfmu")
+#: The FMI versions of the native FMUs.
+FMI_VERSIONS = (2, 3)
