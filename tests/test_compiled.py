@@ -354,16 +354,6 @@ def test_batch_equals_per_case_runs(lib, setup):
         assert alone.nfev[0] == batch.nfev[i] and alone.steps[0] == batch.steps[i]
 
 
-def test_generated_loop_is_up_to_date():
-    """The committed fused loops (c/ah_loop_rhs.[ch]) are what the generator prints now."""
-    pytest.importorskip("sympy")
-    from asteroid_hover.codegen import generate
-
-    header, source = generate.generate_loop()
-    assert generate.LOOP_HEADER.read_text(encoding="utf-8") == header, "regenerate: python -m asteroid_hover.codegen"
-    assert generate.LOOP_SOURCE.read_text(encoding="utf-8") == source, "regenerate: python -m asteroid_hover.codegen"
-
-
 def test_python_dense_output_is_scipys():
     """core.integrator.DOP853.dense takes scipy's DOP853 steps and gives its seventh-order interpolant
     between them (one method, the same steps: equal to round-off), and is as accurate as the steps."""

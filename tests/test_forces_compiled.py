@@ -128,7 +128,7 @@ def test_fused_loop_with_forces_matches_the_core_and_its_jacobian(lib, law):
     ctrl = setup.controller(law)
     batch = TruthBatch([setup.truth])
     k, env = plant_constants(batch), environment_data(batch)
-    forced, plain = _cases(ctrl, k, setup.z0[None, :], None, env), _cases(ctrl, k, setup.z0[None, :], None)
+    forced, plain = _cases(ctrl, batch, k, setup.z0[None, :], None, env), _cases(ctrl, batch, k, setup.z0[None, :], None)
     ny = 20 + ctrl.n_states
     normals = np.zeros(L.N_NOISE)
     scale = augmented_scale(ctrl)

@@ -35,16 +35,20 @@ import sympy as sp
 from ..core import controllers
 from ..core.environment.ephemeris import Ephemeris
 from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel
-from .closed_loop import LoopFunction, loop_outputs
+from .closed_loop import FIELD_COMBOS as LOOP_FIELD_COMBOS, LoopFunction, loop_outputs
+from .fields import MODELS, field_model
 from .symbolic import SYM, Function, MODEL_CONSTANTS, _layout, _model, _vec
 
-__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "forced_model", "functions", "loop_functions"]
+__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "FIELD_COMBOS", "forced_model", "functions", "loop_functions"]
 
 #: name -> (offset, size) in ``env``.
 ENV_LAYOUT = _layout(ENVIRONMENT_DATA)
 N_ENV = sum(size for _, size in ENVIRONMENT_DATA)
 #: The C array of the environment data.
 ENV_ARRAY = "env"
+#: The truth-field combinations (plant, controller) of the fused loops with the environment: a prefix of
+#: the closed loop's (ah_forces.h's AH_FORCED_FIELD_BLOCKS).
+FIELD_COMBOS = LOOP_FIELD_COMBOS
 
 
 def _env(name: str) -> Any:
@@ -64,9 +68,10 @@ def _ephemeris() -> Ephemeris:
     return eph
 
 
-def forced_model(array: str = "k") -> ForcedModel:
-    """A ForcedModel on symbols: eq 7's constants ``array``[i], the environment ``env``[i], every force traced."""
-    base = _model(array)
+def forced_model(array: str = "k", field: bool = False) -> ForcedModel:
+    """A ForcedModel on symbols: the constants ``array``[i], the environment ``env``[i], every force traced;
+    its gravity eq 7's, or with ``field`` the plant's truth field at its field points (:func:`.fields.field_model`)."""
+    base = field_model(array, MODELS[0]) if field else _model(array)
     plant = object.__new__(ForcedModel)
     r_cp, q = _env("r_cp"), _env("shadow_q")
     values = dict(base=base, ephemeris=_ephemeris(), srp=SimpleNamespace(enabled=True, flux_w_m2=_env("flux")),
@@ -102,13 +107,14 @@ def functions() -> list[Function]:
     ]
 
 
-def loop_functions() -> list[LoopFunction]:
-    """The fused loops with the environment: every law, with and without sensors, in the order of the codes."""
-    plant = forced_model("kp")
+def loop_functions(fields: tuple[bool, bool] = (False, False)) -> list[LoopFunction]:
+    """The fused loops with the environment and the models of ``fields`` (:func:`.closed_loop.loop_outputs`):
+    every law, with and without sensors, in the order of the codes."""
+    plant = forced_model("kp", fields[0])
     sun = _vec("sun", 4)
 
     def rhs(t: Any, z: Any, u: Any) -> Any:
         return plant._eq9_sun(sun[:3], sun[3], z, u, SYM)
 
-    return [LoopFunction(law, sensed, loop_outputs(law, sensed, plant_rhs=rhs))
+    return [LoopFunction(law, sensed, loop_outputs(law, sensed, fields, plant_rhs=rhs), fields)
             for law in sorted(controllers.LAW_CODES, key=controllers.LAW_CODES.get) for sensed in (False, True)]

@@ -17,10 +17,11 @@ from __future__ import annotations
 from typing import Any, Sequence
 
 from ..core.controllers import HoveringController
+from ..core.dynamics import Model
 from ..core.environment.plant import ForcedModel
 from ..core.params import ParameterError
 from . import loop
-from .library import library, unsupported
+from .library import library, unsupported, unsupported_model
 
 __all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method", "resolve_truth_engine", "truth_unsupported",
            "TRUTH_FIELD_PYTHON_ONLY"]
@@ -58,31 +59,39 @@ def resolve_engine(engine: str | None, controller: HoveringController | None = N
     return "compiled"
 
 
-#: Why the compiled engine cannot run a truth plant whose gravity is not eq 7's.
-TRUTH_FIELD_PYTHON_ONLY = ("the truth environment's gravity field (a plant apart from eq 7) runs on the Python "
-                           "engine (the compiled engine has eq 7 with the Sun's tide and SRP)")
+#: Why the compiled engine cannot run a truth plant in a truth field with the forces.
+TRUTH_FIELD_PYTHON_ONLY = ("the truth environment's gravity field with the Sun's tide and SRP runs on the Python "
+                           "engine (the compiled engine has eq 7 with the forces, or a truth field without them)")
+#: Why a single run (simulate) with the forces runs on the Python engine.
+TRUTH_RUN_PYTHON_ONLY = ("the truth environment's forces ([srp], [tide]) run on the Python engine in a single run "
+                         "(the ensemble and the Monte Carlo run them compiled)")
 
 
-def truth_unsupported(plants: Sequence[Any]) -> str | None:
-    """Why the compiled engine cannot run these truth plants (None: it can: eq 7, with or without the
-    forces of :class:`~asteroid_hover.core.environment.plant.ForcedModel`)."""
+def truth_unsupported(plants: Sequence[Any], single: bool = False) -> str | None:
+    """Why the compiled engine cannot run these truth plants (None: it can).
+
+    It runs eq 9 in eq 7's field or in a truth field the generated C has (:func:`unsupported_model`),
+    and in the ensembles (not in a ``single`` run, simulate) eq 7 with the forces of
+    :class:`~asteroid_hover.core.environment.plant.ForcedModel`.
+    """
     for p in plants:
-        if getattr(p.base if isinstance(p, ForcedModel) else p, "field", None) is not None:
-            return TRUTH_FIELD_PYTHON_ONLY
+        if isinstance(p, ForcedModel):
+            if single:
+                return TRUTH_RUN_PYTHON_ONLY
+            if getattr(p.base, "field", None) is not None:
+                return TRUTH_FIELD_PYTHON_ONLY
+        elif not isinstance(p, Model):
+            return f"the truth plant {type(p).__name__} is not eq 9 of a model"
+        elif (why := unsupported_model(p)) is not None:
+            return f"the truth plant {why}"
     return None
 
 
-#: Why a single run (simulate) in a truth environment runs on the Python engine.
-TRUTH_RUN_PYTHON_ONLY = ("the truth environment (a plant apart from the design model, [srp], [tide]) runs on the "
-                         "Python engine in a single run (the ensemble and the Monte Carlo run eq 7 with the Sun's "
-                         "forces compiled)")
-
-
-def resolve_truth_engine(engine: str | None, why_not: str | None = TRUTH_RUN_PYTHON_ONLY,
-                         controller: HoveringController | None = None) -> str:
+def resolve_truth_engine(engine: str | None, why_not: str | None, controller: HoveringController | None = None) -> str:
     """The engine of a run in a truth environment (a plant apart from the design model: another field,
     SRP, the tide).  ``why_not``: why the compiled engine cannot run its plant (:func:`truth_unsupported`;
-    None: it can, and the choice is :func:`resolve_engine`'s); else the Python engine.
+    None: it can, and the plant runs where its ``controller`` does, :func:`resolve_engine`); else the
+    Python engine.
 
     Raises
     ------

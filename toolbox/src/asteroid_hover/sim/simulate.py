@@ -39,7 +39,7 @@ import numpy as np
 
 from ..compiled.components import CompiledController, CompiledPlant
 from ..compiled.coupled import run_coupled_compiled
-from ..compiled.engine import resolve_engine, resolve_method, resolve_truth_engine
+from ..compiled.engine import resolve_engine, resolve_method, resolve_truth_engine, truth_unsupported
 from ..compiled.loop import METHOD_NAMES, Grid, LoopRuns, RunOptions, run_cases
 from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
@@ -111,10 +111,12 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
                         engine: str | None = None, method: str | None = None, plant: Any = None) -> SimulationResult:
     """Integrate plant and controller as one ODE, sampling every ``output_step`` (``engine``,
     ``method``: see :func:`simulate`; ``plant``: the truth environment's, None: the controller's model)."""
-    engine = resolve_engine(engine, controller) if plant is None else resolve_truth_engine(engine)
+    engine = resolve_engine(engine, controller) if plant is None else \
+        resolve_truth_engine(engine, truth_unsupported([plant], single=True), controller)
     method = resolve_method(method, engine)
     if engine == "compiled":
-        return _continuous_compiled(controller, z0, scenario, rtol, progress, method)
+        return _continuous_compiled(controller, z0, scenario, rtol, progress, method,
+                                    controller.model if plant is None else plant)
     # y = [z, int |T| dt, int |F| dt, the controller's internal states (robust law)]
     ode = DOP853(closed_loop_with_effort(controller.model if plant is None else plant, controller), rtol=rtol,
                  atol=rtol * augmented_scale(controller), min_step=1e-6,
@@ -165,14 +167,14 @@ def _method_stats(runs: LoopRuns, i: int) -> dict:
 
 
 def _continuous_compiled(controller: HoveringController, z0: np.ndarray, scenario: Scenario, rtol: float,
-                         progress: bool, method: str) -> SimulationResult:
+                         progress: bool, method: str, plant: Any) -> SimulationResult:
     """:func:`simulate_continuous` in one C call: the same step control, budget and messages (DOP853;
-    ``method`` "auto" or "rosenbrock" adds RODAS4)."""
+    ``method`` "auto" or "rosenbrock" adds RODAS4); ``plant``: the true plant (eq 9 in its field)."""
     grid = _grid(scenario.t_end, scenario.output_step)
     options = RunOptions(rtol=rtol, atol=rtol * augmented_scale(controller), min_step=1e-6,
                          interval_steps=_interval_steps(scenario.output_step), method=method)
     with progress_bar(grid.size - 1, progress, unit="sample", desc=f"simulate {scenario.name}") as bar:
-        runs = run_cases(controller, [controller.model], np.asarray(z0, dtype=float)[None, :], Grid.of(grid),
+        runs = run_cases(controller, [plant], np.asarray(z0, dtype=float)[None, :], Grid.of(grid),
                          options, on_progress=lambda cases, intervals: bar.update(intervals - bar.n))
     n, code = int(runs.n_recorded[0]), runs.status(0)
     Y, u = runs.Y[0, :n], runs.U[0, :n]
@@ -194,9 +196,11 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
     """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling`` (``engine``:
     see :func:`simulate`; compiled: the components and the master in C, one call, the run of the
     Python master on those components bit for bit; ``plant``: as :func:`simulate_continuous`)."""
-    engine = resolve_engine(engine, controller) if plant is None else resolve_truth_engine(engine)
+    engine = resolve_engine(engine, controller) if plant is None else \
+        resolve_truth_engine(engine, truth_unsupported([plant], single=True), controller)
     if engine == "compiled":
-        plant, ctrl = CompiledPlant(controller.model, z0, controller.equilibrium, rtol=rtol), \
+        plant, ctrl = CompiledPlant(controller.model if plant is None else plant, z0, controller.equilibrium,
+                                    rtol=rtol), \
             CompiledController(controller)
         master = run_coupled_compiled
     else:
