@@ -33,10 +33,11 @@ KEPLER_SUN = Sun(orbit="keplerian", semi_major_axis_au=1.126, eccentricity=0.203
                  pole_latitude_deg=-83.45, prime_meridian_deg=37.0)
 
 
-def _setup(items=("srp", "tide", "shadow"), sun=KEPLER_SUN) -> Setup:
+def _setup(items=("srp", "tide", "shadow"), sun=KEPLER_SUN, field: str = "degree2", design: str = "degree2") -> Setup:
+    """The paper's case with the forces ``items``, the truth in ``field`` and the controller designed in ``design``."""
     cfg = load_config(PAPER_CONFIG)
     cfg = replace(cfg, sun=sun, srp=RadiationPressure(centre_of_pressure_m=(0.2, -0.1, 0.05)))
-    return Setup.from_config(truth_config(cfg, items, "degree2"))
+    return Setup.from_config(truth_config(cfg, (field, *items), design))
 
 
 @pytest.fixture(scope="module")
@@ -119,12 +120,20 @@ def test_shadow_switches_srp_off_in_the_generated_c(lib):
     assert np.linalg.norm(w["lit"][3:]) > 0.0
 
 
+#: (truth field, design model): eq 7, each truth field (the plant's field block of ah_forced_kernels),
+#: and the controller designed in the truth field too (both fields).
+FIELDS = [("degree2", "degree2"), ("ellipsoid", "degree2"), ("harmonics", "degree2"), ("polyhedron", "degree2"),
+          ("ellipsoid", "ellipsoid")]
+
+
+@pytest.mark.parametrize("field,design", FIELDS)
 @pytest.mark.parametrize("law", ["damping", "robust"])
-def test_fused_loop_with_forces_matches_the_core_and_its_jacobian(lib, law):
-    """The fused loop's dy with the environment = eq 9 of the ForcedModel at the controller's u; the
-    environment's part of its Jacobian (the stiff method's: the forced case's minus the unforced
-    case's) = central differences of the core's wrench in the rows of T and F (relative 1e-5)."""
-    setup = _setup()
+def test_fused_loop_with_forces_matches_the_core_and_its_jacobian(lib, law, field, design):
+    """The fused loop's dy with the environment = eq 9 of the ForcedModel at the controller's u, in eq 7's
+    field or a truth field; the environment's part of its Jacobian (the stiff method's: the forced
+    case's minus the unforced case's) = central differences of the core's wrench in the rows of T and F
+    (relative 1e-5)."""
+    setup = _setup(field=field, design=design)
     ctrl = setup.controller(law)
     batch = TruthBatch([setup.truth])
     k, env = plant_constants(batch), environment_data(batch)
@@ -165,13 +174,14 @@ def test_fused_loop_with_forces_matches_the_core_and_its_jacobian(lib, law):
         assert np.abs(scaled(J_env - fd)).max() < 1e-5 * np.abs(scaled(fd)).max()
 
 
+@pytest.mark.parametrize("field", ["degree2", "ellipsoid"])
 @pytest.mark.parametrize("law", ["damping", "robust"])
-def test_compiled_and_python_engines_agree_with_forces_over_1e4_s(lib, law):
-    """The closed loop with SRP (offset centre of pressure), the tide, the shadow and a Keplerian Sun:
-    the compiled engine (fused loop with the environment) and the Python ensemble (TruthBatch) over
-    1e4 s, both at rtol 1e-12, within 1e-10 of the state scales; and the forces are felt (the run
-    without them differs by far more)."""
-    setup = _setup()
+def test_compiled_and_python_engines_agree_with_forces_over_1e4_s(lib, law, field):
+    """The closed loop with SRP (offset centre of pressure), the tide, the shadow and a Keplerian Sun, in
+    eq 7's field or the ellipsoid's: the compiled engine (fused loop with the environment) and the Python
+    ensemble (TruthBatch) over 1e4 s, both at rtol 1e-12, within 1e-10 of the state scales; and the forces
+    are felt (the run without them differs by far more)."""
+    setup = _setup(field=field)
     ctrl = setup.controller(law)
     t_end, step, rtol = 1e4, 2500.0, 1e-12
     runs = {engine: run_closed_loop(TruthBatch([setup.truth]), ctrl, setup.z0[None, :], t_end, step, rtol=rtol,

@@ -118,10 +118,12 @@ def test_cli_station_keeping_and_monte_carlo_truth(tmp_path, capsys):
     assert "station keeping (medians)" in text
     summary = json.loads((tmp_path / "mc" / "summary.json").read_text())
     assert summary["spec"]["truth"] == ["srp", "tide"] and summary["spec"]["design"] == "degree2"
-    # the compiled engine runs eq 7 with the forces (tests/test_forces_compiled.py), not a truth field yet
-    assert main(["monte-carlo", "--config", "paper", "--truth", "ellipsoid,srp", "-n", "1", "--engine", "compiled",
-                 "--out", str(tmp_path / "mc2")]) == 2
-    assert "gravity field" in capsys.readouterr().err
+    # the compiled engine runs a truth field with the forces too (tests/test_forces_compiled.py)
+    assert main(["monte-carlo", "--config", "paper", "--truth", "ellipsoid,srp", "-n", "1", "--laws", "damping",
+                 "--deadline", "1000", "--horizon", "2000", "--engine", "compiled", "--no-figures",
+                 "--backend", "serial", "--out", str(tmp_path / "mc2")]) == 0
+    summary = json.loads((tmp_path / "mc2" / "summary.json").read_text())
+    assert summary["spec"]["truth"] == ["ellipsoid", "srp"] and summary["spec"]["engine"] == "compiled"
 
 
 def test_report_truth_section():

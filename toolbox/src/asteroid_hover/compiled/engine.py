@@ -24,7 +24,7 @@ from . import loop
 from .library import library, unsupported, unsupported_model
 
 __all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method", "resolve_truth_engine", "truth_unsupported",
-           "TRUTH_FIELD_PYTHON_ONLY"]
+           "TRUTH_RUN_PYTHON_ONLY"]
 
 #: The in-process engines (the ``engine`` of results' stats).
 ENGINES = ("compiled", "python")
@@ -59,9 +59,6 @@ def resolve_engine(engine: str | None, controller: HoveringController | None = N
     return "compiled"
 
 
-#: Why the compiled engine cannot run a truth plant in a truth field with the forces.
-TRUTH_FIELD_PYTHON_ONLY = ("the truth environment's gravity field with the Sun's tide and SRP runs on the Python "
-                           "engine (the compiled engine has eq 7 with the forces, or a truth field without them)")
 #: Why a single run (simulate) with the forces runs on the Python engine.
 TRUTH_RUN_PYTHON_ONLY = ("the truth environment's forces ([srp], [tide]) run on the Python engine in a single run "
                          "(the ensemble and the Monte Carlo run them compiled)")
@@ -71,18 +68,16 @@ def truth_unsupported(plants: Sequence[Any], single: bool = False) -> str | None
     """Why the compiled engine cannot run these truth plants (None: it can).
 
     It runs eq 9 in eq 7's field or in a truth field the generated C has (:func:`unsupported_model`),
-    and in the ensembles (not in a ``single`` run, simulate) eq 7 with the forces of
-    :class:`~asteroid_hover.core.environment.plant.ForcedModel`.
+    and in the ensembles (not in a ``single`` run, simulate) with the forces of
+    :class:`~asteroid_hover.core.environment.plant.ForcedModel` as well.
     """
     for p in plants:
-        if isinstance(p, ForcedModel):
-            if single:
-                return TRUTH_RUN_PYTHON_ONLY
-            if getattr(p.base, "field", None) is not None:
-                return TRUTH_FIELD_PYTHON_ONLY
-        elif not isinstance(p, Model):
-            return f"the truth plant {type(p).__name__} is not eq 9 of a model"
-        elif (why := unsupported_model(p)) is not None:
+        if isinstance(p, ForcedModel) and single:
+            return TRUTH_RUN_PYTHON_ONLY
+        base = p.base if isinstance(p, ForcedModel) else p
+        if not isinstance(base, Model):
+            return f"the truth plant {type(base).__name__} is not eq 9 of a model"
+        if (why := unsupported_model(base)) is not None:
             return f"the truth plant {why}"
     return None
 

@@ -62,8 +62,8 @@ it) and each case's plant is the truth: the field (its GM dispersed by ``mu``; `
 with the dispersed spin in the ephemeris.  Each case then also reports its station keeping
 (:mod:`asteroid_hover.sim.stationkeeping`) over [deadline, horizon]: the steady hovering error,
 the delta-v per day, the peaks against the limits and the time saturated.  These plants run on the compiled engine
-when the truth field is eq 7's (the fused loops with the Sun's tide and SRP, codegen/forces.py),
-else on the Python engine (case by case in the ensemble, :class:`~asteroid_hover.core.environment.plant.TruthBatch`).
+(the fused loops with the Sun's tide and SRP in eq 7's or the truth field, codegen/forces.py), or on the
+Python engine (case by case in the ensemble, :class:`~asteroid_hover.core.environment.plant.TruthBatch`).
 """
 
 from __future__ import annotations
@@ -77,8 +77,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..compiled.engine import (ENGINES, METHODS, TRUTH_FIELD_PYTHON_ONLY, resolve_engine, resolve_method,
-                               resolve_truth_engine)
+from ..compiled.engine import ENGINES, METHODS, resolve_engine, resolve_method
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
 from ..core.environment.build import parse_truth, truth_config, truth_plant
@@ -494,15 +493,11 @@ def noise_key(seed: int, i: int) -> int:
     return int(np.random.default_rng([seed, i, 0x5E4]).integers(0, 2**63))
 
 
-def resolved(spec: MonteCarloSpec, base: Mapping[str, Any] | None = None) -> MonteCarloSpec:
+def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
     """``spec`` with the engine and method that run it, its smallest step and its step budget
-    (all part of the fingerprint).  A truth study runs on the compiled engine when its field is eq 7's
-    (the one named in ``truth``, else ``base``'s ``[gravity] model``)."""
+    (all part of the fingerprint).  A truth study runs where the others do: the compiled engine has
+    every truth field with the Sun's forces."""
     engine = resolve_engine(spec.engine)
-    if spec.truth:
-        own = (base or {}).get("gravity", {}).get("model", "degree2")
-        field = next((item for item in spec.truth if item in GRAVITY_MODELS), own)
-        engine = resolve_truth_engine(spec.engine, None if field == "degree2" else TRUTH_FIELD_PYTHON_ONLY)
     spec = replace(spec, engine=engine, method=resolve_method(spec.method, engine))
     return replace(spec, min_step_s=min_step(spec.as_dict()), max_steps=step_budget(spec.as_dict()))
 
@@ -682,7 +677,7 @@ def run_monte_carlo(base_path: str | Path, spec: MonteCarloSpec, out_dir: str | 
                     figures: bool = True, **run_kwargs: Any) -> dict[str, Any]:
     """Run the Monte Carlo and write ``table.csv``, ``summary.json``, ``distributions.png``, ``envelopes.png``."""
     base = load_base(base_path)
-    spec = resolved(spec, base)
+    spec = resolved(spec)
     study = monte_carlo_study(base, spec, workers=run_kwargs.get("workers"))
     out = Path(out_dir) if out_dir is not None else default_out("monte-carlo")
     run = run_study(study, out, **run_kwargs)
