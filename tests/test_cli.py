@@ -234,6 +234,19 @@ def test_monte_carlo_epsilon_says_when_it_is_not_the_configs(capsys, tmp_path: P
     assert info.value.code == 2 and "--epsilon" in capsys.readouterr().err
 
 
+def test_linear_design_gains_prints_a_dissipation_section_the_config_takes(capsys) -> None:
+    import tomllib
+
+    from asteroid_hover.core.params import Dissipation
+
+    status, out, _ = _run(capsys, "linear", "--config", "bennu", "--design-gains")
+    assert status == 0 and out.startswith("# [dissipation] gains designed for")
+    keys = tomllib.loads(out)
+    assert set(keys) == {"damping_w", "damping_v", "robust_damping_w", "robust_damping_v", "observer_l1",
+                         "observer_l2", "dob_torque", "dob_force"}
+    Dissipation(law="robust", **{k: tuple(v) if isinstance(v, list) else v for k, v in keys.items()})
+
+
 def test_linear_export_writes_every_case_of_the_table(capsys, tmp_path: Path) -> None:
     from asteroid_hover.analysis.linear import ALL_CASES
 

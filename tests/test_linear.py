@@ -11,9 +11,10 @@ import pytest
 
 from asteroid_hover.core.controllers import HoveringController
 from asteroid_hover.analysis.energy_casimir import analyse
-from asteroid_hover.analysis.gains import common_scale, damping_spectrum, min_gains, recommend_damping_gains
+from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
+                                          recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    CASES, STATE_SCALE, _central_fd, classify_spectrum, closed_loop_system,
+    CASES, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
     controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
     match_eigenvalues, plant_system, pumps_energy, scheme_rates, zoh_matrices,
 )
@@ -253,6 +254,29 @@ def test_recommended_damping_gains(la):
                                           damping_v=(14.2, 1.84, 3.5)))
     A = la.Ar + la.Br @ controller_jacobian(damp) @ la.V
     assert np.max(np.linalg.eigvals(A).real) == pytest.approx(np.max(e.real), rel=1e-6)
+
+
+def test_robust_gains_designed_for_bennu_set_the_robust_loops_rate():
+    """recommend_robust_gains on Bennu's linearisation: the robust loop with them decays at the damping
+    loop's designed rate (separation: the observers at OBSERVER_SPEEDUP times it and at it), faster than
+    with the paper asteroid's gains at Bennu, and is stable by both tests."""
+    from dataclasses import replace
+
+    from asteroid_hover.core.setup import Setup
+    from asteroid_hover.io import config_path
+
+    cfg = Setup.load(config_path("bennu")).config
+    bennu = LinearAnalysis(Setup.from_config(cfg))
+    rec = recommend_robust_gains(bennu)
+    keys = {k: tuple(v) if isinstance(v, list) else v for k, v in rec.dissipation().items()}
+    designed = LinearAnalysis(Setup.from_config(replace(cfg, dissipation=replace(cfg.dissipation, **keys))))
+    robust = designed.case("robust")
+    sigma = rec.damping.slowest_decay_rate
+    assert -robust.max_real_part == pytest.approx(sigma, rel=5e-3)            # L = sigma to 3 digits
+    assert rec.observer_l2 == pytest.approx((OBSERVER_SPEEDUP * sigma) ** 2, rel=5e-3)
+    assert robust.energy_casimir_stable and robust.agreement
+    paper_gains = damping_spectrum(bennu, cfg.dissipation.robust_damping_w, cfg.dissipation.robust_damping_v)
+    assert sigma > 2.0 * -np.max(paper_gains.real)
 
 
 def test_damping_gain_search_that_has_not_converged_says_so(la):

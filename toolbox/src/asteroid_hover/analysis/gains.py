@@ -28,6 +28,9 @@ its population has converged (the spread of the objective within ``tol`` of its
 size), not for a fixed number of generations: the optimum *values* are then the
 same on every machine, while the gains themselves need not be (the optimum is flat
 in some of them, e.g. D_v along the normal).
+
+*Robust-law gains.*  :func:`recommend_robust_gains`: the damping gains above for the body, the
+observers by a rule from the resulting slowest decay rate (:data:`OBSERVER_SPEEDUP`).
 """
 
 from __future__ import annotations
@@ -47,7 +50,8 @@ from .energy_casimir import REQUIRED_SIGNS, analyse
 from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_jacobian, spectrum_bounds
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
-           "DampingRecommendation", "recommend_damping_gains", "damping_spectrum"]
+           "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",
+           "RobustRecommendation", "recommend_robust_gains"]
 
 # GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
 # config has a zero gain) come from params.
@@ -310,3 +314,43 @@ def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1
     e = damping_spectrum(analysis, Dw, Dv)
     return DampingRecommendation(Dw, Dv, float(-np.max(e.real)), float(np.min(-e.real / np.abs(e))),
                                  float(np.max(np.abs(e))), best, fraction, e, (int(r1.nit), int(r2.nit)))
+
+
+# -------------------------------------------------------------------- robust law
+#: The robust law's observer rule (docs/control_laws.md section 6.3): the omega_T observer is
+#: critically damped (s^2 + l1 s + l2 = (s + omega_n)^2) at omega_n = OBSERVER_SPEEDUP times the
+#: damping loop's slowest decay rate sigma, ten times faster than the hover loop; the disturbance
+#: observers are as slow as the hover loop, L = sigma (velocity noise passes into F as L m n_v).
+OBSERVER_SPEEDUP = 10.0
+
+
+@dataclass(frozen=True)
+class RobustRecommendation:
+    """The robust law's gains for a body: its damping gains and its observers' (:func:`recommend_robust_gains`)."""
+
+    damping: DampingRecommendation             # D_w, D_v: the damping law's and the robust law's
+    observer_l1: float                         # 1/s
+    observer_l2: float                         # 1/s^2
+    dob: float                                 # dob_torque = dob_force [1/s]
+
+    def dissipation(self) -> dict[str, Any]:
+        """The ``[dissipation]`` keys these gains set (the damping law's and the robust law's)."""
+        d = self.damping
+        return dict(damping_w=list(d.damping_w), damping_v=list(d.damping_v), robust_damping_w=list(d.damping_w),
+                    robust_damping_v=list(d.damping_v), observer_l1=self.observer_l1, observer_l2=self.observer_l2,
+                    dob_torque=self.dob, dob_force=self.dob)
+
+
+def recommend_robust_gains(analysis: Any, **kwargs: Any) -> RobustRecommendation:
+    """The robust law's gains designed for the body of ``analysis``: D_w, D_v by
+    :func:`recommend_damping_gains` (``kwargs``) on its linearisation, the observers by the rule of
+    :data:`OBSERVER_SPEEDUP` from the resulting slowest decay rate sigma (three significant digits).
+
+    The robust law's linearisation separates (:meth:`.LinearAnalysis._analyse_dynamic_case`): its
+    poles are the damping law's with D_w, D_v, -omega_n (twice) and -L (six times), so its slowest
+    decay rate is sigma.
+    """
+    d = recommend_damping_gains(analysis, **kwargs)
+    omega_n = OBSERVER_SPEEDUP * d.slowest_decay_rate
+    return RobustRecommendation(d, _round_sig(2.0 * omega_n), _round_sig(omega_n ** 2),
+                                _round_sig(d.slowest_decay_rate))

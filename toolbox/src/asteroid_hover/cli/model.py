@@ -378,6 +378,10 @@ def _add_linear(subparsers: argparse._SubParsersAction) -> None:
                    help="also write the linear models (plant A, B, C, D at z_e; per case the gain K and the "
                         "closed loop; the reduced 12-state model and its basis V; names and units) to "
                         "DIR/linear_model.npz and DIR/linear_model.mat")
+    p.add_argument("--design-gains", action="store_true",
+                   help="instead, design the damping and robust laws' gains for this body on its linearisation "
+                        "(analysis.gains.recommend_robust_gains; a search of seconds) and print them as the "
+                        "config's [dissipation] keys")
     add_inside_body_option(p)
 
 
@@ -392,6 +396,8 @@ def _cmd_linear(args: argparse.Namespace) -> int:
     if message:
         print(f"{PROG}: WARNING: {message} (--allow-inside-body)", file=sys.stderr)
     la = LinearAnalysis(setup)
+    if args.design_gains:
+        return _design_gains(la, args.json)
     summary = linear_summary(setup, analysis=la)
     if args.export is not None:
         written = [write_npz(la, args.export / "linear_model.npz"), write_mat(la, args.export / "linear_model.mat")]
@@ -433,6 +439,25 @@ def _cmd_linear(args: argparse.Namespace) -> int:
         rows.setdefault(r["step"], {})[r["scheme"]] = float("inf") if rate is None else rate
     for h, r in sorted(rows.items()):
         print(f"  {h:>10g}{r.get('zoh', float('nan')):>14.3e}{r.get('predictor-corrector', float('nan')):>22.3e}")
+    return 0
+
+
+def _design_gains(la: Any, as_json: bool) -> int:
+    """``linear --design-gains``: the damping and robust laws' gains for the body of ``la``."""
+    from ..analysis.gains import OBSERVER_SPEEDUP, recommend_robust_gains
+
+    rec = recommend_robust_gains(la)
+    d = rec.damping
+    if as_json:
+        print_json(dict(dissipation=rec.dissipation(), slowest_decay_rate=d.slowest_decay_rate,
+                        min_damping_ratio=d.min_damping_ratio, fastest_pole=d.fastest_pole))
+        return 0
+    print(f"# [dissipation] gains designed for {la.config.source} on its linearisation "
+          f"(analysis.gains.recommend_robust_gains): damping loop slowest decay {d.slowest_decay_rate:.3g} 1/s, "
+          f"damping ratio >= {d.min_damping_ratio:.2f}, fastest pole {d.fastest_pole:.3g} rad/s; observers "
+          f"omega_n = {OBSERVER_SPEEDUP:g} x that rate, disturbance observers at it")
+    for key, value in rec.dissipation().items():
+        print(f"{key} = {value}")
     return 0
 
 
