@@ -25,12 +25,14 @@ plant's, the controller's or both read U and its derivatives at their field poin
 (:mod:`.fields`), which ``ah_loop.c`` evaluates in the case's fields (a truth field's kernel)
 before it calls the right-hand side; a point that depends on the per-sample inputs only (the
 robust law's commanded pose) is evaluated once per sample, before the prepare function.
+``plant_rhs`` traces another plant altogether (:mod:`.forces`: eq 9 with the Sun's tide and
+SRP at time t, whose data ``env`` is a per-sample input as well, :data:`FORCED_ARRAYS`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import sympy as sp
 
@@ -39,7 +41,7 @@ from .fields import MODELS, field_model, split_points
 from .symbolic import SYM, SENSOR_DATA, _controller, _model, _vec
 
 __all__ = ["LoopFunction", "loop_outputs", "loop_functions", "sees_controller_field", "split_constant",
-           "CONSTANT_ARRAYS", "FIELD_COMBOS"]
+           "CONSTANT_ARRAYS", "FORCED_ARRAYS", "FIELD_COMBOS"]
 
 #: The per-sample inputs of a fused loop (the arrays of its prepare function): the true plant's
 #: constants, the controller's (nominal) constants, the controller data g, the sensor data s, the
@@ -48,6 +50,8 @@ __all__ = ["LoopFunction", "loop_outputs", "loop_functions", "sees_controller_fi
 CONSTANT_ARRAYS = ("kp", "kc", "g", "s", "normals", "sigma", "fdc")
 #: Which models have a truth field, by the index of ah_loop.h's kernel table: (plant, controller).
 FIELD_COMBOS = ((False, False), (True, False), (False, True), (True, True))
+#: The per-sample inputs the loops with the environment add (:mod:`.forces`): its data.
+FORCED_ARRAYS = ("env",)
 
 
 @dataclass(frozen=True)
@@ -75,11 +79,14 @@ class LoopFunction:
         return (f"{self.law}_sensed" if self.sensed else self.law) + suffix
 
 
-def loop_outputs(law: str, sensed: bool, fields: tuple[bool, bool] = (False, False)) -> tuple[Any, ...]:
+def loop_outputs(law: str, sensed: bool, fields: tuple[bool, bool] = (False, False),
+                 plant_rhs: Callable[[Any, Sequence[Any], Sequence[Any]], Sequence[Any]] | None = None
+                 ) -> tuple[Any, ...]:
     """dy of the closed loop of ``law`` on the symbols y[i], t and the arrays of :data:`CONSTANT_ARRAYS`.
 
     ``fields``: whether the plant's and the controller's models are in a truth field (their field
     values at their points, :func:`.fields.field_model`), else eq 7's (degree 2).
+    ``plant_rhs``: the plant's right-hand side ``plant_rhs(t, z, u)`` instead of eq 9 of the plant's model.
     """
     plant = field_model("kp", MODELS[0]) if fields[0] else _model("kp")
     nominal = field_model("kc", MODELS[1]) if fields[1] else _model("kc")
@@ -96,7 +103,7 @@ def loop_outputs(law: str, sensed: bool, fields: tuple[bool, bool] = (False, Fal
         seen = list(sensing.sensed_components(z, s[at["inertia_ratio"]:at["inertia_ratio"] + 3], s[at["mass_ratio"]],
                                               s[at["inertia"]:at["inertia"] + 3], s[at["mass"]], noise))
     u = ctrl.control_components(t, seen, SYM, x)
-    out = list(plant.rhs_list(z, u)) + list(effort.effort_magnitudes(u, SYM))
+    out = list(plant.rhs_list(z, u) if plant_rhs is None else plant_rhs(t, z, u)) + list(effort.effort_magnitudes(u, SYM))
     if n_x:
         out += list(ctrl.state_derivative_components(seen, x, u))
     return tuple(out)
@@ -122,7 +129,7 @@ def _is_constant(expr: Any) -> bool:
 
 def _constant_symbol(sym: Any) -> bool:
     name = str(sym)
-    return name.split("[")[0] in CONSTANT_ARRAYS or name.startswith("_c")
+    return name.split("[")[0] in CONSTANT_ARRAYS + FORCED_ARRAYS or name.startswith("_c")
 
 
 def split_constant(outputs: Sequence[Any]) -> tuple[list[tuple[sp.Symbol, Any]], list[Any]]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
@@ -21,10 +21,11 @@ from ..core import (components, controllers, dop853_tableau, dynamics, equilibri
                    params, rosenbrock_tableau, scenarios, sensing)
 from ..core import params as core_params
 from ..core.gravity import field as gravity_field
-from . import C_DIR, closed_loop, fields, fmu_structure, jacobians, symbolic
+from . import C_DIR, closed_loop, fields, fmu_structure, forces, jacobians, symbolic
 
-__all__ = ["SOURCES", "GENERATED", "source_hash", "generate", "generate_loop", "generate_fields", "write", "HEADER", "SOURCE",
-           "STRUCTURE", "LOOP_HEADER", "LOOP_SOURCE", "FIELD_HEADER", "FIELD_SOURCE"]
+__all__ = ["SOURCES", "GENERATED", "source_hash", "generate", "generate_loop", "generate_fields", "generate_forces",
+           "write", "HEADER", "SOURCE", "STRUCTURE", "LOOP_HEADER", "LOOP_SOURCE", "FIELD_HEADER", "FIELD_SOURCE",
+           "FORCES_HEADER", "FORCES_SOURCE"]
 
 _CORE = Path(core.__file__).resolve().parent
 _HERE = Path(__file__).resolve().parent
@@ -33,12 +34,16 @@ SOURCES = tuple(_CORE / f"{m}.py" for m in (
     "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
     "integrator", "ops", "params", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
     _CORE / "gravity" / f"{m}.py" for m in ("field", "harmonics", "ellipsoid", "mutual")) + tuple(
-    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "closed_loop", "fields", "fmu_structure", "generate"))
+    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "closed_loop", "fields", "fmu_structure", "generate",
+                                "forces")) + tuple(
+    _CORE / "environment" / f"{m}.py" for m in ("ephemeris", "forces", "plant"))
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
 #: The fused closed loops of the compiled engine (:func:`generate_loop`).
 LOOP_HEADER, LOOP_SOURCE = C_DIR / "ah_loop_rhs.h", C_DIR / "ah_loop_rhs.c"
 #: The truth fields' kernels and the model functions in a field (:func:`generate_fields`).
 FIELD_HEADER, FIELD_SOURCE = C_DIR / "ah_field_equations.h", C_DIR / "ah_field_equations.c"
+#: The forces beyond gravity and the fused loops with them (:func:`generate_forces`).
+FORCES_HEADER, FORCES_SOURCE = C_DIR / "ah_forces.h", C_DIR / "ah_forces.c"
 #: The dependencies of the traced functions the native FMUs compute their variables with
 #: (.fmu_structure; the FMUs' ModelStructure), read by asteroid_hover.fmu.structure.
 STRUCTURE = C_DIR / "ah_structure.json"
@@ -375,8 +380,9 @@ def _bases(exprs: Iterable[Any]) -> set[str]:
     return {str(a).split("[")[0] for e in exprs for a in e.free_symbols}
 
 
-def _fused(f: closed_loop.LoopFunction, printer: _Printer) -> _FusedParts:
-    """The prepare, right-hand-side and field-point bodies of one fused loop."""
+def _fused(f: closed_loop.LoopFunction, printer: _Printer, forced: bool = False) -> _FusedParts:
+    """The prepare, right-hand-side and field-point bodies of one fused loop (``forced``: a loop of
+    :mod:`.forces`, whose prepare function takes the environment data and its rhs the Sun)."""
     constant_args = lambda args: all(closed_loop._constant_symbol(a) for c in args for a in c.free_symbols)  # noqa: E731
     const_points, outputs = fields.split_points(f.outputs, "fdc", keep=constant_args)
     points, outputs = fields.split_points(outputs, "fd")
@@ -406,19 +412,23 @@ def _fused(f: closed_loop.LoopFunction, printer: _Printer) -> _FusedParts:
     where_names = _bases(w_reduced) | _bases(e for _, e in w_repl)
     cw_names = _bases(cw_reduced) | _bases(e for _, e in cw_repl)
     return _FusedParts(
-        len(used), "\n".join(_voids(closed_loop.CONSTANT_ARRAYS, args) + prepare),
-        "\n".join(_voids(("t", "y", "fd"), rhs_names) + body),
+        len(used), "\n".join(_voids(closed_loop.CONSTANT_ARRAYS + (closed_loop.FORCED_ARRAYS if forced else ()), args)
+                             + prepare),
+        "\n".join(_voids(("t", "y", "sun", "fd") if forced else ("t", "y", "fd"), rhs_names) + body),
         "\n".join(_voids(closed_loop.CONSTANT_ARRAYS[:-1], cw_names) + const_where),
         "\n".join(_voids(("c", "t", "y"), where_names) + where), tuple(const_points), tuple(points))
 
 
-def _loop_variants() -> list[tuple[tuple[bool, bool], list[closed_loop.LoopFunction]]]:
-    """The fused loops of each entry of FIELD_COMBOS; a law whose controller does not read its model's
-    field is the same function with or without it (the earlier entry's)."""
+def _loop_variants(loop_functions: Callable[[tuple[bool, bool]], list[closed_loop.LoopFunction]]
+                   = closed_loop.loop_functions, combos: Sequence[tuple[bool, bool]] = closed_loop.FIELD_COMBOS
+                   ) -> list[tuple[tuple[bool, bool], list[closed_loop.LoopFunction]]]:
+    """The fused loops (``loop_functions``) of each entry of ``combos`` (a prefix of FIELD_COMBOS); a law
+    whose controller does not read its model's field is the same function with or without it (the
+    earlier entry's)."""
     out: list[tuple[tuple[bool, bool], list[closed_loop.LoopFunction]]] = []
     done: dict[tuple[bool, bool], list[closed_loop.LoopFunction]] = {}
-    for combo in closed_loop.FIELD_COMBOS:
-        fns = closed_loop.loop_functions(combo)
+    for combo in combos:
+        fns = loop_functions(combo)
         if combo[1]:
             same = done[(combo[0], False)]
             fns = [f if closed_loop.sees_controller_field(f) else g for f, g in zip(fns, same)]
@@ -427,48 +437,43 @@ def _loop_variants() -> list[tuple[tuple[bool, bool], list[closed_loop.LoopFunct
     return out
 
 
-def generate_loop() -> tuple[str, str]:
-    """The fused closed loops (:mod:`.closed_loop`): ``c/ah_loop_rhs.h`` and ``c/ah_loop_rhs.c``, as text."""
-    digest = source_hash()
-    printer = _Printer()
-    variants = _loop_variants()
+def _kernel_table(variants: list[tuple[tuple[bool, bool], list[closed_loop.LoopFunction]]], printer: _Printer,
+                  forced: bool = False) -> tuple[list[str], list[str]]:
+    """The header lines (sizes, types, the table's declaration) and the source lines (the functions, the
+    table) of the fused loops of ``variants``: ``ah_loop_kernels`` (AhLoopKernel), or with ``forced``
+    ``ah_forced_kernels`` (AhForcedKernel: the prepare functions take the environment data env, the
+    right-hand sides the Sun sun = (s_A, d) at t)."""
+    P, T, table = ("AH_FORCED", "AhForced", "ah_forced_kernels") if forced else ("AH_LOOP", "AhLoop", "ah_loop_kernels")
     unique = {f.name: f for _, fns in variants for f in fns}
-    parts = {name: _fused(f, printer) for name, f in unique.items()}
+    parts = {name: _fused(f, printer, forced) for name, f in unique.items()}
     n_c = max(p.n_c for p in parts.values())
-    n_points = max(max(len(p.points), len(p.const_points)) for p in parts.values())
+    n_points = max(1, max(max(len(p.points), len(p.const_points)) for p in parts.values()))
     n_laws = len(variants[0][1]) // 2
     inputs = ("const double kp[AH_NK], const double kc[AH_NK], const double g[AH_NG], const double s[AH_NS], "
               "const double normals[AH_N_NOISE], const double sigma[AH_N_NOISE]")
-    prep_args = inputs + f", const double fdc[{n_points} * AH_POINT_SIZE], double c[AH_LOOP_NC]"
-    rhs_args = f"const double c[AH_LOOP_NC], double t, const double *y, const double fd[{n_points} * AH_POINT_SIZE], double *dy"
-    where_args = f"const double c[AH_LOOP_NC], double t, const double *y, double r[{n_points} * 3]"
+    env, sun = (", const double env[AH_NENV]", ", const double sun[4]") if forced else ("", "")
+    prep_args = inputs + env + f", const double fdc[{n_points} * AH_POINT_SIZE], double c[{P}_NC]"
+    rhs_args = (f"const double c[{P}_NC], double t, const double *y{sun}, const double fd[{n_points} * AH_POINT_SIZE], "
+                "double *dy")
+    where_args = f"const double c[{P}_NC], double t, const double *y, double r[{n_points} * 3]"
     const_where_args = inputs + f", double r[{n_points} * 3]"
-    h = [_banner(digest), "#ifndef AH_LOOP_RHS_H", "#define AH_LOOP_RHS_H", "", '#include "ah_equations.h"',
-         '#include "ah_field_equations.h"', "",
-         "/* The fused closed loops (codegen/closed_loop.py): for each law, reading z exactly or through the\n"
-         " * sensors, a prepare function (the per-sample inputs: the plant's constants kp, the controller's kc,\n"
-         " * its data g, the sensor data s, the noise normals and sigma, the field data fdc of the points fixed\n"
-         " * over a sample; into the constants c) and the right-hand side dy = f(c, t, y, fd) of ah_loop.h's y.\n"
-         " * With truth fields (the plant's, the controller's model's) the kernel lists its field points: those\n"
-         " * fixed over a sample (const_where: their coordinates from the inputs; evaluated into fdc before\n"
-         " * prepare) and the others (where: from c, t, y; evaluated into fd before each rhs). */",
-         f"#define AH_LOOP_NC {n_c}", f"#define AH_LOOP_MAX_POINTS {n_points}",
-         f"typedef void (*AhLoopPrepare)({prep_args});",
-         f"typedef void (*AhLoopRhs)({rhs_args});",
-         f"typedef void (*AhLoopWhere)({where_args});",
-         f"typedef void (*AhLoopConstWhere)({const_where_args});",
-         "typedef struct {\n    AhLoopPrepare prepare;\n    AhLoopRhs rhs;\n    int ny;\n"
-         "    AhLoopConstWhere const_where;\n    int n_const;\n    const AhFieldPoint *const_points;\n"
-         "    AhLoopWhere where;\n    int n_points;\n    const AhFieldPoint *points;\n} AhLoopKernel;",
+    h = [f"#define {P}_NC {n_c}", f"#define {P}_MAX_POINTS {n_points}", f"#define {P}_FIELD_BLOCKS {len(variants)}",
+         f"typedef void (*{T}Prepare)({prep_args});",
+         f"typedef void (*{T}Rhs)({rhs_args});",
+         f"typedef void (*{T}Where)({where_args});",
+         f"typedef void (*{T}ConstWhere)({const_where_args});",
+         f"typedef struct {{\n    {T}Prepare prepare;\n    {T}Rhs rhs;\n    int ny;\n"
+         f"    {T}ConstWhere const_where;\n    int n_const;\n    const AhFieldPoint *const_points;\n"
+         f"    {T}Where where;\n    int n_points;\n    const AhFieldPoint *points;\n}} {T}Kernel;",
          "/* [truth fields: 0 none, 1 the plant's, 2 the controller's model's, 3 both][law code]\n"
          " * [0: z read exactly, 1: sensed] */",
-         f"extern const AhLoopKernel ah_loop_kernels[{len(variants)}][{n_laws}][2];", "", "#endif", ""]
-    c = [_banner(digest), "#include <math.h>", "#include <stddef.h>", '#include "ah_loop_rhs.h"', ""]
+         f"extern const {T}Kernel {table}[{len(variants)}][{n_laws}][2];"]
+    c = []
     for name, f in unique.items():
         p = parts[name]
         what = f"Law {f.law!r}, {'sensed' if f.sensed else 'reading z'}" + (
             f", truth fields: {', '.join(m for m, on in zip(('plant', 'controller'), f.fields) if on)}"
-            if any(f.fields) else "")
+            if any(f.fields) else "") + (", with the environment" if forced else "")
         c.append(f"/* {what}: the {p.n_c} constants. */")
         c.append(f"static void prepare_{name}({prep_args})\n{{\n{p.prepare}\n}}\n")
         c.append(f"/* {what}: dy ({len(f.outputs)}). */")
@@ -494,8 +499,25 @@ def generate_loop() -> tuple[str, str]:
     for _, fns in variants:
         rows = [f"        {{{entry(fns[i])},\n         {entry(fns[i + 1])}}}" for i in range(0, len(fns), 2)]
         blocks.append("    {\n" + ",\n".join(rows) + "\n    }")
-    c.append(f"const AhLoopKernel ah_loop_kernels[{len(variants)}][{n_laws}][2] = {{\n" + ",\n".join(blocks)
-             + "\n};\n")
+    c.append(f"const {T}Kernel {table}[{len(variants)}][{n_laws}][2] = {{\n" + ",\n".join(blocks) + "\n};\n")
+    return h, c
+
+
+def generate_loop() -> tuple[str, str]:
+    """The fused closed loops (:mod:`.closed_loop`): ``c/ah_loop_rhs.h`` and ``c/ah_loop_rhs.c``, as text."""
+    digest = source_hash()
+    types, code = _kernel_table(_loop_variants(), _Printer())
+    h = [_banner(digest), "#ifndef AH_LOOP_RHS_H", "#define AH_LOOP_RHS_H", "", '#include "ah_equations.h"',
+         '#include "ah_field_equations.h"', "",
+         "/* The fused closed loops (codegen/closed_loop.py): for each law, reading z exactly or through the\n"
+         " * sensors, a prepare function (the per-sample inputs: the plant's constants kp, the controller's kc,\n"
+         " * its data g, the sensor data s, the noise normals and sigma, the field data fdc of the points fixed\n"
+         " * over a sample; into the constants c) and the right-hand side dy = f(c, t, y, fd) of ah_loop.h's y.\n"
+         " * With truth fields (the plant's, the controller's model's) the kernel lists its field points: those\n"
+         " * fixed over a sample (const_where: their coordinates from the inputs; evaluated into fdc before\n"
+         " * prepare) and the others (where: from c, t, y; evaluated into fd before each rhs). */",
+         *types, "", "#endif", ""]
+    c = [_banner(digest), "#include <math.h>", "#include <stddef.h>", '#include "ah_loop_rhs.h"', "", *code]
     return "\n".join(h), "\n".join(c)
 
 
@@ -555,8 +577,32 @@ def generate_fields() -> tuple[str, str]:
     return "\n".join(h), "\n".join(c)
 
 
+def generate_forces() -> tuple[str, str]:
+    """The forces (:mod:`.forces`): ``c/ah_forces.h`` and ``c/ah_forces.c``, as text."""
+    digest = source_hash()
+    printer = _Printer()
+    types, code = _kernel_table(_loop_variants(forces.loop_functions, forces.FIELD_COMBOS), printer, forced=True)
+    h = [_banner(digest), "#ifndef AH_FORCES_H", "#define AH_FORCES_H", "", '#include "ah_equations.h"',
+         '#include "ah_field_equations.h"', "",
+         "/* The forces beyond gravity (codegen/forces.py): the layout of the environment data env\n"
+         " * (core.environment.plant.ENVIRONMENT_DATA). */"]
+    h.append(f"#define AH_NENV {forces.N_ENV}")
+    h += [f"#define AH_ENV_{name} {at}" for name, (at, _) in forces.ENV_LAYOUT.items()]
+    h.append("")
+    c = [_banner(digest), "#include <math.h>", "#include <stddef.h>", '#include "ah_forces.h"', ""]
+    for f in forces.functions():
+        h += [f"/* {f.doc} */", _signature(f) + ";"]
+        c += [f"/* {f.doc} */", _signature(f) + "\n{\n" + _body(f, printer) + "\n}\n"]
+    h += ["", "/* The fused closed loops with the environment (ah_loop_rhs.h's, the plant eq 9 with the tide and SRP,\n"
+          " * the Sun sun = (s_A, d) at t an input: ah_sun_direction(env, t)): the prepare functions take env too;\n"
+          " * the table's first AH_FORCED_FIELD_BLOCKS blocks of truth fields. */",
+          *types, "", "#endif", ""]
+    return "\n".join(h), "\n".join(c + code)
+
+
 #: Every committed generated file; each records :func:`source_hash` of the sources it came from.
-GENERATED = (HEADER, SOURCE, STRUCTURE, LOOP_HEADER, LOOP_SOURCE, FIELD_HEADER, FIELD_SOURCE)
+GENERATED = (HEADER, SOURCE, STRUCTURE, LOOP_HEADER, LOOP_SOURCE, FIELD_HEADER, FIELD_SOURCE, FORCES_HEADER,
+             FORCES_SOURCE)
 
 
 def write() -> list[Path]:
@@ -571,4 +617,7 @@ def write() -> list[Path]:
     field_header, field_source = generate_fields()
     FIELD_HEADER.write_text(field_header, encoding="utf-8")
     FIELD_SOURCE.write_text(field_source, encoding="utf-8")
+    forces_header, forces_source = generate_forces()
+    FORCES_HEADER.write_text(forces_header, encoding="utf-8")
+    FORCES_SOURCE.write_text(forces_source, encoding="utf-8")
     return list(GENERATED)

@@ -10,17 +10,21 @@
 #include <string.h>
 
 #include "ah_closed_loop_jac.h"
+#include "ah_forces.h"
 #include "ah_loop.h"
 #include "ah_loop_rhs.h"
 
 /* The right-hand side's data: the case, the noise of the current controller sample, the fused
- * loop of the case's law and its constants for this sample. */
+ * loop of the case's law (with the environment: forced) and its constants for this sample. */
+#define WORK_NC (AH_LOOP_NC > AH_FORCED_NC ? AH_LOOP_NC : AH_FORCED_NC)
+#define WORK_MAX_POINTS (AH_LOOP_MAX_POINTS > AH_FORCED_MAX_POINTS ? AH_LOOP_MAX_POINTS : AH_FORCED_MAX_POINTS)
 typedef struct {
     const AhLoopCase *c;
     int nx;
     double normals[AH_N_NOISE];
     const AhLoopKernel *kernel;
-    double k[AH_LOOP_NC];
+    const AhForcedKernel *forced;
+    double k[WORK_NC];
 } Work;
 
 /* The fused loop's constants for the current sample (after a change of w->normals): the field at
@@ -28,23 +32,33 @@ typedef struct {
 static void prepare(Work *w)
 {
     const AhLoopCase *c = w->c;
-    const AhLoopKernel *kn = w->kernel;
-    double fdc[AH_LOOP_MAX_POINTS * AH_POINT_SIZE] = {0.0}, r[AH_LOOP_MAX_POINTS * 3];
-    if (kn->n_const) {
-        kn->const_where(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, r);
-        ah_field_points(c->field, c->ctl.field, kn->n_const, kn->const_points, r, fdc);
+    double fdc[WORK_MAX_POINTS * AH_POINT_SIZE] = {0.0}, r[WORK_MAX_POINTS * 3];
+    if (w->forced) {
+        const AhForcedKernel *kn = w->forced;
+        if (kn->n_const) {
+            kn->const_where(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, r);
+            ah_field_points(c->field, c->ctl.field, kn->n_const, kn->const_points, r, fdc);
+        }
+        kn->prepare(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, c->env, fdc, w->k);
+    } else {
+        const AhLoopKernel *kn = w->kernel;
+        if (kn->n_const) {
+            kn->const_where(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, r);
+            ah_field_points(c->field, c->ctl.field, kn->n_const, kn->const_points, r, fdc);
+        }
+        kn->prepare(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, fdc, w->k);
     }
-    kn->prepare(c->k, c->ctl.ref.k, c->ctl.g, c->s, w->normals, c->sigma, fdc, w->k);
 }
 
 /* A Work for case c (kernel NULL: an unknown law): the fused loop of its law, its sensors and its
  * truth fields (ah_loop_rhs.h: the plant's, the controller's model's). */
 static Work work_of(const AhLoopCase *c)
 {
-    Work w = {c, ah_closed_loop_size(c->ctl.law) - 20, {0.0}, NULL, {0.0}};
+    Work w = {c, ah_closed_loop_size(c->ctl.law) - 20, {0.0}, NULL, NULL, {0.0}};
     if (w.nx >= 0) {
         const int fields = (c->field != NULL) + 2 * (c->ctl.field != NULL);
         w.kernel = &ah_loop_kernels[fields][c->ctl.law][c->sensor ? 1 : 0];
+        if (c->env) w.forced = &ah_forced_kernels[fields][c->ctl.law][c->sensor ? 1 : 0];
         prepare(&w);
     }
     return w;
@@ -88,13 +102,41 @@ static const double *seen_state(const Work *w, const double *z, double buf[18])
 static void loop_fun(void *ctx, double t, const double *y, double *dy)
 {
     const Work *w = ctx;
-    const AhLoopKernel *kn = w->kernel;
-    double fd[AH_LOOP_MAX_POINTS * AH_POINT_SIZE], r[AH_LOOP_MAX_POINTS * 3];
-    if (kn->n_points) {
-        kn->where(w->k, t, y, r);
-        ah_field_points(w->c->field, w->c->ctl.field, kn->n_points, kn->points, r, fd);
+    double fd[WORK_MAX_POINTS * AH_POINT_SIZE], r[WORK_MAX_POINTS * 3];
+    if (w->forced) {
+        const AhForcedKernel *kn = w->forced;
+        double sun[4];
+        if (kn->n_points) {
+            kn->where(w->k, t, y, r);
+            ah_field_points(w->c->field, w->c->ctl.field, kn->n_points, kn->points, r, fd);
+        }
+        ah_sun_direction(w->c->env, t, sun);
+        kn->rhs(w->k, t, y, sun, fd, dy);
+    } else {
+        const AhLoopKernel *kn = w->kernel;
+        if (kn->n_points) {
+            kn->where(w->k, t, y, r);
+            ah_field_points(w->c->field, w->c->ctl.field, kn->n_points, kn->points, r, fd);
+        }
+        kn->rhs(w->k, t, y, fd, dy);
     }
-    kn->rhs(w->k, t, y, fd, dy);
+}
+
+/* The environment's part of the Jacobian (n x n, row-major): eq 9 is linear in the wrench e(t, z)
+ * the environment adds to u (neither d f/du nor e depends on the field), so d f/dz gains
+ * (d f/du)(d e/dz). */
+static void add_environment_jacobian(const AhLoopCase *c, double t, const double *y, int n, double *jac)
+{
+    double sun[4], de[6 * 18], b[18 * 6], u0[6] = {0.0};
+    ah_sun_direction(c->env, t, sun);
+    ah_environment_jacobian(c->k, c->env, sun, y, de);
+    ah_rhs_input_jacobian(c->k, y, u0, b);
+    for (int i = 0; i < 18; i++)
+        for (int j = 0; j < 18; j++) {
+            double sum = 0.0;
+            for (int l = 0; l < 6; l++) sum += b[i * 6 + l] * de[l * 18 + j];
+            jac[i * n + j] += sum;
+        }
 }
 
 /* The Jacobian of loop_fun (ah_closed_loop_jacobian; the reading and its ds/dz when there are sensors). */
@@ -107,6 +149,7 @@ static void loop_jac(void *ctx, double t, const double *y, double *jac)
     if (c->sensor) ah_sensed_state_jacobian(y, c->s, w->normals, c->sigma, ds_dz);
     ah_closed_loop_jacobian(c->k, c->ctl.ref.k, c->ctl.g, c->ctl.law, t, y, seen, c->sensor ? ds_dz : NULL,
                             c->field, c->ctl.field, jac);
+    if (c->env) add_environment_jacobian(c, t, y, ah_closed_loop_size(c->ctl.law), jac);
 }
 
 static void record(const Work *w, double t, const double *y, int ny, double *Y, double *U)
