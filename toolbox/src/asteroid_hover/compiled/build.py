@@ -58,8 +58,12 @@ HEADERS = ("ah_equations.h", "ah_loop_rhs.h", "ah_forces.h", "ah_field_equations
            "ah_coupled.h")
 #: C99, optimised (-O3: the same arithmetic as -O2, faster); no contraction into fused
 #: multiply-adds, so that the arithmetic is that of the source on every target (the noise
-#: generator matches core.sensing bit for bit).
-FLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
+#: generator matches core.sensing bit for bit).  Two flags that change no result: the math
+#: functions need not set errno (nothing reads it; sqrt becomes one instruction), and the
+#: library's exported functions are not interposable, so that calls between them inside the
+#: library are direct and may be inlined (the full law 2e5 s: 0.026 s against 0.030 s).
+FLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno", "-fno-semantic-interposition",
+         "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
 #: A cached library of other sources unused for this many days is removed by the next build.
 PRUNE_DAYS = 30
 #: Environment variable naming the cache folder.

@@ -33,16 +33,46 @@ static double initial_step(const AhDop853 *o, const AhOde *ode, double t, const 
     return fmin(fmin(100.0 * h0, h1), o->max_step);
 }
 
-/* The sums below run over the stages for each component i in the order of the formula, with
- * the component loop innermost (vectorisable): the same arithmetic, hence the same bits, as a
- * component-by-component loop. */
+/* out[i] = base[i] + sum over the stages j < m of (w coef[j]) K[j][i] (base NULL: no base term), for
+ * i < n.  For each component the terms are added in stage order starting from 0.0 and the zero weights
+ * are skipped, as a component-by-component loop would (the same bits).  The components go four at a
+ * time with the stage loop inside, so that the four sums stay in registers (the compiler pairs them
+ * into vector operations); summing into an array in memory instead, stage by stage, stalls on
+ * storing and reloading it (measured: 360 against 256 ns for a step's sums of 20 components). */
+static void combine(double *out, const double *base, double w, const double *coef, int m,
+                    const double K[][AH_ODE_MAX], int n)
+{
+    const double *row[AH_N_STAGES_EXTENDED];
+    double c[AH_N_STAGES_EXTENDED];
+    int k = 0;
+    for (int j = 0; j < m; j++) {
+        double v = w * coef[j];
+        if (v != 0.0) { row[k] = K[j]; c[k++] = v; }
+    }
+    int i = 0;
+    for (; i + 4 <= n; i += 4) {
+        double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0;
+        for (int q = 0; q < k; q++) {
+            const double *r = row[q] + i;
+            a0 += c[q] * r[0]; a1 += c[q] * r[1]; a2 += c[q] * r[2]; a3 += c[q] * r[3];
+        }
+        if (base) { a0 = base[i] + a0; a1 = base[i + 1] + a1; a2 = base[i + 2] + a2; a3 = base[i + 3] + a3; }
+        out[i] = a0; out[i + 1] = a1; out[i + 2] = a2; out[i + 3] = a3;
+    }
+    for (; i < n; i++) {
+        double acc = 0.0;
+        for (int q = 0; q < k; q++) acc += c[q] * row[q][i];
+        out[i] = base ? base[i] + acc : acc;
+    }
+}
+
+/* The error norm of a step (core.integrator.DOP853._error_norm). */
 static double error_norm(const double K[AH_N_STAGES + 1][AH_ODE_MAX], double h, const double *scale, int n)
 {
-    double s5[AH_ODE_MAX] = {0.0}, s3[AH_ODE_MAX] = {0.0}, e5 = 0.0, e3 = 0.0;
-    for (int s = 0; s < AH_N_STAGES; s++) {   /* E3, E5 give f(t + h, y_new) no weight (dop853_tableau) */
-        if (ah_dop853_e5[s] == 0.0 && ah_dop853_e3[s] == 0.0) continue;
-        for (int i = 0; i < n; i++) { s5[i] += ah_dop853_e5[s] * K[s][i]; s3[i] += ah_dop853_e3[s] * K[s][i]; }
-    }
+    double s5[AH_ODE_MAX], s3[AH_ODE_MAX], e5 = 0.0, e3 = 0.0;
+    /* E3, E5 give f(t + h, y_new) no weight (dop853_tableau) */
+    combine(s5, NULL, 1.0, ah_dop853_e5, AH_N_STAGES, K, n);
+    combine(s3, NULL, 1.0, ah_dop853_e3, AH_N_STAGES, K, n);
     for (int i = 0; i < n; i++) {
         double v5 = s5[i] / scale[i], v3 = s3[i] / scale[i];
         e5 += v5 * v5; e3 += v3 * v3;
@@ -61,26 +91,13 @@ static double attempt(const AhDop853 *o, const AhOde *ode, double t, const doubl
 {
     int n = ode->n;
     double ys[AH_ODE_MAX], scale[AH_ODE_MAX];
-    double acc[AH_ODE_MAX];
     memcpy(K[0], f, (size_t)n * sizeof *f);
     for (int s = 1; s < AH_N_STAGES; s++) {
-        for (int i = 0; i < n; i++) acc[i] = 0.0;
-        for (int j = 0; j < s; j++) {
-            double ha = h * ah_dop853_a[s * AH_N_STAGES + j];
-            if (ha == 0.0) continue;   /* the tableau's zeros (a zero term adds nothing) */
-            for (int i = 0; i < n; i++) acc[i] += ha * K[j][i];
-        }
-        for (int i = 0; i < n; i++) ys[i] = y[i] + acc[i];
+        combine(ys, y, h, &ah_dop853_a[s * AH_N_STAGES], s, (const double (*)[AH_ODE_MAX])K, n);
         ode->fun(ode->ctx, t + ah_dop853_c[s] * h, ys, K[s]);
     }
     memcpy(y_last, ys, (size_t)n * sizeof *ys);   /* the last stage's point (at t + h) */
-    for (int i = 0; i < n; i++) acc[i] = 0.0;
-    for (int s = 0; s < AH_N_STAGES; s++) {
-        double hb = h * ah_dop853_b[s];
-        if (hb == 0.0) continue;
-        for (int i = 0; i < n; i++) acc[i] += hb * K[s][i];
-    }
-    for (int i = 0; i < n; i++) y_new[i] = y[i] + acc[i];
+    combine(y_new, y, h, ah_dop853_b, AH_N_STAGES, (const double (*)[AH_ODE_MAX])K, n);
     for (int i = 0; i < n; i++) scale[i] = o->atol[i] + ah_max(fabs(y[i]), fabs(y_new[i])) * o->rtol;
     return error_norm((const double (*)[AH_ODE_MAX])K, h, scale, n);
 }
@@ -202,14 +219,8 @@ static void interpolate(AhDop853Dense *d, const AhOde *ode, double t, double *y_
     if (!d->extended) {   /* the three more stages of this step (component loops innermost, zeros skipped) */
         double ys[AH_ODE_MAX];
         for (int s = AH_N_STAGES + 1; s < AH_N_STAGES_EXTENDED; s++) {
-            const double *a = &ah_dop853_a_extra[(s - AH_N_STAGES - 1) * AH_N_STAGES_EXTENDED];
-            double acc[AH_ODE_MAX] = {0.0};
-            for (int j = 0; j < s; j++) {
-                double ha = h * a[j];
-                if (ha == 0.0) continue;
-                for (int i = 0; i < n; i++) acc[i] += ha * K[j][i];
-            }
-            for (int i = 0; i < n; i++) ys[i] = d->y_old[i] + acc[i];
+            combine(ys, d->y_old, h, &ah_dop853_a_extra[(s - AH_N_STAGES - 1) * AH_N_STAGES_EXTENDED], s,
+                    (const double (*)[AH_ODE_MAX])K, n);
             ode->fun(ode->ctx, d->t_old + ah_dop853_c_extra[s - AH_N_STAGES - 1] * h, ys, K[s]);
             count->nfev += 1;
         }
@@ -223,12 +234,9 @@ static void interpolate(AhDop853Dense *d, const AhOde *ode, double t, double *y_
         F[2][i] = 2.0 * dy - h * (K[AH_N_STAGES][i] + K[0][i]);
     }
     for (int r = 0; r < AH_INTERPOLATOR_POWER - 3; r++) {
-        const double *dr = &ah_dop853_d[r * AH_N_STAGES_EXTENDED];
-        double acc[AH_ODE_MAX] = {0.0};
-        for (int j = 0; j < AH_N_STAGES_EXTENDED; j++) {
-            if (dr[j] == 0.0) continue;
-            for (int i = 0; i < n; i++) acc[i] += dr[j] * K[j][i];
-        }
+        double acc[AH_ODE_MAX];
+        combine(acc, NULL, 1.0, &ah_dop853_d[r * AH_N_STAGES_EXTENDED], AH_N_STAGES_EXTENDED,
+                (const double (*)[AH_ODE_MAX])K, n);
         for (int i = 0; i < n; i++) F[3 + r][i] = h * acc[i];
     }
     double x = (t - d->t_old) / h;
