@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import importlib
+import json
 import math
 import sys
 import traceback
@@ -33,6 +34,9 @@ from pythonfmu.enums import Fmi2Status
 # Replaced at build time by the unique name of the FMU's copy of asteroid_hover.core
 # (see asteroid_hover.fmu.build).
 _BUNDLED_PACKAGE = None
+# Replaced at build time by the truth field's model ("harmonics", "ellipsoid", "polyhedron") when
+# the FMU carries one in resources/ (asteroid_hover.core.gravity.serial.FIELD_FILE).
+_FIELD_MODEL = None
 
 
 def _import_package():
@@ -69,8 +73,8 @@ def _import_package():
         raise ImportError(message, name=exc.name) from exc
 
 
-_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base")
-params, dynamics, integrator, components, fmu_parameters, slave_base = _import_package()
+_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base", "gravity.serial")
+params, dynamics, integrator, components, fmu_parameters, slave_base, serial = _import_package()
 try:
     slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
 except Exception:  # never let this stop the FMU from loading
@@ -84,9 +88,11 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
 
     author = "asteroid-hover"
     description = ("Full orbit-attitude dynamics of a rigid spacecraft in the second degree and order "
-                   "gravity field of a uniformly rotating asteroid (Wang & Xu, eq 9), body frame; "
-                   "inputs control torque T and force F, outputs the 18-component state and "
-                   "derived signals relative to a classical relative equilibrium z_e.")
+                   "gravity field of a uniformly rotating asteroid (Wang & Xu, eq 9), body frame, or in the "
+                   "truth field (harmonics, ellipsoid, polyhedron) the FMU carries in resources/ (parameter "
+                   "gravity_model; its reference z_e the parameters Pi_e ... P_e, the continued equilibrium "
+                   "written at build); inputs control torque T and force F, outputs the 18-component state and "
+                   "derived signals relative to a relative equilibrium z_e.")
     license = "MIT"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
     component_kind = "the plant"
@@ -95,13 +101,32 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         super().__init__(**kwargs)
         self.version = getattr(sys.modules[components.__package__], "__version__", None)
         ic = params.InitialCondition()
-        p = {**fmu_parameters.body_values(params.Config()), "use_offsets": True, "rate_scale": ic.rate_scale,
-             "rtol": 1e-10, "max_step": 0.0, "min_step": 1e-9}
+        self._field, self._field_term, self._field_failure, built = None, None, None, {}
+        if _FIELD_MODEL is not None:
+            self._field_failure = f"this FMU's resources/{serial.FIELD_FILE} (its {_FIELD_MODEL} field) is missing"
+            try:
+                built = json.loads((Path(__file__).resolve().parent / serial.FIELD_FILE).read_text(encoding="utf-8"))
+                self._field, self._field_term = serial.field_from_data(built.get("field", {}),
+                                                                      f"resources/{serial.FIELD_FILE}")
+                self._field_failure = None
+            except FileNotFoundError:
+                pass
+            except Exception as exc:  # unreadable, not JSON, malformed data: said when the field is used
+                self._field_failure = f"resources/{serial.FIELD_FILE}: {exc}"
+        body = built.get("body") if isinstance(built, dict) else None
+        p = {**(body if isinstance(body, dict) else fmu_parameters.body_values(params.Config())),
+             "use_offsets": True, "rate_scale": ic.rate_scale, "rtol": 1e-10, "max_step": 0.0, "min_step": 1e-9,
+             "gravity_model": params.GRAVITY_MODELS.index(_FIELD_MODEL or "degree2")}
         for i in range(3):
             p[f"rotation_deg[{i + 1}]"] = ic.rotation_deg[i]
             p[f"position_offset[{i + 1}]"] = ic.position_offset[i]
         # The explicit initial state defaults to the paper's z0 (eq 67), so that switching
         # use_offsets off without changing anything gives the same run.
+        # z_e: the build's continued equilibrium in a truth field, else eq 7's (which degree2 works out itself).
+        z_e = built.get("z_e") if isinstance(built, dict) else None
+        if not (isinstance(z_e, list) and len(z_e) == 18):
+            z_e = self._default_reference(p)
+        p.update(zip(fmu_parameters.REFERENCE_STATE_NAMES, map(float, z_e)))
         p.update(zip(fmu_parameters.INITIAL_STATE_NAMES, map(float, self._default_state(p))))
         self._p = p
         self._u = [0.0] * 6
@@ -149,6 +174,16 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                     declared_type="Time", min=0.0)
         self._param("min_step", R, "smallest internal step: a step-size collapse below it fails the "
                     "communication step (fmi2Discard) instead of crawling on", declared_type="Time", min=0.0)
+        self._param("gravity_model", slave_base.TypedInteger, "the asteroid's gravity field: 0 = degree2 (eq 7 "
+                    "of mu, c20, c22, radius: the paper's), or the truth field this FMU carries in resources/ (1 = "
+                    "harmonics, 2 = ellipsoid, 3 = polyhedron; the default when it carries one; mu, c20, c22, radius "
+                    "then describe eq 7 only, the field has its own G M)", min=0, max=3)
+        for name in dynamics.STATE_NAMES:
+            block, idx = name.split("[")
+            dtype, text = slave_base.STATE_DOC[block]
+            self._param(f"{block}_e[{idx}", R, f"reference equilibrium z_e in the truth field: {text}, component "
+                        f"{idx[0]} (the Python continuation's, written at build; gravity_model > 0 only: degree2 "
+                        "works z_e out of eqs 12-17)", declared_type=dtype)
 
         for i, name in enumerate(components.INPUT_NAMES):
             kind, idx = name[0], name[2]
@@ -193,6 +228,26 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         except Exception:
             return [0.0] * 18
 
+    def _default_reference(self, p):
+        try:
+            return self._setup(fmu_parameters.body_config(p)).z_e
+        except Exception:
+            return [0.0] * 18
+
+    def _field_for(self, code):
+        """The truth field that ``gravity_model`` = code selects (ParameterError naming it if none)."""
+        got = params.GRAVITY_MODELS[code]
+        if _FIELD_MODEL is None:
+            raise params.ParameterError(f"gravity_model: this FMU carries no truth field (built for degree2); 0 = "
+                                        f"degree2, got {code} ({got})")
+        own = params.GRAVITY_MODELS.index(_FIELD_MODEL)
+        if code != own:
+            raise params.ParameterError(f"gravity_model: this FMU carries the {_FIELD_MODEL} field: 0 (degree2) or "
+                                        f"{own}, got {code} ({got})")
+        if self._field_failure is not None:
+            raise params.ParameterError(f"gravity_model: {self._field_failure}")
+        return self._field
+
     def _build(self, p, z0_only=False):
         """Model, equilibrium, initial state and PlantComponent from parameter values p.
 
@@ -204,7 +259,13 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
             position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)],
             rate_scale=p["rate_scale"], state=explicit)
-        setup = self._setup(fmu_parameters.body_config(p).with_(initial=initial))  # eq 67 offsets, or explicit
+        config = fmu_parameters.body_config(p).with_(initial=initial)
+        code = int(p["gravity_model"])
+        if code == 0:
+            setup = self._setup(config)  # eq 67 offsets about eq 7's z_e, or explicit
+        else:
+            z_e = [p[n] for n in fmu_parameters.REFERENCE_STATE_NAMES]
+            setup = fmu_parameters.field_setup(config, self._field_for(code), self._field_term, z_e)
         z0 = setup.z0
         if z0_only:
             return z0

@@ -48,10 +48,12 @@ def _perturbed(var, value, sign: int = 1):
     explicit attitude stays within the Casimir tolerance of 1e-6); ``sign`` -1: the other side."""
     if var.type == "Boolean":
         return not value
+    if var.name == "gravity_model":  # the carried field or degree 2 (the others are no choice of this FMU)
+        return int(var.start) if value == 0 else 0
     if var.type in ("Integer", "Int32"):
         up = value + 1 if value < int(var.max) else value - 1
         return up if sign > 0 else (value - 1 if value > int(var.min) else value + 1)
-    step = 1e-7 if var.name[:3] in ("alp", "bet", "gam") and "0[" in var.name else 1e-3
+    step = 1e-7 if var.name[:3] in ("alp", "bet", "gam") and ("0[" in var.name or "_e[" in var.name) else 1e-3
     return value * (1.0 + sign * step) if value != 0.0 else sign * 1e-9
 
 
@@ -189,6 +191,9 @@ def check_structure(path, model: str, version: int = 2, interface: str = "CoSimu
     params = [v for v in md.modelVariables if v.causality == "parameter"]
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     bases = _baselines(model, interface, config)
+    truth = any(v.name == "gravity_model" and int(v.start) != 0 for v in params)
+    if truth:  # a plant carrying a truth field: it, and degree 2
+        bases += [{**b, "gravity_model": 0} for b in bases]
 
     initial = _declared(md, "initialUnknowns")
     names = list(initial)
@@ -197,8 +202,8 @@ def check_structure(path, model: str, version: int = 2, interface: str = "CoSimu
         runs += [(ref, {"time": _readings(path, interface, b, [], names, start + 1.0, True)[0]})
                  for b, (ref, _) in zip(bases, runs[:len(bases)])]
     knowns = {v.name for v in inputs + params} | ({"time"} if version == 3 else set())
-    made = structure.unknowns(model)
-    acting = structure.unknowns(model, ME_LAWS if interface == "ModelExchange" else tuple(LAW_CODES))
+    made = structure.unknowns(model, truth=truth)
+    acting = structure.unknowns(model, ME_LAWS if interface == "ModelExchange" else tuple(LAW_CODES), truth=truth)
     cancelled = {n: u.initial_cancelled for n, u in made.items()}
     _check(initial, _observed(runs, names, cancelled), knowns, f"{model} FMI {version}.0 {interface} InitialUnknowns",
            {n: set(u.initial) - set(acting[n].initial) for n, u in made.items()}, initial=True)

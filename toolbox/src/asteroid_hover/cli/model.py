@@ -29,6 +29,7 @@ from ..core.params import GRAVITY_MODELS, Config, ParameterError, load_config
 from ..core.setup import Setup
 from ..fmu import FMU_KINDS
 from ..fmu.host import NATIVE_HOST_VARIABLES, check_host, check_native_fmus, fmu_env
+from ..io import config_path
 from .common import PROG, add_command, add_config, add_json, add_out, print_json
 from .simulate import add_inside_body_option
 from .truth import add_truth
@@ -287,13 +288,20 @@ def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
     add_out(p, default=Path("build/fmus"), help="output folder (default: build/fmus)")
     p.add_argument("--docs", type=Path, default=None,
                    help="also regenerate the variable and capability tables in this Markdown file (e.g. docs/fmus.md)")
+    p.add_argument("--config", type=config_path, default=None, metavar="FILE",
+                   help="a config whose truth [gravity] field the plants carry in resources/, with its continued "
+                        "z_e and body as the parameters' defaults (default: none, the degree-2 plants)")
+    add_gravity(p)
 
 
 def _cmd_build_fmus(args: argparse.Namespace) -> int:
     from ..fmu.build import build_fmus, write_capability_docs, write_variable_docs
     from ..fmu.native import build_native_fmus, cross_compiler
 
-    fmus = build_fmus(args.out)
+    config = None
+    if args.config is not None or args.gravity is not None:
+        config = with_gravity(load_config(args.config) if args.config is not None else Config(), args.gravity)
+    fmus = build_fmus(args.out, config=config)
     print("pythonfmu FMUs (FMI 2.0 CS; need Python with numpy and scipy, see fmu-env and doctor):")
     for path in fmus:
         print(f"  {path}")

@@ -38,6 +38,7 @@ from ..core.gravity.field import COMPONENTS, GravityField, PointMass
 from ..core.gravity.harmonics import MAX_DEGREE, solid_harmonics_degree, solid_harmonics_start
 from ..core.gravity.ellipsoid import ellipsoid_derivatives
 from ..core.gravity.mutual import FieldModel
+from .fmu_structure import GOPS
 from .jacobians import _jacobian, control_jacobian, robust_rates_jacobian
 from .symbolic import CONTROLLER_DATA, MODEL_CONSTANTS, SYM, Function, SymbolicOps, _controller, _vec
 
@@ -253,6 +254,10 @@ def model_functions() -> list[Function]:
         (Function("ah_field_plant_outputs", "Derived plant outputs in a truth field ("
                   + ", ".join(components.DERIVED_NAMES) + ").", (K, "const double z_e[18]", "const double z[18]"),
                   components.derived_outputs(plant, z_e, z, SYM)), 0),
+        (Function("ah_field_plant_outputs_jacobian", "d(ah_field_plant_outputs)/dz (the native plant FMU's "
+                  f"directional derivatives), row-major {len(components.DERIVED_NAMES)} x 18 (0 at the kink of a "
+                  "norm).", (K, "const double z_e[18]", "const double z[18]"),
+                  tuple(_jacobian(components.derived_outputs(plant, z_e, z, GOPS), z))), 0),
     ]
     paper, robust = _controller(nominal, "paper"), _controller(nominal, "robust")
     u_robust = robust.control_components(t, z, SYM, x)

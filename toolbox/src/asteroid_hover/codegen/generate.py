@@ -311,6 +311,7 @@ def generate() -> tuple[str, str, str]:
     names = [("ah_state_names", dynamics.STATE_NAMES), ("ah_input_names", components.INPUT_NAMES),
              ("ah_derived_names", components.DERIVED_NAMES),
              ("ah_initial_state_names", fmu_parameters.INITIAL_STATE_NAMES),
+             ("ah_reference_state_names", fmu_parameters.REFERENCE_STATE_NAMES),
              ("ah_controller_output_names", components.CONTROLLER_OUTPUT_NAMES),
              ("ah_model_parameter_names", symbolic.MODEL_PARAMETERS)]
     for name, values in names:

@@ -29,16 +29,23 @@ from typing import Any, Mapping
 import numpy as np
 
 from .controllers import LAW_CODES
-from .dynamics import STATE_NAMES
-from .params import (AXES, GAIN_INDICES, RULES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError,
-                     Shaping, Spacecraft)
+from .dynamics import STATE_NAMES, casimir_residual
+from .equilibrium import Equilibrium, multipliers
+from .gravity.field import GravityField
+from .gravity.mutual import FieldModel
+from .params import (AXES, GAIN_INDICES, GRAVITY_MODELS, RULES, Asteroid, Config, Dissipation, EquilibriumChoice,
+                     ParameterError, Shaping, Spacecraft)
+from .scenarios import CASIMIR_TOLERANCE, initial_state
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_value", "check_parameters",
-           "body_values", "plant_values", "controller_values", "body_config", "controller_config"]
+__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_value", "check_parameters",
+           "body_values", "reference_values", "plant_values", "field_setup", "controller_values", "body_config", "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
+#: Plant parameter names of the reference equilibrium z_e in a truth field, in state order
+#: (``Pi_e[1]`` ... ``P_e[3]``): the Python continuation's (:func:`.equilibrium.find_equilibrium`).
+REFERENCE_STATE_NAMES = tuple(n.replace("[", "_e[") for n in STATE_NAMES)
 #: Controller ``law`` parameter: code -> dissipation law name.
 LAWS = {code: law for law, code in LAW_CODES.items()}
 #: The [dissipation] gains that are 3-vectors (FMU parameters ``NAME[1]`` ... ``NAME[3]``) and the
@@ -76,6 +83,8 @@ PLANT_RULES: tuple[FmuRule, ...] = (
     ("rate_scale", "initial.rate_scale", "initial.rate_scale"),
     *_BODY_RULES,
     ("rtol", "rtol", "fmu.rtol"), ("max_step", "max_step", "fmu.max_step"), ("min_step", "min_step", "fmu.min_step"),
+    ("gravity_model", "gravity_model", "fmu.gravity_model"),
+    *((n, n, "fmu.reference_state") for n in REFERENCE_STATE_NAMES),
 )
 #: The range checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
 CONTROLLER_RULES: tuple[FmuRule, ...] = (
@@ -111,15 +120,15 @@ def check_parameters(rules: tuple[FmuRule, ...], p: Mapping[str, Any]) -> None:
 def body_values(config: Config) -> dict[str, Any]:
     """The asteroid (eq 7), spacecraft and equilibrium-axis parameters both FMUs take.
 
+    In a truth field (``[gravity]``) these are still eq 7's data: the plant FMU's truth field is
+    its ``resources/`` (built with the config), its reference z_e the parameters of
+    :func:`plant_values`.
+
     Raises
     ------
     ParameterError
-        For a truth gravity field: the FMUs' parameters describe eq 7's field only; for SRP or the
-        tide: the FMUs do not have them yet (issue 24, phase B).
+        For SRP or the tide: the FMUs do not have them yet (issue 24, phase B).
     """
-    if config.gravity.truth:
-        raise ParameterError(f"gravity.model: the FMUs have the degree-2 field (eq 7) only, got "
-                             f"{config.gravity.model}; run a truth field in process (docs/gravity.md)")
     for key in ("srp", "tide"):
         if getattr(config, key).enabled:
             raise ParameterError(f"{key}.enabled: the FMUs do not have the truth environment's forces yet; run it "
@@ -130,13 +139,47 @@ def body_values(config: Config) -> dict[str, Any]:
             "axis": AXES.index(config.equilibrium.axis)}
 
 
+def reference_values(setup: Setup) -> dict[str, Any]:
+    """The plant FMU's field choice ``gravity_model`` (0 = degree2 ... 3 = polyhedron, the order of
+    ``[gravity] model``) and its reference z_e (``Pi_e[1]`` ... ``P_e[3]``: the setup's equilibrium,
+    in a truth field the Python continuation's)."""
+    values: dict[str, Any] = {"gravity_model": GRAVITY_MODELS.index(setup.config.gravity.model)}
+    values.update(zip(REFERENCE_STATE_NAMES, np.asarray(setup.z_e, dtype=float).tolist()))
+    return values
+
+
 def plant_values(setup: Setup, rtol: float = 1e-10) -> dict[str, Any]:
-    """Plant FMU parameters: the body, the initial state z0 (explicit) and the tolerance."""
+    """Plant FMU parameters: the body, the field choice and z_e, the initial state z0 (explicit) and the
+    tolerance."""
     values = body_values(setup.config)
+    values.update(reference_values(setup))
     values["use_offsets"] = False
     values.update(zip(INITIAL_STATE_NAMES, setup.z0.tolist()))
     values["rtol"] = rtol
     return values
+
+
+def field_setup(config: Config, field: GravityField, inertia_term: str, z_e: Any) -> Setup:
+    """The plant FMU's setup in a truth field: eq 9 in ``field`` (:class:`~.gravity.mutual.FieldModel` of
+    the config's spacecraft), the reference ``z_e`` as given (the build's continued equilibrium: the FMU
+    does not solve for it) and z0 from the config's ``[initial]`` about it.
+
+    Raises
+    ------
+    ParameterError
+        When z_e is off the Casimir manifold (eq 5).
+    """
+    z_e = np.array(z_e, dtype=float)
+    residual = float(casimir_residual(z_e))
+    if not residual <= CASIMIR_TOLERANCE:
+        raise ParameterError(f"alpha_e, beta_e, gamma_e: z_e off the Casimir manifold (eq 5) by {residual:.3g} "
+                             f"(> {CASIMIR_TOLERANCE:g}): they must be orthonormal unit vectors")
+    model = FieldModel(config.asteroid, config.spacecraft, field=field, inertia_term=inertia_term)
+    with np.errstate(all="ignore"):
+        mu, residual = multipliers(model, z_e)
+    R_e = float(np.linalg.norm(z_e[12:15]))
+    eq = Equilibrium(config.equilibrium.axis, R_e, z_e, mu, (R_e,), residual)
+    return Setup(config, model, eq, initial_state(config, eq))
 
 
 def controller_values(config: Config, law: str, shaping: bool = True) -> dict[str, Any]:
@@ -146,8 +189,13 @@ def controller_values(config: Config, law: str, shaping: bool = True) -> dict[st
     ------
     ParameterError
         If the config's W has entries the controller FMU cannot represent (it takes
-        the paper's diagonal gains eta2, eta3, eta6, eta10, eta11, eta12, eq 48).
+        the paper's diagonal gains eta2, eta3, eta6, eta10, eta11, eta12, eq 48), or its design
+        model is in a truth field.
     """
+    if config.design_config().gravity.truth:
+        raise ParameterError(f"gravity.model: the controller FMU's model has the degree-2 field (eq 7) only, got "
+                             f"{config.design_config().gravity.model}; run a controller designed in a truth field "
+                             "in process (docs/gravity.md)")
     values = body_values(config)
     W = config.shaping.W
     diag = np.zeros_like(W)

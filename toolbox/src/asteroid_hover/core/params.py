@@ -136,6 +136,8 @@ RULES: dict[str, Rule] = {r.field: r for r in (
     _rule("initial.rate_scale", -1e6, 1e6, False),
     _rule("initial.state", -1e30, 1e30, False),
     _rule("fmu.axis", 0, 3, False, "0, 1, 2, 3 = +u, -u, +v, -v"),
+    _rule("fmu.gravity_model", 0, 3, False, "0, 1, 2, 3 = degree2, harmonics, ellipsoid, polyhedron"),
+    _rule("fmu.reference_state", -1e30, 1e30, False),
     _rule("fmu.law", 0, 3, False, "0 = shaping only, 1 = paper, 2 = damping, 3 = robust"),
     _rule("fmu.rtol", 0.0, 1.0, True, "relative tolerance", high_open=True),
     _rule("fmu.max_step", 0.0, 1e15, False, "s; 0 = unlimited"),

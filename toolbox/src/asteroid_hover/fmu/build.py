@@ -51,24 +51,30 @@ from __future__ import annotations
 import hashlib
 from importlib import resources
 import html
+import json
 import os
 import subprocess
 import sys
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
 from .. import core as _core
+from ..core.fmu_parameters import body_values
+from ..core.gravity.build import field_of
+from ..core.gravity.serial import FIELD_FILE, field_data
+from ..core.params import Config, Design
+from ..core.setup import Setup
 from ..io import atomic_path, atomic_write_bytes
 from . import structure
 from .host import fmu_env, runtime_requirements
 
 __all__ = [
     "UNITS", "TYPES", "SLAVES", "BuildError",
-    "build_fmus", "postprocess_model_description", "variable_table_markdown", "capability_table_markdown",
+    "build_fmus", "field_resource", "postprocess_model_description", "variable_table_markdown", "capability_table_markdown",
     "write_variable_docs", "write_capability_docs", "fmu_env", "find_fmu_src",
 ]
 
@@ -91,6 +97,10 @@ SLAVE_PACKAGE = "asteroid_hover.fmu.slaves"
 
 #: Marker line in each slave source, replaced by the bundled package name.
 _BUNDLE_MARKER = "_BUNDLED_PACKAGE = None"
+#: Marker line in the plant's source, replaced by the model of the truth field it carries.
+_FIELD_MARKER = "_FIELD_MODEL = None"
+#: The plant's model identifier.
+PLANT = "AsteroidSpacecraft"
 
 #: Units: name -> (SI base-unit exponents, factor to the base unit, display units
 #: {name: factor}).  Only the units the variables use are written to an FMU.
@@ -190,8 +200,9 @@ def _bundle_sources(src_dir: Path) -> dict[str, str]:
     return files
 
 
-def _stage(src_dir: Path, stage: Path) -> dict[str, Path]:
-    """Write the renamed bundle and slave copies into ``stage``; model id -> staged slave."""
+def _stage(src_dir: Path, stage: Path, field_model: str | None = None) -> dict[str, Path]:
+    """Write the renamed bundle and slave copies into ``stage``; model id -> staged slave.  The plant's
+    ``_FIELD_MODEL`` is set to ``field_model`` (the truth field it carries, None for degree2)."""
     import pythonfmu
 
     sources = _bundle_sources(src_dir)
@@ -208,6 +219,10 @@ def _stage(src_dir: Path, stage: Path) -> dict[str, Path]:
         if text.count(_BUNDLE_MARKER) != 1:
             raise BuildError(f"{filename}: needs exactly one line '{_BUNDLE_MARKER}'")
         text = text.replace(_BUNDLE_MARKER, f"_BUNDLED_PACKAGE = {bundle!r}")
+        if model_id == PLANT and field_model is not None:
+            if text.count(_FIELD_MARKER) != 1:
+                raise BuildError(f"{filename}: needs exactly one line '{_FIELD_MARKER}'")
+            text = text.replace(_FIELD_MARKER, f"_FIELD_MODEL = {field_model!r}")
         stem = f"{Path(filename).stem}_{_digest(bundle, text)}"
         staged[model_id] = stage / f"{stem}.py"
         staged[model_id].write_text(text, encoding="utf-8")
@@ -217,18 +232,19 @@ def _stage(src_dir: Path, stage: Path) -> dict[str, Path]:
 _BUILDER_SCRIPT = r"""
 import sys
 from pythonfmu.builder import FmuBuilder
-script, dest, package = sys.argv[1:4]
-FmuBuilder.build_FMU(script, dest=dest, project_files=[package],
+script, dest, *files = sys.argv[1:]
+FmuBuilder.build_FMU(script, dest=dest, project_files=files,
                      canGetAndSetFMUstate=True, canSerializeFMUstate=True)
 """
 
 
-def _run_builder(script: Path, dest: Path, package: Path) -> None:
+def _run_builder(script: Path, dest: Path, files: list[Path]) -> None:
     """pythonfmu's builder in a child process: it imports the slave (and the bundle)
-    and edits sys.path, which must not leak into the caller's process."""
+    and edits sys.path, which must not leak into the caller's process.  ``files`` go to
+    the FMU's ``resources/`` (the bundle, the plant's field file)."""
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
-    proc = subprocess.run([sys.executable, "-c", _BUILDER_SCRIPT, str(script), str(dest), str(package)],
+    proc = subprocess.run([sys.executable, "-c", _BUILDER_SCRIPT, str(script), str(dest), *map(str, files)],
                           cwd=script.parent, env=env, capture_output=True, text=True)
     if proc.returncode != 0 or not dest.is_file():
         raise BuildError(f"pythonfmu failed to build {script.name}:\n{proc.stderr.strip()}")
@@ -328,7 +344,8 @@ def _model_structure(svs: list[ET.Element], model_id: str) -> ET.Element:
     # FMI 2.0 knowns of the initial unknowns: inputs and initial="exact" variables
     # (every parameter: fixed and tunable parameters are initial="exact").
     knowns = {sv.get("name"): index[sv.get("name")] for sv in svs if sv.get("causality") in ("input", "parameter")}
-    unknowns = structure.unknowns(model_id)
+    truth = any(sv.get("name") == "gravity_model" and sv[0].get("start", "0") != "0" for sv in svs)
+    unknowns = structure.unknowns(model_id, truth=truth)
     outputs = [sv.get("name") for sv in svs if sv.get("causality") == "output"]
     el = ET.Element("ModelStructure")
     outputs_el = ET.SubElement(el, "Outputs")
@@ -541,7 +558,26 @@ def _rewrite_fmu(raw_fmu: Path, final: Path) -> None:
             zout.writestr("documentation/index.html", _documentation_html(root))
 
 
-def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None = None) -> list[Path]:
+def field_resource(config: Config) -> dict[str, Any] | None:
+    """The plant's field file (:data:`~asteroid_hover.core.gravity.serial.FIELD_FILE`) for ``config``:
+    its truth field's data, the reference z_e (the Python continuation's) and the body parameters,
+    the FMU's defaults; None for degree2.
+
+    Raises
+    ------
+    ParameterError
+        A config the plant FMU cannot carry (SRP, tide) or a field that does not continue.
+    """
+    if not config.gravity.truth:
+        return None
+    body = body_values(config)
+    setup = Setup.from_config(config.with_(design=Design()))  # the plant's own field and its z_e
+    field = field_of(config.gravity, config.asteroid)
+    return {"field": field_data(field, config.gravity.inertia), "body": body, "z_e": [float(x) for x in setup.z_e]}
+
+
+def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None = None,
+               config: Config | None = None) -> list[Path]:
     """Build ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu`` into ``out_dir``.
 
     Parameters
@@ -550,6 +586,10 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
         Destination directory (created).  Existing FMUs are replaced atomically.
     src_dir
         Directory with the slave sources (default: the project's ``fmu_src/``).
+    config
+        With a truth ``[gravity]``: the plant carries that field in ``resources/`` (and its
+        continued z_e and body as the parameters' defaults, :func:`field_resource`); the
+        controller is the same either way (eq 7's model).
 
     Returns
     -------
@@ -558,16 +598,21 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
     """
     out_dir = Path(out_dir)
     src_dir = Path(src_dir) if src_dir is not None else find_fmu_src()
+    resource = field_resource(config) if config is not None else None
     built = []
     with tempfile.TemporaryDirectory(prefix="asteroid_hover_fmu_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        staged = _stage(src_dir, stage)
+        staged = _stage(src_dir, stage, resource["field"]["model"] if resource else None)
         bundle = next(p for p in stage.iterdir() if p.is_dir())
+        field_file = stage / FIELD_FILE
+        if resource is not None:
+            atomic_write_bytes(field_file, json.dumps(resource).encode("utf-8"))
         for model_id, script in staged.items():
             raw = Path(tmp) / "raw" / f"{model_id}.fmu"
             raw.parent.mkdir(exist_ok=True)
-            _run_builder(script, raw, bundle)
+            files = [bundle] + ([field_file] if resource is not None and model_id == PLANT else [])
+            _run_builder(script, raw, files)
             final = out_dir / f"{model_id}.fmu"
             _rewrite_fmu(raw, final)
             built.append(final)

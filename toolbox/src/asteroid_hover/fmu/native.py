@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import hashlib
 import html
+import json
 import shutil
 import subprocess
 import tempfile
@@ -44,9 +45,12 @@ import fmpy
 
 from ..codegen import C_DIR
 from ..core import dynamics
+from ..core.gravity.serial import FIELD_FILE, field_from_data
+from ..core.params import Config
 from ..io import atomic_path
 from . import FMI_VERSIONS, structure
 from .build import BuildError, _variable_rows
+from .field_file import NATIVE_FIELD_FILE, field_bytes
 from .host import runtime_requirements
 
 __all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "build_native_fmus", "capabilities", "cross_compiler", "native_description",
@@ -56,12 +60,12 @@ __all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "build_native_fmus", "capabilities",
 NATIVE_SUBDIR = "native"
 #: The model-independent C (equations, numerics, FMU logic); the glue is fmi2.c or fmi3.c.
 C_SOURCES = ("ah_equations.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c", "ah_polyhedron.c", "ah_dop853.c",
-             "ah_model.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
+             "ah_model.c", "ah_field_file.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
 #: The part of :data:`C_SOURCES` that is the same in every model and FMI version (no FMI types, no
 #: ah_variables.h): compiled once per compiler in a build, its objects linked into each FMU.
-SHARED_SOURCES = C_SOURCES[:7]
+SHARED_SOURCES = C_SOURCES[:8]
 C_HEADERS = ("ah_equations.h", "ah_field_equations.h", "ah_field.h", "ah_ode.h", "ah_dop853.h", "ah_model.h",
-             "ah_fmu.h", "ah_directional.h")
+             "ah_field_file.h", "ah_fmu.h", "ah_directional.h")
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 FMI_HEADER_DIR = Path(fmpy.__file__).resolve().parent / "c-code"
@@ -128,6 +132,11 @@ def _variables(root: ET.Element) -> list[dict]:
     return out
 
 
+def _carries_field(variables: list[dict]) -> bool:
+    """Whether the plant carries a truth field (its gravity_model defaults to one)."""
+    return any(v["name"] == "gravity_model" and v["attrib"].get("start", "0") != "0" for v in variables)
+
+
 def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
@@ -180,7 +189,7 @@ def _fmi2_structure(md: ET.Element, variables: list[dict]) -> ET.Element:
     """ModelStructure by index: Outputs, the plant's Derivatives, InitialUnknowns (fmu.structure)."""
     model_id = md.get("modelName")
     index = {v["name"]: i + 1 for i, v in enumerate(variables)}
-    unknowns = structure.unknowns(model_id)
+    unknowns = structure.unknowns(model_id, truth=_carries_field(variables))
     states = {v["state"] for v in variables if "state" in v}
     continuous = {n: i for n, i in index.items() if n in states or variables[i - 1]["causality"] == "input"}
     initial = {n: i for n, i in index.items() if variables[i - 1]["causality"] in ("input", "parameter")}
@@ -234,7 +243,7 @@ def _fmi2_description(root: ET.Element, variables: list[dict], guid: str, platfo
 def _fmi3_structure(model_id: str, variables: list[dict]) -> ET.Element:
     """ModelStructure by value reference: Output, ContinuousStateDerivative, InitialUnknown;
     the independent variable ``time`` (value reference len(variables)) is a known too."""
-    unknowns = structure.unknowns(model_id)
+    unknowns = structure.unknowns(model_id, truth=_carries_field(variables))
     vr = {v["name"]: v["vr"] for v in variables}
     states = {v["state"] for v in variables if "state" in v}
     knowns = {structure.TIME: len(variables)}
@@ -380,13 +389,21 @@ def _documentation(md: ET.Element, rows_root: ET.Element, platforms: tuple[str, 
     return "\n".join(parts)
 
 
-def _pythonfmu_description(fmu: Path) -> ET.Element:
+def _pythonfmu_description(fmu: Path) -> tuple[ET.Element, bytes | None]:
+    """The pythonfmu FMU's model description and, for a plant with a truth field, the native field file
+    worked out from its ``resources/`` (:mod:`.field_file`)."""
     with zipfile.ZipFile(fmu) as z:
-        return ET.fromstring(z.read("modelDescription.xml"))
+        root = ET.fromstring(z.read("modelDescription.xml"))
+        name = f"resources/{FIELD_FILE}"
+        data = json.loads(z.read(name)) if name in z.namelist() else None
+    if data is None:
+        return root, None
+    field, term = field_from_data(data["field"], f"{fmu.name}: {name}")
+    return root, field_bytes(field, term)
 
 
 def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[Path] | None = None,
-                      fmi_versions: tuple[int, ...] = FMI_VERSIONS) -> list[Path]:
+                      fmi_versions: tuple[int, ...] = FMI_VERSIONS, config: Config | None = None) -> list[Path]:
     """Build the native plant and controller FMUs into ``out_dir/native/fmi2`` and ``fmi3``.
 
     Parameters
@@ -399,6 +416,10 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
         built now into a temporary folder with :func:`asteroid_hover.fmu.build.build_fmus`).
     fmi_versions
         Which FMI versions to build (2, 3).
+    config
+        Passed to :func:`~asteroid_hover.fmu.build.build_fmus` when the pythonfmu FMUs are built
+        here: a truth ``[gravity]`` puts the field in the plant's ``resources/``.  The native plant
+        carries the field of its pythonfmu plant (its ``resources/``, as the kernel arrays).
 
     Returns
     -------
@@ -417,16 +438,18 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
         if pythonfmu_fmus is None:
             from .build import build_fmus
 
-            pythonfmu_fmus = build_fmus(tmp / "pythonfmu")
+            pythonfmu_fmus = build_fmus(tmp / "pythonfmu", config=config)
         built: list[Path] = []
         shared: dict[str, list[Path]] = {}  # compiler -> the objects of SHARED_SOURCES
         for version in fmi_versions:
             for fmu in pythonfmu_fmus:
-                built.append(_build_one(_pythonfmu_description(Path(fmu)), version, Path(out_dir), tmp, shared))
+                root, field = _pythonfmu_description(Path(fmu))
+                built.append(_build_one(root, version, Path(out_dir), tmp, shared, field))
     return built
 
 
-def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, shared: dict[str, list[Path]]) -> Path:
+def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, shared: dict[str, list[Path]],
+               field: bytes | None = None) -> Path:
     model_id = root.get("modelName")
     variables = _variables(root)
     guid = _guid(model_id, ET.tostring(root.find("ModelVariables")))
@@ -464,5 +487,7 @@ def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, shared:
             z.write(f, f"sources/{f.name}")
         if version == 3:
             z.writestr("sources/buildDescription.xml", _build_description(model_id, names))
+        if field is not None:
+            z.writestr(f"resources/{NATIVE_FIELD_FILE}", field)
         z.writestr("documentation/index.html", _documentation(md, rows_root, platforms))
     return final

@@ -15,7 +15,9 @@ The knowns are named by their FMU variable names, and ``time`` for the independe
   are the inputs, the continuous states and the time.  A plant output that is a state depends
   on itself (kind ``constant``: its directional derivative by itself is 1);
 * in initialisation mode, the inputs, the parameters (every parameter is ``initial="exact"``)
-  and the time.  Only the kinds ``dependent`` and ``constant`` apply there.
+  and the time.  Only the kinds ``dependent`` and ``constant`` apply there.  In a plant that
+  carries a truth field, its choice ``gravity_model`` and the reference ``Pi_e[1]`` ... ``P_e[3]``
+  are dependencies of every unknown there (over both choices of the field).
 
 A dependency that holds for some value of a parameter is declared (the controller's outputs:
 the union over its laws; the plant's initial state: over both ``use_offsets``), and so is the
@@ -25,7 +27,7 @@ controller's switch to T = F = 0 off the Casimir manifold (on the attitude input
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Iterable
 
@@ -34,7 +36,7 @@ from ..codegen.symbolic import CONTROLLER_DATA, MODEL_PARAMETERS
 from ..core.components import CONTROLLER_OUTPUT_NAMES, DERIVED_NAMES, INPUT_NAMES
 from ..core.controllers import LAW_CODES
 from ..core.dynamics import STATE_NAMES
-from ..core.fmu_parameters import INITIAL_STATE_NAMES
+from ..core.fmu_parameters import INITIAL_STATE_NAMES, REFERENCE_STATE_NAMES
 from ..core.params import GAIN_INDICES
 
 __all__ = ["STRUCTURE", "TIME", "Unknown", "plant_unknowns", "controller_unknowns", "unknowns", "dependency_attributes"]
@@ -174,8 +176,9 @@ def _cancelled_data(w: _Wiring, *entries: dict) -> set[str]:
     return w.params(s for e in entries for s in e["cancelled"] if s.split("[")[0] not in _VARYING)
 
 
-def plant_unknowns() -> list[Unknown]:
-    """The plant's outputs (the 18 states, the derived outputs) and the derivatives ``der(x)``."""
+def plant_unknowns(truth: bool = False) -> list[Unknown]:
+    """The plant's outputs (the 18 states, the derived outputs) and the derivatives ``der(x)``; ``truth``:
+    of a plant that carries a truth field (its ``gravity_model`` chooses it or degree 2)."""
     f, w = _functions(), _Wiring()
     names = {"z": STATE_NAMES, "u": INPUT_NAMES}
     at_body = f["ah_initial_state_at_body"]
@@ -204,7 +207,14 @@ def plant_unknowns() -> list[Unknown]:
     out += [unknown(name, e, s) for name, e, s in zip(DERIVED_NAMES, f["ah_plant_outputs"],
                                                       f["ah_plant_outputs_at_start"])]
     out += [unknown(f"der({name})", e, s) for name, e, s in zip(STATE_NAMES, f["ah_rhs"], f["ah_rhs_at_start"])]
-    return out
+    if not truth:
+        return out
+    # A truth field (gravity_model > 0) replaces eq 7's z_e by the parameters Pi_e ... P_e (the offsets' and the
+    # error outputs' reference) and eq 9's field by the FMU's: the same knowns in continuous time (the field is
+    # a function of the same states), these too in initialisation (over both choices of gravity_model).
+    extra = dict.fromkeys(("gravity_model", *REFERENCE_STATE_NAMES), "dependent")
+    return [replace(u, initial={**u.initial, **extra}, initial_cancelled=u.initial_cancelled - set(extra))
+            for u in out]
 
 
 def controller_unknowns(laws: Iterable[str] = tuple(LAW_CODES)) -> list[Unknown]:
@@ -234,9 +244,10 @@ def controller_unknowns(laws: Iterable[str] = tuple(LAW_CODES)) -> list[Unknown]
     return out
 
 
-def unknowns(model_id: str, laws: Iterable[str] = tuple(LAW_CODES)) -> dict[str, Unknown]:
-    """The unknowns of ``AsteroidSpacecraft`` or ``HoveringController`` (over ``laws``) by variable name."""
-    made = plant_unknowns() if model_id == "AsteroidSpacecraft" else controller_unknowns(laws)
+def unknowns(model_id: str, laws: Iterable[str] = tuple(LAW_CODES), truth: bool = False) -> dict[str, Unknown]:
+    """The unknowns of ``AsteroidSpacecraft`` (``truth``: carrying a truth field) or ``HoveringController``
+    (over ``laws``) by variable name."""
+    made = plant_unknowns(truth) if model_id == "AsteroidSpacecraft" else controller_unknowns(laws)
     return {u.name: u for u in made}
 
 

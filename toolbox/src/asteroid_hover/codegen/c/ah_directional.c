@@ -79,9 +79,9 @@ static AhStatus partials(AhInstance *in, Partials *p)
             return AH_ERROR;
         }
     }
-    ah_rhs_jacobian(pl->ref.k, pl->z, pl->u, p->a);
-    ah_rhs_input_jacobian(pl->ref.k, pl->z, pl->u, p->b);
-    ah_plant_outputs_jacobian(pl->ref.k, pl->ref.z_e, pl->z, p->d);
+    ah_plant_rhs_jacobian(pl, pl->z, p->a);
+    ah_rhs_input_jacobian(pl->ref.k, pl->z, pl->u, p->b);   /* u enters eq 9 alone: the same in every field */
+    ah_plant_derived_jacobian(pl, pl->z, p->d);
     return AH_OK;
 }
 

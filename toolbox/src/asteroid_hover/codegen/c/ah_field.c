@@ -194,6 +194,14 @@ int ah_in_field_plant_outputs(const AhField *f, const double k[AH_NK], const dou
     return status;
 }
 
+int ah_in_field_plant_outputs_jacobian(const AhField *f, const double k[AH_NK], const double z_e[18],
+                                       const double z[18], double out[10 * 18])
+{
+    int status;
+    IN_FIELD(ah_field_plant_outputs_jacobian, AH_FIELD_PLANT_OUTPUTS_JACOBIAN_NP, k, z_e, z);
+    return status;
+}
+
 double ah_in_field_hamiltonian(const AhField *f, const double k[AH_NK], const double z[18])
 {
     double value;

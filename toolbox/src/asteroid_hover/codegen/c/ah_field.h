@@ -59,6 +59,8 @@ int ah_in_field_rhs_jacobian(const AhField *f, const double k[AH_NK], const doub
                              double out[18 * 18]);
 int ah_in_field_plant_outputs(const AhField *f, const double k[AH_NK], const double z_e[18],
                               const double z[18], double out[10]);
+int ah_in_field_plant_outputs_jacobian(const AhField *f, const double k[AH_NK], const double z_e[18],
+                                       const double z[18], double out[10 * 18]);
 double ah_in_field_hamiltonian(const AhField *f, const double k[AH_NK], const double z[18]);
 int ah_in_field_control_paper(const AhField *f, const double k[AH_NK], const double g[AH_NG], double t,
                               const double z[18], double out[6]);

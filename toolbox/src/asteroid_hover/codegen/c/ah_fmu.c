@@ -105,9 +105,36 @@ AhInstance *ah_new(const char *name, AhLogger log, void *host, int logging_on, i
     return in;
 }
 
+int ah_load_field(AhInstance *in, const char *location, int uri)
+{
+#ifdef AH_PLANT
+    int vr = vr_of("gravity_model");
+    if (vr < 0 || ah_variables[vr].start == 0.0) return 0;   /* built for degree 2 */
+    char path[4096], msg[AH_MSG];
+    if (ah_resource_folder(location, uri, path, sizeof path - sizeof AH_FIELD_FILE) != 0) {
+        ah_log(in, AH_ERROR, "%s: instantiate: the resource location %s is no local folder: this FMU's truth field "
+               "(resources/" AH_FIELD_FILE ") cannot be read", in->name, location ? location : "(NULL)");
+        return -1;
+    }
+    strcat(path, AH_FIELD_FILE);
+    AhField *f = calloc(1, sizeof *f);
+    if (f == NULL || ah_field_read(path, f, &in->field_data, msg, sizeof msg) != 0) {
+        ah_log(in, AH_ERROR, "%s: instantiate: this FMU's truth field: %s", in->name, f ? msg : "out of memory");
+        free(f);
+        return -1;
+    }
+    in->field = f;
+#else
+    (void)in; (void)location; (void)uri;
+#endif
+    return 0;
+}
+
 void ah_free(AhInstance *in)
 {
     if (in == NULL) return;
+    free(in->field);
+    free(in->field_data);
     for (size_t i = 0; i < in->n_states; i++) free(in->states[i]);   /* the states the host did not free */
     free(in->states);
     free(in);
@@ -178,12 +205,51 @@ static int body_reference(const AhInstance *in, AhReference *ref, char *msg, siz
 }
 
 #ifdef AH_PLANT
+/* gravity_model > 0: the FMU's truth field and the reference z_e of the parameters Pi_e ... P_e (the
+ * build's continued equilibrium; core.fmu_parameters.field_setup; the multipliers are not used). */
+static int truth_reference(AhInstance *in, AhPlant *pl, char *msg, size_t len)
+{
+    static const char *const NAMES[4] = {"degree2", "harmonics", "ellipsoid", "polyhedron"};
+    int code = ah_to_int(value_of(in, "gravity_model"));
+    if (code == AH_GRAVITY_DEGREE2) return 0;
+    int own = (int)ah_variables[vr_of("gravity_model")].start;
+    if (own == 0) {
+        snprintf(msg, len, "gravity_model: this FMU carries no truth field (built for degree2); 0 = degree2, got %d "
+                 "(%s)", code, NAMES[code]);
+        return -1;
+    }
+    if (code != own) {
+        snprintf(msg, len, "gravity_model: this FMU carries the %s field: 0 (degree2) or %d, got %d (%s)", NAMES[own],
+                 own, code, NAMES[code]);
+        return -1;
+    }
+    if (in->field == NULL || in->field->kind != own) {   /* instantiation read it, or failed */
+        snprintf(msg, len, "gravity_model: this FMU's resources/" AH_FIELD_FILE " does not hold its %s field",
+                 NAMES[own]);
+        return -1;
+    }
+    double z_e[18];
+    for (int i = 0; i < 18; i++) z_e[i] = value_of(in, ah_reference_state_names[i]);
+    double residual = ah_casimir_residual(z_e);
+    if (!(residual <= AH_CASIMIR_TOLERANCE)) {
+        snprintf(msg, len, "alpha_e, beta_e, gamma_e: z_e off the Casimir manifold (eq 5) by %.3g (> %g): they must "
+                 "be orthonormal unit vectors", residual, AH_CASIMIR_TOLERANCE);
+        return -1;
+    }
+    memcpy(pl->ref.z_e, z_e, sizeof z_e);
+    pl->ref.R_e = sqrt(z_e[12] * z_e[12] + z_e[13] * z_e[13] + z_e[14] * z_e[14]);
+    memset(pl->ref.mu, 0, sizeof pl->ref.mu);
+    pl->field = in->field;
+    return 0;
+}
+
 static int build(AhInstance *in, char *msg, size_t len)
 {
     AhPlant *pl = &in->s.pl;
     memset(pl, 0, sizeof *pl);
     if (check_rules(in, ah_plant_rules, AH_N_PLANT_RULES, msg, len) != 0) return -1;
     if (body_reference(in, &pl->ref, msg, len) != 0) return -1;
+    if (truth_reference(in, pl, msg, len) != 0) return -1;
     if (value_of(in, "use_offsets") != 0.0) {
         double rot[3], off[3];
         for (int i = 0; i < 3; i++) {
@@ -341,7 +407,7 @@ static void compute_outputs(AhInstance *in)
 {
     AhState *s = &in->s;
     double derived[10];
-    ah_plant_outputs(s->pl.ref.k, s->pl.ref.z_e, s->pl.z, derived);
+    ah_plant_derived(&s->pl, s->pl.z, derived);
     for (int i = 0; i < 18; i++) s->v[in->vr_z[i]] = s->pl.z[i];
     for (int i = 0; i < 10; i++) s->v[in->vr_derived[i]] = derived[i];
     if (in->vr_der[0] >= 0) {   /* ModelExchange: the derivatives are variables too */
@@ -533,7 +599,7 @@ AhStatus ah_do_step(AhInstance *in, double t, double h)
         s->pl = saved;
         return discard(in, "integration failed on [%.9g, %.9g] s: %s", t, t + h, msg);
     }
-    if (!isfinite(ah_hamiltonian(s->pl.ref.k, s->pl.z))) {   /* the state overflowed its energy */
+    if (!isfinite(ah_plant_hamiltonian(&s->pl, s->pl.z))) {   /* the state overflowed its energy */
         s->pl = saved;
         return discard(in, "the state at t = %.9g s has a non-finite energy H", t + h);
     }

@@ -12,6 +12,7 @@
 #define AH_FMU_H
 
 #include <stddef.h>
+#include "ah_field_file.h"
 #include "ah_model.h"
 #include "ah_variables.h"
 
@@ -57,6 +58,8 @@ typedef struct {
     int warned;                 /* the controller's off-manifold warning was given (once an instance) */
     char reason[AH_MSG];        /* the controller: why its outputs have no value ("" if they have) */
     char fault[AH_LOG_MAX];     /* a read without a finite value: the next doStep is discarded with it */
+    AhField *field;             /* the plant's truth field from resources/ (NULL: it carries none) */
+    void *field_data;           /* its arrays (one block) */
     void **states;              /* the FMU states handed out and not freed (n_states of cap_states) */
     size_t n_states, cap_states;
     AhState s;
@@ -64,6 +67,10 @@ typedef struct {
 
 AhInstance *ah_new(const char *name, AhLogger log, void *host, int logging_on, int fmi_version);
 void ah_free(AhInstance *in);
+/* The plant built with a truth field (its gravity_model defaults to one) reads it from the resource
+ * location (uri: FMI 2.0's file URI, else FMI 3.0's path): 0, or -1 with the reason logged (Error).
+ * The controller and a degree-2 plant read nothing. */
+int ah_load_field(AhInstance *in, const char *location, int uri);
 void ah_log(AhInstance *in, AhStatus status, const char *fmt, ...);
 
 /* x as an int: 0 unless it is a number in the int range (never a cast of NaN or 1e300). */

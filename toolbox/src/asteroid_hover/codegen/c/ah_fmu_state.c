@@ -242,6 +242,11 @@ AhStatus ah_state_deserialise(AhInstance *in, const unsigned char *bytes, size_t
         snprintf(why, sizeof why, "the bytes are %zu, a state of this FMU is %zu", n, sizeof *c);
     else {
         memcpy(c, bytes, sizeof *c);
+#ifdef AH_PLANT
+        /* the field pointer is the serialising instance's: this instance's own field (or none) stands for it,
+         * and must be what the parameters give (checked below); the bytes' pointer is never read */
+        c->s.pl.field = c->s.pl.field != NULL ? in->field : NULL;
+#endif
         char field[AH_MSG / 2];
         if (check_state(in, &c->s, field, sizeof field) != 0) snprintf(why, sizeof why, "corrupt state: %s", field);
     }

@@ -162,6 +162,29 @@ void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18])
     else ah_rhs(pl->ref.k, z, pl->u, dz);
 }
 
+void ah_plant_rhs_jacobian(const AhPlant *pl, const double z[18], double jac[18 * 18])
+{
+    if (pl->field) ah_in_field_rhs_jacobian(pl->field, pl->ref.k, z, pl->u, jac);
+    else ah_rhs_jacobian(pl->ref.k, z, pl->u, jac);
+}
+
+double ah_plant_hamiltonian(const AhPlant *pl, const double z[18])
+{
+    return pl->field ? ah_in_field_hamiltonian(pl->field, pl->ref.k, z) : ah_hamiltonian(pl->ref.k, z);
+}
+
+void ah_plant_derived(const AhPlant *pl, const double z[18], double out[10])
+{
+    if (pl->field) ah_in_field_plant_outputs(pl->field, pl->ref.k, pl->ref.z_e, z, out);
+    else ah_plant_outputs(pl->ref.k, pl->ref.z_e, z, out);
+}
+
+void ah_plant_derived_jacobian(const AhPlant *pl, const double z[18], double jac[10 * 18])
+{
+    if (pl->field) ah_in_field_plant_outputs_jacobian(pl->field, pl->ref.k, pl->ref.z_e, z, jac);
+    else ah_plant_outputs_jacobian(pl->ref.k, pl->ref.z_e, z, jac);
+}
+
 static void plant_fun(void *ctx, double t, const double *y, double *dy)
 {
     (void)t;   /* eq 9 with the inputs held is autonomous */

@@ -53,6 +53,12 @@ int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n);
 /* Integrate the plant from t0 over h with the inputs held; 0, or -1 with msg (state kept). */
 int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n);
 void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18]);
+/* In the plant's field (eq 7's or its truth field): d(eq 9)/dz (18 x 18), H(z), the derived outputs
+ * (ah_plant_outputs) about ref.z_e and their Jacobian d/dz (10 x 18). */
+void ah_plant_rhs_jacobian(const AhPlant *pl, const double z[18], double jac[18 * 18]);
+double ah_plant_hamiltonian(const AhPlant *pl, const double z[18]);
+void ah_plant_derived(const AhPlant *pl, const double z[18], double out[10]);
+void ah_plant_derived_jacobian(const AhPlant *pl, const double z[18], double jac[10 * 18]);
 
 /* u = [T, F] of the controller's law at t for the state z and the internal states x (law 3;
  * the static laws ignore x): the generated ah_control_* of c->law. */

@@ -36,7 +36,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    (void)fmuResourceLocation; (void)visible;
+    (void)visible;
     if (functions == NULL) return NULL;
     const char *name = instanceName ? instanceName : "";
     if (fmuGUID == NULL || strcmp(fmuGUID, AH_GUID) != 0) {
@@ -51,6 +51,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fi->in = ah_new(name, logger, fi, loggingOn, 2);
     if (fi->in == NULL) { free(fi); return NULL; }
     fi->in->model_exchange = fi->me;
+    if (ah_load_field(fi->in, fmuResourceLocation, 1) != 0) {   /* logged */
+        ah_free(fi->in);
+        free(fi);
+        return NULL;
+    }
     return fi;
 }
 

@@ -27,7 +27,7 @@ static void logger(void *host, AhStatus status, const char *category, const char
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
-static fmi3Instance instantiate(fmi3String name, fmi3String token, fmi3Boolean loggingOn,
+static fmi3Instance instantiate(fmi3String name, fmi3String token, fmi3String resources, fmi3Boolean loggingOn,
                                 fmi3InstanceEnvironment env, fmi3LogMessageCallback log, int me)
 {
     name = name ? name : "";
@@ -43,6 +43,11 @@ static fmi3Instance instantiate(fmi3String name, fmi3String token, fmi3Boolean l
     fi->in = ah_new(name, logger, fi, loggingOn, 3);
     if (fi->in == NULL) { free(fi); return NULL; }
     fi->in->model_exchange = fi->me;
+    if (ah_load_field(fi->in, resources, 0) != 0) {   /* logged */
+        ah_free(fi->in);
+        free(fi);
+        return NULL;
+    }
     return fi;
 }
 
@@ -51,8 +56,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    (void)resourcePath; (void)visible;
-    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage, 1);
+    (void)visible;
+    return instantiate(instanceName, instantiationToken, resourcePath, loggingOn, instanceEnvironment, logMessage, 1);
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -64,9 +69,9 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    (void)resourcePath; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed;
+    (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed;
     (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
-    return instantiate(instanceName, instantiationToken, loggingOn, instanceEnvironment, logMessage, 0);
+    return instantiate(instanceName, instantiationToken, resourcePath, loggingOn, instanceEnvironment, logMessage, 0);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
