@@ -83,6 +83,26 @@ except Exception:  # never let this stop the FMU from loading
 TypedReal = slave_base.TypedReal
 
 
+def _read_field(folder):
+    """(field, inertia term, the file's data, None) of the truth field in ``folder`` (the FMU's resources/),
+    or (None, None, the data read, why not) -- (None, None, {}, None) for a degree-2 FMU.  Never raises: a
+    failure is reported when the field is used (pythonfmu cannot refuse an instance with a message)."""
+    if _FIELD_MODEL is None:
+        return None, None, {}, None
+    name = f"resources/{serial.FIELD_FILE}"
+    built = {}
+    try:
+        built = json.loads((Path(folder) / serial.FIELD_FILE).read_text(encoding="utf-8"))
+        field, term = serial.field_from_data(built.get("field", {}), name)
+        return field, term, built, None
+    except FileNotFoundError:
+        return None, None, {}, f"{name}: missing (this FMU's {_FIELD_MODEL} field)"
+    except params.ParameterError as exc:  # malformed data (the message names the file)
+        return None, None, built, str(exc)
+    except Exception as exc:  # unreadable, not JSON
+        return None, None, built if isinstance(built, dict) else {}, f"{name}: {exc}"
+
+
 class AsteroidSpacecraft(slave_base.SlaveBase):
     """Rigid spacecraft hovering near a uniformly rotating asteroid (orbit-attitude, eq 9)."""
 
@@ -101,18 +121,9 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         super().__init__(**kwargs)
         self.version = getattr(sys.modules[components.__package__], "__version__", None)
         ic = params.InitialCondition()
-        self._field, self._field_term, self._field_failure, built = None, None, None, {}
-        if _FIELD_MODEL is not None:
-            self._field_failure = f"this FMU's resources/{serial.FIELD_FILE} (its {_FIELD_MODEL} field) is missing"
-            try:
-                built = json.loads((Path(__file__).resolve().parent / serial.FIELD_FILE).read_text(encoding="utf-8"))
-                self._field, self._field_term = serial.field_from_data(built.get("field", {}),
-                                                                      f"resources/{serial.FIELD_FILE}")
-                self._field_failure = None
-            except FileNotFoundError:
-                pass
-            except Exception as exc:  # unreadable, not JSON, malformed data: said when the field is used
-                self._field_failure = f"resources/{serial.FIELD_FILE}: {exc}"
+        # this instance's resources/ (pythonfmu caches the module of the first extraction: not __file__'s)
+        folder = Path(self.resources) if self.resources else Path(__file__).resolve().parent
+        self._field, self._field_term, built, self._field_failure = _read_field(folder)
         body = built.get("body") if isinstance(built, dict) else None
         p = {**(body if isinstance(body, dict) else fmu_parameters.body_values(params.Config())),
              "use_offsets": True, "rate_scale": ic.rate_scale, "rtol": 1e-10, "max_step": 0.0, "min_step": 1e-9,

@@ -12,9 +12,8 @@ The ModelExchange plants run under fmpy's CVode at rtol 1e-10: within 1e-6 of th
 
 from __future__ import annotations
 
-import ctypes
 import json
-import shutil
+import re
 import zipfile
 from dataclasses import replace
 
@@ -179,10 +178,9 @@ def test_a_bad_or_missing_field_file_is_an_fmi_error(built, tmp_path):
     for what, data in {"missing": None, "not JSON": b"{", "no mesh": json.dumps({"field": {"model": "polyhedron"}})
                        .encode()}.items():
         path = _with_resource(paths["pythonfmu"], tmp_path / f"py_{what}.fmu", "field.json", data)
-        with pytest.raises(ComponentError, match="gravity_model: .*field.json"):
-            FMUPlant(path, plant_values(setup)).close()
-        with FMUPlant(path, {**plant_values(setup), "gravity_model": 0}):  # degree 2 needs no field
-            pass
+        _refused(path, plant_values(setup), "invalid parameter: gravity_model: resources/field.json")
+        with FMUPlant(path, {**plant_values(setup), "gravity_model": 0}) as plant:  # degree 2 needs no field
+            plant.do_step(0.0, 1.0)
 
 
 def test_gravity_model_selects_degree2_or_the_carried_field(built, fmu_dir, native_fmus):
@@ -199,8 +197,21 @@ def test_gravity_model_selects_degree2_or_the_carried_field(built, fmu_dir, nati
                              (paths["pythonfmu"], 1, "carries the ellipsoid field: 0 (degree2) or 2, got 1"),
                              (native_fmus[2][PLANT], 2, "carries no truth field"),
                              (fmu_dir / f"{PLANT}.fmu", 2, "carries no truth field")):
-        with pytest.raises(ComponentError, match=f"invalid parameter: gravity_model: this FMU {text}"):
-            FMUPlant(path, {**plant_values(setup), "gravity_model": code}).close()
+        _refused(path, {**plant_values(setup), "gravity_model": code}, f"invalid parameter: gravity_model: this FMU {text}")
+
+
+def _refused(path, values: dict, text: str) -> None:
+    """The plant FMU refuses ``values`` with ``text``: the native one at exitInitializationMode (Error), the
+    pythonfmu one (which can return only OK there) with an Error line, then by discarding the step."""
+    try:
+        plant = FMUPlant(path, values)
+    except ComponentError as exc:
+        assert text in str(exc)
+        return
+    with plant:
+        assert any(m.startswith("[Error]") and text in m for m in plant.log), plant.log
+        with pytest.raises(ComponentError, match=re.escape(text)):
+            plant.do_step(0.0, 1.0)
 
 
 def test_an_fmu_state_moves_between_instances(built):
@@ -227,10 +238,10 @@ def test_an_fmu_state_moves_between_instances(built):
 
 
 def test_closed_loop_through_the_native_polyhedron_plant(built):
-    """The full law (designed in the polyhedron) with the native plant FMU carrying the polyhedron,
+    """The paper's law (designed in the polyhedron) with the native plant FMU carrying the polyhedron,
     against the same loop with the in-process plant: 1e-9 of the state scales over 300 s."""
     setup, paths = built["polyhedron"]
-    ctrl = setup.controller("full")
+    ctrl = setup.controller("paper")
     kw = dict(t_end=300.0, step=1.0, record_every=50)
     ref = run_coupled(PlantComponent(setup.model, setup.z0, setup.equilibrium, rtol=1e-11),
                       ControllerComponent(ctrl), **kw)
@@ -244,7 +255,7 @@ def test_compiled_master_with_a_controller_designed_in_a_field():
     """ah_coupled.c (run_coupled_compiled) with the plant and the controller's model in the ellipsoid
     equals the Python master with the in-process components (1e-9 of the scales over 600 s)."""
     setup = Setup.from_config(CONFIGS["ellipsoid"].with_(initial=OFFSETS))
-    for law in ("full", "robust"):
+    for law in ("paper", "robust"):
         ctrl = setup.controller(law)
         kw = dict(t_end=600.0, step=1.0, record_every=100)
         ref = run_coupled(PlantComponent(setup.model, setup.z0, setup.equilibrium, rtol=1e-11),

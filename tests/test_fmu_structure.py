@@ -192,8 +192,10 @@ def check_structure(path, model: str, version: int = 2, interface: str = "CoSimu
     inputs = [v for v in md.modelVariables if v.causality == "input"]
     bases = _baselines(model, interface, config)
     truth = any(v.name == "gravity_model" and int(v.start) != 0 for v in params)
-    if truth:  # a plant carrying a truth field: it, and degree 2
-        bases += [{**b, "gravity_model": 0} for b in bases]
+    if truth:  # a plant carrying a truth field: it with a reference off the axes (no symmetry), and degree 2
+        reference = {n.replace("[", "_e["): v if n[0] in "abg" else v * 1.001 + 1e-3 * s
+                     for (n, v), s in zip(_z_off(config).items(), STATE_SCALE)}
+        bases += [{**b, **reference} for b in bases] + [{**b, "gravity_model": 0} for b in bases]
 
     initial = _declared(md, "initialUnknowns")
     names = list(initial)

@@ -207,14 +207,15 @@ def test_gravity_fields_example(tmp_path) -> None:
 
 def test_truth_field_runs_in_process_and_is_refused_where_degree2_only() -> None:
     """simulate runs a truth field on either engine (the compiled one by default: the generated C has
-    the fields, tests/test_field_kernels.py); the pythonfmu plant's parameters, which hold eq 7's
-    field only, refuse it instead of running degree 2."""
+    the fields, tests/test_field_kernels.py); the controller FMU's parameters, which hold eq 7's
+    model only, refuse a controller designed in it instead of running degree 2 (the plant FMUs carry
+    the field: tests/test_field_fmus.py)."""
     from asteroid_hover import simulate
-    from asteroid_hover.core.fmu_parameters import plant_values
+    from asteroid_hover.core.fmu_parameters import controller_values
 
     setup = Setup.from_config(CFG.with_(gravity=CFG.gravity.with_model("ellipsoid")))
     res = simulate(setup, "shaping", t_end=200.0, progress=False)
     assert res.status == "ok" and res.stats["engine"] in ("compiled", "python")
     assert simulate(setup, "shaping", t_end=200.0, engine="python", progress=False).status == "ok"
-    with pytest.raises(ParameterError, match="gravity.model: the FMUs have the degree-2 field"):
-        plant_values(setup)
+    with pytest.raises(ParameterError, match="gravity.model: the controller FMU's model has the degree-2 field"):
+        controller_values(setup.config, "paper")

@@ -207,14 +207,54 @@ def plant_unknowns(truth: bool = False) -> list[Unknown]:
     out += [unknown(name, e, s) for name, e, s in zip(DERIVED_NAMES, f["ah_plant_outputs"],
                                                       f["ah_plant_outputs_at_start"])]
     out += [unknown(f"der({name})", e, s) for name, e, s in zip(STATE_NAMES, f["ah_rhs"], f["ah_rhs_at_start"])]
-    if not truth:
-        return out
-    # A truth field (gravity_model > 0) replaces eq 7's z_e by the parameters Pi_e ... P_e (the offsets' and the
-    # error outputs' reference) and eq 9's field by the FMU's: the same knowns in continuous time (the field is
-    # a function of the same states), these too in initialisation (over both choices of gravity_model).
-    extra = dict.fromkeys(("gravity_model", *REFERENCE_STATE_NAMES), "dependent")
-    return [replace(u, initial={**u.initial, **extra}, initial_cancelled=u.initial_cancelled - set(extra))
-            for u in out]
+    return [_in_a_truth_field(u) for u in out] if truth else out
+
+
+def _reference_initial(i: int) -> set[str]:
+    """What state component i of z0 is worked out from in a truth field (``core.scenarios.initial_components``
+    about the reference parameters Pi_e ... P_e): Pi0 = s Pi_e, the triad rotated by the rotation vector
+    rotation_deg (each component of all three of each vector), R0 = R_e + |R_e| position_offset, P0 = s P_e;
+    or the explicit state."""
+    block = STATE_NAMES[i].split("[")[0]
+    k = i % 3
+    own = {"use_offsets", INITIAL_STATE_NAMES[i]}
+    if block in ("Pi", "P"):
+        return own | {"rate_scale", REFERENCE_STATE_NAMES[i]}
+    first = i - k
+    vector = set(REFERENCE_STATE_NAMES[first:first + 3])
+    if block == "R":
+        return own | vector | {f"position_offset[{k + 1}]"}
+    return own | vector | {f"rotation_deg[{j}]" for j in (1, 2, 3)}
+
+
+#: The derived outputs that read z_e itself (besides the state): |R - R_e| and the attitude error.
+_READS_REFERENCE = {"position_error": REFERENCE_STATE_NAMES[12:15], "attitude_error_deg": REFERENCE_STATE_NAMES[3:12]}
+
+
+def _in_a_truth_field(u: Unknown) -> Unknown:
+    """A plant unknown of an FMU that carries a truth field: the dependencies over both choices of
+    ``gravity_model`` (degree 2: ``u``; the field: below).
+
+    In the field, z_e is the parameters Pi_e ... P_e (the offsets' and the error outputs' reference) and
+    the potential the field's.  The inertia term of the whole field gives a torque of the attitude, which
+    cancels identically in eq 7 (whose inertia term sees the point mass only): eq 9's Pi rates depend on
+    alpha, beta, gamma there (``dependent``; a field with the paper's truncation ``point_mass`` keeps the
+    cancellation, so its ModelStructure declares more than it uses, never less).  In initialisation an
+    unknown depends on ``gravity_model``, on what the z0 components its continuous-time knowns are
+    depend on (:func:`_reference_initial`), on its own inputs and body parameters (as in degree 2) and,
+    for the error outputs, on z_e.
+    """
+    continuous = {**dict.fromkeys(u.cancelled, "dependent"), **u.continuous}
+    if u.name in STATE_NAMES:
+        field_initial = _reference_initial(STATE_NAMES.index(u.name))
+    else:
+        field_initial = set(_READS_REFERENCE.get(u.name, ()))
+        for known in continuous:
+            if known in STATE_NAMES:
+                field_initial |= _reference_initial(STATE_NAMES.index(known))
+    initial = {**dict.fromkeys(field_initial | {"gravity_model"}, "dependent"), **u.initial}
+    return replace(u, continuous=continuous, initial=initial, cancelled=frozenset(),
+                   initial_cancelled=u.initial_cancelled - set(initial))
 
 
 def controller_unknowns(laws: Iterable[str] = tuple(LAW_CODES)) -> list[Unknown]:
