@@ -277,7 +277,7 @@ def test_fmu_parameters_of_a_truth_config():
 def test_field_fmu_directional_derivatives_and_structure(built):
     """Issue 26's checks on the ellipsoid plant (FMI 2.0 and 3.0, both interfaces): the directional
     derivatives equal differences, the declared ModelStructure the observed one."""
-    from test_fmu_derivatives import INTERFACES, _finite_differences, _started
+    from test_fmu_derivatives import INTERFACES, _finite_differences, _off_manifold_state, _started
     from test_fmu_structure import _z_off, check_structure
     from asteroid_hover.core.components import INPUT_NAMES
 
@@ -287,7 +287,7 @@ def test_field_fmu_directional_derivatives_and_structure(built):
     values.update(use_offsets=False, **dict(zip(INPUT_NAMES, U * 100)))
     for version, interface in INTERFACES:
         path = paths[f"fmi{version}"]
-        inst = _started(path, interface, values, False, list(z.values()))
+        inst = _started(path, interface, values, False, list(_off_manifold_state(CFG).values()))  # off the kink
         try:
             unknowns = [v.name for v in inst.md.modelVariables if v.causality == "output" or v.derivative is not None]
             knowns = list(INPUT_NAMES) + list(STATE_NAMES[:inst.nx])

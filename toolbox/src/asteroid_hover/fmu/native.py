@@ -28,6 +28,7 @@ the C and the FMI headers: ``cc -shared -fPIC -O2 -I. *.c -lm`` builds it anywhe
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import html
 import json
@@ -62,7 +63,7 @@ NATIVE_SUBDIR = "native"
 C_SOURCES = ("ah_equations.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c", "ah_polyhedron.c", "ah_dop853.c",
              "ah_model.c", "ah_field_file.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
 #: The part of :data:`C_SOURCES` that is the same in every model and FMI version (no FMI types, no
-#: ah_variables.h): compiled once per compiler in a build, its objects linked into each FMU.
+#: ah_variables.h): compiled once per compiler and process (:func:`_shared_objects`), its objects linked into each FMU.
 SHARED_SOURCES = C_SOURCES[:8]
 C_HEADERS = ("ah_equations.h", "ah_field_equations.h", "ah_field.h", "ah_ode.h", "ah_dop853.h", "ah_model.h",
              "ah_field_file.h", "ah_fmu.h", "ah_directional.h")
@@ -440,16 +441,38 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
 
             pythonfmu_fmus = build_fmus(tmp / "pythonfmu", config=config)
         built: list[Path] = []
-        shared: dict[str, list[Path]] = {}  # compiler -> the objects of SHARED_SOURCES
         for version in fmi_versions:
             for fmu in pythonfmu_fmus:
                 root, field = _pythonfmu_description(Path(fmu))
-                built.append(_build_one(root, version, Path(out_dir), tmp, shared, field))
+                built.append(_build_one(root, version, Path(out_dir), tmp, field))
     return built
 
 
-def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, shared: dict[str, list[Path]],
-               field: bytes | None = None) -> Path:
+#: The compiled SHARED_SOURCES of this process: (compiler, the sources' digest) -> object files, each set
+#: in a folder removed at exit (a process that builds several FMU sets compiles the shared C once).
+_SHARED: dict[tuple[str, str], list[Path]] = {}
+
+
+def _shared_objects(compiler: str, src: Path, windows: bool) -> list[Path]:
+    """The objects of :data:`SHARED_SOURCES` (in ``src``) for ``compiler``, compiled on first use."""
+    h = hashlib.sha256()
+    for name in (*SHARED_SOURCES, *C_HEADERS):
+        h.update(name.encode() + b"\0" + (src / name).read_bytes())
+    key = (compiler, h.hexdigest())
+    if key not in _SHARED:
+        folder = Path(tempfile.mkdtemp(prefix="asteroid_hover_shared_"))
+        _SHARED[key] = _compile_objects(compiler, src, SHARED_SOURCES, folder / "objects", windows)
+    return _SHARED[key]
+
+
+@atexit.register
+def _remove_shared() -> None:
+    for objects in _SHARED.values():
+        if objects:
+            shutil.rmtree(objects[0].parent.parent, ignore_errors=True)
+
+
+def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, field: bytes | None = None) -> Path:
     model_id = root.get("modelName")
     variables = _variables(root)
     guid = _guid(model_id, ET.tostring(root.find("ModelVariables")))
@@ -472,10 +495,9 @@ def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, shared:
     md = describe(root, variables, guid, platforms)
     for platform, (compiler, ext, windows) in bins.items():
         (tmp / platform).mkdir(exist_ok=True)
-        if compiler not in shared:
-            shared[compiler] = _compile_objects(compiler, src, SHARED_SOURCES, tmp / f"shared_{len(shared)}", windows)
         own = [n for n in names if n not in SHARED_SOURCES]
-        _compile(compiler, src, own, tmp / platform / f"{model_id}{version}{ext}", windows, shared[compiler])
+        _compile(compiler, src, own, tmp / platform / f"{model_id}{version}{ext}", windows,
+                 _shared_objects(compiler, src, windows))
     final = out_dir / NATIVE_SUBDIR / f"fmi{version}" / f"{model_id}.fmu"
     final.parent.mkdir(parents=True, exist_ok=True)
     rows_root = _fmi2_description(root, variables, guid, platforms)
