@@ -14,15 +14,17 @@ docs/stiff.md), "dop853" or "rosenbrock".  The Python engine integrates with DOP
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Sequence
 
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
+from ..core.environment.plant import ForcedModel
 from ..core.params import ParameterError
 from . import loop
 from .library import library, unsupported, unsupported_model
 
-__all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method", "resolve_truth_engine"]
+__all__ = ["ENGINES", "METHODS", "resolve_engine", "resolve_method", "resolve_truth_engine", "truth_unsupported",
+           "TRUTH_FIELD_PYTHON_ONLY"]
 
 #: The in-process engines (the ``engine`` of results' stats).
 ENGINES = ("compiled", "python")
@@ -57,22 +59,49 @@ def resolve_engine(engine: str | None, controller: HoveringController | None = N
     return "compiled"
 
 
-def resolve_truth_engine(engine: str | None, plant: Any = None, controller: HoveringController | None = None) -> str:
+#: Why the compiled engine cannot run a truth plant in a truth field with the forces.
+TRUTH_FIELD_PYTHON_ONLY = ("the truth environment's gravity field with the Sun's tide and SRP runs on the Python "
+                           "engine (the compiled engine has eq 7 with the forces, or a truth field without them)")
+#: Why a single run (simulate) with the forces runs on the Python engine.
+TRUTH_RUN_PYTHON_ONLY = ("the truth environment's forces ([srp], [tide]) run on the Python engine in a single run "
+                         "(the ensemble and the Monte Carlo run them compiled)")
+
+
+def truth_unsupported(plants: Sequence[Any], single: bool = False) -> str | None:
+    """Why the compiled engine cannot run these truth plants (None: it can).
+
+    It runs eq 9 in eq 7's field or in a truth field the generated C has (:func:`unsupported_model`),
+    and in the ensembles (not in a ``single`` run, simulate) eq 7 with the forces of
+    :class:`~asteroid_hover.core.environment.plant.ForcedModel`.
+    """
+    for p in plants:
+        if isinstance(p, ForcedModel):
+            if single:
+                return TRUTH_RUN_PYTHON_ONLY
+            if getattr(p.base, "field", None) is not None:
+                return TRUTH_FIELD_PYTHON_ONLY
+        elif not isinstance(p, Model):
+            return f"the truth plant {type(p).__name__} is not eq 9 of a model"
+        elif (why := unsupported_model(p)) is not None:
+            return f"the truth plant {why}"
+    return None
+
+
+def resolve_truth_engine(engine: str | None, why_not: str | None, controller: HoveringController | None = None) -> str:
     """The engine of a run in a truth environment (a plant apart from the design model: another field,
-    SRP, the tide).  A plant of eq 9 alone (a Model, or a FieldModel in a field the generated C has)
-    runs where its ``controller`` does (:func:`resolve_engine`); the forces (SRP, the tide) run on the
-    Python engine, until the generated C has them (issue 24, phase B).
+    SRP, the tide).  ``why_not``: why the compiled engine cannot run its plant (:func:`truth_unsupported`;
+    None: it can, and the plant runs where its ``controller`` does, :func:`resolve_engine`); else the
+    Python engine.
 
     Raises
     ------
     ParameterError
-        An unknown engine, or ``"compiled"`` for a plant with forces.
+        An unknown engine, or ``"compiled"`` where it cannot run.
     """
-    if isinstance(plant, Model) and controller is not None and unsupported_model(plant) is None:
+    if why_not is None:
         return resolve_engine(engine, controller)
     if engine == "compiled":
-        raise ParameterError("engine compiled: the truth environment's forces ([srp], [tide]) run on the Python "
-                             "engine; use engine python")
+        raise ParameterError(f"engine compiled: {why_not}; use engine python")
     return resolve_engine("python" if engine is None else engine)
 
 

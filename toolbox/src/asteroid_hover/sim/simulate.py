@@ -39,7 +39,7 @@ import numpy as np
 
 from ..compiled.components import CompiledController, CompiledPlant
 from ..compiled.coupled import run_coupled_compiled
-from ..compiled.engine import resolve_engine, resolve_method, resolve_truth_engine
+from ..compiled.engine import resolve_engine, resolve_method, resolve_truth_engine, truth_unsupported
 from ..compiled.loop import METHOD_NAMES, Grid, LoopRuns, RunOptions, run_cases
 from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
@@ -111,7 +111,8 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
                         engine: str | None = None, method: str | None = None, plant: Any = None) -> SimulationResult:
     """Integrate plant and controller as one ODE, sampling every ``output_step`` (``engine``,
     ``method``: see :func:`simulate`; ``plant``: the truth environment's, None: the controller's model)."""
-    engine = resolve_engine(engine, controller) if plant is None else resolve_truth_engine(engine, plant, controller)
+    engine = resolve_engine(engine, controller) if plant is None else \
+        resolve_truth_engine(engine, truth_unsupported([plant], single=True), controller)
     method = resolve_method(method, engine)
     if engine == "compiled":
         return _continuous_compiled(controller, z0, scenario, rtol, progress, method,
@@ -195,7 +196,8 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
     """The controller sampled at ``scenario.sample_step``, coupled by ``scenario.coupling`` (``engine``:
     see :func:`simulate`; compiled: the components and the master in C, one call, the run of the
     Python master on those components bit for bit; ``plant``: as :func:`simulate_continuous`)."""
-    engine = resolve_engine(engine, controller) if plant is None else resolve_truth_engine(engine, plant, controller)
+    engine = resolve_engine(engine, controller) if plant is None else \
+        resolve_truth_engine(engine, truth_unsupported([plant], single=True), controller)
     if engine == "compiled":
         plant, ctrl = CompiledPlant(controller.model if plant is None else plant, z0, controller.equilibrium,
                                     rtol=rtol), \
