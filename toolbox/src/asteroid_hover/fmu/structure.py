@@ -15,7 +15,9 @@ The knowns are named by their FMU variable names, and ``time`` for the independe
   are the inputs, the continuous states and the time.  A plant output that is a state depends
   on itself (kind ``constant``: its directional derivative by itself is 1);
 * in initialisation mode, the inputs, the parameters (every parameter is ``initial="exact"``)
-  and the time.  Only the kinds ``dependent`` and ``constant`` apply there.
+  and the time.  Only the kinds ``dependent`` and ``constant`` apply there.  In a plant that
+  carries a truth field, its choice ``gravity_model`` and the reference ``Pi_e[1]`` ... ``P_e[3]``
+  are dependencies of every unknown there (over both choices of the field).
 
 A dependency that holds for some value of a parameter is declared (the controller's outputs:
 the union over its laws; the plant's initial state: over both ``use_offsets``), and so is the
@@ -25,7 +27,7 @@ controller's switch to T = F = 0 off the Casimir manifold (on the attitude input
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Iterable
 
@@ -34,7 +36,7 @@ from ..codegen.symbolic import CONTROLLER_DATA, MODEL_PARAMETERS
 from ..core.components import CONTROLLER_OUTPUT_NAMES, DERIVED_NAMES, INPUT_NAMES
 from ..core.controllers import LAW_CODES
 from ..core.dynamics import STATE_NAMES
-from ..core.fmu_parameters import INITIAL_STATE_NAMES
+from ..core.fmu_parameters import INITIAL_STATE_NAMES, REFERENCE_STATE_NAMES
 from ..core.params import GAIN_INDICES
 
 __all__ = ["STRUCTURE", "TIME", "Unknown", "plant_unknowns", "controller_unknowns", "unknowns", "dependency_attributes"]
@@ -174,8 +176,9 @@ def _cancelled_data(w: _Wiring, *entries: dict) -> set[str]:
     return w.params(s for e in entries for s in e["cancelled"] if s.split("[")[0] not in _VARYING)
 
 
-def plant_unknowns() -> list[Unknown]:
-    """The plant's outputs (the 18 states, the derived outputs) and the derivatives ``der(x)``."""
+def plant_unknowns(truth: bool = False) -> list[Unknown]:
+    """The plant's outputs (the 18 states, the derived outputs) and the derivatives ``der(x)``; ``truth``:
+    of a plant that carries a truth field (its ``gravity_model`` chooses it or degree 2)."""
     f, w = _functions(), _Wiring()
     names = {"z": STATE_NAMES, "u": INPUT_NAMES}
     at_body = f["ah_initial_state_at_body"]
@@ -204,7 +207,54 @@ def plant_unknowns() -> list[Unknown]:
     out += [unknown(name, e, s) for name, e, s in zip(DERIVED_NAMES, f["ah_plant_outputs"],
                                                       f["ah_plant_outputs_at_start"])]
     out += [unknown(f"der({name})", e, s) for name, e, s in zip(STATE_NAMES, f["ah_rhs"], f["ah_rhs_at_start"])]
-    return out
+    return [_in_a_truth_field(u) for u in out] if truth else out
+
+
+def _reference_initial(i: int) -> set[str]:
+    """What state component i of z0 is worked out from in a truth field (``core.scenarios.initial_components``
+    about the reference parameters Pi_e ... P_e): Pi0 = s Pi_e, the triad rotated by the rotation vector
+    rotation_deg (each component of all three of each vector), R0 = R_e + |R_e| position_offset, P0 = s P_e;
+    or the explicit state."""
+    block = STATE_NAMES[i].split("[")[0]
+    k = i % 3
+    own = {"use_offsets", INITIAL_STATE_NAMES[i]}
+    if block in ("Pi", "P"):
+        return own | {"rate_scale", REFERENCE_STATE_NAMES[i]}
+    first = i - k
+    vector = set(REFERENCE_STATE_NAMES[first:first + 3])
+    if block == "R":
+        return own | vector | {f"position_offset[{k + 1}]"}
+    return own | vector | {f"rotation_deg[{j}]" for j in (1, 2, 3)}
+
+
+#: The derived outputs that read z_e itself (besides the state): |R - R_e| and the attitude error.
+_READS_REFERENCE = {"position_error": REFERENCE_STATE_NAMES[12:15], "attitude_error_deg": REFERENCE_STATE_NAMES[3:12]}
+
+
+def _in_a_truth_field(u: Unknown) -> Unknown:
+    """A plant unknown of an FMU that carries a truth field: the dependencies over both choices of
+    ``gravity_model`` (degree 2: ``u``; the field: below).
+
+    In the field, z_e is the parameters Pi_e ... P_e (the offsets' and the error outputs' reference) and
+    the potential the field's.  The inertia term of the whole field gives a torque of the attitude, which
+    cancels identically in eq 7 (whose inertia term sees the point mass only): eq 9's Pi rates depend on
+    alpha, beta, gamma there (``dependent``; a field with the paper's truncation ``point_mass`` keeps the
+    cancellation, so its ModelStructure declares more than it uses, never less).  In initialisation an
+    unknown depends on ``gravity_model``, on what the z0 components its continuous-time knowns are
+    depend on (:func:`_reference_initial`), on its own inputs and body parameters (as in degree 2) and,
+    for the error outputs, on z_e.
+    """
+    continuous = {**dict.fromkeys(u.cancelled, "dependent"), **u.continuous}
+    if u.name in STATE_NAMES:
+        field_initial = _reference_initial(STATE_NAMES.index(u.name))
+    else:
+        field_initial = set(_READS_REFERENCE.get(u.name, ()))
+        for known in continuous:
+            if known in STATE_NAMES:
+                field_initial |= _reference_initial(STATE_NAMES.index(known))
+    initial = {**dict.fromkeys(field_initial | {"gravity_model"}, "dependent"), **u.initial}
+    return replace(u, continuous=continuous, initial=initial, cancelled=frozenset(),
+                   initial_cancelled=u.initial_cancelled - set(initial))
 
 
 def controller_unknowns(laws: Iterable[str] = tuple(LAW_CODES)) -> list[Unknown]:
@@ -234,9 +284,10 @@ def controller_unknowns(laws: Iterable[str] = tuple(LAW_CODES)) -> list[Unknown]
     return out
 
 
-def unknowns(model_id: str, laws: Iterable[str] = tuple(LAW_CODES)) -> dict[str, Unknown]:
-    """The unknowns of ``AsteroidSpacecraft`` or ``HoveringController`` (over ``laws``) by variable name."""
-    made = plant_unknowns() if model_id == "AsteroidSpacecraft" else controller_unknowns(laws)
+def unknowns(model_id: str, laws: Iterable[str] = tuple(LAW_CODES), truth: bool = False) -> dict[str, Unknown]:
+    """The unknowns of ``AsteroidSpacecraft`` (``truth``: carrying a truth field) or ``HoveringController``
+    (over ``laws``) by variable name."""
+    made = plant_unknowns(truth) if model_id == "AsteroidSpacecraft" else controller_unknowns(laws)
     return {u.name: u for u in made}
 
 
