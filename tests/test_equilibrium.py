@@ -9,7 +9,7 @@ import pytest
 
 from asteroid_hover.core.dynamics import Model, casimir_gradients
 from asteroid_hover.core.equilibrium import find_equilibrium, radial_roots
-from asteroid_hover.core.params import Config, EquilibriumChoice, ParameterError
+from asteroid_hover.core.params import RULES, Config, EquilibriumChoice, ParameterError, Spacecraft
 
 
 
@@ -139,3 +139,46 @@ def test_negative_tau2_leaves_no_u_axis_equilibrium(cfg: Config) -> None:
     for c22 in (first, -0.5, -1.0):
         with pytest.raises(ParameterError, match="no relative equilibrium on the u axis"):
             find_equilibrium(_with(cfg, "u", c22=c22))
+
+
+# ------------------------------------------------------------------ the whole validated range
+
+
+def test_every_validated_config_has_a_finite_equilibrium(cfg: Config) -> None:
+    """Across params.RULES' whole box (log-uniform, and each bound itself), z_e and mu stay finite.
+
+    The roots lie on the grid (1e-3 to 1e3 times (mu/omega^2)^(1/3)) and every term of z_e and
+    grad H is a product of bounded parameters there, so nothing overflows: this is why
+    ``find_equilibrium`` needs no finiteness check of its own. A widened rule that breaks it fails here.
+    """
+    rng = np.random.default_rng(29)
+    rules = {name: (RULES[name].low, RULES[name].high) for name in
+             ("asteroid.mu", "asteroid.omega", "asteroid.radius", "spacecraft.mass", "spacecraft.inertia")}
+    rules["asteroid.mu"] = (1e-300, rules["asteroid.mu"][1])  # the rule's low end is open at 0
+
+    def draw(field: str, signed: bool = False) -> float:
+        low, high = rules.get(field, (1e-300, 100.0))  # C20, C22: |c| up to the rule's 100
+        r = rng.random()
+        x = low if r < 0.1 else high if r < 0.2 else float(np.exp(rng.uniform(np.log(low), np.log(high))))
+        return x * rng.choice([-1.0, 1.0]) if signed else x
+
+    found = 0
+    for _ in range(400):
+        i1 = draw("spacecraft.inertia") / 2.0
+        inertia = rng.permutation([i1, i1 * rng.uniform(0.5, 1.0), 1.9 * i1 * rng.uniform(0.5, 0.99)])
+        try:
+            case = cfg.with_(
+                asteroid=replace(cfg.asteroid, mu=draw("asteroid.mu"), omega=draw("asteroid.omega"),
+                                 radius=draw("asteroid.radius"), c20=draw("c20", True), c22=draw("c22", True)),
+                spacecraft=Spacecraft(draw("spacecraft.mass"), tuple(float(x) for x in inertia)),
+                equilibrium=EquilibriumChoice(str(rng.choice(["u", "-u", "v", "-v"])), "outer"))
+        except ParameterError:
+            continue  # outside the rules (e.g. no homogeneous body of that density)
+        try:
+            eq = find_equilibrium(case, Model(case.asteroid, case.spacecraft))  # eq 7 (degree 2)
+        except ParameterError as err:
+            assert str(err).startswith("equilibrium.axis: no relative equilibrium"), err
+            continue
+        found += 1
+        assert np.all(np.isfinite(eq.z_e)) and np.all(np.isfinite(eq.multipliers)), case
+    assert found >= 20

@@ -37,7 +37,10 @@ TESTS: dict[str, list[str]] = {
     "core/controllers.py": ["tests/test_controllers.py", "tests/test_robust.py"],
     "analysis/energy_casimir.py": ["tests/test_energy_casimir.py"],
     "analysis/linear.py": ["tests/test_linear.py"],
-    "coupling.py": ["tests/test_cosim.py", "-k", "not libcosim and not ssp and not native"],
+    # the Python master against the C one (bit for bit) and the in-process sampled runs; the FMU tests
+    # would build the FMUs once per mutant
+    "coupling.py": ["tests/test_compiled.py", "tests/test_simulate.py", "tests/test_cosim.py", "-k",
+                    "(master or sampled or predictor_corrector_is or jacobi_rate) and not fmpy and not openmodelica"],
     "studies/montecarlo.py": ["tests/test_robust_montecarlo.py", "tests/test_studies.py", "-k",
                               "monte or wilson or dispersion or spec"],
     "studies/design.py": ["tests/test_studies.py", "-k", "not monte and not ensemble"],
