@@ -12,8 +12,8 @@ holds their common part:
   spacecraft and equilibrium parameters both slaves take, building the component
   lazily with failures recorded (never raised: pythonfmu turns an exception into
   fmi2Fatal), and table-driven ``get_real`` / ``set_real``;
-* :func:`finalize_python_before_library_teardown`: the exit-order fix for native
-  hosts (see the function).
+* :func:`finalize_python_before_library_teardown`: the exit-order fix for pythonfmu's
+  library teardown, in every host (see the function).
 
 **No entry point raises.**  pythonfmu 0.7.0 turns an exception into fmi2Fatal (and then
 frees the instance twice), and from Python it can return only fmi2OK for every call
@@ -464,25 +464,31 @@ def numbers(value: Any, n: int, finite: bool = True) -> bool:
 
 
 def finalize_python_before_library_teardown(fmu_root: Path) -> None:
-    """Native hosts only: finalise the embedded interpreter at exit, before shared-library teardown.
+    """Reset pythonfmu's interpreter state at exit before its library's teardown, in every host.
 
-    In a native importer, pythonfmu's library starts the interpreter and finalises it
-    from its own destructor, which runs after the destructors of numpy's bundled
-    OpenBLAS/libgfortran: the process then aborts at exit ("free(): corrupted unsorted
-    chunks", after all FMI calls have completed).  Registering pythonfmu's exported
-    ``finalizePythonInterpreter`` with ``__cxa_atexit`` runs it before that teardown.
-    It is a no-op when the host started the interpreter itself (fmpy, libcosimpy: then
-    pythonfmu does not own it), so this is only done for an embedded interpreter.
+    pythonfmu 0.7.0 keeps its interpreter state in a namespace-scope ``std::shared_ptr``, whose
+    destructor ``__cxa_atexit`` runs at exit, and resets that pointer again from the library's ELF
+    destructor (``onLibraryUnload`` -> ``finalizePythonInterpreter``), which ``_dl_fini`` runs after
+    the ``__cxa_atexit`` handlers: the reset then writes through the destroyed pointer's stale
+    control block, a use after free (valgrind: "Invalid read ... in finalizePythonInterpreter",
+    block freed in ``__run_exit_handlers``) that corrupts the heap or frees it twice, so a host
+    sometimes aborts at exit after every FMI call has returned ("free(): corrupted unsorted
+    chunks", PythonFMU issue #228).  In a native host that embeds Python the late reset also
+    finalises the interpreter after numpy's bundled OpenBLAS/libgfortran are gone.  Registering
+    ``finalizePythonInterpreter`` with ``__cxa_atexit`` now, after the library's statics, runs it
+    first: the pointer is reset while it is alive (finalising the interpreter only where
+    pythonfmu started it), and the two later resets find it empty.
 
     Parameters
     ----------
     fmu_root : Path
         The extracted FMU (holding ``binaries/linux64``).  Each slave calls this for
         its own FMU: the bundled package, and so this module, is shared by all FMUs
-        of one build in a process.
+        of one build in a process.  The library is kept loaded (the handler must outlive no
+        unload).
     """
-    if not sys.platform.startswith("linux") or getattr(sys, "orig_argv", [""]):
-        return  # a Python process (it has a command line): nothing to do
+    if not sys.platform.startswith("linux"):
+        return  # the ELF teardown order above; on Windows pythonfmu resets it from DllMain (not examined)
     for lib_path in sorted((Path(fmu_root) / "binaries" / "linux64").glob("*.so")):
         lib = ctypes.CDLL(str(lib_path))  # keeps the library loaded while the handler is registered
         fn = getattr(lib, "finalizePythonInterpreter", None)

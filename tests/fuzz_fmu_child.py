@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import random
 import sys
 from ctypes import byref
@@ -236,12 +235,8 @@ def main() -> None:
     plant_dir, controller_dir, seed, first, n = sys.argv[1], sys.argv[2], *map(int, sys.argv[3:6])
     for index in range(first, first + n):
         print(json.dumps(run_trial(plant_dir, controller_dir, seed, index)), flush=True)
-    # What is fuzzed ends here, every instance freed.  The process's own teardown is not
-    # part of it: pythonfmu 0.7.0's library teardown at interpreter exit is a known hazard
-    # (docs/fmus.md, "Known hazards"), seen in CI as a crash of these children after their
-    # last trial; the native FMUs' clean exit is checked by tests/test_native_host.py.
-    sys.stderr.flush()
-    os._exit(0)
+    # Every instance is freed; the process then exits normally, and a crash at exit counts
+    # (pythonfmu's teardown at exit is made safe by the slaves: docs/fmus.md).
 
 
 if __name__ == "__main__":

@@ -610,7 +610,7 @@ def test_fmpy_simulate_fmu_reaches_the_stop_time(built):
 
 # --------------------------------------------------------------------------- self-contained at run time
 CLOSED_LOOP_SCRIPT = textwrap.dedent(r'''
-    import json, os, shutil, sys
+    import json, shutil, sys
     for name in ("asteroid_hover", "pythonfmu"):
         try:
             __import__(name)
@@ -652,11 +652,7 @@ CLOSED_LOOP_SCRIPT = textwrap.dedent(r'''
         f.freeInstance()
     shutil.rmtree(d1, ignore_errors=True)
     shutil.rmtree(d2, ignore_errors=True)
-    # pythonfmu 0.7.0's teardown after the interpreter has finalised is undefined behaviour in a Python
-    # host (docs/fmus.md, known hazards: it sometimes aborts after every FMI call has returned); end
-    # as the fuzz children do, once the output is flushed
-    sys.stdout.flush()
-    os._exit(0)
+    # a normal exit: pythonfmu's teardown at exit is made safe by the slaves (docs/fmus.md)
 ''')
 
 

@@ -36,14 +36,18 @@ TESTS: dict[str, list[str]] = {
     "core/equilibrium.py": ["tests/test_equilibrium.py", "tests/test_params.py"],
     "core/controllers.py": ["tests/test_controllers.py", "tests/test_robust.py"],
     "analysis/energy_casimir.py": ["tests/test_energy_casimir.py"],
+    "analysis/definiteness.py": ["tests/test_energy_casimir.py"],
     "analysis/linear.py": ["tests/test_linear.py"],
     # the Python master against the C one (bit for bit) and the in-process sampled runs; the FMU tests
     # would build the FMUs once per mutant
-    "coupling.py": ["tests/test_compiled.py", "tests/test_simulate.py", "tests/test_cosim.py", "-k",
-                    "(master or sampled or predictor_corrector_is or jacobi_rate) and not fmpy and not openmodelica"],
-    "studies/montecarlo.py": ["tests/test_robust_montecarlo.py", "tests/test_studies.py", "-k",
-                              "monte or wilson or dispersion or spec"],
-    "studies/design.py": ["tests/test_studies.py", "-k", "not monte and not ensemble"],
+    "coupling.py": ["tests/test_coupling.py", "tests/test_compiled.py", "tests/test_simulate.py", "tests/test_cosim.py",
+                    "-k", "test_coupling or ((master or sampled or predictor_corrector_is or jacobi_rate) "
+                    "and not fmpy and not openmodelica)"],
+    "studies/montecarlo.py": ["tests/test_montecarlo_statistics.py", "tests/test_robust_montecarlo.py",
+                              "tests/test_studies.py", "-k", "statistics or monte or wilson or dispersion or spec"],
+    # the dask, resume and killed-worker tests take a minute and check the study runner (batch.py)
+    "studies/design.py": ["tests/test_studies.py", "-k",
+                          "not monte and not ensemble and not dask and not resume and not killed"],
 }
 
 _PYPROJECT = """\

@@ -309,6 +309,14 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
         With ``status`` "ok", or "incomplete" and a ``message`` naming the failing
         component and time; the samples up to the last good step are kept.  The
         ``stats`` hold the effort figures of :func:`~.core.effort.held_effort`.
+
+    Raises
+    ------
+    ComponentError
+        When a component fails before the first communication point (z_0, or zoh-jacobi's first
+        input): there is nothing to keep.
+    ValueError
+        For an unknown ``coupling``, a bad ``step`` or bad Jacobi initial values (naming the field).
     """
     n_steps = communication_steps(coupling, t_end, step)
     jacobi_initial_z, jacobi_initial_u = checked_jacobi_initial(jacobi_initial_z, jacobi_initial_u)

@@ -1,0 +1,132 @@
+"""The Monte Carlo's statistics (studies/montecarlo.py): the success test, the Wilson interval, the
+summaries per law, each against an independent value (published, by construction, or another method)."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.optimize import brentq
+
+from asteroid_hover.studies.montecarlo import STATION_KEEPING_KEYS, judge, summarise, summary_stats, wilson_interval
+
+Z95 = 1.959963984540054
+
+
+# Newcombe (1998), Statistics in Medicine 17, 857-872, Table II, method 3 (score interval, no continuity correction)
+@pytest.mark.parametrize("k, n, lo, hi", [(81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605),
+                                          (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718)])
+def test_wilson_interval_published_values(k, n, lo, hi):
+    got = wilson_interval(k, n)
+    assert got == pytest.approx((lo, hi), abs=5e-5)
+
+
+@pytest.mark.parametrize("k, n", [(1, 10), (7, 10), (9, 10), (3, 1000), (500, 1000), (2, 3)])
+def test_wilson_interval_inverts_the_score_test(k, n):
+    """The ends are the proportions p where the score statistic |k/n - p| / sqrt(p (1 - p) / n) is z."""
+    score = lambda p: abs(k / n - p) - Z95 * math.sqrt(p * (1 - p) / n)  # noqa: E731
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(brentq(score, 1e-15, k / n), rel=1e-10)
+    assert hi == pytest.approx(brentq(score, k / n, 1 - 1e-15), rel=1e-10)
+    wider = wilson_interval(k, n, z=2.5758293035489)  # 99 %
+    assert wider[0] < lo and hi < wider[1]
+
+
+def test_wilson_interval_at_the_ends():
+    assert wilson_interval(0, 10)[0] == 0.0 and wilson_interval(10, 10)[1] == 1.0
+    assert all(math.isnan(x) for x in wilson_interval(0, 0))
+
+
+def test_summary_stats_of_a_known_sample():
+    """0, 1, ..., 100 in a shuffled order with non-finite values that do not count: the percentiles
+    (linear interpolation) are 5, 50, 95 exactly."""
+    x = np.r_[np.random.default_rng(1).permutation(np.arange(101.0)), np.nan, np.inf, -np.inf]
+    assert summary_stats(x) == {"n": 101, "min": 0.0, "p5": 5.0, "median": 50.0, "p95": 95.0, "max": 100.0,
+                                "mean": 50.0}
+    assert summary_stats(np.array([np.nan])) == {"n": 0}
+    assert summary_stats([2.0]) == {"n": 1, "min": 2.0, "p5": 2.0, "median": 2.0, "p95": 2.0, "max": 2.0,
+                                    "mean": 2.0}
+
+
+SPEC = {"position_bound_m": 1.0, "attitude_bound_deg": 2.0, "deadline_s": 6.0}
+T = np.arange(11.0)
+
+
+@pytest.mark.parametrize("pos, att, success, conv", [
+    # in bounds throughout: converged at the first sample
+    ([0.5] * 11, [1.0] * 11, True, 0.0),
+    # position out until t = 3 (the bound itself is in): converged at 4, in time for the deadline 6
+    ([3, 3, 2, 1.5, 1.0, 1, 1, 1, 1, 1, 1], [1.0] * 11, True, 4.0),
+    # attitude out at t = 6, the deadline sample itself: fails; converged at 7
+    ([0.5] * 11, [1, 1, 1, 1, 1, 1, 2.5, 1, 1, 1, 1], False, 7.0),
+    # out at t = 5 only, before the deadline: succeeds, converged at 6
+    ([0.5] * 5 + [1.1] + [0.5] * 5, [1.0] * 11, True, 6.0),
+    # out at the last sample: fails, never converged
+    ([0.5] * 10 + [1.01], [1.0] * 11, False, math.nan),
+])
+def test_judge(pos, att, success, conv):
+    ok, t_conv = judge(T, np.array(pos, float), np.array(att, float), SPEC)
+    assert ok is success
+    assert (math.isnan(t_conv) and math.isnan(conv)) or t_conv == conv
+
+
+def test_judge_counts_a_sample_at_the_deadline_within_round_off():
+    t = np.array([0.0, 6.0 * (1 - 1e-12), 7.0])  # the deadline sample a little early
+    assert judge(t, np.array([0.5, 1.5, 0.5]), np.zeros(3), SPEC) == (False, 7.0)
+
+
+def _table() -> pd.DataFrame:
+    """Law A: 6 cases, 1 error, 5 ran (one integration failure, two stiff fallbacks, successes 3 of
+    them, one success unknown); law B: 2 cases, both errors."""
+    rows = [
+        # law, status, success, integration, method, conv, dv, F, T, pos, att, station-keeping scale
+        ("A", "ok", True, "ok", "DOP853", 100.0, 1.0, 0.10, 0.01, 0.5, 0.1, 1.0),
+        ("A", "ok", True, "ok", "DOP853+Radau", 300.0, 2.0, 0.20, 0.02, 0.6, 0.2, 2.0),
+        ("A", "ok", False, "failed", "DOP853", np.nan, 8.0, 0.90, 0.09, 50.0, 9.0, 3.0),
+        ("A", "ok", True, "ok", "DOP853", 200.0, 3.0, 0.30, 0.03, 0.7, 0.3, 4.0),
+        ("A", "ok", None, "ok", "DOP853+BDF", np.nan, 5.0, 0.50, 0.05, 2.0, 0.5, 5.0),
+        ("A", "error", None, None, None, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan),
+        ("B", "error", None, None, None, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan),
+        ("B", "error", None, None, None, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan),
+    ]
+    columns = ["law", "status", "success", "integration", "method", "convergence_time_s", "delta_v_m_s",
+               "peak_force_N", "peak_torque_Nm", "final_position_error_m", "final_attitude_error_deg", "_sk"]
+    table = pd.DataFrame(rows, columns=columns)
+    for j, key in enumerate(STATION_KEEPING_KEYS):
+        table[key] = table["_sk"] * (j + 1)
+    return table.drop(columns="_sk")
+
+
+def test_summarise_counts_and_distributions_per_law():
+    out = summarise(_table(), SimpleNamespace(laws=("A", "B"), truth=True))
+    a, b = out["A"], out["B"]
+    assert (a["cases"], a["errors"], a["integration_failures"], a["stiff_fallbacks"], a["successes"]) == (6, 1, 1, 2, 3)
+    assert a["success_rate"] == 0.5 and a["wilson95"] == list(wilson_interval(3, 6))
+    assert a["convergence_time_s"] == summary_stats([100.0, 300.0, 200.0])  # the successes' only
+    assert a["delta_v_m_s"] == summary_stats([1.0, 2.0, 8.0, 3.0, 5.0])  # every case that ran
+    assert a["delta_v_m_s_successes"] == summary_stats([1.0, 2.0, 3.0])
+    assert a["peak_force_N"]["max"] == 0.9 and a["peak_torque_Nm"]["min"] == 0.01
+    assert a["final_position_error_m"]["median"] == 0.7 and a["final_attitude_error_deg"]["n"] == 5
+    for j, key in enumerate(STATION_KEEPING_KEYS):
+        assert a["station_keeping"][key] == summary_stats(np.array([1.0, 2.0, 3.0, 4.0, 5.0]) * (j + 1))
+    # nothing ran: counts only, and the rate and interval of 0 of 2
+    assert (b["cases"], b["errors"], b["integration_failures"], b["stiff_fallbacks"], b["successes"]) == (2, 2, 0, 0, 0)
+    assert b["success_rate"] == 0.0 and b["wilson95"] == list(wilson_interval(0, 2))
+    for key in ("convergence_time_s", "delta_v_m_s", "delta_v_m_s_successes", "peak_force_N", "peak_torque_Nm",
+                "final_position_error_m", "final_attitude_error_deg"):
+        assert b[key] == {"n": 0}, key
+    assert all(b["station_keeping"][key] == {"n": 0} for key in STATION_KEEPING_KEYS)
+
+
+def test_summarise_without_truth_or_cases():
+    table = _table()
+    out = summarise(table, SimpleNamespace(laws=("A", "C"), truth=None))
+    assert "station_keeping" not in out["A"] and out["A"]["successes"] == 3
+    c = out["C"]  # a law with no case at all
+    assert c["cases"] == 0 and math.isnan(c["success_rate"]) and all(math.isnan(x) for x in c["wilson95"])
+    # without a success column no case counts as a success
+    out = summarise(table.drop(columns="success"), SimpleNamespace(laws=("A",), truth=None))
+    assert out["A"]["successes"] == 0 and out["A"]["convergence_time_s"] == {"n": 0}
