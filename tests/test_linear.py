@@ -313,3 +313,19 @@ def test_robust_law_spectrum_separates(la):
     # root splits by ~sqrt(round-off) ~ 1e-8 of its 1e-3: tolerance 1e-5 of the spectral radius
     assert mismatch < 1e-5
     assert np.max(np.abs(rest)) < 1e-12
+
+
+@pytest.mark.parametrize("case", ["damping", "uncontrolled"])
+def test_damp_gives_the_reduced_poles_with_their_frequency_and_damping_ratio(la, case):
+    """CaseResult.damp (the report's pole table): the poles are the reduced loop's eigenvalues (its
+    scaling is a similarity), with wn = |s| and zeta = -Re s / |s| (the definitions)."""
+    c = la.case(case)
+    wn, zeta, poles = c.damp()
+    ev = c.eigenvalues_reduced
+    rows, cols = linear_sum_assignment(np.abs(poles[:, None] - ev[None, :]))
+    scale = np.max(np.abs(ev))
+    assert np.max(np.abs(poles[rows] - ev[cols])) <= 1e-8 * scale
+    np.testing.assert_allclose(wn, np.abs(poles), rtol=1e-12)
+    np.testing.assert_allclose(zeta, -poles.real / np.abs(poles), rtol=1e-9, atol=1e-12)
+    if case == "uncontrolled":  # its three unstable real pairs: a real pole s > 0 has zeta = -1
+        assert np.sum(np.isclose(zeta, -1.0)) >= 3

@@ -11,7 +11,8 @@ import pandas as pd
 import pytest
 from scipy.optimize import brentq
 
-from asteroid_hover.studies.montecarlo import STATION_KEEPING_KEYS, judge, summarise, summary_stats, wilson_interval
+from asteroid_hover.studies.montecarlo import (_DRAW_KEYS, STATION_KEEPING_KEYS, dispersed, judge, station_keeping_table,
+                                              summarise, summary_stats, truth_dispersed, wilson_interval)
 
 Z95 = 1.959963984540054
 
@@ -130,3 +131,48 @@ def test_summarise_without_truth_or_cases():
     # without a success column no case counts as a success
     out = summarise(table.drop(columns="success"), SimpleNamespace(laws=("A",), truth=None))
     assert out["A"]["successes"] == 0 and out["A"]["convergence_time_s"] == {"n": 0}
+
+
+def test_station_keeping_table_rows_are_the_summaries():
+    per_law = summarise(_table(), SimpleNamespace(laws=("A", "B"), truth=True))
+    table = station_keeping_table(per_law).set_index("law")
+    a = table.loc["A"]
+    assert (a["cases"], a["successes"], a["success_rate"]) == (6, 3, 0.5)
+    assert (a["wilson95_low"], a["wilson95_high"]) == wilson_interval(3, 6)
+    for j, key in enumerate(STATION_KEEPING_KEYS):  # the values 1..5 times (j + 1)
+        assert (a[f"{key}_median"], a[f"{key}_p95"], a[f"{key}_max"]) == pytest.approx(
+            (3.0 * (j + 1), 4.8 * (j + 1), 5.0 * (j + 1)), rel=1e-12)
+    b = table.loc["B"]  # nothing ran: no figure
+    assert b["cases"] == 2 and all(math.isnan(b[f"{key}_max"]) for key in STATION_KEEPING_KEYS)
+
+
+@pytest.fixture(scope="module")
+def paper_setup():
+    from asteroid_hover.core.params import load_config
+    from asteroid_hover.core.setup import Setup
+    from conftest import PAPER
+
+    cfg = load_config(PAPER)
+    return cfg, Setup.from_config(cfg)
+
+
+@pytest.mark.parametrize("key", _DRAW_KEYS)
+def test_a_truth_case_is_dispersed_as_the_eq7_case(paper_setup, key):
+    """truth_dispersed (a truth study's plant, here degree 2 with SRP) and dispersed (eq 7's plant)
+    disperse the same parameters and the same insertion: two paths, the same case."""
+    from asteroid_hover.core.environment.build import parse_truth, truth_config
+
+    cfg, setup = paper_setup
+    p = dict.fromkeys(_DRAW_KEYS, 0.0)
+    p[key] = 0.125
+    truth_plant, z_truth = truth_dispersed(truth_config(cfg, parse_truth("srp"), "degree2"), setup.model,
+                                           setup.z_e, p)
+    plant, z = dispersed(cfg, setup.model, setup.z_e, p)
+    for name in ("mu", "c20", "c22", "omega"):
+        assert getattr(truth_plant.asteroid, name) == getattr(plant.asteroid, name), name
+    assert truth_plant.m == plant.m and np.array_equal(truth_plant.inertia, plant.inertia)
+    np.testing.assert_array_equal(z_truth, z)
+    # the insertion moves with the pose and rate errors, and with the mass and Izz (the momenta
+    # P = m v and Pi = I w; at eq 14's equilibrium w = omega e_z, so Ixx and Iyy do not enter)
+    moved = z != setup.z_e
+    assert moved.any() == key.endswith(("_m", "_deg", "_rad_s", "_m_s", "mass_err", "izz_err"))
