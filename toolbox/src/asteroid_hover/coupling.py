@@ -213,8 +213,8 @@ def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
 class _GaussSeidel:
     """zoh-gauss-seidel: u_k = K(t_k, z_k), then the controller steps."""
 
-    def __init__(self, plant: Plant, controller: Controller, h: float) -> None:
-        self.plant, self.controller, self.h = plant, controller, h
+    def __init__(self, controller: Controller, h: float) -> None:
+        self.controller, self.h = controller, h
 
     def input(self, t: float, z: np.ndarray) -> np.ndarray:
         c = self.controller
@@ -228,13 +228,12 @@ class _GaussSeidel:
 class _Jacobi(_GaussSeidel):
     """zoh-jacobi: both components step from the values of the previous point."""
 
-    def __init__(self, plant: Plant, controller: Controller, h: float, z0: np.ndarray,
+    def __init__(self, controller: Controller, h: float, z0: np.ndarray,
                  initial_z: np.ndarray | None, initial_u: np.ndarray | None) -> None:
-        super().__init__(plant, controller, h)
-        self.first_z = None if initial_z is None else np.asarray(initial_z, dtype=float)
-        if initial_u is None:
-            initial_u = super().input(0.0, z0 if self.first_z is None else self.first_z)
-        self.u_prev = np.asarray(initial_u, dtype=float)
+        # initial_z, initial_u: float arrays from checked_jacobi_initial, or None
+        super().__init__(controller, h)
+        self.first_z = initial_z
+        self.u_prev = super().input(0.0, z0 if initial_z is None else initial_z) if initial_u is None else initial_u
 
     def input(self, t: float, z: np.ndarray) -> np.ndarray:
         # The controller sees the plant's outputs of the previous point (z_in = z_k, not
@@ -254,8 +253,8 @@ class _PredictorCorrector(_GaussSeidel):
     """predictor-corrector: predict with u_k, roll back, hold (u_k + K(t_k + h, z_pred)) / 2."""
 
     def __init__(self, plant: Plant, controller: Controller, h: float, stats: dict[str, Any]) -> None:
-        super().__init__(plant, controller, h)
-        self.stats = stats
+        super().__init__(controller, h)
+        self.plant, self.stats = plant, stats
 
     def input(self, t: float, z: np.ndarray) -> np.ndarray:
         p, c, h = self.plant, self.controller, self.h
@@ -327,11 +326,11 @@ def run_coupled(plant: Plant, controller: Controller, t_end: float, step: float,
     t = 0.0
     z = _guard(plant.name, t, plant.read_outputs)
     if coupling == "zoh-jacobi":
-        scheme = _Jacobi(plant, controller, step, z, jacobi_initial_z, jacobi_initial_u)
+        scheme = _Jacobi(controller, step, z, jacobi_initial_z, jacobi_initial_u)
     elif coupling == "predictor-corrector":
         scheme = _PredictorCorrector(plant, controller, step, stats)
     else:
-        scheme = _GaussSeidel(plant, controller, step)
+        scheme = _GaussSeidel(controller, step)
     bar = progress_bar(n_steps, progress, desc=f"cosim {coupling}")
     try:
         for k in range(n_steps):
