@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from asteroid_hover.core.dynamics import Model, hat, poisson_tensor
-from asteroid_hover.analysis.energy_casimir import COEFFICIENT_NAMES, analyse, hessian_F
+from asteroid_hover.analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS, analyse, hessian_F
 from asteroid_hover.analysis.linear import LinearAnalysis
 from asteroid_hover.analysis.verdicts import EC_CERTIFIED, EC_NOT_CERTIFIED, EC_UNDECIDED
 from asteroid_hover.core.controllers import HoveringController
@@ -506,3 +506,58 @@ def test_shifted_cholesky_proves_a_tiny_margin_and_refuses_a_tinier_one() -> Non
     for lam, status in ((1e-10, "certified"), (-1e-10, "not certified"), (1e-17, "undecided")):
         d = decide_definite(Q @ np.diag([lam, 1.0, 2.0]) @ Q.T, np.zeros((3, 3)))
         assert d.status == status and d.margin == pytest.approx(lam, abs=1e-15), lam
+
+
+#: SI dimension (kg, m, s) of each factor's constant term (eq 26): the factor's lead times the
+#: determinant of its block of the tangent Hessian.
+CONSTANT_TERM_DIMENSIONS = {"A0": (1, 5, -2), "B0": (2, 10, -4), "C0": (2, 10, -4), "D0": (1, 2, -2)}
+
+
+@pytest.mark.parametrize("preset, axis, controlled", [("paper", "u", False), ("paper", "u", True),
+                                                      ("paper", "-u", True), ("itokawa", "v", True)])
+def test_scaled_coefficients_are_the_si_ones_in_the_units_m_re_omega(preset, axis, controlled) -> None:
+    """The coefficients whose signs are judged (non-dimensional: mass m, length R_e, time 1/omega):
+    each constant term is its SI value over m^a R_e^b omega^-c for its dimension kg^a m^b s^c;
+    the factors found violated are those of the SI coefficients; the scaled tangent Hessian
+    (a congruence of the SI one) has the same inertia (Sylvester), its least eigenvalue the margin."""
+    from asteroid_hover.core.equilibrium import find_equilibrium
+    from asteroid_hover.core.params import EquilibriumChoice
+    from asteroid_hover.io import config_path
+
+    cfg = replace(load_config(config_path(preset)), equilibrium=EquilibriumChoice(axis=axis))
+    model = Model(cfg.asteroid, cfg.spacecraft)
+    eq = find_equilibrium(cfg, model)
+    res = analyse(model, eq, cfg.shaping if controlled else None)
+    m, Re, w = model.m, eq.R_e, model.omega
+    for name, (a, b, c) in CONSTANT_TERM_DIMENSIONS.items():
+        unit = m**a * Re**b * w ** (-c)
+        assert res.coefficients_scaled[name] == pytest.approx(res.coefficients[name] / unit, rel=1e-8), name
+    # A factor's block is definite iff its polynomial's signs alternate, in any congruent scaling: the
+    # factors with a violated sign are the same in both (the coefficients in between may differ in
+    # sign: for Itokawa on v the scaled B2, B1 are right-signed, the SI ones are not)
+    si_wrong = {n[0] for n in COEFFICIENT_NAMES if np.sign(res.coefficients[n]) != REQUIRED_SIGNS[n]}
+    assert {n[0] for n in res.violated} == si_wrong
+    for name in COEFFICIENT_NAMES:
+        assert abs(res.coefficient_margins[name]) <= 1.0 + 1e-12  # a sum over the sum of its terms' sizes
+    ev = np.asarray(res.scaled_eigenvalues)
+    assert np.sum(ev < 0) == np.sum(res.tangent_eigenvalues < 0) and ev.size == 12
+    assert np.min(ev) == pytest.approx(res.margin, rel=1e-12)
+    assert res.note == ""  # the two tests agree here
+
+
+def test_one_status_from_the_two_tests() -> None:
+    """A decided test wins over an undecided one (and the note says which); a disagreement is undecided."""
+    from asteroid_hover.analysis.definiteness import CERTIFIED, NOT_CERTIFIED, UNDECIDED
+    from asteroid_hover.analysis.energy_casimir import _combine
+
+    assert _combine(CERTIFIED, "not applicable") == (EC_CERTIFIED, "")
+    assert _combine(NOT_CERTIFIED, NOT_CERTIFIED) == (EC_NOT_CERTIFIED, "")
+    assert _combine(UNDECIDED, CERTIFIED) == (
+        EC_CERTIFIED, f"the coefficient test decides ({CERTIFIED}); the eigenvalue test is within numerical precision")
+    assert _combine(NOT_CERTIFIED, UNDECIDED) == (
+        EC_NOT_CERTIFIED,
+        f"the eigenvalue test decides ({NOT_CERTIFIED}); the coefficient test is within numerical precision")
+    status, note = _combine(CERTIFIED, NOT_CERTIFIED)
+    assert status == EC_UNDECIDED and note == (
+        f"the tests disagree: eigenvalue test {CERTIFIED}, coefficient test {NOT_CERTIFIED} "
+        "(eqs 25 and 27 are equivalent: one of them is wrong here)")

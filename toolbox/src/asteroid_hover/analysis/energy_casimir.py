@@ -111,10 +111,11 @@ def characteristic_polynomial(M: np.ndarray) -> np.ndarray:
 
 
 def _leads(model: Model, eq: Equilibrium) -> dict[str, float]:
-    """Leading coefficients of the factors in the paper's normalisation (eq 26)."""
+    """Leading coefficients of the factors A-D in the paper's normalisation (eq 26); the fifth factor,
+    (Izz s - 1), is never judged: its root 1/Izz is positive."""
     I_r, I_t = (model.Ixx, model.Iyy) if eq.axis in ("u", "-u") else (model.Iyy, model.Ixx)
     Re, m = eq.R_e, model.m
-    return {"I": model.Izz, "A": m * Re**5, "B": 2 * m * Re**8, "C": 4 * I_r * Re**8, "D": 2 * m * I_t}
+    return {"A": m * Re**5, "B": 2 * m * Re**8, "C": 4 * I_r * Re**8, "D": 2 * m * I_t}
 
 
 @dataclass(frozen=True)
@@ -273,7 +274,7 @@ def _leads_scaled(model: Model, eq: Equilibrium) -> dict[str, float]:
     """:func:`_leads` in the units of :func:`units` (m = R_e = 1, inertias over m R_e^2)."""
     I_r, I_t = (model.Ixx, model.Iyy) if eq.axis in ("u", "-u") else (model.Iyy, model.Ixx)
     J = model.m * eq.R_e**2
-    return {"I": model.Izz / J, "A": 1.0, "B": 2.0, "C": 4.0 * I_r / J, "D": 2.0 * I_t / J}
+    return {"A": 1.0, "B": 2.0, "C": 4.0 * I_r / J, "D": 2.0 * I_t / J}
 
 
 def _combine(eig: str, coef: str) -> tuple[str, str]:
