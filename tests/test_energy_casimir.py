@@ -250,7 +250,9 @@ def test_coupling_gains_give_eigenvalues_but_no_factorisation(model, eq) -> None
     rng = np.random.default_rng(3)
     A = rng.standard_normal((12, 12))
     res = analyse(model, eq, Shaping(1e-3 * (A + A.T)))
-    assert res.coefficients is None and res.violated == []
+    assert res.coefficients is None and res.violated == [] and res.undecided == []
+    assert res.coefficient_test == "not applicable" and res.status == {
+        "certified": EC_CERTIFIED, "not certified": EC_NOT_CERTIFIED}[res.eigenvalue_test]  # eq 25 alone
     assert res.tangent_eigenvalues.shape == (12,)
     assert res.stable == bool(np.all(res.tangent_eigenvalues > 0))
 
