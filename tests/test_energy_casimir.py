@@ -563,3 +563,31 @@ def test_one_status_from_the_two_tests() -> None:
     assert status == EC_UNDECIDED and note == (
         f"the tests disagree: eigenvalue test {CERTIFIED}, coefficient test {NOT_CERTIFIED} "
         "(eqs 25 and 27 are equivalent: one of them is wrong here)")
+
+
+def test_equilibrate_scales_an_unresolved_coordinate_by_its_error() -> None:
+    """Unit diagonal where the diagonal entry exceeds its error; a diagonal entry within its error is
+    scaled by that error (1e-16 here: its scaled error is 1), or left alone where the error is 0. A
+    congruence by a positive diagonal: the same inertia (Sylvester)."""
+    from asteroid_hover.analysis.definiteness import equilibrate
+
+    M = np.array([[4.0, 1.0, 0.0], [1.0, 1e-20, 0.0], [0.0, 0.0, 0.0]])
+    delta = np.full((3, 3), 1e-16)
+    delta[2, 2] = 0.0
+    Ms, ds = equilibrate(M, delta)
+    s = np.array([0.5, 1e8, 1.0])
+    np.testing.assert_allclose(Ms, M * np.outer(s, s), rtol=1e-15)
+    np.testing.assert_allclose(ds, delta * np.outer(s, s), rtol=1e-15)
+    assert ds[1, 1] == pytest.approx(1.0, rel=1e-15) and Ms[0, 0] == 1.0
+    inertia = lambda A: (np.sum(np.linalg.eigvalsh(A) > 0), np.sum(np.linalg.eigvalsh(A) < 0))  # noqa: E731
+    assert inertia(Ms) == inertia(M)
+
+
+def test_cholesky_fails_on_a_singular_or_indefinite_matrix() -> None:
+    """Positive definite only: a zero pivot (a semidefinite matrix) fails as a negative one does."""
+    from asteroid_hover.analysis.definiteness import cholesky_succeeds
+
+    assert cholesky_succeeds(np.array([[2.0, 1.0], [1.0, 2.0]]))
+    assert not cholesky_succeeds(np.zeros((2, 2)))
+    assert not cholesky_succeeds(np.array([[1.0, 1.0], [1.0, 1.0]]))  # eigenvalues 0 and 2
+    assert not cholesky_succeeds(np.array([[1.0, 2.0], [2.0, 1.0]]))  # eigenvalues -1 and 3

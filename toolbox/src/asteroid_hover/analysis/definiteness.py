@@ -54,7 +54,7 @@ def _gamma(k: int) -> float:
     return k * UNIT_ROUNDOFF / (1.0 - k * UNIT_ROUNDOFF)
 
 
-def equilibrate(M: np.ndarray, delta: np.ndarray, fallback: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def equilibrate(M: np.ndarray, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Congruence D M D with unit diagonal, and the entry errors ``delta`` scaled alike.
 
     Parameters
@@ -63,18 +63,17 @@ def equilibrate(M: np.ndarray, delta: np.ndarray, fallback: np.ndarray | None = 
         Symmetric matrix (any units: entry (i, j) in E / (u_i u_j)).
     delta : ndarray (n, n)
         Bounds of the entries' errors |dM_ij|, same units.
-    fallback : ndarray (n,), optional
-        Scale of a coordinate whose diagonal entry is zero within its error
-        (default: 1/sqrt(delta_ii), else 1).
 
     Returns
     -------
-    (Ms, delta_s) : the scaled matrix (diagonal +-1, or 0 where unresolved) and its entry errors.
+    (Ms, delta_s) : the scaled matrix and its entry errors.  Its diagonal is +-1, except where a
+    diagonal entry is zero within its error: that coordinate is scaled by 1/sqrt(delta_ii) (its
+    error becomes 1), or by 1 where delta_ii is 0.
     """
     M = 0.5 * (np.asarray(M, float) + np.asarray(M, float).T)
     d = np.abs(np.diag(M))
     resolved = d > np.diag(delta)
-    alt = np.where(np.diag(delta) > 0, np.diag(delta), 1.0) if fallback is None else np.asarray(fallback, float)
+    alt = np.where(np.diag(delta) > 0, np.diag(delta), 1.0)
     s = 1.0 / np.sqrt(np.where(resolved, d, alt))
     return M * s[:, None] * s[None, :], np.asarray(delta, float) * s[:, None] * s[None, :]
 
