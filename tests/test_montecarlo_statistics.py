@@ -4,6 +4,8 @@ summaries per law, each against an independent value (published, by construction
 from __future__ import annotations
 
 import math
+import re
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,8 +13,10 @@ import pandas as pd
 import pytest
 from scipy.optimize import brentq
 
-from asteroid_hover.studies.montecarlo import (_DRAW_KEYS, STATION_KEEPING_KEYS, dispersed, judge, station_keeping_table,
-                                              summarise, summary_stats, truth_dispersed, wilson_interval)
+from asteroid_hover.studies.batch import StudySpecError
+from asteroid_hover.studies.montecarlo import (_DRAW_KEYS, STATION_KEEPING_KEYS, Dispersion, dispersed, draw_sample, judge,
+                                              station_keeping_table, summarise, summary_stats, truth_dispersed,
+                                              wilson_interval)
 
 Z95 = 1.959963984540054
 
@@ -176,3 +180,69 @@ def test_a_truth_case_is_dispersed_as_the_eq7_case(paper_setup, key):
     # P = m v and Pi = I w; at eq 14's equilibrium w = omega e_z, so Ixx and Iyy do not enter)
     moved = z != setup.z_e
     assert moved.any() == key.endswith(("_m", "_deg", "_rad_s", "_m_s", "mass_err", "izz_err"))
+
+
+FIELDS_OF_KEYS = {"dx_m": "position_m", "dy_m": "position_m", "dz_m": "position_m", "rx_deg": "attitude_deg",
+                  "ry_deg": "attitude_deg", "rz_deg": "attitude_deg", "wx_rad_s": "rate_rad_s",
+                  "wy_rad_s": "rate_rad_s", "wz_rad_s": "rate_rad_s", "vx_m_s": "velocity_m_s",
+                  "vy_m_s": "velocity_m_s", "vz_m_s": "velocity_m_s", "mu_err": "mu", "c20_err": "c20",
+                  "c22_err": "c22", "omega_err": "omega", "mass_err": "mass", "ixx_err": "inertia",
+                  "iyy_err": "inertia", "izz_err": "inertia"}
+
+
+@pytest.mark.parametrize("field", sorted(set(FIELDS_OF_KEYS.values())))
+def test_each_dispersion_scales_its_own_draws(field):
+    """Doubling one dispersion doubles exactly the draws of its keys; the spacecraft's draws come last,
+    so the others do not depend on whether the spacecraft is dispersed (draw_sample's docstring)."""
+    base = Dispersion()
+    doubled = replace(base, **{field: 2 * getattr(base, field)})
+    for i in range(3):
+        a, b = draw_sample(base, 29, i), draw_sample(doubled, 29, i)
+        assert list(a) == list(_DRAW_KEYS)
+        for key in _DRAW_KEYS:
+            assert b[key] == (2 * a[key] if FIELDS_OF_KEYS[key] == field else a[key]), key
+    rigid = draw_sample(replace(base, mass=0.0, inertia=0.0), 29, 0)
+    normal = draw_sample(base, 29, 0)
+    assert all(rigid[k] == normal[k] for k in _DRAW_KEYS[:16]) and all(rigid[k] == 0.0 for k in _DRAW_KEYS[16:])
+
+
+def test_draws_are_standard_normal_or_uniform_times_the_dispersion():
+    """Over 2000 samples: each key's draws over its dispersion have mean 0 and variance 1 (normal), or
+    lie in [-1, 1] with variance 1/3 (uniform), within 5 standard errors; samples differ by index."""
+    n = 2000
+    for dist, var in (("normal", 1.0), ("uniform", 1.0 / 3.0)):
+        d = Dispersion(distribution=dist)
+        scale = np.array([getattr(d, FIELDS_OF_KEYS[k]) for k in _DRAW_KEYS])
+        x = np.array([list(draw_sample(d, 7, i).values()) for i in range(n)]) / scale
+        assert np.all(np.abs(x.mean(axis=0)) < 5 * math.sqrt(var / n))
+        assert np.all(np.abs(x.var(axis=0) - var) < 5 * var * math.sqrt(2.0 / n) * (1 if dist == "normal" else 0.6))
+        if dist == "uniform":
+            assert np.all(np.abs(x) <= 1.0)
+    assert draw_sample(Dispersion(), 7, 0) != draw_sample(Dispersion(), 7, 1)
+    assert draw_sample(Dispersion(), 7, 0) != draw_sample(Dispersion(), 8, 0)
+
+
+@pytest.mark.parametrize("field", ["position_m", "attitude_deg", "rate_rad_s", "velocity_m_s", "mu", "c20", "c22",
+                                   "omega", "mass", "inertia"])
+def test_a_bad_dispersion_names_its_field_and_rule(field):
+    for bad in (-1e-3, math.nan, math.inf, "0.1", True):
+        with pytest.raises(StudySpecError, match=rf"^monte-carlo: dispersion {field} must be a finite number >= 0"):
+            Dispersion(**{field: bad})
+    limit = {"position_m": 1e6, "attitude_deg": 180.0, "rate_rad_s": 1.0, "velocity_m_s": 1e3}.get(field, 1e3)
+    Dispersion(**{field: limit} if field not in ("mu", "omega", "mass", "inertia") else {field: 0.29})
+    if field not in ("mu", "omega", "mass", "inertia"):
+        with pytest.raises(StudySpecError, match=rf"^monte-carlo: dispersion {field} must be <= {re.escape(f'{limit:g}')} "):
+            Dispersion(**{field: 1.5 * limit})
+
+
+@pytest.mark.parametrize("field", ["mu", "omega", "mass", "inertia"])
+def test_a_dispersion_that_could_make_a_parameter_non_positive(field):
+    """A relative error of 0.3 (normal: 3.3 sigma below 1 is -0.0) or 1.0 (uniform) could give a
+    non-positive parameter; just below is accepted."""
+    with pytest.raises(StudySpecError, match=rf"^monte-carlo: dispersion {field} = 0.3 would give non-positive {field}"):
+        Dispersion(**{field: 0.3})
+    Dispersion(**{field: 0.95, "distribution": "uniform"})
+    with pytest.raises(StudySpecError, match=rf"dispersion {field} = 1.0 would give non-positive"):
+        Dispersion(**{field: 1.0, "distribution": "uniform"})
+    with pytest.raises(StudySpecError, match=r"^monte-carlo: distribution must be 'normal' or 'uniform', got 'gauss'"):
+        Dispersion(distribution="gauss")

@@ -159,7 +159,7 @@ class Dispersion:
         for key in ("position_m", "attitude_deg", "rate_rad_s", "velocity_m_s", "mu", "c20", "c22", "omega",
                     "mass", "inertia"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
                 raise StudySpecError(f"monte-carlo: dispersion {key} must be a finite number >= 0, got {v!r}")
             if v > _DISPERSION_LIMITS.get(key, 1e3):
                 raise StudySpecError(f"monte-carlo: dispersion {key} must be <= {_DISPERSION_LIMITS.get(key, 1e3):g} "
