@@ -14,9 +14,9 @@ import pytest
 from scipy.optimize import brentq
 
 from asteroid_hover.studies.batch import StudySpecError
-from asteroid_hover.studies.montecarlo import (_DRAW_KEYS, STATION_KEEPING_KEYS, Dispersion, dispersed, draw_sample, judge,
-                                              station_keeping_table, summarise, summary_stats, truth_dispersed,
-                                              wilson_interval)
+from asteroid_hover.studies.montecarlo import (_DRAW_KEYS, STATION_KEEPING_KEYS, Dispersion, Noise, dispersed,
+                                              draw_sample, judge, station_keeping_table, summarise, summary_stats,
+                                              truth_dispersed, wilson_interval)
 
 Z95 = 1.959963984540054
 
@@ -231,7 +231,8 @@ def test_a_bad_dispersion_names_its_field_and_rule(field):
     limit = {"position_m": 1e6, "attitude_deg": 180.0, "rate_rad_s": 1.0, "velocity_m_s": 1e3}.get(field, 1e3)
     Dispersion(**{field: limit} if field not in ("mu", "omega", "mass", "inertia") else {field: 0.29})
     if field not in ("mu", "omega", "mass", "inertia"):
-        with pytest.raises(StudySpecError, match=rf"^monte-carlo: dispersion {field} must be <= {re.escape(f'{limit:g}')} "):
+        rule = rf"^monte-carlo: dispersion {field} must be <= {re.escape(f'{limit:g}')} "
+        with pytest.raises(StudySpecError, match=rule):
             Dispersion(**{field: 1.5 * limit})
 
 
@@ -239,10 +240,28 @@ def test_a_bad_dispersion_names_its_field_and_rule(field):
 def test_a_dispersion_that_could_make_a_parameter_non_positive(field):
     """A relative error of 0.3 (normal: 3.3 sigma below 1 is -0.0) or 1.0 (uniform) could give a
     non-positive parameter; just below is accepted."""
-    with pytest.raises(StudySpecError, match=rf"^monte-carlo: dispersion {field} = 0.3 would give non-positive {field}"):
+    rule = rf"^monte-carlo: dispersion {field} = 0.3 would give non-positive {field}"
+    with pytest.raises(StudySpecError, match=rule):
         Dispersion(**{field: 0.3})
     Dispersion(**{field: 0.95, "distribution": "uniform"})
     with pytest.raises(StudySpecError, match=rf"dispersion {field} = 1.0 would give non-positive"):
         Dispersion(**{field: 1.0, "distribution": "uniform"})
     with pytest.raises(StudySpecError, match=r"^monte-carlo: distribution must be 'normal' or 'uniform', got 'gauss'"):
         Dispersion(distribution="gauss")
+
+
+@pytest.mark.parametrize("field", ["position_m", "velocity_m_s", "attitude_deg", "rate_rad_s"])
+def test_a_bad_noise_names_its_field_and_rule(field):
+    Noise(**{field: 0.0})
+    for bad in (-1e-9, math.nan, math.inf, "1", True):
+        with pytest.raises(StudySpecError, match=rf"^monte-carlo: noise {field} must be a finite number >= 0, got "):
+            Noise(**{field: bad})
+
+
+def test_the_noise_sample_step_and_sigma():
+    for bad in (0.0, -1.0, math.nan, math.inf, "50", True):
+        with pytest.raises(StudySpecError, match=r"^monte-carlo: noise sample_step_s must be finite and > 0, got "):
+            Noise(sample_step_s=bad)
+    n = Noise(position_m=1.0, velocity_m_s=2.0, attitude_deg=180.0, rate_rad_s=3.0, sample_step_s=1e-3)
+    np.testing.assert_array_equal(n.sigma, np.repeat([1.0, 2.0, math.pi, 3.0], 3))  # degrees to radians
+    assert not n.is_zero and Noise(0.0, 0.0, 0.0, 0.0).is_zero

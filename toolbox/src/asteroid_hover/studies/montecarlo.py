@@ -200,9 +200,10 @@ class Noise:
     def __post_init__(self) -> None:
         for key in ("position_m", "velocity_m_s", "attitude_deg", "rate_rad_s"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
                 raise StudySpecError(f"monte-carlo: noise {key} must be a finite number >= 0, got {v!r}")
-        if not (math.isfinite(self.sample_step_s) and self.sample_step_s > 0):
+        h = self.sample_step_s
+        if isinstance(h, bool) or not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
             raise StudySpecError(f"monte-carlo: noise sample_step_s must be finite and > 0, got {self.sample_step_s}")
 
     @property
