@@ -265,3 +265,60 @@ def test_the_noise_sample_step_and_sigma():
     n = Noise(position_m=1.0, velocity_m_s=2.0, attitude_deg=180.0, rate_rad_s=3.0, sample_step_s=1e-3)
     np.testing.assert_array_equal(n.sigma, np.repeat([1.0, 2.0, math.pi, 3.0], 3))  # degrees to radians
     assert not n.is_zero and Noise(0.0, 0.0, 0.0, 0.0).is_zero
+
+
+def test_summarise_a_study_where_every_case_failed():
+    """Failed cases are records without results: a table of law, status and error only."""
+    table = pd.DataFrame({"law": ["A", "A"], "status": ["error", "error"], "error": ["x", "y"]})
+    a = summarise(table, SimpleNamespace(laws=("A",), truth=True))["A"]
+    assert (a["cases"], a["errors"], a["successes"], a["integration_failures"], a["stiff_fallbacks"]) == (2, 2, 0, 0, 0)
+    for key in ("convergence_time_s", "delta_v_m_s", "delta_v_m_s_successes", "peak_force_N", "peak_torque_Nm",
+                "final_position_error_m", "final_attitude_error_deg"):
+        assert a[key] == {"n": 0}, key
+    assert a["station_keeping"] == {key: {"n": 0} for key in STATION_KEEPING_KEYS}
+
+
+def test_the_plant_is_dispersed_in_mass_and_each_moment_and_the_insertion_in_rates(paper_setup):
+    cfg, setup = paper_setup
+    base = dict.fromkeys(_DRAW_KEYS, 0.0)
+    for key, value in (("mass_err", 0.1), ("ixx_err", 0.1), ("iyy_err", -0.05), ("izz_err", 0.2)):
+        plant, _ = dispersed(cfg, setup.model, setup.z_e, {**base, key: value})
+        scale = dict.fromkeys(("mass_err", "ixx_err", "iyy_err", "izz_err"), 1.0)
+        scale[key] = 1.0 + value
+        assert plant.m == pytest.approx(cfg.spacecraft.mass * scale["mass_err"], rel=1e-15)
+        np.testing.assert_allclose(plant.inertia, np.array(cfg.spacecraft.inertia)
+                                   * [scale["ixx_err"], scale["iyy_err"], scale["izz_err"]], rtol=1e-15)
+    # a rate and a velocity error add to the insertion's angular velocity I^-1 Pi and velocity P/m
+    w, v = np.array([1e-5, -2e-5, 3e-5]), np.array([1e-3, 2e-3, -3e-3])
+    p = {**base, "wx_rad_s": w[0], "wy_rad_s": w[1], "wz_rad_s": w[2], "vx_m_s": v[0], "vy_m_s": v[1], "vz_m_s": v[2],
+         "mass_err": 0.1, "izz_err": 0.2}
+    plant, z = dispersed(cfg, setup.model, setup.z_e, p)
+    z_e, inertia = setup.z_e, np.asarray(setup.model.inertia)
+    np.testing.assert_allclose(z[0:3] / plant.inertia - z_e[0:3] / inertia, w, rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(z[15:18] / plant.m - z_e[15:18] / setup.model.m, v, rtol=1e-9, atol=1e-15)
+
+
+def test_noise_keys_of_a_study_are_distinct():
+    from asteroid_hover.studies.montecarlo import noise_key
+
+    keys = [noise_key(3, i) for i in range(2000)]
+    assert len(set(keys)) == 2000 and all(0 <= k < 2**63 for k in keys)
+    assert noise_key(3, 0) != noise_key(4, 0)
+
+
+def test_judge_at_the_bounds_and_the_deadline_tolerance():
+    """A sample exactly at a bound is in bounds; a sample 1e-10 of the deadline before it counts as late."""
+    t = np.array([0.0, 6.0 - 6e-10, 7.0])
+    assert judge(t, np.array([5.0, 1.0, 1.0]), np.array([0.0, 2.0, 2.0]), SPEC) == (True, 6.0 - 6e-10)
+    assert judge(t, np.array([5.0, 1.5, 1.0]), np.zeros(3), SPEC) == (False, 7.0)
+
+
+def test_the_eq7_dispersion_refuses_a_truth_config(paper_setup):
+    from asteroid_hover.core.environment.build import parse_truth, truth_config
+    from asteroid_hover.core.params import ParameterError
+
+    cfg, setup = paper_setup
+    p = dict.fromkeys(_DRAW_KEYS, 0.0)
+    with pytest.raises(ParameterError, match=r"^srp\.enabled, tide\.enabled: the forces of a truth environment need "
+                                             r"the study's truth \(--truth srp,tide\); the dispersed plants here are eq 7's$"):
+        dispersed(truth_config(cfg, parse_truth("srp"), "degree2"), setup.model, setup.z_e, p)
