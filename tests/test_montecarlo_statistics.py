@@ -319,6 +319,7 @@ def test_the_eq7_dispersion_refuses_a_truth_config(paper_setup):
 
     cfg, setup = paper_setup
     p = dict.fromkeys(_DRAW_KEYS, 0.0)
-    with pytest.raises(ParameterError, match=r"^srp\.enabled, tide\.enabled: the forces of a truth environment need "
-                                             r"the study's truth \(--truth srp,tide\); the dispersed plants here are eq 7's$"):
+    rule = (r"^srp\.enabled, tide\.enabled: the forces of a truth environment need the study's truth "
+            r"\(--truth srp,tide\); the dispersed plants here are eq 7's$")
+    with pytest.raises(ParameterError, match=rule):
         dispersed(truth_config(cfg, parse_truth("srp"), "degree2"), setup.model, setup.z_e, p)
