@@ -316,11 +316,12 @@ def test_robust_law_spectrum_separates(la):
 
 
 @pytest.mark.parametrize("case", ["damping", "uncontrolled"])
-def test_damp_gives_the_reduced_poles_with_their_frequency_and_damping_ratio(la, case):
+def test_damp_gives_the_reduced_poles_with_their_frequency_and_damping_ratio(la, case, capsys):
     """CaseResult.damp (the report's pole table): the poles are the reduced loop's eigenvalues (its
-    scaling is a similarity), with wn = |s| and zeta = -Re s / |s| (the definitions)."""
+    scaling is a similarity), with wn = |s| and zeta = -Re s / |s| (the definitions); it prints nothing."""
     c = la.case(case)
     wn, zeta, poles = c.damp()
+    assert capsys.readouterr().out == ""
     ev = c.eigenvalues_reduced
     rows, cols = linear_sum_assignment(np.abs(poles[:, None] - ev[None, :]))
     scale = np.max(np.abs(ev))
