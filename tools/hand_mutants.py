@@ -21,7 +21,7 @@ from mutate import PACKAGE, ROOT, TESTS  # noqa: E402
 #: (what, module, the original text, the mutated text).
 MUTANTS = [
     ("energy-Casimir decoupling tolerance 1e-12 -> 1e-2", "analysis/energy_casimir.py",
-     "<= 1e-12 * scale[~mask]", "<= 1e-2 * scale[~mask]"),
+     "DECOUPLING_RTOL = 1e-12\n", "DECOUPLING_RTOL = 1e-2\n"),
     ("[dissipation] unknown-key check removed", "core/params.py",
      '        _check_keys("dissipation", data["dissipation"])\n', ""),
     ("C20 dispersed with the C22 draw (Monte Carlo)", "studies/montecarlo.py",
