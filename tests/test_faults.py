@@ -715,8 +715,10 @@ def test_a_killed_run_leaves_no_earlier_results(tmp_path, fmu_dir, command):
     argv += ["--fmu-dir", str(fmu_dir), "--no-progress"] if command == "cosim" else ["--engine", "python", "--quiet"]
     proc = subprocess.Popen(_cli(*argv), cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and (out / "summary.json").exists() and proc.poll() is None:
+        # The event: the new run has removed the earlier run's outputs (the summary first, then the
+        # series: killed between two removals, a series would linger). No deadline of its own
+        # (pytest-timeout ends a hung test).
+        while any((out / name).exists() for name in old) and proc.poll() is None:
             time.sleep(0.02)
         assert proc.poll() is None, proc.stderr.read()[-2000:]
         os.kill(proc.pid, signal.SIGKILL)
