@@ -37,6 +37,9 @@ _BUNDLED_PACKAGE = None
 # Replaced at build time by the truth field's model ("harmonics", "ellipsoid", "polyhedron") when
 # the FMU carries one in resources/ (asteroid_hover.core.gravity.serial.FIELD_FILE).
 _FIELD_MODEL = None
+# Replaced at build time by the parameter values of the build config's forces beyond gravity
+# (asteroid_hover.core.fmu_parameters.environment_values); None: the default config's (all off).
+_ENVIRONMENT = None
 
 
 def _import_package():
@@ -73,8 +76,9 @@ def _import_package():
         raise ImportError(message, name=exc.name) from exc
 
 
-_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base", "gravity.serial")
-params, dynamics, integrator, components, fmu_parameters, slave_base, serial = _import_package()
+_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base", "gravity.serial",
+            "environment.ephemeris", "environment.plant")
+params, dynamics, integrator, components, fmu_parameters, slave_base, serial, ephemeris, plant = _import_package()
 try:
     slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
 except Exception:  # never let this stop the FMU from loading
@@ -111,8 +115,10 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                    "gravity field of a uniformly rotating asteroid (Wang & Xu, eq 9), body frame, or in the "
                    "truth field (harmonics, ellipsoid, polyhedron) the FMU carries in resources/ (parameter "
                    "gravity_model; its reference z_e the parameters Pi_e ... P_e, the continued equilibrium "
-                   "written at build); inputs control torque T and force F, outputs the 18-component state and "
-                   "derived signals relative to a relative equilibrium z_e.")
+                   "written at build); the forces beyond gravity of the config's [srp], [tide], [shadow] with the "
+                   "Sun of [sun] (parameters of the same names, off by default; the Sun from the orbit or the "
+                   "inputs sun_direction, sun_distance); inputs control torque T and force F, outputs the "
+                   "18-component state and derived signals relative to a relative equilibrium z_e.")
     license = "MIT"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
     component_kind = "the plant"
@@ -139,8 +145,11 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             z_e = self._default_reference(p)
         p.update(zip(fmu_parameters.REFERENCE_STATE_NAMES, map(float, z_e)))
         p.update(zip(fmu_parameters.INITIAL_STATE_NAMES, map(float, self._default_state(p))))
+        p.update(_ENVIRONMENT or fmu_parameters.environment_values(params.Config()))
         self._p = p
         self._u = [0.0] * 6
+        self._sun_in = self._default_sun(p)   # sun_direction[1..3], sun_distance (sun.source = 1)
+        self._held_sun = None                 # the plant's Sun with sun.source = 1 (plant.HeldSun)
         self._start_time = 0.0
         self._phase = slave_base.PHASE_INSTANTIATED
         self._component = None
@@ -231,8 +240,51 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             self.register_variable(TypedReal(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                 initial=Fmi2Initial.calculated, description=text, declared_type=dtype, getter=getter))
+        self._register_environment()
+
+    def _register_environment(self):
+        """The parameters of [sun], [srp], [tide], [shadow] (the config's names, units and meanings:
+        params.ENVIRONMENT_FIELDS) and the Sun inputs."""
+        names = iter(fmu_parameters.ENVIRONMENT_NAMES)
+        for field, n, unit, meaning in params.ENVIRONMENT_FIELDS:
+            for i in range(n):
+                name = next(names)
+                text = f"[{field.split('.')[0]}] {meaning}" + (f", component {i + 1}" if n > 1 else "")
+                if field.endswith(".enabled"):
+                    self.register_variable(Boolean(
+                        name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                        description=f"{text} (off by default)", getter=lambda name=name: self._p[name],
+                        setter=lambda v, name=name: self._set_param("setBoolean", name, bool(v))))
+                elif field in ("sun.orbit", "sun.source"):
+                    self._param(name, slave_base.TypedInteger, text, min=0, max=1)
+                else:
+                    rule = params.RULES[field]
+                    self._param(name, TypedReal, text, declared_type=fmu_parameters.ENVIRONMENT_TYPES[unit],
+                                min=rule.low, max=rule.high)
+        for i, name in enumerate(fmu_parameters.SHADOW_AXES_NAMES):
+            self._param(name, TypedReal, f"[shadow] semi-axis {i + 1} of the body's ellipsoid casting the shadow "
+                        "(the build config's: its [gravity] ellipsoid, or the sphere of asteroid.body_radius)",
+                        declared_type="Length", min=0.0)
+        for i, name in enumerate(fmu_parameters.SUN_INPUT_NAMES):
+            text = (f"the unit vector to the Sun in the asteroid frame (u, v, w), component {i + 1}, held over the "
+                    "step (used when sun.source = 1; normalised; zero or non-finite: the step is discarded)"
+                    if i < 3 else "the distance to the Sun, held over the step (used when sun.source = 1; > 0)")
+            self.register_variable(TypedReal(
+                name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous, description=text,
+                declared_type="DirectionCosine" if i < 3 else "Length",
+                getter=lambda i=i: self._sun_in[i], setter=lambda v, i=i: self._sun_in.__setitem__(i, v)))
 
     # ----------------------------------------------------------------- building
+    @staticmethod
+    def _default_sun(p):
+        """The Sun inputs' start values: the Sun of the [sun] parameters at t = 0."""
+        try:
+            env = fmu_parameters.environment_sections(p)
+            (s, d) = ephemeris.Ephemeris(env["sun"], float(p["omega"])).direction(0.0)
+            return [float(s[0]), float(s[1]), float(s[2]), float(d)]
+        except Exception:
+            return [1.0, 0.0, 0.0, ephemeris.AU]
+
     def _default_state(self, p):
         try:
             return self._build(p, z0_only=True)
@@ -280,11 +332,25 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         z0 = setup.z0
         if z0_only:
             return z0
+        model = self._forced(setup.model, fmu_parameters.environment_sections(p), float(p["omega"]))
         rtol, max_step, min_step = float(p["rtol"]), float(p["max_step"]), float(p["min_step"])
-        comp = components.PlantComponent(setup.model, z0, setup.equilibrium, rtol=rtol,
+        comp = components.PlantComponent(model, z0, setup.equilibrium, rtol=rtol,
                                          max_step=max_step if max_step > 0.0 else math.inf, min_step=min_step)
         comp.time = self._start_time
         return comp
+
+    def _forced(self, base, env, omega):
+        """``base`` with the forces of the parameters (itself with all off, as core.environment.build.forced):
+        the Sun from the orbit (sun.source = 0) or this instance's held inputs (plant.HeldSun)."""
+        self._held_sun = None
+        if not (env["srp"].enabled or env["tide"].enabled):
+            return base
+        if env["sun"].source == "input":
+            self._held_sun = plant.HeldSun()
+            sun = self._held_sun
+        else:
+            sun = ephemeris.Ephemeris(env["sun"], omega)
+        return plant.ForcedModel(base, sun, env["srp"], env["tide"], env["shadow_axes"])
 
     # ----------------------------------------------------------------- FMI (hooks of SlaveBase)
     def _on_setup_experiment(self, start_time):
@@ -298,6 +364,8 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         comp = self._component
         try:
             comp.set_inputs(self._u)  # raises ValueError naming a non-finite input
+            if self._held_sun is not None:
+                self._held_sun.set(self._sun_in[:3], self._sun_in[3])
         except ValueError as exc:
             self._error("doStep", f"{exc} at t = {t:.9g} s; step discarded")
             return False
@@ -344,7 +412,8 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
     def _state(self):
         comp = self._component
         return {
-            "params": dict(self._p), "inputs": list(self._u), "start_time": self._start_time,
+            "params": dict(self._p), "inputs": list(self._u), "sun_inputs": list(self._sun_in),
+            "start_time": self._start_time,
             "phase": self._phase, "failure": self._failure,
             "component": comp.get_state() if comp is not None and self._built_from == self._p else None,
         }
@@ -353,6 +422,8 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         numbers = slave_base.numbers
         if not numbers(state.get("inputs"), 6, finite=False):
             return "malformed inputs"
+        if not numbers(state.get("sun_inputs"), 4, finite=False):
+            return "malformed Sun inputs"
         if not numbers([state.get("start_time")], 1):
             return "malformed start time"
         comp = state.get("component")
@@ -371,6 +442,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
     def _restore(self, state):
         self._p = dict(state["params"])
         self._u = [float(v) for v in state["inputs"]]
+        self._sun_in = [float(v) for v in state["sun_inputs"]]
         self._start_time = float(state["start_time"])
         self._phase = state["phase"]
         self._invalidate()

@@ -33,19 +33,35 @@ from .dynamics import STATE_NAMES, casimir_residual
 from .equilibrium import Equilibrium, multipliers
 from .gravity.field import GravityField
 from .gravity.mutual import FieldModel
-from .params import (AXES, GAIN_INDICES, GRAVITY_MODELS, RULES, Asteroid, Config, Dissipation, EquilibriumChoice,
-                     ParameterError, Shaping, Spacecraft)
+from .environment.build import shadow_axes
+from .params import (AXES, ENVIRONMENT_FIELDS, GAIN_INDICES, GRAVITY_MODELS, RULES, SUN_ORBITS, SUN_SOURCES, Asteroid,
+                     Config, Dissipation, EquilibriumChoice, ParameterError, RadiationPressure, Shadow, Shaping,
+                     Spacecraft, Sun, Tide)
 from .scenarios import CASIMIR_TOLERANCE, initial_state
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "check_value", "check_parameters",
-           "body_values", "reference_values", "plant_values", "field_setup", "controller_values", "body_config", "controller_config"]
+__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "ENVIRONMENT_NAMES",
+           "ENVIRONMENT_TYPES", "SHADOW_AXES_NAMES", "SUN_INPUT_NAMES", "check_value", "check_parameters", "body_values", "reference_values",
+           "environment_values", "environment_sections", "plant_values", "field_setup", "controller_values", "body_config",
+           "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
 #: Plant parameter names of the reference equilibrium z_e in a truth field, in state order
 #: (``Pi_e[1]`` ... ``P_e[3]``): the Python continuation's (:func:`.equilibrium.find_equilibrium`).
 REFERENCE_STATE_NAMES = tuple(n.replace("[", "_e[") for n in STATE_NAMES)
+#: Plant parameter names of the forces' config keys (:data:`.params.ENVIRONMENT_FIELDS`: the same names,
+#: a vector's entries ``key[1]`` ...), in the table's order.
+ENVIRONMENT_NAMES = tuple(f if n == 1 else f"{f}[{i + 1}]" for f, n, _, _ in ENVIRONMENT_FIELDS for i in range(n))
+#: The FMU declared type of each unit of :data:`.params.ENVIRONMENT_FIELDS` (asteroid_hover.fmu.build.TYPES).
+ENVIRONMENT_TYPES = {"-": "Dimensionless", "AU": "DistanceAU", "deg": "AngleDeg", "m^2": "Area", "m": "Length",
+                     "W/m^2": "Irradiance"}
+#: Plant parameter names of the semi-axes of the ellipsoid casting ``[shadow]`` (no config key: the build's
+#: :func:`.environment.build.shadow_axes`, the ``[gravity]`` ellipsoid or the sphere of ``asteroid.body_radius``).
+SHADOW_AXES_NAMES = tuple(f"shadow.semi_axes_m[{i}]" for i in (1, 2, 3))
+#: Plant input names of the Sun with ``sun.source`` = 1 (input): its unit vector in the asteroid frame and its
+#: distance [m] (what :meth:`.environment.plant.ForcedModel.rhs_given_sun` takes).
+SUN_INPUT_NAMES = ("sun_direction[1]", "sun_direction[2]", "sun_direction[3]", "sun_distance")
 #: Controller ``law`` parameter: code -> dissipation law name.
 LAWS = {code: law for law, code in LAW_CODES.items()}
 #: The [dissipation] gains that are 3-vectors (FMU parameters ``NAME[1]`` ... ``NAME[3]``) and the
@@ -124,19 +140,52 @@ def body_values(config: Config) -> dict[str, Any]:
     its ``resources/`` (built with the config), its reference z_e the parameters of
     :func:`plant_values`.
 
-    Raises
-    ------
-    ParameterError
-        For SRP or the tide: the FMUs do not have them yet (issue 24, phase B).
+    The forces beyond gravity are the plant's :func:`environment_values`.
     """
-    for key in ("srp", "tide"):
-        if getattr(config, key).enabled:
-            raise ParameterError(f"{key}.enabled: the FMUs do not have the truth environment's forces yet; run it "
-                                 "in process (docs/environment.md)")
     a, s = config.asteroid, config.spacecraft
     return {"mu": a.mu, "c20": a.c20, "c22": a.c22, "radius": a.radius, "omega": a.omega,
             "mass": s.mass, "Ixx": s.inertia[0], "Iyy": s.inertia[1], "Izz": s.inertia[2],
             "axis": AXES.index(config.equilibrium.axis)}
+
+
+def environment_values(config: Config) -> dict[str, Any]:
+    """The plant's parameters of ``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` (:data:`ENVIRONMENT_NAMES`: flags
+    as bool, choices as codes) and the shadow's semi-axes (:data:`SHADOW_AXES_NAMES`, also with the shadow off:
+    the ellipsoid it would cast)."""
+    values: dict[str, Any] = {}
+    for field, n, _, _ in ENVIRONMENT_FIELDS:
+        section, key = field.split(".")
+        x = getattr(getattr(config, section), key)
+        if key == "orbit":
+            x = SUN_ORBITS.index(x)
+        elif key == "source":
+            x = SUN_SOURCES.index(x)
+        values.update({field: x} if n == 1 else {f"{field}[{i + 1}]": float(v) for i, v in enumerate(x)})
+    axes = shadow_axes(config.with_(shadow=Shadow(enabled=True)))
+    values.update(zip(SHADOW_AXES_NAMES, map(float, axes)))
+    return values
+
+
+def environment_sections(p: Mapping[str, Any]) -> dict[str, Any]:
+    """``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` of the parameter values ``p`` (the inverse of
+    :func:`environment_values`; their checks are the config's) and ``shadow_axes`` (None with the shadow off).
+
+    Raises ParameterError naming the parameter.
+    """
+    orbit = int(check_value("sun.orbit", "fmu.sun_orbit", p["sun.orbit"]))
+    source = int(check_value("sun.source", "fmu.sun_source", p["sun.source"]))
+    sun = Sun(orbit=SUN_ORBITS[orbit], source=SUN_SOURCES[source], **{
+        f.split(".")[1]: p[f] for f, _, _, _ in ENVIRONMENT_FIELDS if f.startswith("sun.") and f not in (
+            "sun.orbit", "sun.source")})
+    srp = RadiationPressure(enabled=bool(p["srp.enabled"]), area_m2=p["srp.area_m2"],
+                            reflectivity=p["srp.reflectivity"], flux_w_m2=p["srp.flux_w_m2"],
+                            centre_of_pressure_m=[p[f"srp.centre_of_pressure_m[{i}]"] for i in (1, 2, 3)])
+    shadow = Shadow(enabled=bool(p["shadow.enabled"]))
+    axes = tuple(check_value(n, "fmu.shadow_semi_axes", p[n]) for n in SHADOW_AXES_NAMES)
+    if shadow.enabled and not srp.enabled:
+        raise ParameterError("shadow.enabled: the shadow acts on SRP only; turn srp.enabled on (or the shadow off)")
+    return {"sun": sun, "srp": srp, "tide": Tide(enabled=bool(p["tide.enabled"])), "shadow": shadow,
+            "shadow_axes": axes if shadow.enabled else None}
 
 
 def reference_values(setup: Setup) -> dict[str, Any]:
@@ -152,6 +201,7 @@ def plant_values(setup: Setup, rtol: float = 1e-10) -> dict[str, Any]:
     """Plant FMU parameters: the body, the field choice and z_e, the initial state z0 (explicit) and the
     tolerance."""
     values = body_values(setup.config)
+    values.update(environment_values(setup.config))
     values.update(reference_values(setup))
     values["use_offsets"] = False
     values.update(zip(INITIAL_STATE_NAMES, setup.z0.tolist()))

@@ -52,6 +52,8 @@ __all__ = [
     "Shadow",
     "Design",
     "SUN_ORBITS",
+    "SUN_SOURCES",
+    "ENVIRONMENT_FIELDS",
     "Config",
     "load_config",
     "config_from_dict",
@@ -144,6 +146,19 @@ RULES: dict[str, Rule] = {r.field: r for r in (
     _rule("fmu.min_step", 0.0, 1e15, False, "s"),
     _rule("fmu.max_torque", 0.0, 1e15, False, "N m; 0 = unlimited"),
     _rule("fmu.max_force", 0.0, 1e15, False, "N; 0 = unlimited"),
+    _rule("sun.semi_major_axis_au", 0.0, 1e6, True, "AU"),
+    _rule("sun.eccentricity", 0.0, 1.0, False, "e", high_open=True),
+    *(_rule(f"sun.{k}", -1e6, 1e6, False, "deg") for k in (
+        "inclination_deg", "node_deg", "periapsis_deg", "mean_anomaly_deg", "pole_longitude_deg",
+        "prime_meridian_deg")),
+    _rule("sun.pole_latitude_deg", -90.0, 90.0, False, "deg"),
+    _rule("srp.area_m2", 0.0, 1e12, True, "m^2"),
+    _rule("srp.reflectivity", 0.0, 2.0, False, "C_r"),
+    _rule("srp.centre_of_pressure_m", -1e6, 1e6, False, "m"),
+    _rule("srp.flux_w_m2", 0.0, 1e30, True, "W/m^2"),
+    _rule("fmu.sun_orbit", 0, 1, False, "0, 1 = circular, keplerian"),
+    _rule("fmu.sun_source", 0, 1, False, "0, 1 = ephemeris, input"),
+    _rule("fmu.shadow_semi_axes", 0.0, 1e10, True, "m"),
 )}
 
 
@@ -623,6 +638,8 @@ class Gravity:
 
 #: The asteroid's heliocentric orbit in ``[sun] orbit``.
 SUN_ORBITS = ("circular", "keplerian")
+#: ``[sun] source``: the Sun from the orbit, or an input of the plant (the FMU code is the index).
+SUN_SOURCES = ("ephemeris", "input")
 
 
 def _flag(name: str, value: Any) -> bool:
@@ -676,22 +693,17 @@ class Sun:
     def __post_init__(self) -> None:
         if self.orbit not in SUN_ORBITS:
             raise ParameterError(f"sun.orbit: must be one of {SUN_ORBITS}, got {self.orbit!r}")
-        if self.source not in ("ephemeris", "input"):
+        if self.source not in SUN_SOURCES:
             raise ParameterError(f"sun.source: must be 'ephemeris' or 'input', got {self.source!r}")
         object.__setattr__(self, "semi_major_axis_au", _positive("sun.semi_major_axis_au", self.semi_major_axis_au))
         e = _finite("sun.eccentricity", self.eccentricity)
-        if not 0.0 <= e < 1.0:
-            raise ParameterError(f"sun.eccentricity: must be in [0, 1), got {e:g}")
         if self.orbit == "circular" and e != 0.0:
             raise ParameterError(f"sun.eccentricity: a circular orbit has 0, got {e:g} (use orbit = 'keplerian')")
         object.__setattr__(self, "eccentricity", e)
         for key in ("inclination_deg", "node_deg", "periapsis_deg", "mean_anomaly_deg", "pole_longitude_deg",
                     "prime_meridian_deg"):
             object.__setattr__(self, key, _finite(f"sun.{key}", getattr(self, key)))
-        lat = _finite("sun.pole_latitude_deg", self.pole_latitude_deg)
-        if not -90.0 <= lat <= 90.0:
-            raise ParameterError(f"sun.pole_latitude_deg: must be in [-90, 90] deg, got {lat:g}")
-        object.__setattr__(self, "pole_latitude_deg", lat)
+        object.__setattr__(self, "pole_latitude_deg", _finite("sun.pole_latitude_deg", self.pole_latitude_deg))
 
 
 @dataclass(frozen=True)
@@ -724,10 +736,7 @@ class RadiationPressure:
     def __post_init__(self) -> None:
         object.__setattr__(self, "enabled", _flag("srp.enabled", self.enabled))
         object.__setattr__(self, "area_m2", _positive("srp.area_m2", self.area_m2))
-        cr = _finite("srp.reflectivity", self.reflectivity)
-        if not 0.0 <= cr <= 2.0:
-            raise ParameterError(f"srp.reflectivity: C_r must be in [0, 2], got {cr:g}")
-        object.__setattr__(self, "reflectivity", cr)
+        object.__setattr__(self, "reflectivity", _finite("srp.reflectivity", self.reflectivity))
         object.__setattr__(self, "centre_of_pressure_m", _vector("srp.centre_of_pressure_m",
                                                                   self.centre_of_pressure_m))
         object.__setattr__(self, "flux_w_m2", _positive("srp.flux_w_m2", self.flux_w_m2))
@@ -770,6 +779,33 @@ class Shadow:
         object.__setattr__(self, "enabled", _flag("shadow.enabled", self.enabled))
         if self.model != "cylinder":
             raise ParameterError(f"shadow.model: must be 'cylinder', got {self.model!r}")
+
+
+#: The keys of ``[sun]``, ``[srp]``, ``[tide]`` and ``[shadow]`` a plant takes as parameters (the plant
+#: FMUs by these names, a vector's entries as ``key[1]`` ...; :mod:`.fmu_parameters`): (field, size, unit,
+#: meaning).  The numbers' ranges are ``RULES[field]`` (the sections' checks above apply them); a
+#: choice is the index of its name (``orbit`` in :data:`SUN_ORBITS`, ``source`` in :data:`SUN_SOURCES`).
+#: ``shadow.model`` has one choice and is no parameter.
+ENVIRONMENT_FIELDS: tuple[tuple[str, int, str, str], ...] = (
+    ("sun.orbit", 1, "-", "the asteroid's heliocentric orbit: 0 = circular, 1 = keplerian"),
+    ("sun.semi_major_axis_au", 1, "AU", "a, the orbit's semi-major axis"),
+    ("sun.eccentricity", 1, "-", "e in [0, 1) (0 for circular)"),
+    ("sun.inclination_deg", 1, "deg", "i, the orbit's inclination (ecliptic J2000)"),
+    ("sun.node_deg", 1, "deg", "Omega, the longitude of the ascending node (ecliptic J2000)"),
+    ("sun.periapsis_deg", 1, "deg", "omega, the argument of perihelion"),
+    ("sun.mean_anomaly_deg", 1, "deg", "M at t = 0"),
+    ("sun.pole_longitude_deg", 1, "deg", "the spin axis w, ecliptic longitude"),
+    ("sun.pole_latitude_deg", 1, "deg", "the spin axis w, ecliptic latitude"),
+    ("sun.prime_meridian_deg", 1, "deg", "the rotation angle W of u at t = 0 (from the equator's ascending node)"),
+    ("sun.source", 1, "-", "0 = ephemeris (the orbit above), 1 = input (the importer drives the Sun)"),
+    ("srp.enabled", 1, "-", "cannonball solar radiation pressure"),
+    ("srp.area_m2", 1, "m^2", "A, the cross-section"),
+    ("srp.reflectivity", 1, "-", "C_r in [0, 2]"),
+    ("srp.centre_of_pressure_m", 3, "m", "r_cp, body frame, from the centre of mass"),
+    ("srp.flux_w_m2", 1, "W/m^2", "the solar flux at 1 AU"),
+    ("tide.enabled", 1, "-", "the Sun's tidal acceleration and gravity-gradient torque"),
+    ("shadow.enabled", 1, "-", "the body's cylindrical shadow on SRP (needs srp.enabled)"),
+)
 
 
 @dataclass(frozen=True)

@@ -63,7 +63,7 @@ from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
 from .. import core as _core
-from ..core.fmu_parameters import body_values
+from ..core.fmu_parameters import body_values, environment_values
 from ..core.gravity.build import field_of
 from ..core.gravity.serial import FIELD_FILE, field_data
 from ..core.params import Config, Design
@@ -99,6 +99,8 @@ SLAVE_PACKAGE = "asteroid_hover.fmu.slaves"
 _BUNDLE_MARKER = "_BUNDLED_PACKAGE = None"
 #: Marker line in the plant's source, replaced by the model of the truth field it carries.
 _FIELD_MARKER = "_FIELD_MODEL = None"
+#: Marker line in the plant's source, replaced by the build config's forces' parameter values.
+_ENVIRONMENT_MARKER = "_ENVIRONMENT = None"
 #: The plant's model identifier.
 PLANT = "AsteroidSpacecraft"
 
@@ -109,6 +111,8 @@ UNITS: dict[str, tuple[dict[str, int], float, dict[str, float]]] = {
     "m": ({"m": 1}, 1.0, {"km": 1e-3}),
     "1/m": ({"m": -1}, 1.0, {}),
     "m2": ({"m": 2}, 1.0, {}),
+    "au": ({"m": 1}, 149597870700.0, {}),
+    "W/m2": ({"kg": 1, "s": -3}, 1.0, {}),
     "m3/s2": ({"m": 3, "s": -2}, 1.0, {"km3/s2": 1e-9}),
     "s": ({"s": 1}, 1.0, {"h": 1.0 / 3600.0}),
     "kg": ({"kg": 1}, 1.0, {}),
@@ -148,6 +152,9 @@ TYPES: dict[str, dict[str, str]] = {
     "GravitationalParameter": {"quantity": "GravitationalParameter", "unit": "m3/s2"},
     "Time": {"quantity": "Time", "unit": "s"},
     "Dimensionless": {"unit": "1"},
+    "DistanceAU": {"quantity": "Length", "unit": "au"},
+    "Area": {"quantity": "Area", "unit": "m2"},
+    "Irradiance": {"quantity": "Irradiance", "unit": "W/m2"},
     "AngularStiffness": {"quantity": "AngularStiffness", "unit": "N.m"},
     "LinearStiffness": {"quantity": "TranslationalSpringConstant", "unit": "N/m"},
     "AngularDamping": {"quantity": "RotationalDampingConstant", "unit": "N.m.s"},
@@ -200,9 +207,11 @@ def _bundle_sources(src_dir: Path) -> dict[str, str]:
     return files
 
 
-def _stage(src_dir: Path, stage: Path, field_model: str | None = None) -> dict[str, Path]:
+def _stage(src_dir: Path, stage: Path, field_model: str | None = None,
+           environment: dict[str, Any] | None = None) -> dict[str, Path]:
     """Write the renamed bundle and slave copies into ``stage``; model id -> staged slave.  The plant's
-    ``_FIELD_MODEL`` is set to ``field_model`` (the truth field it carries, None for degree2)."""
+    ``_FIELD_MODEL`` is set to ``field_model`` (the truth field it carries, None for degree2), its
+    ``_ENVIRONMENT`` to ``environment`` (the forces' parameter values, :func:`.environment_values`)."""
     import pythonfmu
 
     sources = _bundle_sources(src_dir)
@@ -223,6 +232,10 @@ def _stage(src_dir: Path, stage: Path, field_model: str | None = None) -> dict[s
             if text.count(_FIELD_MARKER) != 1:
                 raise BuildError(f"{filename}: needs exactly one line '{_FIELD_MARKER}'")
             text = text.replace(_FIELD_MARKER, f"_FIELD_MODEL = {field_model!r}")
+        if model_id == PLANT and environment is not None:
+            if text.count(_ENVIRONMENT_MARKER) != 1:
+                raise BuildError(f"{filename}: needs exactly one line '{_ENVIRONMENT_MARKER}'")
+            text = text.replace(_ENVIRONMENT_MARKER, f"_ENVIRONMENT = {environment!r}")
         stem = f"{Path(filename).stem}_{_digest(bundle, text)}"
         staged[model_id] = stage / f"{stem}.py"
         staged[model_id].write_text(text, encoding="utf-8")
@@ -566,7 +579,7 @@ def field_resource(config: Config) -> dict[str, Any] | None:
     Raises
     ------
     ParameterError
-        A config the plant FMU cannot carry (SRP, tide) or a field that does not continue.
+        A field that does not continue.
     """
     if not config.gravity.truth:
         return None
@@ -588,7 +601,8 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
         Directory with the slave sources (default: the project's ``fmu_src/``).
     config
         With a truth ``[gravity]``: the plant carries that field in ``resources/`` (and its
-        continued z_e and body as the parameters' defaults, :func:`field_resource`); the
+        continued z_e and body as the parameters' defaults, :func:`field_resource`); the plant's
+        forces beyond gravity (``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]``) default to the config's; the
         controller is the same either way (eq 7's model).
 
     Returns
@@ -603,7 +617,8 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
     with tempfile.TemporaryDirectory(prefix="asteroid_hover_fmu_") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        staged = _stage(src_dir, stage, resource["field"]["model"] if resource else None)
+        staged = _stage(src_dir, stage, resource["field"]["model"] if resource else None,
+                        environment_values(config) if config is not None else None)
         bundle = next(p for p in stage.iterdir() if p.is_dir())
         field_file = stage / FIELD_FILE
         if resource is not None:

@@ -243,11 +243,28 @@ static int truth_reference(AhInstance *in, AhPlant *pl, char *msg, size_t len)
     return 0;
 }
 
+/* The forces beyond gravity (the parameters srp.enabled, tide.enabled, shadow.enabled, the config's
+ * names): the native plant has them as variables, the same as the pythonfmu plant's, but not yet their
+ * equations (issue 24 phase D: docs/fmus.md); on, it refuses them with one line. */
+static int no_forces(AhInstance *in, char *msg, size_t len)
+{
+    static const char *const FLAGS[3] = {"srp.enabled", "tide.enabled", "shadow.enabled"};
+    for (int i = 0; i < 3; i++) {
+        if (vr_of(FLAGS[i]) >= 0 && value_of(in, FLAGS[i]) != 0.0) {
+            snprintf(msg, len, "%s: the native plant FMU does not have the forces beyond gravity yet; use the "
+                     "pythonfmu plant (AsteroidSpacecraft.fmu of build-fmus) or run them in process", FLAGS[i]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 static int build(AhInstance *in, char *msg, size_t len)
 {
     AhPlant *pl = &in->s.pl;
     memset(pl, 0, sizeof *pl);
     if (check_rules(in, ah_plant_rules, AH_N_PLANT_RULES, msg, len) != 0) return -1;
+    if (no_forces(in, msg, len) != 0) return -1;
     if (body_reference(in, &pl->ref, msg, len) != 0) return -1;
     if (truth_reference(in, pl, msg, len) != 0) return -1;
     if (value_of(in, "use_offsets") != 0.0) {

@@ -14,6 +14,7 @@ The plant is time-dependent: :meth:`ForcedModel.rhs_at` takes t.  With ``[sun] s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -25,7 +26,7 @@ from ..params import RadiationPressure, Tide
 from .ephemeris import AU, GM_SUN, Ephemeris, body_direction
 from .forces import potential_wrench, radiation_pressure, shadow_factor, srp_wrench, tide_gradient, tide_potential
 
-__all__ = ["ForcedModel", "TruthBatch", "ENVIRONMENT_DATA"]
+__all__ = ["ForcedModel", "HeldSun", "TruthBatch", "ENVIRONMENT_DATA"]
 
 #: The data of a forced plant the generated C reads (the C array ``env``, codegen/forces.py), in
 #: order, with sizes: the tide's GM_sun (0: the tide off), C_r A (0: SRP off) and the flux at 1 AU,
@@ -76,6 +77,12 @@ class ForcedModel:
     Izz = property(lambda self: self.base.Izz)
     asteroid = property(lambda self: self.base.asteroid)
     spacecraft = property(lambda self: self.base.spacecraft)
+
+    # eq 6's H and the relative velocities (the plant's derived outputs, core.components.derived_outputs)
+    _hamiltonian = property(lambda self: self.base._hamiltonian)
+    hamiltonian = property(lambda self: self.base.hamiltonian)
+    _relative_angular_velocity = property(lambda self: self.base._relative_angular_velocity)
+    _relative_velocity = property(lambda self: self.base._relative_velocity)
 
     @property
     def field(self) -> Any:
@@ -168,6 +175,36 @@ class ForcedModel:
     def frozen(self, t0: float = 0.0) -> "ForcedModel":
         """This plant with the Sun fixed in inertial space from t0 (:meth:`.Ephemeris.frozen`)."""
         return ForcedModel(self.base, self.ephemeris.frozen(t0), self.srp, self.tide, self.shadow_axes)
+
+
+class HeldSun:
+    """The Sun as an input (``[sun] source = "input"``): an ephemeris whose :meth:`direction` is the Sun
+    last set, at any time (a plant FMU's ``sun_direction``, ``sun_distance`` held over a step).
+
+    Parameters
+    ----------
+    s_A : sequence of float
+        The direction to the Sun in the asteroid frame (normalised here; not zero).
+    d : float
+        The distance [m] (> 0).
+    """
+
+    def __init__(self, s_A: Sequence[float] = (1.0, 0.0, 0.0), d: float = AU) -> None:
+        self.set(s_A, d)
+
+    def set(self, s_A: Sequence[float], d: float) -> None:
+        """Hold the Sun (s_A, d); ValueError naming the input if it is not finite, s_A zero or d not > 0."""
+        s = [float(x) for x in s_A]
+        n = math.sqrt(sum(x * x for x in s))
+        if not (math.isfinite(n) and n > 0.0):
+            raise ValueError(f"sun_direction: must be a finite non-zero vector, got {s}")
+        if not (math.isfinite(d) and d > 0.0):
+            raise ValueError(f"sun_distance: must be finite and > 0, got {d}")
+        self.s_A, self.d = (s[0] / n, s[1] / n, s[2] / n), float(d)
+
+    def direction(self, t: Any, ops: Any = NUMERIC) -> tuple[tuple[float, float, float], float]:
+        """(s_A, d) as held, whatever t."""
+        return self.s_A, self.d
 
 
 class TruthBatch:

@@ -1,0 +1,208 @@
+"""The forces beyond gravity in the plant FMUs (issue 24 phase D): the config's ``[sun]``, ``[srp]``,
+``[tide]``, ``[shadow]`` as parameters of the same names.
+
+The pythonfmu plant runs the core's :class:`~asteroid_hover.core.environment.plant.ForcedModel` (the
+same code as the Python engine): with the inputs held it equals the core's plant stepped alike bit for
+bit.  The independent path is the compiled engine's generated kernels (``ah_rhs_forced`` with
+``ah_sun_direction``, traced from the same core) integrated by scipy's DOP853: over 1e4 s at rtol
+1e-12 on both sides the two agree to their global errors, 1e-10 of the state scales (a wrong or
+missing force term is 1e-6 or more).  The native plants have the variables but refuse a force on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from asteroid_hover.compiled import library as L
+from asteroid_hover.core.components import STATE_SCALE, PlantComponent
+from asteroid_hover.core.environment.build import truth_config
+from asteroid_hover.core.environment.plant import ForcedModel
+from asteroid_hover.core.fmu_parameters import ENVIRONMENT_NAMES, SUN_INPUT_NAMES, environment_values, plant_values
+from asteroid_hover.core.params import ENVIRONMENT_FIELDS, InitialCondition, RadiationPressure, Sun, load_config
+from asteroid_hover.core.setup import Setup
+from asteroid_hover.cosim.components import ComponentError, FMUPlant
+from asteroid_hover.fmu.build import build_fmus
+from asteroid_hover.fmu.native import build_native_fmus, native_paths
+from asteroid_hover.io import PAPER_CONFIG
+
+PLANT = "AsteroidSpacecraft"
+#: Bennu's Keplerian orbit and pole (as tests/test_forces_compiled.py): e = 0.2 exercises the Kepler solve.
+KEPLER_SUN = Sun(orbit="keplerian", semi_major_axis_au=1.126, eccentricity=0.2037, inclination_deg=6.035,
+                 node_deg=2.06, periapsis_deg=66.22, mean_anomaly_deg=101.7, pole_longitude_deg=69.92,
+                 pole_latitude_deg=-83.45, prime_meridian_deg=37.0)
+OFFSETS = InitialCondition(rotation_deg=(2.0, -3.0, 5.0), position_offset=(0.01, -0.02, 0.005), rate_scale=1.01)
+U = np.array([2e-3, -1e-3, 5e-4, 1e-3, 2e-3, -1.5e-3])
+RTOL, STEPS, H = 1e-12, 20, 500.0   # 1e4 s
+
+
+def _config(field: str):
+    cfg = load_config(PAPER_CONFIG)
+    cfg = replace(cfg, sun=KEPLER_SUN, srp=RadiationPressure(centre_of_pressure_m=(0.2, -0.1, 0.05)))
+    return truth_config(cfg, (field, "srp", "tide", "shadow"), field).with_(initial=OFFSETS)
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """{field: (setup, pythonfmu plant, native FMI 2.0 plant)} built with the forces on."""
+    out = {}
+    for field in ("degree2", "ellipsoid"):
+        folder = tmp_path_factory.mktemp(f"fmus_forced_{field}")
+        config = _config(field)
+        py = build_fmus(folder, config=config)
+        native = None
+        if field == "degree2":
+            build_native_fmus(folder, pythonfmu_fmus=py, fmi_versions=(2,))
+            native = native_paths(folder, 2)[PLANT]
+        out[field] = (Setup.from_config(config), py[0], native)
+    return out
+
+
+def _scaled(a, b) -> float:
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / STATE_SCALE))
+
+
+def _run(plant, n: int = STEPS, h: float = H, sun=None) -> np.ndarray:
+    """Step n times with U held (and the Sun inputs sun(t) at each step's start); the states."""
+    plant.set_inputs(U)
+    rows = []
+    for k in range(n):
+        if sun is not None:
+            sun(k * h)
+        plant.do_step(k * h, h)
+        rows.append(plant.read_outputs() if hasattr(plant, "read_outputs") else plant.state.copy())
+    return np.array(rows)
+
+
+def _compiled_run(setup: Setup) -> np.ndarray:
+    """The same run on the compiled engine's generated kernels (ah_sun_direction, ah_rhs_forced), scipy DOP853."""
+    lib = L.library()
+    if lib is None:
+        pytest.skip("no C compiler")
+    plant = setup.truth
+    env = np.array(plant.environment_data())
+    k = np.ascontiguousarray(L.model_constants(plant.base), dtype=float)
+    u = np.ascontiguousarray(U, dtype=float)
+    sun, dz = np.empty(4), np.empty(18)
+
+    def f(t, z):
+        lib.ah_sun_direction(L.pointer(env), t, L.pointer(sun))
+        lib.ah_rhs_forced(L.pointer(k), L.pointer(env), L.pointer(sun), L.pointer(np.ascontiguousarray(z)),
+                          L.pointer(u), L.pointer(dz))
+        return dz.copy()
+
+    times = H * np.arange(1, STEPS + 1)
+    sol = solve_ivp(f, (0.0, times[-1]), setup.z0, method="DOP853", rtol=RTOL, atol=RTOL * STATE_SCALE,
+                    t_eval=times)
+    assert sol.success
+    return sol.y.T
+
+
+@pytest.mark.parametrize("field", ["degree2", "ellipsoid"])
+def test_forced_pythonfmu_plant_is_the_core_and_the_compiled_kernels(built, field):
+    """SRP (offset centre of pressure), the tide and the shadow with a Keplerian Sun over 1e4 s: the
+    pythonfmu plant equals the core's ForcedModel bit for bit, and (degree 2) the compiled engine's
+    kernels to 1e-10 of the state scales; the forces are felt (the unforced run is 1e3 x farther)."""
+    setup, path, _ = built[field]
+    assert isinstance(setup.truth, ForcedModel)
+    core = _run(PlantComponent(setup.truth, setup.z0, setup.equilibrium, rtol=RTOL))
+    values = plant_values(setup, rtol=RTOL)
+    assert values["srp.enabled"] and values["tide.enabled"] and values["shadow.enabled"]
+    with FMUPlant(path, values) as plant:
+        got = _run(plant)
+    assert np.array_equal(got, core)
+    unforced = _run(PlantComponent(setup.truth.base, setup.z0, setup.equilibrium, rtol=RTOL))
+    if field == "degree2":
+        compiled = _compiled_run(setup)
+        assert _scaled(compiled, core) <= 1e-10, _scaled(compiled, core)
+        assert _scaled(unforced, core) > 1e3 * max(_scaled(compiled, core), 1e-13)
+    else:
+        assert _scaled(unforced, core) > 1e-7
+
+
+def test_the_sun_input_drives_the_plant(built):
+    """sun.source = 1: the plant takes the Sun from sun_direction, sun_distance (asteroid frame) held over
+    each step: driven by the core's own Sun it equals the core's plant with that Sun held, bit for bit."""
+    from asteroid_hover.core.environment.plant import HeldSun
+
+    setup, path, _ = built["degree2"]
+    truth = setup.truth
+    held = HeldSun()
+    core_plant = PlantComponent(ForcedModel(truth.base, held, truth.srp, truth.tide, truth.shadow_axes), setup.z0,
+                                setup.equilibrium, rtol=RTOL)
+    core = _run(core_plant, sun=lambda t: held.set(*truth.ephemeris.direction(t)))
+    values = {**plant_values(setup, rtol=RTOL), "sun.source": 1}
+    with FMUPlant(path, values) as plant:
+        vr = [plant.variables[n].valueReference for n in SUN_INPUT_NAMES]
+
+        def drive(t):
+            s, d = truth.ephemeris.direction(t)
+            plant.fmu.setReal(vr, [*map(float, s), float(d)])
+
+        got = _run(plant, sun=drive)
+    assert np.array_equal(got, core)
+    # held over 500 s steps the input Sun lags the internal one: a measurable, small difference
+    internal = _run(PlantComponent(truth, setup.z0, setup.equilibrium, rtol=RTOL))
+    assert 0.0 < _scaled(got, internal) < 1e-3
+
+
+def test_a_zero_or_non_finite_sun_input_discards_the_step(built):
+    setup, path, _ = built["degree2"]
+    values = {**plant_values(setup), "sun.source": 1}
+    for bad in ([0.0, 0.0, 0.0, 1.5e11], [float("nan"), 0.0, 1.0, 1.5e11], [1.0, 0.0, 0.0, 0.0]):
+        with FMUPlant(path, values) as plant:
+            plant.fmu.setReal([plant.variables[n].valueReference for n in SUN_INPUT_NAMES], bad)
+            with pytest.raises(ComponentError, match="sun_d"):
+                plant.do_step(0.0, 1.0)
+
+
+def test_every_force_off_is_the_plant_without_them_bit_for_bit(built, fmu_dir):
+    """The FMU built with the forces, its flags set off, equals the default (unforced) FMU and the core's
+    eq 9 plant bit for bit; the default FMU's forces default to off."""
+    setup, path, _ = built["degree2"]
+    values = {**plant_values(setup, rtol=1e-10), "srp.enabled": False, "tide.enabled": False,
+              "shadow.enabled": False}
+    core = _run(PlantComponent(setup.truth.base, setup.z0, setup.equilibrium, rtol=1e-10), n=5, h=100.0)
+    runs = []
+    for p in (path, fmu_dir / f"{PLANT}.fmu"):
+        with FMUPlant(p, values) as plant:
+            runs.append(_run(plant, n=5, h=100.0))
+    assert np.array_equal(runs[0], core) and np.array_equal(runs[1], core)
+    start = {v.name: v.start for v in read_model_description(str(fmu_dir / f"{PLANT}.fmu")).modelVariables}
+    assert [start[n] for n in ("srp.enabled", "tide.enabled", "shadow.enabled")] == ["false"] * 3
+
+
+def test_the_parameters_are_the_configs(built):
+    """Names from params.ENVIRONMENT_FIELDS, defaults the build config's, and fmpy validate clean."""
+    setup, path, native = built["degree2"]
+    want = environment_values(setup.config)
+    for p in (path, native):
+        assert validate_fmu(str(p)) == [], p
+        md = read_model_description(str(p))
+        variables = {v.name: v for v in md.modelVariables}
+        for name in ENVIRONMENT_NAMES:
+            v = variables[name]
+            assert v.causality == "parameter"
+            field = name.split("[")[0]
+            meaning = next(m for f, _, _, m in ENVIRONMENT_FIELDS if f == field)
+            assert meaning in v.description
+            start = v.start
+            if v.type == "Boolean":
+                assert start == ("true" if want[name] else "false")
+            else:
+                assert float(start) == want[name], name
+        assert variables["sun.semi_major_axis_au"].unit == "au" or variables["sun.semi_major_axis_au"].declaredType.unit == "au"
+        for name in SUN_INPUT_NAMES:
+            assert variables[name].causality == "input"
+
+
+def test_the_native_plant_refuses_a_force_in_one_line(built):
+    setup, _, native = built["degree2"]
+    with pytest.raises(ComponentError, match="srp.enabled: the native plant FMU does not have the forces"):
+        with FMUPlant(native, plant_values(setup)) as plant:
+            plant.do_step(0.0, 1.0)
