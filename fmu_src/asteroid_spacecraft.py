@@ -255,7 +255,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                         name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                         description=f"{text} (off by default)", getter=lambda name=name: self._p[name],
                         setter=lambda v, name=name: self._set_param("setBoolean", name, bool(v))))
-                elif field in ("sun.orbit", "sun.source"):
+                elif field == "sun.source":
                     self._param(name, slave_base.TypedInteger, text, min=0, max=1)
                 else:
                     rule = params.RULES[field]

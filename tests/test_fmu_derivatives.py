@@ -24,13 +24,14 @@ from fmpy.fmi1 import FMICallException
 
 from asteroid_hover.core.components import CONTROLLER_OUTPUT_NAMES, INPUT_NAMES, STATE_SCALE
 from asteroid_hover.core.dynamics import STATE_NAMES
+from asteroid_hover.core.fmu_parameters import SUN_INPUT_NAMES
 from asteroid_hover.core.params import Config
 from fmu_driver import Instance
 from test_fmu_structure import CONTROLLER, PLANT, _z_off
 
 INTERFACES = [(v, i) for v in (2, 3) for i in ("CoSimulation", "ModelExchange")]
-#: The inputs' scales for the difference steps: T [N m], F [N].
-INPUT_SCALE = np.array([0.3, 0.3, 0.3, 0.03, 0.03, 0.03])
+#: The inputs' scales for the difference steps: T [N m], F [N], the Sun's direction [-] and distance [m].
+INPUT_SCALE = dict(zip((*INPUT_NAMES, *SUN_INPUT_NAMES), (0.3, 0.3, 0.3, 0.03, 0.03, 0.03, 0.1, 0.1, 0.1, 1e9)))
 
 
 def _started(path, interface: str, values: dict, in_init: bool = False, states=None) -> Instance:
@@ -79,7 +80,7 @@ def _finite_differences(inst: Instance, unknowns: list[str], knowns: list[str]) 
     """Richardson's extrapolation of central differences with h and h/2 (error ~h^4 f^(5))."""
     out = np.zeros((len(unknowns), len(knowns)))
     for j, k in enumerate(knowns):
-        scale = INPUT_SCALE[INPUT_NAMES.index(k)] if k in INPUT_NAMES else STATE_SCALE[STATE_NAMES.index(k)]
+        scale = INPUT_SCALE[k] if k in INPUT_SCALE else STATE_SCALE[STATE_NAMES.index(k)]
         h = 1e-6 * scale
         out[:, j] = (4 * _central(inst, unknowns, k, h / 2) - _central(inst, unknowns, k, h)) / 3
     return out

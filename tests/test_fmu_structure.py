@@ -81,6 +81,8 @@ def _baselines(model: str, interface: str, config: Config) -> list[dict]:
                     for (n, v), s in zip(_z_off(config).items(), STATE_SCALE)}
         # axis -u and v (a perturbation of axis by 1 reaches v, -v): the v axis has an equilibrium
         # when c22 is small (the default body has none there)
+        # the Sun's parameters where each perturbation is valid (a Keplerian orbit, the pole off the ecliptic's)
+        offsets.update({"sun.eccentricity": 0.1, "sun.pole_latitude_deg": 45.0})
         return [offsets, {**offsets, "axis": 1, "c22": 1e-3}, {**offsets, "axis": 2, "c22": 1e-3},
                 {**offsets, "use_offsets": False, **explicit}]
     laws = (0, 1, 2) if interface == "ModelExchange" else (0, 1, 2, 3)

@@ -36,6 +36,7 @@ from asteroid_hover.core.components import (CONTROLLER_OUTPUT_NAMES, INPUT_NAMES
 from asteroid_hover.core.controllers import LAW_CODES, HoveringController
 from asteroid_hover.core.dynamics import STATE_NAMES, Model
 from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.fmu_parameters import SUN_INPUT_NAMES
 from asteroid_hover.fmu.build import fmu_env, variable_table_markdown
 from asteroid_hover.core.params import Config, Dissipation, InitialCondition, Shaping, Spacecraft, load_config
 from asteroid_hover.core.scenarios import initial_state
@@ -253,7 +254,7 @@ def test_interface_names_and_paper_defaults(fmus):
     blocks = ("Pi", "alpha", "beta", "gamma", "R", "P")
     for n in physical + [f"{b}0[{i}]" for b in blocks for i in (1, 2, 3)] + ["rtol", "max_step"]:
         assert plant[n].causality == "parameter", n
-    assert [n for n, v in plant.items() if v.causality == "input"] == list(INPUT_NAMES)
+    assert [n for n, v in plant.items() if v.causality == "input"] == [*INPUT_NAMES, *SUN_INPUT_NAMES]
     assert [n for n, v in plant.items() if v.causality == "output"] == list(PLANT_OUTPUT_NAMES)
     gains = ["eta2", "eta3", "eta6", "eta10", "eta11", "eta12"]
     for n in physical + gains + ["law", "eta13_base", "eta13_growth", "eta13_time", "epsilon", "max_torque",

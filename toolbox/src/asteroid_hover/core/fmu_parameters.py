@@ -156,9 +156,7 @@ def environment_values(config: Config) -> dict[str, Any]:
     for field, n, _, _ in ENVIRONMENT_FIELDS:
         section, key = field.split(".")
         x = getattr(getattr(config, section), key)
-        if key == "orbit":
-            x = SUN_ORBITS.index(x)
-        elif key == "source":
+        if key == "source":
             x = SUN_SOURCES.index(x)
         values.update({field: x} if n == 1 else {f"{field}[{i + 1}]": float(v) for i, v in enumerate(x)})
     axes = shadow_axes(config.with_(shadow=Shadow(enabled=True)))
@@ -172,18 +170,17 @@ def environment_sections(p: Mapping[str, Any]) -> dict[str, Any]:
 
     Raises ParameterError naming the parameter.
     """
-    orbit = int(check_value("sun.orbit", "fmu.sun_orbit", p["sun.orbit"]))
     source = int(check_value("sun.source", "fmu.sun_source", p["sun.source"]))
-    sun = Sun(orbit=SUN_ORBITS[orbit], source=SUN_SOURCES[source], **{
-        f.split(".")[1]: p[f] for f, _, _, _ in ENVIRONMENT_FIELDS if f.startswith("sun.") and f not in (
-            "sun.orbit", "sun.source")})
+    e = check_value("sun.eccentricity", "sun.eccentricity", p["sun.eccentricity"])
+    sun = Sun(orbit=SUN_ORBITS[e > 0.0], source=SUN_SOURCES[source], **{
+        f.split(".")[1]: p[f] for f, _, _, _ in ENVIRONMENT_FIELDS if f.startswith("sun.") and f != "sun.source"})
     srp = RadiationPressure(enabled=bool(p["srp.enabled"]), area_m2=p["srp.area_m2"],
                             reflectivity=p["srp.reflectivity"], flux_w_m2=p["srp.flux_w_m2"],
                             centre_of_pressure_m=[p[f"srp.centre_of_pressure_m[{i}]"] for i in (1, 2, 3)])
     shadow = Shadow(enabled=bool(p["shadow.enabled"]))
     axes = tuple(check_value(n, "fmu.shadow_semi_axes", p[n]) for n in SHADOW_AXES_NAMES)
-    if shadow.enabled and not srp.enabled:
-        raise ParameterError("shadow.enabled: the shadow acts on SRP only; turn srp.enabled on (or the shadow off)")
+    # the parameters are independent switches: the shadow acts on SRP only, and does nothing with it off
+    # (a config refuses that pair: core.environment.build.forced)
     return {"sun": sun, "srp": srp, "tide": Tide(enabled=bool(p["tide.enabled"])), "shadow": shadow,
             "shadow_axes": axes if shadow.enabled else None}
 

@@ -156,7 +156,6 @@ RULES: dict[str, Rule] = {r.field: r for r in (
     _rule("srp.reflectivity", 0.0, 2.0, False, "C_r"),
     _rule("srp.centre_of_pressure_m", -1e6, 1e6, False, "m"),
     _rule("srp.flux_w_m2", 0.0, 1e30, True, "W/m^2"),
-    _rule("fmu.sun_orbit", 0, 1, False, "0, 1 = circular, keplerian"),
     _rule("fmu.sun_source", 0, 1, False, "0, 1 = ephemeris, input"),
     _rule("fmu.shadow_semi_axes", 0.0, 1e10, True, "m"),
 )}
@@ -783,13 +782,13 @@ class Shadow:
 
 #: The keys of ``[sun]``, ``[srp]``, ``[tide]`` and ``[shadow]`` a plant takes as parameters (the plant
 #: FMUs by these names, a vector's entries as ``key[1]`` ...; :mod:`.fmu_parameters`): (field, size, unit,
-#: meaning).  The numbers' ranges are ``RULES[field]`` (the sections' checks above apply them); a
-#: choice is the index of its name (``orbit`` in :data:`SUN_ORBITS`, ``source`` in :data:`SUN_SOURCES`).
-#: ``shadow.model`` has one choice and is no parameter.
+#: meaning).  The numbers' ranges are ``RULES[field]`` (the sections' checks above apply them); the
+#: choice ``source`` is the index of its name in :data:`SUN_SOURCES`.  ``sun.orbit`` is no parameter: it
+#: is "circular" exactly when the eccentricity is 0 (the two give the same Sun); nor is
+#: ``shadow.model``, which has one choice.
 ENVIRONMENT_FIELDS: tuple[tuple[str, int, str, str], ...] = (
-    ("sun.orbit", 1, "-", "the asteroid's heliocentric orbit: 0 = circular, 1 = keplerian"),
     ("sun.semi_major_axis_au", 1, "AU", "a, the orbit's semi-major axis"),
-    ("sun.eccentricity", 1, "-", "e in [0, 1) (0 for circular)"),
+    ("sun.eccentricity", 1, "-", "e in [0, 1) (0: the circular orbit)"),
     ("sun.inclination_deg", 1, "deg", "i, the orbit's inclination (ecliptic J2000)"),
     ("sun.node_deg", 1, "deg", "Omega, the longitude of the ascending node (ecliptic J2000)"),
     ("sun.periapsis_deg", 1, "deg", "omega, the argument of perihelion"),

@@ -5,7 +5,8 @@
  *
  *   plant:      d z/d z = I (a state output is the state), d z/d u = 0;
  *               d derived/d z = ah_plant_outputs_jacobian, d derived/d u = 0;
- *               d der(z)/d z = ah_rhs_jacobian, d der(z)/d u = ah_rhs_input_jacobian.
+ *               d der(z)/d z = ah_rhs_jacobian, d der(z)/d u = ah_rhs_input_jacobian;
+ *               d (anything)/d (the Sun's inputs) = 0 (the native plant refuses the forces that read them).
  *   controller: d u/d z = (d sat/d u)(d law/d s + d law/d x d x0/d z), s = z the measurement;
  *               the d x0/d z term only for the robust law before its first step (its internal
  *               states x then start from the measurement, ah_robust_initial_state); 0 off the
@@ -19,7 +20,9 @@
 enum { NZ = 18, NU = 6, NX = AH_N_ROBUST_STATES };
 
 #ifdef AH_PLANT
-enum { NCOL = NZ + NU };   /* the knowns: the states, then the inputs T, F */
+/* the knowns: the states, then the inputs T, F, then one column of zeros: the other inputs (the Sun's,
+ * sun_direction, sun_distance), which no equation of the native plant reads (it refuses the forces) */
+enum { NCOL = NZ + NU + 1 };
 #else
 enum { NCOL = NZ };        /* the knowns: the measured state */
 #endif
@@ -41,6 +44,7 @@ static int column(const AhInstance *in, unsigned vr)
     int i = position(in->vr_z, NZ, vr);
 #ifdef AH_PLANT
     if (i < 0 && (i = position(in->vr_u, NU, vr)) >= 0) i += NZ;
+    if (i < 0 && vr < AH_NV && ah_variables[vr].causality == AH_CAUSALITY_INPUT) i = NZ + NU;
 #endif
     return i;
 }
