@@ -253,7 +253,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                 if field.endswith(".enabled"):
                     self.register_variable(Boolean(
                         name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-                        description=f"{text} (off by default)", getter=lambda name=name: self._p[name],
+                        description=text, getter=lambda name=name: self._p[name],
                         setter=lambda v, name=name: self._set_param("setBoolean", name, bool(v))))
                 elif field == "sun.source":
                     self._param(name, slave_base.TypedInteger, text, min=0, max=1)
@@ -264,7 +264,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         for i, name in enumerate(fmu_parameters.SHADOW_AXES_NAMES):
             self._param(name, TypedReal, f"[shadow] semi-axis {i + 1} of the body's ellipsoid casting the shadow "
                         "(the build config's: its [gravity] ellipsoid, or the sphere of asteroid.body_radius)",
-                        declared_type="Length", min=0.0)
+                        declared_type="Length", min=0.0, max=params.RULES["fmu.shadow_semi_axes"].high)
         for i, name in enumerate(fmu_parameters.SUN_INPUT_NAMES):
             text = (f"the unit vector to the Sun in the asteroid frame (u, v, w), component {i + 1}, held over the "
                     "step (used when sun.source = 1; normalised; zero or non-finite: the step is discarded)"

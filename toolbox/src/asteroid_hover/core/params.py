@@ -803,7 +803,7 @@ ENVIRONMENT_FIELDS: tuple[tuple[str, int, str, str], ...] = (
     ("srp.centre_of_pressure_m", 3, "m", "r_cp, body frame, from the centre of mass"),
     ("srp.flux_w_m2", 1, "W/m^2", "the solar flux at 1 AU"),
     ("tide.enabled", 1, "-", "the Sun's tidal acceleration and gravity-gradient torque"),
-    ("shadow.enabled", 1, "-", "the body's cylindrical shadow on SRP (needs srp.enabled)"),
+    ("shadow.enabled", 1, "-", "the body's cylindrical shadow on SRP (acts on SRP only)"),
 )
 
 
