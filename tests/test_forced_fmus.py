@@ -3,10 +3,10 @@
 
 The pythonfmu plant runs the core's :class:`~asteroid_hover.core.environment.plant.ForcedModel` (the
 same code as the Python engine): with the inputs held it equals the core's plant stepped alike bit for
-bit.  The independent path is the compiled engine's generated kernels (``ah_rhs_forced`` with
-``ah_sun_direction``, traced from the same core) integrated by scipy's DOP853: over 1e4 s at rtol
-1e-12 on both sides the two agree to their global errors, 1e-10 of the state scales (a wrong or
-missing force term is 1e-6 or more).  The native plants have the variables but refuse a force on.
+bit.  The independent path is the compiled engine (its fused loop with the environment, generated from
+the same core, with a controller whose output is identically 0): over 1e4 s at rtol 1e-12 on both sides
+the two agree to their global errors, 1e-10 of the state scales (a wrong or missing force term is 1e-6
+or more).  The native plants have the variables but refuse a force on.
 """
 
 from __future__ import annotations
@@ -17,12 +17,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
-from scipy.integrate import solve_ivp
 
 from asteroid_hover.compiled import library as L
 from asteroid_hover.core.components import STATE_SCALE, PlantComponent
 from asteroid_hover.core.environment.build import truth_config
-from asteroid_hover.core.environment.plant import ForcedModel
+from asteroid_hover.core.environment.plant import ForcedModel, HeldSun, TruthBatch
 from asteroid_hover.core.fmu_parameters import ENVIRONMENT_NAMES, SUN_INPUT_NAMES, environment_values, plant_values
 from asteroid_hover.core.params import ENVIRONMENT_FIELDS, InitialCondition, RadiationPressure, Sun, load_config
 from asteroid_hover.core.setup import Setup
@@ -30,6 +29,7 @@ from asteroid_hover.cosim.components import ComponentError, FMUPlant
 from asteroid_hover.fmu.build import build_fmus
 from asteroid_hover.fmu.native import build_native_fmus, native_paths
 from asteroid_hover.io import PAPER_CONFIG
+from asteroid_hover.sim.ensemble import run_closed_loop
 
 PLANT = "AsteroidSpacecraft"
 #: Bennu's Keplerian orbit and pole (as tests/test_forces_compiled.py): e = 0.2 exercises the Kepler solve.
@@ -67,9 +67,9 @@ def _scaled(a, b) -> float:
     return float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / STATE_SCALE))
 
 
-def _run(plant, n: int = STEPS, h: float = H, sun=None) -> np.ndarray:
-    """Step n times with U held (and the Sun inputs sun(t) at each step's start); the states."""
-    plant.set_inputs(U)
+def _run(plant, n: int = STEPS, h: float = H, sun=None, u=U) -> np.ndarray:
+    """Step n times with u held (and the Sun inputs sun(t) at each step's start); the states."""
+    plant.set_inputs(u)
     rows = []
     for k in range(n):
         if sun is not None:
@@ -80,56 +80,39 @@ def _run(plant, n: int = STEPS, h: float = H, sun=None) -> np.ndarray:
 
 
 def _compiled_run(setup: Setup) -> np.ndarray:
-    """The same run on the compiled engine's generated kernels (ah_sun_direction, ah_rhs_forced), scipy DOP853."""
-    lib = L.library()
-    if lib is None:
+    """The same run (u = 0) on the compiled engine: its fused loop with the environment (c/ah_forces.c), the
+    controller without shaping and dissipation (u identically 0), DOP853 at the same rtol."""
+    if L.library() is None:
         pytest.skip("no C compiler")
-    plant = setup.truth
-    env = np.array(plant.environment_data())
-    k = np.ascontiguousarray(L.model_constants(plant.base), dtype=float)
-    u = np.ascontiguousarray(U, dtype=float)
-    sun, dz = np.empty(4), np.empty(18)
-
-    def f(t, z):
-        lib.ah_sun_direction(L.pointer(env), t, L.pointer(sun))
-        lib.ah_rhs_forced(L.pointer(k), L.pointer(env), L.pointer(sun), L.pointer(np.ascontiguousarray(z)),
-                          L.pointer(u), L.pointer(dz))
-        return dz.copy()
-
-    times = H * np.arange(1, STEPS + 1)
-    sol = solve_ivp(f, (0.0, times[-1]), setup.z0, method="DOP853", rtol=RTOL, atol=RTOL * STATE_SCALE,
-                    t_eval=times)
-    assert sol.success
-    return sol.y.T
+    ctrl = setup.controller("none", shaping=False)
+    run = run_closed_loop(TruthBatch([setup.truth]), ctrl, setup.z0[None, :], STEPS * H, H, rtol=RTOL,
+                          keep_states=True, engine="compiled", method="dop853")
+    assert run.stats["engine"] == "compiled" and list(run.status) == ["ok"]
+    return run.z[1:, 0, :]
 
 
 @pytest.mark.parametrize("field", ["degree2", "ellipsoid"])
-def test_forced_pythonfmu_plant_is_the_core_and_the_compiled_kernels(built, field):
-    """SRP (offset centre of pressure), the tide and the shadow with a Keplerian Sun over 1e4 s: the
-    pythonfmu plant equals the core's ForcedModel bit for bit, and (degree 2) the compiled engine's
-    kernels to 1e-10 of the state scales; the forces are felt (the unforced run is 1e3 x farther)."""
+def test_forced_plants_agree_the_core_the_compiled_engine_and_the_pythonfmu_plant(built, field):
+    """SRP (offset centre of pressure), the tide and the shadow with a Keplerian Sun over 1e4 s (u = 0, 500 s
+    communication steps): the pythonfmu plant equals the core's ForcedModel bit for bit, the compiled engine
+    agrees to 1e-10 of the state scales, and the forces are felt (the run without them is 1e3 x farther)."""
     setup, path, _ = built[field]
     assert isinstance(setup.truth, ForcedModel)
-    core = _run(PlantComponent(setup.truth, setup.z0, setup.equilibrium, rtol=RTOL))
+    core = _run(PlantComponent(setup.truth, setup.z0, setup.equilibrium, rtol=RTOL), u=0 * U)
     values = plant_values(setup, rtol=RTOL)
     assert values["srp.enabled"] and values["tide.enabled"] and values["shadow.enabled"]
     with FMUPlant(path, values) as plant:
-        got = _run(plant)
+        got = _run(plant, u=0 * U)
     assert np.array_equal(got, core)
-    unforced = _run(PlantComponent(setup.truth.base, setup.z0, setup.equilibrium, rtol=RTOL))
-    if field == "degree2":
-        compiled = _compiled_run(setup)
-        assert _scaled(compiled, core) <= 1e-10, _scaled(compiled, core)
-        assert _scaled(unforced, core) > 1e3 * max(_scaled(compiled, core), 1e-13)
-    else:
-        assert _scaled(unforced, core) > 1e-7
+    compiled = _compiled_run(setup)
+    assert _scaled(compiled, core) <= 1e-10, _scaled(compiled, core)
+    unforced = _run(PlantComponent(setup.truth.base, setup.z0, setup.equilibrium, rtol=RTOL), u=0 * U)
+    assert _scaled(unforced, core) > 1e3 * max(_scaled(compiled, core), 1e-13)
 
 
 def test_the_sun_input_drives_the_plant(built):
     """sun.source = 1: the plant takes the Sun from sun_direction, sun_distance (asteroid frame) held over
     each step: driven by the core's own Sun it equals the core's plant with that Sun held, bit for bit."""
-    from asteroid_hover.core.environment.plant import HeldSun
-
     setup, path, _ = built["degree2"]
     truth = setup.truth
     held = HeldSun()
