@@ -77,8 +77,9 @@ def _import_package():
 
 
 _MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base", "gravity.serial",
-            "environment.ephemeris", "environment.plant")
-params, dynamics, integrator, components, fmu_parameters, slave_base, serial, ephemeris, plant = _import_package()
+            "environment.build", "environment.ephemeris", "environment.plant")
+(params, dynamics, integrator, components, fmu_parameters, slave_base, serial, build, ephemeris,
+ plant) = _import_package()
 try:
     slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
 except Exception:  # never let this stop the FMU from loading
@@ -116,8 +117,8 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                    "truth field (harmonics, ellipsoid, polyhedron) the FMU carries in resources/ (parameter "
                    "gravity_model; its reference z_e the parameters Pi_e ... P_e, the continued equilibrium "
                    "written at build); the forces beyond gravity of the config's [srp], [tide], [shadow] with the "
-                   "Sun of [sun] (parameters of the same names, off by default; the Sun from the orbit or the "
-                   "inputs sun_direction, sun_distance); inputs control torque T and force F, outputs the "
+                   "Sun of [sun] (parameters of the same names, defaults the build config's; the Sun from the "
+                   "orbit or the inputs sun_direction, sun_distance); inputs control torque T and force F, outputs the "
                    "18-component state and derived signals relative to a relative equilibrium z_e.")
     license = "MIT"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2e5, step_size=1.0)
@@ -332,25 +333,19 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         z0 = setup.z0
         if z0_only:
             return z0
-        model = self._forced(setup.model, fmu_parameters.environment_sections(p), float(p["omega"]))
+        model = self._forced(setup.model, config, fmu_parameters.environment_sections(p))
         rtol, max_step, min_step = float(p["rtol"]), float(p["max_step"]), float(p["min_step"])
         comp = components.PlantComponent(model, z0, setup.equilibrium, rtol=rtol,
                                          max_step=max_step if max_step > 0.0 else math.inf, min_step=min_step)
         comp.time = self._start_time
         return comp
 
-    def _forced(self, base, env, omega):
-        """``base`` with the forces of the parameters (itself with all off, as core.environment.build.forced):
-        the Sun from the orbit (sun.source = 0) or this instance's held inputs (plant.HeldSun)."""
-        self._held_sun = None
-        if not (env["srp"].enabled or env["tide"].enabled):
-            return base
-        if env["sun"].source == "input":
-            self._held_sun = plant.HeldSun()
-            sun = self._held_sun
-        else:
-            sun = ephemeris.Ephemeris(env["sun"], omega)
-        return plant.ForcedModel(base, sun, env["srp"], env["tide"], env["shadow_axes"])
+    def _forced(self, base, config, env):
+        """``base`` with the forces of the parameters (core.environment.build.forced): the Sun from the
+        orbit (sun.source = 0) or this instance's held inputs (sun.source = 1: plant.HeldSun)."""
+        self._held_sun = plant.HeldSun() if env["sun"].source == "input" else None
+        config = config.with_(sun=env["sun"], srp=env["srp"], tide=env["tide"], shadow=env["shadow"])
+        return build.forced(config, base, env["shadow_axes"], self._held_sun)
 
     # ----------------------------------------------------------------- FMI (hooks of SlaveBase)
     def _on_setup_experiment(self, start_time):

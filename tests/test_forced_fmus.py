@@ -179,7 +179,7 @@ def test_the_parameters_are_the_configs(built):
                 assert start == ("true" if want[name] else "false")
             else:
                 assert float(start) == want[name], name
-        assert variables["sun.semi_major_axis_au"].unit == "au" or variables["sun.semi_major_axis_au"].declaredType.unit == "au"
+        assert variables["sun.semi_major_axis_au"].declaredType.unit == "au"
         for name in SUN_INPUT_NAMES:
             assert variables[name].causality == "input"
 
@@ -188,4 +188,12 @@ def test_the_native_plant_refuses_a_force_in_one_line(built):
     setup, _, native = built["degree2"]
     with pytest.raises(ComponentError, match="srp.enabled: the native plant FMU does not have the forces"):
         with FMUPlant(native, plant_values(setup)) as plant:
+            plant.do_step(0.0, 1.0)
+
+
+def test_a_bad_force_parameter_is_refused_naming_it(built):
+    """The config's rule, with the config's message (params.RULES), through the pythonfmu plant."""
+    setup, path, _ = built["degree2"]
+    with pytest.raises(ComponentError, match=r"srp\.reflectivity: must be >= 0 and <= 2 \(C_r\), got 3"):
+        with FMUPlant(path, {**plant_values(setup), "srp.reflectivity": 3.0}) as plant:
             plant.do_step(0.0, 1.0)

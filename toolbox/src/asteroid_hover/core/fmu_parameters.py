@@ -40,10 +40,10 @@ from .params import (AXES, ENVIRONMENT_FIELDS, GAIN_INDICES, GRAVITY_MODELS, RUL
 from .scenarios import CASIMIR_TOLERANCE, initial_state
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES", "ENVIRONMENT_NAMES",
-           "ENVIRONMENT_TYPES", "SHADOW_AXES_NAMES", "SUN_INPUT_NAMES", "check_value", "check_parameters", "body_values", "reference_values",
-           "environment_values", "environment_sections", "plant_values", "field_setup", "controller_values", "body_config",
-           "controller_config"]
+__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES",
+           "ENVIRONMENT_NAMES", "ENVIRONMENT_TYPES", "SHADOW_AXES_NAMES", "SUN_INPUT_NAMES", "check_value",
+           "check_parameters", "body_values", "reference_values", "environment_values", "environment_sections",
+           "plant_values", "field_setup", "controller_values", "body_config", "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
@@ -166,7 +166,8 @@ def environment_values(config: Config) -> dict[str, Any]:
 
 def environment_sections(p: Mapping[str, Any]) -> dict[str, Any]:
     """``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` of the parameter values ``p`` (the inverse of
-    :func:`environment_values`; their checks are the config's) and ``shadow_axes`` (None with the shadow off).
+    :func:`environment_values`; their checks are the config's; the parameters are independent switches,
+    so the shadow, which acts on SRP only, is off with SRP off) and ``shadow_axes``.
 
     Raises ParameterError naming the parameter.
     """
@@ -177,12 +178,9 @@ def environment_sections(p: Mapping[str, Any]) -> dict[str, Any]:
     srp = RadiationPressure(enabled=bool(p["srp.enabled"]), area_m2=p["srp.area_m2"],
                             reflectivity=p["srp.reflectivity"], flux_w_m2=p["srp.flux_w_m2"],
                             centre_of_pressure_m=[p[f"srp.centre_of_pressure_m[{i}]"] for i in (1, 2, 3)])
-    shadow = Shadow(enabled=bool(p["shadow.enabled"]))
     axes = tuple(check_value(n, "fmu.shadow_semi_axes", p[n]) for n in SHADOW_AXES_NAMES)
-    # the parameters are independent switches: the shadow acts on SRP only, and does nothing with it off
-    # (a config refuses that pair: core.environment.build.forced)
-    return {"sun": sun, "srp": srp, "tide": Tide(enabled=bool(p["tide.enabled"])), "shadow": shadow,
-            "shadow_axes": axes if shadow.enabled else None}
+    return {"sun": sun, "srp": srp, "tide": Tide(enabled=bool(p["tide.enabled"])),
+            "shadow": Shadow(enabled=bool(p["shadow.enabled"]) and srp.enabled), "shadow_axes": axes}
 
 
 def reference_values(setup: Setup) -> dict[str, Any]:

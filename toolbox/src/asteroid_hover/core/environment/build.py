@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Sequence
+from typing import Any, Sequence
 
 from ..dynamics import Model
 from ..gravity.build import ellipsoid_axes, model_for
@@ -29,14 +29,20 @@ def shadow_axes(config: Config) -> tuple[float, float, float] | None:
     return tuple(float(a) for a in axes)
 
 
-def forced(config: Config, base: Model) -> Model | ForcedModel:
-    """``base`` with the config's forces beyond gravity (``base`` itself when they are off)."""
+def forced(config: Config, base: Model, axes: tuple[float, float, float] | None = None,
+           sun: Any = None) -> Model | ForcedModel:
+    """``base`` with the config's forces beyond gravity (``base`` itself when they are off).
+
+    ``axes``: the ellipsoid casting ``[shadow]`` (default :func:`shadow_axes`); ``sun``: where the Sun is
+    (default the ephemeris of ``[sun]``; the plant FMU's held inputs: :class:`.plant.HeldSun`).
+    """
     if not config.forces:
         if config.shadow.enabled:
             raise ParameterError("shadow.enabled: the shadow acts on SRP only; turn [srp] on (or the shadow off)")
         return base
-    return ForcedModel(base, Ephemeris(config.sun, config.asteroid.omega), config.srp, config.tide,
-                       shadow_axes(config))
+    axes = shadow_axes(config) if axes is None or not config.shadow.enabled else axes
+    return ForcedModel(base, Ephemeris(config.sun, config.asteroid.omega) if sun is None else sun, config.srp,
+                       config.tide, axes)
 
 
 def truth_plant(config: Config) -> Model | ForcedModel:
