@@ -216,14 +216,15 @@ static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, si
  * sample; the automatic choice may hand the interval to RODAS4 again: ah_stiff_choice_restart).  After a
  * jump RODAS4 starts from its proposed step, at most AH_RESTART_GROWTH times the first step it took after
  * the previous jump (the inputs jump again as they did then: the step proposed at the end of a quiet
- * interval, up to the interval, would be rejected three times on the noisy paper-law cases).  DOP853
- * starts from its proposed step, as the Python ensemble does (the cap measured no faster there). */
+ * interval, up to the interval, would be rejected three times on the noisy paper-law cases), and without
+ * the memory of Gustafsson's prediction: the error's trend over the last steps before the jump says
+ * nothing about the steps after it (kept, it cut the second step after each jump fivefold: 3.5 % more
+ * steps on the noisy paper-law cases).  DOP853 starts from its proposed step, as the Python ensemble does
+ * (the cap measured no faster there). */
 static void restart(Methods *m, double t, const double *y, AhLoopResult *r)
 {
-    if (m->dop.on_step && ah_stiff_choice_restart(&m->choice)) {
-        r->switches = m->choice.switches;
-        m->ros.r.h_prev = m->ros.r.err_prev = NAN;
-    }
+    if (m->dop.on_step && ah_stiff_choice_restart(&m->choice)) r->switches = m->choice.switches;
+    m->ros.r.h_prev = m->ros.r.err_prev = NAN;
     if (isfinite(m->ros.h_first)) m->ros.r.h = fmin(m->ros.r.h, AH_RESTART_GROWTH * m->ros.h_first);
     ah_dop853_dense_start(&m->dop, t, y, m->ny);
     ah_rosenbrock_dense_start(&m->ros, t, y, m->ny);
