@@ -9,7 +9,7 @@ is called through ctypes (:mod:`stiff_lib`) and through the engine itself (``run
   analysis.linear.controller_jacobian) to round-off, and the composed closed-loop Jacobian
   equals central differences of the generated right-hand side for every law, with the
   actuator limits inactive and active, with and without the sensors.
-* RODAS4 has order 4, solves Van der Pol (mu = 1e3) and Robertson as scipy's Radau does, and
+* RODAS4 has order 4 (a quadrature state, solved outside the LU, too), solves Van der Pol (mu = 1e3) and Robertson as scipy's Radau does, and
   stops with clear messages on its budgets.
 * On the paper's law in the Monte Carlo setting (2 % asteroid and spacecraft errors, the
   actuator limits) it matches scipy's LSODA on the Python closed loop over a stretch where
@@ -205,6 +205,26 @@ def test_rosenbrock_has_order_four(lib):
         errors.append(abs(r["Y"][-1, 0] - np.exp(np.sin(2.0))))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 3.8) & (orders < 4.2)), orders
+
+
+def test_rosenbrock_quadrature_states_keep_their_invariant(lib):
+    """A trailing state that feeds no other (a quadrature, as the effort integrals: J's last
+    column is zero) is solved from the other stages, not through the LU: y' = cos(t) y with
+    q' = cos(t) y has the linear invariant q - y = -1, which a Rosenbrock method keeps exactly;
+    with fixed steps (as above) it holds to round-off (128 steps of a few ulps: 1e-13) and q
+    has order four like y."""
+    ode = S.Ode(2, lambda t, y: [np.cos(t) * y[0], np.cos(t) * y[0]],
+                lambda t, y: [[np.cos(t), 0.0], [np.cos(t), 0.0]])
+    errors = []
+    for h in (2.0 ** -5, 2.0 ** -6):
+        s = S.rosenbrock(lib, 2, 0.5, np.array([1e10, 1e10]), max_step=h)
+        s.h = h
+        r = S.integrate_grid(lib, ode.ode, np.array([1.0, 0.0]), np.array([0.0, 2.0]), s)
+        assert r["status"] == "ok" and r["nreject"] == 0
+        y, q = r["Y"][-1]
+        assert abs(q - (y - 1.0)) <= 1e-13
+        errors.append(abs(q - (np.exp(np.sin(2.0)) - 1.0)))
+    assert 3.8 < np.log2(errors[0] / errors[1]) < 4.2, errors
 
 
 def _vdp():

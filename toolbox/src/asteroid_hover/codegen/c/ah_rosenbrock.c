@@ -35,49 +35,62 @@ int ah_rosenbrock_init(AhRosenbrock *s, int n, double rtol, const double *atol, 
     return 0;
 }
 
-/* In-place LU with partial pivoting of a (n x n, row-major): 0, or -1 when singular. */
-static int lu_factor(double *a, int n, int *piv)
+/* In-place LU with partial pivoting of the leading m x m block of a (row stride n): 0, or -1 when
+ * singular. */
+static int lu_factor(double *a, int m, int n, int *piv)
 {
-    for (int c = 0; c < n; c++) {
+    for (int c = 0; c < m; c++) {
         int p = c;
         double best = fabs(a[c * n + c]);
-        for (int r = c + 1; r < n; r++) {
+        for (int r = c + 1; r < m; r++) {
             if (fabs(a[r * n + c]) > best) { best = fabs(a[r * n + c]); p = r; }
         }
         if (!(best > 0.0) || !isfinite(best)) return -1;
         piv[c] = p;
         if (p != c) {
-            for (int j = 0; j < n; j++) { double tmp = a[c * n + j]; a[c * n + j] = a[p * n + j]; a[p * n + j] = tmp; }
+            for (int j = 0; j < m; j++) { double tmp = a[c * n + j]; a[c * n + j] = a[p * n + j]; a[p * n + j] = tmp; }
         }
         double inv = 1.0 / a[c * n + c];
-        for (int r = c + 1; r < n; r++) {
+        for (int r = c + 1; r < m; r++) {
             double f = a[r * n + c] * inv;
             a[r * n + c] = f;
-            if (f != 0.0) for (int j = c + 1; j < n; j++) a[r * n + j] -= f * a[c * n + j];
+            if (f != 0.0) for (int j = c + 1; j < m; j++) a[r * n + j] -= f * a[c * n + j];
         }
     }
     return 0;
 }
 
-static void lu_solve(const double *a, int n, const int *piv, double *b)
+static void lu_solve(const double *a, int m, int n, const int *piv, double *b)
 {
-    for (int c = 0; c < n; c++) {
+    for (int c = 0; c < m; c++) {
         if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
     }
     /* Each row's sum in a register, its terms in the order that leaves the value just solved for
      * (b[i - 1], b[i + 1]) last: the other terms are summed while it is computed (the back
      * substitution in the opposite order waited on each division: about 30 % of the C time of a
      * Monte Carlo case with noise). */
-    for (int i = 1; i < n; i++) {
+    for (int i = 1; i < m; i++) {
         double acc = b[i];
         for (int j = 0; j < i; j++) acc -= a[i * n + j] * b[j];
         b[i] = acc;
     }
-    for (int i = n - 1; i >= 0; i--) {
+    for (int i = m - 1; i >= 0; i--) {
         double acc = b[i];
-        for (int j = n - 1; j > i; j--) acc -= a[i * n + j] * b[j];
+        for (int j = m - 1; j > i; j--) acc -= a[i * n + j] * b[j];
         b[i] = acc / a[i * n + i];
     }
+}
+
+/* The number of leading states the others do not feed: n less the trailing columns of J that are
+ * all zero (quadratures, such as the effort integrals). */
+static int fed(const double *J, int n)
+{
+    int m = n;
+    while (m > 1) {
+        for (int i = 0; i < n; i++) if (J[i * n + m - 1] != 0.0) return m;
+        m--;
+    }
+    return m;
 }
 
 static double rms_scaled(const double *x, const double *scale, int n)
@@ -154,8 +167,9 @@ static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const d
     if (n < 1 || n > NMAX) return INFINITY; /* the arrays' bound (ah_rosenbrock_init rejects any other n) */
     for (int i = 0; i < n * n; i++) W[i] = -J[i];
     for (int i = 0; i < n; i++) W[i * n + i] += 1.0 / (AH_ROS_GAMMA * h);
+    const int m = fed(J, n);    /* W = [[W11, 0], [W21, I / (gamma h)]]: LU of W11 only */
     count->ndecomp += 1;
-    if (lu_factor(W, n, piv) != 0) return INFINITY;
+    if (lu_factor(W, m, n, piv) != 0) return INFINITY;
     for (int st = 0; st < NS; st++) {
         if (st == 0) {
             memcpy(rhs, f0, sizeof(double) * (size_t)n);
@@ -173,7 +187,12 @@ static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const d
             for (int j = 0; j < st; j++) acc += ah_ros_c[st * NS + j] * u[j][c];
             rhs[c] += acc / h + h * ah_ros_d[st] * fx[c];
         }
-        lu_solve(W, n, piv, rhs);
+        lu_solve(W, m, n, piv, rhs);
+        for (int i = m; i < n; i++) {
+            double acc = rhs[i];
+            for (int j = 0; j < m; j++) acc -= W[i * n + j] * rhs[j];
+            rhs[i] = acc * (AH_ROS_GAMMA * h);
+        }
         memcpy(u[st], rhs, sizeof(double) * (size_t)n);
     }
     for (int c = 0; c < n; c++) {
