@@ -145,3 +145,30 @@ def test_report_truth_section():
     assert "Truth environment" in text and "max \\|Floquet multiplier\\|" in text and "floquet: monodromy" in text
     # no truth environment: no section (the paper's report is unchanged)
     assert Setup.from_config(CFG).truth is None
+
+
+def test_bennu_escape_of_the_paper_gains_is_held_by_the_transported_gains():
+    """Sample 7 of the seed-1 Monte Carlo at Bennu (26 m insertion error, 17 m of it outward), on the
+    design model itself (no model error, no noise, no SRP): the robust law with eq 66's shaping leaves
+    (|R - R_e| beyond 1 km: the escapes of docs/studies.md), with Bennu's transported shaping it holds
+    the point within the success bounds (5 m, 1 deg) after 1e5 s.  The limits 0.2 N m and 2 N bind in
+    both; lifting them does not save eq 66's gains (docs/control_laws.md section 6.7)."""
+    from asteroid_hover.io import config_path
+    from asteroid_hover.sim.ensemble import PlantBatch, run_closed_loop
+    from asteroid_hover.studies.montecarlo import dispersed
+
+    cfg = load_config(config_path("bennu"))
+    p = {k: 0.0 if k.endswith("_err") else v for k, v in draw_sample(Dispersion(), 1, 7).items()}
+    spec = dict(epsilon=None, max_torque=0.2, max_force=2.0, around="initial")
+    worst = {}
+    for name, shaping in (("eq66", CFG.shaping), ("transported", cfg.shaping)):
+        setup = Setup.from_config(replace(cfg, shaping=shaping))
+        ctrl, z_nom = nominal_controller(setup, spec, "robust")
+        plant, z0 = dispersed(setup.config, setup.model, z_nom, p)
+        res = run_closed_loop(PlantBatch([plant]), ctrl, z0[None], 1.5e5, 500.0, rtol=1e-8, engine="compiled",
+                              max_steps=10**7)
+        assert res.status[0] == "ok"
+        late = res.t >= 1e5
+        worst[name] = (np.max(res.position_error[0][late]), np.max(res.attitude_error_deg[0][late]))
+    assert worst["eq66"][0] > 1e3
+    assert worst["transported"][0] < 5.0 and worst["transported"][1] < 1.0

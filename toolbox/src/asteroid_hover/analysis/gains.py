@@ -31,6 +31,11 @@ in some of them, e.g. D_v along the normal).
 
 *Robust-law gains.*  :func:`recommend_robust_gains`: the damping gains above for the body, the
 observers by a rule from the resulting slowest decay rate (:data:`OBSERVER_SPEEDUP`).
+
+*Shaping gains transported to another body.*  :func:`transported_shaping_gains`: eta10, eta11,
+eta12 such that the shaped translational stiffness of F_C (eq 36: H_F's R block plus W_RR, eqs
+45-48), per axis in units of m omega_T^2, is the reference design's (the paper's eq 66 at its
+asteroid).  The attitude gains stay the reference's.
 """
 
 from __future__ import annotations
@@ -46,12 +51,12 @@ from ..core.dynamics import Model, hat
 from ..core.equilibrium import Equilibrium
 from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
 from ..core.setup import Setup
-from .energy_casimir import REQUIRED_SIGNS, analyse
+from .energy_casimir import REQUIRED_SIGNS, analyse, hessian_F
 from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_jacobian, spectrum_bounds
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",
-           "RobustRecommendation", "recommend_robust_gains"]
+           "RobustRecommendation", "recommend_robust_gains", "transported_shaping_gains"]
 
 # GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
 # config has a zero gain) come from params.
@@ -354,3 +359,44 @@ def recommend_robust_gains(analysis: Any, **kwargs: Any) -> RobustRecommendation
     omega_n = OBSERVER_SPEEDUP * d.slowest_decay_rate
     return RobustRecommendation(d, _round_sig(2.0 * omega_n), _round_sig(omega_n ** 2),
                                 _round_sig(d.slowest_decay_rate))
+
+
+def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
+    """The shaping gains of ``reference`` (its config's W, diagonal: eqs 45-48) carried to the body of
+    ``setup`` by dimensional similarity of the translational loop (three significant digits).
+
+    Per axis i of R (the body frame's u, v, w at z_e), the shaped stiffness k_i = H_F[R_i, R_i] + eta_(10+i)
+    (eq 36: F_C = F + Delta V, H_F the Hessian of eq 12 with the equilibrium's Casimir multipliers)
+    is set to the reference's k_i in units of m omega_T^2 (the rotating frame's own stiffness; 1/omega_T
+    is the hover's time scale): eta_(10+i) = kappa_i m omega_T^2 - H_F[R_i, R_i] with
+    kappa_i = k_i^ref / (m omega_T^2)^ref.  At the reference body this returns its own gains.  The
+    attitude gains (eta2, eta3, eta6) are the reference's: they are ~1e-6 of H_F's attitude entries at
+    the paper's asteroid and at Bennu, and scaling them by 10 either way changed none of Bennu's escapes
+    (docs/control_laws.md section 6.7).
+
+    Parameters
+    ----------
+    setup : Setup
+        The body to design for (its model, equilibrium and config).
+    reference : Setup
+        The design to transport (the paper's eq 66 at its asteroid: ``Setup.load(PAPER_CONFIG)``).
+
+    Returns
+    -------
+    Shaping
+        The reference's W with eta10, eta11, eta12 replaced.
+    """
+    def stiffness(s: Setup) -> tuple[np.ndarray, float]:
+        H = hessian_F(s.model, s.equilibrium)
+        return np.diag(H)[12:15], s.model.m * s.model.omega ** 2
+
+    W_ref = np.asarray(reference.config.shaping.W)
+    if np.count_nonzero(W_ref - np.diag(np.diag(W_ref))):
+        raise ValueError("transported_shaping_gains: the reference's W must be diagonal (eqs 45-48)")
+    h_ref, unit_ref = stiffness(reference)
+    h, unit = stiffness(setup)
+    kappa = (h_ref + np.diag(W_ref)[9:12]) / unit_ref
+    W = W_ref.copy()
+    for i in range(3):
+        W[9 + i, 9 + i] = _round_sig(float(kappa[i] * unit - h[i]))
+    return Shaping(W)
