@@ -334,9 +334,9 @@ def test_damp_gives_the_reduced_poles_with_their_frequency_and_damping_ratio(la,
 
 def test_shaping_gains_transported_to_bennu_are_the_presets():
     """transported_shaping_gains (docs/control_laws.md section 6.7): at the paper's asteroid it gives back
-    eq 66; Bennu's preset carries its output, whose shaped translational stiffness H_F[R, R] + W_RR per
-    axis, in units of m omega_T^2, is the paper's (to the three digits of the rounding); Bennu is then
-    energy-Casimir stable."""
+    eq 66; Bennu's preset carries its output, whose shaped stiffness H_F[j, j] + eta along each gain's
+    coordinate, in units of m omega_T^2 (times |R_e|^2 for the attitude), is the paper's (to the three
+    digits of the rounding); Bennu is then energy-Casimir stable."""
     from asteroid_hover.analysis.energy_casimir import analyse, hessian_F
     from asteroid_hover.analysis.gains import transported_shaping_gains
     from asteroid_hover.core.setup import Setup
@@ -346,14 +346,16 @@ def test_shaping_gains_transported_to_bennu_are_the_presets():
     assert np.array_equal(transported_shaping_gains(paper, paper).W, paper.config.shaping.W)
     got = transported_shaping_gains(bennu, paper)
     assert np.array_equal(got.W, bennu.config.shaping.W)
-    assert (np.diag(got.W)[9:12] > np.diag(paper.config.shaping.W)[9:12]).all()   # stiffer at Bennu
+    j = np.flatnonzero(np.diag(paper.config.shaping.W))
+    assert np.array_equal(np.flatnonzero(np.diag(got.W)), j) and np.count_nonzero(got.W) == j.size
 
-    def stiffness(s, W):
-        return np.diag(hessian_F(s.model, s.equilibrium))[12:15] + np.diag(W)[9:12]
+    def scaled_stiffness(s, W):
+        unit = s.model.m * s.model.omega ** 2 * np.where(j < 9, s.z_e[12:15] @ s.z_e[12:15], 1.0)
+        return (np.diag(hessian_F(s.model, s.equilibrium))[3:15][j] + np.diag(W)[j]) / unit, unit
 
-    unit = bennu.model.m * bennu.model.omega ** 2
-    target = stiffness(paper, paper.config.shaping.W) / (paper.model.m * paper.model.omega ** 2) * unit
-    eta = np.diag(got.W)[9:12]
-    rounding = 0.5 * 10.0 ** (np.floor(np.log10(eta)) - 2)      # half a unit of the third digit
-    assert np.all(np.abs(stiffness(bennu, got.W) - target) <= rounding * (1 + 1e-9))
+    k_paper, _ = scaled_stiffness(paper, paper.config.shaping.W)
+    k_bennu, unit = scaled_stiffness(bennu, got.W)
+    eta = np.diag(got.W)[j]
+    rounding = 0.5 * 10.0 ** (np.floor(np.log10(eta)) - 2) / unit     # half a unit of the third digit
+    assert np.all(np.abs(k_bennu - k_paper) <= rounding * (1 + 1e-9))
     assert analyse(bennu.model, bennu.equilibrium, got).stable

@@ -32,10 +32,10 @@ in some of them, e.g. D_v along the normal).
 *Robust-law gains.*  :func:`recommend_robust_gains`: the damping gains above for the body, the
 observers by a rule from the resulting slowest decay rate (:data:`OBSERVER_SPEEDUP`).
 
-*Shaping gains transported to another body.*  :func:`transported_shaping_gains`: eta10, eta11,
-eta12 such that the shaped translational stiffness of F_C (eq 36: H_F's R block plus W_RR, eqs
-45-48), per axis in units of m omega_T^2, is the reference design's (the paper's eq 66 at its
-asteroid).  The attitude gains stay the reference's.
+*Shaping gains transported to another body.*  :func:`transported_shaping_gains`: each of the
+reference design's gains (the paper's eq 66 at its asteroid) such that the shaped stiffness of F_C
+(eq 36: H_F's diagonal plus W, eqs 45-48) along its coordinate, in the body's own unit (m omega_T^2,
+times |R_e|^2 for the attitude), is the reference's.
 """
 
 from __future__ import annotations
@@ -363,16 +363,16 @@ def recommend_robust_gains(analysis: Any, **kwargs: Any) -> RobustRecommendation
 
 def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
     """The shaping gains of ``reference`` (its config's W, diagonal: eqs 45-48) carried to the body of
-    ``setup`` by dimensional similarity of the translational loop (three significant digits).
+    ``setup`` by dimensional similarity (three significant digits).
 
-    Per axis i of R (the body frame's u, v, w at z_e), the shaped stiffness k_i = H_F[R_i, R_i] + eta_(10+i)
-    (eq 36: F_C = F + Delta V, H_F the Hessian of eq 12 with the equilibrium's Casimir multipliers)
-    is set to the reference's k_i in units of m omega_T^2 (the rotating frame's own stiffness; 1/omega_T
-    is the hover's time scale): eta_(10+i) = kappa_i m omega_T^2 - H_F[R_i, R_i] with
-    kappa_i = k_i^ref / (m omega_T^2)^ref.  At the reference body this returns its own gains.  The
-    attitude gains (eta2, eta3, eta6) are the reference's: they are ~1e-6 of H_F's attitude entries at
-    the paper's asteroid and at Bennu, and scaling them by 10 either way changed none of Bennu's escapes
-    (docs/control_laws.md section 6.7).
+    For each gain the reference sets (its nonzero diagonal entries: eq 66's eta2, eta3, eta6, eta10,
+    eta11, eta12), the shaped stiffness k = H_F[j, j] + eta along its coordinate j of z (eq 36:
+    F_C = F + Delta V; H_F the Hessian of eq 12 with the equilibrium's Casimir multipliers) is set to
+    the reference's in the body's own unit: eta = kappa u - H_F[j, j], kappa = k_ref / u_ref.  The hover's
+    time scale is 1/omega_T, so u = m omega_T^2 for the position R (N/m) and u = m omega_T^2 |R_e|^2
+    for the direction cosines alpha, beta, gamma (N m: the orbital angular stiffness, which H_F's gamma
+    entries equal to a few per cent at the paper's asteroid and at Bennu).  At the reference body this
+    returns its own gains.
 
     Parameters
     ----------
@@ -384,19 +384,19 @@ def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
     Returns
     -------
     Shaping
-        The reference's W with eta10, eta11, eta12 replaced.
+        The reference's W with its nonzero entries replaced.
     """
-    def stiffness(s: Setup) -> tuple[np.ndarray, float]:
-        H = hessian_F(s.model, s.equilibrium)
-        return np.diag(H)[12:15], s.model.m * s.model.omega ** 2
+    def stiffness(s: Setup) -> tuple[np.ndarray, np.ndarray]:
+        unit = s.model.m * s.model.omega ** 2
+        r2 = float(np.dot(s.z_e[12:15], s.z_e[12:15]))
+        return np.diag(hessian_F(s.model, s.equilibrium))[3:15], np.r_[[unit * r2] * 9, [unit] * 3]
 
     W_ref = np.asarray(reference.config.shaping.W)
     if np.count_nonzero(W_ref - np.diag(np.diag(W_ref))):
         raise ValueError("transported_shaping_gains: the reference's W must be diagonal (eqs 45-48)")
-    h_ref, unit_ref = stiffness(reference)
-    h, unit = stiffness(setup)
-    kappa = (h_ref + np.diag(W_ref)[9:12]) / unit_ref
-    W = W_ref.copy()
-    for i in range(3):
-        W[9 + i, 9 + i] = _round_sig(float(kappa[i] * unit - h[i]))
+    (h_ref, u_ref), (h, u) = stiffness(reference), stiffness(setup)
+    eta_ref = np.diag(W_ref)
+    W = np.zeros((12, 12))
+    for j in np.flatnonzero(eta_ref):
+        W[j, j] = _round_sig(float((h_ref[j] + eta_ref[j]) / u_ref[j] * u[j] - h[j]))
     return Shaping(W)
