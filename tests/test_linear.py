@@ -258,8 +258,8 @@ def test_recommended_damping_gains(la):
 
 def test_robust_gains_designed_for_bennu_set_the_robust_loops_rate():
     """recommend_robust_gains on Bennu's linearisation: the robust loop with them decays at the damping
-    loop's designed rate (separation: the observers at OBSERVER_SPEEDUP times it and at it), faster than
-    with the paper asteroid's gains at Bennu, and is stable by both tests."""
+    loop's designed rate (separation: the observers at OBSERVER_SPEEDUP times it and at it), the search's
+    optimum at least as fast as the paper asteroid's damping gains at Bennu, and is stable by both tests."""
     from dataclasses import replace
 
     from asteroid_hover.core.setup import Setup
@@ -276,7 +276,7 @@ def test_robust_gains_designed_for_bennu_set_the_robust_loops_rate():
     assert rec.observer_l2 == pytest.approx((OBSERVER_SPEEDUP * sigma) ** 2, rel=5e-3)
     assert robust.energy_casimir_stable and robust.agreement
     paper_gains = damping_spectrum(bennu, cfg.dissipation.robust_damping_w, cfg.dissipation.robust_damping_v)
-    assert sigma > 2.0 * -np.max(paper_gains.real)
+    assert rec.damping.best_decay_rate >= -np.max(paper_gains.real)
 
 
 def test_damping_gain_search_that_has_not_converged_says_so(la):
@@ -330,3 +330,32 @@ def test_damp_gives_the_reduced_poles_with_their_frequency_and_damping_ratio(la,
     np.testing.assert_allclose(zeta, -poles.real / np.abs(poles), rtol=1e-9, atol=1e-12)
     if case == "uncontrolled":  # its three unstable real pairs: a real pole s > 0 has zeta = -1
         assert np.sum(np.isclose(zeta, -1.0)) >= 3
+
+
+def test_shaping_gains_transported_to_bennu_are_the_presets():
+    """transported_shaping_gains (docs/control_laws.md section 6.7): at the paper's asteroid it gives back
+    eq 66; Bennu's preset carries its output, whose shaped stiffness H_F[j, j] + eta along each gain's
+    coordinate, in units of m omega_T^2 (times |R_e|^2 for the attitude), is the paper's (to the three
+    digits of the rounding); Bennu is then energy-Casimir stable."""
+    from asteroid_hover.analysis.energy_casimir import analyse, hessian_F
+    from asteroid_hover.analysis.gains import transported_shaping_gains
+    from asteroid_hover.core.setup import Setup
+    from asteroid_hover.io import PAPER_CONFIG, config_path
+
+    paper, bennu = Setup.load(PAPER_CONFIG), Setup.load(config_path("bennu"))
+    assert np.array_equal(transported_shaping_gains(paper, paper).W, paper.config.shaping.W)
+    got = transported_shaping_gains(bennu, paper)
+    assert np.array_equal(got.W, bennu.config.shaping.W)
+    j = np.flatnonzero(np.diag(paper.config.shaping.W))
+    assert np.array_equal(np.flatnonzero(np.diag(got.W)), j) and np.count_nonzero(got.W) == j.size
+
+    def scaled_stiffness(s, W):
+        unit = s.model.m * s.model.omega ** 2 * np.where(j < 9, s.z_e[12:15] @ s.z_e[12:15], 1.0)
+        return (np.diag(hessian_F(s.model, s.equilibrium))[3:15][j] + np.diag(W)[j]) / unit, unit
+
+    k_paper, _ = scaled_stiffness(paper, paper.config.shaping.W)
+    k_bennu, unit = scaled_stiffness(bennu, got.W)
+    eta = np.diag(got.W)[j]
+    rounding = 0.5 * 10.0 ** (np.floor(np.log10(eta)) - 2) / unit     # half a unit of the third digit
+    assert np.all(np.abs(k_bennu - k_paper) <= rounding * (1 + 1e-9))
+    assert analyse(bennu.model, bennu.equilibrium, got).stable

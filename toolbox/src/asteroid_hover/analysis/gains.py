@@ -31,6 +31,11 @@ in some of them, e.g. D_v along the normal).
 
 *Robust-law gains.*  :func:`recommend_robust_gains`: the damping gains above for the body, the
 observers by a rule from the resulting slowest decay rate (:data:`OBSERVER_SPEEDUP`).
+
+*Shaping gains transported to another body.*  :func:`transported_shaping_gains`: each of the
+reference design's gains (the paper's eq 66 at its asteroid) such that the shaped stiffness of F_C
+(eq 36: H_F's diagonal plus W, eqs 45-48) along its coordinate, in the body's own unit (m omega_T^2,
+times |R_e|^2 for the attitude), is the reference's.
 """
 
 from __future__ import annotations
@@ -46,12 +51,12 @@ from ..core.dynamics import Model, hat
 from ..core.equilibrium import Equilibrium
 from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
 from ..core.setup import Setup
-from .energy_casimir import REQUIRED_SIGNS, analyse
+from .energy_casimir import REQUIRED_SIGNS, analyse, hessian_F
 from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_jacobian, spectrum_bounds
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",
-           "RobustRecommendation", "recommend_robust_gains"]
+           "RobustRecommendation", "recommend_robust_gains", "transported_shaping_gains"]
 
 # GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
 # config has a zero gain) come from params.
@@ -354,3 +359,44 @@ def recommend_robust_gains(analysis: Any, **kwargs: Any) -> RobustRecommendation
     omega_n = OBSERVER_SPEEDUP * d.slowest_decay_rate
     return RobustRecommendation(d, _round_sig(2.0 * omega_n), _round_sig(omega_n ** 2),
                                 _round_sig(d.slowest_decay_rate))
+
+
+def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
+    """The shaping gains of ``reference`` (its config's W, diagonal: eqs 45-48) carried to the body of
+    ``setup`` by dimensional similarity (three significant digits).
+
+    For each gain the reference sets (its nonzero diagonal entries: eq 66's eta2, eta3, eta6, eta10,
+    eta11, eta12), the shaped stiffness k = H_F[j, j] + eta along its coordinate j of z (eq 36:
+    F_C = F + Delta V; H_F the Hessian of eq 12 with the equilibrium's Casimir multipliers) is set to
+    the reference's in the body's own unit: eta = kappa u - H_F[j, j], kappa = k_ref / u_ref.  The hover's
+    time scale is 1/omega_T, so u = m omega_T^2 for the position R (N/m) and u = m omega_T^2 |R_e|^2
+    for the direction cosines alpha, beta, gamma (N m: the orbital angular stiffness, which H_F's gamma
+    entries equal to a few per cent at the paper's asteroid and at Bennu).  At the reference body this
+    returns its own gains.
+
+    Parameters
+    ----------
+    setup : Setup
+        The body to design for (its model, equilibrium and config).
+    reference : Setup
+        The design to transport (the paper's eq 66 at its asteroid: ``Setup.load(PAPER_CONFIG)``).
+
+    Returns
+    -------
+    Shaping
+        The reference's W with its nonzero entries replaced.
+    """
+    def stiffness(s: Setup) -> tuple[np.ndarray, np.ndarray]:
+        unit = s.model.m * s.model.omega ** 2
+        r2 = float(np.dot(s.z_e[12:15], s.z_e[12:15]))
+        return np.diag(hessian_F(s.model, s.equilibrium))[3:15], np.r_[[unit * r2] * 9, [unit] * 3]
+
+    W_ref = np.asarray(reference.config.shaping.W)
+    if np.count_nonzero(W_ref - np.diag(np.diag(W_ref))):
+        raise ValueError("transported_shaping_gains: the reference's W must be diagonal (eqs 45-48)")
+    (h_ref, u_ref), (h, u) = stiffness(reference), stiffness(setup)
+    eta_ref = np.diag(W_ref)
+    W = np.zeros((12, 12))
+    for j in np.flatnonzero(eta_ref):
+        W[j, j] = _round_sig(float((h_ref[j] + eta_ref[j]) / u_ref[j] * u[j] - h[j]))
+    return Shaping(W)
