@@ -160,6 +160,27 @@ def test_resume_after_interruption_skips_finished_cases(tmp_path):
         run_study(Study("resume", echo_chunk, cases, context={"sleep_s": 0.0}), tmp_path, backend="serial")
 
 
+def test_ctrl_c_in_a_local_study_leaves_no_pool_thread_or_worker(tmp_path):
+    """Ctrl-C (here raised by the record callback, in the main thread, as a signal's is) stops
+    the pool before it propagates: no worker process and no pool manager thread outlive it. A
+    manager thread still running at exit closes its wake-up pipe while the interpreter's exit
+    handler writes to it ("Bad file descriptor" after Ctrl-C, CPython gh-125451)."""
+    import multiprocessing
+    import threading
+
+    before = set(threading.enumerate())
+    study = Study("ctrl-c", echo_chunk, [{"x": float(i), "sleep_s": 0.2} for i in range(40)], chunk_size=1)
+
+    def ctrl_c(rec):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(study, tmp_path, backend="local", workers=2, progress=False, on_record=ctrl_c)
+    assert len(load_records(tmp_path / "results.jsonl")) >= 1
+    assert not [t for t in threading.enumerate() if t not in before and t.is_alive() and not t.daemon]
+    assert not multiprocessing.active_children()
+
+
 def test_a_chunks_records_share_one_fsync(tmp_path, monkeypatch):
     """Each record is one line of results.jsonl, and the records of a chunk, arriving together,
     are synced together: one fsync of the store per chunk (at 5 ms a sync, one per case bounded a

@@ -31,7 +31,7 @@ PACKAGE = ROOT / "toolbox" / "src" / "asteroid_hover"
 #: The tests that exercise each module, in-process and fast (a module's own test file first).
 #: ``-k`` deselects the tests that start subprocesses or take long.
 TESTS: dict[str, list[str]] = {
-    "core/params.py": ["tests/test_params.py", "tests/test_faults.py", "-k", "not ctrl_c and not pool_workers"],
+    "core/params.py": ["tests/test_params.py", "tests/test_faults.py", "-k", "not ctrl_c and not pool_workers and not disk_full and not killed_run"],
     "core/dynamics.py": ["tests/test_dynamics.py", "tests/test_conservation.py", "tests/test_equilibrium.py"],
     "core/equilibrium.py": ["tests/test_equilibrium.py", "tests/test_params.py"],
     "core/controllers.py": ["tests/test_controllers.py", "tests/test_robust.py"],

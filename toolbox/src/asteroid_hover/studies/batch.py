@@ -695,13 +695,12 @@ def _run_local(study: Study, chunks: list, n_workers: int, take: Callable, max_r
             # (ProcessPoolExecutor has no public way to stop running workers before Python 3.14)
             for proc in list((getattr(pool, "_processes", None) or {}).values()):
                 proc.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            # Its manager thread closes its wake-up pipe as it ends; joined here, it cannot race
-            # the interpreter's exit handler writing to that pipe ("Exception ignored in
-            # threading ... Bad file descriptor" after Ctrl-C, about 1 run in 25).
-            manager = getattr(pool, "_executor_manager_thread", None)
-            if manager is not None:
-                manager.join(timeout=10)
+            # Wait for the pool's manager thread (it sees the workers gone, fails their futures and
+            # ends): it closes its wake-up pipe as it ends, and one still running at exit races the
+            # interpreter's exit handler, which writes to that pipe without a lock ("Bad file
+            # descriptor" after Ctrl-C, about 1 run in 30 on Python 3.11; CPython gh-125451 gave the pipe its own lock).
+            # shutdown(wait=False) would drop the pool's reference to that thread unjoined.
+            pool.shutdown(wait=True, cancel_futures=True)
             raise
         pool.shutdown(wait=not broken, cancel_futures=True)
         if broken:
