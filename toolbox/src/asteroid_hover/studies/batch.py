@@ -698,8 +698,8 @@ def _run_local(study: Study, chunks: list, n_workers: int, take: Callable, max_r
             # Wait for the pool's manager thread (it sees the workers gone, fails their futures and
             # ends): it closes its wake-up pipe as it ends, and one still running at exit races the
             # interpreter's exit handler, which writes to that pipe without a lock ("Bad file
-            # descriptor" after Ctrl-C, about 1 run in 30 on Python 3.11; CPython gh-125451 gave the pipe its own lock).
-            # shutdown(wait=False) would drop the pool's reference to that thread unjoined.
+            # descriptor" after Ctrl-C, about 1 run in 30 on Python 3.11; CPython gh-125451 gave
+            # the pipe its own lock). shutdown(wait=False) would drop the thread unjoined.
             pool.shutdown(wait=True, cancel_futures=True)
             raise
         pool.shutdown(wait=not broken, cancel_futures=True)
