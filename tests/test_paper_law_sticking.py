@@ -29,11 +29,12 @@ def test_paper_law_rests_where_static_forces_are_below_the_friction_bound() -> N
     assert np.linalg.norm(m._relative_velocity(*c)) < d.epsilon * m.omega * float(setup.equilibrium.R_e)
     assert res.position_error[-1] > 1.0 and res.attitude_error_deg[-1] > 1.0
     assert res.energy_error[-1] > 0.0
-    static = np.array(m._eq9(*c, *ctl.shaping_components(c)))         # plant + shaping only
+    shaping = np.array(ctl.shaping_components(c))
+    static = np.array(m._eq9(*c, *shaping))                            # plant + shaping only
     static_T, static_F = np.linalg.norm(static[0:3]), np.linalg.norm(static[15:18])
     dis = np.array(ctl.dissipation_components(t, c))
     # The dissipation balances what would move the loop (eq 9's Pi and P rates are linear in u) ...
-    whole = np.array(m._eq9(*c, *(np.array(ctl.shaping_components(c)) + dis)))
+    whole = np.array(m._eq9(*c, *(shaping + dis)))
     assert np.linalg.norm(whole[0:3]) < 1e-3 * static_T
     assert np.linalg.norm(whole[15:18]) < 1e-3 * static_F
     # ... and it can: the static torque and force are inside the friction's bound.
