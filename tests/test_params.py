@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -232,3 +233,132 @@ def test_docstrings_name_every_dissipation_law():
             assert f'"{law}"' in doc, (obj.__name__, law)
         assert "integral action" not in doc, obj.__name__
     assert "observer" in Dissipation.__doc__ and "observer" in HoveringController.__doc__
+
+
+# ------------------------------------------------------------------ [gravity] and the design config
+def _with_gravity(base: dict[str, Any], **section: Any) -> dict[str, Any]:
+    """A deep copy of ``base`` with ``[gravity]`` replaced by ``section`` (the paper's has a density)."""
+    data = copy.deepcopy(base)
+    data["gravity"] = section
+    return data
+
+
+_GRAVITY_INVALID = [
+    ({"model": "sphere"}, ["gravity.model", "one of", "'sphere'"]),
+    ({"model": "ellipsoid", "density": 2000.0, "inertia_term": "half"},
+     ["gravity.inertia_term", "'full' or 'point_mass'", "'half'"]),
+    ({"inertia_term": "full"}, ["gravity.inertia_term", "degree2 is eq 7", "model harmonics"]),
+    ({"model": "ellipsoid", "semi_axes": [300.0, 200.0, 0.0]}, ["gravity.semi_axes[3]", "> 0", "got 0"]),
+    ({"model": "ellipsoid", "semi_axes": [300.0, 200.0]}, ["gravity.semi_axes", "3 numbers"]),
+    ({"model": "ellipsoid", "density": -1.0}, ["gravity.density", "> 0"]),
+    ({"model": "ellipsoid", "density": 2000.0, "semi_axes": [3.0, 2.0, 1.0]}, ["gravity.density", "not both"]),
+    ({"shape_unit": 0.0}, ["gravity.shape_unit", "> 0"]),
+    ({"degree": 0}, ["gravity.degree", "integer 1..40", "got 0"]),
+    ({"degree": 41}, ["gravity.degree", "integer 1..40", "got 41"]),
+    ({"degree": True}, ["gravity.degree", "integer 1..40", "got True"]),  # a TOML boolean is no integer
+    ({"degree": 2.0}, ["gravity.degree", "integer 1..40", "got 2.0"]),
+    ({"mesh_frequency": 0}, ["gravity.mesh_frequency", "integer 1..400", "got 0"]),
+    ({"mesh_frequency": 401}, ["gravity.mesh_frequency", "integer 1..400", "got 401"]),
+    ({"model": "harmonics", "coefficients": 3}, ["gravity.coefficients", "a path", "got 3"]),
+    ({"model": "polyhedron", "shape": ["a.obj"]}, ["gravity.shape", "a path"]),
+    ({"model": "harmonics"}, ["gravity.model", "harmonics needs coefficients"]),
+    ({"model": "ellipsoid"}, ["gravity.model", "ellipsoid needs semi_axes or density"]),
+    ({"model": "polyhedron"}, ["gravity.model", "polyhedron needs shape"]),
+]
+
+
+@pytest.mark.parametrize(("changes", "words"), _GRAVITY_INVALID,
+                         ids=[f"gravity-{i}-{'-'.join(c)}" for i, (c, _) in enumerate(_GRAVITY_INVALID)])
+def test_invalid_gravity_sections_name_the_field(paper_dict: dict[str, Any], changes: dict[str, Any],
+                                                 words: list[str]) -> None:
+    with pytest.raises(ParameterError) as info:
+        config_from_dict(_with_gravity(paper_dict, **changes))
+    for word in words:
+        assert word in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("changes", [
+    {"degree": 1}, {"degree": 40}, {"mesh_frequency": 1}, {"mesh_frequency": 400},   # the rules' bounds
+    {"model": "harmonics", "density": 2000.0, "inertia_term": "full"},
+    {"model": "harmonics", "density": 2000.0, "inertia_term": "point_mass"},
+    {"model": "ellipsoid", "semi_axes": [300.0, 200.0, 1e-9]},
+    {"model": "polyhedron", "shape": "mesh.obj", "shape_unit": 1000.0},
+], ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
+def test_valid_gravity_sections_are_kept(paper_dict: dict[str, Any], changes: dict[str, Any]) -> None:
+    gravity = config_from_dict(_with_gravity(paper_dict, **changes)).gravity
+    for key, value in changes.items():
+        got = getattr(gravity, key)
+        assert (got == tuple(value) if isinstance(value, list) else got == value or key == "shape"), key
+    assert gravity.inertia == ("point_mass" if gravity.model == "degree2" else changes.get("inertia_term", "full"))
+
+
+def test_gravity_paths_are_taken_from_the_config_files_folder(tmp_path: Path, monkeypatch) -> None:
+    """Relative ``coefficients`` and ``shape`` paths: from the config file's folder when the config
+    is a file, from the working folder otherwise; absolute ones as they are."""
+    sub = tmp_path / "configs"
+    sub.mkdir()
+    path = sub / "field.toml"
+    absolute = str(tmp_path / "elsewhere" / "mesh.obj")
+    path.write_text(f'[gravity]\nmodel = "harmonics"\ncoefficients = "data/f.gfc"\nshape = "{absolute}"\n')
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    cfg = load_config(path)
+    assert cfg.source == str(path)
+    assert cfg.gravity.coefficients == str(sub / "data" / "f.gfc")
+    assert cfg.gravity.shape == absolute
+    from_dict = config_from_dict(tomllib.loads(path.read_text()))
+    assert from_dict.gravity.coefficients == str(work / "data" / "f.gfc") and from_dict.source == "<dict>"
+
+
+def test_the_design_config_is_the_design_field_without_the_other_forces(paper_dict: dict[str, Any]) -> None:
+    """``design_config``: ``[gravity]`` with ``[design] gravity``'s model and no SRP, tide or shadow
+    (the rest of the config unchanged); the config itself when it has no force beyond its design field."""
+    from asteroid_hover.core.params import Design, RadiationPressure, Shadow, Tide
+
+    paper = config_from_dict(paper_dict)
+    assert paper.design_config() is paper
+    ellipsoid = config_from_dict(_with_gravity(paper_dict, model="ellipsoid", density=2000.0, inertia_term="full"))
+    assert ellipsoid.design_config() is ellipsoid   # truth and design agree: no [design] gravity
+    own = ellipsoid.with_(design=Design(gravity="ellipsoid"))
+    assert own.design_config() is own
+    truth = ellipsoid.with_(srp=RadiationPressure(enabled=True, area_m2=7.0), tide=Tide(enabled=True),
+                            shadow=Shadow(enabled=True), design=Design(gravity="degree2"))
+    design = truth.design_config()
+    assert design.gravity == replace(ellipsoid.gravity, model="degree2", inertia_term=None)
+    assert (design.srp, design.tide, design.shadow, design.design) == (RadiationPressure(), Tide(), Shadow(), Design())
+    assert not design.forces
+    for section in ("asteroid", "spacecraft", "equilibrium", "shaping", "dissipation", "initial", "sun", "source"):
+        assert getattr(design, section) == getattr(truth, section), section
+    forces_only = paper.with_(tide=Tide(enabled=True))   # the same field, a force beyond it
+    assert forces_only.design_config().gravity == paper.gravity and not forces_only.design_config().forces
+    lacking = config_from_dict(_with_gravity(paper_dict)).with_(design=Design(gravity="harmonics"))  # no file, no body
+    with pytest.raises(ParameterError, match=r"^design.gravity harmonics: gravity.model: harmonics needs"):
+        lacking.design_config()
+
+
+def test_shown_bounds_what_an_error_message_echoes() -> None:
+    from asteroid_hover.core.params import shown
+
+    assert shown("x" * 78) == repr("x" * 78)                      # 80 characters: shown whole
+    long = "x" * 79                                               # 81: cut to 60 and sized
+    assert shown(long) == repr(long)[:60] + "... (a str of 79 items)"
+    assert shown(2 ** 200) == "an integer of 201 bits" and shown(2 ** 199) == repr(2 ** 199)
+    big = slice(10 ** 30, 10 ** 30, 10 ** 30)                       # no length: its repr's
+    assert shown(big) == repr(big)[:60] + f"... ({len(repr(big))} characters)"
+
+
+def test_shaping_eta_reads_the_diagonal() -> None:
+    W = np.diag(np.arange(1.0, 13.0))
+    W[0, 1] = W[1, 0] = 99.0
+    shaping = Shaping(W)
+    assert [shaping.eta(k) for k in range(1, 13)] == list(np.arange(1.0, 13.0))
+
+
+def test_matrix_fields_name_the_row(paper_dict: dict[str, Any]) -> None:
+    with pytest.raises(ParameterError, match=r"shaping.W_aa\[2\]\[3\]: must be finite"):
+        config_from_dict(_modified(paper_dict, "shaping", W_aa=[[1.0, 0, 0], [0, 1.0, float("nan")], [0, 0, 1.0]],
+                                   eta2=None, eta3=None))
+    for bad in ([[1.0] * 3] * 2, 5):
+        with pytest.raises(ParameterError, match=r"shaping.W_aa: must be a 3x3 list of lists, got "):
+            config_from_dict(_modified(paper_dict, "shaping", W_aa=bad, eta2=None, eta3=None))
