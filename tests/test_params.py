@@ -145,6 +145,42 @@ _INVALID = [
     ("dissipation", {"observer_l2": 1e9}, ["dissipation.observer_l2", "<= 1e+06"]),
     ("dissipation", {"dob_force": -1e-4}, ["dissipation.dob_force", "> 0"]),
     ("initial", {"state": [0.0] * 17}, ["initial.state", "18"]),
+    ("initial", {"state": [0.0] * 17 + [float("nan")]}, ["initial.state[18]", "finite"]),
+    ("initial", {"rate_scale": float("inf")}, ["initial.rate_scale", "finite"]),
+    ("dissipation", {"eta13_growth": 0.0}, ["dissipation.eta13_growth", "> 0"]),
+    ("dissipation", {"eta13_time": 0.0}, ["dissipation.eta13_time", "> 0"]),
+    ("dissipation", {"epsilon": -1e-9}, ["dissipation.epsilon", ">= 0"]),
+    ("dissipation", {"law": 1}, ["dissipation.law", "one of", "got 1"]),
+    ("equilibrium", {"axis": 2}, ["equilibrium.axis", "one of", "got 2"]),
+    ("equilibrium", {"root": 1.5}, ["equilibrium.root", "integer", "got 1.5"]),
+    ("spacecraft", {"sigma_x": "0.4"}, ["spacecraft.sigma_x", "number"]),
+    ("spacecraft", {"sigma_y": float("nan")}, ["spacecraft.sigma_y", "finite"]),
+    ("spacecraft", {"mass": "5t"}, ["spacecraft.mass", "number"]),
+    ("shaping", {"W_ab": [[1.0, 0.0, float("inf")], [0.0] * 3, [0.0] * 3]}, ["shaping.W_ab[1][3]", "finite"]),
+    ("shaping", {"eta10": -2e15}, ["shaping.W (largest |entry|)", "within +-1e+15", "got 2e+15"]),
+    # the truth environment's sections (docs/environment.md)
+    ("sun", {"orbit": "elliptic"}, ["sun.orbit", "one of", "'elliptic'"]),
+    ("sun", {"source": "spice"}, ["sun.source", "'ephemeris' or 'input'", "'spice'"]),
+    ("sun", {"semi_major_axis_au": 0.0}, ["sun.semi_major_axis_au", "> 0"]),
+    ("sun", {"orbit": "keplerian", "eccentricity": 1.0}, ["sun.eccentricity", "[0, 1)", "got 1"]),
+    ("sun", {"orbit": "keplerian", "eccentricity": -1e-9}, ["sun.eccentricity", "[0, 1)"]),
+    ("sun", {"eccentricity": 0.1}, ["sun.eccentricity", "circular orbit has 0", "keplerian"]),
+    ("sun", {"eccentricity": "0"}, ["sun.eccentricity", "number"]),
+    ("sun", {"node_deg": float("nan")}, ["sun.node_deg", "finite"]),
+    ("sun", {"pole_latitude_deg": 90.5}, ["sun.pole_latitude_deg", "[-90, 90]", "got 90.5"]),
+    ("sun", {"pole_latitude_deg": -90.5}, ["sun.pole_latitude_deg", "[-90, 90]"]),
+    ("sun", {"pole_latitude_deg": "north"}, ["sun.pole_latitude_deg", "number"]),
+    ("srp", {"enabled": 1}, ["srp.enabled", "true or false"]),
+    ("srp", {"area_m2": 0.0}, ["srp.area_m2", "> 0"]),
+    ("srp", {"reflectivity": 2.01}, ["srp.reflectivity", "[0, 2]", "got 2.01"]),
+    ("srp", {"reflectivity": -0.01}, ["srp.reflectivity", "[0, 2]"]),
+    ("srp", {"reflectivity": "white"}, ["srp.reflectivity", "number"]),
+    ("srp", {"centre_of_pressure_m": [0.0, 0.0]}, ["srp.centre_of_pressure_m", "3 numbers"]),
+    ("srp", {"flux_w_m2": -1361.0}, ["srp.flux_w_m2", "> 0"]),
+    ("tide", {"enabled": "yes"}, ["tide.enabled", "true or false"]),
+    ("shadow", {"enabled": 0}, ["shadow.enabled", "true or false"]),
+    ("shadow", {"model": "cone"}, ["shadow.model"]),
+    ("design", {"gravity": "point"}, ["design.gravity", "one of", "'point'"]),
 ]
 
 
@@ -362,3 +398,55 @@ def test_matrix_fields_name_the_row(paper_dict: dict[str, Any]) -> None:
     for bad in ([[1.0] * 3] * 2, 5):
         with pytest.raises(ParameterError, match=r"shaping.W_aa: must be a 3x3 list of lists, got "):
             config_from_dict(_modified(paper_dict, "shaping", W_aa=bad, eta2=None, eta3=None))
+
+
+def test_environment_sections_accept_their_rules_bounds(paper_dict: dict[str, Any]) -> None:
+    cfg = config_from_dict({**paper_dict, "sun": {"orbit": "keplerian", "eccentricity": 0.0, "pole_latitude_deg": -90},
+                            "srp": {"enabled": True, "reflectivity": 0, "area_m2": 3, "flux_w_m2": 1000,
+                                    "centre_of_pressure_m": [1, 2, 3]},
+                            "tide": {"enabled": True}, "shadow": {"enabled": True}, "design": {"gravity": "degree2"}})
+    assert (cfg.sun.eccentricity, cfg.sun.pole_latitude_deg) == (0.0, -90.0)
+    assert (cfg.srp.enabled, cfg.srp.reflectivity, cfg.srp.area_m2, cfg.srp.flux_w_m2) == (True, 0.0, 3.0, 1000.0)
+    assert cfg.srp.centre_of_pressure_m == (1.0, 2.0, 3.0) and cfg.tide.enabled and cfg.shadow.enabled
+    assert cfg.design.gravity == "degree2"
+    high = config_from_dict({**paper_dict, "sun": {"orbit": "keplerian", "eccentricity": 0.999,
+                                                   "pole_latitude_deg": 90.0, "source": "input"},
+                             "srp": {"reflectivity": 2.0}})
+    assert (high.sun.eccentricity, high.sun.pole_latitude_deg, high.sun.source) == (0.999, 90.0, "input")
+    assert high.srp.reflectivity == 2.0 and not high.srp.enabled
+
+
+def test_every_W_block_sits_where_eq_39_puts_it(paper_dict: dict[str, Any]) -> None:
+    """Each of the ten blocks of eq 39, given distinct entries: W_xy in the (y, x) block (rows y,
+    columns x; the attitude a, b, g then the position R), its transpose in (x, y)."""
+    rows = {"W_aa": (0, 0), "W_bb": (3, 3), "W_gg": (6, 6), "W_RR": (9, 9), "W_ab": (3, 0), "W_ag": (6, 0),
+            "W_bg": (6, 3), "W_aR": (9, 0), "W_bR": (9, 3), "W_gR": (9, 6)}
+    rng = np.random.default_rng(39)
+    blocks = {}
+    for name in rows:
+        M = rng.uniform(1.0, 2.0, (3, 3))
+        blocks[name] = (M + M.T) if name[2] == name[3] else M
+    data = copy.deepcopy(paper_dict)
+    data["shaping"] = {name: M.tolist() for name, M in blocks.items()}
+    W = config_from_dict(data).shaping.W
+    for name, (r, c) in rows.items():
+        np.testing.assert_array_equal(W[r:r + 3, c:c + 3], blocks[name], err_msg=name)
+        np.testing.assert_array_equal(W[c:c + 3, r:r + 3], blocks[name].T, err_msg=name)
+
+
+def test_inertia_errors_name_the_moment(paper_dict: dict[str, Any]) -> None:
+    base = _modified(paper_dict, "spacecraft", sigma_x=None, sigma_y=None, ixx_per_mass=None)
+    for i, name in enumerate(("Ixx", "Iyy", "Izz")):
+        inertia = [3.0, 4.0, 5.0]
+        inertia[i] = 0.0
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia: {name} must be > 0, got 0.0"):
+            config_from_dict(_modified(base, "spacecraft", inertia=inertia))
+        inertia[i] = 1e-13                          # positive, below the rule's bound
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia\[{i + 1}\] \({name}\): must be >= 1e-12"):
+            config_from_dict(_modified(base, "spacecraft", inertia=inertia))
+        inertia = [1.0, 1.0, 1.0]
+        inertia[i] = 2.0 + 1e-9                     # beyond the sum of the other two
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia: violates the triangle inequality.*{name}"):
+            config_from_dict(_modified(base, "spacecraft", inertia=inertia))
+    with pytest.raises(ParameterError, match=r"^spacecraft.mass \* ixx_per_mass \(= Ixx, eq 64\)"):
+        config_from_dict(_modified(paper_dict, "spacecraft", mass=1e-6, ixx_per_mass=1e-12))
