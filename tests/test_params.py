@@ -450,3 +450,23 @@ def test_inertia_errors_name_the_moment(paper_dict: dict[str, Any]) -> None:
             config_from_dict(_modified(base, "spacecraft", inertia=inertia))
     with pytest.raises(ParameterError, match=r"^spacecraft.mass \* ixx_per_mass \(= Ixx, eq 64\)"):
         config_from_dict(_modified(paper_dict, "spacecraft", mass=1e-6, ixx_per_mass=1e-12))
+
+
+def test_every_rule_at_its_bounds() -> None:
+    """Each range rule of :data:`RULES` at its bounds: a closed bound passes, an open one fails,
+    the next double beyond either fails, a NaN fails; a failing value's error names the field and
+    states the rule."""
+    from asteroid_hover.core.params import RULES
+
+    for field_, rule in RULES.items():
+        assert rule.field == field_
+        assert rule.passes(rule.low) is (not rule.low_open), field_
+        assert rule.passes(rule.high) is (not rule.high_open), field_
+        assert rule.passes(0.5 * (rule.low + rule.high)), field_
+        for outside in (np.nextafter(rule.low, -np.inf), np.nextafter(rule.high, np.inf), np.nan):
+            assert not rule.passes(outside), (field_, outside)
+        with pytest.raises(ParameterError) as info:
+            rule.check(np.nextafter(rule.high, np.inf))
+        assert str(info.value).startswith(f"{field_}: must be {rule.message}, got "), str(info.value)
+        with pytest.raises(ParameterError, match=r"^x\[2\]: must be "):
+            rule.check(np.nan, "x[2]")
