@@ -323,3 +323,41 @@ def test_the_eq7_dispersion_refuses_a_truth_config(paper_setup):
             r"\(--truth srp,tide\); the dispersed plants here are eq 7's$")
     with pytest.raises(ParameterError, match=rule):
         dispersed(truth_config(cfg, parse_truth("srp"), "degree2"), setup.model, setup.z_e, p)
+
+
+def test_wilson_interval_ends_are_exact_for_every_n():
+    """No successes: the lower end is 0 exactly; all successes: the upper end is 1 exactly
+    (the formula gives them only up to round-off)."""
+    for n in range(1, 200):
+        assert wilson_interval(0, n)[0] == 0.0 and wilson_interval(n, n)[1] == 1.0, n
+        lo, hi = wilson_interval(1, n)
+        assert 0.0 <= lo < hi <= 1.0
+
+
+def test_a_samples_draws_are_independent_across_keys():
+    """Over 2000 samples the draws of different keys are uncorrelated (|r| within 5 standard
+    errors, 1/sqrt(n)): each key has its own draw, not one draw for all."""
+    n = 2000
+    for dist in ("normal", "uniform"):
+        x = np.array([list(draw_sample(Dispersion(distribution=dist), 11, i).values()) for i in range(n)])
+        r = np.corrcoef(x, rowvar=False)
+        off = r[~np.eye(len(_DRAW_KEYS), dtype=bool)]
+        assert np.all(np.abs(off) < 5.0 / math.sqrt(n)), (dist, float(np.abs(off).max()))
+
+
+def test_the_default_dispersion_limit_is_a_closed_bound():
+    Dispersion(c20=1e3, c22=1e3)
+    for field in ("c20", "c22"):
+        with pytest.raises(StudySpecError, match=rf"^monte-carlo: dispersion {field} must be <= 1000 "):
+            Dispersion(**{field: float(np.nextafter(1e3, np.inf))})
+
+
+def test_the_monte_carlo_refuses_a_truth_field_naming_it():
+    from asteroid_hover.core.params import ParameterError, load_config
+    from asteroid_hover.io import config_path
+
+    paper = load_config(config_path("paper"))
+    truth = paper.with_(gravity=replace(paper.gravity, model="ellipsoid"))
+    with pytest.raises(ParameterError, match=r"^gravity.model: the Monte Carlo disperses the degree-2 field "
+                                             r"\(eq 7\) only, got ellipsoid"):
+        dispersed(truth, None, np.zeros(18), draw_sample(Dispersion(), 1, 0))
