@@ -470,3 +470,33 @@ def test_every_rule_at_its_bounds() -> None:
         assert str(info.value).startswith(f"{field_}: must be {rule.message}, got "), str(info.value)
         with pytest.raises(ParameterError, match=r"^x\[2\]: must be "):
             rule.check(np.nan, "x[2]")
+
+
+def test_read_toml_limits_at_their_bounds(tmp_path: Path) -> None:
+    """A parameter file's limits (``read_toml``), each at its bound: the size (MAX_CONFIG_BYTES
+    read, one more refused), the nesting depth (MAX_CONFIG_DEPTH, one more refused), a UTF-8
+    byte-order mark skipped; every refusal names the file and the rule."""
+    from asteroid_hover.core.params import MAX_CONFIG_BYTES, MAX_CONFIG_DEPTH, read_toml
+
+    path = tmp_path / "p.toml"
+    body = b'x = 1\n'
+    path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body) - 1) + b"\n")
+    assert read_toml(path) == {"x": 1}
+    path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body)) + b"\n")
+    with pytest.raises(ParameterError, match=rf"^{path}: 1,000,001 bytes, more than a parameter file's limit of 1,000,000$"):
+        read_toml(path)
+    path.write_bytes(b"\xef\xbb\xbfx = 2\n")
+    assert read_toml(path) == {"x": 2}
+    # a key's table is one level, each array one more: depth = 1 + arrays
+    path.write_text("x = " + "[" * (MAX_CONFIG_DEPTH - 1) + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")
+    assert read_toml(path)["x"] is not None
+    path.write_text("[t]\nx = " + "[" * (MAX_CONFIG_DEPTH - 1) + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")
+    with pytest.raises(ParameterError, match=rf"^{path}: tables and arrays nested more than {MAX_CONFIG_DEPTH} deep"):
+        read_toml(path)
+    path.write_bytes(b"x = '\xff'\n")
+    with pytest.raises(ParameterError, match=rf"^{path}: not UTF-8 text \(byte 5: "):
+        read_toml(path)
+    with pytest.raises(ParameterError, match=rf"^{tmp_path}: not a regular file"):
+        read_toml(tmp_path)
+    with pytest.raises(ParameterError, match=rf"^{tmp_path / 'none.toml'}: cannot read \(No such file"):
+        read_toml(tmp_path / "none.toml")
