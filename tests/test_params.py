@@ -190,6 +190,7 @@ def test_invalid_values_name_the_field(paper_dict: dict[str, Any], section: str,
                                        changes: dict[str, Any], words: list[str]) -> None:
     with pytest.raises(ParameterError) as info:
         config_from_dict(_modified(paper_dict, section, **changes))
+    assert str(info.value).startswith(words[0]) and "\n" not in str(info.value), str(info.value)
     for word in words:
         assert word in str(info.value)
 
@@ -289,10 +290,10 @@ _GRAVITY_INVALID = [
     ({"model": "ellipsoid", "density": -1.0}, ["gravity.density", "> 0"]),
     ({"model": "ellipsoid", "density": 2000.0, "semi_axes": [3.0, 2.0, 1.0]}, ["gravity.density", "not both"]),
     ({"shape_unit": 0.0}, ["gravity.shape_unit", "> 0"]),
-    ({"degree": 0}, ["gravity.degree", "integer 1..40", "got 0"]),
-    ({"degree": 41}, ["gravity.degree", "integer 1..40", "got 41"]),
-    ({"degree": True}, ["gravity.degree", "integer 1..40", "got True"]),  # a TOML boolean is no integer
-    ({"degree": 2.0}, ["gravity.degree", "integer 1..40", "got 2.0"]),
+    ({"degree": 0}, ["gravity.degree", "integer 1..40, got 0"]),
+    ({"degree": 41}, ["gravity.degree", "integer 1..40, got 41"]),
+    ({"degree": True}, ["gravity.degree", "integer 1..40, got True"]),  # a TOML boolean is no integer
+    ({"degree": 2.0}, ["gravity.degree", "integer 1..40, got 2.0"]),
     ({"mesh_frequency": 0}, ["gravity.mesh_frequency", "integer 1..400", "got 0"]),
     ({"mesh_frequency": 401}, ["gravity.mesh_frequency", "integer 1..400", "got 401"]),
     ({"model": "harmonics", "coefficients": 3}, ["gravity.coefficients", "a path", "got 3"]),
@@ -309,6 +310,7 @@ def test_invalid_gravity_sections_name_the_field(paper_dict: dict[str, Any], cha
                                                  words: list[str]) -> None:
     with pytest.raises(ParameterError) as info:
         config_from_dict(_with_gravity(paper_dict, **changes))
+    assert str(info.value).startswith(words[0]), str(info.value)   # one line, the field first
     for word in words:
         assert word in str(info.value), str(info.value)
 
