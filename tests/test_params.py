@@ -502,3 +502,13 @@ def test_read_toml_limits_at_their_bounds(tmp_path: Path) -> None:
         read_toml(tmp_path)
     with pytest.raises(ParameterError, match=rf"^{tmp_path / 'none.toml'}: cannot read \(No such file"):
         read_toml(tmp_path / "none.toml")
+
+
+def test_with_model_keeps_the_inertia_term_but_for_degree2() -> None:
+    from asteroid_hover.core.params import Gravity
+
+    g = Gravity(model="ellipsoid", density=2000.0, inertia_term="point_mass")
+    assert g.with_model("harmonics") == replace(g, model="harmonics")
+    assert g.with_model("degree2") == replace(g, model="degree2", inertia_term=None)
+    with pytest.raises(ParameterError, match=r"^--gravity polyhedron: gravity.model: polyhedron needs shape"):
+        Gravity().with_model("polyhedron")
