@@ -591,3 +591,30 @@ def test_cholesky_fails_on_a_singular_or_indefinite_matrix() -> None:
     assert not cholesky_succeeds(np.zeros((2, 2)))
     assert not cholesky_succeeds(np.array([[1.0, 1.0], [1.0, 1.0]]))  # eigenvalues 0 and 2
     assert not cholesky_succeeds(np.array([[1.0, 2.0], [2.0, 1.0]]))  # eigenvalues -1 and 3
+
+
+def test_cholesky_agrees_with_the_eigenvalues_beyond_2x2() -> None:
+    """3x3 to 6x6 symmetric matrices whose smallest eigenvalue is clearly positive or clearly
+    negative (|lambda_min| > 1e-3 of the norm): Cholesky succeeds exactly for the positive
+    definite ones (the oracle: LAPACK's eigenvalues); the off-diagonal updates of the later rows
+    decide these, as in the 3x3 pair with the signs of one coupling flipped."""
+    from asteroid_hover.analysis.definiteness import cholesky_succeeds
+
+    c = np.array([[1.0, 0.6, 0.6], [0.6, 1.0, 0.6], [0.6, 0.6, 1.0]])   # eigenvalues 0.4, 0.4, 2.2
+    assert cholesky_succeeds(c)
+    c[1, 2] = c[2, 1] = -0.6                                          # det < 0: indefinite
+    assert not cholesky_succeeds(c)
+    rng = np.random.default_rng(29)
+    decided = {True: 0, False: 0}
+    for n in (3, 4, 5, 6):
+        for _ in range(200):
+            Q = np.linalg.qr(rng.standard_normal((n, n)))[0]
+            lam = rng.uniform(-0.3, 2.0, n)
+            A = (Q * lam) @ Q.T
+            A = 0.5 * (A + A.T)
+            lo = np.linalg.eigvalsh(A)[0]
+            if abs(lo) < 1e-3 * np.abs(lam).max():
+                continue
+            assert cholesky_succeeds(A) is bool(lo > 0), (n, lo)
+            decided[bool(lo > 0)] += 1
+    assert min(decided.values()) > 50, decided
