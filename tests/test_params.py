@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from dataclasses import replace
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -144,6 +145,42 @@ _INVALID = [
     ("dissipation", {"observer_l2": 1e9}, ["dissipation.observer_l2", "<= 1e+06"]),
     ("dissipation", {"dob_force": -1e-4}, ["dissipation.dob_force", "> 0"]),
     ("initial", {"state": [0.0] * 17}, ["initial.state", "18"]),
+    ("initial", {"state": [0.0] * 17 + [float("nan")]}, ["initial.state[18]", "finite"]),
+    ("initial", {"rate_scale": float("inf")}, ["initial.rate_scale", "finite"]),
+    ("dissipation", {"eta13_growth": 0.0}, ["dissipation.eta13_growth", "> 0"]),
+    ("dissipation", {"eta13_time": 0.0}, ["dissipation.eta13_time", "> 0"]),
+    ("dissipation", {"epsilon": -1e-9}, ["dissipation.epsilon", ">= 0"]),
+    ("dissipation", {"law": 1}, ["dissipation.law", "one of", "got 1"]),
+    ("equilibrium", {"axis": 2}, ["equilibrium.axis", "one of", "got 2"]),
+    ("equilibrium", {"root": 1.5}, ["equilibrium.root", "integer", "got 1.5"]),
+    ("spacecraft", {"sigma_x": "0.4"}, ["spacecraft.sigma_x", "number"]),
+    ("spacecraft", {"sigma_y": float("nan")}, ["spacecraft.sigma_y", "finite"]),
+    ("spacecraft", {"mass": "5t"}, ["spacecraft.mass", "number"]),
+    ("shaping", {"W_ab": [[1.0, 0.0, float("inf")], [0.0] * 3, [0.0] * 3]}, ["shaping.W_ab[1][3]", "finite"]),
+    ("shaping", {"eta10": -2e15}, ["shaping.W (largest |entry|)", "within +-1e+15", "got 2e+15"]),
+    # the truth environment's sections (docs/environment.md)
+    ("sun", {"orbit": "elliptic"}, ["sun.orbit", "one of", "'elliptic'"]),
+    ("sun", {"source": "spice"}, ["sun.source", "'ephemeris' or 'input'", "'spice'"]),
+    ("sun", {"semi_major_axis_au": 0.0}, ["sun.semi_major_axis_au", "> 0"]),
+    ("sun", {"orbit": "keplerian", "eccentricity": 1.0}, ["sun.eccentricity", ">= 0 and < 1", "got 1"]),
+    ("sun", {"orbit": "keplerian", "eccentricity": -1e-9}, ["sun.eccentricity", ">= 0 and < 1"]),
+    ("sun", {"eccentricity": 0.1}, ["sun.eccentricity", "circular orbit has 0", "keplerian"]),
+    ("sun", {"eccentricity": "0"}, ["sun.eccentricity", "number"]),
+    ("sun", {"node_deg": float("nan")}, ["sun.node_deg", "finite"]),
+    ("sun", {"pole_latitude_deg": 90.5}, ["sun.pole_latitude_deg", "within +-90", "got 90.5"]),
+    ("sun", {"pole_latitude_deg": -90.5}, ["sun.pole_latitude_deg", "within +-90"]),
+    ("sun", {"pole_latitude_deg": "north"}, ["sun.pole_latitude_deg", "number"]),
+    ("srp", {"enabled": 1}, ["srp.enabled", "true or false"]),
+    ("srp", {"area_m2": 0.0}, ["srp.area_m2", "> 0"]),
+    ("srp", {"reflectivity": 2.01}, ["srp.reflectivity", ">= 0 and <= 2", "got 2.01"]),
+    ("srp", {"reflectivity": -0.01}, ["srp.reflectivity", ">= 0 and <= 2"]),
+    ("srp", {"reflectivity": "white"}, ["srp.reflectivity", "number"]),
+    ("srp", {"centre_of_pressure_m": [0.0, 0.0]}, ["srp.centre_of_pressure_m", "3 numbers"]),
+    ("srp", {"flux_w_m2": -1361.0}, ["srp.flux_w_m2", "> 0"]),
+    ("tide", {"enabled": "yes"}, ["tide.enabled", "true or false"]),
+    ("shadow", {"enabled": 0}, ["shadow.enabled", "true or false"]),
+    ("shadow", {"model": "cone"}, ["shadow.model"]),
+    ("design", {"gravity": "point"}, ["design.gravity", "one of", "'point'"]),
 ]
 
 
@@ -153,6 +190,7 @@ def test_invalid_values_name_the_field(paper_dict: dict[str, Any], section: str,
                                        changes: dict[str, Any], words: list[str]) -> None:
     with pytest.raises(ParameterError) as info:
         config_from_dict(_modified(paper_dict, section, **changes))
+    assert str(info.value).startswith(words[0]) and "\n" not in str(info.value), str(info.value)
     for word in words:
         assert word in str(info.value)
 
@@ -232,3 +270,245 @@ def test_docstrings_name_every_dissipation_law():
             assert f'"{law}"' in doc, (obj.__name__, law)
         assert "integral action" not in doc, obj.__name__
     assert "observer" in Dissipation.__doc__ and "observer" in HoveringController.__doc__
+
+
+# ------------------------------------------------------------------ [gravity] and the design config
+def _with_gravity(base: dict[str, Any], **section: Any) -> dict[str, Any]:
+    """A deep copy of ``base`` with ``[gravity]`` replaced by ``section`` (the paper's has a density)."""
+    data = copy.deepcopy(base)
+    data["gravity"] = section
+    return data
+
+
+_GRAVITY_INVALID = [
+    ({"model": "sphere"}, ["gravity.model", "one of", "'sphere'"]),
+    ({"model": "ellipsoid", "density": 2000.0, "inertia_term": "half"},
+     ["gravity.inertia_term", "'full' or 'point_mass'", "'half'"]),
+    ({"inertia_term": "full"}, ["gravity.inertia_term", "degree2 is eq 7", "model harmonics"]),
+    ({"model": "ellipsoid", "semi_axes": [300.0, 200.0, 0.0]}, ["gravity.semi_axes[3]", "> 0", "got 0"]),
+    ({"model": "ellipsoid", "semi_axes": [300.0, 200.0]}, ["gravity.semi_axes", "3 numbers"]),
+    ({"model": "ellipsoid", "density": -1.0}, ["gravity.density", "> 0"]),
+    ({"model": "ellipsoid", "density": 2000.0, "semi_axes": [3.0, 2.0, 1.0]}, ["gravity.density", "not both"]),
+    ({"shape_unit": 0.0}, ["gravity.shape_unit", "> 0"]),
+    ({"degree": 0}, ["gravity.degree", "integer 1..40, got 0"]),
+    ({"degree": 41}, ["gravity.degree", "integer 1..40, got 41"]),
+    ({"degree": True}, ["gravity.degree", "integer 1..40, got True"]),  # a TOML boolean is no integer
+    ({"degree": 2.0}, ["gravity.degree", "integer 1..40, got 2.0"]),
+    ({"mesh_frequency": 0}, ["gravity.mesh_frequency", "integer 1..400", "got 0"]),
+    ({"mesh_frequency": 401}, ["gravity.mesh_frequency", "integer 1..400", "got 401"]),
+    ({"model": "harmonics", "coefficients": 3}, ["gravity.coefficients", "a path", "got 3"]),
+    ({"model": "polyhedron", "shape": ["a.obj"]}, ["gravity.shape", "a path"]),
+    ({"model": "harmonics"}, ["gravity.model", "harmonics needs coefficients"]),
+    ({"model": "ellipsoid"}, ["gravity.model", "ellipsoid needs semi_axes or density"]),
+    ({"model": "polyhedron"}, ["gravity.model", "polyhedron needs shape"]),
+]
+
+
+@pytest.mark.parametrize(("changes", "words"), _GRAVITY_INVALID,
+                         ids=[f"gravity-{i}-{'-'.join(c)}" for i, (c, _) in enumerate(_GRAVITY_INVALID)])
+def test_invalid_gravity_sections_name_the_field(paper_dict: dict[str, Any], changes: dict[str, Any],
+                                                 words: list[str]) -> None:
+    with pytest.raises(ParameterError) as info:
+        config_from_dict(_with_gravity(paper_dict, **changes))
+    assert str(info.value).startswith(words[0]), str(info.value)   # one line, the field first
+    for word in words:
+        assert word in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("changes", [
+    {"degree": 1}, {"degree": 40}, {"mesh_frequency": 1}, {"mesh_frequency": 400},   # the rules' bounds
+    {"model": "harmonics", "density": 2000.0, "inertia_term": "full"},
+    {"model": "harmonics", "density": 2000.0, "inertia_term": "point_mass"},
+    {"model": "ellipsoid", "semi_axes": [300.0, 200.0, 1e-9]},
+    {"model": "polyhedron", "shape": "mesh.obj", "shape_unit": 1000.0},
+], ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
+def test_valid_gravity_sections_are_kept(paper_dict: dict[str, Any], changes: dict[str, Any]) -> None:
+    gravity = config_from_dict(_with_gravity(paper_dict, **changes)).gravity
+    for key, value in changes.items():
+        got = getattr(gravity, key)
+        assert (got == tuple(value) if isinstance(value, list) else got == value or key == "shape"), key
+    assert gravity.inertia == ("point_mass" if gravity.model == "degree2" else changes.get("inertia_term", "full"))
+
+
+def test_gravity_paths_are_taken_from_the_config_files_folder(tmp_path: Path, monkeypatch) -> None:
+    """Relative ``coefficients`` and ``shape`` paths: from the config file's folder when the config
+    is a file, from the working folder otherwise; absolute ones as they are."""
+    sub = tmp_path / "configs"
+    sub.mkdir()
+    path = sub / "field.toml"
+    absolute = str(tmp_path / "elsewhere" / "mesh.obj")
+    path.write_text(f'[gravity]\nmodel = "harmonics"\ncoefficients = "data/f.gfc"\nshape = "{absolute}"\n')
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    cfg = load_config(path)
+    assert cfg.source == str(path)
+    assert cfg.gravity.coefficients == str(sub / "data" / "f.gfc")
+    assert cfg.gravity.shape == absolute
+    from_dict = config_from_dict(tomllib.loads(path.read_text()))
+    assert from_dict.gravity.coefficients == str(work / "data" / "f.gfc") and from_dict.source == "<dict>"
+
+
+def test_the_design_config_is_the_design_field_without_the_other_forces(paper_dict: dict[str, Any]) -> None:
+    """``design_config``: ``[gravity]`` with ``[design] gravity``'s model and no SRP, tide or shadow
+    (the rest of the config unchanged); the config itself when it has no force beyond its design field."""
+    from asteroid_hover.core.params import Design, RadiationPressure, Shadow, Tide
+
+    paper = config_from_dict(paper_dict)
+    assert paper.design_config() is paper
+    ellipsoid = config_from_dict(_with_gravity(paper_dict, model="ellipsoid", density=2000.0, inertia_term="full"))
+    assert ellipsoid.design_config() is ellipsoid   # truth and design agree: no [design] gravity
+    own = ellipsoid.with_(design=Design(gravity="ellipsoid"))
+    assert own.design_config() is own
+    truth = ellipsoid.with_(srp=RadiationPressure(enabled=True, area_m2=7.0), tide=Tide(enabled=True),
+                            shadow=Shadow(enabled=True), design=Design(gravity="degree2"))
+    design = truth.design_config()
+    assert design.gravity == replace(ellipsoid.gravity, model="degree2", inertia_term=None)
+    assert (design.srp, design.tide, design.shadow, design.design) == (RadiationPressure(), Tide(), Shadow(), Design())
+    assert not design.forces
+    for section in ("asteroid", "spacecraft", "equilibrium", "shaping", "dissipation", "initial", "sun", "source"):
+        assert getattr(design, section) == getattr(truth, section), section
+    forces_only = paper.with_(tide=Tide(enabled=True))   # the same field, a force beyond it
+    assert forces_only.design_config().gravity == paper.gravity and not forces_only.design_config().forces
+    lacking = config_from_dict(_with_gravity(paper_dict)).with_(design=Design(gravity="harmonics"))  # no file, no body
+    with pytest.raises(ParameterError, match=r"^design.gravity harmonics: gravity.model: harmonics needs"):
+        lacking.design_config()
+
+
+def test_shown_bounds_what_an_error_message_echoes() -> None:
+    from asteroid_hover.core.params import shown
+
+    assert shown("x" * 78) == repr("x" * 78)                      # 80 characters: shown whole
+    long = "x" * 79                                               # 81: cut to 60 and sized
+    assert shown(long) == repr(long)[:60] + "... (a str of 79 items)"
+    assert shown(2 ** 200) == "an integer of 201 bits" and shown(2 ** 199) == repr(2 ** 199)
+    big = slice(10 ** 30, 10 ** 30, 10 ** 30)                       # no length: its repr's
+    assert shown(big) == repr(big)[:60] + f"... ({len(repr(big))} characters)"
+
+
+def test_shaping_eta_reads_the_diagonal() -> None:
+    W = np.diag(np.arange(1.0, 13.0))
+    W[0, 1] = W[1, 0] = 99.0
+    shaping = Shaping(W)
+    assert [shaping.eta(k) for k in range(1, 13)] == list(np.arange(1.0, 13.0))
+
+
+def test_matrix_fields_name_the_row(paper_dict: dict[str, Any]) -> None:
+    with pytest.raises(ParameterError, match=r"shaping.W_aa\[2\]\[3\]: must be finite"):
+        config_from_dict(_modified(paper_dict, "shaping", W_aa=[[1.0, 0, 0], [0, 1.0, float("nan")], [0, 0, 1.0]],
+                                   eta2=None, eta3=None))
+    for bad in ([[1.0] * 3] * 2, 5):
+        with pytest.raises(ParameterError, match=r"shaping.W_aa: must be a 3x3 list of lists, got "):
+            config_from_dict(_modified(paper_dict, "shaping", W_aa=bad, eta2=None, eta3=None))
+
+
+def test_environment_sections_accept_their_rules_bounds(paper_dict: dict[str, Any]) -> None:
+    cfg = config_from_dict({**paper_dict, "sun": {"orbit": "keplerian", "eccentricity": 0.0, "pole_latitude_deg": -90},
+                            "srp": {"enabled": True, "reflectivity": 0, "area_m2": 3, "flux_w_m2": 1000,
+                                    "centre_of_pressure_m": [1, 2, 3]},
+                            "tide": {"enabled": True}, "shadow": {"enabled": True}, "design": {"gravity": "degree2"}})
+    assert (cfg.sun.eccentricity, cfg.sun.pole_latitude_deg) == (0.0, -90.0)
+    assert (cfg.srp.enabled, cfg.srp.reflectivity, cfg.srp.area_m2, cfg.srp.flux_w_m2) == (True, 0.0, 3.0, 1000.0)
+    assert cfg.srp.centre_of_pressure_m == (1.0, 2.0, 3.0) and cfg.tide.enabled and cfg.shadow.enabled
+    assert cfg.design.gravity == "degree2"
+    high = config_from_dict({**paper_dict, "sun": {"orbit": "keplerian", "eccentricity": 0.999,
+                                                   "pole_latitude_deg": 90.0, "source": "input"},
+                             "srp": {"reflectivity": 2.0}})
+    assert (high.sun.eccentricity, high.sun.pole_latitude_deg, high.sun.source) == (0.999, 90.0, "input")
+    assert high.srp.reflectivity == 2.0 and not high.srp.enabled
+
+
+def test_every_W_block_sits_where_eq_39_puts_it(paper_dict: dict[str, Any]) -> None:
+    """Each of the ten blocks of eq 39, given distinct entries: W_xy in the (y, x) block (rows y,
+    columns x; the attitude a, b, g then the position R), its transpose in (x, y)."""
+    rows = {"W_aa": (0, 0), "W_bb": (3, 3), "W_gg": (6, 6), "W_RR": (9, 9), "W_ab": (3, 0), "W_ag": (6, 0),
+            "W_bg": (6, 3), "W_aR": (9, 0), "W_bR": (9, 3), "W_gR": (9, 6)}
+    rng = np.random.default_rng(39)
+    blocks = {}
+    for name in rows:
+        M = rng.uniform(1.0, 2.0, (3, 3))
+        blocks[name] = (M + M.T) if name[2] == name[3] else M
+    data = copy.deepcopy(paper_dict)
+    data["shaping"] = {name: M.tolist() for name, M in blocks.items()}
+    W = config_from_dict(data).shaping.W
+    for name, (r, c) in rows.items():
+        np.testing.assert_array_equal(W[r:r + 3, c:c + 3], blocks[name], err_msg=name)
+        np.testing.assert_array_equal(W[c:c + 3, r:r + 3], blocks[name].T, err_msg=name)
+
+
+def test_inertia_errors_name_the_moment(paper_dict: dict[str, Any]) -> None:
+    base = _modified(paper_dict, "spacecraft", sigma_x=None, sigma_y=None, ixx_per_mass=None)
+    for i, name in enumerate(("Ixx", "Iyy", "Izz")):
+        inertia = [3.0, 4.0, 5.0]
+        inertia[i] = 0.0
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia: {name} must be > 0, got 0.0"):
+            config_from_dict(_modified(base, "spacecraft", inertia=inertia))
+        inertia[i] = 1e-13                          # positive, below the rule's bound
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia\[{i + 1}\] \({name}\): must be >= 1e-12"):
+            config_from_dict(_modified(base, "spacecraft", inertia=inertia))
+        inertia = [1.0, 1.0, 1.0]
+        inertia[i] = 2.0 + 1e-9                     # beyond the sum of the other two
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia: violates the triangle inequality.*{name}"):
+            config_from_dict(_modified(base, "spacecraft", inertia=inertia))
+    with pytest.raises(ParameterError, match=r"^spacecraft.mass \* ixx_per_mass \(= Ixx, eq 64\)"):
+        config_from_dict(_modified(paper_dict, "spacecraft", mass=1e-6, ixx_per_mass=1e-12))
+
+
+def test_every_rule_at_its_bounds() -> None:
+    """Each range rule of :data:`RULES` at its bounds: a closed bound passes, an open one fails,
+    the next double beyond either fails, a NaN fails; a failing value's error names the field and
+    states the rule."""
+    from asteroid_hover.core.params import RULES
+
+    for field_, rule in RULES.items():
+        assert rule.field == field_
+        assert rule.passes(rule.low) is (not rule.low_open), field_
+        assert rule.passes(rule.high) is (not rule.high_open), field_
+        assert rule.passes(0.5 * (rule.low + rule.high)), field_
+        for outside in (np.nextafter(rule.low, -np.inf), np.nextafter(rule.high, np.inf), np.nan):
+            assert not rule.passes(outside), (field_, outside)
+        with pytest.raises(ParameterError) as info:
+            rule.check(np.nextafter(rule.high, np.inf))
+        assert str(info.value).startswith(f"{field_}: must be {rule.message}, got "), str(info.value)
+        with pytest.raises(ParameterError, match=r"^x\[2\]: must be "):
+            rule.check(np.nan, "x[2]")
+
+
+def test_read_toml_limits_at_their_bounds(tmp_path: Path) -> None:
+    """A parameter file's limits (``read_toml``), each at its bound: the size (MAX_CONFIG_BYTES
+    read, one more refused), the nesting depth (MAX_CONFIG_DEPTH, one more refused), a UTF-8
+    byte-order mark skipped; every refusal names the file and the rule."""
+    from asteroid_hover.core.params import MAX_CONFIG_BYTES, MAX_CONFIG_DEPTH, read_toml
+
+    path = tmp_path / "p.toml"
+    body = b'x = 1\n'
+    path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body) - 1) + b"\n")
+    assert read_toml(path) == {"x": 1}
+    path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body)) + b"\n")
+    with pytest.raises(ParameterError, match=rf"^{path}: 1,000,001 bytes, more than a parameter file's limit of 1,000,000$"):
+        read_toml(path)
+    path.write_bytes(b"\xef\xbb\xbfx = 2\n")
+    assert read_toml(path) == {"x": 2}
+    # a key's table is one level, each array one more: depth = 1 + arrays
+    path.write_text("x = " + "[" * (MAX_CONFIG_DEPTH - 1) + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")
+    assert read_toml(path)["x"] is not None
+    path.write_text("[t]\nx = " + "[" * (MAX_CONFIG_DEPTH - 1) + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")
+    with pytest.raises(ParameterError, match=rf"^{path}: tables and arrays nested more than {MAX_CONFIG_DEPTH} deep"):
+        read_toml(path)
+    path.write_bytes(b"x = '\xff'\n")
+    with pytest.raises(ParameterError, match=rf"^{path}: not UTF-8 text \(byte 5: "):
+        read_toml(path)
+    with pytest.raises(ParameterError, match=rf"^{tmp_path}: not a regular file"):
+        read_toml(tmp_path)
+    with pytest.raises(ParameterError, match=rf"^{tmp_path / 'none.toml'}: cannot read \(No such file"):
+        read_toml(tmp_path / "none.toml")
+
+
+def test_with_model_keeps_the_inertia_term_but_for_degree2() -> None:
+    from asteroid_hover.core.params import Gravity
+
+    g = Gravity(model="ellipsoid", density=2000.0, inertia_term="point_mass")
+    assert g.with_model("harmonics") == replace(g, model="harmonics")
+    assert g.with_model("degree2") == replace(g, model="degree2", inertia_term=None)
+    with pytest.raises(ParameterError, match=r"^--gravity polyhedron: gravity.model: polyhedron needs shape"):
+        Gravity().with_model("polyhedron")
