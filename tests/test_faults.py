@@ -305,12 +305,13 @@ def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess
     The child's stderr is a pseudo-terminal, as a user's is: the progress bar shows only on a
     terminal (``coupling.progress_bar``), and its counted steps are the event the runs wait for.
     The wait has no deadline of its own (pytest-timeout ends a hung test); a run that ends
-    before the event fails the test.
+    before the event fails the test. The child runs at a lower priority (nice 10), so on a loaded
+    machine the test's own polling is not starved while the child races on past the event.
     """
     master, slave = pty.openpty()
     # a terminal's size, as a user's has (tqdm draws nothing on a zero-width terminal)
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
-    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=slave)
+    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=slave, preexec_fn=lambda: os.nice(10))
     os.close(slave)  # the child holds the only copy: reading the master ends when the child is gone
     chunks: dict[str, list[bytes]] = {"out": [], "err": []}
 
@@ -391,21 +392,23 @@ def test_ctrl_c_in_cosim_is_clean(tmp_path, fmu_dir):
 
 def test_ctrl_c_in_a_study_then_resume(tmp_path):
     out = tmp_path / "map"
-    argv = _cli("map-stability", "--config", str(PAPER), "--grid", "sigma_x=-0.9:0.9:20", "--grid",
-                "sigma_y=-0.9:0.9:20", "--workers", "2", "--no-figures", "--no-progress", "--out", str(out))
+    n = 30  # 900 cases in 16 chunks of 57 (batch.run_study): the 15 after the first take ~5 s on two
+    # quiet cores, against the test's 50 ms poll (400 cases once finished first under load 11)
+    argv = _cli("map-stability", "--config", str(PAPER), "--grid", f"sigma_x=-0.9:0.9:{n}", "--grid",
+                f"sigma_y=-0.9:0.9:{n}", "--workers", "2", "--no-figures", "--no-progress", "--out", str(out))
     store = out / "results.jsonl"
-    # Ctrl-C as soon as some cases are stored: the first of the 16 chunks (batch.run_study) of 400 cases
+    # Ctrl-C as soon as some cases are stored: the first chunk
     res = _interrupt(argv, tmp_path, ready=lambda err: store.exists() and store.stat().st_size > 0)
     line = _assert_one_interrupt_line(res, "resume")
     from asteroid_hover.studies.batch import load_records
 
     kept = len(load_records(out / "results.jsonl"))
-    assert f"{kept} finished case(s)" in line and 0 < kept < 400
+    assert f"{kept} finished case(s)" in line and 0 < kept < n * n
     assert not (out / "table.csv").exists()  # no table beside partial results
     done = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["run"]["done_before"] == kept and summary["run"]["executed"] == 400 - kept
+    assert summary["run"]["done_before"] == kept and summary["run"]["executed"] == n * n - kept
 
 
 _KILL_SCRIPT = """
@@ -526,7 +529,7 @@ def test_disk_full_stops_a_study_keeping_whole_records_then_resumes(tmp_path):
     done = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["run"]["done_before"] == kept and summary["run"]["executed"] == 400 - kept
+    assert summary["run"]["done_before"] == kept and summary["run"]["executed"] == n * n - kept
     assert _whole_records(out / "results.jsonl") == 400
 
 
