@@ -529,7 +529,7 @@ def test_disk_full_stops_a_study_keeping_whole_records_then_resumes(tmp_path):
     done = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["run"]["done_before"] == kept and summary["run"]["executed"] == n * n - kept
+    assert summary["run"]["done_before"] == kept and summary["run"]["executed"] == 400 - kept
     assert _whole_records(out / "results.jsonl") == 400
 
 
