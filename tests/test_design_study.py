@@ -18,7 +18,8 @@ from asteroid_hover.analysis.verdicts import EC_CERTIFIED, LINEARLY_UNSTABLE
 from asteroid_hover.core.equilibrium import find_equilibrium, radial_roots
 from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.params import PAPER_GAINS, config_from_dict, load_config
-from asteroid_hover.studies.batch import MAX_CASES, StudySpecError
+from asteroid_hover.studies import design
+from asteroid_hover.studies.batch import StudySpecError
 from asteroid_hover.studies.design import (
     _base_value, _map_point, apply_overrides, gain_pair_study, grid_cases, load_base, natural_stability, parse_grid,
     preset_report,
@@ -117,7 +118,17 @@ def test_map_points_without_a_body_or_an_equilibrium():
     assert rec["note"] == "" and rec["region"] == LINEARLY_UNSTABLE
 
 
-def test_parse_grid_forms_and_rules():
+#: A study's case limit in these tests (the rules read the module's limit when they run).
+LIMIT = 32
+
+
+@pytest.fixture
+def limit(monkeypatch):
+    monkeypatch.setattr(design, "MAX_CASES", LIMIT)
+    return LIMIT
+
+
+def test_parse_grid_forms_and_rules(limit):
     """Linear and geometric ranges (their closed forms), value lists, dotted names, and each rule."""
     assert parse_grid("omega=1e-4:1e-2:3:log") == ("omega", pytest.approx([1e-4, 1e-3, 1e-2], rel=1e-14))
     assert parse_grid(" sigma_x = 0:1:3:lin ") == ("sigma_x", [0.0, 0.5, 1.0])
@@ -126,7 +137,7 @@ def test_parse_grid_forms_and_rules():
     for spec, words in (("sigma_x", "expected NAME=START:STOP:N"),
                         ("sigma_x=0:1:2.5", "the number of points must be an integer, got '2.5'"),
                         ("sigma_x=0:1:-1", "empty grid (N = -1; need N >= 1)"),
-                        (f"sigma_x=0:1:{MAX_CASES + 1}", f"N = {MAX_CASES + 1} points, more than"),
+                        (f"sigma_x=0:1:{limit + 1}", f"N = {limit + 1} points, more than a study's limit of {limit}"),
                         ("omega=0:1e-3:3:log", "a log grid needs START, STOP > 0"),
                         ("omega=1e-3:-1:3:log", "a log grid needs START, STOP > 0"),
                         ("sigma_x=a:1:3", "grid sigma_x: cannot read 'a'"),
@@ -137,10 +148,10 @@ def test_parse_grid_forms_and_rules():
         with pytest.raises(StudySpecError) as err:
             parse_grid(spec)
         assert words in str(err.value), (spec, str(err.value))
-    assert len(parse_grid(f"sigma_x=0:1:{MAX_CASES}")[1]) == MAX_CASES  # the limit itself is allowed
+    assert len(parse_grid(f"sigma_x=0:1:{limit}")[1]) == limit  # the limit itself is allowed
 
 
-def test_grid_cases_order_and_rules():
+def test_grid_cases_order_and_rules(limit):
     """The Cartesian product, first axis slowest; a parameter given twice (short and dotted), a
     product over the limit, and a value the base's rules refuse are errors; sigma values pass on
     to the study (a sigma pair is judged as a pair)."""
@@ -149,23 +160,22 @@ def test_grid_cases_order_and_rules():
     assert cases == [{"omega": o, "sigma_x": s} for o in (1e-4, 2e-4) for s in (0.1, 0.2, 5.0)]
     with pytest.raises(StudySpecError, match="a parameter is given twice"):
         grid_cases({"omega": [1e-4], "asteroid.omega": [2e-4]})
-    n = int(np.sqrt(MAX_CASES)) + 1
-    with pytest.raises(StudySpecError, match=f"grid: {n} x {n} = {n * n:,} points"):
-        grid_cases({"mu": list(range(1, n + 1)), "omega": list(range(1, n + 1))})
-    assert len(grid_cases({"mu": list(range(1, 1001)), "omega": list(range(1, 1001))})) == MAX_CASES
+    with pytest.raises(StudySpecError, match=f"grid: 4 x 9 = 36 points, more than a study's limit of {limit}"):
+        grid_cases({"mu": [1, 2, 3, 4], "omega": list(range(1, 10))})
+    assert len(grid_cases({"mu": [1, 2, 3, 4], "omega": list(range(1, 9))})) == limit
     with pytest.raises(StudySpecError, match=r"grid mass: value -1.0 is invalid: spacecraft.mass"):
         grid_cases({"mass": [1.0, -1.0]}, base)
     assert grid_cases({"sigma_y": [1.0]}, base) == [{"sigma_y": 1.0}]
 
 
-def test_gain_pair_grid_is_zero_and_decades_of_the_reference():
+def test_gain_pair_grid_is_zero_and_decades_of_the_reference(limit):
     """Each gain of a pair runs over 0 and n values, geometric from 10^d0 to 10^d1 times its base
     value, or the paper's when the base has none; the pairs in order, the other gains untouched."""
     base = deepcopy(load_base(PAPER))
     base["shaping"]["eta10"] = -0.02  # a negative base value: its magnitude is the reference
     del base["shaping"]["eta11"]  # none: the paper's value
     study = gain_pair_study(base, [("eta10", "eta11"), ("shaping.eta2", "eta3")], n=3, decades=(-2.0, 1.0))
-    assert len(study.cases) == 2 * 4 * 4
+    assert len(study.cases) == 2 * 4 * 4 == limit  # the limit itself is allowed
     first = study.cases[:16]
     assert {c["pair"] for c in first} == {"eta10:eta11"} and {c["pair"] for c in study.cases[16:]} == {"eta2:eta3"}
     assert set(first[0]) == {"pair", "eta10", "eta11"}
@@ -180,12 +190,11 @@ def test_gain_pair_grid_is_zero_and_decades_of_the_reference():
                           ({"pairs": []}, "no gain pair given"),
                           ({"pairs": [("eta2", "shaping.eta2")]}, "a pair needs two different gains, got eta2:eta2"),
                           ({"pairs": [("eta2", "eta4")]}, "unknown parameter 'eta4'"),
-                          ({"n": 1000}, "1 pair(s) of 1001 x 1001 points are more than")):
+                          ({"n": 5}, f"1 pair(s) of 6 x 6 points are more than a study's limit of {limit}")):
         args = {"pairs": [("eta2", "eta3")], "n": 3, **kwargs}
         with pytest.raises(StudySpecError) as err:
             gain_pair_study(base, **args)
         assert words in str(err.value), (kwargs, str(err.value))
-    assert len(gain_pair_study(base, [("eta2", "eta3")], n=999).cases) == MAX_CASES  # at the limit
 
 
 def test_preset_rows_are_the_core_at_each_root():
