@@ -14,14 +14,15 @@ import numpy as np
 import pytest
 
 from asteroid_hover.analysis.energy_casimir import analyse
-from asteroid_hover.analysis.verdicts import EC_CERTIFIED, LINEARLY_UNSTABLE
+from asteroid_hover.analysis.linear import LinearAnalysis
+from asteroid_hover.analysis.verdicts import EC_CERTIFIED, LINEARLY_UNSTABLE, SPECTRALLY_STABLE
 from asteroid_hover.core.equilibrium import find_equilibrium, radial_roots
 from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.params import PAPER_GAINS, config_from_dict, load_config
 from asteroid_hover.studies import design
 from asteroid_hover.studies.batch import StudySpecError
 from asteroid_hover.studies.design import (
-    _base_value, _map_point, apply_overrides, gain_pair_study, grid_cases, load_base, natural_stability, parse_grid,
+    _base_value, _map_point, apply_overrides, gain_pair_chunk, gain_pair_study, grid_cases, load_base, natural_stability, parse_grid,
     preset_report,
 )
 
@@ -73,6 +74,17 @@ def test_sigma_overrides_obey_eq_65(mass):
     assert _base_value(cfg, "eta10") == PAPER_GAINS[10] == cfg.shaping.eta(10)
     assert _base_value(cfg, "sigma_x", base) == pytest.approx(sx, rel=1e-15)  # not in the base: eq 65 again
     assert _base_value(cfg, "omega", {"asteroid": {"omega": 1e-3}}) == 1e-3  # the base's own entry first
+    assert _base_value(cfg, "mass", {"asteroid": {}}) == m  # a base without the section: the config's
+
+
+def test_overrides_of_a_section_the_base_lacks():
+    """A gain of a base without ``[shaping]`` is set in a new section (the other gains 0); the
+    config says it comes from a study case unless told."""
+    base = deepcopy(load_base(PAPER))
+    del base["shaping"]
+    cfg = apply_overrides(base, {"eta10": 0.02})
+    assert cfg.shaping.eta(10) == 0.02 and cfg.shaping.eta(11) == 0.0
+    assert cfg.source == "<study case>" and apply_overrides(base, {}, source="x.toml").source == "x.toml"
 
 
 @pytest.mark.parametrize("axis, shaped", [("u", False), ("-u", False), ("u", True)])
@@ -93,6 +105,12 @@ def test_natural_stability_agrees_with_the_core(axis, shaped):
     assert got["violated"] == " ".join(ec.violated)
     assert got["min_tangent_eigenvalue"] == min(ec.tangent_eigenvalues)
     assert got["n_nonpositive"] == int(np.sum(ec.tangent_eigenvalues <= 0))  # decided far from round-off
+    assert got["energy_casimir"] == ec.status and got["energy_casimir_margin"] == ec.margin
+    # the stability analysis's own path (LinearAnalysis, the `stability` command's)
+    case = LinearAnalysis(cfg).case("shaping" if shaped else "uncontrolled")
+    assert got["linear_verdict"] == case.linear_verdict and got["verdict"] == case.verdict[0]
+    assert got["max_real_part"] == pytest.approx(case.max_real_part, rel=1e-9, abs=1e-12 * np.abs(
+        case.eigenvalues_reduced).max())
     if not shaped:
         A, _ = model.jacobian(eq.z_e)
         full = np.linalg.eigvals(A).real.max()
@@ -101,6 +119,8 @@ def test_natural_stability_agrees_with_the_core(axis, shaped):
         assert got["n_nonpositive"] > 0 and not got["energy_casimir_stable"]
     else:
         assert got["energy_casimir_stable"] and got["region"] == EC_CERTIFIED and got["n_nonpositive"] == 0
+        # no dissipation: the certified loop's spectrum lies on the imaginary axis within its bounds
+        assert got["linear_verdict"] == SPECTRALLY_STABLE
         assert got["max_real_part"] <= 1e-9 * np.sqrt(cfg.asteroid.mu / eq.R_e ** 3)
 
 
@@ -144,7 +164,11 @@ def test_parse_grid_forms_and_rules(limit):
                         ("sigma_x=0.1,x", "grid sigma_x: cannot read 'x' in '0.1,x'"),
                         ("sigma_x=0.1,0.1", "grid sigma_x: duplicate values"),
                         ("sigma_x=0.1,inf", "grid sigma_x: values must be finite, got inf"),
-                        ("sigma_x=,", "grid sigma_x: empty grid (no values)")):
+                        ("sigma_x=,", "grid sigma_x: empty grid (no values)"),
+                        ("omega=1e-3:0:3:log", "a log grid needs START, STOP > 0"),
+                        ("sigma_x=0:1:3=4", "grid sigma_x: the number of points must be an integer, got '3=4'"),
+                        ("sigma_x=0.1=0.2", "grid sigma_x: cannot read '0.1=0.2'"),
+                        ("sigma_z=1", "unknown parameter 'sigma_z' (known: mu, c20, c22, radius, omega, mass,")):
         with pytest.raises(StudySpecError) as err:
             parse_grid(spec)
         assert words in str(err.value), (spec, str(err.value))
@@ -158,7 +182,13 @@ def test_grid_cases_order_and_rules(limit):
     base = load_base(PAPER)
     cases = grid_cases({"asteroid.omega": [1e-4, 2e-4], "sigma_x": [0.1, 0.2, 5.0]}, base)
     assert cases == [{"omega": o, "sigma_x": s} for o in (1e-4, 2e-4) for s in (0.1, 0.2, 5.0)]
-    with pytest.raises(StudySpecError, match="a parameter is given twice"):
+    with pytest.raises(StudySpecError, match="^grid: no parameter to vary$"):
+        grid_cases({})
+    with pytest.raises(StudySpecError, match="^grid omega: duplicate values$"):
+        grid_cases({"omega": [1e-4, 1e-4]})
+    with pytest.raises(StudySpecError, match="^grid mass: value -1.0"):  # checked after a sigma axis too
+        grid_cases({"sigma_x": [0.1], "mass": [-1.0]}, base)
+    with pytest.raises(StudySpecError, match="^grid: a parameter is given twice$"):
         grid_cases({"omega": [1e-4], "asteroid.omega": [2e-4]})
     with pytest.raises(StudySpecError, match=f"grid: 4 x 9 = 36 points, more than a study's limit of {limit}"):
         grid_cases({"mu": [1, 2, 3, 4], "omega": list(range(1, 10))})
@@ -185,16 +215,24 @@ def test_gain_pair_grid_is_zero_and_decades_of_the_reference(limit):
     assert e11 == pytest.approx([0.0] + [PAPER_GAINS[11] * 10 ** e for e in (-2.0, -0.5, 1.0)], rel=1e-12)
     assert [c["eta10"] for c in first[:4]] == [0.0] * 4  # first gain slowest
     assert study.context["base"] == base and study.context["study"] == "gain-pairs"
-    for kwargs, words in (({"n": 1}, "--points must be >= 2, got 1"),
-                          ({"decades": (1.0, 1.0)}, "the decade range must increase"),
-                          ({"pairs": []}, "no gain pair given"),
-                          ({"pairs": [("eta2", "shaping.eta2")]}, "a pair needs two different gains, got eta2:eta2"),
+    assert study.name == "gain-study" and study.runner is gain_pair_chunk
+    assert len(gain_pair_study(base, [("eta2", "eta3")], n=2).cases) == 9  # n = 2 is allowed
+    for kwargs, words in (({"n": 1}, "gain-study: --points must be >= 2, got 1"),
+                          ({"decades": (1.0, 1.0)}, "gain-study: the decade range must increase"),
+                          ({"pairs": []}, "gain-study: no gain pair given"),
+                          ({"pairs": [("mu", "eta2")]}, "unknown parameter 'mu' (known: eta2, eta3,"),
+                          ({"pairs": [("eta2", "shaping.eta2")]}, "gain-study: a pair needs two different gains, got eta2:eta2"),
                           ({"pairs": [("eta2", "eta4")]}, "unknown parameter 'eta4'"),
-                          ({"n": 5}, f"1 pair(s) of 6 x 6 points are more than a study's limit of {limit}")):
+                          ({"n": 5}, f"gain-study: 1 pair(s) of 6 x 6 points are more than a study's limit of {limit}")):
         args = {"pairs": [("eta2", "eta3")], "n": 3, **kwargs}
         with pytest.raises(StudySpecError) as err:
             gain_pair_study(base, **args)
-        assert words in str(err.value), (kwargs, str(err.value))
+        assert str(err.value).startswith(words), (kwargs, str(err.value))
+
+
+def test_gain_pair_default_points():
+    """The documented default: 41 values per gain, plus 0."""
+    assert len(gain_pair_study(load_base(PAPER), [("eta2", "eta3")]).cases) == 42 * 42
 
 
 def test_preset_rows_are_the_core_at_each_root():
@@ -218,3 +256,58 @@ def test_preset_rows_are_the_core_at_each_root():
             assert r["ec_stable_with_shaping"] is shaped["energy_casimir_stable"]
             assert r["energy_casimir_with_shaping"] == shaped["energy_casimir"]
             assert r["linear_verdict_with_shaping"] == shaped["linear_verdict"]
+
+
+def test_preset_report_of_the_folder_a_rootless_axis_and_no_gains(tmp_path):
+    """Without paths, every preset of the folder; an axis where eq 16 has no root gives one row
+    saying so; a file without gains has no shaped verdict."""
+    from asteroid_hover.io import PRESET_DIR
+
+    rows = preset_report(axes=("u",))
+    assert [r["preset"] for r in rows] == sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+    assert all(r["ec_stable_with_shaping"] is True for r in rows)
+    text = PAPER.read_text()
+    start = text.index("[shaping]")
+    (tmp_path / "bare.toml").write_text(text[:start] + text[text.index("[dissipation]"):])
+    assert load_config(tmp_path / "bare.toml").shaping.is_zero
+    rows = preset_report([tmp_path / "bare.toml", PAPER], axes=("v", "u"))
+    assert [(r["preset"], r["axis"], r["root"]) for r in rows] == [("bare", "v", None), ("bare", "u", 0),
+                                                                   ("paper", "v", None), ("paper", "u", 0)]
+    assert rows[0]["region"] == "no equilibrium" and np.isnan(rows[0]["R_e"]) and not radial_roots(
+        Model(load_config(PAPER).asteroid, load_config(PAPER).spacecraft), "v")
+    assert set(rows[0]) == {"preset", "axis", "root", "R_e", "region"}
+    bare = rows[1]
+    assert bare["ec_stable_with_shaping"] is bare["energy_casimir_with_shaping"] is None
+    assert bare["linear_verdict_with_shaping"] is None and rows[3]["ec_stable_with_shaping"] is True
+
+
+def test_preset_report_continues_each_root_into_a_field():
+    """With ``gravity``, each degree-2 root is continued into that field: the row is the field's
+    equilibrium (the core's, found directly), its degree-2 start and the shift between them; a root
+    that does not continue is reported with the core's reason."""
+    from dataclasses import replace
+
+    from asteroid_hover.core.params import EquilibriumChoice, ParameterError
+    from asteroid_hover.core.setup import Setup
+
+    path = ROOT / "models" / "asteroids" / "eros.toml"
+    cfg = load_config(path)
+    field = cfg.with_(gravity=cfg.gravity.with_model("ellipsoid", "test"))
+    rows = preset_report([path], axes=("u", "v"), gravity="ellipsoid")
+    model = Model(cfg.asteroid, cfg.spacecraft)
+    expected = [(a, i, R) for a in ("u", "v") for i, R in enumerate(radial_roots(model, a))]
+    assert [(r["axis"], r["root"]) for r in rows] == [(a, i) for a, i, _ in expected]
+    continued = 0
+    for r, (axis, i, R2) in zip(rows, expected):
+        assert r["gravity"] == "ellipsoid" and r["R_e_degree2"] == pytest.approx(R2, rel=1e-12)
+        choice = replace(field, equilibrium=EquilibriumChoice(axis=axis, root=i))
+        try:
+            eq = Setup.from_config(choice).equilibrium
+        except ParameterError as exc:
+            assert r["region"] == "not continued" and np.isnan(r["R_e"]) and r["field_validity"] == str(exc)
+            continue
+        continued += 1
+        assert r["R_e"] == pytest.approx(eq.R_e, rel=1e-12) and r["shift"] == pytest.approx(eq.R_e - R2, rel=1e-9)
+        assert r["inside_body"] is (eq.field_validity is not None) and r["field_validity"] == eq.field_validity
+        assert r["region"] == natural_stability(Setup.from_config(choice))["region"]
+    assert continued >= 2

@@ -45,9 +45,11 @@ TESTS: dict[str, list[str]] = {
                     "and not fmpy and not openmodelica)"],
     "studies/montecarlo.py": ["tests/test_montecarlo_statistics.py", "tests/test_robust_montecarlo.py",
                               "tests/test_studies.py", "-k", "statistics or monte or wilson or dispersion or spec"],
-    # the dask, resume and killed-worker tests take a minute and check the study runner (batch.py)
-    "studies/design.py": ["tests/test_studies.py", "-k",
-                          "not monte and not ensemble and not dask and not resume and not killed"],
+    # its computations' tests (seconds); the study runner's (batch.py: dask, resume, killed workers), the
+    # 21 x 21 map and the gain study's simulations (test_gain_study_small, test_gain_check_engines_agree)
+    # are left out: with them a mutant takes 10-40 s
+    "studies/design.py": ["tests/test_design_study.py", "tests/test_studies.py", "-k",
+                          "design_study or sigma or bad_spec or gain_pair_point or presets or regions_over"],
 }
 
 _PYPROJECT = """\
