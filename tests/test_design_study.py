@@ -281,10 +281,12 @@ def test_preset_report_of_the_folder_a_rootless_axis_and_no_gains(tmp_path):
     assert bare["linear_verdict_with_shaping"] is None and rows[3]["ec_stable_with_shaping"] is True
 
 
-def test_preset_report_continues_each_root_into_a_field():
+@pytest.mark.parametrize("gravity", ["ellipsoid", "harmonics"])
+def test_preset_report_continues_each_root_into_a_field(gravity):
     """With ``gravity``, each degree-2 root is continued into that field: the row is the field's
-    equilibrium (the core's, found directly), its degree-2 start and the shift between them; a root
-    that does not continue is reported with the core's reason."""
+    equilibrium (the core's, found directly), its degree-2 start and the shift between them, and
+    the field's validity there (Eros's outer v root lies inside the harmonics' Brillouin sphere);
+    a root that does not continue is reported with the core's reason."""
     from dataclasses import replace
 
     from asteroid_hover.core.params import EquilibriumChoice, ParameterError
@@ -292,14 +294,14 @@ def test_preset_report_continues_each_root_into_a_field():
 
     path = ROOT / "models" / "asteroids" / "eros.toml"
     cfg = load_config(path)
-    field = cfg.with_(gravity=cfg.gravity.with_model("ellipsoid", "test"))
-    rows = preset_report([path], axes=("u", "v"), gravity="ellipsoid")
+    field = cfg.with_(gravity=cfg.gravity.with_model(gravity, "test"))
+    rows = preset_report([path], axes=("u", "v"), gravity=gravity)
     model = Model(cfg.asteroid, cfg.spacecraft)
     expected = [(a, i, R) for a in ("u", "v") for i, R in enumerate(radial_roots(model, a))]
     assert [(r["axis"], r["root"]) for r in rows] == [(a, i) for a, i, _ in expected]
     continued = 0
     for r, (axis, i, R2) in zip(rows, expected):
-        assert r["gravity"] == "ellipsoid" and r["R_e_degree2"] == pytest.approx(R2, rel=1e-12)
+        assert r["gravity"] == gravity and r["R_e_degree2"] == pytest.approx(R2, rel=1e-12)
         choice = replace(field, equilibrium=EquilibriumChoice(axis=axis, root=i))
         try:
             eq = Setup.from_config(choice).equilibrium
@@ -311,3 +313,14 @@ def test_preset_report_continues_each_root_into_a_field():
         assert r["inside_body"] is (eq.field_validity is not None) and r["field_validity"] == eq.field_validity
         assert r["region"] == natural_stability(Setup.from_config(choice))["region"]
     assert continued >= 2
+    if gravity == "harmonics":
+        assert any(r["field_validity"] is not None and r["region"] != "not continued" for r in rows)
+    with pytest.raises(ParameterError, match=r"^--gravity \(eros\) nosuch: gravity.model: must be one of"):
+        preset_report([path], gravity="nosuch")
+
+
+def test_preset_report_without_presets(tmp_path, monkeypatch):
+    """An empty preset folder is an error naming it."""
+    monkeypatch.setattr(design, "PRESET_DIR", tmp_path)
+    with pytest.raises(StudySpecError, match=f"^presets: no parameter files found in {tmp_path}$"):
+        preset_report()
