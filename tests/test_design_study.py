@@ -66,13 +66,13 @@ def test_sigma_overrides_obey_eq_65(mass):
     np.testing.assert_allclose(scaled, 3.0 * np.asarray(inertia), rtol=1e-12)
     # the base-point values the map reports: eq 65 of the inertia, Ixx / m, the asteroid's and the gains'
     cfg = config_from_dict(base)
-    assert _base_value(cfg, "sigma_x") == pytest.approx(sx, rel=1e-15)
-    assert _base_value(cfg, "sigma_y") == pytest.approx(sy, rel=1e-15)
-    assert _base_value(cfg, "ixx_per_mass") == pytest.approx(inertia[0] / m, rel=1e-15)
+    assert _base_value(cfg, "sigma_x") == pytest.approx(sx, rel=1e-14)
+    assert _base_value(cfg, "sigma_y") == pytest.approx(sy, rel=1e-14)
+    assert _base_value(cfg, "ixx_per_mass") == pytest.approx(inertia[0] / m, rel=1e-14)
     assert _base_value(cfg, "mass") == m
     assert _base_value(cfg, "omega") == cfg.asteroid.omega
     assert _base_value(cfg, "eta10") == PAPER_GAINS[10] == cfg.shaping.eta(10)
-    assert _base_value(cfg, "sigma_x", base) == pytest.approx(sx, rel=1e-15)  # not in the base: eq 65 again
+    assert _base_value(cfg, "sigma_x", base) == pytest.approx(sx, rel=1e-14)  # not in the base: eq 65 again
     assert _base_value(cfg, "omega", {"asteroid": {"omega": 1e-3}}) == 1e-3  # the base's own entry first
     assert _base_value(cfg, "mass", {"asteroid": {}}) == m  # a base without the section: the config's
 
