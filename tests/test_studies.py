@@ -359,6 +359,18 @@ def test_gain_study_small(tmp_path):
     assert not at.loc[("eta10", "outside"), "sim_bounded"]       # 0.1 x threshold: grows
     assert summary["checks"]["decisive"] >= 3
     assert summary["checks"]["consistent"] == summary["checks"]["decisive"]
+    # Each check sits at 10x or 0.1x its threshold, on the certified side ("inside") or not: the
+    # sign conditions of eq 61 say so whatever the threshold's sign (eta2's is negative, eta10's positive).
+    b = thr.set_index("gain")["boundary"]
+    assert set(checks["side"]) == {"inside", "outside"}
+    for _, c in checks.iterrows():
+        assert c["value"] / b[c["gain"]] in (pytest.approx(10.0, rel=1e-12), pytest.approx(0.1, rel=1e-12))
+        assert c["energy_casimir_stable"] == (c["side"] == "inside")
+    assert b["eta2"] < 0 < b["eta10"]
+    # the checks' own study, in its own folder
+    manifest = json.loads((tmp_path / "checks" / "study.json").read_text())
+    assert manifest["name"] == manifest["context"]["study"] == "gain-check"
+    assert len((tmp_path / "checks" / "results.jsonl").read_text().splitlines()) == len(checks)
     # the engine that ran the checks is resolved up front and recorded (compiled when it builds)
     assert set(checks["engine"]) == {summary["checks"]["engine"]} and summary["checks"]["engine"] in ("compiled",
                                                                                                     "python")
