@@ -56,7 +56,8 @@ from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_ja
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",
-           "RobustRecommendation", "recommend_robust_gains", "transported_shaping_gains"]
+           "RobustRecommendation", "recommend_robust_gains", "transported_shaping_gains",
+           "roll_separating_gains"]
 
 # GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
 # config has a zero gain) come from params.
@@ -399,4 +400,41 @@ def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
     W = np.zeros((12, 12))
     for j in np.flatnonzero(eta_ref):
         W[j, j] = _round_sig(float((h_ref[j] + eta_ref[j]) / u_ref[j] * u[j] - h[j]))
+    return Shaping(W)
+
+
+def roll_separating_gains(setup: Setup) -> Shaping:
+    """The config's shaping with diagonal weights that make the 180 deg roll about R_e a saddle.
+
+    Rolling the whole relative equilibrium z_e by phi about R_e (every vector of z rotated with the
+    body) keeps the Casimirs; eq 12's F along it is (k/2) sin^2 phi, so the roll phi = pi is a rest point
+    with z_e's own stiffness: the shaping of eqs 45-48 through first-order weights (eta6 on
+    d beta_w = sin phi at the u axis) adds (eta6/2) sin^2 phi and cannot tell the two apart.  Of the two
+    direction-cosine vectors the roll turns (beta, gamma at the u axis), the diagonal entry along their
+    own equilibrium axis moves by cos phi - 1: weights eta_a, eta_b there (eta5, eta9 at the u axis) add
+    (eta_a + eta_b)/2 (1 - cos phi)^2, nothing at z_e to second order (their coordinates are normal to
+    the invariant manifold: the energy-Casimir test at z_e and the linearisation are unchanged).  With
+    eta_a = eta_b = K/2, K = v' (H_F + W) v the shaped roll stiffness at z_e (v = dz/dphi), the shaped
+    F_C along the roll is K (1 - cos phi): one minimum on the circle, the roll a maximum of curvature -K
+    (still a rest point: the new gradient there is along beta, gamma themselves, taken by the Casimirs'
+    multipliers).  Three significant digits, as :func:`transported_shaping_gains`.
+
+    Parameters
+    ----------
+    setup : Setup
+        The body, its equilibrium and its config's shaping (eqs 45-48).
+
+    Returns
+    -------
+    Shaping
+        The config's W with the two diagonal entries set.
+    """
+    z_e, W = setup.z_e, np.array(setup.config.shaping.W)
+    n = z_e[12:15] / np.linalg.norm(z_e[12:15])
+    v = np.concatenate([np.cross(z_e[3 * i:3 * i + 3], n) for i in range(6)])
+    K = float(v @ hessian_F(setup.model, setup.equilibrium, setup.config.shaping) @ v)
+    turned = [3 * i + int(np.argmax(np.abs(z_e[3 + 3 * i:6 + 3 * i]))) for i in range(3)
+              if abs(float(np.dot(z_e[3 + 3 * i:6 + 3 * i], n))) < 0.5]
+    for j in turned:
+        W[j, j] = _round_sig(K / 2)
     return Shaping(W)
