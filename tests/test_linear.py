@@ -359,3 +359,60 @@ def test_shaping_gains_transported_to_bennu_are_the_presets():
     rounding = 0.5 * 10.0 ** (np.floor(np.log10(eta)) - 2) / unit     # half a unit of the third digit
     assert np.all(np.abs(k_bennu - k_paper) <= rounding * (1 + 1e-9))
     assert analyse(bennu.model, bennu.equilibrium, got).stable
+
+
+def _rolled(z_e: np.ndarray, phi: float) -> np.ndarray:
+    """z_e with every vector turned by phi about R_e (the rigid roll of the relative equilibrium)."""
+    n = z_e[12:15] / np.linalg.norm(z_e[12:15])
+    K = np.array([[0.0, -n[2], n[1]], [n[2], 0.0, -n[0]], [-n[1], n[0], 0.0]])
+    Q = np.eye(3) + np.sin(phi) * K + (1.0 - np.cos(phi)) * K @ K
+    return np.concatenate([Q @ z_e[3 * i:3 * i + 3] for i in range(6)])
+
+
+def test_roll_separating_gains_make_the_180_deg_roll_about_R_e_a_saddle():
+    """roll_separating_gains (docs/control_laws.md 6.7): at Bennu the 180 deg roll about R_e is a rest point
+    with z_e's energy-Casimir verdict under the preset's shaping (eq 12's F along the roll is (k/2) sin^2 phi);
+    eta5 = eta9 = K/2 leave z_e's test bit for bit and make the shaped F_C along the roll K (1 - cos phi),
+    evaluated directly from H (not from the Hessian the rule uses), so the roll is a maximum (not certified)."""
+    import dataclasses
+
+    from asteroid_hover.analysis.gains import roll_separating_gains
+    from asteroid_hover.core.dynamics import casimir_gradients
+    from asteroid_hover.core.setup import Setup
+    from asteroid_hover.io import config_path
+
+    bennu = Setup.load(config_path("bennu"))
+    model, eq, preset = bennu.model, bennu.equilibrium, bennu.config.shaping
+    got = roll_separating_gains(bennu)
+    added = got.W - preset.W
+    assert np.flatnonzero(added).tolist() == [4 * 13, 8 * 13] and added[4, 4] == added[8, 8] > 0   # eta5, eta9
+    eta = added[4, 4]
+
+    def shaped(W, phi):
+        z = _rolled(eq.z_e, phi)
+        d = (z - eq.z_e)[3:15]
+        return float(model.hamiltonian(z) + 0.5 * d @ W @ d)
+
+    f0, phis = shaped(got.W, 0.0), np.linspace(0.1, np.pi, 12)
+    roundoff = 64 * np.finfo(float).eps * abs(f0)
+    delta = 0.5 * 10.0 ** (np.floor(np.log10(eta)) - 2)          # half a unit of eta's third digit
+    profile = np.array([shaped(got.W, p) - f0 for p in phis])
+    assert np.all(np.abs(profile - 2 * eta * (1 - np.cos(phis))) <= delta * np.sin(phis) ** 2 + roundoff)
+    assert abs(shaped(preset.W, np.pi) - shaped(preset.W, 0.0)) <= roundoff        # the preset: two wells
+
+    at_z_e = analyse(model, eq, got)
+    assert at_z_e.stable and np.array_equal(at_z_e.tangent_eigenvalues,
+                                            analyse(model, eq, preset).tangent_eigenvalues)
+
+    def at_roll(shaping):
+        z = _rolled(eq.z_e, np.pi)
+        g = np.asarray(model.hamiltonian_gradient(z), dtype=float).copy()
+        g[3:15] += shaping.W @ (z - eq.z_e)[3:15]
+        C = casimir_gradients(z)
+        mu = np.linalg.lstsq(C, g, rcond=None)[0]
+        assert np.max(np.abs(g - C @ mu)) <= 1e-12 * np.max(np.abs(g))      # a rest point of F_C
+        return analyse(model, dataclasses.replace(eq, z_e=z, multipliers=mu), shaping)
+
+    assert at_roll(preset).stable
+    rolled = at_roll(got)
+    assert not rolled.stable and rolled.status == "not certified"
