@@ -36,6 +36,10 @@ observers by a rule from the resulting slowest decay rate (:data:`OBSERVER_SPEED
 reference design's gains (the paper's eq 66 at its asteroid) such that the shaped stiffness of F_C
 (eq 36: H_F's diagonal plus W, eqs 45-48) along its coordinate, in the body's own unit (m omega_T^2,
 times |R_e|^2 for the attitude), is the reference's.
+
+*Separating the 180 deg roll about R_e.*  :func:`roll_separating_gains`: the diagonal weights on the
+two direction cosines the roll moves by cos phi - 1 (eta5, eta9 at the u axis) that make F_C along
+the roll K (1 - cos phi), so the roll, a rest point with z_e's own verdict under eqs 45-48, is a maximum.
 """
 
 from __future__ import annotations
