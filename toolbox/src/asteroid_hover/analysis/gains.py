@@ -440,5 +440,7 @@ def roll_separating_gains(setup: Setup) -> Shaping:
     turned = [3 * i + int(np.argmax(np.abs(z_e[3 + 3 * i:6 + 3 * i]))) for i in range(3)
               if abs(float(np.dot(z_e[3 + 3 * i:6 + 3 * i], n))) < 0.5]
     for j in turned:
+        if abs(abs(z_e[3 + j]) - 1.0) > 1e-12:
+            raise ValueError("roll_separating_gains: z_e's direction cosines must be the frame's axes (eqs 14-15)")
         W[j, j] = _round_sig(K / 2)
     return Shaping(W)
