@@ -432,6 +432,11 @@ def roll_separating_gains(setup: Setup) -> Shaping:
     -------
     Shaping
         The config's W with the two diagonal entries set.
+
+    Raises
+    ------
+    ValueError
+        When z_e's direction cosines are not the frame's axes (the entries would not move by cos phi - 1).
     """
     z_e, W = setup.z_e, np.array(setup.config.shaping.W)
     n = z_e[12:15] / np.linalg.norm(z_e[12:15])
