@@ -144,6 +144,28 @@ def test_robust_law_agrees_with_python(lib, setup):
     assert err_c <= err_py + 1e-9
 
 
+def test_roll_gains_in_the_compiled_loop_agree_with_python(lib, setup):
+    """eta5, eta9 (params.LOOP_GAIN_INDICES: the roll gains of docs/control_laws.md 6.7, here the rule's
+    value at the paper's asteroid, x 1000 so that their terms move the run well above the tolerance) in
+    the generated laws: the robust law agrees with the Python engine to the tolerance of
+    test_robust_law_agrees_with_python, and the gains act (the run differs from the six gains' by more)."""
+    from asteroid_hover.analysis.gains import roll_separating_gains
+
+    W = roll_separating_gains(setup).W.copy()
+    W[4, 4] *= 1e3
+    W[8, 8] *= 1e3
+    roll = Setup.from_config(setup.config.with_(shaping=Shaping(W)))
+    ctrl = roll.controller("robust")
+    assert resolve_engine(None, ctrl) == "compiled"
+    sc = get_scenario(roll.config, "damping", t_end=1e4)
+    py = simulate_continuous(ctrl, roll.z0, sc, engine="python")
+    c = simulate_continuous(ctrl, roll.z0, sc, engine="compiled")
+    assert py.status == c.status == "ok"
+    assert _scaled_difference(py.z[-1], c.z[-1]) <= 1e-9
+    six = simulate_continuous(setup.controller("robust"), setup.z0, sc, engine="compiled")
+    assert _scaled_difference(six.z[-1], c.z[-1]) > 1e-6
+
+
 @pytest.mark.parametrize("coupling", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
 @pytest.mark.parametrize("law", ["damping", "robust"])
 def test_sampled_components_agree_with_python(lib, setup, coupling, law):
@@ -404,6 +426,10 @@ def test_engine_choice(lib, setup):
     assert resolve_engine(None, odd) == "python"
     with pytest.raises(ParameterError, match="off the diagonal gains"):
         resolve_engine("compiled", odd)
+    W = setup.config.shaping.W.copy()
+    W[0, 0] = 1e-5                       # eta1: not one of params.LOOP_GAIN_INDICES
+    assert resolve_engine(None, Setup.from_config(setup.config.with_(shaping=Shaping(W))).controller("damping")) \
+        == "python"
     with pytest.raises(ValueError, match="method: must be one of"):
         RunOptions(rtol=1e-8, atol=1e-8, method="euler").spec(Grid.of(np.array([0.0, 1.0])), 20)
 

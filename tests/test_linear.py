@@ -332,20 +332,34 @@ def test_damp_gives_the_reduced_poles_with_their_frequency_and_damping_ratio(la,
         assert np.sum(np.isclose(zeta, -1.0)) >= 3
 
 
+def _six_gains(setup):
+    """``setup`` with its W cut to the paper's six diagonal gains (eq 48; eta5, eta9 dropped)."""
+    from asteroid_hover.core.params import GAIN_INDICES, Shaping
+    from asteroid_hover.core.setup import Setup
+
+    W = np.zeros((12, 12))
+    j = [k - 1 for k in GAIN_INDICES]
+    W[j, j] = np.diag(setup.config.shaping.W)[j]
+    return Setup.from_config(setup.config.with_(shaping=Shaping(W)))
+
+
 def test_shaping_gains_transported_to_bennu_are_the_presets():
     """transported_shaping_gains (docs/control_laws.md section 6.7): at the paper's asteroid it gives back
-    eq 66; Bennu's preset carries its output, whose shaped stiffness H_F[j, j] + eta along each gain's
-    coordinate, in units of m omega_T^2 (times |R_e|^2 for the attitude), is the paper's (to the three
-    digits of the rounding); Bennu is then energy-Casimir stable."""
+    eq 66; Bennu's preset carries its output (the six gains; eta5, eta9 are roll_separating_gains'), whose
+    shaped stiffness H_F[j, j] + eta along each gain's coordinate, in units of m omega_T^2 (times |R_e|^2
+    for the attitude), is the paper's (to the three digits of the rounding); Bennu is then energy-Casimir
+    stable, with the six and with the preset's eight gains."""
     from asteroid_hover.analysis.energy_casimir import analyse, hessian_F
     from asteroid_hover.analysis.gains import transported_shaping_gains
     from asteroid_hover.core.setup import Setup
     from asteroid_hover.io import PAPER_CONFIG, config_path
 
-    paper, bennu = Setup.load(PAPER_CONFIG), Setup.load(config_path("bennu"))
+    paper, bennu = Setup.load(PAPER_CONFIG), _six_gains(Setup.load(config_path("bennu")))
     assert np.array_equal(transported_shaping_gains(paper, paper).W, paper.config.shaping.W)
     got = transported_shaping_gains(bennu, paper)
     assert np.array_equal(got.W, bennu.config.shaping.W)
+    preset = Setup.load(config_path("bennu"))
+    assert analyse(preset.model, preset.equilibrium, preset.config.shaping).stable
     j = np.flatnonzero(np.diag(paper.config.shaping.W))
     assert np.array_equal(np.flatnonzero(np.diag(got.W)), j) and np.count_nonzero(got.W) == j.size
 
@@ -381,9 +395,10 @@ def test_roll_separating_gains_make_the_180_deg_roll_about_R_e_a_saddle():
     from asteroid_hover.core.setup import Setup
     from asteroid_hover.io import config_path
 
-    bennu = Setup.load(config_path("bennu"))
-    model, eq, preset = bennu.model, bennu.equilibrium, bennu.config.shaping
+    bennu = _six_gains(Setup.load(config_path("bennu")))
+    model, eq, preset = bennu.model, bennu.equilibrium, bennu.config.shaping     # the six gains
     got = roll_separating_gains(bennu)
+    assert np.array_equal(got.W, Setup.load(config_path("bennu")).config.shaping.W)   # Bennu's preset
     added = got.W - preset.W
     assert np.flatnonzero(added).tolist() == [4 * 13, 8 * 13] and added[4, 4] == added[8, 8] > 0   # eta5, eta9
     eta = added[4, 4]

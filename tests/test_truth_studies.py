@@ -174,30 +174,33 @@ def test_bennu_escape_of_the_paper_gains_is_held_by_the_transported_gains():
     assert worst["transported"][0] < 5.0 and worst["transported"][1] < 1.0
 
 
-def test_bennu_roll_of_the_preset_is_separated_by_the_roll_gains():
-    """Sample 99 of the seed-1 Monte Carlo at Bennu, on the design model (no model error, no noise): the
-    robust law with the preset's six gains holds the point rolled by 180 deg about R_e (one of the 19
-    failures of docs/studies.md); with roll_separating_gains (eta5 = eta9, docs/control_laws.md 6.7; the
-    Python engine, the generated C taking the six only) it holds z_e within the success bounds (5 m,
-    1 deg) after 1e5 s."""
-    from asteroid_hover.analysis.gains import roll_separating_gains
+def test_bennu_roll_of_the_six_gains_is_separated_by_the_presets_roll_gains():
+    """Sample 99 of the seed-1 Monte Carlo at Bennu, on the design model (no model error, no noise), the
+    compiled engine: the robust law with the six transported gains (eta5 = eta9 = 0) holds the point rolled
+    by 180 deg about R_e (one of the 19 failures of docs/studies.md); Bennu's preset, which adds
+    roll_separating_gains' eta5 = eta9 (docs/control_laws.md 6.7), holds z_e within the success bounds
+    (5 m, 1 deg) after 1e5 s."""
+    from asteroid_hover.core.params import GAIN_INDICES, Shaping
     from asteroid_hover.io import config_path
     from asteroid_hover.sim.ensemble import PlantBatch, run_closed_loop
     from asteroid_hover.studies.montecarlo import dispersed
 
     cfg = load_config(config_path("bennu"))
+    j = [k - 1 for k in GAIN_INDICES]
+    six = np.zeros((12, 12))
+    six[j, j] = np.diag(cfg.shaping.W)[j]
+    assert cfg.shaping.eta(5) == cfg.shaping.eta(9) > 0
     p = {k: 0.0 if k.endswith("_err") else v for k, v in draw_sample(Dispersion(), 1, 99).items()}
     spec = dict(epsilon=0.01, max_torque=0.2, max_force=2.0, around="initial")
     late = {}
-    preset = Setup.from_config(cfg)
-    for name, setup, engine in (("preset", preset, "compiled"),
-                                ("roll", Setup.from_config(replace(cfg, shaping=roll_separating_gains(preset))), "python")):
+    for name, c in (("six", replace(cfg, shaping=Shaping(six))), ("preset", cfg)):
+        setup = Setup.from_config(c)
         ctrl, z_nom = nominal_controller(setup, spec, "robust")
         plant, z0 = dispersed(setup.config, setup.model, z_nom, p)
-        res = run_closed_loop(PlantBatch([plant]), ctrl, z0[None], 1.5e5, 500.0, rtol=1e-6, engine=engine,
+        res = run_closed_loop(PlantBatch([plant]), ctrl, z0[None], 1.5e5, 500.0, rtol=1e-6, engine="compiled",
                               method="dop853", max_steps=10**7)
         assert res.status[0] == "ok"
         after = res.t >= 1e5
         late[name] = (np.max(res.position_error[0][after]), res.attitude_error_deg[0][after])
-    assert late["preset"][0] < 5.0 and np.min(late["preset"][1]) > 179.0
-    assert late["roll"][0] < 5.0 and np.max(late["roll"][1]) < 1.0
+    assert late["six"][0] < 5.0 and np.min(late["six"][1]) > 179.0
+    assert late["preset"][0] < 5.0 and np.max(late["preset"][1]) < 1.0

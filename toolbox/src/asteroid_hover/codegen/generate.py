@@ -255,6 +255,7 @@ def generate() -> tuple[str, str, str]:
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
              "core.integrator, core.dop853_tableau, core.rosenbrock_tableau, core.sensing). */")
     define("AH_N_GAINS", len(params.GAIN_INDICES))
+    define("AH_N_LOOP_GAINS", len(params.LOOP_GAIN_INDICES))
     for law, code in controllers.LAW_CODES.items():
         define(f"AH_LAW_{law.upper()}", code)
     define("AH_N_ROBUST_STATES", len(controllers.ROBUST_STATE_NAMES))
@@ -295,6 +296,7 @@ def generate() -> tuple[str, str, str]:
     h.append("")
     arrays = [
         _array("ah_gain_indices", params.GAIN_INDICES, "int"),
+        _array("ah_loop_gain_indices", params.LOOP_GAIN_INDICES, "int"),
         _array("ah_axis_directions", [x for a in params.AXES for x in equilibrium.AXIS_DIRECTIONS[a].tolist()]),
         _array("ah_state_scale", components.STATE_SCALE.tolist()),
         _array("ah_dop853_a", dop853_tableau.A.ravel().tolist()),

@@ -87,10 +87,10 @@ def _layout(blocks: Sequence[tuple[str, int]]) -> dict[str, tuple[int, int]]:
 
 
 #: The controller's data (the C array ``g``): name -> (offset, size).  ``eta`` holds the
-#: diagonal gains eta_k of params.GAIN_INDICES; ``F_e`` is F_C(z_e); ``rest_rates`` are eq 9's
+#: diagonal gains eta_k of params.LOOP_GAIN_INDICES; ``F_e`` is F_C(z_e); ``rest_rates`` are eq 9's
 #: Pi and P rates at z_e with u = 0 (round-off; the robust law's feedforward subtracts them).
 CONTROLLER_DATA = _layout([
-    ("z_e", 18), ("R_e", 1), ("mu", 6), ("eta", len(params.GAIN_INDICES)), ("eta13_base", 1),
+    ("z_e", 18), ("R_e", 1), ("mu", 6), ("eta", len(params.LOOP_GAIN_INDICES)), ("eta13_base", 1),
     ("eta13_growth", 1), ("eta13_time", 1), ("epsilon", 1), ("damping_w", 3), ("damping_v", 3),
     ("max_torque", 1), ("max_force", 1), ("F_e", 1),
     ("robust_damping_w", 3), ("robust_damping_v", 3), ("observer_l1", 1), ("observer_l2", 1), ("dob_torque", 1),
@@ -156,7 +156,7 @@ def _controller(model: Model, law: str) -> HoveringController:
                            robust_damping_v=tuple(_g("robust_damping_v")),
                            **{key: _g(key) for key in ("observer_l1", "observer_l2", "dob_torque", "dob_force")})
     values = dict(model=model, dissipation=diss, max_torque=_g("max_torque"), max_force=_g("max_force"),
-                  _w_terms=[(k - 1, k - 1, e) for k, e in zip(params.GAIN_INDICES, _g("eta"))],
+                  _w_terms=[(k - 1, k - 1, e) for k, e in zip(params.LOOP_GAIN_INDICES, _g("eta"))],
                   _z_e=_g("z_e"), _R_e=_g("R_e"), _mu=_g("mu"), energy_at_equilibrium=_g("F_e"),
                   _target=_g("z_e"), _rest_rates=_g("rest_rates"))
     for key, value in values.items():

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..codegen import C_DIR
 from ..core.controllers import LAW_CODES, HoveringController
-from ..core.params import GAIN_INDICES
+from ..core.params import LOOP_GAIN_INDICES
 from .build import load_library
 
 __all__ = ["DEFINES", "FIELD_DEFINES", "FIELD_KINDS", "Field", "field_struct", "COUPLED", "NK", "NG", "NS", "NX", "N_NOISE", "ODE_MAX", "MSG", "STATUS_NAMES", "STATUS_CODES",
@@ -190,7 +190,8 @@ def model_constants(model: Any) -> np.ndarray:
 def unsupported(controller: HoveringController) -> str | None:
     """Why the compiled engine cannot run this controller (None: it can).
 
-    The generated laws take the diagonal shaping gains eta_k of params.GAIN_INDICES (eq 48);
+    The generated laws take the diagonal shaping gains eta_k of params.LOOP_GAIN_INDICES (eq 48's
+    six, then eta5, eta9);
     another entry of W, or a field the C does not have (:data:`FIELD_KINDS`), needs the Python engine.
     """
     why = unsupported_model(controller.model)
@@ -198,10 +199,10 @@ def unsupported(controller: HoveringController) -> str | None:
         return f"its model {why}"
     W = controller.shaping.W
     mask = np.zeros((12, 12), dtype=bool)
-    mask[[k - 1 for k in GAIN_INDICES], [k - 1 for k in GAIN_INDICES]] = True
+    mask[[k - 1 for k in LOOP_GAIN_INDICES], [k - 1 for k in LOOP_GAIN_INDICES]] = True
     if np.any(W[~mask]):
         return ("its shaping matrix W has entries off the diagonal gains eta_k, k in "
-                f"{list(GAIN_INDICES)} (eq 48) that the generated control laws take")
+                f"{list(LOOP_GAIN_INDICES)} that the generated control laws take")
     return None
 
 
@@ -285,7 +286,7 @@ def controller_struct(controller: HoveringController) -> Controller:
     c.ref.mu[:] = np.asarray(eq.multipliers, dtype=float).tolist()
     values = {
         "z_e": eq.z_e, "R_e": eq.R_e, "mu": eq.multipliers,
-        "eta": [controller.shaping.eta(k) for k in GAIN_INDICES],
+        "eta": [controller.shaping.eta(k) for k in LOOP_GAIN_INDICES],
         "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth, "eta13_time": d.eta13_time,
         "epsilon": d.epsilon, "damping_w": d.damping_w, "damping_v": d.damping_v,
         "max_torque": controller.max_torque, "max_force": controller.max_force,

@@ -41,6 +41,7 @@ __all__ = [
     "EquilibriumChoice",
     "Shaping",
     "GAIN_INDICES",
+    "LOOP_GAIN_INDICES",
     "PAPER_GAINS",
     "Dissipation",
     "InitialCondition",
@@ -428,6 +429,10 @@ class Shaping:
 
 #: The six diagonal shaping gains the paper uses (eq 48), by index k of eta_k.
 GAIN_INDICES = (2, 3, 6, 10, 11, 12)
+#: The diagonal gains the generated control laws take (the compiled loop's W): the paper's six, then
+#: eta5, eta9 (d beta_v, d gamma_w), which separate the 180 deg roll about R_e
+#: (analysis.gains.roll_separating_gains; docs/control_laws.md 6.7). The controller FMU takes the six.
+LOOP_GAIN_INDICES = GAIN_INDICES + (5, 9)
 #: Their values in the paper's simulations (eq 66): N m for eta2, eta3, eta6; N/m for eta10-12.
 PAPER_GAINS = {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 1e-2, 11: 1e-4, 12: 1e-4}
 

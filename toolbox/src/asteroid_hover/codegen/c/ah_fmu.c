@@ -323,10 +323,13 @@ static int build(AhInstance *in, char *msg, size_t len)
     c->g[AH_G_dob_torque] = value_of(in, "dob_torque");
     c->g[AH_G_dob_force] = value_of(in, "dob_force");
     if (body_reference(in, &c->ref, msg, len) != 0) return -1;
-    for (int i = 0; i < AH_N_GAINS; i++) {
-        char name[16];
-        snprintf(name, sizeof name, "eta%d", ah_gain_indices[i]);
-        c->g[AH_G_eta + i] = value_of(in, name);
+    for (int j = 0; j < AH_N_LOOP_GAINS; j++) {   /* the FMU's gains into the loop's slots; eta5, eta9 stay 0 */
+        for (int i = 0; i < AH_N_GAINS; i++) {
+            if (ah_gain_indices[i] != ah_loop_gain_indices[j]) continue;
+            char name[16];
+            snprintf(name, sizeof name, "eta%d", ah_gain_indices[i]);
+            c->g[AH_G_eta + j] = value_of(in, name);
+        }
     }
     c->g[AH_G_eta13_base] = value_of(in, "eta13_base");
     c->g[AH_G_eta13_growth] = value_of(in, "eta13_growth");
