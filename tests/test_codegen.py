@@ -22,7 +22,7 @@ from asteroid_hover.core.components import ControllerComponent, derived_outputs
 from asteroid_hover.core.controllers import LAW_CODES, HoveringController
 from asteroid_hover.core.dynamics import Model, model_constants
 from asteroid_hover.core.equilibrium import find_equilibrium
-from asteroid_hover.core.params import AXES, GAIN_INDICES, PAPER_GAINS, Config, EquilibriumChoice, ParameterError, Shaping
+from asteroid_hover.core.params import AXES, LOOP_GAIN_INDICES, PAPER_GAINS, Config, EquilibriumChoice, ParameterError, Shaping
 from asteroid_hover.core.scenarios import initial_state
 
 from native_lib import NG, Body, Controller, Reference, arr, compile_library, vec
@@ -47,7 +47,8 @@ def lib(tmp_path_factory):
 
 def _configs():
     rng = np.random.default_rng(7)
-    base = Config(shaping=Shaping.from_etas(**{f"eta{k}": v for k, v in PAPER_GAINS.items()}))
+    # eq 66's gains and the roll gains eta5, eta9 (docs/control_laws.md 6.7: 5.13e-3 N m at the paper's asteroid)
+    base = Config(shaping=Shaping.from_etas(**{f"eta{k}": v for k, v in PAPER_GAINS.items()}, eta5=5e-3, eta9=5e-3))
     yield base
     for axis in AXES[1:]:
         yield base.with_(equilibrium=EquilibriumChoice(axis=axis))
@@ -118,7 +119,7 @@ def test_c_model_equals_python(lib, cfg):
             c = Controller(ref=ref, law=code)
             d = cfg.dissipation
             g = np.zeros(NG)
-            for name, value in (("eta", [cfg.shaping.eta(i) for i in GAIN_INDICES]), ("eta13_base", d.eta13_base),
+            for name, value in (("eta", [cfg.shaping.eta(i) for i in LOOP_GAIN_INDICES]), ("eta13_base", d.eta13_base),
                                 ("eta13_growth", d.eta13_growth), ("eta13_time", d.eta13_time),
                                 ("epsilon", d.epsilon), ("damping_w", d.damping_w), ("damping_v", d.damping_v),
                                 ("max_torque", limits[0]), ("max_force", limits[1]),
