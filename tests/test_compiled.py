@@ -92,7 +92,9 @@ def test_full_law_under_auto_agrees_with_each_method(lib, setup):
     runs = {m: simulate(setup, "full", engine="compiled", method=m) for m in ("auto", "dop853", "rosenbrock")}
     auto, dop = runs["auto"], runs["dop853"]
     assert auto.status == dop.status == "ok" and auto.t[-1] == 2e5
-    assert auto.stats["dop853_s"] >= 0.9 * 2e5 and auto.stats["dop853_s"] + auto.stats["rosenbrock_s"] == 2e5
+    # the two methods' spans are sums over their episodes: they add up to 2e5 s to the round-off of those sums
+    assert auto.stats["dop853_s"] >= 0.9 * 2e5
+    assert auto.stats["dop853_s"] + auto.stats["rosenbrock_s"] == pytest.approx(2e5, rel=1e-12, abs=0)
     assert _scaled_difference(dop.z[-1], auto.z[-1]) <= 1e-6
     ros = runs["rosenbrock"]
     assert ros.stats["methods_used"] == "rosenbrock" and ros.stats["first_stiff_s"] == 0.0
