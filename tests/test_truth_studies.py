@@ -204,3 +204,22 @@ def test_bennu_roll_of_the_six_gains_is_separated_by_the_presets_roll_gains():
         late[name] = (np.max(res.position_error[0][after]), res.attitude_error_deg[0][after])
     assert late["six"][0] < 5.0 and np.min(late["six"][1]) > 179.0
     assert late["preset"][0] < 5.0 and np.max(late["preset"][1]) < 1.0
+
+
+def test_controller_fmu_refuses_bennus_roll_gains():
+    """The controller FMU's parameters are eq 48's six gains (its kernel's eta5, eta9 slots stay 0,
+    ah_fmu.c): Bennu's preset, which carries eta5 = eta9 (docs/control_laws.md 6.7), is refused by name
+    rather than co-simulated without its roll gains; with the six it is accepted."""
+    from asteroid_hover.core.fmu_parameters import controller_values
+    from asteroid_hover.core.params import GAIN_INDICES, Shaping
+    from asteroid_hover.io import config_path
+
+    cfg = load_config(config_path("bennu"))
+    with pytest.raises(ParameterError, match="^shaping: the controller FMU takes only eta2, eta3, eta6"):
+        controller_values(cfg, "robust")
+    j = [k - 1 for k in GAIN_INDICES]
+    six = np.zeros((12, 12))
+    six[j, j] = np.diag(cfg.shaping.W)[j]
+    values = controller_values(replace(cfg, shaping=Shaping(six)), "robust")
+    assert [values[f"eta{k}"] for k in GAIN_INDICES] == [cfg.shaping.eta(k) for k in GAIN_INDICES]
+    assert "eta5" not in values and "eta9" not in values
