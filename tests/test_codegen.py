@@ -22,7 +22,8 @@ from asteroid_hover.core.components import ControllerComponent, derived_outputs
 from asteroid_hover.core.controllers import LAW_CODES, HoveringController
 from asteroid_hover.core.dynamics import Model, model_constants
 from asteroid_hover.core.equilibrium import find_equilibrium
-from asteroid_hover.core.params import AXES, LOOP_GAIN_INDICES, PAPER_GAINS, Config, EquilibriumChoice, ParameterError, Shaping
+from asteroid_hover.core.params import (AXES, LOOP_GAIN_INDICES, PAPER_GAINS, Config, EquilibriumChoice, ParameterError,
+                                        Shaping)
 from asteroid_hover.core.scenarios import initial_state
 
 from native_lib import NG, Body, Controller, Reference, arr, compile_library, vec
