@@ -305,13 +305,16 @@ def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess
     The child's stderr is a pseudo-terminal, as a user's is: the progress bar shows only on a
     terminal (``coupling.progress_bar``), and its counted steps are the event the runs wait for.
     The wait has no deadline of its own (pytest-timeout ends a hung test); a run that ends
-    before the event fails the test. The child runs at a lower priority (nice 10), so on a loaded
-    machine the test's own polling is not starved while the child races on past the event.
+    before the event fails the test. The child runs at a lower priority (nice 10), in a process
+    group of its own: at the event the whole group (the run and its pool workers) is stopped
+    (SIGSTOP), and only then is the Ctrl-C sent and the group continued, so a starved test can
+    not let the run race on past the event to its end before the Ctrl-C arrives.
     """
     master, slave = pty.openpty()
     # a terminal's size, as a user's has (tqdm draws nothing on a zero-width terminal)
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
-    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=slave, preexec_fn=lambda: os.nice(10))
+    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=slave, start_new_session=True,
+                            preexec_fn=lambda: os.nice(10))
     os.close(slave)  # the child holds the only copy: reading the master ends when the child is gone
     chunks: dict[str, list[bytes]] = {"out": [], "err": []}
 
@@ -336,7 +339,9 @@ def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess
     while not ready(text("err")) and proc.poll() is None:
         time.sleep(0.05)
     assert proc.poll() is None, ("ended before the event", proc.returncode, text("err")[-3000:])
+    os.killpg(proc.pid, signal.SIGSTOP)  # a stopped child is not reaped: it cannot end before the Ctrl-C
     proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGCONT)
     proc.wait(timeout=300)
     for r in readers:
         r.join(timeout=60)
