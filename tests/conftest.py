@@ -4,14 +4,20 @@
 model, the relative equilibrium z_e and the linear analysis, built once per test
 module (module scope, so no test module sees another's objects).
 
-``fmu_dir``: the plant and controller FMUs built once per test session into a
-temporary folder by :func:`asteroid_hover.fmu.build.build_fmus` (a few seconds),
-so tests never depend on a stale ``build/fmus``.
+``fmu_build``, ``fmu_dir``: the plant and controller FMUs (pythonfmu and native) built once per
+test session into a temporary folder by docs/fmus.md's own command (:data:`BUILD_ARGS`, run
+as written in a workspace with ``docs/`` copied), so tests never depend on a stale
+``build/fmus`` and tests/test_docs_commands.py checks that command's recorded output
+instead of building a second time.
 """
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -19,7 +25,10 @@ from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.equilibrium import Equilibrium, find_equilibrium
 from asteroid_hover.core.params import Config, load_config
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "models" / "paper.toml"
+#: docs/fmus.md's build command (after ``asteroid-hover``): the session's FMUs are its output.
+BUILD_ARGS = ["build-fmus", "--out", "build/fmus", "--docs", "docs/fmus.md"]
 
 
 @pytest.fixture(scope="module")
@@ -44,15 +53,31 @@ def la(cfg: Config):
     return LinearAnalysis(cfg)
 
 
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory) -> Path:
-    """The FMU folder of the session: the pythonfmu FMUs, and the native ones in native/."""
-    from asteroid_hover.fmu.build import build_fmus
-    from asteroid_hover.fmu.native import build_native_fmus
+class FmuBuild(NamedTuple):
+    """The session's run of ``asteroid-hover`` :data:`BUILD_ARGS`: in ``workspace``, its process."""
 
-    out = tmp_path_factory.mktemp("fmus_shared")
-    build_native_fmus(out, pythonfmu_fmus=build_fmus(out))
-    return out
+    args: list[str]
+    workspace: Path
+    proc: subprocess.CompletedProcess
+
+
+@pytest.fixture(scope="session")
+def fmu_build(tmp_path_factory) -> FmuBuild:
+    """docs/fmus.md's build command run once, as written, in a workspace holding a copy of docs/."""
+    ws = tmp_path_factory.mktemp("fmus_shared")
+    shutil.copytree(ROOT / "docs", ws / "docs")
+    proc = subprocess.run([str(Path(sys.executable).parent / "asteroid-hover"), *BUILD_ARGS], cwd=ws,
+                          capture_output=True, text=True)
+    return FmuBuild(BUILD_ARGS, ws, proc)
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(fmu_build: FmuBuild) -> Path:
+    """The FMU folder of the session: the pythonfmu FMUs, and the native ones in native/."""
+    if fmu_build.proc.returncode != 0:
+        pytest.fail(f"`asteroid-hover {' '.join(fmu_build.args)}` exited {fmu_build.proc.returncode}\n"
+                    f"{fmu_build.proc.stderr[-2000:]}")
+    return fmu_build.workspace / "build" / "fmus"
 
 
 @pytest.fixture(scope="session")

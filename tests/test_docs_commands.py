@@ -11,7 +11,8 @@ own parser so that a renamed option or subcommand fails here.  ``make demo`` and
 Each distinct command runs once, in a temporary workspace laid out like the checkout
 (``models/`` and ``examples/`` linked, ``docs/`` copied, ``build/fmus`` holding the session's
 FMUs, so nothing is built twice and nothing is written into the checkout), and its output must
-say what the command is for (:data:`EXPECTED`).
+say what the command is for (:data:`EXPECTED`).  The build command of docs/fmus.md is the one
+the session's FMUs come from (``fmu_build`` in conftest.py): its recorded run is checked.
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def test_the_docs_have_commands():
 
 
 @pytest.mark.parametrize("line", list(UNIQUE), ids=[f"{UNIQUE[c][0]}:{c[:60]}" for c in UNIQUE])
-def test_command_runs_as_written(line, workspace):
+def test_command_runs_as_written(line, workspace, fmu_build):
     docs = ", ".join(UNIQUE[line])
     words = shlex.split(line)
     argv = _argv(words)
@@ -140,7 +141,10 @@ def test_command_runs_as_written(line, workspace):
     else:
         assert words[0] in ("export", "eval", "fmpy", "cd", "pip"), f"{docs}: `{line}`: not a known kind of command"
         pytest.skip(f"environment or third-party command, shown for reference: {line}")
-    proc = subprocess.run(words, cwd=workspace, capture_output=True, text=True, env=env, timeout=300)
+    if argv == fmu_build.args:  # the session's FMUs are this command's output (conftest.py): run once
+        proc, workspace = fmu_build.proc, fmu_build.workspace
+    else:
+        proc = subprocess.run(words, cwd=workspace, capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0, f"{docs}: `{line}` exited {proc.returncode}\n{proc.stderr[-2000:]}"
     output = proc.stdout + proc.stderr
     for text in EXPECTED[what]:

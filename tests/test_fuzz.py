@@ -313,6 +313,7 @@ def _run_host(host: Path, cfg: Path, trials: list, tmp: Path, env: dict) -> tupl
     return counts, proc.stderr
 
 
+@pytest.mark.sanitizers
 @pytest.mark.parametrize("version", [2, 3])
 def test_native_fmus_under_sanitizers(sanitized, version, tmp_path, capsys):
     """0 sanitizer findings (ASan, UBSan, LeakSanitizer at exit), 0 host crashes, 0 non-OK

@@ -355,19 +355,34 @@ def test_controller_in_every_interface_gives_the_same_outputs(native_fmus, setup
 
 
 def test_sources_compile_as_documented(native_fmus, tmp_path):
-    """docs/fmus.md: `cc -shared -fPIC -O2 -std=c99 -Isources -o LIB sources/*.c -lm` builds each FMU."""
+    """docs/fmus.md: `cc -shared -fPIC -O2 -std=c99 -Isources -o LIB sources/*.c -lm` builds each FMU.
+
+    Run as its two steps (each source compiled with those flags, then linked into LIB), and a
+    source whose preprocessed text another FMU's already had (ah_equations.c and the numerics
+    are the same C in all four) is not compiled again: the compiler sees the same input."""
     import ctypes
+    import hashlib
     import subprocess
 
+    flags = ["-fPIC", "-O2", "-std=c99"]
+    objects: dict[str, str] = {}  # sha256 of a preprocessed source -> its object
     for version, paths in native_fmus.items():
         for model, path in paths.items():
             root = tmp_path / f"{model}{version}"
             with zipfile.ZipFile(path) as z:
                 z.extractall(root)
+            include = f"-I{root / 'sources'}"
+            linked = []
+            for src in sorted((root / "sources").glob("*.c")):
+                text = subprocess.run(["cc", *flags, include, "-E", "-P", str(src)], check=True,
+                                      capture_output=True).stdout
+                key = hashlib.sha256(text).hexdigest()
+                if key not in objects:
+                    objects[key] = str(tmp_path / f"{key}.o")
+                    subprocess.run(["cc", *flags, include, "-c", str(src), "-o", objects[key]], check=True)
+                linked.append(objects[key])
             lib = root / f"{model}.so"
-            sources = sorted(str(p) for p in (root / "sources").glob("*.c"))
-            subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-std=c99", f"-I{root / 'sources'}", "-o", str(lib),
-                            *sources, "-lm"], check=True)
+            subprocess.run(["cc", "-shared", *flags, "-o", str(lib), *linked, "-lm"], check=True)
             dll = ctypes.CDLL(str(lib))
             assert hasattr(dll, f"fmi{version}Instantiate" if version == 2 else "fmi3InstantiateCoSimulation")
 
