@@ -35,8 +35,9 @@ from fmpy import extract
 from asteroid_hover.fmu.native import C_SOURCES
 
 HERE = Path(__file__).resolve().parent
-#: Trials per child process and child processes: about 30 s on one core (pythonfmu), 8 s (native).
-TRIALS_PER_CHILD, CHILDREN, SEED = 40, 8, 16
+#: Trials per child process and child processes (trial i is seeded by i alone, so the split does
+#: not change the trials; each child costs a start-up, 1.7 s with pythonfmu).
+TRIALS_PER_CHILD, CHILDREN, SEED = 160, 2, 16
 KINDS = ("pythonfmu", "native")
 #: pythonfmu 0.7.0 deserialises on the class (it cannot log there), so bytes that are no
 #: state of the FMU are refused at the next setFMUstate, where the native FMUs refuse them at

@@ -142,6 +142,33 @@ def test_continued_equilibrium_is_an_equilibrium(name: str) -> None:
     assert eq.reference is not None and eq.shift > 1.0   # the ellipsoid's higher degrees move it by metres
 
 
+def test_a_branch_that_runs_into_the_centre_fails_cleanly() -> None:
+    """Eros's inner v root (degree 2, 10.3 km) continued into its ellipsoid: the branch heads for the
+    centre, where the solver tries poses at which degree 2's potential (1/r^5) is not finite and the
+    homotopy's terms would be inf * 0. That solve fails, with no arithmetic on the non-finite
+    rates (no RuntimeWarning), and the root is refused in one message; the outer one continues."""
+    import warnings
+
+    from asteroid_hover.core.params import EquilibriumChoice
+
+    cfg = load_config(PAPER_CONFIG.parent / "asteroids" / "eros.toml")
+    field = cfg.with_(gravity=cfg.gravity.with_model("ellipsoid", "test"))
+    degree2 = Model(cfg.asteroid, cfg.spacecraft)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ParameterError, match=r"^gravity.model: the v-axis equilibrium of degree 2 \(R_e = 10271.7 m\)"
+                                                 r" does not continue into the ellipsoid field"):
+            Setup.from_config(replace(field, equilibrium=EquilibriumChoice(axis="v", root=0)))
+        outer = Setup.from_config(replace(field, equilibrium=EquilibriumChoice(axis="v", root=1)))
+    rates = np.array(outer.model.rhs_list(outer.equilibrium.z_e.tolist(), [0.0] * 6))
+    force = outer.model.m * outer.model.omega**2 * outer.equilibrium.R_e
+    assert np.max(np.abs(rates[15:18])) <= 1e-10 * force  # the outer root continues to an equilibrium
+    z = outer.equilibrium.reference.z_e.copy()  # the guard's premise: degree 2 is not finite at the centre
+    z[12:15] *= 1e-70
+    with np.errstate(all="ignore"):
+        assert not np.all(np.isfinite(degree2.rhs_list(z.tolist(), [0.0] * 6)))
+
+
 def test_dropped_inertia_terms_move_R_e_by_about_1e_5() -> None:
     """At the paper's case the inertia term's 1/r^5 and higher parts (dropped by eqs 6-7) move R_e by
     (I / (m R_e^2)) times the relative size of the higher harmonics at R_e: about 1e-5 of R_e."""

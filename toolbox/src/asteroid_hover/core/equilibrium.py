@@ -247,6 +247,8 @@ def continue_equilibrium(model: FieldModel, start: Equilibrium) -> Equilibrium:
     the momenta of the pose (:func:`pose_state`).  The potential is carried from degree 2 to the
     field along V_s = (1 - s) V_2 + s V (the rates are linear in V), s from 0 to 1 in steps that
     halve when a solve fails, each solve (scipy's hybrid Powell method) started from the last.
+    A solve that tries a pose where either potential is not finite (degree 2's 1/r^5 at the
+    centre) has failed.
 
     Raises
     ------
@@ -265,25 +267,35 @@ def continue_equilibrium(model: FieldModel, start: Equilibrium) -> Equilibrium:
         return pose_state(model, A0 @ Rotation.from_rotvec(x[3:6]).as_matrix(), R0 * x[0:3])
 
     def rates(mdl: Model, x: np.ndarray) -> np.ndarray:
-        f = mdl.rhs_list(pose(x).tolist(), [0.0] * 6)
-        return np.array([f[0] / torque, f[1] / torque, f[2] / torque, f[15] / force, f[16] / force,
-                         f[17] / force])
+        try:
+            f = mdl.rhs_list(pose(x).tolist(), [0.0] * 6)
+            r = np.array([f[0] / torque, f[1] / torque, f[2] / torque, f[15] / force, f[16] / force, f[17] / force])
+        except (ZeroDivisionError, OverflowError):  # plain float arithmetic at R = 0
+            r = np.full(6, np.nan)
+        if not np.all(np.isfinite(r)):  # e.g. degree 2's 1/r^5 at a trial R near the centre: no equilibrium there
+            raise FloatingPointError(f"a trial pose at |R| = {R0 * float(np.linalg.norm(x[0:3])):.3g} m, "
+                                     "where the potential is singular")
+        return r
 
     x = np.concatenate([start.z_e[12:15] / R0, np.zeros(3)])
     s, step, slope = 0.0, CONTINUATION_STEP, np.zeros(6)
     while s < 1.0:
         target = min(1.0, s + step)
         guess = x + slope * (target - s)       # the secant prediction along the branch
-        sol = root(lambda y: (1.0 - target) * rates(degree2, y) + target * rates(model, y), guess, method="hybr",
-                   options={"xtol": CONTINUATION_XTOL})
-        if sol.success and np.all(np.isfinite(sol.x)) and np.max(np.abs(sol.x - guess)) <= CONTINUATION_JUMP:
+        try:
+            sol = root(lambda y: (1.0 - target) * rates(degree2, y) + target * rates(model, y), guess,
+                       method="hybr", options={"xtol": CONTINUATION_XTOL})
+            why = sol.message.strip() if not sol.success else "the branch turns back: it meets another root"
+            found = sol.success and np.all(np.isfinite(sol.x)) and np.max(np.abs(sol.x - guess)) <= CONTINUATION_JUMP
+        except FloatingPointError as exc:  # the solve left the fields' domain: a failed step
+            why, found = f"the solve reached {exc}", False
+        if found:
             slope = (sol.x - x) / (target - s)
             x, s = sol.x, target
             step = min(2.0 * step, CONTINUATION_STEP)
         else:
             step /= 2.0
             if step < CONTINUATION_MIN_STEP:
-                why = sol.message.strip() if not sol.success else "the branch turns back: it meets another root"
                 raise ParameterError(
                     f"gravity.model: the {start.axis}-axis equilibrium of degree 2 (R_e = {R0:.6g} m) does not "
                     f"continue into the {model.field.kind} field (it ends {s:.3g} of the way: {why})")
