@@ -6,16 +6,18 @@ module (module scope, so no test module sees another's objects).
 
 ``fmu_build``, ``fmu_dir``: the plant and controller FMUs (pythonfmu and native) built once per
 test session into a temporary folder by docs/fmus.md's own command (:data:`BUILD_ARGS`, run
-as written in a workspace with ``docs/`` copied), so tests never depend on a stale
+as written by the CLI's ``main`` in a workspace with ``docs/`` copied), so tests never depend on a stale
 ``build/fmus`` and tests/test_docs_commands.py checks that command's recorded output
 instead of building a second time.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 from typing import NamedTuple
 
@@ -63,11 +65,23 @@ class FmuBuild(NamedTuple):
 
 @pytest.fixture(scope="session")
 def fmu_build(tmp_path_factory) -> FmuBuild:
-    """docs/fmus.md's build command run once, as written, in a workspace holding a copy of docs/."""
+    """docs/fmus.md's build command run once, as written (the CLI's ``main``, in this process so that
+    later native builds reuse its compiled shared objects), in a workspace holding a copy of docs/."""
+    from asteroid_hover.cli.main import main
+
     ws = tmp_path_factory.mktemp("fmus_shared")
     shutil.copytree(ROOT / "docs", ws / "docs")
-    proc = subprocess.run([str(Path(sys.executable).parent / "asteroid-hover"), *BUILD_ARGS], cwd=ws,
-                          capture_output=True, text=True)
+    out, err, here = io.StringIO(), io.StringIO(), Path.cwd()
+    os.chdir(ws)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(BUILD_ARGS)
+            except SystemExit as exc:  # argparse's refusal
+                code = exc.code if isinstance(exc.code, int) else 2
+    finally:
+        os.chdir(here)
+    proc = subprocess.CompletedProcess(["asteroid-hover", *BUILD_ARGS], code, out.getvalue(), err.getvalue())
     return FmuBuild(BUILD_ARGS, ws, proc)
 
 
