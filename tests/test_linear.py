@@ -416,3 +416,40 @@ def test_roll_separating_gains_make_the_180_deg_roll_about_R_e_a_saddle():
     assert at_roll(preset).stable
     rolled = at_roll(got)
     assert not rolled.stable and rolled.status == "not certified"
+
+
+def test_spectrum_bounds_bound_each_eigenvalue_error_and_are_attained():
+    """spectrum_bounds(A, rel): the eigenvalues of A, and bounds that (i) no perturbation of every
+    entry by up to rel of itself exceeds (Bauer-Fike per eigenvalue, first order: |d lambda_i| <=
+    kappa_i ||E||, on the balanced matrix where such an E has ||E||_F <= rel ||B||_F) and (ii) the
+    worst perturbation of that norm reaches (E = eps y_i x_i^H / (|y_i| |x_i|): |d lambda_i| = eps kappa_i),
+    on a non-normal matrix written in badly scaled units."""
+    from scipy.linalg import eig, matrix_balance
+
+    from asteroid_hover.analysis.linear import spectrum_bounds
+
+    rng = np.random.default_rng(29)
+    T = np.eye(6) + 0.8 * rng.standard_normal((6, 6))
+    units = np.diag(10.0 ** np.arange(-3, 3))
+    A = units @ T @ np.diag([-1.0, -0.5, -0.2, 0.3, 1.5, 3.0]) @ np.linalg.inv(T) @ np.linalg.inv(units)
+    rel = 1e-9
+    w, bounds = spectrum_bounds(A, rel)
+
+    def moved(M):  # |change| of each of w, matched to M's eigenvalues
+        e = np.linalg.eigvals(M)
+        rows, cols = linear_sum_assignment(np.abs(w[:, None] - e[None, :]))
+        return np.abs(w[rows] - e[cols])
+
+    assert np.max(moved(A)) <= 1e-12 * np.max(np.abs(w))
+    assert np.all(bounds > 3.0 * rel * np.max(np.abs(w)))  # non-normal: the condition numbers show
+    for _ in range(20):
+        assert np.all(moved(A * (1.0 + rel * rng.choice([-1.0, 1.0], A.shape))) <= bounds * (1.0 + 1e-3))
+    B, _ = matrix_balance(A, permute=False)
+    lam, vl, vr = eig(B, left=True, right=True)
+    eps = rel * np.linalg.norm(B)
+    for i in range(6):
+        x, y = vr[:, i], vl[:, i]
+        E = eps * np.outer(y, np.conj(x)) / (np.linalg.norm(x) * np.linalg.norm(y))
+        shift = np.min(np.abs(np.linalg.eigvals(B + E) - lam[i]))
+        k = int(np.argmin(np.abs(w - lam[i])))
+        assert shift == pytest.approx(bounds[k], rel=1e-3)
