@@ -90,6 +90,50 @@ def test_cross_check_rules():
     assert classify_spectrum(np.array([1j, -1j, -1.0])) == "spectrally stable (marginal)"
 
 
+
+def test_cross_check_table():
+    """Every row of cross_check's rules (its docstring): the agreement, and an outcome that says
+    which rule decided (contradiction / agree / consistent) and names the verdict it judged."""
+    from asteroid_hover.analysis.verdicts import EC_UNDECIDED
+
+    unstable, asymptotic, marginal = "linearly unstable", "asymptotically stable", "spectrally stable (marginal)"
+    rows = [  # (ec_stable, verdict, dissipative, ec_undecided) -> (agreement, outcome's first word, its words)
+        ((True, unstable, False, False), (False, "contradiction:", ["energy-Casimir certified", "Re > 0"])),
+        ((True, unstable, True, False), (False, "contradiction:", ["energy-Casimir certified", "Re > 0"])),
+        ((False, unstable, False, False), (True, "agree:", [unstable, "not certified", "Re > 0"])),
+        ((False, unstable, False, True), (True, "agree:", [unstable, "not certified"])),
+        ((True, asymptotic, False, False), (False, "contradiction:", ["Hamiltonian", "off the imaginary axis"])),
+        ((True, asymptotic, True, False), (True, "agree:", ["energy-Casimir certified", asymptotic])),
+        ((True, marginal, False, False), (True, "agree:", ["energy-Casimir certified", marginal])),
+        ((True, marginal, True, False), (True, "agree:", ["energy-Casimir certified", marginal])),
+        ((False, marginal, False, True), (True, "consistent:", [marginal, f"energy-Casimir {EC_UNDECIDED}"])),
+        ((False, asymptotic, True, True), (True, "consistent:", [asymptotic, f"energy-Casimir {EC_UNDECIDED}"])),
+        ((False, marginal, False, False), (True, "consistent:", [marginal, "not energy-Casimir certified"])),
+    ]
+    for args, (agreement, first, words) in rows:
+        ok, outcome = cross_check(*args)
+        assert ok is agreement and outcome.split()[0] == first, (args, outcome)
+        assert all(w in outcome for w in words), (args, outcome)
+
+
+def test_classify_spectrum_thresholds():
+    """Without bounds the imaginary axis is |Re s| <= rtol times the spectral radius (a small radius
+    too); with bounds it is |Re s_i| <= bound_i, the bound itself included on both sides."""
+    unstable, asymptotic, marginal = "linearly unstable", "asymptotically stable", "spectrally stable (marginal)"
+    r, rtol = 0.01, 1e-6
+    base = np.array([r * 1j, -r * 1j, -0.5 * r])
+    for re, verdict in ((0.5 * rtol * r, marginal), (2.0 * rtol * r, unstable), (-2.0 * rtol * r, asymptotic)):
+        eigs = base + np.array([re, re, 0.0])
+        assert classify_spectrum(eigs, rtol=rtol) == verdict, re
+    eigs = np.array([0.25 + 1j, 0.25 - 1j, -1.0])
+    assert classify_spectrum(eigs, bounds=np.array([0.25, 0.25, 1e-9])) == marginal
+    assert classify_spectrum(eigs, bounds=np.array([0.2, 0.2, 1e-9])) == unstable
+    assert classify_spectrum(eigs, bounds=np.array([0.5, 0.5, 1e-9])) == marginal  # wider than rtol * radius
+    neg = np.array([-0.25 + 1j, -0.25 - 1j, -1.0])
+    assert classify_spectrum(neg, bounds=np.array([0.25, 0.25, 1e-9])) == marginal
+    assert classify_spectrum(neg, bounds=np.array([0.2, 0.2, 1e-9])) == asymptotic
+
+
 # ------------------------------------------------------------------ linearisations
 def test_python_control_systems_and_interconnect(la):
     plant = plant_system(la.model, STATE_SCALE)
