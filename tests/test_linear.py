@@ -116,6 +116,23 @@ def test_cross_check_table():
         assert all(w in outcome for w in words), (args, outcome)
 
 
+def test_match_eigenvalues_closed_form():
+    """12 reduced eigenvalues against 18 full ones (the 12 moved by known amounts, six zeros, in
+    shuffled order): the mismatch is the largest move over the spectral radius (1e-3 here, below 1),
+    and the unmatched ones are the zeros."""
+    from asteroid_hover.analysis.linear import match_eigenvalues
+
+    rng = np.random.default_rng(7)
+    radius = 1e-3
+    half = radius * np.exp(1j * rng.uniform(0.1, 3.0, 6)) * np.r_[1.0, rng.uniform(0.1, 0.9, 5)]
+    reduced = np.r_[half, np.conj(half)]
+    moves = 1e-9 * rng.uniform(0.1, 1.0, 12)
+    full = np.r_[reduced + moves, np.zeros(6)]
+    mismatch, rest = match_eigenvalues(reduced, full[rng.permutation(18)])
+    assert mismatch == pytest.approx(np.max(moves) / radius, rel=1e-6)
+    assert np.array_equal(rest, np.zeros(6))
+
+
 def test_classify_spectrum_thresholds():
     """Without bounds the imaginary axis is |Re s| <= rtol times the spectral radius (a small radius
     too); with bounds it is |Re s_i| <= bound_i, the bound itself included on both sides."""
