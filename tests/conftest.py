@@ -4,14 +4,22 @@
 model, the relative equilibrium z_e and the linear analysis, built once per test
 module (module scope, so no test module sees another's objects).
 
-``fmu_dir``: the plant and controller FMUs built once per test session into a
-temporary folder by :func:`asteroid_hover.fmu.build.build_fmus` (a few seconds),
-so tests never depend on a stale ``build/fmus``.
+``fmu_build``, ``fmu_dir``: the plant and controller FMUs (pythonfmu and native) built once per
+test session into a temporary folder by docs/fmus.md's own command (:data:`BUILD_ARGS`, run
+as written by the CLI's ``main`` in a workspace with ``docs/`` copied), so tests never depend on a stale
+``build/fmus`` and tests/test_docs_commands.py checks that command's recorded output
+instead of building a second time.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
+import os
+import shutil
+import subprocess
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
@@ -19,7 +27,10 @@ from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.equilibrium import Equilibrium, find_equilibrium
 from asteroid_hover.core.params import Config, load_config
 
-PAPER = Path(__file__).resolve().parents[1] / "models" / "paper.toml"
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "models" / "paper.toml"
+#: docs/fmus.md's build command (after ``asteroid-hover``): the session's FMUs are its output.
+BUILD_ARGS = ["build-fmus", "--out", "build/fmus", "--docs", "docs/fmus.md"]
 
 
 @pytest.fixture(scope="module")
@@ -44,15 +55,43 @@ def la(cfg: Config):
     return LinearAnalysis(cfg)
 
 
-@pytest.fixture(scope="session")
-def fmu_dir(tmp_path_factory) -> Path:
-    """The FMU folder of the session: the pythonfmu FMUs, and the native ones in native/."""
-    from asteroid_hover.fmu.build import build_fmus
-    from asteroid_hover.fmu.native import build_native_fmus
+class FmuBuild(NamedTuple):
+    """The session's run of ``asteroid-hover`` :data:`BUILD_ARGS`: in ``workspace``, its process."""
 
-    out = tmp_path_factory.mktemp("fmus_shared")
-    build_native_fmus(out, pythonfmu_fmus=build_fmus(out))
-    return out
+    args: list[str]
+    workspace: Path
+    proc: subprocess.CompletedProcess
+
+
+@pytest.fixture(scope="session")
+def fmu_build(tmp_path_factory) -> FmuBuild:
+    """docs/fmus.md's build command run once, as written (the CLI's ``main``, in this process so that
+    later native builds reuse its compiled shared objects), in a workspace holding a copy of docs/."""
+    from asteroid_hover.cli.main import main
+
+    ws = tmp_path_factory.mktemp("fmus_shared")
+    shutil.copytree(ROOT / "docs", ws / "docs")
+    out, err, here = io.StringIO(), io.StringIO(), Path.cwd()
+    os.chdir(ws)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = main(BUILD_ARGS)
+            except SystemExit as exc:  # argparse's refusal
+                code = exc.code if isinstance(exc.code, int) else 2
+    finally:
+        os.chdir(here)
+    proc = subprocess.CompletedProcess(["asteroid-hover", *BUILD_ARGS], code, out.getvalue(), err.getvalue())
+    return FmuBuild(BUILD_ARGS, ws, proc)
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(fmu_build: FmuBuild) -> Path:
+    """The FMU folder of the session: the pythonfmu FMUs, and the native ones in native/."""
+    if fmu_build.proc.returncode != 0:
+        pytest.fail(f"`asteroid-hover {' '.join(fmu_build.args)}` exited {fmu_build.proc.returncode}\n"
+                    f"{fmu_build.proc.stderr[-2000:]}")
+    return fmu_build.workspace / "build" / "fmus"
 
 
 @pytest.fixture(scope="session")

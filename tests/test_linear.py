@@ -90,6 +90,67 @@ def test_cross_check_rules():
     assert classify_spectrum(np.array([1j, -1j, -1.0])) == "spectrally stable (marginal)"
 
 
+
+def test_cross_check_table():
+    """Every row of cross_check's rules (its docstring): the agreement, and an outcome that says
+    which rule decided (contradiction / agree / consistent) and names the verdict it judged."""
+    from asteroid_hover.analysis.verdicts import EC_UNDECIDED
+
+    unstable, asymptotic, marginal = "linearly unstable", "asymptotically stable", "spectrally stable (marginal)"
+    rows = [  # (ec_stable, verdict, dissipative, ec_undecided) -> (agreement, outcome's first word, its words)
+        ((True, unstable, False, False), (False, "contradiction:", ["energy-Casimir certified", "Re > 0"])),
+        ((True, unstable, True, False), (False, "contradiction:", ["energy-Casimir certified", "Re > 0"])),
+        ((False, unstable, False, False), (True, "agree:", [unstable, "not certified", "Re > 0"])),
+        ((False, unstable, False, True), (True, "agree:", [unstable, "not certified"])),
+        ((True, asymptotic, False, False), (False, "contradiction:", ["Hamiltonian", "off the imaginary axis"])),
+        ((True, asymptotic, True, False), (True, "agree:", ["energy-Casimir certified", asymptotic])),
+        ((True, marginal, False, False), (True, "agree:", ["energy-Casimir certified", marginal])),
+        ((True, marginal, True, False), (True, "agree:", ["energy-Casimir certified", marginal])),
+        ((False, marginal, False, True), (True, "consistent:", [marginal, f"energy-Casimir {EC_UNDECIDED}"])),
+        ((False, asymptotic, True, True), (True, "consistent:", [asymptotic, f"energy-Casimir {EC_UNDECIDED}"])),
+        ((False, marginal, False, False), (True, "consistent:", [marginal, "not energy-Casimir certified"])),
+    ]
+    for args, (agreement, first, words) in rows:
+        ok, outcome = cross_check(*args)
+        assert ok is agreement and outcome.split()[0] == first, (args, outcome)
+        assert all(w in outcome for w in words), (args, outcome)
+
+
+def test_match_eigenvalues_closed_form():
+    """12 reduced eigenvalues against 18 full ones (the 12 moved by known amounts, six zeros, in
+    shuffled order): the mismatch is the largest move over the spectral radius (1e-3 here, below 1),
+    and the unmatched ones are the zeros."""
+    from asteroid_hover.analysis.linear import match_eigenvalues
+
+    rng = np.random.default_rng(7)
+    radius = 1e-3
+    half = radius * np.exp(1j * rng.uniform(0.1, 3.0, 6)) * np.r_[1.0, rng.uniform(0.1, 0.9, 5)]
+    reduced = np.r_[half, np.conj(half)]
+    moves = 1e-9 * rng.uniform(0.1, 1.0, 12)
+    full = np.r_[reduced + moves, np.zeros(6)]
+    mismatch, rest = match_eigenvalues(reduced, full[rng.permutation(18)])
+    assert mismatch == pytest.approx(np.max(moves) / radius, rel=1e-6)
+    assert np.array_equal(rest, np.zeros(6))
+
+
+def test_classify_spectrum_thresholds():
+    """Without bounds the imaginary axis is |Re s| <= rtol times the spectral radius (a small radius
+    too); with bounds it is |Re s_i| <= bound_i, the bound itself included on both sides."""
+    unstable, asymptotic, marginal = "linearly unstable", "asymptotically stable", "spectrally stable (marginal)"
+    r, rtol = 0.01, 1e-6
+    base = np.array([r * 1j, -r * 1j, -0.5 * r])
+    for re, verdict in ((0.5 * rtol * r, marginal), (2.0 * rtol * r, unstable), (-2.0 * rtol * r, asymptotic)):
+        eigs = base + np.array([re, re, 0.0])
+        assert classify_spectrum(eigs, rtol=rtol) == verdict, re
+    eigs = np.array([0.25 + 1j, 0.25 - 1j, -1.0])
+    assert classify_spectrum(eigs, bounds=np.array([0.25, 0.25, 1e-9])) == marginal
+    assert classify_spectrum(eigs, bounds=np.array([0.2, 0.2, 1e-9])) == unstable
+    assert classify_spectrum(eigs, bounds=np.array([0.5, 0.5, 1e-9])) == marginal  # wider than rtol * radius
+    neg = np.array([-0.25 + 1j, -0.25 - 1j, -1.0])
+    assert classify_spectrum(neg, bounds=np.array([0.25, 0.25, 1e-9])) == marginal
+    assert classify_spectrum(neg, bounds=np.array([0.2, 0.2, 1e-9])) == asymptotic
+
+
 # ------------------------------------------------------------------ linearisations
 def test_python_control_systems_and_interconnect(la):
     plant = plant_system(la.model, STATE_SCALE)
@@ -431,3 +492,40 @@ def test_roll_separating_gains_make_the_180_deg_roll_about_R_e_a_saddle():
     assert at_roll(preset).stable
     rolled = at_roll(got)
     assert not rolled.stable and rolled.status == "not certified"
+
+
+def test_spectrum_bounds_bound_each_eigenvalue_error_and_are_attained():
+    """spectrum_bounds(A, rel): the eigenvalues of A, and bounds that (i) no perturbation of every
+    entry by up to rel of itself exceeds (Bauer-Fike per eigenvalue, first order: |d lambda_i| <=
+    kappa_i ||E||, on the balanced matrix where such an E has ||E||_F <= rel ||B||_F) and (ii) the
+    worst perturbation of that norm reaches (E = eps y_i x_i^H / (|y_i| |x_i|): |d lambda_i| = eps kappa_i),
+    on a non-normal matrix written in badly scaled units."""
+    from scipy.linalg import eig, matrix_balance
+
+    from asteroid_hover.analysis.linear import spectrum_bounds
+
+    rng = np.random.default_rng(29)
+    T = np.eye(6) + 0.8 * rng.standard_normal((6, 6))
+    units = np.diag(10.0 ** np.arange(-3, 3))
+    A = units @ T @ np.diag([-1.0, -0.5, -0.2, 0.3, 1.5, 3.0]) @ np.linalg.inv(T) @ np.linalg.inv(units)
+    rel = 1e-9
+    w, bounds = spectrum_bounds(A, rel)
+
+    def moved(M):  # |change| of each of w, matched to M's eigenvalues
+        e = np.linalg.eigvals(M)
+        rows, cols = linear_sum_assignment(np.abs(w[:, None] - e[None, :]))
+        return np.abs(w[rows] - e[cols])
+
+    assert np.max(moved(A)) <= 1e-12 * np.max(np.abs(w))
+    assert np.all(bounds > 3.0 * rel * np.max(np.abs(w)))  # non-normal: the condition numbers show
+    for _ in range(20):
+        assert np.all(moved(A * (1.0 + rel * rng.choice([-1.0, 1.0], A.shape))) <= bounds * (1.0 + 1e-3))
+    B, _ = matrix_balance(A, permute=False)
+    lam, vl, vr = eig(B, left=True, right=True)
+    eps = rel * np.linalg.norm(B)
+    for i in range(6):
+        x, y = vr[:, i], vl[:, i]
+        E = eps * np.outer(y, np.conj(x)) / (np.linalg.norm(x) * np.linalg.norm(y))
+        shift = np.min(np.abs(np.linalg.eigvals(B + E) - lam[i]))
+        k = int(np.argmin(np.abs(w - lam[i])))
+        assert shift == pytest.approx(bounds[k], rel=1e-3)
