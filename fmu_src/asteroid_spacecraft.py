@@ -77,9 +77,8 @@ def _import_package():
 
 
 _MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base", "gravity.serial",
-            "environment.build", "environment.ephemeris", "environment.plant")
-(params, dynamics, integrator, components, fmu_parameters, slave_base, serial, build, ephemeris,
- plant) = _import_package()
+            "environment.build", "environment.plant")
+(params, dynamics, integrator, components, fmu_parameters, slave_base, serial, build, plant) = _import_package()
 try:
     slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
 except Exception:  # never let this stop the FMU from loading
@@ -149,7 +148,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         p.update(_ENVIRONMENT or fmu_parameters.environment_values(params.Config()))
         self._p = p
         self._u = [0.0] * 6
-        self._sun_in = self._default_sun(p)   # sun_direction[1..3], sun_distance (sun.source = 1)
+        self._sun_in = fmu_parameters.sun_input_start(p)   # sun_direction[1..3], sun_distance (sun.source = 1)
         self._held_sun = None                 # the plant's Sun with sun.source = 1 (plant.HeldSun)
         self._start_time = 0.0
         self._phase = slave_base.PHASE_INSTANTIATED
@@ -276,16 +275,6 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                 getter=lambda i=i: self._sun_in[i], setter=lambda v, i=i: self._sun_in.__setitem__(i, v)))
 
     # ----------------------------------------------------------------- building
-    @staticmethod
-    def _default_sun(p):
-        """The Sun inputs' start values: the Sun of the [sun] parameters at t = 0."""
-        try:
-            env = fmu_parameters.environment_sections(p)
-            (s, d) = ephemeris.Ephemeris(env["sun"], float(p["omega"])).direction(0.0)
-            return [float(s[0]), float(s[1]), float(s[2]), float(d)]
-        except Exception:
-            return [1.0, 0.0, 0.0, ephemeris.AU]
-
     def _default_state(self, p):
         try:
             return self._build(p, z0_only=True)

@@ -52,21 +52,13 @@ TIMES = [0.0, 1.0, 1.5e7, 1e300, -1.0, math.nan, math.inf]
 STEPS = [1.0, 0.5, 10.0, 0.0, -1.0, 1e-300, math.nan, math.inf]
 
 
-def _force_variable(name: str) -> bool:
-    """A variable of the forces beyond gravity (``srp.*``, ``tide.*``, ``shadow.*``, ``sun.*`` and the Sun
-    inputs): not fuzzed, since the native plant refuses the forces the pythonfmu plant runs (issue 24
-    phase D), so the two kinds differ there by design (tests/test_forced_fmus.py checks both)."""
-    return name.split(".")[0] in ("srp", "tide", "shadow", "sun") or name.startswith("sun_")
-
-
 class Fmu:
     def __init__(self, directory: str, name: str):
         self.md = read_model_description(directory)
         self.name = name
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.by_kind: dict[tuple[str, str], list] = {}
-        self.fuzzed = [v for v in self.md.modelVariables if not _force_variable(v.name)]
-        for v in self.fuzzed:
+        for v in self.md.modelVariables:
             self.by_kind.setdefault((v.causality, v.type), []).append(v)
         self.outputs = [v.valueReference for v in self.md.modelVariables if v.causality == "output"]
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=directory,
@@ -122,7 +114,7 @@ class Trial:
                          "setup", "enter", "exit", "wrongtype", "foreign_state", "foreign_bytes", "own_state",
                          "terminate", "loop"])
         if kind == "param":
-            v = r.choice([v for v in fmu.fuzzed if v.causality == "parameter"])
+            v = r.choice([v for v in fmu.md.modelVariables if v.causality == "parameter"])
             value = (r.choice(REALS) if v.type == "Real" else r.choice(INTS) if v.type == "Integer"
                      else r.choice([True, False]))
             setter = {"Real": s.setReal, "Integer": s.setInteger, "Boolean": s.setBoolean}[v.type]

@@ -3,10 +3,13 @@
 
 The pythonfmu plant runs the core's :class:`~asteroid_hover.core.environment.plant.ForcedModel` (the
 same code as the Python engine): with the inputs held it equals the core's plant stepped alike bit for
-bit.  The independent path is the compiled engine (its fused loop with the environment, generated from
-the same core, with a controller whose output is identically 0): over 1e4 s at rtol 1e-12 on both sides
-the two agree to their global errors, 1e-10 of the state scales (a wrong or missing force term is 1e-6
-or more).  The native plants have the variables but refuse a force on.
+bit.  The independent paths are the compiled engine (its fused loop with the environment, generated from
+the same core, with a controller whose output is identically 0) and the native FMI 2.0 and 3.0 plants
+(ah_model.c: eq 9 of the gravity at u plus the generated wrench ah_environment_wrench, the Sun of the
+generated ephemeris ah_sun_direction set up by the generated ah_environment_setup): over 1e4 s at rtol
+1e-12 on both sides they agree to their global errors, 1e-10 of the state scales (a wrong or missing force
+term is 1e-6 or more).  The native ModelExchange plants' derivatives and their Jacobian by the states carry
+the forces too (against the core's vector field and its differences).
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from asteroid_hover.compiled import library as L
-from asteroid_hover.core.components import STATE_SCALE, PlantComponent
+from asteroid_hover.core.components import INPUT_NAMES, STATE_SCALE, PlantComponent
+from asteroid_hover.core.dynamics import STATE_NAMES
 from asteroid_hover.core.environment.build import truth_config
 from asteroid_hover.core.environment.plant import ForcedModel, HeldSun, TruthBatch
 from asteroid_hover.core.fmu_parameters import ENVIRONMENT_NAMES, SUN_INPUT_NAMES, environment_values, plant_values
@@ -30,6 +34,7 @@ from asteroid_hover.fmu.build import build_fmus
 from asteroid_hover.fmu.native import build_native_fmus, native_paths
 from asteroid_hover.io import PAPER_CONFIG
 from asteroid_hover.sim.ensemble import run_closed_loop
+from fmu_driver import Instance
 
 PLANT = "AsteroidSpacecraft"
 #: Bennu's Keplerian orbit and pole (as tests/test_forces_compiled.py): e = 0.2 exercises the Kepler solve.
@@ -49,17 +54,14 @@ def _config(field: str):
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """{field: (setup, pythonfmu plant, native FMI 2.0 plant)} built with the forces on."""
+    """{field: (setup, pythonfmu plant, {FMI version: native plant})} built with the forces on."""
     out = {}
     for field in ("degree2", "ellipsoid"):
         folder = tmp_path_factory.mktemp(f"fmus_forced_{field}")
         config = _config(field)
         py = build_fmus(folder, config=config)
-        native = None
-        if field == "degree2":
-            build_native_fmus(folder, pythonfmu_fmus=py, fmi_versions=(2,))
-            native = native_paths(folder, 2)[PLANT]
-        out[field] = (Setup.from_config(config), py[0], native)
+        build_native_fmus(folder, pythonfmu_fmus=py, fmi_versions=(2, 3))
+        out[field] = (Setup.from_config(config), py[0], {v: native_paths(folder, v)[PLANT] for v in (2, 3)})
     return out
 
 
@@ -95,8 +97,9 @@ def _compiled_run(setup: Setup) -> np.ndarray:
 def test_forced_plants_agree_the_core_the_compiled_engine_and_the_pythonfmu_plant(built, field):
     """SRP (offset centre of pressure), the tide and the shadow with a Keplerian Sun over 1e4 s (u = 0, 500 s
     communication steps): the pythonfmu plant equals the core's ForcedModel bit for bit, the compiled engine
-    agrees to 1e-10 of the state scales, and the forces are felt (the run without them is 1e3 x farther)."""
-    setup, path, _ = built[field]
+    and the native FMI 2.0 and 3.0 plants agree to 1e-10 of the state scales, and the forces are felt (the
+    run without them is 1e3 x farther)."""
+    setup, path, native = built[field]
     assert isinstance(setup.truth, ForcedModel)
     core = _run(PlantComponent(setup.truth, setup.z0, setup.equilibrium, rtol=RTOL), u=0 * U)
     values = plant_values(setup, rtol=RTOL)
@@ -104,44 +107,60 @@ def test_forced_plants_agree_the_core_the_compiled_engine_and_the_pythonfmu_plan
     with FMUPlant(path, values) as plant:
         got = _run(plant, u=0 * U)
     assert np.array_equal(got, core)
-    compiled = _compiled_run(setup)
-    assert _scaled(compiled, core) <= 1e-10, _scaled(compiled, core)
+    errors = {"compiled": _scaled(_compiled_run(setup), core)}
+    for version, p in native.items():
+        with FMUPlant(p, values) as plant:
+            errors[f"native FMI {version}.0"] = _scaled(_run(plant, u=0 * U), core)
+    assert max(errors.values()) <= 1e-10, errors
     unforced = _run(PlantComponent(setup.truth.base, setup.z0, setup.equilibrium, rtol=RTOL), u=0 * U)
-    assert _scaled(unforced, core) > 1e3 * max(_scaled(compiled, core), 1e-13)
+    assert _scaled(unforced, core) > 1e3 * max(*errors.values(), 1e-13)
 
 
 def test_the_sun_input_drives_the_plant(built):
     """sun.source = 1: the plant takes the Sun from sun_direction, sun_distance (asteroid frame) held over
-    each step: driven by the core's own Sun it equals the core's plant with that Sun held, bit for bit."""
-    setup, path, _ = built["degree2"]
+    each step: driven by the core's own Sun the pythonfmu plant equals the core's plant with that Sun held,
+    bit for bit, the native FMI 2.0 and 3.0 plants to 1e-10 of the state scales."""
+    setup, path, native = built["degree2"]
     truth = setup.truth
     held = HeldSun()
     core_plant = PlantComponent(ForcedModel(truth.base, held, truth.srp, truth.tide, truth.shadow_axes), setup.z0,
                                 setup.equilibrium, rtol=RTOL)
     core = _run(core_plant, sun=lambda t: held.set(*truth.ephemeris.direction(t)))
     values = {**plant_values(setup, rtol=RTOL), "sun.source": 1}
-    with FMUPlant(path, values) as plant:
-        vr = [plant.variables[n].valueReference for n in SUN_INPUT_NAMES]
 
-        def drive(t):
-            s, d = truth.ephemeris.direction(t)
-            plant.fmu.setReal(vr, [*map(float, s), float(d)])
+    def driven(p):
+        with FMUPlant(p, values) as plant:
+            vr = [plant.variables[n].valueReference for n in SUN_INPUT_NAMES]
+            setter = plant.fmu.setReal if plant.fmi_version == 2 else plant.fmu.setFloat64
 
-        got = _run(plant, sun=drive)
+            def drive(t):
+                s, d = truth.ephemeris.direction(t)
+                setter(vr, [*map(float, s), float(d)])
+
+            return _run(plant, sun=drive)
+
+    got = driven(path)
     assert np.array_equal(got, core)
+    for p in native.values():
+        assert _scaled(driven(p), core) <= 1e-10
     # held over 500 s steps the input Sun lags the internal one: a measurable, small difference
     internal = _run(PlantComponent(truth, setup.z0, setup.equilibrium, rtol=RTOL))
     assert 0.0 < _scaled(got, internal) < 1e-3
 
 
 def test_a_zero_or_non_finite_sun_input_discards_the_step(built):
-    setup, path, _ = built["degree2"]
+    """Every kind of plant discards the step with HeldSun.set's message naming the input."""
+    setup, path, native = built["degree2"]
     values = {**plant_values(setup), "sun.source": 1}
-    for bad in ([0.0, 0.0, 0.0, 1.5e11], [float("nan"), 0.0, 1.0, 1.5e11], [1.0, 0.0, 0.0, 0.0]):
-        with FMUPlant(path, values) as plant:
-            plant.fmu.setReal([plant.variables[n].valueReference for n in SUN_INPUT_NAMES], bad)
-            with pytest.raises(ComponentError, match="sun_d"):
-                plant.do_step(0.0, 1.0)
+    for p in (path, *native.values()):
+        for bad, name in (([0.0, 0.0, 0.0, 1.5e11], "sun_direction"), ([float("nan"), 0.0, 1.0, 1.5e11],
+                                                                       "sun_direction"),
+                          ([1.0, 0.0, 0.0, 0.0], "sun_distance")):
+            with FMUPlant(p, values) as plant:
+                setter = plant.fmu.setReal if plant.fmi_version == 2 else plant.fmu.setFloat64
+                setter([plant.variables[n].valueReference for n in SUN_INPUT_NAMES], bad)
+                with pytest.raises(ComponentError, match=f"{name}: must be"):
+                    plant.do_step(0.0, 1.0)
 
 
 def test_every_force_off_is_the_plant_without_them_bit_for_bit(built, fmu_dir):
@@ -164,7 +183,7 @@ def test_the_parameters_are_the_configs(built):
     """Names from params.ENVIRONMENT_FIELDS, defaults the build config's, and fmpy validate clean."""
     setup, path, native = built["degree2"]
     want = environment_values(setup.config)
-    for p in (path, native):
+    for p in (path, *native.values()):
         assert validate_fmu(str(p)) == [], p
         md = read_model_description(str(p))
         variables = {v.name: v for v in md.modelVariables}
@@ -184,16 +203,102 @@ def test_the_parameters_are_the_configs(built):
             assert variables[name].causality == "input"
 
 
-def test_the_native_plant_refuses_a_force_in_one_line(built):
+def _me(path, values: dict, t: float, z: np.ndarray) -> Instance:
+    """A native ModelExchange instance at (t, z) with ``values`` and the inputs U."""
+    inst = Instance(path, "ModelExchange")
+    inst.enter_init(t)
+    inst.set({**values, **dict(zip(INPUT_NAMES, U))})
+    inst.exit_init()
+    inst.set_time(t)
+    inst.set_states(z)
+    return inst
+
+
+@pytest.mark.parametrize("field", ["degree2", "ellipsoid"])
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_native_model_exchange_plant_has_the_forces_and_their_jacobian(built, field, version):
+    """At t = 3000 s off z_e: der(z) is the core's eq 9 with the environment (ForcedModel.vector_field_at)
+    to round-off, and the environment's part of d der(z)/dz (the directional derivatives with the forces on,
+    less those with them off) is the central difference of the core's forced minus unforced vector field
+    (error ~h^2) to 1e-6 of each row's largest entry."""
+    setup, _, native = built[field]
+    truth, t = setup.truth, 3000.0
+    z = setup.z0 * (1.0 + 1e-3 * np.linspace(-1.0, 1.0, 18))
+    values = plant_values(setup, rtol=RTOL)
+    off = {**values, "srp.enabled": False, "tide.enabled": False, "shadow.enabled": False}
+    ders = [v.name for v in sorted((v for v in read_model_description(str(native[version])).modelVariables
+                                    if v.derivative is not None), key=lambda v: STATE_NAMES.index(v.derivative.name))]
+    jac = {}
+    for key, p in (("on", values), ("off", off)):
+        inst = _me(native[version], p, t, z)
+        try:
+            if key == "on":
+                want = truth.vector_field_at(t, z, U)
+                assert np.max(np.abs(inst.get(ders) - want) / np.maximum(np.abs(want), 1e-300)) <= 1e-10
+            jac[key] = inst.jacobian(ders, list(STATE_NAMES))
+        finally:
+            inst.close()
+
+    def forcing(x):
+        return truth.vector_field_at(t, x, U) - truth.base.vector_field(x, U)
+
+    diff = np.zeros((18, 18))
+    for j in range(18):
+        h = 1e-4 * STATE_SCALE[j]
+        xp, xm = z.copy(), z.copy()
+        xp[j] += h
+        xm[j] -= h
+        diff[:, j] = (forcing(xp) - forcing(xm)) / (2 * h)
+    got = jac["on"] - jac["off"]
+    scale = np.maximum(np.abs(diff).max(axis=1, keepdims=True), 1e-300)
+    assert np.abs(diff).max() > 0.0
+    assert np.max(np.abs(got - diff) / scale) <= 1e-6, np.max(np.abs(got - diff) / scale)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_derivative_by_the_sun_inputs_is_refused_while_a_force_reads_them(built, version):
+    """sun.source = 1 with a force on: d der(z)/d sun_direction is not generated, refused with one logged
+    line; by the states and T, F it is given; with the Sun from the orbit it is 0 (the inputs unread)."""
     setup, _, native = built["degree2"]
-    with pytest.raises(ComponentError, match="srp.enabled: the native plant FMU does not have the forces"):
-        with FMUPlant(native, plant_values(setup)) as plant:
-            plant.do_step(0.0, 1.0)
+    z = setup.z0
+    values = {**plant_values(setup, rtol=RTOL), "sun.source": 1}
+    inst = _me(native[version], values, 0.0, z)
+    try:
+        ders = [v.name for v in inst.md.modelVariables if v.derivative is not None]
+        assert np.all(np.isfinite(inst.jacobian(ders, [*STATE_NAMES, *INPUT_NAMES])))
+        with pytest.raises(Exception):
+            inst.derivative(ders[:1], ["sun_direction[1]"], [1.0])
+        assert any("not available with a force on and sun.source = 1" in m for m in inst.log), inst.log
+    finally:
+        inst.close()
+    inst = _me(native[version], {**values, "sun.source": 0}, 0.0, z)
+    try:
+        ders = [v.name for v in inst.md.modelVariables if v.derivative is not None]
+        assert np.all(inst.jacobian(ders, list(SUN_INPUT_NAMES)) == 0.0)
+    finally:
+        inst.close()
 
 
 def test_a_bad_force_parameter_is_refused_naming_it(built):
-    """The config's rule, with the config's message (params.RULES), through the pythonfmu plant."""
-    setup, path, _ = built["degree2"]
-    with pytest.raises(ComponentError, match=r"srp\.reflectivity: must be >= 0 and <= 2 \(C_r\), got 3"):
-        with FMUPlant(path, {**plant_values(setup), "srp.reflectivity": 3.0}) as plant:
-            plant.do_step(0.0, 1.0)
+    """The config's rule, with the config's message (params.RULES), by every kind of plant (the native's
+    rule table generated from fmu_parameters.PLANT_RULES)."""
+    setup, path, native = built["degree2"]
+    for p in (path, *native.values()):
+        with pytest.raises(ComponentError, match=r"srp\.reflectivity: must be >= 0 and <= 2 \(C_r\), got 3"):
+            with FMUPlant(p, {**plant_values(setup), "srp.reflectivity": 3.0}) as plant:
+                plant.do_step(0.0, 1.0)
+
+
+def test_the_sun_inputs_start_from_the_orbit_or_fall_back_on_a_parameter_error_only():
+    """fmu_parameters.sun_input_start: the Sun of [sun] at t = 0; invalid [sun] parameters (ParameterError)
+    fall back to u at 1 AU (the instance refuses them when built); any other error is not swallowed."""
+    from asteroid_hover.core.environment.ephemeris import AU, Ephemeris
+    from asteroid_hover.core.fmu_parameters import sun_input_start
+    from asteroid_hover.core.params import Config
+
+    p = {**environment_values(Config().with_(sun=KEPLER_SUN)), "omega": 4e-4}
+    s, d = Ephemeris(KEPLER_SUN, 4e-4).direction(0.0)
+    assert sun_input_start(p) == [*map(float, s), float(d)]
+    assert sun_input_start({**p, "sun.eccentricity": 2.0}) == [1.0, 0.0, 0.0, AU]
+    with pytest.raises(KeyError):
+        sun_input_start({k: v for k, v in p.items() if k != "omega"})

@@ -262,14 +262,9 @@ def _defaults(md) -> dict:
     return {v.name: cast[v.type](v.start) for v in md.modelVariables if v.causality == "parameter"}
 
 
-#: The native plant's refusal of a force switch on (ah_fmu.c, no_forces; the pythonfmu plant runs the forces).
-NATIVE_NO_FORCES = ("{}: the native plant FMU does not have the forces beyond gravity yet; use the pythonfmu plant "
-                    "(AsteroidSpacecraft.fmu of build-fmus) or run them in process")
-
-
 def _python_message(model: str, p: dict) -> str | None:
     """What the native FMUs refuse the parameter values p with: the pythonfmu slaves' _build (their code
-    path), the native plant refusing a force switch on after the range checks."""
+    path: the range checks, the forces' sections, the body and its equilibrium, z0)."""
     from asteroid_hover.core import fmu_parameters as fp
     from asteroid_hover.core.components import PlantComponent
     from asteroid_hover.core.params import InitialCondition
@@ -277,9 +272,7 @@ def _python_message(model: str, p: dict) -> str | None:
     try:
         if model == PLANT:
             fp.check_parameters(fp.PLANT_RULES, p)
-            on = [flag for flag in ("srp.enabled", "tide.enabled", "shadow.enabled") if p.get(flag)]
-            if on:
-                return NATIVE_NO_FORCES.format(on[0])
+            fp.environment_sections(p)
             initial = InitialCondition(
                 rotation_deg=[p[f"rotation_deg[{i}]"] for i in (1, 2, 3)],
                 position_offset=[p[f"position_offset[{i}]"] for i in (1, 2, 3)], rate_scale=p["rate_scale"],
@@ -307,7 +300,7 @@ def _cases(model):
     yield {"mu": 1e300}
     if model == PLANT:  # an explicit state off the Casimir manifold (core.scenarios.initial_state)
         yield {"use_offsets": False, "alpha0[1]": 0.5}
-        yield {"tide.enabled": True}   # the native plant refuses the forces
+        yield {"tide.enabled": True, "srp.enabled": True, "shadow.enabled": True}   # the forces: accepted
     if model == CONTROLLER:
         yield {"damping_v[3]": -1e-300}
 

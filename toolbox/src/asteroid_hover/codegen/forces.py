@@ -17,6 +17,10 @@ The generated functions (``c/ah_forces.[ch]``, :func:`functions`):
   potential, eqs 10-11 of dV_t) and SRP (the non-conservative input) add to the control, the
   Sun given (``sun`` = s_A, d: the FMUs' Sun input);
 * ``ah_rhs_forced``: eq 9 with it (:meth:`.ForcedModel._eq9_sun`);
+* ``ah_environment_setup``: the data ``env`` of the native plant FMU's parameters (:data:`ENV_PARAMETERS`,
+  the names of the ``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` keys) and omega_T: the Ephemeris set-up
+  (:func:`~asteroid_hover.core.environment.ephemeris.orbit_data`) and
+  :func:`~asteroid_hover.core.environment.plant.environment_row`, the switches the Boolean parameters;
 
 and the fused closed loops with the environment (:func:`loop_functions`): the loops of
 :mod:`.closed_loop` whose plant is the ForcedModel with the Sun ``sun`` = (s_A, d) an input of
@@ -33,19 +37,22 @@ from typing import Any
 import sympy as sp
 
 from ..core import controllers
-from ..core.environment.ephemeris import Ephemeris
-from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel
+from ..core.environment.ephemeris import SUN_ELEMENTS, Ephemeris, orbit_data
+from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel, environment_row
+from ..core.fmu_parameters import ENVIRONMENT_NAMES, SHADOW_AXES_NAMES
 from .closed_loop import FIELD_COMBOS as LOOP_FIELD_COMBOS, LoopFunction, loop_outputs
 from .fields import MODELS, field_model
 from .symbolic import SYM, Function, MODEL_CONSTANTS, _layout, _model, _vec
 
-__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "FIELD_COMBOS", "forced_model", "functions", "loop_functions"]
+__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "ENV_PARAMETERS", "FIELD_COMBOS", "environment_setup", "forced_model", "functions", "loop_functions"]
 
 #: name -> (offset, size) in ``env``.
 ENV_LAYOUT = _layout(ENVIRONMENT_DATA)
 N_ENV = sum(size for _, size in ENVIRONMENT_DATA)
 #: The C array of the environment data.
 ENV_ARRAY = "env"
+#: The plant FMU parameters ``ah_environment_setup`` reads (the C array ``ep``), in order.
+ENV_PARAMETERS = ENVIRONMENT_NAMES + SHADOW_AXES_NAMES
 #: The truth-field combinations (plant, controller) of the fused loops with the environment: a prefix of
 #: the closed loop's (ah_forces.h's AH_FORCED_FIELD_BLOCKS).
 FIELD_COMBOS = LOOP_FIELD_COMBOS
@@ -83,6 +90,25 @@ def forced_model(array: str = "k", field: bool = False) -> ForcedModel:
     return plant
 
 
+def environment_setup() -> Function:
+    """``ah_environment_setup``: env of the plant FMU's parameters ``ep`` (:data:`ENV_PARAMETERS`) and omega_T."""
+    ep = dict(zip(ENV_PARAMETERS, _vec("ep", len(ENV_PARAMETERS))))
+    omega = sp.Symbol("omega", real=True)
+    ephemeris = SimpleNamespace(**orbit_data([ep[f"sun.{key}"] for key in SUN_ELEMENTS], omega, SYM))
+    srp = SimpleNamespace(reflectivity=ep["srp.reflectivity"], area_m2=ep["srp.area_m2"],
+                          centre_of_pressure_m=[ep[f"srp.centre_of_pressure_m[{i}]"] for i in (1, 2, 3)])
+    plant = object.__new__(ForcedModel)   # its __post_init__: C_r A and r_cp of the [srp] numbers
+    object.__setattr__(plant, "base", SimpleNamespace(Ixx=0.0, Iyy=0.0, Izz=0.0))
+    object.__setattr__(plant, "srp", srp)
+    plant.__post_init__()
+    row = environment_row(ep["tide.enabled"], ep["srp.enabled"], ep["shadow.enabled"], plant._cr_area,
+                          ep["srp.flux_w_m2"], plant._r_cp, [ep[n] for n in SHADOW_AXES_NAMES], ephemeris)
+    return Function("ah_environment_setup", "The environment data env of the plant FMU's parameters ep "
+                    "(AH_ENV_PARAMETER names, the switches 0 or 1) and omega_T: core.environment.ephemeris."
+                    "orbit_data and core.environment.plant.environment_row.",
+                    (f"const double ep[{len(ENV_PARAMETERS)}]", "double omega"), tuple(row))
+
+
 def functions() -> list[Function]:
     """The generated functions of the forces (module docstring)."""
     K, E = f"const double k[{len(MODEL_CONSTANTS)}]", f"const double {ENV_ARRAY}[{N_ENV}]"
@@ -104,6 +130,7 @@ def functions() -> list[Function]:
         Function("ah_rhs_forced", "Eq 9 with the environment (tide and SRP), the Sun given, the control u.",
                  (K, E, "const double sun[4]", "const double z[18]", "const double u[6]"),
                  plant._eq9_sun(s_A, d, z, u, SYM)),
+        environment_setup(),
     ]
 
 

@@ -589,8 +589,12 @@ def generate_forces() -> tuple[str, str]:
          " * (core.environment.plant.ENVIRONMENT_DATA). */"]
     h.append(f"#define AH_NENV {forces.N_ENV}")
     h += [f"#define AH_ENV_{name} {at}" for name, (at, _) in forces.ENV_LAYOUT.items()]
-    h.append("")
-    c = [_banner(digest), "#include <math.h>", "#include <stddef.h>", '#include "ah_forces.h"', ""]
+    n_ep = len(forces.ENV_PARAMETERS)
+    h += ["/* The plant FMU parameters ah_environment_setup reads (ep), in order. */", f"#define AH_NEP {n_ep}",
+          f"extern const char *const ah_environment_parameter_names[{n_ep}];", ""]
+    c = [_banner(digest), "#include <math.h>", "#include <stddef.h>", '#include "ah_forces.h"', "",
+         f"const char *const ah_environment_parameter_names[{n_ep}] = {{"
+         + ", ".join(f'"{v}"' for v in forces.ENV_PARAMETERS) + "};", ""]
     for f in forces.functions():
         h += [f"/* {f.doc} */", _signature(f) + ";"]
         c += [f"/* {f.doc} */", _signature(f) + "\n{\n" + _body(f, printer) + "\n}\n"]

@@ -86,7 +86,8 @@ class Counters(ctypes.Structure):
 
 class Plant(ctypes.Structure):
     _fields_ = [("ref", Reference), ("ode", Dop853), ("count", Counters), ("t", D), ("z", D * 18), ("u", D * 6),
-                ("field", ctypes.POINTER(Field))]
+                ("field", ctypes.POINTER(Field)), ("forced", ctypes.c_int), ("sun_input", ctypes.c_int),
+                ("env", D * NENV), ("sun", D * 4)]
 
 
 class LoopCase(ctypes.Structure):

@@ -34,6 +34,7 @@ from .equilibrium import Equilibrium, multipliers
 from .gravity.field import GravityField
 from .gravity.mutual import FieldModel
 from .environment.build import shadow_axes
+from .environment.ephemeris import AU, Ephemeris
 from .params import (AXES, ENVIRONMENT_FIELDS, GAIN_INDICES, GRAVITY_MODELS, RULES, SUN_ORBITS, SUN_SOURCES, Asteroid,
                      Config, Dissipation, EquilibriumChoice, ParameterError, RadiationPressure, Shadow, Shaping,
                      Spacecraft, Sun, Tide)
@@ -43,7 +44,7 @@ from .setup import Setup
 __all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES",
            "ENVIRONMENT_NAMES", "ENVIRONMENT_TYPES", "SHADOW_AXES_NAMES", "SUN_INPUT_NAMES", "check_value",
            "check_parameters", "body_values", "reference_values", "environment_values", "environment_sections",
-           "plant_values", "field_setup", "controller_values", "body_config", "controller_config"]
+           "sun_input_start", "plant_values", "field_setup", "controller_values", "body_config", "controller_config"]
 
 #: Plant parameter names of the explicit initial state, in state order (``Pi0[1]`` ... ``P0[3]``).
 INITIAL_STATE_NAMES = tuple(n.replace("[", "0[") for n in STATE_NAMES)
@@ -82,6 +83,17 @@ def _vector_rules(parameter: str, field: str) -> tuple[FmuRule, ...]:
     return tuple((f"{parameter}[{i}]", f"{field}[{i}]", field) for i in (1, 2, 3))
 
 
+def _environment_rules() -> tuple[FmuRule, ...]:
+    """The rules of the forces' parameters (:data:`ENVIRONMENT_NAMES`, :data:`SHADOW_AXES_NAMES`): a key's own
+    rule, else the FMU rule ``fmu.<section>_<key>`` (``sun.source``); the switches have none (Booleans)."""
+    out = []
+    for field, n, _, _ in ENVIRONMENT_FIELDS:
+        rule = field if field in RULES else f"fmu.{field.replace('.', '_')}"
+        if rule in RULES:
+            out += [(field, field, rule)] if n == 1 else _vector_rules(field, field)
+    return (*out, *((name, name, "fmu.shadow_semi_axes") for name in SHADOW_AXES_NAMES))
+
+
 _BODY_RULES = (("axis", "axis", "fmu.axis"),) + _config_rules("asteroid", ("mu", "radius", "omega", "c20", "c22")) + (
     ("mass", "spacecraft.mass", "spacecraft.mass"),
     *((f"I{a}", f"spacecraft.inertia[{i + 1}]", "spacecraft.inertia") for i, a in enumerate(("xx", "yy", "zz"))))
@@ -101,6 +113,7 @@ PLANT_RULES: tuple[FmuRule, ...] = (
     ("rtol", "rtol", "fmu.rtol"), ("max_step", "max_step", "fmu.max_step"), ("min_step", "min_step", "fmu.min_step"),
     ("gravity_model", "gravity_model", "fmu.gravity_model"),
     *((n, n, "fmu.reference_state") for n in REFERENCE_STATE_NAMES),
+    *_environment_rules(),
 )
 #: The range checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
 CONTROLLER_RULES: tuple[FmuRule, ...] = (
@@ -164,6 +177,16 @@ def environment_values(config: Config) -> dict[str, Any]:
     return values
 
 
+def _section(p: Mapping[str, Any], section: str) -> dict[str, Any]:
+    """The keys of ``section`` in :data:`.params.ENVIRONMENT_FIELDS` -> their parameter values in ``p`` (a vector's
+    entries as a list)."""
+    out: dict[str, Any] = {}
+    for field, n, _, _ in ENVIRONMENT_FIELDS:
+        if field.split(".")[0] == section:
+            out[field.split(".")[1]] = p[field] if n == 1 else [p[f"{field}[{i + 1}]"] for i in range(n)]
+    return out
+
+
 def environment_sections(p: Mapping[str, Any]) -> dict[str, Any]:
     """``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` of the parameter values ``p`` (the inverse of
     :func:`environment_values`; their checks are the config's; the parameters are independent switches,
@@ -173,14 +196,22 @@ def environment_sections(p: Mapping[str, Any]) -> dict[str, Any]:
     """
     source = int(check_value("sun.source", "fmu.sun_source", p["sun.source"]))
     e = check_value("sun.eccentricity", "sun.eccentricity", p["sun.eccentricity"])
-    sun = Sun(orbit=SUN_ORBITS[e > 0.0], source=SUN_SOURCES[source], **{
-        f.split(".")[1]: p[f] for f, _, _, _ in ENVIRONMENT_FIELDS if f.startswith("sun.") and f != "sun.source"})
-    srp = RadiationPressure(enabled=bool(p["srp.enabled"]), area_m2=p["srp.area_m2"],
-                            reflectivity=p["srp.reflectivity"], flux_w_m2=p["srp.flux_w_m2"],
-                            centre_of_pressure_m=[p[f"srp.centre_of_pressure_m[{i}]"] for i in (1, 2, 3)])
+    sun = Sun(**{**_section(p, "sun"), "orbit": SUN_ORBITS[e > 0.0], "source": SUN_SOURCES[source]})
+    srp = RadiationPressure(**{**_section(p, "srp"), "enabled": bool(p["srp.enabled"])})
     axes = tuple(check_value(n, "fmu.shadow_semi_axes", p[n]) for n in SHADOW_AXES_NAMES)
     return {"sun": sun, "srp": srp, "tide": Tide(enabled=bool(p["tide.enabled"])),
             "shadow": Shadow(enabled=bool(p["shadow.enabled"]) and srp.enabled), "shadow_axes": axes}
+
+
+def sun_input_start(p: Mapping[str, Any]) -> list[float]:
+    """The Sun inputs' start values (:data:`SUN_INPUT_NAMES`): the Sun of the ``[sun]`` parameters in ``p`` at
+    t = 0, or the Sun along u at 1 AU when those parameters are invalid (ParameterError: the instance then
+    refuses them when it is built, naming them)."""
+    try:
+        s, d = Ephemeris(environment_sections(p)["sun"], float(p["omega"])).direction(0.0)
+    except ParameterError:
+        return [1.0, 0.0, 0.0, AU]
+    return [float(s[0]), float(s[1]), float(s[2]), float(d)]
 
 
 def reference_values(setup: Setup) -> dict[str, Any]:

@@ -60,12 +60,13 @@ __all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "build_native_fmus", "capabilities",
 #: Sub-folder of the FMU output folder that holds the native FMUs (one folder per FMI version).
 NATIVE_SUBDIR = "native"
 #: The model-independent C (equations, numerics, FMU logic); the glue is fmi2.c or fmi3.c.
-C_SOURCES = ("ah_equations.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c", "ah_polyhedron.c", "ah_dop853.c",
-             "ah_model.c", "ah_field_file.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
+C_SOURCES = ("ah_equations.c", "ah_field_equations.c", "ah_forces.c", "ah_field.c", "ah_carlson.c", "ah_polyhedron.c",
+             "ah_dop853.c", "ah_model.c", "ah_field_file.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
 #: The part of :data:`C_SOURCES` that is the same in every model and FMI version (no FMI types, no
 #: ah_variables.h): compiled once per compiler and process (:func:`_shared_objects`), its objects linked into each FMU.
-SHARED_SOURCES = C_SOURCES[:8]
-C_HEADERS = ("ah_equations.h", "ah_field_equations.h", "ah_field.h", "ah_ode.h", "ah_dop853.h", "ah_model.h",
+SHARED_SOURCES = C_SOURCES[:9]
+C_HEADERS = ("ah_equations.h", "ah_field_equations.h", "ah_forces.h", "ah_field.h", "ah_ode.h", "ah_dop853.h",
+             "ah_model.h",
              "ah_field_file.h", "ah_fmu.h", "ah_directional.h")
 FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}

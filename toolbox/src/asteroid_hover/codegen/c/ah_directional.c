@@ -6,7 +6,10 @@
  *   plant:      d z/d z = I (a state output is the state), d z/d u = 0;
  *               d derived/d z = ah_plant_outputs_jacobian, d derived/d u = 0;
  *               d der(z)/d z = ah_rhs_jacobian, d der(z)/d u = ah_rhs_input_jacobian;
- *               d (anything)/d (the Sun's inputs) = 0 (the native plant refuses the forces that read them).
+ *               with the forces on (ah_model.c), d der(z)/d z = that of eq 9 at u + (T, F) plus
+ *               ah_rhs_input_jacobian x ah_environment_jacobian (the wrench's d/dz);
+ *               d (outputs)/d (the Sun's inputs) = 0; d der(z)/d (the Sun's inputs) = 0 unless a force is on
+ *               with sun.source = 1: then refused (no generated Jacobian by the Sun: docs/fmus.md).
  *   controller: d u/d z = (d sat/d u)(d law/d s + d law/d x d x0/d z), s = z the measurement;
  *               the d x0/d z term only for the robust law before its first step (its internal
  *               states x then start from the measurement, ah_robust_initial_state); 0 off the
@@ -20,8 +23,8 @@
 enum { NZ = 18, NU = 6, NX = AH_N_ROBUST_STATES };
 
 #ifdef AH_PLANT
-/* the knowns: the states, then the inputs T, F, then one column of zeros: the other inputs (the Sun's,
- * sun_direction, sun_distance), which no equation of the native plant reads (it refuses the forces) */
+/* the knowns: the states, then the inputs T, F, then one column for the other inputs (the Sun's,
+ * sun_direction, sun_distance): 0, or not available (NaN) in der(z) with the Sun an input of a force */
 enum { NCOL = NZ + NU + 1 };
 #else
 enum { NCOL = NZ };        /* the knowns: the measured state */
@@ -53,6 +56,7 @@ static int column(const AhInstance *in, unsigned vr)
 typedef struct {
 #ifdef AH_PLANT
     double a[NZ * NZ], b[NZ * NU], d[10 * NZ];
+    int sun_unknown;        /* der(z) reads the Sun inputs (a force on, sun.source = 1) */
 #else
     double du[NU * NZ], de[NZ];
     int off_manifold;
@@ -83,7 +87,13 @@ static AhStatus partials(AhInstance *in, Partials *p)
             return AH_ERROR;
         }
     }
-    ah_plant_rhs_jacobian(pl, pl->z, p->a);
+    char msg[AH_MSG];
+    if (ah_hold_sun(in, msg, sizeof msg) != 0) {
+        ah_log(in, AH_ERROR, "%s: directional derivative: %s", in->name, msg);
+        return AH_ERROR;
+    }
+    p->sun_unknown = pl->forced && pl->sun_input;
+    ah_plant_rhs_jacobian(pl, in->s.time, pl->z, p->a);
     ah_rhs_input_jacobian(pl->ref.k, pl->z, pl->u, p->b);   /* u enters eq 9 alone: the same in every field */
     ah_plant_derived_jacobian(pl, pl->z, p->d);
     return AH_OK;
@@ -101,6 +111,7 @@ static int row_of(const AhInstance *in, const Partials *p, unsigned vr, double *
     } else if ((i = position(in->vr_der, NZ, vr)) >= 0) {
         memcpy(row, p->a + i * NZ, NZ * sizeof(double));
         memcpy(row + NZ, p->b + i * NU, NU * sizeof(double));
+        if (p->sun_unknown) row[NZ + NU] = NAN;
     } else {
         return -1;
     }
@@ -189,6 +200,15 @@ static AhStatus jacobian(AhInstance *in, const unsigned *unknowns, size_t nu, co
         }
         for (size_t j = 0; j < nk; j++) {
             jac[i * nk + j] = row[cols[j]];
+#ifdef AH_PLANT
+            if (cols[j] == NZ + NU && p.sun_unknown && isnan(row[cols[j]])) {
+                ah_log(in, AH_ERROR, "%s: directional derivative: the derivative of %s with respect to %s is not "
+                       "available with a force on and sun.source = 1 (no generated Jacobian by the Sun)", in->name,
+                       name_of(unknowns[i]), name_of(knowns[j]));
+                st = AH_ERROR;
+                break;
+            }
+#endif
             if (!isfinite(jac[i * nk + j])) {
                 ah_log(in, AH_ERROR, "%s: the derivative of %s with respect to %s is not finite here", in->name,
                        name_of(unknowns[i]), name_of(knowns[j]));

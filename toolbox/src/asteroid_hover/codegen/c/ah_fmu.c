@@ -243,19 +243,43 @@ static int truth_reference(AhInstance *in, AhPlant *pl, char *msg, size_t len)
     return 0;
 }
 
-/* The forces beyond gravity (the parameters srp.enabled, tide.enabled, shadow.enabled, the config's
- * names): the native plant has them as variables, the same as the pythonfmu plant's, but not yet their
- * equations (issue 24 phase D: docs/fmus.md); on, it refuses them with one line. */
-static int no_forces(AhInstance *in, char *msg, size_t len)
+/* The forces beyond gravity of the parameters (the config's [sun], [srp], [tide], [shadow] names, their
+ * ranges checked by ah_plant_rules): env by ah_environment_setup (traced from the core's Ephemeris set-up
+ * and ForcedModel.environment_data), forced when SRP or the tide is on (the shadow acts on SRP only:
+ * core.fmu_parameters.environment_sections), the Sun from the inputs when sun.source = 1. */
+static void environment(const AhInstance *in, AhPlant *pl)
 {
-    static const char *const FLAGS[3] = {"srp.enabled", "tide.enabled", "shadow.enabled"};
-    for (int i = 0; i < 3; i++) {
-        if (vr_of(FLAGS[i]) >= 0 && value_of(in, FLAGS[i]) != 0.0) {
-            snprintf(msg, len, "%s: the native plant FMU does not have the forces beyond gravity yet; use the "
-                     "pythonfmu plant (AsteroidSpacecraft.fmu of build-fmus) or run them in process", FLAGS[i]);
-            return -1;
-        }
+    double ep[AH_NEP];
+    for (int i = 0; i < AH_NEP; i++) ep[i] = value_of(in, ah_environment_parameter_names[i]);
+    ah_environment_setup(ep, value_of(in, "omega"), pl->env);
+    pl->forced = value_of(in, "srp.enabled") == 1.0 || value_of(in, "tide.enabled") == 1.0;
+    pl->sun_input = value_of(in, "sun.source") == 1.0;
+}
+
+/* With sun.source = 1, the Sun inputs (core.fmu_parameters.SUN_INPUT_NAMES) into the plant's held Sun, as
+ * core.environment.plant.HeldSun.set (normalised; its messages): 0, or -1 with msg (ah_fmu.h). */
+int ah_hold_sun(AhInstance *in, char *msg, size_t len)
+{
+    static const char *const NAMES[4] = {"sun_direction[1]", "sun_direction[2]", "sun_direction[3]", "sun_distance"};
+    AhPlant *pl = &in->s.pl;
+    if (!pl->sun_input) return 0;
+    double x[4];
+    for (int i = 0; i < 4; i++) x[i] = value_of(in, NAMES[i]);
+    double n = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+    if (!(isfinite(n) && n > 0.0)) {
+        char r[3][64];
+        for (int i = 0; i < 3; i++) ah_repr(x[i], r[i], sizeof r[i]);
+        snprintf(msg, len, "sun_direction: must be a finite non-zero vector, got [%s, %s, %s]", r[0], r[1], r[2]);
+        return -1;
     }
+    if (!(isfinite(x[3]) && x[3] > 0.0)) {
+        char r[64];
+        ah_repr(x[3], r, sizeof r);
+        snprintf(msg, len, "sun_distance: must be finite and > 0, got %s", r);
+        return -1;
+    }
+    for (int i = 0; i < 3; i++) pl->sun[i] = x[i] / n;
+    pl->sun[3] = x[3];
     return 0;
 }
 
@@ -264,9 +288,9 @@ static int build(AhInstance *in, char *msg, size_t len)
     AhPlant *pl = &in->s.pl;
     memset(pl, 0, sizeof *pl);
     if (check_rules(in, ah_plant_rules, AH_N_PLANT_RULES, msg, len) != 0) return -1;
-    if (no_forces(in, msg, len) != 0) return -1;
     if (body_reference(in, &pl->ref, msg, len) != 0) return -1;
     if (truth_reference(in, pl, msg, len) != 0) return -1;
+    environment(in, pl);
     if (value_of(in, "use_offsets") != 0.0) {
         double rot[3], off[3];
         for (int i = 0; i < 3; i++) {
@@ -429,7 +453,9 @@ static void compute_outputs(AhInstance *in)
     for (int i = 0; i < 10; i++) s->v[in->vr_derived[i]] = derived[i];
     if (in->vr_der[0] >= 0) {   /* ModelExchange: the derivatives are variables too */
         double dz[18];
-        ah_plant_rhs(&s->pl, s->pl.z, dz);
+        char msg[AH_MSG];
+        if (ah_hold_sun(in, msg, sizeof msg) == 0) ah_plant_rhs(&s->pl, s->time, s->pl.z, dz);
+        else for (int i = 0; i < 18; i++) dz[i] = NAN;   /* no value without a valid Sun */
         for (int i = 0; i < 18; i++) s->v[in->vr_der[i]] = dz[i];
     }
 }
@@ -611,6 +637,7 @@ AhStatus ah_do_step(AhInstance *in, double t, double h)
         }
         return discard(in, "inputs: non-finite value in %s at t = %.9g s", list, t);
     }
+    if (ah_hold_sun(in, msg, sizeof msg) != 0) return discard(in, "%s at t = %.9g s", msg, t);
     AhPlant saved = s->pl;   /* a discarded step leaves the component as it was (the integrator too) */
     if (ah_plant_step(&s->pl, t, h, msg, sizeof msg) != 0) {
         s->pl = saved;
@@ -719,7 +746,12 @@ AhStatus ah_me_get_derivatives(AhInstance *in, double *dx, size_t n)
         ah_log(in, AH_ERROR, "%s: getDerivatives: non-finite input %s", in->name, ah_input_names[bad]);
         return AH_ERROR;
     }
-    ah_plant_rhs(&in->s.pl, in->s.pl.z, dx);
+    char msg[AH_MSG];
+    if (ah_hold_sun(in, msg, sizeof msg) != 0) {
+        ah_log(in, AH_ERROR, "%s: getDerivatives: %s", in->name, msg);
+        return AH_ERROR;
+    }
+    ah_plant_rhs(&in->s.pl, in->s.time, in->s.pl.z, dx);
     for (int i = 0; i < 18; i++) {
         if (!isfinite(dx[i])) {
             ah_log(in, AH_ERROR, "%s: getDerivatives: non-finite derivative of %s", in->name, ah_state_names[i]);

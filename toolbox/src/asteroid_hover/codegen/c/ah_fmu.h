@@ -76,6 +76,12 @@ void ah_log(AhInstance *in, AhStatus status, const char *fmt, ...);
 /* x as an int: 0 unless it is a number in the int range (never a cast of NaN or 1e300). */
 int ah_to_int(double x);
 
+#ifdef AH_PLANT
+/* The plant's held Sun from its inputs when sun.source = 1 (core.environment.plant.HeldSun.set): 0, or -1
+ * with msg naming the input. */
+int ah_hold_sun(AhInstance *in, char *msg, size_t len);
+#endif
+
 AhStatus ah_reset(AhInstance *in);
 /* Build the component for the current parameters if needed (lazily, also before
  * initialisation); 0, or -1 with s.failure saying why. */

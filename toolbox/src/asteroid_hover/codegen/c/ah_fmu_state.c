@@ -178,6 +178,8 @@ static int check_component(const AhState *c, const AhState *ref, char *why, size
     if (memcmp(&p->ode, &q->ode, offsetof(AhDop853, h)) != 0) BAD("the integrator's tolerances are not its parameters'");
     if (memcmp(p->u, q->u, sizeof p->u) != 0) BAD("the held inputs are not its input variables");
     if (p->field != q->field) BAD("the gravity field is not its parameters'");
+    if (p->forced != q->forced || p->sun_input != q->sun_input || memcmp(p->env, q->env, sizeof p->env) != 0)
+        BAD("the forces beyond gravity are not its parameters'");
     if (!ah_all_finite(p->z, 18) || !isfinite(p->t)) BAD("the plant state is not 18 finite numbers at a finite time");
     if (!(isnan(p->ode.h) || (isfinite(p->ode.h) && p->ode.h > 0.0))) BAD("the integrator's next step is invalid");
     const double *count = &p->count.nfev;

@@ -156,16 +156,45 @@ int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n)
 }
 
 /* ------------------------------------------------------------------ plant */
-void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18])
+/* The control u plus the environment's wrench at (t, z) (ForcedModel._eq9_sun: eq 9 of the gravity
+ * at u + (T, F) of the tide and SRP); sun receives the Sun used. */
+static void forced_input(const AhPlant *pl, double t, const double z[18], double sun[4], double u[6])
 {
-    if (pl->field) ah_in_field_rhs(pl->field, pl->ref.k, z, pl->u, dz);
-    else ah_rhs(pl->ref.k, z, pl->u, dz);
+    double w[6];
+    if (pl->sun_input) memcpy(sun, pl->sun, 4 * sizeof(double));
+    else ah_sun_direction(pl->env, t, sun);
+    ah_environment_wrench(pl->ref.k, pl->env, sun, z, w);
+    for (int i = 0; i < 6; i++) u[i] = pl->u[i] + w[i];
 }
 
-void ah_plant_rhs_jacobian(const AhPlant *pl, const double z[18], double jac[18 * 18])
+void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18])
 {
-    if (pl->field) ah_in_field_rhs_jacobian(pl->field, pl->ref.k, z, pl->u, jac);
-    else ah_rhs_jacobian(pl->ref.k, z, pl->u, jac);
+    double u[6], sun[4];
+    if (pl->forced) forced_input(pl, t, z, sun, u);
+    else memcpy(u, pl->u, sizeof u);
+    if (pl->field) ah_in_field_rhs(pl->field, pl->ref.k, z, u, dz);
+    else ah_rhs(pl->ref.k, z, u, dz);
+}
+
+void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], double jac[18 * 18])
+{
+    double u[6], sun[4];
+    if (pl->forced) forced_input(pl, t, z, sun, u);
+    else memcpy(u, pl->u, sizeof u);
+    if (pl->field) ah_in_field_rhs_jacobian(pl->field, pl->ref.k, z, u, jac);
+    else ah_rhs_jacobian(pl->ref.k, z, u, jac);
+    if (!pl->forced) return;
+    /* the chain rule through the wrench: + d(eq 9)/du (18 x 6) d(T, F)/dz (6 x 18) */
+    double b[18 * 6], dw[6 * 18];
+    ah_rhs_input_jacobian(pl->ref.k, z, u, b);   /* u enters eq 9 alone: the same in every field */
+    ah_environment_jacobian(pl->ref.k, pl->env, sun, z, dw);
+    for (int i = 0; i < 18; i++) {
+        for (int j = 0; j < 18; j++) {
+            double acc = 0.0;
+            for (int l = 0; l < 6; l++) acc += b[i * 6 + l] * dw[l * 18 + j];
+            jac[i * 18 + j] += acc;
+        }
+    }
 }
 
 double ah_plant_hamiltonian(const AhPlant *pl, const double z[18])
@@ -187,8 +216,7 @@ void ah_plant_derived_jacobian(const AhPlant *pl, const double z[18], double jac
 
 static void plant_fun(void *ctx, double t, const double *y, double *dy)
 {
-    (void)t;   /* eq 9 with the inputs held is autonomous */
-    ah_plant_rhs((const AhPlant *)ctx, y, dy);
+    ah_plant_rhs((const AhPlant *)ctx, t, y, dy);   /* autonomous unless forced (the Sun moves) */
 }
 
 /* The most steps one communication step of h may take (core.components.step_budget):

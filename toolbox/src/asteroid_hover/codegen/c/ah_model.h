@@ -8,6 +8,7 @@
 #include "ah_dop853.h"
 #include "ah_equations.h"
 #include "ah_field.h"
+#include "ah_forces.h"
 
 #define AH_MSG 512
 
@@ -26,13 +27,20 @@ typedef struct {
 } AhReference;
 
 /* The plant: eq 9 with the inputs u held, integrated by DOP853 (ah_dop853.h; atol: 18 used), in
- * the field of eq 7 (field NULL) or in a truth field (ah_field.h; its data the caller's). */
+ * the field of eq 7 (field NULL) or in a truth field (ah_field.h; its data the caller's), with the
+ * forces beyond gravity when forced (core.environment.plant.ForcedModel: the wrench
+ * ah_environment_wrench of the Sun's tide and SRP added to u; the Sun the ephemeris's at t,
+ * ah_sun_direction, or the held sun). */
 typedef struct {
     AhReference ref;
     AhDop853 ode;
     AhOdeCounters count;
     double t, z[18], u[6];
     const AhField *field;
+    int forced;                 /* 0: gravity alone (eq 9 as it was); 1: with the environment env */
+    int sun_input;              /* forced: 0 the Sun of the ephemeris in env at t, 1 the held sun */
+    double env[AH_NENV];        /* the environment data (ah_forces.h: ah_environment_setup) */
+    double sun[4];              /* the held Sun (s_A unit vector in the asteroid frame, d [m]) */
 } AhPlant;
 
 typedef struct {
@@ -52,10 +60,12 @@ int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n);
 
 /* Integrate the plant from t0 over h with the inputs held; 0, or -1 with msg (state kept). */
 int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n);
-void ah_plant_rhs(const AhPlant *pl, const double z[18], double dz[18]);
-/* In the plant's field (eq 7's or its truth field): d(eq 9)/dz (18 x 18), H(z), the derived outputs
- * (ah_plant_outputs) about ref.z_e and their Jacobian d/dz (10 x 18). */
-void ah_plant_rhs_jacobian(const AhPlant *pl, const double z[18], double jac[18 * 18]);
+/* Eq 9 at time t (the forced plant's Sun moves) in the plant's field, with its forces. */
+void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18]);
+/* In the plant's field (eq 7's or its truth field) with its forces: d(eq 9)/dz (18 x 18) at t; H(z)
+ * (eq 6's: the tide's potential is not in it), the derived outputs (ah_plant_outputs) about ref.z_e
+ * and their Jacobian d/dz (10 x 18). */
+void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], double jac[18 * 18]);
 double ah_plant_hamiltonian(const AhPlant *pl, const double z[18]);
 void ah_plant_derived(const AhPlant *pl, const double z[18], double out[10]);
 void ah_plant_derived_jacobian(const AhPlant *pl, const double z[18], double jac[10 * 18]);

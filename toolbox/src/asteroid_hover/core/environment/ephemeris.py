@@ -29,14 +29,15 @@ Examples
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
 from ..ops import NUMERIC
 from ..params import Sun
 
-__all__ = ["Ephemeris", "AU", "GM_SUN", "KEPLER_STEPS", "rotation_z", "rotation_x", "body_direction"]
+__all__ = ["Ephemeris", "AU", "GM_SUN", "KEPLER_STEPS", "rotation_z", "rotation_x", "orbit_data", "SUN_ELEMENTS",
+           "body_direction"]
 
 #: The astronomical unit [m] (IAU 2012).
 AU = 1.495978707e11
@@ -44,6 +45,8 @@ AU = 1.495978707e11
 GM_SUN = 1.3271244e20
 #: Newton steps on Kepler's equation.
 KEPLER_STEPS = 8
+#: Radians per degree (math.radians' factor).
+_DEG = math.pi / 180.0
 
 
 def rotation_z(angle: float) -> np.ndarray:
@@ -70,18 +73,12 @@ class Ephemeris:
     """
 
     def __init__(self, sun: Sun, omega: float) -> None:
-        self.sun, self.omega = sun, float(omega)
-        rad = math.radians
-        self.a = sun.semi_major_axis_au * AU
-        self.e = sun.eccentricity
-        self.mean_motion = math.sqrt(GM_SUN / self.a ** 3)
-        self.M0 = rad(sun.mean_anomaly_deg)
-        self.W0 = rad(sun.prime_meridian_deg)
-        orbit = rotation_z(rad(sun.node_deg)) @ rotation_x(rad(sun.inclination_deg)) @ rotation_z(rad(sun.periapsis_deg))
-        pole = rotation_z(rad(sun.pole_longitude_deg) + math.pi / 2) @ rotation_x(math.pi / 2 - rad(sun.pole_latitude_deg))
-        # s_A = Rz(W)^T P^T (-orbit r_p / |r_p|): P^T orbit is constant, its first two columns suffice
-        self._M = (-(pole.T @ orbit)[:, :2]).tolist()
-        self._b = self.a * math.sqrt(1.0 - self.e * self.e)
+        self.sun = sun
+        elements = [getattr(sun, key) for key in SUN_ELEMENTS]
+        data = orbit_data(elements, float(omega))
+        self._M = [[float(x) for x in row] for row in data.pop("_M")]
+        for key, value in data.items():   # floats: direction() is the integrators' hot path
+            setattr(self, key, float(value))
 
     @property
     def period(self) -> float:
@@ -118,6 +115,43 @@ class Ephemeris:
         out.M0 = self.M0 + self.mean_motion * t0
         out.mean_motion = 0.0
         return out
+
+
+#: The [sun] keys :func:`orbit_data` takes, in order.
+SUN_ELEMENTS = ("semi_major_axis_au", "eccentricity", "inclination_deg", "node_deg", "periapsis_deg",
+                "mean_anomaly_deg", "pole_longitude_deg", "pole_latitude_deg", "prime_meridian_deg")
+
+
+def _rz(angle: Any, ops: Any) -> tuple:
+    c, s = ops.cos(angle), ops.sin(angle)
+    return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+
+
+def _rx(angle: Any, ops: Any) -> tuple:
+    c, s = ops.cos(angle), ops.sin(angle)
+    return ((1.0, 0.0, 0.0), (0.0, c, -s), (0.0, s, c))
+
+
+def _mul(A: Sequence[Sequence[Any]], B: Sequence[Sequence[Any]]) -> tuple:
+    return tuple(tuple(A[i][0] * B[0][j] + A[i][1] * B[1][j] + A[i][2] * B[2][j] for j in range(3))
+                 for i in range(3))
+
+
+def orbit_data(elements: Sequence[Any], omega: Any, ops: Any = NUMERIC) -> dict[str, Any]:
+    """The :class:`Ephemeris`' numbers of the ``[sun]`` elements (:data:`SUN_ELEMENTS`, in order) and
+    omega_T: a, b, e, the mean motion, M0, W0, omega_T and the constant rotation M (3 x 2).
+
+    Component-wise (floats or symbols): the native plant FMU's ``ah_environment_setup`` is traced from it.
+    """
+    a_au, e, inc, node, peri, mean_anomaly, lon, lat, meridian = elements
+    a = a_au * AU
+    orbit = _mul(_mul(_rz(node * _DEG, ops), _rx(inc * _DEG, ops)), _rz(peri * _DEG, ops))
+    pole = _mul(_rz(lon * _DEG + math.pi / 2, ops), _rx(math.pi / 2 - lat * _DEG, ops))
+    # s_A = Rz(W)^T P^T (-orbit r_p / |r_p|): P^T orbit is constant, its first two columns suffice
+    M = [[-(pole[0][k] * orbit[0][j] + pole[1][k] * orbit[1][j] + pole[2][k] * orbit[2][j]) for j in (0, 1)]
+         for k in range(3)]
+    return {"a": a, "_b": a * ops.sqrt(1.0 - e * e), "e": e, "mean_motion": ops.sqrt(GM_SUN / (a * a * a)),
+            "M0": mean_anomaly * _DEG, "W0": meridian * _DEG, "omega": omega, "_M": M}
 
 
 def body_direction(s_A: Any, a1: Any, a2: Any, a3: Any, b1: Any, b2: Any, b3: Any,

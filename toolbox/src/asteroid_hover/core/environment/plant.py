@@ -26,7 +26,7 @@ from ..params import RadiationPressure, Tide
 from .ephemeris import AU, GM_SUN, Ephemeris, body_direction
 from .forces import potential_wrench, radiation_pressure, shadow_factor, srp_wrench, tide_gradient, tide_potential
 
-__all__ = ["ForcedModel", "HeldSun", "TruthBatch", "ENVIRONMENT_DATA"]
+__all__ = ["ForcedModel", "HeldSun", "TruthBatch", "ENVIRONMENT_DATA", "environment_row"]
 
 #: The data of a forced plant the generated C reads (the C array ``env``, codegen/forces.py), in
 #: order, with sizes: the tide's GM_sun (0: the tide off), C_r A (0: SRP off) and the flux at 1 AU,
@@ -36,6 +36,18 @@ __all__ = ["ForcedModel", "HeldSun", "TruthBatch", "ENVIRONMENT_DATA"]
 ENVIRONMENT_DATA = (("tide_gm", 1), ("cr_area", 1), ("flux", 1), ("r_cp", 3), ("shadow_q", 3), ("orbit_a", 1),
                     ("orbit_b", 1), ("eccentricity", 1), ("mean_motion", 1), ("M0", 1), ("W0", 1),
                     ("omega", 1), ("sun_matrix", 6))
+
+
+def environment_row(tide_on: Any, srp_on: Any, shadow_on: Any, cr_area: Any, flux: Any, r_cp: Sequence[Any],
+                    axes: Sequence[Any], ephemeris: Any) -> list[Any]:
+    """The values of :data:`ENVIRONMENT_DATA`, each force switched by its data (the switches 0 or 1: the
+    tide's GM_sun, C_r A and the shadow's 1/a^2 are 0 when off), the ephemeris's numbers
+    (:func:`.ephemeris.orbit_data`).  Component-wise: the native plant FMU's ``ah_environment_setup``
+    is traced from it (codegen/forces.py)."""
+    e = ephemeris
+    q = [srp_on * shadow_on / (a * a) for a in axes]
+    return [tide_on * GM_SUN, srp_on * cr_area, flux, *r_cp, *q, e.a, e._b, e.e, e.mean_motion, e.M0, e.W0, e.omega,
+            *(x for row in e._M for x in row)]
 
 
 @dataclass(frozen=True)
@@ -126,11 +138,9 @@ class ForcedModel:
 
     def environment_data(self) -> list[float]:
         """The values of :data:`ENVIRONMENT_DATA` (the generated C's ``env``) of this plant."""
-        e = self.ephemeris
-        q = [0.0] * 3 if self.shadow_axes is None or not self.srp.enabled else [1.0 / (a * a) for a in self.shadow_axes]
-        values = [self._tide_gm if self.tide.enabled else 0.0, self._cr_area if self.srp.enabled else 0.0,
-                  self.srp.flux_w_m2, *self._r_cp, *q, e.a, e._b, e.e, e.mean_motion, e.M0, e.W0, e.omega,
-                  *(x for row in e._M for x in row)]
+        axes = (1.0, 1.0, 1.0) if self.shadow_axes is None else self.shadow_axes
+        values = environment_row(float(self.tide.enabled), float(self.srp.enabled), float(self.shadow_axes is not None),
+                                 self._cr_area, self.srp.flux_w_m2, self._r_cp, axes, self.ephemeris)
         return [float(v) for v in values]
 
     # ------------------------------------------------------------------ arrays
