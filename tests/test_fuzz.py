@@ -140,7 +140,7 @@ def test_fmu_fuzz(extracted, capsys):
 # test_native_host's trials.
 SANITIZE = ["-g", "-O1", "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer"]
 #: The sources that are the same C in every FMU (compiled once); the rest (C_SOURCES) per model.
-SHARED_SOURCES = ("ah_equations.c", "ah_dop853.c", "ah_model.c")
+SHARED_SOURCES = ("ah_equations.c", "ah_forces.c", "ah_dop853.c", "ah_model.c")
 SANITIZER_ENV = {"ASAN_OPTIONS": "halt_on_error=1:detect_leaks=1:abort_on_error=0:exitcode=99",
                  "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
 #: The first bytes of a serialised native state (magic, size, GUID) that "B" keeps.

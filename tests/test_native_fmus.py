@@ -292,7 +292,7 @@ def _cases(model):
 
     rules = fp.PLANT_RULES if model == PLANT else fp.CONTROLLER_RULES
     for name, _, rule in rules:
-        for value in _bad_values(rule, integer=name in ("axis", "law", "gravity_model")):
+        for value in _bad_values(rule, integer=name in ("axis", "law", "gravity_model", "sun.source")):
             yield {name: value, **({"use_offsets": False} if rule == "initial.state" else {})}
     yield {"Ixx": -2.0}
     yield {"Iyy": 1e7}  # triangle inequality
