@@ -137,6 +137,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         for i in range(3):
             p[f"rotation_deg[{i + 1}]"] = ic.rotation_deg[i]
             p[f"position_offset[{i + 1}]"] = ic.position_offset[i]
+        p.update(_ENVIRONMENT or fmu_parameters.environment_values(params.Config()))   # PLANT_RULES check them
         # The explicit initial state defaults to the paper's z0 (eq 67), so that switching
         # use_offsets off without changing anything gives the same run.
         # z_e: the build's continued equilibrium in a truth field, else eq 7's (which degree2 works out itself).
@@ -145,7 +146,6 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
             z_e = self._default_reference(p)
         p.update(zip(fmu_parameters.REFERENCE_STATE_NAMES, map(float, z_e)))
         p.update(zip(fmu_parameters.INITIAL_STATE_NAMES, map(float, self._default_state(p))))
-        p.update(_ENVIRONMENT or fmu_parameters.environment_values(params.Config()))
         self._p = p
         self._u = [0.0] * 6
         self._sun_in = fmu_parameters.sun_input_start(p)   # sun_direction[1..3], sun_distance (sun.source = 1)

@@ -37,8 +37,8 @@ def compile_library(out_dir: Path) -> ctypes.CDLL:
         import pytest
         pytest.skip("no C compiler (cc) on this machine")
     lib = out_dir / "libah_model.so"
-    sources = [str(C_DIR / name) for name in ("ah_equations.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c",
-                                              "ah_polyhedron.c", "ah_dop853.c", "ah_model.c")]
+    sources = [str(C_DIR / name) for name in ("ah_equations.c", "ah_field_equations.c", "ah_forces.c", "ah_field.c",
+                                              "ah_carlson.c", "ah_polyhedron.c", "ah_dop853.c", "ah_model.c")]
     subprocess.run(["cc", "-O2", "-std=c99", "-fPIC", "-shared", "-o", str(lib), *sources, "-lm"], check=True)
     return ctypes.CDLL(str(lib))
 
