@@ -156,11 +156,16 @@ int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n)
 }
 
 /* ------------------------------------------------------------------ plant */
-/* The control u plus the environment's wrench at (t, z) (ForcedModel._eq9_sun: eq 9 of the gravity
- * at u + (T, F) of the tide and SRP); sun receives the Sun used. */
-static void forced_input(const AhPlant *pl, double t, const double z[18], double sun[4], double u[6])
+/* The input of eq 9 at (t, z): the control u, plus the environment's wrench when forced
+ * (ForcedModel._eq9_sun: eq 9 of the gravity at u + (T, F) of the tide and SRP); sun receives the
+ * Sun used (unset when not forced). */
+static void plant_input(const AhPlant *pl, double t, const double z[18], double sun[4], double u[6])
 {
     double w[6];
+    if (!pl->forced) {
+        memcpy(u, pl->u, 6 * sizeof(double));
+        return;
+    }
     if (pl->sun_input) memcpy(sun, pl->sun, 4 * sizeof(double));
     else ah_sun_direction(pl->env, t, sun);
     ah_environment_wrench(pl->ref.k, pl->env, sun, z, w);
@@ -170,8 +175,7 @@ static void forced_input(const AhPlant *pl, double t, const double z[18], double
 void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18])
 {
     double u[6], sun[4];
-    if (pl->forced) forced_input(pl, t, z, sun, u);
-    else memcpy(u, pl->u, sizeof u);
+    plant_input(pl, t, z, sun, u);
     if (pl->field) ah_in_field_rhs(pl->field, pl->ref.k, z, u, dz);
     else ah_rhs(pl->ref.k, z, u, dz);
 }
@@ -179,8 +183,7 @@ void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18]
 void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], double jac[18 * 18])
 {
     double u[6], sun[4];
-    if (pl->forced) forced_input(pl, t, z, sun, u);
-    else memcpy(u, pl->u, sizeof u);
+    plant_input(pl, t, z, sun, u);
     if (pl->field) ah_in_field_rhs_jacobian(pl->field, pl->ref.k, z, u, jac);
     else ah_rhs_jacobian(pl->ref.k, z, u, jac);
     if (!pl->forced) return;
