@@ -141,6 +141,7 @@ def test_usage_errors_exit_2(capsys) -> None:
     (["cosim", "--config", "paper", "--scenario", "shaping", "--step", "0"], "--step"),
     (["simulate", "--config", "paper"], "--scenario"),
     (["linear", "--config", "paper", "--bogus"], "--bogus"),
+    (["build-fmus", "--platforms", "darwin64"], "--platforms"),
 ])
 def test_usage_errors_are_one_line(argv, option, capsys):
     """A usage error reads like every other error: one line naming the option, exit 2, no usage block."""

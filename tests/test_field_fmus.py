@@ -52,13 +52,14 @@ U = np.array([2e-3, -1e-3, 5e-4, 1e-3, 2e-3, -1.5e-3])
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     """{field: (setup, {kind: FMU path})}: the pythonfmu plant and the native ones (FMI 2.0 and 3.0 for
-    the ellipsoid, FMI 2.0 for the others)."""
+    the ellipsoid, FMI 2.0 for the others; the plant alone, linux64 alone: these tests run neither the
+    controller nor the win64 binary, which tests/test_native_host.py runs from the session's build)."""
     out = {}
     for name, config in CONFIGS.items():
         folder = tmp_path_factory.mktemp(f"fmus_{name}")
         py = build_fmus(folder, config=config)
         versions = (2, 3) if name == "ellipsoid" else (2,)
-        build_native_fmus(folder, pythonfmu_fmus=py, fmi_versions=versions)
+        build_native_fmus(folder, pythonfmu_fmus=py[:1], fmi_versions=versions, platforms=("linux64",))
         paths = {"pythonfmu": py[0], **{f"fmi{v}": native_paths(folder, v)[PLANT] for v in versions}}
         out[name] = (Setup.from_config(config.with_(initial=OFFSETS)), paths)
     return out
@@ -99,6 +100,18 @@ def test_field_plants_agree_with_the_core_and_the_compiled_engine(built, name):
         assert H == pytest.approx(setup.model.hamiltonian(core[-1]), rel=1e-9)
         assert err == pytest.approx(np.linalg.norm(core[-1][12:15] - setup.z_e[12:15]), rel=1e-6, abs=1e-9)
     assert _scaled(core[-1], setup.z0) > 1e-6  # the run went somewhere
+
+
+def test_the_native_plants_carry_the_platforms_asked_for(built):
+    """``platforms=("linux64",)``: the linux64 binary alone (FMI 3.0: x86_64-linux), and the documentation
+    names it alone (the session's default build carries win64 too where mingw-w64 is: tests/test_native_host.py)."""
+    _, paths = built["ellipsoid"]
+    for kind, platform in (("fmi2", "linux64"), ("fmi3", "x86_64-linux")):
+        with zipfile.ZipFile(paths[kind]) as z:
+            binaries = {name.split("/")[1] for name in z.namelist() if name.startswith("binaries/")}
+            doc = z.read("documentation/index.html").decode()
+        assert binaries == {platform}, (kind, binaries)
+        assert f"Binaries: {platform} (" in doc
 
 
 def test_model_exchange_in_the_ellipsoid(built):

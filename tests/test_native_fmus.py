@@ -347,6 +347,27 @@ def test_controller_in_every_interface_gives_the_same_outputs(native_fmus, setup
         assert np.array_equal(other, runs[0])
 
 
+@pytest.mark.parametrize("platforms", [("darwin64",), (), "linux64", ("linux64", "x86_64-linux")])
+def test_an_unknown_platform_is_refused_naming_the_field(platforms, tmp_path):
+    """build_native_fmus's ``platforms``: one line naming the field and the rule, before anything is built."""
+    from asteroid_hover.fmu.native import build_native_fmus
+
+    with pytest.raises(ValueError, match=r"^platforms: must be a non-empty list of linux64, win64, got ") as info:
+        build_native_fmus(tmp_path, pythonfmu_fmus=[], platforms=platforms)
+    assert "\n" not in str(info.value) and not any(tmp_path.iterdir())
+
+
+def test_win64_without_the_cross_compiler_is_a_build_error(monkeypatch, tmp_path):
+    """Asked for, win64 needs mingw-w64: without it a BuildError names the platform and the compiler."""
+    from asteroid_hover.fmu import native
+    from asteroid_hover.fmu.build import BuildError
+
+    which = native.shutil.which
+    monkeypatch.setattr(native.shutil, "which", lambda name: None if name == native.MINGW else which(name))
+    with pytest.raises(BuildError, match=r"win64 binaries need `x86_64-w64-mingw32-gcc`: it is not on the PATH"):
+        native.build_native_fmus(tmp_path, pythonfmu_fmus=[], platforms=("win64",))
+
+
 def test_sources_compile_as_documented(native_fmus, tmp_path):
     """docs/fmus.md: `cc -shared -fPIC -O2 -std=c99 -Isources -o LIB sources/*.c -lm` builds each FMU.
 

@@ -27,7 +27,7 @@ from ..core.environment.build import parse_truth, truth_config
 from ..core.equilibrium import Equilibrium, check_outside_body, inside_body_message
 from ..core.params import GRAVITY_MODELS, Config, ParameterError, load_config
 from ..core.setup import Setup
-from ..fmu import FMU_KINDS
+from ..fmu import FMU_KINDS, PLATFORMS
 from ..fmu.host import NATIVE_HOST_VARIABLES, check_host, check_native_fmus, fmu_env
 from ..io import config_path
 from .common import PROG, add_command, add_config, add_json, add_out, print_json
@@ -292,6 +292,9 @@ def _add_build_fmus(subparsers: argparse._SubParsersAction) -> None:
                    help="a config whose truth [gravity] field the plants carry in resources/, with its continued "
                         "z_e and body as the parameters' defaults (default: none, the degree-2 plants)")
     add_gravity(p)
+    p.add_argument("--platforms", nargs="+", choices=PLATFORMS, default=None,
+                   help="the native FMUs' binaries (default: linux64, and win64 when x86_64-w64-mingw32-gcc "
+                        "is on the PATH)")
 
 
 def _cmd_build_fmus(args: argparse.Namespace) -> int:
@@ -305,8 +308,11 @@ def _cmd_build_fmus(args: argparse.Namespace) -> int:
     print("pythonfmu FMUs (FMI 2.0 CS; need Python with numpy and scipy, see fmu-env and doctor):")
     for path in fmus:
         print(f"  {path}")
-    native = build_native_fmus(args.out, pythonfmu_fmus=fmus)
-    platforms = "linux64" + (" and win64" if cross_compiler() else " (no win64: x86_64-w64-mingw32-gcc missing)")
+    native = build_native_fmus(args.out, pythonfmu_fmus=fmus, platforms=args.platforms)
+    if args.platforms is not None:
+        platforms = " and ".join(p for p in PLATFORMS if p in args.platforms)
+    else:
+        platforms = "linux64" + (" and win64" if cross_compiler() else " (no win64: x86_64-w64-mingw32-gcc missing)")
     print(f"native FMUs (compiled C, {platforms}, sources/ inside; need nothing at run time):")
     for path in native:
         print(f"  {path}")

@@ -6,3 +6,6 @@
 FMU_KINDS = ("native", "pythonfmu")
 #: The FMI versions of the native FMUs.
 FMI_VERSIONS = (2, 3)
+#: The platforms the native FMUs are compiled for, by their FMI 2.0 names (FMI 3.0: ``x86_64-linux``,
+#: ``x86_64-windows``): ``linux64`` with ``cc``, ``win64`` with the mingw-w64 cross compiler.
+PLATFORMS = ("linux64", "win64")

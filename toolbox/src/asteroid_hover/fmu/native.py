@@ -49,12 +49,12 @@ from ..core import dynamics
 from ..core.gravity.serial import FIELD_FILE, field_from_data
 from ..core.params import Config
 from ..io import atomic_path
-from . import FMI_VERSIONS, structure
+from . import FMI_VERSIONS, PLATFORMS, structure
 from .build import BuildError, _variable_rows
 from .field_file import NATIVE_FIELD_FILE, field_bytes
 from .host import runtime_requirements
 
-__all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "build_native_fmus", "capabilities", "cross_compiler", "native_description",
+__all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "PLATFORMS", "build_native_fmus", "capabilities", "cross_compiler", "native_description",
            "native_paths"]
 
 #: Sub-folder of the FMU output folder that holds the native FMUs (one folder per FMI version).
@@ -82,7 +82,8 @@ FMI2_CAPABILITIES = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "tr
 FMI3_CAPABILITIES = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
                      "providesDirectionalDerivatives": "true", "providesAdjointDerivatives": "true"}
 #: The binaries/ folder names of Linux and Windows (x86_64) in FMI 2.0 and FMI 3.0.
-_PLATFORMS = {2: ("linux64", "win64"), 3: ("x86_64-linux", "x86_64-windows")}
+#: Each FMI version's names of :data:`PLATFORMS`.
+_PLATFORMS = {2: dict(zip(PLATFORMS, PLATFORMS)), 3: dict(zip(PLATFORMS, ("x86_64-linux", "x86_64-windows")))}
 _TYPES = {"Real": "AH_TYPE_REAL", "Integer": "AH_TYPE_INTEGER", "Boolean": "AH_TYPE_BOOLEAN"}
 _FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 _CAUSALITIES = ("parameter", "input", "output", "local")
@@ -405,7 +406,8 @@ def _pythonfmu_description(fmu: Path) -> tuple[ET.Element, bytes | None]:
 
 
 def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[Path] | None = None,
-                      fmi_versions: tuple[int, ...] = FMI_VERSIONS, config: Config | None = None) -> list[Path]:
+                      fmi_versions: tuple[int, ...] = FMI_VERSIONS, config: Config | None = None,
+                      platforms: Sequence[str] | None = None) -> list[Path]:
     """Build the native plant and controller FMUs into ``out_dir/native/fmi2`` and ``fmi3``.
 
     Parameters
@@ -422,6 +424,11 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
         Passed to :func:`~asteroid_hover.fmu.build.build_fmus` when the pythonfmu FMUs are built
         here: a truth ``[gravity]`` puts the field in the plant's ``resources/``.  The native plant
         carries the field of its pythonfmu plant (its ``resources/``, as the kernel arrays).
+    platforms
+        The binaries each FMU carries, from :data:`PLATFORMS` (FMI 2.0 names; FMI 3.0 calls them
+        ``x86_64-linux``, ``x86_64-windows``): ``linux64`` compiled with ``cc``, ``win64`` with
+        ``x86_64-w64-mingw32-gcc``.  Default: ``linux64``, and ``win64`` when that cross compiler
+        is on the PATH.
 
     Returns
     -------
@@ -430,11 +437,12 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
 
     Raises
     ------
+    ValueError
+        When ``platforms`` is empty or names a platform not in :data:`PLATFORMS`.
     BuildError
-        When ``cc`` is missing or fails.
+        When a compiler a platform needs is missing, or a compiler fails.
     """
-    if shutil.which("cc") is None:
-        raise BuildError("the native FMUs need a C compiler: `cc` is not on the PATH")
+    compilers = _compilers(platforms)
     with tempfile.TemporaryDirectory(prefix="asteroid_hover_native_") as tmp:
         tmp = Path(tmp)
         if pythonfmu_fmus is None:
@@ -445,8 +453,25 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
         for version in fmi_versions:
             for fmu in pythonfmu_fmus:
                 root, field = _pythonfmu_description(Path(fmu))
-                built.append(_build_one(root, version, Path(out_dir), tmp, field))
+                built.append(_build_one(root, version, Path(out_dir), tmp, compilers, field))
     return built
+
+
+def _compilers(platforms: Sequence[str] | None) -> dict[str, str]:
+    """Platform (:data:`PLATFORMS`) -> its compiler, for ``platforms`` (default: linux64, and win64 when
+    :func:`cross_compiler` finds mingw-w64); checked and found on the PATH."""
+    if platforms is None:
+        platforms = PLATFORMS if cross_compiler() else PLATFORMS[:1]
+    if isinstance(platforms, str) or not platforms or any(p not in PLATFORMS for p in platforms):
+        raise ValueError(f"platforms: must be a non-empty list of {', '.join(PLATFORMS)}, got {platforms!r}")
+    compilers = {}
+    for platform in PLATFORMS:
+        if platform in platforms:
+            compiler = "cc" if platform == "linux64" else MINGW
+            if shutil.which(compiler) is None:
+                raise BuildError(f"the native FMUs' {platform} binaries need `{compiler}`: it is not on the PATH")
+            compilers[platform] = compiler
+    return compilers
 
 
 #: The compiled SHARED_SOURCES of this process: (compiler, the sources' digest) -> object files, each set
@@ -473,7 +498,8 @@ def _remove_shared() -> None:
             shutil.rmtree(objects[0].parent.parent, ignore_errors=True)
 
 
-def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, field: bytes | None = None) -> Path:
+def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, compilers: dict[str, str],
+               field: bytes | None = None) -> Path:
     model_id = root.get("modelName")
     variables = _variables(root)
     guid = _guid(model_id, ET.tostring(root.find("ModelVariables")))
@@ -486,11 +512,8 @@ def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, field: 
     for name in FMI_HEADERS[version]:
         shutil.copy(FMI_HEADER_DIR / name, src / name)
     (src / "ah_variables.h").write_text(_variables_header(model_id, guid, variables), encoding="utf-8")
-    linux, windows = _PLATFORMS[version]
-    bins = {linux: ("cc", ".so", False)}
-    mingw = cross_compiler()
-    if mingw:
-        bins[windows] = (mingw, ".dll", True)
+    bins = {_PLATFORMS[version][p]: (compiler, ".so" if p == "linux64" else ".dll", p == "win64")
+            for p, compiler in compilers.items()}
     platforms = tuple(bins)
     describe = _fmi2_description if version == 2 else _fmi3_description
     md = describe(root, variables, guid, platforms)
