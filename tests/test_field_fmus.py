@@ -57,9 +57,9 @@ def built(tmp_path_factory):
     out = {}
     for name, config in CONFIGS.items():
         folder = tmp_path_factory.mktemp(f"fmus_{name}")
-        py = build_fmus(folder, config=config)
+        py = build_fmus(folder, config=config, models=(PLANT,))
         versions = (2, 3) if name == "ellipsoid" else (2,)
-        build_native_fmus(folder, pythonfmu_fmus=py[:1], fmi_versions=versions, platforms=("linux64",))
+        build_native_fmus(folder, pythonfmu_fmus=py, fmi_versions=versions, platforms=("linux64",))
         paths = {"pythonfmu": py[0], **{f"fmi{v}": native_paths(folder, v)[PLANT] for v in versions}}
         out[name] = (Setup.from_config(config.with_(initial=OFFSETS)), paths)
     return out
@@ -102,10 +102,12 @@ def test_field_plants_agree_with_the_core_and_the_compiled_engine(built, name):
     assert _scaled(core[-1], setup.z0) > 1e-6  # the run went somewhere
 
 
-def test_the_native_plants_carry_the_platforms_asked_for(built):
-    """``platforms=("linux64",)``: the linux64 binary alone (FMI 3.0: x86_64-linux), and the documentation
-    names it alone (the session's default build carries win64 too where mingw-w64 is: tests/test_native_host.py)."""
+def test_the_plants_alone_for_the_platforms_asked_for(built):
+    """``models=(PLANT,)``: the plant alone; ``platforms=("linux64",)``: the linux64 binary alone (FMI 3.0:
+    x86_64-linux), and the documentation names it alone (the session's default build carries win64 too where
+    mingw-w64 is: tests/test_native_host.py)."""
     _, paths = built["ellipsoid"]
+    assert sorted(p.name for p in paths["pythonfmu"].parent.rglob("*.fmu")) == [f"{PLANT}.fmu"] * 3
     for kind, platform in (("fmi2", "linux64"), ("fmi3", "x86_64-linux")):
         with zipfile.ZipFile(paths[kind]) as z:
             binaries = {name.split("/")[1] for name in z.namelist() if name.startswith("binaries/")}

@@ -168,6 +168,16 @@ def paper():
     return config, model, eq
 
 
+@pytest.mark.parametrize("models", [("Plant",), (), PLANT])
+def test_an_unknown_model_is_refused_naming_the_field(models, tmp_path):
+    """build_fmus's ``models``: one line naming the field and the rule, before anything is built."""
+    from asteroid_hover.fmu.build import build_fmus
+
+    with pytest.raises(ValueError, match=rf"^models: must be a non-empty list of {PLANT}, {CONTROLLER}, got ") as info:
+        build_fmus(tmp_path / "out", models=models)
+    assert "\n" not in str(info.value) and not any(tmp_path.iterdir())
+
+
 # --------------------------------------------------------------------------- model description
 @pytest.mark.parametrize("name", [PLANT, CONTROLLER])
 def test_validate_has_no_problems(built, name):

@@ -54,14 +54,14 @@ def _config(field: str):
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
-    """{field: (setup, pythonfmu plant, {FMI version: native plant})} built with the forces on (the native
-    plant alone, linux64 alone: the win64 binary runs in tests/test_native_host.py, from the session's build)."""
+    """{field: (setup, pythonfmu plant, {FMI version: native plant})} built with the forces on (the
+    plants alone, linux64 alone: the win64 binary runs in tests/test_native_host.py, from the session's build)."""
     out = {}
     for field in ("degree2", "ellipsoid"):
         folder = tmp_path_factory.mktemp(f"fmus_forced_{field}")
         config = _config(field)
-        py = build_fmus(folder, config=config)
-        build_native_fmus(folder, pythonfmu_fmus=py[:1], fmi_versions=(2, 3), platforms=("linux64",))
+        py = build_fmus(folder, config=config, models=(PLANT,))
+        build_native_fmus(folder, pythonfmu_fmus=py, fmi_versions=(2, 3), platforms=("linux64",))
         out[field] = (Setup.from_config(config), py[0], {v: native_paths(folder, v)[PLANT] for v in (2, 3)})
     return out
 

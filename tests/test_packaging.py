@@ -123,13 +123,20 @@ def test_the_installed_package_is_the_wheel(installed):
 
 
 def test_build_fmus_from_an_unrelated_folder(installed):
-    """Both kinds: the pythonfmu FMUs, and the native ones compiled from the C the wheel carries."""
-    out = _run([str(installed["cli"]), "build-fmus", "--out", "fmus"], cwd=installed["work"])
+    """Both kinds: the pythonfmu FMUs, and the native ones compiled from the C the wheel carries (for linux64
+    alone, ``--platforms``: the same C's win64 build is the session's, run under wine in
+    tests/test_native_host.py)."""
+    out = _run([str(installed["cli"]), "build-fmus", "--out", "fmus", "--platforms", "linux64"], cwd=installed["work"])
     fmus = [installed["work"] / line.strip() for line in out.splitlines() if line.startswith("  ")]
     names = ["AsteroidSpacecraft.fmu", "HoveringController.fmu"]
     assert [f.relative_to(installed["work"] / "fmus").as_posix() for f in fmus] == [
         *names, *(f"native/{v}/{n}" for v in ("fmi2", "fmi3") for n in names)]
     assert all(f.is_file() for f in fmus)
+    assert "native FMUs (compiled C, linux64, sources/ inside" in out
+    for f in fmus[2:]:
+        with zipfile.ZipFile(f) as z:
+            assert {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")} == {
+                "linux64" if "/fmi2/" in f.as_posix() else "x86_64-linux"}, f
 
 
 def test_stability_of_the_shipped_paper_case(installed, capsys):

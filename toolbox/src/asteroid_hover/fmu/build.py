@@ -58,7 +58,7 @@ import sys
 import tempfile
 import zipfile
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
@@ -590,7 +590,7 @@ def field_resource(config: Config) -> dict[str, Any] | None:
 
 
 def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None = None,
-               config: Config | None = None) -> list[Path]:
+               config: Config | None = None, models: Sequence[str] | None = None) -> list[Path]:
     """Build ``AsteroidSpacecraft.fmu`` and ``HoveringController.fmu`` into ``out_dir``.
 
     Parameters
@@ -604,12 +604,21 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
         continued z_e and body as the parameters' defaults, :func:`field_resource`); the plant's
         forces beyond gravity (``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]``) default to the config's; the
         controller is the same either way (eq 7's model).
+    models
+        Which of :data:`SLAVES` to build (default: both).
 
     Returns
     -------
     list of Path
-        The two FMU files, plant first.
+        The FMU files, plant first.
+
+    Raises
+    ------
+    ValueError
+        When ``models`` is empty or names a model not in :data:`SLAVES`.
     """
+    if models is not None and (isinstance(models, str) or not models or any(m not in SLAVES for m in models)):
+        raise ValueError(f"models: must be a non-empty list of {', '.join(SLAVES)}, got {models!r}")
     out_dir = Path(out_dir)
     src_dir = Path(src_dir) if src_dir is not None else find_fmu_src()
     resource = field_resource(config) if config is not None else None
@@ -624,6 +633,8 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
         if resource is not None:
             atomic_write_bytes(field_file, json.dumps(resource).encode("utf-8"))
         for model_id, script in staged.items():
+            if models is not None and model_id not in models:
+                continue
             raw = Path(tmp) / "raw" / f"{model_id}.fmu"
             raw.parent.mkdir(exist_ok=True)
             files = [bundle] + ([field_file] if resource is not None and model_id == PLANT else [])
