@@ -54,8 +54,8 @@ from .build import BuildError, _variable_rows
 from .field_file import NATIVE_FIELD_FILE, field_bytes
 from .host import runtime_requirements
 
-__all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "PLATFORMS", "build_native_fmus", "capabilities", "cross_compiler", "native_description",
-           "native_paths"]
+__all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "PLATFORMS", "build_native_fmus", "capabilities", "cross_compiler",
+           "native_description", "native_paths"]
 
 #: Sub-folder of the FMU output folder that holds the native FMUs (one folder per FMI version).
 NATIVE_SUBDIR = "native"
