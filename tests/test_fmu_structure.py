@@ -4,7 +4,8 @@ The declared structure (fmu/structure.py, from the dependency data generated wit
 is read back from each built model description with fmpy.  Each known is perturbed in
 turn (the inputs, the parameters, in ModelExchange the continuous states, in FMI 3.0
 ModelExchange the time) from several baselines that exercise every branch (each law, the
-actuator limits binding, both kinds of initial state), and every unknown that changes (bit
+actuator limits binding, both kinds of initial state, the plant's forces on with either Sun, in
+the body's shadow and at its edge), and every unknown that changes (bit
 for bit, NaN-aware) must declare that known; every declared known must change its unknown
 from some baseline.  A declared ``constant`` or ``fixed`` kind is checked too: the change is
 linear in the perturbation, with the same factor at another state (``fixed``) and for other
@@ -19,7 +20,6 @@ import pytest
 from asteroid_hover.core.components import STATE_SCALE
 from asteroid_hover.core.controllers import LAW_CODES
 from asteroid_hover.core.dynamics import STATE_NAMES
-from asteroid_hover.core.fmu_parameters import ENVIRONMENT_NAMES, SHADOW_AXES_NAMES
 from asteroid_hover.core.params import Config
 from asteroid_hover.fmu import structure
 from fmu_driver import Instance
@@ -28,10 +28,6 @@ PLANT, CONTROLLER = "AsteroidSpacecraft", "HoveringController"
 #: The laws the ModelExchange interface runs (law 3 has internal states only doStep integrates).
 ME_LAWS = ("none", "paper", "damping")
 INTERFACES = [(v, i) for v in (2, 3) for i in ("CoSimulation", "ModelExchange")]
-
-
-#: The plant's parameters of the forces beyond gravity (left out of the perturbations: check_structure).
-FORCE_PARAMETERS = frozenset((*ENVIRONMENT_NAMES, *SHADOW_AXES_NAMES))
 
 
 def _declared(md, group: str) -> dict[str, dict[str, str]]:
@@ -75,7 +71,53 @@ def _z_off(config: Config) -> dict[str, float]:
     return dict(zip(STATE_NAMES, map(float, z)))
 
 
-def _baselines(model: str, interface: str, config: Config) -> list[dict]:
+def _shadow_suns(path, interface: str, baseline: dict) -> list[list[float]]:
+    """Sun inputs for the plant's initial state at ``baseline``: behind the body (the spacecraft deep in its
+    shadow), and grazing it from outside and from inside (the ray to the Sun misses or cuts the shadowing
+    ellipsoid by 1e-9 of its size: a perturbation that moves the edge at first order flips the shadow from
+    one side or the other).  In the ellipsoid's unit-sphere coordinates y = x / a, the ray's direction at
+    angle asin((1 +- 1e-9) / |y|) from the centre's, its tangent point off every axis."""
+    inst = Instance(path, interface)
+    try:
+        inst.enter_init(1000.0)
+        inst.set(baseline)
+        z = inst.get(list(STATE_NAMES))
+        axes = inst.get([f"shadow.semi_axes_m[{i}]" for i in (1, 2, 3)])
+    finally:
+        inst.close()
+    R = z[12:15]
+    r = np.array([z[3:6] @ R, z[6:9] @ R, z[9:12] @ R])   # the asteroid frame
+    y = r / axes
+    n = np.linalg.norm(y)
+    e = y / n
+    # the tangent point ~ p: of the diagonals, the one with the largest smallest component off e
+    candidates = [v - (v @ e) * e for v in np.array([[1, 1, 1], [1, -1, 1], [1, 1, -1], [-1, 1, 1]], dtype=float)]
+    p = max((v / np.linalg.norm(v) for v in candidates), key=lambda v: np.min(np.abs(v)))
+    out = [list(-r / np.linalg.norm(r))]
+    for margin in (1e-9, -1e-9):
+        sin = (1.0 + margin) / n
+        s = axes * (-np.sqrt(1.0 - sin * sin) * e + sin * p)
+        out.append(list(s / np.linalg.norm(s)))
+    return out
+
+
+def _forced(path, interface: str, offsets: dict, explicit: dict) -> list[dict]:
+    """The forces on (the tide, SRP with an offset centre of pressure, the shadow; the Sun's angles off 0): the
+    Sun of the orbit from eq 67's offsets and from the explicit state, and the Sun inputs behind the body (from
+    the offsets) and grazing its shadow (from the explicit state: :func:`_shadow_suns`)."""
+    on = {**offsets, "tide.enabled": True, "srp.enabled": True, "shadow.enabled": True, "sun.inclination_deg": 6.0,
+          "sun.node_deg": 2.0, "sun.periapsis_deg": 66.0, "sun.mean_anomaly_deg": 101.7,
+          "sun.pole_longitude_deg": 69.9, "sun.prime_meridian_deg": 37.0,
+          "srp.centre_of_pressure_m[1]": 0.1, "srp.centre_of_pressure_m[2]": -0.2, "srp.centre_of_pressure_m[3]": 0.3}
+    on_explicit = {**on, "use_offsets": False, **explicit}
+    names = ("sun_direction[1]", "sun_direction[2]", "sun_direction[3]")
+    behind = _shadow_suns(path, interface, on)[0]
+    grazing = _shadow_suns(path, interface, on_explicit)[1:]
+    return [on, on_explicit, {**on, "sun.source": 1, **dict(zip(names, behind))},
+            *({**on_explicit, "sun.source": 1, **dict(zip(names, s))} for s in grazing)]
+
+
+def _baselines(model: str, interface: str, config: Config, path=None) -> list[dict]:
     if model == PLANT:
         # large angles: an angle enters some components at third order only (a rotation vector)
         offsets = {"rotation_deg[1]": 20.0, "rotation_deg[2]": -30.0, "rotation_deg[3]": 40.0, "rate_scale": 1.01,
@@ -89,7 +131,7 @@ def _baselines(model: str, interface: str, config: Config) -> list[dict]:
         # the Sun's parameters where each perturbation is valid (a Keplerian orbit, the pole off the ecliptic's)
         offsets.update({"sun.eccentricity": 0.1, "sun.pole_latitude_deg": 45.0})
         return [offsets, {**offsets, "axis": 1, "c22": 1e-3}, {**offsets, "axis": 2, "c22": 1e-3},
-                {**offsets, "use_offsets": False, **explicit}]
+                {**offsets, "use_offsets": False, **explicit}, *_forced(path, interface, offsets, explicit)]
     laws = (0, 1, 2) if interface == "ModelExchange" else (0, 1, 2, 3)
     z = _z_off(config)
     bases = [{**z, "law": law} for law in laws]
@@ -195,11 +237,9 @@ def check_structure(path, model: str, version: int = 2, interface: str = "CoSimu
     inst.close()
     config = Config()
     start = 1000.0  # the paper's law schedules eta13(t): its time constant acts by then
-    # the forces' parameters are not perturbed: the declared ModelStructure is that of the forces off, and a
-    # force switched on makes der(z) depend on them (issue 24 phase F, not done: /work/notes/issue-24.md)
-    params = [v for v in md.modelVariables if v.causality == "parameter" and v.name not in FORCE_PARAMETERS]
+    params = [v for v in md.modelVariables if v.causality == "parameter"]
     inputs = [v for v in md.modelVariables if v.causality == "input"]
-    bases = _baselines(model, interface, config)
+    bases = _baselines(model, interface, config, path)
     truth = any(v.name == "gravity_model" and int(v.start) != 0 for v in params)
     if truth:  # a plant carrying a truth field: it with a reference off the axes (no symmetry), and degree 2
         reference = {n.replace("[", "_e["): v if n[0] in "abg" else v * 1.001 + 1e-3 * s

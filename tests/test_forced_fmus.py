@@ -256,22 +256,53 @@ def test_the_native_model_exchange_plant_has_the_forces_and_their_jacobian(built
     assert np.max(np.abs(got - diff) / scale) <= 1e-6, np.max(np.abs(got - diff) / scale)
 
 
+@pytest.mark.parametrize("field", ["degree2", "ellipsoid"])
 @pytest.mark.parametrize("version", [2, 3])
-def test_the_derivative_by_the_sun_inputs_is_refused_while_a_force_reads_them(built, version):
-    """sun.source = 1 with a force on: d der(z)/d sun_direction is not generated, refused with one logged
-    line; by the states and T, F it is given; with the Sun from the orbit it is 0 (the inputs unread)."""
-    setup, _, native = built["degree2"]
-    z = setup.z0
+def test_the_derivative_by_the_sun_inputs_is_the_difference_of_der(built, field, version):
+    """sun.source = 1 with the forces on, at t = 3000 s off z_e, the Sun on the spacecraft's side of the body
+    (r'Ds > 0: the shadow's boundary far away) and the inputs not normalised: d der(z)/d(sun_direction,
+    sun_distance) (the generated ah_environment_sun_jacobian through the held Sun's normalisation) equals the
+    central differences of the FMU's own der(z) and of the core's ForcedModel with that HeldSun.  Steps of
+    1e-3 of each input: truncation ~step^2 = 1e-6 of a row's largest entry (bound 1e-5), round-off
+    ~eps |der| / step (the FMU's der in a field carries round-off of terms larger than itself: 1e-4 steps
+    leave ~2e-6 of it); the FMI 3.0 adjoint is its transpose.  With the Sun from the orbit the inputs
+    are unread: 0."""
+    setup, _, native = built[field]
+    truth, t = setup.truth, 3000.0
+    z = setup.z0 * (1.0 + 1e-3 * np.linspace(-1.0, 1.0, 18))
+    R = z[12:15]
+    r = np.array([z[3:6] @ R, z[6:9] @ R, z[9:12] @ R])   # the asteroid frame
+    x = np.array([*(2.5 * (r / np.linalg.norm(r) + np.array([0.3, -0.4, 0.2]))), 1.1 * 1.495978707e11])
+    assert x[:3] @ r > 0.5 * np.linalg.norm(x[:3]) * np.linalg.norm(r)   # lit, far from the shadow's edge
     values = {**plant_values(setup, rtol=RTOL), "sun.source": 1}
-    inst = _me(native[version], values, 0.0, z)
+    inst = _me(native[version], {**values, **dict(zip(SUN_INPUT_NAMES, x))}, t, z)
     try:
-        ders = [v.name for v in inst.md.modelVariables if v.derivative is not None]
-        assert np.all(np.isfinite(inst.jacobian(ders, [*STATE_NAMES, *INPUT_NAMES])))
-        with pytest.raises(Exception):
-            inst.derivative(ders[:1], ["sun_direction[1]"], [1.0])
-        assert any("not available with a force on and sun.source = 1" in m for m in inst.log), inst.log
+        ders = [v.name for v in sorted((v for v in inst.md.modelVariables if v.derivative is not None),
+                                       key=lambda v: STATE_NAMES.index(v.derivative.name))]
+        jac = inst.jacobian(ders, list(SUN_INPUT_NAMES))
+        if version == 3:
+            for i in range(len(ders)):
+                seed = np.eye(len(ders))[i]
+                assert np.array_equal(inst.adjoint(ders, list(SUN_INPUT_NAMES), seed), jac[i])
+        steps = 1e-3 * np.abs(x)
+        fmu, core = np.zeros((18, 4)), np.zeros((18, 4))
+        for k, h in enumerate(steps):
+            got = []
+            for sign in (1.0, -1.0):
+                xk = x.copy()
+                xk[k] += sign * h
+                inst.set({SUN_INPUT_NAMES[k]: float(xk[k])})
+                got.append((inst.get(ders), replace(truth, ephemeris=HeldSun(xk[:3], xk[3])).vector_field_at(t, z, U)))
+            inst.set({SUN_INPUT_NAMES[k]: float(x[k])})
+            fmu[:, k] = (got[0][0] - got[1][0]) / (2 * h)
+            core[:, k] = (got[0][1] - got[1][1]) / (2 * h)
+        magnitude = np.abs(inst.get(ders))
     finally:
         inst.close()
+    assert np.abs(core).max() > 0.0
+    bound = 1e-5 * np.abs(core).max(axis=1, keepdims=True) + 10 * np.finfo(float).eps * magnitude[:, None] / steps
+    assert np.all(np.abs(jac - core) <= bound), np.max(np.abs(jac - core) / bound)
+    assert np.all(np.abs(jac - fmu) <= bound), np.max(np.abs(jac - fmu) / bound)
     inst = _me(native[version], {**values, "sun.source": 0}, 0.0, z)
     try:
         ders = [v.name for v in inst.md.modelVariables if v.derivative is not None]

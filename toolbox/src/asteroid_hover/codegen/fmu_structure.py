@@ -69,7 +69,9 @@ GOPS = GuardedOps()
 #: ah_initial_state at z_e = ah_equilibrium_state(k, n, R_e) (eq 67's offsets about z_e);
 #: ``ah_rhs_at_start`` and ``ah_plant_outputs_at_start`` are eq 9 and the derived outputs at that
 #: initial state; ``ah_control_robust_at_start`` is ah_control_robust with its internal states
-#: x = ah_robust_initial_state(z), as before the first step.
+#: x = ah_robust_initial_state(z), as before the first step.  The forces' (:func:`.forces.structure_functions`):
+#: the environment's data from the parameters, the Sun at the time, the wrench at a Sun given (``sun``: s_A, d)
+#: and at the Sun inputs as they come (``ah_environment_wrench_held``).
 TRACED = {
     "ah_model_constants": (), "ah_synchronous_radius": (), "ah_radial_balance": ("r",),
     "ah_equilibrium_state": (), "ah_initial_state_at_body": (), "ah_rhs": ("z", "u"), "ah_plant_outputs": ("z",),
@@ -77,6 +79,8 @@ TRACED = {
     "ah_control_none": ("t", "z"), "ah_control_paper": ("t", "z"), "ah_control_damping": ("t", "z"),
     "ah_control_robust": ("t", "z", "x"), "ah_control_robust_at_start": ("t", "z"),
     "ah_robust_initial_state": ("z",), "ah_energy_error": ("z",), "ah_casimir_residual": ("z",),
+    "ah_environment_setup": (), "ah_sun_direction": ("t",), "ah_environment_wrench": ("z", "sun"),
+    "ah_environment_wrench_held": ("z", "sun"),
 }
 
 
@@ -109,15 +113,18 @@ def functions(traced: Sequence[Function]) -> list[Function]:
 #: differentiating through them is slow: the control laws' limits).
 _NON_SMOOTH = (sp.Min, sp.Max, sp.Piecewise, sp.Abs, sp.Heaviside)
 #: The identically-zero test: a known moves the expression by less than _ZERO (relative) when
-#: it moves by _STEP, at random points, computed with this many digits.
-_DIGITS, _POINTS, _STEP, _ZERO = 30, 2, 1e-8, 1e-20
+#: it moves by _STEP, at random points, computed with this many digits.  Relative to the whole
+#: expression: a term 1e30 smaller than the others still shows (the forces' wrench: the tide's
+#: terms beside SRP's, whose AU^2 is ~1e22 at the random points), and a cancellation's round-off,
+#: 1e-60 of its terms, does not.
+_DIGITS, _POINTS, _STEP, _ZERO = 60, 2, 1e-8, 1e-40
 
 
 class _Probe:
-    """One smooth expression evaluated at random points with 30 digits (mpmath), to tell a
+    """One smooth expression evaluated at random points with 60 digits (mpmath), to tell a
     dependency from terms that cancel identically: a derivative that is not identically 0
     moves the value by ~1e-8 f' for a step of 1e-8, one that is moves it by round-off
-    (~1e-30).  Random points make an accidental zero improbable (Schwartz-Zippel)."""
+    (~1e-60).  Random points make an accidental zero improbable (Schwartz-Zippel)."""
 
     def __init__(self, expr: Any) -> None:
         self.symbols = sorted(expr.free_symbols, key=str)

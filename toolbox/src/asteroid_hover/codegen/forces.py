@@ -15,7 +15,9 @@ The generated functions (``c/ah_forces.[ch]``, :func:`functions`):
   Kepler solve by its fixed Newton steps);
 * ``ah_environment_wrench`` and its Jacobian in z: the wrench (T, F) the tide (from its
   potential, eqs 10-11 of dV_t) and SRP (the non-conservative input) add to the control, the
-  Sun given (``sun`` = s_A, d: the FMUs' Sun input);
+  Sun given (``sun`` = s_A, d: the FMUs' Sun input); ``ah_environment_sun_jacobian``, its Jacobian
+  by the plant FMU's Sun inputs as they come (s_A normalised by
+  :func:`~asteroid_hover.core.environment.plant.unit_direction`, as :meth:`.HeldSun.set`);
 * ``ah_rhs_forced``: eq 9 with it (:meth:`.ForcedModel._eq9_sun`);
 * ``ah_environment_setup``: the data ``env`` of the native plant FMU's parameters (:data:`ENV_PARAMETERS`,
   the names of the ``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` keys) and omega_T: the Ephemeris set-up
@@ -37,14 +39,16 @@ from typing import Any
 import sympy as sp
 
 from ..core import controllers
+from ..core.environment import ephemeris as ephemeris_module
 from ..core.environment.ephemeris import SUN_ELEMENTS, Ephemeris, orbit_data
-from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel, environment_row
+from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel, environment_row, unit_direction
 from ..core.fmu_parameters import ENVIRONMENT_NAMES, SHADOW_AXES_NAMES
 from .closed_loop import FIELD_COMBOS as LOOP_FIELD_COMBOS, LoopFunction, loop_outputs
 from .fields import MODELS, field_model
 from .symbolic import SYM, Function, MODEL_CONSTANTS, _layout, _model, _vec
 
-__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "ENV_PARAMETERS", "FIELD_COMBOS", "environment_setup", "forced_model", "functions", "loop_functions"]
+__all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "ENV_PARAMETERS", "FIELD_COMBOS", "environment_setup", "forced_model", "functions",
+           "structure_functions", "loop_functions"]
 
 #: name -> (offset, size) in ``env``.
 ENV_LAYOUT = _layout(ENVIRONMENT_DATA)
@@ -109,15 +113,27 @@ def environment_setup() -> Function:
                     (f"const double ep[{len(ENV_PARAMETERS)}]", "double omega"), tuple(row))
 
 
+_K, _E = f"const double k[{len(MODEL_CONSTANTS)}]", f"const double {ENV_ARRAY}[{N_ENV}]"
+
+
+def _held_wrench(plant: ForcedModel) -> Function:
+    """The wrench at the Sun inputs as they come (``sun``: the direction not normalised, the distance)."""
+    z, sun = _vec("z", 18), _vec("sun", 4)
+    return Function("ah_environment_wrench_held", "ah_environment_wrench at the Sun inputs sun (s_A normalised).",
+                    (_K, _E, "const double sun[4]", "const double z[18]"),
+                    plant.environment_components(unit_direction(sun[:3], SYM), sun[3], z, SYM))
+
+
 def functions() -> list[Function]:
     """The generated functions of the forces (module docstring)."""
-    K, E = f"const double k[{len(MODEL_CONSTANTS)}]", f"const double {ENV_ARRAY}[{N_ENV}]"
+    K, E = _K, _E
     plant = forced_model()
     z, u, sun = _vec("z", 18), _vec("u", 6), _vec("sun", 4)
     t = sp.Symbol("t", real=True)
     s_A, d = sun[:3], sun[3]
     s, dist = plant.ephemeris.direction(t, SYM)
     wrench = plant.environment_components(s_A, d, z, SYM)
+    held = _held_wrench(plant).outputs
     return [
         Function("ah_sun_direction", "The Sun at time t: sun = (s_A, d), the unit vector to it in the asteroid frame "
                  "and its distance [m] (core.environment.ephemeris).", (E, "double t"), (*s, dist)),
@@ -127,11 +143,31 @@ def functions() -> list[Function]:
         Function("ah_environment_jacobian", "d(T, F)/dz of ah_environment_wrench, row-major 6 x 18.",
                  (K, E, "const double sun[4]", "const double z[18]"),
                  tuple(sp.diff(w, zj) for w in wrench for zj in z)),
+        Function("ah_environment_sun_jacobian", "d(T, F)/d(sun_direction[1..3], sun_distance) of "
+                 "ah_environment_wrench at the Sun inputs sun as they come (s_A normalised: "
+                 "core.environment.plant.unit_direction, as HeldSun.set), row-major 6 x 4.",
+                 (K, E, "const double sun[4]", "const double z[18]"),
+                 tuple(sp.diff(w, v) for w in held for v in sun)),
         Function("ah_rhs_forced", "Eq 9 with the environment (tide and SRP), the Sun given, the control u.",
                  (K, E, "const double sun[4]", "const double z[18]", "const double u[6]"),
                  plant._eq9_sun(s_A, d, z, u, SYM)),
         environment_setup(),
     ]
+
+
+def structure_functions() -> list[Function]:
+    """The functions whose dependencies the native plant FMU's ModelStructure with the forces on is composed
+    of (:mod:`.fmu_structure`): :func:`functions`, the wrench at the Sun inputs (not generated), and the Sun at
+    time t traced with one Newton step of Kepler's equation instead of ``KEPLER_STEPS``: every iterate depends
+    on the same arguments (t, M0, the mean motion, e), and the full one prints to ~4e6 characters."""
+    steps = ephemeris_module.KEPLER_STEPS
+    try:
+        ephemeris_module.KEPLER_STEPS = 1
+        s, dist = _ephemeris().direction(sp.Symbol("t", real=True), SYM)
+    finally:
+        ephemeris_module.KEPLER_STEPS = steps
+    sun = Function("ah_sun_direction", "", (), (*s, dist))
+    return [sun if f.name == sun.name else f for f in functions()] + [_held_wrench(forced_model())]
 
 
 def loop_functions(fields: tuple[bool, bool] = (False, False)) -> list[LoopFunction]:

@@ -359,7 +359,7 @@ def generate() -> tuple[str, str, str]:
         c.append(f"/* {f.doc} */")
         c.append(_signature(f) + "\n{\n" + _body(f, printer) + "\n}\n")
     h += ["", "#endif", ""]
-    return "\n".join(h), "\n".join(c), fmu_structure.structure(fns, digest)
+    return "\n".join(h), "\n".join(c), fmu_structure.structure(fns + forces.structure_functions(), digest)
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,17 @@ The knowns are named by their FMU variable names, and ``time`` for the independe
   are dependencies of every unknown there (over both choices of the field).
 
 A dependency that holds for some value of a parameter is declared (the controller's outputs:
-the union over its laws; the plant's initial state: over both ``use_offsets``), and so is the
-controller's switch to T = F = 0 off the Casimir manifold (on the attitude inputs).
+the union over its laws; the plant's initial state: over both ``use_offsets``; the plant's
+derivatives: over the forces' switches, every force off, on with the Sun of the orbit at the
+time, on with the Sun inputs), and so is the controller's switch to T = F = 0 off the Casimir
+manifold (on the attitude inputs).
+
+With a force on (``ah_plant_rhs``, ``ah_model.c``), der(z) is eq 9 at u + w, w the environment's
+wrench (``ah_environment_wrench``) at the Sun ``ah_sun_direction(env, t)`` or at the Sun inputs
+(``ah_environment_wrench_held``: normalised), ``env`` worked out from the forces' parameters by
+``ah_environment_setup``.  Its dependencies are composed by the chain rule on the structure: a
+row depends on what it depends on directly and on what the wrench's components it reads
+(through u) depend on, with the least specific kind of the two factors.
 """
 
 from __future__ import annotations
@@ -36,7 +45,8 @@ from ..codegen.symbolic import CONTROLLER_DATA, MODEL_PARAMETERS
 from ..core.components import CONTROLLER_OUTPUT_NAMES, DERIVED_NAMES, INPUT_NAMES
 from ..core.controllers import LAW_CODES
 from ..core.dynamics import STATE_NAMES
-from ..core.fmu_parameters import INITIAL_STATE_NAMES, REFERENCE_STATE_NAMES
+from ..core.fmu_parameters import (ENVIRONMENT_NAMES, INITIAL_STATE_NAMES, REFERENCE_STATE_NAMES, SHADOW_AXES_NAMES,
+                                   SUN_INPUT_NAMES)
 from ..core.params import GAIN_INDICES, LOOP_GAIN_INDICES
 
 __all__ = ["STRUCTURE", "TIME", "Unknown", "plant_unknowns", "controller_unknowns", "unknowns", "dependency_attributes"]
@@ -113,6 +123,12 @@ class _Wiring:
             return frozenset({base})
         if base == "g":
             return frozenset(self._controller_data(_index(s)))
+        if base == "env":  # the forces' data (ah_fmu.c: ah_environment_setup(ep, omega))
+            return frozenset(self.params(self.f["ah_environment_setup"][_index(s)]["data"]))
+        if base == "ep":  # codegen.forces.ENV_PARAMETERS
+            return frozenset({(ENVIRONMENT_NAMES + SHADOW_AXES_NAMES)[_index(s)]})
+        if base == "omega":
+            return frozenset({"omega"})
         raise KeyError(f"ah_structure.json: no wiring for the data symbol {s!r}")
 
     def _controller_data(self, i: int) -> set[str]:
@@ -170,7 +186,51 @@ def _vars(entry: dict, names: dict[str, str], key: str = "vars") -> dict[str, st
     return out
 
 
-_VARYING = ("z", "u", "t", "x", "r", "s")
+_VARYING = ("z", "u", "t", "x", "r", "s", "sun")
+#: The dependency kinds from the most to the least specific.
+_KINDS = ("constant", "fixed", "dependent")
+#: The parameter choosing the Sun of the forces (ah_fmu.c: the inputs or the orbit), read by no traced function.
+_SUN_SOURCE = "sun.source"
+
+
+def _least(*kinds: str) -> str:
+    """The kind of a sum or a product of factors of ``kinds``: the least specific."""
+    return max(kinds, key=_KINDS.index)
+
+
+def _chain(outer: dict[str, str], inner: list[dict[str, str]], through: str) -> dict[str, str]:
+    """``outer``'s dependencies (symbol -> kind) with each argument ``through``[j] it has replaced by what
+    ``inner``[j] depends on (the chain rule: d f(x, g(x))/dx = f_x + f_g g_x)."""
+    out = {s: k for s, k in outer.items() if s.split("[")[0] != through}
+    for s, k in outer.items():
+        if s.split("[")[0] == through:
+            for v, kv in inner[_index(s)].items():
+                out[v] = _least(out.get(v, "constant"), k, kv)
+    return out
+
+
+def _forced_rhs(f: dict, i: int) -> list[dict]:
+    """Row i of eq 9 with the environment's wrench in u (ah_model.c's plant_input), as the entries
+    {"vars", "data", "cancelled"} of its two Sun sources: the orbit at the time, the Sun inputs."""
+    rhs = f["ah_rhs"][i]
+    u = {s: k for s, k in rhs["vars"].items() if s[0] == "u"}
+    if not u:  # a row the input does not enter
+        return []
+    sun_at_t = [e["vars"] for e in f["ah_sun_direction"]]
+    out = []
+    for wrench, at_t in ((f["ah_environment_wrench"], True), (f["ah_environment_wrench_held"], False)):
+        rows = [_chain(e["vars"], sun_at_t, "sun") if at_t else e["vars"] for e in wrench]
+        read = [wrench[_index(s)] for s in u]   # the wrench's components this row reads
+        data = set(rhs["data"]).union(*(e["data"] for e in read))
+        if at_t:  # the Sun's components they read
+            data |= set().union(*(f["ah_sun_direction"][_index(v)]["data"] for e in read for v in e["vars"]
+                                  if v.startswith("sun[")))
+        row = dict(rhs["vars"])
+        for v, k in _chain(u, rows, "u").items():
+            row[v] = _least(row.get(v, "constant"), k)
+        cancelled = set().union(*(e["cancelled"] for e in read))   # e.g. the tide's torque (see docs/fmus.md)
+        out.append({"vars": row, "data": sorted(data), "cancelled": sorted(cancelled)})
+    return out
 
 
 def _cancelled_data(w: _Wiring, *entries: dict) -> set[str]:
@@ -182,6 +242,7 @@ def plant_unknowns(truth: bool = False) -> list[Unknown]:
     of a plant that carries a truth field (its ``gravity_model`` chooses it or degree 2)."""
     f, w = _functions(), _Wiring()
     names = {"z": STATE_NAMES, "u": INPUT_NAMES}
+    forced_names = {**names, "sun": SUN_INPUT_NAMES, "t": TIME}
     at_body = f["ah_initial_state_at_body"]
 
     def z0(i: int) -> set[str]:  # the initial state: eq 67's offsets about z_e, or the explicit state
@@ -195,19 +256,34 @@ def plant_unknowns(truth: bool = False) -> list[Unknown]:
             out[known] = _initial_kind(kind)
         return out
 
-    def unknown(name: str, entry: dict, at_start: dict) -> Unknown:
+    def unknown(name: str, entry: dict, at_start: dict, forced: list[dict] = ()) -> Unknown:
         init = initial(entry, at_start)
         noise = (_cancelled_data(w, entry, at_start) | set(_vars(entry, {"u": INPUT_NAMES}, "cancelled"))
                  | {INITIAL_STATE_NAMES[_index(s)] for s in entry["cancelled"] if s[0] == "z"})
-        return Unknown(name, _vars(entry, names), init, frozenset(_vars(entry, names, "cancelled")),
-                       frozenset(noise - set(init)))
+        continuous = _vars(entry, names)
+        cancelled = set(_vars(entry, names, "cancelled"))
+        if forced:  # the union over the forces off and on with either Sun
+            continuous = _merge([continuous, *(_vars(e, forced_names) for e in forced)])
+            for e in forced:
+                noise |= _cancelled_data(w, e)
+                cancelled |= {STATE_NAMES[_index(s)] for s in e["cancelled"] if s[0] == "z"}
+                init.update((n, "dependent") for n in w.params(e["data"]) | {_SUN_SOURCE})
+                for sym, kind in e["vars"].items():
+                    base = sym.split("[")[0]
+                    if base == "z" and sym not in entry["vars"]:   # a state the wrench alone reads
+                        init.update((n, "dependent") for n in z0(_index(sym)))
+                    elif base in ("sun", "t"):
+                        init[forced_names[base] if base == "t" else forced_names[base][_index(sym)]] = \
+                            _initial_kind(kind)
+        return Unknown(name, continuous, init, frozenset(cancelled - set(continuous)), frozenset(noise - set(init)))
 
     out = [Unknown(name, {name: "constant"}, {n: "dependent" for n in z0(i)},
                    initial_cancelled=frozenset(_cancelled_data(w, at_body[i]) - z0(i)))
            for i, name in enumerate(STATE_NAMES)]
     out += [unknown(name, e, s) for name, e, s in zip(DERIVED_NAMES, f["ah_plant_outputs"],
                                                       f["ah_plant_outputs_at_start"])]
-    out += [unknown(f"der({name})", e, s) for name, e, s in zip(STATE_NAMES, f["ah_rhs"], f["ah_rhs_at_start"])]
+    out += [unknown(f"der({name})", e, s, _forced_rhs(f, i))
+            for i, (name, e, s) in enumerate(zip(STATE_NAMES, f["ah_rhs"], f["ah_rhs_at_start"]))]
     return [_in_a_truth_field(u) for u in out] if truth else out
 
 

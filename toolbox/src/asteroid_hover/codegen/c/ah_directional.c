@@ -9,7 +9,8 @@
  *               with the forces on (ah_model.c), d der(z)/d z = that of eq 9 at u + (T, F) plus
  *               ah_rhs_input_jacobian x ah_environment_jacobian (the wrench's d/dz);
  *               d (outputs)/d (the Sun's inputs) = 0; d der(z)/d (the Sun's inputs) = 0 unless a force is on
- *               with sun.source = 1: then refused (no generated Jacobian by the Sun: docs/fmus.md).
+ *               with sun.source = 1: then ah_plant_sun_jacobian (ah_rhs_input_jacobian x
+ *               ah_environment_sun_jacobian, through the normalisation of the held Sun).
  *   controller: d u/d z = (d sat/d u)(d law/d s + d law/d x d x0/d z), s = z the measurement;
  *               the d x0/d z term only for the robust law before its first step (its internal
  *               states x then start from the measurement, ah_robust_initial_state); 0 off the
@@ -23,9 +24,8 @@
 enum { NZ = 18, NU = 6, NX = AH_N_ROBUST_STATES };
 
 #ifdef AH_PLANT
-/* the knowns: the states, then the inputs T, F, then one column for the other inputs (the Sun's,
- * sun_direction, sun_distance): 0, or not available (NaN) in der(z) with the Sun an input of a force */
-enum { NCOL = NZ + NU + 1 };
+/* the knowns: the states, then the inputs T, F, then the Sun's (ah_sun_input_names) */
+enum { NSUN = 4, NCOL = NZ + NU + NSUN };
 #else
 enum { NCOL = NZ };        /* the knowns: the measured state */
 #endif
@@ -41,13 +41,22 @@ static const char *name_of(unsigned vr)
     return vr < AH_NV ? ah_variables[vr].name : (vr == AH_NV ? "time" : "an unknown value reference");
 }
 
+#ifdef AH_PLANT
+/* The index of a plant variable among the Sun inputs (ah_sun_input_names), or -1. */
+static int sun_input(unsigned vr)
+{
+    for (int k = 0; k < NSUN; k++) if (vr < AH_NV && strcmp(ah_variables[vr].name, ah_sun_input_names[k]) == 0) return k;
+    return -1;
+}
+#endif
+
 /* The column of a known in the rows below, or -1. */
 static int column(const AhInstance *in, unsigned vr)
 {
     int i = position(in->vr_z, NZ, vr);
 #ifdef AH_PLANT
     if (i < 0 && (i = position(in->vr_u, NU, vr)) >= 0) i += NZ;
-    if (i < 0 && vr < AH_NV && ah_variables[vr].causality == AH_CAUSALITY_INPUT) i = NZ + NU;
+    if (i < 0 && (i = sun_input(vr)) >= 0) i += NZ + NU;
 #endif
     return i;
 }
@@ -55,8 +64,7 @@ static int column(const AhInstance *in, unsigned vr)
 /* The partial derivatives of every unknown at the current values, by row. */
 typedef struct {
 #ifdef AH_PLANT
-    double a[NZ * NZ], b[NZ * NU], d[10 * NZ];
-    int sun_unknown;        /* der(z) reads the Sun inputs (a force on, sun.source = 1) */
+    double a[NZ * NZ], b[NZ * NU], d[10 * NZ], s[NZ * NSUN];   /* s: d der(z)/d (the Sun inputs) */
 #else
     double du[NU * NZ], de[NZ];
     int off_manifold;
@@ -92,14 +100,22 @@ static AhStatus partials(AhInstance *in, Partials *p)
         ah_log(in, AH_ERROR, "%s: directional derivative: %s", in->name, msg);
         return AH_ERROR;
     }
-    p->sun_unknown = pl->forced && pl->sun_input;
+    memset(p->s, 0, sizeof p->s);
+    if (pl->forced && pl->sun_input) {   /* der(z) reads the Sun inputs (held: valid, ah_hold_sun) */
+        double sun_in[NSUN] = {0.0, 0.0, 0.0, 0.0};
+        for (int vr = 0; vr < AH_NV; vr++) {
+            int k = sun_input((unsigned)vr);
+            if (k >= 0) sun_in[k] = in->s.v[vr];
+        }
+        ah_plant_sun_jacobian(pl, pl->z, sun_in, p->s);
+    }
     ah_plant_rhs_jacobian(pl, in->s.time, pl->z, p->a);
     ah_rhs_input_jacobian(pl->ref.k, pl->z, pl->u, p->b);   /* u enters eq 9 alone: the same in every field */
     ah_plant_derived_jacobian(pl, pl->z, p->d);
     return AH_OK;
 }
 
-/* row[NCOL] = d unknown/d (z, u); -1 if vr is not an unknown. */
+/* row[NCOL] = d unknown/d (z, u, the Sun inputs); -1 if vr is not an unknown. */
 static int row_of(const AhInstance *in, const Partials *p, unsigned vr, double *row)
 {
     int i;
@@ -111,7 +127,7 @@ static int row_of(const AhInstance *in, const Partials *p, unsigned vr, double *
     } else if ((i = position(in->vr_der, NZ, vr)) >= 0) {
         memcpy(row, p->a + i * NZ, NZ * sizeof(double));
         memcpy(row + NZ, p->b + i * NU, NU * sizeof(double));
-        if (p->sun_unknown) row[NZ + NU] = NAN;
+        memcpy(row + NZ + NU, p->s + i * NSUN, NSUN * sizeof(double));
     } else {
         return -1;
     }
@@ -200,15 +216,6 @@ static AhStatus jacobian(AhInstance *in, const unsigned *unknowns, size_t nu, co
         }
         for (size_t j = 0; j < nk; j++) {
             jac[i * nk + j] = row[cols[j]];
-#ifdef AH_PLANT
-            if (cols[j] == NZ + NU && p.sun_unknown && isnan(row[cols[j]])) {
-                ah_log(in, AH_ERROR, "%s: directional derivative: the derivative of %s with respect to %s is not "
-                       "available with a force on and sun.source = 1 (no generated Jacobian by the Sun)", in->name,
-                       name_of(unknowns[i]), name_of(knowns[j]));
-                st = AH_ERROR;
-                break;
-            }
-#endif
             if (!isfinite(jac[i * nk + j])) {
                 ah_log(in, AH_ERROR, "%s: the derivative of %s with respect to %s is not finite here", in->name,
                        name_of(unknowns[i]), name_of(knowns[j]));

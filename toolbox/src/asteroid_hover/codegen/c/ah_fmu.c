@@ -258,9 +258,11 @@ static void environment(const AhInstance *in, AhPlant *pl)
 
 /* With sun.source = 1, the Sun inputs (core.fmu_parameters.SUN_INPUT_NAMES) into the plant's held Sun, as
  * core.environment.plant.HeldSun.set (normalised; its messages): 0, or -1 with msg (ah_fmu.h). */
+const char *const ah_sun_input_names[4] = {"sun_direction[1]", "sun_direction[2]", "sun_direction[3]", "sun_distance"};
+
 int ah_hold_sun(AhInstance *in, char *msg, size_t len)
 {
-    static const char *const NAMES[4] = {"sun_direction[1]", "sun_direction[2]", "sun_direction[3]", "sun_distance"};
+    const char *const *NAMES = ah_sun_input_names;
     AhPlant *pl = &in->s.pl;
     if (!pl->sun_input) return 0;
     double x[4];

@@ -80,6 +80,8 @@ int ah_to_int(double x);
 /* The plant's held Sun from its inputs when sun.source = 1 (core.environment.plant.HeldSun.set): 0, or -1
  * with msg naming the input. */
 int ah_hold_sun(AhInstance *in, char *msg, size_t len);
+/* The names of those inputs, in the order of ah_hold_sun's (s_A, d). */
+extern const char *const ah_sun_input_names[4];
 #endif
 
 AhStatus ah_reset(AhInstance *in);

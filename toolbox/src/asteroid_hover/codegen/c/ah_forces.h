@@ -35,6 +35,8 @@ void ah_sun_direction(const double env[22], double t, double out[4]);
 void ah_environment_wrench(const double k[12], const double env[22], const double sun[4], const double z[18], double out[6]);
 /* d(T, F)/dz of ah_environment_wrench, row-major 6 x 18. */
 void ah_environment_jacobian(const double k[12], const double env[22], const double sun[4], const double z[18], double out[108]);
+/* d(T, F)/d(sun_direction[1..3], sun_distance) of ah_environment_wrench at the Sun inputs sun as they come (s_A normalised: core.environment.plant.unit_direction, as HeldSun.set), row-major 6 x 4. */
+void ah_environment_sun_jacobian(const double k[12], const double env[22], const double sun[4], const double z[18], double out[24]);
 /* Eq 9 with the environment (tide and SRP), the Sun given, the control u. */
 void ah_rhs_forced(const double k[12], const double env[22], const double sun[4], const double z[18], const double u[6], double out[18]);
 /* The environment data env of the plant FMU's parameters ep (AH_ENV_PARAMETER names, the switches 0 or 1) and omega_T: core.environment.ephemeris.orbit_data and core.environment.plant.environment_row. */

@@ -200,6 +200,21 @@ void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], doub
     }
 }
 
+void ah_plant_sun_jacobian(const AhPlant *pl, const double z[18], const double sun_in[4], double jac[18 * 4])
+{
+    /* the chain rule through the wrench: d(eq 9)/du (18 x 6) d(T, F)/d sun_in (6 x 4) */
+    double b[18 * 6], dw[6 * 4];
+    ah_rhs_input_jacobian(pl->ref.k, z, pl->u, b);   /* u enters eq 9 alone: the same in every field */
+    ah_environment_sun_jacobian(pl->ref.k, pl->env, sun_in, z, dw);
+    for (int i = 0; i < 18; i++) {
+        for (int j = 0; j < 4; j++) {
+            double acc = 0.0;
+            for (int l = 0; l < 6; l++) acc += b[i * 6 + l] * dw[l * 4 + j];
+            jac[i * 4 + j] = acc;
+        }
+    }
+}
+
 double ah_plant_hamiltonian(const AhPlant *pl, const double z[18])
 {
     return pl->field ? ah_in_field_hamiltonian(pl->field, pl->ref.k, z) : ah_hamiltonian(pl->ref.k, z);

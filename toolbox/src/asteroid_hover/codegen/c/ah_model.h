@@ -66,6 +66,9 @@ void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18]
  * (eq 6's: the tide's potential is not in it), the derived outputs (ah_plant_outputs) about ref.z_e
  * and their Jacobian d/dz (10 x 18). */
 void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], double jac[18 * 18]);
+/* d(eq 9)/d(the Sun inputs as they come: sun_direction[1..3], sun_distance) (18 x 4) of a forced plant with
+ * sun.source = 1 at the raw inputs sun_in (ah_environment_sun_jacobian: s_A normalised as HeldSun.set). */
+void ah_plant_sun_jacobian(const AhPlant *pl, const double z[18], const double sun_in[4], double jac[18 * 4]);
 double ah_plant_hamiltonian(const AhPlant *pl, const double z[18]);
 void ah_plant_derived(const AhPlant *pl, const double z[18], double out[10]);
 void ah_plant_derived_jacobian(const AhPlant *pl, const double z[18], double jac[10 * 18]);

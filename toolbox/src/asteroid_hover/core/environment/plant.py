@@ -26,7 +26,7 @@ from ..params import RadiationPressure, Tide
 from .ephemeris import AU, GM_SUN, Ephemeris, body_direction
 from .forces import potential_wrench, radiation_pressure, shadow_factor, srp_wrench, tide_gradient, tide_potential
 
-__all__ = ["ForcedModel", "HeldSun", "TruthBatch", "ENVIRONMENT_DATA", "environment_row"]
+__all__ = ["ForcedModel", "HeldSun", "TruthBatch", "ENVIRONMENT_DATA", "environment_row", "unit_direction"]
 
 #: The data of a forced plant the generated C reads (the C array ``env``, codegen/forces.py), in
 #: order, with sizes: the tide's GM_sun (0: the tide off), C_r A (0: SRP off) and the flux at 1 AU,
@@ -48,6 +48,13 @@ def environment_row(tide_on: Any, srp_on: Any, shadow_on: Any, cr_area: Any, flu
     q = [srp_on * shadow_on / (a * a) for a in axes]
     return [tide_on * GM_SUN, srp_on * cr_area, flux, *r_cp, *q, e.a, e._b, e.e, e.mean_motion, e.M0, e.W0, e.omega,
             *(x for row in e._M for x in row)]
+
+
+def unit_direction(s: Sequence[Any], ops: Any = NUMERIC) -> tuple[Any, Any, Any]:
+    """s / |s| component-wise: the held Sun's direction (:meth:`HeldSun.set`).  The native plant FMU's
+    d der(z)/d sun_direction is traced through it (codegen/forces.py)."""
+    n = ops.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+    return s[0] / n, s[1] / n, s[2] / n
 
 
 @dataclass(frozen=True)
@@ -210,7 +217,7 @@ class HeldSun:
             raise ValueError(f"sun_direction: must be a finite non-zero vector, got {s}")
         if not (math.isfinite(d) and d > 0.0):
             raise ValueError(f"sun_distance: must be finite and > 0, got {d}")
-        self.s_A, self.d = (s[0] / n, s[1] / n, s[2] / n), float(d)
+        self.s_A, self.d = tuple(float(x) for x in unit_direction(s)), float(d)
 
     def direction(self, t: Any, ops: Any = NUMERIC) -> tuple[tuple[float, float, float], float]:
         """(s_A, d) as held, whatever t."""
