@@ -38,7 +38,8 @@ from asteroid_hover.core.params import ParameterError, Shaping
 from asteroid_hover.core.scenarios import get_scenario
 from asteroid_hover.core.sensing import counter_normals
 from asteroid_hover.core.setup import Setup
-from asteroid_hover.coupling import run_coupled
+from asteroid_hover.core.integrator import INTEGRATION_FAILURES, STALLED
+from asteroid_hover.coupling import NON_FINITE_PREDICTION, NON_FINITE_STATE, run_coupled
 from asteroid_hover.sim.ensemble import PlantBatch, run_closed_loop
 from asteroid_hover.sim.simulate import simulate, simulate_continuous
 from asteroid_hover.studies import montecarlo as mc
@@ -214,7 +215,7 @@ def _both_masters(setup: Setup, law: str, t_end: float, step: float, coupling: s
 
 def _assert_same_run(py, c):
     (a, *state_a), (b, *state_b) = py, c
-    assert (a.status, a.message) == (b.status, b.message)
+    assert (a.status, a.message, a.cause) == (b.status, b.message, b.cause)
     for name in ("t", "z", "u"):  # bit for bit (NaN where NaN)
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     drop = {"wall_s"}
@@ -275,8 +276,128 @@ def test_c_master_failures_as_python(lib, setup, coupling, case):
     if case == "diverging h = 100 s":
         assert "step size collapsed" in run.message and run.t[-1] == run.stats["failed_at_s"] > 100.0
         assert run.t[-1] % (3 * step) != 0.0  # the kept last good point is off the recording grid
+        assert run.cause in STALLED  # the integrator's code (here its step budget), not the message's words
     elif case == "NaN inputs":
         assert "ValueError: inputs: non-finite value in T[1]" in run.message and np.all(np.isnan(run.u[0]))
+        assert run.cause is None  # the plant refused its inputs: no integration failed
+    else:
+        assert run.cause in INTEGRATION_FAILURES
+
+
+#: A forged plant and controller for the C master (``ah_coupled.c`` linked against these instead of
+#: ah_model.c): the plant steps z += h (u + 1) (u repeated over the 18 states) and, from its step
+#: number ``nan_from`` on (predictions included, not rolled back), returns NaN with an OK status,
+#: which no plant of this project does; the controller's output is u = z[:6] / 2, its step a no-op.
+FORGED_C = r"""
+#include "ah_coupled.h"
+long ah_forged_nan_from, ah_forged_calls;
+int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n)
+{
+    (void)msg; (void)n;
+    for (int i = 0; i < 18; i++) pl->z[i] = ah_forged_calls >= ah_forged_nan_from ? NAN : pl->z[i] + h * (pl->u[i % 6] + 1.0);
+    ah_forged_calls++;
+    pl->t = t0 + h;
+    return 0;
+}
+void ah_controller_output(AhController *c, double t, const double z[18], double u[6])
+{
+    (void)c; (void)t;
+    for (int i = 0; i < 6; i++) u[i] = 0.5 * z[i];
+}
+int ah_controller_step(AhController *c, double t, double h, const double z[18], char *msg, size_t n)
+{
+    (void)c; (void)t; (void)h; (void)z; (void)msg; (void)n;
+    return 0;
+}
+"""
+
+
+class _ForgedPlant:
+    """The Python twin of FORGED_C's plant, for the Python master."""
+
+    name = "plant (forged)"
+
+    def __init__(self, nan_from: int) -> None:
+        self.z, self.u, self.calls, self.nan_from = np.zeros(18), np.zeros(6), 0, nan_from
+
+    def set_inputs(self, u):
+        self.u = np.array(u, dtype=float)
+
+    def do_step(self, t, h):
+        self.z = np.full(18, np.nan) if self.calls >= self.nan_from else self.z + h * (np.tile(self.u, 3) + 1.0)
+        self.calls += 1
+
+    def read_outputs(self):
+        return self.z.copy()
+
+    def get_state(self):
+        return self.z.copy(), self.u.copy()
+
+    def set_state(self, state):
+        self.z, self.u = (a.copy() for a in state)
+
+
+class _ForgedController:
+    name = "controller (forged)"
+
+    def set_inputs(self, z):
+        self.z = np.array(z, dtype=float)
+
+    def read_outputs(self, t):
+        return 0.5 * self.z[:6]
+
+    def do_step(self, t, h):
+        pass
+
+
+@pytest.fixture(scope="module")
+def forged_master(lib, tmp_path_factory):
+    """ah_coupled.c (the C master as shipped) linked with FORGED_C, built with the engine's compiler."""
+    where = tmp_path_factory.mktemp("forged")
+    (where / "forged.c").write_text(FORGED_C, encoding="utf-8")
+    so = where / "forged.so"
+    subprocess.run([*build.compiler(), "-shared", "-fPIC", "-O2", "-std=c99", f"-I{C_DIR}", str(C_DIR / "ah_coupled.c"),
+                    str(where / "forged.c"), "-o", str(so), "-lm"], check=True, capture_output=True)
+    forged = ctypes.CDLL(str(so))
+    forged.ah_coupled_run.restype, forged.ah_coupled_run.argtypes = lib.ah_coupled_run.restype, \
+        lib.ah_coupled_run.argtypes
+    return forged
+
+
+@pytest.mark.parametrize("coupling, nan_from, t_fail, reason", [
+    # the plant's step number 6 (from 0) is the prediction of the fourth point, t = 3 h
+    ("predictor-corrector", 6, 6.0, NON_FINITE_PREDICTION),
+    ("predictor-corrector", 7, 6.0, NON_FINITE_STATE),   # the corrected step of the same point
+    ("zoh-gauss-seidel", 3, 6.0, NON_FINITE_STATE),
+])
+def test_forged_non_finite_prediction_in_both_masters(forged_master, coupling, nan_from, t_fail, reason):
+    """A plant that returns NaN with an OK status: both masters end the run at the same call, the
+    prediction's NaN named as the plant's (not as the controller's refused input), the samples up to
+    the last good point kept the same bit for bit (h = 2 s, 10 steps)."""
+    from asteroid_hover.compiled.coupled import SCHEMES, _error
+
+    h, n_steps = 2.0, 10
+    plant, ctrl = _ForgedPlant(nan_from), _ForgedController()
+    py = run_coupled(plant, ctrl, n_steps * h, h, coupling)
+    assert py.message == f"{plant.name} failed at t = {t_fail:g} s: {reason}" and py.cause is None
+    assert py.stats["steps"] == int(t_fail / h) and np.all(np.isfinite(py.z))
+
+    ctypes.c_long.in_dll(forged_master, "ah_forged_nan_from").value = nan_from
+    ctypes.c_long.in_dll(forged_master, "ah_forged_calls").value = 0
+    spec, res = L.CoupledSpec(), L.CoupledResult()
+    spec.scheme, spec.h, spec.n_steps, spec.record_every = SCHEMES[coupling], h, n_steps, 1
+    rows = n_steps + 1
+    T, Z, U, A = np.empty(rows), np.empty((rows, 18)), np.empty((rows, 6)), np.empty((n_steps, 6))
+    pl, c, zc = L.Plant(), L.Controller(), np.zeros(18)
+    status = forged_master.ah_coupled_run(ctypes.byref(pl), ctypes.byref(c), L.pointer(zc), ctypes.byref(spec),
+                                          *(L.pointer(a) for a in (T, Z, U, A)), ctypes.byref(res), None)
+    assert status == res.status == L.COUPLED["AH_COUPLED_FAILED"]
+    error = _error(plant, ctrl, res)
+    assert str(error) == py.message and error.cause is None
+    n = res.n_recorded
+    assert res.steps == py.stats["steps"]
+    for name, a, b in (("t", T[:n], py.t), ("z", Z[:n], py.z), ("u", U[:n], py.u)):
+        np.testing.assert_array_equal(a, b, err_msg=name)
 
 
 def test_c_master_interrupted_by_ctrl_c(lib, setup):

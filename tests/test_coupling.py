@@ -134,12 +134,24 @@ def test_a_failure_before_the_first_point_raises(setup, coupling, which, method)
         run_coupled(plant, ctrl, 20.0, H, coupling)
 
 
+def test_a_non_finite_prediction_is_the_plants_failure(setup):
+    """The predictor's z_pred is checked where it is formed: a NaN there ends the run as the plant's
+    failure at that point (not as the controller refusing its input at t + h), the last good point
+    kept. read_outputs call 7 is the prediction of the step at t = 6 s (z_0, then z_pred, z_new per step)."""
+    plant, ctrl = _components(setup)
+    plant = Faulty(plant, "read_outputs", 7, nan=True)
+    run = run_coupled(plant, ctrl, 20.0, H, "predictor-corrector")
+    assert run.message == f"{plant.name} failed at t = 6 s: {C.NON_FINITE_PREDICTION}"
+    assert run.stats["failed_component"] == plant.name and run.cause is None
+    assert run.stats["failed_at_s"] == 6.0 and run.t[-1] == 6.0 and np.all(np.isfinite(run.z))
+    assert run.stats["steps"] == 3
+
+
 @pytest.mark.parametrize("coupling", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
 def test_non_finite_plant_outputs_end_the_run_at_the_last_good_point(setup, coupling):
     plant, ctrl = _components(setup)
-    # read_outputs: z_0, then per step (z_pred and) z_new: NaN from the z_new of the step at t = 6 s.
-    # (The predictor's z_pred is not checked by the master: a NaN there reaches the controller, which
-    # refuses it as its own input error; no plant of this project returns one with an OK status.)
+    # read_outputs: z_0, then per step (z_pred and) z_new: NaN from the z_new of the step at t = 6 s
+    # (a NaN z_pred: test_a_non_finite_prediction_is_the_plants_failure).
     calls_per_step = 2 if coupling == "predictor-corrector" else 1
     plant = Faulty(plant, "read_outputs", 4 * calls_per_step, nan=True)
     run = run_coupled(plant, ctrl, 20.0, H, coupling)

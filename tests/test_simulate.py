@@ -290,21 +290,26 @@ def test_dop853_collapse_raises_quickly():
     """A discontinuous right-hand side (x' = -sign(x)) collapses the step: IntegrationError, fast."""
     calls = []
     ode = DOP853(lambda t, y: calls.append(t) or -np.sign(y), rtol=1e-10, atol=1e-12)
-    with pytest.raises(IntegrationError, match="collapsed"):
+    with pytest.raises(IntegrationError, match="collapsed") as exc:
         ode.integrate(0.0, np.array([1.0]), 3.0)
+    assert exc.value.kind == "collapse"
     assert len(calls) < 1e5  # detected after a bounded number of steps (the wall time: benchmarks/bench_wall.py)
 
 
 def test_dop853_step_budget():
     ode = DOP853(lambda t, y: -np.sign(y), rtol=1e-10, atol=1e-12, min_step=0.0, max_steps=500)
-    with pytest.raises(IntegrationError, match="more than 500 steps"):
+    with pytest.raises(IntegrationError, match="more than 500 steps") as exc:
         ode.integrate(0.0, np.array([1.0]), 3.0)
+    assert exc.value.kind == "budget"
 
 
 def test_dop853_non_finite():
     ode = DOP853(lambda t, y: y * np.inf, rtol=1e-8, atol=1e-8)
-    with pytest.raises(IntegrationError, match="non-finite"):
+    with pytest.raises(IntegrationError, match="non-finite") as exc:
         ode.integrate(0.0, np.array([1.0]), 1.0)
+    assert exc.value.kind == "non-finite"
+    with pytest.raises(ValueError, match="kind: must be one of collapse, budget, non-finite"):
+        IntegrationError("why", "collapsed")
 
 
 def test_dop853_bad_arguments():
@@ -409,6 +414,30 @@ def test_cli_bad_coupling_is_a_usage_error():
 def test_parameter_error_from_scenario(cfg):
     with pytest.raises(ParameterError, match="coupling"):
         simulate(cfg, "shaping", t_end=100.0, sample_step=1.0, coupling="magic", progress=False)
+
+
+def test_the_relay_hint_follows_the_failures_cause_not_its_words(cfg, exact_cfg, exact_run):
+    """The paper's law's epsilon hint is chosen by the typed cause (a stalled step: collapse or
+    budget), whatever the message says: a message that merely contains "collapsed" gets none."""
+    from types import SimpleNamespace
+
+    from asteroid_hover.core.scenarios import get_scenario
+
+    paper, damping = get_scenario(cfg, "full"), get_scenario(cfg, "damping")
+    assert paper.law == "paper" and damping.law != "paper"
+    hint = cli_simulate._hint
+    # the real failure (epsilon = 0: the law exactly as printed), the compiled engine's status code
+    assert exact_run.status == "failed" and exact_run.cause == "collapse" and exact_run.stats["engine"] == "compiled"
+    assert "[dissipation] epsilon = 0 times omega_T" in hint(exact_run, paper, exact_cfg)
+    python = simulate(exact_cfg, "full", t_end=2e4, progress=False, engine="python")
+    assert python.status == "failed" and python.cause == "budget"  # the Python DOP853's: its step budget
+    assert hint(python, paper, exact_cfg) == hint(exact_run, paper, exact_cfg)
+    for cause, message in (("collapse", "the plant stopped"), ("budget", "more than 2000 steps")):
+        assert "a larger epsilon smooths it" in hint(SimpleNamespace(cause=cause, message=message), paper, cfg)
+        assert hint(SimpleNamespace(cause=cause, message=message), damping, cfg) == ""
+    for cause in (None, "non-finite"):
+        words = SimpleNamespace(cause=cause, message="controller failed: its estimate collapsed to 0")
+        assert hint(words, paper, cfg) == ""
 
 
 def test_a_relay_like_paper_law_names_epsilon(tmp_path, capsys):

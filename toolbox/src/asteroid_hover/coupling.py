@@ -48,6 +48,7 @@ import numpy as np
 
 from .core.components import checked_inputs, checked_measurement
 from .core.effort import held_effort
+from .core.integrator import IntegrationError
 # The scheme names live with the scenarios (bundled into the FMUs, unlike this master).
 from .core.scenarios import COUPLINGS
 
@@ -55,11 +56,13 @@ if TYPE_CHECKING:
     from tqdm import tqdm
 
 __all__ = ["COUPLINGS", "ComponentError", "CoupledRun", "run_coupled", "communication_steps", "checked_jacobi_initial",
-           "progress_bar", "NON_FINITE_STATE", "interruptible", "stop_requested"]
+           "progress_bar", "NON_FINITE_STATE", "NON_FINITE_PREDICTION", "interruptible", "stop_requested"]
 
 _STOP = threading.Event()
 #: Why a plant's step failed when it returned a non-finite state (the master's own check).
 NON_FINITE_STATE = "non-finite state returned"
+#: Why the predictor-corrector's prediction failed when the plant's predicted state is not finite.
+NON_FINITE_PREDICTION = "non-finite predicted state z_pred returned (the prediction must be finite)"
 
 
 @contextmanager
@@ -97,11 +100,15 @@ def stop_requested() -> bool:
 
 
 class ComponentError(RuntimeError):
-    """A component failed; says which one, at which communication point, and why."""
+    """A component failed; says which one, at which communication point, and why.
 
-    def __init__(self, component: str, t: float, reason: str) -> None:
+    ``cause`` is the :attr:`~.core.integrator.IntegrationError.kind` of the component's
+    IntegrationError ("collapse", "budget", "non-finite"), None for any other failure.
+    """
+
+    def __init__(self, component: str, t: float, reason: str, cause: str | None = None) -> None:
         super().__init__(f"{component} failed at t = {t:.9g} s: {reason}")
-        self.component, self.t, self.reason = component, t, reason
+        self.component, self.t, self.reason, self.cause = component, t, reason, cause
 
 
 class Plant(Protocol):
@@ -132,6 +139,8 @@ class CoupledRun:
     status: str = "ok"
     message: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
+    #: The failing component's :attr:`ComponentError.cause` (None: none, or not an integration failure).
+    cause: str | None = None
 
     @classmethod
     def finished(cls, t: np.ndarray, z: np.ndarray, u: np.ndarray, applied: np.ndarray, stats: dict[str, Any],
@@ -155,15 +164,15 @@ class CoupledRun:
         interrupted : bool
             Ctrl-C ended it (status "interrupted").
         """
-        status, message = "ok", ""
+        status, message, cause = "ok", "", None
         if error is not None:
-            status, message = "incomplete", str(error)
+            status, message, cause = "incomplete", str(error), error.cause
             stats["failed_component"], stats["failed_at_s"] = error.component, error.t
         elif interrupted:
             status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t[-1]:g} s"
         stats.update(held_effort(applied, stats["step_s"]))
         stats["wall_s"] = _time.perf_counter() - wall0
-        return cls(t, z, u, status, message, stats)
+        return cls(t, z, u, status, message, stats, cause)
 
 
 def communication_steps(coupling: str, t_end: float, step: float) -> int:
@@ -202,7 +211,7 @@ def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
     except ComponentError:
         raise
     except Exception as exc:  # any failure of a component ends the run cleanly
-        raise ComponentError(name, t, f"{type(exc).__name__}: {exc}") from exc
+        raise ComponentError(name, t, f"{type(exc).__name__}: {exc}", exc.kind if isinstance(exc, IntegrationError) else None) from exc
 
 
 # Each coupling scheme is two moves around the shared plant step of run_coupled:
@@ -263,6 +272,8 @@ class _PredictorCorrector(_GaussSeidel):
         _guard(p.name, t, p.set_inputs, u)
         _guard(p.name, t, p.do_step, t, h)
         z_pred = _guard(p.name, t, p.read_outputs)
+        if not np.all(np.isfinite(z_pred)):
+            raise ComponentError(p.name, t, NON_FINITE_PREDICTION)
         # The controller moves to t + h first: its output there is the corrector's.
         _guard(c.name, t, c.do_step, t, h)
         _guard(c.name, t + h, c.set_inputs, z_pred)

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.equilibrium import check_outside_body
+from ..core.integrator import STALLED
 from ..core.params import ParameterError
 from ..core.scenarios import COUPLINGS, PLANT_RTOL, STANDARD_SCENARIOS, get_scenario
 from ..core.setup import Setup
@@ -151,9 +152,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _hint(result: Any, scenario: Any, config: Any) -> str:
-    """What to change when the paper's law stalls the integrator: its v/|v| is smoothed only below
-    epsilon omega_T (controllers module notes), so a large F_C error makes it switch like a relay."""
-    if scenario.law == "paper" and "collapsed" in result.message:
+    """What to change when the paper's law stalls the integrator (``result.cause`` a step collapse
+    or the step budget spent): its v/|v| is smoothed only below epsilon omega_T (controllers module
+    notes), so a large F_C error makes it switch like a relay."""
+    if scenario.law == "paper" and result.cause in STALLED:
         return (f" (the paper's law switches like v/|v| above [dissipation] epsilon = {config.dissipation.epsilon:g}"
                 " times omega_T: a larger epsilon smooths it)")
     return ""

@@ -69,8 +69,9 @@ class CompiledPlant:
 
     def do_step(self, t: float, h: float) -> None:
         """Integrate over [t, t + h] with the held inputs (IntegrationError on failure, state kept)."""
-        if self._lib.ah_plant_step(ctypes.byref(self._p), t, h, self._msg, L.MSG) != 0:
-            raise IntegrationError(self._msg.value.decode(errors="replace"))
+        code = self._lib.ah_plant_step(ctypes.byref(self._p), t, h, self._msg, L.MSG)
+        if code != 0:
+            raise IntegrationError(self._msg.value.decode(errors="replace"), L.STATUS_NAMES[code])
 
     def read_outputs(self) -> np.ndarray:
         """The coupling outputs: the state z (a copy)."""

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..core.components import checked_inputs, checked_measurement
 from ..core.integrator import IntegrationError
-from ..coupling import (COUPLINGS, NON_FINITE_STATE, ComponentError, CoupledRun, checked_jacobi_initial,
+from ..coupling import (COUPLINGS, NON_FINITE_PREDICTION, NON_FINITE_STATE, ComponentError, CoupledRun, checked_jacobi_initial,
                         communication_steps, progress_bar)
 from . import library as L
 from .components import CompiledController, CompiledPlant
@@ -63,9 +63,11 @@ def _error(plant: CompiledPlant, controller: CompiledController, r: L.CoupledRes
     """The ComponentError of a failed run: the component's name and the reason as the Python master's."""
     failure, message = r.failure, r.message.decode(errors="replace")
     name = plant.name if failure in (_C["AH_FAIL_PLANT_STEP"], _C["AH_FAIL_PLANT_INPUTS"],
-                                     _C["AH_FAIL_PLANT_STATE"]) else controller.name
-    if failure == _C["AH_FAIL_PLANT_STEP"]:
-        reason = f"{IntegrationError.__name__}: {message}"
+                                     _C["AH_FAIL_PLANT_STATE"], _C["AH_FAIL_PLANT_PREDICTION"]) else controller.name
+    if failure == _C["AH_FAIL_PLANT_STEP"]:  # the integrator's code: IntegrationError.kind
+        return ComponentError(name, r.failed_at, f"{IntegrationError.__name__}: {message}", L.STATUS_NAMES[r.cause])
+    if failure == _C["AH_FAIL_PLANT_PREDICTION"]:
+        reason = NON_FINITE_PREDICTION
     elif failure == _C["AH_FAIL_CONTROLLER_STEP"]:
         reason = f"{ValueError.__name__}: {message}"
     elif failure == _C["AH_FAIL_PLANT_STATE"]:

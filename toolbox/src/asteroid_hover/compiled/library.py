@@ -119,7 +119,8 @@ class CoupledSpec(ctypes.Structure):
 
 
 class CoupledResult(ctypes.Structure):
-    _fields_ = [("status", ctypes.c_int), ("failure", ctypes.c_int), ("failed_at", D), ("bad", D * 18),
+    _fields_ = [("status", ctypes.c_int), ("failure", ctypes.c_int), ("cause", ctypes.c_int), ("failed_at", D),
+                ("bad", D * 18),
                 ("n_recorded", ctypes.c_long), ("steps", ctypes.c_long), ("plant_steps", ctypes.c_long),
                 ("rollbacks", ctypes.c_long), ("message", ctypes.c_char * MSG)]
 

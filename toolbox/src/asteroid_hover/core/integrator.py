@@ -20,7 +20,7 @@ import numpy as np
 
 from .dop853_tableau import A, A_EXTRA, B, C, C_EXTRA, D, E3, E5, INTERPOLATOR_POWER, N_STAGES, N_STAGES_EXTENDED
 
-__all__ = ["IntegrationError", "DOP853", "step_factor", "accepted_step"]
+__all__ = ["IntegrationError", "INTEGRATION_FAILURES", "STALLED", "DOP853", "step_factor", "accepted_step"]
 
 # The step-size controller (scipy's constants): one controller for the single-state
 # integrator below and the batched one of :mod:`asteroid_hover.sim.ensemble`.
@@ -70,8 +70,31 @@ def accepted_step(h: float | np.ndarray, h_natural: float | np.ndarray, err: flo
     return np.maximum(np.where(h < h_natural, h_natural, 0.0), h * factor)
 
 
+#: The kinds of :class:`IntegrationError` (the compiled integrators' status names, ``ah_ode.h``).
+INTEGRATION_FAILURES = ("collapse", "budget", "non-finite")
+#: The kinds that say the step stalled: the right-hand side is not smooth there (a law switching).
+STALLED = frozenset({"collapse", "budget"})
+
+
 class IntegrationError(RuntimeError):
-    """The integrator could not advance: step-size collapse, step budget, or non-finite state."""
+    """The integrator could not advance.
+
+    Parameters
+    ----------
+    message : str
+        Why, and where.
+    kind : str, optional
+        One of :data:`INTEGRATION_FAILURES`: the step fell below ``min_step`` (``"collapse"``),
+        the step budget ran out (``"budget"``), or a state or derivative is not finite
+        (``"non-finite"``); None: not classified (e.g. another solver's failure).  Callers
+        dispatch on it, never on the message.
+    """
+
+    def __init__(self, message: str, kind: str | None = None) -> None:
+        if kind is not None and kind not in INTEGRATION_FAILURES:
+            raise ValueError(f"kind: must be one of {', '.join(INTEGRATION_FAILURES)}, got {kind!r}")
+        super().__init__(message)
+        self.kind = kind
 
 
 class DOP853:
@@ -181,13 +204,14 @@ class DOP853:
             try:
                 return self._advance(t0, y0, t1)
             except (OverflowError, ZeroDivisionError) as exc:  # float arithmetic in fun
-                raise IntegrationError(f"non-finite state or derivative after t = {t0:.9g} s ({exc})") from None
+                raise IntegrationError(f"non-finite state or derivative after t = {t0:.9g} s ({exc})",
+                                       kind="non-finite") from None
 
     def _start(self, t: float, y: np.ndarray) -> np.ndarray:
         """f(t, y), checked; the starting step if none is proposed yet."""
         f = self._f(t, y)
         if not np.all(np.isfinite(f)):
-            raise IntegrationError(f"non-finite derivative at t = {t:.9g}")
+            raise IntegrationError(f"non-finite derivative at t = {t:.9g}", kind="non-finite")
         if self.h is None:
             self.h = self._initial_step(t, y, f)
         return f
@@ -207,8 +231,8 @@ class DOP853:
                 raise IntegrationError(
                     f"step size collapsed to {h_abs:.3g} s at t = {t:.9g} s (below min_step = "
                     f"{self.min_step:g} s): the right-hand side is not smooth here (e.g. a "
-                    "discontinuous control law) or the tolerance is too tight for double precision"
-                )
+                    "discontinuous control law) or the tolerance is too tight for double precision",
+                    kind="collapse")
             K[0] = f.ravel()
             hA = h * A
             fun = self.fun
@@ -226,7 +250,7 @@ class DOP853:
             scale = self.atol + np.maximum(np.abs(y), np.abs(y_new)) * self.rtol
             err = self._error_norm(K[:N_STAGES], h, scale)
             if not (np.isfinite(err) and np.isfinite(y_new).all()):
-                raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s")
+                raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s", kind="non-finite")
             if err < 1.0:
                 self.h = accepted_step(h, h_abs, err, rejected)
                 self.naccept += 1
@@ -245,7 +269,7 @@ class DOP853:
         return IntegrationError(
             f"step size collapsed: more than {self.max_steps} steps between t = {t0:.9g} s and "
             f"{t1:.9g} s (mean step {(t - t0) / steps:.3g} s, stuck near t = {t:.9g} s): the "
-            "right-hand side is not smooth here (e.g. a discontinuous control law)")
+            "right-hand side is not smooth here (e.g. a discontinuous control law)", kind="budget")
 
     def _advance(self, t0: float, y0: np.ndarray, t1: float) -> np.ndarray:
         y = np.array(y0, dtype=float)
@@ -284,7 +308,8 @@ class DOP853:
             try:
                 yield from self._dense(t0, y0, times)
             except (OverflowError, ZeroDivisionError) as exc:
-                raise IntegrationError(f"non-finite state or derivative after t = {t0:.9g} s ({exc})") from None
+                raise IntegrationError(f"non-finite state or derivative after t = {t0:.9g} s ({exc})",
+                                       kind="non-finite") from None
 
     def _dense(self, t0: float, y0: np.ndarray, times: Sequence[float]) -> Iterator[np.ndarray]:
         y = np.array(y0, dtype=float)

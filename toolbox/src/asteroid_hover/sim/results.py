@@ -58,6 +58,9 @@ class SimulationResult:
         The controller's internal states at the sample times (the robust law's
         observer and disturbance observers, :data:`~asteroid_hover.core.controllers.ROBUST_STATE_NAMES`),
         None for a static law or when the runner does not record them.
+    cause : str or None
+        Why a failed run's integration stopped (:attr:`~asteroid_hover.core.integrator.IntegrationError.kind`:
+        "collapse", "budget", "non-finite"), None when it did not fail there.
     """
 
     t: np.ndarray
@@ -70,6 +73,7 @@ class SimulationResult:
     message: str = ""
     stats: dict[str, Any] = field(default_factory=dict)
     x: np.ndarray | None = None
+    cause: str | None = None
 
     # ---------------------------------------------------------------- signals
     @property

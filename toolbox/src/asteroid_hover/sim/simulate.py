@@ -44,7 +44,7 @@ from ..compiled.loop import METHOD_NAMES, Grid, LoopRuns, RunOptions, run_cases
 from ..core.components import ControllerComponent, PlantComponent
 from ..core.controllers import HoveringController
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_figures, effort_magnitudes
-from ..core.integrator import DOP853, IntegrationError
+from ..core.integrator import DOP853, INTEGRATION_FAILURES, IntegrationError
 from ..core.params import Config, ParameterError
 from ..core.scenarios import PLANT_RTOL, Scenario, get_scenario
 from ..core.setup import Setup
@@ -123,7 +123,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
                  max_steps=_interval_steps(scenario.output_step))
     grid = _grid(scenario.t_end, scenario.output_step)
     ys = [np.r_[z0, 0.0, 0.0, controller.initial_state(z0)]]
-    status, message = "ok", ""
+    status, message, cause = "ok", "", None
     wall0 = _time.perf_counter()
     with progress_bar(grid.size - 1, progress, unit="sample", desc=f"simulate {scenario.name}") as bar:
         points = ode.dense(grid[0], ys[0], grid[1:])  # dense output: the output times do not cut the steps
@@ -133,7 +133,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
                     raise KeyboardInterrupt
                 ys.append(next(points))
             except IntegrationError as exc:
-                status, message = "failed", f"integration stopped: {exc}"
+                status, message, cause = "failed", f"integration stopped: {exc}", exc.kind
                 break
             except KeyboardInterrupt:  # Ctrl-C: keep the samples done
                 status, message = "interrupted", f"interrupted (Ctrl-C) at t = {t0:g} s"
@@ -150,7 +150,7 @@ def simulate_continuous(controller: HoveringController, z0: np.ndarray, scenario
         "wall_s": wall, "rhs_evaluations": ode.nfev, "steps": ode.naccept, "rejected_steps": ode.nreject,
     }
     return SimulationResult(t, z, u, controller, scenario.name, scenario.t_end, status, message, stats,
-                            x=x if controller.n_states else None)
+                            x=x if controller.n_states else None, cause=cause)
 
 
 def _method_stats(runs: LoopRuns, i: int) -> dict:
@@ -180,6 +180,7 @@ def _continuous_compiled(controller: HoveringController, z0: np.ndarray, scenari
     Y, u = runs.Y[0, :n], runs.U[0, :n]
     status, message = {"ok": ("ok", ""), "interrupted": ("interrupted", runs.message[0])}.get(
         code, ("failed", f"integration stopped: {runs.message[0]}"))
+    cause = code if code in INTEGRATION_FAILURES else None
     stats = {
         "mode": "continuous", "engine": "compiled", "method": method, "rtol": rtol,
         **effort_figures(Y[-1, 18], Y[-1, 19], *effort_magnitudes(u.T)),
@@ -187,7 +188,7 @@ def _continuous_compiled(controller: HoveringController, z0: np.ndarray, scenari
         "rejected_steps": int(runs.rejected[0]), **_method_stats(runs, 0),
     }
     return SimulationResult(grid[:n], Y[:, :18], u, controller, scenario.name, scenario.t_end, status, message,
-                            stats, x=Y[:, 20:] if controller.n_states else None)
+                            stats, x=Y[:, 20:] if controller.n_states else None, cause=cause)
 
 
 def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: Scenario,
@@ -215,7 +216,7 @@ def simulate_sampled(controller: HoveringController, z0: np.ndarray, scenario: S
     stats = dict(run.stats, mode="sampled", engine=engine, method="dop853", rtol=rtol, rhs_evaluations=nfev)
     status = run.status if run.status in ("ok", "interrupted") else "failed"
     return SimulationResult(run.t, run.z, run.u, controller, scenario.name, scenario.t_end,
-                            status, run.message, stats)
+                            status, run.message, stats, cause=run.cause)
 
 
 def _grid(t_end: float, step: float) -> np.ndarray:

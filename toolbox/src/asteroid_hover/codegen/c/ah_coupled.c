@@ -54,7 +54,11 @@ static int plant_step(Master *m, double t, const double u[6])
 {
     if (!ah_all_finite(u, 6)) return fail(m, AH_FAIL_PLANT_INPUTS, t, u, 6);
     memcpy(m->pl->u, u, sizeof m->pl->u);
-    if (ah_plant_step(m->pl, t, m->sp->h, m->r->message, AH_MSG) != 0) return fail(m, AH_FAIL_PLANT_STEP, t, NULL, 0);
+    int status = ah_plant_step(m->pl, t, m->sp->h, m->r->message, AH_MSG);
+    if (status != AH_ODE_OK) {
+        m->r->cause = status;
+        return fail(m, AH_FAIL_PLANT_STEP, t, NULL, 0);
+    }
     return 0;
 }
 
@@ -76,6 +80,7 @@ static int scheme_input(Master *m, double t, const double z[18], double u[6])
     double z_pred[18], u_pred[6];
     if (plant_step(m, t, u) != 0) return -1;
     memcpy(z_pred, m->pl->z, sizeof z_pred);
+    if (!ah_all_finite(z_pred, 18)) return fail(m, AH_FAIL_PLANT_PREDICTION, t, NULL, 0);   /* coupling.py's check */
     if (controller_step(m, t) != 0) return -1;   /* the controller moves to t + h: its output there */
     if (controller_set(m, t + h, z_pred) != 0) return -1;
     controller_read(m, t + h, u_pred);

@@ -32,7 +32,8 @@ enum {
     AH_FAIL_PLANT_INPUTS = 2,       /* the plant's inputs u are not finite (bad: u) */
     AH_FAIL_PLANT_STATE = 3,        /* the plant returned a non-finite state */
     AH_FAIL_CONTROLLER_STEP = 4,    /* ah_controller_step failed (message: why) */
-    AH_FAIL_CONTROLLER_INPUTS = 5   /* the controller's inputs z are not finite (bad: z) */
+    AH_FAIL_CONTROLLER_INPUTS = 5,  /* the controller's inputs z are not finite (bad: z) */
+    AH_FAIL_PLANT_PREDICTION = 6    /* predictor-corrector: the predicted state z_pred is not finite */
 };
 
 typedef struct {
@@ -47,6 +48,7 @@ typedef struct {
 typedef struct {
     int status;                     /* AH_COUPLED_* */
     int failure;                    /* AH_FAIL_* */
+    int cause;                      /* AH_FAIL_PLANT_STEP: the integrator's AH_ODE_* code (ah_ode.h), else 0 */
     double failed_at;               /* the failing call's communication time [s] */
     double bad[18];                 /* the non-finite inputs (AH_FAIL_*_INPUTS) */
     long n_recorded;                /* rows written to T, Z, U */

@@ -250,9 +250,8 @@ int ah_plant_step(AhPlant *pl, double t0, double hstep, char *msg, size_t n)
     double t = t0, y[18];
     double max_steps = step_budget(hstep);
     memcpy(y, pl->z, sizeof y);
-    if (ah_dop853_integrate(&pl->ode, &ode, &t, y, t0 + hstep, max_steps, &pl->count, msg, n) != AH_ODE_OK) {
-        return -1;
-    }
+    int status = ah_dop853_integrate(&pl->ode, &ode, &t, y, t0 + hstep, max_steps, &pl->count, msg, n);
+    if (status != AH_ODE_OK) return status;
     memcpy(pl->z, y, sizeof y);
     pl->t = t0 + hstep;
     return 0;

@@ -58,7 +58,8 @@ void ah_repr(double x, char *buf, size_t n);
 /* The reference (constants, R_e, z_e, multipliers) of a body; 0, or -1 with msg set. */
 int ah_reference(const AhBody *body, AhReference *ref, char *msg, size_t n);
 
-/* Integrate the plant from t0 over h with the inputs held; 0, or -1 with msg (state kept). */
+/* Integrate the plant from t0 over h with the inputs held; AH_ODE_OK (0), or why it stopped
+ * (AH_ODE_COLLAPSE, AH_ODE_BUDGET, AH_ODE_NONFINITE: ah_ode.h) with msg (state kept). */
 int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n);
 /* Eq 9 at time t (the forced plant's Sun moves) in the plant's field, with its forces. */
 void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18]);
