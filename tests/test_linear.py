@@ -199,6 +199,37 @@ def test_scaled_fd_linearize_matches_analytic_jacobian(la, case):
     np.testing.assert_allclose(la.fd_closed_loop(case).B, la.analytic_closed_loop(case).B, atol=1e-9)
 
 
+@pytest.mark.parametrize("case", ["damping", "full", "robust"])
+def test_analytic_and_fd_linearisations_agree_off_equilibrium(la, case):
+    """Both linearisations at a point that is not z_e (the functions linearise where they are told,
+    not at the law's own equilibrium): the closed forms (and, for the paper's and the robust law,
+    their differenced terms) against control.linearize of the interconnected loop, scaled, at the
+    criterion of test_scaled_fd_linearize_matches_analytic_jacobian."""
+    from asteroid_hover.analysis.linear import analytic_closed_loop, linearize_dynamic_closed_loop
+
+    rng = np.random.default_rng(5)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    ctrl = la.controller(case)
+    an = analytic_closed_loop(la.model, ctrl, z).A
+    fd = (linearize_dynamic_closed_loop(la.model, ctrl, z) if case == "robust"
+          else linearize_closed_loop(la.model, ctrl.control, z)).A
+    at_e = la.analytic_closed_loop(case).A
+    s = np.r_[STATE_SCALE, ctrl.state_scale] if case == "robust" else STATE_SCALE
+    rel = lambda M, N: np.linalg.norm((M - N) * s[None, :] / s[:, None]) / np.linalg.norm(N * s[None, :] / s[:, None])  # noqa: E731
+    assert rel(fd, an) < 1e-6
+    assert rel(at_e, an) > 1e-4  # the premise: the point is far enough from z_e to tell
+
+
+@pytest.mark.parametrize("case", CASES + ("robust",))
+def test_analytic_and_fd_closed_loops_carry_the_same_signals(la, case):
+    """The two closed-loop systems are interchangeable in an interconnection: the same state, input
+    (the disturbances dT, dF) and output labels; the analytic one is named ``closed_loop``."""
+    an, fd = la.analytic_closed_loop(case), la.fd_closed_loop(case)
+    assert an.state_labels == fd.state_labels and an.output_labels == fd.output_labels == an.state_labels
+    assert an.input_labels == fd.input_labels == ["dT_x", "dT_y", "dT_z", "dF_x", "dF_y", "dF_z"]
+    assert an.state_labels[:3] == ["Pi_x", "Pi_y", "Pi_z"] and an.name == "closed_loop"
+
+
 def test_controller_jacobians_away_from_equilibrium(la):
     rng = np.random.default_rng(3)
     z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
@@ -207,6 +238,29 @@ def test_controller_jacobians_away_from_equilibrium(la):
         fd = _central_fd(ctrl.control, 0.0, z, step=1e-6)
         an = controller_jacobian(ctrl, z)
         assert np.max(np.abs((fd - an) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(an * STATE_SCALE))
+
+
+def test_paper_law_jacobian_away_from_equilibrium_at_its_time(la):
+    """Off z_e the paper's law has a first-order term (eta13(t) (F_C - F_C(z_e)) times its direction):
+    du/dz against a central difference of the whole law, and its dissipation part (2e-4 of the
+    whole here) alone against a central difference of the paper's law less the shaping law, at
+    t = 0 (the default) and at t = 2e4 s, where eta13 has grown 1.6-fold twice. Central differences
+    with relative steps 1e-6: truncation ~1e-12, round-off ~1e-10 of each function's scale."""
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    paper, shaping = la.controller("full"), la.controller("shaping")
+    assert np.array_equal(controller_jacobian(paper, z), controller_jacobian(paper, z, 0.0))
+    parts = []
+    for t in (0.0, 2e4):
+        an = controller_jacobian(paper, z, t)
+        fd = _central_fd(paper.control, t, z, step=1e-6)
+        assert np.max(np.abs((fd - an) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(an * STATE_SCALE))
+        part = (an - controller_jacobian(shaping, z, t)) * STATE_SCALE
+        fd_part = _central_fd(lambda tt, zz: paper.control(tt, zz) - shaping.control(tt, zz), t, z,
+                              step=1e-6) * STATE_SCALE
+        assert np.max(np.abs(fd_part - part)) <= 1e-7 * np.max(np.abs(part))
+        parts.append(np.max(np.abs(part)))
+    assert parts[1] > 2 * parts[0]  # eta13(2e4 s) = 2.56 eta13(0): the time reaches the law
 
 
 def test_reduced_model_eigenvalues_equal_nonzero_full_ones(la):

@@ -324,7 +324,8 @@ def controller_jacobian(controller: Any, z: np.ndarray | None = None, t: float =
 
 
 def analytic_closed_loop(model: Model, controller: Any, z_e: np.ndarray) -> ct.StateSpace:
-    """The closed-loop linearisation at z_e as a ``control.ss`` (inputs dT, dF, outputs the states).
+    """The closed-loop linearisation at z_e as a ``control.ss`` named ``closed_loop`` (inputs dT, dF,
+    outputs the states).
 
     A static law: A + G K (18 states).  A law with internal states x (the robust law):
     [[A + G K_z, G K_x], [X_z, X_x]] on [z, x] (:func:`controller_state_jacobians`, at x =
