@@ -199,6 +199,47 @@ def test_scaled_fd_linearize_matches_analytic_jacobian(la, case):
     np.testing.assert_allclose(la.fd_closed_loop(case).B, la.analytic_closed_loop(case).B, atol=1e-9)
 
 
+def test_invariance_residual_is_the_relative_least_squares_residual(la):
+    """reduced_plant's residual |A V - V A_r| / |A V|: ~1e-19 at z_e (the tangent space of the
+    Casimir leaf is invariant there), and off z_e, where it is not (1.6e-3 at 0.1 of the state
+    scales), the relative residual of the least-squares fit of A V in span V (numpy's lstsq, an SVD
+    path independent of the pseudo-inverse), so a scale-free number in [0, 1]."""
+    from asteroid_hover.analysis.linear import reduced_plant
+
+    rng = np.random.default_rng(3)
+    for eps in (1e-3, 1e-1):
+        z = la.z_e + eps * STATE_SCALE * rng.standard_normal(18)
+        _, _, V, res = reduced_plant(la.model, z)
+        AV = la.model.jacobian(z)[0] @ V
+        fit = V @ np.linalg.lstsq(V, AV, rcond=None)[0]
+        expected = np.linalg.norm(AV - fit) / np.linalg.norm(AV)
+        assert 1e-7 < res < 1.0 and res == pytest.approx(expected, rel=1e-6)
+
+
+def test_any_law_with_a_control_method_gets_a_difference_at_its_point_and_time(la):
+    """controller_jacobian of an object that is neither a HoveringController nor a LinearFeedback
+    (a plain wrapper of the paper's law) is a central difference at the z and t given: it agrees
+    with the paper's law's own path off z_e at t = 2e4 s (test_paper_law_jacobian_... bounds)."""
+
+    class Wrapped:
+        def __init__(self, law):
+            self.law = law
+
+        def control(self, t, z):
+            return self.law.control(t, z)
+
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    paper = la.controller("full")
+    for t in (0.0, 2e4):
+        own = controller_jacobian(paper, z, t)
+        generic = controller_jacobian(Wrapped(paper), list(z), t)  # any sequence of 18 numbers
+        assert np.max(np.abs((generic - own) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(own * STATE_SCALE))
+        part = (own - controller_jacobian(la.controller("shaping"), z, t)) * STATE_SCALE
+        shaping_part = controller_jacobian(Wrapped(la.controller("shaping")), z, t) * STATE_SCALE
+        assert np.max(np.abs(generic * STATE_SCALE - shaping_part - part)) <= 1e-7 * np.max(np.abs(part))
+
+
 @pytest.mark.parametrize("case", ["damping", "full", "robust"])
 def test_analytic_and_fd_linearisations_agree_off_equilibrium(la, case):
     """Both linearisations at a point that is not z_e (the functions linearise where they are told,
