@@ -624,3 +624,74 @@ def test_spectrum_bounds_bound_each_eigenvalue_error_and_are_attained():
         shift = np.min(np.abs(np.linalg.eigvals(B + E) - lam[i]))
         k = int(np.argmin(np.abs(w - lam[i])))
         assert shift == pytest.approx(bounds[k], rel=1e-3)
+
+
+# ------------------------------------------------------------- the cases' records
+CASE_JSON_KEYS = {"eigenvalues_reduced", "eigenvalues_full", "max_real_part", "imaginary_axis_bound",
+                  "energy_casimir_stable", "energy_casimir", "energy_casimir_margin", "energy_casimir_margin_bound",
+                  "linear_verdict", "verdict", "verdict_reason", "agreement", "outcome", "reduced_vs_full_mismatch",
+                  "note"}
+
+
+@pytest.mark.parametrize("case", CASES + ("robust",))
+def test_case_json_is_the_cases_figures(la, case):
+    """The ``linear`` command's record of a case: its keys, and each figure the case's own, the
+    energy-Casimir margins those of analyse() called here (None for LQR, which has no certificate)."""
+    c = la.case(case)
+    d = json.loads(json.dumps(c.as_dict()))
+    assert set(d) == CASE_JSON_KEYS
+    assert (d["verdict"], d["verdict_reason"]) == c.verdict and d["energy_casimir"] == c.certificate
+    assert d["outcome"] == c.outcome and d["note"] == c.note and d["linear_verdict"] == c.linear_verdict
+    assert d["imaginary_axis_bound"] == c.axis_bound and d["reduced_vs_full_mismatch"] == c.reduced_mismatch
+    assert d["max_real_part"] == max(e[0] for e in d["eigenvalues_reduced"])
+    if case == "lqr":
+        assert d["energy_casimir_margin"] is None and d["energy_casimir_margin_bound"] is None
+    else:
+        ec = analyse(la.model, la.equilibrium, None if case == "uncontrolled" else la.config.shaping)
+        assert (d["energy_casimir_margin"], d["energy_casimir_margin_bound"]) == (ec.margin, ec.margin_bound)
+
+
+def test_robust_case_is_the_damping_case_plus_observers(la):
+    """The robust loop [xi, x] (20 states) against the full [z, x] one (26): the same nonzero
+    eigenvalues (six Casimir zeros left over); B_r padded with zeros for the controller's states;
+    and, being dissipative with the shaping's certificate and an open-left-half-plane spectrum,
+    the damping case's verdict, agreement and outcome."""
+    r, d = la.case("robust"), la.case("damping")
+    assert r.reduced_mismatch < 1e-9 and r.eigenvalues_reduced.size == 20 and r.eigenvalues_full.size == 26
+    radius = np.max(np.abs(r.eigenvalues_full))
+    assert np.max(np.abs(r.casimir_eigenvalues)) < 1e-12 * radius
+    n_x = r.controller.n_states
+    np.testing.assert_array_equal(r.B_reduced, np.vstack([la.Br, np.zeros((n_x, 6))]))
+    ss = r.reduced_ss
+    assert (ss.nstates, ss.ninputs) == (20, 6) and np.array_equal(ss.B, r.B_reduced)
+    assert r.max_real_part < 0 and r.dissipative and r.certified
+    for key in ("linear_verdict", "agreement", "outcome", "verdict", "certificate"):
+        assert getattr(r, key) == getattr(d, key), key
+
+
+def test_reduced_ss_of_the_plant_and_of_a_case(la):
+    open_loop = la.reduced_ss()
+    assert open_loop.name == "plant_reduced" and np.array_equal(open_loop.A, la.Ar)
+    for case in ("shaping", "robust"):
+        closed = la.reduced_ss(case)
+        assert closed.name == f"{case}_reduced" and np.array_equal(closed.A, la.case(case).A_reduced)
+
+
+def test_fd_closed_loop_takes_its_step(la):
+    """The differenced loop uses the eps it is given (the robust law's too): another step gives
+    another round-off, both within the criterion of test_scaled_fd_linearize_matches_analytic_jacobian."""
+    for case in ("damping", "robust"):
+        an = la.analytic_closed_loop(case).A
+        a, b = la.fd_closed_loop(case).A, la.fd_closed_loop(case, eps=1e-4).A
+        assert not np.array_equal(a, b)
+        s = np.r_[STATE_SCALE, la.controller(case).state_scale] if case == "robust" else STATE_SCALE
+        for fd in (a, b):
+            assert np.linalg.norm((fd - an) * s[None, :] / s[:, None]) < 1e-6 * np.linalg.norm(an * s[None, :] / s[:, None])
+
+
+def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):
+    rows = la.sampled_rows(steps=(1.0,), case="damping", schemes=("zoh",))
+    assert [r.case for r in rows] == ["damping"]
+    tight = la.max_faithful_step("predictor-corrector")
+    loose = la.max_faithful_step("predictor-corrector", tolerance=1.0)
+    assert loose > tight  # a looser amplitude tolerance allows a longer step
