@@ -371,6 +371,12 @@ def test_summary_json(la):
         assert set(d) >= {"max_real_part", "energy_casimir_stable", "linear_verdict", "agreement"}
     schemes = {(r["scheme"], r["step"]) for r in out["sampled_data"]}
     assert schemes == {("zoh", 1.0), ("zoh", 10.0), ("predictor-corrector", 1.0), ("predictor-corrector", 10.0)}
+    keys = ("case", "scheme", "step", "max_growth_rate", "max_added_rate", "min_added_rate", "pumps_energy", "faithful")
+    rows = la.sampled_rows(steps=(1.0, 10.0))
+    assert out["sampled_data"] == [{k: r.as_dict()[k] for k in keys} for r in rows]
+    assert out["equilibrium"] == {"axis": la.equilibrium.axis, "R_e": la.equilibrium.R_e}
+    assert out["reduced_model"] == {"states": [f"{b}_{a}" for b in ("dPi", "theta", "dR", "dP") for a in "xyz"],
+                                    "invariance_residual": la.invariance_residual}
 
 
 # --------------------------------------------------------------------------- gains
