@@ -701,3 +701,25 @@ def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):
     tight = la.max_faithful_step("predictor-corrector")
     loose = la.max_faithful_step("predictor-corrector", tolerance=1.0)
     assert loose > tight  # a looser amplitude tolerance allows a longer step
+
+
+def test_case_records_hold_their_loops(la):
+    """What a case stores is its loop: A_full is the analytic closed loop (the robust one on [z, x]),
+    A_full = A + G K_full on the plant's rows, K_reduced = K_full on the tangent basis V; the robust
+    case's damp() gives its 20 reduced poles (its own state scales), its axis bound is a finite
+    positive round-off bound, its note names its observer gains; only the uncontrolled and the
+    shaping-only loops are not dissipative."""
+    A, G = la.model.jacobian(la.z_e)
+    for case in CASES + ("robust",):
+        c = la.case(case)
+        np.testing.assert_array_equal(c.A_full, la.analytic_closed_loop(case).A)
+        np.testing.assert_allclose(c.A_full[:18, :18], A + G @ c.K_full[:, :18], rtol=1e-12, atol=1e-30)
+        np.testing.assert_allclose(c.K_reduced[:, :12], c.K_full[:, :18] @ la.V, rtol=1e-12, atol=1e-30)
+        np.testing.assert_array_equal(c.K_reduced[:, 12:], c.K_full[:, 18:])
+        assert 0.0 < c.axis_bound < np.inf
+        assert c.dissipative == (case not in ("uncontrolled", "shaping"))
+    r = la.case("robust")
+    wn, zeta, poles = r.damp()
+    assert poles.size == 20 and match_eigenvalues(np.sort_complex(poles), r.eigenvalues_reduced)[0] < 1e-9
+    d = r.controller.dissipation
+    assert f"s^2 + {d.observer_l1:g} s + {d.observer_l2:g}" in r.note
