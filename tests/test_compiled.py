@@ -294,7 +294,8 @@ long ah_forged_nan_from, ah_forged_calls;
 int ah_plant_step(AhPlant *pl, double t0, double h, char *msg, size_t n)
 {
     (void)msg; (void)n;
-    for (int i = 0; i < 18; i++) pl->z[i] = ah_forged_calls >= ah_forged_nan_from ? NAN : pl->z[i] + h * (pl->u[i % 6] + 1.0);
+    for (int i = 0; i < 18; i++)
+        pl->z[i] = ah_forged_calls >= ah_forged_nan_from ? NAN : pl->z[i] + h * (pl->u[i % 6] + 1.0);
     ah_forged_calls++;
     pl->t = t0 + h;
     return 0;

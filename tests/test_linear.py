@@ -256,7 +256,8 @@ def test_analytic_and_fd_linearisations_agree_off_equilibrium(la, case):
           else linearize_closed_loop(la.model, ctrl.control, z)).A
     at_e = la.analytic_closed_loop(case).A
     s = np.r_[STATE_SCALE, ctrl.state_scale] if case == "robust" else STATE_SCALE
-    rel = lambda M, N: np.linalg.norm((M - N) * s[None, :] / s[:, None]) / np.linalg.norm(N * s[None, :] / s[:, None])  # noqa: E731
+    scaled = lambda M: np.linalg.norm(M * s[None, :] / s[:, None])  # noqa: E731
+    rel = lambda M, N: scaled(M - N) / scaled(N)  # noqa: E731
     assert rel(fd, an) < 1e-6
     assert rel(at_e, an) > 1e-4  # the premise: the point is far enough from z_e to tell
 
@@ -692,7 +693,8 @@ def test_fd_closed_loop_takes_its_step(la):
         assert not np.array_equal(a, b)
         s = np.r_[STATE_SCALE, la.controller(case).state_scale] if case == "robust" else STATE_SCALE
         for fd in (a, b):
-            assert np.linalg.norm((fd - an) * s[None, :] / s[:, None]) < 1e-6 * np.linalg.norm(an * s[None, :] / s[:, None])
+            scaled = np.linalg.norm((fd - an) * s[None, :] / s[:, None]) / np.linalg.norm(an * s[None, :] / s[:, None])
+            assert scaled < 1e-6
 
 
 def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):

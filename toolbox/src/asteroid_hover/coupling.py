@@ -211,7 +211,8 @@ def _guard(name: str, t: float, fn: Any, *args: Any) -> Any:
     except ComponentError:
         raise
     except Exception as exc:  # any failure of a component ends the run cleanly
-        raise ComponentError(name, t, f"{type(exc).__name__}: {exc}", exc.kind if isinstance(exc, IntegrationError) else None) from exc
+        cause = exc.kind if isinstance(exc, IntegrationError) else None
+        raise ComponentError(name, t, f"{type(exc).__name__}: {exc}", cause) from exc
 
 
 # Each coupling scheme is two moves around the shared plant step of run_coupled:

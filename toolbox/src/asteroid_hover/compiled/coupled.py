@@ -35,8 +35,8 @@ import numpy as np
 
 from ..core.components import checked_inputs, checked_measurement
 from ..core.integrator import IntegrationError
-from ..coupling import (COUPLINGS, NON_FINITE_PREDICTION, NON_FINITE_STATE, ComponentError, CoupledRun, checked_jacobi_initial,
-                        communication_steps, progress_bar)
+from ..coupling import (COUPLINGS, NON_FINITE_PREDICTION, NON_FINITE_STATE, ComponentError, CoupledRun,
+                        checked_jacobi_initial, communication_steps, progress_bar)
 from . import library as L
 from .components import CompiledController, CompiledPlant
 from .loop import _drive
