@@ -199,6 +199,79 @@ def test_scaled_fd_linearize_matches_analytic_jacobian(la, case):
     np.testing.assert_allclose(la.fd_closed_loop(case).B, la.analytic_closed_loop(case).B, atol=1e-9)
 
 
+def test_invariance_residual_is_the_relative_least_squares_residual(la):
+    """reduced_plant's residual |A V - V A_r| / |A V|: ~1e-19 at z_e (the tangent space of the
+    Casimir leaf is invariant there), and off z_e, where it is not (1.6e-3 at 0.1 of the state
+    scales), the relative residual of the least-squares fit of A V in span V (numpy's lstsq, an SVD
+    path independent of the pseudo-inverse), so a scale-free number in [0, 1]."""
+    from asteroid_hover.analysis.linear import reduced_plant
+
+    rng = np.random.default_rng(3)
+    for eps in (1e-3, 1e-1):
+        z = la.z_e + eps * STATE_SCALE * rng.standard_normal(18)
+        _, _, V, res = reduced_plant(la.model, z)
+        AV = la.model.jacobian(z)[0] @ V
+        fit = V @ np.linalg.lstsq(V, AV, rcond=None)[0]
+        expected = np.linalg.norm(AV - fit) / np.linalg.norm(AV)
+        assert 1e-7 < res < 1.0 and res == pytest.approx(expected, rel=1e-6)
+
+
+def test_any_law_with_a_control_method_gets_a_difference_at_its_point_and_time(la):
+    """controller_jacobian of an object that is neither a HoveringController nor a LinearFeedback
+    (a plain wrapper of the paper's law) is a central difference at the z and t given: it agrees
+    with the paper's law's own path off z_e at t = 2e4 s (test_paper_law_jacobian_... bounds)."""
+
+    class Wrapped:
+        def __init__(self, law):
+            self.law = law
+
+        def control(self, t, z):
+            return self.law.control(t, z)
+
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    paper = la.controller("full")
+    for t in (0.0, 2e4):
+        own = controller_jacobian(paper, z, t)
+        generic = controller_jacobian(Wrapped(paper), list(z), t)  # any sequence of 18 numbers
+        assert np.max(np.abs((generic - own) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(own * STATE_SCALE))
+        part = (own - controller_jacobian(la.controller("shaping"), z, t)) * STATE_SCALE
+        shaping_part = controller_jacobian(Wrapped(la.controller("shaping")), z, t) * STATE_SCALE
+        assert np.max(np.abs(generic * STATE_SCALE - shaping_part - part)) <= 1e-7 * np.max(np.abs(part))
+
+
+@pytest.mark.parametrize("case", ["damping", "full", "robust"])
+def test_analytic_and_fd_linearisations_agree_off_equilibrium(la, case):
+    """Both linearisations at a point that is not z_e (the functions linearise where they are told,
+    not at the law's own equilibrium): the closed forms (and, for the paper's and the robust law,
+    their differenced terms) against control.linearize of the interconnected loop, scaled, at the
+    criterion of test_scaled_fd_linearize_matches_analytic_jacobian."""
+    from asteroid_hover.analysis.linear import analytic_closed_loop, linearize_dynamic_closed_loop
+
+    rng = np.random.default_rng(5)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    ctrl = la.controller(case)
+    an = analytic_closed_loop(la.model, ctrl, z).A
+    fd = (linearize_dynamic_closed_loop(la.model, ctrl, z) if case == "robust"
+          else linearize_closed_loop(la.model, ctrl.control, z)).A
+    at_e = la.analytic_closed_loop(case).A
+    s = np.r_[STATE_SCALE, ctrl.state_scale] if case == "robust" else STATE_SCALE
+    scaled = lambda M: np.linalg.norm(M * s[None, :] / s[:, None])  # noqa: E731
+    rel = lambda M, N: scaled(M - N) / scaled(N)  # noqa: E731
+    assert rel(fd, an) < 1e-6
+    assert rel(at_e, an) > 1e-4  # the premise: the point is far enough from z_e to tell
+
+
+@pytest.mark.parametrize("case", CASES + ("robust",))
+def test_analytic_and_fd_closed_loops_carry_the_same_signals(la, case):
+    """The two closed-loop systems are interchangeable in an interconnection: the same state, input
+    (the disturbances dT, dF) and output labels; the analytic one is named ``closed_loop``."""
+    an, fd = la.analytic_closed_loop(case), la.fd_closed_loop(case)
+    assert an.state_labels == fd.state_labels and an.output_labels == fd.output_labels == an.state_labels
+    assert an.input_labels == fd.input_labels == ["dT_x", "dT_y", "dT_z", "dF_x", "dF_y", "dF_z"]
+    assert an.state_labels[:3] == ["Pi_x", "Pi_y", "Pi_z"] and an.name == "closed_loop"
+
+
 def test_controller_jacobians_away_from_equilibrium(la):
     rng = np.random.default_rng(3)
     z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
@@ -207,6 +280,29 @@ def test_controller_jacobians_away_from_equilibrium(la):
         fd = _central_fd(ctrl.control, 0.0, z, step=1e-6)
         an = controller_jacobian(ctrl, z)
         assert np.max(np.abs((fd - an) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(an * STATE_SCALE))
+
+
+def test_paper_law_jacobian_away_from_equilibrium_at_its_time(la):
+    """Off z_e the paper's law has a first-order term (eta13(t) (F_C - F_C(z_e)) times its direction):
+    du/dz against a central difference of the whole law, and its dissipation part (2e-4 of the
+    whole here) alone against a central difference of the paper's law less the shaping law, at
+    t = 0 (the default) and at t = 2e4 s, where eta13 has grown 1.6-fold twice. Central differences
+    with relative steps 1e-6: truncation ~1e-12, round-off ~1e-10 of each function's scale."""
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    paper, shaping = la.controller("full"), la.controller("shaping")
+    assert np.array_equal(controller_jacobian(paper, z), controller_jacobian(paper, z, 0.0))
+    parts = []
+    for t in (0.0, 2e4):
+        an = controller_jacobian(paper, z, t)
+        fd = _central_fd(paper.control, t, z, step=1e-6)
+        assert np.max(np.abs((fd - an) * STATE_SCALE)) <= 1e-7 * np.max(np.abs(an * STATE_SCALE))
+        part = (an - controller_jacobian(shaping, z, t)) * STATE_SCALE
+        fd_part = _central_fd(lambda tt, zz: paper.control(tt, zz) - shaping.control(tt, zz), t, z,
+                              step=1e-6) * STATE_SCALE
+        assert np.max(np.abs(fd_part - part)) <= 1e-7 * np.max(np.abs(part))
+        parts.append(np.max(np.abs(part)))
+    assert parts[1] > 2 * parts[0]  # eta13(2e4 s) = 2.56 eta13(0): the time reaches the law
 
 
 def test_reduced_model_eigenvalues_equal_nonzero_full_ones(la):
@@ -276,6 +372,12 @@ def test_summary_json(la):
         assert set(d) >= {"max_real_part", "energy_casimir_stable", "linear_verdict", "agreement"}
     schemes = {(r["scheme"], r["step"]) for r in out["sampled_data"]}
     assert schemes == {("zoh", 1.0), ("zoh", 10.0), ("predictor-corrector", 1.0), ("predictor-corrector", 10.0)}
+    keys = ("case", "scheme", "step", "max_growth_rate", "max_added_rate", "min_added_rate", "pumps_energy", "faithful")
+    rows = la.sampled_rows(steps=(1.0, 10.0))
+    assert out["sampled_data"] == [{k: r.as_dict()[k] for k in keys} for r in rows]
+    assert out["equilibrium"] == {"axis": la.equilibrium.axis, "R_e": la.equilibrium.R_e}
+    assert out["reduced_model"] == {"states": [f"{b}_{a}" for b in ("dPi", "theta", "dR", "dP") for a in "xyz"],
+                                    "invariance_residual": la.invariance_residual}
 
 
 # --------------------------------------------------------------------------- gains
@@ -529,3 +631,97 @@ def test_spectrum_bounds_bound_each_eigenvalue_error_and_are_attained():
         shift = np.min(np.abs(np.linalg.eigvals(B + E) - lam[i]))
         k = int(np.argmin(np.abs(w - lam[i])))
         assert shift == pytest.approx(bounds[k], rel=1e-3)
+
+
+# ------------------------------------------------------------- the cases' records
+CASE_JSON_KEYS = {"eigenvalues_reduced", "eigenvalues_full", "max_real_part", "imaginary_axis_bound",
+                  "energy_casimir_stable", "energy_casimir", "energy_casimir_margin", "energy_casimir_margin_bound",
+                  "linear_verdict", "verdict", "verdict_reason", "agreement", "outcome", "reduced_vs_full_mismatch",
+                  "note"}
+
+
+@pytest.mark.parametrize("case", CASES + ("robust",))
+def test_case_json_is_the_cases_figures(la, case):
+    """The ``linear`` command's record of a case: its keys, and each figure the case's own, the
+    energy-Casimir margins those of analyse() called here (None for LQR, which has no certificate)."""
+    c = la.case(case)
+    d = json.loads(json.dumps(c.as_dict()))
+    assert set(d) == CASE_JSON_KEYS
+    assert (d["verdict"], d["verdict_reason"]) == c.verdict and d["energy_casimir"] == c.certificate
+    assert d["outcome"] == c.outcome and d["note"] == c.note and d["linear_verdict"] == c.linear_verdict
+    assert d["imaginary_axis_bound"] == c.axis_bound and d["reduced_vs_full_mismatch"] == c.reduced_mismatch
+    assert d["max_real_part"] == max(e[0] for e in d["eigenvalues_reduced"])
+    if case == "lqr":
+        assert d["energy_casimir_margin"] is None and d["energy_casimir_margin_bound"] is None
+    else:
+        ec = analyse(la.model, la.equilibrium, None if case == "uncontrolled" else la.config.shaping)
+        assert (d["energy_casimir_margin"], d["energy_casimir_margin_bound"]) == (ec.margin, ec.margin_bound)
+
+
+def test_robust_case_is_the_damping_case_plus_observers(la):
+    """The robust loop [xi, x] (20 states) against the full [z, x] one (26): the same nonzero
+    eigenvalues (six Casimir zeros left over); B_r padded with zeros for the controller's states;
+    and, being dissipative with the shaping's certificate and an open-left-half-plane spectrum,
+    the damping case's verdict, agreement and outcome."""
+    r, d = la.case("robust"), la.case("damping")
+    assert r.reduced_mismatch < 1e-9 and r.eigenvalues_reduced.size == 20 and r.eigenvalues_full.size == 26
+    radius = np.max(np.abs(r.eigenvalues_full))
+    assert np.max(np.abs(r.casimir_eigenvalues)) < 1e-12 * radius
+    n_x = r.controller.n_states
+    np.testing.assert_array_equal(r.B_reduced, np.vstack([la.Br, np.zeros((n_x, 6))]))
+    ss = r.reduced_ss
+    assert (ss.nstates, ss.ninputs) == (20, 6) and np.array_equal(ss.B, r.B_reduced)
+    assert r.max_real_part < 0 and r.dissipative and r.certified
+    for key in ("linear_verdict", "agreement", "outcome", "verdict", "certificate"):
+        assert getattr(r, key) == getattr(d, key), key
+
+
+def test_reduced_ss_of_the_plant_and_of_a_case(la):
+    open_loop = la.reduced_ss()
+    assert open_loop.name == "plant_reduced" and np.array_equal(open_loop.A, la.Ar)
+    for case in ("shaping", "robust"):
+        closed = la.reduced_ss(case)
+        assert closed.name == f"{case}_reduced" and np.array_equal(closed.A, la.case(case).A_reduced)
+
+
+def test_fd_closed_loop_takes_its_step(la):
+    """The differenced loop uses the eps it is given (the robust law's too): another step gives
+    another round-off, both within the criterion of test_scaled_fd_linearize_matches_analytic_jacobian."""
+    for case in ("damping", "robust"):
+        an = la.analytic_closed_loop(case).A
+        a, b = la.fd_closed_loop(case).A, la.fd_closed_loop(case, eps=1e-4).A
+        assert not np.array_equal(a, b)
+        s = np.r_[STATE_SCALE, la.controller(case).state_scale] if case == "robust" else STATE_SCALE
+        for fd in (a, b):
+            scaled = np.linalg.norm((fd - an) * s[None, :] / s[:, None]) / np.linalg.norm(an * s[None, :] / s[:, None])
+            assert scaled < 1e-6
+
+
+def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):
+    rows = la.sampled_rows(steps=(1.0,), case="damping", schemes=("zoh",))
+    assert [r.case for r in rows] == ["damping"]
+    tight = la.max_faithful_step("predictor-corrector")
+    loose = la.max_faithful_step("predictor-corrector", tolerance=1.0)
+    assert loose > tight  # a looser amplitude tolerance allows a longer step
+
+
+def test_case_records_hold_their_loops(la):
+    """What a case stores is its loop: A_full is the analytic closed loop (the robust one on [z, x]),
+    A_full = A + G K_full on the plant's rows, K_reduced = K_full on the tangent basis V; the robust
+    case's damp() gives its 20 reduced poles (its own state scales), its axis bound is a finite
+    positive round-off bound, its note names its observer gains; only the uncontrolled and the
+    shaping-only loops are not dissipative."""
+    A, G = la.model.jacobian(la.z_e)
+    for case in CASES + ("robust",):
+        c = la.case(case)
+        np.testing.assert_array_equal(c.A_full, la.analytic_closed_loop(case).A)
+        np.testing.assert_allclose(c.A_full[:18, :18], A + G @ c.K_full[:, :18], rtol=1e-12, atol=1e-30)
+        np.testing.assert_allclose(c.K_reduced[:, :12], c.K_full[:, :18] @ la.V, rtol=1e-12, atol=1e-30)
+        np.testing.assert_array_equal(c.K_reduced[:, 12:], c.K_full[:, 18:])
+        assert 0.0 < c.axis_bound < np.inf
+        assert c.dissipative == (case not in ("uncontrolled", "shaping"))
+    r = la.case("robust")
+    wn, zeta, poles = r.damp()
+    assert poles.size == 20 and match_eigenvalues(np.sort_complex(poles), r.eigenvalues_reduced)[0] < 1e-9
+    d = r.controller.dissipation
+    assert f"s^2 + {d.observer_l1:g} s + {d.observer_l2:g}" in r.note
