@@ -76,9 +76,10 @@ def _import_package():
         raise ImportError(message, name=exc.name) from exc
 
 
-_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "slave_base", "gravity.serial",
-            "environment.build", "environment.plant")
-(params, dynamics, integrator, components, fmu_parameters, slave_base, serial, build, plant) = _import_package()
+_MODULES = ("params", "dynamics", "integrator", "components", "fmu_parameters", "fmu_types", "slave_base",
+            "gravity.serial", "environment.build", "environment.plant")
+(params, dynamics, integrator, components, fmu_parameters, fmu_types, slave_base, serial, build,
+ plant) = _import_package()
 try:
     slave_base.finalize_python_before_library_teardown(Path(__file__).resolve().parents[1])
 except Exception:  # never let this stop the FMU from loading
@@ -259,7 +260,7 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
                     self._param(name, slave_base.TypedInteger, text, min=0, max=1)
                 else:
                     rule = params.RULES[field]
-                    self._param(name, TypedReal, text, declared_type=fmu_parameters.ENVIRONMENT_TYPES[unit],
+                    self._param(name, TypedReal, text, declared_type=fmu_types.ENVIRONMENT_TYPES[unit],
                                 min=rule.low, max=rule.high)
         for i, name in enumerate(fmu_parameters.SHADOW_AXES_NAMES):
             self._param(name, TypedReal, f"[shadow] semi-axis {i + 1} of the body's ellipsoid casting the shadow "

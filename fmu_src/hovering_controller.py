@@ -134,17 +134,8 @@ class HoveringController(slave_base.SlaveBase):
         R, I = TypedReal, TypedInteger
         self._register_body_parameters("relative equilibrium z_e to hover at: asteroid axis 0 = +u, "
                                        "1 = -u, 2 = +v, 3 = -v (outer root of eq 16)")
-        gains = {
-            "eta2": ("AngularStiffness", "W_aa(2,2): attitude gain on delta alpha_2 (eqs 45-46)"),
-            "eta3": ("AngularStiffness", "W_aa(3,3): attitude gain on delta alpha_3 (eqs 45-46)"),
-            "eta6": ("AngularStiffness", "W_bb(3,3): attitude gain on delta beta_3 (eqs 45-46)"),
-            "eta10": ("LinearStiffness", "W_RR(1,1): position gain on delta R_1 (eqs 45, 47)"),
-            "eta11": ("LinearStiffness", "W_RR(2,2): position gain on delta R_2 (eqs 45, 47)"),
-            "eta12": ("LinearStiffness", "W_RR(3,3): position gain on delta R_3 (eqs 45, 47)"),
-        }
-        for name, (dtype, text) in gains.items():
-            self._param(name, R, f"potential-shaping gain {text}; the paper's value (eq 66) by default",
-                        declared_type=dtype)
+        for name, (dtype, text) in fmu_parameters.GAIN_PARAMETERS.items():
+            self._param(name, R, text, declared_type=dtype)
         self._param("law", I, "energy dissipation law: 0 = potential shaping only, 1 = the paper's scheduled "
                     "law (eqs 68-69, full law eqs 71-72), 2 = shaping plus linear damping "
                     "T = -D_w w_rel, F = -D_v v_rel, 3 = the robust law (damping on rates formed with an "

@@ -33,7 +33,7 @@ from asteroid_hover.core.equilibrium import find_equilibrium
 from asteroid_hover.core.fmu_parameters import controller_values, plant_values
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import FMUController, FMUPlant
-from asteroid_hover.core.params import load_config
+from asteroid_hover.core.params import Shaping, load_config
 from asteroid_hover.sim.results import SimulationResult
 from asteroid_hover.core.scenarios import initial_state
 from asteroid_hover.cosim.ssp import NS as SSP_NS
@@ -137,6 +137,52 @@ def test_fmu_equals_in_process_predictor_corrector(fmu_dir, paper, law):
     assert _rel(fmu.z[:, 12:15], ref.z[:, 12:15]) < 1e-8
     assert _rel(fmu.z[:, 15:18], ref.z[:, 15:18]) < 1e-8
     assert _rel(fmu.u, ref.u) < 1e-8
+
+
+def _roll_gain_runs(fmu_dir, config, law: str = "robust", h: float = 2.0, t_end: float = 5e3, rtol: float = 1e-11):
+    """``config``'s co-simulation (predictor-corrector, one master) with the pythonfmu and the native FMI 2.0
+    FMUs, and with the in-process compiled components (the compiled loop's C: compiled.components)."""
+    from asteroid_hover.compiled.components import CompiledController, CompiledPlant
+
+    setup = Setup.from_config(config)
+    runs = {}
+    for kind in FMU_KINDS:
+        folder = fmu_folder(fmu_dir, kind)
+        plant = FMUPlant(folder / PLANT_FMU, plant_values(setup, rtol=rtol))
+        ctrl = FMUController(folder / CONTROLLER_FMU, controller_values(config, law))
+        with plant, ctrl:
+            runs[kind] = run_coupled(plant, ctrl, t_end, h, "predictor-corrector", record_every=10, progress=False)
+    c = setup.controller(law)
+    runs["compiled"] = run_coupled(CompiledPlant(c.model, setup.z0, c.equilibrium, rtol=rtol), CompiledController(c),
+                                   t_end, h, "predictor-corrector", record_every=10, progress=False)
+    return runs
+
+
+def _worst(run, ref) -> float:
+    """The largest relative difference of R, P and u (the bound of the FMU-vs-in-process test above)."""
+    return max(_rel(run.z[:, 12:15], ref.z[:, 12:15]), _rel(run.z[:, 15:18], ref.z[:, 15:18]), _rel(run.u, ref.u))
+
+
+def test_fmus_with_bennus_roll_gains_equal_the_compiled_loop(fmu_dir):
+    """Bennu's preset carries the roll gains eta5 = eta9 (docs/control_laws.md 6.7; controller FMU parameters):
+    its robust law co-simulated with the pythonfmu and the native FMUs equals the in-process compiled
+    components to the bound of the FMU-vs-in-process test (1e-8 relative), and the roll gains act (their run
+    differs from the six gains' by far more); with eta5 = eta9 = 0 both kinds equal the compiled loop of the
+    six gains, the interface the paper's runs had."""
+    from asteroid_hover.core.params import GAIN_INDICES
+    from asteroid_hover.io import config_path
+
+    bennu = load_config(config_path("bennu"))
+    assert bennu.shaping.eta(5) == bennu.shaping.eta(9) > 0.0
+    six = bennu.with_(shaping=Shaping.from_etas(**{f"eta{k}": bennu.shaping.eta(k) for k in GAIN_INDICES}))
+    assert controller_values(six, "robust")["eta5"] == controller_values(six, "robust")["eta9"] == 0.0
+    runs = {"preset": _roll_gain_runs(fmu_dir, bennu), "six": _roll_gain_runs(fmu_dir, six)}
+    for case, r in runs.items():
+        for kind in FMU_KINDS:
+            assert r[kind].status == r["compiled"].status == "ok", (case, kind)
+            assert r[kind].t[-1] == r["compiled"].t[-1] == 5e3
+            assert _worst(r[kind], r["compiled"]) < 1e-8, (case, kind)
+    assert _worst(runs["six"]["compiled"], runs["preset"]["compiled"]) > 1e3 * 1e-8
 
 
 # ----------------------------------------------------------------------------- SSP

@@ -266,7 +266,7 @@ def test_interface_names_and_paper_defaults(fmus):
         assert plant[n].causality == "parameter", n
     assert [n for n, v in plant.items() if v.causality == "input"] == [*INPUT_NAMES, *SUN_INPUT_NAMES]
     assert [n for n, v in plant.items() if v.causality == "output"] == list(PLANT_OUTPUT_NAMES)
-    gains = ["eta2", "eta3", "eta6", "eta10", "eta11", "eta12"]
+    gains = ["eta2", "eta3", "eta6", "eta10", "eta11", "eta12", "eta5", "eta9"]   # the loop's, with the roll gains
     for n in physical + gains + ["law", "eta13_base", "eta13_growth", "eta13_time", "epsilon", "max_torque",
                                  "max_force"]:
         assert ctrl[n].causality == "parameter", n

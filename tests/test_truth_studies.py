@@ -206,20 +206,21 @@ def test_bennu_roll_of_the_six_gains_is_separated_by_the_presets_roll_gains():
     assert late["preset"][0] < 5.0 and np.max(late["preset"][1]) < 1.0
 
 
-def test_controller_fmu_refuses_bennus_roll_gains():
-    """The controller FMU's parameters are eq 48's six gains (its kernel's eta5, eta9 slots stay 0,
-    ah_fmu.c): Bennu's preset, which carries eta5 = eta9 (docs/control_laws.md 6.7), is refused by name
-    rather than co-simulated without its roll gains; with the six it is accepted."""
-    from asteroid_hover.core.fmu_parameters import controller_values
-    from asteroid_hover.core.params import GAIN_INDICES, Shaping
+def test_controller_fmu_takes_bennus_roll_gains():
+    """The controller FMU's parameters are the compiled loop's gains (params.LOOP_GAIN_INDICES: eq 48's six
+    and the roll gains eta5, eta9): Bennu's preset maps to them and back (the same W); a W with another
+    entry is refused by name (tests/test_cosim.py co-simulates the preset)."""
+    from asteroid_hover.core.fmu_parameters import GAIN_PARAMETERS, controller_config, controller_values
+    from asteroid_hover.core.params import LOOP_GAIN_INDICES, Shaping
     from asteroid_hover.io import config_path
 
     cfg = load_config(config_path("bennu"))
-    with pytest.raises(ParameterError, match="^shaping: the controller FMU takes only eta2, eta3, eta6"):
-        controller_values(cfg, "robust")
-    j = [k - 1 for k in GAIN_INDICES]
-    six = np.zeros((12, 12))
-    six[j, j] = np.diag(cfg.shaping.W)[j]
-    values = controller_values(replace(cfg, shaping=Shaping(six)), "robust")
-    assert [values[f"eta{k}"] for k in GAIN_INDICES] == [cfg.shaping.eta(k) for k in GAIN_INDICES]
-    assert "eta5" not in values and "eta9" not in values
+    values = controller_values(cfg, "robust")
+    assert list(GAIN_PARAMETERS) == [f"eta{k}" for k in LOOP_GAIN_INDICES]
+    assert values["eta5"] == values["eta9"] == cfg.shaping.eta(5) > 0.0
+    assert controller_config(values).shaping == cfg.shaping
+    W = np.array(cfg.shaping.W)
+    W[0, 0] = 1e-3   # eta1: not a parameter of the FMU
+    with pytest.raises(ParameterError, match="^shaping: the controller FMU takes only eta2, eta3, eta6, eta10, "
+                                             "eta11, eta12, eta5, eta9 "):
+        controller_values(replace(cfg, shaping=Shaping(W)), "robust")

@@ -254,8 +254,8 @@ def generate() -> tuple[str, str, str]:
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
              "core.integrator, core.dop853_tableau, core.rosenbrock_tableau, core.sensing). */")
-    define("AH_N_GAINS", len(params.GAIN_INDICES))
     define("AH_N_LOOP_GAINS", len(params.LOOP_GAIN_INDICES))
+    define("AH_N_FORCE_SWITCHES", len(params.FORCE_SWITCHES))
     for law, code in controllers.LAW_CODES.items():
         define(f"AH_LAW_{law.upper()}", code)
     define("AH_N_ROBUST_STATES", len(controllers.ROBUST_STATE_NAMES))
@@ -295,8 +295,6 @@ def generate() -> tuple[str, str, str]:
     define("AH_TWO_PI", repr(sensing._TWO_PI))
     h.append("")
     arrays = [
-        _array("ah_gain_indices", params.GAIN_INDICES, "int"),
-        _array("ah_loop_gain_indices", params.LOOP_GAIN_INDICES, "int"),
         _array("ah_axis_directions", [x for a in params.AXES for x in equilibrium.AXIS_DIRECTIONS[a].tolist()]),
         _array("ah_state_scale", components.STATE_SCALE.tolist()),
         _array("ah_dop853_a", dop853_tableau.A.ravel().tolist()),
@@ -320,6 +318,8 @@ def generate() -> tuple[str, str, str]:
              ("ah_initial_state_names", fmu_parameters.INITIAL_STATE_NAMES),
              ("ah_reference_state_names", fmu_parameters.REFERENCE_STATE_NAMES),
              ("ah_controller_output_names", components.CONTROLLER_OUTPUT_NAMES),
+             ("ah_gain_names", tuple(fmu_parameters.GAIN_PARAMETERS)),
+             ("ah_sun_input_names", fmu_parameters.SUN_INPUT_NAMES), ("ah_force_switch_names", params.FORCE_SWITCHES),
              ("ah_model_parameter_names", symbolic.MODEL_PARAMETERS)]
     for name, values in names:
         arrays.append((f"extern const char *const {name}[{len(values)}];",

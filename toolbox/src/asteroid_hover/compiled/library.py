@@ -198,10 +198,7 @@ def unsupported(controller: HoveringController) -> str | None:
     why = unsupported_model(controller.model)
     if why is not None:
         return f"its model {why}"
-    W = controller.shaping.W
-    mask = np.zeros((12, 12), dtype=bool)
-    mask[[k - 1 for k in LOOP_GAIN_INDICES], [k - 1 for k in LOOP_GAIN_INDICES]] = True
-    if np.any(W[~mask]):
+    if controller.shaping.off_gains(LOOP_GAIN_INDICES):
         return ("its shaping matrix W has entries off the diagonal gains eta_k, k in "
                 f"{list(LOOP_GAIN_INDICES)} that the generated control laws take")
     return None

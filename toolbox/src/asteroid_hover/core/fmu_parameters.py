@@ -35,14 +35,14 @@ from .gravity.field import GravityField
 from .gravity.mutual import FieldModel
 from .environment.build import shadow_axes
 from .environment.ephemeris import AU, Ephemeris
-from .params import (AXES, ENVIRONMENT_FIELDS, GAIN_INDICES, GRAVITY_MODELS, RULES, SUN_ORBITS, SUN_SOURCES, Asteroid,
-                     Config, Dissipation, EquilibriumChoice, ParameterError, RadiationPressure, Shadow, Shaping,
-                     Spacecraft, Sun, Tide)
+from .params import (AXES, ENVIRONMENT_FIELDS, GRAVITY_MODELS, LOOP_GAIN_INDICES, PAPER_GAINS, RULES, SUN_ORBITS,
+                     SUN_SOURCES, Asteroid, Config, Dissipation, EquilibriumChoice, ParameterError, RadiationPressure,
+                     Shadow, Shaping, Spacecraft, Sun, Tide)
 from .scenarios import CASIMIR_TOLERANCE, initial_state
 from .setup import Setup
 
-__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "LAWS", "PLANT_RULES", "CONTROLLER_RULES",
-           "ENVIRONMENT_NAMES", "ENVIRONMENT_TYPES", "SHADOW_AXES_NAMES", "SUN_INPUT_NAMES", "check_value",
+__all__ = ["INITIAL_STATE_NAMES", "REFERENCE_STATE_NAMES", "GAIN_PARAMETERS", "LAWS", "PLANT_RULES", "CONTROLLER_RULES",
+           "ENVIRONMENT_NAMES", "SHADOW_AXES_NAMES", "SUN_INPUT_NAMES", "check_value",
            "check_parameters", "body_values", "reference_values", "environment_values", "environment_sections",
            "sun_input_start", "plant_values", "field_setup", "controller_values", "body_config", "controller_config"]
 
@@ -54,15 +54,30 @@ REFERENCE_STATE_NAMES = tuple(n.replace("[", "_e[") for n in STATE_NAMES)
 #: Plant parameter names of the forces' config keys (:data:`.params.ENVIRONMENT_FIELDS`: the same names,
 #: a vector's entries ``key[1]`` ...), in the table's order.
 ENVIRONMENT_NAMES = tuple(f if n == 1 else f"{f}[{i + 1}]" for f, n, _, _ in ENVIRONMENT_FIELDS for i in range(n))
-#: The FMU declared type of each unit of :data:`.params.ENVIRONMENT_FIELDS` (asteroid_hover.fmu.build.TYPES).
-ENVIRONMENT_TYPES = {"-": "Dimensionless", "AU": "DistanceAU", "deg": "AngleDeg", "m^2": "Area", "m": "Length",
-                     "W/m^2": "Irradiance"}
 #: Plant parameter names of the semi-axes of the ellipsoid casting ``[shadow]`` (no config key: the build's
 #: :func:`.environment.build.shadow_axes`, the ``[gravity]`` ellipsoid or the sphere of ``asteroid.body_radius``).
 SHADOW_AXES_NAMES = tuple(f"shadow.semi_axes_m[{i}]" for i in (1, 2, 3))
 #: Plant input names of the Sun with ``sun.source`` = 1 (input): its unit vector in the asteroid frame and its
 #: distance [m] (what :meth:`.environment.plant.ForcedModel.rhs_given_sun` takes).
 SUN_INPUT_NAMES = ("sun_direction[1]", "sun_direction[2]", "sun_direction[3]", "sun_distance")
+
+
+def _gain_parameter(k: int) -> tuple[str, str]:
+    """The declared type and description of the controller FMU's gain eta_k (eqs 45-48): W's diagonal entry
+    k on the coordinate (alpha, beta, gamma, R)_i, k = 3 (block) + i."""
+    block, i = divmod(k - 1, 3)
+    w, symbol, kind, eqs = (("W_aa", "alpha", "attitude", "eqs 45-46"), ("W_bb", "beta", "attitude", "eqs 45-46"),
+                            ("W_gg", "gamma", "attitude", "eqs 45-46"), ("W_RR", "R", "position", "eqs 45, 47"))[block]
+    start = ("the paper's value (eq 66) by default" if k in PAPER_GAINS else
+             "0 by default (the paper's); a roll gain, which separates the 180 deg roll about R_e "
+             "(analysis.gains.roll_separating_gains, docs/control_laws.md 6.7)")
+    return (("AngularStiffness" if block < 3 else "LinearStiffness"),
+            f"potential-shaping gain {w}({i + 1},{i + 1}): {kind} gain on delta {symbol}_{i + 1} ({eqs}); {start}")
+
+
+#: The controller FMU's shaping gains (params.LOOP_GAIN_INDICES: eq 48's six, then the roll gains eta5, eta9),
+#: parameter name -> (declared type, description); their range is ``shaping.W``'s (:data:`CONTROLLER_RULES`).
+GAIN_PARAMETERS = {f"eta{k}": _gain_parameter(k) for k in LOOP_GAIN_INDICES}
 #: Controller ``law`` parameter: code -> dissipation law name.
 LAWS = {code: law for law, code in LAW_CODES.items()}
 #: The [dissipation] gains that are 3-vectors (FMU parameters ``NAME[1]`` ... ``NAME[3]``) and the
@@ -118,7 +133,7 @@ PLANT_RULES: tuple[FmuRule, ...] = (
 #: The range checks of the controller FMU's parameters, in order (as :data:`PLANT_RULES`).
 CONTROLLER_RULES: tuple[FmuRule, ...] = (
     ("law", "law", "fmu.law"),
-    *((f"eta{k}", f"shaping.eta{k}", "shaping.W") for k in GAIN_INDICES),
+    *((name, f"shaping.{name}", "shaping.W") for name in GAIN_PARAMETERS),
     *_config_rules("dissipation", ("eta13_base", "eta13_growth", "eta13_time", "epsilon")),
     *(r for key in _VECTORS for r in _vector_rules(key, f"dissipation.{key}")),
     *_config_rules("dissipation", _ROBUST_SCALARS),
@@ -259,28 +274,24 @@ def field_setup(config: Config, field: GravityField, inertia_term: str, z_e: Any
 
 
 def controller_values(config: Config, law: str, shaping: bool = True) -> dict[str, Any]:
-    """Controller FMU parameters: the body, the diagonal gains (eq 66 form), the dissipation law.
+    """Controller FMU parameters: the body, the diagonal gains (:data:`GAIN_PARAMETERS`), the dissipation law.
 
     Raises
     ------
     ParameterError
-        If the config's W has entries the controller FMU cannot represent (it takes
-        the paper's diagonal gains eta2, eta3, eta6, eta10, eta11, eta12, eq 48), or its design
-        model is in a truth field.
+        If the config's W has entries the controller FMU cannot represent (it takes the diagonal
+        gains of params.LOOP_GAIN_INDICES: eq 48's six and eta5, eta9), or its design model is in a
+        truth field.
     """
     if config.design_config().gravity.truth:
         raise ParameterError(f"gravity.model: the controller FMU's model has the degree-2 field (eq 7) only, got "
                              f"{config.design_config().gravity.model}; run a controller designed in a truth field "
                              "in process (docs/gravity.md)")
     values = body_values(config)
-    W = config.shaping.W
-    diag = np.zeros_like(W)
-    for k in GAIN_INDICES:
-        diag[k - 1, k - 1] = W[k - 1, k - 1]
-    if shaping and not np.array_equal(W, diag):
-        raise ParameterError("shaping: the controller FMU takes only eta2, eta3, eta6, eta10, eta11, eta12 "
-                             "(eq 48); this config has other non-zero entries of W")
-    values.update({f"eta{k}": (config.shaping.eta(k) if shaping else 0.0) for k in GAIN_INDICES})
+    if shaping and config.shaping.off_gains(LOOP_GAIN_INDICES):
+        raise ParameterError(f"shaping: the controller FMU takes only {', '.join(GAIN_PARAMETERS)} (eq 48 and "
+                             "the roll gains); this config has other non-zero entries of W")
+    values.update({name: (config.shaping.eta(int(name[3:])) if shaping else 0.0) for name in GAIN_PARAMETERS})
     d = config.dissipation
     values.update({"law": LAW_CODES[law], "eta13_base": d.eta13_base, "eta13_growth": d.eta13_growth,
                    "eta13_time": d.eta13_time, "epsilon": d.epsilon})
@@ -308,7 +319,7 @@ def controller_config(p: Mapping[str, Any]) -> Config:
     Raises ParameterError naming the parameter.
     """
     law = int(check_value("law", "fmu.law", p["law"]))
-    shaping = Shaping.from_etas(**{f"eta{k}": p[f"eta{k}"] for k in GAIN_INDICES})
+    shaping = Shaping.from_etas(**{name: p[name] for name in GAIN_PARAMETERS})
     dissipation = Dissipation(
         law=LAWS[law], eta13_base=p["eta13_base"], eta13_growth=p["eta13_growth"],
         eta13_time=p["eta13_time"], epsilon=p["epsilon"],

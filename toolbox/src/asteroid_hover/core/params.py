@@ -55,6 +55,7 @@ __all__ = [
     "SUN_ORBITS",
     "SUN_SOURCES",
     "ENVIRONMENT_FIELDS",
+    "FORCE_SWITCHES",
     "Config",
     "load_config",
     "config_from_dict",
@@ -426,12 +427,21 @@ class Shaping:
         """Diagonal gain eta_k (eqs 46-47), 1 <= k <= 12."""
         return float(self.W[k - 1, k - 1])
 
+    def off_gains(self, indices: Sequence[int]) -> bool:
+        """Whether W has an entry other than the diagonal gains eta_k, k in ``indices`` (which a
+        component taking those gains only, the generated laws or the controller FMU, cannot represent)."""
+        inside = np.zeros((12, 12), dtype=bool)
+        j = [k - 1 for k in indices]
+        inside[j, j] = True
+        return bool(np.any(self.W[~inside]))
+
 
 #: The six diagonal shaping gains the paper uses (eq 48), by index k of eta_k.
 GAIN_INDICES = (2, 3, 6, 10, 11, 12)
 #: The diagonal gains the generated control laws take (the compiled loop's W): the paper's six, then
 #: eta5, eta9 (d beta_v, d gamma_w), which separate the 180 deg roll about R_e
-#: (analysis.gains.roll_separating_gains; docs/control_laws.md 6.7). The controller FMU takes the six.
+#: (analysis.gains.roll_separating_gains; docs/control_laws.md 6.7). The controller FMUs take these eight
+#: as their parameters ``eta<k>`` (core.fmu_parameters.GAIN_PARAMETERS).
 LOOP_GAIN_INDICES = GAIN_INDICES + (5, 9)
 #: Their values in the paper's simulations (eq 66): N m for eta2, eta3, eta6; N/m for eta10-12.
 PAPER_GAINS = {2: 1e-4, 3: 1e-4, 6: 1e-4, 10: 1e-2, 11: 1e-4, 12: 1e-4}
@@ -811,6 +821,10 @@ ENVIRONMENT_FIELDS: tuple[tuple[str, int, str, str], ...] = (
     ("shadow.enabled", 1, "-", "the body's cylindrical shadow on SRP (acts on SRP only)"),
 )
 
+#: The switches of :data:`ENVIRONMENT_FIELDS` that make the plant forced (:attr:`Config.forces`: any of them on;
+#: the shadow acts on SRP only). The native plant FMU reads the same list (generated, ``ah_force_switch_names``).
+FORCE_SWITCHES = ("srp.enabled", "tide.enabled")
+
 
 @dataclass(frozen=True)
 class Design:
@@ -857,8 +871,8 @@ class Config:
 
     @property
     def forces(self) -> bool:
-        """Whether a force beyond gravity is on (``[srp]`` or ``[tide]``)."""
-        return self.srp.enabled or self.tide.enabled
+        """Whether a force beyond gravity is on (a switch of :data:`FORCE_SWITCHES`: ``[srp]`` or ``[tide]``)."""
+        return any(getattr(getattr(self, section), key) for section, key in (f.split(".") for f in FORCE_SWITCHES))
 
     def design_config(self) -> "Config":
         """The config the controller is designed on: ``[gravity]`` with ``[design] gravity``'s model,

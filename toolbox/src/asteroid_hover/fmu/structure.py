@@ -37,7 +37,7 @@ from ..core.components import CONTROLLER_OUTPUT_NAMES, DERIVED_NAMES, INPUT_NAME
 from ..core.controllers import LAW_CODES
 from ..core.dynamics import STATE_NAMES
 from ..core.fmu_parameters import INITIAL_STATE_NAMES, REFERENCE_STATE_NAMES
-from ..core.params import GAIN_INDICES, LOOP_GAIN_INDICES
+from ..core.params import LOOP_GAIN_INDICES
 
 __all__ = ["STRUCTURE", "TIME", "Unknown", "plant_unknowns", "controller_unknowns", "unknowns", "dependency_attributes"]
 
@@ -132,9 +132,8 @@ class _Wiring:
         if name == "rest_rates":  # eq 9's Pi and P rates at z_e with u = 0
             row = self.f["ah_rhs"][at if at < 3 else 12 + at]
             return self.params(row["data"]) | self.params(f"z_e[{_index(v)}]" for v in row["vars"] if v[0] == "z")
-        if name == "eta":  # the FMU's six; eta5, eta9 stay 0 (not FMU parameters)
-            k = LOOP_GAIN_INDICES[at]
-            return {f"eta{k}"} if k in GAIN_INDICES else set()
+        if name == "eta":  # the FMU's parameter of the same gain
+            return {f"eta{LOOP_GAIN_INDICES[at]}"}
         if CONTROLLER_DATA[name][1] == 3:
             return {f"{name}[{at + 1}]"}
         return {name}

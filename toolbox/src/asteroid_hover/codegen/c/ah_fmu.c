@@ -245,26 +245,26 @@ static int truth_reference(AhInstance *in, AhPlant *pl, char *msg, size_t len)
 
 /* The forces beyond gravity of the parameters (the config's [sun], [srp], [tide], [shadow] names, their
  * ranges checked by ah_plant_rules): env by ah_environment_setup (traced from the core's Ephemeris set-up
- * and ForcedModel.environment_data), forced when SRP or the tide is on (the shadow acts on SRP only:
- * core.fmu_parameters.environment_sections), the Sun from the inputs when sun.source = 1. */
+ * and ForcedModel.environment_data), forced when a switch of core.params.FORCE_SWITCHES is on (Config.forces:
+ * SRP or the tide; the shadow acts on SRP only), the Sun from the inputs when sun.source = 1. */
 static void environment(const AhInstance *in, AhPlant *pl)
 {
     double ep[AH_NEP];
     for (int i = 0; i < AH_NEP; i++) ep[i] = value_of(in, ah_environment_parameter_names[i]);
     ah_environment_setup(ep, value_of(in, "omega"), pl->env);
-    pl->forced = value_of(in, "srp.enabled") == 1.0 || value_of(in, "tide.enabled") == 1.0;
+    pl->forced = 0;
+    for (int i = 0; i < AH_N_FORCE_SWITCHES; i++) pl->forced |= value_of(in, ah_force_switch_names[i]) == 1.0;
     pl->sun_input = value_of(in, "sun.source") == 1.0;
 }
 
-/* With sun.source = 1, the Sun inputs (core.fmu_parameters.SUN_INPUT_NAMES) into the plant's held Sun, as
- * core.environment.plant.HeldSun.set (normalised; its messages): 0, or -1 with msg (ah_fmu.h). */
+/* With sun.source = 1, the Sun inputs (ah_sun_input_names: core.fmu_parameters.SUN_INPUT_NAMES) into the
+ * plant's held Sun, as core.environment.plant.HeldSun.set (normalised; its messages): 0, or -1 with msg (ah_fmu.h). */
 int ah_hold_sun(AhInstance *in, char *msg, size_t len)
 {
-    static const char *const NAMES[4] = {"sun_direction[1]", "sun_direction[2]", "sun_direction[3]", "sun_distance"};
     AhPlant *pl = &in->s.pl;
     if (!pl->sun_input) return 0;
     double x[4];
-    for (int i = 0; i < 4; i++) x[i] = value_of(in, NAMES[i]);
+    for (int i = 0; i < 4; i++) x[i] = value_of(in, ah_sun_input_names[i]);
     double n = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
     if (!(isfinite(n) && n > 0.0)) {
         char r[3][64];
@@ -347,14 +347,7 @@ static int build(AhInstance *in, char *msg, size_t len)
     c->g[AH_G_dob_torque] = value_of(in, "dob_torque");
     c->g[AH_G_dob_force] = value_of(in, "dob_force");
     if (body_reference(in, &c->ref, msg, len) != 0) return -1;
-    for (int j = 0; j < AH_N_LOOP_GAINS; j++) {   /* the FMU's gains into the loop's slots; eta5, eta9 stay 0 */
-        for (int i = 0; i < AH_N_GAINS; i++) {
-            if (ah_gain_indices[i] != ah_loop_gain_indices[j]) continue;
-            char name[16];
-            snprintf(name, sizeof name, "eta%d", ah_gain_indices[i]);
-            c->g[AH_G_eta + j] = value_of(in, name);
-        }
-    }
+    for (int j = 0; j < AH_N_LOOP_GAINS; j++) c->g[AH_G_eta + j] = value_of(in, ah_gain_names[j]);   /* in order */
     c->g[AH_G_eta13_base] = value_of(in, "eta13_base");
     c->g[AH_G_eta13_growth] = value_of(in, "eta13_growth");
     c->g[AH_G_eta13_time] = value_of(in, "eta13_time");
