@@ -91,7 +91,8 @@ def _baselines(model: str, interface: str, config: Config) -> list[dict]:
         return [offsets, {**offsets, "axis": 1, "c22": 1e-3}, {**offsets, "axis": 2, "c22": 1e-3},
                 {**offsets, "use_offsets": False, **explicit}]
     laws = (0, 1, 2) if interface == "ModelExchange" else (0, 1, 2, 3)
-    z = _z_off(config)
+    # the roll gains eta5, eta9 (0 by default) set: they act at second order in the rotation off z_e
+    z = {**_z_off(config), "eta5": 1e-2, "eta9": 1e-2}
     bases = [{**z, "law": law} for law in laws]
     bases += [{**z, "law": law, "max_torque": 1e-6, "max_force": 1e-6} for law in laws[1:]]  # the limits bind
     return bases
