@@ -167,12 +167,12 @@ def _worst(run, ref) -> float:
     return max(_rel(run.z[:, 12:15], ref.z[:, 12:15]), _rel(run.z[:, 15:18], ref.z[:, 15:18]), _rel(run.u, ref.u))
 
 
-def test_fmus_with_bennus_roll_gains_equal_the_compiled_loop(fmu_dir):
+def test_fmus_with_bennus_roll_gains_equal_the_compiled_loop(fmu_dir, tmp_path):
     """Bennu's preset carries the roll gains eta5 = eta9 (docs/control_laws.md 6.7; controller FMU parameters):
     its robust law co-simulated with the pythonfmu and the native FMUs (FMI 2.0, 3.0) equals the in-process compiled
     components to the bound of the FMU-vs-in-process test (1e-8 relative), and the roll gains act (their run
     differs from the six gains' by far more than the bound); with eta5 = eta9 = 0 both kinds equal the compiled loop of the
-    six gains, the interface the paper's runs had."""
+    six gains, the interface the paper's runs had. The SSP of the preset carries the roll gains."""
     from asteroid_hover.core.params import GAIN_INDICES
     from asteroid_hover.io import config_path
 
@@ -188,6 +188,8 @@ def test_fmus_with_bennus_roll_gains_equal_the_compiled_loop(fmu_dir):
             assert _worst(r[kind], r["compiled"]) < 1e-8, (case, kind)
     # an FMU that dropped eta5, eta9 would miss the bound by 100 times (measured: 9e-6 over the 5e3 s)
     assert _worst(runs["six"]["compiled"], runs["preset"]["compiled"]) > 1e2 * 1e-8
+    info = read_ssp_info(write_ssp(bennu, tmp_path / "bennu.ssp", "full", fmu_dir, 1.0))   # the SSP carries them
+    assert info.parameters["controller.eta5"] == info.parameters["controller.eta9"] == ("Real", bennu.shaping.eta(5))
 
 
 # ----------------------------------------------------------------------------- SSP
