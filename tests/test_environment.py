@@ -333,3 +333,21 @@ def test_truth_plant_in_the_ensemble_and_the_scalar_integrator_agree():
     # and the truth is felt: the forced run is not the unforced one
     plain = simulate_continuous(ctrl, setup.z0, scen, rtol=rtol)
     assert np.abs(plain.z[-1] - one.z[-1]).max() > 1e-6
+
+
+def test_the_force_switches_and_the_fmu_types_come_from_the_fields_table():
+    """params.FORCE_SWITCHES (Config.forces; generated for the native plant) are switches of
+    ENVIRONMENT_FIELDS, each one on alone makes the plant forced, the shadow alone does not; every unit of
+    the table has a declared type, and each is one of the FMUs' TYPES (core.fmu_types)."""
+    from asteroid_hover.core.fmu_types import ENVIRONMENT_TYPES, TYPES
+    from asteroid_hover.core.params import ENVIRONMENT_FIELDS, FORCE_SWITCHES
+
+    fields = {f for f, _, _, _ in ENVIRONMENT_FIELDS}
+    assert set(FORCE_SWITCHES) <= fields and all(s.endswith(".enabled") for s in FORCE_SWITCHES)
+    cfg = load_config(PAPER_CONFIG)
+    assert not cfg.forces and not cfg.with_(shadow=Shadow(enabled=True)).forces
+    for switch in FORCE_SWITCHES:
+        section = switch.split(".")[0]
+        assert cfg.with_(**{section: replace(getattr(cfg, section), enabled=True)}).forces, switch
+    assert {unit for _, _, unit, _ in ENVIRONMENT_FIELDS} <= set(ENVIRONMENT_TYPES)
+    assert set(ENVIRONMENT_TYPES.values()) <= set(TYPES)
