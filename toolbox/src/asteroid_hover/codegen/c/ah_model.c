@@ -180,6 +180,21 @@ void ah_plant_rhs(const AhPlant *pl, double t, const double z[18], double dz[18]
     else ah_rhs(pl->ref.k, z, u, dz);
 }
 
+/* jac (18 x n) += d(eq 9)/du (18 x 6) dw (6 x n): the chain rule through the input u of eq 9, which u enters
+ * alone, linearly (its Jacobian is the same in every field and at every u). */
+static void add_through_input(const AhPlant *pl, const double z[18], const double *dw, int n, double *jac)
+{
+    double b[18 * 6];
+    ah_rhs_input_jacobian(pl->ref.k, z, pl->u, b);
+    for (int i = 0; i < 18; i++) {
+        for (int j = 0; j < n; j++) {
+            double acc = 0.0;
+            for (int l = 0; l < 6; l++) acc += b[i * 6 + l] * dw[l * n + j];
+            jac[i * n + j] += acc;
+        }
+    }
+}
+
 void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], double jac[18 * 18])
 {
     double u[6], sun[4];
@@ -187,32 +202,19 @@ void ah_plant_rhs_jacobian(const AhPlant *pl, double t, const double z[18], doub
     if (pl->field) ah_in_field_rhs_jacobian(pl->field, pl->ref.k, z, u, jac);
     else ah_rhs_jacobian(pl->ref.k, z, u, jac);
     if (!pl->forced) return;
-    /* the chain rule through the wrench: + d(eq 9)/du (18 x 6) d(T, F)/dz (6 x 18) */
-    double b[18 * 6], dw[6 * 18];
-    ah_rhs_input_jacobian(pl->ref.k, z, u, b);   /* u enters eq 9 alone: the same in every field */
+    /* the chain rule through the wrench: + d(eq 9)/du d(T, F)/dz */
+    double dw[6 * 18];
     ah_environment_jacobian(pl->ref.k, pl->env, sun, z, dw);
-    for (int i = 0; i < 18; i++) {
-        for (int j = 0; j < 18; j++) {
-            double acc = 0.0;
-            for (int l = 0; l < 6; l++) acc += b[i * 6 + l] * dw[l * 18 + j];
-            jac[i * 18 + j] += acc;
-        }
-    }
+    add_through_input(pl, z, dw, 18, jac);
 }
 
 void ah_plant_sun_jacobian(const AhPlant *pl, const double z[18], const double sun_in[4], double jac[18 * 4])
 {
-    /* the chain rule through the wrench: d(eq 9)/du (18 x 6) d(T, F)/d sun_in (6 x 4) */
-    double b[18 * 6], dw[6 * 4];
-    ah_rhs_input_jacobian(pl->ref.k, z, pl->u, b);   /* u enters eq 9 alone: the same in every field */
+    /* the chain rule through the wrench: d(eq 9)/du d(T, F)/d sun_in */
+    double dw[6 * 4];
     ah_environment_sun_jacobian(pl->ref.k, pl->env, sun_in, z, dw);
-    for (int i = 0; i < 18; i++) {
-        for (int j = 0; j < 4; j++) {
-            double acc = 0.0;
-            for (int l = 0; l < 6; l++) acc += b[i * 6 + l] * dw[l * 4 + j];
-            jac[i * 4 + j] = acc;
-        }
-    }
+    memset(jac, 0, 18 * 4 * sizeof(double));
+    add_through_input(pl, z, dw, 4, jac);
 }
 
 double ah_plant_hamiltonian(const AhPlant *pl, const double z[18])
