@@ -71,7 +71,7 @@ from ..core.gravity.serial import FIELD_FILE, field_data
 from ..core.params import Config, Design
 from ..core.setup import Setup
 from ..io import atomic_path, atomic_write_bytes
-from . import structure
+from . import check_selection, structure
 from .host import fmu_env, runtime_requirements
 
 __all__ = [
@@ -559,8 +559,8 @@ def build_fmus(out_dir: str | Path = "build/fmus", *, src_dir: str | Path | None
     ValueError
         When ``models`` is empty or names a model not in :data:`SLAVES`.
     """
-    if models is not None and (isinstance(models, str) or not models or any(m not in SLAVES for m in models)):
-        raise ValueError(f"models: must be a non-empty list of {', '.join(SLAVES)}, got {models!r}")
+    if models is not None:
+        check_selection("models", models, SLAVES)
     out_dir = Path(out_dir)
     src_dir = Path(src_dir) if src_dir is not None else find_fmu_src()
     resource = field_resource(config) if config is not None else None

@@ -49,7 +49,7 @@ from ..core import dynamics
 from ..core.gravity.serial import FIELD_FILE, field_from_data
 from ..core.params import Config
 from ..io import atomic_path
-from . import FMI_VERSIONS, PLATFORMS, structure
+from . import FMI_VERSIONS, PLATFORMS, check_selection, structure
 from .build import BuildError, _variable_rows
 from .field_file import NATIVE_FIELD_FILE, field_bytes
 from .host import runtime_requirements
@@ -462,8 +462,7 @@ def _compilers(platforms: Sequence[str] | None) -> dict[str, str]:
     :func:`cross_compiler` finds mingw-w64); checked and found on the PATH."""
     if platforms is None:
         platforms = PLATFORMS if cross_compiler() else PLATFORMS[:1]
-    if isinstance(platforms, str) or not platforms or any(p not in PLATFORMS for p in platforms):
-        raise ValueError(f"platforms: must be a non-empty list of {', '.join(PLATFORMS)}, got {platforms!r}")
+    check_selection("platforms", platforms, PLATFORMS)
     compilers = {}
     for platform in PLATFORMS:
         if platform in platforms:
