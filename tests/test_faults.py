@@ -298,6 +298,10 @@ def _cli(*args: str) -> list[str]:
 _STEPS = re.compile(r"\|\s*([1-9][0-9]*)/")
 
 
+#: How long an interrupted run is let go on between two checks of its event [s] (_interrupt).
+SLICE_S = 0.05
+
+
 def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess:
     """Start ``argv``, wait until ``ready(stderr so far)`` says the run is under way (an observable
     event: a line printed, a file grown), then Ctrl-C it.
@@ -306,9 +310,11 @@ def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess
     terminal (``coupling.progress_bar``), and its counted steps are the event the runs wait for.
     The wait has no deadline of its own (pytest-timeout ends a hung test); a run that ends
     before the event fails the test. The child runs at a lower priority (nice 10), in a process
-    group of its own: at the event the whole group (the run and its pool workers) is stopped
-    (SIGSTOP), and only then is the Ctrl-C sent and the group continued, so a starved test can
-    not let the run race on past the event to its end before the Ctrl-C arrives.
+    group of its own, and only in slices: the whole group (the run and its pool workers) is
+    stopped (SIGSTOP) while the event is checked and continued for ``SLICE_S`` between checks.
+    However slowly this process is scheduled on a loaded machine, the run gets at most one slice
+    past the event (a stopped group cannot run on while the test is starved); at the event the
+    Ctrl-C is sent to the stopped run and the group continued.
     """
     master, slave = pty.openpty()
     # a terminal's size, as a user's has (tqdm draws nothing on a zero-width terminal)
@@ -336,10 +342,16 @@ def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess
     def text(key: str) -> str:
         return b"".join(chunks[key]).decode(errors="replace").replace("\r\n", "\n")
 
-    while not ready(text("err")) and proc.poll() is None:
-        time.sleep(0.05)
+    while True:
+        try:
+            os.killpg(proc.pid, signal.SIGSTOP)  # a stopped child is not reaped: it cannot end meanwhile
+        except ProcessLookupError:  # the group is gone: the run ended
+            break
+        if proc.poll() is not None or ready(text("err")):
+            break
+        os.killpg(proc.pid, signal.SIGCONT)
+        time.sleep(SLICE_S)
     assert proc.poll() is None, ("ended before the event", proc.returncode, text("err")[-3000:])
-    os.killpg(proc.pid, signal.SIGSTOP)  # a stopped child is not reaped: it cannot end before the Ctrl-C
     proc.send_signal(signal.SIGINT)
     os.killpg(proc.pid, signal.SIGCONT)
     proc.wait(timeout=300)
