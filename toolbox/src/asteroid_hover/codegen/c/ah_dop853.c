@@ -210,13 +210,16 @@ void ah_dop853_dense_start(AhDop853Dense *d, double t, const double *y, int n)
     d->hlamb = 0.0;
 }
 
-/* The seventh-order interpolant of the last step at t (core.integrator._interpolate's arithmetic). */
+/* The seventh-order interpolant of the last step at t (core.integrator._interpolate's arithmetic).  Its
+ * coefficients F, with the three more stages they need, are computed once a step, at its first output
+ * time (most steps of a run with many outputs hold one or two of them). */
 static void interpolate(AhDop853Dense *d, const AhOde *ode, double t, double *y_out, AhOdeCounters *count)
 {
     const int n = ode->n;
     const double h = d->h_old;
-    double (*K)[AH_ODE_MAX] = d->K;
+    double (*F)[AH_ODE_MAX] = d->F;
     if (!d->extended) {   /* the three more stages of this step (component loops innermost, zeros skipped) */
+        double (*K)[AH_ODE_MAX] = d->K;
         double ys[AH_ODE_MAX];
         for (int s = AH_N_STAGES + 1; s < AH_N_STAGES_EXTENDED; s++) {
             combine(ys, d->y_old, h, &ah_dop853_a_extra[(s - AH_N_STAGES - 1) * AH_N_STAGES_EXTENDED], s,
@@ -224,20 +227,19 @@ static void interpolate(AhDop853Dense *d, const AhOde *ode, double t, double *y_
             ode->fun(ode->ctx, d->t_old + ah_dop853_c_extra[s - AH_N_STAGES - 1] * h, ys, K[s]);
             count->nfev += 1;
         }
+        for (int i = 0; i < n; i++) {
+            double dy = d->y[i] - d->y_old[i];
+            F[0][i] = dy;
+            F[1][i] = h * K[0][i] - dy;
+            F[2][i] = 2.0 * dy - h * (K[AH_N_STAGES][i] + K[0][i]);
+        }
+        for (int r = 0; r < AH_INTERPOLATOR_POWER - 3; r++) {
+            double acc[AH_ODE_MAX];
+            combine(acc, NULL, 1.0, &ah_dop853_d[r * AH_N_STAGES_EXTENDED], AH_N_STAGES_EXTENDED,
+                    (const double (*)[AH_ODE_MAX])K, n);
+            for (int i = 0; i < n; i++) F[3 + r][i] = h * acc[i];
+        }
         d->extended = 1;
-    }
-    double F[AH_INTERPOLATOR_POWER][AH_ODE_MAX];
-    for (int i = 0; i < n; i++) {
-        double dy = d->y[i] - d->y_old[i];
-        F[0][i] = dy;
-        F[1][i] = h * K[0][i] - dy;
-        F[2][i] = 2.0 * dy - h * (K[AH_N_STAGES][i] + K[0][i]);
-    }
-    for (int r = 0; r < AH_INTERPOLATOR_POWER - 3; r++) {
-        double acc[AH_ODE_MAX];
-        combine(acc, NULL, 1.0, &ah_dop853_d[r * AH_N_STAGES_EXTENDED], AH_N_STAGES_EXTENDED,
-                (const double (*)[AH_ODE_MAX])K, n);
-        for (int i = 0; i < n; i++) F[3 + r][i] = h * acc[i];
     }
     double x = (t - d->t_old) / h;
     for (int i = 0; i < n; i++) {

@@ -39,7 +39,8 @@ typedef struct {
     double t, y[AH_ODE_MAX], f[AH_ODE_MAX];   /* the end of the last step and f there */
     double t_old, h_old, y_old[AH_ODE_MAX];   /* the last step: from t_old over h_old */
     double K[AH_N_STAGES_EXTENDED][AH_ODE_MAX];   /* its stages (K[AH_N_STAGES] = f) and the three more */
-    int started, extended;          /* f computed at t; the three more stages computed */
+    int started, extended;          /* f computed at t; the three more stages and F computed */
+    double F[AH_INTERPOLATOR_POWER][AH_ODE_MAX];   /* the last step's interpolant (its coefficients) */
     double hlamb;                   /* the last step's h rho estimate (Hairer's, dop853.f) */
     AhDop853StepHook on_step;       /* NULL, or asked after each accepted step (the automatic choice) */
     void *on_step_ctx;              /* its first argument */
