@@ -14,11 +14,13 @@ the forces too (against the core's vector field and its differences).
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from asteroid_hover.compiled import library as L
@@ -307,6 +309,51 @@ def test_the_derivative_by_the_sun_inputs_is_the_difference_of_der(built, field,
     try:
         ders = [v.name for v in inst.md.modelVariables if v.derivative is not None]
         assert np.all(inst.jacobian(ders, list(SUN_INPUT_NAMES)) == 0.0)
+    finally:
+        inst.close()
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_the_native_plant_holds_the_cores_sun_on_awkward_inputs(built, version):
+    """sun.source = 1, the forces on, at t = 3000 s off z_e, the Sun on the lit side: for the inputs c s
+    (c tiny, squares in the denormal range, huge; a power of two, exact; one component denormal) der(z)
+    is the core's ForcedModel with HeldSun(c s) to round-off (1e-10 of each entry, as the plant's der
+    above; not normalising or dropping a component moves SRP's part, 1e-6 of der or more), bit for bit
+    der at s when c is a power of two; where HeldSun.set refuses (|s|^2 underflows to 0 or overflows)
+    getDerivatives fails with its message."""
+    setup, _, native = built["degree2"]
+    truth, t = setup.truth, 3000.0
+    z = setup.z0 * (1.0 + 1e-3 * np.linspace(-1.0, 1.0, 18))
+    R = z[12:15]
+    r = np.array([z[3:6] @ R, z[6:9] @ R, z[9:12] @ R])
+    s = r / np.linalg.norm(r) + np.array([0.3, -0.4, 0.2])
+    d = 1.1 * 1.495978707e11
+    values = {**plant_values(setup, rtol=RTOL), "sun.source": 1}
+    inst = _me(native[version], values, t, z)
+    try:
+        ders = [v.name for v in sorted((v for v in inst.md.modelVariables if v.derivative is not None),
+                                       key=lambda v: STATE_NAMES.index(v.derivative.name))]
+
+        def der(x):
+            inst.set(dict(zip(SUN_INPUT_NAMES, map(float, [*x, d]))))
+            return inst.get(ders)
+
+        at_s = der(s)
+        for x in (s, 1e-150 * s, 1e-160 * s, 1e150 * s, 2.0 ** -500 * s, s * [1.0, 1.0, 0.0] + [0.0, 0.0, 5e-324]):
+            got = der(x)
+            want = replace(truth, ephemeris=HeldSun(x, d)).vector_field_at(t, z, U)
+            assert np.all(np.abs(got - want) <= 1e-10 * np.abs(want)), (x, np.max(np.abs(got - want) / np.abs(want)))
+        assert np.array_equal(der(2.0 ** -500 * s), at_s)
+        turned = replace(truth, ephemeris=HeldSun(s + [0.0, 0.0, 1e-6], d)).vector_field_at(t, z, U)
+        assert np.any(np.abs(turned - at_s) > 1e2 * 1e-10 * np.abs(at_s))   # the bound sees the Sun
+        for x in (1e-170 * s, 1e160 * s):
+            with pytest.raises(ValueError) as refused:
+                HeldSun(x, d)
+            inst.set(dict(zip(SUN_INPUT_NAMES, map(float, [*x, d]))))
+            with pytest.raises(FMICallException):
+                dx = (ctypes.c_double * 18)()
+                (inst.fmu.getDerivatives if version == 2 else inst.fmu.getContinuousStateDerivatives)(dx, 18)
+            assert any(str(refused.value) in line for line in inst.log), inst.log
     finally:
         inst.close()
 

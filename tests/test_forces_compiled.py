@@ -21,7 +21,7 @@ from asteroid_hover.core.components import STATE_SCALE
 from asteroid_hover.core.effort import augmented_scale
 from asteroid_hover.core.environment.build import truth_config
 from asteroid_hover.core.environment.ephemeris import GM_SUN
-from asteroid_hover.core.environment.plant import ForcedModel, TruthBatch
+from asteroid_hover.core.environment.plant import ForcedModel, HeldSun, TruthBatch, unit_direction
 from asteroid_hover.core.params import RadiationPressure, Sun, load_config
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.io import PAPER_CONFIG
@@ -91,6 +91,32 @@ def test_generated_forces_match_the_core(lib, items):
             lib.ah_rhs_forced(_p(k), _p(env), _p(np.r_[s_A, d]), _p(zz), _p(u), L.pointer(out))
             ref = np.array(plant.rhs_given_sun(s_A, d, zz.tolist(), u.tolist()))
             np.testing.assert_allclose(out / STATE_SCALE, ref / STATE_SCALE, rtol=0, atol=1e-14)
+
+
+#: Sun inputs HeldSun.set accepts, awkward in scale: ordinary, tiny (1e-299 squares), squares in the
+#: denormal range (|s|^2 ~ 1e-319: the norm is 1e-4 off but the same on both sides), huge (1e301 squares),
+#: a power of two below 1 (exact: the same bits as the ordinary), one component denormal.
+AWKWARD_SUN = [np.array(v) for v in ((0.75, -1.0, 0.5), (3e-150, -4e-150, 1.2e-150), (3e-160, -4e-160, 1e-160),
+                                     (3e150, -4e150, 1.2e150), (0.75 * 2.0 ** -500, -2.0 ** -500, 2.0 ** -501),
+                                     (1.0, 1e-300, -5e-324))]
+
+
+def test_the_generated_unit_direction_is_the_cores_on_awkward_inputs(lib):
+    """ah_unit_direction (the native plant's held Sun, ah_hold_sun) against the core's unit_direction:
+    within 2 eps of each component (C multiplies by 1/|s|, the core divides: an ulp or so apart) plus
+    two denormal quanta (a denormal result is on that grid)."""
+    quantum = np.nextafter(0.0, 1.0)
+    for s in AWKWARD_SUN:
+        HeldSun(s, 1.0)                                      # accepted by the core's check
+        got = np.empty(3)
+        lib.ah_unit_direction(_p(s), L.pointer(got))
+        want = np.array(unit_direction(s.tolist()))
+        assert np.all(np.abs(got - want) <= 2 * np.finfo(float).eps * np.abs(want) + 2 * quantum), (s, got - want)
+    ordinary = np.empty(3)
+    lib.ah_unit_direction(_p(AWKWARD_SUN[0]), L.pointer(ordinary))
+    scaled = np.empty(3)
+    lib.ah_unit_direction(_p(AWKWARD_SUN[4]), L.pointer(scaled))
+    assert np.array_equal(scaled, ordinary)                  # a power of two: exact
 
 
 def _triad(z: np.ndarray) -> np.ndarray:

@@ -18,6 +18,8 @@ The generated functions (``c/ah_forces.[ch]``, :func:`functions`):
   Sun given (``sun`` = s_A, d: the FMUs' Sun input); ``ah_environment_sun_jacobian``, its Jacobian
   by the plant FMU's Sun inputs as they come (s_A normalised by
   :func:`~asteroid_hover.core.environment.plant.unit_direction`, as :meth:`.HeldSun.set`);
+* ``ah_unit_direction``: that normalisation itself, the Sun input the native plant FMU holds
+  (``ah_hold_sun`` in ``c/ah_fmu.c``);
 * ``ah_rhs_forced``: eq 9 with it (:meth:`.ForcedModel._eq9_sun`);
 * ``ah_environment_setup``: the data ``env`` of the native plant FMU's parameters (:data:`ENV_PARAMETERS`,
   the names of the ``[sun]``, ``[srp]``, ``[tide]``, ``[shadow]`` keys) and omega_T: the Ephemeris set-up
@@ -148,6 +150,9 @@ def functions() -> list[Function]:
                  "core.environment.plant.unit_direction, as HeldSun.set), row-major 6 x 4.",
                  (K, E, "const double sun[4]", "const double z[18]"),
                  tuple(sp.diff(w, v) for w in held for v in sun)),
+        Function("ah_unit_direction", "s / |s|: the Sun input's direction as the plant holds it "
+                 "(core.environment.plant.unit_direction, as HeldSun.set).", ("const double s[3]",),
+                 unit_direction(_vec("s", 3), SYM)),
         Function("ah_rhs_forced", "Eq 9 with the environment (tide and SRP), the Sun given, the control u.",
                  (K, E, "const double sun[4]", "const double z[18]", "const double u[6]"),
                  plant._eq9_sun(s_A, d, z, u, SYM)),

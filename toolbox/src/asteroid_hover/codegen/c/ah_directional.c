@@ -41,22 +41,13 @@ static const char *name_of(unsigned vr)
     return vr < AH_NV ? ah_variables[vr].name : (vr == AH_NV ? "time" : "an unknown value reference");
 }
 
-#ifdef AH_PLANT
-/* The index of a plant variable among the Sun inputs (ah_sun_input_names), or -1. */
-static int sun_input(unsigned vr)
-{
-    for (int k = 0; k < NSUN; k++) if (vr < AH_NV && strcmp(ah_variables[vr].name, ah_sun_input_names[k]) == 0) return k;
-    return -1;
-}
-#endif
-
 /* The column of a known in the rows below, or -1. */
 static int column(const AhInstance *in, unsigned vr)
 {
     int i = position(in->vr_z, NZ, vr);
 #ifdef AH_PLANT
     if (i < 0 && (i = position(in->vr_u, NU, vr)) >= 0) i += NZ;
-    if (i < 0 && (i = sun_input(vr)) >= 0) i += NZ + NU;
+    if (i < 0 && (i = position(in->vr_sun, NSUN, vr)) >= 0) i += NZ + NU;
 #endif
     return i;
 }
@@ -102,11 +93,8 @@ static AhStatus partials(AhInstance *in, Partials *p)
     }
     memset(p->s, 0, sizeof p->s);
     if (pl->forced && pl->sun_input) {   /* der(z) reads the Sun inputs (held: valid, ah_hold_sun) */
-        double sun_in[NSUN] = {0.0, 0.0, 0.0, 0.0};
-        for (int vr = 0; vr < AH_NV; vr++) {
-            int k = sun_input((unsigned)vr);
-            if (k >= 0) sun_in[k] = in->s.v[vr];
-        }
+        double sun_in[NSUN];
+        for (int k = 0; k < NSUN; k++) sun_in[k] = in->s.v[in->vr_sun[k]];
         ah_plant_sun_jacobian(pl, pl->z, sun_in, p->s);
     }
     ah_plant_rhs_jacobian(pl, in->s.time, pl->z, p->a);

@@ -95,6 +95,7 @@ AhInstance *ah_new(const char *name, AhLogger log, void *host, int logging_on, i
     }
     for (int i = 0; i < 6; i++) in->vr_u[i] = vr_of(ah_input_names[i]);
     for (int i = 0; i < 10; i++) in->vr_derived[i] = vr_of(ah_derived_names[i]);
+    for (int i = 0; i < 4; i++) in->vr_sun[i] = vr_of(ah_sun_input_names[i]);
     for (int i = 0; i < 7; i++) in->vr_out[i] = vr_of(ah_controller_output_names[i]);
     snprintf(in->name, sizeof in->name, "%s", name ? name : "");
     in->log = log;
@@ -257,15 +258,16 @@ static void environment(const AhInstance *in, AhPlant *pl)
     pl->sun_input = value_of(in, "sun.source") == 1.0;
 }
 
-/* With sun.source = 1, the Sun inputs (ah_sun_input_names: core.fmu_parameters.SUN_INPUT_NAMES) into the
- * plant's held Sun, as core.environment.plant.HeldSun.set (normalised; its messages): 0, or -1 with msg (ah_fmu.h). */
+/* With sun.source = 1, the Sun inputs (vr_sun: core.fmu_parameters.SUN_INPUT_NAMES) into the plant's held
+ * Sun, as core.environment.plant.HeldSun.set: its checks and messages, the direction normalised by the
+ * generated ah_unit_direction.  0, or -1 with msg (ah_fmu.h). */
 int ah_hold_sun(AhInstance *in, char *msg, size_t len)
 {
     AhPlant *pl = &in->s.pl;
     if (!pl->sun_input) return 0;
     double x[4];
-    for (int i = 0; i < 4; i++) x[i] = value_of(in, ah_sun_input_names[i]);
-    double n = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+    for (int i = 0; i < 4; i++) x[i] = in->s.v[in->vr_sun[i]];
+    double n = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);   /* HeldSun.set's check, not the normalisation */
     if (!(isfinite(n) && n > 0.0)) {
         char r[3][64];
         for (int i = 0; i < 3; i++) ah_repr(x[i], r[i], sizeof r[i]);
@@ -278,7 +280,7 @@ int ah_hold_sun(AhInstance *in, char *msg, size_t len)
         snprintf(msg, len, "sun_distance: must be finite and > 0, got %s", r);
         return -1;
     }
-    for (int i = 0; i < 3; i++) pl->sun[i] = x[i] / n;
+    ah_unit_direction(x, pl->sun);
     pl->sun[3] = x[3];
     return 0;
 }

@@ -47,9 +47,9 @@ typedef struct {
 typedef struct {
     char name[256];
     /* value references resolved once by name (-1: absent): the states (plant outputs or
-     * controller inputs), the plant's inputs, derived outputs and derivatives, the
-     * controller's outputs */
-    int vr_z[18], vr_u[6], vr_derived[10], vr_der[18], vr_out[7];
+     * controller inputs), the plant's inputs, derived outputs and derivatives, its Sun inputs
+     * (ah_sun_input_names), the controller's outputs */
+    int vr_z[18], vr_u[6], vr_derived[10], vr_der[18], vr_sun[4], vr_out[7];
     AhLogger log;
     void *host;
     int logging_on;

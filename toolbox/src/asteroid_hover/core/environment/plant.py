@@ -51,8 +51,9 @@ def environment_row(tide_on: Any, srp_on: Any, shadow_on: Any, cr_area: Any, flu
 
 
 def unit_direction(s: Sequence[Any], ops: Any = NUMERIC) -> tuple[Any, Any, Any]:
-    """s / |s| component-wise: the held Sun's direction (:meth:`HeldSun.set`).  The native plant FMU's
-    d der(z)/d sun_direction is traced through it (codegen/forces.py)."""
+    """s / |s| component-wise: the held Sun's direction (:meth:`HeldSun.set`).  The native plant FMU holds
+    its Sun input by the C generated from it (``ah_unit_direction``), and its d der(z)/d sun_direction is
+    traced through it (codegen/forces.py)."""
     n = ops.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
     return s[0] / n, s[1] / n, s[2] / n
 
