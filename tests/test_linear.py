@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import control as ct
 import numpy as np
@@ -14,9 +15,9 @@ from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    CASES, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
+    ALL_CASES, CASES, ROUNDOFF_REL, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
     controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
-    match_eigenvalues, plant_system, pumps_energy, scheme_rates, zoh_matrices,
+    match_eigenvalues, plant_system, pumps_energy, scheme_rates, spectrum_bounds, zoh_matrices,
 )
 from asteroid_hover.core.params import Dissipation, Shaping
 
@@ -725,3 +726,68 @@ def test_case_records_hold_their_loops(la):
     assert poles.size == 20 and match_eigenvalues(np.sort_complex(poles), r.eigenvalues_reduced)[0] < 1e-9
     d = r.controller.dissipation
     assert f"s^2 + {d.observer_l1:g} s + {d.observer_l2:g}" in r.note
+
+
+# ----------------------------------------------------------------- round nine (issue 29)
+def _weak_damping(cfg, factor):
+    """The paper's setup with the damping and robust laws' gains times ``factor``."""
+    d = cfg.dissipation
+    scaled = lambda gains: tuple(factor * g for g in gains)  # noqa: E731
+    weak = replace(cfg, dissipation=replace(d, robust_damping_w=scaled(d.robust_damping_w),
+                                            robust_damping_v=scaled(d.robust_damping_v)))
+    return LinearAnalysis(weak, damping=(scaled(d.damping_w), scaled(d.damping_v)))
+
+
+def test_weak_damping_is_asymptotically_stable_beyond_its_round_off_bounds(cfg):
+    """Gains of 1e-8 of the tuned ones damp every mode by ~1e-12 1/s: 1e-10 of the spectral radius,
+    far below a relative 1e-9 threshold but 400 times the eigenvalues' round-off bounds. The shift
+    is real, not round-off: to first order it is linear in the gains (the same at 1e-6, x 100),
+    and the verdict (damping and robust cases) is decided by the bounds."""
+    weak, weaker = _weak_damping(cfg, 1e-6), _weak_damping(cfg, 1e-8)
+    for case in ("damping", "robust"):
+        c, c2 = weak.case(case), weaker.case(case)
+        radius = np.max(np.abs(c2.eigenvalues_reduced))
+        assert c2.max_real_part == pytest.approx(1e-2 * c.max_real_part, rel=0.05)
+        assert -c2.max_real_part < 1e-9 * radius
+        assert -c2.max_real_part > 100 * c2.axis_bound
+        assert c2.linear_verdict == "asymptotically stable" == c.linear_verdict
+
+
+@pytest.mark.parametrize("case", CASES + ("robust",))
+def test_axis_bound_does_not_depend_on_the_states_units(la, case):
+    """The round-off bound of the deciding eigenvalue is a property of the loop, not of its units:
+    from A_reduced as stored (SI units) it is the case's bound, computed in the scaled states, up
+    to the balancing's powers of two (a factor of 4; measured <= 3)."""
+    c = la.case(case)
+    w, bounds = spectrum_bounds(c.A_reduced, la.entry_accuracy)
+    np.testing.assert_allclose(np.sort(w.real), np.sort(c.eigenvalues_reduced.real),
+                               atol=1e-9 * np.max(np.abs(w)))
+    si = float(bounds[int(np.argmax(w.real / bounds))])
+    assert si / 4 < c.axis_bound < 4 * si
+
+
+def test_a_case_with_nothing_to_note_has_an_empty_note(la):
+    """The record's note is text: empty for the uncontrolled, shaping and damping loops (the CLI
+    prints a note when there is one)."""
+    out = la.summary(steps=(1.0,))
+    for case in ALL_CASES:
+        assert isinstance(out[case]["note"], str)
+    assert [case for case in ALL_CASES if out[case]["note"]] == ["full", "lqr", "robust"]
+
+
+def test_sampled_rows_are_judged_at_the_linearisations_accuracy(cfg, la):
+    """At a step where ZOH's growth is within the round-off bound at the linearisation's entry
+    accuracy (9.1e-15) but beyond it at 64 u (7.1e-15), the table's row does not claim pumping,
+    as ``pumps_energy`` (the co-simulation's warning) does not."""
+    c = la.case("shaping")
+
+    def threshold(h):   # the entry accuracy below which the loop counts as pumping at step h
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, "zoh", rel=1.0)
+        return min(np.max(r["rates"] / r["rate_bounds"]), np.max(r["added_rates"] / r["rate_bounds"]))
+
+    target, h = np.sqrt(ROUNDOFF_REL * la.entry_accuracy), 5e-5
+    for _ in range(3):   # the threshold grows as h^2 (growth ~ h, bound ~ 1/h)
+        h *= np.sqrt(target / threshold(h))
+    assert ROUNDOFF_REL < threshold(h) <= la.entry_accuracy
+    (row,) = la.sampled_rows(steps=(h,), schemes=("zoh",))
+    assert row.pumps_energy is pumps_energy(cfg, "zoh", h, analysis=la)["pumps"] is False
