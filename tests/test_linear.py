@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import control as ct
 import numpy as np
+from scipy.linalg import expm, solve_continuous_are
 from scipy.optimize import linear_sum_assignment
 import pytest
 
@@ -15,9 +16,10 @@ from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    ALL_CASES, CASES, ROUNDOFF_REL, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
-    controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
-    match_eigenvalues, plant_system, pumps_energy, scheme_rates, spectrum_bounds, zoh_matrices,
+    ALL_CASES, CASES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum,
+    closed_loop_system, controller_jacobian, controller_system, cross_check, discrete_map, dissipation_fd_study,
+    linearize_closed_loop, lqr_design, match_eigenvalues, plant_system, pumps_energy, scheme_rates,
+    spectrum_bounds, zoh_matrices,
 )
 from asteroid_hover.core.params import Dissipation, Shaping
 
@@ -791,3 +793,51 @@ def test_sampled_rows_are_judged_at_the_linearisations_accuracy(cfg, la):
     assert ROUNDOFF_REL < threshold(h) <= la.entry_accuracy
     (row,) = la.sampled_rows(steps=(h,), schemes=("zoh",))
     assert row.pumps_energy is pumps_energy(cfg, "zoh", h, analysis=la)["pumps"] is False
+
+
+def test_lqr_gain_solves_its_riccati_equation_with_brysons_weights(la):
+    """K_r = R^-1 B^T P with P the stabilising solution of A^T P + P A - P B R^-1 B^T P + Q = 0
+    (scipy's CARE solver, in SI units), Q and R by Bryson's rule from the documented maxima
+    (1e-4 rad/s of each I_k, 0.1 deg, 1 m, 1 mm/s of m; 1 N m, 0.1 N); a larger position maximum
+    changes only the position weights."""
+    K, Q, R = lqr_design(la.model, la.z_e)
+    m, inertia = la.model.m, la.model.inertia
+    xmax = np.r_[inertia * 1e-4, [np.deg2rad(0.1)] * 3, [1.0] * 3, [m * 1e-3] * 3]
+    np.testing.assert_allclose(np.diag(Q), xmax**-2.0, rtol=1e-14)
+    np.testing.assert_allclose(np.diag(R), np.r_[[1.0] * 3, [0.1] * 3] ** -2.0, rtol=1e-14)
+    assert np.count_nonzero(Q - np.diag(np.diag(Q))) == 0 == np.count_nonzero(R - np.diag(np.diag(R)))
+    P = solve_continuous_are(la.Ar, la.Br, Q, R)
+    np.testing.assert_allclose(K, np.linalg.solve(R, la.Br.T @ P), rtol=1e-6, atol=1e-9 * np.abs(K).max())
+    np.testing.assert_array_equal(la.lqr_gain, K)
+    K2, Q2, R2 = lqr_design(la.model, la.z_e, state_max={"dR": 2.0}, input_max={"F": 0.2})
+    np.testing.assert_allclose(np.diag(Q2) / np.diag(Q), [1.0] * 6 + [0.25] * 3 + [1.0] * 3, rtol=1e-14)
+    np.testing.assert_allclose(np.diag(R2) / np.diag(R), [1.0] * 3 + [0.25] * 3, rtol=1e-14)
+    assert not np.allclose(K2, K)
+
+
+@pytest.mark.parametrize("scheme", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
+def test_discrete_map_is_one_exchange_of_its_scheme(la, scheme):
+    """M (scaled states xi / REDUCED_SCALE) against one exchange written from the scheme's
+    definition in SI units, the plant advanced over h with its input held: the exponential of the
+    augmented matrix [[A, B], [0, 0]] h (scipy's expm)."""
+    c, h = la.case("damping"), 2.0
+    Ar, Br, Kr = la.Ar, la.Br, c.K_reduced
+    E = expm(np.block([[Ar, Br], [np.zeros((6, 18))]]) * h)
+
+    def plant(xi, u):
+        return E[:12, :12] @ xi + E[:12, 12:] @ u
+
+    rng = np.random.default_rng(7)
+    xi, u_old = REDUCED_SCALE * rng.standard_normal(12), rng.standard_normal(6)
+    M = discrete_map(Ar, Br, Kr, h, scheme)
+    if scheme == "zoh-jacobi":      # the plant holds the previous exchange's output
+        new = np.r_[plant(xi, u_old), Kr @ xi]
+        got = M @ np.r_[xi / REDUCED_SCALE, u_old]
+        got[:12] *= REDUCED_SCALE
+    else:
+        u = Kr @ xi
+        if scheme == "predictor-corrector":
+            u = 0.5 * (u + Kr @ plant(xi, u))
+        new = plant(xi, u)
+        got = REDUCED_SCALE * (M @ (xi / REDUCED_SCALE))
+    np.testing.assert_allclose(got, new, rtol=1e-9, atol=1e-9 * np.abs(new).max())
