@@ -841,3 +841,22 @@ def test_discrete_map_is_one_exchange_of_its_scheme(la, scheme):
         new = plant(xi, u)
         got = REDUCED_SCALE * (M @ (xi / REDUCED_SCALE))
     np.testing.assert_allclose(got, new, rtol=1e-9, atol=1e-9 * np.abs(new).max())
+
+
+def test_a_step_whose_map_overflows_grows_without_bound(la):
+    """At h = 1e7 s the uncontrolled loop's e^{A h} (Re s = 3.4e-4 1/s) overflows: every rate is
+    reported infinite (no eigenvalue to match), the continuous spectrum is kept, and the loop pumps
+    energy, grows and is not faithful."""
+    c = la.case("uncontrolled")
+    with np.errstate(all="ignore"):   # expm overflows
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, 1e7, "zoh-gauss-seidel")
+        w = pumps_energy(la.config, "gauss-seidel", 1e7, case="uncontrolled", analysis=la)
+    assert r["scheme"] == "zoh" and r["step"] == 1e7
+    assert r["max_growth_rate"] == r["max_added_rate"] == r["spectral_radius"] == np.inf
+    assert np.isnan(r["min_added_rate"])
+    for key in ("added_rates", "rates"):
+        np.testing.assert_array_equal(r[key], np.full(12, np.inf))
+    np.testing.assert_array_equal(r["rate_bounds"], np.zeros(12))
+    np.testing.assert_array_equal(np.sort_complex(r["continuous"]), np.sort_complex(c.eigenvalues_reduced))
+    assert r["discrete"].shape == (12,) and np.all(np.isnan(r["discrete"]))
+    assert w["pumps"] and w["unstable"] and not w["faithful"] and w["e_folding_s"] == 0.0
