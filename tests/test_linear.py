@@ -709,7 +709,7 @@ def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):
 
 
 def test_case_records_hold_their_loops(la):
-    """What a case stores is its loop: A_full is the analytic closed loop (the robust one on [z, x]),
+    """What a case stores is its loop: its controller's Jacobian is K_full; A_full is the analytic closed loop (the robust one on [z, x]),
     A_full = A + G K_full on the plant's rows, K_reduced = K_full on the tangent basis V; the robust
     case's damp() gives its 20 reduced poles (its own state scales), its axis bound is a finite
     positive round-off bound, its note names its observer gains; only the uncontrolled and the
@@ -723,6 +723,8 @@ def test_case_records_hold_their_loops(la):
         np.testing.assert_array_equal(c.K_reduced[:, 12:], c.K_full[:, 18:])
         assert 0.0 < c.axis_bound < np.inf
         assert c.dissipative == (case not in ("uncontrolled", "shaping"))
+        if case != "robust":   # the controller stored is the one linearised
+            np.testing.assert_array_equal(controller_jacobian(c.controller, la.z_e), c.K_full)
     r = la.case("robust")
     wn, zeta, poles = r.damp()
     assert poles.size == 20 and match_eigenvalues(np.sort_complex(poles), r.eigenvalues_reduced)[0] < 1e-9

@@ -37,7 +37,8 @@ TESTS: dict[str, list[str]] = {
     "core/controllers.py": ["tests/test_controllers.py", "tests/test_robust.py"],
     "analysis/energy_casimir.py": ["tests/test_energy_casimir.py"],
     "analysis/definiteness.py": ["tests/test_energy_casimir.py"],
-    "analysis/linear.py": ["tests/test_linear.py"],
+    # the energy-Casimir tests that analyse a case (the undecided boundary) are run too
+    "analysis/linear.py": ["tests/test_linear.py", "tests/test_energy_casimir.py"],
     # the Python master against the C one (bit for bit) and the in-process sampled runs; the FMU tests
     # would build the FMUs once per mutant
     "coupling.py": ["tests/test_coupling.py", "tests/test_compiled.py", "tests/test_simulate.py", "tests/test_cosim.py",
