@@ -476,7 +476,8 @@ def test_a_case_on_the_boundary_is_undecided(cfg, model, eq, offset) -> None:
     c = la.case("shaping")
     assert c.certificate == EC_UNDECIDED
     assert c.linear_verdict == "spectrally stable (marginal)" and c.verdict[0] == "undecided"
-    assert c.agreement and c.outcome == f"consistent: {c.linear_verdict}; energy-Casimir {EC_UNDECIDED}"
+    for r in (c, la.case("robust")):   # the robust loop's certificate is the shaping's
+        assert r.agreement and r.outcome == f"consistent: {r.linear_verdict}; energy-Casimir {EC_UNDECIDED}"
 
 
 @pytest.mark.parametrize("offset, status", [(1e-12, EC_CERTIFIED), (-1e-12, EC_NOT_CERTIFIED)])
