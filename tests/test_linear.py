@@ -862,3 +862,65 @@ def test_a_step_whose_map_overflows_grows_without_bound(la):
     np.testing.assert_array_equal(np.sort_complex(r["continuous"]), np.sort_complex(c.eigenvalues_reduced))
     assert r["discrete"].shape == (12,) and np.all(np.isnan(r["discrete"]))
     assert w["pumps"] and w["unstable"] and not w["faithful"] and w["e_folding_s"] == 0.0
+
+
+@pytest.mark.parametrize("scheme, h", [("zoh", 0.5), ("predictor-corrector", 5.0), ("zoh-jacobi", 0.5)])
+def test_scheme_rates_are_the_maps_eigenvalues_against_the_loops(la, scheme, h):
+    """The discrete eigenvalues are the map's (numpy), each paired with the continuous s whose
+    exp(s h) it approximates (the assignment closest in total); rates, added rates, their extremes and the
+    spectral radius are what they are defined to be; the rate bounds scale with the entries' accuracy
+    down to 64 u (ROUNDOFF_REL); control's ZOH and the direct exponential give the same rates."""
+    c = la.case("damping")
+    args = (c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme)
+    r = scheme_rates(*args, rel=la.entry_accuracy)
+    n = 18 if scheme == "zoh-jacobi" else 12
+    lam = np.linalg.eigvals(discrete_map(la.Ar, la.Br, c.K_reduced, h, scheme))
+    assert r["discrete"].shape == r["continuous"].shape == (12,)
+    assert match_eigenvalues(r["discrete"], lam)[0] < 1e-9 and lam.size == n
+    np.testing.assert_allclose(np.sort_complex(r["continuous"]), np.sort_complex(c.eigenvalues_reduced), rtol=1e-12)
+    cost = np.abs(r["discrete"][:, None] - np.exp(r["continuous"][None, :] * h))
+    rows, cols = linear_sum_assignment(cost)   # no pairing is closer in total than the one returned
+    assert np.sum(np.diag(cost)) == pytest.approx(cost[rows, cols].sum(), rel=1e-12)
+    np.testing.assert_allclose(r["rates"], np.log(np.abs(r["discrete"])) / h, rtol=1e-12)
+    np.testing.assert_allclose(r["added_rates"], r["rates"] - r["continuous"].real, rtol=1e-12, atol=1e-20)
+    assert r["max_added_rate"] == np.max(r["added_rates"]) and r["min_added_rate"] == np.min(r["added_rates"])
+    assert r["max_growth_rate"] == np.max(r["rates"]) and r["step"] == h and r["scheme"] == scheme
+    assert r["spectral_radius"] == pytest.approx(np.max(np.abs(lam[np.abs(lam) > 1e-12])), rel=1e-12)
+    assert np.all(r["rate_bounds"] > 0)
+    coarse = scheme_rates(*args, rel=1e-6)["rate_bounds"]
+    np.testing.assert_allclose(coarse / r["rate_bounds"], 1e-6 / la.entry_accuracy, rtol=1e-6)
+    np.testing.assert_allclose(scheme_rates(*args, rel=1e-20)["rate_bounds"] / r["rate_bounds"],
+                               ROUNDOFF_REL / la.entry_accuracy, rtol=1e-6)
+    direct = scheme_rates(*args, use_control=False, rel=la.entry_accuracy)
+    np.testing.assert_allclose(direct["rates"], r["rates"], rtol=1e-6, atol=1e-6 * np.max(np.abs(r["rates"])))
+
+
+def test_max_faithful_step_is_the_last_faithful_step_to_its_precision(la):
+    """The step returned keeps the amplitude error within the tolerance, and is within 0.1 % of the
+    step where it reaches it (the error grows like a power of h); a tolerance nothing reaches gives
+    h_max, one that h_min already exceeds gives 0."""
+    from asteroid_hover.analysis.linear import amplitude_error, max_faithful_step
+
+    c = la.case("shaping")
+    loop = (c.A_reduced, la.Ar, la.Br, c.K_reduced)
+    h = max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5)
+    r = scheme_rates(*loop, h, "zoh", use_control=False)
+    assert 0.5 / 1.01 <= amplitude_error(r["continuous"], r["added_rates"], 1e4) <= 0.5
+    assert max_faithful_step(*loop, "zoh", tolerance=1e30, h_min=1e-3, h_max=0.1) == 0.1
+    assert max_faithful_step(*loop, "zoh", tolerance=0.0, h_min=1e-3) == 0.0
+
+
+def test_pumps_energy_is_the_rows_verdict_with_its_growth(cfg, la):
+    """The co-simulation's warning agrees with the table's row (growth, added rate, pumps, faithful)
+    at the linearisation's accuracy, takes the co-simulation's scheme names, and builds the
+    analysis itself when none is given; e_folding_s is 1 / growth rate, inf for a loop that decays."""
+    w = pumps_energy(cfg, "zoh-gauss-seidel", 2.0, analysis=la, horizon=1e4)
+    (row,) = la.sampled_rows(steps=(2.0,), schemes=("zoh",), horizon=1e4)
+    assert w == dict(scheme="zoh", step=2.0, case="shaping", pumps=row.pumps_energy, unstable=True,
+                     max_growth_rate=row.max_growth_rate, max_added_rate=row.max_added_rate,
+                     e_folding_s=1.0 / row.max_growth_rate, faithful=row.faithful, horizon=1e4)
+    assert w["pumps"] and not w["faithful"]
+    assert pumps_energy(cfg, "zoh", 2.0, horizon=1e4) == w
+    quiet = pumps_energy(cfg, "pc", 1.0, case="damping", analysis=la)
+    assert not quiet["unstable"] and quiet["e_folding_s"] == np.inf and quiet["faithful"]
+    assert quiet["scheme"] == "predictor-corrector" and quiet["horizon"] == 2e5
