@@ -734,10 +734,11 @@ def test_case_records_hold_their_loops(la):
 
 # ----------------------------------------------------------------- round nine (issue 29)
 def _weak_damping(cfg, factor):
-    """The paper's setup with the damping and robust laws' gains times ``factor``."""
+    """The paper's setup with the robust law's gains times ``factor`` and the config's law the
+    damping one, and the damping case's gains times ``factor`` given as the override."""
     d = cfg.dissipation
     scaled = lambda gains: tuple(factor * g for g in gains)  # noqa: E731
-    weak = replace(cfg, dissipation=replace(d, robust_damping_w=scaled(d.robust_damping_w),
+    weak = replace(cfg, dissipation=replace(d, law="damping", robust_damping_w=scaled(d.robust_damping_w),
                                             robust_damping_v=scaled(d.robust_damping_v)))
     return LinearAnalysis(weak, damping=(scaled(d.damping_w), scaled(d.damping_v)))
 
@@ -746,7 +747,8 @@ def test_weak_damping_is_asymptotically_stable_beyond_its_round_off_bounds(cfg):
     """Gains of 1e-8 of the tuned ones damp every mode by ~1e-12 1/s: 1e-10 of the spectral radius,
     far below a relative 1e-9 threshold but 400 times the eigenvalues' round-off bounds. The shift
     is real, not round-off: to first order it is linear in the gains (the same at 1e-6, x 100),
-    and the verdict (damping and robust cases) is decided by the bounds."""
+    and the verdict (damping and robust cases) is decided by the bounds. The damping override is
+    the loop of a config with those gains; the full case is the paper's law whatever the config's."""
     weak, weaker = _weak_damping(cfg, 1e-6), _weak_damping(cfg, 1e-8)
     for case in ("damping", "robust"):
         c, c2 = weak.case(case), weaker.case(case)
@@ -755,6 +757,13 @@ def test_weak_damping_is_asymptotically_stable_beyond_its_round_off_bounds(cfg):
         assert -c2.max_real_part < 1e-9 * radius
         assert -c2.max_real_part > 100 * c2.axis_bound
         assert c2.linear_verdict == "asymptotically stable" == c.linear_verdict
+    w, v = weaker.damping
+    configured = LinearAnalysis(replace(weaker.config, dissipation=replace(weaker.config.dissipation,
+                                                                           damping_w=w, damping_v=v)))
+    np.testing.assert_array_equal(weaker.case("damping").A_full, configured.case("damping").A_full)
+    shaping = weaker.case("shaping").A_full
+    np.testing.assert_array_equal(weaker.case("full").A_full, shaping)
+    assert not np.array_equal(shaping, weaker.case("damping").A_full)
 
 
 @pytest.mark.parametrize("case", CASES + ("robust",))
