@@ -933,3 +933,8 @@ def test_pumps_energy_is_the_rows_verdict_with_its_growth(cfg, la):
     quiet = pumps_energy(cfg, "pc", 1.0, case="damping", analysis=la)
     assert not quiet["unstable"] and quiet["e_folding_s"] == np.inf and quiet["faithful"]
     assert quiet["scheme"] == "predictor-corrector" and quiet["horizon"] == 2e5
+
+
+def test_an_unknown_case_is_refused_naming_the_field_and_the_cases(la):
+    with pytest.raises(ValueError, match=r"^case: must be one of \('uncontrolled', .*'robust'\), got 'nope'$"):
+        la.case("nope")
