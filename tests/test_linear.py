@@ -938,3 +938,25 @@ def test_pumps_energy_is_the_rows_verdict_with_its_growth(cfg, la):
 def test_an_unknown_case_is_refused_naming_the_field_and_the_cases(la):
     with pytest.raises(ValueError, match=r"^case: must be one of \('uncontrolled', .*'robust'\), got 'nope'$"):
         la.case("nope")
+
+
+def test_dissipation_fd_study_differences_the_paper_law_less_the_shaping_law(la):
+    """Each record's dissipation norm is the scaled norm of a central difference of the paper's law
+    less the shaping law (a second path, not through ``dissipation_control``), at t = 0 and at
+    t = 2e4 s (eta13 x 1.6^2, and the term is linear in eta13); the shaping norm is that of the
+    shaping law's central difference (its Jacobian's, to the difference's O(step^2))."""
+    paper, shaping = la.controller("full"), la.controller("shaping")
+    steps = (1e-3, 1e-4)
+    sh = np.linalg.norm(_central_fd(shaping.control, 0.0, la.z_e, step=1e-6) * STATE_SCALE)
+    norms = {}
+    for t in (0.0, 2e4):
+        study = dissipation_fd_study(la, steps=steps, t=t) if t else dissipation_fd_study(la, steps=steps)
+        assert [sorted(r) for r in study] == [["dissipation_norm", "shaping_norm", "step"]] * 2
+        assert [r["step"] for r in study] == list(steps)
+        for r in study:
+            fd = _central_fd(lambda tt, zz: paper.control(tt, zz) - shaping.control(tt, zz), t, la.z_e,
+                             step=r["step"])
+            assert r["dissipation_norm"] == pytest.approx(np.linalg.norm(fd * STATE_SCALE), rel=1e-6)
+            assert r["shaping_norm"] == pytest.approx(sh, rel=1e-6)
+        norms[t] = study[0]["dissipation_norm"]
+    assert norms[2e4] / norms[0.0] == pytest.approx(1.6**2, rel=1e-6)
