@@ -906,8 +906,8 @@ def test_scheme_rates_are_the_maps_eigenvalues_against_the_loops(la, scheme, h):
 
 def test_max_faithful_step_is_the_last_faithful_step_to_its_precision(la):
     """The step returned keeps the amplitude error within the tolerance, and is within 0.1 % of the
-    step where it reaches it (the error grows like a power of h); a tolerance nothing reaches gives
-    h_max, one that h_min already exceeds gives 0."""
+    step where it reaches it (the error grows like a power of h); h_max is returned when every step
+    up to it is faithful (steps beyond it are not searched), 0 when h_min already is not."""
     from asteroid_hover.analysis.linear import amplitude_error, max_faithful_step
 
     c = la.case("shaping")
@@ -915,7 +915,7 @@ def test_max_faithful_step_is_the_last_faithful_step_to_its_precision(la):
     h = max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5)
     r = scheme_rates(*loop, h, "zoh", use_control=False)
     assert 0.5 / 1.01 <= amplitude_error(r["continuous"], r["added_rates"], 1e4) <= 0.5
-    assert max_faithful_step(*loop, "zoh", tolerance=1e30, h_min=1e-3, h_max=0.1) == 0.1
+    assert max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5, h_min=1e-3, h_max=h / 1.5) == h / 1.5
     assert max_faithful_step(*loop, "zoh", tolerance=0.0, h_min=1e-3) == 0.0
 
 
@@ -960,3 +960,19 @@ def test_dissipation_fd_study_differences_the_paper_law_less_the_shaping_law(la)
             assert r["shaping_norm"] == pytest.approx(sh, rel=1e-6)
         norms[t] = study[0]["dissipation_norm"]
     assert norms[2e4] / norms[0.0] == pytest.approx(1.6**2, rel=1e-6)
+
+
+@pytest.mark.parametrize("scheme", ["zoh", "predictor-corrector"])
+def test_a_rows_fastest_mode_and_numerical_damping(la, scheme):
+    """A row's fastest-mode rate is that of the continuous mode of largest |s| (ZOH on the undamped
+    loop: the mode that pumps most, w^2 h / 4), its minimum added rate the most negative one."""
+    c = la.case("shaping")
+    w = np.max(np.abs(c.eigenvalues_reduced))
+    for h in (1.0, 10.0):
+        (row,) = la.sampled_rows(steps=(h,), schemes=(scheme,))
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme, rel=la.entry_accuracy)
+        fastest = np.abs(r["continuous"]) == np.max(np.abs(r["continuous"]))
+        assert row.fastest_mode_added_rate in r["added_rates"][fastest]
+        assert row.min_added_rate == np.min(r["added_rates"]) < row.max_added_rate
+        if scheme == "zoh":
+            assert row.fastest_mode_added_rate == pytest.approx(w * w * h / 4.0, rel=0.1)
