@@ -916,6 +916,9 @@ def test_max_faithful_step_is_the_last_faithful_step_to_its_precision(la):
     r = scheme_rates(*loop, h, "zoh", use_control=False)
     assert 0.5 / 1.01 <= amplitude_error(r["continuous"], r["added_rates"], 1e4) <= 0.5
     assert max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5, h_min=1e-3, h_max=h / 1.5) == h / 1.5
+    # from just below it, with the grid's second step already beyond: the same step
+    again = max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5, h_min=h / 1.01, h_max=1e4 * h)
+    assert h / 1.002 < again < h * 1.002
     assert max_faithful_step(*loop, "zoh", tolerance=0.0, h_min=1e-3) == 0.0
 
 
