@@ -355,7 +355,7 @@ def test_pumps_energy_helper(cfg, la):
     assert not pumps_energy(cfg, "predictor-corrector", 1.0, analysis=la)["pumps"]
     assert pumps_energy(cfg, "predictor-corrector", 100.0, analysis=la)["pumps"]   # omega h > pi-ish
     assert not pumps_energy(cfg, "predictor-corrector", 10.0, case="damping", analysis=la)["pumps"]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^scheme: must be one of \('zoh', 'predictor-corrector'\) .*got 'rk4'$"):
         scheme_rates(la.case("shaping").A_reduced, la.Ar, la.Br, la.case("shaping").K_reduced, 1.0, "rk4")
 
 
@@ -895,6 +895,9 @@ def test_scheme_rates_are_the_maps_eigenvalues_against_the_loops(la, scheme, h):
     assert r["max_added_rate"] == np.max(r["added_rates"]) and r["min_added_rate"] == np.min(r["added_rates"])
     assert r["max_growth_rate"] == np.max(r["rates"]) and r["step"] == h and r["scheme"] == scheme
     assert r["spectral_radius"] == pytest.approx(np.max(np.abs(lam[np.abs(lam) > 1e-12])), rel=1e-12)
+    w, b = spectrum_bounds(discrete_map(la.Ar, la.Br, c.K_reduced, h, scheme), la.entry_accuracy)
+    nearest = np.argmin(np.abs(r["discrete"][:, None] - w[None, :]), axis=1)  # |d lambda| / (|lambda| h)
+    np.testing.assert_allclose(r["rate_bounds"], b[nearest] / (np.abs(w[nearest]) * h), rtol=1e-6)
     assert np.all(r["rate_bounds"] > 0)
     coarse = scheme_rates(*args, rel=1e-6)["rate_bounds"]
     np.testing.assert_allclose(coarse / r["rate_bounds"], 1e-6 / la.entry_accuracy, rtol=1e-6)
