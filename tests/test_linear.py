@@ -982,3 +982,9 @@ def test_a_rows_fastest_mode_and_numerical_damping(la, scheme):
         assert row.min_added_rate == np.min(r["added_rates"]) < row.max_added_rate
         if scheme == "zoh":
             assert row.fastest_mode_added_rate == pytest.approx(w * w * h / 4.0, rel=0.1)
+    if scheme == "zoh":   # a loop whose map lists another mode first (Jacobi, 10 s: 8.4e-3 vs 5.0e-3 1/s)
+        c = la.case("damping")
+        (row,) = la.sampled_rows(steps=(10.0,), case="damping", schemes=("zoh-jacobi",))
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, 10.0, "zoh-jacobi", rel=la.entry_accuracy)
+        fastest = np.abs(r["continuous"]) == np.max(np.abs(r["continuous"]))
+        assert row.fastest_mode_added_rate in r["added_rates"][fastest]
