@@ -709,11 +709,12 @@ def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):
 
 
 def test_case_records_hold_their_loops(la):
-    """What a case stores is its loop: its controller's Jacobian is K_full; A_full is the analytic closed loop (the robust one on [z, x]),
-    A_full = A + G K_full on the plant's rows, K_reduced = K_full on the tangent basis V; the robust
-    case's damp() gives its 20 reduced poles (its own state scales), its axis bound is a finite
-    positive round-off bound, its note names its observer gains; only the uncontrolled and the
-    shaping-only loops are not dissipative."""
+    """What a case stores is its loop: its controller's Jacobian is K_full (the laws without states);
+    A_full is the analytic closed loop (the robust one on [z, x]), A_full = A + G K_full on the
+    plant's rows, K_reduced = K_full on the tangent basis V; the robust case's damp() gives its 20
+    reduced poles (its own state scales), its axis bound is a finite positive round-off bound, its
+    note names its observer gains; only the uncontrolled and the shaping-only loops are not
+    dissipative."""
     A, G = la.model.jacobian(la.z_e)
     for case in CASES + ("robust",):
         c = la.case(case)
