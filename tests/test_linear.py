@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import control as ct
 import numpy as np
+from scipy.linalg import expm, solve_continuous_are
 from scipy.optimize import linear_sum_assignment
 import pytest
 
@@ -14,9 +16,10 @@ from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    CASES, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum, closed_loop_system,
-    controller_jacobian, controller_system, cross_check, dissipation_fd_study, linearize_closed_loop,
-    match_eigenvalues, plant_system, pumps_energy, scheme_rates, zoh_matrices,
+    ALL_CASES, CASES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum,
+    closed_loop_system, controller_jacobian, controller_system, cross_check, discrete_map, dissipation_fd_study,
+    linearize_closed_loop, lqr_design, match_eigenvalues, plant_system, pumps_energy, scheme_rates,
+    spectrum_bounds, zoh_matrices,
 )
 from asteroid_hover.core.params import Dissipation, Shaping
 
@@ -352,7 +355,7 @@ def test_pumps_energy_helper(cfg, la):
     assert not pumps_energy(cfg, "predictor-corrector", 1.0, analysis=la)["pumps"]
     assert pumps_energy(cfg, "predictor-corrector", 100.0, analysis=la)["pumps"]   # omega h > pi-ish
     assert not pumps_energy(cfg, "predictor-corrector", 10.0, case="damping", analysis=la)["pumps"]
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=r"^scheme: must be one of \('zoh', 'predictor-corrector'\) .*got 'rk4'$"):
         scheme_rates(la.case("shaping").A_reduced, la.Ar, la.Br, la.case("shaping").K_reduced, 1.0, "rk4")
 
 
@@ -706,11 +709,12 @@ def test_sampled_rows_name_their_case_and_the_faithful_step_its_tolerance(la):
 
 
 def test_case_records_hold_their_loops(la):
-    """What a case stores is its loop: A_full is the analytic closed loop (the robust one on [z, x]),
-    A_full = A + G K_full on the plant's rows, K_reduced = K_full on the tangent basis V; the robust
-    case's damp() gives its 20 reduced poles (its own state scales), its axis bound is a finite
-    positive round-off bound, its note names its observer gains; only the uncontrolled and the
-    shaping-only loops are not dissipative."""
+    """What a case stores is its loop: its controller's Jacobian is K_full (the laws without states);
+    A_full is the analytic closed loop (the robust one on [z, x]), A_full = A + G K_full on the
+    plant's rows, K_reduced = K_full on the tangent basis V; the robust case's damp() gives its 20
+    reduced poles (its own state scales), its axis bound is a finite positive round-off bound, its
+    note names its observer gains; only the uncontrolled and the shaping-only loops are not
+    dissipative."""
     A, G = la.model.jacobian(la.z_e)
     for case in CASES + ("robust",):
         c = la.case(case)
@@ -720,8 +724,268 @@ def test_case_records_hold_their_loops(la):
         np.testing.assert_array_equal(c.K_reduced[:, 12:], c.K_full[:, 18:])
         assert 0.0 < c.axis_bound < np.inf
         assert c.dissipative == (case not in ("uncontrolled", "shaping"))
+        if case != "robust":   # the controller stored is the one linearised
+            np.testing.assert_array_equal(controller_jacobian(c.controller, la.z_e), c.K_full)
     r = la.case("robust")
     wn, zeta, poles = r.damp()
     assert poles.size == 20 and match_eigenvalues(np.sort_complex(poles), r.eigenvalues_reduced)[0] < 1e-9
     d = r.controller.dissipation
     assert f"s^2 + {d.observer_l1:g} s + {d.observer_l2:g}" in r.note
+
+
+# ----------------------------------------------------------------- round nine (issue 29)
+def _weak_damping(cfg, factor):
+    """The paper's setup with the robust law's gains times ``factor`` and the config's law the
+    damping one, and the damping case's gains times ``factor`` given as the override."""
+    d = cfg.dissipation
+    scaled = lambda gains: tuple(factor * g for g in gains)  # noqa: E731
+    weak = replace(cfg, dissipation=replace(d, law="damping", robust_damping_w=scaled(d.robust_damping_w),
+                                            robust_damping_v=scaled(d.robust_damping_v)))
+    return LinearAnalysis(weak, damping=(scaled(d.damping_w), scaled(d.damping_v)))
+
+
+def test_weak_damping_is_asymptotically_stable_beyond_its_round_off_bounds(cfg):
+    """Gains of 1e-8 of the tuned ones damp every mode by ~1e-12 1/s: 1e-10 of the spectral radius,
+    far below a relative 1e-9 threshold but 400 times the eigenvalues' round-off bounds. The shift
+    is real, not round-off: to first order it is linear in the gains (the same at 1e-6, x 100),
+    and the verdict (damping and robust cases) is decided by the bounds. The damping override is
+    the loop of a config with those gains; the full case is the paper's law whatever the config's."""
+    weak, weaker = _weak_damping(cfg, 1e-6), _weak_damping(cfg, 1e-8)
+    for case in ("damping", "robust"):
+        c, c2 = weak.case(case), weaker.case(case)
+        radius = np.max(np.abs(c2.eigenvalues_reduced))
+        assert c2.max_real_part == pytest.approx(1e-2 * c.max_real_part, rel=0.05)
+        assert -c2.max_real_part < 1e-9 * radius
+        assert -c2.max_real_part > 100 * c2.axis_bound
+        assert c2.linear_verdict == "asymptotically stable" == c.linear_verdict
+    w, v = weaker.damping
+    configured = LinearAnalysis(replace(weaker.config, dissipation=replace(weaker.config.dissipation,
+                                                                           damping_w=w, damping_v=v)))
+    np.testing.assert_array_equal(weaker.case("damping").A_full, configured.case("damping").A_full)
+    shaping = weaker.case("shaping").A_full
+    np.testing.assert_array_equal(weaker.case("full").A_full, shaping)
+    assert not np.array_equal(shaping, weaker.case("damping").A_full)
+
+
+@pytest.mark.parametrize("case", CASES + ("robust",))
+def test_axis_bound_does_not_depend_on_the_states_units(la, case):
+    """The round-off bound of the deciding eigenvalue is a property of the loop, not of its units:
+    from A_reduced as stored (SI units) it is the case's bound, computed in the scaled states, up
+    to the balancing's powers of two (a factor of 4; measured <= 3)."""
+    c = la.case(case)
+    w, bounds = spectrum_bounds(c.A_reduced, la.entry_accuracy)
+    np.testing.assert_allclose(np.sort(w.real), np.sort(c.eigenvalues_reduced.real),
+                               atol=1e-9 * np.max(np.abs(w)))
+    si = float(bounds[int(np.argmax(w.real / bounds))])
+    assert si / 4 < c.axis_bound < 4 * si
+
+
+def test_a_case_with_nothing_to_note_has_an_empty_note(la):
+    """The record's note is text: empty for the uncontrolled, shaping and damping loops (the CLI
+    prints a note when there is one)."""
+    out = la.summary(steps=(1.0,))
+    for case in ALL_CASES:
+        assert isinstance(out[case]["note"], str)
+    assert [case for case in ALL_CASES if out[case]["note"]] == ["full", "lqr", "robust"]
+
+
+def test_sampled_rows_are_judged_at_the_linearisations_accuracy(cfg, la):
+    """At a step where ZOH's growth is within the round-off bound at the linearisation's entry
+    accuracy (9.1e-15) but beyond it at 64 u (7.1e-15), the table's row does not claim pumping,
+    as ``pumps_energy`` (the co-simulation's warning) does not."""
+    c = la.case("shaping")
+
+    def threshold(h):   # the entry accuracy below which the loop counts as pumping at step h
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, "zoh", rel=1.0)
+        return min(np.max(r["rates"] / r["rate_bounds"]), np.max(r["added_rates"] / r["rate_bounds"]))
+
+    target, h = np.sqrt(ROUNDOFF_REL * la.entry_accuracy), 5e-5
+    for _ in range(3):   # the threshold grows as h^2 (growth ~ h, bound ~ 1/h)
+        h *= np.sqrt(target / threshold(h))
+    assert ROUNDOFF_REL < threshold(h) <= la.entry_accuracy
+    (row,) = la.sampled_rows(steps=(h,), schemes=("zoh",))
+    assert row.pumps_energy is pumps_energy(cfg, "zoh", h, analysis=la)["pumps"] is False
+
+
+def test_lqr_gain_solves_its_riccati_equation_with_brysons_weights(la):
+    """K_r = R^-1 B^T P with P the stabilising solution of A^T P + P A - P B R^-1 B^T P + Q = 0
+    (scipy's CARE solver, in SI units), Q and R by Bryson's rule from the documented maxima
+    (1e-4 rad/s of each I_k, 0.1 deg, 1 m, 1 mm/s of m; 1 N m, 0.1 N); a larger position maximum
+    changes only the position weights."""
+    K, Q, R = lqr_design(la.model, la.z_e)
+    m, inertia = la.model.m, la.model.inertia
+    xmax = np.r_[inertia * 1e-4, [np.deg2rad(0.1)] * 3, [1.0] * 3, [m * 1e-3] * 3]
+    np.testing.assert_allclose(np.diag(Q), xmax**-2.0, rtol=1e-14)
+    np.testing.assert_allclose(np.diag(R), np.r_[[1.0] * 3, [0.1] * 3] ** -2.0, rtol=1e-14)
+    assert np.count_nonzero(Q - np.diag(np.diag(Q))) == 0 == np.count_nonzero(R - np.diag(np.diag(R)))
+    P = solve_continuous_are(la.Ar, la.Br, Q, R)
+    np.testing.assert_allclose(K, np.linalg.solve(R, la.Br.T @ P), rtol=1e-6, atol=1e-9 * np.abs(K).max())
+    np.testing.assert_array_equal(la.lqr_gain, K)
+    K2, Q2, R2 = lqr_design(la.model, la.z_e, state_max={"dR": 2.0}, input_max={"F": 0.2})
+    np.testing.assert_allclose(np.diag(Q2) / np.diag(Q), [1.0] * 6 + [0.25] * 3 + [1.0] * 3, rtol=1e-14)
+    np.testing.assert_allclose(np.diag(R2) / np.diag(R), [1.0] * 3 + [0.25] * 3, rtol=1e-14)
+    assert not np.allclose(K2, K)
+
+
+@pytest.mark.parametrize("scheme", ["zoh-gauss-seidel", "zoh-jacobi", "predictor-corrector"])
+def test_discrete_map_is_one_exchange_of_its_scheme(la, scheme):
+    """M (scaled states xi / REDUCED_SCALE) against one exchange written from the scheme's
+    definition in SI units, the plant advanced over h with its input held: the exponential of the
+    augmented matrix [[A, B], [0, 0]] h (scipy's expm)."""
+    c, h = la.case("damping"), 2.0
+    Ar, Br, Kr = la.Ar, la.Br, c.K_reduced
+    E = expm(np.block([[Ar, Br], [np.zeros((6, 18))]]) * h)
+
+    def plant(xi, u):
+        return E[:12, :12] @ xi + E[:12, 12:] @ u
+
+    rng = np.random.default_rng(7)
+    xi, u_old = REDUCED_SCALE * rng.standard_normal(12), rng.standard_normal(6)
+    M = discrete_map(Ar, Br, Kr, h, scheme)
+    if scheme == "zoh-jacobi":      # the plant holds the previous exchange's output
+        new = np.r_[plant(xi, u_old), Kr @ xi]
+        got = M @ np.r_[xi / REDUCED_SCALE, u_old]
+        got[:12] *= REDUCED_SCALE
+    else:
+        u = Kr @ xi
+        if scheme == "predictor-corrector":
+            u = 0.5 * (u + Kr @ plant(xi, u))
+        new = plant(xi, u)
+        got = REDUCED_SCALE * (M @ (xi / REDUCED_SCALE))
+    np.testing.assert_allclose(got, new, rtol=1e-9, atol=1e-9 * np.abs(new).max())
+
+
+def test_a_step_whose_map_overflows_grows_without_bound(la):
+    """At h = 1e7 s the uncontrolled loop's e^{A h} (Re s = 3.4e-4 1/s) overflows: every rate is
+    reported infinite (no eigenvalue to match), the continuous spectrum is kept, and the loop pumps
+    energy, grows and is not faithful."""
+    c = la.case("uncontrolled")
+    with np.errstate(all="ignore"):   # expm overflows
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, 1e7, "zoh-gauss-seidel")
+        w = pumps_energy(la.config, "gauss-seidel", 1e7, case="uncontrolled", analysis=la)
+    assert r["scheme"] == "zoh" and r["step"] == 1e7
+    assert r["max_growth_rate"] == r["max_added_rate"] == r["spectral_radius"] == np.inf
+    assert np.isnan(r["min_added_rate"])
+    for key in ("added_rates", "rates"):
+        np.testing.assert_array_equal(r[key], np.full(12, np.inf))
+    np.testing.assert_array_equal(r["rate_bounds"], np.zeros(12))
+    np.testing.assert_array_equal(np.sort_complex(r["continuous"]), np.sort_complex(c.eigenvalues_reduced))
+    assert r["discrete"].shape == (12,) and np.all(np.isnan(r["discrete"]))
+    assert w["pumps"] and w["unstable"] and not w["faithful"] and w["e_folding_s"] == 0.0
+
+
+@pytest.mark.parametrize("scheme, h", [("zoh", 0.5), ("predictor-corrector", 5.0), ("zoh-jacobi", 0.5)])
+def test_scheme_rates_are_the_maps_eigenvalues_against_the_loops(la, scheme, h):
+    """The discrete eigenvalues are the map's (numpy), each paired with the continuous s whose
+    exp(s h) it approximates (the assignment closest in total); rates, added rates, their extremes and the
+    spectral radius are what they are defined to be; the rate bounds scale with the entries' accuracy
+    down to 64 u (ROUNDOFF_REL); control's ZOH and the direct exponential give the same rates."""
+    c = la.case("damping")
+    args = (c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme)
+    r = scheme_rates(*args, rel=la.entry_accuracy)
+    n = 18 if scheme == "zoh-jacobi" else 12
+    lam = np.linalg.eigvals(discrete_map(la.Ar, la.Br, c.K_reduced, h, scheme))
+    assert r["discrete"].shape == r["continuous"].shape == (12,)
+    assert match_eigenvalues(r["discrete"], lam)[0] < 1e-9 and lam.size == n
+    np.testing.assert_allclose(np.sort_complex(r["continuous"]), np.sort_complex(c.eigenvalues_reduced), rtol=1e-12)
+    cost = np.abs(r["discrete"][:, None] - np.exp(r["continuous"][None, :] * h))
+    rows, cols = linear_sum_assignment(cost)   # no pairing is closer in total than the one returned
+    assert np.sum(np.diag(cost)) == pytest.approx(cost[rows, cols].sum(), rel=1e-12)
+    np.testing.assert_allclose(r["rates"], np.log(np.abs(r["discrete"])) / h, rtol=1e-12)
+    np.testing.assert_allclose(r["added_rates"], r["rates"] - r["continuous"].real, rtol=1e-12, atol=1e-20)
+    assert r["max_added_rate"] == np.max(r["added_rates"]) and r["min_added_rate"] == np.min(r["added_rates"])
+    assert r["max_growth_rate"] == np.max(r["rates"]) and r["step"] == h and r["scheme"] == scheme
+    assert r["spectral_radius"] == pytest.approx(np.max(np.abs(lam[np.abs(lam) > 1e-12])), rel=1e-12)
+    w, b = spectrum_bounds(discrete_map(la.Ar, la.Br, c.K_reduced, h, scheme), la.entry_accuracy)
+    nearest = np.argmin(np.abs(r["discrete"][:, None] - w[None, :]), axis=1)  # |d lambda| / (|lambda| h)
+    np.testing.assert_allclose(r["rate_bounds"], b[nearest] / (np.abs(w[nearest]) * h), rtol=1e-6)
+    assert np.all(r["rate_bounds"] > 0)
+    coarse = scheme_rates(*args, rel=1e-6)["rate_bounds"]
+    np.testing.assert_allclose(coarse / r["rate_bounds"], 1e-6 / la.entry_accuracy, rtol=1e-6)
+    np.testing.assert_allclose(scheme_rates(*args, rel=1e-20)["rate_bounds"] / r["rate_bounds"],
+                               ROUNDOFF_REL / la.entry_accuracy, rtol=1e-6)
+    direct = scheme_rates(*args, use_control=False, rel=la.entry_accuracy)
+    np.testing.assert_allclose(direct["rates"], r["rates"], rtol=1e-6, atol=1e-6 * np.max(np.abs(r["rates"])))
+
+
+def test_max_faithful_step_is_the_last_faithful_step_to_its_precision(la):
+    """The step returned keeps the amplitude error within the tolerance, and is within 0.1 % of the
+    step where it reaches it (the error grows like a power of h); h_max is returned when every step
+    up to it is faithful (steps beyond it are not searched), 0 when h_min already is not."""
+    from asteroid_hover.analysis.linear import amplitude_error, max_faithful_step
+
+    c = la.case("shaping")
+    loop = (c.A_reduced, la.Ar, la.Br, c.K_reduced)
+    h = max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5)
+    r = scheme_rates(*loop, h, "zoh", use_control=False)
+    assert 0.5 / 1.01 <= amplitude_error(r["continuous"], r["added_rates"], 1e4) <= 0.5
+    assert max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5, h_min=1e-3, h_max=h / 1.5) == h / 1.5
+    # from just below it, with the grid's second step already beyond: the same step
+    again = max_faithful_step(*loop, "zoh", horizon=1e4, tolerance=0.5, h_min=h / 1.01, h_max=1e4 * h)
+    assert h / 1.002 < again < h * 1.002
+    assert max_faithful_step(*loop, "zoh", tolerance=0.0, h_min=1e-3) == 0.0
+
+
+def test_pumps_energy_is_the_rows_verdict_with_its_growth(cfg, la):
+    """The co-simulation's warning agrees with the table's row (growth, added rate, pumps, faithful)
+    at the linearisation's accuracy, takes the co-simulation's scheme names, and builds the
+    analysis itself when none is given; e_folding_s is 1 / growth rate, inf for a loop that decays."""
+    w = pumps_energy(cfg, "zoh-gauss-seidel", 2.0, analysis=la, horizon=1e4)
+    (row,) = la.sampled_rows(steps=(2.0,), schemes=("zoh",), horizon=1e4)
+    assert w == dict(scheme="zoh", step=2.0, case="shaping", pumps=row.pumps_energy, unstable=True,
+                     max_growth_rate=row.max_growth_rate, max_added_rate=row.max_added_rate,
+                     e_folding_s=1.0 / row.max_growth_rate, faithful=row.faithful, horizon=1e4)
+    assert w["pumps"] and not w["faithful"]
+    assert pumps_energy(cfg, "zoh", 2.0, horizon=1e4) == w
+    quiet = pumps_energy(cfg, "pc", 1.0, case="damping", analysis=la)
+    assert not quiet["unstable"] and quiet["e_folding_s"] == np.inf and quiet["faithful"]
+    assert quiet["scheme"] == "predictor-corrector" and quiet["horizon"] == 2e5
+
+
+def test_an_unknown_case_is_refused_naming_the_field_and_the_cases(la):
+    with pytest.raises(ValueError, match=r"^case: must be one of \('uncontrolled', .*'robust'\), got 'nope'$"):
+        la.case("nope")
+
+
+def test_dissipation_fd_study_differences_the_paper_law_less_the_shaping_law(la):
+    """Each record's dissipation norm is the scaled norm of a central difference of the paper's law
+    less the shaping law (a second path, not through ``dissipation_control``), at t = 0 and at
+    t = 2e4 s (eta13 x 1.6^2, and the term is linear in eta13); the shaping norm is that of the
+    shaping law's central difference (its Jacobian's, to the difference's O(step^2))."""
+    paper, shaping = la.controller("full"), la.controller("shaping")
+    steps = (1e-3, 1e-4)
+    sh = np.linalg.norm(_central_fd(shaping.control, 0.0, la.z_e, step=1e-6) * STATE_SCALE)
+    norms = {}
+    for t in (0.0, 2e4):
+        study = dissipation_fd_study(la, steps=steps, t=t) if t else dissipation_fd_study(la, steps=steps)
+        assert [sorted(r) for r in study] == [["dissipation_norm", "shaping_norm", "step"]] * 2
+        assert [r["step"] for r in study] == list(steps)
+        for r in study:
+            fd = _central_fd(lambda tt, zz: paper.control(tt, zz) - shaping.control(tt, zz), t, la.z_e,
+                             step=r["step"])
+            assert r["dissipation_norm"] == pytest.approx(np.linalg.norm(fd * STATE_SCALE), rel=1e-6)
+            assert r["shaping_norm"] == pytest.approx(sh, rel=1e-6)
+        norms[t] = study[0]["dissipation_norm"]
+    assert norms[2e4] / norms[0.0] == pytest.approx(1.6**2, rel=1e-6)
+
+
+@pytest.mark.parametrize("scheme", ["zoh", "predictor-corrector"])
+def test_a_rows_fastest_mode_and_numerical_damping(la, scheme):
+    """A row's fastest-mode rate is that of the continuous mode of largest |s| (ZOH on the undamped
+    loop: the mode that pumps most, w^2 h / 4), its minimum added rate the most negative one."""
+    c = la.case("shaping")
+    w = np.max(np.abs(c.eigenvalues_reduced))
+    for h in (1.0, 10.0):
+        (row,) = la.sampled_rows(steps=(h,), schemes=(scheme,))
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme, rel=la.entry_accuracy)
+        fastest = np.abs(r["continuous"]) == np.max(np.abs(r["continuous"]))
+        assert row.fastest_mode_added_rate in r["added_rates"][fastest]
+        assert row.min_added_rate == np.min(r["added_rates"]) < row.max_added_rate
+        if scheme == "zoh":
+            assert row.fastest_mode_added_rate == pytest.approx(w * w * h / 4.0, rel=0.1)
+    if scheme == "zoh":   # a loop whose map lists another mode first (Jacobi, 10 s: 8.4e-3 vs 5.0e-3 1/s)
+        c = la.case("damping")
+        (row,) = la.sampled_rows(steps=(10.0,), case="damping", schemes=("zoh-jacobi",))
+        r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, 10.0, "zoh-jacobi", rel=la.entry_accuracy)
+        fastest = np.abs(r["continuous"]) == np.max(np.abs(r["continuous"]))
+        assert row.fastest_mode_added_rate in r["added_rates"][fastest]
