@@ -264,7 +264,8 @@ def _round_sig(x: float, digits: int = 3) -> float:
 
 
 def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1, maxiter: int = 2000,
-                            max_rate: float | None = None, tol: float = 1e-4) -> DampingRecommendation:
+                            max_rate: float | None = None, tol: float = 1e-4,
+                            upper: Sequence[float] | None = None) -> DampingRecommendation:
     """Diagonal D_w, D_v for the damping law: fast convergence, well damped (see module notes).
 
     Parameters
@@ -279,6 +280,10 @@ def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1
     tol : float
         Convergence: the population's objective values spread by at most ``tol`` times
         their mean (scipy's ``differential_evolution`` criterion, ``atol`` = 0).
+    upper : sequence of 6 floats, optional
+        Caps on D_w (N m s, 3) and D_v (N s/m, 3), e.g. from the actuator limits
+        (:func:`~asteroid_hover.analysis.limited_gains.limited_gains`): each search interval ends
+        there (and starts at most 1e-3 times below it).
 
     Raises
     ------
@@ -290,6 +295,9 @@ def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1
     """
     wmax = analysis.fastest_frequency("shaping") if max_rate is None else float(max_rate)
     bounds = [(np.log(1e-1), np.log(1e6))] * 3 + [(np.log(1e-3), np.log(1e3))] * 3
+    if upper is not None:
+        caps = np.log(np.asarray(upper, dtype=float))
+        bounds = [(min(lo, c - np.log(1e3)), min(hi, c)) for (lo, hi), c in zip(bounds, caps)]
 
     def poles(p: np.ndarray) -> np.ndarray:
         d = np.exp(p)
@@ -319,7 +327,8 @@ def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1
         return float(-zeta + 100.0 * max(0.0, fraction * best - decay) / best + 100.0 * too_fast(e))
 
     r2 = search(stage2, "damping-ratio")
-    d = [_round_sig(float(v)) for v in np.exp(r2.x)]
+    cap = np.inf * np.ones(6) if upper is None else np.asarray(upper, dtype=float)
+    d = [min(_round_sig(float(v)), float(c)) for v, c in zip(np.exp(r2.x), cap)]  # three digits, within the caps
     Dw, Dv = tuple(d[:3]), tuple(d[3:])
     e = damping_spectrum(analysis, Dw, Dv)
     return DampingRecommendation(Dw, Dv, float(-np.max(e.real)), float(np.min(-e.real / np.abs(e))),

@@ -379,6 +379,8 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ linear analysis
 def _add_linear(subparsers: argparse._SubParsersAction) -> None:
+    from ..studies.montecarlo import DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, Dispersion
+
     p = add_command(
         subparsers, "linear", _cmd_linear, help="python-control linearisation of the closed loop at z_e, cross-checked with energy-Casimir",
         description="Linearise the closed loop at z_e for each case (uncontrolled, shaping, full law, damping "
@@ -396,7 +398,40 @@ def _add_linear(subparsers: argparse._SubParsersAction) -> None:
                    help="instead, design the damping and robust laws' gains for this body on its linearisation "
                         "(analysis.gains.recommend_robust_gains; a search of seconds) and print them as the "
                         "config's [dissipation] keys")
+    p.add_argument("--within-limits", action="store_true",
+                   help="with --design-gains: cap the config's shaping and design the dissipation so that the "
+                        "command at the dispersed insertion stays within --max-torque, --max-force "
+                        "(analysis.limited_gains; gains the energy-Casimir test needs above their caps are "
+                        "raised and named); prints [shaping] and [dissipation]; exit 1 when the bound exceeds "
+                        "the limits")
+    p.add_argument("--max-torque", type=float, default=DEFAULT_MAX_TORQUE, metavar="NM",
+                   help=f"with --within-limits: the limit on |T| [N m] (default: {DEFAULT_MAX_TORQUE:g}, the Monte Carlo's)")
+    p.add_argument("--max-force", type=float, default=DEFAULT_MAX_FORCE, metavar="N",
+                   help=f"with --within-limits: the limit on |F| [N] (default: {DEFAULT_MAX_FORCE:g}, the Monte Carlo's)")
+    d = Dispersion()
+    p.add_argument("--insertion-sigma", type=_four_floats, metavar="M,DEG,RAD_S,M_S",
+                   default=(d.position_m, d.attitude_deg, d.rate_rad_s, d.velocity_m_s),
+                   help="with --within-limits: the 1-sigma insertion errors per axis, position, attitude, "
+                        f"angular velocity, velocity (default: the Monte Carlo's, {d.position_m:g},{d.attitude_deg:g},"
+                        f"{d.rate_rad_s:g},{d.velocity_m_s:g})")
+    p.add_argument("--n-sigma", type=float, default=3.0, metavar="K",
+                   help="with --within-limits: the radius of the dispersion ball [sigma] (default: 3)")
+    p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
+                   help="with --within-limits: the nominal insertion, the config's [initial] (eq 67, default; "
+                        "the Monte Carlo's --around) or z_e")
     add_inside_body_option(p)
+
+
+def _four_floats(text: str) -> tuple[float, ...]:
+    """``--insertion-sigma``: four comma-separated numbers (their ranges are the design's to check)."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(f"must be four comma-separated numbers (position m, attitude deg, "
+                                         f"rate rad/s, velocity m/s), got {text!r}")
+    return values
 
 
 def _cmd_linear(args: argparse.Namespace) -> int:
@@ -409,6 +444,10 @@ def _cmd_linear(args: argparse.Namespace) -> int:
     message = check_outside_body(config, setup.equilibrium, allow=args.allow_inside_body)
     if message:
         print(f"{PROG}: WARNING: {message} (--allow-inside-body)", file=sys.stderr)
+    if args.within_limits and not args.design_gains:
+        raise ParameterError("--within-limits: a design option, use it with --design-gains")
+    if args.within_limits:
+        return _design_within_limits(setup, args)
     la = LinearAnalysis(setup)
     if args.design_gains:
         return _design_gains(la, args.json)
@@ -473,6 +512,36 @@ def _design_gains(la: Any, as_json: bool) -> int:
     for key, value in rec.dissipation().items():
         print(f"{key} = {value}")
     return 0
+
+
+def _design_within_limits(setup: Setup, args: argparse.Namespace) -> int:
+    """``linear --design-gains --within-limits``: the shaping and dissipation for the actuator limits."""
+    from ..analysis.limited_gains import limited_gains
+
+    d = limited_gains(setup, args.max_torque, args.max_force, args.insertion_sigma, n_sigma=args.n_sigma,
+                      around=args.around)
+    if args.json:
+        print_json(d.as_dict())
+        return 0 if d.within_limits else 1
+    rec, v = d.robust.damping, d.verdicts
+    where = "[initial] (eq 67)" if args.around == "initial" else "z_e"
+    print(f"# gains for {setup.config.source} within |T| <= {args.max_torque:g} N m, |F| <= {args.max_force:g} N "
+          f"at the insertion around {where}, {args.n_sigma:g} sigma of ({', '.join(f'{x:g}' for x in args.insertion_sigma)}) "
+          "(analysis.limited_gains)")
+    print(f"# command bound there: |T| <= {d.bound[0]:.3g} N m, |F| <= {d.bound[1]:.3g} N: "
+          + ("within the limits" if d.within_limits else
+             f"NOT within the limits ({d.bound[0] / args.max_torque:.3g} x the torque limit, "
+             f"{d.bound[1] / args.max_force:.3g} x the force limit)"))
+    if d.raised:
+        print(f"# raised above their caps to the energy-Casimir thresholds (x2): {', '.join(d.raised)}")
+    print(f"# {v['energy_casimir']}; damping {v['damping']['verdict']} (max Re {v['damping']['max_real_part']:.3g} "
+          f"1/s), robust {v['robust']['verdict']} (max Re {v['robust']['max_real_part']:.3g} 1/s); damping ratio "
+          f">= {rec.min_damping_ratio:.2f}")
+    for section, keys in d.sections().items():
+        print(f"[{section}]")
+        for key, value in keys.items():
+            print(f"{key} = {value}")
+    return 0 if d.within_limits else 1
 
 
 def _add_report(subparsers: argparse._SubParsersAction) -> None:

@@ -1,4 +1,4 @@
-"""One worked-out setup: a config with its model, relative equilibrium and initial state.
+"""One worked-out setup: a config with its model, relative equilibrium and initial state; a dispersed insertion.
 
 Every consumer of a config (the in-process simulator, the FMU co-simulation, the
 SSP writer, the FMU start values, the linear analysis, the report, the studies)
@@ -20,9 +20,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .controllers import HoveringController, make_controller
 from .dynamics import Model
@@ -32,7 +33,7 @@ from .gravity.build import model_for
 from .params import Config, load_config
 from .scenarios import Scenario, initial_state
 
-__all__ = ["Setup"]
+__all__ = ["Setup", "dispersed_state"]
 
 
 @dataclass(frozen=True)
@@ -102,3 +103,18 @@ class Setup:
     def scenario_controller(self, scenario: Scenario) -> HoveringController:
         """The controller a scenario runs (its law, with or without shaping)."""
         return self.controller(scenario.law, scenario.shaping)
+
+
+def dispersed_state(plant: Any, model: Model, z_nom: np.ndarray, p: Mapping[str, float]) -> np.ndarray:
+    """The dispersed insertion of a Monte Carlo case: ``z_nom``'s triad turned by the rotation vector
+    (``rx_deg``, ``ry_deg``, ``rz_deg``) [deg], its position moved by (``dx_m``, ``dy_m``, ``dz_m``) [m], the
+    angular velocity and the velocity of ``model`` (the nominal spacecraft) changed by (``wx_rad_s`` ...)
+    [rad/s] and (``vx_m_s`` ...) [m/s]; the momenta are ``plant``'s (its inertia and mass)."""
+    z = np.array(z_nom, dtype=float)
+    rot = Rotation.from_rotvec(np.deg2rad([p["rx_deg"], p["ry_deg"], p["rz_deg"]]))
+    for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
+        z[blk] = rot.apply(z_nom[blk])
+    z[12:15] += [p["dx_m"], p["dy_m"], p["dz_m"]]
+    z[0:3] = plant.inertia * (z_nom[0:3] / model.inertia + [p["wx_rad_s"], p["wy_rad_s"], p["wz_rad_s"]])
+    z[15:18] = plant.m * (z_nom[15:18] / model.m + np.array([p["vx_m_s"], p["vy_m_s"], p["vz_m_s"]]))
+    return z

@@ -75,7 +75,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..compiled.engine import ENGINES, METHODS, resolve_engine, resolve_method
 from ..core.controllers import HoveringController
@@ -85,7 +84,7 @@ from ..core.environment.plant import TruthBatch
 from ..core.params import DISSIPATION_LAWS, GRAVITY_MODELS, Config, ParameterError, Spacecraft, config_from_dict
 from ..core.sensing import Sensors, counter_normals
 from ..core.scenarios import MAX_SAMPLES
-from ..core.setup import Setup
+from ..core.setup import Setup, dispersed_state
 from ..io import write_json, write_table
 from ..sim.ensemble import PlantBatch, output_grid, run_closed_loop
 from ..sim.stationkeeping import station_keeping
@@ -454,24 +453,12 @@ def truth_dispersed(cfg: Config, model: Model, z_nom: np.ndarray, p: Mapping[str
     ast = replace(a, mu=a.mu * (1 + p["mu_err"]), omega=a.omega * (1 + p["omega_err"]),
                   **({} if cfg.gravity.truth else {"c20": a.c20 * (1 + p["c20_err"]), "c22": a.c22 * (1 + p["c22_err"])}))
     plant = truth_plant(replace(cfg, asteroid=ast, spacecraft=_dispersed_spacecraft(sc, p)))
-    return plant, _dispersed_state(plant, model, z_nom, p)
+    return plant, dispersed_state(plant, model, z_nom, p)
 
 
 def _dispersed_spacecraft(sc: Spacecraft, p: Mapping[str, float]) -> Spacecraft:
     return Spacecraft(mass=sc.mass * (1 + p.get("mass_err", 0.0)),
                       inertia=tuple(I * (1 + p.get(k, 0.0)) for I, k in zip(sc.inertia, ("ixx_err", "iyy_err", "izz_err"))))
-
-
-def _dispersed_state(plant: Any, model: Model, z_nom: np.ndarray, p: Mapping[str, float]) -> np.ndarray:
-    """The dispersed insertion: attitude, position, angular velocity and velocity (the plant's momenta)."""
-    z = z_nom.copy()
-    rot = Rotation.from_rotvec(np.deg2rad([p["rx_deg"], p["ry_deg"], p["rz_deg"]]))
-    for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
-        z[blk] = rot.apply(z_nom[blk])
-    z[12:15] += [p["dx_m"], p["dy_m"], p["dz_m"]]
-    z[0:3] = plant.inertia * (z_nom[0:3] / model.inertia + [p["wx_rad_s"], p["wy_rad_s"], p["wz_rad_s"]])
-    z[15:18] = plant.m * (z_nom[15:18] / model.m + np.array([p["vx_m_s"], p["vy_m_s"], p["vz_m_s"]]))
-    return z
 
 
 def dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
@@ -486,7 +473,7 @@ def dispersed(cfg, model, z_nom: np.ndarray, p: Mapping[str, float]):
                   omega=a.omega * (1 + p["omega_err"]))
     plant = Model(ast, _dispersed_spacecraft(sc, p))
     # the insertion is dispersed in angular velocity and velocity, the momenta are the plant's
-    return plant, _dispersed_state(plant, model, z_nom, p)
+    return plant, dispersed_state(plant, model, z_nom, p)
 
 
 def noise_key(seed: int, i: int) -> int:
