@@ -30,7 +30,7 @@ from ..core.setup import Setup
 from ..fmu import FMU_KINDS, PLATFORMS
 from ..fmu.host import NATIVE_HOST_VARIABLES, check_host, check_native_fmus, fmu_env
 from ..io import config_path
-from .common import PROG, add_command, add_config, add_json, add_out, print_json
+from .common import PROG, add_command, add_config, add_json, add_out, print_json, wanted
 from .simulate import add_inside_body_option
 from .truth import add_truth
 
@@ -379,8 +379,6 @@ def _cmd_doctor(args: argparse.Namespace) -> int:
 
 # ------------------------------------------------------------------ linear analysis
 def _add_linear(subparsers: argparse._SubParsersAction) -> None:
-    from ..studies.montecarlo import DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, Dispersion
-
     p = add_command(
         subparsers, "linear", _cmd_linear, help="python-control linearisation of the closed loop at z_e, cross-checked with energy-Casimir",
         description="Linearise the closed loop at z_e for each case (uncontrolled, shaping, full law, damping "
@@ -398,12 +396,21 @@ def _add_linear(subparsers: argparse._SubParsersAction) -> None:
                    help="instead, design the damping and robust laws' gains for this body on its linearisation "
                         "(analysis.gains.recommend_robust_gains; a search of seconds) and print them as the "
                         "config's [dissipation] keys")
+    add_inside_body_option(p)
+    if wanted(subparsers, "linear"):  # the design's defaults are the Monte Carlo's (a heavy import)
+        _add_within_limits(p)
+
+
+def _add_within_limits(p: argparse.ArgumentParser) -> None:
+    """``linear --design-gains --within-limits`` and its options (analysis.limited_gains)."""
+    from ..studies.montecarlo import DEFAULT_MAX_FORCE, DEFAULT_MAX_TORQUE, Dispersion
+
     p.add_argument("--within-limits", action="store_true",
                    help="with --design-gains: cap the config's shaping and design the dissipation so that the "
                         "command at the dispersed insertion stays within --max-torque, --max-force "
                         "(analysis.limited_gains; gains the energy-Casimir test needs above their caps are "
-                        "raised and named); prints [shaping] and [dissipation]; exit 1 when the bound exceeds "
-                        "the limits")
+                        "raised and named); prints the command's bound against the limits, [shaping] and "
+                        "[dissipation] (--json: within_limits says whether the bound is within them)")
     p.add_argument("--max-torque", type=float, default=DEFAULT_MAX_TORQUE, metavar="NM",
                    help=f"with --within-limits: the limit on |T| [N m] (default: {DEFAULT_MAX_TORQUE:g}, the Monte Carlo's)")
     p.add_argument("--max-force", type=float, default=DEFAULT_MAX_FORCE, metavar="N",
@@ -419,7 +426,6 @@ def _add_linear(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
                    help="with --within-limits: the nominal insertion, the config's [initial] (eq 67, default; "
                         "the Monte Carlo's --around) or z_e")
-    add_inside_body_option(p)
 
 
 def _four_floats(text: str) -> tuple[float, ...]:
@@ -522,7 +528,7 @@ def _design_within_limits(setup: Setup, args: argparse.Namespace) -> int:
                       around=args.around)
     if args.json:
         print_json(d.as_dict())
-        return 0 if d.within_limits else 1
+        return 0
     rec, v = d.robust.damping, d.verdicts
     where = "[initial] (eq 67)" if args.around == "initial" else "z_e"
     print(f"# gains for {setup.config.source} within |T| <= {args.max_torque:g} N m, |F| <= {args.max_force:g} N "
@@ -541,7 +547,7 @@ def _design_within_limits(setup: Setup, args: argparse.Namespace) -> int:
         print(f"[{section}]")
         for key, value in keys.items():
             print(f"{key} = {value}")
-    return 0 if d.within_limits else 1
+    return 0
 
 
 def _add_report(subparsers: argparse._SubParsersAction) -> None:

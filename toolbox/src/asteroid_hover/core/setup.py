@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .controllers import HoveringController, make_controller
 from .dynamics import Model
@@ -110,6 +109,8 @@ def dispersed_state(plant: Any, model: Model, z_nom: np.ndarray, p: Mapping[str,
     (``rx_deg``, ``ry_deg``, ``rz_deg``) [deg], its position moved by (``dx_m``, ``dy_m``, ``dz_m``) [m], the
     angular velocity and the velocity of ``model`` (the nominal spacecraft) changed by (``wx_rad_s`` ...)
     [rad/s] and (``vx_m_s`` ...) [m/s]; the momenta are ``plant``'s (its inertia and mass)."""
+    from scipy.spatial.transform import Rotation  # not at import: the light commands load this module
+
     z = np.array(z_nom, dtype=float)
     rot = Rotation.from_rotvec(np.deg2rad([p["rx_deg"], p["ry_deg"], p["rz_deg"]]))
     for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
