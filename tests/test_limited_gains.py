@@ -6,7 +6,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from asteroid_hover.analysis.limited_gains import INSERTION_KEYS, limited_gains
+from asteroid_hover.analysis.limited_gains import INSERTION_KEYS, limited_gains, unstable_mode_demand
+from asteroid_hover.analysis.linear import LinearAnalysis
 from asteroid_hover.cli.main import main
 from asteroid_hover.core.params import ParameterError
 from asteroid_hover.core.setup import Setup, dispersed_state
@@ -71,6 +72,21 @@ def test_eros_eq67_insertion_needs_more_than_the_limits():
     assert d.verdicts["energy_casimir"] == "energy-Casimir certified"
     u = _commands(eros, d, eros.z0, sigma, 3.0, 100, seed=3)
     assert np.all(u[:, 0] <= d.bound[0]) and np.all(u[:, 1] <= d.bound[1])
+
+
+def test_unstable_mode_demand_is_the_linearisations_and_linear_in_the_offset():
+    """The fastest mode is the uncontrolled loop's max Re (an independent path: LinearAnalysis); the
+    demand is 0 at z_e and doubles with the insertion's offset; eq 67 at Eros needs a fair share."""
+    eros = Setup.load(config_path("eros"))
+    modes = unstable_mode_demand(eros, eros.z0, 0.2, 2.0)
+    assert len(modes) == 3
+    rate = LinearAnalysis(eros).case("uncontrolled").max_real_part
+    assert max(m["rate"] for m in modes) == pytest.approx(rate, rel=1e-9)
+    assert all(m["need"] == 0.0 for m in unstable_mode_demand(eros, eros.z_e, 0.2, 2.0))
+    doubled = unstable_mode_demand(eros, eros.z_e + 2 * (eros.z0 - eros.z_e), 0.2, 2.0)
+    for a, b in zip(modes, doubled):
+        assert b["need"] == pytest.approx(2 * a["need"], rel=1e-9)
+    assert modes[0]["ratio"] > 0.1
 
 
 @pytest.mark.parametrize("kwargs,field", [

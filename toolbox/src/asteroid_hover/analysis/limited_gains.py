@@ -32,6 +32,12 @@ paper's shaping needs at that insertion, the figure to hold against the limits (
 A radial stiffness eta10 (needed by the A factor of eq 49 at an unstable equilibrium) commands the torque
 R x g_R = eta10 dR_1 (R x e_1): second order at z_e, first order in the radial error times the lateral
 offset at eq 67's insertion (0.03 R_e per axis), which grows with R_e, and of two errors at z_e.
+
+*What the thrusters can recover* (:func:`unstable_mode_demand`, whatever the law): a real unstable mode
+of the uncontrolled linearisation, q = w' xi (w its left eigenvector in the reduced coordinates), obeys
+q' = lambda q + w' B_r u; with |T| <= T_max, |F| <= F_max it can be brought back only if
+lambda |q0| < |w_T| T_max + |w_F| F_max.  The ratio of the two is the share of the limits the mode alone
+needs at the insertion (>= 1: lost to first order).
 """
 
 from __future__ import annotations
@@ -46,9 +52,9 @@ from ..core.params import GAIN_INDICES, LOOP_GAIN_INDICES, Dissipation, Paramete
 from ..core.setup import Setup, dispersed_state
 from .energy_casimir import analyse
 from .gains import RobustRecommendation, _conditions_hold, _factors_of, _round_sig, _threshold, recommend_robust_gains
-from .linear import LinearAnalysis
+from .linear import LinearAnalysis, reduced_plant
 
-__all__ = ["INSERTION_KEYS", "LimitedDesign", "effort_basis", "insertion_bound", "limited_gains"]
+__all__ = ["INSERTION_KEYS", "LimitedDesign", "effort_basis", "insertion_bound", "limited_gains", "unstable_mode_demand"]
 
 #: The 12 insertion errors of a Monte Carlo draw (:func:`~asteroid_hover.core.setup.dispersed_state`),
 #: in the order of the four sigmas (position [m], attitude [deg], rate [rad/s], velocity [m/s]).
@@ -268,3 +274,20 @@ def _raise_to_thresholds(setup: Setup, capped: dict[int, float], reference: Shap
             etas[k] = t + (ec_factor - 1.0) * abs(t)
             raised.append(f"eta{k}")
     return etas, tuple(raised)
+
+
+def unstable_mode_demand(setup: Setup, z0: np.ndarray, max_torque: float, max_force: float) -> list[dict[str, float]]:
+    """Per real unstable mode of the uncontrolled loop at z_e (module notes): its rate lambda [1/s], the
+    control rate lambda |q0| it needs at the insertion ``z0``, what the limits give at most,
+    |w_T| max_torque + |w_F| max_force, and their ratio (the linearisation of the design model)."""
+    Ar, Br, V, _ = reduced_plant(setup.model, setup.z_e)
+    rates, left = np.linalg.eig(Ar.T)
+    xi = np.linalg.pinv(V) @ (np.asarray(z0, dtype=float) - setup.z_e)
+    out = []
+    for k in np.flatnonzero((rates.real > 0) & (np.abs(rates.imag) <= 1e-9 * np.abs(rates))):
+        w = left[:, k].real
+        wb = w @ Br
+        need = float(rates[k].real * abs(w @ xi))
+        available = float(np.linalg.norm(wb[:3]) * max_torque + np.linalg.norm(wb[3:]) * max_force)
+        out.append(dict(rate=float(rates[k].real), need=need, available=available, ratio=need / available))
+    return sorted(out, key=lambda m: -m["ratio"])

@@ -522,12 +522,14 @@ def _design_gains(la: Any, as_json: bool) -> int:
 
 def _design_within_limits(setup: Setup, args: argparse.Namespace) -> int:
     """``linear --design-gains --within-limits``: the shaping and dissipation for the actuator limits."""
-    from ..analysis.limited_gains import limited_gains
+    from ..analysis.limited_gains import limited_gains, unstable_mode_demand
 
     d = limited_gains(setup, args.max_torque, args.max_force, args.insertion_sigma, n_sigma=args.n_sigma,
                       around=args.around)
+    modes = unstable_mode_demand(setup, setup.z0 if args.around == "initial" else setup.z_e, args.max_torque,
+                                 args.max_force)
     if args.json:
-        print_json(d.as_dict())
+        print_json(dict(d.as_dict(), unstable_modes=modes))
         return 0
     rec, v = d.robust.damping, d.verdicts
     where = "[initial] (eq 67)" if args.around == "initial" else "z_e"
@@ -540,6 +542,9 @@ def _design_within_limits(setup: Setup, args: argparse.Namespace) -> int:
              f"{d.bound[1] / args.max_force:.3g} x the force limit)"))
     if d.raised:
         print(f"# raised above their caps to the energy-Casimir thresholds (x2): {', '.join(d.raised)}")
+    if modes:
+        print("# the unstable modes at the nominal insertion need of the limits (any law, linear): "
+              + ", ".join(f"{m['ratio']:.3g} (rate {m['rate']:.3g} 1/s)" for m in modes))
     print(f"# {v['energy_casimir']}; damping {v['damping']['verdict']} (max Re {v['damping']['max_real_part']:.3g} "
           f"1/s), robust {v['robust']['verdict']} (max Re {v['robust']['max_real_part']:.3g} 1/s); damping ratio "
           f">= {rec.min_damping_ratio:.2f}")
