@@ -25,9 +25,10 @@ actuator: the shaping gains the config sets and the three damping gains); the tr
 bounds the sum by ``margin`` L.  The capped shaping must still be energy-Casimir stable (eq 61); the
 damping gains are designed on the capped loop's linearisation within their caps
 (:func:`~asteroid_hover.analysis.gains.recommend_robust_gains` with ``upper``), the observers by its
-rule.  When the capped shaping is not energy-Casimir stable, each capped gain is raised alone to the
-threshold of the factors of eq 49 it enters (the others capped): that shaping's bound is the command the
-paper's shaping needs at that insertion, the figure to hold against the limits (no design within them).
+rule.  When the capped shaping is not energy-Casimir stable, each capped gain that breaks the factors of
+eq 49 it enters is raised alone (the others capped) above its threshold there (``ec_factor``) and named:
+that shaping's bound is the command the paper's shaping needs at that insertion, the figure to hold
+against the limits (``within_limits`` False: no design within them).
 
 A radial stiffness eta10 (needed by the A factor of eq 49 at an unstable equilibrium) commands the torque
 R x g_R = eta10 dR_1 (R x e_1): second order at z_e, first order in the radial error times the lateral
