@@ -302,6 +302,15 @@ _STEPS = re.compile(r"\|\s*([1-9][0-9]*)/")
 SLICE_S = 0.05
 
 
+def _as_typed_at_a_terminal() -> None:
+    """The interrupted child's start (after fork): a lower priority (nice 10), so the test's polling is
+    not starved, and Ctrl-C at its default, as in a user's foreground shell.  A suite started in the
+    background by a non-interactive shell (``make test &``, nohup) inherits SIGINT ignored, which
+    exec keeps and under which Python installs no KeyboardInterrupt: the study then ran to its end."""
+    os.nice(10)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess:
     """Start ``argv``, wait until ``ready(stderr so far)`` says the run is under way (an observable
     event: a line printed, a file grown), then Ctrl-C it.
@@ -320,7 +329,7 @@ def _interrupt(argv: list[str], cwd: Path, ready) -> subprocess.CompletedProcess
     # a terminal's size, as a user's has (tqdm draws nothing on a zero-width terminal)
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 120, 0, 0))
     proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=slave, start_new_session=True,
-                            preexec_fn=lambda: os.nice(10))
+                            preexec_fn=_as_typed_at_a_terminal)
     os.close(slave)  # the child holds the only copy: reading the master ends when the child is gone
     chunks: dict[str, list[bytes]] = {"out": [], "err": []}
 
