@@ -222,13 +222,11 @@ def limited_gains(setup: Setup, max_torque: float, max_force: float, sigma: Sequ
     n_sigma = _check("n_sigma", n_sigma, "a finite number > 0", bool(np.isfinite(n_sigma) and n_sigma > 0))
     margin = _check("margin", margin, "in (0, 1]", bool(0 < margin <= 1))
     ec_factor = _check("ec_factor", ec_factor, "a finite number > 1", bool(np.isfinite(ec_factor) and ec_factor > 1))
-    if around not in ("initial", "equilibrium"):
-        raise ParameterError(f"around: must be 'initial' or 'equilibrium', got {around!r}")
+    z_nom = setup.nominal(around)
     shaping = setup.config.shaping
     if shaping.off_gains(LOOP_GAIN_INDICES):
         raise ParameterError(f"shaping: the design caps the diagonal gains eta{', eta'.join(map(str, LOOP_GAIN_INDICES))}; "
                              "W has other entries")
-    z_nom = setup.z0 if around == "initial" else setup.z_e
     expansion = _expansion(setup, z_nom, _sigmas(sigma))
     per_gain = np.array([insertion_bound(expansion, g, n_sigma) for g in np.eye(14)])  # (14, 2)
     eta = np.array([shaping.eta(k) for k in LOOP_GAIN_INDICES])

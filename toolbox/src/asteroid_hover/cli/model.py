@@ -26,7 +26,7 @@ from ..core.dynamics import STATE_NAMES
 from ..core.environment.build import parse_truth, truth_config
 from ..core.equilibrium import Equilibrium, check_outside_body, inside_body_message
 from ..core.params import GRAVITY_MODELS, Config, ParameterError, load_config
-from ..core.setup import Setup
+from ..core.setup import AROUND, Setup
 from ..fmu import FMU_KINDS, PLATFORMS
 from ..fmu.host import NATIVE_HOST_VARIABLES, check_host, check_native_fmus, fmu_env
 from ..io import config_path
@@ -423,7 +423,7 @@ def _add_within_limits(p: argparse.ArgumentParser) -> None:
                         f"{d.rate_rad_s:g},{d.velocity_m_s:g})")
     p.add_argument("--n-sigma", type=float, default=3.0, metavar="K",
                    help="with --within-limits: the radius of the dispersion ball [sigma] (default: 3)")
-    p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
+    p.add_argument("--around", choices=AROUND, default="initial",
                    help="with --within-limits: the nominal insertion, the config's [initial] (eq 67, default; "
                         "the Monte Carlo's --around) or z_e")
 
@@ -526,7 +526,7 @@ def _design_within_limits(setup: Setup, args: argparse.Namespace) -> int:
 
     d = limited_gains(setup, args.max_torque, args.max_force, args.insertion_sigma, n_sigma=args.n_sigma,
                       around=args.around)
-    modes = unstable_mode_demand(setup, setup.z0 if args.around == "initial" else setup.z_e, args.max_torque,
+    modes = unstable_mode_demand(setup, setup.nominal(args.around), args.max_torque,
                                  args.max_force)
     if args.json:
         print_json(dict(d.as_dict(), unstable_modes=modes))

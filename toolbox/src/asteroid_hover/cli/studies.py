@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
 from ..analysis.verdicts import ec_word
+from ..core.setup import AROUND
 from ..io import PAPER_CONFIG, SHIPPED_CONFIGS, config_path, write_json, write_table
 from ..studies.batch import RESULTS_FILE, StudySpecError, load_records, require_studies_extra
 from .common import PROG, add_command, add_config, add_engine, add_json, add_out, add_progress, print_json, wanted, warn
@@ -281,7 +282,7 @@ def _add_mc_options(p: argparse.ArgumentParser) -> None:
                         f"'config' for the config's [dissipation] epsilon (default: {MC_EPSILON:g}, which keeps "
                         "the runs affordable where a small value, the paper's 1e-6, makes the loop stiff; docs/studies.md; "
                         "the command says when it differs from the config's)")
-    p.add_argument("--around", choices=("initial", "equilibrium"), default="initial",
+    p.add_argument("--around", choices=AROUND, default="initial",
                    help="nominal initial state: the config's [initial] (eq 67, default) or z_e")
     add_engine(p, what="the cases (the Python engine: the vectorised ensemble; dop853 hands stiff cases to "
                         "the LSODA fallback)")

@@ -29,10 +29,14 @@ from .dynamics import Model
 from .environment.build import truth_plant
 from .equilibrium import Equilibrium, find_equilibrium
 from .gravity.build import model_for
-from .params import Config, load_config
+from .params import Config, ParameterError, load_config
 from .scenarios import Scenario, initial_state
 
-__all__ = ["Setup", "dispersed_state"]
+__all__ = ["AROUND", "Setup", "dispersed_state"]
+
+#: The nominal insertions a dispersed start is drawn about (:meth:`Setup.nominal`): the config's
+#: ``[initial]`` (eq 67) or z_e.
+AROUND = ("initial", "equilibrium")
 
 
 @dataclass(frozen=True)
@@ -92,6 +96,13 @@ class Setup:
     def z_e(self) -> np.ndarray:
         """The equilibrium state z_e (18,)."""
         return self.equilibrium.z_e
+
+    def nominal(self, around: str = "initial") -> np.ndarray:
+        """The nominal insertion of :data:`AROUND` (a copy): ``z0`` (the config's ``[initial]``, eq 67)
+        for "initial", z_e for "equilibrium"."""
+        if around not in AROUND:
+            raise ParameterError(f"around: must be 'initial' or 'equilibrium', got {around!r}")
+        return (self.z0 if around == "initial" else self.z_e).copy()
 
     def controller(self, law: str | None = None, shaping: bool = True) -> HoveringController:
         """The config's controller; ``law`` overrides ``[dissipation] law``, ``shaping=False``

@@ -84,7 +84,7 @@ from ..core.environment.plant import TruthBatch
 from ..core.params import DISSIPATION_LAWS, GRAVITY_MODELS, Config, ParameterError, Spacecraft, config_from_dict
 from ..core.sensing import Sensors, counter_normals
 from ..core.scenarios import MAX_SAMPLES
-from ..core.setup import Setup, dispersed_state
+from ..core.setup import AROUND, Setup, dispersed_state
 from ..io import write_json, write_table
 from ..sim.ensemble import PlantBatch, output_grid, run_closed_loop
 from ..sim.stationkeeping import station_keeping
@@ -341,7 +341,7 @@ class MonteCarloSpec:
             raise StudySpecError("monte-carlo: the output step must not exceed the deadline")
         if self.epsilon is not None and not (math.isfinite(self.epsilon) and self.epsilon >= 0):
             raise StudySpecError(f"monte-carlo: epsilon must be >= 0, got {self.epsilon}")
-        if self.around not in ("initial", "equilibrium"):
+        if self.around not in AROUND:
             raise StudySpecError(f"monte-carlo: around must be 'initial' or 'equilibrium', got {self.around!r}")
         if self.stiff_fallback not in (None, "LSODA", "Radau", "BDF"):
             raise StudySpecError(f"monte-carlo: stiff_fallback must be LSODA, Radau, BDF or None, got "
@@ -442,8 +442,7 @@ def nominal_controller(setup: Setup, spec: Mapping[str, Any], law: str) -> tuple
         diss = replace(diss, epsilon=spec["epsilon"])
     ctrl = HoveringController(setup.model, setup.equilibrium, setup.config.shaping, diss,
                               max_torque=spec["max_torque"], max_force=spec["max_force"])
-    z0 = setup.z0 if spec["around"] == "initial" else setup.z_e.copy()
-    return ctrl, z0
+    return ctrl, setup.nominal(spec["around"])
 
 
 def truth_dispersed(cfg: Config, model: Model, z_nom: np.ndarray, p: Mapping[str, float]):
