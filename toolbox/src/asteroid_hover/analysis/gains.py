@@ -45,7 +45,7 @@ the roll K (1 - cos phi), so the roll, a rest point with z_e's own verdict under
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from scipy.optimize import differential_evolution
@@ -61,7 +61,7 @@ from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_ja
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",
            "RobustRecommendation", "recommend_robust_gains", "transported_shaping_gains",
-           "roll_separating_gains"]
+           "roll_separating_gains", "threshold", "factors_of", "factor_conditions", "round_sig"]
 
 # GAIN_INDICES, PAPER_GAINS (eq 66: the unit of "scaled from the paper's values" when a
 # config has a zero gain) come from params.
@@ -119,8 +119,13 @@ def _conditions_hold(model: Model, eq: Equilibrium, etas: dict[int, float], fact
     return all(res.coefficient_margins[n] > 0 for n in names)
 
 
-def _threshold(ok, ref: float, rtol: float = 1e-6, span: float = 1e12) -> float:
-    """Smallest x with ok(x), for a monotone predicate (False below, True above)."""
+def threshold(ok: Callable[[float], bool], ref: float, rtol: float = 1e-6, span: float = 1e12) -> float:
+    """Smallest x with ``ok(x)`` for a monotone predicate (False below, True above), by bisection.
+
+    ``ref`` (> 0) sets the first bracket and the scale; -inf when ``ok`` holds down to
+    ``-span * ref``, nan when it fails up to ``span * ref``; otherwise the upper end of a
+    bracket of relative width ``rtol``.
+    """
     if ok(0.0):
         lo, hi = -ref, 0.0
         while ok(lo):
@@ -139,12 +144,21 @@ def _threshold(ok, ref: float, rtol: float = 1e-6, span: float = 1e12) -> float:
     return float(hi)
 
 
-def _factors_of(model: Model, eq: Equilibrium, k: int, ref: float) -> str:
+def factors_of(model: Model, eq: Equilibrium, k: int, ref: float) -> str:
+    """The factors of eq 49 (letters of "ABCD") whose sign conditions eta_k enters: those whose
+    margins move, beyond their round-off bounds, when eta_k goes from 0 to ``ref``."""
     r0 = analyse(model, eq)
     r1 = analyse(model, eq, Shaping.from_etas(**{f"eta{k}": ref}))
     m0, m1 = r0.coefficient_margins, r1.coefficient_margins
     changed = {n[0] for n in m0 if abs(m1[n] - m0[n]) > r0.coefficient_bounds[n] + r1.coefficient_bounds[n]}
     return "".join(sorted(changed))
+
+
+def factor_conditions(model: Model, eq: Equilibrium, k: int, ref: float) -> Callable[[dict[int, float]], bool]:
+    """The sign conditions of eq 61 in the factors eta_k enters (:func:`factors_of`), as a predicate on
+    a set of gains ``{index: value}`` (the gains not named are zero)."""
+    factors = factors_of(model, eq, k, ref)
+    return lambda etas: _conditions_hold(model, eq, etas, factors)
 
 
 def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
@@ -171,15 +185,15 @@ def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
     out = []
     for k in GAIN_INDICES:
         ref = base[k] if base[k] != 0.0 else PAPER_GAINS[k]
-        factors = _factors_of(model, eq, k, ref)
-        alone = _threshold(lambda x: _conditions_hold(model, eq, {k: x}, factors), abs(ref), rtol)
+        factors = factors_of(model, eq, k, ref)
+        alone = threshold(lambda x: _conditions_hold(model, eq, {k: x}, factors), abs(ref), rtol)
         others = dict(base)
 
         def all_hold(x: float) -> bool:
             others[k] = x
             return _conditions_hold(model, eq, others, "ABCD")
 
-        boundary = _threshold(all_hold, abs(ref), rtol)
+        boundary = threshold(all_hold, abs(ref), rtol)
         out.append(GainThreshold(f"eta{k}", ref, factors, alone, boundary))
     return out
 
@@ -189,7 +203,7 @@ def common_scale(setup: Setup | Config, rtol: float = 1e-6) -> float:
     setup = Setup.of(setup)
     model, eq = setup.model, setup.equilibrium
     base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(setup.config.shaping).items()}
-    s = _threshold(lambda x: _conditions_hold(model, eq, {k: x * v for k, v in base.items()}, "ABCD"),
+    s = threshold(lambda x: _conditions_hold(model, eq, {k: x * v for k, v in base.items()}, "ABCD"),
                    1.0, rtol)
     return float(max(s, 0.0)) if np.isfinite(s) else s
 
@@ -257,7 +271,8 @@ class DampingRecommendation:
                     fraction=self.fraction, generations=list(self.generations))
 
 
-def _round_sig(x: float, digits: int = 3) -> float:
+def round_sig(x: float, digits: int = 3) -> float:
+    """``x`` rounded to ``digits`` significant digits (the precision the recommended gains are quoted in)."""
     if x == 0.0:
         return 0.0
     return float(np.format_float_positional(x, precision=digits, unique=False, fractional=False, trim="-"))
@@ -328,7 +343,7 @@ def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1
 
     r2 = search(stage2, "damping-ratio")
     cap = np.inf * np.ones(6) if upper is None else np.asarray(upper, dtype=float)
-    d = [min(_round_sig(float(v)), float(c)) for v, c in zip(np.exp(r2.x), cap)]  # three digits, within the caps
+    d = [min(round_sig(float(v)), float(c)) for v, c in zip(np.exp(r2.x), cap)]  # three digits, within the caps
     Dw, Dv = tuple(d[:3]), tuple(d[3:])
     e = damping_spectrum(analysis, Dw, Dv)
     return DampingRecommendation(Dw, Dv, float(-np.max(e.real)), float(np.min(-e.real / np.abs(e))),
@@ -371,8 +386,8 @@ def recommend_robust_gains(analysis: Any, **kwargs: Any) -> RobustRecommendation
     """
     d = recommend_damping_gains(analysis, **kwargs)
     omega_n = OBSERVER_SPEEDUP * d.slowest_decay_rate
-    return RobustRecommendation(d, _round_sig(2.0 * omega_n), _round_sig(omega_n ** 2),
-                                _round_sig(d.slowest_decay_rate))
+    return RobustRecommendation(d, round_sig(2.0 * omega_n), round_sig(omega_n ** 2),
+                                round_sig(d.slowest_decay_rate))
 
 
 def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
@@ -412,7 +427,7 @@ def transported_shaping_gains(setup: Setup, reference: Setup) -> Shaping:
     eta_ref = np.diag(W_ref)
     W = np.zeros((12, 12))
     for j in np.flatnonzero(eta_ref):
-        W[j, j] = _round_sig(float((h_ref[j] + eta_ref[j]) / u_ref[j] * u[j] - h[j]))
+        W[j, j] = round_sig(float((h_ref[j] + eta_ref[j]) / u_ref[j] * u[j] - h[j]))
     return Shaping(W)
 
 
@@ -456,5 +471,5 @@ def roll_separating_gains(setup: Setup) -> Shaping:
     for j in turned:
         if abs(abs(z_e[3 + j]) - 1.0) > 1e-12:
             raise ValueError("roll_separating_gains: z_e's direction cosines must be the frame's axes (eqs 14-15)")
-        W[j, j] = _round_sig(K / 2)
+        W[j, j] = round_sig(K / 2)
     return Shaping(W)

@@ -52,7 +52,7 @@ from ..core.controllers import HoveringController
 from ..core.params import GAIN_INDICES, LOOP_GAIN_INDICES, Dissipation, ParameterError, Shaping
 from ..core.setup import Setup, dispersed_state
 from .energy_casimir import analyse
-from .gains import RobustRecommendation, _conditions_hold, _factors_of, _round_sig, _threshold, recommend_robust_gains
+from .gains import RobustRecommendation, factor_conditions, recommend_robust_gains, round_sig, threshold
 from .linear import LinearAnalysis, reduced_plant
 
 __all__ = ["INSERTION_KEYS", "LimitedDesign", "effort_basis", "insertion_bound", "limited_gains", "unstable_mode_demand"]
@@ -169,7 +169,7 @@ class LimitedDesign:
 
     def sections(self) -> dict[str, dict[str, Any]]:
         """The ``[shaping]`` and ``[dissipation]`` keys of the design (three significant digits)."""
-        shaping = {f"eta{k}": _round_sig(self.shaping.eta(k)) for k in LOOP_GAIN_INDICES if self.shaping.eta(k) != 0.0}
+        shaping = {f"eta{k}": round_sig(self.shaping.eta(k)) for k in LOOP_GAIN_INDICES if self.shaping.eta(k) != 0.0}
         return {"shaping": shaping, "dissipation": self.robust.dissipation()}
 
     def as_dict(self) -> dict[str, Any]:
@@ -263,13 +263,13 @@ def _raise_to_thresholds(setup: Setup, capped: dict[int, float], reference: Shap
         ref = reference.eta(k)
         if ref == 0.0 or etas[k] == ref:
             continue
-        factors = _factors_of(model, eq, k, ref)
+        enters = factor_conditions(model, eq, k, ref)
 
-        def holds(x: float, k: int = k, factors: str = factors) -> bool:
-            return _conditions_hold(model, eq, {**etas, k: x}, factors)
+        def holds(x: float, k: int = k, enters: Callable[[dict[int, float]], bool] = enters) -> bool:
+            return enters({**etas, k: x})
 
         if not holds(etas[k]):
-            t = _threshold(holds, abs(ref))
+            t = threshold(holds, abs(ref))
             etas[k] = t + (ec_factor - 1.0) * abs(t)
             raised.append(f"eta{k}")
     return etas, tuple(raised)
