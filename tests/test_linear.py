@@ -16,10 +16,10 @@ from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    ALL_CASES, CASES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum,
-    closed_loop_system, controller_jacobian, controller_system, cross_check, discrete_map, dissipation_fd_study,
-    linearize_closed_loop, lqr_design, match_eigenvalues, plant_system, pumps_energy, scheme_rates,
-    spectrum_bounds, zoh_matrices,
+    ALL_CASES, CASES, INPUT_SIGNALS, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, STATE_SIGNALS, LinearAnalysis,
+    _central_fd, classify_spectrum, closed_loop_system, controller_jacobian, controller_system, cross_check,
+    discrete_map, dissipation_fd_study, dynamic_controller_system, linearize_closed_loop, lqr_design,
+    match_eigenvalues, plant_system, pumps_energy, scheme_rates, spectrum_bounds, zoh_matrices,
 )
 from asteroid_hover.core.params import Dissipation, Shaping
 
@@ -989,3 +989,95 @@ def test_a_rows_fastest_mode_and_numerical_damping(la, scheme):
         r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, 10.0, "zoh-jacobi", rel=la.entry_accuracy)
         fastest = np.abs(r["continuous"]) == np.max(np.abs(r["continuous"]))
         assert row.fastest_mode_added_rate in r["added_rates"][fastest]
+
+
+# ------------------------------------------- the python-control builders (issue 29, round ten)
+def _rel_scaled(A, B, s=STATE_SCALE):
+    sc = lambda M: M * s[None, :] / s[:, None]  # noqa: E731
+    return np.linalg.norm(sc(A - B)) / np.linalg.norm(sc(B))
+
+
+def test_plant_system_linearises_to_the_models_jacobian(la):
+    """control.linearize of the scaled plant (x = z / scale) is the model's Jacobian of eq 9 at z_e
+    in scaled units, S^-1 A S and S^-1 G (central differences of relative step 1e-6: error ~1e-12,
+    round-off ~1e-10), and its outputs are the physical z (C = S). The scaled states are named apart
+    from the physical ones (x_Pi_x for Pi_x); the unscaled plant's states are z itself."""
+    A, G = la.model.jacobian(la.z_e)
+    S = STATE_SCALE
+    plant = plant_system(la.model, S)
+    fwd, back = (ct.linearize(plant, la.z_e / S, np.zeros(6), eps=e) for e in (1e-6, -1e-6))
+    assert _rel_scaled(0.5 * (fwd.A + back.A) * S[:, None] / S[None, :], A) < 1e-8
+    np.testing.assert_allclose(0.5 * (fwd.B + back.B) * S[:, None], G, rtol=0, atol=1e-9 * np.max(np.abs(G)))
+    np.testing.assert_allclose(0.5 * (fwd.C + back.C), np.diag(S), rtol=0, atol=1e-8 * np.max(S))
+    assert plant.state_labels == [f"x_{n}" for n in STATE_SIGNALS] and plant.output_labels == list(STATE_SIGNALS)
+    plain = plant_system(la.model)
+    assert plain.state_labels == plain.output_labels == list(STATE_SIGNALS)
+    np.testing.assert_array_equal(plain.output(0.0, la.z_e, np.zeros(6)), la.z_e)
+
+
+def test_closed_loop_system_adds_the_disturbance_to_the_law(la):
+    """The interconnection's state derivative is the plant's with the law's T, F plus the disturbance
+    dT, dF (the same arithmetic, so to round-off), its outputs are the physical states, and its
+    signals are named dT_x... in and Pi_x... out. The same loop wired by hand through the systems'
+    documented names (``plant.T_x``, ``controller.Pi_x``) has the same dynamics."""
+    S = STATE_SCALE
+    rng = np.random.default_rng(11)
+    law = la.controller("damping").control
+    plant, ctrl = plant_system(la.model, S), controller_system(law)
+    cl = closed_loop_system(plant, ctrl)
+    z = la.z_e + 1e-3 * S * rng.standard_normal(18)
+    x = z / S
+    d = 0.1 * np.max(np.abs(law(0.0, z))) * rng.standard_normal(6)
+    want = la.model.vector_field(S * x, law(0.0, S * x) + d) / S
+    np.testing.assert_allclose(cl.dynamics(0.0, x, d), want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+    assert not np.allclose(cl.dynamics(0.0, x, np.zeros(6)), want, rtol=1e-6)  # the disturbance reaches it
+    np.testing.assert_allclose(cl.output(0.0, x, d), z, rtol=1e-15)
+    assert (cl.name, cl.noutputs) == ("closed_loop", 18)
+    assert cl.input_labels == [f"d{n}" for n in INPUT_SIGNALS] and cl.output_labels == list(STATE_SIGNALS)
+    by_name = ct.interconnect(
+        [plant, ctrl],
+        connections=[[f"plant.{n}", f"controller.{n}"] for n in INPUT_SIGNALS]
+        + [[f"controller.{n}", f"plant.{n}"] for n in STATE_SIGNALS],
+        inplist=[f"plant.{n}" for n in INPUT_SIGNALS], outlist=[f"plant.{n}" for n in STATE_SIGNALS])
+    np.testing.assert_allclose(by_name.dynamics(0.0, x, d), want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+
+
+def test_the_controller_systems_answer_zero_at_zero_inputs(la):
+    """python-control evaluates every subsystem once with its inputs at 0 (z = 0 is no state: no
+    attitude, R = 0); both controller systems answer 0 there, finite, in their own sizes."""
+    ctrl = controller_system(la.controller("full").control)
+    np.testing.assert_array_equal(ctrl.output(0.0, [], np.zeros(18)), np.zeros(6))
+    robust = la.controller("robust")
+    dyn = dynamic_controller_system(robust)
+    x0 = robust.initial_state(la.z_e) / robust.state_scale
+    np.testing.assert_array_equal(dyn.dynamics(0.0, x0, np.zeros(18)), np.zeros(robust.n_states))
+    np.testing.assert_array_equal(dyn.output(0.0, x0, np.zeros(18)), np.zeros(6))
+    assert dyn.nstates == robust.n_states and dyn.name == ctrl.name == "controller"
+
+
+@pytest.mark.parametrize("case", ["damping", "robust"])
+def test_the_differenced_loops_error_falls_as_the_step_squared(la, case):
+    """fd_closed_loop averages the forward and backward differences of control.linearize: its error
+    against the analytic loop falls 100-fold per decade of the step (measured 100.0 for both laws
+    at 1e-2 and 1e-3; a one-sided difference falls 10-fold). Round-off is ~1e-13 there."""
+    an = la.analytic_closed_loop(case).A
+    s = np.r_[STATE_SCALE, la.controller(case).state_scale] if case == "robust" else STATE_SCALE
+    errs = [_rel_scaled(la.fd_closed_loop(case, eps=e).A, an, s) for e in (1e-2, 1e-3)]
+    assert 50 < errs[0] / errs[1] < 200
+    assert la.fd_closed_loop(case).name == "closed_loop_fd"
+
+
+def test_linearize_closed_loop_differences_the_law_at_its_time(la):
+    """The paper's law off z_e depends on t (eta13(t)): control.linearize at t = 2e4 s is A + G K(t)
+    with K(t) = controller_jacobian at that time, and differs from the loop at t = 0 (3e-4, the
+    premise) by far more than the differences' error (1e-11). The default time is 0."""
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    paper = la.controller("full")
+    A, G = la.model.jacobian(z)
+    default = linearize_closed_loop(la.model, paper.control, z).A
+    assert np.array_equal(default, linearize_closed_loop(la.model, paper.control, z, t=0.0).A)
+    an = {t: A + G @ controller_jacobian(paper, z, t) for t in (0.0, 2e4)}
+    for t in an:
+        assert _rel_scaled(linearize_closed_loop(la.model, paper.control, z, t=t).A, an[t]) < 1e-8
+    assert _rel_scaled(an[0.0], an[2e4]) > 1e-5
