@@ -16,10 +16,11 @@ from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    ALL_CASES, CASES, INPUT_SIGNALS, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, STATE_SIGNALS, LinearAnalysis,
-    _central_fd, classify_spectrum, closed_loop_system, controller_jacobian, controller_system, cross_check,
-    discrete_map, dissipation_fd_study, dynamic_controller_system, linearize_closed_loop, lqr_design,
-    match_eigenvalues, plant_system, pumps_energy, scheme_rates, spectrum_bounds, zoh_matrices,
+    ALL_CASES, CASES, INPUT_SIGNALS, REDUCED_NAMES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, STATE_SIGNALS,
+    LinearAnalysis, _central_fd, amplitude_error, classify_spectrum, closed_loop_system, controller_jacobian,
+    controller_system, cross_check, discrete_map, dissipation_fd_study, dynamic_controller_system,
+    linearize_closed_loop, lqr_design, match_eigenvalues, plant_system, pumps_energy, scheme_rates,
+    spectrum_bounds, zoh_matrices,
 )
 from asteroid_hover.core.params import Dissipation, Shaping
 
@@ -1081,3 +1082,87 @@ def test_linearize_closed_loop_differences_the_law_at_its_time(la):
     for t in an:
         assert _rel_scaled(linearize_closed_loop(la.model, paper.control, z, t=t).A, an[t]) < 1e-8
     assert _rel_scaled(an[0.0], an[2e4]) > 1e-5
+
+
+def test_the_lqr_feedback_vanishes_at_its_equilibrium_and_is_the_reduced_gain(la):
+    """u = -K_z (z - z_e): zero at z_e, and on a tangent displacement dz = V xi it is -K_r xi, the
+    LQR gain of the reduced model (pinv(V) V = I), to round-off. A list of numbers is a state too."""
+    ctrl = la.controller("lqr")
+    np.testing.assert_array_equal(ctrl.control(0.0, la.z_e), np.zeros(6))
+    rng = np.random.default_rng(7)
+    xi = 1e-3 * REDUCED_SCALE * rng.standard_normal(12)
+    want = -la.lqr_gain @ xi
+    got = ctrl.control(0.0, list(la.z_e + la.V @ xi))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+    np.testing.assert_allclose(got, la.case("lqr").K_reduced @ xi, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+
+
+def test_reduced_systems_name_their_tangent_coordinates(la):
+    """The reduced state-space systems carry the tangent coordinates' names (dPi, theta, dR, dP) as
+    states and outputs, then a dynamic law's own states; their inputs are T, F."""
+    open_loop = la.reduced_ss()
+    assert open_loop.state_labels == open_loop.output_labels == list(REDUCED_NAMES)
+    assert open_loop.input_labels == list(INPUT_SIGNALS)
+    robust = la.reduced_ss("robust")
+    assert robust.state_labels == robust.output_labels == list(la.case("robust").reduced_names)
+    assert robust.state_labels[:12] == list(REDUCED_NAMES) and robust.nstates == 20
+
+
+@pytest.mark.parametrize("case", ALL_CASES)
+def test_case_spectra_list_the_least_stable_first(la, case):
+    """Eigenvalues are listed by decreasing real part (real parts equal to 1e-14 1/s as ties, which
+    groups the marginal spectrum's round-off, ~1e-19 here), ties by decreasing imaginary part."""
+    c = la.case(case)
+    for ev in (c.eigenvalues_reduced, c.eigenvalues_full):
+        key = np.round(ev.real, 14)
+        assert np.all(np.diff(key) <= 0)
+        tied = np.diff(key) == 0
+        assert np.all(np.diff(ev.imag)[tied] <= 0)
+
+
+def test_amplitude_error_closed_forms():
+    """amplitude_error against its closed forms, over [0, T] only: an undamped mode's error is
+    |e^{dT} - 1| (also for T < 1 s); a decaying mode (a < 0) with added rate d > 0, a + d < 0, peaks
+    inside the horizon at t* = ln(a / (a + d)) / d with error -d / (a + d) e^{a t*}; a growing mode is
+    measured against its exact amplitude, so its error is |e^{dT} - 1| too. The 400-point log grid
+    is 3.5 % apart in t, so a smooth peak is found to (1.7 %)^2 ~ 3e-4 (measured at most 1e-4)."""
+    for T, d in ((0.5, 1e-2), (2e5, 1e-7), (2e5, -1e-7)):
+        assert amplitude_error(np.array([0.03j]), np.array([d]), T) == pytest.approx(abs(np.expm1(d * T)), rel=1e-12)
+        assert amplitude_error(np.array([3.4e-4 + 0j]), np.array([d]), T) == pytest.approx(abs(np.expm1(d * T)),
+                                                                                          rel=1e-12)
+    for a, d in ((-0.02, 0.01), (-1e-3, 5e-4), (-1e-4, 2e-5)):
+        t_star = np.log(a / (a + d)) / d
+        peak = -d / (a + d) * np.exp(a * t_star)
+        assert amplitude_error(np.array([a + 0.03j]), np.array([d]), 2e5) == pytest.approx(peak, rel=3e-4)
+
+
+def test_the_sampled_judges_at_their_thresholds():
+    """A loop is faithful at an amplitude error equal to its tolerance (<=, as documented); a rate
+    equal to its round-off bound is within round-off, so neither growth nor pumping (strictly
+    beyond the bound)."""
+    from asteroid_hover.analysis.linear import _faithful, _grows, _pumps
+
+    r = dict(continuous=np.array([0.03j, -1e-4 + 0j]), added_rates=np.array([1e-7, 2e-6]))
+    err = amplitude_error(r["continuous"], r["added_rates"], 2e5)
+    assert _faithful(r, 2e5, err) and not _faithful(r, 2e5, np.nextafter(err, 0.0))
+    bound = np.array([1e-12, 1e-12])
+    at = dict(rates=bound.copy(), added_rates=bound.copy(), rate_bounds=bound)
+    assert not _grows(at) and not _pumps(at)
+    above = np.nextafter(bound, 1.0)
+    assert _grows(dict(at, rates=above)) and not _pumps(dict(at, rates=above))
+    assert _pumps(dict(at, rates=above, added_rates=above))
+
+
+@pytest.mark.parametrize("case", ALL_CASES)
+def test_the_loops_matrices_have_no_eigenvalue_for_balancing_to_isolate(la, case):
+    """spectrum_bounds balances without gebal's permutation; on the loops' matrices (each case's,
+    and a sampled map's) the permutation would find nothing to isolate: the same balanced matrix."""
+    from scipy.linalg import matrix_balance
+
+    c = la.case(case)
+    A = c.A_reduced * c.reduced_scale[None, :] / c.reduced_scale[:, None]
+    mats = [A]
+    if case in CASES:
+        mats.append(discrete_map(la.Ar, la.Br, c.K_reduced, 1.0, "zoh"))
+    for M in mats:
+        np.testing.assert_array_equal(matrix_balance(M, permute=True)[0], matrix_balance(M, permute=False)[0])

@@ -404,6 +404,8 @@ def _eig_scaled(A: np.ndarray, scale: np.ndarray) -> np.ndarray:
 
 
 def _sort_eigs(ev: np.ndarray) -> np.ndarray:
+    """The least stable first: decreasing real part (equal to 1e-14 1/s counts as a tie, which groups
+    a marginal spectrum's round-off), ties by decreasing imaginary part."""
     ev = np.asarray(ev, dtype=complex)
     return ev[np.lexsort((ev.imag, np.round(ev.real, 14)))][::-1]
 
@@ -428,8 +430,11 @@ def spectrum_bounds(A: np.ndarray, rel: float) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues of A and a first-order bound of each one's error, for entries known to ``rel``.
 
     A is balanced first (a diagonal similarity in powers of two, LAPACK's ``gebal``:
-    the same matrix, up to factors of 2, whatever units the states were written in);
-    the error of eigenvalue i is then at most rel ||A||_F kappa_i with kappa_i =
+    the same matrix, up to factors of 2, whatever units the states were written in).
+    ``gebal``'s permutation is not used: it isolates the eigenvalues of rows or columns
+    that are zero off the diagonal, the loops' matrices have none, and where there are
+    some, the bound depends on the units with or without it. The error of eigenvalue i
+    is then at most rel ||A||_F kappa_i with kappa_i =
     |x_i| |y_i| / |y_i^H x_i| its condition number (right and left eigenvectors).
     Near a double eigenvalue kappa grows like 1/sqrt(separation), so a pair that the
     entries' error could move off the imaginary axis gets a bound that says so.
