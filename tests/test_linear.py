@@ -1125,7 +1125,8 @@ def test_amplitude_error_closed_forms():
     |e^{dT} - 1| (also for T < 1 s); a decaying mode (a < 0) with added rate d > 0, a + d < 0, peaks
     inside the horizon at t* = ln(a / (a + d)) / d with error -d / (a + d) e^{a t*}; a growing mode is
     measured against its exact amplitude, so its error is |e^{dT} - 1| too. The 400-point log grid
-    is 3.5 % apart in t, so a smooth peak is found to (1.7 %)^2 ~ 3e-4 (measured at most 1e-4)."""
+    is 3.5 % apart in t, so a smooth peak is found to (1.7 %)^2 ~ 3e-4 (measured at most 1e-4). The
+    error is scale-free: the grid is relative to the horizon."""
     for T, d in ((0.5, 1e-2), (2e5, 1e-7), (2e5, -1e-7)):
         assert amplitude_error(np.array([0.03j]), np.array([d]), T) == pytest.approx(abs(np.expm1(d * T)), rel=1e-12)
         assert amplitude_error(np.array([3.4e-4 + 0j]), np.array([d]), T) == pytest.approx(abs(np.expm1(d * T)),
@@ -1134,6 +1135,10 @@ def test_amplitude_error_closed_forms():
         t_star = np.log(a / (a + d)) / d
         peak = -d / (a + d) * np.exp(a * t_star)
         assert amplitude_error(np.array([a + 0.03j]), np.array([d]), 2e5) == pytest.approx(peak, rel=3e-4)
+        # scale-free: rates times s and the horizon over s give the same error (the grid is relative to T)
+        for s in (1e4, 1e-4):
+            assert amplitude_error(np.array([s * (a + 0.03j)]), np.array([s * d]), 2e5 / s) == pytest.approx(
+                amplitude_error(np.array([a + 0.03j]), np.array([d]), 2e5), rel=1e-9)
 
 
 def test_the_sampled_judges_at_their_thresholds():
