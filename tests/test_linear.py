@@ -16,8 +16,9 @@ from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
 from asteroid_hover.analysis.linear import (
-    ALL_CASES, CASES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, LinearAnalysis, _central_fd, classify_spectrum,
-    closed_loop_system, controller_jacobian, controller_system, cross_check, discrete_map, dissipation_fd_study,
+    ALL_CASES, CASES, INPUT_SIGNALS, REDUCED_NAMES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, STATE_SIGNALS,
+    LinearAnalysis, _central_fd, amplitude_error, classify_spectrum, closed_loop_system, controller_jacobian,
+    controller_system, cross_check, discrete_map, dissipation_fd_study, dynamic_controller_system,
     linearize_closed_loop, lqr_design, match_eigenvalues, plant_system, pumps_energy, scheme_rates,
     spectrum_bounds, zoh_matrices,
 )
@@ -989,3 +990,184 @@ def test_a_rows_fastest_mode_and_numerical_damping(la, scheme):
         r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, 10.0, "zoh-jacobi", rel=la.entry_accuracy)
         fastest = np.abs(r["continuous"]) == np.max(np.abs(r["continuous"]))
         assert row.fastest_mode_added_rate in r["added_rates"][fastest]
+
+
+# ------------------------------------------- the python-control builders (issue 29, round ten)
+def _rel_scaled(A, B, s=STATE_SCALE):
+    sc = lambda M: M * s[None, :] / s[:, None]  # noqa: E731
+    return np.linalg.norm(sc(A - B)) / np.linalg.norm(sc(B))
+
+
+def test_plant_system_linearises_to_the_models_jacobian(la):
+    """control.linearize of the scaled plant (x = z / scale) is the model's Jacobian of eq 9 at z_e
+    in scaled units, S^-1 A S and S^-1 G (central differences of relative step 1e-6: error ~1e-12,
+    round-off ~1e-10), and its outputs are the physical z (C = S). The scaled states are named apart
+    from the physical ones (x_Pi_x for Pi_x); the unscaled plant's states are z itself."""
+    A, G = la.model.jacobian(la.z_e)
+    S = STATE_SCALE
+    plant = plant_system(la.model, S)
+    fwd, back = (ct.linearize(plant, la.z_e / S, np.zeros(6), eps=e) for e in (1e-6, -1e-6))
+    assert _rel_scaled(0.5 * (fwd.A + back.A) * S[:, None] / S[None, :], A) < 1e-8
+    np.testing.assert_allclose(0.5 * (fwd.B + back.B) * S[:, None], G, rtol=0, atol=1e-9 * np.max(np.abs(G)))
+    np.testing.assert_allclose(0.5 * (fwd.C + back.C), np.diag(S), rtol=0, atol=1e-8 * np.max(S))
+    assert plant.state_labels == [f"x_{n}" for n in STATE_SIGNALS] and plant.output_labels == list(STATE_SIGNALS)
+    plain = plant_system(la.model)
+    assert plain.state_labels == plain.output_labels == list(STATE_SIGNALS)
+    np.testing.assert_array_equal(plain.output(0.0, la.z_e, np.zeros(6)), la.z_e)
+
+
+def test_closed_loop_system_adds_the_disturbance_to_the_law(la):
+    """The interconnection's state derivative is the plant's with the law's T, F plus the disturbance
+    dT, dF (the same arithmetic, so to round-off), its outputs are the physical states, and its
+    signals are named dT_x... in and Pi_x... out. The same loop wired by hand through the systems'
+    documented names (``plant.T_x``, ``controller.Pi_x``) has the same dynamics."""
+    S = STATE_SCALE
+    rng = np.random.default_rng(11)
+    law = la.controller("damping").control
+    plant, ctrl = plant_system(la.model, S), controller_system(law)
+    cl = closed_loop_system(plant, ctrl)
+    z = la.z_e + 1e-3 * S * rng.standard_normal(18)
+    x = z / S
+    d = 0.1 * np.max(np.abs(law(0.0, z))) * rng.standard_normal(6)
+    want = la.model.vector_field(S * x, law(0.0, S * x) + d) / S
+    np.testing.assert_allclose(cl.dynamics(0.0, x, d), want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+    assert not np.allclose(cl.dynamics(0.0, x, np.zeros(6)), want, rtol=1e-6)  # the disturbance reaches it
+    np.testing.assert_allclose(cl.output(0.0, x, d), z, rtol=1e-15)
+    assert (cl.name, cl.noutputs) == ("closed_loop", 18)
+    assert cl.input_labels == [f"d{n}" for n in INPUT_SIGNALS] and cl.output_labels == list(STATE_SIGNALS)
+    by_name = ct.interconnect(
+        [plant, ctrl],
+        connections=[[f"plant.{n}", f"controller.{n}"] for n in INPUT_SIGNALS]
+        + [[f"controller.{n}", f"plant.{n}"] for n in STATE_SIGNALS],
+        inplist=[f"plant.{n}" for n in INPUT_SIGNALS], outlist=[f"plant.{n}" for n in STATE_SIGNALS])
+    np.testing.assert_allclose(by_name.dynamics(0.0, x, d), want, rtol=1e-12, atol=1e-12 * np.max(np.abs(want)))
+
+
+def test_the_controller_systems_answer_zero_at_zero_inputs(la):
+    """python-control evaluates every subsystem once with its inputs at 0 (z = 0 is no state: no
+    attitude, R = 0); both controller systems answer 0 there, finite, in their own sizes."""
+    ctrl = controller_system(la.controller("full").control)
+    np.testing.assert_array_equal(ctrl.output(0.0, [], np.zeros(18)), np.zeros(6))
+    robust = la.controller("robust")
+    dyn = dynamic_controller_system(robust)
+    x0 = robust.initial_state(la.z_e) / robust.state_scale
+    np.testing.assert_array_equal(dyn.dynamics(0.0, x0, np.zeros(18)), np.zeros(robust.n_states))
+    np.testing.assert_array_equal(dyn.output(0.0, x0, np.zeros(18)), np.zeros(6))
+    assert dyn.nstates == robust.n_states and dyn.name == ctrl.name == "controller"
+
+
+@pytest.mark.parametrize("case", ["damping", "robust"])
+def test_the_differenced_loops_error_falls_as_the_step_squared(la, case):
+    """fd_closed_loop averages the forward and backward differences of control.linearize: its error
+    against the analytic loop falls 100-fold per decade of the step (measured 100.0 for both laws
+    at 1e-2 and 1e-3; a one-sided difference falls 10-fold). Round-off is ~1e-13 there."""
+    an = la.analytic_closed_loop(case).A
+    s = np.r_[STATE_SCALE, la.controller(case).state_scale] if case == "robust" else STATE_SCALE
+    errs = [_rel_scaled(la.fd_closed_loop(case, eps=e).A, an, s) for e in (1e-2, 1e-3)]
+    assert 50 < errs[0] / errs[1] < 200
+    assert la.fd_closed_loop(case).name == "closed_loop_fd"
+
+
+def test_linearize_closed_loop_differences_the_law_at_its_time(la):
+    """The paper's law off z_e depends on t (eta13(t)): control.linearize at t = 2e4 s is A + G K(t)
+    with K(t) = controller_jacobian at that time, and differs from the loop at t = 0 (3e-4, the
+    premise) by far more than the differences' error (1e-11). The default time is 0."""
+    rng = np.random.default_rng(3)
+    z = la.z_e + 1e-3 * STATE_SCALE * rng.standard_normal(18)
+    paper = la.controller("full")
+    A, G = la.model.jacobian(z)
+    default = linearize_closed_loop(la.model, paper.control, z).A
+    assert np.array_equal(default, linearize_closed_loop(la.model, paper.control, z, t=0.0).A)
+    an = {t: A + G @ controller_jacobian(paper, z, t) for t in (0.0, 2e4)}
+    for t in an:
+        assert _rel_scaled(linearize_closed_loop(la.model, paper.control, z, t=t).A, an[t]) < 1e-8
+    assert _rel_scaled(an[0.0], an[2e4]) > 1e-5
+
+
+def test_the_lqr_feedback_vanishes_at_its_equilibrium_and_is_the_reduced_gain(la):
+    """u = -K_z (z - z_e): zero at z_e, and on a tangent displacement dz = V xi it is -K_r xi, the
+    LQR gain of the reduced model (pinv(V) V = I), to round-off. A list of numbers is a state too."""
+    ctrl = la.controller("lqr")
+    np.testing.assert_array_equal(ctrl.control(0.0, la.z_e), np.zeros(6))
+    rng = np.random.default_rng(7)
+    xi = 1e-3 * REDUCED_SCALE * rng.standard_normal(12)
+    want = -la.lqr_gain @ xi
+    got = ctrl.control(0.0, list(la.z_e + la.V @ xi))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+    np.testing.assert_allclose(got, la.case("lqr").K_reduced @ xi, rtol=0, atol=1e-9 * np.max(np.abs(want)))
+
+
+def test_reduced_systems_name_their_tangent_coordinates(la):
+    """The reduced state-space systems carry the tangent coordinates' names (dPi, theta, dR, dP) as
+    states and outputs, then a dynamic law's own states; their inputs are T, F."""
+    open_loop = la.reduced_ss()
+    assert open_loop.state_labels == open_loop.output_labels == list(REDUCED_NAMES)
+    assert open_loop.input_labels == list(INPUT_SIGNALS)
+    robust = la.reduced_ss("robust")
+    assert robust.state_labels == robust.output_labels == list(la.case("robust").reduced_names)
+    assert robust.state_labels[:12] == list(REDUCED_NAMES) and robust.nstates == 20
+
+
+@pytest.mark.parametrize("case", ALL_CASES)
+def test_case_spectra_list_the_least_stable_first(la, case):
+    """Eigenvalues are listed by decreasing real part (real parts equal to 1e-14 1/s as ties, which
+    groups the marginal spectrum's round-off, ~1e-19 here), ties by decreasing imaginary part."""
+    c = la.case(case)
+    for ev in (c.eigenvalues_reduced, c.eigenvalues_full):
+        key = np.round(ev.real, 14)
+        assert np.all(np.diff(key) <= 0)
+        tied = np.diff(key) == 0
+        assert np.all(np.diff(ev.imag)[tied] <= 0)
+
+
+def test_amplitude_error_closed_forms():
+    """amplitude_error against its closed forms, over [0, T] only: an undamped mode's error is
+    |e^{dT} - 1| (also for T < 1 s); a decaying mode (a < 0) with added rate d > 0, a + d < 0, peaks
+    inside the horizon at t* = ln(a / (a + d)) / d with error -d / (a + d) e^{a t*}; a growing mode is
+    measured against its exact amplitude, so its error is |e^{dT} - 1| too. The 400-point log grid
+    is 3.5 % apart in t, so a smooth peak is found to (1.7 %)^2 ~ 3e-4 (measured at most 1e-4). The
+    error is scale-free: the grid is relative to the horizon."""
+    for T, d in ((0.5, 1e-2), (2e5, 1e-7), (2e5, -1e-7)):
+        assert amplitude_error(np.array([0.03j]), np.array([d]), T) == pytest.approx(abs(np.expm1(d * T)), rel=1e-12)
+        assert amplitude_error(np.array([3.4e-4 + 0j]), np.array([d]), T) == pytest.approx(abs(np.expm1(d * T)),
+                                                                                          rel=1e-12)
+    for a, d in ((-0.02, 0.01), (-1e-3, 5e-4), (-1e-4, 2e-5)):
+        t_star = np.log(a / (a + d)) / d
+        peak = -d / (a + d) * np.exp(a * t_star)
+        assert amplitude_error(np.array([a + 0.03j]), np.array([d]), 2e5) == pytest.approx(peak, rel=3e-4)
+        # scale-free: rates times s and the horizon over s give the same error (the grid is relative to T)
+        for s in (1e4, 1e-4):
+            assert amplitude_error(np.array([s * (a + 0.03j)]), np.array([s * d]), 2e5 / s) == pytest.approx(
+                amplitude_error(np.array([a + 0.03j]), np.array([d]), 2e5), rel=1e-9)
+
+
+def test_the_sampled_judges_at_their_thresholds():
+    """A loop is faithful at an amplitude error equal to its tolerance (<=, as documented); a rate
+    equal to its round-off bound is within round-off, so neither growth nor pumping (strictly
+    beyond the bound)."""
+    from asteroid_hover.analysis.linear import _faithful, _grows, _pumps
+
+    r = dict(continuous=np.array([0.03j, -1e-4 + 0j]), added_rates=np.array([1e-7, 2e-6]))
+    err = amplitude_error(r["continuous"], r["added_rates"], 2e5)
+    assert _faithful(r, 2e5, err) and not _faithful(r, 2e5, np.nextafter(err, 0.0))
+    bound = np.array([1e-12, 1e-12])
+    at = dict(rates=bound.copy(), added_rates=bound.copy(), rate_bounds=bound)
+    assert not _grows(at) and not _pumps(at)
+    above = np.nextafter(bound, 1.0)
+    assert _grows(dict(at, rates=above)) and not _pumps(dict(at, rates=above))
+    assert _pumps(dict(at, rates=above, added_rates=above))
+
+
+@pytest.mark.parametrize("case", ALL_CASES)
+def test_the_loops_matrices_have_no_eigenvalue_for_balancing_to_isolate(la, case):
+    """spectrum_bounds balances without gebal's permutation; on the loops' matrices (each case's,
+    and a sampled map's) the permutation would find nothing to isolate: the same balanced matrix."""
+    from scipy.linalg import matrix_balance
+
+    c = la.case(case)
+    A = c.A_reduced * c.reduced_scale[None, :] / c.reduced_scale[:, None]
+    mats = [A]
+    if case in CASES:
+        mats.append(discrete_map(la.Ar, la.Br, c.K_reduced, 1.0, "zoh"))
+    for M in mats:
+        np.testing.assert_array_equal(matrix_balance(M, permute=True)[0], matrix_balance(M, permute=False)[0])
