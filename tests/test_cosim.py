@@ -26,7 +26,7 @@ from asteroid_hover.cli import cosim as cli_cosim
 from asteroid_hover.cli.main import main as cli_main
 from asteroid_hover.core.components import ControllerComponent, PlantComponent
 from asteroid_hover.core.controllers import make_controller
-from asteroid_hover.coupling import run_coupled
+from asteroid_hover.coupling import ComponentError, run_coupled
 from asteroid_hover.cosim.run import CONTROLLER_FMU, FMU_KINDS, PLANT_FMU, cosimulate, fmu_folder
 from asteroid_hover.core.dynamics import Model
 from asteroid_hover.core.equilibrium import find_equilibrium
@@ -503,3 +503,34 @@ def test_one_equilibrium_per_cosim(fmu_dir, tmp_path, monkeypatch, capsys):
     assert cli_main(["cosim", "--config", str(PAPER), "--scenario", "full", "--t-end", "4", "--fmu-dir",
                      str(fmu_dir), "--out", str(tmp_path / "full"), "--no-figures", "--no-progress"]) == 0
     assert len(calls) == 1  # the pumping check and the run share the command's one Setup
+
+
+class _ForeignStatePlant:
+    """A plant whose saved state is another instance's: every roll-back of the predictor-corrector
+    hands the FMU a state it did not give out, which it must refuse."""
+
+    def __init__(self, inner: FMUPlant, other: FMUPlant) -> None:
+        self.inner, self.other = inner, other
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def get_state(self):
+        return self.other.get_state()
+
+
+@pytest.mark.parametrize("kind", ["pythonfmu", "native"])
+def test_a_refused_set_state_fails_the_call(fmu_dir, native_fmus, paper, kind):
+    """Another instance's state is refused by either kind of plant FMU, and the refusal reaches the
+    master as the call's failure: the native FMU returns fmi2Error, pythonfmu 0.7.0 can only log it
+    (it returns OK from setFMUstate), and the master fails a call that logged an error."""
+    path = fmu_dir / PLANT_FMU if kind == "pythonfmu" else native_fmus[2]["AsteroidSpacecraft"]
+    values = plant_values(Setup.from_config(paper), rtol=1e-11)
+    with FMUPlant(path, values, name="a") as a, FMUPlant(path, values, name="b") as b:
+        with pytest.raises(ComponentError, match="setFMUstate .*from another instance"):
+            b.set_state(a.get_state())
+    _, c, _ = _in_process(paper)
+    with FMUPlant(path, values, name="a") as a, FMUPlant(path, values, name="b") as b:
+        run = run_coupled(_ForeignStatePlant(a, b), c, 5.0, 1.0, "predictor-corrector", progress=False)
+    assert run.status == "incomplete" and run.message.startswith("a failed at t = 0 s")
+    assert "setFMUstate" in run.message

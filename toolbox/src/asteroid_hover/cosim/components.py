@@ -123,12 +123,19 @@ class FMUComponent:
 
     def _call(self, what: str, fn: Any, *args: Any, t: float = 0.0, **kwargs: Any) -> Any:
         self.calls += 1
+        seen = len(self.log)
         try:
-            return fn(*args, **kwargs)
+            out = fn(*args, **kwargs)
         except FMICallException as exc:
             status = _STATUS.get(getattr(exc, "status", None), "error")
             detail = "; ".join(self.log[-3:]) or "no log message"
             raise ComponentError(self.name, t, f"{what} returned {status}: {detail}") from None
+        # An error the FMU logged is an error of the call, whatever status it returned: pythonfmu
+        # returns OK from setFMUstate and the setters even when the slave refused them.
+        faults = [m for m in self.log[seen:] if m.startswith(("[Error]", "[Fatal]"))]
+        if faults:
+            raise ComponentError(self.name, t, f"{what} returned OK but logged an error: {'; '.join(faults[-3:])}")
+        return out
 
     def vr(self, names: tuple[str, ...] | list[str]) -> ctypes.Array:
         """Preallocated array of value references for ``names``."""
