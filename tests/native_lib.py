@@ -1,11 +1,9 @@
-"""The native model library (codegen/c) compiled with ``cc`` and bound with ctypes, for the tests."""
+"""The native model library (codegen/c) bound with ctypes, for the tests."""
 
 from __future__ import annotations
 
 import ctypes
 import re
-import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -31,16 +29,16 @@ class Controller(ctypes.Structure):
                 ("field", ctypes.c_void_p)]   # its model's truth field: NULL (eq 7's)
 
 
-def compile_library(out_dir: Path) -> ctypes.CDLL:
-    """cc -O2 the model library (equations + numerics) into out_dir and load it."""
-    if shutil.which("cc") is None:
+def model_library() -> ctypes.CDLL:
+    """The model library (equations + numerics): the compiled engine's library of codegen/c, from its
+    cache (:func:`asteroid_hover.compiled.build.build_library`, compiled there on first use), so the
+    suite compiles that C once; a new handle, so that setting a function's ``restype`` stays local."""
+    from asteroid_hover.compiled import build
+
+    if build.compiler() is None:
         import pytest
         pytest.skip("no C compiler (cc) on this machine")
-    lib = out_dir / "libah_model.so"
-    sources = [str(C_DIR / name) for name in ("ah_equations.c", "ah_field_equations.c", "ah_forces.c", "ah_field.c",
-                                              "ah_carlson.c", "ah_polyhedron.c", "ah_dop853.c", "ah_model.c")]
-    subprocess.run(["cc", "-O2", "-std=c99", "-fPIC", "-shared", "-o", str(lib), *sources, "-lm"], check=True)
-    return ctypes.CDLL(str(lib))
+    return ctypes.CDLL(str(build.build_library()))
 
 
 def arr(values, n=None) -> ctypes.Array:

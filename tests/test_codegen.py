@@ -26,7 +26,7 @@ from asteroid_hover.core.params import (AXES, LOOP_GAIN_INDICES, PAPER_GAINS, Co
                                         Shaping)
 from asteroid_hover.core.scenarios import initial_state
 
-from native_lib import NG, Body, Controller, Reference, arr, compile_library, vec
+from native_lib import NG, Body, Controller, Reference, arr, model_library, vec
 
 RTOL = 1e-13
 
@@ -42,8 +42,8 @@ def test_generated_files_carry_the_sources_hash():
 
 
 @pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    return compile_library(tmp_path_factory.mktemp("native_lib"))
+def lib():
+    return model_library()
 
 
 def _configs():
