@@ -9,6 +9,8 @@ test session into a temporary folder by docs/fmus.md's own command (:data:`BUILD
 as written by the CLI's ``main`` in a workspace with ``docs/`` copied), so tests never depend on a stale
 ``build/fmus`` and tests/test_docs_commands.py checks that command's recorded output
 instead of building a second time.
+
+BLAS runs on one thread in the suite and its children (:data:`BLAS_THREADS`).
 """
 
 from __future__ import annotations
@@ -22,10 +24,20 @@ from pathlib import Path
 from typing import NamedTuple
 
 import pytest
+from threadpoolctl import threadpool_limits
 
-from asteroid_hover.core.dynamics import Model
-from asteroid_hover.core.equilibrium import Equilibrium, find_equilibrium
-from asteroid_hover.core.params import Config, load_config
+#: OpenBLAS threads of the suite: one.  The suite runs on one core (no pytest -n; CI's two cores are shared)
+#: and its matrices are small (18 x 18), where OpenBLAS's threads cost more than they give: scipy's expm of an
+#: 18 x 18 matrix took 50 times longer with two threads than with one here (tests/test_report.py and
+#: tests/test_studies.py: 60 s of CPU against 72 s).  The variable is read when a library loads, so it holds
+#: for the children (CLI runs, study workers) and for scipy's OpenBLAS, loaded after this line; numpy's,
+#: already loaded by pytest-randomly, is limited through threadpoolctl.  A value set outside is kept.
+BLAS_THREADS = os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+threadpool_limits(int(BLAS_THREADS), user_api="blas")
+
+from asteroid_hover.core.dynamics import Model  # noqa: E402 (after the thread limit: scipy's BLAS reads it)
+from asteroid_hover.core.equilibrium import Equilibrium, find_equilibrium  # noqa: E402
+from asteroid_hover.core.params import Config, load_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "models" / "paper.toml"
