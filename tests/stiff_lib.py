@@ -35,6 +35,16 @@ class Rosenbrock(ctypes.Structure):
                 ("err_prev", D)]
 
 
+class Radau(ctypes.Structure):
+    """ah_radau.h's AhRadau."""
+    _fields_ = [("rtol", D), ("atol", D * ODE_MAX), ("max_step", D), ("min_step", D), ("newton_tol", D), ("h", D),
+                ("h_prev", D), ("err_prev", D), ("J", D * (ODE_MAX * ODE_MAX)), ("jac", ctypes.c_int),
+                ("m", ctypes.c_int), ("lu_h", D), ("lu_re", D * (ODE_MAX * ODE_MAX)),
+                ("lu_cr", D * (ODE_MAX * ODE_MAX)), ("lu_ci", D * (ODE_MAX * ODE_MAX)),
+                ("piv_re", ctypes.c_int * ODE_MAX), ("piv_c", ctypes.c_int * ODE_MAX), ("t_old", D), ("h_old", D),
+                ("t_q", D), ("y_old", D * ODE_MAX), ("q", (D * ODE_MAX) * 3), ("have_q", ctypes.c_int)]
+
+
 #: ah_stiff_choice.h's power iterations from a cold start.
 POWER_ITERATIONS = 40
 I = ctypes.c_int
@@ -56,7 +66,8 @@ def library() -> ctypes.CDLL:
         import pytest
         pytest.skip("no C compiler: the compiled engine is not available")
     lib.ah_spectral_radius.restype = D
-    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_stiff_choice_explicit_step",
+    for name in ("ah_rosenbrock_integrate", "ah_rosenbrock_init", "ah_radau_integrate", "ah_radau_init",
+                 "ah_stiff_choice_explicit_step",
                  "ah_stiff_choice_stiff_step", "ah_stiff_choice_restart", "ah_closed_loop_jacobian"):
         getattr(lib, name).restype = ctypes.c_int
     return lib
@@ -141,9 +152,19 @@ def rosenbrock(lib: ctypes.CDLL, n: int, rtol: float, atol: np.ndarray, max_step
     return s
 
 
-def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarray, solver: Rosenbrock,
+def radau(lib: ctypes.CDLL, n: int, rtol: float, atol: np.ndarray, max_step: float = np.inf,
+          min_step: float = 1e-9) -> Radau:
+    s = Radau()
+    msg = ctypes.create_string_buffer(512)
+    assert lib.ah_radau_init(ctypes.byref(s), n, D(rtol), arr(atol, ODE_MAX), D(max_step), D(min_step), msg,
+                             512) == 0, msg.value
+    return s
+
+
+def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarray, solver: Rosenbrock | Radau,
                    max_steps: float = 1e6) -> dict:
-    """Rosenbrock from t_out[0] landing on each output time: states (len(t_out), n), status, message, counters."""
+    """RODAS4 or Radau (by the solver's type) from t_out[0] landing on each output time: states
+    (len(t_out), n), status, message, counters."""
     n = ode.n
     y = arr(y0, n)
     t = D(t_out[0])
@@ -152,9 +173,10 @@ def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarr
     count = L.Counters()
     msg = ctypes.create_string_buffer(512)
     status = 0
+    integrate = lib.ah_radau_integrate if isinstance(solver, Radau) else lib.ah_rosenbrock_integrate
     for k in range(1, t_out.size):
-        status = lib.ah_rosenbrock_integrate(ctypes.byref(solver), ctypes.byref(ode), ctypes.byref(t), y,
-                                             D(t_out[k]), D(max_steps), ctypes.byref(count), msg, 512)
+        status = integrate(ctypes.byref(solver), ctypes.byref(ode), ctypes.byref(t), y, D(t_out[k]), D(max_steps),
+                           ctypes.byref(count), msg, 512)
         if status:
             break
         Y[k] = y[:n]

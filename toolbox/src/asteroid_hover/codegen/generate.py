@@ -18,7 +18,7 @@ from sympy.printing.c import C99CodePrinter
 
 from .. import core
 from ..core import (components, controllers, dop853_tableau, dynamics, equilibrium, fmu_parameters, integrator,
-                   params, rosenbrock_tableau, scenarios, sensing)
+                   params, radau_tableau, rosenbrock_tableau, scenarios, sensing)
 from ..core import params as core_params
 from ..core.gravity import field as gravity_field
 from . import C_DIR, closed_loop, fields, fmu_structure, forces, jacobians, symbolic
@@ -32,7 +32,7 @@ _HERE = Path(__file__).resolve().parent
 #: The Python files the generated C is traced from or takes data from (and the generator itself).
 SOURCES = tuple(_CORE / f"{m}.py" for m in (
     "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
-    "integrator", "ops", "params", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
+    "integrator", "ops", "params", "radau_tableau", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
     _CORE / "gravity" / f"{m}.py" for m in ("field", "harmonics", "ellipsoid", "mutual")) + tuple(
     _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "closed_loop", "fields", "fmu_structure", "generate",
                                 "forces")) + tuple(
@@ -253,7 +253,7 @@ def generate() -> tuple[str, str, str]:
         define(f"AH_S_{name}", at)
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
-             "core.integrator, core.dop853_tableau, core.rosenbrock_tableau, core.sensing). */")
+             "core.integrator, core.dop853_tableau, core.rosenbrock_tableau, core.radau_tableau, core.sensing). */")
     define("AH_N_LOOP_GAINS", len(params.LOOP_GAIN_INDICES))
     define("AH_N_FORCE_SWITCHES", len(params.FORCE_SWITCHES))
     for law, code in controllers.LAW_CODES.items():
@@ -284,6 +284,13 @@ def generate() -> tuple[str, str, str]:
     define("AH_ROS_MIN_FACTOR", repr(ros.MIN_FACTOR))
     define("AH_ROS_MAX_FACTOR", repr(ros.MAX_FACTOR))
     define("AH_ROS_ERROR_EXPONENT", repr(ros.ERROR_EXPONENT))
+    rad = radau_tableau
+    define("AH_RAD_N_STAGES", rad.N_STAGES)
+    for name in ("MU_REAL", "ALPHA", "BETA", "SAFETY", "MIN_FACTOR", "MAX_FACTOR", "ERROR_EXPONENT", "KEEP_FACTOR",
+                 "JACOBIAN_RATE"):
+        define(f"AH_RAD_{name}", repr(getattr(rad, name)))
+    define("AH_RAD_NEWTON_MAXITER", rad.NEWTON_MAXITER)
+    define("AH_RAD_ERROR_ORDER", rad.ERROR_ORDER)
     h.append("/* The counter-based noise of core.sensing (splitmix64, Box-Muller). */")
     define("AH_N_NOISE", sensing.N_NOISE)
     for i, shift in enumerate(sensing.MIX_SHIFTS):
@@ -312,6 +319,8 @@ def generate() -> tuple[str, str, str]:
         _array("ah_ros_m", ros.M.tolist()),
         _array("ah_ros_e", ros.E.tolist()),
         _array("ah_ros_h", ros.H.ravel().tolist()),
+        *(_array(f"ah_rad_{name.lower()}", getattr(rad, name).ravel().tolist())
+          for name in ("NODES", "T", "TI", "E", "P")),
     ]
     names = [("ah_state_names", dynamics.STATE_NAMES), ("ah_input_names", components.INPUT_NAMES),
              ("ah_derived_names", components.DERIVED_NAMES),

@@ -51,11 +51,11 @@ __all__ = ["SOURCES", "HEADERS", "FLAGS", "CACHE_ENV", "BuildError", "CompiledEn
 
 #: The C files of the library (in ``codegen/c``) and the headers they include.
 SOURCES = ("ah_equations.c", "ah_loop_rhs.c", "ah_forces.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c",
-           "ah_polyhedron.c", "ah_dop853.c", "ah_rosenbrock.c", "ah_closed_loop_jac.c", "ah_stiff_choice.c", "ah_model.c",
-           "ah_loop.c", "ah_coupled.c")
+           "ah_polyhedron.c", "ah_dop853.c", "ah_rosenbrock.c", "ah_radau.c", "ah_closed_loop_jac.c",
+           "ah_stiff_choice.c", "ah_model.c", "ah_loop.c", "ah_coupled.c")
 HEADERS = ("ah_equations.h", "ah_loop_rhs.h", "ah_forces.h", "ah_field_equations.h", "ah_field.h", "ah_ode.h",
-           "ah_dop853.h", "ah_rosenbrock.h", "ah_closed_loop_jac.h", "ah_stiff_choice.h", "ah_model.h", "ah_loop.h",
-           "ah_coupled.h")
+           "ah_dop853.h", "ah_rosenbrock.h", "ah_radau.h", "ah_closed_loop_jac.h", "ah_stiff_choice.h", "ah_model.h",
+           "ah_loop.h", "ah_coupled.h")
 #: C99, optimised (-O3: the same arithmetic as -O2, faster); no contraction into fused
 #: multiply-adds, so that the arithmetic is that of the source on every target (the noise
 #: generator matches core.sensing bit for bit).  Two flags that change no result: the math

@@ -4,8 +4,11 @@
 #ifndef AH_ODE_H
 #define AH_ODE_H
 
+#include <float.h>
 #include <math.h>
 #include <stddef.h>
+#include <stdio.h>
+#include <string.h>
 
 /* The largest state an integrator handles: the 18 states of eq 9, the two effort integrals
  * and the robust law's internal states, with room to spare. */
@@ -40,5 +43,133 @@ static inline int ah_all_finite(const double *x, int n)
 typedef struct {
     double nfev, njev, naccept, nreject, ndecomp;
 } AhOdeCounters;
+
+/* The stiff integrators' shared numerics (ah_rosenbrock.c, ah_radau.c). */
+
+/* In-place LU with partial pivoting of the leading m x m block of a (row stride n): 0, or -1 when
+ * singular. */
+static inline int ah_lu_factor(double *a, int m, int n, int *piv)
+{
+    for (int c = 0; c < m; c++) {
+        int p = c;
+        double best = fabs(a[c * n + c]);
+        for (int r = c + 1; r < m; r++) {
+            if (fabs(a[r * n + c]) > best) { best = fabs(a[r * n + c]); p = r; }
+        }
+        if (!(best > 0.0) || !isfinite(best)) return -1;
+        piv[c] = p;
+        if (p != c) {
+            for (int j = 0; j < m; j++) { double tmp = a[c * n + j]; a[c * n + j] = a[p * n + j]; a[p * n + j] = tmp; }
+        }
+        double inv = 1.0 / a[c * n + c];
+        for (int r = c + 1; r < m; r++) {
+            double f = a[r * n + c] * inv;
+            a[r * n + c] = f;
+            if (f != 0.0) for (int j = c + 1; j < m; j++) a[r * n + j] -= f * a[c * n + j];
+        }
+    }
+    return 0;
+}
+
+static inline void ah_lu_solve(const double *a, int m, int n, const int *piv, double *b)
+{
+    for (int c = 0; c < m; c++) {
+        if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
+    }
+    /* Each row's sum in a register, its terms in the order that leaves the value just solved for
+     * (b[i - 1], b[i + 1]) last: the other terms are summed while it is computed (the back
+     * substitution in the opposite order waited on each division: about 30 % of the C time of a
+     * Monte Carlo case with noise). */
+    for (int i = 1; i < m; i++) {
+        double acc = b[i];
+        for (int j = 0; j < i; j++) acc -= a[i * n + j] * b[j];
+        b[i] = acc;
+    }
+    for (int i = m - 1; i >= 0; i--) {
+        double acc = b[i];
+        for (int j = m - 1; j > i; j--) acc -= a[i * n + j] * b[j];
+        b[i] = acc / a[i * n + i];
+    }
+}
+
+/* The number of leading states the others do not feed: n less the trailing columns of J that are
+ * all zero (quadratures, such as the effort integrals). */
+static inline int ah_fed(const double *J, int n)
+{
+    int m = n;
+    while (m > 1) {
+        for (int i = 0; i < n; i++) if (J[i * n + m - 1] != 0.0) return m;
+        m--;
+    }
+    return m;
+}
+
+static inline double ah_rms_scaled(const double *x, const double *scale, int n)
+{
+    double acc = 0.0;
+    for (int i = 0; i < n; i++) { double v = x[i] / scale[i]; acc += v * v; }
+    return sqrt(acc / n);
+}
+
+/* Hairer's starting step (scipy's select_initial_step) for a method of order `order` with the tolerances
+ * rtol, atol[0..n-1] and the largest step max_step; its probe of f stays within [t, t1]. */
+static inline double ah_initial_step(double rtol, const double *atol, double max_step, int order, const AhOde *ode,
+                                     double t, const double *y, const double *f0, double t1, AhOdeCounters *count)
+{
+    const int n = ode->n;
+    double scale[AH_ODE_MAX], y1[AH_ODE_MAX], f1[AH_ODE_MAX], df[AH_ODE_MAX];
+    for (int i = 0; i < n; i++) scale[i] = atol[i] + fabs(y[i]) * rtol;
+    double d0 = ah_rms_scaled(y, scale, n), d1 = ah_rms_scaled(f0, scale, n);
+    double h0 = fmin((d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1, t1 - t);
+    for (int i = 0; i < n; i++) y1[i] = y[i] + h0 * f0[i];
+    ode->fun(ode->ctx, t + h0, y1, f1);
+    count->nfev += 1;
+    for (int i = 0; i < n; i++) df[i] = f1[i] - f0[i];
+    double dm = fmax(d1, ah_rms_scaled(df, scale, n) / h0);
+    double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / (order + 1));
+    return fmin(fmin(100.0 * h0, h1), max_step);
+}
+
+/* J = df/dy at (t, y): ode->jac, or forward differences with steps sqrt(eps) max(|y_j|, atol_j / rtol). */
+static inline void ah_jacobian(double rtol, const double *atol, const AhOde *ode, double t, const double *y,
+                               const double *f0, double *J, AhOdeCounters *count)
+{
+    const int n = ode->n;
+    if (ode->jac) {
+        ode->jac(ode->ctx, t, y, J);
+        count->njev += 1;
+        return;
+    }
+    double yp[AH_ODE_MAX], fp[AH_ODE_MAX];
+    memcpy(yp, y, sizeof(double) * (size_t)n);
+    for (int j = 0; j < n; j++) {
+        yp[j] = y[j] + sqrt(DBL_EPSILON) * fmax(fabs(y[j]), atol[j] / rtol);
+        double d = yp[j] - y[j];
+        ode->fun(ode->ctx, t, yp, fp);
+        for (int i = 0; i < n; i++) J[i * n + j] = (fp[i] - f0[i]) / d;
+        yp[j] = y[j];
+    }
+    count->nfev += n;
+}
+
+/* f0 = f(t, y), checked (status AH_ODE_OK or NONFINITE with msg). */
+static inline int ah_derivative(const AhOde *ode, double t, const double *y, double *f0, AhOdeCounters *count,
+                                char *msg, size_t nmsg)
+{
+    ode->fun(ode->ctx, t, y, f0);
+    count->nfev += 1;
+    if (ah_all_finite(f0, ode->n)) return AH_ODE_OK;
+    snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
+    return AH_ODE_NONFINITE;
+}
+
+/* The message and status of a spent step budget. */
+static inline int ah_budget_spent(double t0, double t1, double t, double steps, double max_steps, char *msg,
+                                  size_t nmsg)
+{
+    snprintf(msg, nmsg, "more than %.0f steps between t = %.9g s and %.9g s (mean step %.3g s, at t = %.9g s): "
+             "the step budget is spent", max_steps, t0, t1, (t - t0) / steps, t);
+    return AH_ODE_BUDGET;
+}
 
 #endif

@@ -35,112 +35,6 @@ int ah_rosenbrock_init(AhRosenbrock *s, int n, double rtol, const double *atol, 
     return 0;
 }
 
-/* In-place LU with partial pivoting of the leading m x m block of a (row stride n): 0, or -1 when
- * singular. */
-static int lu_factor(double *a, int m, int n, int *piv)
-{
-    for (int c = 0; c < m; c++) {
-        int p = c;
-        double best = fabs(a[c * n + c]);
-        for (int r = c + 1; r < m; r++) {
-            if (fabs(a[r * n + c]) > best) { best = fabs(a[r * n + c]); p = r; }
-        }
-        if (!(best > 0.0) || !isfinite(best)) return -1;
-        piv[c] = p;
-        if (p != c) {
-            for (int j = 0; j < m; j++) { double tmp = a[c * n + j]; a[c * n + j] = a[p * n + j]; a[p * n + j] = tmp; }
-        }
-        double inv = 1.0 / a[c * n + c];
-        for (int r = c + 1; r < m; r++) {
-            double f = a[r * n + c] * inv;
-            a[r * n + c] = f;
-            if (f != 0.0) for (int j = c + 1; j < m; j++) a[r * n + j] -= f * a[c * n + j];
-        }
-    }
-    return 0;
-}
-
-static void lu_solve(const double *a, int m, int n, const int *piv, double *b)
-{
-    for (int c = 0; c < m; c++) {
-        if (piv[c] != c) { double tmp = b[c]; b[c] = b[piv[c]]; b[piv[c]] = tmp; }
-    }
-    /* Each row's sum in a register, its terms in the order that leaves the value just solved for
-     * (b[i - 1], b[i + 1]) last: the other terms are summed while it is computed (the back
-     * substitution in the opposite order waited on each division: about 30 % of the C time of a
-     * Monte Carlo case with noise). */
-    for (int i = 1; i < m; i++) {
-        double acc = b[i];
-        for (int j = 0; j < i; j++) acc -= a[i * n + j] * b[j];
-        b[i] = acc;
-    }
-    for (int i = m - 1; i >= 0; i--) {
-        double acc = b[i];
-        for (int j = m - 1; j > i; j--) acc -= a[i * n + j] * b[j];
-        b[i] = acc / a[i * n + i];
-    }
-}
-
-/* The number of leading states the others do not feed: n less the trailing columns of J that are
- * all zero (quadratures, such as the effort integrals). */
-static int fed(const double *J, int n)
-{
-    int m = n;
-    while (m > 1) {
-        for (int i = 0; i < n; i++) if (J[i * n + m - 1] != 0.0) return m;
-        m--;
-    }
-    return m;
-}
-
-static double rms_scaled(const double *x, const double *scale, int n)
-{
-    double acc = 0.0;
-    for (int i = 0; i < n; i++) { double v = x[i] / scale[i]; acc += v * v; }
-    return sqrt(acc / n);
-}
-
-/* Hairer's starting step (scipy's select_initial_step) for a method of order AH_ROS_ORDER; its
- * probe of f stays within [t, t1]. */
-static double initial_step(const AhRosenbrock *s, const AhOde *ode, double t, const double *y, const double *f0,
-                           double t1, AhOdeCounters *count)
-{
-    const int n = ode->n;
-    double scale[NMAX], y1[NMAX], f1[NMAX], df[NMAX];
-    for (int i = 0; i < n; i++) scale[i] = s->atol[i] + fabs(y[i]) * s->rtol;
-    double d0 = rms_scaled(y, scale, n), d1 = rms_scaled(f0, scale, n);
-    double h0 = fmin((d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / d1, t1 - t);
-    for (int i = 0; i < n; i++) y1[i] = y[i] + h0 * f0[i];
-    ode->fun(ode->ctx, t + h0, y1, f1);
-    count->nfev += 1;
-    for (int i = 0; i < n; i++) df[i] = f1[i] - f0[i];
-    double dm = fmax(d1, rms_scaled(df, scale, n) / h0);
-    double h1 = dm <= 1e-15 ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / dm, 1.0 / (AH_ROS_ORDER + 1));
-    return fmin(fmin(100.0 * h0, h1), s->max_step);
-}
-
-/* J = df/dy at (t, y): ode->jac, or forward differences with steps sqrt(eps) max(|y_j|, atol_j / rtol). */
-static void jacobian(const AhRosenbrock *s, const AhOde *ode, double t, const double *y, const double *f0,
-                     double *J, AhOdeCounters *count)
-{
-    const int n = ode->n;
-    if (ode->jac) {
-        ode->jac(ode->ctx, t, y, J);
-        count->njev += 1;
-        return;
-    }
-    double yp[NMAX], fp[NMAX];
-    memcpy(yp, y, sizeof(double) * (size_t)n);
-    for (int j = 0; j < n; j++) {
-        yp[j] = y[j] + sqrt(DBL_EPSILON) * fmax(fabs(y[j]), s->atol[j] / s->rtol);
-        double d = yp[j] - y[j];
-        ode->fun(ode->ctx, t, yp, fp);
-        for (int i = 0; i < n; i++) J[i * n + j] = (fp[i] - f0[i]) / d;
-        yp[j] = y[j];
-    }
-    count->nfev += n;
-}
-
 /* df/dt at (t, y) by a difference over sqrt(eps max(1e-5, |t|)) (rodas.f), backwards when the
  * forward point would pass t1, over t1 - t when the call's interval [t0, t1] is shorter (so that
  * fun is only called on [t0, t1]: held inputs stay held). */
@@ -167,9 +61,9 @@ static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const d
     if (n < 1 || n > NMAX) return INFINITY; /* the arrays' bound (ah_rosenbrock_init rejects any other n) */
     for (int i = 0; i < n * n; i++) W[i] = -J[i];
     for (int i = 0; i < n; i++) W[i * n + i] += 1.0 / (AH_ROS_GAMMA * h);
-    const int m = fed(J, n);    /* W = [[W11, 0], [W21, I / (gamma h)]]: LU of W11 only */
+    const int m = ah_fed(J, n);    /* W = [[W11, 0], [W21, I / (gamma h)]]: LU of W11 only */
     count->ndecomp += 1;
-    if (lu_factor(W, m, n, piv) != 0) return INFINITY;
+    if (ah_lu_factor(W, m, n, piv) != 0) return INFINITY;
     for (int st = 0; st < NS; st++) {
         if (st == 0) {
             memcpy(rhs, f0, sizeof(double) * (size_t)n);
@@ -187,7 +81,7 @@ static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const d
             for (int j = 0; j < st; j++) acc += ah_ros_c[st * NS + j] * u[j][c];
             rhs[c] += acc / h + h * ah_ros_d[st] * fx[c];
         }
-        lu_solve(W, m, n, piv, rhs);
+        ah_lu_solve(W, m, n, piv, rhs);
         for (int i = m; i < n; i++) {
             double acc = rhs[i];
             for (int j = 0; j < m; j++) acc -= W[i * n + j] * rhs[j];
@@ -202,7 +96,7 @@ static double attempt(const AhRosenbrock *s, const AhOde *ode, double t, const d
         err[c] = e;
         scale[c] = s->atol[c] + s->rtol * fmax(fabs(y[c]), fabs(acc));
     }
-    double norm = rms_scaled(err, scale, n);
+    double norm = ah_rms_scaled(err, scale, n);
     return (isfinite(norm) && ah_all_finite(y_new, n)) ? norm : INFINITY;
 }
 
@@ -229,7 +123,7 @@ static int step(AhRosenbrock *s, const AhOde *ode, double t, const double *y, co
                 double *attempts, AhOdeCounters *count, char *msg, size_t nmsg)
 {
     double fx[NMAX];
-    jacobian(s, ode, t, y, f0, J, count);
+    ah_jacobian(s->rtol, s->atol, ode, t, y, f0, J, count);
     time_derivative(ode, t, y, f0, t_lo, t1, fx, count);
     double h_abs = fmin(s->h, s->max_step), h;
     int rejected = 0, nonfinite = 0;
@@ -277,24 +171,6 @@ static int step(AhRosenbrock *s, const AhOde *ode, double t, const double *y, co
     return AH_ODE_OK;
 }
 
-/* f0 = f(t, y), checked (status AH_ODE_OK or NONFINITE with msg). */
-static int derivative(const AhOde *ode, double t, const double *y, double *f0, AhOdeCounters *count, char *msg,
-                      size_t nmsg)
-{
-    ode->fun(ode->ctx, t, y, f0);
-    count->nfev += 1;
-    if (ah_all_finite(f0, ode->n)) return AH_ODE_OK;
-    snprintf(msg, nmsg, "non-finite derivative at t = %.9g s", t);
-    return AH_ODE_NONFINITE;
-}
-
-static int budget_spent(double t0, double t1, double t, double steps, double max_steps, char *msg, size_t nmsg)
-{
-    snprintf(msg, nmsg, "more than %.0f steps between t = %.9g s and %.9g s (mean step %.3g s, at t = %.9g s): "
-             "the step budget is spent", max_steps, t0, t1, (t - t0) / steps, t);
-    return AH_ODE_BUDGET;
-}
-
 int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, double *y, double t1, double max_steps,
                             AhOdeCounters *count, char *msg, size_t nmsg)
 {
@@ -308,9 +184,9 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
         return -1;
     }
     if (t1 == t) return AH_ODE_OK;
-    int status = derivative(ode, t, y, f0, count, msg, nmsg);
+    int status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
     if (status != AH_ODE_OK) return status;
-    if (isnan(s->h)) s->h = initial_step(s, ode, t, y, f0, t1, count);
+    if (isnan(s->h)) s->h = ah_initial_step(s->rtol, s->atol, s->max_step, AH_ROS_ORDER, ode, t, y, f0, t1, count);
     double steps = 0.0;
     while (t < t1) {
         status = step(s, ode, t, y, f0, t0, t1, y_new, u, &t, &h, J, &attempts, count, msg, nmsg);
@@ -318,8 +194,8 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
         memcpy(y, y_new, sizeof(double) * (size_t)n);
         steps += 1.0;
         if (t < t1) {
-            if (steps >= max_steps) { *tp = t; return budget_spent(t0, t1, t, steps, max_steps, msg, nmsg); }
-            status = derivative(ode, t, y, f0, count, msg, nmsg);
+            if (steps >= max_steps) { *tp = t; return ah_budget_spent(t0, t1, t, steps, max_steps, msg, nmsg); }
+            status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
             if (status != AH_ODE_OK) { *tp = t; return status; }
         }
     }
@@ -349,13 +225,14 @@ int ah_rosenbrock_dense_to(AhRosenbrockDense *d, const AhOde *ode, double t_out,
     }
     double steps = 0.0;
     while (d->t < t_out) {
-        if (steps > 0.0 && steps >= max_steps) return budget_spent(t0, t_out, d->t, steps, max_steps, msg, nmsg);
+        if (steps > 0.0 && steps >= max_steps) return ah_budget_spent(t0, t_out, d->t, steps, max_steps, msg, nmsg);
         if (!d->have_f) {
-            int status = derivative(ode, d->t, d->y, d->f, count, msg, nmsg);
+            int status = ah_derivative(ode, d->t, d->y, d->f, count, msg, nmsg);
             if (status != AH_ODE_OK) return status;
             d->have_f = 1;
         }
-        if (isnan(s->h)) s->h = initial_step(s, ode, d->t, d->y, d->f, t_stop, count);
+        if (isnan(s->h))
+            s->h = ah_initial_step(s->rtol, s->atol, s->max_step, AH_ROS_ORDER, ode, d->t, d->y, d->f, t_stop, count);
         double y_new[NMAX], u[NS][NMAX], t_new, h, J[NMAX * NMAX], attempts;
         int status = step(s, ode, d->t, d->y, d->f, d->t_lo, t_stop, y_new, u, &t_new, &h, J, &attempts, count, msg,
                           nmsg);
