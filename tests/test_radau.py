@@ -270,3 +270,38 @@ def test_lands_exactly_keeps_its_step_and_saves_as_plain_data(lib):
     ends = [S.integrate_grid(lib, ode.ode, half["Y"][-1], np.array([1.0, 2.0]), x)["Y"][-1] for x in (s, saved)]
     assert np.array_equal(ends[0], ends[1])
     assert math.isfinite(saved.h) and saved.have_q == 1
+
+
+# ------------------------------------------------------------------ in the engine
+def test_engine_radau_agrees_with_rodas4_on_a_stiff_stretch(lib):
+    """The paper's law, Monte Carlo sample 1 (2 % errors, the sensors' readings), over [1.1e5, 1.2e5] s where
+    its loop turns stiff (test_stiff.py): method "radau" (Radau throughout, dense output) and "auto-radau"
+    (DOP853, Radau on the stiff stretches) against "rosenbrock", all at rtol 1e-10 from the same state,
+    within 1e-7 of the state scales (each method's error at this tolerance; measured 3e-10; RODAS4 takes 822
+    steps, Radau 31), and the
+    stiff method's slot records Radau."""
+    from asteroid_hover.compiled.loop import Grid, RunOptions, run_cases
+    from asteroid_hover.core.effort import augmented_scale
+    from asteroid_hover.core.setup import Setup
+    from asteroid_hover.io import PAPER_CONFIG
+    from asteroid_hover.studies import montecarlo as mc
+
+    setup = Setup.load(PAPER_CONFIG)
+    spec = mc.MonteCarloSpec(noise=None, max_steps=mc.MAX_STEPS["compiled"])
+    ctrl, z_nom = mc.nominal_controller(setup, spec.as_dict(), "paper")
+    plant, z0 = mc.dispersed(setup.config, setup.model, z_nom, mc.draw_sample(spec.dispersion, spec.seed, 1))
+    sc = augmented_scale(ctrl)
+
+    def run(z, t_land, method, rtol=1e-10):
+        return run_cases(ctrl, [plant], z[None, :], Grid.of(t_land),
+                         RunOptions(rtol=rtol, atol=rtol * sc, method=method, min_step=1e-12))
+
+    start = run(z0, np.array([0.0, 1.1e5]), "rosenbrock")
+    assert start.status(0) == "ok"
+    t_out = np.linspace(1.1e5, 1.2e5, 11)
+    runs = {m: run(start.y_final[0][:18], t_out, m) for m in ("rosenbrock", "radau", "auto-radau")}
+    assert all(r.status(0) == "ok" for r in runs.values())
+    assert runs["radau"].methods_used(0) == "radau" and runs["radau"].method_time[0].tolist() == [0.0, 1e4]
+    assert runs["auto-radau"].methods_used(0) in ("dop853/radau", "radau", "dop853")
+    for m in ("radau", "auto-radau"):
+        assert np.max(np.abs(runs[m].Y - runs["rosenbrock"].Y) / sc) <= 1e-7, m

@@ -29,7 +29,7 @@ import ctypes
 import math
 import time as _time
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -40,14 +40,19 @@ from ..core.sensing import Sensors
 from ..coupling import stop_requested
 from . import library as L
 
-__all__ = ["METHODS", "METHOD_NAMES", "Grid", "RunOptions", "LoopRuns", "run_cases", "plant_constants",
+__all__ = ["METHODS", "METHOD_NAMES", "STIFF_METHOD", "Grid", "RunOptions", "LoopRuns", "run_cases", "plant_constants",
            "environment_data", "plant_fields"]
 
 #: The loop's integration methods (AhLoopSpec.method, AH_METHOD_* of ah_loop.h): DOP853
-#: throughout, RODAS4 throughout, or the automatic choice of ah_stiff_choice.h (the default).
-METHODS = {"auto": 2, "dop853": 0, "rosenbrock": 1}
-#: The integrators by their index in LoopRuns.method_time and method_steps.
+#: throughout, RODAS4 or Radau IIA throughout, or the automatic choice of ah_stiff_choice.h (the
+#: default) with RODAS4 or Radau as its stiff method.
+METHODS = {"auto": 2, "dop853": 0, "rosenbrock": 1, "radau": 3, "auto-radau": 4}
+#: The integrators by their index in LoopRuns.method_time and method_steps (index 1: the stiff method,
+#: RODAS4 or Radau: :data:`STIFF_METHOD`).
 METHOD_NAMES = ("dop853", "rosenbrock")
+#: The stiff method of each method.
+STIFF_METHOD = {"auto": "rosenbrock", "dop853": "rosenbrock", "rosenbrock": "rosenbrock", "radau": "radau",
+                "auto-radau": "radau"}
 
 
 @dataclass(frozen=True)
@@ -99,8 +104,9 @@ class RunOptions:
         steps count against its own (auto: a case that DOP853 gives up on goes on with
         RODAS4 and its whole budget).
     method : str
-        One of :data:`METHODS`: "dop853", "rosenbrock" or "auto" (DOP853 first, RODAS4
-        on the stiff stretches: docs/stiff.md).
+        One of :data:`METHODS`: "dop853", "rosenbrock" (RODAS4), "radau" (Radau IIA),
+        "auto" (DOP853 first, RODAS4 on the stiff stretches: docs/stiff.md) or "auto-radau"
+        (the same choice with Radau as the stiff method).
     """
 
     rtol: float
@@ -157,7 +163,7 @@ class LoopRuns:
     switches : ndarray (N,)
         Switches between the methods (auto).
     t_first_stiff : ndarray (N,)
-        Where RODAS4 first took over [s] (NaN: never).
+        Where the stiff method first took over [s] (NaN: never).
     Y, U : ndarray (N, n_out, ny), (N, n_out, 6) or None
         The recorded rows of y and of u (NaN where not reached); None when ``on_chunk`` took them.
     wall_s : float
@@ -180,14 +186,16 @@ class LoopRuns:
     Y: np.ndarray | None
     U: np.ndarray | None
     wall_s: float
+    stiff_method: str = "rosenbrock"
 
     def status(self, i: int) -> str:
         """The status name of case i."""
         return L.STATUS_NAMES[int(self.code[i])]
 
     def methods_used(self, i: int) -> str:
-        """The methods that integrated case i: "dop853", "rosenbrock" or "dop853/rosenbrock" ("" if none)."""
-        return "/".join(name for name, s in zip(METHOD_NAMES, self.method_time[i]) if s > 0.0)
+        """The methods that integrated case i: "dop853", the stiff one ("rosenbrock", "radau") or both
+        ("dop853/rosenbrock"; "" if none)."""
+        return "/".join(name for name, s in zip((METHOD_NAMES[0], self.stiff_method), self.method_time[i]) if s > 0.0)
 
 
 def plant_constants(plants: Any) -> np.ndarray:
@@ -331,7 +339,7 @@ def run_cases(controller: HoveringController, plants: Any, z0: np.ndarray, grid:
         return sl, y, u
 
     _drive(work, len(blocks), threads, controls, on_chunk, on_progress)
-    return _collect(results, ny, Y, U, _time.perf_counter() - wall0)
+    return replace(_collect(results, ny, Y, U, _time.perf_counter() - wall0), stiff_method=STIFF_METHOD[options.method])
 
 
 def _at(array: ctypes.Array, i: int) -> Any:

@@ -109,7 +109,7 @@ MC_EPSILON = 1e-2
 #: step below 1 ms means a stiff stretch (the fallback takes the case); the stiff method resolves the
 #: paper's law's Coulomb-like stretches under noise with steps below 1 ms (a 1 ms floor stopped 953
 #: of its 1000 runs of the defaults), so its floor only guards against a real collapse.
-MIN_STEP = {"dop853": 1e-3, "auto": 1e-6, "rosenbrock": 1e-6}
+MIN_STEP = {"dop853": 1e-3, "auto": 1e-6, "rosenbrock": 1e-6, "radau": 1e-6, "auto-radau": 1e-6}
 #: The default step budget per case (``MonteCarloSpec.max_steps`` None): the Python ensemble, the
 #: compiled loop, and the compiled loop with measurement noise (see :func:`step_budget`).
 MAX_STEPS = {"python": 6_000, "compiled": 6_000, "compiled+noise": 10_000_000}

@@ -169,6 +169,8 @@ static void record(const Work *w, double t, const double *y, int ny, double *Y, 
 typedef struct {
     AhDop853Dense dop;
     AhRosenbrockDense ros;
+    AhRadauDense rad;
+    int radau;                      /* the stiff method: Radau (else RODAS4) */
     AhStiffChoice choice;
     double scale[AH_ODE_MAX];       /* atol / rtol: the choice's scaling of the Jacobian */
     double t_handover;              /* after a switch: the times up to here come from the other method's
@@ -188,6 +190,23 @@ static int stiff_step(void *c, const double *J, double h, double attempts, doubl
     return ah_stiff_choice_stiff_step(c, J, h, attempts, h_next);
 }
 
+/* The automatic choice (with either stiff method). */
+static int is_auto(int method)
+{
+    return method == AH_METHOD_AUTO || method == AH_METHOD_AUTO_RADAU;
+}
+
+/* The stiff method's step hook (NULL: none) and its proposed step. */
+static void set_stiff_hook(Methods *m, AhRosenbrockStepHook hook)
+{
+    if (m->radau) m->rad.on_step = hook; else m->ros.on_step = hook;
+}
+
+static double *stiff_h(Methods *m)
+{
+    return m->radau ? &m->rad.r.h : &m->ros.r.h;
+}
+
 static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, size_t n)
 {
     AhDop853 *o = &m->dop.o;
@@ -198,18 +217,21 @@ static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, si
     o->h = NAN;
     m->ny = ny;
     m->t_handover = -INFINITY;
-    m->ros.h_first = NAN;
+    m->ros.h_first = m->rad.h_first = NAN;
+    m->radau = sp->method == AH_METHOD_RADAU || sp->method == AH_METHOD_AUTO_RADAU;
     for (int i = 0; i < ny; i++) m->scale[i] = sp->atol[i] / sp->rtol;
-    ah_stiff_choice_init(&m->choice, ny, m->scale, sp->method == AH_METHOD_ROSENBROCK);
-    m->dop.on_step = sp->method == AH_METHOD_AUTO ? explicit_step : NULL;
-    m->ros.on_step = NULL;   /* set per call: RODAS4 hands back while DOP853 has budget left */
-    m->dop.on_step_ctx = m->ros.on_step_ctx = &m->choice;
-    if (sp->method < AH_METHOD_DOP853 || sp->method > AH_METHOD_AUTO) {
-        snprintf(msg, n, "integration method %d: must be %d (DOP853), %d (RODAS4) or %d (auto)", sp->method,
-                 AH_METHOD_DOP853, AH_METHOD_ROSENBROCK, AH_METHOD_AUTO);
+    ah_stiff_choice_init(&m->choice, ny, m->scale, sp->method == AH_METHOD_ROSENBROCK || sp->method == AH_METHOD_RADAU);
+    m->dop.on_step = is_auto(sp->method) ? explicit_step : NULL;
+    m->ros.on_step = m->rad.on_step = NULL;   /* set per call: the stiff method hands back while DOP853 has budget */
+    m->dop.on_step_ctx = m->ros.on_step_ctx = m->rad.on_step_ctx = &m->choice;
+    if (sp->method < AH_METHOD_DOP853 || sp->method > AH_METHOD_AUTO_RADAU) {
+        snprintf(msg, n, "integration method %d: must be %d (DOP853), %d (RODAS4), %d (auto), %d (Radau) or %d "
+                 "(auto with Radau)", sp->method, AH_METHOD_DOP853, AH_METHOD_ROSENBROCK, AH_METHOD_AUTO,
+                 AH_METHOD_RADAU, AH_METHOD_AUTO_RADAU);
         return -1;
     }
-    return ah_rosenbrock_init(&m->ros.r, ny, sp->rtol, sp->atol, sp->max_step, sp->min_step, msg, n);
+    return m->radau ? ah_radau_init(&m->rad.r, ny, sp->rtol, sp->atol, sp->max_step, sp->min_step, msg, n)
+                    : ah_rosenbrock_init(&m->ros.r, ny, sp->rtol, sp->atol, sp->max_step, sp->min_step, msg, n);
 }
 
 /* Both methods (re)start at (t, y): the run's start, or a jump of the right-hand side (a new noise
@@ -224,26 +246,37 @@ static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, si
 static void restart(Methods *m, double t, const double *y, AhLoopResult *r)
 {
     if (m->dop.on_step && ah_stiff_choice_restart(&m->choice)) r->switches = m->choice.switches;
-    m->ros.r.h_prev = m->ros.r.err_prev = NAN;
-    if (isfinite(m->ros.h_first)) m->ros.r.h = fmin(m->ros.r.h, AH_RESTART_GROWTH * m->ros.h_first);
     ah_dop853_dense_start(&m->dop, t, y, m->ny);
-    ah_rosenbrock_dense_start(&m->ros, t, y, m->ny);
+    if (m->radau) {
+        m->rad.r.h_prev = m->rad.r.err_prev = NAN;
+        if (isfinite(m->rad.h_first)) m->rad.r.h = fmin(m->rad.r.h, AH_RESTART_GROWTH * m->rad.h_first);
+        ah_radau_dense_start(&m->rad, t, y, m->ny);
+    } else {
+        m->ros.r.h_prev = m->ros.r.err_prev = NAN;
+        if (isfinite(m->ros.h_first)) m->ros.r.h = fmin(m->ros.r.h, AH_RESTART_GROWTH * m->ros.h_first);
+        ah_rosenbrock_dense_start(&m->ros, t, y, m->ny);
+    }
     m->t_handover = -INFINITY;
 }
 
 /* Where method k has integrated to (its last accepted point), and the state there. */
 static double point(const Methods *m, int k, const double **y)
 {
-    if (y) *y = k == AH_METHOD_DOP853 ? m->dop.y : m->ros.y;
-    return k == AH_METHOD_DOP853 ? m->dop.t : m->ros.t;
+    if (k == AH_METHOD_DOP853) {
+        if (y) *y = m->dop.y;
+        return m->dop.t;
+    }
+    if (y) *y = m->radau ? m->rad.y : m->ros.y;
+    return m->radau ? m->rad.t : m->ros.t;
 }
 
 static int dense_to(Methods *m, int k, const AhOde *ode, double t_out, double t_stop, double *y, double budget,
                     AhLoopResult *r)
 {
-    return k == AH_METHOD_DOP853
-        ? ah_dop853_dense_to(&m->dop, ode, t_out, t_stop, y, budget, &r->count, r->message, AH_MSG)
-        : ah_rosenbrock_dense_to(&m->ros, ode, t_out, t_stop, y, budget, &r->count, r->message, AH_MSG);
+    if (k == AH_METHOD_DOP853)
+        return ah_dop853_dense_to(&m->dop, ode, t_out, t_stop, y, budget, &r->count, r->message, AH_MSG);
+    return m->radau ? ah_radau_dense_to(&m->rad, ode, t_out, t_stop, y, budget, &r->count, r->message, AH_MSG)
+                    : ah_rosenbrock_dense_to(&m->ros, ode, t_out, t_stop, y, budget, &r->count, r->message, AH_MSG);
 }
 
 /* y(t_out) by the current method (steps up to t_stop at most), its time and steps added to the
@@ -270,13 +303,19 @@ static void hand_over(Methods *m, int k, int reached, AhLoopResult *r)
     double tk = point(m, k, &yk);
     r->switches = m->choice.switches;
     if (k == AH_METHOD_ROSENBROCK) {
-        double h = m->ros.r.h, rho = m->choice.rho;
+        double h = *stiff_h(m), rho = m->choice.rho;
         m->dop.o.h = rho > 0.0 && isfinite(rho) ? fmin(h, AH_STIFF_HLAMB / rho) : h;
         ah_dop853_dense_start(&m->dop, tk, yk, m->ny);
     } else {
-        ah_rosenbrock_dense_start(&m->ros, tk, yk, m->ny);
-        m->ros.r.h = m->dop.o.h;
-        m->ros.r.h_prev = m->ros.r.err_prev = NAN;
+        if (m->radau) {   /* with a fresh Jacobian: the last one is from before the explicit stretch */
+            ah_radau_dense_start(&m->rad, tk, yk, m->ny);
+            m->rad.r.h_prev = m->rad.r.err_prev = NAN;
+            m->rad.r.jac = AH_RADAU_JAC_RENEW;
+        } else {
+            ah_rosenbrock_dense_start(&m->ros, tk, yk, m->ny);
+            m->ros.r.h_prev = m->ros.r.err_prev = NAN;
+        }
+        *stiff_h(m) = m->dop.o.h;
         if (isnan(r->t_first_stiff)) r->t_first_stiff = tk;
     }
     m->t_handover = reached ? tk : -INFINITY;
@@ -292,10 +331,10 @@ static int integrate(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double 
     for (;;) {
         int k = m->choice.method;
         if (t_out <= m->t_handover) return call(m, sp, ode, t_out, t_stop, y, r);
-        if (sp->method == AH_METHOD_AUTO)
-            m->ros.on_step = sp->total_steps - r->method_steps[AH_METHOD_DOP853] > 0.0 ? stiff_step : NULL;
+        if (is_auto(sp->method))
+            set_stiff_hook(m, sp->total_steps - r->method_steps[AH_METHOD_DOP853] > 0.0 ? stiff_step : NULL);
         int status = call(m, sp, ode, t_out, t_stop, y, r);
-        if (sp->method != AH_METHOD_AUTO) return status;
+        if (!is_auto(sp->method)) return status;
         if (k == AH_METHOD_DOP853 && (status == AH_ODE_BUDGET || status == AH_ODE_COLLAPSE)) {
             ah_stiff_choice_force_stiff(&m->choice, m->dop.o.h);
             r->message[0] = '\0';   /* DOP853 gave up within the interval: RODAS4 finishes it */
@@ -323,7 +362,7 @@ int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U,
     Methods m;
     double y[AH_ODE_MAX], t = sp->t_land[0];
     memset(r, 0, sizeof *r);
-    r->t_first_stiff = sp->method == AH_METHOD_ROSENBROCK ? t : NAN;
+    r->t_first_stiff = sp->method == AH_METHOD_ROSENBROCK || sp->method == AH_METHOD_RADAU ? t : NAN;
     r->t_reached = t;
     if (ny < 0) {
         snprintf(r->message, AH_MSG, "law %d: unknown", c->ctl.law);
@@ -376,7 +415,7 @@ int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U,
         r->t_reached = point(&m, m.choice.method, &yk);
         memcpy(r->y_final, yk, (size_t)ny * sizeof *y);
     }
-    r->h = m.choice.method == AH_METHOD_DOP853 ? m.dop.o.h : m.ros.r.h;
+    r->h = m.choice.method == AH_METHOD_DOP853 ? m.dop.o.h : *stiff_h(&m);
     return r->status;
 }
 

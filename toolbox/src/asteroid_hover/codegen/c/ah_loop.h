@@ -13,15 +13,20 @@
 #include <stddef.h>
 #include "ah_dop853.h"
 #include "ah_model.h"
+#include "ah_radau.h"
 #include "ah_rosenbrock.h"
 #include "ah_stiff_choice.h"
 
-/* The integration methods of the loop (AhLoopSpec.method): DOP853 throughout, RODAS4 throughout
- * (with the closed loop's analytic Jacobian, ah_closed_loop_jac.h), or the automatic choice of
- * ah_stiff_choice.h (DOP853 first; RODAS4 when DOP853 stops on its budget or a collapse, or the
- * loop stays stiff; back to DOP853 when it is not any more), stretch by stretch (the landing
- * intervals).  The methods' values are AH_CHOICE_EXPLICIT and AH_CHOICE_STIFF. */
-enum { AH_METHOD_DOP853 = AH_CHOICE_EXPLICIT, AH_METHOD_ROSENBROCK = AH_CHOICE_STIFF, AH_METHOD_AUTO = 2 };
+/* The integration methods of the loop (AhLoopSpec.method): DOP853 throughout, a stiff method
+ * throughout (with the closed loop's analytic Jacobian, ah_closed_loop_jac.h: RODAS4, or Radau IIA,
+ * ah_radau.h), or the automatic choice of ah_stiff_choice.h (DOP853 first; the stiff method when
+ * DOP853 stops on its budget or a collapse, or the loop stays stiff; back to DOP853 when it is not
+ * any more), stretch by stretch (the landing intervals), with RODAS4 (AH_METHOD_AUTO) or Radau
+ * (AH_METHOD_AUTO_RADAU) as its stiff method.  The first two values are AH_CHOICE_EXPLICIT and
+ * AH_CHOICE_STIFF, the indices of AhLoopResult's method_time and method_steps (index 1: the stiff
+ * method, whichever it is). */
+enum { AH_METHOD_DOP853 = AH_CHOICE_EXPLICIT, AH_METHOD_ROSENBROCK = AH_CHOICE_STIFF, AH_METHOD_AUTO = 2,
+       AH_METHOD_RADAU = 3, AH_METHOD_AUTO_RADAU = 4 };
 /* A run's status: AH_ODE_OK, AH_ODE_COLLAPSE, AH_ODE_BUDGET, AH_ODE_NONFINITE, or: */
 enum { AH_LOOP_INTERRUPTED = 4, AH_LOOP_INVALID = 5 };
 
