@@ -305,3 +305,14 @@ def test_engine_radau_agrees_with_rodas4_on_a_stiff_stretch(lib):
     assert runs["auto-radau"].methods_used(0) in ("dop853/radau", "radau", "dop853")
     for m in ("radau", "auto-radau"):
         assert np.max(np.abs(runs[m].Y - runs["rosenbrock"].Y) / sc) <= 1e-7, m
+
+
+def test_truth_studies_default_to_radau(lib):
+    """A Monte Carlo in a truth environment resolves to the automatic choice with Radau (TRUTH_METHOD),
+    one without to RODAS4's; a method named is kept."""
+    from asteroid_hover.studies import montecarlo as mc
+
+    assert mc.resolved(mc.MonteCarloSpec(engine="compiled", truth=("ellipsoid", "srp"))).method == "auto-radau"
+    assert mc.resolved(mc.MonteCarloSpec(engine="compiled")).method == "auto"
+    assert mc.resolved(mc.MonteCarloSpec(engine="compiled", truth=("srp",), method="auto")).method == "auto"
+    assert mc.resolved(mc.MonteCarloSpec(engine="compiled", truth=("srp",))).min_step_s == mc.MIN_STEP["auto-radau"]

@@ -93,8 +93,8 @@ from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
            "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
-           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "step_budget", "min_step", "resolved", "summarise",
-           "dispersed", "nominal_controller", "summary_stats", "draw_sample", "noise_key", "truth_dispersed",
+           "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "TRUTH_METHOD", "step_budget", "min_step", "resolved",
+           "summarise", "dispersed", "nominal_controller", "summary_stats", "draw_sample", "noise_key", "truth_dispersed",
            "STATION_KEEPING_KEYS"]
 
 #: The per-case station-keeping figures of a truth study, summarised per law.
@@ -105,6 +105,10 @@ STATION_KEEPING_KEYS = ("position_error_mean_m", "position_error_max_m", "attitu
 
 #: Regularisation of the paper's law in the Monte Carlo (fraction of omega_T, omega_T R_e).
 MC_EPSILON = 1e-2
+#: The compiled engine's default method in a truth environment: the paper's law there crawls with RODAS4
+#: along its saturation kink after each noise jump, which Radau's Newton iterations step into (docs/stiff.md:
+#: 3.1 s of CPU a case against 19 s on the first three cases of the paper's asteroid with SRP and the tide).
+TRUTH_METHOD = "auto-radau"
 #: The default smallest step [s] (``MonteCarloSpec.min_step_s`` None) of each method: an explicit
 #: step below 1 ms means a stiff stretch (the fallback takes the case); the stiff method resolves the
 #: paper's law's Coulomb-like stretches under noise with steps below 1 ms (a 1 ms floor stopped 953
@@ -266,9 +270,11 @@ class MonteCarloSpec:
         Who integrates the ensembles (None: the compiled core when it builds, else the Python
         ensemble; :func:`asteroid_hover.compiled.engine.resolve_engine`).  Each case records the
         engine that ran it, ``summary.json`` the engines of the study.
-    method : {"auto", "dop853", "rosenbrock"} or None
+    method : {"auto", "dop853", "rosenbrock", "radau", "auto-radau"} or None
         The compiled engine's integration method (None: "auto", DOP853 switching to RODAS4 where
-        the loop turns stiff; the Python engine: "dop853"; :func:`~asteroid_hover.compiled.engine.resolve_method`).
+        the loop turns stiff, and in a truth environment "auto-radau", with Radau IIA in RODAS4's place:
+        :data:`TRUTH_METHOD`; the Python engine: "dop853";
+        :func:`~asteroid_hover.compiled.engine.resolve_method`).
     min_step_s : float or None
         A step below it is a collapse [s] (the case goes to the fallback, or fails); None:
         :data:`MIN_STEP` of the method.
@@ -483,9 +489,10 @@ def noise_key(seed: int, i: int) -> int:
 def resolved(spec: MonteCarloSpec) -> MonteCarloSpec:
     """``spec`` with the engine and method that run it, its smallest step and its step budget
     (all part of the fingerprint).  A truth study runs where the others do: the compiled engine has
-    every truth field with the Sun's forces."""
+    every truth field with the Sun's forces; its default method is :data:`TRUTH_METHOD`."""
     engine = resolve_engine(spec.engine)
-    spec = replace(spec, engine=engine, method=resolve_method(spec.method, engine))
+    method = spec.method or (TRUTH_METHOD if spec.truth and engine == "compiled" else None)
+    spec = replace(spec, engine=engine, method=resolve_method(method, engine))
     return replace(spec, min_step_s=min_step(spec.as_dict()), max_steps=step_budget(spec.as_dict()))
 
 
