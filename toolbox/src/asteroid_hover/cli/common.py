@@ -165,8 +165,8 @@ def add_progress(parser: argparse.ArgumentParser) -> None:
 
 
 def add_engine(parser: argparse.ArgumentParser, *, what: str) -> None:
-    """``--engine {compiled,python}`` and ``--method {auto,dop853,rosenbrock}`` (``args.engine``,
-    ``args.method``; None: the defaults of :func:`~asteroid_hover.compiled.engine.resolve_engine` and
+    """``--engine {compiled,python}`` and ``--method {auto,dop853,rosenbrock,radau,auto-radau}``
+    (``args.engine``, ``args.method``; None: the defaults of :func:`~asteroid_hover.compiled.engine.resolve_engine` and
     :func:`~asteroid_hover.compiled.engine.resolve_method`) for the in-process ``what``."""
     parser.add_argument("--engine", choices=ENGINES, default=None,
                         help=f"who integrates {what}: compiled, the generated C built on first use with the system "
@@ -174,8 +174,9 @@ def add_engine(parser: argparse.ArgumentParser, *, what: str) -> None:
                              "compiled when a C compiler is found, else python with a warning); results record it")
     parser.add_argument("--method", choices=METHODS, default=None,
                         help="the compiled engine's integrator: auto (default) DOP853 with a switch to the stiff "
-                             "RODAS4 where the loop turns stiff, dop853, or rosenbrock (docs/stiff.md); the python "
-                             "engine runs dop853")
+                             "RODAS4 where the loop turns stiff, dop853, rosenbrock (RODAS4), radau (Radau IIA), or "
+                             "auto-radau (auto with Radau; the default of a truth Monte Carlo) (docs/stiff.md); the "
+                             "python engine runs dop853")
 
 
 def _float(text: str) -> float:

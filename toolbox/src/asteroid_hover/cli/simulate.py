@@ -5,7 +5,7 @@
     asteroid-hover simulate --config models/paper.toml --scenario NAME  (uncontrolled, shaping, full, damping
         or a [scenario.NAME] table of the config)
         [--t-end S] [--sample-step S] [--coupling SCHEME] [--output-step S] [--engine {compiled,python}]
-        [--method {auto,dop853,rosenbrock}] [--out DIR] [--no-figures]
+        [--method {auto,dop853,rosenbrock,radau,auto-radau}] [--out DIR] [--no-figures]
 
 Writes ``timeseries.csv``, ``summary.json`` and (unless ``--no-figures``) the PNG
 figures to ``--out`` (default ``build/results/in-process/<scenario>``, beside the FMU

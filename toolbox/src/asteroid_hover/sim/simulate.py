@@ -79,7 +79,7 @@ def simulate(setup: Setup | Config, scenario: Scenario | str, *, t_end: float | 
         The compiled core or the Python reference; None: compiled when a C compiler is
         found (else Python, after one warning per process) and the controller is one the
         generated C runs.
-    method : {"auto", "dop853", "rosenbrock"}, optional
+    method : {"auto", "dop853", "rosenbrock", "radau", "auto-radau"}, optional
         The compiled engine's integrator in the continuous mode (None: "auto", DOP853 with a
         switch to the stiff RODAS4 where the loop turns stiff, docs/stiff.md); the Python
         engine and the sampled mode run DOP853 ("dop853").  ``stats`` records the time

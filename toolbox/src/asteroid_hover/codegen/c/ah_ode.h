@@ -172,4 +172,45 @@ static inline int ah_budget_spent(double t0, double t1, double t, double steps, 
     return AH_ODE_BUDGET;
 }
 
+/* One accepted step of a one-step method (its state s) from (t, y), f0 = f(t, y), towards t1 (the last one
+ * clipped to land on it; f only called within [t0, t1]): y_new and *t_new; AH_ODE_OK, or why not (msg). */
+typedef int (*AhOdeStep)(void *s, const AhOde *ode, double t0, double t, const double *y, const double *f0,
+                         double t1, double *y_new, double *t_new, AhOdeCounters *count, char *msg, size_t nmsg);
+
+/* The landing driver of ah_rosenbrock_integrate and ah_radau_integrate: y(*tp) to exactly t1 by the steps of
+ * `step` (at most max_steps), *h the method's proposed step (NAN: Hairer's starting step for a method of
+ * order `order`, with rtol, atol and max_step); the statuses of ah_rosenbrock.h. */
+static inline int ah_ode_integrate(AhOdeStep step, void *s, double *h, double rtol, const double *atol,
+                                   double max_step, int order, const AhOde *ode, double *tp, double *y, double t1,
+                                   double max_steps, AhOdeCounters *count, char *msg, size_t nmsg)
+{
+    const int n = ode->n;
+    const double t0 = *tp;
+    double t = t0, f0[AH_ODE_MAX], y_new[AH_ODE_MAX];
+    AhOdeCounters spare = {0};
+    if (!count) count = &spare;
+    if (!(t1 >= t)) {
+        snprintf(msg, nmsg, "t1 = %.9g s is before t = %.9g s (or not a number)", t1, t);
+        return -1;
+    }
+    if (t1 == t) return AH_ODE_OK;
+    int status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
+    if (status != AH_ODE_OK) return status;
+    if (isnan(*h)) *h = ah_initial_step(rtol, atol, max_step, order, ode, t, y, f0, t1, count);
+    double steps = 0.0;
+    while (t < t1) {
+        status = step(s, ode, t0, t, y, f0, t1, y_new, &t, count, msg, nmsg);
+        if (status != AH_ODE_OK) { *tp = t; return status; }
+        memcpy(y, y_new, sizeof(double) * (size_t)n);
+        steps += 1.0;
+        if (t < t1) {
+            if (steps >= max_steps) { *tp = t; return ah_budget_spent(t0, t1, t, steps, max_steps, msg, nmsg); }
+            status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
+            if (status != AH_ODE_OK) { *tp = t; return status; }
+        }
+    }
+    *tp = t1;
+    return AH_ODE_OK;
+}
+
 #endif

@@ -300,7 +300,8 @@ static int step(AhRadau *s, const AhOde *ode, double t, const double *y, const d
             for (int c = 0; c < n; c++) y_new[c] = y[c] + Z[2][c];
             err = ah_all_finite(y_new, n) ? error_norm(s, ode, t, y, f0, y_new, h, Z, rejected, count) : INFINITY;
         }
-        if (converged == -1 || (converged == 1 && !isfinite(err))) {   /* a singular matrix or a non-finite stage: a smaller step */
+        /* a singular matrix or a non-finite stage: a smaller step */
+        if (converged == -1 || (converged == 1 && !isfinite(err))) {
             count->nreject += 1;
             if (++nonfinite >= MAX_NONFINITE) {
                 snprintf(msg, nmsg, "non-finite state or derivative near t = %.9g s (%d attempts down to "
@@ -347,36 +348,20 @@ static int step(AhRadau *s, const AhOde *ode, double t, const double *y, const d
     return AH_ODE_OK;
 }
 
+/* step() as an AhOdeStep. */
+static int landing_step(void *s, const AhOde *ode, double t0, double t, const double *y, const double *f0, double t1,
+                        double *y_new, double *t_new, AhOdeCounters *count, char *msg, size_t nmsg)
+{
+    double h, attempts;
+    (void)t0;   /* Radau calls f at t + c_i h only: within [t, t1] */
+    return step(s, ode, t, y, f0, t1, y_new, t_new, &h, &attempts, count, msg, nmsg);
+}
+
 int ah_radau_integrate(AhRadau *s, const AhOde *ode, double *tp, double *y, double t1, double max_steps,
                        AhOdeCounters *count, char *msg, size_t nmsg)
 {
-    const int n = ode->n;
-    const double t0 = *tp;
-    double t = t0, f0[NMAX], y_new[NMAX], h, attempts;
-    AhOdeCounters spare = {0};
-    if (!count) count = &spare;
-    if (!(t1 >= t)) {
-        snprintf(msg, nmsg, "t1 = %.9g s is before t = %.9g s (or not a number)", t1, t);
-        return -1;
-    }
-    if (t1 == t) return AH_ODE_OK;
-    int status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
-    if (status != AH_ODE_OK) return status;
-    if (isnan(s->h)) s->h = ah_initial_step(s->rtol, s->atol, s->max_step, AH_RAD_ERROR_ORDER, ode, t, y, f0, t1, count);
-    double steps = 0.0;
-    while (t < t1) {
-        status = step(s, ode, t, y, f0, t1, y_new, &t, &h, &attempts, count, msg, nmsg);
-        if (status != AH_ODE_OK) { *tp = t; return status; }
-        memcpy(y, y_new, sizeof(double) * (size_t)n);
-        steps += 1.0;
-        if (t < t1) {
-            if (steps >= max_steps) { *tp = t; return ah_budget_spent(t0, t1, t, steps, max_steps, msg, nmsg); }
-            status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
-            if (status != AH_ODE_OK) { *tp = t; return status; }
-        }
-    }
-    *tp = t1;
-    return AH_ODE_OK;
+    return ah_ode_integrate(landing_step, s, &s->h, s->rtol, s->atol, s->max_step, AH_RAD_ERROR_ORDER, ode, tp, y,
+                            t1, max_steps, count, msg, nmsg);
 }
 
 void ah_radau_dense_start(AhRadauDense *d, double t, const double *y, int n)

@@ -171,36 +171,19 @@ static int step(AhRosenbrock *s, const AhOde *ode, double t, const double *y, co
     return AH_ODE_OK;
 }
 
+/* step() as an AhOdeStep (the stages and the Jacobian not kept). */
+static int landing_step(void *s, const AhOde *ode, double t0, double t, const double *y, const double *f0, double t1,
+                        double *y_new, double *t_new, AhOdeCounters *count, char *msg, size_t nmsg)
+{
+    double u[NS][NMAX], J[NMAX * NMAX], h, attempts;
+    return step(s, ode, t, y, f0, t0, t1, y_new, u, t_new, &h, J, &attempts, count, msg, nmsg);
+}
+
 int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, double *y, double t1, double max_steps,
                             AhOdeCounters *count, char *msg, size_t nmsg)
 {
-    const int n = ode->n;
-    const double t0 = *tp;
-    double t = t0, f0[NMAX], y_new[NMAX], u[NS][NMAX], h, J[NMAX * NMAX], attempts;
-    AhOdeCounters spare = {0};
-    if (!count) count = &spare;
-    if (!(t1 >= t)) {
-        snprintf(msg, nmsg, "t1 = %.9g s is before t = %.9g s (or not a number)", t1, t);
-        return -1;
-    }
-    if (t1 == t) return AH_ODE_OK;
-    int status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
-    if (status != AH_ODE_OK) return status;
-    if (isnan(s->h)) s->h = ah_initial_step(s->rtol, s->atol, s->max_step, AH_ROS_ORDER, ode, t, y, f0, t1, count);
-    double steps = 0.0;
-    while (t < t1) {
-        status = step(s, ode, t, y, f0, t0, t1, y_new, u, &t, &h, J, &attempts, count, msg, nmsg);
-        if (status != AH_ODE_OK) { *tp = t; return status; }
-        memcpy(y, y_new, sizeof(double) * (size_t)n);
-        steps += 1.0;
-        if (t < t1) {
-            if (steps >= max_steps) { *tp = t; return ah_budget_spent(t0, t1, t, steps, max_steps, msg, nmsg); }
-            status = ah_derivative(ode, t, y, f0, count, msg, nmsg);
-            if (status != AH_ODE_OK) { *tp = t; return status; }
-        }
-    }
-    *tp = t1;
-    return AH_ODE_OK;
+    return ah_ode_integrate(landing_step, s, &s->h, s->rtol, s->atol, s->max_step, AH_ROS_ORDER, ode, tp, y, t1,
+                            max_steps, count, msg, nmsg);
 }
 
 void ah_rosenbrock_dense_start(AhRosenbrockDense *d, double t, const double *y, int n)
