@@ -501,8 +501,9 @@ def test_batch_equals_per_case_runs(lib, setup):
 
 
 def test_python_dense_output_is_scipys():
-    """core.integrator.DOP853.dense takes scipy's DOP853 steps and gives its seventh-order interpolant
-    between them (one method, the same steps: equal to round-off), and is as accurate as the steps."""
+    """core.integrator.DOP853.dense with beta = 0 (scipy's step-size controller) takes scipy's DOP853 steps
+    and gives its seventh-order interpolant between them (one method, the same steps: equal to round-off),
+    and is as accurate as the steps."""
     from scipy.integrate import solve_ivp
 
     from asteroid_hover.core.integrator import DOP853
@@ -511,7 +512,7 @@ def test_python_dense_output_is_scipys():
         return np.array([y[1], -y[0] - 0.1 * y[1] + 0.3 * np.cos(1.3 * t)])
 
     times = np.linspace(0.0, 20.0, 61)[1:]
-    ode = DOP853(fun, rtol=1e-6, atol=1e-9)
+    ode = DOP853(fun, rtol=1e-6, atol=1e-9, beta=0.0)
     ys = np.array(list(ode.dense(0.0, np.array([1.0, 0.0]), times)))
     sol = solve_ivp(fun, (0.0, 20.0), [1.0, 0.0], method="DOP853", rtol=1e-6, atol=1e-9, dense_output=True)
     assert ode.naccept == sol.t.size - 1

@@ -275,6 +275,9 @@ def generate() -> tuple[str, str, str]:
     define("AH_MIN_FACTOR", repr(integrator.MIN_FACTOR))
     define("AH_MAX_FACTOR", repr(integrator.MAX_FACTOR))
     define("AH_ERROR_EXPONENT", repr(integrator.ERROR_EXPONENT))
+    define("AH_BETA", repr(integrator.BETA))
+    define("AH_STEP_EXPONENT", repr(integrator.STEP_EXPONENT))
+    define("AH_ERR_OLD_FLOOR", repr(integrator.ERR_OLD_FLOOR))
     define("AH_DENSE_STIFFNESS", repr(integrator.DENSE_HLAMB))
     ros = rosenbrock_tableau
     define("AH_ROS_N_STAGES", ros.N_STAGES)

@@ -77,7 +77,7 @@ class Controller(ctypes.Structure):
 
 
 class Dop853(ctypes.Structure):
-    _fields_ = [("rtol", D), ("atol", D * ODE_MAX), ("max_step", D), ("min_step", D), ("h", D)]
+    _fields_ = [("rtol", D), ("atol", D * ODE_MAX), ("max_step", D), ("min_step", D), ("h", D), ("err_old", D)]
 
 
 class Counters(ctypes.Structure):

@@ -3,10 +3,10 @@
 ``scipy.integrate.solve_ivp`` costs about a millisecond to set up per call, which
 dominates when a co-simulation asks for two plant steps per communication step
 over 1e5 steps.  :class:`DOP853` runs the same Dormand-Prince 8(5,3) pair with the
-same error estimate and step-size controller as scipy (the tableau is in
-:mod:`.dop853_tableau`), but keeps everything it needs between calls in three numbers (``h``, the
-counters), so a step can be saved and replayed bit for bit
-(:meth:`get_state` / :meth:`set_state`).
+same error estimate as scipy (the tableau is in :mod:`.dop853_tableau`) and Hairer's stabilised
+step-size controller of dop853.f (scipy's with ``beta=0``), but keeps everything it needs between
+calls in two numbers (the proposed step ``h`` and the last accepted error ``err_old``), so a step
+can be saved and replayed bit for bit (:meth:`get_state` / :meth:`set_state`).
 
 On an (N, n) batch all cases share the step size, chosen for the worst case.
 """
@@ -20,12 +20,20 @@ import numpy as np
 
 from .dop853_tableau import A, A_EXTRA, B, C, C_EXTRA, D, E3, E5, INTERPOLATOR_POWER, N_STAGES, N_STAGES_EXTENDED
 
-__all__ = ["IntegrationError", "INTEGRATION_FAILURES", "STALLED", "DOP853", "step_factor", "accepted_step"]
+__all__ = ["IntegrationError", "INTEGRATION_FAILURES", "STALLED", "DOP853", "step_exponent", "step_factor", "accepted_step",
+           "error_memory"]
 
-# The step-size controller (scipy's constants): one controller for the single-state
-# integrator below and the batched one of :mod:`asteroid_hover.sim.ensemble`.
+# The step-size controller: Hairer's stabilised (PI, Lund) controller of dop853.f (Hairer, Norsett &
+# Wanner, *Solving ODEs I*, IV.2) with scipy's safety and growth limits; one controller for the
+# single-state integrator below, the batched one of :mod:`asteroid_hover.sim.ensemble` and the
+# generated C (``ah_equations.h``).  BETA = 0 is scipy's (and dop853.f's default) controller.
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1.0 / 8.0
+#: The weight of the last accepted step's error in the next step's size (dop853.f's beta).
+BETA = 0.04
+#: The last accepted error's floor in the controller (dop853.f: facold = max(err, 1e-4)), and its
+#: value before the first step.
+ERR_OLD_FLOOR = 1e-4
 #: Dense output interpolates only after steps whose h rho estimate (Hairer's stiffness test of
 #: dop853.f, from the last two evaluations at t + h) is at most this; above it (near the explicit
 #: stability bound, where the interpolant amplifies the stiff components) the steps land.
@@ -36,38 +44,62 @@ assert E3[N_STAGES] == 0.0 and E5[N_STAGES] == 0.0
 _E3, _E5 = E3[:N_STAGES], E5[:N_STAGES]
 
 
-def step_factor(err: float | np.ndarray) -> float | np.ndarray:
-    """Factor on the step size after an attempt with error norm ``err`` (elementwise).
+def step_exponent(beta: float = BETA) -> float:
+    """The exponent of the error in the step factor: ERROR_EXPONENT + 0.2 beta (dop853.f's -expo1)."""
+    return ERROR_EXPONENT + 0.2 * beta
 
-    SAFETY err^(-1/8) within [MIN_FACTOR, MAX_FACTOR]: err = 0 grows by MAX_FACTOR, a
-    non-finite err shrinks by MIN_FACTOR.  A rejected attempt (err >= 1) retries with
-    h times this factor.  A number is computed in plain floats (fast, and Python's
-    ``pow``), an array with numpy.
+
+#: The exponent of the error in the step factor of :data:`BETA`'s controller.
+STEP_EXPONENT = step_exponent(BETA)
+
+
+def step_factor(err: float | np.ndarray, beta: float = BETA) -> float | np.ndarray:
+    """Factor on the step size after a rejected attempt with error norm ``err`` (elementwise).
+
+    SAFETY err^(ERROR_EXPONENT + 0.2 beta) within [MIN_FACTOR, MAX_FACTOR] (dop853.f: a rejection
+    does not look at the last accepted error); a non-finite err shrinks by MIN_FACTOR.  A number is
+    computed in plain floats (fast, and Python's ``pow``, the C library's), an array with numpy.
     """
-    if np.ndim(err) == 0:
+    return _factor(err, 1.0, beta)
+
+
+def _factor(err, err_old, beta: float):
+    """clip(SAFETY err^(ERROR_EXPONENT + 0.2 beta) err_old^beta, MIN_FACTOR, MAX_FACTOR); err = 0: MAX_FACTOR."""
+    e = STEP_EXPONENT if beta == BETA else step_exponent(beta)
+    if np.ndim(err) == 0 and np.ndim(err_old) == 0:
         err = float(err)
         if err == 0.0:
             return MAX_FACTOR
-        return min(MAX_FACTOR, max(MIN_FACTOR, SAFETY * err**ERROR_EXPONENT)) if math.isfinite(err) else MIN_FACTOR
+        if not math.isfinite(err):
+            return MIN_FACTOR
+        return min(MAX_FACTOR, max(MIN_FACTOR, SAFETY * err**e * float(err_old)**beta))
     with np.errstate(divide="ignore", invalid="ignore"):
-        raw = np.where(np.isfinite(err), SAFETY * err**ERROR_EXPONENT, MIN_FACTOR)
+        raw = np.where(np.isfinite(err), SAFETY * err**e * np.asarray(err_old, dtype=float)**beta, MIN_FACTOR)
     return np.where(err == 0.0, MAX_FACTOR, np.minimum(MAX_FACTOR, np.maximum(MIN_FACTOR, raw)))
 
 
 def accepted_step(h: float | np.ndarray, h_natural: float | np.ndarray, err: float | np.ndarray,
-                  after_rejection: bool | np.ndarray) -> float | np.ndarray:
-    """The step size proposed after an accepted step h (elementwise, as :func:`step_factor`).
+                  err_old: float | np.ndarray, after_rejection: bool | np.ndarray,
+                  beta: float = BETA) -> float | np.ndarray:
+    """The step size proposed after an accepted step h with error norm ``err`` (elementwise).
 
-    No growth right after a rejection; a step clipped to land on an output time
-    (h < h_natural) keeps the natural size for the next one.
+    dop853.f's stabilised controller: h clip(SAFETY err^(ERROR_EXPONENT + 0.2 beta) err_old^beta,
+    MIN_FACTOR, MAX_FACTOR), ``err_old`` the previous accepted step's error (:func:`error_memory`).
+    No growth right after a rejection; a step clipped to land on an output time (h < h_natural)
+    keeps the natural size for the next one.
     """
-    factor = step_factor(err)
+    factor = _factor(err, err_old, beta)
     if np.ndim(h) == 0:
         if after_rejection:
             factor = min(1.0, factor)
         return max(h_natural if h < h_natural else 0.0, h * factor)
     factor = np.where(after_rejection, np.minimum(1.0, factor), factor)
     return np.maximum(np.where(h < h_natural, h_natural, 0.0), h * factor)
+
+
+def error_memory(err: float | np.ndarray) -> float | np.ndarray:
+    """The err_old that an accepted step with error norm ``err`` leaves to the next: max(err, ERR_OLD_FLOOR)."""
+    return max(float(err), ERR_OLD_FLOOR) if np.ndim(err) == 0 else np.maximum(err, ERR_OLD_FLOOR)
 
 
 #: The kinds of :class:`IntegrationError` (the compiled integrators' status names, ``ah_ode.h``).
@@ -116,6 +148,11 @@ class DOP853:
         singularity): :class:`IntegrationError` is raised instead of crawling on.
     max_steps : int
         Step budget per :meth:`integrate` call.
+    first_step : float, optional
+        The first step [s] (default: Hairer's starting step).
+    beta : float
+        The stabilised controller's weight of the last accepted error (:data:`BETA`; 0: scipy's
+        controller, step for step).
 
     Examples
     --------
@@ -128,7 +165,7 @@ class DOP853:
 
     def __init__(self, fun: Callable[[float, np.ndarray], Sequence[float] | np.ndarray], rtol: float,
                  atol: float | np.ndarray, max_step: float = np.inf, min_step: float = 1e-9,
-                 max_steps: int = 1_000_000, first_step: float | None = None) -> None:
+                 max_steps: int = 1_000_000, first_step: float | None = None, beta: float = BETA) -> None:
         if not (rtol > 0.0 and np.isfinite(rtol)):
             raise ValueError(f"rtol: must be a finite number > 0, got {rtol}")
         atol = np.asarray(atol, dtype=float)
@@ -143,6 +180,8 @@ class DOP853:
         self.min_step = float(min_step)
         self.max_steps = int(max_steps)
         self.h = float(first_step) if first_step else None
+        self.err_old = ERR_OLD_FLOOR
+        self.beta = float(beta)
         self.nfev = 0
         self.naccept = 0
         self.nreject = 0
@@ -150,8 +189,9 @@ class DOP853:
 
     # ----------------------------------------------------------------- state
     def get_state(self) -> dict[str, float | None]:
-        """Everything that decides the next steps (JSON-serialisable): the proposed step size."""
-        return {"h": self.h}
+        """Everything that decides the next steps (JSON-serialisable): the proposed step size and
+        the last accepted step's error (the controller's memory)."""
+        return {"h": self.h, "err_old": self.err_old}
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state`; the following steps replay bit for bit.
@@ -160,6 +200,7 @@ class DOP853:
         they keep counting across a rollback, so they measure the work really done.
         """
         self.h = None if state["h"] is None else float(state["h"])
+        self.err_old = float(state["err_old"])
 
     # ----------------------------------------------------------------- stepping
     def _f(self, t: float, y: np.ndarray) -> np.ndarray:
@@ -214,6 +255,7 @@ class DOP853:
             raise IntegrationError(f"non-finite derivative at t = {t:.9g}", kind="non-finite")
         if self.h is None:
             self.h = self._initial_step(t, y, f)
+            self.err_old = ERR_OLD_FLOOR
         return f
 
     def _step(self, t: float, y: np.ndarray, f: np.ndarray, t1: float, K: np.ndarray) -> tuple[float, np.ndarray,
@@ -252,7 +294,8 @@ class DOP853:
             if not (np.isfinite(err) and np.isfinite(y_new).all()):
                 raise IntegrationError(f"non-finite state or derivative near t = {t:.9g} s", kind="non-finite")
             if err < 1.0:
-                self.h = accepted_step(h, h_abs, err, rejected)
+                self.h = accepted_step(h, h_abs, err, self.err_old, rejected, self.beta)
+                self.err_old = error_memory(err)
                 self.naccept += 1
                 f_new = self._f(t + h, y_new)
                 K[N_STAGES] = f_new.ravel()
@@ -261,7 +304,7 @@ class DOP853:
                 den = float(np.sum((y_new - y_last).ravel() ** 2))
                 self.hlamb = h * math.sqrt(num / den) if den > 0.0 else 0.0
                 return (t1 if h == t1 - t else t + h), y_new, f_new, h
-            h_abs = h * step_factor(err)
+            h_abs = h * step_factor(err, self.beta)
             rejected = True
             self.nreject += 1
 

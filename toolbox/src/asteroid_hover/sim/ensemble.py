@@ -11,8 +11,8 @@ Pieces
     expressions of :class:`~asteroid_hover.core.dynamics.Model` (its methods are borrowed,
     not copied) evaluated with (N,) parameter arrays instead of floats.
 :func:`solve_ensemble`
-    Dormand-Prince 8(5,3) (the coefficients, error estimate and step-size controller
-    of :class:`~asteroid_hover.core.integrator.DOP853` and scipy) with **one step size per
+    Dormand-Prince 8(5,3) (the coefficients, error estimate and stabilised step-size
+    controller of :class:`~asteroid_hover.core.integrator.DOP853`) with **one step size per
     case**: all cases advance in lock step (one step attempt per iteration for every
     active case), but each accepts, rejects and sizes its own step, so a hard case
     does not slow the easy ones down (a shared step would be chosen for the worst
@@ -67,7 +67,7 @@ from ..core.environment.plant import TruthBatch
 from ..core.gravity.mutual import FieldModel
 from ..core.effort import augmented_scale, closed_loop_with_effort, effort_magnitudes
 from ..core.dop853_tableau import A as _A, B as _B, C as _C, E3 as _E3, E5 as _E5, N_STAGES as _S
-from ..core.integrator import accepted_step, step_factor
+from ..core.integrator import ERR_OLD_FLOOR, accepted_step, error_memory, step_factor
 from ..core.sensing import Sensors
 from .stationkeeping import saturated
 
@@ -392,6 +392,7 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
     nfev = 2
     k_next = np.ones(N, dtype=np.int64)
     was_rejected = np.zeros(N, dtype=bool)
+    err_old = np.full(N, ERR_OLD_FLOOR)   # the stabilised controller's memory, per case
     iterations = 0
     leave = ~np.all(np.isfinite(f), axis=0)
     for i in np.flatnonzero(leave):
@@ -405,7 +406,7 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
             y_final[idx[leave]] = y[:, leave].T
             if progress is not None:
                 progress(int(np.count_nonzero(leave)))
-            idx, t, h, k_next, was_rejected = (a[stay] for a in (idx, t, h, k_next, was_rejected))
+            idx, t, h, k_next, was_rejected, err_old = (a[stay] for a in (idx, t, h, k_next, was_rejected, err_old))
             y, f = np.ascontiguousarray(y[:, stay]), np.ascontiguousarray(f[:, stay])
             if idx.size == 0:
                 break
@@ -417,7 +418,8 @@ def solve_ensemble(make_fun: Callable[[np.ndarray], Callable[[np.ndarray, np.nda
         y_new, f_new, err = _attempt(fun, t, y, f, hh, np.empty((_S + 1, n, idx.size)), rtol, atol_c)
         nfev += _S
         acc = err < 1.0
-        h = np.where(acc, accepted_step(hh, h_nat, err, was_rejected), hh * step_factor(err))
+        h = np.where(acc, accepted_step(hh, h_nat, err, err_old, was_rejected), hh * step_factor(err))
+        err_old = np.where(acc, error_memory(err), err_old)
         was_rejected = ~acc
         landed = acc & (hh >= target - t)
         t = np.where(acc, np.where(landed, target, t + hh), t)

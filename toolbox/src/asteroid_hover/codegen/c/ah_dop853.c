@@ -1,5 +1,5 @@
 /* DOP853 on an AhOde (hand-written numerics): core.integrator.DOP853 step for step, with the
- * generated tableau (ah_dop853_*) and step-size controller (AH_SAFETY, ...). */
+ * generated tableau (ah_dop853_*) and stabilised step-size controller (AH_SAFETY, AH_BETA, ...). */
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
@@ -131,8 +131,12 @@ static int step(AhDop853 *o, const AhOde *ode, double t, const double *y, const 
             snprintf(msg, n, "non-finite state or derivative near t = %.9g s", t);
             return AH_ODE_NONFINITE;
         }
+        /* Hairer's stabilised controller (dop853.f; core.integrator.accepted_step and step_factor) */
+        double raw = AH_SAFETY * pow(err, AH_STEP_EXPONENT);
         if (err < 1.0) {
-            double factor = err == 0.0 ? AH_MAX_FACTOR : fmin(AH_MAX_FACTOR, AH_SAFETY * pow(err, AH_ERROR_EXPONENT));
+            double factor = err == 0.0 ? AH_MAX_FACTOR
+                                       : fmin(AH_MAX_FACTOR, fmax(AH_MIN_FACTOR, raw * pow(o->err_old, AH_BETA)));
+            o->err_old = fmax(err, AH_ERR_OLD_FLOOR);
             if (rejected) factor = fmin(1.0, factor);
             o->h = fmax(h < h_abs ? h_abs : 0.0, h * factor);
             count->naccept += 1;
@@ -140,7 +144,7 @@ static int step(AhDop853 *o, const AhOde *ode, double t, const double *y, const 
             count->nfev += 1;
             break;
         }
-        h_abs = h * fmax(AH_MIN_FACTOR, AH_SAFETY * pow(err, AH_ERROR_EXPONENT));
+        h_abs = h * fmax(AH_MIN_FACTOR, raw);
         rejected = 1;
         count->nreject += 1;
     }
@@ -164,7 +168,10 @@ static int start(AhDop853 *o, const AhOde *ode, double t, const double *y, doubl
     ode->fun(ode->ctx, t, y, f);
     count->nfev += 1;
     if (!ah_all_finite(f, ode->n)) { snprintf(msg, n, "non-finite derivative at t = %.9g", t); return AH_ODE_NONFINITE; }
-    if (isnan(o->h)) o->h = initial_step(o, ode, t, y, f, count);
+    if (isnan(o->h)) {
+        o->h = initial_step(o, ode, t, y, f, count);
+        o->err_old = AH_ERR_OLD_FLOOR;
+    }
     return AH_ODE_OK;
 }
 

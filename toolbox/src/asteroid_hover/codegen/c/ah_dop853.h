@@ -18,6 +18,8 @@ typedef int (*AhDop853StepHook)(void *ctx, const AhOde *ode, double t, const dou
 typedef struct {
     double rtol, atol[AH_ODE_MAX], max_step, min_step;
     double h;           /* the proposed step; NAN: none yet (Hairer's starting step) */
+    double err_old;     /* the last accepted step's error norm, at least AH_ERR_OLD_FLOOR (the stabilised
+                         * controller's memory; set with the starting step) */
 } AhDop853;
 
 /* Advance y(t) to exactly t1 with error control, at most max_steps accepted steps.

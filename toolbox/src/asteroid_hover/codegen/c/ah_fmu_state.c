@@ -182,6 +182,8 @@ static int check_component(const AhState *c, const AhState *ref, char *why, size
         BAD("the forces beyond gravity are not its parameters'");
     if (!ah_all_finite(p->z, 18) || !isfinite(p->t)) BAD("the plant state is not 18 finite numbers at a finite time");
     if (!(isnan(p->ode.h) || (isfinite(p->ode.h) && p->ode.h > 0.0))) BAD("the integrator's next step is invalid");
+    if (!(isnan(p->ode.h) || (p->ode.err_old >= AH_ERR_OLD_FLOOR && p->ode.err_old < 1.0)))
+        BAD("the integrator's last accepted error is invalid");
     const double *count = &p->count.nfev;
     for (int i = 0; i < 5; i++) if (!(isfinite(count[i]) && count[i] >= 0.0)) BAD("a work counter is invalid");
 #else

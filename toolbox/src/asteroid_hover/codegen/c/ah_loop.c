@@ -215,6 +215,7 @@ static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, si
     o->max_step = sp->max_step;
     o->min_step = sp->min_step;
     o->h = NAN;
+    o->err_old = AH_ERR_OLD_FLOOR;
     m->ny = ny;
     m->t_handover = -INFINITY;
     m->ros.h_first = m->rad.h_first = NAN;
@@ -305,6 +306,7 @@ static void hand_over(Methods *m, int k, int reached, AhLoopResult *r)
     if (k == AH_METHOD_ROSENBROCK) {
         double h = *stiff_h(m), rho = m->choice.rho;
         m->dop.o.h = rho > 0.0 && isfinite(rho) ? fmin(h, AH_STIFF_HLAMB / rho) : h;
+        m->dop.o.err_old = AH_ERR_OLD_FLOOR;   /* its controller starts afresh, as from a starting step */
         ah_dop853_dense_start(&m->dop, tk, yk, m->ny);
     } else {
         if (m->radau) {   /* with a fresh Jacobian: the last one is from before the explicit stretch */
