@@ -20,9 +20,13 @@ Rows (each figure the minimum over ``--repeat`` runs; CPU time of this process):
 1. the closed-loop right-hand side (full law, nominal) in a C loop: the engine's fused function
    through its function pointer (``ah_loop_rhs_repeat``); the numba cfunc through its address
    from a numba loop; CasADi's generated C from a C loop;
-2. the paper's full law, 2e5 s (output every 20 s), at matched accuracy: each method's rtol
-   tightened (10^(-k/2)) until its largest error over the run, against the engine's DOP853 at
-   rtol 1e-13, is at most the engine's at the project's rtol (1e-11);
+2. the paper's full law, 2e5 s (output every 20 s), at matched accuracy: the target is the
+   engine's largest error over the run at the project's rtol (1e-11), against the engine's DOP853
+   at rtol 1e-13 (or ``--target``); then every method, the engine included, runs at the loosest
+   rtol of one grid (10^(-k/8), 1e-10 .. 1e-14) whose error is at most the target.  The grid is
+   fine because the error is not monotonic in rtol and a coarse one makes the ratio a lottery
+   (a half-decade grid moved numbalsoda between rtol 1e-11 and 3.2e-12 on a 0.3 % change of the
+   target: 0.72 against 0.80);
 3. 100 damping-law Monte Carlo cases (dispersed asteroid, ``--asteroid-errors-only``), 2e5 s,
    output every 500 s, rtol 1e-6, one after the other on one core.
 
@@ -62,7 +66,7 @@ from asteroid_hover.studies import montecarlo as mc
 ROOT = Path(__file__).resolve().parents[1]
 #: The engine's tolerance of the scenarios (core.scenarios.PLANT_RTOL) and of the Monte Carlo.
 PROJECT_RTOL, MC_RTOL = 1e-11, 1e-6
-RTOLS = [10.0 ** (-k / 2) for k in range(20, 29)]   # 1e-10 .. 1e-14
+RTOLS = [10.0 ** (-k / 8) for k in range(80, 113)]   # 1e-10 .. 1e-14, eight a decade
 
 
 def _cpu(f, repeat: int):
@@ -258,8 +262,9 @@ def _error(Y: np.ndarray, ref: np.ndarray) -> float:
 
 def row_full(setup: Setup, repeat: int, target: float | None = None) -> dict:
     """The paper's full law, 2e5 s, at matched accuracy: the target error is the engine's at the
-    project's rtol, or ``target`` (e.g. the main branch's engine's, which lands on every output
-    time), and then the engine's rtol is tightened like the others'."""
+    project's rtol, or ``target``; then each method, the engine included, runs at the loosest rtol of
+    RTOLS that meets it (the same rule for all: a controller that reaches the error at a looser
+    tolerance runs there)."""
     import casadi as ca
     from numbalsoda import dop853, lsoda
 
@@ -269,13 +274,10 @@ def row_full(setup: Setup, repeat: int, target: float | None = None) -> dict:
     z0 = setup.z0[None, :]
     ref = engine_run(ctrl, [setup.model], z0, t_out, 1e-13, "dop853").Y[0]
     if target is None:
-        ours_cpu, ours = _cpu(lambda: engine_run(ctrl, [setup.model], z0, t_out, PROJECT_RTOL), repeat)
-        target = _error(ours.Y[0], ref)
-        out = {"target_error": target, "engine": (ours_cpu, PROJECT_RTOL, target, int(ours.nfev[0]))}
-    else:
-        out = {"target_error": target,
-               "engine": _matched(lambda rtol: engine_run(ctrl, [setup.model], z0, t_out, rtol).Y[0], ref, target,
-                                  repeat)}
+        target = _error(engine_run(ctrl, [setup.model], z0, t_out, PROJECT_RTOL).Y[0], ref)
+    out = {"target_error": target,
+           "engine": _matched(lambda rtol: engine_run(ctrl, [setup.model], z0, t_out, rtol).Y[0], ref, target,
+                              repeat)}
     traced = TracedLoop(ctrl, "paper")
     sc = traced.scale
     w0 = np.r_[setup.z0, 0.0, 0.0] / sc

@@ -419,8 +419,9 @@ class AsteroidSpacecraft(slave_base.SlaveBase):
         if not (numbers([comp["time"]], 1) and numbers(comp["state"], 18) and numbers(comp["inputs"], 6)):
             return "the component state is not 18 finite numbers at a finite time with 6 finite inputs"
         ode = comp["integrator"]
-        if not (isinstance(ode, dict) and set(ode) == {"h"}
-                and (ode["h"] is None or (numbers([ode["h"]], 1) and ode["h"] > 0))):
+        if not (isinstance(ode, dict) and set(ode) == {"h", "err_old"}
+                and (ode["h"] is None or (numbers([ode["h"]], 1) and ode["h"] > 0))
+                and numbers([ode["err_old"]], 1) and integrator.ERR_OLD_FLOOR <= ode["err_old"] < 1.0):
             return "malformed integrator state"
         return None
 

@@ -242,7 +242,7 @@ def test_dop853_matches_scipy(uncontrolled):
     def fun(t, y):
         return model.rhs_list(y.tolist(), [0.0] * 6)
 
-    ode = DOP853(fun, rtol=rtol, atol=atol)
+    ode = DOP853(fun, rtol=rtol, atol=atol, beta=0.0)   # scipy's step-size controller
     y = ode.integrate(0.0, z0, 3000.0)
     ref = solve_ivp(fun, (0.0, 3000.0), z0, method="DOP853", rtol=rtol, atol=atol)
     assert ref.success
