@@ -193,7 +193,8 @@ def use_today() -> None:
     for function, structs in L._SIZES.items():   # the structs this driver fills must be main's too
         sizes = (ctypes.c_size_t * len(structs))()
         getattr(lib, function)(sizes)
-        if list(sizes) != [ctypes.sizeof(st) for st in structs]:
+        # (run_cases fills no Plant: the FMU plant's struct may differ)
+        if any(size != ctypes.sizeof(st) for size, st in zip(sizes, structs) if st is not L.Plant):
             raise SystemExit("--today: the main branch's C structs differ from this checkout's")
     lib._ah_checked = True
     build._STATE["lib"] = lib
