@@ -181,3 +181,12 @@ def test_c_dop853_takes_the_python_twins_steps(problem):
     assert abs(count.naccept - py.naccept) <= 2 and abs(count.nreject - py.nreject) <= 2, (count.naccept, py.naccept)
     assert o.h == pytest.approx(py.h, rel=0.1) and 1e-4 <= o.err_old < 1.0
     np.testing.assert_allclose(np.array(y_c[:n]), y_py, rtol=0, atol=1e3 * rtol)   # their global errors
+
+
+def test_beta_outside_dop853s_range_is_refused():
+    """beta in [0, 0.2] (dop853.f refuses larger): a bad value names the field and the rule."""
+    from asteroid_hover.core.integrator import DOP853
+
+    for beta in (-0.01, 0.3, float("nan")):
+        with pytest.raises(ValueError, match=r"beta: must be in \[0, 0.2\]"):
+            DOP853(lambda t, y: -y, rtol=1e-8, atol=1e-8, beta=beta)

@@ -20,8 +20,8 @@ import numpy as np
 
 from .dop853_tableau import A, A_EXTRA, B, C, C_EXTRA, D, E3, E5, INTERPOLATOR_POWER, N_STAGES, N_STAGES_EXTENDED
 
-__all__ = ["IntegrationError", "INTEGRATION_FAILURES", "STALLED", "DOP853", "step_exponent", "step_factor", "accepted_step",
-           "error_memory"]
+__all__ = ["IntegrationError", "INTEGRATION_FAILURES", "STALLED", "DOP853", "step_exponent", "step_factor",
+           "accepted_step", "error_memory"]
 
 # The step-size controller: Hairer's stabilised (PI, Lund) controller of dop853.f (Hairer, Norsett &
 # Wanner, *Solving ODEs I*, IV.2) with scipy's safety and growth limits; one controller for the
@@ -65,7 +65,7 @@ def step_factor(err: float | np.ndarray, beta: float = BETA) -> float | np.ndarr
 
 def _factor(err, err_old, beta: float):
     """clip(SAFETY err^(ERROR_EXPONENT + 0.2 beta) err_old^beta, MIN_FACTOR, MAX_FACTOR); err = 0: MAX_FACTOR."""
-    e = STEP_EXPONENT if beta == BETA else step_exponent(beta)
+    e = step_exponent(beta)
     if np.ndim(err) == 0 and np.ndim(err_old) == 0:
         err = float(err)
         if err == 0.0:
@@ -173,6 +173,8 @@ class DOP853:
             raise ValueError("atol: must be finite and > 0")
         if not max_step > 0.0:
             raise ValueError(f"max_step: must be > 0, got {max_step}")
+        if not 0.0 <= beta <= 0.2:
+            raise ValueError(f"beta: must be in [0, 0.2] (dop853.f's rule), got {beta}")
         self.fun = fun
         self.rtol = float(rtol)
         self.atol = atol
