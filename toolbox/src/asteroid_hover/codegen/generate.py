@@ -271,13 +271,8 @@ def generate() -> tuple[str, str, str]:
     define("AH_N_STAGES", dop853_tableau.N_STAGES)
     define("AH_N_STAGES_EXTENDED", dop853_tableau.N_STAGES_EXTENDED)
     define("AH_INTERPOLATOR_POWER", dop853_tableau.INTERPOLATOR_POWER)
-    define("AH_SAFETY", repr(integrator.SAFETY))
-    define("AH_MIN_FACTOR", repr(integrator.MIN_FACTOR))
-    define("AH_MAX_FACTOR", repr(integrator.MAX_FACTOR))
-    define("AH_ERROR_EXPONENT", repr(integrator.ERROR_EXPONENT))
-    define("AH_BETA", repr(integrator.BETA))
-    define("AH_STEP_EXPONENT", repr(integrator.STEP_EXPONENT))
-    define("AH_ERR_OLD_FLOOR", repr(integrator.ERR_OLD_FLOOR))
+    for name in ("SAFETY", "MIN_FACTOR", "MAX_FACTOR", "ERROR_EXPONENT", "BETA", "STEP_EXPONENT", "ERR_OLD_FLOOR"):
+        define(f"AH_{name}", repr(getattr(integrator, name)))   # DOP853's step-size controller
     define("AH_DENSE_STIFFNESS", repr(integrator.DENSE_HLAMB))
     ros = rosenbrock_tableau
     define("AH_ROS_N_STAGES", ros.N_STAGES)
