@@ -190,6 +190,20 @@ def test_rhs_list_batch_and_control_agree(model, states) -> None:
         np.testing.assert_array_equal(diff[3:15], 0.0)
 
 
+def test_rhs_at_is_eq8_with_control_at_any_time(model, states) -> None:
+    """The integrators' plant interface rhs_at(t, z, u) is B(z) grad H(z) + G u (eq 8 with the control
+    entering Pi_dot and P_dot), the same at every t: eq 9 is autonomous."""
+    rng = np.random.default_rng(11)
+    u = rng.standard_normal((len(states), 6))
+    for z, uk in zip(states, u):
+        B, g = poisson_tensor(z), model.hamiltonian_gradient(z)
+        expected = B @ g + model.jacobian(z)[1] @ uk
+        scale = np.abs(B) @ np.abs(g) + np.abs(np.concatenate([uk[0:3], np.zeros(12), uk[3:6]]))
+        at_0 = np.array(model.rhs_at(0.0, z.tolist(), uk.tolist()))
+        assert np.all(np.abs(at_0 - expected) <= 1e-10 * scale)
+        np.testing.assert_array_equal(model.rhs_at(3.7e5, z.tolist(), uk.tolist()), at_0)
+
+
 def test_equilibrium_is_a_fixed_point(model, z_e) -> None:
     zdot = model.vector_field(z_e)
     Pi, R, P = z_e[0:3], z_e[12:15], z_e[15:18]
