@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from asteroid_hover.core.controllers import HoveringController, make_controller
 from asteroid_hover.core.dynamics import Model, casimir_gradients, poisson_tensor
-from asteroid_hover.core.equilibrium import Equilibrium
+from asteroid_hover.core.equilibrium import Equilibrium, find_equilibrium
 from asteroid_hover.core.params import Config, Dissipation, ParameterError, Shaping
 from asteroid_hover.core.scenarios import initial_state
 
@@ -343,6 +343,18 @@ def test_make_controller(cfg, model, eq, states):
     assert np.all(bare.control(0.0, states) == 0.0)
     with pytest.raises(ParameterError, match="dissipation.law"):
         make_controller(cfg, law="sliding", model=model, equilibrium=eq)
+
+
+def test_make_controller_aims_at_the_given_models_equilibrium_with_the_configs_gains(cfg):
+    """With a model and no equilibrium, the target is that model's equilibrium (not the config's own
+    model's: R_e ~ (mu / omega^2)^(1/3), eq 16); without ``shaping`` the artificial potential is the
+    config's W (eq 39)."""
+    a = cfg.asteroid
+    other = Model(replace(a, mu=1.5 * a.mu), cfg.spacecraft)
+    ctrl = make_controller(cfg, model=other)
+    assert ctrl.model is other and ctrl.shaping == cfg.shaping and not ctrl.shaping.is_zero
+    R_e = ctrl.equilibrium.R_e
+    assert R_e == find_equilibrium(cfg, other).R_e and abs(R_e / find_equilibrium(cfg).R_e - 1.5 ** (1 / 3)) < 0.05
 
 
 @pytest.mark.parametrize("law", ["none", "paper", "damping", "robust"])

@@ -25,6 +25,9 @@ from scipy.spatial.transform import Rotation
 from asteroid_hover.core.components import ControllerComponent
 from asteroid_hover.core.controllers import ROBUST_STATE_NAMES, HoveringController
 from asteroid_hover.core.dynamics import Model
+from asteroid_hover.core.equilibrium import find_equilibrium
+from asteroid_hover.core.gravity.harmonics import Harmonics
+from asteroid_hover.core.gravity.mutual import FieldModel
 from asteroid_hover.core.params import Spacecraft
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.sim.simulate import simulate_continuous
@@ -90,18 +93,29 @@ def test_estimates_hold_the_pose_they_believe_in(robust, model, eq, rate_error):
     """At z_e spinning at omega_hat (w_hat = v_hat = 0), with disturbance estimates d_hat, the law's
     torque and force make eq 9's Pi and P rates plus d_hat those of z_e itself (round-off): the
     feedforward holds the believed pose and -d_hat cancels the believed disturbance (docs/control_laws.md 6)."""
-    d, m = robust.dissipation, model
+    omega_hat = model.omega * (1 + rate_error)
+    z = _spinning_at(model, eq, omega_hat)
+    assert np.all(model.relative_angular_velocity(z) - (omega_hat - model.omega) * eq.z_e[9:12] == 0.0)  # w_hat = 0
+    _check_holds_the_pose(robust, model, eq, z, omega_hat)
+
+
+def _spinning_at(model: Model, eq, omega_hat: float) -> np.ndarray:
+    """z_e turning at omega_hat: Pi = I omega_hat gamma_e, P = m omega_hat gamma_e x R_e."""
     g_e, R_e = eq.z_e[9:12], eq.z_e[12:15]
-    omega_hat = m.omega * (1 + rate_error)
     z = eq.z_e.copy()
-    z[0:3] = omega_hat * m.inertia * g_e
-    z[15:18] = omega_hat * m.m * np.cross(g_e, R_e)
+    z[0:3] = omega_hat * model.inertia * g_e
+    z[15:18] = omega_hat * model.m * np.cross(g_e, R_e)
+    return z
+
+
+def _check_holds_the_pose(robust: HoveringController, model: Model, eq, z: np.ndarray, omega_hat: float) -> None:
+    """At z (z_e spinning at omega_hat) with d_hat, eq 9's Pi and P rates under the law plus d_hat are z_e's."""
+    d, m = robust.dissipation, model
     d_T, d_F = np.array([3e-3, -2e-3, 1e-3]), np.array([-4e-4, 5e-4, 2e-4])
     x = robust.initial_state(z)
     x[1] = omega_hat
     x[2:5] = d_T - d.dob_torque * z[0:3]  # d_hat = p + L * (Pi or P)
     x[5:8] = d_F - d.dob_force * z[15:18]
-    assert np.all(m.relative_angular_velocity(z) - (omega_hat - m.omega) * g_e == 0.0)  # w_hat = 0
     u = robust.control(0.0, z, x)
     rates = m.vector_field(z, u)
     rest = m.vector_field(eq.z_e)
@@ -113,6 +127,11 @@ def test_estimates_hold_the_pose_they_believe_in(robust, model, eq, rate_error):
 
 def test_yaw_rate_is_s_dot_w_rel(robust, model, eq):
     """phi(z(t)) differentiated along eq 9 equals s . w_rel (central difference, dt = 1e-3 s)."""
+    _check_yaw_rate(robust, model, eq)
+
+
+def _check_yaw_rate(robust: HoveringController, model: Model, eq) -> None:
+    """phi' = s . w_rel on states around z_e, phi' by a central difference along eq 9."""
     Z = _states(eq, 20)
     dt = 1e-3
     for z in Z:
@@ -123,6 +142,53 @@ def test_yaw_rate_is_s_dot_w_rel(robust, model, eq):
         w_rel = model.relative_angular_velocity(z)
         # central difference error ~ dt^2 |phi'''| ~ 1e-6 * 1e-9: far below |s . w| ~ 1e-4
         assert rate == pytest.approx(float(s @ w_rel), rel=1e-7, abs=1e-13)
+
+
+# ------------------------------------------------------------------ a target off the principal axes
+@pytest.fixture(scope="module")
+def tilted(cfg):
+    """The robust law about the equilibrium of a field without symmetry (continued from degree 2, as in a
+    truth environment): gamma_e is 16.5 deg off the spin axis, and the hover force has three components."""
+    rng = np.random.default_rng(3)
+    C, S = np.tril(rng.normal(size=(5, 5))) * 0.03, np.tril(rng.normal(size=(5, 5))) * 0.03
+    C[0, 0], C[1], S[1], S[:, 0] = 1.0, 0.0, 0.0, 0.0  # no degree 1: the centre of mass at the origin
+    C[2, 0], C[2, 2] = -0.2, 0.2
+    model = FieldModel(cfg.asteroid, cfg.spacecraft, field=Harmonics(94.0, 500.0, C, S))
+    eq = find_equilibrium(cfg, model)
+    P_e = np.abs(eq.z_e[15:18])
+    assert np.min(np.abs(eq.z_e[9:12])) > 1e-3 and np.min(P_e) > 1e-3 * np.max(P_e)
+    return HoveringController(model, eq, cfg.shaping, replace(cfg.dissipation, law="robust")), model, eq
+
+
+def test_attitude_error_is_the_rotation_from_the_target(robust, eq, tilted):
+    """The triad turned by the angle a about the unit axis n from the target's: theta = -sin(a) n
+    (sum_b R b_e x b_e = -2 sin(a) n, Rodrigues), phi = theta . gamma_e; both 0 at the target itself."""
+    rng = np.random.default_rng(5)
+    for ctrl, target in ((robust, eq.z_e), (tilted[0], tilted[2].z_e)):
+        theta, phi, _ = ctrl._attitude_terms(target.tolist())
+        assert theta == [0.0, 0.0, 0.0] and phi == 0.0
+        for a in (0.3, -1.2, 2.5):
+            n = rng.normal(size=3)
+            n /= np.linalg.norm(n)
+            z = target.copy()
+            for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
+                z[blk] = Rotation.from_rotvec(a * n).apply(target[blk])
+            theta, phi, _ = ctrl._attitude_terms(z.tolist())
+            np.testing.assert_allclose(theta, -np.sin(a) * n, rtol=0, atol=1e-15)
+            assert phi == pytest.approx(-np.sin(a) * float(n @ target[9:12]), rel=0, abs=1e-15)
+
+
+def test_yaw_rate_is_s_dot_w_rel_about_a_tilted_target(tilted):
+    _check_yaw_rate(*tilted)
+
+
+@pytest.mark.parametrize("rate_error", [0.02, -0.05])
+def test_estimates_hold_a_tilted_pose(tilted, rate_error):
+    """As at the classical equilibrium; here the torque feedforward is not zero (Pi x I^-1 Pi with gamma_e
+    off the principal axes) and the hover force has three components."""
+    robust, model, eq = tilted
+    omega_hat = model.omega * (1 + rate_error)
+    _check_holds_the_pose(robust, model, eq, _spinning_at(model, eq, omega_hat), omega_hat)
 
 
 def test_observer_error_dynamics(robust, model, eq):
