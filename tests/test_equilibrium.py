@@ -182,3 +182,20 @@ def test_every_validated_config_has_a_finite_equilibrium(cfg: Config) -> None:
         found += 1
         assert np.all(np.isfinite(eq.z_e)) and np.all(np.isfinite(eq.multipliers)), case
     assert found >= 20
+
+
+@pytest.mark.parametrize("axis", ["u", "-u", "v", "-v"])
+def test_a_point_mass_asteroid_has_its_root_at_the_synchronous_radius(cfg: Config, axis: str) -> None:
+    """Kepler's third law: for a point-mass asteroid (C20 = C22 = 0) and a spacecraft whose inertia terms
+    are negligible (I/m = 1e-12 m^2), eq 16's only root is (mu / omega^2)^(1/3) on every axis; with the
+    Earth's mu and sidereal rate it is the geostationary radius, 42 164.17 km."""
+    from asteroid_hover.core.equilibrium import synchronous_radius
+
+    point = Spacecraft(1.0, (1e-12, 1e-12, 1e-12))
+    for mu, omega in ((cfg.asteroid.mu, cfg.asteroid.omega), (3.986004418e14, 7.2921159e-5)):
+        model = Model(replace(cfg.asteroid, mu=mu, omega=omega, c20=0.0, c22=0.0), point)
+        r_sync = (mu / omega**2) ** (1.0 / 3.0)
+        roots = radial_roots(model, axis)
+        assert len(roots) == 1 and roots[0] == pytest.approx(r_sync, rel=1e-12)
+        assert synchronous_radius(model) == pytest.approx(roots[0], rel=1e-12)
+    assert roots[0] == pytest.approx(42_164.17e3, rel=1e-6)
