@@ -345,6 +345,17 @@ def test_make_controller(cfg, model, eq, states):
         make_controller(cfg, law="sliding", model=model, equilibrium=eq)
 
 
+def test_repr_names_the_law_the_target_and_only_the_finite_limits(cfg, model, eq):
+    """One line: the law, the gains (Shaping's repr), the target (Equilibrium's) and the actuator limits
+    that are set; an unlimited actuator is not mentioned."""
+    ctrl = _controller(cfg, model, eq, law="damping")
+    assert repr(ctrl) == f"HoveringController(law='damping', {cfg.shaping!r}, {eq!r})"
+    limited = replace(ctrl, max_force=0.25)
+    assert repr(limited) == f"HoveringController(law='damping', {cfg.shaping!r}, {eq!r}, max_force=0.25)"
+    both = replace(ctrl, max_torque=2e-3, max_force=0.25)
+    assert repr(both).endswith(f"{eq!r}, max_torque=0.002, max_force=0.25)") and "\n" not in repr(both)
+
+
 def test_make_controller_aims_at_the_given_models_equilibrium_with_the_configs_gains(cfg):
     """With a model and no equilibrium, the target is that model's equilibrium (not the config's own
     model's: R_e ~ (mu / omega^2)^(1/3), eq 16); without ``shaping`` the artificial potential is the

@@ -33,7 +33,10 @@ PACKAGE = ROOT / "toolbox" / "src" / "asteroid_hover"
 TESTS: dict[str, list[str]] = {
     "core/params.py": ["tests/test_params.py", "tests/test_faults.py", "-k", "not ctrl_c and not pool_workers and not disk_full and not killed_run"],
     "core/dynamics.py": ["tests/test_dynamics.py", "tests/test_conservation.py", "tests/test_equilibrium.py"],
-    "core/equilibrium.py": ["tests/test_equilibrium.py", "tests/test_params.py"],
+    # the truth fields' continuation and the inside-body checks too (their CLI runs are in-process)
+    "core/equilibrium.py": ["tests/test_equilibrium.py", "tests/test_params.py", "tests/test_truth_fields.py",
+                            "tests/test_faults.py", "-k", "test_equilibrium or test_params or (truth_fields and not "
+                            "example) or inside_body or malformed_config"],
     "core/controllers.py": ["tests/test_controllers.py", "tests/test_robust.py"],
     "analysis/energy_casimir.py": ["tests/test_energy_casimir.py"],
     "analysis/definiteness.py": ["tests/test_energy_casimir.py"],
