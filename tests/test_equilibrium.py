@@ -199,3 +199,37 @@ def test_a_point_mass_asteroid_has_its_root_at_the_synchronous_radius(cfg: Confi
         assert len(roots) == 1 and roots[0] == pytest.approx(r_sync, rel=1e-12)
         assert synchronous_radius(model) == pytest.approx(roots[0], rel=1e-12)
     assert roots[0] == pytest.approx(42_164.17e3, rel=1e-6)
+
+
+def test_inside_the_body_is_below_the_body_radius_and_refused_unless_allowed(cfg: Config) -> None:
+    """R_e at the body radius itself is outside (no message); one ulp beyond it, inside: refused by
+    default, the warning returned when allowed; the message gives R_e / body radius."""
+    from asteroid_hover.core.equilibrium import check_outside_body, inside_body_message
+
+    eq = find_equilibrium(cfg)
+    at = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=eq.R_e))
+    assert inside_body_message(at, eq) is None and check_outside_body(at, eq) is None
+    beyond = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=float(np.nextafter(eq.R_e, np.inf))))
+    message = inside_body_message(beyond, eq)
+    assert message is not None and "INSIDE the body" in message and "R_e / body radius = 1)" in message
+    twice = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=2.0 * eq.R_e))
+    assert "R_e / body radius = 0.5)" in inside_body_message(twice, eq)
+    with pytest.raises(ParameterError, match=r"^equilibrium: the relative equilibrium .* INSIDE the body"):
+        check_outside_body(twice, eq)
+    assert check_outside_body(twice, eq, allow=True) == inside_body_message(twice, eq)
+
+
+def test_a_truth_fields_equilibrium_is_judged_by_its_field(cfg: Config) -> None:
+    """A continued equilibrium (a truth field) is not compared with the body radius: the field says where
+    it holds (``field_validity``), and only that is reported."""
+    from asteroid_hover.core.equilibrium import check_outside_body, inside_body_message
+
+    eq = find_equilibrium(cfg)
+    deep = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=2.0 * eq.R_e))
+    valid = replace(eq, reference=eq, field_validity=None)
+    assert inside_body_message(deep, valid) is None and check_outside_body(deep, valid) is None
+    invalid = replace(valid, field_validity="inside the Brillouin sphere")
+    message = inside_body_message(cfg, invalid)
+    assert message is not None and message.endswith("is not valid: inside the Brillouin sphere")
+    with pytest.raises(ParameterError, match="inside the Brillouin sphere"):
+        check_outside_body(cfg, invalid)
