@@ -233,3 +233,23 @@ def test_a_truth_fields_equilibrium_is_judged_by_its_field(cfg: Config) -> None:
     assert message is not None and message.endswith("is not valid: inside the Brillouin sphere")
     with pytest.raises(ParameterError, match="inside the Brillouin sphere"):
         check_outside_body(cfg, invalid)
+
+
+def test_a_truth_field_continues_the_chosen_axis_not_the_configs(cfg: Config) -> None:
+    """find_equilibrium(config, field model, choice) continues the degree-2 equilibrium of ``choice``:
+    on -u the continued R_e points the other way from the config's u one (a field of degree 2 written as
+    harmonics: the continuation keeps the degree-2 equilibrium)."""
+    from asteroid_hover.core.gravity.harmonics import Harmonics
+    from asteroid_hover.core.gravity.mutual import FieldModel
+
+    C = np.zeros((3, 3))
+    C[0, 0], C[2, 0], C[2, 2] = 1.0, cfg.asteroid.c20, cfg.asteroid.c22
+    field = FieldModel(cfg.asteroid, cfg.spacecraft, field=Harmonics(cfg.asteroid.mu, cfg.asteroid.radius, C,
+                                                                      np.zeros((3, 3))))
+    assert cfg.equilibrium.axis == "u"
+    for axis in ("u", "-u"):
+        eq = find_equilibrium(cfg, field, EquilibriumChoice(axis, "outer"))
+        assert eq.axis == axis and eq.reference.axis == axis
+        assert np.sign(eq.position[0]) == (1.0 if axis == "u" else -1.0)
+        assert eq.reference.R_e == find_equilibrium(cfg, Model(cfg.asteroid, cfg.spacecraft),
+                                                     EquilibriumChoice(axis, "outer")).R_e
