@@ -253,3 +253,21 @@ def test_a_truth_field_continues_the_chosen_axis_not_the_configs(cfg: Config) ->
         assert np.sign(eq.position[0]) == (1.0 if axis == "u" else -1.0)
         assert eq.reference.R_e == find_equilibrium(cfg, Model(cfg.asteroid, cfg.spacecraft),
                                                      EquilibriumChoice(axis, "outer")).R_e
+
+
+def test_a_continued_equilibrium_says_where_its_field_does_not_hold(cfg: Config) -> None:
+    """The same degree-2 field written with a reference radius of 1.5 R_e (C_2m scaled by (R / R')^2):
+    the equilibrium does not move, but it now lies inside the series' Brillouin sphere, and says so."""
+    from asteroid_hover.core.gravity.harmonics import Harmonics
+    from asteroid_hover.core.gravity.mutual import FieldModel
+
+    a = cfg.asteroid
+    found = []
+    for radius in (a.radius, 1.5 * find_equilibrium(cfg).R_e):
+        C = np.zeros((3, 3))
+        C[0, 0], C[2, 0], C[2, 2] = 1.0, a.c20 * (a.radius / radius) ** 2, a.c22 * (a.radius / radius) ** 2
+        found.append(find_equilibrium(cfg, FieldModel(a, cfg.spacecraft,
+                                                      field=Harmonics(a.mu, radius, C, np.zeros((3, 3))))))
+    outside, inside = found
+    assert inside.R_e == pytest.approx(outside.R_e, rel=1e-12)
+    assert outside.field_validity is None and "inside the Brillouin sphere" in inside.field_validity
