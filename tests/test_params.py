@@ -512,3 +512,26 @@ def test_with_model_keeps_the_inertia_term_but_for_degree2() -> None:
     assert g.with_model("degree2") == replace(g, model="degree2", inertia_term=None)
     with pytest.raises(ParameterError, match=r"^--gravity polyhedron: gravity.model: polyhedron needs shape"):
         Gravity().with_model("polyhedron")
+
+
+def test_the_spacecraft_mass_is_read_in_every_form(paper_dict: dict[str, Any]) -> None:
+    """[spacecraft] mass is the config's, not the 5000 kg default, whether the moments are given as inertia,
+    in the sigma form (eq 65: Ixx = m ixx_per_mass) or left at their defaults."""
+    forms = {"inertia": dict(ixx_per_mass=None, sigma_x=None, sigma_y=None, inertia=[2.5e5, 1.25e5, 2e5]),
+             "sigma": {}, "defaults": dict(ixx_per_mass=None, sigma_x=None, sigma_y=None)}
+    for name, changes in forms.items():
+        sc = config_from_dict(_modified(paper_dict, "spacecraft", mass=1234.0, **changes)).spacecraft
+        assert sc.mass == 1234.0, name
+    sigma = config_from_dict(_modified(paper_dict, "spacecraft", mass=1234.0)).spacecraft
+    assert sigma.inertia[0] == pytest.approx(1234.0 * paper_dict["spacecraft"]["ixx_per_mass"], rel=1e-15)
+
+
+def test_body_radius_defaults_to_the_radius_and_w_is_read_only(paper_dict: dict[str, Any]) -> None:
+    """asteroid.body_radius is the reference radius unless given; a given one is kept. W (eq 39) cannot be
+    changed in place (a controller built from it keeps its gains)."""
+    a = config_from_dict(_modified(paper_dict, "asteroid", body_radius=None)).asteroid
+    assert a.body_radius == a.radius
+    assert config_from_dict(_modified(paper_dict, "asteroid", body_radius=321.0)).asteroid.body_radius == 321.0
+    W = load_config(PAPER).shaping.W
+    with pytest.raises(ValueError, match="read-only"):
+        W[0, 0] = 1.0
