@@ -174,8 +174,9 @@ def test_attitude_error_is_the_rotation_from_the_target(robust, eq, tilted):
             for blk in (slice(3, 6), slice(6, 9), slice(9, 12)):
                 z[blk] = Rotation.from_rotvec(a * n).apply(target[blk])
             theta, phi, _ = ctrl._attitude_terms(z.tolist())
-            np.testing.assert_allclose(theta, -np.sin(a) * n, rtol=0, atol=1e-15)
-            assert phi == pytest.approx(-np.sin(a) * float(n @ target[9:12]), rel=0, abs=1e-15)
+            # three cross products of unit vectors, each component to a few eps: 1e-14 is ~45 eps
+            np.testing.assert_allclose(theta, -np.sin(a) * n, rtol=0, atol=1e-14)
+            assert phi == pytest.approx(-np.sin(a) * float(n @ target[9:12]), rel=0, abs=1e-14)
 
 
 def test_yaw_rate_is_s_dot_w_rel_about_a_tilted_target(tilted):
