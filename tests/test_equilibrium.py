@@ -182,3 +182,92 @@ def test_every_validated_config_has_a_finite_equilibrium(cfg: Config) -> None:
         found += 1
         assert np.all(np.isfinite(eq.z_e)) and np.all(np.isfinite(eq.multipliers)), case
     assert found >= 20
+
+
+@pytest.mark.parametrize("axis", ["u", "-u", "v", "-v"])
+def test_a_point_mass_asteroid_has_its_root_at_the_synchronous_radius(cfg: Config, axis: str) -> None:
+    """Kepler's third law: for a point-mass asteroid (C20 = C22 = 0) and a spacecraft whose inertia terms
+    are negligible (I/m = 1e-12 m^2), eq 16's only root is (mu / omega^2)^(1/3) on every axis; with the
+    Earth's mu and sidereal rate it is the geostationary radius, 42 164.17 km."""
+    from asteroid_hover.core.equilibrium import synchronous_radius
+
+    point = Spacecraft(1.0, (1e-12, 1e-12, 1e-12))
+    for mu, omega in ((cfg.asteroid.mu, cfg.asteroid.omega), (3.986004418e14, 7.2921159e-5)):
+        model = Model(replace(cfg.asteroid, mu=mu, omega=omega, c20=0.0, c22=0.0), point)
+        r_sync = (mu / omega**2) ** (1.0 / 3.0)
+        roots = radial_roots(model, axis)
+        assert len(roots) == 1 and roots[0] == pytest.approx(r_sync, rel=1e-12)
+        assert synchronous_radius(model) == pytest.approx(roots[0], rel=1e-12)
+    assert roots[0] == pytest.approx(42_164.17e3, rel=1e-6)
+
+
+def test_inside_the_body_is_below_the_body_radius_and_refused_unless_allowed(cfg: Config) -> None:
+    """R_e at the body radius itself is outside (no message); one ulp beyond it, inside: refused by
+    default, the warning returned when allowed; the message gives R_e / body radius."""
+    from asteroid_hover.core.equilibrium import check_outside_body, inside_body_message
+
+    eq = find_equilibrium(cfg)
+    at = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=eq.R_e))
+    assert inside_body_message(at, eq) is None and check_outside_body(at, eq) is None
+    beyond = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=float(np.nextafter(eq.R_e, np.inf))))
+    message = inside_body_message(beyond, eq)
+    assert message is not None and "INSIDE the body" in message and "R_e / body radius = 1)" in message
+    twice = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=2.0 * eq.R_e))
+    assert "R_e / body radius = 0.5)" in inside_body_message(twice, eq)
+    with pytest.raises(ParameterError, match=r"^equilibrium: the relative equilibrium .* INSIDE the body"):
+        check_outside_body(twice, eq)
+    assert check_outside_body(twice, eq, allow=True) == inside_body_message(twice, eq)
+
+
+def test_a_truth_fields_equilibrium_is_judged_by_its_field(cfg: Config) -> None:
+    """A continued equilibrium (a truth field) is not compared with the body radius: the field says where
+    it holds (``field_validity``), and only that is reported."""
+    from asteroid_hover.core.equilibrium import check_outside_body, inside_body_message
+
+    eq = find_equilibrium(cfg)
+    deep = cfg.with_(asteroid=replace(cfg.asteroid, body_radius=2.0 * eq.R_e))
+    valid = replace(eq, reference=eq, field_validity=None)
+    assert inside_body_message(deep, valid) is None and check_outside_body(deep, valid) is None
+    invalid = replace(valid, field_validity="inside the Brillouin sphere")
+    message = inside_body_message(cfg, invalid)
+    assert message is not None and message.endswith("is not valid: inside the Brillouin sphere")
+    with pytest.raises(ParameterError, match="inside the Brillouin sphere"):
+        check_outside_body(cfg, invalid)
+
+
+def test_a_truth_field_continues_the_chosen_axis_not_the_configs(cfg: Config) -> None:
+    """find_equilibrium(config, field model, choice) continues the degree-2 equilibrium of ``choice``:
+    on -u the continued R_e points the other way from the config's u one (a field of degree 2 written as
+    harmonics: the continuation keeps the degree-2 equilibrium)."""
+    from asteroid_hover.core.gravity.harmonics import Harmonics
+    from asteroid_hover.core.gravity.mutual import FieldModel
+
+    C = np.zeros((3, 3))
+    C[0, 0], C[2, 0], C[2, 2] = 1.0, cfg.asteroid.c20, cfg.asteroid.c22
+    field = FieldModel(cfg.asteroid, cfg.spacecraft, field=Harmonics(cfg.asteroid.mu, cfg.asteroid.radius, C,
+                                                                      np.zeros((3, 3))))
+    assert cfg.equilibrium.axis == "u"
+    for axis in ("u", "-u"):
+        eq = find_equilibrium(cfg, field, EquilibriumChoice(axis, "outer"))
+        assert eq.axis == axis and eq.reference.axis == axis
+        assert np.sign(eq.position[0]) == (1.0 if axis == "u" else -1.0)
+        assert eq.reference.R_e == find_equilibrium(cfg, Model(cfg.asteroid, cfg.spacecraft),
+                                                     EquilibriumChoice(axis, "outer")).R_e
+
+
+def test_a_continued_equilibrium_says_where_its_field_does_not_hold(cfg: Config) -> None:
+    """The same degree-2 field written with a reference radius of 1.5 R_e (C_2m scaled by (R / R')^2):
+    the equilibrium does not move, but it now lies inside the series' Brillouin sphere, and says so."""
+    from asteroid_hover.core.gravity.harmonics import Harmonics
+    from asteroid_hover.core.gravity.mutual import FieldModel
+
+    a = cfg.asteroid
+    found = []
+    for radius in (a.radius, 1.5 * find_equilibrium(cfg).R_e):
+        C = np.zeros((3, 3))
+        C[0, 0], C[2, 0], C[2, 2] = 1.0, a.c20 * (a.radius / radius) ** 2, a.c22 * (a.radius / radius) ** 2
+        found.append(find_equilibrium(cfg, FieldModel(a, cfg.spacecraft,
+                                                      field=Harmonics(a.mu, radius, C, np.zeros((3, 3))))))
+    outside, inside = found
+    assert inside.R_e == pytest.approx(outside.R_e, rel=1e-10)  # the continuation's xtol is 1e-13 on R / R_e
+    assert outside.field_validity is None and "inside the Brillouin sphere" in inside.field_validity
