@@ -221,10 +221,9 @@ static int newton(const AhRadau *s, const AhOde *ode, double t, const double *y,
 
 /* The embedded error of the step h from (t, y) to y_new with increments Z: its norm (inf: non-finite);
  * refine: once more through f (after a rejection, for the stiff components; radau5.f). */
-static double error_norm(const AhRadau *s, const AhOde *ode, double t, const double *y, const double *f0,
+static double error_norm(const AhRadau *s, const AhOde *ode, int n, double t, const double *y, const double *f0,
                          const double *y_new, double h, double Z[3][NMAX], int refine, AhOdeCounters *count)
 {
-    const int n = ode->n;
     double ze[NMAX], e[NMAX], scale[NMAX];
     for (int c = 0; c < n; c++) {
         ze[c] = (ah_rad_e[0] * Z[0][c] + ah_rad_e[1] * Z[1][c] + ah_rad_e[2] * Z[2][c]) / h;
@@ -298,7 +297,7 @@ static int step(AhRadau *s, const AhOde *ode, double t, const double *y, const d
         }
         if (converged == 1) {
             for (int c = 0; c < n; c++) y_new[c] = y[c] + Z[2][c];
-            err = ah_all_finite(y_new, n) ? error_norm(s, ode, t, y, f0, y_new, h, Z, rejected, count) : INFINITY;
+            err = ah_all_finite(y_new, n) ? error_norm(s, ode, n, t, y, f0, y_new, h, Z, rejected, count) : INFINITY;
         }
         /* a singular matrix or a non-finite stage: a smaller step */
         if (converged == -1 || (converged == 1 && !isfinite(err))) {
