@@ -15,6 +15,7 @@ are compared bit for bit.
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 import shutil
 import subprocess
@@ -33,7 +34,7 @@ from asteroid_hover.compiled.coupled import run_coupled_compiled
 from asteroid_hover.compiled.engine import resolve_engine
 from asteroid_hover.compiled.loop import Grid, RunOptions, run_cases
 from asteroid_hover.core.components import STATE_SCALE
-from asteroid_hover.core.effort import augmented_scale
+from asteroid_hover.core.effort import EFFORT_SCALE, augmented_scale
 from asteroid_hover.core.params import ParameterError, Shaping
 from asteroid_hover.core.scenarios import get_scenario
 from asteroid_hover.core.sensing import counter_normals
@@ -78,8 +79,18 @@ def test_final_state_agrees_with_python(lib, setup, scenario, t_end):
     np.testing.assert_array_equal(py.t, c.t)
     assert _scaled_difference(py.z[-1], c.z[-1]) <= 1e-9
     assert np.linalg.norm(py.z[-1] - c.z[-1]) <= 1e-9 * np.linalg.norm(py.z[-1])
-    for key in ("torque_impulse_Nms", "force_impulse_Ns", "peak_torque_Nm", "peak_force_N"):
+    for key in ("peak_torque_Nm", "peak_force_N"):
         assert c.stats[key] == pytest.approx(py.stats[key], rel=1e-8, abs=1e-12)
+    # The effort integrals are quadrature components of the run (dI/dt = |T|, no feedback): each
+    # accepted step keeps its local error within the RMS norm's weight, sqrt(ny) (atol + rtol |I|),
+    # so the two engines' integrals differ at most by the sum of what their steps allowed.  Their
+    # step sequences part on round-off-sized error estimates (and |T| has kinks), so this is the
+    # bound, not round-off.
+    rtol, ny = py.stats["rtol"], len(augmented_scale(py.controller))
+    steps = py.stats["steps"] + c.stats["steps"]
+    for key, scale in zip(("torque_impulse_Nms", "force_impulse_Ns"), EFFORT_SCALE):
+        bound = math.sqrt(ny) * steps * rtol * (scale + abs(py.stats[key]))
+        assert abs(c.stats[key] - py.stats[key]) <= bound, (key, c.stats[key], py.stats[key], bound)
     # (no comparison of the evaluation counts: the same algorithm in C and in numpy accepts and
     # rejects steps on round-off-sized error estimates, which differ with the BLAS kernels)
 
