@@ -143,22 +143,23 @@ class Loop:
         return self._eval(t, y, True)
 
 
+def _initialised(lib: ctypes.CDLL, method: str, s: ctypes.Structure, n: int, rtol: float, atol: np.ndarray,
+                 max_step: float, min_step: float) -> ctypes.Structure:
+    """``s`` set up by ``ah_<method>_init`` (asserted to succeed)."""
+    msg = ctypes.create_string_buffer(512)
+    init = getattr(lib, f"ah_{method}_init")
+    assert init(ctypes.byref(s), n, D(rtol), arr(atol, ODE_MAX), D(max_step), D(min_step), msg, 512) == 0, msg.value
+    return s
+
+
 def rosenbrock(lib: ctypes.CDLL, n: int, rtol: float, atol: np.ndarray, max_step: float = np.inf,
                min_step: float = 1e-9) -> Rosenbrock:
-    s = Rosenbrock()
-    msg = ctypes.create_string_buffer(512)
-    assert lib.ah_rosenbrock_init(ctypes.byref(s), n, D(rtol), arr(atol, ODE_MAX), D(max_step), D(min_step), msg,
-                                  512) == 0, msg.value
-    return s
+    return _initialised(lib, "rosenbrock", Rosenbrock(), n, rtol, atol, max_step, min_step)
 
 
 def radau(lib: ctypes.CDLL, n: int, rtol: float, atol: np.ndarray, max_step: float = np.inf,
           min_step: float = 1e-9) -> Radau:
-    s = Radau()
-    msg = ctypes.create_string_buffer(512)
-    assert lib.ah_radau_init(ctypes.byref(s), n, D(rtol), arr(atol, ODE_MAX), D(max_step), D(min_step), msg,
-                             512) == 0, msg.value
-    return s
+    return _initialised(lib, "radau", Radau(), n, rtol, atol, max_step, min_step)
 
 
 def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarray, solver: Rosenbrock | Radau,
@@ -182,3 +183,35 @@ def integrate_grid(lib: ctypes.CDLL, ode: AhOde, y0: np.ndarray, t_out: np.ndarr
         Y[k] = y[:n]
     return {"Y": Y, "status": STATUS[status], "message": msg.value.decode(), "t": t.value,
             **{k: getattr(count, k) for k, _ in count._fields_}}
+
+
+def van_der_pol():
+    """(f, J) of Van der Pol with mu = 1e3 in Hairer's scaling (eps = 1 / mu^2), t in [0, 2]."""
+    eps = 1e-6
+    return (lambda t, y: [y[1], ((1 - y[0] ** 2) * y[1] - y[0]) / eps],
+            lambda t, y: [[0.0, 1.0], [(-2 * y[0] * y[1] - 1) / eps, (1 - y[0] ** 2) / eps]])
+
+
+def check_budgets_and_messages(lib: ctypes.CDLL, method: str) -> ctypes.Array:
+    """The step budget, a step-size collapse and a non-finite derivative of ``method`` ("rosenbrock" or
+    "radau"): each a status, a message naming it, and the last accepted point kept; a call ending before
+    its start refused.  Returns the message buffer for the caller's own checks."""
+    make = {"rosenbrock": rosenbrock, "radau": radau}[method]
+    f, j = van_der_pol()
+    ode = Ode(2, f, j)
+    msg = ctypes.create_string_buffer(512)
+    for kwargs, steps, status, words in (({}, 5, "budget", "more than 5 steps"),
+                                         ({"min_step": 0.5}, 1e6, "collapse", "below min_step")):
+        s = make(lib, 2, 1e-6, np.full(2, 1e-6), **kwargs)
+        r = integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.array([0.0, 2.0]), s, max_steps=steps)
+        assert r["status"] == status and words in r["message"], r
+        assert 0.0 <= r["t"] < 2.0
+    bad = Ode(1, lambda t, y: [np.nan if t > 0.5 else -y[0]], lambda t, y: [[-1.0]])
+    s = make(lib, 1, 1e-6, np.array([1e-6]))
+    r = integrate_grid(lib, bad.ode, np.array([1.0]), np.array([0.0, 1.0]), s)
+    assert r["status"] == "nonfinite" and "non-finite" in r["message"] and r["t"] <= 0.5
+    t = D(1.0)
+    assert getattr(lib, f"ah_{method}_integrate")(ctypes.byref(s), ctypes.byref(bad.ode), ctypes.byref(t), arr([1.0]),
+                                                  D(0.5), D(10), None, msg, 512) == -1 and t.value == 1.0
+    assert msg.value.decode() == "t1 = 0.5 s is before t = 1 s (or not a number)"
+    return msg

@@ -27,12 +27,6 @@ def lib():
     return S.library()
 
 
-def _vdp():
-    eps = 1e-6   # Van der Pol with mu = 1e3 in Hairer's scaling (eps = 1 / mu^2), t in [0, 2]
-    return (lambda t, y: [y[1], ((1 - y[0] ** 2) * y[1] - y[0]) / eps],
-            lambda t, y: [[0.0, 1.0], [(-2 * y[0] * y[1] - 1) / eps, (1 - y[0] ** 2) / eps]])
-
-
 def _robertson():
     f = lambda t, y: [-0.04 * y[0] + 1e4 * y[1] * y[2], 0.04 * y[0] - 1e4 * y[1] * y[2] - 3e7 * y[1] ** 2,  # noqa: E731
                       3e7 * y[1] ** 2]
@@ -92,7 +86,7 @@ def test_c_equals_its_python_twin(lib, problem):
     (measured bit for bit: the twin does the C's arithmetic in its order; the bound is a few ulps of
     the state's scale over the run, for a libm whose pow differs)."""
     if problem == "van der Pol":
-        (f, j), n, y0, t_out, rtol, atol = _vdp(), 2, [2.0, -0.66], [0.0, 1.0, 2.0], 1e-6, [1e-6] * 2
+        (f, j), n, y0, t_out, rtol, atol = S.van_der_pol(), 2, [2.0, -0.66], [0.0, 1.0, 2.0], 1e-6, [1e-6] * 2
     elif problem == "Robertson":
         (f, j), n, y0, t_out, rtol, atol = _robertson(), 3, [1.0, 0.0, 0.0], [0.0, 1.0, 1e2, 1e5], 1e-6, \
             [1e-8, 1e-12, 1e-8]
@@ -112,7 +106,7 @@ def test_van_der_pol_as_scipy_radau(lib):
     """Van der Pol, mu = 1e3, rtol = atol = 1e-6 (two relaxation jumps): within 3 times scipy Radau's
     own error of the rtol-1e-12 reference (plus 1e-8), and the steps and evaluations of the same
     algorithm (measured 879 steps, 7,207 f, 196 J against scipy's 859, 7,242, 204)."""
-    f, j = _vdp()
+    f, j = S.van_der_pol()
     ref = solve_ivp(f, (0.0, 2.0), [2.0, -0.66], method="Radau", rtol=1e-12, atol=1e-12, jac=j).y[:, -1]
     sp = solve_ivp(f, (0.0, 2.0), [2.0, -0.66], method="Radau", rtol=1e-6, atol=1e-6, jac=j)
     ode = S.Ode(2, f, j)
@@ -221,23 +215,7 @@ def test_quadrature_states_keep_their_invariant(lib):
 def test_budgets_and_messages(lib):
     """The step budget, a step-size collapse, a non-finite derivative and bad settings: each a status,
     a message naming it, and the last accepted point kept."""
-    f, j = _vdp()
-    ode = S.Ode(2, f, j)
-    msg = ctypes.create_string_buffer(512)
-    for kwargs, steps, status, words in (({}, 5, "budget", "more than 5 steps"),
-                                         ({"min_step": 0.5}, 1e6, "collapse", "below min_step")):
-        s = S.radau(lib, 2, 1e-6, np.full(2, 1e-6), **kwargs)
-        r = S.integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.array([0.0, 2.0]), s, max_steps=steps)
-        assert r["status"] == status and words in r["message"], r
-        assert 0.0 <= r["t"] < 2.0
-    bad = S.Ode(1, lambda t, y: [np.nan if t > 0.5 else -y[0]], lambda t, y: [[-1.0]])
-    s = S.radau(lib, 1, 1e-6, np.array([1e-6]))
-    r = S.integrate_grid(lib, bad.ode, np.array([1.0]), np.array([0.0, 1.0]), s)
-    assert r["status"] == "nonfinite" and "non-finite" in r["message"] and r["t"] <= 0.5
-    t = S.D(1.0)
-    assert lib.ah_radau_integrate(ctypes.byref(s), ctypes.byref(bad.ode), ctypes.byref(t), S.arr([1.0]), S.D(0.5),
-                                  S.D(10), None, msg, 512) == -1 and t.value == 1.0
-    assert msg.value.decode() == "t1 = 0.5 s is before t = 1 s (or not a number)"
+    msg = S.check_budgets_and_messages(lib, "radau")
     s = S.Radau()
     assert lib.ah_radau_init(ctypes.byref(s), 2, S.D(1e-6), S.arr([1e-6, -1.0], S.ODE_MAX), S.D(np.inf), S.D(0.0),
                              msg, 512) == -1
@@ -249,7 +227,7 @@ def test_budgets_and_messages(lib):
 def test_lands_exactly_keeps_its_step_and_saves_as_plain_data(lib):
     """Output times are hit exactly and f is only called within each call's interval; 200 landings cost
     about a step each; a copy of the state (plain data) taken mid-run goes on exactly as the original."""
-    f0, j = _vdp()
+    f0, j = S.van_der_pol()
     seen: list[float] = []
     f = lambda t, y: (seen.append(t), f0(t, y))[1]  # noqa: E731
     ode = S.Ode(2, f, j)

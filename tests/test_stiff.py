@@ -227,17 +227,11 @@ def test_rosenbrock_quadrature_states_keep_their_invariant(lib):
     assert 3.8 < np.log2(errors[0] / errors[1]) < 4.2, errors
 
 
-def _vdp():
-    eps = 1e-6   # Van der Pol with mu = 1e3 in Hairer's scaling (eps = 1 / mu^2), t in [0, 2]
-    return (lambda t, y: [y[1], ((1 - y[0] ** 2) * y[1] - y[0]) / eps],
-            lambda t, y: [[0.0, 1.0], [(-2 * y[0] * y[1] - 1) / eps, (1 - y[0] ** 2) / eps]])
-
-
 def test_rosenbrock_solves_van_der_pol_as_radau(lib):
     """Van der Pol, mu = 1e3 (stiffness ~3e6 on the slow branch: an explicit method would need
     ~1e6 steps), rtol = atol = 1e-6: within 3e-6 of Radau at 1e-10 (the global error of a
     tolerance-controlled run through two relaxation jumps: measured 2e-7) in < 2000 steps."""
-    f, j = _vdp()
+    f, j = S.van_der_pol()
     ref = solve_ivp(f, (0.0, 2.0), [2.0, -0.66], method="Radau", rtol=1e-10, atol=1e-10, jac=j)
     s, ode = S.rosenbrock(lib, 2, 1e-6, np.full(2, 1e-6)), S.Ode(2, f, j)
     r = S.integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.array([0.0, 1.0, 2.0]), s)
@@ -268,23 +262,7 @@ def test_rosenbrock_solves_robertson_as_radau(lib):
 def test_rosenbrock_budgets_and_messages(lib):
     """The step budget, a step-size collapse, a non-finite derivative and bad settings: each a
     status, a message naming it, and the last accepted point kept."""
-    f, j = _vdp()
-    ode = S.Ode(2, f, j)
-    msg = ctypes.create_string_buffer(512)
-    for kwargs, steps, status, words in (({}, 5, "budget", "more than 5 steps"),
-                                         ({"min_step": 0.5}, 1e6, "collapse", "below min_step")):
-        s = S.rosenbrock(lib, 2, 1e-6, np.full(2, 1e-6), **kwargs)
-        r = S.integrate_grid(lib, ode.ode, np.array([2.0, -0.66]), np.array([0.0, 2.0]), s, max_steps=steps)
-        assert r["status"] == status and words in r["message"], r
-        assert 0.0 <= r["t"] < 2.0
-    bad = S.Ode(1, lambda t, y: [np.nan if t > 0.5 else -y[0]], lambda t, y: [[-1.0]])
-    s = S.rosenbrock(lib, 1, 1e-6, np.array([1e-6]))
-    r = S.integrate_grid(lib, bad.ode, np.array([1.0]), np.array([0.0, 1.0]), s)
-    assert r["status"] == "nonfinite" and "non-finite" in r["message"] and r["t"] <= 0.5
-    t = S.D(1.0)
-    assert lib.ah_rosenbrock_integrate(ctypes.byref(s), ctypes.byref(bad.ode), ctypes.byref(t), S.arr([1.0]),
-                                       S.D(0.5), S.D(10), None, msg, 512) == -1 and t.value == 1.0
-    assert msg.value.decode() == "t1 = 0.5 s is before t = 1 s (or not a number)"
+    msg = S.check_budgets_and_messages(lib, "rosenbrock")
     s = S.Rosenbrock()
     assert lib.ah_rosenbrock_init(ctypes.byref(s), 2, S.D(0.0), S.arr([1e-6, 1e-6], S.ODE_MAX), S.D(np.inf), S.D(0.0),
                                   msg, 512) == -1
@@ -298,7 +276,7 @@ def test_rosenbrock_lands_exactly_and_keeps_its_step(lib):
     """Output times are hit exactly and the step clipped to land there does not shrink the next one:
     one call over [0, 2] and many over a fine grid reach the same state to the tolerance.  Every
     call evaluates f within its own interval only (an input held over it stays held)."""
-    f0, j = _vdp()
+    f0, j = S.van_der_pol()
     seen: list[float] = []
     f = lambda t, y: (seen.append(t), f0(t, y))[1]  # noqa: E731
     ode = S.Ode(2, f, j)
