@@ -55,7 +55,7 @@ from asteroid_hover.core.equilibrium import find_equilibrium
 from asteroid_hover.core.fmu_parameters import controller_values, plant_values
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import FMUController, FMUPlant
-from asteroid_hover.analysis.linear import REDUCED_SCALE, LinearAnalysis, _eig_scaled, scheme_rates
+from asteroid_hover.analysis.linear import REDUCED_SCALE, LinearAnalysis, scaled_eigenvalues, scheme_rates
 from asteroid_hover.core.params import load_config
 from asteroid_hover.core.scenarios import initial_state
 
@@ -187,7 +187,7 @@ def fastest_mode_state(la: LinearAnalysis, amplitude: float = 1e-2) -> tuple[np.
 def linear_mode_rate(la: LinearAnalysis, scheme: str, h: float) -> float:
     """Growth rate ln|lambda|/h of the fastest continuous mode in the sampled linearisation."""
     c = la.case("shaping")
-    s = _eig_scaled(c.A_reduced, REDUCED_SCALE)
+    s = scaled_eigenvalues(c.A_reduced, REDUCED_SCALE)
     fast = s[np.argmax(np.abs(s.imag))]
     lam = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme)["discrete"]
     nearest = lam[np.argmin(np.abs(lam - np.exp(fast * h)))]

@@ -56,7 +56,7 @@ from ..core.equilibrium import Equilibrium
 from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
 from ..core.setup import Setup
 from .energy_casimir import REQUIRED_SIGNS, analyse, hessian_F
-from .linear import REDUCED_SCALE, _eig_scaled, classify_spectrum, controller_jacobian, spectrum_bounds
+from .linear import REDUCED_SCALE, scaled_eigenvalues, classify_spectrum, controller_jacobian, spectrum_bounds
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",
@@ -247,7 +247,7 @@ def damping_spectrum(analysis: Any, damping_w: Sequence[float], damping_v: Seque
     dw, dv = _damping_blocks(analysis.model, analysis.z_e, analysis.V)
     A0 = analysis.case("shaping").A_reduced
     K = -np.vstack([np.asarray(damping_w, float)[:, None] * dw, np.asarray(damping_v, float)[:, None] * dv])
-    return _eig_scaled(A0 + analysis.Br @ K, REDUCED_SCALE)
+    return scaled_eigenvalues(A0 + analysis.Br @ K, REDUCED_SCALE)
 
 
 @dataclass(frozen=True)

@@ -89,7 +89,7 @@ __all__ = [
     "REDUCED_NAMES", "LinearFeedback", "CaseResult", "LinearAnalysis",
     "plant_system", "controller_system", "closed_loop_system", "linearize_closed_loop",
     "controller_jacobian", "analytic_closed_loop", "reduced_basis", "reduced_plant",
-    "match_eigenvalues", "spectrum_bounds", "classify_spectrum", "cross_check", "lqr_design",
+    "scaled_eigenvalues", "match_eigenvalues", "spectrum_bounds", "classify_spectrum", "cross_check", "lqr_design",
     "zoh_matrices", "discrete_map", "scheme_rates", "SampledRow", "amplitude_error", "max_faithful_step",
     "pumps_energy", "dissipation_fd_study",
 ]
@@ -398,8 +398,25 @@ def controller_state_jacobians(controller: HoveringController, z: np.ndarray | N
     return Kz, Kx, Xz, Xx
 
 
-def _eig_scaled(A: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """Eigenvalues of A computed on the scaled matrix S^-1 A S (better conditioned)."""
+def scaled_eigenvalues(A: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Eigenvalues of A computed on the similar matrix S^-1 A S, S = diag(scale).
+
+    The state's components span many orders of magnitude (metres, radians, momenta), so the
+    balanced matrix is better conditioned and its eigenvalues carry less round-off; they are
+    A's own (a similarity transform).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+        The matrix, in the state's units.
+    scale : ndarray, shape (n,)
+        Each state component's scale (e.g. :data:`STATE_SCALE` or :data:`REDUCED_SCALE`).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The eigenvalues, complex, in numpy's order.
+    """
     return np.linalg.eigvals(A * scale[None, :] / scale[:, None])
 
 
@@ -583,7 +600,7 @@ def scheme_rates(A_cl: np.ndarray, Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarra
     < 0 is numerical damping).  ``rate_bounds``: the round-off bound of each rate,
     |d lambda| / (|lambda| h) with |d lambda| from :func:`spectrum_bounds` (entries to ``rel``).
     """
-    s = _eig_scaled(A_cl, REDUCED_SCALE)
+    s = scaled_eigenvalues(A_cl, REDUCED_SCALE)
     M = discrete_map(Ar, Br, Kr, h, scheme, use_control)
     if not np.all(np.isfinite(M)):  # the map overflows at this step: rates far beyond 1/h, none to match
         n = len(s)
@@ -871,8 +888,8 @@ class LinearAnalysis:
         B_red = np.vstack([self.Br, np.zeros((n_x, 6))])
         scale_full = np.r_[STATE_SCALE, ctrl.state_scale]
         scale_red = np.r_[REDUCED_SCALE, ctrl.state_scale]
-        ev_full = _sort_eigs(_eig_scaled(A_full, scale_full))
-        ev_red = _sort_eigs(_eig_scaled(A_red, scale_red))
+        ev_full = _sort_eigs(scaled_eigenvalues(A_full, scale_full))
+        ev_red = _sort_eigs(scaled_eigenvalues(A_red, scale_red))
         mismatch, rest = match_eigenvalues(ev_red, ev_full)
         w, bounds = spectrum_bounds(A_red * scale_red[None, :] / scale_red[:, None], self.entry_accuracy)
         verdict = classify_spectrum(w, bounds=bounds)
@@ -900,8 +917,8 @@ class LinearAnalysis:
         A_full = A + G @ K
         Kr = K @ self.V
         A_red = self.Ar + self.Br @ Kr
-        ev_full = _sort_eigs(_eig_scaled(A_full, STATE_SCALE))
-        ev_red = _sort_eigs(_eig_scaled(A_red, REDUCED_SCALE))
+        ev_full = _sort_eigs(scaled_eigenvalues(A_full, STATE_SCALE))
+        ev_red = _sort_eigs(scaled_eigenvalues(A_red, REDUCED_SCALE))
         mismatch, rest = match_eigenvalues(ev_red, ev_full)
         w, bounds = spectrum_bounds(A_red * REDUCED_SCALE[None, :] / REDUCED_SCALE[:, None], self.entry_accuracy)
         verdict = classify_spectrum(w, bounds=bounds)
