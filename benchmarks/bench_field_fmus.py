@@ -31,7 +31,8 @@ from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import FMUPlant
 from asteroid_hover.coupling import run_coupled
 from asteroid_hover.fmu.build import build_fmus
-from asteroid_hover.fmu.native import build_native_fmus, native_paths
+from asteroid_hover.fmu import native_paths
+from asteroid_hover.fmu.native import build_native_fmus
 from asteroid_hover.io import PAPER_CONFIG
 
 OFFSETS = InitialCondition(rotation_deg=(2.0, -3.0, 5.0), position_offset=(0.01, -0.02, 0.005), rate_scale=1.01)

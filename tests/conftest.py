@@ -109,7 +109,7 @@ def fmu_dir(fmu_build: FmuBuild) -> Path:
 @pytest.fixture(scope="session")
 def native_fmus(fmu_dir: Path) -> dict[int, dict[str, Path]]:
     """The native FMUs built from the session's pythonfmu FMUs: {fmi version: {model id: path}}."""
-    from asteroid_hover.fmu.native import FMI_VERSIONS, native_paths
+    from asteroid_hover.fmu import FMI_VERSIONS, native_paths
 
     return {v: native_paths(fmu_dir, v) for v in FMI_VERSIONS}
 

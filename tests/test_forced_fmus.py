@@ -33,7 +33,8 @@ from asteroid_hover.core.params import ENVIRONMENT_FIELDS, InitialCondition, Rad
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import ComponentError, FMUPlant
 from asteroid_hover.fmu.build import build_fmus
-from asteroid_hover.fmu.native import build_native_fmus, native_paths
+from asteroid_hover.fmu import native_paths
+from asteroid_hover.fmu.native import build_native_fmus
 from asteroid_hover.io import PAPER_CONFIG
 from asteroid_hover.sim.ensemble import run_closed_loop
 from fmu_driver import Instance

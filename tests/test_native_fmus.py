@@ -416,7 +416,7 @@ def test_ssp_with_fmi3_fmus(fmu_dir, setup, tmp_path):
     names); fmpy's SSP runner and libcosim, which import FMI 2.0 only, refuse it with a message."""
     from asteroid_hover.core.params import ParameterError
     from asteroid_hover.cosim.ssp import fmi_versions, read_ssp_info, run_ssp_fmpy, run_ssp_libcosim, write_ssp
-    from asteroid_hover.fmu.native import native_paths
+    from asteroid_hover.fmu import native_paths
 
     paths = {v: write_ssp(setup, tmp_path / f"fmi{v}.ssp", "full", native_paths(fmu_dir, v)[PLANT].parent)
              for v in (2, 3)}

@@ -17,9 +17,9 @@ from typing import Callable
 from ..coupling import run_coupled
 from ..core.fmu_parameters import controller_values, plant_values
 from ..core.params import Config, ParameterError
-from ..fmu import FMI_VERSIONS, FMU_KINDS
+from ..fmu import FMI_VERSIONS, FMU_KINDS, NATIVE_SUBDIR, native_dir
 from ..fmu.build import build_fmus
-from ..fmu.native import NATIVE_SUBDIR, build_native_fmus
+from ..fmu.native import build_native_fmus
 from ..io import output_problem
 from ..core.setup import Setup
 from .components import FMUController, FMUPlant
@@ -44,7 +44,7 @@ def fmu_folder(fmu_dir: str | Path, kind: str = "native", fmi_version: int = 2) 
         if fmi_version != 2:
             raise ParameterError(f"fmi: the pythonfmu FMUs are FMI 2.0 only, got {fmi_version}")
         return Path(fmu_dir)
-    return Path(fmu_dir) / NATIVE_SUBDIR / f"fmi{fmi_version}"
+    return native_dir(fmu_dir, fmi_version)
 
 
 def fmu_problem(path: str | Path) -> str | None:

@@ -76,7 +76,7 @@ from .host import fmu_env, runtime_requirements
 
 __all__ = [
     "UNITS", "TYPES", "SLAVES", "BuildError",
-    "build_fmus", "field_resource", "postprocess_model_description", "variable_table_markdown", "capability_table_markdown",
+    "build_fmus", "field_resource", "postprocess_model_description", "variable_rows", "variable_table_markdown", "capability_table_markdown",
     "write_variable_docs", "write_capability_docs", "fmu_env", "find_fmu_src",
 ]
 
@@ -327,7 +327,13 @@ def _xml_bytes(root: ET.Element) -> bytes:
 _CAUSALITY_ORDER = ("parameter", "calculatedParameter", "input", "output", "local", "independent")
 
 
-def _variable_rows(root: ET.Element) -> list[dict[str, str]]:
+def variable_rows(root: ET.Element) -> list[dict[str, str]]:
+    """A model description's variables as the documentation tables show them, parameters first.
+
+    One row per ``ScalarVariable`` of ``root`` (a ``fmiModelDescription``): name, type, causality,
+    variability, start, unit (the variable's or its declared type's), min, max, description and value
+    reference; sorted by causality (parameters, inputs, outputs, locals), stable within each.
+    """
     types = {st.get("name"): st[0] for st in root.iter("SimpleType")}
     rows = []
     for sv in root.find("ModelVariables"):
@@ -346,7 +352,7 @@ def _variable_rows(root: ET.Element) -> list[dict[str, str]]:
 
 
 def _documentation_html(root: ET.Element) -> str:
-    rows = _variable_rows(root)
+    rows = variable_rows(root)
     name = root.get("modelName")
     e = html.escape
     parts = [

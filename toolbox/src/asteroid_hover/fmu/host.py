@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from . import FMU_KINDS
+from . import FMI_VERSIONS, FMU_KINDS, native_paths
 
 __all__ = ["REQUIRED_MODULES", "NATIVE_HOST_VARIABLES", "runtime_requirements", "requirements_markdown",
            "Check", "probe", "fmu_env", "check_host", "check_native_fmus"]
@@ -238,8 +238,6 @@ def check_native_fmus(fmu_dir: str | Path = "build/fmus") -> list[Check]:
     compiler must be there for ``build-fmus`` (the FMUs are compiled here).
     """
     from fmpy import platform, platform_tuple  # the binaries/ folder names of this platform
-
-    from .native import FMI_VERSIONS, native_paths
 
     paths = [p for v in FMI_VERSIONS for p in native_paths(fmu_dir, v).values()]
     built = [p for p in paths if p.is_file()]

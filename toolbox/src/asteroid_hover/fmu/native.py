@@ -49,16 +49,14 @@ from ..core import dynamics
 from ..core.gravity.serial import FIELD_FILE, field_from_data
 from ..core.params import Config
 from ..io import atomic_path
-from . import FMI_VERSIONS, PLATFORMS, check_selection, structure
-from .build import BuildError, _variable_rows
+from . import FMI_VERSIONS, PLANT, PLATFORMS, check_selection, native_dir, structure
+from .build import BuildError, variable_rows
 from .field_file import NATIVE_FIELD_FILE, field_bytes
 from .host import runtime_requirements
 
-__all__ = ["NATIVE_SUBDIR", "FMI_VERSIONS", "PLATFORMS", "build_native_fmus", "capabilities", "cross_compiler",
-           "native_description", "native_paths"]
+__all__ = ["FMI_VERSIONS", "PLATFORMS", "build_native_fmus", "capabilities", "cross_compiler",
+           "native_description"]
 
-#: Sub-folder of the FMU output folder that holds the native FMUs (one folder per FMI version).
-NATIVE_SUBDIR = "native"
 #: The model-independent C (equations, numerics, FMU logic); the glue is fmi2.c or fmi3.c.
 C_SOURCES = ("ah_equations.c", "ah_field_equations.c", "ah_forces.c", "ah_field.c", "ah_carlson.c", "ah_polyhedron.c",
              "ah_dop853.c", "ah_model.c", "ah_field_file.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
@@ -72,7 +70,6 @@ FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.
                3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
 FMI_HEADER_DIR = Path(fmpy.__file__).resolve().parent / "c-code"
 MINGW = "x86_64-w64-mingw32-gcc"
-PLANT = "AsteroidSpacecraft"
 
 GENERATION_TOOL = "asteroid-hover native (C generated from the model's Python equations)"
 #: The capability flags both interfaces declare (FMI 2.0, FMI 3.0).
@@ -101,12 +98,6 @@ _DERIVATIVE_DOC = {
 def cross_compiler() -> str | None:
     """The mingw-w64 cross compiler for win64 binaries, if installed."""
     return shutil.which(MINGW)
-
-
-def native_paths(out_dir: str | Path = "build/fmus", fmi_version: int = 2) -> dict[str, Path]:
-    """Where :func:`build_native_fmus` puts the plant and the controller (model id -> path)."""
-    base = Path(out_dir) / NATIVE_SUBDIR / f"fmi{fmi_version}"
-    return {name: base / f"{name}.fmu" for name in (PLANT, "HoveringController")}
 
 
 # ----------------------------------------------------------------------------- variables
@@ -385,7 +376,7 @@ def _documentation(md: ET.Element, rows_root: ET.Element, platforms: tuple[str, 
         "<table><tr><th>Name</th><th>Causality</th><th>Variability</th><th>Start</th><th>Unit</th>"
         "<th>Description</th></tr>",
     ]
-    for r in _variable_rows(rows_root):
+    for r in variable_rows(rows_root):
         parts.append("<tr>" + "".join(f"<td>{e(str(r[k]))}</td>" for k in
                                       ("name", "causality", "variability", "start", "unit", "description")) + "</tr>")
     parts += ["</table>", "</body></html>", ""]
@@ -414,7 +405,7 @@ def build_native_fmus(out_dir: str | Path = "build/fmus", pythonfmu_fmus: list[P
     ----------
     out_dir
         The FMU folder (the pythonfmu FMUs' folder; the native ones go in its
-        :data:`NATIVE_SUBDIR`).
+        :data:`~asteroid_hover.fmu.NATIVE_SUBDIR`).
     pythonfmu_fmus
         The pythonfmu FMUs whose model descriptions define the interface (default:
         built now into a temporary folder with :func:`asteroid_hover.fmu.build.build_fmus`).
@@ -521,7 +512,7 @@ def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, compile
         own = [n for n in names if n not in SHARED_SOURCES]
         _compile(compiler, src, own, tmp / platform / f"{model_id}{version}{ext}", windows,
                  _shared_objects(compiler, src, windows))
-    final = out_dir / NATIVE_SUBDIR / f"fmi{version}" / f"{model_id}.fmu"
+    final = native_dir(out_dir, version) / f"{model_id}.fmu"
     final.parent.mkdir(parents=True, exist_ok=True)
     rows_root = _fmi2_description(root, variables, guid, platforms)
     with atomic_path(final) as path, zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:

@@ -21,7 +21,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..io import atomic_path
-from .results import FIGURES
 
 if TYPE_CHECKING:
     from .results import SimulationResult
@@ -45,8 +44,12 @@ def run_title(scenario: str, behaviour: str, t_end: float, status: str) -> str:
     return title if status == "ok" else f"{title} (integration {status})"
 
 
-def plot_result(result: "SimulationResult", out_dir: str | Path) -> dict[str, Path]:
-    """Write the four figures of a run into ``out_dir``; returns their paths."""
+def plot_result(result: "SimulationResult", out_dir: str | Path, names: Mapping[str, str]) -> dict[str, Path]:
+    """Write the four figures of a run into ``out_dir``; returns their paths.
+
+    ``names`` gives each figure's file name by its key ("fig_states", "fig_control", "fig_energy",
+    "fig_errors"): :data:`~asteroid_hover.sim.results.FIGURES`, which the run's outputs list.
+    """
     out = Path(out_dir)
     t = result.t
     s = result.summary()
@@ -65,7 +68,7 @@ def plot_result(result: "SimulationResult", out_dir: str | Path) -> dict[str, Pa
     for ax in axes[1]:
         ax.set_xlabel("t [s]")
     fig.suptitle(f"State, {title}")
-    paths["fig_states"] = save_figure(fig, out / FIGURES["fig_states"])
+    paths["fig_states"] = save_figure(fig, out / names["fig_states"])
 
     fig = Figure(figsize=(12, 4), layout="constrained")
     for ax, (name, i0, unit) in zip(fig.subplots(1, 2), (("T", 0, "N m"), ("F", 3, "N"))):
@@ -77,7 +80,7 @@ def plot_result(result: "SimulationResult", out_dir: str | Path) -> dict[str, Pa
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.suptitle(f"Control, {title}")
-    paths["fig_control"] = save_figure(fig, out / FIGURES["fig_control"])
+    paths["fig_control"] = save_figure(fig, out / names["fig_control"])
 
     # F_C - F_C(z_e) itself (Fig 23) and its change since t = 0 relative to its start: a
     # conserved F_C is a flat line at 0 there (no offset axis such as 1e-12 + 2.454).
@@ -95,7 +98,7 @@ def plot_result(result: "SimulationResult", out_dir: str | Path) -> dict[str, Pa
         ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
     fig.suptitle(f"Modified energy, {title}")
-    paths["fig_energy"] = save_figure(fig, out / FIGURES["fig_energy"])
+    paths["fig_energy"] = save_figure(fig, out / names["fig_energy"])
 
     fig = Figure(figsize=(12, 4), layout="constrained")
     for ax, y, label in zip(fig.subplots(1, 2), (result.position_error, result.attitude_error_deg),
@@ -105,7 +108,7 @@ def plot_result(result: "SimulationResult", out_dir: str | Path) -> dict[str, Pa
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
     fig.suptitle(f"Distance to z_e, {title}")
-    paths["fig_errors"] = save_figure(fig, out / FIGURES["fig_errors"])
+    paths["fig_errors"] = save_figure(fig, out / names["fig_errors"])
     return paths
 
 

@@ -255,5 +255,5 @@ def write_outputs(result: SimulationResult, out_dir: str | Path, figures: bool =
     if figures:
         from .plots import plot_result  # matplotlib: only when figures are asked for
 
-        paths.update(plot_result(result, out))
+        paths.update(plot_result(result, out, FIGURES))
     return paths
