@@ -55,7 +55,10 @@ from asteroid_hover.core.equilibrium import find_equilibrium
 from asteroid_hover.core.fmu_parameters import controller_values, plant_values
 from asteroid_hover.core.setup import Setup
 from asteroid_hover.cosim.components import FMUController, FMUPlant
-from asteroid_hover.analysis.linear import REDUCED_SCALE, LinearAnalysis, scaled_eigenvalues, scheme_rates
+from asteroid_hover.analysis.linear import LinearAnalysis
+from asteroid_hover.analysis.reduced import REDUCED_SCALE
+from asteroid_hover.analysis.sampled import scheme_rates
+from asteroid_hover.analysis.spectra import scaled_eigenvalues
 from asteroid_hover.core.params import load_config
 from asteroid_hover.core.scenarios import initial_state
 

@@ -15,13 +15,13 @@ from asteroid_hover.core.controllers import HoveringController
 from asteroid_hover.analysis.energy_casimir import analyse
 from asteroid_hover.analysis.gains import (OBSERVER_SPEEDUP, common_scale, damping_spectrum, min_gains,
                                           recommend_damping_gains, recommend_robust_gains)
-from asteroid_hover.analysis.linear import (
-    ALL_CASES, CASES, INPUT_SIGNALS, REDUCED_NAMES, REDUCED_SCALE, ROUNDOFF_REL, STATE_SCALE, STATE_SIGNALS,
-    LinearAnalysis, _central_fd, amplitude_error, classify_spectrum, closed_loop_system, controller_jacobian,
-    controller_system, cross_check, discrete_map, dissipation_fd_study, dynamic_controller_system,
-    linearize_closed_loop, lqr_design, match_eigenvalues, plant_system, pumps_energy, scheme_rates,
-    spectrum_bounds, zoh_matrices,
-)
+from asteroid_hover.analysis.linear import (ALL_CASES, CASES, INPUT_SIGNALS, STATE_SCALE, STATE_SIGNALS, _central_fd,
+                                            closed_loop_system, controller_jacobian, controller_system,
+                                            dissipation_fd_study, dynamic_controller_system, LinearAnalysis,
+                                            linearize_closed_loop, lqr_design, plant_system, pumps_energy)
+from asteroid_hover.analysis.reduced import REDUCED_NAMES, REDUCED_SCALE
+from asteroid_hover.analysis.sampled import ROUNDOFF_REL, amplitude_error, discrete_map, scheme_rates, zoh_matrices
+from asteroid_hover.analysis.spectra import classify_spectrum, cross_check, match_eigenvalues, spectrum_bounds
 from asteroid_hover.core.params import Dissipation, Shaping
 
 
@@ -124,7 +124,7 @@ def test_match_eigenvalues_closed_form():
     """12 reduced eigenvalues against 18 full ones (the 12 moved by known amounts, six zeros, in
     shuffled order): the mismatch is the largest move over the spectral radius (1e-3 here, below 1),
     and the unmatched ones are the zeros."""
-    from asteroid_hover.analysis.linear import match_eigenvalues
+    from asteroid_hover.analysis.spectra import match_eigenvalues
 
     rng = np.random.default_rng(7)
     radius = 1e-3
@@ -208,7 +208,7 @@ def test_invariance_residual_is_the_relative_least_squares_residual(la):
     Casimir leaf is invariant there), and off z_e, where it is not (1.6e-3 at 0.1 of the state
     scales), the relative residual of the least-squares fit of A V in span V (numpy's lstsq, an SVD
     path independent of the pseudo-inverse), so a scale-free number in [0, 1]."""
-    from asteroid_hover.analysis.linear import reduced_plant
+    from asteroid_hover.analysis.reduced import reduced_plant
 
     rng = np.random.default_rng(3)
     for eps in (1e-3, 1e-1):
@@ -608,7 +608,7 @@ def test_spectrum_bounds_bound_each_eigenvalue_error_and_are_attained():
     on a non-normal matrix written in badly scaled units."""
     from scipy.linalg import eig, matrix_balance
 
-    from asteroid_hover.analysis.linear import spectrum_bounds
+    from asteroid_hover.analysis.spectra import spectrum_bounds
 
     rng = np.random.default_rng(29)
     T = np.eye(6) + 0.8 * rng.standard_normal((6, 6))
@@ -913,7 +913,7 @@ def test_max_faithful_step_is_the_last_faithful_step_to_its_precision(la):
     """The step returned keeps the amplitude error within the tolerance, and is within 0.1 % of the
     step where it reaches it (the error grows like a power of h); h_max is returned when every step
     up to it is faithful (steps beyond it are not searched), 0 when h_min already is not."""
-    from asteroid_hover.analysis.linear import amplitude_error, max_faithful_step
+    from asteroid_hover.analysis.sampled import amplitude_error, max_faithful_step
 
     c = la.case("shaping")
     loop = (c.A_reduced, la.Ar, la.Br, c.K_reduced)
@@ -1145,17 +1145,17 @@ def test_the_sampled_judges_at_their_thresholds():
     """A loop is faithful at an amplitude error equal to its tolerance (<=, as documented); a rate
     equal to its round-off bound is within round-off, so neither growth nor pumping (strictly
     beyond the bound)."""
-    from asteroid_hover.analysis.linear import _faithful, _grows, _pumps
+    from asteroid_hover.analysis.sampled import is_faithful, loop_grows, scheme_pumps
 
     r = dict(continuous=np.array([0.03j, -1e-4 + 0j]), added_rates=np.array([1e-7, 2e-6]))
     err = amplitude_error(r["continuous"], r["added_rates"], 2e5)
-    assert _faithful(r, 2e5, err) and not _faithful(r, 2e5, np.nextafter(err, 0.0))
+    assert is_faithful(r, 2e5, err) and not is_faithful(r, 2e5, np.nextafter(err, 0.0))
     bound = np.array([1e-12, 1e-12])
     at = dict(rates=bound.copy(), added_rates=bound.copy(), rate_bounds=bound)
-    assert not _grows(at) and not _pumps(at)
+    assert not loop_grows(at) and not scheme_pumps(at)
     above = np.nextafter(bound, 1.0)
-    assert _grows(dict(at, rates=above)) and not _pumps(dict(at, rates=above))
-    assert _pumps(dict(at, rates=above, added_rates=above))
+    assert loop_grows(dict(at, rates=above)) and not scheme_pumps(dict(at, rates=above))
+    assert scheme_pumps(dict(at, rates=above, added_rates=above))
 
 
 @pytest.mark.parametrize("case", ALL_CASES)

@@ -42,6 +42,10 @@ TESTS: dict[str, list[str]] = {
     "analysis/definiteness.py": ["tests/test_energy_casimir.py"],
     # the energy-Casimir tests that analyse a case (the undecided boundary) are run too
     "analysis/linear.py": ["tests/test_linear.py", "tests/test_energy_casimir.py"],
+    # split out of analysis/linear.py (its rounds one to ten measured them there)
+    "analysis/spectra.py": ["tests/test_linear.py", "tests/test_energy_casimir.py"],
+    "analysis/reduced.py": ["tests/test_linear.py", "tests/test_forced_analysis.py"],
+    "analysis/sampled.py": ["tests/test_linear.py"],
     # the Python master against the C one (bit for bit) and the in-process sampled runs; the FMU tests
     # would build the FMUs once per mutant
     "coupling.py": ["tests/test_coupling.py", "tests/test_compiled.py", "tests/test_simulate.py", "tests/test_cosim.py",

@@ -41,7 +41,8 @@ import scipy.io
 
 from ..io import atomic_path
 from ..core.controllers import ROBUST_STATE_NAMES
-from .linear import ALL_CASES, INPUT_SIGNALS, REDUCED_NAMES, STATE_SIGNALS, LinearAnalysis
+from .linear import ALL_CASES, INPUT_SIGNALS, STATE_SIGNALS, LinearAnalysis
+from .reduced import REDUCED_NAMES
 from .verdicts import ASYMPTOTICALLY_STABLE, LINEARLY_UNSTABLE
 
 __all__ = ["STATE_UNITS", "INPUT_UNITS", "REDUCED_UNITS", "plant_ss", "closed_loop_ss", "reduced_ss",

@@ -35,7 +35,7 @@ from ..core.environment.plant import ForcedModel
 from ..core.integrator import DOP853
 from ..core.params import ParameterError
 from ..core.setup import Setup
-from .linear import REDUCED_SCALE, reduced_basis
+from .reduced import REDUCED_SCALE, reduced_basis
 
 __all__ = ["ForcedLoopAnalysis", "forced_loop_analysis", "METHOD"]
 

@@ -56,7 +56,9 @@ from ..core.equilibrium import Equilibrium
 from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
 from ..core.setup import Setup
 from .energy_casimir import REQUIRED_SIGNS, analyse, hessian_F
-from .linear import REDUCED_SCALE, scaled_eigenvalues, classify_spectrum, controller_jacobian, spectrum_bounds
+from .linear import controller_jacobian
+from .reduced import REDUCED_SCALE
+from .spectra import classify_spectrum, scaled_eigenvalues, spectrum_bounds
 
 __all__ = ["GAIN_INDICES", "PAPER_GAINS", "GainThreshold", "min_gains", "common_scale", "spectral_verdicts",
            "DampingRecommendation", "recommend_damping_gains", "damping_spectrum", "OBSERVER_SPEEDUP",

@@ -53,7 +53,8 @@ from ..core.params import GAIN_INDICES, LOOP_GAIN_INDICES, Dissipation, Paramete
 from ..core.setup import Setup, dispersed_state
 from .energy_casimir import analyse
 from .gains import RobustRecommendation, factor_conditions, recommend_robust_gains, round_sig, threshold
-from .linear import LinearAnalysis, reduced_plant
+from .linear import LinearAnalysis
+from .reduced import reduced_plant
 
 __all__ = ["INSERTION_KEYS", "LimitedDesign", "effort_basis", "insertion_bound", "limited_gains", "unstable_mode_demand"]
 

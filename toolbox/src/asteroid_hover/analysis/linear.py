@@ -28,13 +28,13 @@ shaping, the damping law and linear feedback; the paper's dissipation law has no
 first-order term, see below), wrapped with ``control.ss``.  The tests require the
 two to agree to a relative 1e-6.
 
-*Reduced model.*  The 18-state linearisation has six zero eigenvalues transverse
-to the Casimir level set Sigma (eq 5).  :func:`reduced_basis` gives tangent
-coordinates xi = [dPi, theta, dR, dP] (12 states) with the attitude perturbation
-d b = b_e x theta for b = alpha, beta, gamma, i.e. theta is the small rotation of
-the spacecraft relative to the asteroid frame in body axes (theta_dot = w_rel to
-first order).  The flow of eq 9 keeps Sigma invariant for any T, F, so
-A V = V A_r exactly and the spectrum of A is that of A_r plus six zeros.
+*Reduced model* (:mod:`.reduced`).  The 18-state linearisation has six zero
+eigenvalues transverse to the Casimir level set Sigma (eq 5); the cases are analysed in
+the 12 tangent coordinates xi = [dPi, theta, dR, dP], where A V = V A_r exactly.
+
+*Spectra and verdicts* (:mod:`.spectra`).  Each case's eigenvalues, with a round-off
+bound on each, give the linear verdict, set beside the energy-Casimir certificate
+(:func:`~asteroid_hover.analysis.spectra.cross_check`).
 
 *The paper's dissipation law* (eqs 68-69) is eta13 (F_C - F_C(z_e)) times a unit
 vector.  F_C - F_C(z_e) is quadratic at z_e (z_e is a critical point of F_C), and
@@ -43,13 +43,9 @@ first-order term, and the linearisation of the full law equals that of potential
 shaping alone.  :func:`dissipation_fd_study` shows it numerically: the central
 difference of the dissipation term goes to 0 with the step.
 
-*Sampled data.*  Co-simulation samples the controller every communication step
-h.  :func:`sampled_data` discretises the reduced closed loop for the zero-order
-hold (``control.sample_system``, ``u_k = K xi_k`` held over the step) and for the
-predictor-corrector coupling (predict with ``u_k``, re-evaluate the controller on
-the predicted state, redo the step with the average), built from the plant's
-matrix exponential, and reports per mode the rate the scheme adds,
-``ln|lambda_d| / h - Re(s)`` (> 0: pumps energy, < 0: numerical damping).
+*Sampled data* (:mod:`.sampled`).  Co-simulation samples the controller every
+communication step h; :meth:`LinearAnalysis.sampled_rows` and :func:`pumps_energy` give,
+per coupling scheme and step, the rate the scheme adds to each mode of a case's loop.
 
 Examples
 --------
@@ -64,20 +60,22 @@ Examples
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from typing import Any, Callable, Iterable, Sequence
 
 import control as ct
 import numpy as np
-from scipy.linalg import eig, expm, matrix_balance
-from scipy.optimize import linear_sum_assignment
 
 from ..core.controllers import ROBUST_STATE_NAMES, HoveringController
-from ..core.dynamics import ALPHA, BETA, GAMMA, Model, hat
+from ..core.dynamics import GAMMA, Model, hat
 from .energy_casimir import StabilityResult, analyse, entry_accuracy
-from .verdicts import ASYMPTOTICALLY_STABLE, EC_UNDECIDED, LINEARLY_UNSTABLE, SPECTRALLY_STABLE, combined, ec_word
+from .reduced import REDUCED_NAMES, REDUCED_SCALE, reduced_plant
+from .sampled import (DEFAULT_HORIZON, FAITHFUL_TOLERANCE, SCHEMES, SampledRow, is_faithful, loop_grows,
+                      max_faithful_step, sampled_row, scheme_pumps, scheme_rates)
+from .spectra import (axis_bound, classify_spectrum, cross_check, match_eigenvalues, scaled_eigenvalues,
+                      sort_eigenvalues, spectrum_bounds)
+from .verdicts import combined, ec_word
 from ..core.equilibrium import Equilibrium
 from ..core.params import Config
 from ..core.setup import Setup
@@ -85,13 +83,10 @@ from ..core.setup import Setup
 from ..core.components import STATE_SCALE as _STATE_SCALE
 
 __all__ = [
-    "CASES", "DYNAMIC_CASES", "ALL_CASES", "SCHEMES", "controller_state_jacobians", "STATE_SCALE", "REDUCED_SCALE", "STATE_SIGNALS", "INPUT_SIGNALS",
-    "REDUCED_NAMES", "LinearFeedback", "CaseResult", "LinearAnalysis",
-    "plant_system", "controller_system", "closed_loop_system", "linearize_closed_loop",
-    "controller_jacobian", "analytic_closed_loop", "reduced_basis", "reduced_plant",
-    "scaled_eigenvalues", "match_eigenvalues", "spectrum_bounds", "classify_spectrum", "cross_check", "lqr_design",
-    "zoh_matrices", "discrete_map", "scheme_rates", "SampledRow", "amplitude_error", "max_faithful_step",
-    "pumps_energy", "dissipation_fd_study",
+    "CASES", "DYNAMIC_CASES", "ALL_CASES", "STATE_SCALE", "STATE_SIGNALS", "INPUT_SIGNALS", "LinearFeedback",
+    "CaseResult", "LinearAnalysis", "plant_system", "controller_system", "dynamic_controller_system",
+    "closed_loop_system", "linearize_closed_loop", "linearize_dynamic_closed_loop", "controller_jacobian",
+    "controller_state_jacobians", "analytic_closed_loop", "lqr_design", "pumps_energy", "dissipation_fd_study",
 ]
 
 #: The closed-loop cases of the cross-check, in report order (static state feedback).
@@ -100,28 +95,14 @@ CASES = ("uncontrolled", "shaping", "full", "damping", "lqr")
 #: with those states appended, 20 reduced states; shown beside CASES.
 DYNAMIC_CASES = ("robust",)
 ALL_CASES = CASES + DYNAMIC_CASES
-#: Coupling schemes of the sampled-data analysis.
-SCHEMES = ("zoh", "predictor-corrector")
-_SCHEME_ALIASES = {
-    "zoh": "zoh", "zoh-gauss-seidel": "zoh", "gauss-seidel": "zoh", "zoh-jacobi": "zoh-jacobi",
-    "jacobi": "zoh-jacobi", "predictor-corrector": "predictor-corrector", "pc": "predictor-corrector",
-}
 
 #: Scales of the 18 states used for the finite differences (Pi, alpha..gamma, R, P).
 STATE_SCALE = np.asarray(_STATE_SCALE, dtype=float)
-#: Scales of the reduced states [dPi, theta, dR, dP].
-REDUCED_SCALE = np.array([1e2] * 3 + [1.0] * 3 + [1e3] * 6)
 
 _AX = ("x", "y", "z")
 #: python-control signal names of the state (= plant output) and of the plant input.
 STATE_SIGNALS = tuple(f"{b}_{a}" for b in ("Pi", "alpha", "beta", "gamma", "R", "P") for a in _AX)
 INPUT_SIGNALS = tuple(f"{b}_{a}" for b in ("T", "F") for a in _AX)
-#: Reduced (tangent) coordinates.
-REDUCED_NAMES = tuple(f"{b}_{a}" for b in ("dPi", "theta", "dR", "dP") for a in _AX)
-
-#: Without per-eigenvalue bounds (:func:`spectrum_bounds`): |Re s| below this fraction of the
-#: spectral radius counts as "on the imaginary axis".
-IMAG_AXIS_RTOL = 1e-9
 
 
 # --------------------------------------------------------------------------- systems
@@ -345,31 +326,6 @@ def analytic_closed_loop(model: Model, controller: Any, z_e: np.ndarray) -> ct.S
 
 
 # --------------------------------------------------------------------- reduced model
-def reduced_basis(z_e: np.ndarray) -> np.ndarray:
-    """V (18x12): dz = V xi for the tangent coordinates xi = [dPi, theta, dR, dP].
-
-    d alpha = alpha_e x theta (likewise beta, gamma): theta is the body's small
-    rotation relative to the asteroid frame, in body axes (theta_dot = w_rel).
-    """
-    V = np.zeros((18, 12))
-    V[0:3, 0:3] = np.eye(3)
-    V[12:18, 6:12] = np.eye(6)
-    for b, blk in enumerate((ALPHA, BETA, GAMMA)):
-        V[blk, 3:6] = hat(z_e[blk])
-    return V
-
-
-def reduced_plant(model: Model, z_e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Open-loop reduced plant (A_r, B_r), the basis V and the invariance residual |A V - V A_r| / |A V|."""
-    A, G = model.jacobian(z_e)
-    V = reduced_basis(z_e)
-    L = np.linalg.pinv(V)
-    Ar = L @ A @ V
-    Br = L @ G
-    res = np.linalg.norm(A @ V - V @ Ar) / max(np.linalg.norm(A @ V), 1e-300)
-    return Ar, Br, V, float(res)
-
-
 def _reduced_ss(Ar: np.ndarray, Br: np.ndarray, name: str,
                 names: Sequence[str] = REDUCED_NAMES) -> ct.StateSpace:
     n = len(names)
@@ -396,114 +352,6 @@ def controller_state_jacobians(controller: HoveringController, z: np.ndarray | N
     Kx, Xx = (np.column_stack([(f(x + dx) - f(x - dx)) / (2 * dx[k]) for k, dx in enumerate(np.diag(step * sx))])
               for f in (lambda xx: controller.control(0.0, z, xx), lambda xx: controller.state_derivative(0.0, z, xx)))
     return Kz, Kx, Xz, Xx
-
-
-def scaled_eigenvalues(A: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """Eigenvalues of A computed on the similar matrix S^-1 A S, S = diag(scale).
-
-    The state's components span many orders of magnitude (metres, radians, momenta), so the
-    balanced matrix is better conditioned and its eigenvalues carry less round-off; they are
-    A's own (a similarity transform).
-
-    Parameters
-    ----------
-    A : ndarray, shape (n, n)
-        The matrix, in the state's units.
-    scale : ndarray, shape (n,)
-        Each state component's scale (e.g. :data:`STATE_SCALE` or :data:`REDUCED_SCALE`).
-
-    Returns
-    -------
-    ndarray, shape (n,)
-        The eigenvalues, complex, in numpy's order.
-    """
-    return np.linalg.eigvals(A * scale[None, :] / scale[:, None])
-
-
-def _sort_eigs(ev: np.ndarray) -> np.ndarray:
-    """The least stable first: decreasing real part (equal to 1e-14 1/s counts as a tie, which groups
-    a marginal spectrum's round-off), ties by decreasing imaginary part."""
-    ev = np.asarray(ev, dtype=complex)
-    return ev[np.lexsort((ev.imag, np.round(ev.real, 14)))][::-1]
-
-
-def match_eigenvalues(reduced: np.ndarray, full: np.ndarray) -> tuple[float, np.ndarray]:
-    """Match the 12 reduced eigenvalues to the 18 full ones (assignment on |difference|).
-
-    Returns the largest mismatch relative to the spectral radius, and the six
-    unmatched full eigenvalues (which should be zero: the Casimir directions).
-    """
-    reduced, full = np.asarray(reduced), np.asarray(full)
-    cost = np.abs(reduced[:, None] - full[None, :])
-    rows, cols = linear_sum_assignment(cost)
-    radius = max(np.max(np.abs(full)), 1e-300)
-    mismatch = float(np.max(cost[rows, cols]) / radius)
-    rest = np.delete(full, cols)
-    return mismatch, rest
-
-
-# --------------------------------------------------------------------- verdict logic
-def spectrum_bounds(A: np.ndarray, rel: float) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues of A and a first-order bound of each one's error, for entries known to ``rel``.
-
-    A is balanced first (a diagonal similarity in powers of two, LAPACK's ``gebal``:
-    the same matrix, up to factors of 2, whatever units the states were written in).
-    ``gebal``'s permutation is not used: it isolates the eigenvalues of rows or columns
-    that are zero off the diagonal, the loops' matrices have none, and where there are
-    some, the bound depends on the units with or without it. The error of eigenvalue i
-    is then at most rel ||A||_F kappa_i with kappa_i =
-    |x_i| |y_i| / |y_i^H x_i| its condition number (right and left eigenvectors).
-    Near a double eigenvalue kappa grows like 1/sqrt(separation), so a pair that the
-    entries' error could move off the imaginary axis gets a bound that says so.
-    """
-    B, _ = matrix_balance(np.asarray(A, dtype=float), permute=False)
-    w, vl, vr = eig(B, left=True, right=True)
-    overlap = np.abs(np.sum(np.conj(vl) * vr, axis=0))
-    kappa = np.linalg.norm(vl, axis=0) * np.linalg.norm(vr, axis=0) / np.maximum(overlap, 1e-300)
-    return w, np.minimum(rel * np.linalg.norm(B) * kappa, np.inf)
-
-
-def classify_spectrum(eigs: np.ndarray, rtol: float = IMAG_AXIS_RTOL, bounds: np.ndarray | None = None) -> str:
-    """The spectrum's verdict (:mod:`.verdicts`): ``linearly unstable`` (some Re s > 0),
-    ``asymptotically stable`` (all Re s < 0) or ``spectrally stable (marginal)`` (the rest:
-    eigenvalues on the imaginary axis within numerical precision: |Re s_i| within its bound
-    from :func:`spectrum_bounds`, or without bounds within ``rtol`` of the spectral radius)."""
-    eigs = np.asarray(eigs)
-    tol = rtol * max(np.max(np.abs(eigs)), 1e-300) if bounds is None else np.asarray(bounds)
-    re = eigs.real
-    if np.any(re > tol):
-        return LINEARLY_UNSTABLE
-    if np.all(re < -tol):
-        return ASYMPTOTICALLY_STABLE
-    return SPECTRALLY_STABLE
-
-
-def cross_check(ec_stable: bool, verdict: str, dissipative: bool, ec_undecided: bool = False) -> tuple[bool, str]:
-    """Apply the cross-check rules; returns (agreement, outcome).
-
-    * energy-Casimir definite => spectrum on the imaginary axis (Hamiltonian
-      closed loop) or in the closed left half plane (with dissipation);
-    * an eigenvalue with Re > 0 => unstable, and the Hessian cannot be definite;
-    * spectrally stable without an energy-Casimir certificate is a legitimate
-      outcome (gyroscopic stabilisation, or a law that is not of shaping form):
-      consistent, reported as such.
-    """
-    if verdict == LINEARLY_UNSTABLE:
-        if ec_stable:
-            return False, "contradiction: energy-Casimir certified but an eigenvalue has Re > 0"
-        return True, "agree: linearly unstable and not certified (eigenvalue with Re > 0, Hessian indefinite)"
-    if ec_stable:
-        if not dissipative and verdict != SPECTRALLY_STABLE:
-            return False, "contradiction: Hamiltonian closed loop with eigenvalues off the imaginary axis"
-        return True, f"agree: energy-Casimir certified and {verdict}"
-    if ec_undecided:
-        return True, f"consistent: {verdict}; energy-Casimir {EC_UNDECIDED}"
-    return True, f"consistent: {verdict} but not energy-Casimir certified"
-
-
-def _axis_bound(w: np.ndarray, bounds: np.ndarray) -> float:
-    """The bound of the eigenvalue whose real part is largest relative to its bound."""
-    return float(bounds[int(np.argmax(w.real / np.maximum(bounds, 1e-300)))])
 
 
 # ------------------------------------------------------------------------------ LQR
@@ -535,187 +383,6 @@ def lqr_design(model: Model, z_e: np.ndarray, state_max: dict[str, float] | None
     K_s, _, _ = ct.lqr(Ar * D[None, :] / D[:, None], Br / D[:, None], Q * np.outer(D, D), Rw)
     K = np.asarray(K_s) / D[None, :]
     return K, Q, Rw
-
-
-# --------------------------------------------------------------------- sampled data
-def zoh_matrices(As: np.ndarray, Bs: np.ndarray, h: float, use_control: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Phi = e^{A h}, Gam = int_0^h e^{A s} ds B: ``control.sample_system`` (ZOH), or the same
-    matrix exponential of [[A, B], [0, 0]] h directly (``use_control=False``, 100x faster)."""
-    if use_control:
-        n, m = Bs.shape
-        d = ct.sample_system(ct.ss(As, Bs, np.eye(n), np.zeros((n, m))), h, method="zoh")
-        return np.asarray(d.A), np.asarray(d.B)
-    n, m = Bs.shape
-    Maug = np.zeros((n + m, n + m))
-    Maug[:n, :n] = As * h
-    Maug[:n, n:] = Bs * h
-    E = expm(Maug)
-    return E[:n, :n], E[:n, n:]
-
-
-def discrete_map(Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float, scheme: str,
-                 use_control: bool = True) -> np.ndarray:
-    """One communication step xi_{k+1} = M xi_k of the sampled closed loop (reduced coordinates).
-
-    ``Kr`` is du/dxi (u = Kr xi).  Phi, Gam: the plant's exact zero-order-hold
-    discretisation (``control.sample_system``, a matrix exponential; see :func:`zoh_matrices`).
-    The map is returned in scaled coordinates (xi / :data:`REDUCED_SCALE`): same eigenvalues.
-
-    * zoh (Gauss-Seidel): u_k = K xi_k held over the step: M = Phi + Gam K.
-    * zoh-jacobi (SSP engines): the plant holds the controller output of the previous
-      exchange, u_{k+1} = K xi_k: M = [[Phi, Gam], [K, 0]] on (xi, u), 12 + 6 states.
-    * predictor-corrector: u_k = K xi_k; xi_p = Phi xi_k + Gam u_k; u_p = K xi_p;
-      xi_{k+1} = Phi xi_k + Gam (u_k + u_p)/2:  M = Phi + Gam K (I + Phi + Gam K)/2.
-    """
-    scheme = _SCHEME_ALIASES.get(scheme, scheme)
-    D = REDUCED_SCALE
-    As = Ar * D[None, :] / D[:, None]
-    Bs = Br / D[:, None]
-    Ks = Kr * D[None, :]
-    Phi, Gam = zoh_matrices(As, Bs, h, use_control)
-    if scheme == "zoh":
-        M = Phi + Gam @ Ks
-    elif scheme == "zoh-jacobi":
-        n, m = Gam.shape
-        M = np.zeros((n + m, n + m))
-        M[:n, :n], M[:n, n:], M[n:, :n] = Phi, Gam, Ks
-    elif scheme == "predictor-corrector":
-        M = Phi + 0.5 * Gam @ Ks @ (np.eye(12) + Phi + Gam @ Ks)
-    else:
-        raise ValueError(f"scheme: must be one of {SCHEMES} (or zoh-gauss-seidel, zoh-jacobi), got {scheme!r}")
-    return M  # in scaled coordinates: same eigenvalues
-
-
-#: Relative accuracy of a discrete map's entries when no better figure is given (64 u): growth
-#: rates within their bound from it (:func:`scheme_rates`) count as zero.
-ROUNDOFF_REL = 64.0 * 2.0**-53
-
-
-def scheme_rates(A_cl: np.ndarray, Ar: np.ndarray, Br: np.ndarray, Kr: np.ndarray, h: float,
-                 scheme: str, use_control: bool = True, rel: float = ROUNDOFF_REL) -> dict[str, Any]:
-    """Per-mode rates of a sampled closed loop against the continuous one.
-
-    Each discrete eigenvalue lambda is matched to the continuous s with the
-    nearest exp(s h); the *added rate* is ln|lambda|/h - Re(s) (> 0 pumps energy,
-    < 0 is numerical damping).  ``rate_bounds``: the round-off bound of each rate,
-    |d lambda| / (|lambda| h) with |d lambda| from :func:`spectrum_bounds` (entries to ``rel``).
-    """
-    s = scaled_eigenvalues(A_cl, REDUCED_SCALE)
-    M = discrete_map(Ar, Br, Kr, h, scheme, use_control)
-    if not np.all(np.isfinite(M)):  # the map overflows at this step: rates far beyond 1/h, none to match
-        n = len(s)
-        return dict(scheme=_SCHEME_ALIASES.get(scheme, scheme), step=float(h), max_growth_rate=math.inf,
-                    max_added_rate=math.inf, min_added_rate=math.nan, spectral_radius=math.inf,
-                    added_rates=np.full(n, math.inf), rates=np.full(n, math.inf), rate_bounds=np.zeros(n),
-                    continuous=s, discrete=np.full(n, complex(math.nan)))
-    lam, lam_bounds = spectrum_bounds(M, max(rel, ROUNDOFF_REL))
-    cost = np.abs(lam[:, None] - np.exp(s[None, :] * h))
-    rows, cols = linear_sum_assignment(cost)
-    with np.errstate(divide="ignore"):
-        rate = np.log(np.abs(lam[rows])) / h
-        bounds = lam_bounds[rows] / (np.maximum(np.abs(lam[rows]), 1e-300) * h)
-    added = rate - s[cols].real
-    return dict(scheme=_SCHEME_ALIASES.get(scheme, scheme), step=float(h),
-                max_growth_rate=float(np.max(rate)),
-                max_added_rate=float(np.max(added)), min_added_rate=float(np.min(added)),
-                spectral_radius=float(np.max(np.abs(lam))),
-                added_rates=added, continuous=s[cols], discrete=lam[rows], rates=rate, rate_bounds=bounds)
-
-
-@dataclass(frozen=True)
-class SampledRow:
-    """One row of the sampled-data table."""
-
-    case: str
-    scheme: str
-    step: float
-    max_growth_rate: float           # max ln|lambda|/h [1/s]
-    max_added_rate: float            # max over modes of ln|lambda|/h - Re(s) [1/s]
-    min_added_rate: float            # most negative: the numerical damping [1/s]
-    fastest_mode_added_rate: float   # added rate of the fastest continuous mode [1/s]
-    faithful: bool                   # max |added| * horizon <= tolerance
-    pumps_energy: bool
-
-    def as_dict(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-
-#: Faithfulness: the largest amplitude error the sampling may cause over the horizon (10 %).
-FAITHFUL_TOLERANCE = 0.1
-#: Default horizon [s] for faithfulness: the paper's potential-shaping run.
-DEFAULT_HORIZON = 2e5
-
-
-def amplitude_error(continuous: np.ndarray, added: np.ndarray, horizon: float) -> float:
-    """Largest amplitude error over [0, T] that the added rates cause, per unit amplitude.
-
-    For a mode with exact rate a = Re s and added rate d, the sampled amplitude is
-    e^{(a+d)t} against e^{at}; the error max_t e^{at} |e^{dt} - 1| is measured
-    relative to the initial amplitude (a <= 0) or to the exact amplitude (a > 0).
-    An undamped mode gives |e^{dT} - 1| ~ |d| T; a mode that has decayed long
-    before T contributes little however large d is.
-    """
-    t = np.concatenate([[0.0], np.geomspace(1e-6 * horizon, horizon, 400)])
-    a = np.asarray(continuous).real[:, None]
-    d = np.asarray(added)[:, None]
-    err = np.exp(np.minimum(a, 0.0) * t[None, :]) * np.abs(np.expm1(np.minimum(d * t[None, :], 50.0)))
-    return float(np.max(err))
-
-
-def _faithful(r: dict[str, Any], horizon: float, tolerance: float) -> bool:
-    return amplitude_error(r["continuous"], r["added_rates"], horizon) <= tolerance
-
-
-def _grows(r: dict[str, Any]) -> bool:
-    """Some mode of the sampled loop grows beyond the round-off bound of its rate."""
-    return bool(np.any(r["rates"] > r["rate_bounds"]))
-
-
-def _pumps(r: dict[str, Any]) -> bool:
-    """The sampled loop grows, and the growth comes from the sampling: some mode's rate exceeds
-    its bound and its continuous-time rate by more than that bound."""
-    b = r["rate_bounds"]
-    return bool(_grows(r) and np.any(r["added_rates"] > b))
-
-
-def _row(case: str, A_cl, Ar, Br, Kr, h: float, scheme: str, horizon: float, rel: float = ROUNDOFF_REL) -> SampledRow:
-    r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme, rel=rel)
-    fastest = int(np.argmax(np.abs(r["continuous"])))
-    return SampledRow(case, r["scheme"], float(h), r["max_growth_rate"], r["max_added_rate"],
-                      r["min_added_rate"], float(r["added_rates"][fastest]),
-                      _faithful(r, horizon, FAITHFUL_TOLERANCE), _pumps(r))
-
-
-def max_faithful_step(A_cl, Ar, Br, Kr, scheme: str, horizon: float = DEFAULT_HORIZON,
-                      tolerance: float = FAITHFUL_TOLERANCE, h_min: float = 1e-4,
-                      h_max: float = 1e3) -> float:
-    """Largest communication step h such that every step up to h keeps the sampled loop faithful.
-
-    Faithful over ``horizon`` T: :func:`amplitude_error` <= tolerance, i.e. the
-    sampling changes no mode's amplitude by more than 10 % (default) of its size
-    anywhere on [0, T]; for an undamped mode that is |added rate| T <= 0.1.  Only
-    amplitudes (energy) are judged, not phase.  A log grid finds the first failure,
-    bisection refines it (to 0.1 %).  Returns ``h_max`` if none fails, 0 if h_min fails.
-    """
-    def ok(h: float) -> bool:
-        r = scheme_rates(A_cl, Ar, Br, Kr, h, scheme, use_control=False)
-        return _faithful(r, horizon, tolerance)
-
-    grid = np.geomspace(h_min, h_max, 61)
-    if not ok(grid[0]):
-        return 0.0
-    lo = grid[0]
-    for h in grid[1:]:
-        if not ok(h):
-            hi = h
-            break
-        lo = h
-    else:
-        return float(h_max)
-    while hi / lo > 1.001:
-        mid = np.sqrt(lo * hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return float(lo)
 
 
 # ------------------------------------------------------------------- the analysis
@@ -888,8 +555,8 @@ class LinearAnalysis:
         B_red = np.vstack([self.Br, np.zeros((n_x, 6))])
         scale_full = np.r_[STATE_SCALE, ctrl.state_scale]
         scale_red = np.r_[REDUCED_SCALE, ctrl.state_scale]
-        ev_full = _sort_eigs(scaled_eigenvalues(A_full, scale_full))
-        ev_red = _sort_eigs(scaled_eigenvalues(A_red, scale_red))
+        ev_full = sort_eigenvalues(scaled_eigenvalues(A_full, scale_full))
+        ev_red = sort_eigenvalues(scaled_eigenvalues(A_red, scale_red))
         mismatch, rest = match_eigenvalues(ev_red, ev_full)
         w, bounds = spectrum_bounds(A_red * scale_red[None, :] / scale_red[:, None], self.entry_accuracy)
         verdict = classify_spectrum(w, bounds=bounds)
@@ -906,7 +573,7 @@ class LinearAnalysis:
         return CaseResult(name, ctrl, A_full, A_red, K_full, np.hstack([Kz @ self.V, Kx]), ev_full, ev_red, rest,
                           mismatch, B_red, ec, bool(ec.stable), True, verdict, agreement, outcome, note,
                           reduced_names=REDUCED_NAMES + tuple(ROBUST_STATE_NAMES), reduced_scale=scale_red,
-                          axis_bound=_axis_bound(w, bounds))
+                          axis_bound=axis_bound(w, bounds))
 
     def _analyse_case(self, name: str) -> CaseResult:
         if name in DYNAMIC_CASES:
@@ -917,8 +584,8 @@ class LinearAnalysis:
         A_full = A + G @ K
         Kr = K @ self.V
         A_red = self.Ar + self.Br @ Kr
-        ev_full = _sort_eigs(scaled_eigenvalues(A_full, STATE_SCALE))
-        ev_red = _sort_eigs(scaled_eigenvalues(A_red, REDUCED_SCALE))
+        ev_full = sort_eigenvalues(scaled_eigenvalues(A_full, STATE_SCALE))
+        ev_red = sort_eigenvalues(scaled_eigenvalues(A_red, REDUCED_SCALE))
         mismatch, rest = match_eigenvalues(ev_red, ev_full)
         w, bounds = spectrum_bounds(A_red * REDUCED_SCALE[None, :] / REDUCED_SCALE[:, None], self.entry_accuracy)
         verdict = classify_spectrum(w, bounds=bounds)
@@ -943,7 +610,7 @@ class LinearAnalysis:
         agreement, outcome = cross_check(ec_stable, verdict, dissipative, ec is not None and ec.is_undecided)
         return CaseResult(name, ctrl, A_full, A_red, K, Kr, ev_full, ev_red, rest, mismatch, self.Br,
                           ec, ec_stable, dissipative, verdict, agreement, outcome, note,
-                          axis_bound=_axis_bound(w, bounds))
+                          axis_bound=axis_bound(w, bounds))
 
     def reduced_ss(self, name: str | None = None) -> ct.StateSpace:
         """The reduced model as a ``StateSpace`` (inputs T, F): open loop, or closed loop of a case."""
@@ -967,7 +634,7 @@ class LinearAnalysis:
                      case: str = "shaping", schemes: Sequence[str] = SCHEMES,
                      horizon: float = DEFAULT_HORIZON) -> list[SampledRow]:
         c = self.case(case)
-        return [_row(case, c.A_reduced, self.Ar, self.Br, c.K_reduced, float(h), s, horizon, self.entry_accuracy)
+        return [sampled_row(case, c.A_reduced, self.Ar, self.Br, c.K_reduced, float(h), s, horizon, self.entry_accuracy)
                 for s in schemes for h in steps]
 
     def max_faithful_step(self, scheme: str, case: str = "shaping", horizon: float = DEFAULT_HORIZON,
@@ -1021,11 +688,11 @@ def pumps_energy(config: Config, scheme: str, step: float, case: str = "shaping"
     h = float(step)
     r = scheme_rates(c.A_reduced, la.Ar, la.Br, c.K_reduced, h, scheme, rel=la.entry_accuracy)
     growth = r["max_growth_rate"]
-    grows = _grows(r)
-    return dict(scheme=r["scheme"], step=h, case=case, pumps=_pumps(r), unstable=grows,
+    grows = loop_grows(r)
+    return dict(scheme=r["scheme"], step=h, case=case, pumps=scheme_pumps(r), unstable=grows,
                 max_growth_rate=growth, max_added_rate=r["max_added_rate"],
                 e_folding_s=float(1.0 / growth) if grows else float("inf"),
-                faithful=_faithful(r, horizon, FAITHFUL_TOLERANCE), horizon=float(horizon))
+                faithful=is_faithful(r, horizon, FAITHFUL_TOLERANCE), horizon=float(horizon))
 
 
 def dissipation_fd_study(analysis: LinearAnalysis, steps: Sequence[float] = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7),

@@ -30,8 +30,10 @@ from ..analysis.export import input_margins
 from ..analysis.forced import forced_loop_analysis
 from ..core.environment.ephemeris import AU
 from ..core.environment.plant import ForcedModel
-from ..analysis.linear import (ALL_CASES, CASES, DEFAULT_HORIZON, IMAG_AXIS_RTOL, STATE_SCALE, CaseResult, LinearAnalysis,
-                               SampledRow, dissipation_fd_study, linearize_closed_loop, scheme_rates)
+from ..analysis.linear import (ALL_CASES, CASES, STATE_SCALE, CaseResult, dissipation_fd_study, LinearAnalysis,
+                               linearize_closed_loop)
+from ..analysis.sampled import DEFAULT_HORIZON, SampledRow, scheme_rates
+from ..analysis.spectra import IMAG_AXIS_RTOL
 from ..core.params import PAPER_GAINS, Asteroid, Config, Shaping, Spacecraft
 from ..core.equilibrium import inside_body_message
 from ..core.setup import Setup

@@ -27,7 +27,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..analysis.energy_casimir import COEFFICIENT_NAMES, REQUIRED_SIGNS
-from ..analysis.linear import ALL_CASES, CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE, IMAG_AXIS_RTOL, LinearAnalysis
+from ..analysis.linear import ALL_CASES, CASES, LinearAnalysis
+from ..analysis.sampled import DEFAULT_HORIZON, FAITHFUL_TOLERANCE
+from ..analysis.spectra import IMAG_AXIS_RTOL
 from ..analysis.verdicts import ASYMPTOTICALLY_STABLE, EC_CERTIFIED, EC_NOT_CERTIFIED, LINEARLY_UNSTABLE
 from ..core import __version__
 from ..core.equilibrium import inside_body_message

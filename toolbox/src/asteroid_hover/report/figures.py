@@ -13,7 +13,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, NullLocator
 
-from ..analysis.linear import ALL_CASES, DEFAULT_HORIZON, FAITHFUL_TOLERANCE
+from ..analysis.linear import ALL_CASES
+from ..analysis.sampled import DEFAULT_HORIZON, FAITHFUL_TOLERANCE
 from .data import ReportData
 
 __all__ = ["pole_map", "sampled_figure"]

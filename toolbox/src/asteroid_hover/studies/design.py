@@ -47,7 +47,9 @@ import numpy as np
 
 from ..analysis.energy_casimir import analyse, entry_accuracy
 from ..analysis.gains import common_scale, min_gains
-from ..analysis.linear import REDUCED_SCALE, classify_spectrum, controller_jacobian, reduced_plant, spectrum_bounds
+from ..analysis.linear import controller_jacobian
+from ..analysis.reduced import REDUCED_SCALE, reduced_plant
+from ..analysis.spectra import classify_spectrum, spectrum_bounds
 from ..analysis.verdicts import (EC_CERTIFIED, EC_NOT_CERTIFIED, EC_UNDECIDED, LINEARLY_UNSTABLE, SPECTRALLY_STABLE,
                                 combined)
 from ..compiled.engine import resolve_engine, resolve_method
