@@ -54,7 +54,7 @@ def main() -> None:
     ap.add_argument("--loop", type=float, default=300.0)
     args = ap.parse_args()
     cfg = load_config(PAPER_CONFIG)
-    print(f"| field | plant | max |z - z_core| / scale | wall per 10 s step [ms] | vs native |")
+    print("| field | plant | max |z - z_core| / scale | wall per 10 s step [ms] | vs native |")
     print("|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("ellipsoid", "polyhedron", "harmonics"):

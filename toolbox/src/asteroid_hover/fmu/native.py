@@ -145,7 +145,7 @@ def _variables_header(model_id: str, guid: str, variables: list[dict]) -> str:
         "enum { AH_TYPE_REAL, AH_TYPE_INTEGER, AH_TYPE_BOOLEAN };",
         "enum { " + ", ".join(f"AH_CAUSALITY_{c.upper()}" for c in _CAUSALITIES) + " };",
         "typedef struct { const char *name; int type; int causality; double start; } AhVariable;", "",
-        f"static const AhVariable ah_variables[AH_NV] = {{",
+        "static const AhVariable ah_variables[AH_NV] = {",
     ]
     for v in variables:
         start = v["attrib"].get("start")
