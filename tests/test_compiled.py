@@ -198,12 +198,15 @@ def test_sampled_components_agree_with_python(lib, setup, coupling, law):
 
 
 def test_failure_and_its_message_as_python(lib, setup):
-    """The exact paper's law (epsilon = 0) collapses the step: both engines fail there, saying so."""
+    """The exact paper's law (epsilon = 0) collapses the step: both engines fail there, saying so (the compiled
+    engine's message names the method that stopped: under auto DOP853's collapse hands over to RODAS4, whose
+    steps collapse at the relay law's switch too)."""
     from dataclasses import replace
 
     exact = Setup.from_config(setup.config.with_(dissipation=replace(setup.config.dissipation, epsilon=0.0)))
     c = simulate(exact, "full", t_end=2e4, engine="compiled")
     assert c.status == "failed" and "step size collapsed" in c.message and "not smooth" in c.message
+    assert "RODAS4: step size collapsed" in c.message and c.stats["methods_used"] == "dop853/rosenbrock"
     assert 1e4 < c.t[-1] < 2e4 and np.all(np.isfinite(c.z))
 
 

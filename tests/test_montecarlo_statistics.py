@@ -15,8 +15,8 @@ from scipy.optimize import brentq
 
 from asteroid_hover.studies.batch import StudySpecError
 from asteroid_hover.studies.montecarlo import (_DRAW_KEYS, STATION_KEEPING_KEYS, Dispersion, Noise, dispersed,
-                                              draw_sample, judge, station_keeping_table, summarise, summary_stats,
-                                              truth_dispersed, wilson_interval)
+                                              draw_sample, integration_verdict, judge, station_keeping_table,
+                                              summarise, summary_stats, truth_dispersed, wilson_interval)
 
 Z95 = 1.959963984540054
 
@@ -103,6 +103,25 @@ def _table() -> pd.DataFrame:
     for j, key in enumerate(STATION_KEEPING_KEYS):
         table[key] = table["_sk"] * (j + 1)
     return table.drop(columns="_sk")
+
+
+def test_integration_verdict_tells_a_diverged_run_from_a_numerical_failure():
+    """A run whose integration stopped after the spacecraft had left its commanded point by more than the body's
+    circumscribing radius is "diverged" (the law failed first), its message saying where it was and then why the
+    integration stopped; one that stopped near its point is "failed" with the engine's message; "ok" stays."""
+    why = "Radau IIA: step size collapsed to 9.59e-07 s at t = 126854.259 s (below min_step = 1e-06 s)"
+    assert integration_verdict("ok", "", 3e5, 1e5, 290.0) == ("ok", "")
+    assert integration_verdict("failed", why, 1.2e5, 290.0, 290.0) == ("failed", why)   # at the radius: not beyond
+    verdict, message = integration_verdict("failed", why, 126500.0, 29483.4, 290.0)
+    assert verdict == "diverged" and message.endswith(why)
+    assert message.startswith("diverged: 2.948e+04 m from the commanded point at t = 126500 s") and "290 m" in message
+    table = pd.DataFrame({"law": ["A"] * 4, "status": ["ok"] * 4, "success": [True, False, False, False],
+                          "integration": ["ok", "failed", "diverged", "diverged"], "method": ["dop853/radau"] * 4,
+                          "convergence_time_s": [1e4, np.nan, np.nan, np.nan], "delta_v_m_s": [1.0, 2.0, 3.0, 4.0],
+                          "peak_force_N": [0.1] * 4, "peak_torque_Nm": [0.1] * 4,
+                          "final_position_error_m": [1.0, 2.0, 3e4, 4e4], "final_attitude_error_deg": [0.1] * 4})
+    a = summarise(table, SimpleNamespace(laws=("A",), truth=False))["A"]
+    assert (a["cases"], a["successes"], a["integration_failures"], a["diverged"], a["errors"]) == (4, 1, 1, 2, 0)
 
 
 def test_summarise_counts_and_distributions_per_law():

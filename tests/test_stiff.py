@@ -459,3 +459,39 @@ def test_auto_on_the_stiff_monte_carlo_cases_matches_rodas4(lib, setup):
     assert np.all(auto.code == 0) and np.all(ref.code == 0) and np.all(auto.switches >= 1)
     assert np.max(np.abs(auto.Y - ref.Y) / sc) <= 1e-2
     assert np.max(np.abs(auto.Y - ref.Y)[:, :, 12:15]) <= 0.2
+
+
+def test_auto_hands_a_dop853_collapse_to_the_stiff_method(lib, setup):
+    """A collapse of DOP853 under the automatic choice hands the stretch to the stiff method, which goes on
+    from the point DOP853 reached; it does not end the run.  The problem: the paper's nominal full law
+    (epsilon 1e-6) from its state at 1.9e4 s, just before its first sticking episode (rho(J) jumps to
+    about 150 1/s: DOP853's stable step 6.1 / 150 = 0.04 s), with a smallest step of 0.05 s: DOP853 alone
+    collapses at the episode after about 20 steps (before Hairer's test, 100 steps, could switch), RODAS4
+    alone copes.  Under ``auto`` the run ends at the horizon, RODAS4 from DOP853's point on, and agrees
+    with RODAS4 at rtol 1e-10 (no smallest step) within 1e-4 of the state scales over the 2000 s: the
+    tolerance 1e-8, amplified by the law's sticking (measured: 1e-5).  Before the fix RODAS4 started from
+    DOP853's collapsed step, below the smallest step, and the run stopped at DOP853's point with a
+    collapse of the stiff method that had not taken a step.  (Radau needs 0.012 s at the episode's onset,
+    from DOP853's point as from a cold start: the sticking transient, time scale 1 / rho, must be resolved
+    by any method, so ``auto-radau`` stops there with Radau's own collapse at this smallest step.)"""
+    ctrl = setup.controller("paper")
+    sc = augmented_scale(ctrl)
+    t0, t1 = 1.9e4, 2.1e4
+    pre = run_cases(ctrl, [setup.model], setup.z0[None], Grid.of(np.array([0.0, t0])),
+                    RunOptions(rtol=1e-10, atol=1e-10 * sc, method="dop853"))
+    z0 = pre.Y[:, -1, :18]
+    grid = Grid.of(np.linspace(t0, t1, 21))
+
+    def run(m: str, rtol: float = 1e-8, min_step: float = 0.05):
+        return run_cases(ctrl, [setup.model], z0, grid, RunOptions(rtol=rtol, atol=rtol * sc, min_step=min_step,
+                                                                    method=m))
+
+    alone = run("dop853")
+    assert alone.status(0) == "collapse" and t0 < alone.t_reached[0] < t1
+    auto = run("auto")
+    assert auto.status(0) == "ok", auto.message[0]
+    assert auto.methods_used(0) == "dop853/rosenbrock" and auto.switches[0] >= 1
+    assert auto.t_first_stiff[0] == alone.t_reached[0]   # RODAS4 went on from DOP853's point
+    assert run("rosenbrock").status(0) == "ok"
+    ref = run("rosenbrock", rtol=1e-10, min_step=0.0)
+    assert np.max(np.abs(auto.Y - ref.Y) / sc) <= 1e-4

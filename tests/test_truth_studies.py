@@ -224,3 +224,28 @@ def test_controller_fmu_takes_bennus_roll_gains():
     with pytest.raises(ParameterError, match="^shaping: the controller FMU takes only eta2, eta3, eta6, eta10, "
                                              "eta11, eta12, eta5, eta9 "):
         controller_values(replace(cfg, shaping=Shaping(W)), "robust")
+
+
+def test_bennu_paper_law_sample_83_diverges_before_its_integration_stops():
+    """Sample 83 of the paper's law at Bennu (ellipsoid field, SRP, tide; the 2/100 row of docs/studies.md, the
+    truth default auto-radau): the spacecraft leaves Bennu from about 7.5e4 s on (past the synchronous radius,
+    dissipating the relative energy with the force at its limit drives it outwards) and is some 30 km from the
+    commanded point at 4 m/s when Radau's step collapses (the dissipation's gain |eta13(t) (F_C - F_C(z_e))|
+    grows as 1.6^(t/1e4) and with the distance).  Its row says so: "diverged", never a numerical "failed"; the
+    message names the stiff method that stopped, not the explicit one (DOP853 had handed over at ~8.7e4 s)."""
+    from asteroid_hover.io import config_path
+    from asteroid_hover.studies.design import load_base
+    from asteroid_hover.studies.montecarlo import monte_carlo_chunk, resolved
+
+    spec = resolved(MonteCarloSpec(n=100, laws=("paper",), truth=("ellipsoid", "srp", "tide"), deadline_s=2.5e5,
+                                   horizon_s=3e5))
+    assert spec.method == "auto-radau"
+    params = {"law": "paper", "sample": 83, **draw_sample(spec.dispersion, spec.seed, 83)}
+    row = monte_carlo_chunk([params], spec.context(load_base(config_path("bennu"))))[0]
+    r = row["result"]
+    assert row["status"] == "ok" and not r["success"]
+    assert r["max_position_error_m"] > 1e4                    # it left (Bennu's circumscribing radius: 290 m)
+    assert r["integration"] in ("ok", "diverged"), r["integration_message"]
+    if r["integration"] == "diverged":
+        assert r["integration_message"].startswith("diverged: ")
+        assert "Radau IIA: step size collapsed" in r["integration_message"] and "explicit" not in r["integration_message"]

@@ -355,7 +355,8 @@ def _cmd_mc(args: argparse.Namespace) -> int:
         print(f"  {law:<8} success {s['successes']}/{s['cases']} = {s['success_rate']:.3f} "
               f"(Wilson 95 % interval {lo:.3f}-{hi:.3f}); {converged}; "
               f"delta-v median {dv.get('median', float('nan')):.4g} m/s; "
-              f"integration failures {s['integration_failures']}, errors {s['errors']}")
+              f"integration failures {s['integration_failures']} (and {s['diverged']} after the run diverged), "
+              f"errors {s['errors']}")
         if "station_keeping" in s:
             sk = {k: v.get("median", math.nan) for k, v in s["station_keeping"].items()}
             print(f"           station keeping (medians): |R - R_e| mean {sk['position_error_mean_m']:.3g} m, worst "

@@ -663,9 +663,9 @@ def _compiled_closed_loop(plant: PlantBatch, controller: HoveringController, z0:
     if np.any(runs.code == code["interrupted"]):  # Ctrl-C inside asteroid_hover.coupling.interruptible
         raise KeyboardInterrupt
     failed = runs.code != code["ok"]
-    message = ["" if not bad else _failure(runs.code[j] == code["budget"], runs.code[j] != code["non-finite"],
-                                           runs.t_reached[j], runs.h[j], opts["min_step"], opts["max_steps"])
-               for j, bad in enumerate(failed)]
+    # the engine's own words: the method that stopped (under auto the stiff one: a DOP853 collapse or spent
+    # budget hands over), where and why
+    message = [runs.message[j] if bad else "" for j, bad in enumerate(failed)]
     status = np.where(failed, "failed", "ok").astype(object)
     sol = EnsembleSolution(grid.t_land, None, runs.y_final, runs.t_reached, status, message,
                            runs.steps.astype(np.int64), runs.rejected.astype(np.int64), int(runs.nfev.sum()),
@@ -693,7 +693,7 @@ def _fallbacks(sol: EnsembleSolution, plant: PlantBatch, controller: HoveringCon
     fallback_wall, n_fallback = 0.0, 0
     if stiff_fallback is not None:
         for j in np.flatnonzero(status != "ok"):
-            if message[j].startswith("non-finite"):
+            if "non-finite" in message[j]:
                 continue
             k0 = int(last_k[j])
             measure = None if sensor is None else _one_case_sensor(sensor, int(j))

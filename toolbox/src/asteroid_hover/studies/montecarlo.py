@@ -51,8 +51,10 @@ constants well below a second).  Two measures keep a 1000-case run affordable:
   (``stiff_fallback``); on a stuck case LSODA agrees with a 22 000-step explicit run to
   4 digits in position, attitude and energy.
 
-A case whose fallback fails too is reported with ``integration = "failed"`` and counts
-as a failure.
+A case whose integration stops (the fallback failing too, or the compiled engine's stiff
+method) is reported with ``integration = "failed"`` and counts as a failure; one that had left
+its commanded point by more than the body's circumscribing radius before it stopped with
+``integration = "diverged"`` (:func:`integration_verdict`: the law failed first).
 
 **In a truth environment** (``truth``, the CLI's ``--truth``: a gravity field and any of
 ``srp``, ``tide``, ``shadow``; docs/environment.md) the controller is designed on the
@@ -92,7 +94,7 @@ from .batch import MAX_CASES, Study, StudySpecError, run_study
 from .design import default_out, load_base
 
 __all__ = ["Dispersion", "Noise", "MonteCarloSpec", "Sensors", "monte_carlo_study", "monte_carlo_chunk",
-           "run_monte_carlo", "wilson_interval", "judge", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
+           "run_monte_carlo", "wilson_interval", "judge", "integration_verdict", "counter_normals", "MC_EPSILON", "DEFAULT_MAX_FORCE",
            "DEFAULT_MAX_TORQUE", "MAX_STEPS", "MIN_STEP", "TRUTH_METHOD", "step_budget", "min_step", "resolved",
            "summarise", "dispersed", "nominal_controller", "summary_stats", "draw_sample", "noise_key", "truth_dispersed",
            "STATION_KEEPING_KEYS"]
@@ -574,9 +576,10 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
         keep = np.unique(np.linspace(0, t.size - 1, min(t.size, 201)).round().astype(int))
         for k, i in enumerate(ok_idx):
             pos, att = res.position_error[k], res.attitude_error_deg[k]
-            integ = res.status[k]
-            success, conv = judge(t, pos, att, spec) if integ == "ok" else (False, math.nan)
+            success, conv = judge(t, pos, att, spec) if res.status[k] == "ok" else (False, math.nan)
             last = np.flatnonzero(np.isfinite(pos))[-1]
+            integ, why = integration_verdict(res.status[k], res.message[k], t[last], pos[last],
+                                             cfg.asteroid.body_radius)
             m_plant = plants[k].m
             result = {
                 "success": success, "convergence_time_s": conv,
@@ -587,7 +590,7 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
                 "max_position_error_m": float(np.nanmax(pos)), "max_attitude_error_deg": float(np.nanmax(att)),
                 "final_energy_error_J": float(res.energy_error[k, last]),
                 "integration": integ, "engine": res.stats["engine"], "method": res.method[k],
-                "integration_message": res.message[k],
+                "integration_message": why,
                 "t_reached_s": float(res.t_reached[k]), "steps": int(res.solution.steps[k]),
                 "series_position_m": [float(f"{v:.4g}") for v in pos[keep]],
                 "series_attitude_deg": [float(f"{v:.4g}") for v in att[keep]],
@@ -599,6 +602,22 @@ def monte_carlo_chunk(params_list: Sequence[dict], context: dict) -> list[dict]:
                                               tuple(res.saturated_fraction[k])))
             out[i] = {"status": "ok", "error": "", "result": result, "elapsed_s": wall}
     return [r if r is not None else {"status": "error", "error": "not run", "result": {}} for r in out]
+
+
+def integration_verdict(status: str, message: str, t_last: float, error_last_m: float,
+                        body_radius_m: float) -> tuple[str, str]:
+    """A run's ``integration`` column and its message: "ok"; "diverged" when the integration stopped after
+    the spacecraft had left its commanded point by more than the body's circumscribing radius at the last
+    recorded sample (the law failed first: the stop is a consequence, e.g. the paper's law whose
+    dissipation |eta13(t) (F_C - F_C(z_e))| grows without bound far from z_e, docs/studies.md); else
+    "failed" (a numerical failure of a run that was still near its point)."""
+    if status == "ok":
+        return "ok", message
+    if error_last_m > body_radius_m:
+        return "diverged", (f"diverged: {error_last_m:.4g} m from the commanded point at t = {t_last:.6g} s (the "
+                            f"last recorded sample; the body's circumscribing radius is {body_radius_m:g} m) when "
+                            f"the integration stopped: {message}")
+    return "failed", message
 
 
 def judge(t: np.ndarray, position_error: np.ndarray, attitude_error_deg: np.ndarray,
@@ -650,7 +669,8 @@ def summarise(table, spec: MonteCarloSpec) -> dict[str, Any]:
         lo, hi = wilson_interval(k, n)
         out[law] = {
             "cases": n, "errors": int((sub["status"] != "ok").sum()),
-            "integration_failures": int((ran["integration"] != "ok").sum()) if len(ran) else 0,
+            "integration_failures": int((ran["integration"] == "failed").sum()) if len(ran) else 0,
+            "diverged": int((ran["integration"] == "diverged").sum()) if len(ran) else 0,
             "stiff_fallbacks": int(ran["method"].astype(str).str.contains(r"\+").sum()) if len(ran) else 0,
             "successes": k, "success_rate": k / n if n else math.nan, "wilson95": [lo, hi],
             "convergence_time_s": summary_stats(ran.loc[succ.values, "convergence_time_s"]) if k else {"n": 0},

@@ -338,6 +338,10 @@ static int integrate(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double 
         int status = call(m, sp, ode, t_out, t_stop, y, r);
         if (!is_auto(sp->method)) return status;
         if (k == AH_METHOD_DOP853 && (status == AH_ODE_BUDGET || status == AH_ODE_COLLAPSE)) {
+            /* after a collapse DOP853's step is the one it failed at, below min_step: the stiff method starts
+             * from DOP853's last accepted step instead (Hairer's starting step when there is none since the
+             * last restart) */
+            if (status == AH_ODE_COLLAPSE) m->dop.o.h = m->dop.h_old >= sp->min_step ? m->dop.h_old : NAN;
             ah_stiff_choice_force_stiff(&m->choice, m->dop.o.h);
             r->message[0] = '\0';   /* DOP853 gave up within the interval: RODAS4 finishes it */
             status = AH_ODE_SWITCH;
@@ -346,6 +350,16 @@ static int integrate(Methods *m, const AhLoopSpec *sp, const AhOde *ode, double 
         if (m->choice.method != k) hand_over(m, k, status == AH_ODE_OK, r);
         if (status == AH_ODE_OK) return status;
     }
+}
+
+/* A failed run's message begins with the name of the method that stopped it (under the automatic choice:
+ * the stiff method, or DOP853 on a non-finite value). */
+static void name_method(const Methods *m, AhLoopResult *r)
+{
+    char why[AH_MSG];
+    const char *name = m->choice.method == AH_METHOD_DOP853 ? "DOP853" : m->radau ? "Radau IIA" : "RODAS4";
+    memcpy(why, r->message, sizeof why);
+    snprintf(r->message, AH_MSG, "%s: %s", name, why);
 }
 
 /* The dimension ny of a case's state y (-1: an unknown law). */
@@ -400,7 +414,10 @@ int ah_loop_run(const AhLoopCase *c, const AhLoopSpec *sp, double *Y, double *U,
             restart(&m, t, y, r);
         }
         r->status = integrate(&m, sp, &ode, sp->t_land[j + 1], noise ? sp->t_land[j + 1] : t_end, y, r);
-        if (r->status != AH_ODE_OK) break;
+        if (r->status != AH_ODE_OK) {
+            name_method(&m, r);
+            break;
+        }
         t = sp->t_land[j + 1];
         int row = sp->record[j + 1];
         if (row >= 0) {
