@@ -488,6 +488,7 @@ def test_auto_hands_a_dop853_collapse_to_the_stiff_method(lib, setup):
 
     alone = run("dop853")
     assert alone.status(0) == "collapse" and t0 < alone.t_reached[0] < t1
+    assert alone.message[0].startswith("DOP853: step size collapsed")   # the message names the method
     auto = run("auto")
     assert auto.status(0) == "ok", auto.message[0]
     assert auto.methods_used(0) == "dop853/rosenbrock" and auto.switches[0] >= 1
