@@ -178,7 +178,7 @@ typedef struct {
     int ny;
 } Methods;
 
-/* The automatic choice's tests of each step (AhDop853StepHook, AhRosenbrockStepHook). */
+/* The automatic choice's tests of each step (AhDop853StepHook, AhStiffStepHook). */
 static int explicit_step(void *c, const AhOde *ode, double t, const double *y, double hlamb, double h, double attempts,
                          double h_next, AhOdeCounters *count)
 {
@@ -196,10 +196,15 @@ static int is_auto(int method)
     return method == AH_METHOD_AUTO || method == AH_METHOD_AUTO_RADAU;
 }
 
-/* The stiff method's step hook (NULL: none) and its proposed step. */
-static void set_stiff_hook(Methods *m, AhRosenbrockStepHook hook)
+/* The stiff method's dense state (its step hook: NULL, none) and its proposed step. */
+static AhStiffDense *stiff_dense(Methods *m)
 {
-    if (m->radau) m->rad.on_step = hook; else m->ros.on_step = hook;
+    return m->radau ? &m->rad.d : &m->ros.d;
+}
+
+static void set_stiff_hook(Methods *m, AhStiffStepHook hook)
+{
+    stiff_dense(m)->on_step = hook;
 }
 
 static double *stiff_h(Methods *m)
@@ -218,13 +223,13 @@ static int start_methods(Methods *m, const AhLoopSpec *sp, int ny, char *msg, si
     o->err_old = AH_ERR_OLD_FLOOR;
     m->ny = ny;
     m->t_handover = -INFINITY;
-    m->ros.h_first = m->rad.h_first = NAN;
     m->radau = sp->method == AH_METHOD_RADAU || sp->method == AH_METHOD_AUTO_RADAU;
     for (int i = 0; i < ny; i++) m->scale[i] = sp->atol[i] / sp->rtol;
     ah_stiff_choice_init(&m->choice, ny, m->scale, sp->method == AH_METHOD_ROSENBROCK || sp->method == AH_METHOD_RADAU);
     m->dop.on_step = is_auto(sp->method) ? explicit_step : NULL;
-    m->ros.on_step = m->rad.on_step = NULL;   /* set per call: the stiff method hands back while DOP853 has budget */
-    m->dop.on_step_ctx = m->ros.on_step_ctx = m->rad.on_step_ctx = &m->choice;
+    m->ros.d.on_step = m->rad.d.on_step = NULL;   /* set per call: the stiff method hands back while DOP853 has budget */
+    m->ros.d.h_first = m->rad.d.h_first = NAN;
+    m->dop.on_step_ctx = m->ros.d.on_step_ctx = m->rad.d.on_step_ctx = &m->choice;
     if (sp->method < AH_METHOD_DOP853 || sp->method > AH_METHOD_AUTO_RADAU) {
         snprintf(msg, n, "integration method %d: must be %d (DOP853), %d (RODAS4), %d (auto), %d (Radau) or %d "
                  "(auto with Radau)", sp->method, AH_METHOD_DOP853, AH_METHOD_ROSENBROCK, AH_METHOD_AUTO,
@@ -250,11 +255,11 @@ static void restart(Methods *m, double t, const double *y, AhLoopResult *r)
     ah_dop853_dense_start(&m->dop, t, y, m->ny);
     if (m->radau) {
         m->rad.r.h_prev = m->rad.r.err_prev = NAN;
-        if (isfinite(m->rad.h_first)) m->rad.r.h = fmin(m->rad.r.h, AH_RESTART_GROWTH * m->rad.h_first);
+        if (isfinite(m->rad.d.h_first)) m->rad.r.h = fmin(m->rad.r.h, AH_RESTART_GROWTH * m->rad.d.h_first);
         ah_radau_dense_start(&m->rad, t, y, m->ny);
     } else {
         m->ros.r.h_prev = m->ros.r.err_prev = NAN;
-        if (isfinite(m->ros.h_first)) m->ros.r.h = fmin(m->ros.r.h, AH_RESTART_GROWTH * m->ros.h_first);
+        if (isfinite(m->ros.d.h_first)) m->ros.r.h = fmin(m->ros.r.h, AH_RESTART_GROWTH * m->ros.d.h_first);
         ah_rosenbrock_dense_start(&m->ros, t, y, m->ny);
     }
     m->t_handover = -INFINITY;
@@ -267,8 +272,9 @@ static double point(const Methods *m, int k, const double **y)
         if (y) *y = m->dop.y;
         return m->dop.t;
     }
-    if (y) *y = m->radau ? m->rad.y : m->ros.y;
-    return m->radau ? m->rad.t : m->ros.t;
+    const AhStiffDense *d = m->radau ? &m->rad.d : &m->ros.d;   /* stiff_dense, for a const Methods */
+    if (y) *y = d->y;
+    return d->t;
 }
 
 static int dense_to(Methods *m, int k, const AhOde *ode, double t_out, double t_stop, double *y, double budget,

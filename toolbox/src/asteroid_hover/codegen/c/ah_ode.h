@@ -213,4 +213,89 @@ static inline int ah_ode_integrate(AhOdeStep step, void *s, double *h, double rt
     return AH_ODE_OK;
 }
 
+/* After an accepted step of a stiff method with dense output (J: the Jacobian of the step h; attempts: 1 + its
+ * rejections; h_next: the step proposed next): nonzero stops the run there (AH_ODE_SWITCH). */
+typedef int (*AhStiffStepHook)(void *ctx, const double *J, double h, double attempts, double h_next);
+
+/* What a stiff method with dense output shares with the other (RODAS4's AhRosenbrockDense, Radau's
+ * AhRadauDense): the steps end only at t_stop (an input's jump, the run's end), f is only called within
+ * [t_lo, t_stop], y between the step ends is the method's interpolant of the last step.  Plain data. */
+typedef struct {
+    double t, y[AH_ODE_MAX], f[AH_ODE_MAX];   /* the end of the last step (f there when have_f) */
+    double t_lo;                    /* where the stretch started */
+    double t_old;                   /* where the last step started */
+    int have_f;
+    double h_first;                 /* the first step since the last start (NAN: none yet) */
+    AhStiffStepHook on_step;        /* NULL, or asked after each accepted step (the automatic choice) */
+    void *on_step_ctx;              /* its first argument */
+} AhStiffDense;
+
+/* A stiff method as the dense driver calls it: its state s, one accepted step from (t, y), f0 = f(t, y),
+ * towards t1 (the last one clipped to land on it; f only called within [t_lo, t1]) giving y_new, *t_new,
+ * *h_taken and the attempts, and keeping the step's interpolant and its Jacobian J; the interpolant at t; the
+ * proposed step *h (NAN: Hairer's starting step for a method of order `order`, with rtol, atol, max_step). */
+typedef struct {
+    void *s;
+    int (*step)(void *s, const AhOde *ode, double t, const double *y, const double *f0, double t_lo, double t1,
+                double *y_new, double *t_new, double *h_taken, double *attempts, AhOdeCounters *count, char *msg,
+                size_t nmsg);
+    void (*interpolate)(const void *s, int n, double t, double *y_out);
+    const double *J;
+    double *h, rtol, max_step;
+    const double *atol;
+    int order;
+} AhStiffMethod;
+
+/* (Re)start a dense run at (t, y). */
+static inline void ah_stiff_dense_start(AhStiffDense *d, double t, const double *y, int n)
+{
+    d->t = d->t_lo = d->t_old = t;
+    memcpy(d->y, y, sizeof(double) * (size_t)n);
+    d->have_f = 0;
+    d->h_first = NAN;
+}
+
+/* The dense driver of ah_rosenbrock_dense_to and ah_radau_dense_to: y(t_out) into y_out, t_out in
+ * [d->t_old, t_stop], by m's steps clipped to t_stop only until one ends at or after t_out (at most max_steps
+ * of them), then y there or m's interpolant; statuses and messages as ah_rosenbrock_integrate (d->t, d->y: the
+ * last accepted point); -1 when t_out is out of range; AH_ODE_SWITCH when d->on_step stops it after a step
+ * (at d->t, before t_out). */
+static inline int ah_stiff_dense_to(AhStiffDense *d, const AhStiffMethod *m, const AhOde *ode, double t_out,
+                                    double t_stop, double *y_out, double max_steps, AhOdeCounters *count, char *msg,
+                                    size_t nmsg)
+{
+    const int n = ode->n;
+    const double t0 = d->t;
+    if (!(t_out >= d->t_old && t_out <= t_stop)) {
+        snprintf(msg, nmsg, "t = %.9g s is outside [%.9g, %.9g] s", t_out, d->t_old, t_stop);
+        return -1;
+    }
+    double steps = 0.0;
+    while (d->t < t_out) {
+        if (steps > 0.0 && steps >= max_steps) return ah_budget_spent(t0, t_out, d->t, steps, max_steps, msg, nmsg);
+        if (!d->have_f) {
+            int status = ah_derivative(ode, d->t, d->y, d->f, count, msg, nmsg);
+            if (status != AH_ODE_OK) return status;
+            d->have_f = 1;
+        }
+        if (isnan(*m->h))
+            *m->h = ah_initial_step(m->rtol, m->atol, m->max_step, m->order, ode, d->t, d->y, d->f, t_stop, count);
+        double y_new[AH_ODE_MAX], t_new, h, attempts;
+        int status = m->step(m->s, ode, d->t, d->y, d->f, d->t_lo, t_stop, y_new, &t_new, &h, &attempts, count, msg,
+                             nmsg);
+        if (status != AH_ODE_OK) return status;
+        memcpy(d->y, y_new, sizeof(double) * (size_t)n);
+        d->t_old = d->t;
+        d->t = t_new;
+        if (isnan(d->h_first)) d->h_first = h;
+        d->have_f = 0;
+        steps += 1.0;
+        if (d->on_step && d->on_step(d->on_step_ctx, m->J, h, attempts, fmin(*m->h, m->max_step)) && d->t < t_out)
+            return AH_ODE_SWITCH;
+    }
+    if (t_out == d->t) memcpy(y_out, d->y, sizeof(double) * (size_t)n);
+    else m->interpolate(m->s, n, t_out, y_out);
+    return AH_ODE_OK;
+}
+
 #endif

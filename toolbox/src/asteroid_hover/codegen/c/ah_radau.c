@@ -365,54 +365,35 @@ int ah_radau_integrate(AhRadau *s, const AhOde *ode, double *tp, double *y, doub
 
 void ah_radau_dense_start(AhRadauDense *d, double t, const double *y, int n)
 {
-    d->t = d->t_lo = d->r.t_old = t;
+    ah_stiff_dense_start(&d->d, t, y, n);
+    d->r.t_old = t;
     d->r.h_old = 0.0;
     d->r.have_q = 0;
     if (d->r.jac == AH_RADAU_JAC_CURRENT) d->r.jac = AH_RADAU_JAC_OLD;
-    memcpy(d->y, y, sizeof(double) * (size_t)n);
     memcpy(d->r.y_old, y, sizeof(double) * (size_t)n);
-    d->have_f = 0;
-    d->h_first = NAN;
+}
+
+/* step() as an AhStiffMethod's (s: an AhRadauDense; Radau calls f at t + c_i h only: within [t, t1]). */
+static int dense_step(void *s, const AhOde *ode, double t, const double *y, const double *f0, double t_lo, double t1,
+                      double *y_new, double *t_new, double *h_taken, double *attempts, AhOdeCounters *count, char *msg,
+                      size_t nmsg)
+{
+    (void)t_lo;
+    return step(&((AhRadauDense *)s)->r, ode, t, y, f0, t1, y_new, t_new, h_taken, attempts, count, msg, nmsg);
+}
+
+/* The collocation polynomial of the last step at t. */
+static void interpolate(const void *s, int n, double t, double *y_out)
+{
+    const AhRadau *r = &((const AhRadauDense *)s)->r;
+    double x = (t - r->t_old) / r->h_old, x2 = x * x, x3 = x2 * x;
+    for (int c = 0; c < n; c++) y_out[c] = r->y_old[c] + (r->q[0][c] * x + r->q[1][c] * x2 + r->q[2][c] * x3);
 }
 
 int ah_radau_dense_to(AhRadauDense *d, const AhOde *ode, double t_out, double t_stop, double *y_out, double max_steps,
                       AhOdeCounters *count, char *msg, size_t nmsg)
 {
-    const int n = ode->n;
-    const double t0 = d->t;
-    AhRadau *s = &d->r;
-    if (!(t_out >= s->t_old && t_out <= t_stop)) {
-        snprintf(msg, nmsg, "t = %.9g s is outside [%.9g, %.9g] s", t_out, s->t_old, t_stop);
-        return -1;
-    }
-    double steps = 0.0;
-    while (d->t < t_out) {
-        if (steps > 0.0 && steps >= max_steps) return ah_budget_spent(t0, t_out, d->t, steps, max_steps, msg, nmsg);
-        if (!d->have_f) {
-            int status = ah_derivative(ode, d->t, d->y, d->f, count, msg, nmsg);
-            if (status != AH_ODE_OK) return status;
-            d->have_f = 1;
-        }
-        if (isnan(s->h))
-            s->h = ah_initial_step(s->rtol, s->atol, s->max_step, AH_RAD_ERROR_ORDER, ode, d->t, d->y, d->f, t_stop,
-                                   count);
-        double y_new[NMAX], t_new, h, attempts;
-        int status = step(s, ode, d->t, d->y, d->f, t_stop, y_new, &t_new, &h, &attempts, count, msg, nmsg);
-        if (status != AH_ODE_OK) return status;
-        memcpy(d->y, y_new, sizeof(double) * (size_t)n);
-        d->t = t_new;
-        if (isnan(d->h_first)) d->h_first = h;
-        d->have_f = 0;
-        steps += 1.0;
-        if (d->on_step && d->on_step(d->on_step_ctx, s->J, h, attempts, fmin(s->h, s->max_step)) &&
-            d->t < t_out)
-            return AH_ODE_SWITCH;
-    }
-    if (t_out == d->t) {
-        memcpy(y_out, d->y, sizeof(double) * (size_t)n);
-    } else {   /* the collocation polynomial */
-        double x = (t_out - s->t_old) / s->h_old, x2 = x * x, x3 = x2 * x;
-        for (int c = 0; c < n; c++) y_out[c] = s->y_old[c] + (s->q[0][c] * x + s->q[1][c] * x2 + s->q[2][c] * x3);
-    }
-    return AH_ODE_OK;
+    AhStiffMethod m = {d, dense_step, interpolate, d->r.J, &d->r.h, d->r.rtol, d->r.max_step, d->r.atol,
+                       AH_RAD_ERROR_ORDER};
+    return ah_stiff_dense_to(&d->d, &m, ode, t_out, t_stop, y_out, max_steps, count, msg, nmsg);
 }

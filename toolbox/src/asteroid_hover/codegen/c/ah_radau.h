@@ -59,21 +59,16 @@ int ah_radau_integrate(AhRadau *s, const AhOde *ode, double *t, double *y, doubl
                        AhOdeCounters *count, char *msg, size_t n);
 
 /* Radau with dense output (the collocation polynomial), as AhRosenbrockDense: steps end only at
- * t_stop; f is only called within [the start, t_stop].  Plain data. */
+ * t_stop; f is only called within [the start, t_stop] (ah_ode.h's dense driver).  Plain data. */
 typedef struct {
     AhRadau r;                      /* tolerances, step, Jacobian, LUs, the last step's polynomial */
-    double t, y[AH_ODE_MAX], f[AH_ODE_MAX];   /* the end of the last step (f there when have_f) */
-    double t_lo;                    /* where the stretch started */
-    int have_f;
-    double h_first;                 /* the first step since the last start (NAN: none yet) */
-    AhRosenbrockStepHook on_step;   /* NULL, or asked after each accepted step (with the step's Jacobian) */
-    void *on_step_ctx;
+    AhStiffDense d;                 /* the driver's: the last step's end, the step hook */
 } AhRadauDense;
 
 /* Start (or restart, after a jump of the right-hand side) at (t, y): d->r's tolerances, step and
  * Jacobian are kept (the Jacobian as an old one), its polynomial dropped. */
 void ah_radau_dense_start(AhRadauDense *d, double t, const double *y, int n);
-/* y(t_out) into y_out, t_out in [d->r.t_old, t_stop]: as ah_rosenbrock_dense_to. */
+/* y(t_out) into y_out, t_out in [d->d.t_old, t_stop]: ah_stiff_dense_to (ah_ode.h) with Radau's steps. */
 int ah_radau_dense_to(AhRadauDense *d, const AhOde *ode, double t_out, double t_stop, double *y_out, double max_steps,
                       AhOdeCounters *count, char *msg, size_t n);
 

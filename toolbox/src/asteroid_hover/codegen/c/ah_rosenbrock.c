@@ -188,62 +188,45 @@ int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *tp, doubl
 
 void ah_rosenbrock_dense_start(AhRosenbrockDense *d, double t, const double *y, int n)
 {
-    d->t = d->t_lo = d->t_old = t;
+    ah_stiff_dense_start(&d->d, t, y, n);
     d->h_old = 0.0;
-    memcpy(d->y, y, sizeof(double) * (size_t)n);
     memcpy(d->y_old, y, sizeof(double) * (size_t)n);
-    d->have_f = 0;
-    d->h_first = NAN;
+}
+
+/* step() as an AhStiffMethod's (d: an AhRosenbrockDense): the step's interpolant (rodas.f's CONTRO) and
+ * Jacobian kept in d. */
+static int dense_step(void *s, const AhOde *ode, double t, const double *y, const double *f0, double t_lo, double t1,
+                      double *y_new, double *t_new, double *h_taken, double *attempts, AhOdeCounters *count, char *msg,
+                      size_t nmsg)
+{
+    AhRosenbrockDense *d = s;
+    const int n = ode->n;
+    double u[NS][NMAX] = {{0.0}};   /* (clang's analyzer does not see that an accepted step wrote them) */
+    int status = step(&d->r, ode, t, y, f0, t_lo, t1, y_new, u, t_new, h_taken, d->J, attempts, count, msg, nmsg);
+    if (status != AH_ODE_OK) return status;
+    for (int c = 0; c < n; c++) {
+        double c1 = 0.0, c2 = 0.0;
+        for (int st = 0; st < NS; st++) { c1 += ah_ros_h[st] * u[st][c]; c2 += ah_ros_h[NS + st] * u[st][c]; }
+        d->cont[0][c] = c1;
+        d->cont[1][c] = c2;
+    }
+    memcpy(d->y_old, y, sizeof(double) * (size_t)n);
+    d->h_old = *h_taken;
+    return AH_ODE_OK;
+}
+
+/* rodas.f's CONTRO: y at t on the last step. */
+static void interpolate(const void *s, int n, double t, double *y_out)
+{
+    const AhRosenbrockDense *d = s;
+    double x = (t - d->d.t_old) / d->h_old;
+    for (int c = 0; c < n; c++)
+        y_out[c] = d->y_old[c] * (1.0 - x) + x * (d->d.y[c] + (1.0 - x) * (d->cont[0][c] + x * d->cont[1][c]));
 }
 
 int ah_rosenbrock_dense_to(AhRosenbrockDense *d, const AhOde *ode, double t_out, double t_stop, double *y_out,
                            double max_steps, AhOdeCounters *count, char *msg, size_t nmsg)
 {
-    const int n = ode->n;
-    const double t0 = d->t;
-    AhRosenbrock *s = &d->r;
-    if (!(t_out >= d->t_old && t_out <= t_stop)) {
-        snprintf(msg, nmsg, "t = %.9g s is outside [%.9g, %.9g] s", t_out, d->t_old, t_stop);
-        return -1;
-    }
-    double steps = 0.0;
-    while (d->t < t_out) {
-        if (steps > 0.0 && steps >= max_steps) return ah_budget_spent(t0, t_out, d->t, steps, max_steps, msg, nmsg);
-        if (!d->have_f) {
-            int status = ah_derivative(ode, d->t, d->y, d->f, count, msg, nmsg);
-            if (status != AH_ODE_OK) return status;
-            d->have_f = 1;
-        }
-        if (isnan(s->h))
-            s->h = ah_initial_step(s->rtol, s->atol, s->max_step, AH_ROS_ORDER, ode, d->t, d->y, d->f, t_stop, count);
-        double y_new[NMAX], u[NS][NMAX], t_new, h, J[NMAX * NMAX], attempts;
-        int status = step(s, ode, d->t, d->y, d->f, d->t_lo, t_stop, y_new, u, &t_new, &h, J, &attempts, count, msg,
-                          nmsg);
-        if (status != AH_ODE_OK) return status;
-        for (int c = 0; c < n; c++) {
-            double c1 = 0.0, c2 = 0.0;
-            for (int st = 0; st < NS; st++) { c1 += ah_ros_h[st] * u[st][c]; c2 += ah_ros_h[NS + st] * u[st][c]; }
-            d->cont[0][c] = c1;
-            d->cont[1][c] = c2;
-        }
-        memcpy(d->y_old, d->y, sizeof(double) * (size_t)n);
-        memcpy(d->y, y_new, sizeof(double) * (size_t)n);
-        d->t_old = d->t;
-        d->t = t_new;
-        d->h_old = h;
-        if (isnan(d->h_first)) d->h_first = h;
-        d->have_f = 0;
-        steps += 1.0;
-        if (d->on_step && d->on_step(d->on_step_ctx, J, h, attempts, fmin(s->h, s->max_step)) &&
-            d->t < t_out)
-            return AH_ODE_SWITCH;
-    }
-    if (t_out == d->t) {
-        memcpy(y_out, d->y, sizeof(double) * (size_t)n);
-    } else {   /* rodas.f's CONTRO */
-        double x = (t_out - d->t_old) / d->h_old;
-        for (int c = 0; c < n; c++)
-            y_out[c] = d->y_old[c] * (1.0 - x) + x * (d->y[c] + (1.0 - x) * (d->cont[0][c] + x * d->cont[1][c]));
-    }
-    return AH_ODE_OK;
+    AhStiffMethod m = {d, dense_step, interpolate, d->J, &d->r.h, d->r.rtol, d->r.max_step, d->r.atol, AH_ROS_ORDER};
+    return ah_stiff_dense_to(&d->d, &m, ode, t_out, t_stop, y_out, max_steps, count, msg, nmsg);
 }

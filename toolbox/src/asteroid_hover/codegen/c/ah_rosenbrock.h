@@ -39,31 +39,20 @@ int ah_rosenbrock_init(AhRosenbrock *s, int n, double rtol, const double *atol, 
 int ah_rosenbrock_integrate(AhRosenbrock *s, const AhOde *ode, double *t, double *y, double t1, double max_steps,
                             AhOdeCounters *count, char *msg, size_t n);
 
-/* After an accepted step of a dense run (J: the Jacobian of the step h; attempts: 1 + its rejections;
- * h_next: the step proposed next): nonzero stops the run there (AH_ODE_SWITCH). */
-typedef int (*AhRosenbrockStepHook)(void *ctx, const double *J, double h, double attempts, double h_next);
-
 /* RODAS4 with dense output (rodas.f's CONTRO, order 3), as AhDop853Dense: the steps end only at
  * t_stop (an input's jump, the run's end); y at the times in between is interpolated; f is only
- * called within [the start, t_stop].  Plain data. */
+ * called within [the start, t_stop] (ah_ode.h's dense driver).  Plain data. */
 typedef struct {
     AhRosenbrock r;                 /* tolerances, the proposed step, Gustafsson's memory */
-    double t, y[AH_ODE_MAX], f[AH_ODE_MAX];   /* the end of the last step (f there when have_f) */
-    double t_lo;                    /* where the stretch started */
-    double t_old, h_old, y_old[AH_ODE_MAX];   /* the last step */
+    AhStiffDense d;                 /* the driver's: the last step's end, the step hook */
+    double h_old, y_old[AH_ODE_MAX];   /* the last step: from d.t_old over h_old, from y_old */
     double cont[2][AH_ODE_MAX];     /* its interpolant's two coefficient rows */
-    int have_f;
-    double h_first;                 /* the first step since the last start (NAN: none yet) */
-    AhRosenbrockStepHook on_step;   /* NULL, or asked after each accepted step (the automatic choice) */
-    void *on_step_ctx;              /* its first argument */
+    double J[AH_ODE_MAX * AH_ODE_MAX];   /* its Jacobian (at its start) */
 } AhRosenbrockDense;
 
-/* Start (or restart, after a jump of the right-hand side) at (t, y); d->r is kept. */
+/* Start (or restart, after a jump of the right-hand side) at (t, y); d->r and d->d's step hook are kept. */
 void ah_rosenbrock_dense_start(AhRosenbrockDense *d, double t, const double *y, int n);
-/* y(t_out) into y_out, t_out in [d->t_old, t_stop]: steps clipped to t_stop only until one ends at or
- * after t_out (at most max_steps of them), then y there or the interpolant.  Statuses and messages as
- * ah_rosenbrock_integrate (d->t, d->y: the last accepted point); -1 when t_out is out of range;
- * AH_ODE_SWITCH when d->on_step stops it after a step (at d->t, before t_out). */
+/* y(t_out) into y_out, t_out in [d->d.t_old, t_stop]: ah_stiff_dense_to (ah_ode.h) with RODAS4's steps. */
 int ah_rosenbrock_dense_to(AhRosenbrockDense *d, const AhOde *ode, double t_out, double t_stop, double *y_out,
                            double max_steps, AhOdeCounters *count, char *msg, size_t n);
 
