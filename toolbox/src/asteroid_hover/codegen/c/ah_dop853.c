@@ -276,6 +276,10 @@ int ah_dop853_dense_to(AhDop853Dense *d, const AhOde *ode, double t_out, double 
         double y_new[AH_ODE_MAX], t_new, h, attempts;
         /* at the explicit stability bound the interpolant amplifies the stiff components: land */
         double t_end = d->hlamb > AH_DENSE_HLAMB ? t_out : t_stop;
+        /* the last few steps to t_stop evenly spread (AH_DENSE_SPREAD; not those landing on t_out near the
+         * stability bound, whose steps the stiffness test counts) */
+        const double h_nat = fmin(o->h, o->max_step), rest = t_stop - d->t;
+        if (t_end == t_stop && rest > h_nat && rest <= AH_DENSE_SPREAD * h_nat) o->h = rest / ceil(rest / h_nat);
         int status = step(o, ode, d->t, d->y, d->f, t_end, d->K, y_new, &t_new, &h, &d->hlamb, &attempts, count,
                           msg, n);
         if (status != AH_ODE_OK) return status;

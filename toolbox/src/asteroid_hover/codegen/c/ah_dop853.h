@@ -52,6 +52,11 @@ typedef struct {
  * requested times instead of interpolating: near the explicit stability bound the interpolant
  * amplifies the stiff components (core.integrator.DENSE_HLAMB). */
 #define AH_DENSE_HLAMB AH_DENSE_STIFFNESS
+/* Where the stop of the steps is at most this many proposed steps away, they are spread evenly over
+ * what is left: the last one is not cut short, and the step proposed after it is not one too long
+ * for the next stretch (measured: after a jump of the noisy sensors' readings the first step was
+ * rejected in about half the noise intervals of the damping and robust laws). */
+#define AH_DENSE_SPREAD 4.0
 
 /* Start (or restart, after a jump of the right-hand side) at (t, y); d->o.h is kept (NAN: the
  * starting step). */
