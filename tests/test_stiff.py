@@ -361,14 +361,14 @@ def _linear(lam: float) -> S.Ode:
 
 
 def test_choice_rule(lib):
-    """The rule of ah_stiff_choice.h on a linear ODE with rho = 1, step by step: 100 DOP853 steps with
-    Hairer's h rho estimate above 6.1 switch when the Jacobian confirms (h rho(J) >= 3 at the proposed
-    step), a non-stiff step resets the count only after 6 in a row, a count the Jacobian does not
-    confirm doubles the count needed; RODAS4 checks every 5 steps, two checks in a row with
-    h rho(J) < 0.5 * 6.1 / 0.35 = 8.7 hand back (a stretch whose steps were no
-    longer than DOP853's doubles the count needed); after that RODAS4 must also pay at its last step
-    (h rho >= 2 x that); after an input jump RODAS4 takes over again if it ran since the last one,
-    and keeps the interval; a failure of DOP853 switches at once."""
+    """The rule of ah_stiff_choice.h on a linear ODE with rho = 1, step by step: 30 DOP853 steps with
+    Hairer's h rho estimate above 6.1 switch the first time when the Jacobian confirms (h rho(J) >= 3
+    at the proposed step), a non-stiff step resets the count only after 6 in a row, a count the
+    Jacobian does not confirm doubles the count needed; RODAS4 checks every 5 steps, two checks in a
+    row with h rho(J) < 0.5 * 6.1 / 0.35 = 8.7 hand back (a stretch whose steps were no
+    longer than DOP853's doubles the count needed, one that paid sets it to 100); after that RODAS4
+    must also pay at its last step (h rho >= 2 x that); after an input jump RODAS4 takes over again if
+    it ran since the last one, and keeps the interval; a failure of DOP853 switches at once."""
     ode = _linear(1.0)
     y, J = S.arr([1.0, 1.0]), S.arr([[-1.0, 0.0], [0.0, -1.0]])
     c = S.StiffChoice()
@@ -381,26 +381,31 @@ def test_choice_rule(lib):
         return lib.ah_stiff_choice_stiff_step(ctypes.byref(c), J, S.D(1.0), S.D(1.0), S.D(h_next))
 
     lib.ah_stiff_choice_init(ctypes.byref(c), 2, S.arr([1.0, 1.0]), 0)
-    assert c.method == 0 and c.needed == 100
-    assert [explicit(7.0, 5.0) for _ in range(90)] == [0] * 90 and c.stiff == 90
-    assert [explicit(1.0, 5.0) for _ in range(5)] == [0] * 5 and c.stiff == 90       # 5 non-stiff: kept
-    assert [explicit(7.0, 5.0) for _ in range(10)] == [0] * 9 + [1]                  # 100: confirmed
+    assert c.method == 0 and c.needed == 30
+    assert [explicit(7.0, 5.0) for _ in range(20)] == [0] * 20 and c.stiff == 20
+    assert [explicit(1.0, 5.0) for _ in range(5)] == [0] * 5 and c.stiff == 20       # 5 non-stiff: kept
+    assert [explicit(7.0, 5.0) for _ in range(10)] == [0] * 9 + [1]                  # 30: confirmed
     assert c.method == 1 and c.switches == 1 and abs(c.sigma - 5.0) < 1e-9
     assert [stiff(1.0) for _ in range(9)] == [0] * 9 and c.hits == 1                 # a check every 5
     assert stiff(1.0) == 1 and c.method == 0 and c.switches == 2 and c.stiff_h == 1.0
-    assert c.needed == 200   # RODAS4's steps were no longer than DOP853's: the stretch did not pay
+    assert c.needed == 60    # RODAS4's steps were no longer than DOP853's: the stretch did not pay
     # RODAS4's last step (1 s) times rho = 1 is below 2 x 8.7: it would not pay, the count doubles
-    assert [explicit(7.0, 5.0) for _ in range(200)] == [0] * 200 and c.needed == 400 and c.stiff == 0
+    assert [explicit(7.0, 5.0) for _ in range(60)] == [0] * 60 and c.needed == 120 and c.stiff == 0
     assert [explicit(1.0, 5.0) for _ in range(6)] == [0] * 6 and c.stiff == 0         # 6 non-stiff: reset
     # an input jump: RODAS4 ran since the last one, so it takes over and keeps the interval
     assert lib.ah_stiff_choice_restart(ctypes.byref(c)) == 1 and c.method == 1 and c.switches == 3
     assert [stiff(1.0) for _ in range(20)] == [0] * 20
     assert lib.ah_stiff_choice_restart(ctypes.byref(c)) == 0 and c.method == 1 and c.held == 1
     lib.ah_stiff_choice_init(ctypes.byref(c), 2, S.arr([1.0, 1.0]), 0)
-    assert [explicit(7.0, 1.0) for _ in range(100)] == [0] * 100 and c.needed == 200  # h rho(J) = 1 < 3
+    assert [explicit(7.0, 1.0) for _ in range(90)] == [0] * 90 and c.needed == 120    # h rho(J) = 1 < 3: 30, 60
     assert lib.ah_stiff_choice_restart(ctypes.byref(c)) == 0 and c.method == 0        # RODAS4 never ran
     lib.ah_stiff_choice_force_stiff(ctypes.byref(c), S.D(1e-9))
     assert c.method == 1 and c.switches == 1                                          # a failure: at once
+    lib.ah_stiff_choice_init(ctypes.byref(c), 2, S.arr([1.0, 1.0]), 0)
+    assert [explicit(7.0, 5.0) for _ in range(30)] == [0] * 29 + [1]
+    # RODAS4's steps of 10 s against DOP853's 1 s: the stretch paid, the next count is 100
+    assert [lib.ah_stiff_choice_stiff_step(ctypes.byref(c), J, S.D(10.0), S.D(1.0), S.D(1.0))
+            for _ in range(10)] == [0] * 9 + [1] and c.needed == 100
 
 
 def _stiff_cases(setup: Setup, n: int = 6):

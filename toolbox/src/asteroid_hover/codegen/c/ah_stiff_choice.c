@@ -9,7 +9,7 @@ void ah_stiff_choice_init(AhStiffChoice *c, int n, const double *scale, int stif
     memset(c, 0, sizeof *c);
     c->method = stiff ? AH_CHOICE_STIFF : AH_CHOICE_EXPLICIT;
     c->used_stiff = stiff;
-    c->needed = AH_STIFF_STEPS;
+    c->needed = AH_STIFF_STEPS_FIRST;
     c->explicit_h = c->pay_h = c->stiff_h = c->sigma = c->rho = NAN;
     c->n = n;
     memcpy(c->scale, scale, (size_t)n * sizeof *scale);

@@ -6,15 +6,19 @@
  * Explicit -> stiff, from what DOP853's steps compute anyway:
  *   - Hairer's stiffness test of dop853.f: h rho ~ h |f(t + h, y_new) - f(t + h, y_12)| / |y_new - y_12|
  *     (y_12 the last stage's point, also at t + h).  DOP853's stability domain reaches about 6.1 on
- *     the negative real axis: AH_STIFF_STEPS steps with h rho above AH_STIFF_HLAMB (a non-stiff step
- *     resets the count only after AH_NONSTIFF_RESET of them, dop853.f's IASTI and NONSTI) mean that
+ *     the negative real axis: AH_STIFF_STEPS_FIRST steps with h rho above AH_STIFF_HLAMB (a non-stiff
+ *     step resets the count only after AH_NONSTIFF_RESET of them, dop853.f's IASTI and NONSTI) mean that
  *     the steps are bounded by stability, not accuracy.  The count needed doubles after each stiff
  *     stretch that did not pay (RODAS4's time per attempt less than the explicit one's it replaced
  *     over AH_EXPLICIT_COST: a short stiff episode at a tight tolerance, where order-4 steps are no
- *     longer than DOP853's), up to AH_STIFF_STEPS_MAX, and is reset by one that paid;
+ *     longer than DOP853's), up to AH_STIFF_STEPS_MAX, and is AH_STIFF_STEPS after one that paid;
  *     AH_STIFF_STEPS is 100, not dop853.f's 15: the paper's full law at rtol 1e-11 has ~40 stiff
  *     episodes of 60-100 such steps, where switching (15: 46 switches) was no faster and its order-4
  *     steps less accurate (the largest error at rtol 1e-11 5.5e-9 of the state scales against 3.6e-9).
+ *     The first count is AH_STIFF_STEPS_FIRST = 30: a loop that settles into a stiff stretch for good
+ *     (the damping law without noise: RODAS4 then takes 1.8e5 s in ~30 steps) switches 70 DOP853 steps
+ *     sooner (issue 25: 1,290 evaluations a case instead of 3,190), and the full law's episodes after a
+ *     stretch that did not pay wait 60, 120, ... steps.
  *     The count reached switches only when the Jacobian confirms it (one Jacobian, the power iteration
  *     below): sigma = h rho(J) >= AH_STIFF_SIGMA with h DOP853's proposed step and, once RODAS4 has
  *     handed back, its last proposed step times rho(J) >= AH_STIFF_PAYS (RODAS4 would be the cheaper
@@ -56,6 +60,7 @@ enum { AH_CHOICE_EXPLICIT = 0, AH_CHOICE_STIFF = 1 };
 
 #define AH_STIFF_HLAMB 6.1
 #define AH_STIFF_STEPS 100
+#define AH_STIFF_STEPS_FIRST 30
 #define AH_STIFF_STEPS_MAX 15360
 #define AH_NONSTIFF_RESET 6
 #define AH_STIFF_CHECK 200
@@ -74,7 +79,8 @@ enum { AH_CHOICE_EXPLICIT = 0, AH_CHOICE_STIFF = 1 };
 typedef struct {
     int method;                 /* AH_CHOICE_EXPLICIT or AH_CHOICE_STIFF: the method in use */
     int stiff, nonstiff;        /* DOP853: stiff steps counted, non-stiff steps since the last stiff one */
-    int needed;                 /* stiff steps that switch (AH_STIFF_STEPS, doubled after a stretch that did not pay) */
+    int needed;                 /* stiff steps that switch (AH_STIFF_STEPS_FIRST; doubled after a stretch that did not
+                                 * pay, AH_STIFF_STEPS after one that paid) */
     int hits;                   /* checks of the Jacobian in a row that voted for the other method */
     double since_check;         /* steps of the current method since its last check of the Jacobian */
     double run_time, run_attempts;   /* DOP853's stiff steps counted so far */
