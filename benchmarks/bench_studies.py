@@ -19,11 +19,15 @@
    asteroid errors only (1000 and 10,000 cases) and the paper's law with the defaults (noise,
    dispersed spacecraft, actuator limits; 100 cases).  ``PYTHONPATH`` pointing at another
    checkout's ``toolbox/src`` times that one in the same session (before / after).
+5. ``profile``: where the default Monte Carlo's time goes: ``--profile-n`` cases per law of the
+   defaults (three laws, noise, limits), each alone in this process through the study's own chunk
+   runner, with its CPU time and what the compiled loop reports (steps and rejected attempts, right-hand
+   sides and Jacobians, the time and steps of each method, the switches), summed per law.
 
 Run from the repository root::
 
     .venv/bin/python benchmarks/bench_studies.py [--only map,mc,speedup,cost] [--workers 2]
-        [--mc-laws paper,damping] [--subset 6] [--ensemble-n 500] [--out build/studies/bench]
+        [--mc-laws paper,damping] [--subset 6] [--ensemble-n 500] [--profile-n 100] [--out build/studies/bench]
 
 Writes ``<out>/bench_studies.json`` (parts run separately accumulate there); the study
 outputs go to ``<out>/map`` and ``<out>/mc_<law>`` (always fresh runs).
@@ -115,6 +119,48 @@ def bench_cost(out: Path, workers: int, names: set[str] | None = None) -> dict:
     return report
 
 
+def bench_profile(n: int) -> dict:
+    """The default Monte Carlo's first n samples of each law, one case at a time (CPU and the loop's counters)."""
+    from asteroid_hover.io import PAPER_CONFIG
+    from asteroid_hover.sim import ensemble
+    from asteroid_hover.studies.design import load_base
+    from asteroid_hover.studies.montecarlo import monte_carlo_chunk, resolved
+
+    runs = []
+    run_cases = ensemble.run_cases
+
+    def kept(*args, **kwargs):   # the study's own path, its LoopRuns kept for the counters
+        runs.append(run_cases(*args, **kwargs))
+        return runs[-1]
+
+    spec = resolved(MonteCarloSpec(n=n))
+    context = spec.context(load_base(PAPER_CONFIG))
+    ensemble.run_cases = kept
+    report = {}
+    try:
+        for law in spec.laws:
+            tot = {"cases": n, "successes": 0, "cpu_s": 0.0, "max_case_cpu_s": 0.0}
+            for i in range(n):
+                case = {"law": law, "sample": i, **draw_sample(spec.dispersion, spec.seed, i)}
+                c0 = time.process_time()
+                rec = monte_carlo_chunk([case], context)[0]
+                cpu = time.process_time() - c0
+                r = runs.pop()
+                tot["successes"] += int(rec["result"]["success"])
+                tot["cpu_s"] += cpu
+                tot["max_case_cpu_s"] = max(tot["max_case_cpu_s"], cpu)
+                for key, value in (("steps", r.steps[0]), ("rejected", r.rejected[0]), ("evaluations", r.nfev[0]),
+                                   ("jacobians", r.jacobians[0]), ("switches", r.switches[0]),
+                                   ("dop853_time_s", r.method_time[0, 0]), ("stiff_time_s", r.method_time[0, 1]),
+                                   ("dop853_steps", r.method_steps[0, 0]), ("stiff_steps", r.method_steps[0, 1])):
+                    tot[key] = tot.get(key, 0.0) + float(value)
+            report[law] = tot
+    finally:
+        ensemble.run_cases = run_cases
+    report["load_after"] = _load()
+    return report
+
+
 def bench_speedup(subset: int, law: str = "paper", mc_per_case_core_s: float | None = None,
                   timeout: float = 120.0, ensemble_n: int = 500) -> dict:
     """Per-case solve_ivp vs the ensemble, same cases (the first ``subset`` Monte Carlo samples).
@@ -195,6 +241,7 @@ def main() -> None:
     ap.add_argument("--speedup-laws", default="paper,damping", help="laws of the solve_ivp comparison")
     ap.add_argument("--ensemble-n", type=int, default=500, help="cases of the one-core ensemble timing")
     ap.add_argument("--cost-runs", default="", help="runs of the cost part (default: all of COST_RUNS)")
+    ap.add_argument("--profile-n", type=int, default=100, help="cases per law of the profile part")
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "studies" / "bench")
     args = ap.parse_args()
     parts = set(args.only.split(","))
@@ -222,6 +269,9 @@ def main() -> None:
             print(json.dumps(jsonable(report["speedup"][law]), indent=1))
     if "cost" in parts:
         report["cost"] = bench_cost(args.out, args.workers, set(filter(None, args.cost_runs.split(","))))
+    if "profile" in parts:
+        report["profile"] = bench_profile(args.profile_n)
+        print(json.dumps(jsonable(report["profile"]), indent=1))
     report["load_after"] = _load()
     path.write_text(json.dumps(jsonable(report), indent=2) + "\n")
     print(f"written {path}")
