@@ -15,7 +15,8 @@ trap 'rm -rf "$TMP"' EXIT
 import sys, zipfile
 from pathlib import Path
 from asteroid_hover.fmu.build import build_fmus
-from asteroid_hover.fmu.native import FMI_VERSIONS, build_native_fmus, native_paths
+from asteroid_hover.fmu import FMI_VERSIONS, native_paths
+from asteroid_hover.fmu.native import build_native_fmus
 out = Path(sys.argv[1])
 build_native_fmus(out / "fmus", pythonfmu_fmus=build_fmus(out / "fmus"))
 for v in FMI_VERSIONS:
