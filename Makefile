@@ -13,8 +13,11 @@ PIP_PINS := $(if $(CONSTRAINTS),-c $(CONSTRAINTS),--upgrade --upgrade-strategy e
 
 .PHONY: test test-latest demo bench mutate hand-mutants
 
+# The suite on every core, at most 4 (pytest-xdist; TEST_WORKERS=0 runs it in one process).
+TEST_WORKERS ?= auto
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --maxprocesses 4
 
 # DEMO_ARGS: extra options of `asteroid-hover demo`, e.g. DEMO_ARGS="--horizon 50000".
 DEMO_ARGS ?=

@@ -5,10 +5,12 @@ model, the relative equilibrium z_e and the linear analysis, built once per test
 module (module scope, so no test module sees another's objects).
 
 ``fmu_build``, ``fmu_dir``: the plant and controller FMUs (pythonfmu and native) built once per
-test session into a temporary folder by docs/fmus.md's own command (:data:`BUILD_ARGS`, run
+test run into a temporary folder by docs/fmus.md's own command (:data:`BUILD_ARGS`, run
 as written by the CLI's ``main`` in a workspace with ``docs/`` copied), so tests never depend on a stale
 ``build/fmus`` and tests/test_docs_commands.py checks that command's recorded output
-instead of building a second time.
+instead of building a second time.  Under pytest-xdist (``make test`` runs ``-n auto``) the workers
+share one build: the first worker that needs it builds it under a file lock in the run's shared
+temporary folder (:func:`run_shared_dir`), the others wait for it and read its record.
 
 BLAS runs on one thread in the suite and its children (:data:`BLAS_THREADS`).
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import os
 import shutil
 import subprocess
@@ -24,11 +27,12 @@ from pathlib import Path
 from typing import NamedTuple
 
 import pytest
+from filelock import FileLock
 from threadpoolctl import threadpool_limits
 
-#: OpenBLAS threads of the suite: one.  The suite runs on one core (no pytest -n; CI's two cores are shared)
-#: and its matrices are small (18 x 18), where OpenBLAS's threads cost more than they give: scipy's expm of an
-#: 18 x 18 matrix took 50 times longer with two threads than with one here (tests/test_report.py and
+#: OpenBLAS threads of the suite: one.  Each test process (one, or each pytest-xdist worker of ``make test``)
+#: runs on one core, and the matrices are small (18 x 18), where OpenBLAS's threads cost more than they give: scipy's
+#: expm of an 18 x 18 matrix took 50 times longer with two threads than with one here (tests/test_report.py and
 #: tests/test_studies.py: 60 s of CPU against 72 s).  The variable is read when a library loads, so it holds
 #: for the children (CLI runs, study workers) and for scipy's OpenBLAS, loaded after this line; numpy's,
 #: already loaded by pytest-randomly, is limited through threadpoolctl.  A value set outside is kept.
@@ -75,25 +79,49 @@ class FmuBuild(NamedTuple):
     proc: subprocess.CompletedProcess
 
 
+def run_shared_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The temporary folder of this test run that all its processes share.
+
+    Under pytest-xdist each worker's ``basetemp`` is ``.../pytest-N/popen-gwK``: their parent
+    ``pytest-N`` belongs to this run alone.  Without xdist it is the run's own ``basetemp``
+    (its parent, ``pytest-of-<user>``, is shared with every other run of the user's, a
+    concurrent suite among them).
+    """
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
 @pytest.fixture(scope="session")
 def fmu_build(tmp_path_factory) -> FmuBuild:
-    """docs/fmus.md's build command run once, as written (the CLI's ``main``, in this process so that
-    later native builds reuse its compiled shared objects), in a workspace holding a copy of docs/."""
+    """docs/fmus.md's build command run once per test run, as written (the CLI's ``main``, in the
+    process of the first worker that needs it, so that its later native builds reuse the compiled
+    shared objects), in a workspace holding a copy of docs/; the other workers wait on the lock
+    and read the recorded exit code and output."""
     from asteroid_hover.cli.main import main
 
-    ws = tmp_path_factory.mktemp("fmus_shared")
-    shutil.copytree(ROOT / "docs", ws / "docs")
-    out, err, here = io.StringIO(), io.StringIO(), Path.cwd()
-    os.chdir(ws)
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+    ws = run_shared_dir(tmp_path_factory) / "fmus_shared"
+    record = ws.with_name(ws.name + ".json")
+    with FileLock(ws.with_name(ws.name + ".lock")):
+        if not record.is_file():
+            shutil.rmtree(ws, ignore_errors=True)  # left by a worker that died while building
+            ws.mkdir()
+            shutil.copytree(ROOT / "docs", ws / "docs")
+            out, err, here = io.StringIO(), io.StringIO(), Path.cwd()
+            os.chdir(ws)
             try:
-                code = main(BUILD_ARGS)
-            except SystemExit as exc:  # argparse's refusal
-                code = exc.code if isinstance(exc.code, int) else 2
-    finally:
-        os.chdir(here)
-    proc = subprocess.CompletedProcess(["asteroid-hover", *BUILD_ARGS], code, out.getvalue(), err.getvalue())
+                with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                    try:
+                        code = main(BUILD_ARGS)
+                    except SystemExit as exc:  # argparse's refusal
+                        code = exc.code if isinstance(exc.code, int) else 2
+            finally:
+                os.chdir(here)
+            tmp = record.with_suffix(".tmp")
+            tmp.write_text(json.dumps({"returncode": code, "stdout": out.getvalue(), "stderr": err.getvalue()}))
+            tmp.replace(record)  # whole or not at all
+        done = json.loads(record.read_text())
+    proc = subprocess.CompletedProcess(["asteroid-hover", *BUILD_ARGS], done["returncode"], done["stdout"],
+                                       done["stderr"])
     return FmuBuild(BUILD_ARGS, ws, proc)
 
 

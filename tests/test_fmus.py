@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from filelock import FileLock
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
@@ -683,22 +684,25 @@ def _closed_loop_in_process(fmus, n):
 
 
 def _fresh_venv() -> Path:
-    """A venv with only numpy, scipy and fmpy (pip from PyPI), cached under build/."""
+    """A venv with only numpy, scipy and fmpy (pip from PyPI), cached under build/; made under a file
+    lock beside it, so that suites run at once in one checkout make it once and never use it half made."""
     path = ROOT / "build" / f"fresh-venv-py{sys.version_info.major}{sys.version_info.minor}"
     python = path / "bin" / "python"
     ok = path / ".complete"
-    if ok.is_file() and python.exists():
-        return python
-    shutil.rmtree(path, ignore_errors=True)
-    try:
-        venv.EnvBuilder(with_pip=True, clear=True).create(path)
-        proc = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                               "numpy", "scipy", "fmpy"], capture_output=True, text=True, timeout=900)
-    except (OSError, subprocess.SubprocessError) as exc:
-        pytest.fail(f"cannot create a fresh venv with numpy, scipy and fmpy: {exc}")
-    if proc.returncode != 0:  # PyPI is reachable wherever the suite runs: a failure is a failure
-        pytest.fail("cannot create a fresh venv with numpy, scipy and fmpy (pip failed):\n" + proc.stderr[-2000:])
-    ok.write_text("numpy scipy fmpy\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with FileLock(path.with_name(path.name + ".lock")):
+        if ok.is_file() and python.exists():
+            return python
+        shutil.rmtree(path, ignore_errors=True)
+        try:
+            venv.EnvBuilder(with_pip=True, clear=True).create(path)
+            proc = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
+                                   "numpy", "scipy", "fmpy"], capture_output=True, text=True, timeout=900)
+        except (OSError, subprocess.SubprocessError) as exc:
+            pytest.fail(f"cannot create a fresh venv with numpy, scipy and fmpy: {exc}")
+        if proc.returncode != 0:  # PyPI is reachable wherever the suite runs: a failure is a failure
+            pytest.fail("cannot create a fresh venv with numpy, scipy and fmpy (pip failed):\n" + proc.stderr[-2000:])
+        ok.write_text("numpy scipy fmpy\n")
     return python
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from filelock import FileLock
 from fmpy import extract, read_model_description
 
 from asteroid_hover.core.components import INPUT_NAMES, STATE_SCALE
@@ -108,12 +109,14 @@ def test_win64_binaries_under_wine(extracted, native_fmus, tmp_path, host):
         missing("the FMUs were built without win64 binaries (no mingw-w64 at build time)")
     exe = _compile(mingw, tmp_path / "host.exe")
     cfg = _config(extracted, tmp_path / "host_win.cfg", "win64", ".dll", win=True)
-    # One wine prefix per machine (creating it takes ~20 s; later runs reuse it).
+    # One wine prefix per machine (creating it takes ~20 s; later runs reuse it), used under a file lock
+    # beside it: suites run at once (tools/loaded_test_runs.sh) never create it together.
     prefix = Path(tempfile.gettempdir()) / f"asteroid_hover_wine_{os.getuid()}"
     env = {"PATH": os.environ.get("PATH", ""), "HOME": str(tmp_path), "WINEPREFIX": str(prefix),
            "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
-    proc = subprocess.run([wine, str(exe), "run", "Z:" + str(cfg).replace("/", "\\"), str(N_STEPS)], env=env,
-                          capture_output=True, text=True, timeout=300)
+    with FileLock(prefix.with_name(prefix.name + ".lock")):
+        proc = subprocess.run([wine, str(exe), "run", "Z:" + str(cfg).replace("/", "\\"), str(N_STEPS)], env=env,
+                              capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     z_win = np.array([float(x) for x in proc.stdout.split()])
     lin = subprocess.run([str(host), "run", str(_config(extracted, tmp_path / "host.cfg")), str(N_STEPS)],
