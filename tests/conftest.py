@@ -147,5 +147,7 @@ def pytest_collection_modifyitems(config, items):
     """The tests run in random order (pytest-randomly), except that tests/test_native_fmus.py runs
     last: after it, fmpy's fmi2GetReal on a pythonfmu FMU in the same process can segfault
     (reproduced in a fixed order: ``pytest -p no:randomly tests/test_native_fmus.py
-    tests/test_fmus.py -x``, found by issue 29's random order), a defect not yet located."""
+    tests/test_fmus.py -x``, found by issue 29's random order), a defect not yet located.  Under pytest-xdist
+    (``make test``: ``-n auto``, ``--dist load``) every worker collects this order and the controller hands
+    out the tests in it, each worker's in increasing position, so test_native_fmus.py's are each worker's last."""
     items.sort(key=lambda item: item.path.name == "test_native_fmus.py")
