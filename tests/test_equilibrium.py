@@ -108,6 +108,20 @@ def test_roots_match_an_independent_scan(cfg: Config) -> None:
             assert r[i] <= root <= r[i + 1]
 
 
+
+def test_two_close_roots_are_both_found(cfg: Config) -> None:
+    """With C22 = -0.185 the u-axis balance peaks just above omega^2/mu: its two roots lie 15 % apart
+    (about 40 steps of the bracketing grid). Both are found, and they are the positive real roots of
+    eq 16 times r^4, the quintic omega^2 r^5 - mu r^2 + 1.5 mu {bracket} = 0 (numpy's companion-matrix
+    roots, an independent path)."""
+    c = _with(cfg, "u", c22=-0.185)
+    a = c.asteroid
+    quintic = np.roots([a.omega**2, 0.0, 0.0, -a.mu, 0.0, 1.5 * a.mu * _bracket(c, "u")])
+    expected = np.sort(quintic[(np.abs(quintic.imag) < 1e-9 * np.abs(quintic)) & (quintic.real > 0)].real)
+    roots = radial_roots(Model(a, c.spacecraft), "u")
+    assert len(expected) == 2 and 1.1 < expected[1] / expected[0] < 1.2
+    np.testing.assert_allclose(roots, expected, rtol=1e-12)  # eigenvalues of well-separated roots: ~eps
+
 def test_root_index_out_of_range(cfg: Config) -> None:
     with pytest.raises(ParameterError, match=r"equilibrium\.root: index 1 out of range"):
         find_equilibrium(_with(cfg, "u", root=1))
@@ -271,3 +285,42 @@ def test_a_continued_equilibrium_says_where_its_field_does_not_hold(cfg: Config)
     outside, inside = found
     assert inside.R_e == pytest.approx(outside.R_e, rel=1e-10)  # the continuation's xtol is 1e-13 on R / R_e
     assert outside.field_validity is None and "inside the Brillouin sphere" in inside.field_validity
+
+
+def test_a_continuation_started_at_the_centre_fails_with_the_fields_rule(cfg: Config) -> None:
+    """A continuation whose first trial pose is the asteroid's centre (R = 0, where degree 2's plain-float
+    rates divide by zero) fails as a failed solve does: a ParameterError naming gravity.model and the
+    singular pose, never an arithmetic exception."""
+    from asteroid_hover.core.equilibrium import continue_equilibrium
+    from asteroid_hover.core.gravity.harmonics import Harmonics
+    from asteroid_hover.core.gravity.mutual import FieldModel
+
+    a = cfg.asteroid
+    C = np.zeros((3, 3))
+    C[0, 0], C[2, 0], C[2, 2] = 1.0, a.c20, a.c22
+    field = FieldModel(a, cfg.spacecraft, field=Harmonics(a.mu, a.radius, C, np.zeros((3, 3))))
+    eq = find_equilibrium(cfg)
+    z_e = eq.z_e.copy()
+    z_e[12:15] = 0.0
+    with pytest.raises(ParameterError, match=r"^gravity.model: .* does not continue .*ends 0 of the way: the solve "
+                                             r"reached a trial pose at \|R\| = 0 m, where the potential is singular"):
+        continue_equilibrium(field, replace(eq, z_e=z_e))
+
+
+def test_a_field_without_an_equilibrium_near_degree_2s_is_refused(cfg: Config) -> None:
+    """The paper's u-axis equilibrium (C22 = 0.2) continued into the degree-2 harmonics with C22 = -0.5,
+    for which eq 16 has no u-axis root at all (test_negative_tau2_leaves_no_u_axis_equilibrium): the
+    homotopy meets the fold where the branch ends, its solves there fail, and the continuation is refused
+    saying how far it got, instead of accepting a failed solve as a point of the branch."""
+    from asteroid_hover.core.equilibrium import continue_equilibrium
+    from asteroid_hover.core.gravity.harmonics import Harmonics
+    from asteroid_hover.core.gravity.mutual import FieldModel
+
+    a = cfg.asteroid
+    assert radial_roots(Model(replace(a, c22=-0.5), cfg.spacecraft), "u") == []
+    C = np.zeros((3, 3))
+    C[0, 0], C[2, 0], C[2, 2] = 1.0, a.c20, -0.5
+    field = FieldModel(a, cfg.spacecraft, field=Harmonics(a.mu, a.radius, C, np.zeros((3, 3))))
+    with pytest.raises(ParameterError, match=r"^gravity.model: the u-axis equilibrium of degree 2 \(R_e = 1156.52 m\) "
+                                             r"does not continue into the harmonics field \(it ends 0\.\d+ of the way"):
+        continue_equilibrium(field, find_equilibrium(cfg))

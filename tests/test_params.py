@@ -535,3 +535,56 @@ def test_body_radius_defaults_to_the_radius_and_w_is_read_only(paper_dict: dict[
     W = load_config(PAPER).shaping.W
     with pytest.raises(ValueError, match="read-only"):
         W[0, 0] = 1.0
+
+
+def test_shaping_from_etas_is_the_diagonal_of_eqs_45_to_48(paper_dict: dict[str, Any]) -> None:
+    """``Shaping.from_etas`` puts eta_k at W[k-1, k-1] and nothing else (eqs 45-48): the same W as the
+    ``[shaping]`` table of the paper's file (eq 66); a bad gain names its field and the rule."""
+    from asteroid_hover.core.params import PAPER_GAINS
+
+    shaping = Shaping.from_etas(**{f"eta{k}": v for k, v in PAPER_GAINS.items()})
+    assert shaping == load_config(PAPER).shaping
+    W = Shaping.from_etas(eta1=1.0, eta12=12.0, eta7=7.0).W
+    assert (W[0, 0], W[11, 11], W[6, 6]) == (1.0, 12.0, 7.0) and np.count_nonzero(W) == 3
+    assert Shaping.from_etas().is_zero
+    with pytest.raises(ParameterError, match=r"^shaping.eta11: must be finite"):
+        Shaping.from_etas(eta11=float("nan"))
+    with pytest.raises(ParameterError, match=r"^shaping.W \(largest \|entry\|\): must be within \+-1e\+15"):
+        Shaping.from_etas(eta4=-2e15)
+
+
+def test_off_gains_finds_every_entry_outside_the_given_diagonal_gains() -> None:
+    """``off_gains(indices)`` is true exactly when W has a non-zero entry other than eta_k, k in ``indices``:
+    a diagonal gain of another index, or any off-diagonal entry (which the generated laws cannot take)."""
+    from asteroid_hover.core.params import GAIN_INDICES, LOOP_GAIN_INDICES
+
+    paper = Shaping.from_etas(eta2=1e-4, eta3=1e-4, eta6=1e-4, eta10=1e-2, eta11=1e-4, eta12=1e-4)
+    assert not paper.off_gains(GAIN_INDICES) and not paper.off_gains(LOOP_GAIN_INDICES)
+    assert not Shaping().off_gains(())
+    with_eta5 = Shaping.from_etas(eta2=1e-4, eta5=5e-3)
+    assert with_eta5.off_gains(GAIN_INDICES) and not with_eta5.off_gains(LOOP_GAIN_INDICES)
+    for i, j in [(0, 1), (11, 10), (2, 9)]:          # (d alpha, d alpha), (d R, d R), (d alpha_z, d R_x)
+        W = paper.W.copy()
+        W[i, j] = W[j, i] = 1e-9
+        assert Shaping(W).off_gains(LOOP_GAIN_INDICES), (i, j)
+    # an index's own diagonal entry is inside even when the rest of its row is not
+    only = np.zeros((12, 12))
+    only[9, 9] = 1.0
+    assert not Shaping(only).off_gains((10,)) and Shaping(only).off_gains((11,))
+
+
+def test_shaping_repr_names_the_non_zero_gains_and_equal_gains_hash_alike() -> None:
+    """The repr lists the non-zero diagonal gains by name (eta_k, k = 1..12) and says when W has
+    off-diagonal terms; equal Shapings (read twice from a file, or built from gains) are equal and hash
+    alike, so that a set or a dict keyed by the gains holds each gain set once."""
+    assert repr(Shaping()) == "Shaping()"
+    assert repr(Shaping.from_etas(eta1=2.0, eta12=0.5)) == "Shaping(eta1=2, eta12=0.5)"
+    W = np.diag(np.arange(1.0, 13.0))
+    W[3, 4] = W[4, 3] = 0.25
+    assert repr(Shaping(W)) == ("Shaping(" + ", ".join(f"eta{k}={k}" for k in range(1, 13)) + ", off-diagonal W)")
+    a, b = load_config(PAPER), load_config(PAPER)
+    assert a.shaping is not b.shaping and hash(a.shaping) == hash(b.shaping)
+    gains = Shaping.from_etas(eta2=1e-4, eta3=1e-4, eta6=1e-4, eta10=1e-2, eta11=1e-4, eta12=1e-4)
+    assert {a.shaping: "file"}[gains] == "file"
+    other = Shaping.from_etas(eta2=1e-4)
+    assert other != a.shaping and len({a.shaping, b.shaping, gains, other}) == 2

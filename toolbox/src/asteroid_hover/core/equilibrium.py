@@ -166,10 +166,7 @@ def radial_roots(model: Model, axis: str, samples: int = ROOT_GRID_SAMPLES) -> l
     from scipy.optimize import brentq  # here, not at the top: the command line's start does not need scipy's solvers
 
     roots = []
-    for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):
-        if f[i] == 0.0:
-            roots.append(float(grid[i]))
-            continue
+    for i in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0):  # brentq returns an end where f is 0
         roots.append(brentq(lambda r: radial_balance(model, axis, r)[0], grid[i], grid[i + 1],
                             xtol=ROOT_XTOL * grid[i], rtol=4 * np.finfo(float).eps, maxiter=ROOT_MAXITER))
     return sorted(set(roots))
