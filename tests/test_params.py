@@ -121,9 +121,12 @@ _INVALID = [
     ("spacecraft", {"Ixx": 1.0}, ["spacecraft.Ixx", "unknown key"]),
     ("shaping", {"eta13": 1.0}, ["shaping.eta13", "unknown key"]),
     ("dissipation", {"damping": 1.0}, ["dissipation.damping", "unknown key"]),
-    ("equilibrium", {"index": 0}, ["equilibrium.index", "unknown key"]),
+    ("equilibrium", {"index": 0}, ["equilibrium.index", "unknown key", "(allowed: axis, root)"]),
     ("initial", {"offset": 1.0}, ["initial.offset", "unknown key"]),
-    ("spacecraft", {"inertia": [1.0, 1.0, 1.0]}, ["spacecraft.", "either inertia"]),
+    ("spacecraft", {"inertia": [1.0, 1.0, 1.0]}, ["spacecraft.ixx_per_mass", "either inertia"]),  # the first of 3
+    ("spacecraft", {"inertia": [1.0, 1.0, 1.0], "ixx_per_mass": None, "sigma_x": None},
+     ["spacecraft.sigma_y", "either inertia"]),
+    ("spacecraft", {"sigma_x": None, "sigma_y": None}, ["spacecraft.sigma_x", "required"]),
     ("spacecraft", {"sigma_y": None}, ["spacecraft.sigma_y", "required"]),
     # Iyy = Ixx (1 - 2)/(1 + 0.4) < 0
     ("spacecraft", {"sigma_x": 2.0}, ["spacecraft.sigma_x, sigma_y", "non-physical"]),
@@ -136,7 +139,9 @@ _INVALID = [
     ("equilibrium", {"root": True}, ["equilibrium.root", "integer"]),  # a TOML boolean is no index
     ("shaping", {"W_aa": [[1.0, 2.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "eta2": None, "eta3": None},
      ["shaping.W_aa", "symmetric"]),
-    ("shaping", {"W_RR": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}, ["shaping.W_RR", "either"]),
+    ("shaping", {"W_RR": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}, ["shaping.W_RR", "either", "eta10"]),
+    ("shaping", {"W_aa": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "eta2": None},
+     ["shaping.W_aa", "either W_aa or eta3"]),
     ("dissipation", {"law": "magic"}, ["dissipation.law", "one of"]),
     ("dissipation", {"eta13_base": 0.01}, ["dissipation.eta13_base", "<= 0"]),
     # the robust law's gains: the same rule data (params.RULES) as the other fields
@@ -155,7 +160,12 @@ _INVALID = [
     ("equilibrium", {"root": 1.5}, ["equilibrium.root", "integer", "got 1.5"]),
     ("spacecraft", {"sigma_x": "0.4"}, ["spacecraft.sigma_x", "number"]),
     ("spacecraft", {"sigma_y": float("nan")}, ["spacecraft.sigma_y", "finite"]),
-    ("spacecraft", {"mass": "5t"}, ["spacecraft.mass", "number"]),
+    ("spacecraft", {"mass": "5t"}, ["spacecraft.mass", "number", "got '5t'"]),
+    ("asteroid", {"mu": 10**400}, ["asteroid.mu", "finite", "got an integer of 1329 bits"]),
+    ("asteroid", {"body_radius": 0.0}, ["asteroid.body_radius", "> 0"]),
+    ("asteroid", {"body_radius": 2e10}, ["asteroid.body_radius", "<= 1e+10"]),
+    ("initial", {"rotation_deg": 10.0}, ["initial.rotation_deg", "a list of 3 numbers", "got 10.0"]),
+    ("initial", {"position_offset": "0.03"}, ["initial.position_offset", "a list of 3 numbers"]),
     ("shaping", {"W_ab": [[1.0, 0.0, float("inf")], [0.0] * 3, [0.0] * 3]}, ["shaping.W_ab[1][3]", "finite"]),
     ("shaping", {"eta10": -2e15}, ["shaping.W (largest |entry|)", "within +-1e+15", "got 2e+15"]),
     # the truth environment's sections (docs/environment.md)
@@ -220,8 +230,10 @@ def test_degenerate_inertia_on_the_triangle_is_accepted() -> None:
 def test_unknown_section(paper_dict: dict[str, Any]) -> None:
     data = copy.deepcopy(paper_dict)
     data["thrusters"] = {"count": 8}
-    with pytest.raises(ParameterError, match=r"^thrusters: unknown section"):
+    with pytest.raises(ParameterError, match=r"^thrusters: unknown section \(allowed: ") as info:
         config_from_dict(data)
+    allowed = str(info.value).split("(allowed: ")[1].rstrip(")").split(", ")
+    assert set(paper_dict) | {"scenario", "design"} <= set(allowed) and "thrusters" not in allowed
 
 
 def test_section_must_be_a_table(paper_dict: dict[str, Any]) -> None:
@@ -229,6 +241,8 @@ def test_section_must_be_a_table(paper_dict: dict[str, Any]) -> None:
     data["asteroid"] = 94.0
     with pytest.raises(ParameterError, match=r"^asteroid: must be a table"):
         config_from_dict(data)
+    with pytest.raises(ParameterError, match=r"^scenario: must be a table of tables"):
+        config_from_dict({**paper_dict, "scenario": 5})
 
 
 def test_non_finite_numbers_in_a_toml_file(tmp_path: Path) -> None:
@@ -249,11 +263,14 @@ def test_missing_and_malformed_files(tmp_path: Path) -> None:
 
 
 def test_shaping_matrix_checks() -> None:
-    with pytest.raises(ParameterError, match=r"shaping\.W: must be 12x12"):
+    with pytest.raises(ParameterError, match=r"^shaping\.W: must be 12x12"):
         Shaping(np.zeros((6, 6)))
     A = np.zeros((12, 12))
     A[0, 11] = 1.0
-    with pytest.raises(ParameterError, match=r"shaping\.W: must be symmetric"):
+    with pytest.raises(ParameterError, match=r"^shaping\.W: must be symmetric \(eq 39\)$"):
+        Shaping(A)
+    A[11, 0] = np.nan
+    with pytest.raises(ParameterError, match=r"^shaping\.W: entries must be finite$"):
         Shaping(A)
 
 
@@ -300,7 +317,7 @@ _GRAVITY_INVALID = [
     ({"model": "polyhedron", "shape": ["a.obj"]}, ["gravity.shape", "a path"]),
     ({"model": "harmonics"}, ["gravity.model", "harmonics needs coefficients"]),
     ({"model": "ellipsoid"}, ["gravity.model", "ellipsoid needs semi_axes or density"]),
-    ({"model": "polyhedron"}, ["gravity.model", "polyhedron needs shape"]),
+    ({"model": "polyhedron"}, ["gravity.model", "polyhedron needs shape", "(semi_axes or density)"]),
 ]
 
 
@@ -338,6 +355,8 @@ def test_gravity_paths_are_taken_from_the_config_files_folder(tmp_path: Path, mo
     path = sub / "field.toml"
     absolute = str(tmp_path / "elsewhere" / "mesh.obj")
     path.write_text(f'[gravity]\nmodel = "harmonics"\ncoefficients = "data/f.gfc"\nshape = "{absolute}"\n')
+    relative_shape = sub / "shape.toml"
+    relative_shape.write_text('[gravity]\nmodel = "polyhedron"\nshape = "meshes/m.obj"\n')
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
@@ -345,8 +364,11 @@ def test_gravity_paths_are_taken_from_the_config_files_folder(tmp_path: Path, mo
     assert cfg.source == str(path)
     assert cfg.gravity.coefficients == str(sub / "data" / "f.gfc")
     assert cfg.gravity.shape == absolute
+    assert load_config(relative_shape).gravity.shape == str(sub / "meshes" / "m.obj")
     from_dict = config_from_dict(tomllib.loads(path.read_text()))
     assert from_dict.gravity.coefficients == str(work / "data" / "f.gfc") and from_dict.source == "<dict>"
+    no_file = config_from_dict(tomllib.loads(path.read_text()), source=str(sub / "gone.toml"))  # not a file: cwd
+    assert no_file.gravity.coefficients == str(work / "data" / "f.gfc")
 
 
 def test_the_design_config_is_the_design_field_without_the_other_forces(paper_dict: dict[str, Any]) -> None:
@@ -398,8 +420,9 @@ def test_matrix_fields_name_the_row(paper_dict: dict[str, Any]) -> None:
         config_from_dict(_modified(paper_dict, "shaping", W_aa=[[1.0, 0, 0], [0, 1.0, float("nan")], [0, 0, 1.0]],
                                    eta2=None, eta3=None))
     for bad in ([[1.0] * 3] * 2, 5):
-        with pytest.raises(ParameterError, match=r"shaping.W_aa: must be a 3x3 list of lists, got "):
+        with pytest.raises(ParameterError) as info:
             config_from_dict(_modified(paper_dict, "shaping", W_aa=bad, eta2=None, eta3=None))
+        assert str(info.value) == f"shaping.W_aa: must be a 3x3 list of lists, got {bad!r}"  # the value read
 
 
 def test_environment_sections_accept_their_rules_bounds(paper_dict: dict[str, Any]) -> None:
@@ -448,7 +471,7 @@ def test_inertia_errors_name_the_moment(paper_dict: dict[str, Any]) -> None:
             config_from_dict(_modified(base, "spacecraft", inertia=inertia))
         inertia = [1.0, 1.0, 1.0]
         inertia[i] = 2.0 + 1e-9                     # beyond the sum of the other two
-        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia: violates the triangle inequality.*{name}"):
+        with pytest.raises(ParameterError, match=rf"^spacecraft.inertia: violates the triangle inequality \({name} = "):
             config_from_dict(_modified(base, "spacecraft", inertia=inertia))
     with pytest.raises(ParameterError, match=r"^spacecraft.mass \* ixx_per_mass \(= Ixx, eq 64\)"):
         config_from_dict(_modified(paper_dict, "spacecraft", mass=1e-6, ixx_per_mass=1e-12))
@@ -481,9 +504,9 @@ def test_read_toml_limits_at_their_bounds(tmp_path: Path) -> None:
     from asteroid_hover.core.params import MAX_CONFIG_BYTES, MAX_CONFIG_DEPTH, read_toml
 
     path = tmp_path / "p.toml"
-    body = b'x = 1\n'
-    path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body) - 1) + b"\n")
-    assert read_toml(path) == {"x": 1}
+    body, tail = b'x = 1\n', b"\ny = 12345"                        # the limit's last bytes are read too
+    path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body) - len(tail)) + tail)
+    assert path.stat().st_size == MAX_CONFIG_BYTES and read_toml(path) == {"x": 1, "y": 12345}
     path.write_bytes(body + b"#" * (MAX_CONFIG_BYTES - len(body)) + b"\n")
     with pytest.raises(ParameterError, match=rf"^{path}: 1,000,001 bytes, more than a parameter file's limit of 1,000,000$"):
         read_toml(path)
@@ -492,6 +515,14 @@ def test_read_toml_limits_at_their_bounds(tmp_path: Path) -> None:
     # a key's table is one level, each array one more: depth = 1 + arrays
     path.write_text("x = " + "[" * (MAX_CONFIG_DEPTH - 1) + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")
     assert read_toml(path)["x"] is not None
+    path.write_text("x = " + "[" * (MAX_CONFIG_DEPTH - 1) + "1" + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")  # a number: no level
+    assert read_toml(path)["x"] is not None
+    tables = ".".join(["t"] * (MAX_CONFIG_DEPTH - 1))                   # empty tables: one level each
+    path.write_text(f"[{tables}]\n[u]\n")
+    assert read_toml(path)["u"] == {}
+    path.write_text(f"[{tables}.t]\n")
+    with pytest.raises(ParameterError, match=rf"nested more than {MAX_CONFIG_DEPTH} deep"):
+        read_toml(path)
     path.write_text("[t]\nx = " + "[" * (MAX_CONFIG_DEPTH - 1) + "]" * (MAX_CONFIG_DEPTH - 1) + "\n")
     with pytest.raises(ParameterError, match=rf"^{path}: tables and arrays nested more than {MAX_CONFIG_DEPTH} deep"):
         read_toml(path)
@@ -588,3 +619,110 @@ def test_shaping_repr_names_the_non_zero_gains_and_equal_gains_hash_alike() -> N
     assert {a.shaping: "file"}[gains] == "file"
     other = Shaping.from_etas(eta2=1e-4)
     assert other != a.shaping and len({a.shaping, b.shaping, gains, other}) == 2
+
+
+def test_a_rules_message_states_the_bounds_it_applies() -> None:
+    """Every kind of range rule ``_rule`` makes (either end open or closed, a symmetric closed range, with
+    and without a unit): its message, read back as ">= a and <= b" (">" / "<" for an open end) or
+    "within +-b", states exactly the bounds that ``passes`` applies at its edges, and the unit in
+    parentheses when one is given. A rule given no ``high_open`` is closed at its high end."""
+    import re
+
+    from asteroid_hover.core.params import _rule
+
+    form = re.compile(r"(?:within \+-(?P<sym>\S+)|(?P<lo>>=?) (?P<a>\S+) and (?P<hi><=?) (?P<b>\S+))"
+                      r"(?: \((?P<why>[^)]+)\))?")
+    for low, high in ((-2.5, 2.5), (0.0, 1e6), (1e-12, 1e3), (-1e15, 0.0)):
+        for low_open in (False, True):
+            for high_open in (False, True):
+                for why in ("", "m/s"):
+                    args = (why,) if why else ()
+                    rule = _rule("s.k", low, high, low_open, *args, **({"high_open": True} if high_open else {}))
+                    assert (rule.field, rule.low, rule.high, rule.low_open, rule.high_open) == \
+                        ("s.k", low, high, low_open, high_open)
+                    said = form.fullmatch(rule.message)
+                    assert said is not None, rule.message
+                    assert (said["why"] or "") == why, rule.message
+                    if said["sym"] is not None:
+                        a, b, closed_low, closed_high = -float(said["sym"]), float(said["sym"]), True, True
+                    else:
+                        a, b = float(said["a"]), float(said["b"])
+                        closed_low, closed_high = said["lo"] == ">=", said["hi"] == "<="
+                    assert (a, b) == (low, high), rule.message
+                    assert rule.passes(low) is closed_low and rule.passes(high) is closed_high, rule.message
+                    assert not rule.passes(np.nextafter(low, -np.inf)) and not rule.passes(np.nextafter(high, np.inf))
+                    # the short form exactly for a closed range symmetric about 0
+                    assert (said["sym"] is not None) is (low == -high and not low_open and not high_open)
+
+
+def test_validated_numbers_are_floats_and_lists_tuples_in_every_section(paper_dict: dict[str, Any]) -> None:
+    """The values a section keeps are the converted ones: TOML integers and numpy integers become floats,
+    lists tuples of floats, numpy booleans bools, whatever produced them (a study's grid gives numpy
+    scalars; a plain JSON writer takes no numpy integer or boolean)."""
+    import json
+
+    data = copy.deepcopy(paper_dict)
+    data["spacecraft"] = {"mass": np.int64(5000), "inertia": [250000, np.int64(125000), 200000]}
+    data["dissipation"] = {**data.get("dissipation", {}), "eta13_base": -1, "eta13_growth": np.int64(2),
+                           "eta13_time": 10000, "epsilon": 0}
+    data["initial"] = {"rate_scale": np.int64(1), "state": [0] * 18}
+    data["gravity"] = {"model": "ellipsoid", "density": np.int64(2000), "shape_unit": 1}
+    data["sun"] = {"orbit": "keplerian", "semi_major_axis_au": np.int64(2), "eccentricity": 0, "pole_latitude_deg": 90}
+    data["srp"] = {"enabled": np.True_, "area_m2": np.int64(50), "reflectivity": 1, "flux_w_m2": 1361}
+    data["tide"] = {"enabled": np.False_}
+    data["shadow"] = {"enabled": np.True_}
+    cfg = config_from_dict(data)
+    numbers = {"spacecraft": ["mass"], "dissipation": ["eta13_base", "eta13_growth", "eta13_time", "epsilon"],
+               "initial": ["rate_scale"], "gravity": ["density", "shape_unit"],
+               "sun": ["semi_major_axis_au", "eccentricity", "pole_latitude_deg"],
+               "srp": ["area_m2", "reflectivity", "flux_w_m2"]}
+    for section, keys in numbers.items():
+        for key in keys:
+            value = getattr(getattr(cfg, section), key)
+            assert type(value) is float and value == float(data[section][key]), (section, key, value)
+    for section, key in (("spacecraft", "inertia"), ("initial", "state")):
+        value = getattr(getattr(cfg, section), key)
+        assert type(value) is tuple and all(type(x) is float for x in value), (section, key)
+    for section in ("srp", "tide", "shadow"):
+        assert type(getattr(cfg, section).enabled) is bool, section
+    json.dumps({s: vars(getattr(cfg, s)) for s in ("spacecraft", "dissipation", "initial", "sun", "srp", "tide")})
+    assert Shaping(np.eye(12, dtype=np.int64)).W.dtype == np.float64
+
+
+def test_the_spacecraft_mass_defaults_to_5000_kg_in_every_form(paper_dict: dict[str, Any]) -> None:
+    """A [spacecraft] table without ``mass`` takes the documented 5000 kg (eq 64), whether its moments are
+    given as inertia, in the sigma form or left at their defaults."""
+    forms = {"inertia": dict(ixx_per_mass=None, sigma_x=None, sigma_y=None, inertia=[2.5e5, 1.25e5, 2e5]),
+             "sigma": {}, "defaults": dict(ixx_per_mass=None, sigma_x=None, sigma_y=None)}
+    for name, changes in forms.items():
+        assert config_from_dict(_modified(paper_dict, "spacecraft", mass=None, **changes)).spacecraft.mass == 5000.0
+
+
+def test_the_triangle_inequality_allows_round_off_and_no_more() -> None:
+    """The triangle inequality of the moments has a round-off margin of 1e-12 of their sum: a flat plate
+    whose Izz exceeds Ixx + Iyy by 1e-14 relative (as eq 65 solved in floating point gives) is accepted at
+    any scale, Izz exactly at the margin too, and the next double beyond it is refused, naming Izz."""
+    for scale in (1e-6, 1.0, 1e5, 1e20):
+        Ixx, Iyy = 1.0 * scale, 2.0 * scale
+        assert Spacecraft(1.0, (Ixx, Iyy, 3.0 * scale * (1 + 1e-14))).inertia[2] > Ixx + Iyy
+        with pytest.raises(ParameterError, match=r"^spacecraft.inertia: violates the triangle inequality \(Izz = "):
+            Spacecraft(1.0, (Ixx, Iyy, 3.0 * scale * (1 + 1e-11)))
+    # (1e5, 2e5, Izz) with Izz equal, in floating point, to Ixx + Iyy + 1e-12 (Ixx + Iyy + Izz)
+    edge = (1e5, 2e5, 300000.0000006)
+    assert edge[2] == (sum(edge) - edge[2]) + 1e-12 * sum(edge)
+    assert Spacecraft(1.0, edge).inertia == edge
+    beyond = (1e5, 2e5, float(np.nextafter(edge[2], np.inf)))
+    assert beyond[2] > (sum(beyond) - beyond[2]) + 1e-12 * sum(beyond)
+    with pytest.raises(ParameterError, match=r"triangle inequality \(Izz = "):
+        Spacecraft(1.0, beyond)
+
+
+def test_distinct_gains_hash_apart() -> None:
+    """Shapings with different W hash differently (bytes' 64-bit hash: a collision has probability ~1e-19),
+    so a set or a dict of gain sets spreads them; W's layout only, not its identity, decides."""
+    W = np.zeros((12, 12))
+    hashes = set()
+    for k in range(12):
+        W[k, k] = 1.0 + k
+        hashes.add(hash(Shaping(W)))
+    assert len(hashes) == 12 and hash(Shaping(W)) == hash(Shaping(W.copy()))

@@ -200,11 +200,12 @@ def _finite(name: str, value: Any, rule: str | None = None) -> float:
     return RULES[key].check(x, name) if key in RULES else x
 
 
-def _positive(name: str, value: Any, rule: str | None = None) -> float:
+def _positive(name: str, value: Any) -> float:
+    """A number > 0, within ``RULES[name]`` when there is one."""
     x = _number(name, value)
     if x <= 0.0:
         raise ParameterError(f"{name}: must be > 0, got {x}")
-    return _finite(name, x, rule)
+    return _finite(name, x)
 
 
 def _vector(name: str, value: Any, n: int = 3, rule: str | None = None) -> tuple[float, ...]:
@@ -321,12 +322,7 @@ class Spacecraft:
             raise ParameterError("spacecraft.sigma_y: must differ from 1 (eq 65 has no solution)")
         iyy = ixx * (1.0 - sx) / (1.0 - sy)
         izz = ixx + sy * iyy
-        if iyy <= 0.0 or izz <= 0.0:
-            raise ParameterError(
-                f"spacecraft.sigma_x, sigma_y: ({sx}, {sy}) give non-physical inertia "
-                f"(Iyy = {iyy:g}, Izz = {izz:g}; both must be > 0)"
-            )
-        try:
+        try:  # the moments' own checks: each > 0, within the rule, the triangle inequality
             return cls(mass=m, inertia=(ixx, iyy, izz))
         except ParameterError as exc:
             raise ParameterError(
@@ -923,8 +919,8 @@ def _shaping_from_dict(data: Mapping[str, Any]) -> Shaping:
     for block in _W_BLOCKS:
         row, col = index[block[2]], index[block[3]]
         # Eq 39 stores the lower blocks W_ab (rows beta, cols alpha) etc.; W_xy is
-        # the block at (y, x) of the 4x4 block matrix.
-        r, c = (row, col) if row == col else (col, row)
+        # the block at (y, x) of the 4x4 block matrix (a diagonal block W_xx at (x, x)).
+        r, c = col, row
         etas = [k for k in _ETA_DIAG.get(block, ()) if f"eta{k}" in data]
         if block in data:
             if etas:
@@ -948,13 +944,13 @@ def _spacecraft_from_dict(data: Mapping[str, Any]) -> Spacecraft:
         both = sorted(sigma_keys & set(data))
         if both:
             raise ParameterError(f"spacecraft.{both[0]}: give either inertia or ixx_per_mass/sigma_x/sigma_y")
-        return Spacecraft(mass=_positive("spacecraft.mass", mass), inertia=data["inertia"])
+        return Spacecraft(mass=mass, inertia=data["inertia"])
     if sigma_keys & set(data):
         missing = sorted(sigma_keys - set(data))
         if missing:
             raise ParameterError(f"spacecraft.{missing[0]}: required with the sigma form (eq 65)")
         return Spacecraft.from_sigma(mass, data["ixx_per_mass"], data["sigma_x"], data["sigma_y"])
-    return Spacecraft(mass=_positive("spacecraft.mass", mass))
+    return Spacecraft(mass=mass)
 
 
 def _gravity_from_dict(data: Mapping[str, Any], source: str) -> Gravity:
