@@ -222,6 +222,20 @@ def test_invalid_inertia(paper_dict: dict[str, Any], inertia: list[float], words
         assert word in str(info.value)
 
 
+@pytest.mark.parametrize("mass, words", [(0.0, "> 0"), (-1.0, "> 0"), (2e12, "<= 1e+12"), ("5t", "number")])
+def test_an_invalid_mass_is_named_in_every_form(paper_dict: dict[str, Any], mass: Any, words: str) -> None:
+    """[spacecraft] mass is checked, and named first, whether the moments are given as inertia, in the
+    sigma form or left at their defaults, and when a Spacecraft is built directly."""
+    forms = {"inertia": dict(ixx_per_mass=None, sigma_x=None, sigma_y=None, inertia=[2.5e5, 1.25e5, 2e5]),
+             "sigma": {}, "defaults": dict(ixx_per_mass=None, sigma_x=None, sigma_y=None)}
+    for name, changes in forms.items():
+        with pytest.raises(ParameterError, match=r"^spacecraft.mass: must be ") as info:
+            config_from_dict(_modified(paper_dict, "spacecraft", mass=mass, **changes))
+        assert words in str(info.value), (name, str(info.value))
+    with pytest.raises(ParameterError, match=r"^spacecraft.mass: must be "):
+        Spacecraft(mass=mass)
+
+
 def test_degenerate_inertia_on_the_triangle_is_accepted() -> None:
     # A flat plate: Izz = Ixx + Iyy exactly is physical (limit of the inequality).
     assert Spacecraft(mass=1.0, inertia=(1.0, 2.0, 3.0)).inertia == (1.0, 2.0, 3.0)
@@ -272,6 +286,22 @@ def test_shaping_matrix_checks() -> None:
     A[11, 0] = np.nan
     with pytest.raises(ParameterError, match=r"^shaping\.W: entries must be finite$"):
         Shaping(A)
+
+
+def test_the_symmetry_of_W_is_judged_to_1e_12_of_its_largest_entry() -> None:
+    """W must be symmetric (eq 39) up to round-off: an asymmetry up to 1e-12 of max(1, max |W|) (absolute,
+    no relative part) is accepted, 1.5 times that refused, for entries below 1 and for entries of 1e3."""
+    for size in (0.5, 1e3):
+        W = np.diag(np.full(12, size))
+        margin = 1e-12 * max(1.0, size)
+        for excess, ok in ((0.5 * margin, True), (1.5 * margin, False)):
+            A = W.copy()
+            A[0, 1], A[1, 0] = size, size + excess
+            if ok:
+                assert Shaping(A).W[1, 0] == size + excess, (size, excess)
+            else:
+                with pytest.raises(ParameterError, match=r"^shaping\.W: must be symmetric"):
+                    Shaping(A)
 
 
 def test_docstrings_name_every_dissipation_law():
