@@ -620,3 +620,30 @@ def test_cholesky_agrees_with_the_eigenvalues_beyond_2x2() -> None:
             assert cholesky_succeeds(A) is bool(lo > 0), (n, lo)
             decided[bool(lo > 0)] += 1
     assert min(decided.values()) > 50, decided
+
+
+#: The certificate's JSON fields per analysis, as docs/parameters.md lists them for ``stability --json``.
+DOCUMENTED_CERTIFICATE_FIELDS = ("energy_casimir", "margin", "margin_bound", "eigenvalue_test", "coefficient_test",
+                                 "coefficients_scaled", "coefficient_margins", "coefficient_bounds", "undecided",
+                                 "certificate_note")
+
+
+def test_the_certificates_json_fields_are_the_documented_ones(results) -> None:
+    """``as_dict(suffix)`` gives exactly the fields docs/parameters.md documents, each once with the suffix
+    (none by default), as JSON: for the paper's uncontrolled case "not certified", for the eq 66 gains
+    "energy-Casimir certified" with the margin above its bound and every coefficient's margin and bound."""
+    import json
+
+    free, shaped = results
+    for result, suffix, status in ((free, "", EC_NOT_CERTIFIED), (shaped, "_controlled", EC_CERTIFIED)):
+        fields = result.as_dict(suffix) if suffix else result.as_dict()
+        assert sorted(fields) == sorted(f"{k}{suffix}" for k in DOCUMENTED_CERTIFICATE_FIELDS)
+        back = json.loads(json.dumps(fields))
+        assert back[f"energy_casimir{suffix}"] == status == result.status
+        assert set(back[f"coefficients_scaled{suffix}"]) == set(COEFFICIENT_NAMES)
+        assert set(back[f"coefficient_margins{suffix}"]) == set(back[f"coefficient_bounds{suffix}"]) == \
+            set(COEFFICIENT_NAMES)
+    certified = shaped.as_dict("_controlled")
+    assert certified["margin_controlled"] > certified["margin_bound_controlled"] > 0.0
+    assert certified["undecided_controlled"] == [] and certified["eigenvalue_test_controlled"] == "certified"
+    assert free.as_dict()["margin"] < -free.as_dict()["margin_bound"]
