@@ -31,7 +31,10 @@ PACKAGE = ROOT / "toolbox" / "src" / "asteroid_hover"
 #: The tests that exercise each module, in-process and fast (a module's own test file first).
 #: ``-k`` deselects the tests that start subprocesses or take long.
 TESTS: dict[str, list[str]] = {
-    "core/params.py": ["tests/test_params.py", "tests/test_faults.py", "-k", "not ctrl_c and not pool_workers and not disk_full and not killed_run"],
+    # the in-process input checks of test_faults too, without the cases that run past the validation (-k filters
+    # every file given, so test_params is named in it)
+    "core/params.py": ["tests/test_params.py", "tests/test_faults.py", "-k", "test_params or bom or utf8 or (hostile "
+                       "and not fmu) or (malformed_config and not demo and not cosim and not inside)"],
     "core/dynamics.py": ["tests/test_dynamics.py", "tests/test_conservation.py", "tests/test_equilibrium.py"],
     # the truth fields' continuation and the inside-body checks too (their CLI runs are in-process)
     "core/equilibrium.py": ["tests/test_equilibrium.py", "tests/test_params.py", "tests/test_truth_fields.py",
