@@ -226,13 +226,15 @@ def test_controller_fmu_takes_bennus_roll_gains():
         controller_values(replace(cfg, shaping=Shaping(W)), "robust")
 
 
-def test_bennu_paper_law_sample_83_diverges_before_its_integration_stops():
+def test_bennu_paper_law_sample_83_leaves_and_is_never_a_numerical_failure():
     """Sample 83 of the paper's law at Bennu (ellipsoid field, SRP, tide; the 2/100 row of docs/studies.md, the
-    truth default auto-radau): the spacecraft leaves Bennu from about 7.5e4 s on (past the synchronous radius,
-    dissipating the relative energy with the force at its limit drives it outwards) and is some 30 km from the
-    commanded point at 4 m/s when Radau's step collapses (the dissipation's gain |eta13(t) (F_C - F_C(z_e))|
-    grows as 1.6^(t/1e4) and with the distance).  Its row says so: "diverged", never a numerical "failed"; the
-    message names the stiff method that stopped, not the explicit one (DOP853 had handed over at ~8.7e4 s)."""
+    truth default auto-radau) leaves Bennu: past the synchronous radius, dissipating the relative energy with the
+    force at its limit drives it outwards, and the dissipation's gain |eta13(t) (F_C - F_C(z_e))| grows as
+    1.6^(t/1e4) and with the distance.  Where it goes is chaotic (the step sequences, and so the run, differ
+    between OpenBLAS kernels and integrator versions: 0.9 km, 1.7 km and 30 km from the commanded point were
+    seen), so only what holds on every path is asserted: it ends beyond the body's circumscribing radius (290 m),
+    and its row is never a numerical "failed": either the integration reached the horizon, or it stopped out
+    there and the row says "diverged", naming the stiff method whose step collapsed, not the explicit one."""
     from asteroid_hover.io import config_path
     from asteroid_hover.studies.design import load_base
     from asteroid_hover.studies.montecarlo import monte_carlo_chunk, resolved
@@ -244,7 +246,7 @@ def test_bennu_paper_law_sample_83_diverges_before_its_integration_stops():
     row = monte_carlo_chunk([params], spec.context(load_base(config_path("bennu"))))[0]
     r = row["result"]
     assert row["status"] == "ok" and not r["success"]
-    assert r["max_position_error_m"] > 1e4                    # it left (Bennu's circumscribing radius: 290 m)
+    assert r["max_position_error_m"] > 290.0                  # it left (Bennu's circumscribing radius)
     assert r["integration"] in ("ok", "diverged"), r["integration_message"]
     if r["integration"] == "diverged":
         assert r["integration_message"].startswith("diverged: ")
