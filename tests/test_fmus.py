@@ -39,7 +39,7 @@ from asteroid_hover.core.dynamics import STATE_NAMES, Model
 from asteroid_hover.core.equilibrium import find_equilibrium
 from asteroid_hover.core.fmu_parameters import SUN_INPUT_NAMES
 from asteroid_hover.fmu.build import fmu_env, variable_table_markdown
-from asteroid_hover.core.params import Config, Dissipation, InitialCondition, Shaping, Spacecraft, load_config
+from asteroid_hover.core.params import Config, Dissipation, Shaping, Spacecraft, load_config
 from asteroid_hover.core.scenarios import initial_state
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,6 @@ differences of the generated right-hand side.
 
 from __future__ import annotations
 
-import ctypes
 from dataclasses import replace
 
 import numpy as np

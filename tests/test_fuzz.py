@@ -32,7 +32,6 @@ import numpy as np
 import pytest
 from fmpy import extract
 
-from asteroid_hover.fmu.native import C_SOURCES
 
 HERE = Path(__file__).resolve().parent
 #: Trials per child process and child processes (trial i is seeded by i alone, so the split does

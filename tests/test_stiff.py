@@ -20,7 +20,6 @@ is called through ctypes (:mod:`stiff_lib`) and through the engine itself (``run
 from __future__ import annotations
 
 import ctypes
-import math
 from dataclasses import replace
 
 import numpy as np
