@@ -98,6 +98,7 @@ def fmu_build(tmp_path_factory) -> FmuBuild:
     shared objects), in a workspace holding a copy of docs/; the other workers wait on the lock
     and read the recorded exit code and output."""
     from asteroid_hover.cli.main import main
+    from asteroid_hover.io import atomic_write_text
 
     ws = run_shared_dir(tmp_path_factory) / "fmus_shared"
     record = ws.with_name(ws.name + ".json")
@@ -116,9 +117,8 @@ def fmu_build(tmp_path_factory) -> FmuBuild:
                         code = exc.code if isinstance(exc.code, int) else 2
             finally:
                 os.chdir(here)
-            tmp = record.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"returncode": code, "stdout": out.getvalue(), "stderr": err.getvalue()}))
-            tmp.replace(record)  # whole or not at all
+            atomic_write_text(record, json.dumps({"returncode": code, "stdout": out.getvalue(),
+                                                  "stderr": err.getvalue()}))  # whole or not at all
         done = json.loads(record.read_text())
     proc = subprocess.CompletedProcess(["asteroid-hover", *BUILD_ARGS], done["returncode"], done["stdout"],
                                        done["stderr"])
