@@ -17,7 +17,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from asteroid_hover.codegen import generate, symbolic
+from asteroid_hover.codegen import generate, layout
 from asteroid_hover.core.components import ControllerComponent, derived_outputs
 from asteroid_hover.core.controllers import LAW_CODES, HoveringController
 from asteroid_hover.core.dynamics import Model, model_constants
@@ -127,11 +127,11 @@ def test_c_model_equals_python(lib, cfg):
                                 ("robust_damping_w", d.robust_damping_w), ("robust_damping_v", d.robust_damping_v),
                                 ("observer_l1", d.observer_l1), ("observer_l2", d.observer_l2),
                                 ("dob_torque", d.dob_torque), ("dob_force", d.dob_force)):
-                at, size = symbolic.CONTROLLER_DATA[name]
+                at, size = layout.CONTROLLER_DATA[name]
                 g[at:at + size] = value
             c.g = arr(g)
             lib.ah_controller_finish(ctypes.byref(c))
-            assert abs(c.g[symbolic.CONTROLLER_DATA["F_e"][0]] - py.energy_at_equilibrium) <= RTOL * 1e3
+            assert abs(c.g[layout.CONTROLLER_DATA["F_e"][0]] - py.energy_at_equilibrium) <= RTOL * 1e3
             for j in range(10):
                 z = z0 + rng.normal(scale=0.01, size=18) * np.abs(z0).clip(1.0)
                 t = 1e3 * j

@@ -37,8 +37,9 @@ from asteroid_hover.cli.main import main
 ROOT = Path(__file__).resolve().parents[1]
 #: What the wheel is built from (pyproject.toml maps fmu_src/ and models/ into the package).
 WHEEL_SOURCES = ("pyproject.toml", "README.md", "toolbox/src", "fmu_src", "models")
-#: The packages of the optional extras (studies, cosim): absent after a plain `pip install`.
-EXTRAS = ("pandas", "pyarrow", "dask", "distributed", "libcosimpy")
+#: The packages of the optional extras (studies, cosim, codegen): absent after a plain `pip install`, so the
+#: FMU build, the analyses and the simulations below run without sympy, as a user's plain install does.
+EXTRAS = ("pandas", "pyarrow", "dask", "distributed", "libcosimpy", "sympy")
 
 pytestmark = [pytest.mark.slow, pytest.mark.packaging]
 

@@ -38,7 +38,8 @@ import sympy as sp
 
 from ..core import controllers, effort, sensing
 from .fields import MODELS, field_model, split_points
-from .symbolic import SYM, SENSOR_DATA, _controller, _model, _vec
+from .layout import SENSOR_DATA
+from .symbolic import SYM, _controller, _model, _vec
 
 __all__ = ["LoopFunction", "loop_outputs", "loop_functions", "sees_controller_field", "split_constant",
            "CONSTANT_ARRAYS", "FORCED_ARRAYS", "FIELD_COMBOS"]

@@ -40,7 +40,8 @@ from ..core.gravity.ellipsoid import ellipsoid_derivatives
 from ..core.gravity.mutual import FieldModel
 from .fmu_structure import GOPS
 from .jacobians import _jacobian, control_jacobian, robust_rates_jacobian
-from .symbolic import CONTROLLER_DATA, MODEL_CONSTANTS, SYM, Function, SymbolicOps, _controller, _vec
+from .layout import CONTROLLER_DATA, MODEL_CONSTANTS
+from .symbolic import SYM, Function, SymbolicOps, _controller, _vec
 
 __all__ = ["COMPONENT_ORDER", "FIELD_NC", "POINT_SIZE", "MODELS", "FieldValue", "TracedField", "field_model", "FieldPoint",
            "split_points", "KernelOps", "kernel_functions", "model_functions", "HARMONICS_MAX_ORDER"]

@@ -30,7 +30,8 @@ import sympy as sp
 
 from ..core import components, controllers
 from .jacobians import DifferentiableOps
-from .symbolic import CONTROLLER_DATA, MODEL_CONSTANTS, Function, _controller, _model, _vec
+from .layout import CONTROLLER_DATA, MODEL_CONSTANTS
+from .symbolic import Function, _controller, _model, _vec
 
 __all__ = ["GuardedSqrt", "GuardedOps", "functions", "structure", "TRACED"]
 

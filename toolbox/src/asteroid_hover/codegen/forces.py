@@ -47,13 +47,14 @@ from ..core.environment.plant import ENVIRONMENT_DATA, ForcedModel, environment_
 from ..core.fmu_parameters import ENVIRONMENT_NAMES, SHADOW_AXES_NAMES
 from .closed_loop import FIELD_COMBOS as LOOP_FIELD_COMBOS, LoopFunction, loop_outputs
 from .fields import MODELS, field_model
-from .symbolic import SYM, Function, MODEL_CONSTANTS, _layout, _model, _vec
+from .layout import MODEL_CONSTANTS, layout
+from .symbolic import SYM, Function, _model, _vec
 
 __all__ = ["ENV_LAYOUT", "N_ENV", "ENV_ARRAY", "ENV_PARAMETERS", "FIELD_COMBOS", "environment_setup", "forced_model", "functions",
            "structure_functions", "loop_functions"]
 
 #: name -> (offset, size) in ``env``.
-ENV_LAYOUT = _layout(ENVIRONMENT_DATA)
+ENV_LAYOUT = layout(ENVIRONMENT_DATA)
 N_ENV = sum(size for _, size in ENVIRONMENT_DATA)
 #: The C array of the environment data.
 ENV_ARRAY = "env"

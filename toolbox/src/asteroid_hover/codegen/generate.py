@@ -21,7 +21,7 @@ from ..core import (components, controllers, dop853_tableau, dynamics, equilibri
                    params, radau_tableau, rosenbrock_tableau, scenarios, sensing)
 from ..core import params as core_params
 from ..core.gravity import field as gravity_field
-from . import C_DIR, closed_loop, fields, fmu_structure, forces, jacobians, symbolic
+from . import C_DIR, closed_loop, fields, fmu_structure, forces, jacobians, layout, symbolic
 
 __all__ = ["SOURCES", "GENERATED", "source_hash", "generate", "generate_loop", "generate_fields", "generate_forces",
            "write", "HEADER", "SOURCE", "STRUCTURE", "LOOP_HEADER", "LOOP_SOURCE", "FIELD_HEADER", "FIELD_SOURCE",
@@ -34,7 +34,7 @@ SOURCES = tuple(_CORE / f"{m}.py" for m in (
     "components", "controllers", "dop853_tableau", "dynamics", "effort", "equilibrium", "fmu_parameters",
     "integrator", "ops", "params", "radau_tableau", "rosenbrock_tableau", "scenarios", "sensing")) + tuple(
     _CORE / "gravity" / f"{m}.py" for m in ("field", "harmonics", "ellipsoid", "mutual")) + tuple(
-    _HERE / f"{m}.py" for m in ("symbolic", "jacobians", "closed_loop", "fields", "fmu_structure", "generate",
+    _HERE / f"{m}.py" for m in ("layout", "symbolic", "jacobians", "closed_loop", "fields", "fmu_structure", "generate",
                                 "forces")) + tuple(
     _CORE / "environment" / f"{m}.py" for m in ("ephemeris", "forces", "plant"))
 HEADER, SOURCE = C_DIR / "ah_equations.h", C_DIR / "ah_equations.c"
@@ -239,17 +239,17 @@ def generate() -> tuple[str, str, str]:
     h.append("static inline double ah_max(double a, double b) { return (a > b || b != b) ? a : b; }")
     h.append("")
     h.append("/* Layouts of the arrays the functions take. */")
-    define("AH_NP", len(symbolic.MODEL_PARAMETERS))
-    for i, name in enumerate(symbolic.MODEL_PARAMETERS):
+    define("AH_NP", len(layout.MODEL_PARAMETERS))
+    for i, name in enumerate(layout.MODEL_PARAMETERS):
         define(f"AH_P_{name}", i)
-    define("AH_NK", len(symbolic.MODEL_CONSTANTS))
-    for i, name in enumerate(symbolic.MODEL_CONSTANTS):
+    define("AH_NK", len(layout.MODEL_CONSTANTS))
+    for i, name in enumerate(layout.MODEL_CONSTANTS):
         define(f"AH_K_{name}", i)
-    define("AH_NG", sum(s for _, s in symbolic.CONTROLLER_DATA.values()))
-    for name, (at, _) in symbolic.CONTROLLER_DATA.items():
+    define("AH_NG", sum(s for _, s in layout.CONTROLLER_DATA.values()))
+    for name, (at, _) in layout.CONTROLLER_DATA.items():
         define(f"AH_G_{name}", at)
-    define("AH_NS", sum(s for _, s in symbolic.SENSOR_DATA.values()))
-    for name, (at, _) in symbolic.SENSOR_DATA.items():
+    define("AH_NS", sum(s for _, s in layout.SENSOR_DATA.values()))
+    for name, (at, _) in layout.SENSOR_DATA.items():
         define(f"AH_S_{name}", at)
     h.append("")
     h.append("/* Data of the Python model (core.params, core.controllers, core.equilibrium, core.components, "
@@ -327,7 +327,7 @@ def generate() -> tuple[str, str, str]:
              ("ah_controller_output_names", components.CONTROLLER_OUTPUT_NAMES),
              ("ah_gain_names", tuple(fmu_parameters.GAIN_PARAMETERS)),
              ("ah_sun_input_names", fmu_parameters.SUN_INPUT_NAMES), ("ah_force_switch_names", params.FORCE_SWITCHES),
-             ("ah_model_parameter_names", symbolic.MODEL_PARAMETERS)]
+             ("ah_model_parameter_names", layout.MODEL_PARAMETERS)]
     for name, values in names:
         arrays.append((f"extern const char *const {name}[{len(values)}];",
                        f"const char *const {name}[{len(values)}] = {{"

@@ -38,7 +38,8 @@ from typing import Any, Sequence
 import sympy as sp
 
 from ..core import controllers, effort
-from .symbolic import MODEL_CONSTANTS, CONTROLLER_DATA, Function, SymbolicOps, _controller, _model, _vec
+from .layout import CONTROLLER_DATA, MODEL_CONSTANTS
+from .symbolic import Function, SymbolicOps, _controller, _model, _vec
 
 __all__ = ["DifferentiableOps", "functions", "control_jacobian", "robust_rates_jacobian", "CONTROL_JACOBIAN_SIZES"]
 

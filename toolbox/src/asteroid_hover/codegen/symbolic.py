@@ -16,8 +16,9 @@ import sympy as sp
 from ..core import components, controllers, dynamics, effort, equilibrium, params, scenarios, sensing
 from ..core.controllers import HoveringController
 from ..core.dynamics import Model
+from .layout import CONTROLLER_DATA, MODEL_CONSTANTS, MODEL_PARAMETERS, SENSOR_DATA
 
-__all__ = ["SymbolicOps", "CarlsonRF", "CarlsonRD", "Function", "MODEL_CONSTANTS", "CONTROLLER_DATA", "SENSOR_DATA", "functions"]
+__all__ = ["SymbolicOps", "CarlsonRF", "CarlsonRD", "Function", "functions"]
 
 
 class CarlsonRF(sp.Function):
@@ -65,37 +66,8 @@ class SymbolicOps:
     def div_or_zero(num: Any, den: Any) -> Any:
         return sp.Piecewise((num / den, den > 0), (0.0, True))
 
-    @staticmethod
-    def where(condition: Any, a: Any, b: Any) -> Any:
-        return sp.Piecewise((a, condition), (b, True))
-
 
 SYM = SymbolicOps()
-
-#: Names of the model constants (the C array ``k``), in the order of dynamics.model_constants.
-MODEL_CONSTANTS = tuple(dynamics.model_constants(*range(9)))
-#: The model parameters dynamics.model_constants takes (the C array ``p`` of ah_model_constants).
-MODEL_PARAMETERS = ("mu", "c20", "c22", "radius", "omega", "mass", "Ixx", "Iyy", "Izz")
-
-
-def _layout(blocks: Sequence[tuple[str, int]]) -> dict[str, tuple[int, int]]:
-    out, at = {}, 0
-    for name, size in blocks:
-        out[name] = (at, size)
-        at += size
-    return out
-
-
-#: The controller's data (the C array ``g``): name -> (offset, size).  ``eta`` holds the
-#: diagonal gains eta_k of params.LOOP_GAIN_INDICES; ``F_e`` is F_C(z_e); ``rest_rates`` are eq 9's
-#: Pi and P rates at z_e with u = 0 (round-off; the robust law's feedforward subtracts them).
-CONTROLLER_DATA = _layout([
-    ("z_e", 18), ("R_e", 1), ("mu", 6), ("eta", len(params.LOOP_GAIN_INDICES)), ("eta13_base", 1),
-    ("eta13_growth", 1), ("eta13_time", 1), ("epsilon", 1), ("damping_w", 3), ("damping_v", 3),
-    ("max_torque", 1), ("max_force", 1), ("F_e", 1),
-    ("robust_damping_w", 3), ("robust_damping_v", 3), ("observer_l1", 1), ("observer_l2", 1), ("dob_torque", 1),
-    ("dob_force", 1), ("rest_rates", 6),
-])
 
 
 @dataclass(frozen=True)
@@ -235,10 +207,6 @@ def _robust_functions(model: Model, K: str, G: str, z: list, t: Any) -> list[Fun
                  "u = ah_control_robust(t, z, x).", (K, G, "double t", "const double z[18]", X),
                  ctrl.state_derivative_components(z, x, u)),
     ]
-
-
-#: The layout of the sensor data (the C array ``s`` of ah_sensed_state): name -> (offset, size).
-SENSOR_DATA = _layout(sensing.SENSOR_DATA)
 
 
 def _loop_functions(u: list) -> list[Function]:

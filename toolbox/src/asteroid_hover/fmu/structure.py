@@ -41,7 +41,7 @@ from functools import lru_cache
 from typing import Iterable
 
 from ..codegen import C_DIR
-from ..codegen.symbolic import CONTROLLER_DATA, MODEL_PARAMETERS
+from ..codegen.layout import CONTROLLER_DATA, MODEL_PARAMETERS
 from ..core.components import CONTROLLER_OUTPUT_NAMES, DERIVED_NAMES, INPUT_NAMES
 from ..core.controllers import LAW_CODES
 from ..core.dynamics import STATE_NAMES

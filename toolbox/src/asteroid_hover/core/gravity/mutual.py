@@ -20,7 +20,6 @@ analytically); its Hessian needs the fourth, which enter only through the inerti
 from __future__ import annotations
 
 from dataclasses import dataclass, field as dc_field
-from typing import Any
 
 import numpy as np
 
