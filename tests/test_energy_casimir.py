@@ -647,3 +647,153 @@ def test_the_certificates_json_fields_are_the_documented_ones(results) -> None:
     assert certified["margin_controlled"] > certified["margin_bound_controlled"] > 0.0
     assert certified["undecided_controlled"] == [] and certified["eigenvalue_test_controlled"] == "certified"
     assert free.as_dict()["margin"] < -free.as_dict()["margin_bound"]
+
+
+# ------------------------------------------------------------------ the round-off bounds against exact values
+def _setup(preset: str, axis: str):
+    from asteroid_hover.core.equilibrium import find_equilibrium
+    from asteroid_hover.core.params import EquilibriumChoice
+    from asteroid_hover.io import config_path
+
+    cfg = replace(load_config(config_path(preset)), equilibrium=EquilibriumChoice(axis=axis))
+    model = Model(cfg.asteroid, cfg.spacecraft)
+    return cfg, model, find_equilibrium(cfg, model)
+
+
+def _exact_radius(model: Model, axis: str, guess: float) -> mpmath.mpf:
+    """The root of eq 16 to 40 digits: the balance's own arithmetic run in mpmath."""
+    from asteroid_hover.core.equilibrium import AXIS_DIRECTIONS, radial_balance_components
+
+    n = AXIS_DIRECTIONS[axis].tolist()
+    with mpmath.workdps(40):
+        return mpmath.findroot(lambda r: radial_balance_components(model, n, r), mpmath.mpf(guess))
+
+
+def _equilibrium_at(model: Model, eq, R: float):
+    """The relative equilibrium of eqs 14-15 built at the radius R instead of R_e (z_e, multipliers)."""
+    from asteroid_hover.core.equilibrium import AXIS_DIRECTIONS, equilibrium_components, multipliers
+
+    z = np.array(equilibrium_components(model, AXIS_DIRECTIONS[eq.axis].tolist(), R), dtype=float)
+    mu, residual = multipliers(model, z)
+    return replace(eq, R_e=R, z_e=z, multipliers=mu, gradient_residual=residual)
+
+
+@pytest.mark.parametrize("preset, axis", [("paper", "u"), ("itokawa", "v"), ("kleopatra", "u"), ("kleopatra", "v")])
+def test_the_radius_accuracy_bounds_the_error_of_r_e(preset, axis) -> None:
+    """R_e's relative accuracy against the root of eq 16 to 40 digits (mpmath): at the computed root it
+    covers the error (there of a few u); at a radius off by d >> u it is the error itself to first
+    order (the residual over the slope), within its own round-off allowance and O(d^2)."""
+    from asteroid_hover.analysis.energy_casimir import _radius_accuracy
+
+    _, model, eq = _setup(preset, axis)
+    exact = _exact_radius(model, axis, eq.R_e)
+    u = np.finfo(float).eps / 2
+    error = float(abs(mpmath.mpf(eq.R_e) - exact) / exact)
+    accuracy = _radius_accuracy(model, eq)
+    assert error <= accuracy <= 64 * u, (error, accuracy)
+    for d in (1e-12, -1e-10, 1e-8):
+        R = eq.R_e * (1.0 + d)
+        error = float(abs(mpmath.mpf(R) - exact) / exact)
+        assert _radius_accuracy(model, replace(eq, R_e=R)) == pytest.approx(error, rel=1e-6, abs=64 * u), d
+
+
+@pytest.mark.parametrize("controlled", [False, True])
+def test_an_error_in_r_e_moves_each_margin_within_its_bound(cfg, model, eq, controlled) -> None:
+    """The same equilibrium built at R_e (1 + d), d = 1e-9 (an inaccurate root; far above round-off, far
+    below any decision): its eigenvalue margin and every coefficient's margin agree with the accurate
+    analysis's within the two bounds added, since each bound covers its result's error (R_e's included)."""
+    shaping = Shaping.from_etas(**GAIN_SETS[1]) if controlled else None
+    ref = analyse(model, eq, shaping)
+    off = analyse(model, _equilibrium_at(model, eq, eq.R_e * (1.0 + 1e-9)), shaping)
+    assert off.status == ref.status
+    assert abs(off.margin - ref.margin) <= off.margin_bound + ref.margin_bound
+    for name in COEFFICIENT_NAMES:
+        moved = abs(off.coefficient_margins[name] - ref.coefficient_margins[name])
+        assert 0.0 <= moved <= off.coefficient_bounds[name] + ref.coefficient_bounds[name], name
+
+
+def test_each_entry_moves_with_r_e_within_its_accuracy(cfg, model, eq) -> None:
+    """The claim of ``entry_accuracy``: an entry of the tangent Hessian is known to its accuracy times the
+    magnitudes it sums (|Hess H| + sum |mu_i| |Hess C_i| + |W|, through |E|).  Built at R_e (1 + d) with
+    d = 1e-9 (far above round-off), each entry of eq 43's tangent Hessian at the paper's equilibrium
+    differs from the accurate one by at most that, the largest by 4 d of its magnitudes (the accuracy
+    allows 8 d).  (Not on every axis: on Kleopatra's v axis the R_y R_y entry, itself a near-cancellation
+    inside Hess H, moves by 95 d of its magnitude; docs/mutation.md, round thirteen.)"""
+    from asteroid_hover.analysis.energy_casimir import _magnitudes, entry_accuracy, tangent_basis
+
+    off = _equilibrium_at(model, eq, eq.R_e * (1.0 + 1e-9))
+    E, E_off = tangent_basis(eq.z_e), tangent_basis(off.z_e)
+    moved = np.abs(E_off.T @ hessian_F(model, off, cfg.shaping) @ E_off - E.T @ hessian_F(model, eq, cfg.shaping) @ E)
+    allowed = entry_accuracy(model, off) * (np.abs(E_off).T @ _magnitudes(model, off, cfg.shaping) @ np.abs(E_off))
+    assert np.all(moved <= allowed)
+    assert np.max(moved / np.where(allowed > 0, allowed, np.inf)) > 0.1
+
+
+@pytest.mark.parametrize("casimir", [3, 4, 5])
+@pytest.mark.parametrize("kappa", [1e4, 1e8, 1e12])
+def test_a_gain_along_a_casimir_gradient_changes_nothing_but_the_bounds(cfg, model, eq, casimir, kappa) -> None:
+    """W + kappa g g', g the gradient of a Casimir (alpha.beta, alpha.gamma, beta.gamma) at z_e: the
+    added potential kappa (C - C_e)^2 / 2 has the Hessian kappa g g', zero on the tangent space of the
+    invariant manifold (eq 18: g'v = 0), so the projected Hessian, and every margin, is that of W alone.  Only the rounding of the cancellation
+    grows (as kappa u, through |W| in the entries' magnitudes): each margin stays within its bound,
+    and the verdict is the same or, once the rounding reaches the margin, undecided, never the other."""
+    from asteroid_hover.core.dynamics import casimir_gradients
+
+    g = casimir_gradients(eq.z_e)[3:15, casimir]
+    ref = analyse(model, eq, cfg.shaping)
+    res = analyse(model, eq, Shaping(np.array(cfg.shaping.W) + kappa * np.outer(g, g)))
+    assert res.status in (ref.status, EC_UNDECIDED)
+    assert abs(res.margin - ref.margin) <= res.margin_bound + ref.margin_bound
+    for name in COEFFICIENT_NAMES:
+        moved = abs(res.coefficient_margins[name] - ref.coefficient_margins[name])
+        assert moved <= res.coefficient_bounds[name] + ref.coefficient_bounds[name], name
+
+
+def _coupled_rx_ry(cfg: Config, model: Model, eq, offset: float, coupling: float) -> Shaping:
+    """The A0-boundary gains at ``offset`` (:func:`_boundary_shaping`), R_y's stiffness raised by 1e4 in the
+    units m omega^2, and an R_x-R_y gain of ``coupling`` times sqrt(|M_xx M_yy|) of the scaled tangent
+    Hessian (the pair's scale, about 460 here, so that 1e-12 of it is not 1e-12 over it)."""
+    from asteroid_hover.analysis.energy_casimir import TANGENT_NAMES, tangent_basis, units
+
+    W = np.array(_boundary_shaping(cfg, model, eq, offset).W)
+    u, energy = units(model, eq)
+    W[10, 10] += 1e4 * energy / eq.R_e**2
+    E = tangent_basis(eq.z_e)
+    Mn = (E.T @ hessian_F(model, eq, Shaping(W)) @ E) * u[:, None] * u[None, :] / energy
+    i, j = TANGENT_NAMES.index("R_x"), TANGENT_NAMES.index("R_y")
+    assert np.sqrt(abs(Mn[i, i] * Mn[j, j])) > 100.0
+    W[9, 10] = W[10, 9] = coupling * np.sqrt(abs(Mn[i, i] * Mn[j, j])) * energy / eq.R_e**2
+    return Shaping(W)
+
+
+@pytest.mark.parametrize("coupling, factored", [(0.9e-12, True), (1.1e-12, False)])
+def test_the_factorisation_neglects_couplings_below_1e_12_of_their_pairs_scale(cfg, model, eq, coupling,
+                                                                               factored) -> None:
+    """The decoupling rule (DECOUPLING_RTOL): an off-block entry below 1e-12 of sqrt(|M_ii M_jj|) of the
+    scaled tangent Hessian (far above its round-off) is neglected by the factorisation, one above is not."""
+    res = analyse(model, eq, _coupled_rx_ry(cfg, model, eq, 1e-13, coupling))
+    assert (res.coefficients is not None) == factored
+    assert res.coefficient_test == ("undecided" if factored else "not applicable")
+
+
+def test_a_neglected_coupling_leaves_the_coefficients_undecided_and_the_eigenvalues_decide(cfg, model, eq) -> None:
+    """A0 1e-12 of its scale inside eq 61's region, and an R_x-R_y coupling (block A to block B) of 0.9e-12
+    of its pair's scale, neglected by the factorisation: the factored A0 is then known only to within the
+    coupling (its bound 4.5e-11), so the coefficient test is undecided and calls nothing violated, while the
+    whole matrix, positive definite (its least eigenvalue, mpmath, 1e-12: 12 times its bound), is certified
+    by the eigenvalue test; the combined verdict is that test's, and the note says so."""
+    from asteroid_hover.analysis.definiteness import equilibrate
+    from asteroid_hover.analysis.energy_casimir import tangent_basis, units
+
+    shaping = _coupled_rx_ry(cfg, model, eq, 1e-13, 0.9e-12)
+    res = analyse(model, eq, shaping)
+    E, (u, energy) = tangent_basis(eq.z_e), units(model, eq)
+    M = E.T @ hessian_F(model, eq, shaping) @ E
+    scaled, _ = equilibrate(M * u[:, None] * u[None, :] / energy, np.zeros((12, 12)))
+    with mpmath.workdps(40):
+        least = float(min(mpmath.eigsy(mpmath.matrix(scaled.tolist()), eigvals_only=True)))
+    assert least > 10 * res.margin_bound and res.margin == pytest.approx(least, rel=1e-9)
+    assert res.coefficients is not None and res.violated == [] and res.undecided == ["A0"]
+    assert (res.eigenvalue_test, res.coefficient_test, res.status) == ("certified", "undecided", EC_CERTIFIED)
+    assert res.note == ("the eigenvalue test decides (certified); "
+                        "the coefficient test is within numerical precision")
