@@ -651,6 +651,7 @@ def test_the_certificates_json_fields_are_the_documented_ones(results) -> None:
 
 # ------------------------------------------------------------------ the round-off bounds against exact values
 def _setup(preset: str, axis: str):
+    """A preset's config with the equilibrium on ``axis``, its model and that equilibrium."""
     from asteroid_hover.core.equilibrium import find_equilibrium
     from asteroid_hover.core.params import EquilibriumChoice
     from asteroid_hover.io import config_path
