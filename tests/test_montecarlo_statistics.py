@@ -128,6 +128,7 @@ def test_summarise_counts_and_distributions_per_law():
     out = summarise(_table(), SimpleNamespace(laws=("A", "B"), truth=True))
     a, b = out["A"], out["B"]
     assert (a["cases"], a["errors"], a["integration_failures"], a["stiff_fallbacks"], a["successes"]) == (6, 1, 1, 2, 3)
+    assert a["diverged"] == 0  # of the five that ran, one failed and none diverged
     assert a["success_rate"] == 0.5 and a["wilson95"] == list(wilson_interval(3, 6))
     assert a["convergence_time_s"] == summary_stats([100.0, 300.0, 200.0])  # the successes' only
     assert a["delta_v_m_s"] == summary_stats([1.0, 2.0, 8.0, 3.0, 5.0])  # every case that ran
@@ -138,6 +139,7 @@ def test_summarise_counts_and_distributions_per_law():
         assert a["station_keeping"][key] == summary_stats(np.array([1.0, 2.0, 3.0, 4.0, 5.0]) * (j + 1))
     # nothing ran: counts only, and the rate and interval of 0 of 2
     assert (b["cases"], b["errors"], b["integration_failures"], b["stiff_fallbacks"], b["successes"]) == (2, 2, 0, 0, 0)
+    assert b["diverged"] == 0
     assert b["success_rate"] == 0.0 and b["wilson95"] == list(wilson_interval(0, 2))
     for key in ("convergence_time_s", "delta_v_m_s", "delta_v_m_s_successes", "peak_force_N", "peak_torque_Nm",
                 "final_position_error_m", "final_attitude_error_deg"):
