@@ -382,3 +382,18 @@ def test_the_monte_carlo_refuses_a_truth_field_naming_it():
     with pytest.raises(ParameterError, match=r"^gravity.model: the Monte Carlo disperses the degree-2 field "
                                              r"\(eq 7\) only, got ellipsoid"):
         dispersed(truth, None, np.zeros(18), draw_sample(Dispersion(), 1, 0))
+
+
+def test_a_truth_field_keeps_its_own_c20_and_c22(paper_setup):
+    """C20 and C22 are dispersed for a degree-2 truth only: an ellipsoid truth's field is its shape (its
+    semi-axes fixed), so its plant keeps the nominal harmonics while GM and the spin are dispersed."""
+    from asteroid_hover.core.environment.build import parse_truth, truth_config
+
+    cfg, setup = paper_setup
+    truth = truth_config(cfg, parse_truth("ellipsoid"), "degree2")
+    assert truth.gravity.truth
+    p = dict.fromkeys(_DRAW_KEYS, 0.0) | {"c20_err": 0.125, "c22_err": 0.125, "mu_err": 0.125, "omega_err": 0.125}
+    plant, _ = truth_dispersed(truth, setup.model, setup.z_e, p)
+    a = plant.asteroid
+    assert (a.c20, a.c22) == (cfg.asteroid.c20, cfg.asteroid.c22)
+    assert (a.mu, a.omega) == (cfg.asteroid.mu * 1.125, cfg.asteroid.omega * 1.125)
