@@ -253,15 +253,6 @@ def entry_accuracy(model: Model, eq: Equilibrium) -> float:
     return ENTRY_ROUNDOFF * UNIT_ROUNDOFF + 8.0 * _radius_accuracy(model, eq)
 
 
-def _magnitudes(model: Model, eq: Equilibrium, shaping: Shaping | None) -> np.ndarray:
-    """|Hess H| + sum_i |mu_i| |Hess C_i| + |W|: what each entry of eq 20 / 43 is the sum of."""
-    HA = np.abs(model.hamiltonian_hessian(eq.z_e)) + np.einsum("i,ijk->jk", np.abs(eq.multipliers),
-                                                                casimir_hessians())
-    if shaping is not None:
-        HA[3:15, 3:15] += np.abs(shaping.W)
-    return HA
-
-
 def block_eigenvalues(B: np.ndarray, dps: int = 40) -> np.ndarray:
     """Eigenvalues of a small symmetric block, ascending, from its double entries in mpmath
     (``dps`` digits): each to its own size, not to the block's norm."""
@@ -289,6 +280,98 @@ def _combine(eig: str, coef: str) -> tuple[str, str]:
         return words[decided], f"the {which} test decides ({decided}); the {other} test is within numerical precision"
     return EC_UNDECIDED, (f"the tests disagree: eigenvalue test {eig}, coefficient test {coef} "
                           "(eqs 25 and 27 are equivalent: one of them is wrong here)")
+
+
+@dataclass(frozen=True)
+class TangentForm:
+    """The shaping-independent part of the analysis of z_e: eq 20's Hessian, its terms' magnitudes,
+    the tangent basis, the units and the factors' supports.
+
+    Built once (:meth:`at`), it gives the tangent Hessian of eq 25 / 44 for any shaping
+    (:meth:`scaled`) and the sign conditions of eq 27 / 61 factor by factor
+    (:meth:`coefficient_signs`): :func:`analyse` runs on it, and so do the gain bisections of
+    :mod:`.gains`, which then repeat neither the shaping-independent work nor the eigenvalue test.
+
+    Attributes
+    ----------
+    model, eq
+        The system and its relative equilibrium.
+    hessian : ndarray (18, 18)
+        Hess F at z_e (eq 20), SI units.
+    magnitudes : ndarray (18, 18)
+        |Hess H| + sum_i |mu_i| |Hess C_i|: what each entry of eq 20 is the sum of.
+    basis : ndarray (18, 12)
+        :func:`tangent_basis`.
+    units : ndarray (12,)
+        and ``energy``: :func:`units`.
+    accuracy : float
+        :func:`entry_accuracy`.
+    blocks : dict
+        Factor ("I", "A" ... "D") -> its tangent coordinates' indices (:func:`factor_supports`).
+    """
+
+    model: Model
+    eq: Equilibrium
+    hessian: np.ndarray
+    magnitudes: np.ndarray
+    basis: np.ndarray
+    units: np.ndarray
+    energy: float
+    accuracy: float
+    blocks: dict[str, list[int]]
+
+    @classmethod
+    def at(cls, model: Model, eq: Equilibrium) -> "TangentForm":
+        """The form of ``model`` at ``eq``."""
+        magnitudes = np.abs(model.hamiltonian_hessian(eq.z_e)) + np.einsum("i,ijk->jk", np.abs(eq.multipliers),
+                                                                           casimir_hessians())
+        u, energy = units(model, eq)
+        index = {n: i for i, n in enumerate(TANGENT_NAMES)}
+        blocks = {k: [index[n] for n in v] for k, v in factor_supports(eq.axis).items()}
+        return cls(model, eq, hessian_F(model, eq), magnitudes, tangent_basis(eq.z_e), u, energy,
+                   entry_accuracy(model, eq), blocks)
+
+    def scaled(self, shaping: Shaping | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Hess F_C (eq 43; eq 20 without shaping), the tangent Hessian M (SI), M in the units of
+        :func:`units` and the bounds of its entries' errors."""
+        HF, HA = self.hessian.copy(), self.magnitudes.copy()
+        if shaping is not None:
+            HF[3:15, 3:15] += shaping.W
+            HA[3:15, 3:15] += np.abs(shaping.W)
+        E, u = self.basis, self.units
+        M = E.T @ HF @ E
+        M = 0.5 * (M + M.T)
+        Mn = M * u[:, None] * u[None, :] / self.energy
+        Tn = np.abs(E).T @ HA @ np.abs(E) * u[:, None] * u[None, :] / self.energy
+        return HF, M, Mn, self.accuracy * Tn
+
+    def decoupling(self, Mn: np.ndarray, delta: np.ndarray) -> tuple[bool, np.ndarray]:
+        """Whether the factors decouple (eq 26 / 49), and per coordinate the off-block entries neglected.
+
+        Decoupled: each off-block entry within its round-off, or below :data:`DECOUPLING_RTOL` of its
+        pair's scale (a coupling the factorisation may neglect: :meth:`coefficient_signs` adds it to the
+        blocks' entry errors, so the sign conditions' bounds cover it).
+        """
+        mask = np.zeros((12, 12), dtype=bool)
+        for idx in self.blocks.values():
+            mask[np.ix_(idx, idx)] = True
+        pair = np.sqrt(np.outer(np.abs(np.diag(Mn)), np.abs(np.diag(Mn))))
+        decoupled = bool(np.all(np.abs(Mn[~mask]) <= np.maximum(delta, DECOUPLING_RTOL * pair)[~mask]))
+        return decoupled, np.sum(np.where(mask, 0.0, np.abs(Mn)), axis=1)
+
+    def coefficient_signs(self, Mn: np.ndarray, delta: np.ndarray, neglected: np.ndarray,
+                          factor: str) -> dict[str, tuple[float, float, float]]:
+        """The coefficients of one factor of eq 26 / 49 ("A" ... "D"), exact from the entries of the
+        scaled tangent Hessian (:func:`.definiteness.polynomial_coefficients`): name -> (value in the
+        units of :func:`units` and the paper's normalisation, required sign times value over its scale,
+        the round-off bound of that ratio)."""
+        idx = self.blocks[factor]
+        sub = np.ix_(idx, idx)
+        exact = polynomial_coefficients(Mn[sub], delta[sub] + np.diag(neglected[idx]))
+        lead = _leads_scaled(self.model, self.eq)[factor]
+        names = [n for n in COEFFICIENT_NAMES if n[0] == factor]
+        return {n: (lead * c, REQUIRED_SIGNS[n] * c / sc if sc > 0 else 0.0, b / sc if sc > 0 else float("inf"))
+                for n, c, sc, b in zip(names, exact.values, exact.scales, exact.bounds)}
 
 
 def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> StabilityResult:
@@ -323,33 +406,16 @@ def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> St
     >>> res.stable, res.violated, res.status
     (False, ['A1', 'A0', 'B0', 'C0'], 'not certified')
     """
-    HF = hessian_F(model, eq, shaping)
+    form = TangentForm.at(model, eq)
+    HF, M, Mn, delta = form.scaled(shaping)
     Pz = projection(eq.z_e)
     projected = np.linalg.eigvalsh(Pz @ HF @ Pz)
-    E = tangent_basis(eq.z_e)
-    M = E.T @ HF @ E
-    M = 0.5 * (M + M.T)
     tangent = np.linalg.eigvalsh(M)
-
-    # Non-dimensional form and the entries' error bounds (same congruence).
-    u, energy = units(model, eq)
-    Mn = M * u[:, None] * u[None, :] / energy
-    rel = entry_accuracy(model, eq)
-    Tn = np.abs(E).T @ _magnitudes(model, eq, shaping) @ np.abs(E) * u[:, None] * u[None, :] / energy
-    delta = rel * Tn
+    # Both tests in non-dimensional form (the units' congruence) against the entries' error bounds;
+    # the eigenvalue test sees the whole matrix.
     definite = decide_definite(*equilibrate(Mn, delta))
-
-    index = {n: i for i, n in enumerate(TANGENT_NAMES)}
-    blocks = {k: [index[n] for n in v] for k, v in factor_supports(eq.axis).items()}
-    mask = np.zeros((12, 12), dtype=bool)
-    for idx in blocks.values():
-        mask[np.ix_(idx, idx)] = True
-    # Decoupled: each off-block entry within its round-off, or below 1e-12 of its pair's scale (a
-    # coupling the factorisation may neglect: it is added to the blocks' entry errors below, so the
-    # sign conditions' bounds cover it; the eigenvalue test sees the whole matrix).
-    pair = np.sqrt(np.outer(np.abs(np.diag(Mn)), np.abs(np.diag(Mn))))
-    decoupled = bool(np.all(np.abs(Mn[~mask]) <= np.maximum(delta, DECOUPLING_RTOL * pair)[~mask]))
-    neglected = np.sum(np.where(mask, 0.0, np.abs(Mn)), axis=1)
+    blocks = form.blocks
+    decoupled, neglected = form.decoupling(Mn, delta)
 
     # Decoupled, the SI eigenvalues are the blocks' (eq 26), exact from the stored entries: a
     # block may hold 1e-13 next to 5e6, which eigvalsh resolves only to ~1e-9.
@@ -361,18 +427,14 @@ def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> St
     undecided: list[str] = []
     coef_test = "not applicable"
     if decoupled:
-        leads, leads_nd = _leads(model, eq), _leads_scaled(model, eq)
+        leads = _leads(model, eq)
         coefficients, scaled, margins, bounds = {}, {}, {}, {}
         for k in "ABCD":
-            sub = np.ix_(blocks[k], blocks[k])
-            poly = leads[k] * characteristic_polynomial(M[sub])
+            poly = leads[k] * characteristic_polynomial(M[np.ix_(blocks[k], blocks[k])])
             names = [n for n in COEFFICIENT_NAMES if n[0] == k]
             coefficients.update(zip(names, (float(c) for c in poly[1:])))
-            exact = polynomial_coefficients(Mn[sub], delta[sub] + np.diag(neglected[blocks[k]]))
-            for n, c, sc, b in zip(names, exact.values, exact.scales, exact.bounds):
-                scaled[n] = leads_nd[k] * c
-                margins[n] = REQUIRED_SIGNS[n] * c / sc if sc > 0 else 0.0
-                bounds[n] = b / sc if sc > 0 else float("inf")
+            for n, (value, margin, bound) in form.coefficient_signs(Mn, delta, neglected, k).items():
+                scaled[n], margins[n], bounds[n] = value, margin, bound
         # The factor (Izz s - 1) has the root 1/Izz > 0 always; eq 27 covers the rest.
         violated = [n for n in COEFFICIENT_NAMES if margins[n] < -bounds[n]]
         undecided = [n for n in COEFFICIENT_NAMES if abs(margins[n]) <= bounds[n]]

@@ -55,7 +55,7 @@ from ..core.dynamics import Model, hat
 from ..core.equilibrium import Equilibrium
 from ..core.params import GAIN_INDICES, PAPER_GAINS, Config, Dissipation, Shaping
 from ..core.setup import Setup
-from .energy_casimir import REQUIRED_SIGNS, analyse, hessian_F
+from .energy_casimir import TangentForm, hessian_F
 from .linear import controller_jacobian
 from .reduced import REDUCED_SCALE
 from .spectra import classify_spectrum, scaled_eigenvalues, spectrum_bounds
@@ -112,13 +112,23 @@ def _etas(shaping: Shaping) -> dict[int, float]:
     return {k: shaping.eta(k) for k in GAIN_INDICES}
 
 
-def _conditions_hold(model: Model, eq: Equilibrium, etas: dict[int, float], factors: str) -> bool:
-    res = analyse(model, eq, Shaping.from_etas(**{f"eta{k}": v for k, v in etas.items()}))
-    if res.coefficients is None:  # pragma: no cover - diagonal gains never couple the factors
+def _scaled(form: TangentForm, shaping: Shaping | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scaled tangent Hessian with ``shaping``, its entries' error bounds and the off-block entries
+    neglected (:meth:`.TangentForm.scaled`, :meth:`.TangentForm.decoupling`)."""
+    _, _, Mn, delta = form.scaled(shaping)
+    decoupled, neglected = form.decoupling(Mn, delta)
+    if not decoupled:  # pragma: no cover - diagonal gains never couple the factors
         raise RuntimeError("gains couple the factors of eq 49; the sign conditions do not apply")
-    names = [n for n in REQUIRED_SIGNS if n[0] in factors]
+    return Mn, delta, neglected
+
+
+def _conditions_hold(form: TangentForm, etas: dict[int, float], factors: str) -> bool:
+    """Whether eq 61's sign conditions in ``factors`` hold with the diagonal gains ``etas``: the
+    coefficient margins of :func:`.energy_casimir.analyse`, factor by factor, up to the first that fails."""
+    scaled = _scaled(form, Shaping.from_etas(**{f"eta{k}": v for k, v in etas.items()}))
     # The signs in non-dimensional units (exact from the matrix entries): the same threshold in any units.
-    return all(res.coefficient_margins[n] > 0 for n in names)
+    return all(all(margin > 0 for _, margin, _ in form.coefficient_signs(*scaled, f).values())
+               for f in "ABCD" if f in factors)
 
 
 def threshold(ok: Callable[[float], bool], ref: float, rtol: float = 1e-6, span: float = 1e12) -> float:
@@ -146,21 +156,25 @@ def threshold(ok: Callable[[float], bool], ref: float, rtol: float = 1e-6, span:
     return float(hi)
 
 
-def factors_of(model: Model, eq: Equilibrium, k: int, ref: float) -> str:
+def factors_of(form: TangentForm, k: int, ref: float) -> str:
     """The factors of eq 49 (letters of "ABCD") whose sign conditions eta_k enters: those whose
-    margins move, beyond their round-off bounds, when eta_k goes from 0 to ``ref``."""
-    r0 = analyse(model, eq)
-    r1 = analyse(model, eq, Shaping.from_etas(**{f"eta{k}": ref}))
-    m0, m1 = r0.coefficient_margins, r1.coefficient_margins
-    changed = {n[0] for n in m0 if abs(m1[n] - m0[n]) > r0.coefficient_bounds[n] + r1.coefficient_bounds[n]}
+    margins move, beyond their round-off bounds, when eta_k goes from 0 to ``ref`` (``form``: the
+    :class:`~.energy_casimir.TangentForm` at the equilibrium)."""
+    def signs(shaping: Shaping | None) -> dict[str, tuple[float, float, float]]:
+        scaled = _scaled(form, shaping)
+        return {n: v for f in "ABCD" for n, v in form.coefficient_signs(*scaled, f).items()}
+
+    s0, s1 = signs(None), signs(Shaping.from_etas(**{f"eta{k}": ref}))
+    changed = {n[0] for n in s0 if abs(s1[n][1] - s0[n][1]) > s0[n][2] + s1[n][2]}
     return "".join(sorted(changed))
 
 
 def factor_conditions(model: Model, eq: Equilibrium, k: int, ref: float) -> Callable[[dict[int, float]], bool]:
     """The sign conditions of eq 61 in the factors eta_k enters (:func:`factors_of`), as a predicate on
     a set of gains ``{index: value}`` (the gains not named are zero)."""
-    factors = factors_of(model, eq, k, ref)
-    return lambda etas: _conditions_hold(model, eq, etas, factors)
+    form = TangentForm.at(model, eq)
+    factors = factors_of(form, k, ref)
+    return lambda etas: _conditions_hold(form, etas, factors)
 
 
 def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
@@ -182,18 +196,18 @@ def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
     'A'
     """
     setup = Setup.of(setup)
-    model, eq = setup.model, setup.equilibrium
+    form = TangentForm.at(setup.model, setup.equilibrium)
     base = _etas(setup.config.shaping)
     out = []
     for k in GAIN_INDICES:
         ref = base[k] if base[k] != 0.0 else PAPER_GAINS[k]
-        factors = factors_of(model, eq, k, ref)
-        alone = threshold(lambda x: _conditions_hold(model, eq, {k: x}, factors), abs(ref), rtol)
+        factors = factors_of(form, k, ref)
+        alone = threshold(lambda x: _conditions_hold(form, {k: x}, factors), abs(ref), rtol)
         others = dict(base)
 
         def all_hold(x: float) -> bool:
             others[k] = x
-            return _conditions_hold(model, eq, others, "ABCD")
+            return _conditions_hold(form, others, "ABCD")
 
         boundary = threshold(all_hold, abs(ref), rtol)
         out.append(GainThreshold(f"eta{k}", ref, factors, alone, boundary))
@@ -203,9 +217,9 @@ def min_gains(setup: Setup | Config, rtol: float = 1e-6) -> list[GainThreshold]:
 def common_scale(setup: Setup | Config, rtol: float = 1e-6) -> float:
     """Smallest s > 0 such that s times the config's six gains is energy-Casimir stable (nan if none)."""
     setup = Setup.of(setup)
-    model, eq = setup.model, setup.equilibrium
+    form = TangentForm.at(setup.model, setup.equilibrium)
     base = {k: (v if v != 0.0 else PAPER_GAINS[k]) for k, v in _etas(setup.config.shaping).items()}
-    s = threshold(lambda x: _conditions_hold(model, eq, {k: x * v for k, v in base.items()}, "ABCD"),
+    s = threshold(lambda x: _conditions_hold(form, {k: x * v for k, v in base.items()}, "ABCD"),
                    1.0, rtol)
     return float(max(s, 0.0)) if np.isfinite(s) else s
 
@@ -244,12 +258,24 @@ def _damping_blocks(model: Model, z_e: np.ndarray, V: np.ndarray) -> tuple[np.nd
     return dw @ V, dv @ V
 
 
+def _damping_terms(analysis: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What the damping law's loop is made of: the shaping loop's reduced matrix, the input matrix and
+    dw/dxi, dv/dxi (:func:`_damping_blocks`); the searches of :func:`recommend_damping_gains` build it once."""
+    dw, dv = _damping_blocks(analysis.model, analysis.z_e, analysis.V)
+    return analysis.case("shaping").A_reduced, analysis.Br, dw, dv
+
+
+def _damping_poles(terms: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], damping_w: Sequence[float],
+                   damping_v: Sequence[float]) -> np.ndarray:
+    """:func:`damping_spectrum` from the loop's :func:`_damping_terms`."""
+    A0, Br, dw, dv = terms
+    K = -np.vstack([np.asarray(damping_w, float)[:, None] * dw, np.asarray(damping_v, float)[:, None] * dv])
+    return scaled_eigenvalues(A0 + Br @ K, REDUCED_SCALE)
+
+
 def damping_spectrum(analysis: Any, damping_w: Sequence[float], damping_v: Sequence[float]) -> np.ndarray:
     """Reduced closed-loop poles (12) of shaping plus the damping law with the given diagonal gains."""
-    dw, dv = _damping_blocks(analysis.model, analysis.z_e, analysis.V)
-    A0 = analysis.case("shaping").A_reduced
-    K = -np.vstack([np.asarray(damping_w, float)[:, None] * dw, np.asarray(damping_v, float)[:, None] * dv])
-    return scaled_eigenvalues(A0 + analysis.Br @ K, REDUCED_SCALE)
+    return _damping_poles(_damping_terms(analysis), damping_w, damping_v)
 
 
 @dataclass(frozen=True)
@@ -316,9 +342,11 @@ def recommend_damping_gains(analysis: Any, fraction: float = 0.95, seed: int = 1
         caps = np.log(np.asarray(upper, dtype=float))
         bounds = [(min(lo, c - np.log(1e3)), min(hi, c)) for (lo, hi), c in zip(bounds, caps)]
 
+    terms = _damping_terms(analysis)
+
     def poles(p: np.ndarray) -> np.ndarray:
         d = np.exp(p)
-        return damping_spectrum(analysis, d[:3], d[3:])
+        return _damping_poles(terms, d[:3], d[3:])
 
     def too_fast(e: np.ndarray) -> float:
         return max(0.0, np.max(np.abs(e)) / wmax - 1.0)
