@@ -645,6 +645,70 @@ def test_concurrent_first_builds_both_succeed(tmp_path):
     assert len(list(cache.iterdir())) == 1  # one library, no temporary file left
 
 
+# The native FMUs' shared objects (fmu/native.py), in the same cache: stub sources of their names.
+def _native_stub_sources(folder: Path) -> Path:
+    from asteroid_hover.fmu import native
+
+    folder.mkdir(parents=True)
+    for i, name in enumerate(native.SHARED_SOURCES):
+        (folder / name).write_text(f"int ah_stub_{i}(void) {{ return {i}; }}\n")
+    for name in native.C_HEADERS:
+        (folder / name).write_text("/* stub */\n")
+    return folder
+
+
+def test_native_shared_objects_compiled_once_per_sources(tmp_path, monkeypatch):
+    """The shared objects come from the cache in a new process (not compiled again), a changed header
+    compiles a new set beside it, and no temporary folder is left."""
+    from asteroid_hover.fmu import native
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    src, cache = _native_stub_sources(tmp_path / "src"), tmp_path / "cache"
+    monkeypatch.setenv(build.CACHE_ENV, str(cache))
+    monkeypatch.setattr(native, "_SHARED", {})
+    first = native._shared_objects("cc", src, False)
+    assert [o.name for o in first] == [f"{Path(n).stem}.o" for n in native.SHARED_SOURCES]
+    assert all(o.is_file() and cache in o.parents for o in first)
+    mtimes = [o.stat().st_mtime_ns for o in first]
+    monkeypatch.setattr(native, "_SHARED", {})  # as a new process sees it
+    assert native._shared_objects("cc", src, False) == first
+    assert [o.stat().st_mtime_ns for o in first] == mtimes  # from the cache, not compiled again
+    (src / "ah_model.h").write_text("/* changed */\n")
+    second = native._shared_objects("cc", src, False)
+    assert second[0].parent.parent != first[0].parent.parent and all(o.is_file() for o in second)
+    assert sorted(p.name for p in cache.iterdir()) == sorted(
+        [native.SHARED_LOCK, first[0].parent.parent.name, second[0].parent.parent.name])
+
+
+def test_native_shared_objects_concurrent_builds_compile_once(tmp_path):
+    """Two processes needing the shared objects at once in an empty cache: one set, each source compiled
+    once (the cache's lock), both given the same complete objects."""
+    from asteroid_hover.fmu import native
+
+    if shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    src, cache, log = _native_stub_sources(tmp_path / "src"), tmp_path / "cache", tmp_path / "compiles.log"
+    counting = tmp_path / "countingcc"  # cc that logs each compilation
+    counting.write_text(f'#!/bin/sh\n[ "$1" = "--version" ] || echo "$@" >> {log}\nexec {shutil.which("cc")} "$@"\n')
+    counting.chmod(0o755)
+    code = textwrap.dedent(f"""
+        from pathlib import Path
+        from asteroid_hover.fmu import native
+        objects = native._shared_objects({str(counting)!r}, Path({str(src)!r}), False)
+        assert all(o.stat().st_size > 0 for o in objects)
+        print(objects[0].parent.parent)
+    """)
+    env = {**os.environ, build.CACHE_ENV: str(cache)}
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), outs
+    assert len({out.strip() for out, _ in outs}) == 1
+    assert len(log.read_text().splitlines()) == len(native.SHARED_SOURCES)
+    assert sorted(p.name for p in cache.iterdir()) == sorted([native.SHARED_LOCK, Path(outs[0][0].strip()).name])
+
+
 def test_without_a_compiler_python_engine_and_one_warning(tmp_path):
     """PATH without cc, CC unset, an empty cache: simulate still works, through Python, warning once."""
     code = textwrap.dedent(f"""

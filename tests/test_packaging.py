@@ -98,8 +98,8 @@ def _env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
 
 
-def _run(cmd: list[str], cwd: Path, timeout: float = 300) -> str:
-    proc = subprocess.run(cmd, cwd=cwd, env=_env(), capture_output=True, text=True, timeout=timeout)
+def _run(cmd: list[str], cwd: Path, timeout: float = 300, env: dict[str, str] | None = None) -> str:
+    proc = subprocess.run(cmd, cwd=cwd, env=env or _env(), capture_output=True, text=True, timeout=timeout)
     assert proc.returncode == 0, f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     return proc.stdout
 
@@ -123,11 +123,14 @@ def test_the_installed_package_is_the_wheel(installed):
     assert all(Path(p).is_relative_to(installed["purelib"]) for p in where), where
 
 
-def test_build_fmus_from_an_unrelated_folder(installed):
+def test_build_fmus_from_an_unrelated_folder(installed, tmp_path):
     """Both kinds: the pythonfmu FMUs, and the native ones compiled from the C the wheel carries (for linux64
     alone, ``--platforms``: the same C's win64 build is the session's, run under wine in
-    tests/test_native_host.py)."""
-    out = _run([str(installed["cli"]), "build-fmus", "--out", "fmus", "--platforms", "linux64"], cwd=installed["work"])
+    tests/test_native_host.py), into a fresh cache (the shared objects too: fmu/native.py)."""
+    cache = tmp_path / "cache"
+    out = _run([str(installed["cli"]), "build-fmus", "--out", "fmus", "--platforms", "linux64"], cwd=installed["work"],
+               env={**_env(), "ASTEROID_HOVER_CACHE": str(cache)})
+    assert [p.name.split("-")[:2] for p in cache.iterdir() if p.is_dir()] == [["native", "objects"]]
     fmus = [installed["work"] / line.strip() for line in out.splitlines() if line.startswith("  ")]
     names = ["AsteroidSpacecraft.fmu", "HoveringController.fmu"]
     assert [f.relative_to(installed["work"] / "fmus").as_posix() for f in fmus] == [
@@ -160,9 +163,9 @@ def test_presets_from_an_unrelated_folder(installed, capsys):
     assert {r["preset"] for r in got} == {"bennu", "eros", "itokawa", "kleopatra"}
 
 
-def test_short_cosim_from_an_unrelated_folder(installed):
+def test_short_cosim_from_an_unrelated_folder(installed, tmp_path):
     if not (installed["work"] / "fmus" / "HoveringController.fmu").is_file():  # run alone (-k)
-        test_build_fmus_from_an_unrelated_folder(installed)
+        test_build_fmus_from_an_unrelated_folder(installed, tmp_path)
     _run([str(installed["cli"]), "cosim", "--config", "paper", "--scenario", "shaping", "--t-end", "20",
           "--fmu-dir", "fmus", "--out", "out", "--no-figures", "--no-progress"], cwd=installed["work"])
     summary = json.loads((installed["work"] / "out" / "summary.json").read_text())

@@ -47,7 +47,7 @@ import platformdirs
 from ..codegen import C_DIR
 
 __all__ = ["SOURCES", "HEADERS", "FLAGS", "CACHE_ENV", "BuildError", "CompiledEngineWarning", "compiler",
-           "cache_dir", "library_path", "build_library", "load_library", "PRUNE_DAYS"]
+           "cache_dir", "compiler_identity", "library_path", "build_library", "load_library", "prune", "PRUNE_DAYS"]
 
 #: The C files of the library (in ``codegen/c``) and the headers they include.
 SOURCES = ("ah_equations.c", "ah_loop_rhs.c", "ah_forces.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c",
@@ -98,7 +98,7 @@ def cache_dir() -> Path:
     return Path(os.environ.get(CACHE_ENV) or platformdirs.user_cache_dir("asteroid-hover"))
 
 
-def _identity(cc: list[str]) -> bytes:
+def compiler_identity(cc: list[str]) -> bytes:
     """The compiler's path, arguments and ``--version`` text (part of the cache key)."""
     try:
         proc = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
@@ -113,7 +113,7 @@ def library_path(cc: list[str], source_dir: Path = C_DIR, cache: Path | None = N
     h = hashlib.sha256()
     for name in (*SOURCES, *HEADERS):
         h.update(name.encode() + b"\0" + (Path(source_dir) / name).read_bytes())
-    h.update(_identity(cc))
+    h.update(compiler_identity(cc))
     h.update("\0".join(FLAGS).encode())
     return (cache or cache_dir()) / f"libah_loop-{h.hexdigest()[:24]}{_SUFFIX}"
 
@@ -148,17 +148,18 @@ def build_library(source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    _prune(path)
+    prune(path, "libah_loop-*")
     return path
 
 
-def _prune(keep: Path) -> None:
-    """Remove the cache's other libraries (and left-over temporary files) unused for PRUNE_DAYS."""
+def prune(keep: Path, pattern: str) -> None:
+    """Remove the entries of ``keep``'s folder matching ``pattern`` (the cache's other builds, and
+    left-over temporary ones) unused for :data:`PRUNE_DAYS` days; files or folders."""
     cutoff = time.time() - PRUNE_DAYS * 86400.0
-    for old in keep.parent.glob("libah_loop-*"):
+    for old in keep.parent.glob(pattern):
         try:
             if old != keep and old.stat().st_mtime < cutoff:
-                old.unlink()
+                shutil.rmtree(old) if old.is_dir() else old.unlink()
         except OSError:  # gone already, or loaded elsewhere where the system forbids removal
             pass
 

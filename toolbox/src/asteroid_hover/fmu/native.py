@@ -28,23 +28,25 @@ the C and the FMI headers: ``cc -shared -fPIC -O2 -I. *.c -lm`` builds it anywhe
 
 from __future__ import annotations
 
-import atexit
 import hashlib
 import html
 import json
+import os
 import shutil
 import subprocess
 import tempfile
 import uuid
 import zipfile
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
 import fmpy
 
 from ..codegen import C_DIR
+from ..compiled.build import cache_dir, compiler_identity, prune
 from ..core import dynamics
 from ..core.gravity.serial import FIELD_FILE, field_from_data
 from ..core.params import Config
@@ -61,7 +63,8 @@ __all__ = ["FMI_VERSIONS", "PLATFORMS", "build_native_fmus", "capabilities", "cr
 C_SOURCES = ("ah_equations.c", "ah_field_equations.c", "ah_forces.c", "ah_field.c", "ah_carlson.c", "ah_polyhedron.c",
              "ah_dop853.c", "ah_model.c", "ah_field_file.c", "ah_fmu.c", "ah_fmu_state.c", "ah_directional.c")
 #: The part of :data:`C_SOURCES` that is the same in every model and FMI version (no FMI types, no
-#: ah_variables.h): compiled once per compiler and process (:func:`_shared_objects`), its objects linked into each FMU.
+#: ah_variables.h): compiled once per compiler and sources into the user's cache (:func:`_shared_objects`),
+#: its objects linked into each FMU.
 SHARED_SOURCES = C_SOURCES[:9]
 C_HEADERS = ("ah_equations.h", "ah_field_equations.h", "ah_forces.h", "ah_field.h", "ah_ode.h", "ah_dop853.h",
              "ah_model.h",
@@ -464,28 +467,62 @@ def _compilers(platforms: Sequence[str] | None) -> dict[str, str]:
     return compilers
 
 
-#: The compiled SHARED_SOURCES of this process: (compiler, the sources' digest) -> object files, each set
-#: in a folder removed at exit (a process that builds several FMU sets compiles the shared C once).
+#: The compiled SHARED_SOURCES of this process: (compiler, the sources' digest) -> the object files in the
+#: cache (:func:`_shared_objects`; a process that builds several FMU sets looks them up once).
 _SHARED: dict[tuple[str, str], list[Path]] = {}
+#: The lock file, in the cache folder, of the builds of the shared objects.
+SHARED_LOCK = "native-objects.lock"
+
+
+@contextmanager
+def _cache_lock(folder: Path) -> Iterator[None]:
+    """Hold the exclusive lock of the shared objects' builds in ``folder`` (``flock``, waiting for a
+    holder; the system releases it when its holder exits, however).  Not POSIX: no lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: the rename into place still keeps a set whole
+        yield
+        return
+    with open(folder / SHARED_LOCK, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def _shared_objects(compiler: str, src: Path, windows: bool) -> list[Path]:
-    """The objects of :data:`SHARED_SOURCES` (in ``src``) for ``compiler``, compiled on first use."""
+    """The objects of :data:`SHARED_SOURCES` (in ``src``) for ``compiler``: from the cache, or compiled into it.
+
+    The cache is the compiled engine's (:func:`~asteroid_hover.compiled.build.cache_dir`): one folder
+    ``native-objects-<key>`` per content of the shared sources and :data:`C_HEADERS`, compiler (its path and
+    ``--version``) and flags, so that a changed source or another compiler compiles anew and never links a
+    stale object.  A set is compiled into a temporary folder beside it and renamed into place, under the
+    cache's lock (:data:`SHARED_LOCK`): processes building at once (the test suite's workers, two
+    ``build-fmus``) compile it once and never link a half-written set.  Each use touches the folder; a build
+    removes the sets unused for :data:`~asteroid_hover.compiled.build.PRUNE_DAYS` days.
+    """
     h = hashlib.sha256()
     for name in (*SHARED_SOURCES, *C_HEADERS):
         h.update(name.encode() + b"\0" + (src / name).read_bytes())
     key = (compiler, h.hexdigest())
     if key not in _SHARED:
-        folder = Path(tempfile.mkdtemp(prefix="asteroid_hover_shared_"))
-        _SHARED[key] = _compile_objects(compiler, src, SHARED_SOURCES, folder / "objects", windows)
+        h.update(compiler_identity([shutil.which(compiler) or compiler]))
+        h.update("\0".join(_code_flags(windows)).encode())
+        folder = cache_dir() / f"native-objects-{h.hexdigest()[:24]}"
+        folder.parent.mkdir(parents=True, exist_ok=True)
+        with _cache_lock(folder.parent):
+            if not folder.is_dir():
+                tmp = Path(tempfile.mkdtemp(prefix=f"{folder.name}.", suffix=".tmp", dir=folder.parent))
+                try:
+                    _compile_objects(compiler, src, SHARED_SOURCES, tmp / "objects", windows)
+                    os.replace(tmp, folder)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
+                prune(folder, "native-objects-*")
+            os.utime(folder)  # its last use, for the pruning of other sets
+        _SHARED[key] = [folder / "objects" / f"{Path(name).stem}.o" for name in SHARED_SOURCES]
     return _SHARED[key]
-
-
-@atexit.register
-def _remove_shared() -> None:
-    for objects in _SHARED.values():
-        if objects:
-            shutil.rmtree(objects[0].parent.parent, ignore_errors=True)
 
 
 def _build_one(root: ET.Element, version: int, out_dir: Path, tmp: Path, compilers: dict[str, str],
