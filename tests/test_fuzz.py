@@ -34,9 +34,10 @@ from fmpy import extract
 
 
 HERE = Path(__file__).resolve().parent
-#: Trials per child process and child processes (trial i is seeded by i alone, so the split does
-#: not change the trials; each child costs a start-up, 1.7 s with pythonfmu).
-TRIALS_PER_CHILD, CHILDREN, SEED = 160, 2, 16
+#: Trials per case and cases of test_fmu_fuzz (trial i is seeded by i alone, so the split does not change
+#: the trials).  Each case runs its trials in one child process per kind (a start-up each, 1.7 s with
+#: pythonfmu) and checks them whole, so that pytest-xdist can run the cases on different workers.
+TRIALS_PER_CASE, CASES, SEED = 160, 2, 16
 KINDS = ("pythonfmu", "native")
 #: pythonfmu 0.7.0 deserialises on the class (it cannot log there), so bytes that are no
 #: state of the FMU are refused at the next setFMUstate, where the native FMUs refuse them at
@@ -84,15 +85,13 @@ def _normalised(trace: list) -> list:
     return [(status, sorted(map(norm, messages))) for _, status, messages, _ in trace]
 
 
-def test_fmu_fuzz(extracted, capsys):
+@pytest.mark.parametrize("case", range(CASES))
+def test_fmu_fuzz(extracted, capsys, case):
+    """Trials ``case * TRIALS_PER_CASE`` on, each kind in a child process (see the module notes)."""
     runs = {}
     for kind in KINDS:
         t0 = time.perf_counter()
-        trials, crashes = [], 0
-        for c in range(CHILDREN):
-            got, n_crash = _run_child(extracted, kind, c * TRIALS_PER_CHILD, TRIALS_PER_CHILD)
-            trials += got
-            crashes += n_crash
+        trials, crashes = _run_child(extracted, kind, case * TRIALS_PER_CASE, TRIALS_PER_CASE)
         wall = time.perf_counter() - t0
         statuses: dict[str, int] = {}
         for t in trials:
@@ -103,12 +102,12 @@ def test_fmu_fuzz(extracted, capsys):
         ok_nonfinite = [x for t in trials for x in t.get("ok_nonfinite", [])]
         unlogged = [x for t in trials for x in t.get("unlogged", [])]
         with capsys.disabled():
-            print(f"\nFMU fuzz, {kind}: {len(trials)} trials in {CHILDREN}+{crashes} processes, "
+            print(f"\nFMU fuzz, {kind}, case {case}: {len(trials)} trials in 1+{crashes} processes, "
                   f"{sum(t.get('calls', 0) for t in trials)} calls, statuses {counts}, crashes {crashes}, "
                   f"non-finite without an error status {len(ok_nonfinite)}, unlogged non-OK {len(unlogged)}, "
                   f"{wall:.1f} s")
         assert crashes == 0, [t for t in trials if "crashed" in t][:2]
-        assert len(trials) == CHILDREN * TRIALS_PER_CHILD
+        assert len(trials) == TRIALS_PER_CASE
         assert counts.get("Fatal", 0) == 0
         assert not ok_nonfinite, ok_nonfinite[:5]
         assert not unlogged, unlogged[:5]
