@@ -38,7 +38,7 @@ from .verdicts import EC_CERTIFIED, EC_NOT_CERTIFIED, EC_UNDECIDED
 __all__ = [
     "TANGENT_NAMES", "COEFFICIENT_NAMES", "StabilityResult",
     "hessian_F", "projection", "tangent_basis", "factor_supports", "characteristic_polynomial", "block_eigenvalues", "units", "entry_accuracy",
-    "analyse",
+    "TangentForm", "analyse",
 ]
 
 #: Coordinates of the orthonormal tangent basis (rotations about body axes x, y, z).
