@@ -253,6 +253,15 @@ def entry_accuracy(model: Model, eq: Equilibrium) -> float:
     return ENTRY_ROUNDOFF * UNIT_ROUNDOFF + 8.0 * _radius_accuracy(model, eq)
 
 
+def _magnitudes(model: Model, eq: Equilibrium, shaping: Shaping | None) -> np.ndarray:
+    """|Hess H| + sum_i |mu_i| |Hess C_i| + |W|: what each entry of eq 20 / 43 is the sum of."""
+    HA = np.abs(model.hamiltonian_hessian(eq.z_e)) + np.einsum("i,ijk->jk", np.abs(eq.multipliers),
+                                                                casimir_hessians())
+    if shaping is not None:
+        HA[3:15, 3:15] += np.abs(shaping.W)
+    return HA
+
+
 def block_eigenvalues(B: np.ndarray, dps: int = 40) -> np.ndarray:
     """Eigenvalues of a small symmetric block, ascending, from its double entries in mpmath
     (``dps`` digits): each to its own size, not to the block's norm."""
@@ -299,7 +308,7 @@ class TangentForm:
     hessian : ndarray (18, 18)
         Hess F at z_e (eq 20), SI units.
     magnitudes : ndarray (18, 18)
-        |Hess H| + sum_i |mu_i| |Hess C_i|: what each entry of eq 20 is the sum of.
+        ``_magnitudes`` without shaping: what each entry of eq 20 is the sum of.
     basis : ndarray (18, 12)
         :func:`tangent_basis`.
     units : ndarray (12,)
@@ -323,8 +332,7 @@ class TangentForm:
     @classmethod
     def at(cls, model: Model, eq: Equilibrium) -> "TangentForm":
         """The form of ``model`` at ``eq``."""
-        magnitudes = np.abs(model.hamiltonian_hessian(eq.z_e)) + np.einsum("i,ijk->jk", np.abs(eq.multipliers),
-                                                                           casimir_hessians())
+        magnitudes = _magnitudes(model, eq, None)
         u, energy = units(model, eq)
         index = {n: i for i, n in enumerate(TANGENT_NAMES)}
         blocks = {k: [index[n] for n in v] for k, v in factor_supports(eq.axis).items()}
