@@ -46,8 +46,9 @@ import platformdirs
 
 from ..codegen import C_DIR
 
-__all__ = ["SOURCES", "HEADERS", "FLAGS", "CACHE_ENV", "BuildError", "CompiledEngineWarning", "compiler",
-           "cache_dir", "compiler_identity", "library_path", "build_library", "load_library", "prune", "PRUNE_DAYS"]
+__all__ = ["SOURCES", "HEADERS", "FLAGS", "NATIVE_FLAGS", "CACHE_ENV", "BuildError", "CompiledEngineWarning",
+           "compiler", "cache_dir", "compiler_identity", "native_flags", "library_path", "build_library",
+           "load_library", "prune", "PRUNE_DAYS"]
 
 #: The C files of the library (in ``codegen/c``) and the headers they include.
 SOURCES = ("ah_equations.c", "ah_loop_rhs.c", "ah_forces.c", "ah_field_equations.c", "ah_field.c", "ah_carlson.c",
@@ -58,12 +59,21 @@ HEADERS = ("ah_equations.h", "ah_loop_rhs.h", "ah_forces.h", "ah_field_equations
            "ah_loop.h", "ah_coupled.h")
 #: C99, optimised (-O3: the same arithmetic as -O2, faster); no contraction into fused
 #: multiply-adds, so that the arithmetic is that of the source on every target (the noise
-#: generator matches core.sensing bit for bit).  Two flags that change no result: the math
-#: functions need not set errno (nothing reads it; sqrt becomes one instruction), and the
-#: library's exported functions are not interposable, so that calls between them inside the
-#: library are direct and may be inlined (the full law 2e5 s: 0.026 s against 0.030 s).
+#: generator matches core.sensing bit for bit).  Three flags that change no result: the math
+#: functions need not set errno (nothing reads it; sqrt becomes one instruction), the library's
+#: exported functions are not interposable, so that calls between them inside the library are
+#: direct and may be inlined (the full law 2e5 s: 0.026 s against 0.030 s), and floating-point
+#: operations raise no trap the library looks at (none: it never enables one nor reads the flags), so
+#: that the loop's saturations and unit vectors' comparisons may be branch-free selects (the same
+#: run 0.96 of the time, issue 25).
 FLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno", "-fno-semantic-interposition",
-         "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
+         "-fno-trapping-math", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
+#: Added to :data:`FLAGS` where the compiler takes them (:func:`native_flags`): code for the instruction
+#: sets of the machine that builds the library, the one that runs it, whose vector registers hold four
+#: or eight doubles (the DOP853 step's sums over 20 components, the fused loop's independent terms).
+#: No result changes: without contraction a vector operation is the scalar IEEE operation lane by lane
+#: (the paper's full law, 2e5 s, the same bits; 0.90 of the time, issue 25).
+NATIVE_FLAGS = ("-march=native",)
 #: A cached library of other sources unused for this many days is removed by the next build.
 PRUNE_DAYS = 30
 #: Environment variable naming the cache folder.
@@ -108,13 +118,35 @@ def compiler_identity(cc: list[str]) -> bytes:
     return "\0".join([*cc, version]).encode()
 
 
+_NATIVE: dict[tuple[str, ...], tuple[tuple[str, ...], bytes]] = {}
+
+
+def native_flags(cc: list[str]) -> tuple[tuple[str, ...], bytes]:
+    """:data:`NATIVE_FLAGS` and the instruction sets they select here (the compiler's predefined macros
+    with them: part of the cache key, so that a cache shared by machines of other processors holds a
+    library for each), or ``()`` and ``b""`` where the compiler does not take them; asked once per
+    process and compiler."""
+    key = tuple(cc)
+    if key not in _NATIVE:
+        try:
+            proc = subprocess.run([*cc, *NATIVE_FLAGS, "-dM", "-E", "-x", "c", os.devnull], capture_output=True,
+                                  text=True, timeout=60)
+            ok = proc.returncode == 0 and bool(proc.stdout.strip())
+        except (OSError, subprocess.SubprocessError):
+            ok = False
+        _NATIVE[key] = (NATIVE_FLAGS, proc.stdout.encode()) if ok else ((), b"")
+    return _NATIVE[key]
+
+
 def library_path(cc: list[str], source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
-    """Where the library of these sources, compiler and flags lives in the cache."""
+    """Where the library of these sources, compiler and flags (and the instruction sets of
+    :func:`native_flags`) lives in the cache."""
     h = hashlib.sha256()
     for name in (*SOURCES, *HEADERS):
         h.update(name.encode() + b"\0" + (Path(source_dir) / name).read_bytes())
     h.update(compiler_identity(cc))
-    h.update("\0".join(FLAGS).encode())
+    native, target = native_flags(cc)
+    h.update("\0".join(FLAGS + native).encode() + b"\0" + target)
     return (cache or cache_dir()) / f"libah_loop-{h.hexdigest()[:24]}{_SUFFIX}"
 
 
@@ -139,8 +171,8 @@ def build_library(source_dir: Path = C_DIR, cache: Path | None = None) -> Path:
     os.close(fd)
     try:
         sources = [str(Path(source_dir) / name) for name in SOURCES]
-        proc = subprocess.run([*cc, *FLAGS, f"-I{source_dir}", "-o", tmp, *sources, "-lm"], capture_output=True,
-                              text=True, timeout=600)
+        proc = subprocess.run([*cc, *FLAGS, *native_flags(cc)[0], f"-I{source_dir}", "-o", tmp, *sources, "-lm"],
+                              capture_output=True, text=True, timeout=600)
         if proc.returncode != 0:
             raise BuildError(f"{shlex.join(cc)} failed (exit {proc.returncode}): {proc.stderr.strip()[-2000:]}")
         os.chmod(tmp, 0o755)
