@@ -27,22 +27,27 @@ Rows (each figure the minimum over ``--repeat`` runs; CPU time of this process):
    fine because the error is not monotonic in rtol and a coarse one makes the ratio a lottery
    (a half-decade grid moved numbalsoda between rtol 1e-11 and 3.2e-12 on a 0.3 % change of the
    target: 0.72 against 0.80);
+   ``--sweep N``: the engine against numbalsoda DOP853 over N targets from 1e-9 to 1e-8 instead
+   (each at the loosest grid rtol meeting it, the runs interleaved, minimum over ``--repeat``
+   rounds): the ratio at one target is partly the luck of where each method's grid point falls;
 3. 100 damping-law Monte Carlo cases (dispersed asteroid, ``--asteroid-errors-only``), 2e5 s,
    output every 500 s, rtol 1e-6, one after the other on one core.
 
-``--today`` also times the engine of the ``main`` branch (its C sources from git, the same
-ctypes driver: the structs are unchanged) for rows 1-3.  Run from the repository root::
+``--today`` also times the engine of the ``main`` branch (its C sources and compiler flags from git,
+the same ctypes driver: the structs are unchanged) for rows 1-3.  Run from the repository root::
 
     .venv/bin/python benchmarks/bench_peers.py [--repeat 3] [--today] [--target 8.3e-10] [--cases 100]
-                                               [--only rhs,full,damping]
+                                               [--only rhs,full,damping] [--sweep 11]
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import ctypes
 import math
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -183,7 +188,11 @@ def use_today() -> None:
                                                         check=True).stdout)
     names = [n for n in build.SOURCES if (src / n).exists()]
     lib_path = src / "libah_today.so"
-    subprocess.run(["cc", *build.FLAGS, f"-I{src}", "-o", str(lib_path), *[str(src / n) for n in names], "-lm"],
+    # main's flags (its compiled/build.py: FLAGS, the first tuple of strings; no native ones)
+    main_build = subprocess.run(["git", "show", "main:toolbox/src/asteroid_hover/compiled/build.py"], cwd=ROOT,
+                                capture_output=True, text=True, check=True).stdout
+    flags = ast.literal_eval(re.search(r"^FLAGS = (\([^)]*\))", main_build, re.M).group(1)) + ("-fPIC",)
+    subprocess.run(["cc", *flags, f"-I{src}", "-o", str(lib_path), *[str(src / n) for n in names], "-lm"],
                    check=True)
     lib = ctypes.CDLL(str(lib_path))
     for name, (res, args) in L._SIGNATURES.items():
@@ -301,6 +310,38 @@ def row_full(setup: Setup, repeat: int, target: float | None = None) -> dict:
     return out
 
 
+def row_full_sweep(setup: Setup, repeat: int, n: int) -> list[tuple[float, float, float, float, float]]:
+    """The engine against numbalsoda DOP853 on the paper's full law, 2e5 s, at n targets (log-spaced,
+    1e-9 .. 1e-8): (target, the engine's rtol and CPU time, numbalsoda's), each method at the loosest rtol
+    of RTOLS meeting the target, the runs of all targets interleaved, the minimum over ``repeat`` rounds."""
+    from numbalsoda import dop853
+
+    scenario = get_scenario(setup.config, "full")
+    ctrl = setup.scenario_controller(scenario)
+    t_out = output_grid(scenario.t_end, scenario.output_step)
+    z0 = setup.z0[None, :]
+    ref = engine_run(ctrl, [setup.model], z0, t_out, 1e-13, "dop853").Y[0]
+    traced = TracedLoop(ctrl, "paper")
+    sc, cf = traced.scale, numba_rhs(traced)
+    w0 = np.r_[setup.z0, 0.0, 0.0] / sc
+    p = L.model_constants(setup.model).copy()
+    runs = {"engine": lambda rtol: engine_run(ctrl, [setup.model], z0, t_out, rtol).Y[0],
+            "numbalsoda": lambda rtol: dop853(cf.address, w0, t_out, data=p, rtol=rtol, atol=rtol,
+                                              mxstep=10**9)[0] * sc}
+    errors = {k: [_error(run(rtol), ref) for rtol in RTOLS] for k, run in runs.items()}
+    targets = np.geomspace(1e-9, 1e-8, n)
+    chosen = {(k, tg): next((r for r, e in zip(RTOLS, errors[k]) if e <= tg), math.nan) for k in runs for tg in targets}
+    best = {kr: math.inf for kr in sorted({(k, r) for (k, _tg), r in chosen.items() if not math.isnan(r)},
+                                          key=lambda kr: kr[1])}
+    for _ in range(repeat):
+        for key, rtol in best:
+            t0 = time.process_time()
+            runs[key](rtol)
+            best[key, rtol] = min(best[key, rtol], time.process_time() - t0)
+    return [(tg, chosen["engine", tg], best.get(("engine", chosen["engine", tg]), math.nan), chosen["numbalsoda", tg],
+             best.get(("numbalsoda", chosen["numbalsoda", tg]), math.nan)) for tg in targets]
+
+
 def _matched(run, ref: np.ndarray, target: float, repeat: int) -> tuple[float, float, float, int]:
     """(CPU time, rtol, error) at the loosest rtol of RTOLS whose error is at most the target."""
     for rtol in RTOLS:
@@ -363,6 +404,8 @@ def main() -> None:
     ap.add_argument("--only", default="rhs,full,damping")
     ap.add_argument("--today", action="store_true", help="time the main branch's engine instead of this one")
     ap.add_argument("--target", type=float, help="the full law's target error (default: the engine's at rtol 1e-11)")
+    ap.add_argument("--sweep", type=int, default=0,
+                    help="the full law: the engine against numbalsoda DOP853 at this many targets (1e-9 .. 1e-8)")
     args = ap.parse_args()
     if args.today:
         use_today()
@@ -372,7 +415,15 @@ def main() -> None:
     if "rhs" in only:
         r = row_rhs(setup, args.repeat)
         print("closed-loop right-hand side (full law), C loop: " + ", ".join(f"{k} {v:.4f} us" for k, v in r.items()))
-    if "full" in only:
+    if "full" in only and args.sweep:
+        rows = row_full_sweep(setup, args.repeat, args.sweep)
+        print("paper's full law, 2e5 s, the engine against numbalsoda DOP853 at matched accuracy (interleaved):")
+        for tg, e_rtol, e_cpu, n_rtol, n_cpu in rows:
+            print(f"  target {tg:.2e}: engine {e_cpu * 1e3:6.2f} ms (rtol {e_rtol:.2e}), numbalsoda DOP853 "
+                  f"{n_cpu * 1e3:6.2f} ms (rtol {n_rtol:.2e}): x{e_cpu / n_cpu:.3f}")
+        q = [e / n for _, _, e, _, n in rows]
+        print(f"  engine / numbalsoda DOP853: median x{np.median(q):.3f}, range x{min(q):.3f} .. x{max(q):.3f}")
+    elif "full" in only:
         r = row_full(setup, args.repeat, args.target)
         e_cpu = r["engine"][0]
         print(f"paper's full law, 2e5 s, matched accuracy (largest error of the state scale {r['target_error']:.2g}):")
