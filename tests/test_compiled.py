@@ -708,6 +708,50 @@ def test_native_shared_objects_concurrent_builds_compile_once(tmp_path):
     assert len(log.read_text().splitlines()) == len(native.SHARED_SOURCES)
     assert sorted(p.name for p in cache.iterdir()) == sorted([native.SHARED_LOCK, Path(outs[0][0].strip()).name])
 
+def test_a_compiler_refusing_the_native_flags_builds_without_them(tmp_path, monkeypatch):
+    """A compiler that refuses NATIVE_FLAGS builds the library without them; the instruction sets they
+    select are part of the cache key (a cache shared by machines of other processors: one library each)."""
+    cc = build.compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    refuses = tmp_path / "oldcc"
+    refuses.write_text(f'#!/bin/sh\nfor a in "$@"; do [ "$a" = "{build.NATIVE_FLAGS[0]}" ] && exit 1; done\n'
+                       f'exec {cc[0]} "$@"\n')
+    refuses.chmod(0o755)
+    assert build.native_flags([str(refuses)]) == ((), b"")
+    src, cache = _stub_sources(tmp_path / "src"), tmp_path / "cache"
+    monkeypatch.setenv("CC", str(refuses))
+    assert ctypes.CDLL(str(build.build_library(src, cache))).ah_stub() == 42
+    here = build.library_path(cc, src, cache)
+    monkeypatch.setitem(build._NATIVE, tuple(cc), (build.NATIVE_FLAGS, b"#define __ANOTHER_ISA__ 1\n"))
+    assert build.library_path(cc, src, cache) != here
+
+
+def test_the_flags_that_change_no_result_change_none(setup, tmp_path, monkeypatch):
+    """NATIVE_FLAGS and -fno-trapping-math change no result (build.FLAGS, NATIVE_FLAGS): the library built
+    without them runs the paper's full law (2e4 s, rtol 1e-11, its stiff episodes and saturations) through the
+    same steps to the same bits."""
+    if build.compiler() is None:
+        pytest.skip("no C compiler")
+    scenario = get_scenario(setup.config, "full")
+    ctrl = setup.scenario_controller(scenario)
+    grid = Grid.of(np.linspace(0.0, 2e4, 1001))
+    options = RunOptions(rtol=1e-11, atol=1e-11 * augmented_scale(ctrl))
+
+    def run():
+        r = run_cases(ctrl, [setup.model], setup.z0[None, :], grid, options)
+        return r.Y, r.U, np.array([r.steps, r.rejected, r.nfev, r.jacobians])
+
+    ours = run()
+    monkeypatch.setattr(build, "FLAGS", tuple(f for f in build.FLAGS if f != "-fno-trapping-math"))
+    monkeypatch.setattr(build, "native_flags", lambda cc: ((), b""))
+    monkeypatch.setattr(build, "_STATE", {})
+    monkeypatch.setenv(build.CACHE_ENV, str(tmp_path))
+    plain = run()
+    assert any(tmp_path.iterdir())   # built anew, without them
+    for a, b in zip(ours, plain):
+        np.testing.assert_array_equal(a, b)
+
 
 def test_without_a_compiler_python_engine_and_one_warning(tmp_path):
     """PATH without cc, CC unset, an empty cache: simulate still works, through Python, warning once."""
