@@ -70,10 +70,13 @@ FLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-fno-math-errno", "-fno-semant
          "-fno-trapping-math", "-shared") + (() if sys.platform == "win32" else ("-fPIC",))
 #: Added to :data:`FLAGS` where the compiler takes them (:func:`native_flags`): code for the instruction
 #: sets of the machine that builds the library, the one that runs it, whose vector registers hold four
-#: or eight doubles (the DOP853 step's sums over 20 components, the fused loop's independent terms).
-#: No result changes: without contraction a vector operation is the scalar IEEE operation lane by lane
-#: (the paper's full law, 2e5 s, the same bits; 0.90 of the time, issue 25).
-NATIVE_FLAGS = ("-march=native",)
+#: doubles (the DOP853 step's sums over 20 components, the fused loop's independent terms), but no fused
+#: multiply-add instruction: gcc's vectorizer fuses a multiply and an add/subtract pair into one
+#: (vfmaddsub) despite -ffp-contract=off where the instruction exists (FMA, AVX-512F), which moved the
+#: recorded control by 5.6e-15.  So no result changes: a vector operation is the scalar IEEE operation
+#: lane by lane (the paper's full law, 2e4 s: y and u the same bits, tests/test_compiled.py; x86-64 only:
+#: elsewhere the flags are refused and the library is built without them).
+NATIVE_FLAGS = ("-march=native", "-mno-fma", "-mno-avx512f")
 #: A cached library of other sources unused for this many days is removed by the next build.
 PRUNE_DAYS = 30
 #: Environment variable naming the cache folder.
