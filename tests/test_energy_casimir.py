@@ -679,23 +679,52 @@ def _equilibrium_at(model: Model, eq, R: float):
     return replace(eq, R_e=R, z_e=z, multipliers=mu, gradient_residual=residual)
 
 
-@pytest.mark.parametrize("preset, axis", [("paper", "u"), ("itokawa", "v"), ("kleopatra", "u"), ("kleopatra", "v")])
+#: Equilibria the round-off bounds are checked on: the u axes, and the v axes of Eros and Kleopatra,
+#: where eq 16 and the R_y R_y entry of Hess H are near-cancellations (docs/mutation.md, round thirteen).
+BOUND_AXES = [("paper", "u"), ("itokawa", "v"), ("kleopatra", "u"), ("kleopatra", "v"), ("eros", "v")]
+
+
+@pytest.mark.parametrize("preset, axis", BOUND_AXES)
 def test_the_radius_accuracy_bounds_the_error_of_r_e(preset, axis) -> None:
-    """R_e's relative accuracy against the root of eq 16 to 40 digits (mpmath): at the computed root it
-    covers the error (there of a few u); at a radius off by d >> u it is the error itself to first
-    order (the residual over the slope), within its own round-off allowance and O(d^2)."""
+    """R_e's relative accuracy against the root of eq 16 to 40 digits (mpmath): at every double within
+    1200 ulps of the computed root (where the balance's residual is its rounding) the accuracy there
+    covers that double's error; at a radius off by d >> u it is the error itself to first order (the
+    residual over the slope), within its round-off part and O(d^2).  (The former allowance, 8 u omega^2 R
+    for the residual's rounding, is exceeded on Eros's and Kleopatra's v axes.)"""
     from asteroid_hover.analysis.energy_casimir import _radius_accuracy
 
     _, model, eq = _setup(preset, axis)
     exact = _exact_radius(model, axis, eq.R_e)
     u = np.finfo(float).eps / 2
-    error = float(abs(mpmath.mpf(eq.R_e) - exact) / exact)
-    accuracy = _radius_accuracy(model, eq)
-    assert error <= accuracy <= 64 * u, (error, accuracy)
+    for R in eq.R_e * (1.0 + 2.0 * u * np.arange(-600, 601)):
+        error = float(abs(mpmath.mpf(float(R)) - exact) / exact)
+        assert error <= _radius_accuracy(model, replace(eq, R_e=float(R))), R
+    roundoff = _radius_accuracy(model, eq)
+    assert roundoff < 1e-12
     for d in (1e-12, -1e-10, 1e-8):
         R = eq.R_e * (1.0 + d)
         error = float(abs(mpmath.mpf(R) - exact) / exact)
-        assert _radius_accuracy(model, replace(eq, R_e=R)) == pytest.approx(error, rel=1e-6, abs=64 * u), d
+        assert _radius_accuracy(model, replace(eq, R_e=R)) == pytest.approx(error, rel=1e-6, abs=2 * roundoff), d
+
+
+@pytest.mark.parametrize("preset, axis", BOUND_AXES)
+def test_the_balance_error_bound_covers_its_rounding(preset, axis) -> None:
+    """The rounding bound of eq 16's residual (the running error of its own arithmetic) against the
+    residual to 40 digits (the same arithmetic in mpmath) at 201 radii within 1e-3 of R_e: it covers the
+    error at each, and is not loose by more than 64 times the largest."""
+    from asteroid_hover.analysis.energy_casimir import _balance_error_bound
+    from asteroid_hover.core.equilibrium import AXIS_DIRECTIONS, radial_balance, radial_balance_components
+
+    _, model, eq = _setup(preset, axis)
+    n = AXIS_DIRECTIONS[axis].tolist()
+    radii = eq.R_e * (1.0 + np.linspace(-1e-3, 1e-3, 201))
+    ratios = []
+    with mpmath.workdps(40):
+        for R, f in zip(radii, radial_balance(model, axis, radii)):
+            error = float(abs(mpmath.mpf(float(f)) - radial_balance_components(model, n, mpmath.mpf(float(R)))))
+            ratios.append(error / _balance_error_bound(model, axis, float(R)))
+    assert max(ratios) <= 1.0
+    assert max(ratios) >= 1.0 / 64
 
 
 @pytest.mark.parametrize("controlled", [False, True])
@@ -713,15 +742,17 @@ def test_an_error_in_r_e_moves_each_margin_within_its_bound(cfg, model, eq, cont
         assert 0.0 <= moved <= off.coefficient_bounds[name] + ref.coefficient_bounds[name], name
 
 
-def test_each_entry_moves_with_r_e_within_its_accuracy(cfg, model, eq) -> None:
+@pytest.mark.parametrize("preset, axis", BOUND_AXES)
+def test_each_entry_moves_with_r_e_within_its_accuracy(preset, axis) -> None:
     """The claim of ``entry_accuracy``: an entry of the tangent Hessian is known to its accuracy times the
     magnitudes it sums (|Hess H| + sum |mu_i| |Hess C_i| + |W|, through |E|).  Built at R_e (1 + d) with
-    d = 1e-9 (far above round-off), each entry of eq 43's tangent Hessian at the paper's equilibrium
-    differs from the accurate one by at most that, the largest by 4 d of its magnitudes (the accuracy
-    allows 8 d).  (Not on every axis: on Kleopatra's v axis the R_y R_y entry, itself a near-cancellation
-    inside Hess H, moves by 95 d of its magnitude; docs/mutation.md, round thirteen.)"""
+    d = 1e-9 (far above round-off), each entry of eq 43's tangent Hessian (eq 20's on the presets without
+    shaping) differs from the accurate one by at most that, and the largest reaches a tenth of it.  (The
+    former rule, "entries go as up to R_e^-8", allowed 8 d: on Eros's v axis entries move by 17 d of their
+    magnitudes, on Kleopatra's v axis the R_y R_y entry, a near-cancellation inside Hess H, by 95 d.)"""
     from asteroid_hover.analysis.energy_casimir import _magnitudes, entry_accuracy, tangent_basis
 
+    cfg, model, eq = _setup(preset, axis)
     off = _equilibrium_at(model, eq, eq.R_e * (1.0 + 1e-9))
     E, E_off = tangent_basis(eq.z_e), tangent_basis(off.z_e)
     moved = np.abs(E_off.T @ hessian_F(model, off, cfg.shaping) @ E_off - E.T @ hessian_F(model, eq, cfg.shaping) @ E)
@@ -778,15 +809,15 @@ def test_the_factorisation_neglects_couplings_below_1e_12_of_their_pairs_scale(c
 
 
 def test_a_neglected_coupling_leaves_the_coefficients_undecided_and_the_eigenvalues_decide(cfg, model, eq) -> None:
-    """A0 1e-12 of its scale inside eq 61's region, and an R_x-R_y coupling (block A to block B) of 0.9e-12
+    """A0 2e-12 of its scale inside eq 61's region, and an R_x-R_y coupling (block A to block B) of 0.9e-12
     of its pair's scale, neglected by the factorisation: the factored A0 is then known only to within the
     coupling (its bound 4.5e-11), so the coefficient test is undecided and calls nothing violated, while the
-    whole matrix, positive definite (its least eigenvalue, mpmath, 1e-12: 12 times its bound), is certified
+    whole matrix, positive definite (its least eigenvalue, mpmath, 2.1e-12: 19 times its bound), is certified
     by the eigenvalue test; the combined verdict is that test's, and the note says so."""
     from asteroid_hover.analysis.definiteness import equilibrate
     from asteroid_hover.analysis.energy_casimir import tangent_basis, units
 
-    shaping = _coupled_rx_ry(cfg, model, eq, 1e-13, 0.9e-12)
+    shaping = _coupled_rx_ry(cfg, model, eq, 2e-13, 0.9e-12)
     res = analyse(model, eq, shaping)
     E, (u, energy) = tangent_basis(eq.z_e), units(model, eq)
     M = E.T @ hessian_F(model, eq, shaping) @ E

@@ -21,15 +21,16 @@ is within the bound.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 from typing import Any
 
 import mpmath
 import numpy as np
 
-from ..core.dynamics import Model, casimir_gradients, casimir_hessians
-from ..core.equilibrium import CONTINUATION_XTOL, Equilibrium, radial_balance
+from ..core.dynamics import P, R, Model, casimir_gradients, casimir_hessians
+from ..core.equilibrium import AXIS_DIRECTIONS, CONTINUATION_XTOL, Equilibrium, multipliers, radial_balance, \
+    radial_balance_components
 from ..core.params import Shaping
 from .definiteness import CERTIFIED, NOT_CERTIFIED, UNDECIDED, UNIT_ROUNDOFF, decide_definite, equilibrate, \
     polynomial_coefficients
@@ -235,22 +236,108 @@ def units(model: Model, eq: Equilibrium) -> tuple[np.ndarray, float]:
     return u, m * Re**2 * w**2
 
 
+class _Rounded:
+    """A double with the running error bound of the arithmetic that made it (Higham, *Accuracy and
+    Stability of Numerical Algorithms*, 2nd ed., sec. 3.3): ``value`` is what the operations give in
+    double precision, ``error`` bounds (to first order in u) its distance from the exact result of the
+    same operations on the same inputs (taken as exact).  Each operation adds its own rounding,
+    u |result| (2 u for a power, libm's pow being within one ulp), to the propagated errors of its
+    operands: |a| e_b + |b| e_a for a product, (e_a + |a/b| e_b) / |b| for a quotient.  The model's
+    component-wise functions are plain arithmetic, so they run on it unchanged."""
+
+    __slots__ = ("value", "error")
+
+    def __init__(self, value: float, error: float = 0.0) -> None:
+        self.value, self.error = float(value), error
+
+    @staticmethod
+    def _of(x: Any) -> "_Rounded":
+        return x if isinstance(x, _Rounded) else _Rounded(x)
+
+    def __add__(self, other: Any) -> "_Rounded":
+        o = self._of(other)
+        v = self.value + o.value
+        return _Rounded(v, self.error + o.error + UNIT_ROUNDOFF * abs(v))
+
+    __radd__ = __add__
+
+    def __neg__(self) -> "_Rounded":
+        return _Rounded(-self.value, self.error)
+
+    def __sub__(self, other: Any) -> "_Rounded":
+        return self + (-self._of(other))
+
+    def __rsub__(self, other: Any) -> "_Rounded":
+        return self._of(other) + (-self)
+
+    def __mul__(self, other: Any) -> "_Rounded":
+        o = self._of(other)
+        v = self.value * o.value
+        return _Rounded(v, abs(self.value) * o.error + abs(o.value) * self.error + UNIT_ROUNDOFF * abs(v))
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, other: Any) -> "_Rounded":
+        o = self._of(other)
+        v = self.value / o.value
+        return _Rounded(v, (self.error + abs(v) * o.error) / abs(o.value) + UNIT_ROUNDOFF * abs(v))
+
+    def __rtruediv__(self, other: Any) -> "_Rounded":
+        return self._of(other) / self
+
+    def __pow__(self, p: float) -> "_Rounded":
+        v = self.value**p
+        return _Rounded(v, abs(p * v / self.value) * self.error + 2.0 * UNIT_ROUNDOFF * abs(v))
+
+
+def _balance_error_bound(model: Model, axis: str, r: float) -> float:
+    """Bound on the rounding error of eq 16's residual (:func:`.radial_balance`) evaluated at r: the
+    same arithmetic run on :class:`_Rounded` (each operation's rounding, propagated through the terms)."""
+    return radial_balance_components(model, AXIS_DIRECTIONS[axis].tolist(), _Rounded(r)).error
+
+
 def _radius_accuracy(model: Model, eq: Equilibrium) -> float:
-    """Relative accuracy of R_e: the radial balance's residual over its slope, plus its round-off;
-    for an equilibrium continued into a truth field, the continuation's tolerance on R / R_e."""
+    """Relative accuracy of R_e: the radial balance's residual over its slope, plus its round-off
+    (:func:`_balance_error_bound`); for an equilibrium continued into a truth field, the continuation's
+    tolerance on R / R_e."""
     if eq.reference is not None:
         return CONTINUATION_XTOL
     f = lambda r: float(radial_balance(model, eq.axis, r)[0])  # noqa: E731
     h = 1e-6 * eq.R_e
     slope = abs(f(eq.R_e + h) - f(eq.R_e - h)) / (2.0 * h)
-    noise = abs(f(eq.R_e)) + 8.0 * UNIT_ROUNDOFF * model.omega**2 * eq.R_e
+    noise = abs(f(eq.R_e)) + _balance_error_bound(model, eq.axis, eq.R_e)
     return noise / max(slope * eq.R_e, 1e-300)
+
+
+#: Relative step of the central difference that gives the entries' change with R_e (:func:`_radius_sensitivity`).
+RADIUS_STEP = 1e-6
+
+
+def _scaled_radius(model: Model, eq: Equilibrium, factor: float) -> Equilibrium:
+    """z_e with R and P (eqs 13e-f, both proportional to the radius) scaled by ``factor``, and its multipliers."""
+    z = np.array(eq.z_e, dtype=float)
+    z[R] *= factor
+    z[P] *= factor
+    mu, residual = multipliers(model, z)
+    return replace(eq, R_e=eq.R_e * factor, z_e=z, multipliers=mu, gradient_residual=residual)
+
+
+def _radius_sensitivity(model: Model, eq: Equilibrium) -> float:
+    """The largest change of an entry of Hess F (eq 20) per relative change of R_e, in units of the
+    magnitudes it sums (:func:`_magnitudes`): max_ij |d HF_ij / d ln R_e| / |HF|_ij, each entry's own
+    derivative (central difference over R_e (1 +- :data:`RADIUS_STEP`), with z_e and the multipliers
+    rebuilt there), not a power rule: a near-cancellation can move far faster than its size."""
+    up, down = (hessian_F(model, _scaled_radius(model, eq, 1.0 + s * RADIUS_STEP)) for s in (1.0, -1.0))
+    moved = np.abs(up - down) / (2.0 * RADIUS_STEP)
+    mags = _magnitudes(model, eq, None)
+    return float(np.max(moved[mags > 0] / mags[mags > 0]))
 
 
 def entry_accuracy(model: Model, eq: Equilibrium) -> float:
     """Relative error of a matrix entry at z_e, per unit of the magnitudes it sums:
-    :data:`ENTRY_ROUNDOFF` u plus the effect of R_e's accuracy (entries go as up to R_e^-8)."""
-    return ENTRY_ROUNDOFF * UNIT_ROUNDOFF + 8.0 * _radius_accuracy(model, eq)
+    :data:`ENTRY_ROUNDOFF` u plus R_e's accuracy times the entries' largest sensitivity to it
+    (:func:`_radius_sensitivity`)."""
+    return ENTRY_ROUNDOFF * UNIT_ROUNDOFF + _radius_sensitivity(model, eq) * _radius_accuracy(model, eq)
 
 
 def _magnitudes(model: Model, eq: Equilibrium, shaping: Shaping | None) -> np.ndarray:
