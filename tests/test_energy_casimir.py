@@ -742,14 +742,51 @@ def test_an_error_in_r_e_moves_each_margin_within_its_bound(cfg, model, eq, cont
         assert 0.0 <= moved <= off.coefficient_bounds[name] + ref.coefficient_bounds[name], name
 
 
+def _exact_potential_hessian(model: Model, z_e: np.ndarray) -> list[list[mpmath.mpf]]:
+    """Hess V at the double z_e to ~30 digits: eq 7's gradient (its own arithmetic) in mpmath at 50
+    digits, differentiated by central differences of step 1e-20 (truncation 1e-40, rounding 1e-30)."""
+    x0 = [mpmath.mpf(float(v)) for v in z_e[3:15]]
+    columns = []
+    with mpmath.workdps(50):
+        for j in range(12):
+            h = mpmath.mpf(10) ** -20 * max(1, abs(x0[j]))
+            up, down = (model._potential_gradient(*[x + (s * h if k == j else 0) for k, x in enumerate(x0)])
+                        for s in (1, -1))
+            columns.append([(a - b) / (2 * h) for a, b in zip(up, down)])
+    return [[columns[j][i] for j in range(12)] for i in range(12)]
+
+
+@pytest.mark.parametrize("preset, axis", BOUND_AXES)
+def test_each_hessian_entry_is_within_its_rounding_allowance(preset, axis) -> None:
+    """The rounding part of ``entry_accuracy``: each entry of the potential's Hessian (eqs 21-24, as
+    ``potential_hessian`` computes it) is within ENTRY_ROUNDOFF u of the magnitudes of its terms of the
+    exact Hessian at the same z_e (mpmath).  (|Hess V| itself is not enough: on Eros's v axis the
+    R_y R_y entry, 115 times smaller than its terms, is off by 75 u of its size.)  The terms' Hessian
+    (forward mode through eq 7's gradient) and ``potential_hessian`` agree within 8 u of those magnitudes."""
+    from asteroid_hover.analysis.energy_casimir import ENTRY_ROUNDOFF, _magnitudes
+    from asteroid_hover.analysis.rounding import Terms
+
+    _, model, eq = _setup(preset, axis)
+    u = np.finfo(float).eps / 2
+    computed = model.potential_hessian(eq.z_e)
+    sizes = _magnitudes(model, eq, None)[3:15, 3:15]
+    exact = _exact_potential_hessian(model, eq.z_e)
+    error = np.array([[float(abs(mpmath.mpf(float(computed[i, j])) - exact[i][j])) for j in range(12)]
+                      for i in range(12)])
+    assert np.all(error <= ENTRY_ROUNDOFF * u * sizes)
+    forward = np.array([g.grad for g in model._potential_gradient(*Terms.inputs(eq.z_e[3:15]))])
+    assert np.all(np.abs(forward - computed) <= 8 * u * sizes)
+
+
 @pytest.mark.parametrize("preset, axis", BOUND_AXES)
 def test_each_entry_moves_with_r_e_within_its_accuracy(preset, axis) -> None:
     """The claim of ``entry_accuracy``: an entry of the tangent Hessian is known to its accuracy times the
-    magnitudes it sums (|Hess H| + sum |mu_i| |Hess C_i| + |W|, through |E|).  Built at R_e (1 + d) with
+    magnitudes it sums (the terms of Hess H, sum |mu_i| |Hess C_i| and |W|, through |E|).  Built at R_e (1 + d) with
     d = 1e-9 (far above round-off), each entry of eq 43's tangent Hessian (eq 20's on the presets without
     shaping) differs from the accurate one by at most that, and the largest reaches a tenth of it.  (The
-    former rule, "entries go as up to R_e^-8", allowed 8 d: on Eros's v axis entries move by 17 d of their
-    magnitudes, on Kleopatra's v axis the R_y R_y entry, a near-cancellation inside Hess H, by 95 d.)"""
+    former rule, "entries go as up to R_e^-8" with |Hess H| for the magnitudes, allowed 8 d: on Eros's v
+    axis entries move by 17 d of their size, on Kleopatra's v axis the R_y R_y entry, a near-cancellation
+    inside Hess H, by 95 d.)"""
     from asteroid_hover.analysis.energy_casimir import _magnitudes, entry_accuracy, tangent_basis
 
     cfg, model, eq = _setup(preset, axis)

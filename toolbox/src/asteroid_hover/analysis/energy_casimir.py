@@ -34,6 +34,7 @@ from ..core.equilibrium import AXIS_DIRECTIONS, CONTINUATION_XTOL, Equilibrium, 
 from ..core.params import Shaping
 from .definiteness import CERTIFIED, NOT_CERTIFIED, UNDECIDED, UNIT_ROUNDOFF, decide_definite, equilibrate, \
     polynomial_coefficients
+from .rounding import Rounded, Terms
 from .verdicts import EC_CERTIFIED, EC_NOT_CERTIFIED, EC_UNDECIDED
 
 __all__ = [
@@ -213,9 +214,9 @@ class StabilityResult:
 
 
 #: Error of an entry of the tangent Hessian, in units of u times the magnitudes of the
-#: terms it sums (|Hess H| + sum |mu_i| |Hess C_i| + |W|, through |E|): an a-priori
-#: allowance for the operations of ``potential_hessian``, the multiplier solve and the
-#: basis products (each a few tens of roundings), not a proof.
+#: terms it sums (:func:`_magnitudes`, through |E|): an a-priori allowance for the
+#: operations of ``potential_hessian``, the multiplier solve and the basis products (each
+#: a few tens of roundings), checked against the exact Hessian on the u and v axes (tests).
 ENTRY_ROUNDOFF = 64.0
 
 
@@ -236,64 +237,10 @@ def units(model: Model, eq: Equilibrium) -> tuple[np.ndarray, float]:
     return u, m * Re**2 * w**2
 
 
-class _Rounded:
-    """A double with the running error bound of the arithmetic that made it (Higham, *Accuracy and
-    Stability of Numerical Algorithms*, 2nd ed., sec. 3.3): ``value`` is what the operations give in
-    double precision, ``error`` bounds (to first order in u) its distance from the exact result of the
-    same operations on the same inputs (taken as exact).  Each operation adds its own rounding,
-    u |result| (2 u for a power, libm's pow being within one ulp), to the propagated errors of its
-    operands: |a| e_b + |b| e_a for a product, (e_a + |a/b| e_b) / |b| for a quotient.  The model's
-    component-wise functions are plain arithmetic, so they run on it unchanged."""
-
-    __slots__ = ("value", "error")
-
-    def __init__(self, value: float, error: float = 0.0) -> None:
-        self.value, self.error = float(value), error
-
-    @staticmethod
-    def _of(x: Any) -> "_Rounded":
-        return x if isinstance(x, _Rounded) else _Rounded(x)
-
-    def __add__(self, other: Any) -> "_Rounded":
-        o = self._of(other)
-        v = self.value + o.value
-        return _Rounded(v, self.error + o.error + UNIT_ROUNDOFF * abs(v))
-
-    __radd__ = __add__
-
-    def __neg__(self) -> "_Rounded":
-        return _Rounded(-self.value, self.error)
-
-    def __sub__(self, other: Any) -> "_Rounded":
-        return self + (-self._of(other))
-
-    def __rsub__(self, other: Any) -> "_Rounded":
-        return self._of(other) + (-self)
-
-    def __mul__(self, other: Any) -> "_Rounded":
-        o = self._of(other)
-        v = self.value * o.value
-        return _Rounded(v, abs(self.value) * o.error + abs(o.value) * self.error + UNIT_ROUNDOFF * abs(v))
-
-    __rmul__ = __mul__
-
-    def __truediv__(self, other: Any) -> "_Rounded":
-        o = self._of(other)
-        v = self.value / o.value
-        return _Rounded(v, (self.error + abs(v) * o.error) / abs(o.value) + UNIT_ROUNDOFF * abs(v))
-
-    def __rtruediv__(self, other: Any) -> "_Rounded":
-        return self._of(other) / self
-
-    def __pow__(self, p: float) -> "_Rounded":
-        v = self.value**p
-        return _Rounded(v, abs(p * v / self.value) * self.error + 2.0 * UNIT_ROUNDOFF * abs(v))
-
-
 def _balance_error_bound(model: Model, axis: str, r: float) -> float:
     """Bound on the rounding error of eq 16's residual (:func:`.radial_balance`) evaluated at r: the
-    same arithmetic run on :class:`_Rounded` (each operation's rounding, propagated through the terms)."""
-    return radial_balance_components(model, AXIS_DIRECTIONS[axis].tolist(), _Rounded(r)).error
+    same arithmetic run on :class:`.rounding.Rounded` (each operation's rounding, propagated through the terms)."""
+    return radial_balance_components(model, AXIS_DIRECTIONS[axis].tolist(), Rounded(r)).error
 
 
 def _radius_accuracy(model: Model, eq: Equilibrium) -> float:
@@ -324,7 +271,7 @@ def _scaled_radius(model: Model, eq: Equilibrium, factor: float) -> Equilibrium:
 
 def _radius_sensitivity(model: Model, eq: Equilibrium) -> float:
     """The largest change of an entry of Hess F (eq 20) per relative change of R_e, in units of the
-    magnitudes it sums (:func:`_magnitudes`): max_ij |d HF_ij / d ln R_e| / |HF|_ij, each entry's own
+    magnitudes it sums (:func:`_magnitudes`): max_ij |d HF_ij / d ln R_e| / HA_ij, each entry's own
     derivative (central difference over R_e (1 +- :data:`RADIUS_STEP`), with z_e and the multipliers
     rebuilt there), not a power rule: a near-cancellation can move far faster than its size."""
     up, down = (hessian_F(model, _scaled_radius(model, eq, 1.0 + s * RADIUS_STEP)) for s in (1.0, -1.0))
@@ -340,10 +287,27 @@ def entry_accuracy(model: Model, eq: Equilibrium) -> float:
     return ENTRY_ROUNDOFF * UNIT_ROUNDOFF + _radius_sensitivity(model, eq) * _radius_accuracy(model, eq)
 
 
+def _potential_hessian_terms(model: Model, z_e: np.ndarray) -> np.ndarray:
+    """Per entry of the potential's Hessian (eqs 21-24), the sum of the absolute values of the terms it
+    is summed from: eq 7's gradient (``Model._potential_gradient``) run on :class:`.rounding.Terms`."""
+    grad = model._potential_gradient(*Terms.inputs(np.asarray(z_e, float)[3:15]))
+    return np.array([g.grad_size for g in grad])
+
+
 def _magnitudes(model: Model, eq: Equilibrium, shaping: Shaping | None) -> np.ndarray:
-    """|Hess H| + sum_i |mu_i| |Hess C_i| + |W|: what each entry of eq 20 / 43 is the sum of."""
-    HA = np.abs(model.hamiltonian_hessian(eq.z_e)) + np.einsum("i,ijk->jk", np.abs(eq.multipliers),
-                                                                casimir_hessians())
+    """What each entry of eq 20 / 43 is the sum of, in absolute values: the terms of Hess H (those of
+    the potential's Hessian from :func:`_potential_hessian_terms`, not |Hess V|: an entry may be a
+    near-cancellation of far larger terms), sum_i |mu_i| |Hess C_i| and |W|.  In a truth field
+    (:class:`~asteroid_hover.core.gravity.mutual.FieldModel`, whose equilibrium is known only to the
+    continuation's tolerance) |Hess V| itself."""
+    HA = model.hamiltonian_hessian(eq.z_e)
+    potential = model.potential_hessian(eq.z_e)
+    HA[3:15, 3:15] -= potential
+    HA = np.abs(HA)
+    if type(model)._potential_gradient is Model._potential_gradient:  # eq 7; a truth field's is not plain arithmetic
+        potential = np.maximum(np.abs(potential), _potential_hessian_terms(model, eq.z_e))
+    HA[3:15, 3:15] += np.abs(potential)
+    HA += np.einsum("i,ijk->jk", np.abs(eq.multipliers), casimir_hessians())
     if shaping is not None:
         HA[3:15, 3:15] += np.abs(shaping.W)
     return HA
