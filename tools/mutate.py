@@ -43,6 +43,7 @@ TESTS: dict[str, list[str]] = {
     "core/controllers.py": ["tests/test_controllers.py", "tests/test_robust.py"],
     "analysis/energy_casimir.py": ["tests/test_energy_casimir.py"],
     "analysis/definiteness.py": ["tests/test_energy_casimir.py"],
+    "analysis/rounding.py": ["tests/test_energy_casimir.py"],
     # the energy-Casimir tests that analyse a case (the undecided boundary) are run too
     "analysis/linear.py": ["tests/test_linear.py", "tests/test_energy_casimir.py"],
     # split out of analysis/linear.py (its rounds one to ten measured them there)
