@@ -114,7 +114,12 @@ def test_win64_binaries_under_wine(extracted, native_fmus, tmp_path, host):
     prefix = Path(tempfile.gettempdir()) / f"asteroid_hover_wine_{os.getuid()}"
     env = {"PATH": os.environ.get("PATH", ""), "HOME": str(tmp_path), "WINEPREFIX": str(prefix),
            "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
+    # The previous user's wineserver lingers a few seconds after its last client; a wine started while it
+    # shuts down can exit 1 without a word (seen once in CI), so wait until it is gone (`wineserver -w`).
+    server = shutil.which("wineserver") or next((p for p in ("/usr/lib/wine/wineserver64",) if os.path.exists(p)), None)
     with FileLock(prefix.with_name(prefix.name + ".lock")):
+        if server is not None:
+            subprocess.run([server, "-w"], env=env, capture_output=True, timeout=60)
         proc = subprocess.run([wine, str(exe), "run", "Z:" + str(cfg).replace("/", "\\"), str(N_STEPS)], env=env,
                               capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
