@@ -433,7 +433,8 @@ class TangentForm:
                 for n, c, sc, b in zip(names, exact.values, exact.scales, exact.bounds)}
 
 
-def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> StabilityResult:
+def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None,
+            form: "TangentForm | None" = None) -> StabilityResult:
     """Energy-Casimir analysis of z_e, uncontrolled or with potential shaping.
 
     Both tests are decided in non-dimensional form (:func:`units`, then unit
@@ -448,6 +449,9 @@ def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> St
         The system and its relative equilibrium.
     shaping : Shaping, optional
         Artificial potential (eq 39); None for the uncontrolled system.
+    form : TangentForm, optional
+        ``TangentForm.at(model, eq)``, when the caller has built it already (its entry accuracy is
+        wanted beside the verdict); built here otherwise.
 
     Returns
     -------
@@ -465,7 +469,7 @@ def analyse(model: Model, eq: Equilibrium, shaping: Shaping | None = None) -> St
     >>> res.stable, res.violated, res.status
     (False, ['A1', 'A0', 'B0', 'C0'], 'not certified')
     """
-    form = TangentForm.at(model, eq)
+    form = TangentForm.at(model, eq) if form is None else form
     HF, M, Mn, delta = form.scaled(shaping)
     Pz = projection(eq.z_e)
     projected = np.linalg.eigvalsh(Pz @ HF @ Pz)

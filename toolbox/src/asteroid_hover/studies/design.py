@@ -45,7 +45,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..analysis.energy_casimir import analyse, entry_accuracy
+from ..analysis.energy_casimir import TangentForm, analyse
 from ..analysis.gains import common_scale, min_gains
 from ..analysis.linear import controller_jacobian
 from ..analysis.reduced import REDUCED_SCALE, reduced_plant
@@ -237,11 +237,12 @@ def natural_stability(setup: Setup | Config, shaping: Shaping | None = None) -> 
     """
     setup = Setup.of(setup)
     model, eq = setup.model, setup.equilibrium
-    ec = analyse(model, eq, shaping)
+    form = TangentForm.at(model, eq)
+    ec = analyse(model, eq, shaping, form)
     Ar, Br, V, _ = reduced_plant(model, eq.z_e)
     if shaping is not None and not shaping.is_zero:
         Ar = Ar + Br @ controller_jacobian(HoveringController(model, eq, shaping), eq.z_e) @ V
-    ev, bounds = spectrum_bounds(Ar * REDUCED_SCALE[None, :] / REDUCED_SCALE[:, None], entry_accuracy(model, eq))
+    ev, bounds = spectrum_bounds(Ar * REDUCED_SCALE[None, :] / REDUCED_SCALE[:, None], form.accuracy)
     verdict = classify_spectrum(ev, bounds=bounds)
     # Index of the projected Hessian: the tangent eigenvalues not proven positive, counted on the
     # scaled (non-dimensional, unit-diagonal) matrix of the certificate against its round-off bound.
